@@ -1,0 +1,69 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The ``matmorpher`` command line (SPEC §5b). Uses no bpy.
+
+Each sub-command lives in ``commands/<name>.py`` and provides
+``add_parser(subparsers)`` (which sets ``func`` on its parser) so that one
+algorithm's command can change without touching the others. User mistakes
+(:class:`MatMorpherError`) become one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+import warnings
+
+from .errors import MatMorpherError
+
+COMMANDS = ("info", "contours", "transport", "morph", "demo")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="matmorpher",
+        description="Morph one PBR material into another while keeping its structures sharp.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f".commands.{name}", __package__)
+        except ModuleNotFoundError as exc:  # a command whose module has not landed yet
+            if exc.name and exc.name.endswith(f"commands.{name}"):
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+class _ArgumentParserError(Exception):
+    pass
+
+
+def _format_warning(message, category, filename, lineno, line=None):
+    return f"matmorpher: warning: {message}\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="matmorpher: %(message)s")
+    warnings.formatwarning = _format_warning
+    try:
+        return int(args.func(args) or 0)
+    except MatMorpherError as exc:
+        print(f"matmorpher: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("matmorpher: interrupted; no partial output was kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
