@@ -7,6 +7,6 @@ the transport grid, lookup tables and normal details, the NumPy evaluator of the
 demand so that ``import matmorpher`` stays cheap inside Blender.
 """
 
-from .errors import MatMorpherError
+from .errors import Cancelled, MatMorpherError
 
-__all__ = ["MatMorpherError"]
+__all__ = ["Cancelled", "MatMorpherError"]

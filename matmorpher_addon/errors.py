@@ -11,3 +11,7 @@ into one line on stderr and exit status 2; the Blender operators turn it into
 
 class MatMorpherError(Exception):
     """A user mistake, with a message that names the file or setting and what to do."""
+
+
+class Cancelled(MatMorpherError):
+    """The user cancelled a long job (Esc in Blender, Ctrl-C, a progress callback returning False)."""
