@@ -1,0 +1,139 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Reading and writing image files through OpenImageIO. Uses no bpy.
+
+OpenImageIO is bundled with Blender (module ``OpenImageIO``) and available outside
+it as the ``openimageio`` wheel, so the same code reads PNG 8/16, JPEG, TIFF, TGA
+and EXR everywhere, keeping 16-bit and float precision (SPEC §3).
+
+Writes are atomic: pixels go to a temporary name in the destination folder, which
+is renamed over the final name only once the file is complete, so an interrupted
+write never leaves a file that looks finished.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MatMorpherError
+
+SUPPORTED_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".exr")
+SAVE_FORMATS = {"png8": ".png", "png16": ".png", "exr": ".exr"}
+
+
+def _oiio():
+    try:
+        import OpenImageIO as oiio  # Blender bundles it; outside Blender: pip install openimageio
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise MatMorpherError(
+            "OpenImageIO is not installed: run `pip install openimageio` (Blender bundles it)") from exc
+    return oiio
+
+
+@dataclass
+class ImageFileInfo:
+    """What a file holds, before any conversion."""
+
+    path: str
+    width: int
+    height: int
+    channels: int
+    bit_depth: str
+    """"uint8", "uint16", "half", "float", ... as OpenImageIO names the storage format."""
+    is_float: bool
+    nonfinite_replaced: int = 0
+
+
+def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
+    """Read an image as float32 ``(H, W, C)``, row 0 at the top.
+
+    Integer formats are scaled to [0, 1] (8-bit by 255, 16-bit by 65535, at full
+    precision); float formats are returned as stored. NaN and Inf are replaced by 0
+    (finite values kept) with a warning naming the file.
+
+    Raises
+    ------
+    MatMorpherError
+        The file is missing, not an image OpenImageIO can read, or truncated.
+    """
+    oiio = _oiio()
+    path = str(path)
+    if not os.path.isfile(path):
+        raise MatMorpherError(f"{path}: file not found; check the path")
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise MatMorpherError(
+            f"{path}: not a readable image ({oiio.geterror().strip() or 'unknown format'}); "
+            f"re-export it as PNG, JPEG, TIFF, TGA or EXR")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
+        error = inp.geterror() if hasattr(inp, "geterror") else ""
+    finally:
+        inp.close()
+    if pixels is None or (error and "error" in error.lower()) or (isinstance(pixels, np.ndarray) and pixels.size == 0):
+        raise MatMorpherError(
+            f"{path}: the image data could not be read ({(error or oiio.geterror()).strip() or 'truncated or corrupt'}); "
+            f"re-export the file")
+    pixels = np.asarray(pixels, dtype=np.float32)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    fmt = str(spec.format)
+    info = ImageFileInfo(path=path, width=spec.width, height=spec.height, channels=spec.nchannels,
+                         bit_depth=fmt, is_float=fmt in ("half", "float", "double"))
+    bad = ~np.isfinite(pixels)
+    if bad.any():
+        info.nonfinite_replaced = int(bad.sum())
+        warnings.warn(f"{path}: {info.nonfinite_replaced} NaN/Inf values replaced with 0", stacklevel=2)
+        pixels = np.where(bad, np.float32(0.0), pixels)
+    return pixels, info
+
+
+def _atomic_target(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{path.suffix}", dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") -> Path:
+    """Write ``pixels`` (H, W) or (H, W, C) float values atomically.
+
+    ``fmt`` is ``png8`` / ``png16`` (values clipped to [0, 1] and quantised) or
+    ``exr`` (half float, values as given). Returns the final path.
+    """
+    oiio = _oiio()
+    if fmt not in SAVE_FORMATS:
+        raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
+    path = Path(path)
+    arr = np.asarray(pixels, dtype=np.float32)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    h, w, c = arr.shape
+    if fmt == "png8":
+        data, type_desc = np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8), oiio.UINT8
+    elif fmt == "png16":
+        data, type_desc = np.round(np.clip(arr, 0.0, 1.0) * 65535.0).astype(np.uint16), oiio.UINT16
+    else:
+        data, type_desc = arr.astype(np.float16), oiio.HALF
+    tmp = _atomic_target(path)
+    try:
+        spec = oiio.ImageSpec(w, h, c, type_desc)
+        # The temporary name ends with the real extension so OpenImageIO picks the right writer.
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise MatMorpherError(f"{path}: cannot write ({oiio.geterror().strip()}); check the folder is writable")
+        ok = out.write_image(np.ascontiguousarray(data))
+        out.close()
+        if not ok:
+            raise MatMorpherError(f"{path}: writing failed ({out.geterror().strip()}); check free disk space")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path

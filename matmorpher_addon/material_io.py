@@ -1,0 +1,518 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Loading PBR material sets into :class:`Material` records, and saving maps. Uses no bpy.
+
+SPEC §3. A material comes from a folder (maps found by name, any case, any
+supported extension: plain names such as ``albedo``/``normal``/``roughness``,
+ambientCG ``*_Color``/``*_NormalGL``/``*_NormalDX``/``*_Roughness``/``*_Metalness``/
+``*_Displacement``, Poly Haven ``*_diff_*``/``*_nor_gl_*``/``*_nor_dx_*``/``*_rough_*``/
+``*_metal_*``/``*_disp_*``) or from explicit per-map paths. What the loader does:
+
+- albedo kept as sRGB-encoded values (8/16-bit files as stored; float files, which
+  hold linear values, are encoded to sRGB); other maps are data;
+- normals decoded to unit vectors in the OpenGL (+Y) convention: DirectX maps are
+  detected by comparing the map with the height map's gradient (or, without a
+  height map, by which convention gives the more integrable gradient field) and
+  flipped; two-channel maps get z reconstructed; zero-length texels become +Z;
+- missing maps get defaults (metallic 0, roughness 0.5); a missing height map is
+  integrated from the normals (Frankot–Chellappa); a missing normal map is derived
+  from the height; gloss maps are inverted to roughness;
+- maps of one set with different sizes are resampled (anti-aliased) to the largest
+  one, with a warning; :func:`load_pair` brings two materials to one working grid.
+
+Source files are only ever read.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import warnings
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .errors import MatMorpherError
+from .image_io import SUPPORTED_EXTENSIONS, read_image, write_image
+from .material import MAP_NAMES, Material, MaterialInfo
+
+log = logging.getLogger(__name__)
+
+# Token (lower case, whole word of the file stem) -> map it names. "gloss" is a
+# roughness map stored inverted.
+MAP_TOKENS: dict[str, str] = {
+    **dict.fromkeys(("albedo", "basecolor", "base_color", "color", "colour", "diffuse", "diff", "col"), "albedo"),
+    **dict.fromkeys(("normal", "normals", "nor", "nrm", "norm", "normalgl", "normaldx"), "normal"),
+    **dict.fromkeys(("roughness", "rough", "rgh"), "roughness"),
+    **dict.fromkeys(("gloss", "glossiness"), "gloss"),
+    **dict.fromkeys(("metallic", "metalness", "metal", "mtl"), "metallic"),
+    **dict.fromkeys(("height", "displacement", "disp", "bump", "heightmap"), "height"),
+}
+# Two-word names (Poly Haven "nor_gl", "base_color") joined before lookup.
+_JOINED = {("base", "color"): "basecolor", ("nor", "gl"): "normalgl", ("nor", "dx"): "normaldx",
+           ("normal", "gl"): "normalgl", ("normal", "dx"): "normaldx",
+           ("normal", "opengl"): "normalgl", ("normal", "directx"): "normaldx"}
+# Preferred file when several carry the same map: better precision first.
+_EXT_RANK = {".exr": 0, ".tif": 1, ".tiff": 1, ".png": 2, ".tga": 3, ".jpg": 4, ".jpeg": 4}
+
+NORMAL_CONVENTIONS = ("auto", "opengl", "directx")
+
+
+def _tokens(stem: str) -> list[str]:
+    # Split camelCase too ("NormalGL" stays one token when all caps follow).
+    words = [w for w in re.split(r"[^0-9A-Za-z]+", stem) if w]
+    tokens = [w.lower() for w in words]
+    joined: list[str] = []
+    i = 0
+    while i < len(tokens):
+        if i + 1 < len(tokens) and (tokens[i], tokens[i + 1]) in _JOINED:
+            joined.append(_JOINED[(tokens[i], tokens[i + 1])])
+            i += 2
+        else:
+            joined.append(tokens[i])
+            i += 1
+    return joined
+
+
+def classify_map_file(path: str | os.PathLike) -> tuple[str | None, str | None]:
+    """(map kind or None, normal convention hint or None) for one file name.
+
+    The last recognised token wins, because material sets name the asset first and
+    the map last ("metal_plate_diff_1k" is an albedo).
+    """
+    p = Path(path)
+    if p.suffix.lower() not in SUPPORTED_EXTENSIONS:
+        return None, None
+    kind, hint = None, None
+    for tok in _tokens(p.stem):
+        if tok in MAP_TOKENS:
+            kind = MAP_TOKENS[tok]
+            hint = {"normalgl": "opengl", "normaldx": "directx"}.get(tok)
+    return kind, hint
+
+
+def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
+    """Map kind -> (file, convention hint) for the recognisable files of ``folder``."""
+    folder = Path(folder)
+    if not folder.exists():
+        raise MatMorpherError(f"{folder}: material folder not found; check the path")
+    if not folder.is_dir():
+        raise MatMorpherError(f"{folder}: not a folder; give a folder of maps or explicit map paths")
+    found: dict[str, list[tuple[tuple, Path, str | None]]] = {}
+    for f in sorted(folder.iterdir()):
+        if not f.is_file() or f.name.startswith("."):
+            continue
+        kind, hint = classify_map_file(f)
+        if kind is None:
+            continue
+        # OpenGL normals before DirectX ones, then better file formats.
+        rank = ({"opengl": 0, None: 1, "directx": 2}[hint], _EXT_RANK.get(f.suffix.lower(), 9), f.name)
+        found.setdefault(kind, []).append((rank, f, hint))
+    maps = {k: (min(v)[1], min(v)[2]) for k, v in found.items()}
+    if "roughness" in maps:
+        maps.pop("gloss", None)
+    if not maps:
+        files = sorted(f.name for f in folder.iterdir() if f.is_file())
+        names = ", ".join(files[:6]) + (f" and {len(files) - 6} more" if len(files) > 6 else "") if files else "no files"
+        raise MatMorpherError(
+            f"{folder}: no recognisable map (found: {names}); name files e.g. albedo.png, normal.png, "
+            f"roughness.png, metallic.png, height.png, or pass explicit map paths")
+    return maps
+
+
+# ----------------------------------------------------------------------------- conversions
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    c = np.asarray(c, np.float32)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    c = np.clip(np.asarray(c, np.float32), 0.0, None)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+def _to_grey(pixels: np.ndarray) -> np.ndarray:
+    c = pixels.shape[2]
+    if c == 1:
+        return pixels[:, :, 0]
+    if c == 2:  # grey + alpha
+        return pixels[:, :, 0]
+    return pixels[:, :, :3].mean(axis=2)
+
+
+def _to_rgb(pixels: np.ndarray) -> np.ndarray:
+    c = pixels.shape[2]
+    if c == 1 or c == 2:
+        return np.repeat(pixels[:, :, :1], 3, axis=2)
+    return pixels[:, :, :3]
+
+
+def decode_normals(pixels: np.ndarray, is_float: bool, path: str = "normal map") -> tuple[np.ndarray, list[str]]:
+    """Stored normal-map pixels to unit vectors (convention unchanged).
+
+    Integer files hold ``(n + 1) / 2``; float files either that or raw vectors
+    (recognised by negative values). Two-channel maps get ``z = sqrt(1 - x² - y²)``;
+    zero-length texels become +Z. Returns the normals and notes for the report.
+    """
+    notes: list[str] = []
+    c = pixels.shape[2]
+    if c == 1:
+        raise MatMorpherError(f"{path}: a one-channel image cannot be a normal map; "
+                              f"pass it as the height map instead")
+    xy_or_xyz = pixels[:, :, : min(c, 3)]
+    raw = is_float and float(np.min(xy_or_xyz)) < -0.01
+    v = xy_or_xyz if raw else xy_or_xyz * 2.0 - 1.0
+    if c == 2 or (c >= 3 and float(np.abs(pixels[:, :, 2]).max()) == 0.0 and not raw):
+        xy = v[:, :, :2]
+        z = np.sqrt(np.clip(1.0 - (xy * xy).sum(axis=2), 0.0, 1.0))
+        v = np.concatenate([xy, z[:, :, None]], axis=2)
+        notes.append(f"{path}: two-channel normal map, z reconstructed")
+    length = np.linalg.norm(v, axis=2)
+    zero = length < 1e-6
+    if zero.any():
+        notes.append(f"{path}: {int(zero.sum())} zero-length normals replaced by +Z")
+        v = np.where(zero[:, :, None], np.array([0, 0, 1], np.float32), v)
+        length = np.where(zero, 1.0, length)
+    n = (v / length[:, :, None]).astype(np.float32)
+    # Normals pointing into the surface are invalid in tangent space; lift them onto the horizon.
+    if (n[:, :, 2] < 0).any():
+        n[:, :, 2] = np.abs(n[:, :, 2])
+    return n, notes
+
+
+def height_gradient_rows_cols(height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences (wrap-around) of a height map: (d/d_col, d/d_row), in height units per texel."""
+    gx = 0.5 * (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1))
+    gr = 0.5 * (np.roll(height, -1, axis=0) - np.roll(height, 1, axis=0))
+    return gx, gr
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    a = a.ravel().astype(np.float64) - a.mean()
+    b = b.ravel().astype(np.float64) - b.mean()
+    d = np.sqrt((a * a).sum() * (b * b).sum())
+    return float((a * b).sum() / d) if d > 0 else 0.0
+
+
+def detect_normal_convention(normal: np.ndarray, height: np.ndarray | None) -> tuple[str, float]:
+    """Guess the convention of a decoded normal map: ("opengl" | "directx", confidence).
+
+    With a height map: an OpenGL (+Y up) normal has n_y ∝ -dh/dv = +dh/d_row, so
+    ``corr(n_y, dh/d_row) > 0``; DirectX flips the sign. Without one: the gradient
+    field (-n_x/n_z, -n_y/n_z) of the right convention is integrable, the wrong one
+    has a large curl; compare the two curls.
+    """
+    small = _downsample_for_analysis(normal, height)
+    n, h = small
+    if h is not None and float(h.std()) > 1e-6:
+        _, gr = height_gradient_rows_cols(h)
+        c = _corr(n[:, :, 1], gr)
+        if abs(c) > 0.02:
+            return ("opengl" if c > 0 else "directx"), abs(c)
+    nz = np.clip(n[:, :, 2], 0.05, None)
+    p = -n[:, :, 0] / nz              # dh/d_col
+    q_gl = n[:, :, 1] / nz            # dh/d_row for OpenGL (dh/dv = -n_y/n_z, v = -row)
+
+    def curl(q: np.ndarray) -> float:
+        dq_dcol = 0.5 * (np.roll(q, -1, 1) - np.roll(q, 1, 1))
+        dp_drow = 0.5 * (np.roll(p, -1, 0) - np.roll(p, 1, 0))
+        return float(np.mean(np.abs(dq_dcol - dp_drow)))
+
+    c_gl, c_dx = curl(q_gl), curl(-q_gl)
+    total = c_gl + c_dx
+    if total <= 0:
+        return "opengl", 0.0
+    return ("opengl" if c_gl <= c_dx else "directx"), abs(c_dx - c_gl) / total
+
+
+def _downsample_for_analysis(normal, height, max_size=512):
+    h_, w_ = normal.shape[:2]
+    step = max(1, int(np.ceil(max(h_, w_) / max_size)))
+    if step == 1:
+        return normal, height
+    n = normal[: h_ // step * step, : w_ // step * step].reshape(h_ // step, step, w_ // step, step, 3).mean(axis=(1, 3))
+    hh = None
+    if height is not None and height.shape == normal.shape[:2]:
+        hh = height[: h_ // step * step, : w_ // step * step].reshape(h_ // step, step, w_ // step, step).mean(axis=(1, 3))
+    return n, hh
+
+
+def integrate_normals_frankot_chellappa(normal: np.ndarray) -> np.ndarray:
+    """Height from an OpenGL normal map by Frankot–Chellappa FFT integration, min-max normalised to [0, 1].
+
+    The gradient (dh/d_col, dh/d_row) = (-n_x/n_z, +n_y/n_z) is projected onto the
+    integrable (periodic) fields in the Fourier domain. Heights are relative: the
+    scale of a normal map's relief is unknown, hence the normalisation.
+    """
+    nz = np.clip(normal[:, :, 2].astype(np.float64), 0.05, None)
+    p = -normal[:, :, 0] / nz
+    q = normal[:, :, 1] / nz
+    rows, cols = p.shape
+    wx = 2 * np.pi * np.fft.fftfreq(cols)[None, :]
+    wy = 2 * np.pi * np.fft.fftfreq(rows)[:, None]
+    # Spectral derivative of the central difference used elsewhere would be i·sin(w); i·w is the
+    # classic choice and matches smooth fields best.
+    denom = wx ** 2 + wy ** 2
+    denom[0, 0] = 1.0
+    hf = (-1j * wx * np.fft.fft2(p) - 1j * wy * np.fft.fft2(q)) / denom
+    hf[0, 0] = 0.0
+    h = np.real(np.fft.ifft2(hf))
+    lo, hi = h.min(), h.max()
+    if hi - lo < 1e-12:
+        return np.full(p.shape, 0.5, np.float32)
+    return ((h - lo) / (hi - lo)).astype(np.float32)
+
+
+def normals_from_height(height: np.ndarray, strength: float = 8.0) -> np.ndarray:
+    """OpenGL normals of a height map (central differences, wrap-around), relief ``strength`` texels per unit height."""
+    gx, gr = height_gradient_rows_cols(height.astype(np.float32))
+    n = np.stack([-strength * gx, strength * gr, np.ones_like(gx)], axis=2)
+    return (n / np.linalg.norm(n, axis=2, keepdims=True)).astype(np.float32)
+
+
+def resample_image(img: np.ndarray, shape: tuple[int, int], *, wrap: bool = True) -> np.ndarray:
+    """Anti-aliased resampling of (H, W) or (H, W, C) float32 to ``shape`` = (H', W')."""
+    if img.shape[:2] == tuple(shape):
+        return img
+    from skimage.transform import resize
+
+    down = shape[0] < img.shape[0] or shape[1] < img.shape[1]
+    out = resize(img, shape + img.shape[2:], order=1, mode="wrap" if wrap else "edge",
+                 anti_aliasing=down, preserve_range=True)
+    return out.astype(np.float32)
+
+
+def resample_material(m: Material, resolution: tuple[int, int]) -> Material:
+    """The material on a (W, H) grid; normals renormalised. The input record is not changed."""
+    w, h = resolution
+    if (w, h) == m.resolution:
+        return m
+    shape = (h, w)
+    normal = resample_image(m.normal, shape)
+    normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-8)
+    return m.with_maps(
+        albedo=np.clip(resample_image(m.albedo, shape), 0, 1),
+        normal=normal.astype(np.float32),
+        roughness=np.clip(resample_image(m.roughness, shape), 0, 1),
+        metallic=np.clip(resample_image(m.metallic, shape), 0, 1),
+        height=np.clip(resample_image(m.height, shape), 0, 1),
+    )
+
+
+# ----------------------------------------------------------------------------- loading
+
+def _map_sources(source) -> tuple[dict[str, tuple[Path, str | None]], str]:
+    if isinstance(source, Mapping):
+        maps: dict[str, tuple[Path, str | None]] = {}
+        for key, path in source.items():
+            if path is None:
+                continue
+            kind = MAP_TOKENS.get(str(key).lower(), str(key).lower())
+            if kind not in MAP_NAMES and kind != "gloss":
+                raise MatMorpherError(f"map name {key!r} is not known; use one of {', '.join(MAP_NAMES)} or gloss")
+            p = Path(path)
+            if not p.is_file():
+                raise MatMorpherError(f"{p}: {key} map file not found; check the path")
+            maps[kind] = (p, None)
+        if not maps:
+            raise MatMorpherError("no map paths given; pass at least one of albedo, normal, roughness, metallic, height")
+        name = Path(next(iter(maps.values()))[0]).parent.name
+        return maps, name
+    folder = Path(source)
+    if folder.is_file():
+        raise MatMorpherError(f"{folder}: a single image is not a material; give the folder that holds its maps")
+    return find_maps(folder), folder.name
+
+
+def load_material(source, *, normal_convention: str = "auto", name: str | None = None) -> Material:
+    """Load a material from a folder or a ``{map name: path}`` mapping (SPEC §3).
+
+    Parameters
+    ----------
+    source : path or mapping
+        A folder of maps found by name, or explicit per-map paths
+        (keys: albedo, normal, roughness, metallic, height, gloss).
+    normal_convention : {"auto", "opengl", "directx"}
+        Convention of the normal file; "auto" detects it (file name hint first,
+        then the comparison with the height gradient).
+
+    Raises
+    ------
+    MatMorpherError
+        Missing folder or file, no recognisable map, unreadable image, a map that
+        cannot be what its name says (one-channel normal map), bad setting.
+    """
+    if normal_convention not in NORMAL_CONVENTIONS:
+        raise MatMorpherError(f"normal convention {normal_convention!r} is not known; use auto, opengl or directx")
+    maps, default_name = _map_sources(source)
+    info = MaterialInfo(name=name or default_name)
+    raw: dict[str, np.ndarray] = {}
+    file_info = {}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for kind, (path, _) in maps.items():
+            pixels, finfo = read_image(path)
+            raw[kind] = pixels
+            file_info[kind] = finfo
+    for w in caught:
+        info.warnings.append(str(w.message))
+        warnings.warn(str(w.message), stacklevel=2)
+    for kind, (path, _) in maps.items():
+        info.maps["roughness" if kind == "gloss" else kind] = str(path)
+        info.bit_depth["roughness" if kind == "gloss" else kind] = file_info[kind].bit_depth
+        info.source_resolution["roughness" if kind == "gloss" else kind] = (file_info[kind].width,
+                                                                             file_info[kind].height)
+
+    # One grid for the whole set: the largest map's.
+    sizes = {k: v.shape[:2] for k, v in raw.items()}
+    target = max(sizes.values(), key=lambda s: (s[0] * s[1], s))
+    for kind, s in sizes.items():
+        if s != target:
+            msg = (f"{maps[kind][0]}: {s[1]}x{s[0]} differs from the other maps ({target[1]}x{target[0]}); "
+                   f"resampled to {target[1]}x{target[0]}")
+            info.warnings.append(msg)
+            warnings.warn(msg, stacklevel=2)
+            raw[kind] = resample_image(raw[kind], target)
+    h, w = target
+
+    # Albedo: sRGB-encoded values. Float files hold linear light.
+    if "albedo" in raw:
+        albedo = np.clip(_to_rgb(raw["albedo"]), 0.0, None)
+        if file_info["albedo"].is_float:
+            albedo = linear_to_srgb(albedo)
+        albedo = np.clip(albedo, 0.0, 1.0).astype(np.float32)
+    else:
+        albedo = np.full((h, w, 3), 0.5, np.float32)
+        info.defaults_applied.append("albedo: missing, mid grey (0.5)")
+
+    if "roughness" in raw:
+        roughness = np.clip(_to_grey(raw["roughness"]), 0, 1)
+    elif "gloss" in raw:
+        roughness = np.clip(1.0 - _to_grey(raw["gloss"]), 0, 1)
+        info.defaults_applied.append("roughness: inverted from the gloss map")
+    else:
+        roughness = np.full((h, w), 0.5, np.float32)
+        info.defaults_applied.append("roughness: missing, 0.5")
+
+    if "metallic" in raw:
+        metallic = np.clip(_to_grey(raw["metallic"]), 0, 1)
+    else:
+        metallic = np.zeros((h, w), np.float32)
+        info.defaults_applied.append("metallic: missing, 0")
+
+    height = None
+    if "height" in raw:
+        height = _to_grey(raw["height"]).astype(np.float32)
+        lo, hi = float(height.min()), float(height.max())
+        if lo < 0.0 or hi > 1.0:  # float height in scene units: bring to [0, 1]
+            height = ((height - lo) / (hi - lo) if hi > lo else np.full_like(height, 0.5)).astype(np.float32)
+            info.defaults_applied.append(f"height: values {lo:.3g}..{hi:.3g} rescaled to [0, 1]")
+
+    if "normal" in raw:
+        normal, notes = decode_normals(raw["normal"], file_info["normal"].is_float, str(maps["normal"][0]))
+        info.defaults_applied.extend(notes)
+        hint = maps["normal"][1]
+        if normal_convention != "auto":
+            convention = normal_convention
+        else:
+            detected, confidence = detect_normal_convention(normal, height)
+            convention = detected
+            info.normal_convention_detected = True
+            if hint and hint != detected:
+                msg = (f"{maps['normal'][0]}: file name says {hint} but the pixels look {detected} "
+                       f"(confidence {confidence:.2f}); using {detected} (force it with normal_convention)")
+                info.warnings.append(msg)
+                warnings.warn(msg, stacklevel=2)
+        info.normal_convention = convention
+        if convention == "directx":
+            normal[:, :, 1] *= -1.0
+    else:
+        normal = normals_from_height(height) if height is not None else None
+        if normal is None:
+            normal = np.zeros((h, w, 3), np.float32)
+            normal[:, :, 2] = 1.0
+            info.defaults_applied.append("normal: missing, flat")
+        else:
+            info.defaults_applied.append("normal: missing, derived from the height map")
+
+    if height is None:
+        height = integrate_normals_frankot_chellappa(normal)
+        info.defaults_applied.append("height: missing, integrated from the normal map (Frankot-Chellappa)")
+
+    m = Material(albedo=albedo.astype(np.float32), normal=normal.astype(np.float32),
+                 roughness=roughness.astype(np.float32), metallic=metallic.astype(np.float32),
+                 height=height.astype(np.float32), info=info)
+    m.validate()
+    log.info("loaded %s: %dx%d, maps %s", info.name, w, h, ", ".join(info.maps))
+    return m
+
+
+def working_resolution(a: Material, b: Material, resolution: int | None = None) -> tuple[int, int]:
+    """(W, H) of the common grid of two materials.
+
+    Without ``resolution``: the larger of the two on each axis. With it: the long
+    side becomes ``resolution`` and the aspect of that common grid is kept.
+    """
+    w = max(a.resolution[0], b.resolution[0])
+    h = max(a.resolution[1], b.resolution[1])
+    if resolution is not None:
+        if int(resolution) < 8:
+            raise MatMorpherError(f"resolution {resolution} is too small; use 8 pixels or more")
+        scale = int(resolution) / max(w, h)
+        w, h = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+    return w, h
+
+
+def load_pair(a, b, *, resolution: int | None = None, **kw) -> tuple[Material, Material]:
+    """Load two materials (paths, mappings or :class:`Material`) on one working grid (SPEC §3)."""
+    ma = a if isinstance(a, Material) else load_material(a, **kw)
+    mb = b if isinstance(b, Material) else load_material(b, **kw)
+    res = working_resolution(ma, mb, resolution)
+    if resolution is None and (ma.resolution != mb.resolution):
+        msg = (f"materials differ in size ({ma.resolution[0]}x{ma.resolution[1]} vs "
+               f"{mb.resolution[0]}x{mb.resolution[1]}); both resampled to {res[0]}x{res[1]}")
+        warnings.warn(msg, stacklevel=2)
+    return resample_material(ma, res), resample_material(mb, res)
+
+
+# ----------------------------------------------------------------------------- saving
+
+def encode_map(array: np.ndarray, map_name: str | None, fmt: str) -> np.ndarray:
+    """Engine values to stored values: normals as (n + 1) / 2, albedo linear in EXR files."""
+    if map_name == "normal":
+        return (np.asarray(array, np.float32) * 0.5 + 0.5).astype(np.float32)
+    if map_name == "albedo" and fmt == "exr":
+        return srgb_to_linear(np.clip(array, 0, 1))
+    return np.asarray(array, np.float32)
+
+
+def _map_name_of(path: Path) -> str | None:
+    stem = path.stem.lower()
+    for name in MAP_NAMES:
+        if stem == name or stem.startswith(name + "_"):
+            return name
+    return None
+
+
+def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, map_name: str | None = None) -> Path:
+    """Save one engine map atomically (temporary name, then rename).
+
+    ``map_name`` (default: taken from the file name, e.g. ``normal_0003.png``)
+    selects the encoding: normals stored as (n + 1) / 2, albedo as sRGB-encoded
+    values in PNG and linear values in EXR, other maps as they are.
+    """
+    path = Path(path)
+    name = map_name or _map_name_of(path)
+    return write_image(path, encode_map(array, name, fmt), fmt)
+
+
+def save_material(folder: str | os.PathLike, m: Material, fmt: str = "png8", suffix: str = "") -> dict[str, Path]:
+    """Save the five maps of ``m`` as ``folder/<map><suffix>.<ext>``; returns map -> path."""
+    from .image_io import SAVE_FORMATS
+
+    if fmt not in SAVE_FORMATS:
+        raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
+    ext = SAVE_FORMATS[fmt]
+    return {n: save_map(Path(folder) / f"{n}{suffix}{ext}", m.map(n), fmt, map_name=n) for n in MAP_NAMES}
