@@ -170,7 +170,8 @@ def decode_normals(pixels: np.ndarray, is_float: bool, path: str = "normal map")
         v = np.concatenate([xy, z[:, :, None]], axis=2)
         notes.append(f"{path}: two-channel normal map, z reconstructed")
     length = np.linalg.norm(v, axis=2)
-    zero = length < 1e-6
+    # Under 0.1 the stored vector is quantisation noise around (0, 0, 0): it has no usable direction.
+    zero = length < 0.1
     if zero.any():
         notes.append(f"{path}: {int(zero.sum())} zero-length normals replaced by +Z")
         v = np.where(zero[:, :, None], np.array([0, 0, 1], np.float32), v)
@@ -204,13 +205,17 @@ def detect_normal_convention(normal: np.ndarray, height: np.ndarray | None) -> t
     field (-n_x/n_z, -n_y/n_z) of the right convention is integrable, the wrong one
     has a large curl; compare the two curls.
     """
-    small = _downsample_for_analysis(normal, height)
-    n, h = small
+    n, h = _downsample_for_analysis(normal, height)
     if h is not None and float(h.std()) > 1e-6:
         _, gr = height_gradient_rows_cols(h)
         c = _corr(n[:, :, 1], gr)
         if abs(c) > 0.02:
             return ("opengl" if c > 0 else "directx"), abs(c)
+    # The curl lives in the finest scales, which averaging would erase: use full-resolution texels
+    # (a central crop keeps the cost bounded on 4K/8K maps).
+    rows, cols = normal.shape[:2]
+    r0, c0 = max(0, (rows - 1024) // 2), max(0, (cols - 1024) // 2)
+    n = normal[r0:r0 + 1024, c0:c0 + 1024]
     nz = np.clip(n[:, :, 2], 0.05, None)
     p = -n[:, :, 0] / nz              # dh/d_col
     q_gl = n[:, :, 1] / nz            # dh/d_row for OpenGL (dh/dv = -n_y/n_z, v = -row)
