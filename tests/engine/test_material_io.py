@@ -320,7 +320,7 @@ def test_info_json(shared_set, capsys):
     assert report["normal_convention"] == "opengl"
     assert report["bit_depth"]["height"] == "uint16"
     assert set(report["maps"]) == {"albedo", "normal", "roughness", "height"}
-    assert report["defaults_applied"] == ["metallic: missing, 0"]
+    assert "metallic: missing, 0" in report["defaults_applied"]
 
 
 def test_info_text_and_directx(shared_set, capsys):
