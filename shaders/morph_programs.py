@@ -1,0 +1,309 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The per-texel morph programs of MatMorpher (paper §5, SPEC §4.3–4.5). Uses no bpy.
+
+Every function takes an :class:`~.ops.Ops` backend first and only calls its
+methods (see the rules in :mod:`shaders.ops`); static configuration comes in a
+:class:`MorphConfig`. Entry points:
+
+- :func:`morph_grid` — the preview-grid path: p1 = f_S⁻¹(q) is given (the
+  rasterised rest-position attribute in Blender, ``inverse_warp.rasterized_inverse``
+  in NumPy); α = α_S(p1); p2 = f(p1) from the ``warp`` displacement image.
+- :func:`morph_uv` — any UV-mapped object: p1 from the fixed-point iteration
+  p ← q − α_S(p)(f(p) − p) (:func:`inverse_fixed_point`), then as above.
+- :func:`morph_texel` — the blend of A at p1 and B at p2 with a given α (what both
+  paths end with; the NumPy bake calls it with p2 = ``evaluate_grid(target, p1)``).
+
+Modes (SPEC §4.5): ``linear`` — per-texel lerp at q, no warp (the Mix-node
+baseline); ``warp`` — the same plain blends, A fetched at p1 and B at p2;
+``full`` — warp + histogram-aware albedo (§5.1, Alg. 1) + roughness in squared
+space + normal reorientation (§5.2, Alg. 2). Height and metallic blend linearly in
+every mode; the normal of ``linear``/``warp`` is the normalised lerp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from .ops import Ops, image_name
+
+MODES = ("full", "warp", "linear")
+COLOR_SPACES = ("rgb", "ycbcr")
+ALPHA_SOURCES = ("value", "image")
+
+#: Below this sin θ the slerp falls back to a normalised lerp (θ < 0.0057°).
+SLERP_EPS = 1e-4
+
+
+@dataclass(frozen=True)
+class MorphConfig:
+    """Static choices that fix the program's graph (changing one rebuilds a node group).
+
+    ``height_factor_a``/``_b`` are the materials' height factors h (paper §5.2.1):
+    the coarse normal of a height map H is normalize(−S_x H, −S_y H, h), so the
+    *geometric* height is H/h. They change only when a material changes. α never
+    appears here: it is always a value.
+    """
+
+    mode: str = "full"
+    color_space: str = "rgb"
+    wrap: bool = True
+    """Materials tile (Repeat) or not (Extend); also the borders of height_normal."""
+    alpha_source: str = "value"
+    """"value": α is the value passed in (socket, attribute, array); "image": α = α_S(p)
+    sampled from the ``alpha`` image at p (the passed α is ignored)."""
+    fixed_point_iterations: int = 16
+    height_factor_a: float = 1.0
+    height_factor_b: float = 1.0
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, not {self.mode!r}")
+        if self.color_space not in COLOR_SPACES:
+            raise ValueError(f"color_space must be one of {COLOR_SPACES}, not {self.color_space!r}")
+        if self.alpha_source not in ALPHA_SOURCES:
+            raise ValueError(f"alpha_source must be one of {ALPHA_SOURCES}, not {self.alpha_source!r}")
+        if self.fixed_point_iterations < 0:
+            raise ValueError("fixed_point_iterations must be >= 0")
+        if not (self.height_factor_a > 0 and self.height_factor_b > 0):
+            raise ValueError("height factors must be > 0")
+
+    def images(self) -> tuple[str, ...]:
+        """The image names the programs of this configuration sample (grid or UV path)."""
+        per = ("rmh", "detail", f"gauss_{self.color_space}") if self.mode == "full" else ("albedo", "normal", "rmh")
+        names = [f"{m}.{w}" for m in ("A", "B") for w in per]
+        if self.mode != "linear":
+            names.append("warp")
+        if self.alpha_source == "image":
+            names.append("alpha")
+        return tuple(names)
+
+    def luts(self) -> tuple[str, ...]:
+        """The lookup tables the programs of this configuration read."""
+        if self.mode != "full":
+            return ()
+        return (f"A.lut_{self.color_space}", f"B.lut_{self.color_space}", "T")
+
+
+@dataclass
+class Fetch:
+    """The images of one material fetched at one point (None where the mode needs none)."""
+
+    roughness: Any
+    metallic: Any
+    height: Any
+    albedo: Any = None
+    normal: Any = None
+    gauss: Any = None
+    detail: Any = None
+
+
+@dataclass
+class MorphOutputs:
+    """The five morphed maps at one texel: albedo (sRGB-encoded vector), normal (unit
+    tangent-space vector, OpenGL), roughness, metallic, height (scalars)."""
+
+    albedo: Any
+    normal: Any
+    roughness: Any
+    metallic: Any
+    height: Any
+
+
+# ---------------------------------------------------------------- α and the warp
+def alpha_at(ops: Ops, p, alpha, config: MorphConfig):
+    """α at point p, clamped to [0, 1]: the passed value, or α_S(p) from the ``alpha`` image."""
+    if config.alpha_source == "image":
+        alpha = ops.separate(ops.sample("alpha", p, config.wrap))[0]
+    return ops.clamp(alpha, 0.0, 1.0)
+
+
+def warp_forward(ops: Ops, p1):
+    """p2 = f(p1) = p1 + D(p1), D = the ``warp`` displacement image (offsets, SPEC §4.5)."""
+    return ops.vadd(p1, ops.sample("warp", p1, False))
+
+
+def warp_partial(ops: Ops, p1, alpha):
+    """f_S(p1) = p1 + α·D(p1) (the displaced grid vertex; α already at p1)."""
+    return ops.vadd(p1, ops.scale(ops.sample("warp", p1, False), alpha))
+
+
+def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
+    """p1 ≈ f_S⁻¹(q) by p ← q − α_S(p)·(f(p) − p), starting at p = q (FORMULAS.md "Warp").
+
+    Unrolled ``config.fixed_point_iterations`` times (a static count). Converges where
+    α_S·(f − id) is a contraction; its error against the rasterised inverse is
+    measured in tests/engine/test_morph.py.
+    """
+    p = q
+    for _ in range(config.fixed_point_iterations):
+        a = alpha_at(ops, p, alpha, config)
+        p = ops.vsub(q, ops.scale(ops.sample("warp", p, False), a))
+    return p
+
+
+# ---------------------------------------------------------------- fetches
+def fetch(ops: Ops, material: str, p, config: MorphConfig) -> Fetch:
+    """Sample the images of material ``"A"`` or ``"B"`` that ``config.mode`` needs at p."""
+    r, m, h = ops.separate(ops.sample(image_name(material, "rmh"), p, config.wrap))
+    f = Fetch(roughness=r, metallic=m, height=h)
+    if config.mode == "full":
+        f.gauss = ops.sample(image_name(material, f"gauss_{config.color_space}"), p, config.wrap)
+        f.detail = ops.normalize(ops.sample(image_name(material, "detail"), p, config.wrap))
+    else:
+        f.albedo = ops.sample(image_name(material, "albedo"), p, config.wrap)
+        f.normal = ops.normalize(ops.sample(image_name(material, "normal"), p, config.wrap))
+    return f
+
+
+# ---------------------------------------------------------------- albedo (§5.1)
+def soft_clip(ops: Ops, x, w):
+    """Burley's soft-clipping contrast operator S*(x, W) (FORMULAS.md), for W ≥ 2/3.
+
+    Only the two branches reachable for a blend of two inputs are built:
+    W = √((1−α)² + α²) ≥ 1/√2 > 2/3 for every α, so the ``W < 2/3`` branches of the
+    full operator are dead code here (fewer nodes for Eevee). Identity at W = 1.
+    """
+    u = ops.min(x, ops.sub(1.0, x))
+    inv_w = ops.div(1.0, w)
+    r_linear = ops.add(ops.mul(ops.sub(u, 0.5), inv_w), 0.5)
+    k = ops.div(u, ops.sub(2.0, w))
+    r_curve = ops.add(ops.mul(ops.mul(8.0, ops.sub(inv_w, 1.0)), ops.mul(k, k)),
+                      ops.mul(ops.sub(3.0, ops.mul(2.0, inv_w)), k))
+    in_curve = ops.less_than(u, ops.sub(0.5, ops.mul(0.25, w)))
+    r = ops.select(in_curve, r_curve, r_linear)
+    return ops.select(ops.less_than(0.5, x), ops.sub(1.0, r), r)
+
+
+def blend_weight(ops: Ops, alpha):
+    """W = √((1 − α)² + α²), the std ratio of a blend of two independent unit Gaussians."""
+    b = ops.sub(1.0, alpha)
+    return ops.sqrt(ops.add(ops.mul(b, b), ops.mul(alpha, alpha)))
+
+
+def histogram_channel(ops: Ops, g1, g2, alpha, w, lut1: str, lut2: str, channel: int):
+    """Alg. 1 on one channel: g = lerp(G₁, G₂, α); c = T(S*(g, W)); lerp(LUT₁⁻¹(c), LUT₂⁻¹(c), α)."""
+    g = ops.mix(g1, g2, alpha)
+    c = ops.lut("T", soft_clip(ops, g, w), 0)
+    return ops.mix(ops.lut(lut1, c, channel), ops.lut(lut2, c, channel), alpha)
+
+
+# Full-range BT.601 (FORMULAS.md), the inverse of matmorpher_addon.histogram_blend.rgb_to_ycbcr.
+def ycbcr_to_rgb(ops: Ops, y, cb, cr):
+    """(Y, Cb, Cr) full-range BT.601 (chroma offset ½) to RGB."""
+    cb = ops.sub(cb, 0.5)
+    cr = ops.sub(cr, 0.5)
+    r = ops.add(y, ops.mul(1.402, cr))
+    g = ops.sub(ops.sub(y, ops.mul(0.344136, cb)), ops.mul(0.714136, cr))
+    b = ops.add(y, ops.mul(1.772, cb))
+    return ops.vec3(r, g, b)
+
+
+def blend_albedo_histogram(ops: Ops, gauss1, gauss2, alpha, config: MorphConfig):
+    """Histogram-aware albedo from the gaussianised fetches (paper Alg. 1), clamped to [0, 1]."""
+    w = blend_weight(ops, alpha)
+    lut1, lut2 = f"A.lut_{config.color_space}", f"B.lut_{config.color_space}"
+    a1, a2 = ops.separate(gauss1), ops.separate(gauss2)
+    if config.color_space == "rgb":
+        chans = [ops.clamp(histogram_channel(ops, a1[c], a2[c], alpha, w, lut1, lut2, c)) for c in range(3)]
+        return ops.vec3(*chans)
+    y = histogram_channel(ops, a1[0], a2[0], alpha, w, lut1, lut2, 0)
+    rgb = ycbcr_to_rgb(ops, y, ops.mix(a1[1], a2[1], alpha), ops.mix(a1[2], a2[2], alpha))
+    r, g, b = ops.separate(rgb)
+    return ops.vec3(ops.clamp(r), ops.clamp(g), ops.clamp(b))
+
+
+def blend_roughness_squared(ops: Ops, r1, r2, alpha):
+    """r_α = √((1 − α)·r₁² + α·r₂²) (Disney's perceptually linear blend, paper §5.3)."""
+    return ops.sqrt(ops.mix(ops.mul(r1, r1), ops.mul(r2, r2), alpha))
+
+
+# ---------------------------------------------------------------- normals (§5.2)
+_Z_FLIP = (-1.0, -1.0, 1.0)
+
+
+def add_details(ops: Ops, base, detail):
+    """RNM addDetails(b, d) = R_b·d, R_b the shortest-arc rotation z → b (FORMULAS.md).
+
+    t = b + z, u = (−dₓ, −d_y, d_z), result normalize(t·(t·u)/t_z − u). t_z ≥ 1 for
+    upper-hemisphere b; guarded for safety.
+    """
+    t = ops.vadd(base, ops.vec3(0.0, 0.0, 1.0))
+    u = ops.vmul(detail, ops.vec3(*_Z_FLIP))
+    tz = ops.max(ops.separate(t)[2], 1e-6)
+    r = ops.vsub(ops.scale(t, ops.div(ops.dot(t, u), tz)), u)
+    return ops.normalize(r)
+
+
+def get_details(ops: Ops, base, normal):
+    """RNM getDetails(b, n) = R_b⁻¹·n, the exact inverse of :func:`add_details`.
+
+    R_b⁻¹ is the shortest-arc rotation z → (−bₓ, −b_y, b_z), so it is add_details
+    with the mirrored base. (Not the paper's literal "apply R(n^h → n) to z", which
+    does not round-trip: FORMULAS.md.)
+    """
+    return add_details(ops, ops.vmul(base, ops.vec3(*_Z_FLIP)), normal)
+
+
+def slerp(ops: Ops, a, b, t):
+    """slerp(a, b, t) of unit vectors, normalised; lerp fallback where sin θ < SLERP_EPS."""
+    cos_t = ops.clamp(ops.dot(a, b), -1.0, 1.0)
+    theta = ops.acos(cos_t)
+    s = ops.sin(theta)
+    inv_s = ops.div(1.0, ops.max(s, SLERP_EPS))
+    w1 = ops.mul(ops.sin(ops.mul(ops.sub(1.0, t), theta)), inv_s)
+    w2 = ops.mul(ops.sin(ops.mul(t, theta)), inv_s)
+    spherical = ops.vadd(ops.scale(a, w1), ops.scale(b, w2))
+    r = ops.vselect(ops.less_than(s, SLERP_EPS), ops.vmix(a, b, t), spherical)
+    return ops.normalize(r)
+
+
+def geometric_height(ops: Ops, h1, h2, alpha, config: MorphConfig):
+    """(1 − α)·H₁/h₁ + α·H₂/h₂: the morphed height surface in normal units.
+
+    Dividing each map by its height factor makes the coarse normal of each endpoint
+    exactly that material's n^h (so α = 0, 1 return the inputs), and in between it is
+    the normal of the linearly interpolated geometry (paper Fig. 6).
+    """
+    return ops.mix(ops.mul(h1, 1.0 / config.height_factor_a),
+                   ops.mul(h2, 1.0 / config.height_factor_b), alpha)
+
+
+def blend_normal_reoriented(ops: Ops, d1, d2, h1, h2, alpha, config: MorphConfig):
+    """n_α = addDetails(n^h_α, slerp(d₁, d₂, α)), n^h_α the coarse normal of h_α (Alg. 2)."""
+    coarse = ops.height_normal(geometric_height(ops, h1, h2, alpha, config), 1.0, config.wrap)
+    return add_details(ops, coarse, slerp(ops, d1, d2, alpha))
+
+
+# ---------------------------------------------------------------- whole texel
+def morph_texel(ops: Ops, p1, p2, alpha, config: MorphConfig) -> MorphOutputs:
+    """Blend A at p1 with B at p2 with ratio α (already α_S(p1), clamped)."""
+    f1 = fetch(ops, "A", p1, config)
+    f2 = fetch(ops, "B", p2, config)
+    metallic = ops.mix(f1.metallic, f2.metallic, alpha)
+    height = ops.mix(f1.height, f2.height, alpha)
+    if config.mode == "full":
+        albedo = blend_albedo_histogram(ops, f1.gauss, f2.gauss, alpha, config)
+        roughness = blend_roughness_squared(ops, f1.roughness, f2.roughness, alpha)
+        normal = blend_normal_reoriented(ops, f1.detail, f2.detail, f1.height, f2.height, alpha, config)
+    else:
+        albedo = ops.vmix(f1.albedo, f2.albedo, alpha)
+        roughness = ops.mix(f1.roughness, f2.roughness, alpha)
+        normal = ops.normalize(ops.vmix(f1.normal, f2.normal, alpha))
+    return MorphOutputs(albedo=albedo, normal=normal, roughness=roughness, metallic=metallic, height=height)
+
+
+def morph_grid(ops: Ops, p1, alpha, config: MorphConfig) -> MorphOutputs:
+    """Preview-grid path: p1 = f_S⁻¹(q) given; α = α_S(p1); p2 = f(p1) from ``warp``.
+
+    In ``linear`` mode p1 must be q itself (no warp; the ``warp`` image is not read).
+    """
+    a = alpha_at(ops, p1, alpha, config)
+    p2 = p1 if config.mode == "linear" else warp_forward(ops, p1)
+    return morph_texel(ops, p1, p2, a, config)
+
+
+def morph_uv(ops: Ops, q, alpha, config: MorphConfig) -> MorphOutputs:
+    """Any UV-mapped object: p1 from :func:`inverse_fixed_point` at the UV q, then :func:`morph_grid`."""
+    p1 = q if config.mode == "linear" else inverse_fixed_point(ops, q, alpha, config)
+    return morph_grid(ops, p1, alpha, config)
