@@ -1,0 +1,494 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The inverse of the morph's warp f_S, by rasterising the displaced grid. Uses no bpy.
+
+Paper §5.3 (SPEC §4.5, FORMULAS.md "Warp"). The transport grid gives the forward
+map f at the vertices v_kl = (k/(N-1), l/(N-1)) of an N x N grid
+(``target[l, k] = f(v_kl)``). With a blend field α_S (a scalar or a map over A's
+domain) the warp is
+
+.. math::  f_S(p) = (1 - α_S(p))\\,p + α_S(p)\\,f(p),
+
+and the morph needs p_1 = f_S^{-1}(q) at every output texel centre q.
+
+:func:`rasterized_inverse` is the paper's GPU pipeline done on the CPU: every
+vertex moves to f_S(v) (α_S sampled at the vertex's *rest* position), each of the
+2 (N-1)^2 triangles of the displaced grid is scan-converted and the rest
+positions, interpolated barycentrically, are written into the texels it covers.
+This is the exact inverse of the piecewise-linear f_S. Scan conversion uses one
+rule for every edge (a texel centre belongs to a span ``ceil(left) <= x <
+ceil(right)`` of rows ``ceil(y_low) <= y < ceil(y_high)``, edge intercepts computed
+bit-identically from both sides), so a watertight, unfolded grid covers every
+texel exactly once, shared edges and vertices included. For tileable materials
+(``wrap=True``) texels outside the displaced image of the unit square are covered
+by the copies of the grid shifted by ±1 in u and v (rest positions stay in
+[0, 1]); a grid whose opposite borders match to 0.01 texel is welded so the seams
+also tile exactly. Texels still uncovered (a non-periodic grid's slivers, or
+``wrap=False`` when the border moved inwards) get the fixed-point inverse,
+clamped to [0, 1] without wrap. A folded displaced grid (a triangle of negative
+area) has no inverse: :class:`MatMorpherError`.
+
+Cost: O(triangles + texels), vectorised NumPy over spans; a 128^2 grid to
+4096^2 texels takes about 1 s on one core (``tests/benchmarks/bench_bake.py``).
+
+:func:`fixed_point_inverse` iterates p <- q - α_S(p)(f(p) - p) from p = q; it is
+the inverse the Blender material uses on arbitrary UV-mapped objects, where no grid
+is rasterised. It converges where α_S (f - id) is a contraction (|∇d| < 1 for the
+displacement d = f - id). Measured against the rasterised inverse by
+``tests/engine/test_inverse_warp.py::test_fixed_point_error_measured``: N = 128
+random smooth periodic grids scaled to a maximum displacement gradient |∇d|, α = 1
+(the largest displacement), 16 iterations, errors in texels of a 4096² texture
+(the figure includes the difference between the bilinear f the iteration inverts
+and the triangulated f the rasteriser inverts, about 0.02 texel at 4K):
+
+======  ================  ==========  =========  ===========
+|∇d|    max displacement  mean error  p99 error  max error
+======  ================  ==========  =========  ===========
+0.25    0.015             0.032       0.13       0.19
+0.50    0.031             0.065       0.27       0.47
+0.90    0.055             0.31        4.8        106 (no convergence in places)
+======  ================  ==========  =========  ===========
+
+So for the smooth grids the transport solver returns (|∇d| up to about 0.5) the
+fixed point is within half a texel at 4K, invisible; near |∇d| = 1 it oscillates
+and the rasterised inverse is the one to bake with.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import MatMorpherError
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "InverseWarpResult", "evaluate_grid", "displaced_grid", "rasterize_inverse",
+    "rasterized_inverse", "fixed_point_inverse", "validate_grid", "sample_alpha",
+]
+
+_WELD_TOL_PX = 0.01
+_CHUNK_TEXELS = 1 << 21
+_SUBPIXEL = float(1 << 16)
+
+
+@dataclass
+class InverseWarpResult:
+    """p_1 = f_S^{-1}(q) at the texel centres, with what the rasteriser saw."""
+
+    p1: np.ndarray
+    """(H, W, 2) float32 UV of the rest position seen at each texel centre (in [0, 1])."""
+    triangles: int = 0
+    """triangles of the displaced grid (2 (N-1)^2)."""
+    emitted: int = 0
+    """texel writes by the grid itself (equals H*W when it covers each texel once)."""
+    overlaps: int = 0
+    """texels written more than once by the grid (0 for an unfolded grid)."""
+    from_copies: int = 0
+    """texels covered by the ±1-shifted copies (wrap)."""
+    filled: int = 0
+    """texels no triangle covered, given the fixed-point inverse instead."""
+    welded: bool = False
+    """opposite borders matched and were welded so the copies tile exactly."""
+    min_area_px: float = 0.0
+    """smallest signed triangle area of the displaced grid, in texels²."""
+    time_s: float = 0.0
+    warnings: list[str] = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------- grid helpers
+
+def validate_grid(target, name: str = "transport grid") -> np.ndarray:
+    """Check a transport grid (N, N, 2) of finite UV values; returns it as float64."""
+    t = np.asarray(target)
+    if t.ndim != 3 or t.shape[2] != 2 or t.shape[0] != t.shape[1]:
+        raise MatMorpherError(
+            f"{name}: expected an array of shape (N, N, 2), got {t.shape}; "
+            "recompute it with `matmorpher transport`")
+    if t.shape[0] < 2:
+        raise MatMorpherError(f"{name}: N = {t.shape[0]} is too small; use a grid of N >= 2")
+    if not np.issubdtype(t.dtype, np.number):
+        raise MatMorpherError(f"{name}: values are {t.dtype}, not numbers; recompute the grid")
+    t = t.astype(np.float64)
+    if not np.all(np.isfinite(t)):
+        raise MatMorpherError(f"{name}: contains NaN or infinite values; recompute the grid")
+    if t.min() < -0.5 or t.max() > 1.5:
+        raise MatMorpherError(
+            f"{name}: values range over [{t.min():.3g}, {t.max():.3g}], far outside the UV square "
+            "[0, 1]; is it a grid of absolute UV positions? Recompute it with `matmorpher transport`")
+    return t
+
+
+def _rest_grid(n: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)
+    uu, vv = np.meshgrid(s, s)  # [l, k] -> (k/(N-1), l/(N-1))
+    return np.stack([uu, vv], axis=-1)
+
+
+def evaluate_grid(target, uv) -> np.ndarray:
+    """Bilinear f(uv) from the grid; ``uv`` (..., 2) is clamped to [0, 1].
+
+    float32 in gives float32 out, anything else float64.
+    """
+    t = np.asarray(target)
+    uv = np.asarray(uv)
+    dtype = np.float32 if uv.dtype == np.float32 else np.float64
+    t = t.astype(dtype, copy=False)
+    n = t.shape[0]
+    s = np.clip(uv[..., 0].astype(dtype, copy=False), 0.0, 1.0) * dtype(n - 1)
+    r = np.clip(uv[..., 1].astype(dtype, copy=False), 0.0, 1.0) * dtype(n - 1)
+    k0 = np.minimum(s.astype(np.int32), n - 2)
+    l0 = np.minimum(r.astype(np.int32), n - 2)
+    fs = (s - k0)[..., None]
+    fr = (r - l0)[..., None]
+    flat = t.reshape(-1, 2)
+    i00 = l0 * n + k0
+    a = flat[i00]
+    b = flat[i00 + 1]
+    c = flat[i00 + n]
+    d = flat[i00 + n + 1]
+    bottom = a + (b - a) * fs
+    top = c + (d - c) * fs
+    return bottom + (top - bottom) * fr
+
+
+def _bilinear_map(img: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
+    """Bilinear sample of a (H, W) map at UV (texel centres at (c+0.5)/W, 1-(r+0.5)/H)."""
+    h, w = img.shape
+    x = uv[..., 0] * w - 0.5
+    y = (1.0 - uv[..., 1]) * h - 0.5
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = x - x0
+    fy = y - y0
+    x0 = x0.astype(np.int64)
+    y0 = y0.astype(np.int64)
+    if wrap:
+        xa, xb = x0 % w, (x0 + 1) % w
+        ya, yb = y0 % h, (y0 + 1) % h
+    else:
+        xa, xb = np.clip(x0, 0, w - 1), np.clip(x0 + 1, 0, w - 1)
+        ya, yb = np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1)
+    top = img[ya, xa] * (1 - fx) + img[ya, xb] * fx
+    bot = img[yb, xa] * (1 - fx) + img[yb, xb] * fx
+    return top * (1 - fy) + bot * fy
+
+
+def _check_alpha(alpha):
+    """A float in [0, 1] or a (h, w) float map, clamped with a warning; NaN is an error."""
+    if np.ndim(alpha) == 0:
+        a = float(alpha)
+        if not np.isfinite(a):
+            raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
+        if a < 0.0 or a > 1.0:
+            warnings.warn(f"alpha = {a:g} is outside [0, 1]; clamped", stacklevel=3)
+        return min(max(a, 0.0), 1.0)
+    m = np.asarray(alpha, dtype=np.float32)
+    if m.ndim == 3 and m.shape[2] >= 1:
+        m = m[..., 0]
+    if m.ndim != 2 or min(m.shape) < 1:
+        raise MatMorpherError(f"alpha map: expected a greyscale image (H, W), got shape {np.shape(alpha)}")
+    if not np.all(np.isfinite(m)):
+        raise MatMorpherError("alpha map: contains NaN or infinite values; repaint or re-export it")
+    if m.min() < 0.0 or m.max() > 1.0:
+        warnings.warn(f"alpha map values range over [{m.min():g}, {m.max():g}], outside [0, 1]; clamped",
+                      stacklevel=3)
+        m = np.clip(m, 0.0, 1.0)
+    return m
+
+
+def sample_alpha(alpha, uv: np.ndarray, *, wrap: bool = True) -> np.ndarray | float:
+    """α_S at UV positions: the scalar itself, or the map sampled bilinearly (wrap or clamp)."""
+    if np.ndim(alpha) == 0:
+        return float(alpha)
+    return _bilinear_map(np.asarray(alpha, np.float32), uv, wrap)
+
+
+def displaced_grid(target, alpha, *, wrap: bool = True) -> np.ndarray:
+    """f_S at the grid vertices, (N, N, 2) UV; α_S sampled at each vertex's rest position."""
+    t = validate_grid(target)
+    alpha = _check_alpha(alpha)
+    rest = _rest_grid(t.shape[0])
+    a = sample_alpha(alpha, rest, wrap=wrap)
+    a = np.asarray(a, np.float64)[..., None] if np.ndim(a) else a
+    return rest + a * (t - rest)
+
+
+# ----------------------------------------------------------------------------- scan conversion
+
+def _triangles(n: int) -> np.ndarray:
+    """(2 (n-1)^2, 3) vertex indices (l*n + k); cell (l, k) split along its v00-v11 diagonal."""
+    l, k = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    a = (l * n + k).ravel()
+    b, c, d = a + 1, a + n + 1, a + n
+    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def _signed_area_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Signed area of each triangle (T, 3) in a frame with y up (CCW positive)."""
+    return 0.5 * ((x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0]))
+
+
+class _Raster:
+    """Scan converter writing an affine 2-vector attribute per triangle into (H*W, 2)."""
+
+    def __init__(self, h: int, w: int):
+        self.h, self.w = h, w
+        self.out = np.zeros((h * w, 2), np.float32)
+        self.covered = np.zeros(h * w, bool)
+        self.emitted = 0
+
+    def draw(self, xs, ys, attr, *, only_uncovered: bool = False) -> int:
+        """xs, ys: (T, 3) pixel coordinates (x = col, y = row, centres at integers);
+        attr: (T, 3, 2). Returns the number of texels written."""
+        h, w = self.h, self.w
+        if len(xs) == 0:
+            return 0
+        order = np.argsort(ys, axis=1, kind="stable")
+        xs = np.take_along_axis(xs, order, 1)
+        ys = np.take_along_axis(ys, order, 1)
+        attr = np.take_along_axis(attr, order[..., None], 1)
+        x0, x1, x2 = xs[:, 0], xs[:, 1], xs[:, 2]
+        y0, y1, y2 = ys[:, 0], ys[:, 1], ys[:, 2]
+        det = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        r0 = np.maximum(np.ceil(y0), 0).astype(np.int64)
+        r2 = np.minimum(np.ceil(y2), h).astype(np.int64)
+        nrows = np.where(det != 0, np.maximum(r2 - r0, 0), 0)
+        # Also drop triangles entirely left or right of the image.
+        xmin, xmax = xs.min(1), xs.max(1)
+        nrows[(np.ceil(xmax) <= 0) | (np.ceil(xmin) >= w)] = 0
+        keep = np.nonzero(nrows)[0]
+        if len(keep) == 0:
+            return 0
+        x0, x1, x2, y0, y1, y2, det, r0, nrows = (v[keep] for v in (x0, x1, x2, y0, y1, y2, det, r0, nrows))
+        attr = attr[keep]
+        a0 = attr[:, 0]
+        da1 = attr[:, 1] - a0
+        da2 = attr[:, 2] - a0
+        # Attribute gradient (d/dx, d/dy) of the affine interpolant, per triangle and component.
+        dadx = (da1 * (y2 - y0)[:, None] - da2 * (y1 - y0)[:, None]) / det[:, None]
+        dady = (da2 * (x1 - x0)[:, None] - da1 * (x2 - x0)[:, None]) / det[:, None]
+
+        # One span per (triangle, row).
+        tri = np.repeat(np.arange(len(keep)), nrows)
+        first = np.cumsum(nrows) - nrows
+        row = r0[tri] + (np.arange(len(tri)) - first[tri])
+        rowf = row.astype(np.float64)
+        xa0, ya0, xa2, ya2 = x0[tri], y0[tri], x2[tri], y2[tri]
+        # Edge intercepts with the row, each edge oriented from its lower to its upper end,
+        # so both triangles sharing an edge compute the same bits.
+        x_long = xa0 + (rowf - ya0) * ((xa2 - xa0) / (ya2 - ya0))
+        lower = rowf < y1[tri]
+        sxa = np.where(lower, xa0, x1[tri])
+        sya = np.where(lower, ya0, y1[tri])
+        sxb = np.where(lower, x1[tri], xa2)
+        syb = np.where(lower, y1[tri], ya2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_short = sxa + (rowf - sya) * ((sxb - sxa) / (syb - sya))
+        x_short = np.where(syb > sya, x_short, x_long)
+        left = np.minimum(x_long, x_short)
+        right = np.maximum(x_long, x_short)
+        c0 = np.maximum(np.ceil(left), 0).astype(np.int64)
+        c1 = np.minimum(np.ceil(right), w).astype(np.int64)
+        ncols = np.maximum(c1 - c0, 0)
+        good = ncols > 0
+        if not good.any():
+            return 0
+        tri, row, c0, ncols = tri[good], row[good], c0[good], ncols[good]
+        # Attribute at the span's first texel, and its step along the row.
+        start = (a0[tri] + dadx[tri] * (c0 - x0[tri])[:, None]
+                 + dady[tri] * (row - y0[tri])[:, None]).astype(np.float32)
+        step = dadx[tri].astype(np.float32)
+        su, sv = np.ascontiguousarray(start[:, 0]), np.ascontiguousarray(start[:, 1])
+        du, dv = np.ascontiguousarray(step[:, 0]), np.ascontiguousarray(step[:, 1])
+        fstart = row * w + c0
+        out64 = self.out.view(np.uint64).reshape(-1)  # one 8-byte store per texel (u, v)
+
+        written = 0
+        total = np.cumsum(ncols)
+        bounds = np.searchsorted(total, np.arange(_CHUNK_TEXELS, total[-1], _CHUNK_TEXELS))
+        for s0, s1 in zip(np.r_[0, bounds], np.r_[bounds, len(ncols)]):
+            if s1 <= s0:
+                continue
+            n = ncols[s0:s1]
+            count = int(n.sum())
+            # np.repeat is sequential, much cheaper than gathering by span index.
+            offs = np.arange(count, dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
+            flat = np.repeat(fstart[s0:s1], n) + offs
+            offf = offs.astype(np.float32)
+            val = np.empty((count, 2), np.float32)
+            np.multiply(np.repeat(du[s0:s1], n), offf, out=val[:, 0])
+            val[:, 0] += np.repeat(su[s0:s1], n)
+            np.multiply(np.repeat(dv[s0:s1], n), offf, out=val[:, 1])
+            val[:, 1] += np.repeat(sv[s0:s1], n)
+            val64 = val.view(np.uint64).reshape(-1)
+            if only_uncovered:
+                new = ~self.covered[flat]
+                flat, val64 = flat[new], val64[new]
+            out64[flat] = val64
+            self.covered[flat] = True
+            written += len(flat)
+        return written
+
+
+def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, progress=None) -> InverseWarpResult:
+    """f_S^{-1} at the texel centres of an image ``shape`` = (H, W), with diagnostics.
+
+    Parameters
+    ----------
+    target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N-1), l/(N-1))``.
+    alpha : float or (h, w) α_S map over A's domain (any size; sampled bilinearly at
+        the vertices' rest positions), values in [0, 1] (clamped with a warning).
+    shape : (H, W) of the output.
+    wrap : the material tiles: cover the border with the ±1-shifted grid copies and
+        sample the α map with wrap-around.
+
+    Raises
+    ------
+    MatMorpherError
+        The grid is not (N, N, 2) of finite values, or the displaced grid folds over.
+    """
+    t0 = time.perf_counter()
+    h, w = int(shape[0]), int(shape[1])
+    if h < 1 or w < 1:
+        raise MatMorpherError(f"output size {w}x{h} is empty; use a resolution of 1 pixel or more")
+    t = validate_grid(target)
+    alpha_c = _check_alpha(alpha)
+    n = t.shape[0]
+    rest = _rest_grid(n)
+    disp = displaced_grid(t, alpha_c, wrap=wrap)
+    # Pixel coordinates (x = col, y = row with rows downwards, centres at integers).
+    # Snapped to 2^-16 texel (a GPU's sub-pixel grid, finer) so that shifting a copy by a
+    # whole tile, and welding, are exact in float64.
+    px = np.round((disp[..., 0] * w - 0.5) * _SUBPIXEL) / _SUBPIXEL
+    py = np.round(((1.0 - disp[..., 1]) * h - 0.5) * _SUBPIXEL) / _SUBPIXEL
+    result = InverseWarpResult(p1=np.empty((h, w, 2), np.float32))
+
+    tris = _triangles(n)
+    result.triangles = len(tris)
+    area_uv = _signed_area_uv(disp[..., 0].ravel()[tris], disp[..., 1].ravel()[tris])
+    result.min_area_px = float(area_uv.min() * w * h)
+    folded = np.nonzero(area_uv < 0)[0]
+    if len(folded):
+        cell = folded[0] % ((n - 1) ** 2)
+        l, k = divmod(int(cell), n - 1)
+        uv = rest[l, k]
+        where = "the α map makes the displaced grid fold" if np.ndim(alpha_c) else "the transport grid folds over"
+        raise MatMorpherError(
+            f"{where} at {len(folded)} of {len(tris)} triangles (first near u={uv[0]:.3f}, v={uv[1]:.3f}), "
+            "so the warp has no inverse; "
+            + ("smooth the α map (soften its brush edges)" if np.ndim(alpha_c)
+               else "recompute the grid with a larger --lambda (the transport solver never returns folds)"))
+
+    welded = False
+    if wrap:
+        # Opposite borders that match up to rounding are made bit-identical so the copies tile exactly.
+        dxr = np.abs(px[:, -1] - (px[:, 0] + w)).max()
+        dyr = np.abs(py[:, -1] - py[:, 0]).max()
+        dxt = np.abs(px[-1, :] - px[0, :]).max()
+        dyt = np.abs(py[-1, :] - (py[0, :] - h)).max()
+        if max(dxr, dyr, dxt, dyt) <= _WELD_TOL_PX:
+            px[:, -1] = px[:, 0] + w
+            py[:, -1] = py[:, 0]
+            px[-1, :] = px[0, :]
+            py[-1, :] = py[0, :] - h
+            px[-1, -1] = px[0, 0] + w
+            py[-1, -1] = py[0, 0] - h
+            welded = True
+    result.welded = welded
+
+    xs = px.ravel()[tris]
+    ys = py.ravel()[tris]
+    attr = rest.reshape(-1, 2)[tris]
+    raster = _Raster(h, w)
+    result.emitted = raster.draw(xs, ys, attr)
+    ncov = int(np.count_nonzero(raster.covered))
+    result.overlaps = result.emitted - ncov
+    if progress is not None and progress(0.7, "inverse warp: grid rasterised") is False:
+        from .errors import Cancelled
+        raise Cancelled("inverse warp cancelled")
+
+    if wrap and ncov < h * w:
+        # Border texels outside the displaced square: the neighbouring tiles' grids cover them.
+        xmin, xmax, ymin, ymax = xs.min(1), xs.max(1), ys.min(1), ys.max(1)
+        copies = 0
+        for dx in (-w, 0, w):
+            for dy in (-h, 0, h):
+                if dx == 0 and dy == 0:
+                    continue
+                near = np.nonzero((xmax + dx > -1) & (xmin + dx < w) & (ymax + dy > -1) & (ymin + dy < h))[0]
+                if len(near):
+                    copies += raster.draw(xs[near] + dx, ys[near] + dy, attr[near],
+                                          only_uncovered=not welded)
+        result.from_copies = copies
+        ncov = int(np.count_nonzero(raster.covered))
+        if welded:
+            result.overlaps = result.emitted + copies - ncov
+
+    p1 = raster.out
+    if ncov < h * w:
+        gaps = np.nonzero(~raster.covered)[0]
+        result.filled = len(gaps)
+        rows, cols = np.divmod(gaps, w)
+        q = np.stack([(cols + 0.5) / w, 1.0 - (rows + 0.5) / h], axis=-1)
+        p1[gaps] = _fixed_point(t, alpha_c, q, 16, wrap).astype(np.float32)
+        msg = (f"inverse warp: {len(gaps)} texels ({100.0 * len(gaps) / (h * w):.2f}%) outside the displaced "
+               "grid" + (" and its tiled copies" if wrap else "") + " use the fixed-point inverse")
+        log.info(msg)
+        if len(gaps) > 0.01 * h * w:
+            result.warnings.append(msg)
+    if result.overlaps:
+        log.info("inverse warp: %d texels covered twice (the grid's borders do not tile)", result.overlaps)
+    result.p1 = p1.reshape(h, w, 2)
+    result.time_s = time.perf_counter() - t0
+    return result
+
+
+def rasterized_inverse(target, alpha, shape, *, wrap: bool = True) -> np.ndarray:
+    """f_S^{-1}(q) at every texel centre q of ``shape`` = (H, W): (H, W, 2) float32 UV.
+
+    The exact inverse of the piecewise-linear warp (paper §5.3): see
+    :func:`rasterize_inverse` for parameters and the diagnostics record.
+    """
+    return rasterize_inverse(target, alpha, shape, wrap=wrap).p1
+
+
+# ----------------------------------------------------------------------------- fixed point
+
+def _fixed_point(t: np.ndarray, alpha, q: np.ndarray, iterations: int, wrap: bool) -> np.ndarray:
+    dtype = q.dtype
+    disp = (t - _rest_grid(t.shape[0])).astype(dtype)
+    p = q.copy()
+    for _ in range(iterations):
+        pw = np.mod(p, 1.0) if wrap else np.clip(p, 0.0, 1.0)
+        d = evaluate_grid(disp, pw)
+        a = sample_alpha(alpha, pw, wrap=wrap)
+        if np.ndim(a):
+            d *= a[..., None].astype(dtype, copy=False)
+        else:
+            d *= dtype.type(a)
+        p = q - d
+    return np.mod(p, 1.0) if wrap else np.clip(p, 0.0, 1.0)
+
+
+def fixed_point_inverse(target, alpha, shape, *, iterations: int = 16, wrap: bool = True) -> np.ndarray:
+    """f_S^{-1} by the fixed-point iteration p <- q - α_S(p)(f(p) - p), from p = q.
+
+    Returns (H, W, 2) float32 UV at the texel centres of ``shape`` = (H, W): in
+    [0, 1) with wrap (the displacement is read periodically), clamped to [0, 1]
+    without. It converges where α_S (f - id) is a contraction; its measured error
+    against :func:`rasterized_inverse` is in the module docstring.
+    """
+    from .coords import texel_centres_uv
+
+    h, w = int(shape[0]), int(shape[1])
+    if iterations < 0:
+        raise MatMorpherError(f"iterations = {iterations}: use 0 or more")
+    t = validate_grid(target)
+    alpha_c = _check_alpha(alpha)
+    q = texel_centres_uv(h, w).astype(np.float32)
+    return _fixed_point(t, alpha_c, q, int(iterations), wrap).astype(np.float32)
