@@ -1,0 +1,195 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Long jobs: synchronous in background mode, off the UI thread in the interface.
+
+An operator that does long work subclasses :class:`JobOperator` and splits
+itself in three:
+
+- ``prepare(context) -> payload``: main thread; copies the operator's and the
+  scene's properties into engine settings and reads whatever needs bpy (pixels
+  of Blender materials). Raise :class:`MatMorpherError` for user mistakes.
+- ``work(payload, progress) -> result``: engine calls only, no bpy; may run on a
+  worker thread. ``progress(fraction, message)`` returns False once the user
+  cancelled, so the engine raises :class:`Cancelled`.
+- ``apply(context, result)``: main thread; writes the outputs into the .blend.
+
+``execute()`` runs the three in a row (``blender -b`` never runs modal
+handlers or timers). ``invoke()`` in the interface starts a worker thread and a
+modal timer that polls it: progress in the status bar and the cursor, Esc
+cancels, the UI stays responsive. Either way a :class:`MatMorpherError`
+becomes ``self.report({'ERROR'}, message)`` and ``{'CANCELLED'}``.
+
+:func:`set_progress_hook` lets scripts and tests watch (or cancel) any job:
+the hook is called with every progress report and a False return cancels.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import traceback
+
+import bpy
+
+from ..matmorpher_addon.errors import Cancelled, MatMorpherError
+
+log = logging.getLogger(__name__)
+
+_progress_hook = None
+_running: dict[str, "_Job"] = {}
+
+
+def set_progress_hook(hook) -> None:
+    """Install ``hook(operator_idname, fraction, message) -> bool | None`` (None removes it)."""
+    global _progress_hook
+    _progress_hook = hook
+
+
+def is_running(idname: str | None = None) -> bool:
+    """True while a job (of ``idname``, or any) runs in the interface."""
+    if idname is None:
+        return bool(_running)
+    return idname in _running
+
+
+class _Job:
+    """State shared between the worker thread and the modal operator."""
+
+    def __init__(self, idname: str):
+        self.idname = idname
+        self.fraction = 0.0
+        self.message = "starting"
+        self.cancel = threading.Event()
+        self.done = threading.Event()
+        self.result = None
+        self.error: BaseException | None = None
+        self.trace = ""
+        self.lock = threading.Lock()
+
+    def progress(self, fraction: float, message: str = "") -> bool:
+        with self.lock:
+            self.fraction = max(0.0, min(1.0, float(fraction)))
+            if message:
+                self.message = message
+        hook = _progress_hook
+        if hook is not None and hook(self.idname, float(fraction), message) is False:
+            self.cancel.set()
+        return not self.cancel.is_set()
+
+    def run(self, work, payload):
+        try:
+            self.result = work(payload, self.progress)
+        except BaseException as exc:  # handed to the main thread, which reports it
+            self.error = exc
+            self.trace = traceback.format_exc()
+        finally:
+            self.done.set()
+
+
+class JobOperator:
+    """Mixin for operators with long work; see the module docstring."""
+
+    job_label = "MatMorpher"
+    """Shown in the status bar while the job runs."""
+
+    # -- to override -----------------------------------------------------------
+    def prepare(self, context):
+        return None
+
+    def work(self, payload, progress):
+        return None
+
+    def apply(self, context, result):
+        return {'FINISHED'}
+
+    # -- shared machinery -------------------------------------------------------
+    def _fail(self, exc: BaseException) -> set[str]:
+        if isinstance(exc, Cancelled):
+            self.report({'WARNING'}, f"{self.job_label} cancelled: {exc}. Nothing was changed.")
+            return {'CANCELLED'}
+        if isinstance(exc, MatMorpherError):
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        raise exc
+
+    def _apply(self, context, result):
+        try:
+            return self.apply(context, result)
+        except MatMorpherError as exc:
+            return self._fail(exc)
+
+    def execute(self, context):
+        job = _Job(self.bl_idname)
+        try:
+            payload = self.prepare(context)
+            result = self.work(payload, job.progress)
+        except MatMorpherError as exc:
+            return self._fail(exc)
+        return self._apply(context, result)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window_manager is None or context.window is None:
+            return self.execute(context)
+        if is_running(self.bl_idname):
+            self.report({'WARNING'}, f"{self.job_label} is already running (Esc cancels it)")
+            return {'CANCELLED'}
+        try:
+            payload = self.prepare(context)
+        except MatMorpherError as exc:
+            return self._fail(exc)
+        job = _Job(self.bl_idname)
+        self._job = job
+        self._started = time.perf_counter()
+        _running[self.bl_idname] = job
+        self._thread = threading.Thread(target=job.run, args=(self.work, payload),
+                                        name=f"matmorpher-{self.bl_idname}", daemon=True)
+        self._thread.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def _finish_modal(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+        _running.pop(self.bl_idname, None)
+        for area in context.screen.areas if context.screen else ():
+            area.tag_redraw()
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == 'ESC' and event.value == 'PRESS':
+            job.cancel.set()
+            with job.lock:
+                job.message = "cancelling"
+        if event.type != 'TIMER' and not job.done.is_set():
+            return {'PASS_THROUGH'}
+        with job.lock:
+            fraction, message = job.fraction, job.message
+        context.window_manager.progress_update(int(100 * fraction))
+        if context.workspace is not None:
+            elapsed = time.perf_counter() - self._started
+            context.workspace.status_text_set(
+                f"{self.job_label}: {message} ({100 * fraction:.0f}%, {elapsed:.0f} s) · Esc to cancel")
+        if not job.done.is_set():
+            return {'PASS_THROUGH'}
+        self._thread.join()
+        self._finish_modal(context)
+        if job.error is not None:
+            if isinstance(job.error, MatMorpherError):
+                return self._fail(job.error)
+            log.error("%s failed:\n%s", self.bl_idname, job.trace)
+            self.report({'ERROR'}, f"{self.job_label} failed unexpectedly: {job.error!r} (see the system console)")
+            return {'CANCELLED'}
+        return self._apply(context, job.result)
+
+    def cancel(self, context):
+        job = getattr(self, "_job", None)
+        if job is not None:
+            job.cancel.set()
+            self._thread.join()
+            self._finish_modal(context)

@@ -1,0 +1,127 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Bake Sequence: the morphed maps written as files, the same ones ``matmorpher morph`` writes (SPEC §5b).
+
+A sequence of ``frames`` steps writes ``<map>_<frame:04d>.<ext>`` with α going
+from 0 to 1; a single frame writes ``<map>.<ext>`` at the current α. With a
+painted α (image or vertex weights) the painted map is α for a single frame,
+and frame i of a sequence uses α = i/(frames − 1) · painted. The engine's bake
+writes to temporary names and renames, so a cancelled bake leaves no partial
+files.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from bpy.props import EnumProperty, IntProperty, StringProperty
+from bpy.types import Operator
+
+from ..matmorpher_addon.errors import MatMorpherError
+from . import sources
+from .jobs import JobOperator, is_running
+from .ops_transport import check, sub_progress
+
+log = logging.getLogger(__name__)
+
+
+def alpha_map_from_weights(weights: np.ndarray, r: int) -> np.ndarray:
+    """Vertex weights of the r x r preview grid (index l*r + k, v up) as an α map, row 0 at the top."""
+    return np.ascontiguousarray(np.asarray(weights, np.float32).reshape(r, r)[::-1])
+
+
+class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
+    """Bake the morph to texture files (albedo, normal, roughness, metallic, height) for α from 0 to 1"""
+
+    bl_idname = "matmorpher.bake_sequence"
+    bl_label = "Bake Sequence"
+    bl_options = {'REGISTER'}
+    job_label = "MatMorpher bake"
+
+    directory: StringProperty(name="Folder", subtype='DIR_PATH',
+                              description="Output folder (default: the Bake panel's folder)")
+    frames: IntProperty(name="Frames", default=5, min=1, description="α steps from 0 to 1 (1: current α)")
+    resolution: IntProperty(name="Resolution", default=1024, min=8, subtype='PIXEL',
+                            description="Longer side of the baked maps")
+    format: EnumProperty(name="Format", default='PNG8',
+                         items=(('PNG8', "PNG 8-bit", ""), ('PNG16', "PNG 16-bit", ""), ('EXR', "OpenEXR", "")))
+
+    @classmethod
+    def poll(cls, context):
+        if is_running(cls.bl_idname):
+            cls.poll_message_set("A bake is running (Esc cancels it)")
+            return False
+        if not hasattr(context.scene, "matmorpher"):
+            return False
+        if sources.TRANSPORT_KEY not in context.scene and context.scene.matmorpher.mode != 'LINEAR':
+            cls.poll_message_set("Compute the transport first (Transport panel)")
+            return False
+        return True
+
+    def _setting(self, name: str, scene_name: str):
+        """The operator's value when the caller set it, else the Bake panel's."""
+        if self.properties.is_property_set(name):
+            return getattr(self, name)
+        return getattr(self._scene_settings, scene_name)
+
+    def prepare(self, context):
+        s = context.scene.matmorpher
+        self._scene_settings = s
+        directory = sources.output_directory(self._setting("directory", "bake_directory"))
+        frames = int(self._setting("frames", "bake_frames"))
+        resolution = int(self._setting("resolution", "bake_resolution"))
+        fmt = self._setting("format", "bake_format").lower()
+        target = sources.stored_transport(context.scene)
+        if target is None:
+            if s.mode != 'LINEAR':
+                raise MatMorpherError("no transport grid yet: press Compute (Transport panel) before baking")
+        alpha_map = None
+        if s.alpha_source == 'IMAGE':
+            if s.alpha_image is None:
+                raise MatMorpherError("α Source is Painted Image but there is no α image: press Paint α first "
+                                      "or set α Source to Value")
+            from .material_source import image_pixels
+            alpha_map = image_pixels(s.alpha_image)[..., 0].copy()
+        elif s.alpha_source == 'VERTEX_WEIGHTS':
+            from .ops_preview import preview_object, vertex_weights
+            obj = preview_object(s)
+            w = vertex_weights(obj)
+            if w is None:
+                raise MatMorpherError("α Source is Vertex Weights but the preview grid has no α vertex group: "
+                                      "press Create Preview, then Paint α")
+            r = int(round(np.sqrt(len(w))))
+            alpha_map = alpha_map_from_weights(w, r)
+        if frames == 1:
+            alphas = [alpha_map if alpha_map is not None else float(s.alpha)]
+        else:
+            steps = np.linspace(0.0, 1.0, frames)
+            alphas = [float(t) if alpha_map is None else (t * alpha_map).astype(np.float32) for t in steps]
+        return {"specs": sources.source_specs(s), "resolution": resolution,
+                "convention": sources.normal_convention(s), "target": target, "alphas": alphas,
+                "sequence": frames > 1, "directory": directory, "format": fmt,
+                "mode": s.mode.lower(), "color_space": s.color_space.lower()}
+
+    def work(self, p, progress):
+        from ..matmorpher_addon import bake
+        from ..matmorpher_addon.morph import MorphSettings
+
+        check(progress, 0.0, "loading sources")
+        a, b = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
+        target = p["target"]
+        if target is None:  # linear mode needs no transport
+            from ..matmorpher_addon.transport_grid import identity_grid
+            target = identity_grid(2)
+        settings = MorphSettings(mode=p["mode"], color_space=p["color_space"])
+        return bake.bake_sequence(a, b, target, p["alphas"], p["directory"], fmt=p["format"],
+                                  settings=settings, sequence=p["sequence"],
+                                  progress=sub_progress(progress, 0.05, 1.0))
+
+    def apply(self, context, out):
+        files = getattr(out, "files", out)
+        n = len(files) if hasattr(files, "__len__") else 0
+        where = getattr(out, "directory", None) or ""
+        self.report({'INFO'}, f"Baked {n} files to {where}".rstrip())
+        return {'FINISHED'}
+
+
+classes = (MATMORPHER_OT_bake_sequence,)

@@ -1,0 +1,225 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Operators of the Contours and Transport panels: Compute and Show Contours (paper §4)."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import bpy
+import numpy as np
+from bpy.types import Operator
+
+from ..matmorpher_addon.errors import Cancelled, MatMorpherError
+from . import sources
+from .jobs import JobOperator, is_running
+
+log = logging.getLogger(__name__)
+
+CONTOURS_NAME = "MatMorpher Contours"
+
+
+def sub_progress(progress, lo: float, hi: float):
+    """A progress callback mapping [0, 1] to [lo, hi] of ``progress``."""
+    def cb(fraction, message=""):
+        return progress(lo + (hi - lo) * float(fraction), message)
+    return cb
+
+
+def check(progress, fraction: float, message: str) -> None:
+    if progress(fraction, message) is False:
+        raise Cancelled(f"stopped during '{message}'")
+
+
+def contour_options(s) -> dict:
+    channels = tuple(c.lower() for c in ("ALBEDO", "ROUGHNESS", "METALLIC", "NORMAL", "HEIGHT")
+                     if c in s.contour_channels)
+    if not channels:
+        raise MatMorpherError("Contours: no channel selected; tick at least one of albedo, roughness, "
+                              "metallic, normal, height")
+    return {"channels": channels, "Q": float(s.contour_q),
+            "max_points": int(s.contour_max_points) or None}
+
+
+def transport_settings(s):
+    from ..matmorpher_addon.transport_grid import TransportSettings
+
+    if s.grid_size < 2:
+        raise MatMorpherError("Transport: grid size N must be at least 2")
+    return TransportSettings(grid_size=int(s.grid_size), lam=float(s.lam), k=int(s.neighbours),
+                             s=float(s.s_exponent), iterations=int(s.iterations),
+                             boundary=s.boundary.lower(), direction=s.direction.lower())
+
+
+def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
+    """Contours of A and B with the sidebar's channels and Q (engine call)."""
+    from ..matmorpher_addon.contours import material_contours
+
+    out = []
+    for i, (m, label) in enumerate(zip(pair, "AB")):
+        check(progress, lo + (hi - lo) * i / 2, f"contours of {label}")
+        out.append(material_contours(m, opts["channels"], max_points=opts["max_points"], Q=opts["Q"],
+                                     tileable=True))
+    check(progress, hi, "contours done")
+    return out
+
+
+def _poll_sources(cls, context) -> bool:
+    s = getattr(context.scene, "matmorpher", None)
+    if s is None:
+        return False
+    for side in "ab":
+        kind = getattr(s, f"source_{side}_type")
+        if kind == 'MATERIAL' and getattr(s, f"source_{side}_material") is None:
+            cls.poll_message_set(f"Pick material {side.upper()} (or a folder) in the Sources panel")
+            return False
+        if kind == 'FOLDER' and not getattr(s, f"source_{side}_dir"):
+            cls.poll_message_set(f"Pick folder {side.upper()} (or a material) in the Sources panel")
+            return False
+    return True
+
+
+class MATMORPHER_OT_compute_transport(JobOperator, Operator):
+    """Detect the contours of A and B and solve the transport grid that carries A's structures onto B's"""
+
+    bl_idname = "matmorpher.compute_transport"
+    bl_label = "Compute Transport"
+    bl_options = {'REGISTER', 'UNDO'}
+    job_label = "MatMorpher transport"
+
+    @classmethod
+    def poll(cls, context):
+        if is_running(cls.bl_idname):
+            cls.poll_message_set("A solve is running (Esc cancels it)")
+            return False
+        return _poll_sources(cls, context)
+
+    def prepare(self, context):
+        s = context.scene.matmorpher
+        spec_a, spec_b = sources.source_specs(s)
+        return {
+            "specs": (spec_a, spec_b),
+            "resolution": int(s.working_resolution),
+            "convention": sources.normal_convention(s),
+            "contours": contour_options(s),
+            "settings": transport_settings(s),
+        }
+
+    def work(self, p, progress):
+        from ..matmorpher_addon.transport_grid import solve_transport
+
+        t0 = time.perf_counter()
+        check(progress, 0.0, "loading sources")
+        pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
+        ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
+        if len(ca.points) == 0 or len(cb.points) == 0:
+            side = "A" if len(ca.points) == 0 else "B"
+            raise MatMorpherError(f"Contours: material {side} has no contours in the chosen channels; "
+                                  "tick another channel (e.g. albedo) or lower Q")
+        result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_progress(progress, 0.35, 1.0))
+        return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
+                "signature": sources.sources_signature(*p["specs"])}
+
+    def apply(self, context, out):
+        scene = context.scene
+        s = scene.matmorpher
+        r = out["result"]
+        target = np.asarray(r.target, np.float32)
+        sources.store_transport(scene, target, direction=str(r.direction), signature=out["signature"])
+        ca, cb = out["contours"]
+        s.has_transport = True
+        s.report_points_a = int(len(ca.points))
+        s.report_points_b = int(len(cb.points))
+        s.report_energy = float(r.energy[-1]) if len(r.energy) else 0.0
+        s.report_time = float(out["time"])
+        s.report_min_jacobian = float(r.min_jacobian)
+        s.report_folds = int(r.folds)
+        s.report_direction = str(r.direction)
+        folds = "no fold-over" if r.folds == 0 else f"{r.folds} folded cells (raise λ)"
+        s.report_status = f"{folds}, min Jacobian {r.min_jacobian:.3g}"
+        for w in getattr(r, "warnings", ()) or ():
+            self.report({'WARNING'}, str(w))
+        # A preview made from an older grid follows the new one.
+        from .ops_preview import refresh_preview_target
+        refresh_preview_target(context, target)
+        self.report({'INFO'}, f"Transport computed in {out['time']:.1f} s: {s.report_points_a} + "
+                              f"{s.report_points_b} contour points, {folds}")
+        return {'FINISHED'}
+
+
+def _contour_mesh(name: str, ca, cb, size: float = 2.0, z: float = 0.002):
+    """A mesh of edges: A's contours (attribute matmorpher_source = 0) and B's (= 1), in preview coordinates."""
+    verts, edges, side = [], [], []
+    for k, res in enumerate((ca, cb)):
+        for curve in res.curves_uv:
+            c = np.asarray(curve, np.float64)
+            if len(c) < 2:
+                continue
+            start = len(verts)
+            xy = (c - 0.5) * size
+            verts.extend((x, y, z * (k + 1)) for x, y in xy)
+            edges.extend((start + i, start + i + 1) for i in range(len(c) - 1))
+            side.extend([k] * len(c))
+    me = bpy.data.meshes.get(name)
+    if me is None:
+        me = bpy.data.meshes.new(name)
+    else:
+        me.clear_geometry()
+    me.from_pydata(verts, edges, [])
+    attr = me.attributes.new("matmorpher_source", 'INT', 'POINT')
+    if side:
+        attr.data.foreach_set("value", np.asarray(side, np.int32))
+    me.update()
+    return me
+
+
+class MATMORPHER_OT_show_contours(JobOperator, Operator):
+    """Show the contours detected in A and B as an edge object over the preview grid"""
+
+    bl_idname = "matmorpher.show_contours"
+    bl_label = "Show Contours"
+    bl_options = {'REGISTER', 'UNDO'}
+    job_label = "MatMorpher contours"
+
+    @classmethod
+    def poll(cls, context):
+        if is_running(cls.bl_idname):
+            cls.poll_message_set("Contours are being detected (Esc cancels)")
+            return False
+        return _poll_sources(cls, context)
+
+    def prepare(self, context):
+        s = context.scene.matmorpher
+        return {"specs": sources.source_specs(s), "resolution": int(s.working_resolution),
+                "convention": sources.normal_convention(s), "contours": contour_options(s)}
+
+    def work(self, p, progress):
+        pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
+        return compute_contours(pair, p["contours"], progress, 0.1, 1.0)
+
+    def apply(self, context, out):
+        ca, cb = out
+        s = context.scene.matmorpher
+        me = _contour_mesh(CONTOURS_NAME, ca, cb)
+        obj = s.contours_object
+        if obj is None or obj.matmorpher.role != 'CONTOURS':
+            obj = bpy.data.objects.get(CONTOURS_NAME)
+            if obj is None or obj.matmorpher.role != 'CONTOURS':
+                obj = bpy.data.objects.new(CONTOURS_NAME, me)
+        obj.data = me
+        obj.matmorpher.role = 'CONTOURS'
+        obj.show_in_front = True
+        obj.color = (1.0, 0.35, 0.1, 1.0)
+        if context.scene.collection.objects.get(obj.name) is None and not obj.users_collection:
+            context.scene.collection.objects.link(obj)
+        preview = s.preview_object
+        if preview is not None:
+            obj.parent = preview
+            obj.matrix_parent_inverse.identity()
+            obj.location = (0.0, 0.0, 0.0)
+        s.contours_object = obj
+        self.report({'INFO'}, f"Contours: {len(ca.points)} points in A, {len(cb.points)} in B")
+        return {'FINISHED'}
+
+
+classes = (MATMORPHER_OT_compute_transport, MATMORPHER_OT_show_contours)
