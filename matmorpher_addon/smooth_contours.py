@@ -1,0 +1,884 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Unsupervised smooth contour detection (Grompone von Gioi & Randall, IPOL 2016). Uses no bpy.
+
+The contour detector behind D(M, θ) of the MatMorpher paper (§4.1), written from
+the published description summarised in ``design/SMOOTH_CONTOURS.md`` (section
+numbers below refer to it):
+
+1. Gaussian pre-filter ``G = g_σ * I`` (σ = 0.8·√(1.6²−1), 9 taps) and the
+   difference image ``D = I − G`` (§2.1); central-difference gradient of ``G`` (§2.2).
+2. Canny-style non-maximum suppression on horizontal/vertical neighbours with
+   Devernay's one-axis sub-pixel correction; no gradient threshold (§2.3).
+3. Chaining of edge points in a 5×5 window, greedy conflict pass in column-major
+   order (§2.4), five-point corner simplification in raster order (§2.5), ordered
+   chains (§2.6).
+4. A-contrario validation: each chain is split into line or circular-arc pieces
+   (with the reference's "covered" skip heuristic, §2.8); the two lateral regions of
+   a piece are compared with a one-sided Mann–Whitney U test on ``D``, region 1
+   shifted by κ·Q (§2.9–2.10); the number of false alarms
+   ``NFA = (XY)^{3/2}·4.6232·L²·6 · p`` with Winitzki's erf must be < 1 (§2.11).
+5. Maximal runs of validated points become the output curves (§2.12).
+
+The only parameter is ``Q``, the quantisation step of the pixel values.
+
+Implementation notes (vectorisation; see ``SmoothContourStats`` for diagnostics):
+
+- The greedy chaining pass is simulated in Python only for the links that compete
+  for a source or a destination; uncontested links are final and set at once.
+- Fitted pieces are found per start index ``i`` by galloping + bisection on the
+  piece end ``k`` (all start indices at once), assuming that if ``(i, k)`` fits a line
+  or an arc then so does ``(i, k')`` for ``i + L_min ≤ k' < k``. The reference scans
+  every ``k`` from the chain end down; the two agree except where a longer piece fits
+  after a shorter one failed, which is rare and only changes where a piece starts.
+- The per-chain walk over ``(i, k)`` (skip rules, covered/validated flags) is scalar
+  Python; the Mann–Whitney tests it asks for are evaluated in batches (all chains
+  at once, plus speculative next pieces) with one packed integer sort per batch.
+
+References
+----------
+R. Grompone von Gioi, G. Randall, "Unsupervised Smooth Contour Detection",
+Image Processing On Line 6 (2016) 233–267, doi:10.5201/ipol.2016.175.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = [
+    "SIGMA", "KAPPA", "detect_smooth_contours", "detect_smooth_contours_ex",
+    "SmoothContourResult", "SmoothContourStats", "minimal_length",
+]
+
+log = logging.getLogger(__name__)
+
+SIGMA = 0.8 * math.sqrt(1.6 * 1.6 - 1.0)
+KAPPA = 0.616793
+TAU = 1000.0 * 2.0 ** -52
+W_MAX = 2.0 * math.sqrt(2.0)
+SQRT2 = math.sqrt(2.0)
+NT_CURV = 4.6232  # (4 + π²)/3, the reference's literal
+LOG10_NFA_UNDERFLOW = -307.0
+_WINITZKI_A = 8.0 * (math.pi - 3.0) / (3.0 * math.pi * (4.0 - math.pi))
+WRAP_MARGIN = 32
+"""Pixels of periodic padding on each side when ``wrap=True``."""
+
+# lateral-distance classes: 0: (0, 1/2], 1: (1/2, √2], 2: (√2, 2], 3: (2, 2√2]
+_CLASS_EDGES = (0.5, SQRT2, 2.0)
+# operators in the reference's order (w, g): (√2,0), (√2,1), (2,0), (2,1), (2√2,0), (2√2,1)
+_OPERATOR_CLASSES = ((0, 1), (1,), (0, 1, 2), (1, 2), (0, 1, 2, 3), (1, 2, 3))
+
+
+@dataclass
+class SmoothContourStats:
+    """Diagnostics of one detection."""
+
+    image_size: tuple[int, int] = (0, 0)
+    """(X, Y) = (columns, rows) of the image the detector ran on (padded when wrapping)."""
+    l_min: int = 0
+    edge_points: int = 0
+    links: int = 0
+    contested_events: int = 0
+    """greedy chaining steps simulated in Python (the rest of the links are uncontested)."""
+    corner_removals: int = 0
+    chains: int = 0
+    chained_points: int = 0
+    chains_long: int = 0
+    """chains with at least L_min + 1 points (the only ones that can hold a piece)."""
+    pieces_tested: int = 0
+    pieces_evaluated: int = 0
+    """Mann–Whitney evaluations, speculative ones included."""
+    pieces_accepted: int = 0
+    region_samples: int = 0
+    batches: int = 0
+    curves: int = 0
+    points: int = 0
+    time_s: float = 0.0
+    stage_s: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class SmoothContourResult:
+    curves: list[np.ndarray]
+    """(n, 2) float64 arrays of (x = column, y = row), pixel centres at integers."""
+    stats: SmoothContourStats
+
+
+# --------------------------------------------------------------------------------------
+# statistics
+
+
+def _log10_p_upper(z: np.ndarray) -> np.ndarray:
+    """log10 of 1 − Φ(z) with Winitzki's erf, as the reference computes it (-307 on underflow)."""
+    z = np.asarray(z, dtype=np.float64)
+    x = z / SQRT2
+    x2 = x * x
+    ax2 = _WINITZKI_A * x2
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = np.exp(-x2 * (4.0 / math.pi + ax2) / (1.0 + ax2))
+        erf = np.sign(x) * np.sqrt(1.0 - e)
+        p = 0.5 * (1.0 - erf)
+        out = np.where(p > 0.0, np.log10(np.where(p > 0.0, p, 1.0)), LOG10_NFA_UNDERFLOW)
+    return out
+
+
+def _log10_nt(xy_size: float, length: np.ndarray) -> np.ndarray:
+    return 1.5 * math.log10(xy_size) + math.log10(NT_CURV * 6.0) + 2.0 * np.log10(np.maximum(length, 1e-300))
+
+
+def minimal_length(width: int, height: int) -> int:
+    """L_min of §2.7: one more than the shortest length whose best possible piece is meaningful."""
+    xy = float(width) * float(height)
+    for L in range(1, 100000):
+        n = L * W_MAX
+        z = (n * n / 2.0) / math.sqrt(n * n * (2.0 * n + 1.0) / 12.0)
+        if float(_log10_nt(xy, np.array(float(L)))) + float(_log10_p_upper(np.array(z))) < 0.0:
+            return L + 1
+    raise RuntimeError("no minimal length")  # pragma: no cover
+
+
+# --------------------------------------------------------------------------------------
+# §2.1–2.3: filtering, gradient, edge points
+
+
+def _gaussian_kernel() -> np.ndarray:
+    r = math.ceil(SIGMA * math.sqrt(2.0 * 3.0 * math.log(10.0)))
+    t = np.arange(-r, r + 1, dtype=np.float64)
+    k = np.exp(-t * t / (2.0 * SIGMA * SIGMA))
+    return k / k.sum()
+
+
+def _edge_points(image: np.ndarray):
+    """Edge points of §2.3 in column-major order: (px, py, ix, iy, gx, gy)."""
+    Y, X = image.shape
+    k = _gaussian_kernel()
+    G = ndimage.correlate1d(image, k, axis=1, mode="reflect")
+    G = ndimage.correlate1d(G, k, axis=0, mode="reflect")
+    D = image - G
+    gx = np.zeros_like(G)
+    gy = np.zeros_like(G)
+    gx[:, 1:-1] = G[:, 2:] - G[:, :-2]
+    gy[1:-1, :] = G[2:, :] - G[:-2, :]
+    m = np.sqrt(gx * gx + gy * gy)
+    if X < 5 or Y < 5:
+        e = np.zeros(0, np.int64)
+        return D, e.astype(float), e.astype(float), e, e, e.astype(float), e.astype(float)
+    c = m[2:-2, 2:-2]
+    left, right = m[2:-2, 1:-3], m[2:-2, 3:-1]
+    up, down = m[1:-3, 2:-2], m[3:-1, 2:-2]
+    H = (c - left >= TAU) & ~(right - c >= TAU)
+    V = (c - up >= TAU) & ~(down - c >= TAU)
+    agx = np.abs(gx[2:-2, 2:-2])
+    agy = np.abs(gy[2:-2, 2:-2])
+    both = H & V
+    along_x_both = np.minimum(left, right) < np.minimum(up, down)
+    use_x = (both & along_x_both) | (H & ~V & (agx >= agy))
+    use_y = (both & ~along_x_both) | (V & ~H & (agy >= agx))
+    edge = use_x | use_y
+    # column-major order: x outer, y inner
+    ex, ey = np.nonzero(edge.T)
+    ux = use_x.T[ex, ey]
+    cc = c.T[ex, ey]
+    a = np.where(ux, left.T[ex, ey], up.T[ex, ey])
+    b = np.where(ux, right.T[ex, ey], down.T[ex, ey])
+    delta = (a - b) / (2.0 * (a - 2.0 * cc + b))
+    ix = ex + 2
+    iy = ey + 2
+    px = ix + np.where(ux, delta, 0.0)
+    py = iy + np.where(ux, 0.0, delta)
+    return D, px, py, ix.astype(np.int64), iy.astype(np.int64), gx[iy, ix], gy[iy, ix]
+
+
+# --------------------------------------------------------------------------------------
+# §2.4–2.6: chaining
+
+
+_OFFSETS = [(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3) if (dx, dy) != (0, 0)]
+
+
+def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
+    """Successor/predecessor arrays (−1 = none) after §2.4 and §2.5."""
+    Y, X = shape
+    E = px.size
+    nxt = np.full(E, -1, np.int64)
+    prv = np.full(E, -1, np.int64)
+    if E == 0:
+        return nxt, prv
+    idx = np.full((Y + 4, X + 4), -1, np.int64)
+    idx[iy + 2, ix + 2] = np.arange(E)
+    tx, ty = gy, -gx
+    no = len(_OFFSETS)
+    nb = np.empty((E, no), np.int64)
+    score = np.zeros((E, no))
+    for o, (dx, dy) in enumerate(_OFFSETS):
+        f = idx[iy + 2 + dy, ix + 2 + dx]
+        nb[:, o] = f
+        ok = f >= 0
+        fs = np.where(ok, f, 0)
+        dxx = px[fs] - px
+        dyy = py[fs] - py
+        te = tx * dxx + ty * dyy
+        tf = tx[fs] * dxx + ty[fs] * dyy
+        good = ok & (te * tf > 0.0)
+        dist = np.sqrt(dxx * dxx + dyy * dyy)
+        s = np.where(te > 0.0, 1.0, -1.0) / np.where(good, dist, 1.0)
+        score[:, o] = np.where(good, s, 0.0)
+    rows = np.arange(E)
+    bf = np.argmax(score, axis=1)
+    fwd = np.where(score[rows, bf] > 0.0, nb[rows, bf], -1)
+    fwd_s = np.where(fwd >= 0, score[rows, bf], 0.0)
+    bb = np.argmin(score, axis=1)
+    bwd = np.where(score[rows, bb] < 0.0, nb[rows, bb], -1)
+    bwd_s = np.where(bwd >= 0, -score[rows, bb], 0.0)
+    del score, nb
+
+    # proposals as (src, dst, 1/|d|), processed at (e, 0) for forward, (e, 1) for backward
+    fe = np.nonzero(fwd >= 0)[0]
+    be = np.nonzero(bwd >= 0)[0]
+    src = np.concatenate([fe, bwd[be]])
+    dst = np.concatenate([fwd[fe], be])
+    sc = np.concatenate([fwd_s[fe], bwd_s[be]])
+    when = np.concatenate([fe * 2, be * 2 + 1])
+    kind = np.concatenate([np.zeros(fe.size, np.int8), np.ones(be.size, np.int8)])
+    # a link only competes with links sharing its source or its destination
+    pair = src * E + dst
+    upair, inv = np.unique(pair, return_inverse=True)
+    usrc = upair // E
+    udst = upair % E
+    out_deg = np.bincount(usrc, minlength=E)
+    in_deg = np.bincount(udst, minlength=E)
+    contested_u = (out_deg[usrc] > 1) | (in_deg[udst] > 1)
+    free = ~contested_u
+    nxt[usrc[free]] = udst[free]
+    prv[udst[free]] = usrc[free]
+    ev = np.nonzero(contested_u[inv])[0]
+    ev = ev[np.argsort(when[ev], kind="stable")]
+    stats.contested_events = int(ev.size)
+    if ev.size:
+        nl = nxt.tolist()
+        pl = prv.tolist()
+        pxl = px.tolist()
+        pyl = py.tolist()
+        for s_, d_, k_, c_ in zip(src[ev].tolist(), dst[ev].tolist(), kind[ev].tolist(), sc[ev].tolist()):
+            if k_ == 0:  # e = s_ proposes e -> f = d_
+                if nl[s_] == d_:
+                    continue
+                a = pl[d_]
+                if a >= 0:
+                    ddx = pxl[d_] - pxl[a]
+                    ddy = pyl[d_] - pyl[a]
+                    if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
+                        continue
+                old = nl[s_]
+                if old >= 0:
+                    pl[old] = -1
+                if a >= 0:
+                    nl[a] = -1
+                nl[s_] = d_
+                pl[d_] = s_
+            else:  # e = d_ proposes b = s_ -> e
+                if pl[d_] == s_:
+                    continue
+                a = nl[s_]
+                if a >= 0:
+                    ddx = pxl[a] - pxl[s_]
+                    ddy = pyl[a] - pyl[s_]
+                    if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
+                        continue
+                    pl[a] = -1
+                old = pl[d_]
+                if old >= 0:
+                    nl[old] = -1
+                nl[s_] = d_
+                pl[d_] = s_
+        nxt = np.array(nl, np.int64)
+        prv = np.array(pl, np.int64)
+    stats.links = int((nxt >= 0).sum())
+    _simplify_corners(nxt, prv, px, py, iy * X + ix, stats)
+    return nxt, prv
+
+
+def _angle(ax, ay, bx, by):
+    """Unsigned angle in [0, π] between vectors a and b."""
+    return np.arctan2(np.abs(ax * by - ay * bx), ax * bx + ay * by)
+
+
+def _simplify_corners(nxt, prv, px, py, raster, stats):
+    """§2.5 in raster order: i→j→k→l→m with |p(l) − p(j)| < 2 and A < min(B, C) becomes i→j→l→m."""
+    def candidates(ks):
+        ks = ks[ks >= 0]
+        j = prv[ks]
+        ok = j >= 0
+        ks, j = ks[ok], j[ok]
+        i = prv[j]
+        l_ = nxt[ks]
+        ok = (i >= 0) & (l_ >= 0)
+        ks, j, i, l_ = ks[ok], j[ok], i[ok], l_[ok]
+        m = nxt[l_]
+        ok = m >= 0
+        ks, j, i, l_, m = ks[ok], j[ok], i[ok], l_[ok], m[ok]
+        ok = np.hypot(px[l_] - px[j], py[l_] - py[j]) < 2.0
+        ks, j, i, l_, m = ks[ok], j[ok], i[ok], l_[ok], m[ok]
+        ijx, ijy = px[j] - px[i], py[j] - py[i]
+        A = _angle(ijx, ijy, px[m] - px[l_], py[m] - py[l_])
+        B = _angle(ijx, ijy, px[ks] - px[j], py[ks] - py[j])
+        C = _angle(px[l_] - px[ks], py[l_] - py[ks], px[m] - px[l_], py[m] - py[l_])
+        return ks[A < np.minimum(B, C)]
+
+    # The visited point is the middle one, k. A removal changes the windows of the points
+    # up to two links away; those later in raster order are re-examined.
+    import heapq
+    first = candidates(np.arange(nxt.size))
+    if first.size == 0:
+        return
+    heap = [(int(raster[k]), int(k)) for k in first]
+    heapq.heapify(heap)
+    done = -1
+    removed = 0
+    while heap:
+        r, k = heapq.heappop(heap)
+        if r <= done:
+            continue
+        done = r
+        if candidates(np.array([k])).size == 0:
+            continue
+        j = prv[k]
+        l_ = nxt[k]
+        nxt[j] = l_
+        prv[l_] = j
+        nxt[k] = -1
+        prv[k] = -1
+        removed += 1
+        near = [j, l_, prv[j], nxt[l_]]
+        if near[2] >= 0:
+            near.append(prv[near[2]])
+        if near[3] >= 0:
+            near.append(nxt[near[3]])
+        for q in near:
+            if q >= 0 and raster[q] > r:
+                heapq.heappush(heap, (int(raster[q]), int(q)))
+    stats.corner_removals = removed
+
+
+def _ordered_chains(nxt, prv, raster):
+    """§2.6: chains as index arrays, ordered by their first point in raster order; cycles repeat their start."""
+    E = nxt.size
+    linked = (nxt >= 0) | (prv >= 0)
+    if not linked.any():
+        return []
+    nodes = np.nonzero(linked)[0]
+    # membership by connected components of the link graph
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    s = np.nonzero(nxt >= 0)[0]
+    g = coo_matrix((np.ones(s.size, np.int8), (s, nxt[s])), shape=(E, E))
+    _, lab = connected_components(g, directed=False)
+    # starting point: the head for open chains, the first raster point for cycles
+    lab_n = lab[nodes]
+    order = np.lexsort((raster[nodes], lab_n))
+    srt = nodes[order]
+    first_of = np.ones(srt.size, bool)
+    first_of[1:] = lab[srt[1:]] != lab[srt[:-1]]
+    comp_first = srt[first_of]  # first raster point of each component
+    heads = nodes[prv[nodes] < 0]
+    start = {}
+    for c, p in zip(lab[comp_first].tolist(), comp_first.tolist()):
+        start[c] = (p, True)
+    for h in heads.tolist():
+        start[lab[h]] = (h, False)
+    # list ranking from the start: cut the cycles open at their start
+    nx = nxt.copy()
+    cyc_starts = np.array([p for p, cyc in start.values() if cyc], np.int64)
+    if cyc_starts.size:
+        nx[prv[cyc_starts]] = -1
+    pv = np.full(E, -1, np.int64)
+    ok = nx >= 0
+    pv[nx[ok]] = np.nonzero(ok)[0]
+    rank = np.where(pv >= 0, 1, 0).astype(np.int64)
+    anc = pv.copy()
+    while True:
+        act = anc >= 0
+        if not act.any():
+            break
+        a = anc[act]
+        rank[act] += rank[a]
+        anc[act] = anc[a]
+    # sort nodes by (component order, rank)
+    comp_key = {}
+    for n_, (_, c) in enumerate(sorted(zip(raster[comp_first].tolist(), lab[comp_first].tolist()))):
+        comp_key[c] = n_
+    ck = np.zeros(lab.max() + 1, np.int64)
+    for c, n_ in comp_key.items():
+        ck[c] = n_
+    o = np.lexsort((rank[nodes], ck[lab[nodes]]))
+    seq = nodes[o]
+    cid = ck[lab[seq]]
+    bounds = np.nonzero(np.diff(cid))[0] + 1
+    chains = np.split(seq, bounds)
+    cyc_of = np.zeros(len(chains), bool)
+    for c, (p, cyc) in start.items():
+        cyc_of[ck[c]] = cyc
+    return [np.append(ch, ch[0]) if cyc_of[n_] else ch for n_, ch in enumerate(chains)]
+
+
+# --------------------------------------------------------------------------------------
+# §2.8: smooth pieces
+
+
+def _ragged(starts: np.ndarray, lengths: np.ndarray):
+    """Flattened indices start..start+len-1 per row, and the row of each element."""
+    total = int(lengths.sum())
+    row = np.repeat(np.arange(starts.size), lengths)
+    off = np.cumsum(lengths) - lengths
+    pos = np.arange(total) - off[row] + starts[row]
+    return pos, row, off
+
+
+def _models(X, Y, gi, gk):
+    """Line or arc model of pieces (gi, gk) on the global point arrays X, Y (§2.8 steps 2–3)."""
+    gj = gi + (gk - gi) // 2
+    xi, yi, xj, yj, xk, yk = X[gi], Y[gi], X[gj], Y[gj], X[gk], Y[gk]
+    dx, dy = xk - xi, yk - yi
+    chord = np.hypot(dx, dy)
+    cs = np.where(chord > 0, chord, 1.0)
+    ux, uy = dx / cs, dy / cs
+    nx_, ny_ = -uy, ux
+    line = np.abs(nx_ * (xj - xi) + ny_ * (yj - yi)) < SIGMA
+    # circle through the three points
+    bx, by = xj - xi, yj - yi
+    cx_, cy_ = xk - xi, yk - yi
+    d = 2.0 * (bx * cy_ - by * cx_)
+    ds = np.where(line | (d == 0.0), 1.0, d)
+    b2 = bx * bx + by * by
+    c2 = cx_ * cx_ + cy_ * cy_
+    ccx = xi + (cy_ * b2 - by * c2) / ds
+    ccy = yi + (bx * c2 - cx_ * b2) / ds
+    R = np.hypot(xi - ccx, yi - ccy)
+    return dict(line=line, xi=xi, yi=yi, ux=ux, uy=uy, nx=nx_, ny=ny_, chord=chord,
+                cx=ccx, cy=ccy, R=R, xj=xj, yj=yj, xk=xk, yk=yk)
+
+
+def _fits(X, Y, gi, gk):
+    """Whether every point of each piece lies within σ of its model."""
+    if gi.size == 0:
+        return np.zeros(0, bool)
+    md = _models(X, Y, gi, gk)
+    lengths = gk - gi + 1
+    pos, row, off = _ragged(gi, lengths)
+    xl, yl = X[pos], Y[pos]
+    lin = md["line"][row]
+    dev_line = np.abs(md["nx"][row] * (xl - md["xi"][row]) + md["ny"][row] * (yl - md["yi"][row]))
+    dev_arc = np.abs(np.hypot(xl - md["cx"][row], yl - md["cy"][row]) - md["R"][row])
+    dev = np.where(lin, dev_line, dev_arc)
+    bad = np.maximum.reduceat(dev, off) > SIGMA
+    return ~bad & (md["chord"] > 0)
+
+
+def _longest_fits(X, Y, starts, ends, l_min):
+    """For every global start index, the largest end k (same chain) whose piece fits, or −1.
+
+    ``ends[g]`` is the last index of the chain of point g. Galloping then bisection,
+    assuming fitting is monotone in k (see the module notes).
+    """
+    n = X.size
+    best = np.full(n, -1, np.int64)
+    cand = np.nonzero(np.arange(n) + l_min <= ends)[0]
+    if cand.size == 0:
+        return best
+    ok = _fits(X, Y, cand, cand + l_min)
+    lo_i = cand[ok]
+    lo = lo_i + l_min  # known to fit
+    hi = np.full(lo_i.size, -1, np.int64)  # known not to fit (−1: unknown)
+    e = ends[lo_i]
+    # gallop
+    act = np.arange(lo_i.size)
+    span = np.full(lo_i.size, l_min, np.int64)
+    while act.size:
+        span[act] = np.minimum((span[act] * 3 + 1) // 2, e[act] - lo_i[act])
+        k = lo_i[act] + span[act]
+        grow = k > lo[act]
+        act = act[grow]
+        k = k[grow]
+        if act.size == 0:
+            break
+        f = _fits(X, Y, lo_i[act], k)
+        lo[act[f]] = k[f]
+        hi[act[~f]] = k[~f]
+        act = act[f]
+    # bisection between lo (fits) and hi (fails)
+    act = np.nonzero(hi > lo + 1)[0]
+    while act.size:
+        mid = (lo[act] + hi[act]) // 2
+        f = _fits(X, Y, lo_i[act], mid)
+        lo[act[f]] = mid[f]
+        hi[act[~f]] = mid[~f]
+        act = act[hi[act] > lo[act] + 1]
+    best[lo_i] = lo
+    return best
+
+
+# --------------------------------------------------------------------------------------
+# §2.9–2.11: lateral regions and the Mann–Whitney test, batched
+
+
+class _RegionTester:
+    """Evaluates pieces (gi, gk) in batches; ``accept(gi, gk)`` results are cached."""
+
+    _VAL_BITS = 31
+    _VAL_SCALE = float(2 ** 20)
+
+    def __init__(self, D: np.ndarray, X: np.ndarray, Y: np.ndarray, q: float, xy_size: float,
+                 stats: SmoothContourStats):
+        self.D = D
+        self.Hh, self.Ww = D.shape
+        self.X, self.Y = X, Y
+        self.shift = KAPPA * q
+        self.xy_size = xy_size
+        self.stats = stats
+        dmin = float(D.min()) if D.size else 0.0
+        self.vmin = dmin
+        span = float(D.max()) - dmin + self.shift + 1.0 if D.size else 1.0
+        # values are packed as integers at a resolution of span / 2^31 or finer
+        self.scale = min(self._VAL_SCALE, (2 ** self._VAL_BITS - 2) / span)
+
+    def evaluate(self, gi: np.ndarray, gk: np.ndarray) -> np.ndarray:
+        P = gi.size
+        if P == 0:
+            return np.zeros(0, bool)
+        self.stats.batches += 1
+        self.stats.pieces_evaluated += P
+        X, Y = self.X, self.Y
+        md = _models(X, Y, gi, gk)
+        lengths = gk - gi + 1
+        # bounding box of the piece's points, truncated as the reference does
+        idx = np.empty(2 * P, np.int64)
+        idx[0::2] = gi
+        idx[1::2] = gk + 1
+        Xp = np.append(X, 0.0)
+        Yp = np.append(Y, 0.0)
+        x0 = np.floor(np.minimum.reduceat(Xp, idx)[0::2]).astype(np.int64) - 3
+        x1 = np.floor(np.maximum.reduceat(Xp, idx)[0::2]).astype(np.int64) + 2
+        y0 = np.floor(np.minimum.reduceat(Yp, idx)[0::2]).astype(np.int64) - 3
+        y1 = np.floor(np.maximum.reduceat(Yp, idx)[0::2]).astype(np.int64) + 2
+        x0 = np.clip(x0, 0, self.Ww - 1)
+        x1 = np.clip(x1, 0, self.Ww - 1)
+        y0 = np.clip(y0, 0, self.Hh - 1)
+        y1 = np.clip(y1, 0, self.Hh - 1)
+        bw = x1 - x0 + 1
+        bh = y1 - y0 + 1
+        area = bw * bh
+        total = int(area.sum())
+        row = np.repeat(np.arange(P), area)
+        off = np.cumsum(area) - area
+        local = np.arange(total) - off[row]
+        bwr = bw[row]
+        qx = x0[row] + local % bwr
+        qy = y0[row] + local // bwr
+        del local, bwr
+        line = md["line"]
+        # line quantities
+        L = np.empty(P)
+        L[line] = md["chord"][line]
+        arc = ~line
+        # arc quantities
+        s = np.ones(P)
+        a_i = np.arctan2(md["yi"] - md["cy"], md["xi"] - md["cx"])
+        a_j = np.arctan2(md["yj"] - md["cy"], md["xj"] - md["cx"])
+        a_k = np.arctan2(md["yk"] - md["cy"], md["xk"] - md["cx"])
+        two_pi = 2.0 * math.pi
+        before = np.mod(a_j - a_i, two_pi) < np.mod(a_k - a_i, two_pi)
+        s = np.where(before, 1.0, -1.0)
+        alpha0 = np.where(before, a_i, a_k)
+        delta_ang = np.where(before, np.mod(a_k - a_i, two_pi), np.mod(a_i - a_k, two_pi))
+        L[arc] = (md["R"] * delta_ang)[arc]
+
+        lin_r = line[row]
+        fx = qx - md["xi"][row]
+        fy = qy - md["yi"][row]
+        # line: lateral λ and longitudinal μ about the chord's midpoint
+        lam = md["nx"][row] * fx + md["ny"][row] * fy
+        mu = md["ux"][row] * fx + md["uy"][row] * fy - 0.5 * md["chord"][row]
+        keep_line = (np.abs(mu) <= 0.5 * L[row]) & (np.abs(lam) <= W_MAX)
+        # arc: radial ρ and angle
+        rx = qx - md["cx"][row]
+        ry = qy - md["cy"][row]
+        rho = np.hypot(rx, ry) - md["R"][row]
+        ang = np.mod(np.arctan2(ry, rx) - alpha0[row], two_pi)
+        keep_arc = (ang <= delta_ang[row]) & (np.abs(rho) <= W_MAX)
+        keep = np.where(lin_r, keep_line, keep_arc)
+        r1 = np.where(lin_r, lam < 0.0, s[row] * rho > 0.0)
+        dist = np.where(lin_r, np.abs(lam), np.abs(rho))
+        keep &= dist > 0.0
+        del lam, mu, rx, ry, rho, ang, keep_line, keep_arc, fx, fy, lin_r
+        sel = np.nonzero(keep)[0]
+        row = row[sel]
+        r1 = r1[sel]
+        dist = dist[sel]
+        vals = self.D[qy[sel], qx[sel]] + np.where(r1, self.shift, 0.0)
+        del qx, qy, sel, keep
+        self.stats.region_samples += int(vals.size)
+        cls = np.searchsorted(np.asarray(_CLASS_EDGES), dist, side="left").astype(np.int64)
+        # pack (piece, value, region-2 flag, class) into one sortable integer
+        qv = np.floor((vals - self.vmin) * self.scale).astype(np.int64)
+        key = (row << (self._VAL_BITS + 3)) | (qv << 3) | ((~r1).astype(np.int64) << 2) | cls
+        key.sort()
+        row_s = key >> (self._VAL_BITS + 3)
+        grp = key >> 3
+        is2 = ((key >> 2) & 1).astype(bool)
+        cls_s = (key & 3)
+        n = key.size
+        newg = np.ones(n, bool)
+        newg[1:] = grp[1:] != grp[:-1]
+        gstart = np.nonzero(newg)[0]
+        gid = np.cumsum(newg) - 1
+        gend = np.append(gstart[1:], n)  # exclusive
+        pstart = np.searchsorted(row_s, np.arange(P), side="left")
+        # U between region-2 class c2 and region-1 class c1
+        U = np.zeros((P, 4, 4))
+        n1 = np.zeros((P, 4))
+        n2 = np.zeros((P, 4))
+        for c in range(4):
+            m1 = (~is2) & (cls_s == c)
+            m2 = is2 & (cls_s == c)
+            n1[:, c] = np.bincount(row_s[m1], minlength=P)
+            n2[:, c] = np.bincount(row_s[m2], minlength=P)
+        i2 = np.nonzero(is2)[0]
+        row2 = row_s[i2]
+        c2 = cls_s[i2]
+        g2 = gid[i2]
+        for c in range(4):
+            m1 = ((~is2) & (cls_s == c)).astype(np.int64)
+            cum = np.concatenate([[0], np.cumsum(m1)])
+            base = cum[pstart]
+            less = cum[gstart[g2]] - base[row2]
+            le = cum[gend[g2]] - base[row2]
+            contrib = 0.5 * (less + le)
+            U[:, :, c] = np.bincount(row2 * 4 + c2, weights=contrib, minlength=4 * P).reshape(P, 4)
+        accepted = np.zeros(P, bool)
+        log_nt = _log10_nt(self.xy_size, L)
+        for classes in _OPERATOR_CLASSES:
+            cl = list(classes)
+            N1 = n1[:, cl].sum(1)
+            N2 = n2[:, cl].sum(1)
+            u = U[:, cl][:, :, cl].sum((1, 2))
+            valid = (N1 > 0) & (N2 > 0)
+            sd = np.sqrt(np.where(valid, N1 * N2 * (N1 + N2 + 1.0) / 12.0, 1.0))
+            z = (u - 0.5 * N1 * N2) / sd
+            lnfa = log_nt + _log10_p_upper(z)
+            accepted |= valid & (lnfa < 0.0)
+        return accepted
+
+
+# --------------------------------------------------------------------------------------
+# the per-chain walk of §2.8
+
+
+def _walk(start: int, n: int, K: list, same_end: bool, covered: list, validated: list, stats):
+    """Generator over the pieces (global indices) a chain tests; receives their verdicts."""
+    l_min_local = None  # noqa: F841 (kept for clarity: K already encodes L_min)
+    for i in range(n):
+        ki = K[start + i]
+        if ki < 0:
+            continue
+        kl = ki - start
+        cov_i = covered[start + i]
+        k = kl
+        while k >= 0:
+            if cov_i:
+                # the largest k ≤ current that is not covered
+                while k >= 0 and covered[start + k]:
+                    k -= 1
+                if k < 0:
+                    break
+            if k < i + _walk.l_min:
+                break
+            if same_end and i == 0 and k == n - 1:
+                k -= 1
+                continue
+            # the piece fits (monotone assumption): flag its interior as covered
+            for q in range(start + i + 3, start + k - 2):
+                covered[q] = True
+            stats.pieces_tested += 1
+            ok = yield (start + i, start + k)
+            if ok:
+                for q in range(start + i, start + k + 1):
+                    covered[q] = True
+                    validated[q] = True
+                break
+            k -= 1
+
+
+_walk.l_min = 0
+
+
+# --------------------------------------------------------------------------------------
+# public entry points
+
+
+def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats):
+    t0 = time.perf_counter()
+    Yn, Xn = image.shape
+    stats.image_size = (Xn, Yn)
+    D, px, py, ix, iy, gx, gy = _edge_points(image)
+    stats.edge_points = int(px.size)
+    t1 = time.perf_counter()
+    nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
+    raster = iy * Xn + ix
+    chains = _ordered_chains(nxt, prv, raster)
+    stats.chains = len(chains)
+    stats.chained_points = int(sum(c.size for c in chains))
+    t2 = time.perf_counter()
+    long_chains = [c for c in chains if c.size >= l_min + 1]
+    stats.chains_long = len(long_chains)
+    if not long_chains:
+        stats.stage_s = {"edges": t1 - t0, "chains": t2 - t1, "validation": 0.0}
+        return []
+    seq = np.concatenate(long_chains)
+    X = px[seq]
+    Y = py[seq]
+    sizes = np.array([c.size for c in long_chains], np.int64)
+    starts = np.cumsum(sizes) - sizes
+    ends = np.repeat(starts + sizes - 1, sizes)
+    K = _longest_fits(X, Y, starts, ends, l_min)
+    t3 = time.perf_counter()
+
+    tester = _RegionTester(D, X, Y, q, xy_size, stats)
+    covered = [False] * X.size
+    validated = [False] * X.size
+    Kl = K.tolist()
+    _walk.l_min = l_min
+    cache: dict[tuple[int, int], bool] = {}
+    blocked: dict[int, tuple[int, int]] = {}
+    gens = {}
+    has_piece = np.zeros(len(long_chains), bool)
+    np.logical_or.at(has_piece, np.repeat(np.arange(len(long_chains)), sizes), K >= 0)
+    for c in np.nonzero(has_piece)[0].tolist():
+        st, n = int(starts[c]), int(sizes[c])
+        same = bool(X[st] == X[st + n - 1] and Y[st] == Y[st + n - 1])
+        g = _walk(st, n, Kl, same, covered, validated, stats)
+        try:
+            blocked[c] = next(g)
+            gens[c] = g
+        except StopIteration:
+            pass
+    spec_depth = 6
+    while blocked:
+        need = []
+        for c, (a, b) in blocked.items():
+            if (a, b) not in cache:
+                need.append((a, b))
+                # speculation: the next pieces on the reject path, and on the accept path
+                end = int(starts[c] + sizes[c] - 1)
+                for d in range(1, spec_depth + 1):
+                    if b - d >= a + l_min:
+                        need.append((a, b - d))
+                nx_ = 0
+                for ii in range(a + 1, min(end, b) + 1):
+                    kk = Kl[ii]
+                    if kk > b:
+                        need.append((ii, kk))
+                        nx_ += 1
+                        if nx_ >= spec_depth:
+                            break
+        need = [p for p in dict.fromkeys(need) if p not in cache]
+        if need:
+            arr = np.array(need, np.int64)
+            res = tester.evaluate(arr[:, 0], arr[:, 1]).tolist()
+            cache.update(zip(need, res))
+        for c in list(blocked):
+            g = gens[c]
+            req = blocked[c]
+            try:
+                while req in cache:
+                    req = g.send(cache[req])
+                blocked[c] = req
+            except StopIteration:
+                del blocked[c]
+                del gens[c]
+    t4 = time.perf_counter()
+
+    curves = []
+    val = np.array(validated, bool)
+    for c in range(len(long_chains)):
+        st, n = int(starts[c]), int(sizes[c])
+        v = val[st:st + n]
+        if not v.any():
+            continue
+        edges = np.diff(np.concatenate([[0], v.astype(np.int8), [0]]))
+        for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+            curves.append(np.stack([X[st + a:st + b], Y[st + a:st + b]], axis=1))
+    stats.pieces_accepted = int(sum(cache.values()))
+    stats.stage_s = {"edges": t1 - t0, "chains": t2 - t1, "fits": t3 - t2, "validation": t4 - t3}
+    return curves
+
+
+def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False) -> SmoothContourResult:
+    """Like :func:`detect_smooth_contours`, returning diagnostics too."""
+    t0 = time.perf_counter()
+    img = np.asarray(image, dtype=np.float64)
+    if img.ndim != 2:
+        raise ValueError(f"image must be 2-D (H, W), got shape {img.shape}")
+    if not np.all(np.isfinite(img)):
+        raise ValueError("image holds NaN or Inf values")
+    if Q < 0:
+        raise ValueError(f"Q must be >= 0, got {Q}")
+    Yn, Xn = img.shape
+    stats = SmoothContourStats()
+    l_min = minimal_length(Xn, Yn)
+    stats.l_min = l_min
+    xy_size = float(Xn) * float(Yn)
+    if Xn < 5 or Yn < 5:
+        stats.time_s = time.perf_counter() - t0
+        return SmoothContourResult([], stats)
+    if not wrap:
+        curves = _detect(img, Q, xy_size, l_min, stats)
+    else:
+        M = WRAP_MARGIN
+        padded = np.pad(img, M, mode="wrap")
+        raw = _detect(padded, Q, xy_size, l_min, stats)
+        curves = []
+        for c in raw:
+            x = c[:, 0] - M
+            y = c[:, 1] - M
+            inside = (x >= -0.5) & (x < Xn - 0.5) & (y >= -0.5) & (y < Yn - 0.5)
+            if not inside.any():
+                continue
+            edges = np.diff(np.concatenate([[0], inside.astype(np.int8), [0]]))
+            for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+                if b - a >= 2:
+                    curves.append(np.stack([x[a:b], y[a:b]], axis=1))
+    stats.curves = len(curves)
+    stats.points = int(sum(c.shape[0] for c in curves))
+    stats.time_s = time.perf_counter() - t0
+    log.debug("smooth contours: %s", stats)
+    return SmoothContourResult(curves, stats)
+
+
+def detect_smooth_contours(image, *, Q: float = 2.0, wrap: bool = False) -> list[np.ndarray]:
+    """Detect smooth contours in a grey-level image (IPOL 2016 method, see the module docstring).
+
+    Parameters
+    ----------
+    image : (H, W) array
+        Grey levels, e.g. 0–255 for an 8-bit image.
+    Q : float
+        Quantisation step of the pixel values (2 by default; 1 for clean 8-bit images,
+        the real step for float images, 0 for none).
+    wrap : bool
+        The image is tileable: filter with wrap-around borders (periodic padding by
+        ``WRAP_MARGIN`` pixels), so the borders give no false contours; curves are cut
+        where they leave the image and every point lies in [−½, W−½) × [−½, H−½).
+
+    Returns
+    -------
+    list of (n, 2) float64 arrays
+        Ordered sub-pixel points (x = column, y = row, pixel centres at integers). A
+        closed curve repeats its first point last. The brighter side is on the right
+        when walking along a curve with y pointing down.
+    """
+    return detect_smooth_contours_ex(image, Q=Q, wrap=wrap).curves
