@@ -68,7 +68,7 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "InverseWarpResult", "evaluate_grid", "displaced_grid", "rasterize_inverse",
-    "rasterized_inverse", "fixed_point_inverse", "validate_grid", "sample_alpha",
+    "rasterized_inverse", "fixed_point_inverse", "validate_grid", "sample_alpha", "folded_triangles",
 ]
 
 _WELD_TOL_PX = 0.01
@@ -121,6 +121,13 @@ def validate_grid(target, name: str = "transport grid") -> np.ndarray:
             f"{name}: values range over [{t.min():.3g}, {t.max():.3g}], far outside the UV square "
             "[0, 1]; is it a grid of absolute UV positions? Recompute it with `matmorpher transport`")
     return t
+
+
+def folded_triangles(target) -> int:
+    """Number of triangles of the grid ``target`` (f itself, α = 1) with negative area."""
+    t = np.asarray(target, np.float64)
+    tris = _triangles(t.shape[0])
+    return int(np.count_nonzero(_signed_area_uv(t[..., 0].ravel()[tris], t[..., 1].ravel()[tris]) < 0))
 
 
 def _rest_grid(n: int) -> np.ndarray:

@@ -1,0 +1,232 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Baking morphs to texture files: one α or a sequence, with a contact sheet. Uses no bpy.
+
+Paper §5.3 and §6 (the morph of A into B at α, and its use to grow material data
+sets); SPEC §5b gives the file names, which other tools script against:
+
+- one α (a number or an α map): ``DIR/<map>.<ext>``;
+- a sequence: ``DIR/<map>_<frame:04d>.<ext>`` (Blender's image-sequence naming,
+  frames numbered from ``first_frame`` = 1);
+- ``DIR/preview.png``: the contact sheet of :mod:`.preview`;
+
+with maps albedo, normal, roughness, metallic, height and formats png8, png16,
+exr (albedo sRGB-encoded in PNG, linear in EXR, normals as (n + 1)/2; see
+``material_io.save_map``).
+
+Nothing half-done is left looking complete (SPEC §8): every file is first written
+into a hidden temporary folder beside the outputs, and only once every frame and
+the preview are written are they renamed into ``DIR``; a cancel (the progress
+callback returns False: :class:`Cancelled`) or an error removes the temporary
+folder and leaves ``DIR`` as it was. Sequence files of an earlier bake in ``DIR``
+that the new sequence does not overwrite (e.g. frames 6-10 of a longer run) are
+removed when the new one is moved in, so an image-sequence reader never mixes the
+two runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import Cancelled, MatMorpherError
+from .material import MAP_NAMES, Material
+
+log = logging.getLogger(__name__)
+
+__all__ = ["BakeResult", "bake", "compare_modes", "frame_alphas", "output_names", "FORMATS"]
+
+FORMATS = {"png8": ".png", "png16": ".png", "exr": ".exr"}
+_SEQUENCE_FILE = re.compile(r"^(albedo|normal|roughness|metallic|height)_\d{4}\.(png|exr)$")
+
+Progress = Callable[[float, str], "bool | None"]
+
+
+@dataclass
+class BakeResult:
+    """What a bake wrote and how long it took."""
+
+    files: dict[int | None, dict[str, Path]]
+    """frame number (None for a single α) -> map name -> final path."""
+    preview: Path | None
+    alphas: list[float | None]
+    """α of each frame (None where an α map drove it)."""
+    out_dir: Path
+    time_s: float = 0.0
+    morph_s: list[float] = field(default_factory=list)
+    """seconds spent in morph_frame, per frame."""
+    write_s: list[float] = field(default_factory=list)
+    """seconds spent writing the five maps, per frame."""
+    preview_s: float = 0.0
+    removed_stale: list[Path] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def frame_alphas(frames: int) -> list[float]:
+    """α of an N-frame sequence: evenly spaced from 0 (A) to 1 (B), both included."""
+    frames = int(frames)
+    if frames < 1:
+        raise MatMorpherError(f"--frames {frames}: use 1 or more frames")
+    if frames == 1:
+        return [0.5]
+    return [float(a) for a in np.linspace(0.0, 1.0, frames)]
+
+
+def compare_modes(mode: str) -> list[str]:
+    """Modes the preview shows beside the baked one: ``linear`` and ``full`` always appear."""
+    return [m for m in ("full", "linear") if m != mode]
+
+
+def output_names(fmt: str, frame: int | None) -> dict[str, str]:
+    """map name -> file name for one frame (``None``: the single-α names)."""
+    if fmt not in FORMATS:
+        raise MatMorpherError(f"--format {fmt!r} is not supported; use one of {', '.join(FORMATS)}")
+    ext = FORMATS[fmt]
+    if frame is None:
+        return {m: f"{m}{ext}" for m in MAP_NAMES}
+    return {m: f"{m}_{int(frame):04d}{ext}" for m in MAP_NAMES}
+
+
+def _save(path: Path, array: np.ndarray, fmt: str, map_name: str) -> None:
+    from .material_io import save_map
+
+    save_map(path, array, fmt, map_name=map_name)
+
+
+def _check(progress: Progress | None, fraction: float, message: str) -> None:
+    if progress is not None and progress(float(min(max(fraction, 0.0), 1.0)), message) is False:
+        raise Cancelled(f"bake cancelled ({message}); nothing was written")
+
+
+def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
+         settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
+         preview: bool = True, preview_size: int = 160, progress: Progress | None = None) -> BakeResult:
+    """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
+
+    Parameters
+    ----------
+    a, b : materials on one working grid (``material_io.load_pair``).
+    target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N-1), l/(N-1))``.
+    alpha : a number (one frame), an (H, W) α map (one frame, spatially varying
+        morph) or a sequence of numbers (one frame each).
+    out_dir : destination folder (created if needed).
+    settings : ``morph.MorphSettings`` (mode, colour space, inverse, wrap).
+    fmt : ``png8`` | ``png16`` | ``exr``.
+    sequence : force sequence naming even for one α (default: a list is a sequence).
+    preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
+    progress : ``progress(fraction, message) -> bool | None``; False cancels.
+
+    Raises
+    ------
+    MatMorpherError
+        Bad format, materials of different sizes, a folded grid, a bad α map, an
+        unwritable folder. :class:`Cancelled` when the callback returns False.
+    """
+    from . import morph as morph_mod
+
+    t_start = time.perf_counter()
+    settings = settings if settings is not None else morph_mod.MorphSettings()
+    if fmt not in FORMATS:
+        raise MatMorpherError(f"--format {fmt!r} is not supported; use one of {', '.join(FORMATS)}")
+    if a.shape != b.shape:
+        raise MatMorpherError(
+            f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "
+            "are not on one grid; load them with material_io.load_pair")
+
+    is_map = isinstance(alpha, np.ndarray) and alpha.ndim >= 2
+    if is_map:
+        frames: list = [alpha]
+        seq = bool(sequence)
+    elif np.ndim(alpha) == 0:
+        frames = [float(alpha)]
+        seq = bool(sequence)
+    else:
+        frames = [float(x) for x in alpha]
+        if not frames:
+            raise MatMorpherError("no α values to bake; give --alpha, --frames N or --alpha-map")
+        seq = True if sequence is None else bool(sequence)
+    if len(frames) > 1 and not seq:
+        raise MatMorpherError("several α values need sequence naming (sequence=True)")
+    numbers = [first_frame + i for i in range(len(frames))] if seq else [None]
+
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MatMorpherError(f"{out_dir}: cannot create the output folder ({exc.strerror}); "
+                              "choose a writable --out folder") from exc
+    if not os.access(out_dir, os.W_OK):
+        raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another --out folder")
+    staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
+    result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
+    try:
+        _check(progress, 0.0, "precomputing materials")
+        pre_a = morph_mod.precompute(a)
+        pre_b = morph_mod.precompute(b)
+        rows: list = []
+        n = len(frames)
+        for i, (al, number) in enumerate(zip(frames, numbers)):
+            label = f"frame {i + 1}/{n}" if seq else "morph"
+            _check(progress, 0.05 + 0.85 * i / n, f"{label}: morphing")
+            t0 = time.perf_counter()
+            m = morph_mod.morph_frame(a, b, target, al, settings, pre_a, pre_b)
+            result.morph_s.append(time.perf_counter() - t0)
+            _check(progress, 0.05 + 0.85 * (i + 0.6) / n, f"{label}: writing")
+            t0 = time.perf_counter()
+            names = output_names(fmt, number)
+            for map_name, file_name in names.items():
+                _save(staging / file_name, m.map(map_name), fmt, map_name)
+            result.write_s.append(time.perf_counter() - t0)
+            result.files[number] = {k: out_dir / v for k, v in names.items()}
+            if preview:
+                from .preview import thumbnail
+
+                t0 = time.perf_counter()
+                what = "alpha map" if is_map else f"a={al:.3g}"
+                rows.append((f"{settings.mode}\n{what}", thumbnail(m, preview_size)))
+                del m
+                for other in compare_modes(settings.mode):
+                    _check(progress, 0.05 + 0.85 * (i + 0.8) / n, f"{label}: {other} for the preview")
+                    mo = morph_mod.morph_frame(a, b, target, al, replace(settings, mode=other), pre_a, pre_b)
+                    rows.append((f"{other}\n{what}", thumbnail(mo, preview_size)))
+                    del mo
+                result.preview_s += time.perf_counter() - t0
+            else:
+                del m
+        if preview:
+            _check(progress, 0.95, "preview")
+            from .preview import contact_sheet
+
+            t0 = time.perf_counter()
+            contact_sheet(rows, staging / "preview.png")
+            result.preview_s += time.perf_counter() - t0
+            result.preview = out_dir / "preview.png"
+        _check(progress, 0.99, "finishing")
+        # Everything is written: move it in, then drop an older run's extra sequence frames.
+        moved = set()
+        for p in sorted(staging.iterdir()):
+            os.replace(p, out_dir / p.name)
+            moved.add(p.name)
+        if seq:
+            for p in out_dir.iterdir():
+                if _SEQUENCE_FILE.match(p.name) and p.name not in moved:
+                    p.unlink()
+                    result.removed_stale.append(p)
+            if result.removed_stale:
+                log.info("removed %d files of an earlier sequence in %s", len(result.removed_stale), out_dir)
+    except OSError as exc:
+        raise MatMorpherError(f"{out_dir}: writing failed ({exc}); check the folder and free disk space") from exc
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    result.time_s = time.perf_counter() - t_start
+    if progress is not None:
+        progress(1.0, "done")
+    return result

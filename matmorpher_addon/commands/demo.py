@@ -1,0 +1,78 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``matmorpher demo [--out DIR]``: the whole pipeline on two procedural materials (SPEC §5b). Uses no bpy.
+
+Generates hexagonal tiles (A) and wood planks (B) with :mod:`..procedural`, saves
+them as material folders (so ``matmorpher morph`` can be rerun on them), computes
+contours and the transport grid, bakes a 5-frame sequence and ``preview.png``, and
+prints where everything is. Works offline; about 20 s at the default 512 px on two
+cores.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "demo", help="run the whole pipeline on two generated materials (tiles -> planks)",
+        description="Generate two structured materials (hexagonal tiles and wood planks), compute their "
+                    "transport grid, bake a 5-frame morph and a contact sheet, and print where they are. "
+                    "Works offline.")
+    p.add_argument("--out", default="matmorpher_demo", metavar="DIR",
+                   help="output folder (default ./matmorpher_demo)")
+    p.add_argument("--resolution", type=int, default=512, metavar="PX",
+                   help="size of the generated materials (default 512)")
+    p.add_argument("--frames", type=int, default=5, metavar="N", help="frames of the sequence (default 5)")
+    p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the generated materials (default 0)")
+    p.set_defaults(func=run)
+
+
+def save_demo_material(folder: Path, m) -> None:
+    """Save a generated material as a folder of maps (16-bit height, so normals stay smooth)."""
+    from ..material_io import save_map
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("albedo", "normal", "roughness", "metallic"):
+        save_map(folder / f"{name}.png", m.map(name), "png8", map_name=name)
+    save_map(folder / "height.png", m.height, "png16", map_name="height")
+
+
+def run(args) -> int:
+    from ..bake import bake, frame_alphas
+    from ..errors import MatMorpherError
+    from ..material_io import load_pair
+    from ..morph import MorphSettings
+    from ..procedural import demo_pair
+    from .morph import compute_grid, describe, progress_bar
+
+    if args.resolution < 16 or args.resolution > 8192:
+        raise MatMorpherError(f"--resolution {args.resolution}: use 16 to 8192 pixels")
+    t0 = time.perf_counter()
+    out = Path(args.out)
+    with progress_bar() as bar:
+        bar(0.0, "generating materials")
+        a_gen, b_gen = demo_pair(args.resolution, seed=args.seed)
+        dir_a, dir_b = out / "materials" / "hex_tiles", out / "materials" / "wood_planks"
+        save_demo_material(dir_a, a_gen)
+        save_demo_material(dir_b, b_gen)
+        # Morph what was saved, exactly what `matmorpher morph` on those folders sees.
+        a, b = load_pair(dir_a, dir_b)
+        bar(0.1, "contours and transport")
+        target = compute_grid(a, b, progress=lambda f, m: bar(0.1 + 0.3 * f, f"transport: {m}"))
+        np.savez_compressed(out / "grid.npz", target=target)
+        result = bake(a, b, target, frame_alphas(args.frames), out / "morph",
+                      settings=MorphSettings(mode="full"), fmt=args.format,
+                      progress=lambda f, m: bar(0.4 + 0.6 * f, m))
+    print(f"materials: {dir_a} (A) and {dir_b} (B)")
+    print(f"transport grid: {out / 'grid.npz'}")
+    print(describe(result))
+    print(f"rerun the morph with: matmorpher morph {dir_a} {dir_b} --grid {out / 'grid.npz'} "
+          f"--frames {args.frames} --out {out / 'morph'}")
+    print(f"demo done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0

@@ -1,0 +1,230 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``matmorpher morph A B ...``: bake the morph of A into B to texture files (SPEC §5b). Uses no bpy.
+
+::
+
+    matmorpher morph A B [--grid GRID.npz] (--alpha A | --frames N | --alpha-map MAP)
+            [--mode full|warp|linear] [--color-space rgb|ycbcr] [--resolution PX]
+            [--format png8|png16|exr] --out DIR
+
+Without ``--grid`` the contours of both materials and the transport grid are
+computed (``transport_grid.transport_between`` with its default settings).
+Writes ``DIR/<map>.<ext>`` for one α (``--alpha`` or ``--alpha-map``),
+``DIR/<map>_<frame:04d>.<ext>`` for ``--frames N`` (α from 0 to 1), and
+``DIR/preview.png``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MatMorpherError
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "morph", help="bake the morph of material A into material B (one α, an α map or a sequence)",
+        description="Bake the morph of material A into material B to texture files: DIR/<map>.<ext> for one "
+                    "α, DIR/<map>_<frame:04d>.<ext> for a sequence, and DIR/preview.png.")
+    p.add_argument("a", metavar="A", help="material A: a folder of maps")
+    p.add_argument("b", metavar="B", help="material B: a folder of maps")
+    p.add_argument("--grid", metavar="GRID.npz", help="transport grid from `matmorpher transport` "
+                                                      "(default: compute contours and transport now)")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--alpha", type=float, metavar="A", help="one morph ratio in [0, 1] (0 = A, 1 = B)")
+    which.add_argument("--frames", type=int, metavar="N", help="a sequence of N frames, α from 0 to 1")
+    which.add_argument("--alpha-map", metavar="MAP", help="a greyscale image of α over A (spatially varying morph)")
+    p.add_argument("--mode", choices=("full", "warp", "linear"), default="full",
+                   help="full: transport + histogram blend + normals (default); warp: transport only; "
+                        "linear: plain per-texel mix")
+    p.add_argument("--color-space", choices=("rgb", "ycbcr"), default="rgb",
+                   help="space of the histogram-aware albedo blend (default rgb)")
+    p.add_argument("--resolution", type=int, metavar="PX", help="long side of the output (default: the "
+                                                                "larger input)")
+    p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=run)
+
+
+# ----------------------------------------------------------------------------- helpers shared with demo
+
+class ProgressBar:
+    """A one-line text progress bar on stderr (only drawn on a terminal or when forced)."""
+
+    def __init__(self, stream=None, width: int = 30, enabled: bool | None = None):
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.enabled = enabled if enabled is not None else True
+        self._last = ""
+        self._drawn = False
+
+    def __call__(self, fraction: float, message: str) -> bool:
+        if not self.enabled:
+            return True
+        done = int(round(self.width * fraction))
+        line = f"[{'#' * done}{'.' * (self.width - done)}] {100 * fraction:3.0f}% {message}"
+        if line != self._last:
+            pad = max(0, len(self._last) - len(line))
+            self.stream.write("\r" + line + " " * pad)
+            self.stream.flush()
+            self._last = line
+            self._drawn = True
+        return True
+
+    def close(self) -> None:
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+
+@contextlib.contextmanager
+def progress_bar(enabled: bool = True):
+    """A :class:`ProgressBar` whose line is not broken by warnings: they are shown after it closes."""
+    bar = ProgressBar(enabled=enabled)
+    caught: list = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield bar
+    finally:
+        bar.close()
+        seen = set()
+        for w in caught:
+            key = (str(w.message), w.category)
+            if key not in seen:
+                seen.add(key)
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
+def load_grid(path) -> np.ndarray:
+    """The ``target`` array of a GRID.npz, checked: (N, N, 2), finite, roughly in [0, 1]."""
+    from ..inverse_warp import folded_triangles, validate_grid
+
+    path = Path(path)
+    if not path.is_file():
+        raise MatMorpherError(f"--grid {path}: file not found; create it with `matmorpher transport A B --out {path}`")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "target" not in z.files:
+                raise MatMorpherError(f"--grid {path}: no 'target' array in the file (it has: "
+                                      f"{', '.join(z.files) or 'nothing'}); create it with `matmorpher transport`")
+            target = np.array(z["target"])
+    except MatMorpherError:
+        raise
+    except Exception as exc:  # zip errors, pickled objects, truncated files
+        raise MatMorpherError(f"--grid {path}: not a readable .npz file ({exc}); create it with "
+                              "`matmorpher transport`") from exc
+    target = validate_grid(target, name=f"--grid {path}")
+    folds = folded_triangles(target)
+    if folds:
+        raise MatMorpherError(f"--grid {path}: the grid folds over ({folds} triangles of negative area), so the "
+                              "warp has no inverse; recompute it with `matmorpher transport` and a larger --lambda")
+    return target
+
+
+def compute_grid(a, b, progress=None) -> np.ndarray:
+    """Contours and transport between two materials; the identity (with a warning) if unavailable."""
+    try:
+        from ..transport_grid import TransportSettings, transport_between
+    except ImportError:
+        warnings.warn("the transport solver is not available in this installation; morphing along the "
+                      "identity grid (no structure motion)", stacklevel=2)
+        s = np.linspace(0.0, 1.0, 128)
+        u, v = np.meshgrid(s, s)
+        return np.stack([u, v], axis=-1)
+    result = transport_between(a, b, TransportSettings(), progress=progress)
+    for w in getattr(result, "warnings", []) or []:
+        warnings.warn(str(w), stacklevel=2)
+    return np.asarray(result.target, np.float64)
+
+
+def load_alpha_map(path, shape) -> np.ndarray:
+    """A greyscale α map from an image file, resampled to ``shape`` (H, W) with a warning if needed."""
+    from ..image_io import read_image
+
+    path = Path(path)
+    if not path.is_file():
+        raise MatMorpherError(f"--alpha-map {path}: file not found; give a greyscale image of α")
+    img, _info = read_image(path)
+    img = np.asarray(img, np.float32)
+    if img.ndim == 3:
+        img = img[..., :3].mean(axis=2) if img.shape[2] >= 3 else img[..., 0]
+    if not np.all(np.isfinite(img)):
+        raise MatMorpherError(f"--alpha-map {path}: contains NaN or infinite values; re-export the map")
+    if img.min() < 0.0 or img.max() > 1.0:
+        warnings.warn(f"--alpha-map {path}: values range over [{img.min():.3g}, {img.max():.3g}], "
+                      "outside [0, 1]; clamped", stacklevel=2)
+        img = np.clip(img, 0.0, 1.0)
+    if img.shape != tuple(shape):
+        from ..material_io import resample_image
+
+        warnings.warn(f"--alpha-map {path}: {img.shape[1]}x{img.shape[0]} differs from the working grid "
+                      f"{shape[1]}x{shape[0]}; resampled", stacklevel=2)
+        img = np.clip(resample_image(img, tuple(shape)), 0.0, 1.0)
+    return img.astype(np.float32)
+
+
+def describe(result) -> str:
+    """Where a bake put its files, for the terminal."""
+    frames = [k for k in result.files]
+    first = result.files[frames[0]]
+    if frames == [None]:
+        names = ", ".join(p.name for p in first.values())
+        text = f"wrote {names} to {result.out_dir}"
+    else:
+        last = result.files[frames[-1]]
+        text = (f"wrote {len(frames)} frames x 5 maps to {result.out_dir} "
+                f"({first['albedo'].name} ... {last['height'].name})")
+    if result.preview is not None:
+        text += f"\npreview: {result.preview}"
+    return text
+
+
+# ----------------------------------------------------------------------------- command
+
+def run(args) -> int:
+    from ..bake import bake, frame_alphas
+    from ..material_io import load_pair
+    from ..morph import MorphSettings
+
+    t0 = time.perf_counter()
+    if args.alpha is not None and not np.isfinite(args.alpha):
+        raise MatMorpherError(f"--alpha {args.alpha}: not a number; use a value in [0, 1]")
+    if args.frames is not None and args.frames < 1:
+        raise MatMorpherError(f"--frames {args.frames}: use 1 or more frames")
+    for name, path in (("A", args.a), ("B", args.b)):
+        if not Path(path).exists():
+            raise MatMorpherError(f"material {name} {path}: not found; give a folder of maps (albedo, normal, ...)")
+    if args.alpha_map and not Path(args.alpha_map).is_file():
+        raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
+    target = load_grid(args.grid) if args.grid else None
+    a, b = load_pair(args.a, args.b, resolution=args.resolution)
+    if args.alpha_map:
+        alpha = load_alpha_map(args.alpha_map, a.shape)
+    elif args.frames is not None:
+        alpha = frame_alphas(args.frames)
+    else:
+        alpha = float(args.alpha)
+        if not 0.0 <= alpha <= 1.0:
+            warnings.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
+            alpha = min(max(alpha, 0.0), 1.0)
+
+    # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
+    solve = target is None
+    share = 0.3 if solve else 0.0
+    with progress_bar(enabled=args.frames is not None or solve) as bar:
+        if solve:
+            target = compute_grid(a, b, progress=lambda f, m: bar(0.3 * f, f"transport: {m}"))
+        settings = MorphSettings(mode=args.mode, color_space=args.color_space)
+        result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,
+                      progress=lambda f, m: bar(share + (1.0 - share) * f, m))
+    print(describe(result))
+    print(f"done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0

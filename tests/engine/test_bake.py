@@ -1,0 +1,127 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Baking morphs to files: names of SPEC §5b, formats, atomicity, cancel, bad inputs (SPEC §8)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from matmorpher.matmorpher_addon import bake as bake_mod
+from matmorpher.matmorpher_addon.errors import Cancelled, MatMorpherError
+from matmorpher.matmorpher_addon.material_io import load_material, read_image
+from matmorpher.matmorpher_addon.morph import MorphSettings, morph_frame
+from matmorpher.matmorpher_addon.procedural import demo_pair
+
+MAPS = ("albedo", "normal", "roughness", "metallic", "height")
+RES = 48
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return demo_pair(RES)
+
+
+@pytest.fixture(scope="module")
+def grid():
+    s = np.linspace(0.0, 1.0, 17)
+    u, v = np.meshgrid(s, s)
+    return np.stack([u + 0.02 * np.sin(2 * np.pi * v), v + 0.02 * np.sin(2 * np.pi * u)], -1)
+
+
+def names(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_single_alpha_names(pair, grid, tmp_path):
+    a, b = pair
+    r = bake_mod.bake(a, b, grid, 0.5, tmp_path, fmt="png8")
+    assert names(tmp_path) == sorted([f"{m}.png" for m in MAPS] + ["preview.png"])
+    assert r.files[None]["albedo"] == tmp_path / "albedo.png"
+    assert r.preview == tmp_path / "preview.png"
+    sheet, _ = read_image(r.preview)
+    assert sheet.shape[0] > 2 * 40 and sheet.shape[1] > 6 * 100  # two rows (full, linear) of six tiles
+
+
+def test_sequence_names_and_alphas(pair, grid, tmp_path):
+    a, b = pair
+    alphas = bake_mod.frame_alphas(3)
+    assert alphas == [0.0, 0.5, 1.0]
+    r = bake_mod.bake(a, b, grid, alphas, tmp_path, fmt="exr", preview=False)
+    expected = sorted(f"{m}_{i:04d}.exr" for m in MAPS for i in (1, 2, 3))
+    assert names(tmp_path) == expected
+    assert sorted(r.files) == [1, 2, 3] and r.preview is None
+
+
+def test_rebake_shorter_sequence_removes_stale_frames(pair, grid, tmp_path):
+    a, b = pair
+    (tmp_path / "notes.txt").write_text("mine")
+    bake_mod.bake(a, b, grid, [0.0, 0.3, 0.6, 1.0], tmp_path, preview=False)
+    r = bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path, preview=False)
+    assert names(tmp_path) == sorted([f"{m}_{i:04d}.png" for m in MAPS for i in (1, 2)] + ["notes.txt"])
+    assert len(r.removed_stale) == 10
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("fmt, tol", [("png8", 1.0 / 255), ("png16", 2e-4), ("exr", 2e-3)])
+def test_formats_round_trip(pair, grid, tmp_path, fmt, tol):
+    a, b = pair
+    settings = MorphSettings(mode="full")
+    bake_mod.bake(a, b, grid, 0.4, tmp_path, fmt=fmt, settings=settings, preview=False)
+    expected = morph_frame(a, b, grid, 0.4, settings)
+    got = load_material(tmp_path, normal_convention="opengl")
+    for m in ("albedo", "roughness", "metallic", "height"):
+        err = np.abs(got.map(m) - np.clip(expected.map(m), 0, 1)).max()
+        assert err <= tol * 1.01 + 1e-6, (m, err)
+    cos = np.clip(np.sum(got.normal * expected.normal, -1), -1, 1)
+    assert np.degrees(np.arccos(cos)).mean() < 0.5
+
+
+def test_cancel_leaves_no_files(pair, grid, tmp_path):
+    a, b = pair
+    (tmp_path / "keep.txt").write_text("x")
+    calls = []
+
+    def progress(f, msg):
+        calls.append(msg)
+        return not msg.startswith("frame 2")  # cancel in the second frame
+
+    with pytest.raises(Cancelled):
+        bake_mod.bake(a, b, grid, [0.0, 0.5, 1.0], tmp_path, progress=progress)
+    assert names(tmp_path) == ["keep.txt"]  # no frame 1, no hidden staging folder
+    assert any(m.startswith("frame 1") for m in calls)
+
+
+def test_error_midway_leaves_no_files(pair, grid, tmp_path):
+    a, b = pair
+    bad = np.full((RES, RES), np.nan, np.float32)
+    with pytest.raises(MatMorpherError, match="alpha map"):
+        bake_mod.bake(a, b, grid, bad, tmp_path)
+    assert names(tmp_path) == []
+
+
+def test_alpha_map_bake(pair, grid, tmp_path):
+    a, b = pair
+    amap = np.tile(np.linspace(0, 1, RES, dtype=np.float32), (RES, 1))
+    r = bake_mod.bake(a, b, grid, amap, tmp_path, preview=True)
+    assert r.alphas == [None]
+    assert (tmp_path / "albedo.png").is_file() and (tmp_path / "preview.png").is_file()
+
+
+def test_bad_inputs(pair, grid, tmp_path):
+    a, b = pair
+    with pytest.raises(MatMorpherError, match="format"):
+        bake_mod.bake(a, b, grid, 0.5, tmp_path, fmt="jpg")
+    small = demo_pair(32)[1]
+    with pytest.raises(MatMorpherError, match="one grid"):
+        bake_mod.bake(a, small, grid, 0.5, tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(MatMorpherError, match="output folder"):
+        bake_mod.bake(a, b, grid, 0.5, blocker / "out")
+    folded = grid.copy()
+    folded[8, 8] = [0.95, 0.95]
+    with pytest.raises(MatMorpherError, match="fold"):
+        bake_mod.bake(a, b, folded, 1.0, tmp_path / "f")
+    assert not (tmp_path / "f").exists() or names(tmp_path / "f") == []
+    with pytest.raises(MatMorpherError, match="frames"):
+        bake_mod.frame_alphas(0)

@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``matmorpher morph`` and ``matmorpher demo`` end to end (SPEC §5b), small sizes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from matmorpher.matmorpher_addon.cli import main
+from matmorpher.matmorpher_addon.commands.demo import save_demo_material
+from matmorpher.matmorpher_addon.image_io import write_image
+from matmorpher.matmorpher_addon.procedural import demo_pair
+
+MAPS = ("albedo", "normal", "roughness", "metallic", "height")
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    root = tmp_path_factory.mktemp("materials")
+    a, b = demo_pair(48)
+    save_demo_material(root / "A", a)
+    save_demo_material(root / "B", b)
+    s = np.linspace(0.0, 1.0, 9)
+    u, v = np.meshgrid(s, s)
+    np.savez(root / "grid.npz", target=np.stack([u + 0.01 * np.sin(2 * np.pi * v), v], -1))
+    return root
+
+
+def one_error_line(err: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("matmorpher: error: ")
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_morph_one_alpha(folders, tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
+               "--alpha", "0.5", "--out", str(out)])
+    assert rc == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted([f"{m}.png" for m in MAPS] + ["preview.png"])
+    assert str(out) in capsys.readouterr().out
+
+
+def test_morph_sequence_with_progress(folders, tmp_path, capsys):
+    out = tmp_path / "seq"
+    rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
+               "--frames", "3", "--mode", "warp", "--color-space", "ycbcr", "--format", "png16",
+               "--resolution", "32", "--out", str(out)])
+    assert rc == 0
+    files = sorted(p.name for p in out.iterdir())
+    assert files == sorted([f"{m}_{i:04d}.png" for m in MAPS for i in (1, 2, 3)] + ["preview.png"])
+    err = capsys.readouterr().err
+    assert "[" in err and "100%" in err  # the text progress bar
+    from matmorpher.matmorpher_addon.image_io import read_image
+
+    img, info = read_image(out / "albedo_0002.png")
+    assert img.shape[:2] == (32, 32)
+
+
+def test_morph_alpha_map_other_size_is_resampled(folders, tmp_path, capsys):
+    amap = tmp_path / "alpha.png"
+    write_image(amap, np.tile(np.linspace(0, 1, 20, dtype=np.float32), (20, 1)), "png8")
+    with pytest.warns(UserWarning, match="resampled"):
+        rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
+                   "--alpha-map", str(amap), "--out", str(tmp_path / "o")])
+    assert rc == 0
+    assert (tmp_path / "o" / "height.png").is_file()
+
+
+def test_morph_without_grid_computes_transport(folders, tmp_path):
+    rc = main(["morph", str(folders / "A"), str(folders / "B"), "--alpha", "1.0", "--resolution", "32",
+               "--out", str(tmp_path / "t")])
+    assert rc == 0
+    assert (tmp_path / "t" / "albedo.png").is_file()
+
+
+def test_bad_inputs_exit_2_one_line(folders, tmp_path, capsys):
+    a, b = str(folders / "A"), str(folders / "B")
+    grid = str(folders / "grid.npz")
+    wrong = tmp_path / "wrong.npz"
+    np.savez(wrong, target=np.zeros((4, 5, 2)))
+    nokey = tmp_path / "nokey.npz"
+    np.savez(nokey, grid=np.zeros((4, 4, 2)))
+    s = np.linspace(0, 1, 5)
+    f = np.stack(np.meshgrid(s, s), -1)
+    f[2, 2] = [0.9, 0.9]
+    folded = tmp_path / "folded.npz"
+    np.savez(folded, target=f)
+    broken_map = tmp_path / "broken.png"
+    broken_map.write_text("not an image")
+    cases = [
+        (["morph", str(tmp_path / "missing"), b, "--grid", grid, "--alpha", "0.5"], "missing"),
+        (["morph", a, b, "--grid", str(tmp_path / "none.npz"), "--alpha", "0.5"], "none.npz"),
+        (["morph", a, b, "--grid", str(wrong), "--alpha", "0.5"], "(N, N, 2)"),
+        (["morph", a, b, "--grid", str(nokey), "--alpha", "0.5"], "target"),
+        (["morph", a, b, "--grid", str(folded), "--alpha", "0.5"], "folds"),
+        (["morph", a, b, "--grid", grid, "--alpha-map", str(tmp_path / "nomap.png")], "nomap.png"),
+        (["morph", a, b, "--grid", grid, "--alpha-map", str(broken_map)], "broken.png"),
+        (["morph", a, b, "--grid", grid, "--frames", "0"], "--frames"),
+    ]
+    for argv, needle in cases:
+        out = tmp_path / "out_bad"
+        rc = main(argv + ["--out", str(out)])
+        captured = capsys.readouterr()
+        assert rc == 2, (argv, captured.err)
+        assert needle in one_error_line(captured.err), (argv, captured.err)
+        assert not out.exists() or not any(out.iterdir()), argv
+
+
+def test_alpha_outside_range_warns(folders, tmp_path, capsys):
+    with pytest.warns(UserWarning, match="clamped"):
+        rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
+                   "--alpha", "1.5", "--out", str(tmp_path / "w")])
+    assert rc == 0
+
+
+def test_demo_small(tmp_path, capsys):
+    out = tmp_path / "demo"
+    rc = main(["demo", "--out", str(out), "--resolution", "48", "--frames", "3"])
+    assert rc == 0
+    for name in ("hex_tiles", "wood_planks"):
+        assert sorted(p.name for p in (out / "materials" / name).iterdir()) == sorted(f"{m}.png" for m in MAPS)
+    assert (out / "grid.npz").is_file()
+    assert (out / "morph" / "preview.png").is_file()
+    assert (out / "morph" / "albedo_0003.png").is_file()
+    text = capsys.readouterr().out
+    assert str(out / "morph") in text and "matmorpher morph" in text
