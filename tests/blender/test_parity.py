@@ -1,0 +1,272 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Parity: the traced node group, baked by Cycles, against the NumPy backend (SPEC §7).
+
+Both backends run the same ``shaders`` program (``morph_uv``: the fixed-point
+inverse on the UV map) on the same images of a real shared pair, downsampled to
+128 px, with a smooth non-identity transport grid. Cycles bakes each group output
+through an Emission shader on a 1 × 1 plane (UV unit = world unit) into a float
+Non-Color image; the NumPy backend evaluates at the texel centres.
+
+Tolerances (issue 7): mean error ≤ 2/255 on albedo, roughness, metallic, height;
+mean normal angle ≤ 2°. The bake jitters its sample positions inside each texel
+(16 samples average that out); the coarse normal is a 3×3 Sobel on the NumPy side
+and an analytic Bump derivative on the node side (shaders/ops.py), the main
+difference on sharp height edges.
+
+The second test measures the fixed-point node path (what "apply to selected" gives
+UV-mapped objects) against the NumPy morph with the *exact* rasterised inverse.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from matmorpher.matmorpher_addon import histogram_blend, inverse_warp, normal_details  # noqa: E402
+from matmorpher.matmorpher_addon.coords import texel_centres_uv  # noqa: E402
+from matmorpher.matmorpher_addon.material_io import load_pair  # noqa: E402
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, evaluate  # noqa: E402
+from matmorpher.node_groups import morph_group  # noqa: E402
+from matmorpher.node_groups.builder import ensure_float_image, image_pixels  # noqa: E402
+from matmorpher.shaders import morph_programs as programs  # noqa: E402
+
+pytestmark = pytest.mark.blender
+
+RES = 128
+OUTPUTS = {"albedo": "Albedo", "roughness": "Roughness", "metallic": "Metallic", "height": "Height",
+           "normal": "Normal Color"}
+PAIR = ("paving_stones_130", "metal_plates_006")
+
+
+def smooth_grid(n: int = 17, amp: float = 0.04) -> np.ndarray:
+    """A periodic, fold-free, non-identity transport grid target[l, k] = f(v_kl)."""
+    t = np.linspace(0.0, 1.0, n)
+    u, v = np.meshgrid(t, t)  # u along k (columns), v along l (rows)
+    fu = u + amp * np.sin(2 * np.pi * v) * np.sin(np.pi * u) ** 2
+    fv = v + amp * np.sin(2 * np.pi * u) * np.sin(np.pi * v) ** 2
+    return np.stack([fu, fv], axis=-1)
+
+
+def program_images(a, b, target, config: programs.MorphConfig, alpha_map=None):
+    """The op protocol's images and tables for (a, b, target): engine arrays."""
+    H, W = a.shape
+    images, luts = {}, {}
+    factors = {}
+    for name, m in (("A", a), ("B", b)):
+        images[f"{name}.rmh"] = np.stack([m.roughness, m.metallic, m.height], -1)
+        images[f"{name}.albedo"] = m.albedo
+        images[f"{name}.normal"] = m.normal
+        det = normal_details.compute_details(m.height, m.normal, wrap=config.wrap)
+        images[f"{name}.detail"] = det.detail
+        factors[name] = det.factor.factor
+        g = histogram_blend.gaussianise(m.albedo, config.color_space)
+        images[f"{name}.gauss_{config.color_space}"] = g.gauss
+        luts[f"{name}.lut_{config.color_space}"] = g.lut
+    luts["T"] = histogram_blend.t_table()
+    uv = texel_centres_uv(H, W)
+    d = inverse_warp.evaluate_grid(target, uv) - uv
+    images["warp"] = np.concatenate([d, np.zeros((H, W, 1))], -1).astype(np.float32)
+    if alpha_map is not None:
+        images["alpha"] = np.repeat(alpha_map[..., None], 3, -1).astype(np.float32)
+    return images, luts, factors
+
+
+def blender_images(images, luts):
+    out = {k: ensure_float_image(f"mm test {k}", v) for k, v in images.items()}
+    for k, t in luts.items():
+        t = t if t.ndim == 2 else t[:, None]
+        out[k] = ensure_float_image(f"mm test {k}", t[None])
+    return out
+
+
+class Baker:
+    """A 1 × 1 plane whose material emits one group output, baked by Cycles."""
+
+    def __init__(self, group):
+        bpy.ops.mesh.primitive_plane_add(size=1.0)
+        self.obj = bpy.context.object
+        mat = bpy.data.materials.new("mm parity bake")
+        self.obj.data.materials.append(mat)
+        nt = mat.node_tree
+        nt.nodes.clear()
+        self.group = nt.nodes.new("ShaderNodeGroup")
+        self.group.node_tree = group
+        self.emit = nt.nodes.new("ShaderNodeEmission")
+        out = nt.nodes.new("ShaderNodeOutputMaterial")
+        nt.links.new(self.emit.outputs[0], out.inputs["Surface"])
+        self.tex = nt.nodes.new("ShaderNodeTexImage")
+        nt.nodes.active = self.tex
+        self.nt = nt
+        self.targets = {}
+        scene = bpy.context.scene
+        scene.render.engine = "CYCLES"
+        scene.cycles.device = "CPU"
+
+    def bake(self, output: str, alpha: float, res: int, samples: int) -> np.ndarray:
+        if res not in self.targets:
+            img = bpy.data.images.new(f"mm parity target {res}", res, res, float_buffer=True)
+            img.colorspace_settings.name = "Non-Color"
+            self.targets[res] = img
+        self.tex.image = self.targets[res]
+        bpy.context.scene.cycles.samples = samples
+        self.group.inputs["Alpha"].default_value = alpha
+        self.nt.links.new(self.group.outputs[output], self.emit.inputs["Color"])
+        bpy.ops.object.bake(type="EMIT", margin=0)
+        return image_pixels(self.targets[res])[..., :3]
+
+
+class DerivativeOps(NumpyOps):
+    """NumPy backend whose ``height_normal`` is the exact derivative of the program's height.
+
+    The Bump node differentiates the (bilinearly interpolated, warped) height
+    analytically; the NumPy backend's Sobel is a discrete approximation of the same
+    gradient (shaders/ops.py). To hold the node *program* to the NumPy *program*,
+    this backend records the height the program passes to ``height_normal`` at
+    q ± ε (central differences, ε = 0.1 output texel) and returns
+    normalize(−8/W_m·∂h/∂u, −8/H_m·∂h/∂v, factor).
+    """
+
+    coarse = None
+    record = None
+
+    def height_normal(self, height, factor, wrap=True):
+        if self.record is not None:
+            self.record.append((np.array(height), factor))
+            z = np.zeros(np.shape(height) + (3,), np.float32)
+            z[..., 2] = 1.0
+            return z
+        return self.coarse
+
+
+def reference_derivative(program, images, luts, alpha, out_res, material_res):
+    ops = DerivativeOps(images, luts, material_shape=(material_res, material_res))
+    q = texel_centres_uv(out_res, out_res)
+    eps = 0.1 / out_res
+    heights = []
+    for d in ((eps, 0.0), (-eps, 0.0), (0.0, eps), (0.0, -eps)):
+        ops.record = []
+        evaluate(program, ops, {"q": q + np.array(d), "a": alpha}, (out_res, out_res), tile_rows=out_res)
+        (h, factor), = ops.record
+        heights.append(h)
+    dhu = (heights[0] - heights[1]) / (2 * eps)
+    dhv = (heights[2] - heights[3]) / (2 * eps)
+    n = np.stack([-8.0 / material_res * dhu, -8.0 / material_res * dhv, np.full_like(dhu, factor)], -1)
+    ops.coarse = (n / np.linalg.norm(n, axis=-1, keepdims=True)).astype(np.float32)
+    ops.record = None
+    return evaluate(program, ops, {"q": q, "a": alpha}, (out_res, out_res), tile_rows=out_res)
+
+
+def decode_normal(c: np.ndarray) -> np.ndarray:
+    n = c * 2.0 - 1.0
+    return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+
+
+def errors(baked: dict, ref: dict) -> dict[str, float]:
+    """Mean absolute error (×255) per scalar/colour map, mean angle (degrees) for normals."""
+    e = {}
+    for k, got in baked.items():
+        if k == "normal":
+            e[k] = float(np.mean(normal_details.angle_deg(decode_normal(got), ref[k])))
+        else:
+            r = ref[k]
+            got = got if r.ndim == 3 else got[..., 0]
+            e[k] = float(np.mean(np.abs(got - r)) * 255.0)
+    return e
+
+
+@pytest.fixture
+def empty_scene():
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    yield
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+
+
+@pytest.fixture(scope="module")
+def pair(materials_root):
+    for name in PAIR:
+        if not (materials_root / name).is_dir():
+            pytest.skip(f"shared set {name} missing")
+    return load_pair(materials_root / PAIR[0], materials_root / PAIR[1], resolution=RES)
+
+
+def run_both(a, b, target, config, alphas, alpha_map=None):
+    """Bake every output at each α; NumPy references: Sobel backend and derivative backend.
+
+    Maps are compared at the materials' resolution (16 samples per texel average the
+    bake's sample jitter). Normals are baked at twice that resolution, where every
+    output texel lies inside one bilinear cell of the height, against
+    :class:`DerivativeOps` at the same texels; the Sobel backend's normal is
+    compared at the materials' resolution and only reported (it differs by the
+    discrete-vs-analytic gradient, not by the program).
+    """
+    images, luts, factors = program_images(a, b, target, config, alpha_map)
+    config = programs.MorphConfig(**{**config.__dict__, "height_factor_a": factors["A"],
+                                     "height_factor_b": factors["B"]})
+    group = morph_group.ensure_morph_group("MM parity", blender_images(images, luts), config, path="uv",
+                                           material_size=(RES, RES))
+    baker = Baker(group)
+    ops = NumpyOps(images, luts, material_shape=(RES, RES))
+    q = texel_centres_uv(RES, RES)
+
+    def program(o, q, a):
+        return programs.morph_uv(o, q, a, config)
+    results = {}
+    for alpha in alphas:
+        ref = evaluate(program, ops, {"q": q, "a": alpha}, (RES, RES))
+        baked = {k: baker.bake(out, alpha, RES, 16) for k, out in OUTPUTS.items()}
+        e = errors(baked, ref)
+        e["normal_vs_sobel"] = e.pop("normal")
+        ref2 = reference_derivative(program, images, luts, alpha, 2 * RES, RES)
+        n2 = baker.bake("Normal Color", alpha, 2 * RES, 4)
+        e["normal"] = errors({"normal": n2}, ref2)["normal"]
+        results[alpha] = (e, baked, ref)
+    return results, images, luts, config
+
+
+def test_parity_real_pair_alpha_values_and_map(empty_scene, pair):
+    a, b = pair
+    target = smooth_grid()
+    cfg = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=8)
+    res, *_ = run_both(a, b, target, cfg, (0.0, 0.5, 1.0))
+    report = {alpha: r[0] for alpha, r in res.items()}
+    # spatially varying α over A's domain, read from the "alpha" image
+    uv = texel_centres_uv(RES, RES)
+    amap = (0.5 + 0.45 * np.sin(2 * np.pi * uv[..., 0]) * np.cos(2 * np.pi * uv[..., 1])).astype(np.float32)
+    cfg_map = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=8,
+                                   alpha_source="image")
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    res_map, *_ = run_both(a, b, target, cfg_map, (0.5,), alpha_map=amap)
+    report["map"] = res_map[0.5][0]
+    print("\nparity errors (maps: mean |err| x255; normals: mean degrees):")
+    for case, e in report.items():
+        print(f"  alpha={case}: " + ", ".join(f"{k} {v:.3f}" for k, v in e.items()))
+    for case, e in report.items():
+        for k in ("albedo", "roughness", "metallic", "height", "normal"):
+            assert e[k] <= 2.0, f"{k} at alpha={case}: {e[k]:.3f} > 2"
+        # documented difference of the op definitions (Sobel vs analytic gradient)
+        assert e["normal_vs_sobel"] <= 10.0
+    # the metric can fail: the α = 0.5 albedo is far from the α = 0 one
+    assert np.mean(np.abs(res[0.5][1]["albedo"] - res[0.0][1]["albedo"])) * 255 > 5
+    assert np.mean(np.abs(res_map[0.5][1]["albedo"] - res[0.5][1]["albedo"])) * 255 > 1
+
+
+def test_fixed_point_node_path_vs_rasterised_numpy(empty_scene, pair):
+    a, b = pair
+    target = smooth_grid()
+    cfg = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=16)
+    alpha = 1.0  # the largest displacement
+    res, images, luts, cfg = run_both(a, b, target, cfg, (alpha,))
+    _, baked, _ = res[alpha]
+    p1 = inverse_warp.rasterized_inverse(target, alpha, (RES, RES), wrap=True)
+    p2 = inverse_warp.evaluate_grid(target, p1)
+    ops = NumpyOps(images, luts, material_shape=(RES, RES))
+    exact = evaluate(lambda o, p1, p2, a: programs.morph_texel(o, p1, p2, a, cfg), ops,
+                     {"p1": p1, "p2": p2, "a": alpha}, (RES, RES))
+    e = errors(baked, exact)
+    print("\nfixed-point node path (16 iterations) vs rasterised NumPy, alpha=1:",
+          ", ".join(f"{k} {v:.3f}" for k, v in e.items()))
+    for k in ("albedo", "roughness", "metallic", "height"):
+        assert e[k] <= 2.0, (k, e[k])
+    assert e["normal"] <= 10.0
