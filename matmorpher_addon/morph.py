@@ -1,0 +1,439 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""One morph frame M_α of two materials along a transport grid (paper §5.3, SPEC §4.5). Uses no bpy.
+
+:func:`precompute` prepares what each material needs once (SPEC §4.3–4.4): the
+gaussianised albedo and its inverse-CDF table (:mod:`.histogram_blend`), the
+height factor and the RNM detail map (:mod:`.normal_details`), packed into the
+images the ``shaders`` programs sample (``X.rmh``, ``X.detail``, ``X.gauss_*``).
+:func:`morph_frame` then evaluates :func:`shaders.morph_programs.morph_texel` over
+every output texel q with the NumPy backend: p₁ = f_S⁻¹(q) from
+:mod:`.inverse_warp` (rasterised, or the fixed-point iteration), α = α_S(p₁),
+p₂ = f(p₁) — the same programs the Blender node groups are traced from.
+
+Modes: ``linear`` (per-texel lerp, no warp), ``warp`` (transport, plain blends),
+``full`` (transport + histogram-aware albedo + squared roughness + normal
+reorientation).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..shaders import morph_programs as programs
+from ..shaders.ops import LUT_SIZE
+from . import histogram_blend, normal_details
+from .coords import texel_centres_uv
+from .errors import Cancelled, MatMorpherError
+from .material import Material, MaterialInfo
+from .numpy_backend import NumpyOps, evaluate
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MorphSettings", "MaterialPrecomputation", "precompute", "morph_frame", "program_inputs",
+           "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image"]
+
+F32 = np.float32
+Progress = Callable[[float, str], "bool | None"]
+
+MODES = programs.MODES
+COLOR_SPACES = programs.COLOR_SPACES
+INVERSES = ("raster", "fixed_point")
+
+
+@dataclass
+class MorphSettings:
+    """How a frame is morphed (SPEC §4.5, §5b ``morph``)."""
+
+    mode: str = "full"
+    """"full" | "warp" | "linear"."""
+    color_space: str = "rgb"
+    """"rgb" | "ycbcr": where the histogram-aware albedo blend runs."""
+    inverse: str = "raster"
+    """"raster" (exact f_S⁻¹, the bake default) | "fixed_point" (what the Blender UV path uses)."""
+    wrap: bool = True
+    """The materials tile: Repeat sampling, wrap-around Sobel, the grid's shifted copies."""
+    fixed_point_iterations: int = 16
+    tile_rows: int = 128
+    """Rows per tile of the NumPy evaluation (memory/cache trade-off, no effect on results)."""
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise MatMorpherError(f"morph mode {self.mode!r} is not one of {', '.join(MODES)}; pick one of them")
+        if self.color_space not in COLOR_SPACES:
+            raise MatMorpherError(f"colour space {self.color_space!r} is not one of {', '.join(COLOR_SPACES)}")
+        if self.inverse not in INVERSES:
+            raise MatMorpherError(f"inverse warp {self.inverse!r} is not one of {', '.join(INVERSES)}")
+        if int(self.fixed_point_iterations) < 0:
+            raise MatMorpherError("fixed_point_iterations must be 0 or more")
+        if int(self.tile_rows) < 1:
+            raise MatMorpherError("tile_rows must be 1 or more")
+
+
+@dataclass
+class MaterialPrecomputation:
+    """Everything the programs read of one material (cache it per material).
+
+    The ``full``-mode images live in one (H, W, 9) array per colour space —
+    channels 0–2 ``rmh`` (roughness, metallic, height), 3–5 ``detail``, 6–8
+    ``gauss_<cs>`` — so the NumPy backend gathers all three with one fetch; the
+    ``linear``/``warp`` images (rmh, albedo, normal) are packed on first use.
+    """
+
+    name: str
+    shape: tuple[int, int]
+    wrap: bool
+    height_factor: normal_details.HeightFactorResult
+    gaussianisation: dict[str, histogram_blend.Gaussianisation]
+    """colour space -> gaussianised albedo and inverse-CDF tables."""
+    banks: dict[str, np.ndarray]
+    """"full_rgb" / "full_ycbcr" / "plain" -> packed (H, W, 9) float32 images."""
+    time_s: dict[str, float] = field(default_factory=dict)
+    """seconds per stage: "gaussianise_<cs>", "details", "pack"."""
+    warnings: list[str] = field(default_factory=list)
+    _material: Material | None = field(default=None, repr=False)
+
+    # views into the packed arrays --------------------------------------------------
+    @property
+    def rmh(self) -> np.ndarray:
+        return next(iter(self.banks.values()))[..., 0:3]
+
+    @property
+    def detail(self) -> np.ndarray:
+        return self._full_any()[..., 3:6]
+
+    def _full_any(self) -> np.ndarray:
+        for cs in COLOR_SPACES:
+            if f"full_{cs}" in self.banks:
+                return self.banks[f"full_{cs}"]
+        raise KeyError("no full-mode images")
+
+    def gauss(self, color_space: str = "rgb") -> histogram_blend.Gaussianisation:
+        """The gaussianisation in ``color_space``, computed and packed on first use."""
+        self._ensure_full(color_space)
+        return self.gaussianisation[color_space]
+
+    def _ensure_full(self, color_space: str) -> np.ndarray:
+        key = f"full_{color_space}"
+        if key not in self.banks:
+            if self._material is None:
+                raise MatMorpherError(f"precomputation of {self.name!r} has no {color_space} albedo; "
+                                      f"recompute it with color_spaces including {color_space!r}")
+            t0 = time.perf_counter()
+            g = histogram_blend.gaussianise(self._material.albedo, color_space)
+            self.gaussianisation[color_space] = g
+            self.time_s[f"gaussianise_{color_space}"] = g.time_s
+            src = self._full_any()
+            bank = np.empty(src.shape, F32)
+            bank[..., :6] = src[..., :6]
+            bank[..., 6:9] = g.gauss
+            g.gauss = bank[..., 6:9]
+            self.banks[key] = bank
+            self.time_s["pack"] = self.time_s.get("pack", 0.0) + time.perf_counter() - t0 - g.time_s
+        return self.banks[key]
+
+    def _ensure_plain(self) -> np.ndarray:
+        if "plain" not in self.banks:
+            if self._material is None:
+                raise MatMorpherError(f"precomputation of {self.name!r} lacks its material's albedo and normal")
+            m = self._material
+            bank = np.empty(self.shape + (9,), F32)
+            bank[..., 0:3] = self.rmh
+            bank[..., 3:6] = m.albedo
+            bank[..., 6:9] = m.normal
+            self.banks["plain"] = bank
+        return self.banks["plain"]
+
+    def images(self, prefix: str, config: programs.MorphConfig) -> dict[str, np.ndarray]:
+        """The ``prefix.*`` images (views into the packed arrays) the programs of ``config`` sample."""
+        if config.mode == "full":
+            bank = self._ensure_full(config.color_space)
+            return {f"{prefix}.rmh": bank[..., 0:3], f"{prefix}.detail": bank[..., 3:6],
+                    f"{prefix}.gauss_{config.color_space}": bank[..., 6:9]}
+        bank = self._ensure_plain()
+        return {f"{prefix}.rmh": bank[..., 0:3], f"{prefix}.albedo": bank[..., 3:6],
+                f"{prefix}.normal": bank[..., 6:9]}
+
+    def luts(self, prefix: str, config: programs.MorphConfig) -> dict[str, np.ndarray]:
+        """The ``prefix.lut_*`` table (4096, 3) of ``config`` (none outside ``full``)."""
+        if config.mode != "full":
+            return {}
+        return {f"{prefix}.lut_{config.color_space}": self.gauss(config.color_space).lut}
+
+
+def precompute(m: Material, *, color_spaces: tuple[str, ...] = ("rgb",), wrap: bool = True,
+               progress: Progress | None = None) -> MaterialPrecomputation:
+    """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (SPEC §4.3–4.4).
+
+    Other colour spaces are computed on first use (:meth:`MaterialPrecomputation.gauss`).
+    ``progress(fraction, message)`` returning False raises :class:`Cancelled`.
+    """
+    m.validate()
+    if not color_spaces:
+        raise MatMorpherError("precompute needs at least one colour space ('rgb' or 'ycbcr')")
+    for cs in color_spaces:
+        if cs not in COLOR_SPACES:
+            raise MatMorpherError(f"colour space {cs!r} is not one of {', '.join(COLOR_SPACES)}")
+
+    def step(f, msg):
+        if progress is not None and progress(f, msg) is False:
+            raise Cancelled(f"precomputation of {m.info.name or 'material'} cancelled")
+
+    H, W = m.shape
+    times: dict[str, float] = {}
+    step(0.0, "height factor and normal details")
+    bank = np.empty((H, W, 9), F32)
+    bank[..., 0] = m.roughness
+    bank[..., 1] = m.metallic
+    bank[..., 2] = m.height
+    det = normal_details.compute_details(m.height, m.normal, wrap=wrap)
+    bank[..., 3:6] = det.detail
+    times["details"] = det.time_s
+    step(0.5, "gaussianising the albedo")
+    first = color_spaces[0]
+    g = histogram_blend.gaussianise(m.albedo, first)
+    bank[..., 6:9] = g.gauss
+    g.gauss = bank[..., 6:9]
+    times[f"gaussianise_{first}"] = g.time_s
+    pre = MaterialPrecomputation(name=m.info.name, shape=(H, W), wrap=wrap, height_factor=det.factor,
+                                 gaussianisation={first: g}, banks={f"full_{first}": bank}, time_s=times,
+                                 warnings=list(det.factor.warnings), _material=m)
+    for w in det.factor.warnings:
+        warnings.warn(f"{m.info.name or 'material'}: {w}", stacklevel=2)
+    for cs in color_spaces[1:]:
+        pre.gauss(cs)
+    step(1.0, "precomputed")
+    log.info("precompute %s %dx%d: height factor %.4g (%.2f° mean), %s", m.info.name, W, H,
+             det.factor.factor, det.factor.mean_angle_deg, {k: round(v, 3) for k, v in times.items()})
+    return pre
+
+
+def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float | np.ndarray:
+    """α as a float in [0, 1] or an (H, W) float32 map on the working grid.
+
+    Out-of-range values are clamped and a map of another size is resampled
+    (anti-aliased), each with a warning; NaN/Inf and maps that are not greyscale
+    images raise :class:`MatMorpherError`.
+    """
+    if np.ndim(alpha) == 0:
+        try:
+            a = float(alpha)
+        except (TypeError, ValueError):
+            raise MatMorpherError(f"alpha = {alpha!r}: use a number in [0, 1] or a greyscale map") from None
+        if not np.isfinite(a):
+            raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
+        if a < 0.0 or a > 1.0:
+            warnings.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
+        return min(max(a, 0.0), 1.0)
+    m = np.asarray(alpha, dtype=F32)
+    if m.ndim == 3 and m.shape[2] in (1, 2, 3, 4):
+        m = m[..., 0]
+    if m.ndim != 2 or min(m.shape) < 1:
+        raise MatMorpherError(f"alpha map: expected a greyscale image (H, W), got shape {np.shape(alpha)}")
+    if not np.all(np.isfinite(m)):
+        raise MatMorpherError("alpha map: contains NaN or infinite values; repaint or re-export it")
+    if m.shape != tuple(shape):
+        from .material_io import resample_image
+
+        warnings.warn(f"alpha map is {m.shape[1]}x{m.shape[0]}, the materials {shape[1]}x{shape[0]}; "
+                      f"resampled to the materials' size", stacklevel=3)
+        m = resample_image(m, tuple(shape), wrap=wrap)
+    lo, hi = float(m.min()), float(m.max())
+    if lo < 0.0 or hi > 1.0:
+        warnings.warn(f"alpha map values range over [{lo:g}, {hi:g}], outside [0, 1]; clamped", stacklevel=3)
+        m = np.clip(m, F32(0), F32(1))
+    return np.ascontiguousarray(m, F32)
+
+
+def _inverse_warp():
+    """The inverse-warp module (the warp colleague's); ``None`` if it cannot be imported."""
+    try:
+        from . import inverse_warp
+    except ImportError:  # pragma: no cover - only before inverse_warp.py existed
+        return None
+    return inverse_warp
+
+
+def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """f(uv) interpolated linearly on the triangles the rasteriser draws, (..., 2) float32.
+
+    ``inverse_warp`` splits grid cell (l, k) along its v00–v11 diagonal; p₂ = f(p₁)
+    must use the same interpolant as the rasterised p₁ = f_S⁻¹(q), or α = 1 would not
+    return B exactly (bilinear and triangulated f differ by up to ~0.1 texel on a
+    coarse grid). ``uv`` is clamped to [0, 1].
+    """
+    t = np.asarray(target, F32)
+    n = t.shape[0]
+    uv = np.asarray(uv, F32)
+    s = np.clip(uv[..., 0], F32(0), F32(1)) * F32(n - 1)
+    r = np.clip(uv[..., 1], F32(0), F32(1)) * F32(n - 1)
+    k0 = np.minimum(s.astype(np.int32), n - 2)
+    l0 = np.minimum(r.astype(np.int32), n - 2)
+    fs = (s - k0)[..., None]
+    fr = (r - l0)[..., None]
+    flat = t.reshape(-1, 2)
+    i00 = l0 * n + k0
+    v00 = flat[i00]
+    v11 = flat[i00 + n + 1]
+    lower = fs >= fr  # triangle (v00, v10, v11): below the diagonal
+    # lower: v00 + fs (v10 - v00) + fr (v11 - v10); upper: v00 + fr (v01 - v00) + fs (v11 - v01)
+    side = np.where(lower, flat[i00 + 1], flat[i00 + n])
+    a1 = np.where(lower, fs, fr)
+    a2 = np.where(lower, fr, fs)
+    return (v00 + a1 * (side - v00) + a2 * (v11 - side)).astype(F32, copy=False)
+
+
+def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``, (H, W, 3) float32.
+
+    Textures store the displacement, not the absolute position (SPEC §4.5).
+    """
+    iw = _inverse_warp()
+    uv = texel_centres_uv(*shape).astype(F32)
+    out = np.zeros(tuple(shape) + (3,), F32)
+    out[..., :2] = iw.evaluate_grid(target, uv) - uv
+    return out
+
+
+def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, config: programs.MorphConfig,
+                   *, target: np.ndarray | None = None, alpha_map: np.ndarray | None = None,
+                   ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], programs.MorphConfig]:
+    """Images, lookup tables and the config (with the height factors) for the ``shaders`` programs.
+
+    One source for both backends: the NumPy bake uses it, and the Blender node
+    groups pack the same arrays as float images. ``target`` adds the ``warp``
+    displacement image (modes other than ``linear``), ``alpha_map`` the ``alpha``
+    image (its value in all three channels).
+    """
+    config = programs.MorphConfig(**{**config.__dict__, "height_factor_a": pre_a.height_factor.factor,
+                                     "height_factor_b": pre_b.height_factor.factor})
+    images = {**pre_a.images("A", config), **pre_b.images("B", config)}
+    luts = {**pre_a.luts("A", config), **pre_b.luts("B", config)}
+    if config.mode == "full":
+        luts["T"] = histogram_blend.t_table(LUT_SIZE)
+    if target is not None and config.mode != "linear":
+        images["warp"] = displacement_image(target, pre_a.shape)
+    if alpha_map is not None:
+        images["alpha"] = np.repeat(np.asarray(alpha_map, F32)[..., None], 3, axis=2)
+    return images, luts, config
+
+
+@dataclass
+class FrameReport:
+    """Timings of the last :func:`morph_frame` call (seconds), for benchmarks and logs."""
+
+    inverse_s: float = 0.0
+    warp_s: float = 0.0
+    shade_s: float = 0.0
+    total_s: float = 0.0
+
+
+last_report = FrameReport()
+
+
+def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: MorphSettings | None = None,
+                pre_a: MaterialPrecomputation | None = None, pre_b: MaterialPrecomputation | None = None,
+                *, progress: Progress | None = None) -> Material:
+    """The morph M_α of ``a`` into ``b`` along ``target`` (paper §5.3).
+
+    Parameters
+    ----------
+    a, b : materials on the same texel grid (``material_io.load_pair``).
+    target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N−1), l/(N−1))``.
+    alpha : float or (H, W) α_S map over A's domain. Outside [0, 1]: clamped with a
+        warning; a map of another size: resampled with a warning.
+    settings : :class:`MorphSettings`.
+    pre_a, pre_b : :func:`precompute` results (computed here when None or stale).
+
+    Returns
+    -------
+    Material on the same grid: albedo sRGB-encoded in [0, 1], unit OpenGL normals,
+    roughness/metallic/height, float32.
+
+    Raises
+    ------
+    MatMorpherError
+        Different grids, a bad α, a folded grid, a bad setting.
+    """
+    t_start = time.perf_counter()
+    settings = settings if settings is not None else MorphSettings()
+    a.validate()
+    b.validate()
+    if a.shape != b.shape:
+        raise MatMorpherError(f"materials {a.info.name or 'A'} ({a.resolution[0]}x{a.resolution[1]}) and "
+                              f"{b.info.name or 'B'} ({b.resolution[0]}x{b.resolution[1]}) are on different grids; "
+                              f"load them with material_io.load_pair to resample both to one")
+    shape = a.shape
+    H, W = shape
+    alpha = prepare_alpha(alpha, shape, wrap=settings.wrap)
+    is_map = np.ndim(alpha) == 2
+    pres = []
+    for m, pre in ((a, pre_a), (b, pre_b)):
+        if pre is None or pre.shape != shape or pre.wrap != settings.wrap:
+            if pre is not None:
+                log.info("precomputation of %s does not match the frame (grid or wrap); recomputing", m.info.name)
+            pre = precompute(m, color_spaces=(settings.color_space,), wrap=settings.wrap)
+        pres.append(pre)
+    pre_a, pre_b = pres
+    if progress is not None and progress(0.05, "inverse warp") is False:
+        raise Cancelled("morph cancelled")
+
+    report = FrameReport()
+    t0 = time.perf_counter()
+    if settings.mode == "linear":
+        p1 = texel_centres_uv(H, W).astype(F32)
+        p2 = p1
+    else:
+        iw = _inverse_warp()
+        if iw is None:  # pragma: no cover
+            raise MatMorpherError("the inverse warp module is missing; reinstall MatMorpher")
+        if settings.inverse == "raster":
+            p1 = iw.rasterized_inverse(target, alpha, shape, wrap=settings.wrap)
+        else:
+            p1 = iw.fixed_point_inverse(target, alpha, shape, iterations=settings.fixed_point_iterations,
+                                        wrap=settings.wrap)
+        report.inverse_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        p1 = np.asarray(p1, F32)
+        # p2 with the interpolant the inverse inverted: triangles for the rasteriser,
+        # bilinear for the fixed point (so α = 1 returns B exactly in both)
+        p2 = evaluate_grid_triangulated(target, p1) if settings.inverse == "raster" else iw.evaluate_grid(target, p1)
+        report.warp_s = time.perf_counter() - t1
+
+    config = programs.MorphConfig(mode=settings.mode, color_space=settings.color_space, wrap=settings.wrap,
+                                  alpha_source="image" if is_map else "value",
+                                  fixed_point_iterations=settings.fixed_point_iterations)
+    images, luts, config = program_inputs(pre_a, pre_b, config)
+    if is_map:
+        images["alpha"] = alpha  # (H, W): the backend reads it as R (no 3-channel copy)
+    ops = NumpyOps(images, luts, material_shape=shape)
+
+    def program(o, p1, p2):
+        al = programs.alpha_at(o, p1, alpha if not is_map else None, config)
+        return programs.morph_texel(o, p1, p2, al, config)
+
+    def sub_progress(f, msg):
+        if progress is not None:
+            return progress(0.1 + 0.9 * f, msg)
+        return None
+
+    t2 = time.perf_counter()
+    out = evaluate(program, ops, {"p1": p1, "p2": p2}, shape, wrap=settings.wrap,
+                   tile_rows=settings.tile_rows, progress=sub_progress if progress is not None else None)
+    report.shade_s = time.perf_counter() - t2
+    report.total_s = time.perf_counter() - t_start
+    last_report.__dict__.update(report.__dict__)
+    a_desc = "map" if is_map else f"{alpha:.4g}"
+    info = MaterialInfo(name=f"{a.info.name or 'A'}→{b.info.name or 'B'} α={a_desc} ({settings.mode})",
+                        bit_depth={k: "float" for k in ("albedo", "normal", "roughness", "metallic", "height")},
+                        warnings=list(pre_a.warnings) + list(pre_b.warnings))
+    res = Material(albedo=out["albedo"], normal=out["normal"], roughness=out["roughness"],
+                   metallic=out["metallic"], height=out["height"], info=info)
+    log.info("morph frame %dx%d %s: inverse %.3f s, warp %.3f s, shade %.3f s", W, H, settings.mode,
+             report.inverse_s, report.warp_s, report.shade_s)
+    return res

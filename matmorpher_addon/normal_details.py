@@ -1,0 +1,294 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Coarse normals from height, the height factor, and RNM detail maps (paper §5.2.1–5.2.2). Uses no bpy.
+
+- **Coarse normal** (FORMULAS.md "Normals"): n^h(h) = normalize(−S_x H, −S_y H, h)
+  with the 3×3 Sobel filters, wrap-around borders for tileable maps (else the edge
+  texel repeated), and y pointing *up* (OpenGL) although arrays store row 0 at the
+  top: ``S_y = Σ w·(H[row−1] − H[row+1])``. S_x, S_y are 8× the per-texel
+  derivatives.
+- **Height factor** h (paper §5.2.1): argmin_h Σ arccos(n^h(h)·n). The objective is
+  convex in practice, so instead of the authors' 128 brute-force maps a bounded
+  Brent search (``scipy.optimize.minimize_scalar``) over log h runs on a
+  block-averaged copy (≤ ``max_size`` px): downsampling by k multiplies Sobel
+  gradients by k, so h_full = h_down / k.
+- **Details** (Reoriented Normal Mapping, Barré-Brisebois & Hill 2012):
+  getDetails(b, n) = R_b⁻¹·n, addDetails(b, d) = R_b·d, R_b the shortest-arc
+  rotation z → b; the two round-trip exactly (FORMULAS.md). The arithmetic is the
+  same as ``shaders.morph_programs.add_details``/``get_details`` (tests hold them
+  together), fused here for speed.
+
+All work is float32, in bands of rows (cache-sized), O(pixels).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "sobel_gradients", "coarse_normal", "coarse_normal_rows", "get_details", "add_details",
+    "HeightFactorResult", "height_factor", "DetailResult", "compute_details", "angle_deg",
+]
+
+F32 = np.float32
+_CHUNK = 128
+
+#: Search range of the height factor at full resolution (SPEC §4.4: h ∈ (0, 1]).
+FACTOR_MIN = 1e-4
+FACTOR_MAX = 1.0
+
+
+def _pad_cols(rows: np.ndarray, wrap: bool) -> np.ndarray:
+    """(h, w) -> (h, w + 2) with one column each side (wrapped or repeated)."""
+    h, w = rows.shape
+    p = np.empty((h, w + 2), F32)
+    p[:, 1:-1] = rows
+    if wrap:
+        p[:, 0] = rows[:, -1]
+        p[:, -1] = rows[:, 0]
+    else:
+        p[:, 0] = rows[:, 0]
+        p[:, -1] = rows[:, -1]
+    return p
+
+
+def _sobel_rows(ext: np.ndarray, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Sobel (S_x, S_y up) of the interior rows of ``ext`` (h + 2 rows; first/last are halo)."""
+    p = _pad_cols(np.asarray(ext, F32), wrap)
+    vs = p[:-2] + p[2:]
+    vs += p[1:-1]
+    vs += p[1:-1]
+    sx = vs[:, 2:] - vs[:, :-2]
+    hs = p[:, :-2] + p[:, 2:]
+    hs += p[:, 1:-1]
+    hs += p[:, 1:-1]
+    sy = hs[:-2] - hs[2:]  # y up: the row above (r − 1) is +y
+    return sx, sy
+
+
+def _row_band(height: np.ndarray, r0: int, r1: int, wrap: bool) -> np.ndarray:
+    H = height.shape[0]
+    rows = np.arange(r0 - 1, r1 + 1)
+    rows = rows % H if wrap else np.clip(rows, 0, H - 1)
+    if r0 >= 1 and r1 + 1 <= H:
+        return height[r0 - 1:r1 + 1]
+    return np.take(height, rows, axis=0)
+
+
+def sobel_gradients(height: np.ndarray, wrap: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """(S_x, S_y) of a (H, W) map, float32, S_y with y up (FORMULAS.md)."""
+    height = np.asarray(height, F32)
+    H, W = height.shape
+    sx = np.empty((H, W), F32)
+    sy = np.empty((H, W), F32)
+    for r0 in range(0, H, _CHUNK):
+        r1 = min(H, r0 + _CHUNK)
+        sx[r0:r1], sy[r0:r1] = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
+    return sx, sy
+
+
+def coarse_normal_rows(ext: np.ndarray, factor: float, wrap: bool, *, out: np.ndarray | None = None,
+                       sx_scale: float = 1.0, sy_scale: float = 1.0) -> np.ndarray:
+    """n^h of the interior rows of ``ext`` ((h + 2, W) with one halo row each side) -> (h, W, 3).
+
+    ``sx_scale``/``sy_scale`` rescale the gradients (the NumPy backend's
+    ``height_normal`` when the output grid differs from the materials' grid).
+    """
+    sx, sy = _sobel_rows(ext, wrap)
+    if sx_scale != 1.0:
+        sx *= F32(sx_scale)
+    if sy_scale != 1.0:
+        sy *= F32(sy_scale)
+    f = F32(factor)
+    inv = sx * sx
+    inv += sy * sy
+    inv += f * f
+    np.sqrt(inv, out=inv)
+    np.divide(F32(1), inv, out=inv)
+    if out is None:
+        out = np.empty(sx.shape + (3,), F32)
+    np.multiply(sx, inv, out=out[..., 0])
+    np.negative(out[..., 0], out=out[..., 0])
+    np.multiply(sy, inv, out=out[..., 1])
+    np.negative(out[..., 1], out=out[..., 1])
+    np.multiply(inv, f, out=out[..., 2])
+    return out
+
+
+def coarse_normal(height: np.ndarray, factor: float, wrap: bool = True) -> np.ndarray:
+    """n^h(factor) = normalize(−S_x H, −S_y H, factor) of a (H, W) map -> (H, W, 3) float32."""
+    height = np.asarray(height, F32)
+    H, W = height.shape
+    out = np.empty((H, W, 3), F32)
+    for r0 in range(0, H, _CHUNK):
+        r1 = min(H, r0 + _CHUNK)
+        coarse_normal_rows(_row_band(height, r0, r1, wrap), factor, wrap, out=out[r0:r1])
+    return out
+
+
+def add_details(base: np.ndarray, detail: np.ndarray) -> np.ndarray:
+    """RNM addDetails(b, d) = R_b·d for (..., 3) unit vectors (FORMULAS.md), float32.
+
+    t = b + z, u = (−dₓ, −d_y, d_z): r = t·(t·u)/t_z − u, a reflection, so unit in,
+    unit out.
+    """
+    b = np.asarray(base, F32)
+    d = np.asarray(detail, F32)
+    tz = b[..., 2] + F32(1)
+    k = (-b[..., 0] * d[..., 0] - b[..., 1] * d[..., 1] + tz * d[..., 2]) / np.maximum(tz, F32(1e-6))
+    out = np.empty(np.broadcast_shapes(b.shape, d.shape), F32)
+    out[..., 0] = b[..., 0] * k + d[..., 0]
+    out[..., 1] = b[..., 1] * k + d[..., 1]
+    out[..., 2] = tz * k - d[..., 2]
+    return out
+
+
+def get_details(base: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """RNM getDetails(b, n) = R_b⁻¹·n = addDetails((−bₓ, −b_y, b_z), n), float32."""
+    b = np.array(base, F32, copy=True)
+    b[..., :2] *= -1
+    return add_details(b, normal)
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between (..., 3) vectors in degrees (robust near 0)."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    c = np.linalg.norm(np.cross(a, b), axis=-1)
+    d = np.sum(a * b, axis=-1)
+    return np.degrees(np.arctan2(c, d))
+
+
+# ----------------------------------------------------------------- height factor
+@dataclass
+class HeightFactorResult:
+    """The height factor h of one material and how it was found."""
+
+    factor: float
+    """h at the material's own resolution."""
+    mean_angle_deg: float
+    """mean arccos(n^h(h)·n) at the optimum, on the downsampled map, degrees."""
+    downsample: int
+    evaluations: int
+    time_s: float
+    at_bound: bool
+    warnings: list[str] = field(default_factory=list)
+
+
+def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
+    if k == 1:
+        return np.asarray(a, F32)
+    H, W = a.shape[:2]
+    h, w = H // k, W // k
+    a = a[:h * k, :w * k]
+    sh = (h, k, w, k) + a.shape[2:]
+    return a.reshape(sh).mean(axis=(1, 3), dtype=F32).astype(F32, copy=False)
+
+
+def height_factor(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True, max_size: int = 512,
+                  bounds: tuple[float, float] = (FACTOR_MIN, FACTOR_MAX)) -> HeightFactorResult:
+    """argmin_h Σ arccos(n^h(h)·n) by a bounded Brent search over log h (paper §5.2.1).
+
+    Runs on a block-averaged copy whose longer side is ≤ ``max_size`` (factor k),
+    and returns h for the full-resolution map (h_down / k). A result at a bound of
+    ``bounds`` is reported in ``warnings`` (the normal map is flatter/steeper than
+    any h in range would make it).
+    """
+    from scipy.optimize import minimize_scalar
+
+    t0 = time.perf_counter()
+    height = np.asarray(height, F32)
+    H, W = height.shape
+    k = max(1, int(math.ceil(max(H, W) / max_size)))
+    hd = _block_mean(height, k)
+    nd = _block_mean(np.asarray(normal, F32), k)
+    nd /= np.maximum(np.linalg.norm(nd, axis=-1, keepdims=True), F32(1e-12))
+    sx, sy = sobel_gradients(hd, wrap)
+    # n^h(h)·n = (−sx·nx − sy·ny + h·nz) / √(sx² + sy² + h²)
+    num0 = -(sx * nd[..., 0] + sy * nd[..., 1])
+    nz = nd[..., 2].copy()
+    g2 = sx * sx + sy * sy
+    evals = [0]
+
+    def objective(log_h: float) -> float:
+        h = F32(math.exp(log_h))
+        c = (num0 + h * nz) / np.sqrt(g2 + h * h)
+        np.clip(c, F32(-1), F32(1), out=c)
+        evals[0] += 1
+        return float(np.mean(np.arccos(c), dtype=np.float64))
+
+    lo, hi = math.log(bounds[0] * k), math.log(bounds[1] * k)
+    res = minimize_scalar(objective, bounds=(lo, hi), method="bounded", options={"xatol": 1e-4})
+    h_down = math.exp(float(res.x))
+    at_bound = abs(res.x - lo) < 1e-3 or abs(res.x - hi) < 1e-3
+    warns = []
+    if at_bound:
+        warns.append(f"height factor search ended at its bound ({h_down / k:.4g}); the normal map does not "
+                     f"match the height map's gradients well")
+    return HeightFactorResult(factor=h_down / k, mean_angle_deg=math.degrees(float(res.fun)), downsample=k,
+                              evaluations=evals[0], time_s=time.perf_counter() - t0, at_bound=at_bound,
+                              warnings=warns)
+
+
+# ----------------------------------------------------------------- details
+@dataclass
+class DetailResult:
+    """Height factor, detail map d = getDetails(n^h, n), timing (paper Alg. 2, lines 1–4)."""
+
+    factor: HeightFactorResult
+    detail: np.ndarray
+    """(H, W, 3) float32 unit vectors."""
+    time_s: float
+
+
+def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True,
+                    factor: float | None = None, max_size: int = 512) -> DetailResult:
+    """Height factor (unless given) and the detail map, in one banded pass over the image."""
+    t0 = time.perf_counter()
+    height = np.asarray(height, F32)
+    normal = np.asarray(normal, F32)
+    if factor is None:
+        hf = height_factor(height, normal, wrap=wrap, max_size=max_size)
+    else:
+        hf = HeightFactorResult(factor=float(factor), mean_angle_deg=float("nan"), downsample=1, evaluations=0,
+                                time_s=0.0, at_bound=False)
+    H, W = height.shape
+    detail = np.empty((H, W, 3), F32)
+    f = F32(hf.factor)
+    for r0 in range(0, H, _CHUNK):
+        r1 = min(H, r0 + _CHUNK)
+        sx, sy = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
+        # b = (−sx, −sy, f)/L ; mirrored base b' = (sx, sy, f)/L ; d = addDetails(b', n)
+        inv = sx * sx
+        inv += sy * sy
+        inv += f * f
+        np.sqrt(inv, out=inv)
+        np.divide(F32(1), inv, out=inv)
+        bx = sx
+        bx *= inv
+        by = sy
+        by *= inv
+        tz = inv
+        tz *= f
+        tz += F32(1)  # b_z + 1
+        n = normal[r0:r1]
+        nx, ny, nz = n[..., 0], n[..., 1], n[..., 2]
+        k = tz * nz
+        k -= bx * nx
+        k -= by * ny
+        k /= tz
+        out = detail[r0:r1]
+        np.multiply(bx, k, out=out[..., 0])
+        out[..., 0] += nx
+        np.multiply(by, k, out=out[..., 1])
+        out[..., 1] += ny
+        np.multiply(tz, k, out=out[..., 2])
+        out[..., 2] -= nz
+    return DetailResult(factor=hf, detail=detail, time_s=time.perf_counter() - t0)

@@ -1,0 +1,474 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""NumPy backend of the ``shaders`` op protocol: evaluates morph programs over whole images. Uses no bpy.
+
+SPEC §2 ("one source of truth"): the programs of :mod:`shaders.morph_programs` are
+evaluated here over every output texel at once, tile by tile (bands of rows), in
+float32. A *value* is a float32 array over the tile: ``(h, w)`` for a scalar,
+``(h, w, 3)`` for a vector; Python floats stay floats (constants broadcast).
+
+- ``sample`` is bilinear between texel centres in Blender's UV convention
+  (:mod:`.coords`), Repeat (``wrap=True``) or Extend borders. Images whose names
+  share a prefix (``"A.rmh"``, ``"A.detail"`` …) and a size are stored together in
+  one *bank* and gathered together: sampling three images of A at p1 costs one
+  gather of 9 channels, not three.
+- ``lut`` is a linear-interpolated 1-D table lookup (``shaders.ops.Ops.lut``).
+- ``height_normal`` is the wrap-around Sobel of :mod:`.normal_details` on the
+  tile, which carries one row of halo above and below (:func:`evaluate` adds it),
+  so tiling changes nothing.
+
+Example::
+
+    ops = NumpyOps(images, luts, material_shape=(H, W))
+    out = evaluate(lambda o, p1, p2, a: morph_texel(o, p1, p2, a, cfg), ops,
+                   {"p1": p1, "p2": p2, "a": 0.5}, (H, W))
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import fields, is_dataclass
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ..shaders.ops import LUT_SIZE
+from . import normal_details
+
+log = logging.getLogger(__name__)
+
+__all__ = ["NumpyOps", "evaluate", "as_uv3"]
+
+F32 = np.float32
+
+
+def _is_arr(x) -> bool:
+    return isinstance(x, np.ndarray)
+
+
+def _vec_t(t, like):
+    """A scalar value t broadcast against a vector value ``like``."""
+    if _is_arr(t) and t.ndim >= 1 and _is_arr(like) and like.ndim == t.ndim + 1:
+        return t[..., None]
+    return t
+
+
+class _Bank:
+    """Images of one prefix and size stored as one (H*W, C) float32 array."""
+
+    def __init__(self, shape: tuple[int, int]):
+        self.shape = shape
+        self.parts: list[np.ndarray] = []
+        self.slices: dict[str, slice] = {}
+        self.channels = 0
+        self.data: np.ndarray | None = None
+
+    def add(self, name: str, img: np.ndarray) -> None:
+        img = np.asarray(img, dtype=F32)
+        if img.ndim == 2:
+            img = img[..., None]
+        c = img.shape[2]
+        self.slices[name] = slice(self.channels, self.channels + c)
+        self.channels += c
+        self.parts.append(img.reshape(-1, c))
+
+    def finish(self) -> None:
+        if len(self.parts) == 1:
+            self.data = np.ascontiguousarray(self.parts[0])
+        else:
+            self.data = np.concatenate(self.parts, axis=1)
+        self.parts = []
+
+
+def _channel_view(img) -> tuple[np.ndarray, slice] | None:
+    """(base, channel slice) when ``img`` is ``base[..., s]`` of a C-contiguous (H, W, C) float32 array."""
+    base = getattr(img, "base", None)
+    if not isinstance(img, np.ndarray) or base is None or not isinstance(base, np.ndarray):
+        return None
+    if (base.ndim != 3 or img.ndim != 3 or base.dtype != F32 or img.dtype != F32 or not base.flags.c_contiguous
+            or img.shape[:2] != base.shape[:2] or img.strides != base.strides):
+        return None
+    off = img.__array_interface__["data"][0] - base.__array_interface__["data"][0]
+    c0 = off // base.itemsize
+    if off % base.itemsize or c0 < 0 or c0 + img.shape[2] > base.shape[2]:
+        return None
+    return base, slice(c0, c0 + img.shape[2])
+
+
+class NumpyOps:
+    """The op protocol over float32 arrays (see the module docstring).
+
+    Parameters
+    ----------
+    images : mapping name -> (H, W, C) or (H, W) float array
+        The images the program samples (``shaders.ops.IMAGE_NAMES``). An image with
+        fewer than 3 channels reads 0 in the missing ones.
+    luts : mapping name -> (N,) or (N, C) float array
+        The lookup tables (``shaders.ops.LUT_NAMES``), N entries at x_i = i/(N − 1).
+    material_shape : (H_m, W_m)
+        The materials' texel grid; ``height_normal`` measures its Sobel gradients in
+        these texels (shaders/ops.py). Default: the shape of the first image.
+    """
+
+    def __init__(self, images: Mapping[str, np.ndarray], luts: Mapping[str, np.ndarray] | None = None,
+                 *, material_shape: tuple[int, int] | None = None):
+        self._banks: dict[tuple[str, tuple[int, int]], _Bank] = {}
+        self._where: dict[str, _Bank] = {}
+        groups: dict[tuple[str, tuple[int, int]], list[tuple[str, np.ndarray]]] = {}
+        for name, img in images.items():
+            shape = tuple(np.shape(img)[:2])
+            groups.setdefault((name.split(".", 1)[0], shape), []).append((name, img))
+        for key, members in groups.items():
+            bank = _Bank(key[1])
+            shared = [_channel_view(img) for _, img in members]
+            if all(v is not None for v in shared) and len({id(v[0]) for v in shared}) == 1:
+                base = shared[0][0]
+                bank.data = base.reshape(-1, base.shape[2])  # views of one packed array: no copy
+                bank.channels = base.shape[2]
+                bank.slices = {name: v[1] for (name, _), v in zip(members, shared)}
+            else:
+                for name, img in members:
+                    bank.add(name, img)
+                bank.finish()
+            self._banks[key] = bank
+            for name, _ in members:
+                self._where[name] = bank
+        self._luts: dict[str, np.ndarray] = {}
+        for name, table in (luts or {}).items():
+            t = np.asarray(table, dtype=F32)
+            if t.ndim == 1:
+                t = t[:, None]
+            if t.shape[0] < 2:
+                raise ValueError(f"lookup table {name} needs at least 2 entries")
+            self._luts[name] = np.ascontiguousarray(t.T)  # (C, N): one contiguous row per channel
+        if material_shape is None:
+            material_shape = next(iter(self._banks.values())).shape if self._banks else (1, 1)
+        self.material_shape = tuple(material_shape)
+        self.out_shape: tuple[int, int] = self.material_shape
+        self._cache: dict = {}
+        self.full_height = self.material_shape[0]
+        """Rows of the whole output image (set by :func:`evaluate`)."""
+
+    # ------------------------------------------------------------ evaluation state
+    def begin_tile(self, out_shape: tuple[int, int]) -> None:
+        """Called by :func:`evaluate` before each tile: forget cached gathers."""
+        self.out_shape = tuple(out_shape)
+        self._cache.clear()
+
+    # ------------------------------------------------------------ scalar arithmetic
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        if not _is_arr(b):
+            return a * (1.0 / b) if b != 0 else (a * 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.true_divide(a, b)
+        return np.where(b == 0, F32(0), r).astype(F32, copy=False)
+
+    def min(self, a, b):
+        return np.minimum(a, b) if (_is_arr(a) or _is_arr(b)) else min(a, b)
+
+    def max(self, a, b):
+        return np.maximum(a, b) if (_is_arr(a) or _is_arr(b)) else max(a, b)
+
+    def clamp(self, x, lo=0.0, hi=1.0):
+        if _is_arr(x):
+            return np.clip(x, F32(lo), F32(hi))
+        return min(max(x, lo), hi)
+
+    def mix(self, a, b, t):
+        if not _is_arr(t):
+            if t == 0.0:
+                return a if _is_arr(a) else a + 0.0 * b
+            if t == 1.0:
+                return b if _is_arr(b) else b + 0.0 * a
+        return a + t * (b - a)
+
+    def less_than(self, a, b):
+        if _is_arr(a) or _is_arr(b):
+            return np.less(a, b).astype(F32)
+        return 1.0 if a < b else 0.0
+
+    def select(self, cond, a, b):
+        if not _is_arr(cond):
+            return a if cond >= 0.5 else b
+        return np.where(cond >= 0.5, a, b).astype(F32, copy=False)
+
+    def sqrt(self, x):
+        if _is_arr(x):
+            return np.sqrt(np.maximum(x, F32(0)))
+        return float(np.sqrt(max(x, 0.0)))
+
+    def exp(self, x):
+        return np.exp(x) if _is_arr(x) else float(np.exp(x))
+
+    def abs(self, x):
+        return np.abs(x) if _is_arr(x) else abs(x)
+
+    def acos(self, x):
+        if _is_arr(x):
+            return np.arccos(np.clip(x, F32(-1), F32(1)))
+        return float(np.arccos(min(max(x, -1.0), 1.0)))
+
+    def sin(self, x):
+        return np.sin(x) if _is_arr(x) else float(np.sin(x))
+
+    def atan2(self, y, x):
+        r = np.arctan2(y, x)
+        return r if _is_arr(r) and r.ndim else float(r)
+
+    def power(self, x, p):
+        r = np.power(np.maximum(x, 0.0), p)
+        return r.astype(F32, copy=False) if _is_arr(r) and r.ndim else float(r)
+
+    # ------------------------------------------------------------ vectors
+    def vec3(self, x, y, z):
+        comps = (x, y, z)
+        arrs = [c for c in comps if _is_arr(c)]
+        if not arrs:
+            return np.array(comps, dtype=F32)
+        shape = np.broadcast_shapes(*(c.shape for c in arrs))
+        out = np.empty(shape + (3,), F32)
+        for i, c in enumerate(comps):
+            out[..., i] = c
+        return out
+
+    def separate(self, v):
+        if v.ndim == 1:
+            return float(v[0]), float(v[1]), float(v[2])
+        return v[..., 0], v[..., 1], v[..., 2]
+
+    def vadd(self, a, b):
+        return a + b
+
+    def vsub(self, a, b):
+        return a - b
+
+    def vmul(self, a, b):
+        return a * b
+
+    def scale(self, v, s):
+        return v * _vec_t(s, v)
+
+    def vmix(self, a, b, t):
+        if not _is_arr(t):
+            if t == 0.0:
+                return a
+            if t == 1.0:
+                return b
+        return a + _vec_t(t, a) * (b - a)
+
+    def vselect(self, cond, a, b):
+        if not _is_arr(cond):
+            return a if cond >= 0.5 else b
+        return np.where(cond[..., None] >= 0.5, a, b).astype(F32, copy=False)
+
+    def dot(self, a, b):
+        if a.ndim == 1 and b.ndim == 1:
+            return float(a @ b)
+        if b.ndim == 1:
+            return a @ b
+        if a.ndim == 1:
+            return b @ a
+        return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+    def cross(self, a, b):
+        return np.cross(a, b).astype(F32, copy=False)
+
+    def length(self, v):
+        return np.sqrt(self.dot(v, v))
+
+    def normalize(self, v):
+        if v.ndim == 1:
+            n = float(np.sqrt(v @ v))
+            return (v / n).astype(F32) if n > 0 else v * 0
+        n2 = self.dot(v, v)
+        inv = np.zeros_like(n2)
+        np.divide(1.0, np.sqrt(n2), out=inv, where=n2 > 0)
+        return v * inv[..., None]
+
+    # ------------------------------------------------------------ textures
+    def _weights(self, uv, shape, wrap):
+        key = ("w", id(uv), shape, wrap)
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit[1]
+        H, W = shape
+        u = uv[..., 0]
+        v = uv[..., 1]
+        x = u * F32(W) - F32(0.5)
+        y = (F32(1) - v) * F32(H) - F32(0.5)
+        x0f = np.floor(x)
+        y0f = np.floor(y)
+        fx = (x - x0f).astype(F32, copy=False).ravel()
+        fy = (y - y0f).astype(F32, copy=False).ravel()
+        x0 = x0f.astype(np.int32).ravel()
+        y0 = y0f.astype(np.int32).ravel()
+        if wrap:
+            x0 %= W
+            y0 %= H
+            x1 = x0 + 1
+            x1[x1 == W] = 0
+            y1 = y0 + 1
+            y1[y1 == H] = 0
+        else:
+            x1 = np.clip(x0 + 1, 0, W - 1)
+            y1 = np.clip(y0 + 1, 0, H - 1)
+            np.clip(x0, 0, W - 1, out=x0)
+            np.clip(y0, 0, H - 1, out=y0)
+        y0 *= W
+        y1 *= W
+        res = (y0 + x0, y0 + x1, y1 + x0, y1 + x1, fx, fy, uv.shape[:-1])
+        self._cache[key] = (uv, res)  # keep uv alive so its id is not reused
+        return res
+
+    def _gather(self, bank: _Bank, uv, wrap):
+        key = ("g", id(bank), id(uv), wrap)
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit[1]
+        i00, i01, i10, i11, fx, fy, shp = self._weights(uv, bank.shape, wrap)
+        d = bank.data
+        fx = fx[:, None]
+        fy = fy[:, None]
+        top = np.take(d, i00, axis=0)
+        t = np.take(d, i01, axis=0)
+        t -= top
+        t *= fx
+        top += t
+        bot = np.take(d, i10, axis=0)
+        t = np.take(d, i11, axis=0, out=t)
+        t -= bot
+        t *= fx
+        bot += t
+        bot -= top
+        bot *= fy
+        top += bot
+        res = top.reshape(shp + (bank.channels,))
+        self._cache[key] = (uv, res)
+        return res
+
+    def sample(self, image: str, uv, wrap: bool):
+        bank = self._where.get(image)
+        if bank is None:
+            raise KeyError(f"image {image!r} was not given to the NumPy backend (has: {sorted(self._where)})")
+        g = self._gather(bank, uv, bool(wrap))
+        s = bank.slices[image]
+        c = s.stop - s.start
+        if c >= 3:
+            return g[..., s.start:s.start + 3]
+        out = np.zeros(g.shape[:-1] + (3,), F32)
+        out[..., :c] = g[..., s]
+        return out
+
+    def lut(self, table: str, x, channel: int = 0):
+        t = self._luts.get(table)
+        if t is None:
+            raise KeyError(f"lookup table {table!r} was not given to the NumPy backend (has: {sorted(self._luts)})")
+        row = t[channel]
+        n = row.shape[0]
+        if not _is_arr(x):
+            return float(np.interp(min(max(x, 0.0), 1.0) * (n - 1), np.arange(n), row))
+        s = np.clip(x, F32(0), F32(1)) * F32(n - 1)
+        i0 = np.minimum(s.astype(np.int32), n - 2)
+        f = s - i0
+        lo = np.take(row, i0)
+        hi = np.take(row, i0 + 1)
+        hi -= lo
+        hi *= f
+        hi += lo
+        return hi
+
+    # ------------------------------------------------------------ neighbourhood
+    def height_normal(self, height, factor, wrap: bool = True):
+        """Sobel coarse normal over the tile; the tile's first and last rows are halo."""
+        if not _is_arr(height):
+            n = np.zeros(self.out_shape + (3,), F32)
+            n[..., 2] = 1.0
+            return n
+        hm, wm = self.material_shape
+        ho, wo = height.shape[0] - 2, height.shape[1]
+        sx_scale = wm / wo
+        sy_scale = hm / self.full_height
+        out = np.empty(height.shape + (3,), F32)
+        normal_details.coarse_normal_rows(height, factor, wrap, out=out[1:-1], sx_scale=sx_scale, sy_scale=sy_scale)
+        out[0] = out[1]
+        out[-1] = out[-2]
+        return out
+
+
+def as_uv3(uv: np.ndarray) -> np.ndarray:
+    """(..., 2) UV to the (..., 3) vector value (u, v, 0) the programs use, float32."""
+    uv = np.asarray(uv)
+    out = np.zeros(uv.shape[:-1] + (3,), F32)
+    out[..., :2] = uv[..., :2]
+    return out
+
+
+def _outputs_to_dict(res) -> dict[str, Any]:
+    if is_dataclass(res):
+        return {f.name: getattr(res, f.name) for f in fields(res)}
+    if isinstance(res, Mapping):
+        return dict(res)
+    if isinstance(res, tuple):
+        return {str(i): v for i, v in enumerate(res)}
+    return {"0": res}
+
+
+def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, Any], out_shape: tuple[int, int],
+             *, wrap: bool = True, tile_rows: int = 128,
+             progress: Callable[[float, str], bool | None] | None = None) -> dict[str, np.ndarray]:
+    """Evaluate ``program(ops, **tile_inputs)`` over an ``out_shape`` image, tile by tile.
+
+    ``inputs`` values are per-texel arrays of shape ``out_shape`` (scalars) or
+    ``out_shape + (C,)`` (UV inputs of 2 channels become (u, v, 0) vectors), or
+    Python floats. Each tile carries one halo row above and below (wrapped when
+    ``wrap``, else the edge row repeated) for ``height_normal``. Returns the
+    program's outputs (fields of a dataclass, keys of a dict, or ``"0"``, ``"1"`` …)
+    as full-size float32 arrays. ``progress`` returning False raises ``Cancelled``.
+    """
+    from .errors import Cancelled
+
+    H, W = out_shape
+    ops.full_height = H
+    results: dict[str, np.ndarray] = {}
+    prepared = {}
+    for k, v in inputs.items():
+        if _is_arr(v):
+            if v.shape[:2] != (H, W):
+                raise ValueError(f"input {k} has shape {v.shape}, expected {(H, W)}[+channels]")
+        prepared[k] = v
+
+    def rows_of(v, rows):
+        if not _is_arr(v):
+            return v
+        t = np.take(v, rows, axis=0)
+        if t.ndim == 3 and t.shape[2] == 2:
+            return as_uv3(t)
+        return t.astype(F32, copy=False)
+    tile_rows = max(1, int(tile_rows))
+    for r0 in range(0, H, tile_rows):
+        r1 = min(H, r0 + tile_rows)
+        rows = np.arange(r0 - 1, r1 + 1)
+        rows = rows % H if wrap else np.clip(rows, 0, H - 1)
+        tile_in = {k: rows_of(v, rows) for k, v in prepared.items()}
+        ops.begin_tile((r1 - r0 + 2, W))
+        out = _outputs_to_dict(program(ops, **tile_in))
+        for name, val in out.items():
+            if not _is_arr(val) or val.ndim == 1:
+                tail = () if not _is_arr(val) else val.shape
+                val = np.broadcast_to(np.asarray(val, F32), (r1 - r0 + 2, W) + tail)
+            dst = results.get(name)
+            if dst is None:
+                dst = results[name] = np.empty((H, W) + val.shape[2:], F32)
+            dst[r0:r1] = val[1:-1]
+        ops.begin_tile((0, 0))
+        if progress is not None and progress(r1 / H, "morph") is False:
+            raise Cancelled("morph cancelled")
+    return results
