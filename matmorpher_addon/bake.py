@@ -169,8 +169,9 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     try:
         _check(progress, 0.0, "precomputing materials")
-        pre_a = morph_mod.precompute(a)
-        pre_b = morph_mod.precompute(b)
+        spaces = (settings.color_space,)
+        pre_a = morph_mod.precompute(a, color_spaces=spaces, wrap=settings.wrap)
+        pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
         rows: list = []
         n = len(frames)
         for i, (al, number) in enumerate(zip(frames, numbers)):

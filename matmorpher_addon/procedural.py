@@ -88,17 +88,24 @@ def _rows(shape):
         yield slice(r0, r1), u, v
 
 
-def _normals(height: np.ndarray, depth: float, detail: np.ndarray | None = None) -> np.ndarray:
-    """Unit OpenGL normals of a height field of relief ``depth`` (in UV units), periodic,
-    optionally perturbed by a fine-detail gradient ``detail`` (H, W, 2) = (d/du, d/dv)."""
-    h, w = height.shape
-    # d/du along columns; d/dv is up, rows go down.
-    dhdu = (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1)) * (0.5 * w * depth)
-    dhdv = (np.roll(height, 1, axis=0) - np.roll(height, -1, axis=0)) * (0.5 * h * depth)
+#: Normal strength per texel: n = normalize(-k ∂H/∂x, -k ∂H/∂y, 1) with central differences in
+#: texels. The morph's coarse normal is normalize(-Sobel_x H, -Sobel_y H, h) and Sobel ≈ 8 × the
+#: central difference, so these materials have a height factor h = 8/k = 0.8 at every
+#: resolution, inside the (0, 1] range the height-factor search covers (paper §5.2.1).
+NORMAL_STRENGTH = 10.0
+
+
+def _normals(height: np.ndarray, detail: np.ndarray | None = None) -> np.ndarray:
+    """Unit OpenGL normals of a height field (periodic), plus a fine-detail slope
+    ``detail`` (H, W, 2) = (∂/∂u, ∂/∂v) that the height does not have."""
+    k = 0.5 * NORMAL_STRENGTH
+    # x along columns; y is up, rows go down.
+    dhdx = (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1)) * k
+    dhdy = (np.roll(height, 1, axis=0) - np.roll(height, -1, axis=0)) * k
     if detail is not None:
-        dhdu += detail[..., 0]
-        dhdv += detail[..., 1]
-    n = np.stack([-dhdu, -dhdv, np.ones_like(dhdu)], axis=-1)
+        dhdx += detail[..., 0]
+        dhdy += detail[..., 1]
+    n = np.stack([-dhdx, -dhdy, np.ones_like(dhdx)], axis=-1)
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
     return n.astype(np.float32)
 
@@ -200,7 +207,7 @@ def hex_tiles(resolution: int | tuple[int, int] = 512, *, seed: int = 1, columns
         detail[rows, :, :] = 0.0
         detail[rows, :, 0] = 0.6 * ridge * np.sign(crackle(u, v) - 0.5) + 0.25 * sp * (~in_tile)
         detail[rows, :, 1] = 0.6 * ridge * np.sign(crackle2(u, v) - 0.5) - 0.25 * sp * (~in_tile)
-    normal = _normals(height, depth=0.012, detail=detail)
+    normal = _normals(height, detail=detail)
     return Material(albedo=albedo, normal=normal, roughness=np.clip(rough, 0, 1), metallic=metal,
                     height=np.clip(height, 0, 1),
                     info=MaterialInfo(name=f"hex_tiles (procedural, seed {seed})",
@@ -268,7 +275,7 @@ def wood_planks(resolution: int | tuple[int, int] = 512, *, seed: int = 2, rows:
         p = pores(u + go, v) - 0.5
         detail[rows_, :, 0] = 0.15 * p * bevel
         detail[rows_, :, 1] = 1.2 * p * bevel * (0.4 + rings)
-    normal = _normals(height, depth=0.01, detail=detail)
+    normal = _normals(height, detail=detail)
     return Material(albedo=albedo, normal=normal, roughness=np.clip(rough, 0, 1), metallic=metal,
                     height=np.clip(height, 0, 1),
                     info=MaterialInfo(name=f"wood_planks (procedural, seed {seed})",
