@@ -1,0 +1,198 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The extension as a user gets it: built by Blender's CLI, validated, installed, enabled, removed.
+
+The build goes through ``tools/build_extension.py`` (the documented command)
+without downloading anything: ``--no-wheels`` for the install test (this Python
+already has SciPy and scikit-image), and fake wheel files for the split-platform
+test, which checks that ``--split-platforms`` puts each platform's wheels, and
+only those, into that platform's zip with a manifest listing them.
+
+Installing needs ``BLENDER_USER_RESOURCES`` set before ``import bpy``, so it runs
+in a subprocess (it would fight the other bpy tests in this pytest process).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("bpy")
+
+pytestmark = pytest.mark.blender
+
+REPO = Path(__file__).resolve().parents[2]
+BUILD = REPO / "tools" / "build_extension.py"
+
+
+def _load_build_module():
+    spec = importlib.util.spec_from_file_location("build_extension", BUILD)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("build_extension", mod)  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _build(tmp: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(BUILD), "--output-dir", str(tmp / "dist"),
+                           "--stage-dir", str(tmp / "stage"), *args],
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def plain_zip(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("ext")
+    r = _build(tmp, "--no-wheels")
+    assert r.returncode == 0, r.stdout + r.stderr
+    zips = sorted((tmp / "dist").glob("matmorpher-*.zip"))
+    assert [z.name for z in zips] == ["matmorpher-0.1.0.zip"]
+    return zips[0]
+
+
+def test_zip_contents_exclude_dev_files(plain_zip):
+    names = zipfile.ZipFile(plain_zip).namelist()
+    assert "blender_manifest.toml" in names and "__init__.py" in names
+    assert any(n.startswith("node_groups/") for n in names)
+    assert any(n.startswith("matmorpher_addon/") for n in names)
+    bad = [n for n in names if n.startswith(("tests/", "tools/", ".ci/", ".venv/", "wheels/", "dist/", "build/"))
+           or "__pycache__" in n or ".egg-info" in n or n.endswith((".pyc", "pyproject.toml"))
+           or n.startswith(".")]
+    assert not bad, bad
+    manifest = tomllib.loads(zipfile.ZipFile(plain_zip).read("blender_manifest.toml").decode())
+    assert manifest["id"] == "matmorpher" and manifest["blender_version_min"] == "4.2.0"
+    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
+    assert "files" in manifest["permissions"]
+    assert not manifest["tagline"].endswith((".", "!", "?"))
+
+
+def test_committed_manifest_lists_no_wheels():
+    """A fresh clone must build: the wheels are not in git, so the manifest must not name them."""
+    manifest = tomllib.loads((REPO / "blender_manifest.toml").read_text())
+    assert "wheels" not in manifest and "platforms" not in manifest
+
+
+def test_split_platforms_with_cached_wheels(tmp_path):
+    """Offline build from a wheel cache: one zip per platform, each with its own wheels only."""
+    mod = _load_build_module()
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    tags = {"linux-x64": "manylinux_2_17_x86_64.manylinux2014_x86_64", "windows-x64": "win_amd64",
+            "macos-arm64": "macosx_12_0_arm64"}
+    for dist, version, compiled in mod.WHEELS:
+        stem = f"{dist.replace('-', '_')}-{version}"
+        plats = tags.values() if compiled else ["any"]
+        for p in plats:
+            abi = "cp311-cp311" if compiled else "py3-none"
+            with zipfile.ZipFile(cache / f"{stem}-{abi}-{p}.whl", "w") as z:
+                z.writestr("fake.txt", "not a real wheel")
+    # a macOS 14-only wheel must never be picked (Blender 4.2 supports macOS 11.2+)
+    with zipfile.ZipFile(cache / "scipy-1.15.3-cp311-cp311-macosx_14_0_arm64.whl", "w") as z:
+        z.writestr("fake.txt", "")
+    r = _build(tmp_path, "--offline", "--wheel-dir", str(cache))
+    assert r.returncode == 0, r.stdout + r.stderr
+    zips = {z.name: z for z in (tmp_path / "dist").glob("*.zip")}
+    assert sorted(zips) == sorted(f"matmorpher-0.1.0-{p.replace('-', '_')}.zip" for p in tags)
+    for platform, tag in tags.items():
+        z = zipfile.ZipFile(zips[f"matmorpher-0.1.0-{platform.replace('-', '_')}.zip"])
+        wheels = sorted(n for n in z.namelist() if n.endswith(".whl"))
+        assert len(wheels) == len(mod.WHEELS), wheels
+        compiled = [w for w in wheels if "cp311" in w]
+        assert compiled and all(w.endswith(f"{tag}.whl") for w in compiled), (platform, compiled)
+        manifest = tomllib.loads(z.read("blender_manifest.toml").decode())
+        assert set(manifest["platforms"]) == set(tags)
+        # Blender's build writes what this zip really holds into [build.generated]
+        generated = manifest["build"]["generated"]
+        assert generated["platforms"] == [platform]
+        assert sorted("wheels/" + Path(w).name for w in generated["wheels"]) == wheels
+    assert (REPO / "blender_manifest.toml").read_text().count("wheels =") == 0
+
+
+def test_offline_build_names_missing_wheels(tmp_path):
+    (tmp_path / "empty").mkdir()
+    r = _build(tmp_path, "--offline", "--wheel-dir", str(tmp_path / "empty"), "--platforms", "linux-x64")
+    assert r.returncode == 2
+    assert "scipy==" in r.stderr and "linux-x64" in r.stderr and "Traceback" not in r.stderr
+
+
+INSTALL_SCRIPT = r'''
+import json, os, sys
+os.environ["BLENDER_USER_RESOURCES"] = sys.argv[1]
+import bpy
+result = {}
+prefs = bpy.context.preferences
+repo_dir = os.path.join(sys.argv[1], "repo")
+prefs.extensions.repos.new(name="mmtest", module="mmtest", custom_directory=repo_dir, source="USER")
+bpy.ops.extensions.package_install_files(repo="mmtest", filepath=sys.argv[2], enable_on_install=False)
+result["installed"] = os.path.isfile(os.path.join(repo_dir, "matmorpher", "blender_manifest.toml"))
+result["files"] = sorted(os.listdir(os.path.join(repo_dir, "matmorpher"))) if result["installed"] else []
+try:
+    bpy.ops.preferences.addon_enable(module="bl_ext.mmtest.matmorpher")
+except Exception as ex:  # the operator raises when register() fails
+    result["enable_error"] = repr(ex)
+result["enabled"] = "bl_ext.mmtest.matmorpher" in prefs.addons
+result["ops"] = sorted(n for n in dir(bpy.ops.matmorpher)) if result["enabled"] else []
+result["scene_prop"] = hasattr(bpy.types.Scene, "matmorpher")
+mod = sys.modules.get("bl_ext.mmtest.matmorpher")
+result["node_groups_import"] = False
+if mod is not None:
+    import importlib
+    try:
+        importlib.import_module("bl_ext.mmtest.matmorpher.node_groups.geometry").ensure_displace_group()
+        result["node_groups_import"] = True
+    except Exception as ex:
+        result["node_groups_error"] = repr(ex)
+    import OpenImageIO
+    result["oiio"] = OpenImageIO.__name__
+repo_index = [r.module for r in prefs.extensions.repos].index("mmtest")
+bpy.ops.extensions.package_uninstall(repo_index=repo_index, pkg_id="matmorpher")
+result["after_uninstall_enabled"] = "bl_ext.mmtest.matmorpher" in prefs.addons
+result["after_uninstall_dir"] = os.path.exists(os.path.join(repo_dir, "matmorpher"))
+result["after_uninstall_scene_prop"] = hasattr(bpy.types.Scene, "matmorpher")
+result["after_uninstall_ops"] = sorted(n for n in dir(bpy.ops.matmorpher))
+print("RESULT" + json.dumps(result))
+'''
+
+
+def test_install_enable_uninstall(plain_zip, tmp_path):
+    script = tmp_path / "install.py"
+    script.write_text(INSTALL_SCRIPT)
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "user"), str(plain_zip)],
+                       capture_output=True, text=True, timeout=180,
+                       env={**os.environ, "PYTHONPATH": ""})
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT")]
+    assert r.returncode == 0 and lines, r.stdout[-3000:] + r.stderr[-3000:]
+    res = json.loads(lines[-1][len("RESULT"):])
+    print("install result:", res)
+    assert res["installed"], res
+    assert "tests" not in res["files"] and "tools" not in res["files"]
+    operators_init = REPO / "operators" / "__init__.py"
+    if not operators_init.exists() or "def register" not in operators_init.read_text():
+        pytest.skip("operators/__init__.py has no register() yet (operators issue): install and "
+                    f"uninstall checked, enabling not: {res}")
+    assert res["enabled"], res
+    # what it registers (SPEC §5, issue 6): the operators and the scene settings
+    for op in ("compute_transport", "create_preview", "bake_sequence", "apply_to_selected"):
+        assert op in res["ops"], (op, res["ops"])
+    assert res["scene_prop"]
+    assert res["node_groups_import"], res
+    assert res["oiio"] == "OpenImageIO"  # Blender's own module: nothing to bundle
+    # removed cleanly
+    assert not res["after_uninstall_enabled"] and not res["after_uninstall_dir"]
+    assert not res["after_uninstall_scene_prop"] and not res["after_uninstall_ops"], res
+
+
+def test_blender_bundles_openimageio_module():
+    """The engine imports ``OpenImageIO``; Blender ships that module, so no wheel is bundled for it."""
+    spec = importlib.util.find_spec("bpy")
+    hits = [p for loc in spec.submodule_search_locations
+            for p in Path(loc).glob("*/python/lib/python3.*/site-packages/OpenImageIO")]
+    assert hits, "no OpenImageIO module inside the bpy (Blender) distribution"
+    mod = _load_build_module()
+    assert not any(d.lower() in ("openimageio", "numpy") for d, _v, _c in mod.WHEELS)
