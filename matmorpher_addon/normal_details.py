@@ -40,9 +40,12 @@ __all__ = [
 F32 = np.float32
 _CHUNK = 128
 
-#: Search range of the height factor at full resolution (SPEC §4.4: h ∈ (0, 1]).
+#: Search range of the height factor at full resolution. SPEC §4.4 says h ∈ (0, 1], a
+#: range that depends on how gradients are scaled: with Sobel in texels (FORMULAS.md)
+#: the six shared 1K sets give h = 0.29 … 6.5 (convex objective, clear minimum), so
+#: the search covers eight decades in log h instead.
 FACTOR_MIN = 1e-4
-FACTOR_MAX = 1.0
+FACTOR_MAX = 1e4
 
 
 def _pad_cols(rows: np.ndarray, wrap: bool) -> np.ndarray:
@@ -196,6 +199,8 @@ def height_factor(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True, 
                   bounds: tuple[float, float] = (FACTOR_MIN, FACTOR_MAX)) -> HeightFactorResult:
     """argmin_h Σ arccos(n^h(h)·n) by a bounded Brent search over log h (paper §5.2.1).
 
+    A flat (constant) height map has no factor to find: h = 1.
+
     Runs on a block-averaged copy whose longer side is ≤ ``max_size`` (factor k),
     and returns h for the full-resolution map (h_down / k). A result at a bound of
     ``bounds`` is reported in ``warnings`` (the normal map is flatter/steeper than
@@ -211,18 +216,34 @@ def height_factor(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True, 
     nd = _block_mean(np.asarray(normal, F32), k)
     nd /= np.maximum(np.linalg.norm(nd, axis=-1, keepdims=True), F32(1e-12))
     sx, sy = sobel_gradients(hd, wrap)
-    # n^h(h)·n = (−sx·nx − sy·ny + h·nz) / √(sx² + sy² + h²)
-    num0 = -(sx * nd[..., 0] + sy * nd[..., 1])
-    nz = nd[..., 2].copy()
+    if not np.any(sx) and not np.any(sy):
+        # a flat height map: every h gives n^h = z, the factor is irrelevant
+        return HeightFactorResult(factor=1.0, mean_angle_deg=float(np.degrees(np.mean(np.arccos(
+            np.clip(nd[..., 2], -1, 1))))), downsample=k, evaluations=0, time_s=time.perf_counter() - t0,
+            at_bound=False, warnings=[])
+    # angle(n^h(h), n) = 2·asin(|n^h(h) − n| / 2): well conditioned near 0, unlike arccos
+    # of the dot product in float32 (whose noise floor, ~0.02°, would flatten the minimum)
+    nx, ny, nz = (np.ascontiguousarray(nd[..., i]) for i in range(3))
     g2 = sx * sx + sy * sy
     evals = [0]
 
     def objective(log_h: float) -> float:
         h = F32(math.exp(log_h))
-        c = (num0 + h * nz) / np.sqrt(g2 + h * h)
-        np.clip(c, F32(-1), F32(1), out=c)
+        inv = F32(1) / np.sqrt(g2 + h * h)
+        dx = sx * inv
+        dx += nx  # −(−sx/L) … the sign is folded: |a − b| with a_x = −sx/L
+        dy = sy * inv
+        dy += ny
+        dz = inv * h
+        dz -= nz
+        d = dx * dx
+        d += dy * dy
+        d += dz * dz
+        np.sqrt(d, out=d)
+        d *= F32(0.5)
+        np.minimum(d, F32(1), out=d)
         evals[0] += 1
-        return float(np.mean(np.arccos(c), dtype=np.float64))
+        return 2.0 * float(np.mean(np.arcsin(d), dtype=np.float64))
 
     lo, hi = math.log(bounds[0] * k), math.log(bounds[1] * k)
     res = minimize_scalar(objective, bounds=(lo, hi), method="bounded", options={"xatol": 1e-4})
