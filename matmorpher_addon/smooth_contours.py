@@ -66,6 +66,8 @@ NT_CURV = 4.6232  # (4 + π²)/3, the reference's literal
 LOG10_NFA_UNDERFLOW = -307.0
 _WINITZKI_A = 8.0 * (math.pi - 3.0) / (3.0 * math.pi * (4.0 - math.pi))
 WRAP_MARGIN = 32
+_SPEC_DEPTH = 0
+_clock = time.process_time  # stage timers (diagnostics); time_s is wall-clock
 """Pixels of periodic padding on each side when ``wrap=True``."""
 
 # lateral-distance classes: 0: (0, 1/2], 1: (1/2, √2], 2: (√2, 2], 3: (2, 2√2]
@@ -209,25 +211,28 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     prv = np.full(E, -1, np.int64)
     if E == 0:
         return nxt, prv
+    _t0 = _clock()
     idx = np.full((Y + 4, X + 4), -1, np.int64)
     idx[iy + 2, ix + 2] = np.arange(E)
     tx, ty = gy, -gx
     no = len(_OFFSETS)
-    nb = np.empty((E, no), np.int64)
+    W4 = X + 4
+    base = (iy + 2) * W4 + (ix + 2)
+    offs = np.array([dy * W4 + dx for dx, dy in _OFFSETS], np.int64)
+    nb = idx.ravel()[base[:, None] + offs[None, :]]
+    flat = np.nonzero(nb.ravel() >= 0)[0]
+    e_ = flat // no
+    f_ = nb.ravel()[flat]
+    dxx = px[f_] - px[e_]
+    dyy = py[f_] - py[e_]
+    te = tx[e_] * dxx + ty[e_] * dyy
+    tf = tx[f_] * dxx + ty[f_] * dyy
+    good = te * tf > 0.0
+    sgood = np.where(te > 0.0, 1.0, -1.0) / np.sqrt(dxx * dxx + dyy * dyy)
     score = np.zeros((E, no))
-    for o, (dx, dy) in enumerate(_OFFSETS):
-        f = idx[iy + 2 + dy, ix + 2 + dx]
-        nb[:, o] = f
-        ok = f >= 0
-        fs = np.where(ok, f, 0)
-        dxx = px[fs] - px
-        dyy = py[fs] - py
-        te = tx * dxx + ty * dyy
-        tf = tx[fs] * dxx + ty[fs] * dyy
-        good = ok & (te * tf > 0.0)
-        dist = np.sqrt(dxx * dxx + dyy * dyy)
-        s = np.where(te > 0.0, 1.0, -1.0) / np.where(good, dist, 1.0)
-        score[:, o] = np.where(good, s, 0.0)
+    score.ravel()[flat[good]] = sgood[good]
+    del dxx, dyy, te, tf, good, sgood, e_, f_, flat
+    stats.stage_s["ch_scores"] = _clock() - _t0
     rows = np.arange(E)
     bf = np.argmax(score, axis=1)
     fwd = np.where(score[rows, bf] > 0.0, nb[rows, bf], -1)
@@ -257,50 +262,119 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     nxt[usrc[free]] = udst[free]
     prv[udst[free]] = usrc[free]
     ev = np.nonzero(contested_u[inv])[0]
-    ev = ev[np.argsort(when[ev], kind="stable")]
     stats.contested_events = int(ev.size)
     if ev.size:
-        nl = nxt.tolist()
-        pl = prv.tolist()
-        pxl = px.tolist()
-        pyl = py.tolist()
-        for s_, d_, k_, c_ in zip(src[ev].tolist(), dst[ev].tolist(), kind[ev].tolist(), sc[ev].tolist()):
-            if k_ == 0:  # e = s_ proposes e -> f = d_
-                if nl[s_] == d_:
-                    continue
-                a = pl[d_]
-                if a >= 0:
-                    ddx = pxl[d_] - pxl[a]
-                    ddy = pyl[d_] - pyl[a]
-                    if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
-                        continue
-                old = nl[s_]
-                if old >= 0:
-                    pl[old] = -1
-                if a >= 0:
-                    nl[a] = -1
-                nl[s_] = d_
-                pl[d_] = s_
-            else:  # e = d_ proposes b = s_ -> e
-                if pl[d_] == s_:
-                    continue
-                a = nl[s_]
-                if a >= 0:
-                    ddx = pxl[a] - pxl[s_]
-                    ddy = pyl[a] - pyl[s_]
-                    if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
-                        continue
-                    pl[a] = -1
-                old = pl[d_]
-                if old >= 0:
-                    nl[old] = -1
-                nl[s_] = d_
-                pl[d_] = s_
-        nxt = np.array(nl, np.int64)
-        prv = np.array(pl, np.int64)
+        _greedy_contested(nxt, prv, px, py, src[ev], dst[ev], kind[ev], sc[ev], when[ev], stats)
     stats.links = int((nxt >= 0).sum())
+    stats.stage_s["ch_greedy"] = _clock() - _t0
     _simplify_corners(nxt, prv, px, py, iy * X + ix, stats)
+    stats.stage_s["ch_corners"] = _clock() - _t0
     return nxt, prv
+
+
+
+def _greedy_contested(nxt, prv, px, py, src, dst, kind, sc, when, stats, max_rounds: int = 64):
+    """The greedy pass of §2.4 on the contested links, in place.
+
+    Events of different clusters (connected components of the contested links)
+    touch disjoint points, so they are processed in vectorised rounds, the r-th
+    event of every cluster in round r; clusters with more than ``max_rounds``
+    events are finished by a scalar loop. Within a cluster the order is the
+    reference's: column-major point order, forward link before backward link.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    E = nxt.size
+    g = coo_matrix((np.ones(src.size, np.int8), (src, dst)), shape=(E, E))
+    _, lab = connected_components(g, directed=False)
+    cl = lab[src]
+    order = np.lexsort((when, cl))
+    src, dst, kind, sc, cl = src[order], dst[order], kind[order], sc[order], cl[order]
+    first = np.ones(src.size, bool)
+    first[1:] = cl[1:] != cl[:-1]
+    starts = np.nonzero(first)[0]
+    sizes = np.diff(np.append(starts, src.size))
+    rank = np.arange(src.size) - np.repeat(starts, sizes)
+    big = np.repeat(sizes > max_rounds, sizes)
+    stats.stage_s["chain_max_cluster"] = float(sizes.max())
+    small = np.nonzero(~big)[0]
+    if small.size:
+        rk = rank[small]
+        o = np.argsort(rk, kind="stable")
+        small = small[o]
+        bounds = np.searchsorted(rk[o], np.arange(rk.max() + 2))
+        for r in range(rk.max() + 1):
+            idx = small[bounds[r]:bounds[r + 1]]
+            s_, d_, k_, c_ = src[idx], dst[idx], kind[idx], sc[idx]
+            fw = k_ == 0
+            # forward: e = s_ proposes e -> f = d_ against f's predecessor a
+            # backward: e = d_ proposes b = s_ -> e against b's successor a
+            a = np.where(fw, prv[d_], nxt[s_])
+            already = nxt[s_] == d_
+            has_a = a >= 0
+            aa = np.where(has_a, a, 0)
+            ref = np.where(fw, d_, s_)
+            dist = np.hypot(px[ref] - px[aa], py[ref] - py[aa])
+            cond = ~has_a | (c_ - 1.0 / np.where(has_a, dist, 1.0) >= TAU)
+            do = ~already & cond
+            if not do.any():
+                continue
+            s_, d_, a, fw, has_a = s_[do], d_[do], a[do], fw[do], has_a[do]
+            old_succ = nxt[s_]
+            old_pred = prv[d_]
+            # forward: cut e's old successor and a -> f; backward: cut b -> a and e's old predecessor
+            m = fw & (old_succ >= 0)
+            prv[old_succ[m]] = -1
+            m = fw & has_a
+            nxt[a[m]] = -1
+            m = ~fw & has_a
+            prv[a[m]] = -1
+            m = ~fw & (old_pred >= 0)
+            nxt[old_pred[m]] = -1
+            nxt[s_] = d_
+            prv[d_] = s_
+    bigi = np.nonzero(big)[0]
+    if bigi.size == 0:
+        return
+    nl = nxt.tolist()
+    pl = prv.tolist()
+    pxl = px.tolist()
+    pyl = py.tolist()
+    for s_, d_, k_, c_ in zip(src[bigi].tolist(), dst[bigi].tolist(), kind[bigi].tolist(), sc[bigi].tolist()):
+        if k_ == 0:
+            if nl[s_] == d_:
+                continue
+            a = pl[d_]
+            if a >= 0:
+                ddx = pxl[d_] - pxl[a]
+                ddy = pyl[d_] - pyl[a]
+                if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
+                    continue
+            old = nl[s_]
+            if old >= 0:
+                pl[old] = -1
+            if a >= 0:
+                nl[a] = -1
+            nl[s_] = d_
+            pl[d_] = s_
+        else:
+            if pl[d_] == s_:
+                continue
+            a = nl[s_]
+            if a >= 0:
+                ddx = pxl[a] - pxl[s_]
+                ddy = pyl[a] - pyl[s_]
+                if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
+                    continue
+                pl[a] = -1
+            old = pl[d_]
+            if old >= 0:
+                nl[old] = -1
+            nl[s_] = d_
+            pl[d_] = s_
+    nxt[:] = nl
+    prv[:] = pl
 
 
 def _angle(ax, ay, bx, by):
@@ -340,12 +414,37 @@ def _simplify_corners(nxt, prv, px, py, raster, stats):
     heapq.heapify(heap)
     done = -1
     removed = 0
+    pxl, pyl = px, py
+
+    def ang(ax, ay, bx, by):
+        return math.atan2(abs(ax * by - ay * bx), ax * bx + ay * by)
+
+    def is_corner(k):
+        j = prv[k]
+        if j < 0:
+            return False
+        i = prv[j]
+        l_ = nxt[k]
+        if i < 0 or l_ < 0:
+            return False
+        m = nxt[l_]
+        if m < 0:
+            return False
+        if math.hypot(pxl[l_] - pxl[j], pyl[l_] - pyl[j]) >= 2.0:
+            return False
+        ijx, ijy = pxl[j] - pxl[i], pyl[j] - pyl[i]
+        lmx, lmy = pxl[m] - pxl[l_], pyl[m] - pyl[l_]
+        A = ang(ijx, ijy, lmx, lmy)
+        B = ang(ijx, ijy, pxl[k] - pxl[j], pyl[k] - pyl[j])
+        C = ang(pxl[l_] - pxl[k], pyl[l_] - pyl[k], lmx, lmy)
+        return A < min(B, C)
+
     while heap:
         r, k = heapq.heappop(heap)
         if r <= done:
             continue
         done = r
-        if candidates(np.array([k])).size == 0:
+        if not is_corner(k):
             continue
         j = prv[k]
         l_ = nxt[k]
@@ -535,6 +634,7 @@ class _RegionTester:
     def __init__(self, D: np.ndarray, X: np.ndarray, Y: np.ndarray, q: float, xy_size: float,
                  stats: SmoothContourStats):
         self.D = D
+        self.Dflat = D.ravel()
         self.Hh, self.Ww = D.shape
         self.X, self.Y = X, Y
         self.shift = KAPPA * q
@@ -552,6 +652,7 @@ class _RegionTester:
             return np.zeros(0, bool)
         self.stats.batches += 1
         self.stats.pieces_evaluated += P
+        self._t0 = _clock()
         X, Y = self.X, self.Y
         md = _models(X, Y, gi, gk)
         lengths = gk - gi + 1
@@ -569,96 +670,134 @@ class _RegionTester:
         x1 = np.clip(x1, 0, self.Ww - 1)
         y0 = np.clip(y0, 0, self.Hh - 1)
         y1 = np.clip(y1, 0, self.Hh - 1)
-        bw = x1 - x0 + 1
-        bh = y1 - y0 + 1
-        area = bw * bh
-        total = int(area.sum())
-        row = np.repeat(np.arange(P), area)
-        off = np.cumsum(area) - area
-        local = np.arange(total) - off[row]
-        bwr = bw[row]
-        qx = x0[row] + local % bwr
-        qy = y0[row] + local // bwr
-        del local, bwr
+        _t = _clock(); self.stats.stage_s['ev_box'] = self.stats.stage_s.get('ev_box', 0.0) + _t - self._t0; self._t0 = _t
         line = md["line"]
-        # line quantities
-        L = np.empty(P)
-        L[line] = md["chord"][line]
-        arc = ~line
-        # arc quantities
-        s = np.ones(P)
+        two_pi = 2.0 * math.pi
         a_i = np.arctan2(md["yi"] - md["cy"], md["xi"] - md["cx"])
         a_j = np.arctan2(md["yj"] - md["cy"], md["xj"] - md["cx"])
         a_k = np.arctan2(md["yk"] - md["cy"], md["xk"] - md["cx"])
-        two_pi = 2.0 * math.pi
         before = np.mod(a_j - a_i, two_pi) < np.mod(a_k - a_i, two_pi)
         s = np.where(before, 1.0, -1.0)
         alpha0 = np.where(before, a_i, a_k)
         delta_ang = np.where(before, np.mod(a_k - a_i, two_pi), np.mod(a_i - a_k, two_pi))
-        L[arc] = (md["R"] * delta_ang)[arc]
+        L = np.where(line, md["chord"], md["R"] * delta_ang)
 
-        lin_r = line[row]
-        fx = qx - md["xi"][row]
-        fy = qy - md["yi"][row]
-        # line: lateral λ and longitudinal μ about the chord's midpoint
-        lam = md["nx"][row] * fx + md["ny"][row] * fy
-        mu = md["ux"][row] * fx + md["uy"][row] * fy - 0.5 * md["chord"][row]
-        keep_line = (np.abs(mu) <= 0.5 * L[row]) & (np.abs(lam) <= W_MAX)
-        # arc: radial ρ and angle
-        rx = qx - md["cx"][row]
-        ry = qy - md["cy"][row]
-        rho = np.hypot(rx, ry) - md["R"][row]
-        ang = np.mod(np.arctan2(ry, rx) - alpha0[row], two_pi)
-        keep_arc = (ang <= delta_ang[row]) & (np.abs(rho) <= W_MAX)
-        keep = np.where(lin_r, keep_line, keep_arc)
-        r1 = np.where(lin_r, lam < 0.0, s[row] * rho > 0.0)
-        dist = np.where(lin_r, np.abs(lam), np.abs(rho))
-        keep &= dist > 0.0
-        del lam, mu, rx, ry, rho, ang, keep_line, keep_arc, fx, fy, lin_r
-        sel = np.nonzero(keep)[0]
-        row = row[sel]
-        r1 = r1[sel]
-        dist = dist[sel]
-        vals = self.D[qy[sel], qx[sel]] + np.where(r1, self.shift, 0.0)
-        del qx, qy, sel, keep
+        rows, vals, r1, dist = [], [], [], []
+        for is_line in (True, False):
+            sel_p = np.nonzero(line == is_line)[0]
+            if sel_p.size == 0:
+                continue
+            bh = y1[sel_p] - y0[sel_p] + 1
+            pos, rr, _ = _ragged(y0[sel_p], bh)
+            p_ = sel_p[rr]
+            yv = pos.astype(np.float64)
+            bx0 = x0[p_].astype(np.float64)
+            bx1 = x1[p_].astype(np.float64)
+            if is_line:
+                dyv = yv - md["yi"][p_]
+                xi = md["xi"][p_]
+                lo, hi = bx0, bx1
+                for a_, b_, l_, h_ in ((md["nx"][p_], md["ny"][p_] * dyv, -W_MAX, W_MAX),
+                                       (md["ux"][p_], md["uy"][p_] * dyv, 0.0, md["chord"][p_])):
+                    big = np.abs(a_) > 1e-12
+                    sa = np.where(big, a_, 1.0)
+                    t1 = xi + (l_ - b_) / sa
+                    t2 = xi + (h_ - b_) / sa
+                    inside = (b_ >= l_ - 1e-9) & (b_ <= h_ + 1e-9)
+                    lo = np.maximum(lo, np.where(big, np.minimum(t1, t2), np.where(inside, -np.inf, np.inf)))
+                    hi = np.minimum(hi, np.where(big, np.maximum(t1, t2), np.where(inside, np.inf, -np.inf)))
+                segs = [(lo, hi)]
+            else:
+                dy = yv - md["cy"][p_]
+                R = md["R"][p_]
+                cxv = md["cx"][p_]
+                a2 = (R + W_MAX) ** 2 - dy * dy
+                b2 = np.where(R > W_MAX, (R - W_MAX) ** 2 - dy * dy, -1.0)
+                aa = np.sqrt(np.maximum(a2, 0.0))
+                bb = np.sqrt(np.maximum(b2, 0.0))
+                ok = a2 >= 0.0
+                hole = b2 > 0.0
+                lo1 = np.where(ok, np.maximum(bx0, cxv - aa), np.inf)
+                hi1 = np.where(ok, np.minimum(bx1, np.where(hole, cxv - bb, cxv + aa)), -np.inf)
+                lo2 = np.where(ok & hole, np.maximum(bx0, cxv + bb), np.inf)
+                hi2 = np.where(ok & hole, np.minimum(bx1, cxv + aa), -np.inf)
+                segs = [(lo1, hi1), (lo2, hi2)]
+            prev_end = None
+            for lo, hi in segs:
+                xs = np.ceil(np.nan_to_num(lo, posinf=1e18, neginf=-1e18) - 1e-7).astype(np.int64)
+                xe = np.floor(np.nan_to_num(hi, posinf=1e18, neginf=-1e18) + 1e-7).astype(np.int64)
+                if prev_end is not None:
+                    xs = np.maximum(xs, prev_end + 1)
+                prev_end = xe
+                cnt = np.maximum(xe - xs + 1, 0)
+                qx, sr, _ = _ragged(xs, cnt)
+                q_p = p_[sr]
+                qy = pos[sr]
+                fx = qx - md["xi"][q_p] if is_line else qx - md["cx"][q_p]
+                fy = qy - md["yi"][q_p] if is_line else qy - md["cy"][q_p]
+                if is_line:
+                    lam = md["nx"][q_p] * fx + md["ny"][q_p] * fy
+                    mu = md["ux"][q_p] * fx + md["uy"][q_p] * fy - 0.5 * md["chord"][q_p]
+                    keep = (np.abs(mu) <= 0.5 * L[q_p]) & (np.abs(lam) <= W_MAX)
+                    side1 = lam < 0.0
+                    dd = np.abs(lam)
+                else:
+                    rho = np.hypot(fx, fy) - md["R"][q_p]
+                    ang = np.mod(np.arctan2(fy, fx) - alpha0[q_p], two_pi)
+                    keep = (ang <= delta_ang[q_p]) & (np.abs(rho) <= W_MAX)
+                    side1 = s[q_p] * rho > 0.0
+                    dd = np.abs(rho)
+                keep &= dd > 0.0
+                k_ = np.nonzero(keep)[0]
+                rows.append(q_p[k_])
+                r1.append(side1[k_])
+                dist.append(dd[k_])
+                vals.append(self.Dflat[qy[k_] * self.Ww + qx[k_]])
+        _t = _clock(); self.stats.stage_s['ev_regions'] = self.stats.stage_s.get('ev_regions', 0.0) + _t - self._t0; self._t0 = _t
+        row = np.concatenate(rows)
+        r1 = np.concatenate(r1)
+        dist = np.concatenate(dist)
+        vals = np.concatenate(vals) + np.where(r1, self.shift, 0.0)
         self.stats.region_samples += int(vals.size)
         cls = np.searchsorted(np.asarray(_CLASS_EDGES), dist, side="left").astype(np.int64)
         # pack (piece, value, region-2 flag, class) into one sortable integer
         qv = np.floor((vals - self.vmin) * self.scale).astype(np.int64)
         key = (row << (self._VAL_BITS + 3)) | (qv << 3) | ((~r1).astype(np.int64) << 2) | cls
+        _t = _clock(); self.stats.stage_s['ev_key'] = self.stats.stage_s.get('ev_key', 0.0) + _t - self._t0; self._t0 = _t
         key.sort()
-        row_s = key >> (self._VAL_BITS + 3)
-        grp = key >> 3
-        is2 = ((key >> 2) & 1).astype(bool)
-        cls_s = (key & 3)
+        _t = _clock(); self.stats.stage_s['ev_sort'] = self.stats.stage_s.get('ev_sort', 0.0) + _t - self._t0; self._t0 = _t
         n = key.size
-        newg = np.ones(n, bool)
-        newg[1:] = grp[1:] != grp[:-1]
-        gstart = np.nonzero(newg)[0]
-        gid = np.cumsum(newg) - 1
-        gend = np.append(gstart[1:], n)  # exclusive
-        pstart = np.searchsorted(row_s, np.arange(P), side="left")
-        # U between region-2 class c2 and region-1 class c1
-        U = np.zeros((P, 4, 4))
-        n1 = np.zeros((P, 4))
-        n2 = np.zeros((P, 4))
-        for c in range(4):
-            m1 = (~is2) & (cls_s == c)
-            m2 = is2 & (cls_s == c)
-            n1[:, c] = np.bincount(row_s[m1], minlength=P)
-            n2[:, c] = np.bincount(row_s[m2], minlength=P)
+        row_s = key >> (self._VAL_BITS + 3)
+        low = key & 7  # region-2 flag << 2 | class
+        counts = np.bincount(row_s * 8 + low, minlength=8 * P).reshape(P, 2, 4).astype(np.float64)
+        n1 = counts[:, 0, :]
+        n2 = counts[:, 1, :]
+        is2 = low >= 4
+        i1 = np.nonzero(~is2)[0]
         i2 = np.nonzero(is2)[0]
+        # cum[p, c]: region-1 samples of class c before sorted position p (row 0 = nothing)
+        cum = np.zeros((n + 1, 4), np.int32)
+        cum[i1 + 1, low[i1]] = 1
+        np.cumsum(cum, axis=0, out=cum)
+        pstart = np.searchsorted(row_s, np.arange(P), side="left")
+        base = cum[pstart]
         row2 = row_s[i2]
-        c2 = cls_s[i2]
-        g2 = gid[i2]
+        c2 = low[i2] - 4
+        # region 1 sorts before region 2 at equal values, so cum[i2 + 1] counts region-1 values <= v
+        w = (cum[i2 + 1] - base[row2]).astype(np.float64)
+        grp = key >> 3
+        cross_tie = (grp[i2] == grp[np.maximum(i2 - 1, 0)]) & (i2 > 0) & ~is2[np.maximum(i2 - 1, 0)]
+        if cross_tie.any():
+            newg = np.ones(n, bool)
+            newg[1:] = grp[1:] != grp[:-1]
+            gfirst = np.maximum.accumulate(np.where(newg, np.arange(n), 0))
+            lt = cum[gfirst[i2]] - base[row2]
+            w = 0.5 * (w + lt)
+        U = np.empty((P, 4, 4))
+        bidx = row2 * 4 + c2
         for c in range(4):
-            m1 = ((~is2) & (cls_s == c)).astype(np.int64)
-            cum = np.concatenate([[0], np.cumsum(m1)])
-            base = cum[pstart]
-            less = cum[gstart[g2]] - base[row2]
-            le = cum[gend[g2]] - base[row2]
-            contrib = 0.5 * (less + le)
-            U[:, :, c] = np.bincount(row2 * 4 + c2, weights=contrib, minlength=4 * P).reshape(P, 4)
+            U[:, :, c] = np.bincount(bidx, weights=w[:, c], minlength=4 * P).reshape(P, 4)
+        _t = _clock(); self.stats.stage_s['ev_U'] = self.stats.stage_s.get('ev_U', 0.0) + _t - self._t0; self._t0 = _t
         accepted = np.zeros(P, bool)
         log_nt = _log10_nt(self.xy_size, L)
         for classes in _OPERATOR_CLASSES:
@@ -721,18 +860,18 @@ _walk.l_min = 0
 
 
 def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats):
-    t0 = time.perf_counter()
+    t0 = _clock()
     Yn, Xn = image.shape
     stats.image_size = (Xn, Yn)
     D, px, py, ix, iy, gx, gy = _edge_points(image)
     stats.edge_points = int(px.size)
-    t1 = time.perf_counter()
+    t1 = _clock()
     nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
     raster = iy * Xn + ix
     chains = _ordered_chains(nxt, prv, raster)
     stats.chains = len(chains)
     stats.chained_points = int(sum(c.size for c in chains))
-    t2 = time.perf_counter()
+    t2 = _clock()
     long_chains = [c for c in chains if c.size >= l_min + 1]
     stats.chains_long = len(long_chains)
     if not long_chains:
@@ -745,7 +884,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     starts = np.cumsum(sizes) - sizes
     ends = np.repeat(starts + sizes - 1, sizes)
     K = _longest_fits(X, Y, starts, ends, l_min)
-    t3 = time.perf_counter()
+    t3 = _clock()
 
     tester = _RegionTester(D, X, Y, q, xy_size, stats)
     covered = [False] * X.size
@@ -766,7 +905,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
             gens[c] = g
         except StopIteration:
             pass
-    spec_depth = 6
+    spec_depth = _SPEC_DEPTH
     while blocked:
         need = []
         for c, (a, b) in blocked.items():
@@ -800,7 +939,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
             except StopIteration:
                 del blocked[c]
                 del gens[c]
-    t4 = time.perf_counter()
+    t4 = _clock()
 
     curves = []
     val = np.array(validated, bool)
@@ -813,7 +952,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
             curves.append(np.stack([X[st + a:st + b], Y[st + a:st + b]], axis=1))
     stats.pieces_accepted = int(sum(cache.values()))
-    stats.stage_s = {"edges": t1 - t0, "chains": t2 - t1, "fits": t3 - t2, "validation": t4 - t3}
+    stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "fits": t3 - t2, "validation": t4 - t3})
     return curves
 
 
