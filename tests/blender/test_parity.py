@@ -9,9 +9,15 @@ Non-Color image; the NumPy backend evaluates at the texel centres.
 
 Tolerances (issue 7): mean error ≤ 2/255 on albedo, roughness, metallic, height;
 mean normal angle ≤ 2°. The bake jitters its sample positions inside each texel
-(16 samples average that out); the coarse normal is a 3×3 Sobel on the NumPy side
-and an analytic Bump derivative on the node side (shaders/ops.py), the main
-difference on sharp height edges.
+(16 samples average that out). The coarse normal is a 3×3 Sobel on the NumPy side
+and an analytic Bump derivative on the node side (shaders/ops.py): normals are
+held to ≤ 2° against both the NumPy backend as it is (Sobel, at the materials'
+resolution) and a NumPy backend whose ``height_normal`` is the exact derivative of
+the program's height (at twice the resolution, where the bake's jitter stays
+inside one bilinear cell). Measured (paving_stones_130 → metal_plates_006, 128 px):
+maps ≤ 1.5/255 mean, normals ≤ 0.6° (Sobel) and ≤ 0.11° (derivative). With
+steeper coarse normals (a small height factor) the Sobel-vs-Bump part grows:
+with the factor clamped at 1 it was 4–7.5° while the derivative parity stayed ≤ 1.2°.
 
 The second test measures the fixed-point node path (what "apply to selected" gives
 UV-mapped objects) against the NumPy morph with the *exact* rasterised inverse.
@@ -24,7 +30,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from matmorpher.matmorpher_addon import histogram_blend, inverse_warp, normal_details  # noqa: E402
+from matmorpher.matmorpher_addon import inverse_warp, morph, normal_details  # noqa: E402
 from matmorpher.matmorpher_addon.coords import texel_centres_uv  # noqa: E402
 from matmorpher.matmorpher_addon.material_io import load_pair  # noqa: E402
 from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, evaluate  # noqa: E402
@@ -50,27 +56,11 @@ def smooth_grid(n: int = 17, amp: float = 0.04) -> np.ndarray:
 
 
 def program_images(a, b, target, config: programs.MorphConfig, alpha_map=None):
-    """The op protocol's images and tables for (a, b, target): engine arrays."""
-    H, W = a.shape
-    images, luts = {}, {}
-    factors = {}
-    for name, m in (("A", a), ("B", b)):
-        images[f"{name}.rmh"] = np.stack([m.roughness, m.metallic, m.height], -1)
-        images[f"{name}.albedo"] = m.albedo
-        images[f"{name}.normal"] = m.normal
-        det = normal_details.compute_details(m.height, m.normal, wrap=config.wrap)
-        images[f"{name}.detail"] = det.detail
-        factors[name] = det.factor.factor
-        g = histogram_blend.gaussianise(m.albedo, config.color_space)
-        images[f"{name}.gauss_{config.color_space}"] = g.gauss
-        luts[f"{name}.lut_{config.color_space}"] = g.lut
-    luts["T"] = histogram_blend.t_table()
-    uv = texel_centres_uv(H, W)
-    d = inverse_warp.evaluate_grid(target, uv) - uv
-    images["warp"] = np.concatenate([d, np.zeros((H, W, 1))], -1).astype(np.float32)
-    if alpha_map is not None:
-        images["alpha"] = np.repeat(alpha_map[..., None], 3, -1).astype(np.float32)
-    return images, luts, factors
+    """The op protocol's images, tables and config (height factors set): the engine's own
+    ``morph.program_inputs``, the one source both backends use."""
+    pre_a = morph.precompute(a, color_spaces=(config.color_space,), wrap=config.wrap)
+    pre_b = morph.precompute(b, color_spaces=(config.color_space,), wrap=config.wrap)
+    return morph.program_inputs(pre_a, pre_b, config, target=target, alpha_map=alpha_map)
 
 
 def blender_images(images, luts):
@@ -201,9 +191,7 @@ def run_both(a, b, target, config, alphas, alpha_map=None):
     compared at the materials' resolution and only reported (it differs by the
     discrete-vs-analytic gradient, not by the program).
     """
-    images, luts, factors = program_images(a, b, target, config, alpha_map)
-    config = programs.MorphConfig(**{**config.__dict__, "height_factor_a": factors["A"],
-                                     "height_factor_b": factors["B"]})
+    images, luts, config = program_images(a, b, target, config, alpha_map)
     group = morph_group.ensure_morph_group("MM parity", blender_images(images, luts), config, path="uv",
                                            material_size=(RES, RES))
     baker = Baker(group)
@@ -243,10 +231,8 @@ def test_parity_real_pair_alpha_values_and_map(empty_scene, pair):
     for case, e in report.items():
         print(f"  alpha={case}: " + ", ".join(f"{k} {v:.3f}" for k, v in e.items()))
     for case, e in report.items():
-        for k in ("albedo", "roughness", "metallic", "height", "normal"):
+        for k in ("albedo", "roughness", "metallic", "height", "normal", "normal_vs_sobel"):
             assert e[k] <= 2.0, f"{k} at alpha={case}: {e[k]:.3f} > 2"
-        # documented difference of the op definitions (Sobel vs analytic gradient)
-        assert e["normal_vs_sobel"] <= 10.0
     # the metric can fail: the α = 0.5 albedo is far from the α = 0 one
     assert np.mean(np.abs(res[0.5][1]["albedo"] - res[0.0][1]["albedo"])) * 255 > 5
     assert np.mean(np.abs(res_map[0.5][1]["albedo"] - res[0.5][1]["albedo"])) * 255 > 1
@@ -269,4 +255,4 @@ def test_fixed_point_node_path_vs_rasterised_numpy(empty_scene, pair):
           ", ".join(f"{k} {v:.3f}" for k, v in e.items()))
     for k in ("albedo", "roughness", "metallic", "height"):
         assert e[k] <= 2.0, (k, e[k])
-    assert e["normal"] <= 10.0
+    assert e["normal"] <= 2.0
