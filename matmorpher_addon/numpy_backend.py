@@ -394,8 +394,8 @@ class NumpyOps:
             return n
         hm, wm = self.material_shape
         ho, wo = height.shape[0] - 2, height.shape[1]
-        sx_scale = wm / wo
-        sy_scale = hm / self.full_height
+        sx_scale = wo / wm
+        sy_scale = self.full_height / hm
         out = np.empty(height.shape + (3,), F32)
         normal_details.coarse_normal_rows(height, factor, wrap, out=out[1:-1], sx_scale=sx_scale, sy_scale=sy_scale)
         out[0] = out[1]

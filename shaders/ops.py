@@ -98,7 +98,7 @@ with ``S_x``, ``S_y`` the 3×3 Sobel filters of FORMULAS.md **in texels of the
 materials' grid** (W_m × H_m, the size of the ``X.*`` images) with y pointing up
 (OpenGL), i.e. ``S_x ≈ 8·∂height/∂u / W_m`` and ``S_y ≈ 8·∂height/∂v / H_m``. NumPy:
 Sobel over the output image (wrap-around borders when ``wrap``; rescaled by
-W_m/W_out and H_m/H_out when the output grid differs). Nodes: a Bump node, Strength
+W_out/W_m and H_out/H_m when the output grid differs). Nodes: a Bump node, Strength
 1, Height = ``height``, Distance = 8/(W_m·factor) on a surface where one UV unit is
 one world unit along u (see BLENDER_NOTES.md: the Bump node reproduces
 normalize(−∇(d·H), 1)), expressed in tangent space. ``height`` must not itself
