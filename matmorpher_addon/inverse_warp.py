@@ -82,6 +82,8 @@ class InverseWarpResult:
 
     p1: np.ndarray
     """(H, W, 2) float32 UV of the rest position seen at each texel centre (in [0, 1])."""
+    p2: np.ndarray | None = None
+    """(H, W, 2) float32 f(p1) on the rasterised triangles (``forward=True`` only)."""
     triangles: int = 0
     """triangles of the displaced grid (2 (N-1)^2)."""
     emitted: int = 0
@@ -241,20 +243,24 @@ def _signed_area_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 class _Raster:
-    """Scan converter writing an affine 2-vector attribute per triangle into (H*W, 2)."""
+    """Scan converter writing affine attributes (D components) per triangle into (H*W, D)."""
 
-    def __init__(self, h: int, w: int):
+    def __init__(self, h: int, w: int, components: int = 2):
         self.h, self.w = h, w
-        self.out = np.zeros((h * w, 2), np.float32)
+        self.d = int(components)
+        # One (H*W, 2) array per UV pair of attributes (p1, then p2 with ``forward``).
+        self.outs = [np.zeros((h * w, 2), np.float32) for _ in range(self.d // 2)]
         self.covered = np.zeros(h * w, bool)
         self.emitted = 0
 
-    def draw(self, xs, ys, attr, *, only_uncovered: bool = False) -> int:
+    def draw(self, xs, ys, attr, *, only_uncovered: bool = False, group=None):
         """xs, ys: (T, 3) pixel coordinates (x = col, y = row, centres at integers);
-        attr: (T, 3, 2). Returns the number of texels written."""
+        attr: (T, 3, D). Returns the number of texels written (per ``group`` label
+        (T,) ints when given: an array of counts)."""
         h, w = self.h, self.w
+        ngroups = 0 if group is None else int(group.max()) + 1
         if len(xs) == 0:
-            return 0
+            return 0 if group is None else np.zeros(ngroups, np.int64)
         order = np.argsort(ys, axis=1, kind="stable")
         xs = np.take_along_axis(xs, order, 1)
         ys = np.take_along_axis(ys, order, 1)
@@ -270,7 +276,7 @@ class _Raster:
         nrows[(np.ceil(xmax) <= 0) | (np.ceil(xmin) >= w)] = 0
         keep = np.nonzero(nrows)[0]
         if len(keep) == 0:
-            return 0
+            return 0 if group is None else np.zeros(ngroups, np.int64)
         x0, x1, x2, y0, y1, y2, det, r0, nrows = (v[keep] for v in (x0, x1, x2, y0, y1, y2, det, r0, nrows))
         attr = attr[keep]
         a0 = attr[:, 0]
@@ -304,16 +310,22 @@ class _Raster:
         ncols = np.maximum(c1 - c0, 0)
         good = ncols > 0
         if not good.any():
-            return 0
+            return 0 if group is None else np.zeros(ngroups, np.int64)
         tri, row, c0, ncols = tri[good], row[good], c0[good], ncols[good]
+        # Spans in raster order: an exactly-once cover then writes whole chunks as slices.
+        order = np.argsort(row * w + c0, kind="stable")
+        tri, row, c0, ncols = tri[order], row[order], c0[order], ncols[order]
+        counts = None
+        if group is not None:
+            counts = np.bincount(np.asarray(group)[keep][tri], weights=ncols, minlength=ngroups).astype(np.int64)
         # Attribute at the span's first texel, and its step along the row.
         start = (a0[tri] + dadx[tri] * (c0 - x0[tri])[:, None]
                  + dady[tri] * (row - y0[tri])[:, None]).astype(np.float32)
         step = dadx[tri].astype(np.float32)
-        su, sv = np.ascontiguousarray(start[:, 0]), np.ascontiguousarray(start[:, 1])
-        du, dv = np.ascontiguousarray(step[:, 0]), np.ascontiguousarray(step[:, 1])
+        starts = [np.ascontiguousarray(start[:, j]) for j in range(self.d)]
+        steps = [np.ascontiguousarray(step[:, j]) for j in range(self.d)]
         fstart = row * w + c0
-        out64 = self.out.view(np.uint64).reshape(-1)  # one 8-byte store per texel (u, v)
+        outv = [o.view(np.uint64).reshape(-1) for o in self.outs]  # one 8-byte store per texel and pair
 
         written = 0
         total = np.cumsum(ncols)
@@ -323,26 +335,41 @@ class _Raster:
                 continue
             n = ncols[s0:s1]
             count = int(n.sum())
+            f0 = int(fstart[s0])
+            contiguous = (not only_uncovered and f0 + count <= h * w
+                          and bool(np.all(fstart[s0 + 1:s1] == fstart[s0:s1 - 1] + n[:-1])))
             # np.repeat is sequential, much cheaper than gathering by span index.
             offs = np.arange(count, dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
-            flat = np.repeat(fstart[s0:s1], n) + offs
+            flat = None if contiguous else np.repeat(fstart[s0:s1], n) + offs
             offf = offs.astype(np.float32)
-            val = np.empty((count, 2), np.float32)
-            np.multiply(np.repeat(du[s0:s1], n), offf, out=val[:, 0])
-            val[:, 0] += np.repeat(su[s0:s1], n)
-            np.multiply(np.repeat(dv[s0:s1], n), offf, out=val[:, 1])
-            val[:, 1] += np.repeat(sv[s0:s1], n)
-            val64 = val.view(np.uint64).reshape(-1)
-            if only_uncovered:
-                new = ~self.covered[flat]
-                flat, val64 = flat[new], val64[new]
-            out64[flat] = val64
+            new = ~self.covered[flat] if (only_uncovered and not contiguous) else None
+            for k, o in enumerate(self.outs):
+                # Contiguous: compute straight into the output rows.
+                val = o[f0:f0 + count] if contiguous else np.empty((count, 2), np.float32)
+                for j in (0, 1):
+                    np.multiply(np.repeat(steps[2 * k + j][s0:s1], n), offf, out=val[:, j])
+                    val[:, j] += np.repeat(starts[2 * k + j][s0:s1], n)
+                if not contiguous:
+                    valv = val.view(np.uint64).reshape(-1)
+                    if new is not None:
+                        outv[k][flat[new]] = valv[new]
+                    else:
+                        outv[k][flat] = valv
+            if contiguous:
+                self.covered[f0:f0 + count] = True
+                written += count
+                continue
+            if new is not None:
+                flat = flat[new]
             self.covered[flat] = True
             written += len(flat)
-        return written
+        if only_uncovered or counts is None:
+            return written
+        return counts
 
 
-def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, progress=None) -> InverseWarpResult:
+def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool = False,
+                      progress=None) -> InverseWarpResult:
     """f_S^{-1} at the texel centres of an image ``shape`` = (H, W), with diagnostics.
 
     Parameters
@@ -353,6 +380,9 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, progress=None)
     shape : (H, W) of the output.
     wrap : the material tiles: cover the border with the ±1-shifted grid copies and
         sample the α map with wrap-around.
+    forward : also interpolate f(v) as a second attribute: ``result.p2`` = f(p1) on
+        the same triangles (the interpolant whose f_S the rasteriser inverts, so
+        α = 1 gives p2 = q), far cheaper than evaluating f at every p1 afterwards.
 
     Raises
     ------
@@ -411,38 +441,52 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, progress=None)
     xs = px.ravel()[tris]
     ys = py.ravel()[tris]
     attr = rest.reshape(-1, 2)[tris]
-    raster = _Raster(h, w)
-    result.emitted = raster.draw(xs, ys, attr)
-    ncov = int(np.count_nonzero(raster.covered))
-    result.overlaps = result.emitted - ncov
-    if progress is not None and progress(0.7, "inverse warp: grid rasterised") is False:
+    if forward:
+        attr = np.concatenate([attr, t.reshape(-1, 2)[tris]], axis=2)
+    raster = _Raster(h, w, attr.shape[2])
+    shifts = [(dx, dy) for dx in (-w, 0, w) for dy in (-h, 0, h) if (dx, dy) != (0, 0)] if wrap else []
+    xmin, xmax, ymin, ymax = xs.min(1), xs.max(1), ys.min(1), ys.max(1)
+    copy_sets = []
+    for dx, dy in shifts:
+        # Border texels outside the displaced square: the neighbouring tiles' grids cover them.
+        near = np.nonzero((xmax + dx > -1) & (xmin + dx < w) & (ymax + dy > -1) & (ymin + dy < h))[0]
+        if len(near):
+            copy_sets.append((near, dx, dy))
+    if welded:
+        # The copies tile exactly with the grid: one pass, every texel once.
+        allx = np.concatenate([xs] + [xs[i] + dx for i, dx, _ in copy_sets])
+        ally = np.concatenate([ys] + [ys[i] + dy for i, _, dy in copy_sets])
+        alla = np.concatenate([attr] + [attr[i] for i, _, _ in copy_sets])
+        group = np.concatenate([np.zeros(len(xs), np.int64)] + [np.ones(len(i), np.int64) for i, _, _ in copy_sets])
+        counts = raster.draw(allx, ally, alla, group=group)
+        result.emitted, result.from_copies = int(counts[0]), int(counts[1]) if len(counts) > 1 else 0
+        ncov = int(np.count_nonzero(raster.covered))
+        result.overlaps = result.emitted + result.from_copies - ncov
+    else:
+        result.emitted = raster.draw(xs, ys, attr)
+        ncov = int(np.count_nonzero(raster.covered))
+        result.overlaps = result.emitted - ncov
+        if ncov < h * w and copy_sets:
+            copies = 0
+            for near, dx, dy in copy_sets:
+                copies += raster.draw(xs[near] + dx, ys[near] + dy, attr[near], only_uncovered=True)
+            result.from_copies = copies
+            ncov = int(np.count_nonzero(raster.covered))
+    if progress is not None and progress(0.9, "inverse warp: grid rasterised") is False:
         from .errors import Cancelled
         raise Cancelled("inverse warp cancelled")
 
-    if wrap and ncov < h * w:
-        # Border texels outside the displaced square: the neighbouring tiles' grids cover them.
-        xmin, xmax, ymin, ymax = xs.min(1), xs.max(1), ys.min(1), ys.max(1)
-        copies = 0
-        for dx in (-w, 0, w):
-            for dy in (-h, 0, h):
-                if dx == 0 and dy == 0:
-                    continue
-                near = np.nonzero((xmax + dx > -1) & (xmin + dx < w) & (ymax + dy > -1) & (ymin + dy < h))[0]
-                if len(near):
-                    copies += raster.draw(xs[near] + dx, ys[near] + dy, attr[near],
-                                          only_uncovered=not welded)
-        result.from_copies = copies
-        ncov = int(np.count_nonzero(raster.covered))
-        if welded:
-            result.overlaps = result.emitted + copies - ncov
-
-    p1 = raster.out
+    p1 = raster.outs[0]
+    p2 = raster.outs[1] if forward else None
     if ncov < h * w:
         gaps = np.nonzero(~raster.covered)[0]
         result.filled = len(gaps)
         rows, cols = np.divmod(gaps, w)
         q = np.stack([(cols + 0.5) / w, 1.0 - (rows + 0.5) / h], axis=-1)
-        p1[gaps] = _fixed_point(t, alpha_c, q, 16, wrap).astype(np.float32)
+        pg = _fixed_point(t, alpha_c, q, 16, wrap)
+        p1[gaps] = pg
+        if forward:
+            p2[gaps] = evaluate_grid(t, pg)
         msg = (f"inverse warp: {len(gaps)} texels ({100.0 * len(gaps) / (h * w):.2f}%) outside the displaced "
                "grid" + (" and its tiled copies" if wrap else "") + " use the fixed-point inverse")
         log.info(msg)
@@ -451,6 +495,8 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, progress=None)
     if result.overlaps:
         log.info("inverse warp: %d texels covered twice (the grid's borders do not tile)", result.overlaps)
     result.p1 = p1.reshape(h, w, 2)
+    if forward:
+        result.p2 = p2.reshape(h, w, 2)
     result.time_s = time.perf_counter() - t0
     return result
 

@@ -217,3 +217,16 @@ def test_fixed_point_error_measured():
     assert rows[0][2] < 0.05 and rows[0][4] < 0.5
     assert rows[1][2] < 0.2 and rows[1][4] < 2.0
     assert rows[2][4] > rows[1][4]  # near |∇d| = 1 the iteration converges slowly or not at all
+
+
+def test_forward_attribute_is_triangulated_f_of_p1():
+    h, w = 96, 80
+    t = smooth_grid(33, 0.04)
+    res = iw.rasterize_inverse(t, 0.7, (h, w), forward=True)
+    p1 = res.p1.astype(np.float64)
+    assert np.allclose(res.p1, iw.rasterized_inverse(t, 0.7, (h, w)), atol=1e-7)
+    expected = piecewise_linear_forward(t, p1)
+    assert np.abs(res.p2 - expected).max() * max(h, w) < 1e-3
+    # At α = 1, p2 = f(f^{-1}(q)) = q up to float32 rounding.
+    r1 = iw.rasterize_inverse(t, 1.0, (h, w), forward=True)
+    assert wrapped_texel_error(r1.p2.astype(np.float64), texel_centres_uv(h, w), h, w).max() < 1e-3
