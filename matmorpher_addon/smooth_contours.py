@@ -273,7 +273,7 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
 
 
 
-def _greedy_contested(nxt, prv, px, py, src, dst, kind, sc, when, stats, max_rounds: int = 64):
+def _greedy_contested(nxt, prv, px, py, src, dst, kind, sc, when, stats, max_rounds: int = 512):
     """The greedy pass of §2.4 on the contested links, in place.
 
     Events of different clusters (connected components of the contested links)
@@ -464,65 +464,74 @@ def _simplify_corners(nxt, prv, px, py, raster, stats):
     stats.corner_removals = removed
 
 
-def _ordered_chains(nxt, prv, raster):
-    """§2.6: chains as index arrays, ordered by their first point in raster order; cycles repeat their start."""
-    E = nxt.size
-    linked = (nxt >= 0) | (prv >= 0)
-    if not linked.any():
-        return []
-    nodes = np.nonzero(linked)[0]
-    # membership by connected components of the link graph
+def _ordered_chains(nxt, prv, raster, min_points: int):
+    """§2.6: ordered chains with at least ``min_points`` points (a cycle counts its repeated start).
+
+    Returns ``(seq, sizes, n_chains, n_points)``: the point indices of the kept chains
+    concatenated in chain order (by the raster index of a chain's first point met),
+    each chain from its head (a cycle from its first raster point, repeated at its
+    end), the kept chains' sizes, and the number of chains and points before the cut.
+    """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
+
+    E = nxt.size
+    empty = np.zeros(0, np.int64)
+    nodes = np.nonzero((nxt >= 0) | (prv >= 0))[0]
+    if nodes.size == 0:
+        return empty, empty, 0, 0
     s = np.nonzero(nxt >= 0)[0]
     g = coo_matrix((np.ones(s.size, np.int8), (s, nxt[s])), shape=(E, E))
-    _, lab = connected_components(g, directed=False)
-    # starting point: the head for open chains, the first raster point for cycles
-    lab_n = lab[nodes]
-    order = np.lexsort((raster[nodes], lab_n))
-    srt = nodes[order]
-    first_of = np.ones(srt.size, bool)
-    first_of[1:] = lab[srt[1:]] != lab[srt[:-1]]
-    comp_first = srt[first_of]  # first raster point of each component
+    n_lab, lab = connected_components(g, directed=False)
+    comp = lab[nodes]
+    # first raster point of each component, and its head (open chains)
+    big = np.iinfo(np.int64).max
+    first_r = np.full(n_lab, big, np.int64)
+    np.minimum.at(first_r, comp, raster[nodes])
+    raster_to_node = np.full(int(raster.max()) + 1, -1, np.int64)
+    raster_to_node[raster[nodes]] = nodes
+    start = np.full(n_lab, -1, np.int64)
+    used = np.nonzero(first_r < big)[0]
+    start[used] = raster_to_node[first_r[used]]
     heads = nodes[prv[nodes] < 0]
-    start = {}
-    for c, p in zip(lab[comp_first].tolist(), comp_first.tolist()):
-        start[c] = (p, True)
-    for h in heads.tolist():
-        start[lab[h]] = (h, False)
-    # list ranking from the start: cut the cycles open at their start
+    cyclic = np.zeros(n_lab, bool)
+    cyclic[used] = True
+    cyclic[lab[heads]] = False
+    start[lab[heads]] = heads
+    # list ranking from the start, the cycles cut open before their start
     nx = nxt.copy()
-    cyc_starts = np.array([p for p, cyc in start.values() if cyc], np.int64)
-    if cyc_starts.size:
-        nx[prv[cyc_starts]] = -1
+    cs = start[cyclic]
+    nx[prv[cs]] = -1
     pv = np.full(E, -1, np.int64)
-    ok = nx >= 0
-    pv[nx[ok]] = np.nonzero(ok)[0]
-    rank = np.where(pv >= 0, 1, 0).astype(np.int64)
+    ok = np.nonzero(nx >= 0)[0]
+    pv[nx[ok]] = ok
+    rank = (pv >= 0).astype(np.int64)
+    act = nodes[pv[nodes] >= 0]
     anc = pv.copy()
-    while True:
-        act = anc >= 0
-        if not act.any():
-            break
+    while act.size:
         a = anc[act]
         rank[act] += rank[a]
         anc[act] = anc[a]
-    # sort nodes by (component order, rank)
-    comp_key = {}
-    for n_, (_, c) in enumerate(sorted(zip(raster[comp_first].tolist(), lab[comp_first].tolist()))):
-        comp_key[c] = n_
-    ck = np.zeros(lab.max() + 1, np.int64)
-    for c, n_ in comp_key.items():
-        ck[c] = n_
-    o = np.lexsort((rank[nodes], ck[lab[nodes]]))
+        act = act[anc[act] >= 0]
+    # chain order: by first raster point
+    comp_order = np.empty(n_lab, np.int64)
+    comp_order[used[np.argsort(first_r[used], kind="stable")]] = np.arange(used.size)
+    o = np.lexsort((rank[nodes], comp_order[comp]))
     seq = nodes[o]
-    cid = ck[lab[seq]]
-    bounds = np.nonzero(np.diff(cid))[0] + 1
-    chains = np.split(seq, bounds)
-    cyc_of = np.zeros(len(chains), bool)
-    for c, (p, cyc) in start.items():
-        cyc_of[ck[c]] = cyc
-    return [np.append(ch, ch[0]) if cyc_of[n_] else ch for n_, ch in enumerate(chains)]
+    cid = comp_order[comp[o]]
+    counts = np.bincount(cid, minlength=used.size)
+    cyc_c = np.zeros(used.size, bool)
+    cyc_c[comp_order[used]] = cyclic[used]
+    sizes = counts + cyc_c
+    n_chains, n_points = int(used.size), int(sizes.sum())
+    keep = sizes >= min_points
+    if not keep.any():
+        return empty, empty, n_chains, n_points
+    cstart = np.cumsum(counts) - counts
+    ks, kc, kn = cstart[keep], counts[keep], sizes[keep]
+    local_pos, row, _ = _ragged(np.zeros(kn.size, np.int64), kn)
+    out = seq[ks[row] + local_pos % kc[row]]
+    return out, kn, n_chains, n_points
 
 
 # --------------------------------------------------------------------------------------
@@ -562,11 +571,24 @@ def _models(X, Y, gi, gk):
                 cx=ccx, cy=ccy, R=R, xj=xj, yj=yj, xk=xk, yk=yk)
 
 
-def _fits(X, Y, gi, gk):
-    """Whether every point of each piece lies within σ of its model."""
+def _fits(X, Y, gi, gk, samples: int = 0):
+    """Whether every point of each piece lies within σ of its model (§2.8).
+
+    With ``samples`` > 0, pieces longer than that are checked on ``samples`` evenly
+    spread points only (a necessary condition, used to search; verified in full later).
+    """
     if gi.size == 0:
         return np.zeros(0, bool)
     md = _models(X, Y, gi, gk)
+    if samples and int((gk - gi).max()) >= samples:
+        t = np.linspace(0.0, 1.0, samples)
+        pos = gi[:, None] + np.rint(t[None, :] * (gk - gi)[:, None]).astype(np.int64)
+        sh = (slice(None), None)
+        xl, yl = X[pos], Y[pos]
+        dev_line = np.abs(md["nx"][sh] * (xl - md["xi"][sh]) + md["ny"][sh] * (yl - md["yi"][sh]))
+        dev_arc = np.abs(np.hypot(xl - md["cx"][sh], yl - md["cy"][sh]) - md["R"][sh])
+        bad = np.where(md["line"][sh], dev_line, dev_arc).max(axis=1) > SIGMA
+        return ~bad & (md["chord"] > 0)
     lengths = gk - gi + 1
     pos, row, off = _ragged(gi, lengths)
     xl, yl = X[pos], Y[pos]
@@ -578,25 +600,13 @@ def _fits(X, Y, gi, gk):
     return ~bad & (md["chord"] > 0)
 
 
-def _longest_fits(X, Y, starts, ends, l_min):
-    """For every global start index, the largest end k (same chain) whose piece fits, or −1.
+_SEARCH_SAMPLES = 33
 
-    ``ends[g]`` is the last index of the chain of point g. Galloping then bisection,
-    assuming fitting is monotone in k (see the module notes).
-    """
-    n = X.size
-    best = np.full(n, -1, np.int64)
-    cand = np.nonzero(np.arange(n) + l_min <= ends)[0]
-    if cand.size == 0:
-        return best
-    ok = _fits(X, Y, cand, cand + l_min)
-    lo_i = cand[ok]
-    lo = lo_i + l_min  # known to fit
-    hi = np.full(lo_i.size, -1, np.int64)  # known not to fit (−1: unknown)
-    e = ends[lo_i]
-    # gallop
-    act = np.arange(lo_i.size)
-    span = np.full(lo_i.size, l_min, np.int64)
+
+def _search_ends(X, Y, lo_i, lo, hi, e, samples):
+    """Gallop from ``lo`` (fits) towards the chain end ``e``, then bisect; ``hi`` = −1 if no known failure."""
+    act = np.nonzero(hi < 0)[0]
+    span = lo - lo_i
     while act.size:
         span[act] = np.minimum((span[act] * 3 + 1) // 2, e[act] - lo_i[act])
         k = lo_i[act] + span[act]
@@ -605,18 +615,43 @@ def _longest_fits(X, Y, starts, ends, l_min):
         k = k[grow]
         if act.size == 0:
             break
-        f = _fits(X, Y, lo_i[act], k)
+        f = _fits(X, Y, lo_i[act], k, samples)
         lo[act[f]] = k[f]
         hi[act[~f]] = k[~f]
         act = act[f]
-    # bisection between lo (fits) and hi (fails)
     act = np.nonzero(hi > lo + 1)[0]
     while act.size:
         mid = (lo[act] + hi[act]) // 2
-        f = _fits(X, Y, lo_i[act], mid)
+        f = _fits(X, Y, lo_i[act], mid, samples)
         lo[act[f]] = mid[f]
         hi[act[~f]] = mid[~f]
         act = act[hi[act] > lo[act] + 1]
+    return lo
+
+
+def _longest_fits(X, Y, starts, ends, l_min):
+    """For every global start index, the largest end k (same chain) whose piece fits, or −1.
+
+    ``ends[g]`` is the last index of the chain of point g. Galloping then bisection,
+    assuming fitting is monotone in k (see the module notes); the search checks long
+    pieces on a few points, and the result is verified on all of them.
+    """
+    n = X.size
+    best = np.full(n, -1, np.int64)
+    cand = np.nonzero(np.arange(n) + l_min <= ends)[0]
+    if cand.size == 0:
+        return best
+    ok = _fits(X, Y, cand, cand + l_min)
+    lo_i = cand[ok]
+    e = ends[lo_i]
+    lo = _search_ends(X, Y, lo_i, lo_i + l_min, np.full(lo_i.size, -1, np.int64), e, _SEARCH_SAMPLES)
+    # verify in full; where a sampled check was fooled, search again with full checks below it
+    long_ = np.nonzero(lo - lo_i >= _SEARCH_SAMPLES)[0]
+    if long_.size:
+        good = _fits(X, Y, lo_i[long_], lo[long_])
+        redo = long_[~good]
+        if redo.size:
+            lo[redo] = _search_ends(X, Y, lo_i[redo], lo_i[redo] + l_min, lo[redo].copy(), e[redo], 0)
     best[lo_i] = lo
     return best
 
@@ -817,42 +852,39 @@ class _RegionTester:
 # the per-chain walk of §2.8
 
 
-def _walk(start: int, n: int, K: list, same_end: bool, covered: list, validated: list, stats):
-    """Generator over the pieces (global indices) a chain tests; receives their verdicts."""
-    l_min_local = None  # noqa: F841 (kept for clarity: K already encodes L_min)
-    for i in range(n):
-        ki = K[start + i]
-        if ki < 0:
+def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, validated: bytearray, l_min: int):
+    """Generator over the pieces (global indices) one chain tests, in the order of §2.8; receives verdicts.
+
+    ``K[g]`` is the largest end whose piece from ``g`` fits (−1: none); every end from
+    ``g + l_min`` to ``K[g]`` is taken to fit (see the module notes).
+    """
+    end = start + n - 1
+    for g in range(start, end + 1 - l_min):
+        kg = K[g]
+        if kg < 0:
             continue
-        kl = ki - start
-        cov_i = covered[start + i]
-        k = kl
-        while k >= 0:
-            if cov_i:
-                # the largest k ≤ current that is not covered
-                while k >= 0 and covered[start + k]:
-                    k -= 1
+        cov_i = covered[g]
+        k = kg
+        lo = g + l_min
+        while k >= lo:
+            if cov_i:  # skip rule: both ends covered; jump to the largest uncovered end
+                k = covered.rfind(b"\0", lo, k + 1)
                 if k < 0:
                     break
-            if k < i + _walk.l_min:
-                break
-            if same_end and i == 0 and k == n - 1:
+            if same_end and g == start and k == end:  # a complete cycle is never one piece
                 k -= 1
                 continue
-            # the piece fits (monotone assumption): flag its interior as covered
-            for q in range(start + i + 3, start + k - 2):
-                covered[q] = True
-            stats.pieces_tested += 1
-            ok = yield (start + i, start + k)
+            if k - 2 > g + 3:
+                covered[g + 3:k - 2] = _ONES[:k - 5 - g]
+            ok = yield (g, k)
             if ok:
-                for q in range(start + i, start + k + 1):
-                    covered[q] = True
-                    validated[q] = True
+                covered[g:k + 1] = _ONES[:k + 1 - g]
+                validated[g:k + 1] = _ONES[:k + 1 - g]
                 break
             k -= 1
 
 
-_walk.l_min = 0
+_ONES = b"\x01" * 65536
 
 
 # --------------------------------------------------------------------------------------
@@ -868,38 +900,35 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     t1 = _clock()
     nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
     raster = iy * Xn + ix
-    chains = _ordered_chains(nxt, prv, raster)
-    stats.chains = len(chains)
-    stats.chained_points = int(sum(c.size for c in chains))
+    seq, sizes, stats.chains, stats.chained_points = _ordered_chains(nxt, prv, raster, l_min + 1)
     t2 = _clock()
-    long_chains = [c for c in chains if c.size >= l_min + 1]
-    stats.chains_long = len(long_chains)
-    if not long_chains:
-        stats.stage_s = {"edges": t1 - t0, "chains": t2 - t1, "validation": 0.0}
+    stats.chains_long = int(sizes.size)
+    if sizes.size == 0:
+        stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "validation": 0.0})
         return []
-    seq = np.concatenate(long_chains)
     X = px[seq]
     Y = py[seq]
-    sizes = np.array([c.size for c in long_chains], np.int64)
     starts = np.cumsum(sizes) - sizes
     ends = np.repeat(starts + sizes - 1, sizes)
     K = _longest_fits(X, Y, starts, ends, l_min)
     t3 = _clock()
 
     tester = _RegionTester(D, X, Y, q, xy_size, stats)
-    covered = [False] * X.size
-    validated = [False] * X.size
+    covered = bytearray(X.size)
+    validated = bytearray(X.size)
+    global _ONES
+    if len(_ONES) < X.size + 1:
+        _ONES = b"\x01" * (X.size + 1)
     Kl = K.tolist()
-    _walk.l_min = l_min
     cache: dict[tuple[int, int], bool] = {}
     blocked: dict[int, tuple[int, int]] = {}
     gens = {}
-    has_piece = np.zeros(len(long_chains), bool)
-    np.logical_or.at(has_piece, np.repeat(np.arange(len(long_chains)), sizes), K >= 0)
+    has_piece = np.zeros(sizes.size, bool)
+    np.logical_or.at(has_piece, np.repeat(np.arange(sizes.size), sizes), K >= 0)
     for c in np.nonzero(has_piece)[0].tolist():
         st, n = int(starts[c]), int(sizes[c])
         same = bool(X[st] == X[st + n - 1] and Y[st] == Y[st + n - 1])
-        g = _walk(st, n, Kl, same, covered, validated, stats)
+        g = _walk(st, n, Kl, same, covered, validated, l_min)
         try:
             blocked[c] = next(g)
             gens[c] = g
@@ -928,6 +957,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         if need:
             arr = np.array(need, np.int64)
             res = tester.evaluate(arr[:, 0], arr[:, 1]).tolist()
+            stats.pieces_tested += len(need)
             cache.update(zip(need, res))
         for c in list(blocked):
             g = gens[c]
@@ -942,8 +972,8 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     t4 = _clock()
 
     curves = []
-    val = np.array(validated, bool)
-    for c in range(len(long_chains)):
+    val = np.frombuffer(bytes(validated), np.uint8).astype(bool)
+    for c in range(sizes.size):
         st, n = int(starts[c]), int(sizes[c])
         v = val[st:st + n]
         if not v.any():
