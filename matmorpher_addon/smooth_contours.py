@@ -681,7 +681,8 @@ class _RegionTester:
         # values are packed as integers at a resolution of span / 2^31 or finer
         self.scale = min(self._VAL_SCALE, (2 ** self._VAL_BITS - 2) / span)
 
-    def evaluate(self, gi: np.ndarray, gk: np.ndarray) -> np.ndarray:
+    def evaluate(self, gi: np.ndarray, gk: np.ndarray, details: bool = False):
+        """Accept flags of pieces (gi, gk); with ``details``, also U, n1, n2, log10 NFA per operator."""
         P = gi.size
         if P == 0:
             return np.zeros(0, bool)
@@ -835,6 +836,7 @@ class _RegionTester:
         _t = _clock(); self.stats.stage_s['ev_U'] = self.stats.stage_s.get('ev_U', 0.0) + _t - self._t0; self._t0 = _t
         accepted = np.zeros(P, bool)
         log_nt = _log10_nt(self.xy_size, L)
+        detail = {"U": [], "n1": [], "n2": [], "log_nfa": [], "L": L, "line": line}
         for classes in _OPERATOR_CLASSES:
             cl = list(classes)
             N1 = n1[:, cl].sum(1)
@@ -843,8 +845,15 @@ class _RegionTester:
             valid = (N1 > 0) & (N2 > 0)
             sd = np.sqrt(np.where(valid, N1 * N2 * (N1 + N2 + 1.0) / 12.0, 1.0))
             z = (u - 0.5 * N1 * N2) / sd
-            lnfa = log_nt + _log10_p_upper(z)
-            accepted |= valid & (lnfa < 0.0)
+            lnfa = np.where(valid, log_nt + _log10_p_upper(z), np.inf)
+            accepted |= lnfa < 0.0
+            if details:
+                for k_, v_ in (("U", u), ("n1", N1), ("n2", N2), ("log_nfa", lnfa)):
+                    detail[k_].append(v_)
+        if details:
+            for k_ in ("U", "n1", "n2", "log_nfa"):
+                detail[k_] = np.stack(detail[k_], axis=1)
+            return accepted, detail
         return accepted
 
 
