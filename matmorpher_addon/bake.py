@@ -31,6 +31,7 @@ import re
 import shutil
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
@@ -64,7 +65,8 @@ class BakeResult:
     morph_s: list[float] = field(default_factory=list)
     """seconds spent in morph_frame, per frame."""
     write_s: list[float] = field(default_factory=list)
-    """seconds spent writing the five maps, per frame."""
+    """seconds the bake waited for the five maps of each frame to be written (they are
+    encoded on writer threads while the next frame is morphed)."""
     preview_s: float = 0.0
     removed_stale: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -108,7 +110,8 @@ def _check(progress: Progress | None, fraction: float, message: str) -> None:
 
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
-         preview: bool = True, preview_size: int = 160, progress: Progress | None = None) -> BakeResult:
+         preview: bool = True, preview_size: int = 160, writer_threads: int = 2,
+         progress: Progress | None = None) -> BakeResult:
     """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
 
     Parameters
@@ -122,6 +125,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     fmt : ``png8`` | ``png16`` | ``exr``.
     sequence : force sequence naming even for one α (default: a list is a sequence).
     preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
+    writer_threads : threads encoding files while the next frame is morphed.
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
     Raises
@@ -167,6 +171,18 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another --out folder")
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
+    # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next
+    # frame is morphed; at most one frame's maps wait to be written, which bounds memory.
+    pool = ThreadPoolExecutor(max_workers=writer_threads, thread_name_prefix="matmorpher-write")
+    pending: list = []
+
+    def drain():
+        t0 = time.perf_counter()
+        for fut in pending:
+            fut.result()  # re-raises a writer's error here
+        pending.clear()
+        return time.perf_counter() - t0
+
     try:
         _check(progress, 0.0, "precomputing materials")
         spaces = (settings.color_space,)
@@ -181,10 +197,13 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             m = morph_mod.morph_frame(a, b, target, al, settings, pre_a, pre_b)
             result.morph_s.append(time.perf_counter() - t0)
             _check(progress, 0.05 + 0.85 * (i + 0.6) / n, f"{label}: writing")
+            waited = drain()
+            if result.write_s:
+                result.write_s[-1] += waited
             t0 = time.perf_counter()
             names = output_names(fmt, number)
             for map_name, file_name in names.items():
-                _save(staging / file_name, m.map(map_name), fmt, map_name)
+                pending.append(pool.submit(_save, staging / file_name, m.map(map_name), fmt, map_name))
             result.write_s.append(time.perf_counter() - t0)
             result.files[number] = {k: out_dir / v for k, v in names.items()}
             if preview:
@@ -202,6 +221,9 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                 result.preview_s += time.perf_counter() - t0
             else:
                 del m
+        waited = drain()
+        if result.write_s:
+            result.write_s[-1] += waited
         if preview:
             _check(progress, 0.95, "preview")
             from .preview import contact_sheet
@@ -226,6 +248,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     except OSError as exc:
         raise MatMorpherError(f"{out_dir}: writing failed ({exc}); check the folder and free disk space") from exc
     finally:
+        pool.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(staging, ignore_errors=True)
     result.time_s = time.perf_counter() - t_start
     if progress is not None:
