@@ -20,8 +20,9 @@ detector's own convention (Q = 2 for photographs). When stretching a channel to
 0–255 makes its real quantisation step coarser than one level (an 8-bit height
 map that uses 100 of its 256 levels has steps of 2.55 after min–max
 normalisation), ``Q`` is multiplied by that step, so staircases of the file's own
-quantisation are never taken for contours. A finer real step (16-bit or float
-maps) does not lower ``Q``: a contour must still stand 2/255 of the channel's range
+quantisation are never taken for contours (downsampling by f divides that step
+by f: averaging f × f texels turns one staircase step into f finer ones). A finer
+real step (16-bit or float maps) does not lower ``Q``: a contour must still stand 2/255 of the channel's range
 above the noise, which keeps JPEG-like noise and the smooth ramps of 16-bit height
 maps from producing contours.
 """
@@ -195,8 +196,9 @@ def image_contours(grey: np.ndarray, *, bit_depth: str = "uint8", max_size: int 
     """Contours of one greyscale image with values in [0, 1] (a single map file), same output as a material."""
     t0 = time.perf_counter()
     _check_settings(max_size, spacing_px, Q, max_points)
+    full = max(np.shape(grey))
     g = downsample(np.asarray(grey, np.float64) * 255.0, int(max_size), wrap=tileable)
-    step = _STEP_OF_DEPTH.get(bit_depth, 0.0) * 255.0
+    step = _STEP_OF_DEPTH.get(bit_depth, 0.0) * 255.0 * max(g.shape) / full
     warn_list: list[str] = []
     curves, q_eff, raw = _grey_curves(g, step, name, warn_list, normalise=False, Q=Q, tileable=tileable,
                                       spacing_px=spacing_px)
@@ -253,8 +255,10 @@ def material_contours(m, channels: Iterable[str] | str = ("height",), *, max_siz
         if progress is not None and progress(ci / len(names), f"contours: {name}") is False:
             raise Cancelled("contour detection cancelled")
         g, step = channel_image(m, name)
+        full = max(g.shape)
         g = downsample(g, int(max_size), wrap=tileable)
         size = (g.shape[1], g.shape[0])
+        step *= max(g.shape) / full  # averaging f x f texels leaves steps about 1/f as coarse
         curves, q_eff, n_raw = _grey_curves(g, step, f"contour channel {name!r} of {label}", warn_list,
                                             normalise=(name == "height"), Q=Q, tileable=tileable,
                                             spacing_px=spacing_px)
