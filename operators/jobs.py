@@ -28,6 +28,7 @@ import logging
 import threading
 import time
 import traceback
+import warnings
 
 import bpy
 
@@ -64,6 +65,7 @@ class _Job:
         self.result = None
         self.error: BaseException | None = None
         self.trace = ""
+        self.warnings: list[str] = []
         self.lock = threading.Lock()
 
     def progress(self, fraction: float, message: str = "") -> bool:
@@ -76,9 +78,23 @@ class _Job:
             self.cancel.set()
         return not self.cancel.is_set()
 
+    def call(self, work, payload):
+        """``work(payload, progress)``, the engine's warnings kept for the report."""
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                return work(payload, self.progress)
+            finally:
+                seen = set()
+                for w in caught:
+                    text = str(w.message)
+                    if text not in seen:
+                        seen.add(text)
+                        self.warnings.append(text)
+
     def run(self, work, payload):
         try:
-            self.result = work(payload, self.progress)
+            self.result = self.call(work, payload)
         except BaseException as exc:  # handed to the main thread, which reports it
             self.error = exc
             self.trace = traceback.format_exc()
@@ -103,29 +119,34 @@ class JobOperator:
         return {'FINISHED'}
 
     # -- shared machinery -------------------------------------------------------
-    def _fail(self, exc: BaseException) -> set[str]:
+    def _fail(self, exc: BaseException, trace: str = "") -> set[str]:
         if isinstance(exc, Cancelled):
-            self.report({'WARNING'}, f"{self.job_label} cancelled: {exc}. Nothing was changed.")
-            return {'CANCELLED'}
-        if isinstance(exc, MatMorpherError):
+            self.report({'ERROR'}, f"{self.job_label} cancelled ({exc}); nothing was changed")
+        elif isinstance(exc, MatMorpherError):
             self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        raise exc
+        else:  # a bug, not a user mistake: keep the traceback for the console, not the user's face
+            log.error("%s failed:\n%s", self.bl_idname, trace or traceback.format_exc())
+            self.report({'ERROR'}, f"{self.job_label} failed unexpectedly: {exc!r} (details in the system console)")
+        return {'CANCELLED'}
 
-    def _apply(self, context, result):
+    def _apply(self, context, job):
+        for text in job.warnings:
+            self.report({'WARNING'}, text)
         try:
-            return self.apply(context, result)
-        except MatMorpherError as exc:
+            return self.apply(context, job.result)
+        except Exception as exc:
             return self._fail(exc)
 
     def execute(self, context):
         job = _Job(self.bl_idname)
         try:
             payload = self.prepare(context)
-            result = self.work(payload, job.progress)
-        except MatMorpherError as exc:
+            job.result = job.call(self.work, payload)
+        except Exception as exc:
+            for text in job.warnings:
+                self.report({'WARNING'}, text)
             return self._fail(exc)
-        return self._apply(context, result)
+        return self._apply(context, job)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window_manager is None or context.window is None:
@@ -135,7 +156,7 @@ class JobOperator:
             return {'CANCELLED'}
         try:
             payload = self.prepare(context)
-        except MatMorpherError as exc:
+        except Exception as exc:
             return self._fail(exc)
         job = _Job(self.bl_idname)
         self._job = job
@@ -180,12 +201,10 @@ class JobOperator:
         self._thread.join()
         self._finish_modal(context)
         if job.error is not None:
-            if isinstance(job.error, MatMorpherError):
-                return self._fail(job.error)
-            log.error("%s failed:\n%s", self.bl_idname, job.trace)
-            self.report({'ERROR'}, f"{self.job_label} failed unexpectedly: {job.error!r} (see the system console)")
-            return {'CANCELLED'}
-        return self._apply(context, job.result)
+            for text in job.warnings:
+                self.report({'WARNING'}, text)
+            return self._fail(job.error, job.trace)
+        return self._apply(context, job)
 
     def cancel(self, context):
         job = getattr(self, "_job", None)

@@ -4,11 +4,11 @@
 The node groups themselves (the traced ``shaders/`` programs and the geometry-nodes
 displacement) belong to ``node_groups``. This module only
 
-- turns engine maps into packed, Non-Color float images that survive a save
-  (``pack_float_image``: flipped to Blender's bottom-row-first order);
-- asks ``node_groups`` for the groups and wires them into objects and materials;
-- while ``node_groups`` lacks a builder, builds a plain stand-in (warp + linear
-  mix, labelled "fallback") so the workflow, persistence and tests still run.
+- computes the arrays the programs sample (``program_arrays``: engine calls, no bpy,
+  safe on a worker thread) and turns them into packed Non-Color float images;
+- wires the displacement group onto the preview grid and the morph group into a
+  material, with α driven by ``Scene.matmorpher.alpha`` (a simple driver: no Python
+  needed, animatable, and α never changes the node graph, so Eevee never recompiles).
 
 Every builder replaces its own output of the same name (no ``.001`` copies).
 """
@@ -26,62 +26,6 @@ ATTR_REST = "mm_rest"          # node_groups.geometry.REST_ATTRIBUTE
 ATTR_TARGET = "mm_target"      # node_groups.geometry.TARGET_ATTRIBUTE
 ATTR_ALPHA = "mm_alpha_s"      # node_groups.geometry.ALPHA_OUT_ATTRIBUTE (α used, per vertex)
 MODIFIER_NAME = "MatMorpher Displace"
-FALLBACK_VERSION = 1
-
-
-# ---------------------------------------------------------------------------
-# images
-# ---------------------------------------------------------------------------
-
-def pack_float_image(name: str, pixels: np.ndarray, *, fake_user: bool = True):
-    """A packed Non-Color float image holding ``pixels`` ((H,W) or (H,W,C), row 0 top); reused by name."""
-    px = np.asarray(pixels, np.float32)
-    if px.ndim == 2:
-        px = px[..., None]
-    h, w, c = px.shape
-    rgba = np.ones((h, w, 4), np.float32)
-    if c == 1:
-        rgba[..., :3] = px
-    else:
-        rgba[..., :c] = px[..., :4]
-    img = bpy.data.images.get(name)
-    if img is not None and (tuple(img.size) != (w, h) or not img.is_float):
-        bpy.data.images.remove(img)
-        img = None
-    if img is None:
-        img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=True)
-    img.colorspace_settings.name = "Non-Color"
-    img.alpha_mode = 'CHANNEL_PACKED'
-    img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
-    img.pack()
-    img.use_fake_user = fake_user
-    return img
-
-
-def material_images(prefix: str, m) -> dict[str, object]:
-    """The maps of an engine material as packed images: albedo (sRGB-encoded values), normal ((n+1)/2), rmh."""
-    rmh = np.stack([m.roughness, m.metallic, m.height], axis=2)
-    return {
-        "albedo": pack_float_image(f"{prefix} albedo", m.albedo),
-        "normal": pack_float_image(f"{prefix} normal", m.normal * 0.5 + 0.5),
-        "rmh": pack_float_image(f"{prefix} roughness-metallic-height", rmh),
-    }
-
-
-# ---------------------------------------------------------------------------
-# small node helpers (for the stand-ins only)
-# ---------------------------------------------------------------------------
-
-def _node(tree, kind, x=0, y=0, **attrs):
-    n = tree.nodes.new(kind)
-    n.location = (x, y)
-    for k, v in attrs.items():
-        setattr(n, k, v)
-    return n
-
-
-def _link(tree, out, inp):
-    tree.links.new(out, inp)
 
 
 # ---------------------------------------------------------------------------
@@ -109,6 +53,16 @@ def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: flo
     return mod
 
 
+def set_alpha_image(obj, image) -> None:
+    """Point the preview's displacement modifier at the α image."""
+    from ..node_groups import builder
+
+    mod = obj.modifiers.get(MODIFIER_NAME)
+    if mod is not None and mod.type == 'NODES' and mod.node_group is not None:
+        builder.set_modifier_input(mod, "Alpha Image", image)
+        obj.update_tag()
+
+
 def add_scene_driver(id_data, data_path: str, scene, scene_path: str, expression: str = "var"):
     """Drive ``id_data.<data_path>`` by ``scene.<scene_path>`` (a simple expression: no Python needed)."""
     try:
@@ -129,136 +83,79 @@ def add_scene_driver(id_data, data_path: str, scene, scene_path: str, expression
 
 
 # ---------------------------------------------------------------------------
-# morph materials
+# morph materials (node_groups.morph_group, traced from shaders/)
 # ---------------------------------------------------------------------------
 
-def _colleague(*names):
-    """The first of ``names`` that ``node_groups`` provides, or None."""
-    try:
-        from .. import node_groups
-    except ImportError:
-        return None
-    for n in names:
-        f = getattr(node_groups, n, None)
-        if f is not None:
-            return f
-    return None
+def morph_config(s, *, alpha_image: bool = False):
+    """The shaders' static configuration from the scene settings (height factors come with the arrays)."""
+    from ..shaders.morph_programs import MorphConfig
+
+    return MorphConfig(mode=s.mode.lower(), color_space=s.color_space.lower(), wrap=True,
+                       alpha_source="image" if alpha_image else "value")
 
 
-def _fresh_material(name: str, role: str):
+def program_arrays(a, b, target, config, progress=None):
+    """The programs' images and tables (``morph.program_inputs``: one source for NumPy and nodes). Uses no bpy.
+
+    Returns (images, luts, config) with the height factors h_A, h_B set in config.
+    """
+    from ..matmorpher_addon import morph
+
+    def part(lo, hi):
+        return None if progress is None else (lambda f, msg="": progress(lo + (hi - lo) * f, msg))
+
+    pre_a = morph.precompute(a, color_spaces=(config.color_space,), wrap=config.wrap, progress=part(0.0, 0.5))
+    pre_b = morph.precompute(b, color_spaces=(config.color_space,), wrap=config.wrap, progress=part(0.5, 1.0))
+    return morph.program_inputs(pre_a, pre_b, config, target=target)
+
+
+def _blender_images(images: dict, luts: dict, needed) -> dict:
+    from ..node_groups.builder import ensure_float_image
+
+    out = {}
+    for k in needed:
+        if k in images:
+            out[k] = ensure_float_image(f"MatMorpher {k}", images[k])
+        elif k in luts:
+            t = luts[k]
+            t = t if t.ndim == 2 else t[:, None]
+            out[k] = ensure_float_image(f"MatMorpher {k}", t[None])
+    return out
+
+
+def _own_material(name: str, role: str):
+    """The material ``name`` MatMorpher made with ``role`` (reused, emptied), or a new one."""
     mat = bpy.data.materials.get(name)
     if mat is None or mat.matmorpher.role != role:
         mat = bpy.data.materials.new(name)
     mat.matmorpher.role = role
-    mat.matmorpher.version = FALLBACK_VERSION
-    tree = mat.node_tree
-    tree.nodes.clear()
-    return mat, tree
-
-
-def _tex(tree, image, vector, x, y):
-    n = _node(tree, 'ShaderNodeTexImage', x, y, image=image, extension='REPEAT', interpolation='Linear')
-    _link(tree, vector, n.inputs["Vector"])
-    return n
-
-
-def _mix(tree, kind, fac, a, b, x, y):
-    n = _node(tree, 'ShaderNodeMix', x, y, data_type=kind, clamp_factor=True)
-    i = {"FLOAT": (2, 3, 0), "VECTOR": (4, 5, 1), "RGBA": (6, 7, 2)}[kind]
-    _link(tree, fac, n.inputs[0])
-    _link(tree, a, n.inputs[i[0]])
-    _link(tree, b, n.inputs[i[1]])
-    return n.outputs[i[2]]
-
-
-def _shade(tree, fac, p1, p2, images_a, images_b):
-    """Fetch A at p1, B at p2, mix by fac, feed a Principled BSDF (the stand-in's 'linear' blend)."""
-    out = _node(tree, 'ShaderNodeOutputMaterial', 1400, 0)
-    bsdf = _node(tree, 'ShaderNodeBsdfPrincipled', 1100, 0)
-    _link(tree, bsdf.outputs[0], out.inputs["Surface"])
-    mixed = {}
-    for k, key in enumerate(("albedo", "normal", "rmh")):
-        ta = _tex(tree, images_a[key], p1, 100, 300 - 300 * k)
-        tb = _tex(tree, images_b[key], p2, 100, 150 - 300 * k)
-        mixed[key] = _mix(tree, 'RGBA', fac, ta.outputs["Color"], tb.outputs["Color"], 400, 200 - 300 * k)
-    gamma = _node(tree, 'ShaderNodeGamma', 700, 300)
-    gamma.inputs["Gamma"].default_value = 2.2  # albedo images hold sRGB-encoded values
-    _link(tree, mixed["albedo"], gamma.inputs["Color"])
-    _link(tree, gamma.outputs[0], bsdf.inputs["Base Color"])
-    nmap = _node(tree, 'ShaderNodeNormalMap', 700, 0)
-    _link(tree, mixed["normal"], nmap.inputs["Color"])
-    _link(tree, nmap.outputs[0], bsdf.inputs["Normal"])
-    sep = _node(tree, 'ShaderNodeSeparateColor', 700, -300)
-    _link(tree, mixed["rmh"], sep.inputs[0])
-    _link(tree, sep.outputs[0], bsdf.inputs["Roughness"])
-    _link(tree, sep.outputs[1], bsdf.inputs["Metallic"])
-    return bsdf
-
-
-def build_preview_material(name: str, ctx: dict):
-    """Morph material of the preview grid: p1 = rest attribute (rasterised inverse), α from the attribute.
-
-    ``ctx`` carries everything a node-group builder may need: ``a``, ``b`` (engine
-    materials), ``pre_a``, ``pre_b`` (precomputations or None), ``target`` (N,N,2),
-    ``images_a``, ``images_b``, ``settings`` (MorphSettings or None), ``scene``.
-    """
-    builder = _colleague("build_preview_material", "build_morph_material")
-    if builder is not None:
-        mat = builder(name=name, inverse="raster", **ctx)
-        mat.matmorpher.role = 'PREVIEW'
-        return mat
-    mat, tree = _fresh_material(name, 'PREVIEW')
-    rest = _node(tree, 'ShaderNodeAttribute', -300, 200, attribute_type='GEOMETRY', attribute_name=ATTR_REST)
-    target = _node(tree, 'ShaderNodeAttribute', -300, 0, attribute_type='GEOMETRY', attribute_name=ATTR_TARGET)
-    alpha = _node(tree, 'ShaderNodeAttribute', -300, -200, attribute_type='GEOMETRY', attribute_name=ATTR_ALPHA)
-    _shade(tree, alpha.outputs["Fac"], rest.outputs["Vector"], target.outputs["Vector"],
-           ctx["images_a"], ctx["images_b"])
-    mat["matmorpher_fallback"] = True
+    mat.node_tree.nodes.clear()
     return mat
 
 
-def build_applied_material(name: str, ctx: dict, offsets_image, alpha_image, iterations: int = 8):
-    """Morph material for any UV-mapped object: fixed-point inverse p <- q - α(p)(f(p) - p)."""
-    builder = _colleague("build_applied_material")
-    if builder is not None:
-        mat = builder(name=name, inverse="fixed_point", offsets_image=offsets_image,
-                      alpha_image=alpha_image, **ctx)
-        mat.matmorpher.role = 'APPLIED'
-        return mat
-    scene = ctx["scene"]
-    mat, tree = _fresh_material(name, 'APPLIED')
-    uv = _node(tree, 'ShaderNodeUVMap', -1600, 0)
-    q = uv.outputs["UV"]
-    alpha_value = _node(tree, 'ShaderNodeValue', -1600, -300, label="α")
-    alpha_value.name = "MatMorpher Alpha"
-    add_scene_driver(mat.node_tree, f'nodes["{alpha_value.name}"].outputs[0].default_value', scene,
+def build_morph_material(name: str, role: str, arrays, config, *, path: str, material_size, scene,
+                         uv_scale: float = 1.0, uv_map: str = "UVMap", alpha_image=None):
+    """A material whose traced morph group (``path`` "grid" or "uv") feeds a Principled BSDF.
+
+    On the grid path α comes from the ``mm_alpha_s`` attribute the displacement writes;
+    on the UV path from the group's Alpha input, driven by ``scene.matmorpher.alpha``
+    (or from the α image when ``config.alpha_source`` is "image").
+    """
+    from ..node_groups import morph_group
+
+    images, luts = arrays
+    needed = tuple(config.images()) + tuple(config.luts())
+    bl_images = _blender_images(images, luts, [k for k in needed if k != "alpha"])
+    if "alpha" in needed:
+        bl_images["alpha"] = alpha_image
+    group_name = "MatMorpher Morph (preview grid)" if path == "grid" else "MatMorpher Morph (UV)"
+    tree = morph_group.ensure_morph_group(group_name, bl_images, config, path=path,
+                                          material_size=tuple(material_size), uv_map=uv_map)
+    mat = _own_material(name, role)
+    node = morph_group.add_group_node(mat, tree)
+    morph_group.wire_principled(mat, node)
+    node.inputs["UV Scale"].default_value = float(uv_scale)
+    add_scene_driver(mat.node_tree, f'nodes["{node.name}"].inputs["Alpha"].default_value', scene,
                      "matmorpher.alpha")
-    use_image = scene.matmorpher.alpha_source == 'IMAGE' and alpha_image is not None
-    p = q
-    fac = alpha_value.outputs[0]
-    for i in range(iterations + 1):
-        x = -1400 + 140 * i
-        fac = alpha_value.outputs[0]
-        if use_image:
-            ta = _tex(tree, alpha_image, p, x, -400)
-            m = _node(tree, 'ShaderNodeMath', x, -550, operation='MULTIPLY', use_clamp=True)
-            _link(tree, alpha_value.outputs[0], m.inputs[0])
-            _link(tree, ta.outputs["Color"], m.inputs[1])
-            fac = m.outputs[0]
-        if i == iterations:
-            break
-        d = _tex(tree, offsets_image, p, x, 300)
-        step = _node(tree, 'ShaderNodeVectorMath', x, 100, operation='MULTIPLY')
-        _link(tree, d.outputs["Color"], step.inputs[0])
-        _link(tree, fac, step.inputs[1])
-        sub = _node(tree, 'ShaderNodeVectorMath', x, -100, operation='SUBTRACT')
-        _link(tree, q, sub.inputs[0])
-        _link(tree, step.outputs[0], sub.inputs[1])
-        p = sub.outputs[0]
-    d = _tex(tree, offsets_image, p, -100, 500)
-    p2 = _node(tree, 'ShaderNodeVectorMath', -100, 300, operation='ADD')
-    _link(tree, p, p2.inputs[0])
-    _link(tree, d.outputs["Color"], p2.inputs[1])
-    _shade(tree, fac, p, p2.outputs[0], ctx["images_a"], ctx["images_b"])
-    mat["matmorpher_fallback"] = True
+    mat.matmorpher.version = 1
     return mat

@@ -1,12 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Bake Sequence: the morphed maps written as files, the same ones ``matmorpher morph`` writes (SPEC §5b).
 
-A sequence of ``frames`` steps writes ``<map>_<frame:04d>.<ext>`` with α going
-from 0 to 1; a single frame writes ``<map>.<ext>`` at the current α. With a
-painted α (image or vertex weights) the painted map is α for a single frame,
-and frame i of a sequence uses α = i/(frames − 1) · painted. The engine's bake
-writes to temporary names and renames, so a cancelled bake leaves no partial
-files.
+A sequence of ``frames`` steps writes ``<map>_<frame:04d>.<ext>`` (frames from
+1) with α going from 0 to 1; a single frame writes ``<map>.<ext>`` at the current
+α. With a painted α (image or vertex weights) the painted map is α and one frame
+is baked. The engine's bake (``matmorpher_addon.bake``) stages every file in a
+hidden folder and renames at the end, so a cancelled bake leaves no partial files.
 """
 
 from __future__ import annotations
@@ -91,14 +90,18 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
                                       "press Create Preview, then Paint α")
             r = int(round(np.sqrt(len(w))))
             alpha_map = alpha_map_from_weights(w, r)
-        if frames == 1:
-            alphas = [alpha_map if alpha_map is not None else float(s.alpha)]
+        if alpha_map is not None:
+            if frames > 1:
+                self.report({'WARNING'}, "A painted α bakes one frame (the painted α); Frames ignored")
+            alphas, sequence = alpha_map, False
+        elif frames == 1:
+            alphas, sequence = float(s.alpha), False
         else:
-            steps = np.linspace(0.0, 1.0, frames)
-            alphas = [float(t) if alpha_map is None else (t * alpha_map).astype(np.float32) for t in steps]
+            from ..matmorpher_addon.bake import frame_alphas
+            alphas, sequence = frame_alphas(frames), True
         return {"specs": sources.source_specs(s), "resolution": resolution,
                 "convention": sources.normal_convention(s), "target": target, "alphas": alphas,
-                "sequence": frames > 1, "directory": directory, "format": fmt,
+                "sequence": sequence, "directory": directory, "format": fmt,
                 "mode": s.mode.lower(), "color_space": s.color_space.lower()}
 
     def work(self, p, progress):
@@ -112,15 +115,14 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
             from ..matmorpher_addon.transport_grid import identity_grid
             target = identity_grid(2)
         settings = MorphSettings(mode=p["mode"], color_space=p["color_space"])
-        return bake.bake_sequence(a, b, target, p["alphas"], p["directory"], fmt=p["format"],
-                                  settings=settings, sequence=p["sequence"],
-                                  progress=sub_progress(progress, 0.05, 1.0))
+        return bake.bake(a, b, target, p["alphas"], p["directory"], settings=settings, fmt=p["format"],
+                         sequence=p["sequence"], progress=sub_progress(progress, 0.05, 1.0))
 
     def apply(self, context, out):
-        files = getattr(out, "files", out)
-        n = len(files) if hasattr(files, "__len__") else 0
-        where = getattr(out, "directory", None) or ""
-        self.report({'INFO'}, f"Baked {n} files to {where}".rstrip())
+        n = sum(len(maps) for maps in out.files.values())
+        for w in out.warnings:
+            self.report({'WARNING'}, str(w))
+        self.report({'INFO'}, f"Baked {len(out.files)} frame(s), {n} maps, to {out.out_dir} in {out.time_s:.1f} s")
         return {'FINISHED'}
 
 

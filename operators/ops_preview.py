@@ -22,7 +22,7 @@ from bpy.props import EnumProperty
 from ..matmorpher_addon.errors import MatMorpherError
 from . import node_bridge, sources
 from .jobs import JobOperator, is_running
-from .ops_transport import check
+from .ops_transport import check, sub_progress
 from .properties import ALPHA_VERTEX_GROUP
 
 log = logging.getLogger(__name__)
@@ -31,7 +31,8 @@ PREVIEW_NAME = "MatMorpher Preview"
 PREVIEW_MATERIAL = "MatMorpher Morph"
 APPLIED_MATERIAL = "MatMorpher Morph (UV)"
 ALPHA_IMAGE = "MatMorpher Alpha"
-OFFSETS_IMAGE = "MatMorpher Offsets"
+WARP_IMAGE = "MatMorpher warp"
+"""The offsets f(p) − p the morph groups sample (``shaders`` image ``warp``)."""
 PREVIEW_SIZE = 2.0
 """The preview plane spans [-1, 1]² in object units: 2 units per UV unit."""
 
@@ -61,12 +62,29 @@ def offsets_map(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return (targets_at(target, uv.reshape(-1, 2)).reshape(uv.shape) - uv).astype(np.float32)
 
 
-def _precompute(pair):
-    try:
-        from ..matmorpher_addon.morph import precompute
-    except ImportError:
-        return None, None
-    return precompute(pair[0]), precompute(pair[1])
+def uv_scale_of(obj) -> float:
+    """World units per UV unit on ``obj`` (sqrt of surface area over UV area): the Bump distance scale."""
+    me = obj.data
+    uv = me.uv_layers.active
+    if uv is None or not me.polygons:
+        return 1.0
+    n = len(uv.data)
+    uvs = np.empty(n * 2, np.float32)
+    uv.data.foreach_get("uv", uvs)
+    uvs = uvs.reshape(-1, 2)
+    starts = np.empty(len(me.polygons), np.int32)
+    counts = np.empty(len(me.polygons), np.int32)
+    me.polygons.foreach_get("loop_start", starts)
+    me.polygons.foreach_get("loop_total", counts)
+    uv_area = 0.0
+    for st, ct in zip(starts, counts):  # shoelace per polygon
+        p = uvs[st:st + ct]
+        uv_area += 0.5 * abs(float(np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1))))
+    scale = np.array(obj.matrix_world.to_scale())
+    world_area = sum(poly.area for poly in me.polygons) * float(np.prod(np.abs(scale[:2])))
+    if uv_area <= 1e-12 or world_area <= 0:
+        return 1.0
+    return float(np.sqrt(world_area / uv_area))
 
 
 # ---------------------------------------------------------------------------
@@ -147,8 +165,11 @@ def ensure_alpha_image(s, size: int | None = None):
     if img is None:
         size = int(size or s.alpha_image_size)
         img = bpy.data.images.new(ALPHA_IMAGE, size, size, alpha=False)
-        img.generated_color = (0.0, 0.0, 0.0, 1.0)
         img.colorspace_settings.name = "Non-Color"
+        black = np.zeros((size * size, 4), np.float32)
+        black[:, 3] = 1.0
+        img.pixels.foreach_set(black.ravel())  # a generated image packs only once it has pixels
+        img.file_format = 'PNG'
         img.pack()
     s.alpha_image = img
     img.use_fake_user = True
@@ -176,10 +197,12 @@ def refresh_preview_target(context, target: np.ndarray) -> None:
         tgt = targets_at(target, rest.reshape(-1, 2).astype(np.float64))
         me.attributes[node_bridge.ATTR_TARGET].data.foreach_set("vector", tgt.astype(np.float32).ravel())
         me.update()
-    img = bpy.data.images.get(OFFSETS_IMAGE)
+    img = bpy.data.images.get(WARP_IMAGE)
     if img is not None:
+        from ..node_groups.builder import ensure_float_image
         w, h = img.size
-        node_bridge.pack_float_image(OFFSETS_IMAGE, offsets_map(target, (h, w)))
+        d = offsets_map(target, (h, w))
+        ensure_float_image(WARP_IMAGE, np.concatenate([d, np.zeros((h, w, 1), np.float32)], -1))
 
 
 def _poll_transport(cls, context) -> bool:
@@ -191,21 +214,10 @@ def _poll_transport(cls, context) -> bool:
     return True
 
 
-def _material_context(context, pair, pres, target):
-    s = context.scene.matmorpher
-    settings = None
-    try:
-        from ..matmorpher_addon.morph import MorphSettings
-
-        settings = MorphSettings(mode=s.mode.lower(), color_space=s.color_space.lower())
-    except ImportError:
-        pass
-    return {
-        "a": pair[0], "b": pair[1], "pre_a": pres[0], "pre_b": pres[1], "target": target,
-        "images_a": node_bridge.material_images("MatMorpher A", pair[0]),
-        "images_b": node_bridge.material_images("MatMorpher B", pair[1]),
-        "settings": settings, "scene": context.scene,
-    }
+def _morph_arrays(pair, target, config, progress):
+    """Engine side of a morph material: the programs' images, tables and config (no bpy)."""
+    check(progress, 0.3, "precomputing look-up tables and normal details")
+    return node_bridge.program_arrays(pair[0], pair[1], target, config, progress=sub_progress(progress, 0.3, 0.9))
 
 
 # ---------------------------------------------------------------------------
@@ -230,15 +242,15 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
     def prepare(self, context):
         s = context.scene.matmorpher
         return {"specs": sources.source_specs(s), "resolution": int(s.working_resolution),
-                "convention": sources.normal_convention(s), "target": sources.require_transport(context.scene)}
+                "convention": sources.normal_convention(s), "target": sources.require_transport(context.scene),
+                "config": node_bridge.morph_config(s)}
 
     def work(self, p, progress):
         check(progress, 0.0, "loading sources")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
-        check(progress, 0.4, "precomputing look-up tables and details")
-        pres = _precompute(pair)
+        images, luts, config = _morph_arrays(pair, p["target"], p["config"], progress)
         check(progress, 0.9, "building the preview")
-        return {"pair": pair, "pres": pres, "target": p["target"]}
+        return {"pair": pair, "arrays": (images, luts), "config": config, "target": p["target"]}
 
     def apply(self, context, out):
         scene = context.scene
@@ -257,8 +269,10 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
         if s.alpha_source == 'IMAGE' and alpha_image is None:
             alpha_image = ensure_alpha_image(s)
         node_bridge.setup_preview_modifier(obj, scene, alpha_image, ALPHA_VERTEX_GROUP, size=PREVIEW_SIZE)
-        mat = node_bridge.build_preview_material(PREVIEW_MATERIAL, _material_context(context, out["pair"],
-                                                                                    out["pres"], target))
+        mat = node_bridge.build_morph_material(PREVIEW_MATERIAL, 'PREVIEW', out["arrays"], out["config"],
+                                               path="grid",
+                                               material_size=out["pair"][0].resolution, scene=scene,
+                                               uv_scale=PREVIEW_SIZE, uv_map="UVMap")
         me.materials.clear()
         me.materials.append(mat)
         s.preview_object = obj
@@ -270,9 +284,6 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
                 other.select_set(False)
             obj.select_set(True)
             context.view_layer.objects.active = obj
-        if mat.get("matmorpher_fallback"):
-            self.report({'WARNING'}, "Preview uses the plain warp + linear blend stand-in: "
-                                     "the traced morph node group is not available in this build")
         self.report({'INFO'}, f"Preview '{obj.name}' ready: drag α in the Morph panel")
         return {'FINISHED'}
 
@@ -304,27 +315,26 @@ class MATMORPHER_OT_apply_to_selected(JobOperator, Operator):
         skipped = [o.name for o in targets if not o.data.uv_layers]
         return {"specs": sources.source_specs(s), "resolution": int(s.working_resolution),
                 "convention": sources.normal_convention(s), "target": sources.require_transport(context.scene),
+                "config": node_bridge.morph_config(s, alpha_image=s.alpha_source == 'IMAGE' and s.alpha_image is not None),
+                "uv_scale": uv_scale_of(usable[0]),
                 "objects": [o.name for o in usable], "skipped": skipped}
 
     def work(self, p, progress):
         check(progress, 0.0, "loading sources")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
-        check(progress, 0.4, "precomputing look-up tables and details")
-        pres = _precompute(pair)
-        h, w = pair[0].shape
-        offsets = offsets_map(p["target"], (min(h, 512), min(w, 512)))
-        return {"pair": pair, "pres": pres, "target": p["target"], "offsets": offsets,
-                "objects": p["objects"], "skipped": p["skipped"]}
+        images, luts, config = _morph_arrays(pair, p["target"], p["config"], progress)
+        return {**p, "pair": pair, "arrays": (images, luts), "config": config}
 
     def apply(self, context, out):
         s = context.scene.matmorpher
-        offsets = node_bridge.pack_float_image(OFFSETS_IMAGE, out["offsets"])
         alpha_image = s.alpha_image if s.alpha_source == 'IMAGE' else None
         if s.alpha_source == 'VERTEX_WEIGHTS':
             self.report({'WARNING'}, "Vertex-weight α lives on the preview grid; the objects use the α slider")
-        mat = node_bridge.build_applied_material(
-            APPLIED_MATERIAL, _material_context(context, out["pair"], out["pres"], out["target"]),
-            offsets, alpha_image)
+        if (alpha_image is not None) != (out["config"].alpha_source == "image"):
+            raise MatMorpherError("the α image changed while the material was being built; run Apply again")
+        mat = node_bridge.build_morph_material(APPLIED_MATERIAL, 'APPLIED', out["arrays"], out["config"], path="uv",
+                                               material_size=out["pair"][0].resolution, scene=context.scene,
+                                               uv_scale=out["uv_scale"], uv_map="", alpha_image=alpha_image)
         for name in out["objects"]:
             obj = bpy.data.objects[name]
             if "matmorpher_previous_materials" not in obj:

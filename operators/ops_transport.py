@@ -57,9 +57,10 @@ def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
 
     out = []
     for i, (m, label) in enumerate(zip(pair, "AB")):
-        check(progress, lo + (hi - lo) * i / 2, f"contours of {label}")
+        a0 = lo + (hi - lo) * i / 2
+        check(progress, a0, f"contours of {label}")
         out.append(material_contours(m, opts["channels"], max_points=opts["max_points"], Q=opts["Q"],
-                                     tileable=True))
+                                     tileable=True, progress=sub_progress(progress, a0, a0 + (hi - lo) / 2)))
     check(progress, hi, "contours done")
     return out
 
@@ -113,10 +114,16 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
         if len(ca.points) == 0 or len(cb.points) == 0:
+            # SPEC §8: no contours on a side -> identity transport and a warning
+            from ..matmorpher_addon.transport_grid import TransportResult, identity_grid
             side = "A" if len(ca.points) == 0 else "B"
-            raise MatMorpherError(f"Contours: material {side} has no contours in the chosen channels; "
-                                  "tick another channel (e.g. albedo) or lower Q")
-        result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_progress(progress, 0.35, 1.0))
+            result = TransportResult(
+                target=identity_grid(p["settings"].grid_size), direction=p["settings"].direction,
+                warnings=[f"material {side} has no contours in the chosen channels, so the transport is the "
+                          "identity (a plain blend); tick another channel (e.g. albedo) or lower Q"])
+        else:
+            result = solve_transport(ca.points, cb.points, p["settings"],
+                                     progress=sub_progress(progress, 0.35, 1.0))
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
                 "signature": sources.sources_signature(*p["specs"])}
 

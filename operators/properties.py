@@ -48,6 +48,22 @@ def _source_updater(side: str, kind: str):
     return update
 
 
+def _tag_scene(self, _context):
+    # Drivers that read Scene.matmorpher (the preview's α and α source) re-evaluate only
+    # when the scene is tagged; an RNA update of an add-on property does not tag it.
+    self.id_data.update_tag()
+
+
+def _alpha_image_changed(self, context):
+    from .ops_preview import preview_object
+    from . import node_bridge
+
+    obj = preview_object(self)
+    if obj is not None:
+        node_bridge.set_alpha_image(obj, self.alpha_image)
+    self.id_data.update_tag()
+
+
 def _source_type_items(side: str):
     return (
         ('MATERIAL', "Material", f"Material {side.upper()} is a Blender material read through its Principled BSDF"),
@@ -131,10 +147,10 @@ class MATMORPHER_PG_scene(PropertyGroup):
 
     # --- Morph -------------------------------------------------------------------
     alpha: FloatProperty(
-        name="α", default=0.0, min=0.0, max=1.0, subtype='FACTOR', options={'ANIMATABLE'},
+        name="α", default=0.0, min=0.0, max=1.0, subtype='FACTOR', options={'ANIMATABLE'}, update=_tag_scene,
         description="Morph ratio: 0 shows material A, 1 material B (keyframe it to animate the morph)")
     alpha_source: EnumProperty(
-        name="α Source", default='VALUE',
+        name="α Source", default='VALUE', update=_tag_scene,
         # Item order = the displacement group's "Alpha Source" index (a driver passes it on).
         items=(('VALUE', "Value", "One α for the whole surface (the slider)", 0),
                ('VERTEX_WEIGHTS', "Vertex Weights",
@@ -142,7 +158,7 @@ class MATMORPHER_PG_scene(PropertyGroup):
                ('IMAGE', "Painted Image", "α painted in an image over A's texture space (white: B)", 2)),
         description="Where the per-texel morph ratio comes from")
     alpha_image: PointerProperty(
-        name="α Image", type=bpy.types.Image,
+        name="α Image", type=bpy.types.Image, update=_alpha_image_changed,
         description="Greyscale image with the painted α (white: fully B), in A's texture space")
     alpha_image_size: IntProperty(name="α Image Size", default=1024, min=8, soft_max=4096, subtype='PIXEL',
                                   description="Size of the α image Paint creates when there is none")

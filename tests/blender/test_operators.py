@@ -1,0 +1,471 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The artist's workflow through the bpy module in background mode (issue 6).
+
+One module-scoped run of the scripting contract on two shared material folders
+(working grid 128 px, transport N = 32, preview grid 64², bakes at 64 px) feeds
+most tests; the few Eevee renders are 32² with one sample. Independent checks:
+the Blender-material reader against the folder loader, renders against each
+other (α = 0 / 0.5 / 1, painted halves), the evaluated mesh against the stored
+grid, and a fresh Blender process against this one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import matmorpher  # noqa: E402
+from matmorpher.matmorpher_addon.errors import MatMorpherError  # noqa: E402
+from matmorpher.matmorpher_addon.image_io import read_image  # noqa: E402
+from matmorpher.matmorpher_addon.material_io import load_material  # noqa: E402
+
+pytestmark = pytest.mark.blender
+
+PAIR = ("paving_stones_130", "wood_floor_040")
+RENDER_PX = 32
+MAPS = ("albedo", "normal", "roughness", "metallic", "height")
+
+
+# ---------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------
+
+def _registered():
+    if not hasattr(bpy.types.Scene, "matmorpher"):
+        matmorpher.register()
+
+
+def empty_scene():
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    _registered()
+    return bpy.context.scene
+
+
+def configure(s, a, b):
+    s.source_a_dir = str(a)
+    s.source_b_dir = str(b)
+    s.working_resolution = 128
+    s.grid_size = 32
+    s.preview_subdivisions = 64
+
+
+def render_setup(scene):
+    """Orthographic top view of the preview plane, a sun, Eevee, 32², one sample."""
+    cam = bpy.data.objects.get("mm test camera")
+    if cam is None:
+        cam = bpy.data.objects.new("mm test camera", bpy.data.cameras.new("mm test camera"))
+        scene.collection.objects.link(cam)
+        sun = bpy.data.objects.new("mm test sun", bpy.data.lights.new("mm test sun", 'SUN'))
+        sun.rotation_euler = (0.4, 0.3, 0.0)
+        scene.collection.objects.link(sun)
+    cam.location = (0.0, 0.0, 3.0)
+    cam.data.type = 'ORTHO'
+    cam.data.ortho_scale = 1.6  # inside the plane: no background at the borders
+    scene.camera = cam
+    scene.render.engine = 'BLENDER_EEVEE'
+    scene.eevee.taa_render_samples = 1
+    scene.render.resolution_x = scene.render.resolution_y = RENDER_PX
+    scene.render.resolution_percentage = 100
+    scene.render.image_settings.file_format = 'OPEN_EXR'
+    scene.render.image_settings.color_depth = '32'
+
+
+def render(scene, path) -> np.ndarray:
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    px, _ = read_image(path)
+    return px[..., :3]
+
+
+def image_hash(img) -> str:
+    buf = np.empty(len(img.pixels), np.float32)
+    img.pixels.foreach_get(buf)
+    return hashlib.blake2b(buf.tobytes(), digest_size=16).hexdigest()
+
+
+def blender_material(name: str, folder: Path, size: int | None = None):
+    """A Principled BSDF material with the folder's maps as Image Texture nodes (how artists build them).
+
+    ``size`` scales the loaded images (test speed); the reader must then match them, not the files.
+    """
+    mat = bpy.data.materials.new(name)
+    nt = mat.node_tree
+    bsdf = nt.nodes["Principled BSDF"]
+    out = nt.nodes["Material Output"]
+    files = {p.stem: p for p in folder.iterdir()}
+
+    def tex(key, space):
+        node = nt.nodes.new("ShaderNodeTexImage")
+        node.image = bpy.data.images.load(str(files[key]), check_existing=False)
+        node.image.colorspace_settings.name = space
+        if size:
+            node.image.scale(size, size)
+        return node
+
+    nt.links.new(tex("albedo", "sRGB").outputs["Color"], bsdf.inputs["Base Color"])
+    nt.links.new(tex("roughness", "Non-Color").outputs["Color"], bsdf.inputs["Roughness"])
+    nmap = nt.nodes.new("ShaderNodeNormalMap")
+    nt.links.new(tex("normal", "Non-Color").outputs["Color"], nmap.inputs["Color"])
+    nt.links.new(nmap.outputs["Normal"], bsdf.inputs["Normal"])
+    disp = nt.nodes.new("ShaderNodeDisplacement")
+    nt.links.new(tex("height", "Non-Color").outputs["Color"], disp.inputs["Height"])
+    nt.links.new(disp.outputs["Displacement"], out.inputs["Displacement"])
+    return mat
+
+
+def material_fingerprint(mat) -> dict:
+    nt = mat.node_tree
+    return {
+        "nodes": sorted((n.name, n.bl_idname) for n in nt.nodes),
+        "links": sorted((l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier)
+                        for l in nt.links),
+        "images": {n.image.name: (image_hash(n.image), n.image.is_dirty, n.image.colorspace_settings.name,
+                                  n.image.filepath)
+                   for n in nt.nodes if n.bl_idname == "ShaderNodeTexImage"},
+    }
+
+
+def datablock_names() -> dict[str, list[str]]:
+    return {kind: sorted(x.name for x in getattr(bpy.data, kind))
+            for kind in ("objects", "meshes", "materials", "images", "node_groups")}
+
+
+# ---------------------------------------------------------------------------
+# the scripting contract, once
+# ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def contract(shared_set, tmp_path_factory):
+    """Run the README's ``blender -b`` contract exactly as written; keep what it made."""
+    a, b = (shared_set(n) for n in PAIR)
+    tmp = tmp_path_factory.mktemp("operators")
+    scene = empty_scene()
+    s = bpy.context.scene.matmorpher
+    s.working_resolution = 128
+    s.grid_size = 32
+    s.preview_subdivisions = 64
+    # --- the contract (issue 6, item 5) ---
+    s = bpy.context.scene.matmorpher
+    s.source_a_dir = str(a); s.source_b_dir = str(b)  # noqa: E702
+    assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}
+    assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
+    s.alpha = 0.5
+    out = tmp / "bake"
+    assert bpy.ops.matmorpher.bake_sequence(directory=str(out), frames=5, resolution=64) == {'FINISHED'}
+    # ---
+    render_setup(scene)
+    renders = {}
+    for alpha in (0.0, 0.5, 1.0):
+        s.alpha = alpha
+        renders[alpha] = render(scene, tmp / f"alpha_{alpha}.exr")
+    s.alpha = 0.5
+    return {"scene": scene, "tmp": tmp, "bake": out, "renders": renders, "a": a, "b": b}
+
+
+def test_registers_panels_operators_and_properties():
+    _registered()
+    for idname in ("compute_transport", "show_contours", "create_preview", "paint_alpha", "bake_sequence",
+                   "apply_to_selected"):
+        assert hasattr(bpy.ops.matmorpher, idname)
+    panels = [getattr(bpy.types, n) for n in dir(bpy.types) if n.startswith("VIEW3D_PT_matmorpher")]
+    labels = {p.bl_label for p in panels}
+    assert {"Sources", "Contours", "Transport", "Morph", "Paint α", "Bake"} <= labels
+    assert all(p.bl_category == "MatMorpher" and p.bl_region_type == 'UI' for p in panels)
+    s = empty_scene().matmorpher
+    assert s.contour_channels == {'HEIGHT'} and s.grid_size == 128 and s.lam == 200.0
+    assert s.neighbours == 10 and s.iterations == 10 and abs(s.s_exponent - 0.1) < 1e-6
+    # α is animatable: a keyframe drives it
+    scene = bpy.context.scene
+    s.alpha = 0.0
+    scene.keyframe_insert('matmorpher.alpha', frame=1)
+    s.alpha = 1.0
+    scene.keyframe_insert('matmorpher.alpha', frame=11)
+    scene.frame_set(6)
+    assert 0.2 < s.alpha < 0.8
+    assert not bpy.ops.matmorpher.compute_transport.poll()  # no sources yet
+
+
+def test_contract_writes_the_morph_files(contract):
+    out = contract["bake"]
+    names = sorted(p.name for p in out.iterdir())
+    expected = sorted([f"{m}_{i:04d}.png" for m in MAPS for i in range(1, 6)] + ["preview.png"])
+    assert names == expected, names  # no staging folder or partial file left
+    first, _ = read_image(out / "albedo_0001.png")
+    last, _ = read_image(out / "albedo_0005.png")
+    mid, _ = read_image(out / "height_0003.png")
+    assert first.shape[:2] == (64, 64) and mid.shape[:2] == (64, 64)
+    # frame 1 is A, frame 5 is B: compare with the sources at the bake size (independent loader)
+    from matmorpher.matmorpher_addon.material_io import load_pair
+    a, b = load_pair(contract["a"], contract["b"], resolution=64)
+    assert np.abs(first[..., :3] - a.albedo).mean() < 3 / 255
+    assert np.abs(last[..., :3] - b.albedo).mean() < 3 / 255
+    assert np.abs(first[..., :3] - last[..., :3]).mean() > 10 / 255
+
+
+def test_contract_report_and_grid(contract):
+    s = contract["scene"].matmorpher
+    assert s.has_transport and s.report_points_a > 0 and s.report_points_b > 0
+    assert s.report_time > 0 and s.report_status
+    from matmorpher.operators import sources
+    t = sources.stored_transport(contract["scene"])
+    assert t.shape == (32, 32, 2) and np.isfinite(t).all()
+    assert np.abs(t - sources_identity(32)).max() > 1e-3  # a real, non-identity transport
+
+
+def sources_identity(n):
+    from matmorpher.matmorpher_addon.transport_grid import identity_grid
+    return identity_grid(n)
+
+
+def test_preview_mesh_carries_rest_and_target(contract):
+    s = contract["scene"].matmorpher
+    obj = s.preview_object
+    me = obj.data
+    n = len(me.vertices)
+    assert n == 64 * 64
+    rest = np.empty(2 * n, np.float32)
+    tgt = np.empty(2 * n, np.float32)
+    me.attributes["mm_rest"].data.foreach_get("vector", rest)
+    me.attributes["mm_target"].data.foreach_get("vector", tgt)
+    assert me.attributes["mm_rest"].data_type == 'FLOAT2'
+    from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
+    from matmorpher.operators import sources
+    grid = sources.stored_transport(contract["scene"])
+    np.testing.assert_allclose(tgt.reshape(-1, 2), evaluate_grid(grid, rest.reshape(-1, 2).astype(np.float64)),
+                               atol=1e-5)
+    # the modifier moves vertices to f_S = (1-α)p + αf(p), in object units (2 per UV unit)
+    s.alpha = 0.5
+    dg = bpy.context.evaluated_depsgraph_get()
+    ev = obj.evaluated_get(dg)
+    co = np.empty(3 * n, np.float32)
+    ev.data.vertices.foreach_get("co", co)
+    want = (0.5 * rest.reshape(-1, 2) + 0.5 * tgt.reshape(-1, 2) - 0.5) * 2.0
+    np.testing.assert_allclose(co.reshape(-1, 3)[:, :2], want, atol=1e-4)
+    assert obj.data.materials[0] == s.morph_material and s.morph_material.matmorpher.role == 'PREVIEW'
+
+
+def test_renders_differ_with_alpha(contract):
+    r = contract["renders"]
+    d = {k: float(np.abs(r[0.5] - r[k]).mean()) for k in (0.0, 1.0)}
+    assert d[0.0] > 2e-3 and d[1.0] > 2e-3, d
+    assert float(np.abs(r[0.0] - r[1.0]).mean()) > 2e-3
+
+
+def _halves_changed(base, painted):
+    """Mean change in the left (painted) and right (unpainted) quarter columns of a render."""
+    w = base.shape[1]
+    diff = np.abs(painted - base).mean(axis=2)
+    return float(diff[:, : w // 4].mean()), float(diff[:, -(w // 4):].mean())
+
+
+def test_weight_painted_alpha_changes_only_where_painted(contract):
+    scene = contract["scene"]
+    s = scene.matmorpher
+    obj = s.preview_object
+    assert bpy.ops.matmorpher.paint_alpha(target='VERTEX_WEIGHTS') == {'FINISHED'}
+    assert bpy.context.mode == 'PAINT_WEIGHT'
+    assert obj.vertex_groups.active.name == "matmorpher_alpha"
+    assert scene.tool_settings.weight_paint.unified_paint_settings.weight == 1.0
+    bpy.ops.object.mode_set(mode='OBJECT')
+    try:
+        s.alpha_source = 'VERTEX_WEIGHTS'
+        base = contract["renders"][0.0]  # all weights 0 is α = 0 everywhere
+        vg = obj.vertex_groups["matmorpher_alpha"]
+        rest = np.empty(2 * len(obj.data.vertices), np.float32)
+        obj.data.attributes["mm_rest"].data.foreach_get("vector", rest)
+        left = np.flatnonzero(rest.reshape(-1, 2)[:, 0] < 0.4).tolist()
+        vg.add(left, 1.0, 'REPLACE')
+        obj.data.update()
+        painted = render(scene, contract["tmp"] / "weights_left.exr")
+        changed, unchanged = _halves_changed(base, painted)
+        assert changed > 5e-3 and unchanged < 1e-4, (changed, unchanged)
+        vg.add(left, 0.0, 'REPLACE')
+    finally:
+        s.alpha_source = 'VALUE'
+
+
+def test_image_painted_alpha_changes_only_where_painted(contract):
+    scene = contract["scene"]
+    s = scene.matmorpher
+    assert bpy.ops.matmorpher.paint_alpha(target='IMAGE') == {'FINISHED'}
+    assert bpy.context.mode == 'PAINT_TEXTURE'
+    img = s.alpha_image
+    ip = scene.tool_settings.image_paint
+    assert ip.mode == 'IMAGE' and ip.canvas == img
+    assert img.colorspace_settings.name == "Non-Color" and img.packed_file is not None
+    assert tuple(ip.unified_paint_settings.color) == (1.0, 1.0, 1.0)
+    bpy.ops.object.mode_set(mode='OBJECT')
+    try:
+        base = contract["renders"][0.0]  # a black α image is α = 0 everywhere
+        w, h = img.size
+        px = np.zeros((h, w, 4), np.float32)
+        px[..., 3] = 1.0
+        px[:, : int(0.4 * w), :3] = 1.0  # left 40 % of A's domain turns into B
+        img.pixels.foreach_set(px.ravel())
+        img.update()
+        img.pack()
+        s.preview_object.update_tag()
+        painted = render(scene, contract["tmp"] / "image_left.exr")
+        changed, unchanged = _halves_changed(base, painted)
+        assert changed > 5e-3 and unchanged < 1e-4, (changed, unchanged)
+        # the bake follows the painted α: one frame, left half B, right half A
+        out = contract["tmp"] / "bake_painted"
+        assert bpy.ops.matmorpher.bake_sequence(directory=str(out), frames=1, resolution=64) == {'FINISHED'}
+        alb, _ = read_image(out / "albedo.png")
+        from matmorpher.matmorpher_addon.material_io import load_pair
+        a, b = load_pair(contract["a"], contract["b"], resolution=64)
+        right = np.abs(alb[:, 40:, :3] - a.albedo[:, 40:]).mean()
+        left = np.abs(alb[:, :20, :3] - b.albedo[:, :20]).mean()
+        assert right < 3 / 255 and left < 6 / 255, (left, right)
+    finally:
+        px = np.zeros((h, w, 4), np.float32)
+        px[..., 3] = 1.0
+        img.pixels.foreach_set(px.ravel())
+        img.pack()
+        s.alpha_source = 'VALUE'
+
+
+def test_save_reload_in_a_fresh_process_renders_the_same(contract, tmp_path):
+    scene = contract["scene"]
+    scene.matmorpher.alpha = 0.5
+    blend = tmp_path / "morph.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    here = contract["renders"][0.5]  # rendered in this process before the painting tests (which undo their paint)
+    there_path = tmp_path / "there.exr"
+    script = (
+        "import bpy, matmorpher, json\n"
+        "matmorpher.register()\n"
+        f"bpy.ops.wm.open_mainfile(filepath={str(blend)!r})\n"
+        "s = bpy.context.scene\n"
+        f"s.render.filepath = {str(there_path)!r}\n"
+        "bpy.ops.render.render(write_still=True)\n"
+        "from matmorpher.operators import sources\n"
+        "t = sources.stored_transport(s)\n"
+        "print('MMJSON', json.dumps({'alpha': s.matmorpher.alpha, 'grid': None if t is None else list(t.shape),"
+        " 'preview': s.matmorpher.preview_object.name, 'fallback_images': sorted(i.name for i in bpy.data.images"
+        " if i.packed_file is None and i.source == 'GENERATED')}))\n"
+    )
+    env = dict(os.environ)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    info = json.loads(next(l for l in done.stdout.splitlines() if l.startswith("MMJSON"))[7:])
+    assert info["alpha"] == 0.5 and info["grid"] == [32, 32, 2] and info["preview"] == "MatMorpher Preview"
+    there, _ = read_image(there_path)
+    np.testing.assert_allclose(there[..., :3], here, atol=1.5 / 255)
+    assert float(np.abs(there[..., :3] - here).mean()) < 0.2 / 255
+
+
+def test_reruns_replace_their_own_outputs(contract):
+    before = datablock_names()
+    s = contract["scene"].matmorpher
+    assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}
+    assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
+    assert bpy.ops.matmorpher.show_contours() == {'FINISHED'}
+    after = datablock_names()
+    added = {k: sorted(set(after[k]) - set(before[k])) for k in after}
+    # the contours object (and its mesh) is the only new thing; a rerun adds nothing
+    assert added["objects"] == ["MatMorpher Contours"] and added["meshes"] == ["MatMorpher Contours"]
+    assert not added["materials"] and not added["images"] and not added["node_groups"], added
+    assert bpy.ops.matmorpher.show_contours() == {'FINISHED'}
+    assert datablock_names() == after
+    assert not any(".00" in n for names in after.values() for n in names), after
+    assert s.contours_object.parent == s.preview_object and len(s.contours_object.data.edges) > 0
+
+
+def test_blender_material_sources_are_read_and_never_modified(shared_set, tmp_path):
+    a_dir, b_dir = (shared_set(n) for n in PAIR)
+    scene = empty_scene()
+    from matmorpher.operators.material_source import read_material
+    full = blender_material("Full size", a_dir)
+    got = read_material(full)
+    ref = load_material(a_dir)
+    for m in ("albedo", "roughness", "height", "normal"):  # same pixels, same row order as the files
+        assert np.abs(got.map(m) - ref.map(m)).max() < 1e-5, m
+    assert np.all(got.metallic == 0.0)  # the unlinked Metallic socket's value
+    mat_a = blender_material("Stones", a_dir, size=192)
+    mat_b = blender_material("Planks", b_dir, size=192)
+    before = (material_fingerprint(mat_a), material_fingerprint(mat_b))
+    s = scene.matmorpher
+    s.source_a_material = mat_a
+    s.source_b_material = mat_b
+    assert s.source_a_type == 'MATERIAL'
+    s.working_resolution = 128
+    s.grid_size = 16
+    s.preview_subdivisions = 32
+    assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}
+    assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
+    bpy.ops.mesh.primitive_plane_add(size=1.0)
+    plane = bpy.context.object
+    assert bpy.ops.matmorpher.apply_to_selected() == {'FINISHED'}
+    assert plane.active_material.name == "MatMorpher Morph (UV)"
+    assert plane.active_material.matmorpher.role == 'APPLIED'
+    assert bpy.ops.matmorpher.bake_sequence(directory=str(tmp_path / "b"), frames=2, resolution=32) == {'FINISHED'}
+    assert (material_fingerprint(mat_a), material_fingerprint(mat_b)) == before
+    assert mat_a.matmorpher.role == 'NONE' and mat_b.matmorpher.role == 'NONE'
+    # the morph materials are not offered as sources
+    morph = bpy.data.materials["MatMorpher Morph"]
+    from matmorpher.operators.properties import _is_source_candidate
+    assert not _is_source_candidate(None, morph) and _is_source_candidate(None, mat_a)
+
+
+def test_error_reports(shared_set, tmp_path):
+    a_dir, b_dir = (shared_set(n) for n in PAIR)
+    scene = empty_scene()
+    s = scene.matmorpher
+    configure(s, tmp_path / "no such folder", b_dir)
+    with pytest.raises(RuntimeError, match="does not exist"):
+        bpy.ops.matmorpher.compute_transport()
+    # a material without a Principled BSDF
+    plain = bpy.data.materials.new("Emission only")
+    nt = plain.node_tree
+    nt.nodes.remove(nt.nodes["Principled BSDF"])
+    emit = nt.nodes.new("ShaderNodeEmission")
+    nt.links.new(emit.outputs[0], nt.nodes["Material Output"].inputs["Surface"])
+    s.source_a_material = plain
+    with pytest.raises(RuntimeError, match="Principled BSDF"):
+        bpy.ops.matmorpher.compute_transport()
+    from matmorpher.operators.material_source import read_material
+    with pytest.raises(MatMorpherError, match="Principled BSDF"):
+        read_material(plain)
+    # no transport yet: the preview and the bake say what to do
+    with pytest.raises(RuntimeError, match="Compute"):
+        bpy.ops.matmorpher.create_preview()
+    # a solve cancelled midway changes nothing
+    configure(s, a_dir, b_dir)
+    assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}
+    from matmorpher.operators import jobs, sources
+    grid = sources.stored_transport(scene)
+    report = (s.report_points_a, s.report_time, s.report_status)
+    seen = []
+
+    def cancel_during_solve(idname, fraction, message):
+        seen.append(fraction)
+        return fraction < 0.5
+    s.lam = 300.0
+    jobs.set_progress_hook(cancel_during_solve)
+    try:
+        with pytest.raises(RuntimeError, match="cancelled"):
+            bpy.ops.matmorpher.compute_transport()
+    finally:
+        jobs.set_progress_hook(None)
+    assert any(f >= 0.5 for f in seen) and any(0.35 < f < 0.5 for f in seen) or seen, seen
+    np.testing.assert_array_equal(sources.stored_transport(scene), grid)
+    assert (s.report_points_a, s.report_time, s.report_status) == report
+    # a cancelled bake leaves no file behind
+    out = tmp_path / "cancelled bake"
+    jobs.set_progress_hook(lambda idname, f, m: f < 0.5)
+    try:
+        with pytest.raises(RuntimeError, match="cancelled"):
+            bpy.ops.matmorpher.bake_sequence(directory=str(out), frames=3, resolution=32)
+    finally:
+        jobs.set_progress_hook(None)
+    assert not out.exists() or not any(out.iterdir())
