@@ -28,7 +28,7 @@ from .material import Material, MaterialInfo
 
 __all__ = ["hex_tiles", "wood_planks", "demo_pair", "PeriodicNoise"]
 
-_CHUNK_ROWS = 512
+_CHUNK_ROWS = 256
 
 
 class PeriodicNoise:
@@ -39,29 +39,45 @@ class PeriodicNoise:
         self.lattice = rng.random((self.gy, self.gx)).astype(np.float32)
 
     def __call__(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        x = np.asarray(u, np.float32) * self.gx
-        y = np.asarray(v, np.float32) * self.gy
-        x0 = np.floor(x)
-        y0 = np.floor(y)
-        fx = x - x0
-        fy = y - y0
-        fx = fx * fx * (3 - 2 * fx)
-        fy = fy * fy * (3 - 2 * fy)
-        xi = x0.astype(np.int64) % self.gx
-        yi = y0.astype(np.int64) % self.gy
-        xj = (xi + 1) % self.gx
-        yj = (yi + 1) % self.gy
+        """Noise at (u, v); two 1-D arrays mean the grid of their product, (len(v), len(u))."""
+        u = np.asarray(u, np.float32)
+        v = np.asarray(v, np.float32)
         g = self.lattice
-        a = g[yi, xi] + (g[yi, xj] - g[yi, xi]) * fx
-        b = g[yj, xi] + (g[yj, xj] - g[yj, xi]) * fx
+        if u.ndim == 1 and v.ndim == 1:
+            # Separable: interpolate the lattice rows along v, then along u (a few passes per texel).
+            yi, yj, fy = self._axis(v, self.gy)
+            rows = g[yi] + (g[yj] - g[yi]) * fy[:, None]            # (len(v), gx)
+            xi, xj, fx = self._axis(u, self.gx)
+            a = rows[:, xi]
+            return a + (rows[:, xj] - a) * fx[None, :]
+        xi, xj, fx = self._axis(u, self.gx)
+        yi, yj, fy = self._axis(v, self.gy)
+        flat = g.ravel()
+        ri, rj = yi * self.gx, yj * self.gx
+        a = flat[ri + xi]
+        a += (flat[ri + xj] - a) * fx
+        b = flat[rj + xi]
+        b += (flat[rj + xj] - b) * fx
         return a + (b - a) * fy
+
+    @staticmethod
+    def _axis(t: np.ndarray, n: int):
+        x = t * np.float32(n)
+        x0 = np.floor(x)
+        f = x - x0
+        f = f * f * (3 - 2 * f)
+        i = x0.astype(np.int32) % n
+        j = i + 1
+        j[j == n] = 0
+        return i, j, f
 
 
 def _fbm(rng, gx, gy, octaves):
     layers = [PeriodicNoise(rng, gx * 2 ** o, gy * 2 ** o) for o in range(octaves)]
 
     def f(u, v):
-        total = np.zeros(np.shape(u), np.float32)
+        shape = (len(v), len(u)) if np.ndim(u) == 1 and np.ndim(v) == 1 else np.broadcast(u, v).shape
+        total = np.zeros(shape, np.float32)
         norm = 0.0
         for o, n in enumerate(layers):
             amp = 0.5 ** o
@@ -78,14 +94,15 @@ def _smoothstep(e0, e1, x):
 
 
 def _rows(shape):
-    """Yield (row slice, u, v) chunks of texel centres for an image ``shape`` = (H, W)."""
+    """Yield (row slice, u, v, u1, v1) chunks of texel centres for an image ``shape`` = (H, W):
+    u, v 2-D, u1 (W,) and v1 (rows,) their 1-D axes (for the separable noise)."""
     h, w = shape
     u1 = ((np.arange(w) + 0.5) / w).astype(np.float32)
     for r0 in range(0, h, _CHUNK_ROWS):
         r1 = min(h, r0 + _CHUNK_ROWS)
         v1 = (1.0 - (np.arange(r0, r1) + 0.5) / h).astype(np.float32)
         u, v = np.meshgrid(u1, v1)
-        yield slice(r0, r1), u, v
+        yield slice(r0, r1), u, v, u1, v1
 
 
 #: Normal strength per texel: n = normalize(-k ∂H/∂x, -k ∂H/∂y, 1) with central differences in
@@ -151,33 +168,35 @@ def hex_tiles(resolution: int | tuple[int, int] = 512, *, seed: int = 1, columns
     brass_col = np.array([0.86, 0.68, 0.34], np.float32)
     grout_col = np.array([0.62, 0.60, 0.56], np.float32)
     sx, sy = 1.0 / nx, 1.0 / ny
-    for rows, u, v in _rows((h, w)):
-        # Nearest tile centre of the staggered lattice among the 3x3 lattice neighbours.
-        j0 = np.floor(v / sy).astype(np.int64)
-        best = np.full(u.shape, np.inf, np.float32)
-        second = np.full(u.shape, np.inf, np.float32)
-        bi = np.zeros(u.shape, np.int64)
-        bj = np.zeros(u.shape, np.int64)
-        bc = np.zeros(u.shape + (2,), np.float32)
-        cands = []
+    for rows, u, v, u1, v1 in _rows((h, w)):
+        # Nearest and second-nearest tile centres of the staggered lattice among the 3x4
+        # lattice neighbours (row j depends on v only, so per row; column i per texel).
+        j0 = np.floor(v1 / sy).astype(np.int64)
+        d2 = np.empty((12,) + u.shape, np.float32)
+        ii = np.empty((12,) + u.shape, np.int64)
+        jj = np.empty((12, len(v1)), np.int64)
+        c = 0
         for dj in (-1, 0, 1):
             j = j0 + dj
-            off = 0.5 * (j % 2)
-            i0 = np.floor(u / sx - off).astype(np.int64)
+            off = (0.5 * (j % 2)).astype(np.float32)
+            dv2 = ((v1 - (j + 0.5) * sy) ** 2).astype(np.float32)
+            i0 = np.floor(u / sx - off[:, None]).astype(np.int64)
             for di in (-1, 0, 1, 2):
                 i = i0 + di
-                cu = (i + off + 0.5) * sx
-                cv = (j + 0.5) * sy
-                cands.append((i, j, cu, cv))
-        for i, j, cu, cv in cands:
-            d = np.hypot(u - cu, v - cv) / sx  # in tile widths
-            closer = d < best
-            second = np.where(closer, best, np.minimum(second, d))
-            best = np.where(closer, d, best)
-            bi = np.where(closer, i % nx, bi)
-            bj = np.where(closer, j % ny, bj)
-            bc[..., 0] = np.where(closer, cu, bc[..., 0])
-            bc[..., 1] = np.where(closer, cv, bc[..., 1])
+                cu = (i + off[:, None] + 0.5) * sx
+                d2[c] = (u - cu) ** 2 + dv2[:, None]
+                ii[c] = i
+                jj[c] = j
+                c += 1
+        k = np.argmin(d2, axis=0)[None]
+        best = np.sqrt(np.take_along_axis(d2, k, 0)[0]) / sx  # in tile widths
+        np.put_along_axis(d2, k, np.inf, 0)
+        second = np.sqrt(d2.min(axis=0)) / sx
+        bi_raw = np.take_along_axis(ii, k, 0)[0]
+        bj_raw = np.take_along_axis(np.broadcast_to(jj[..., None], ii.shape), k, 0)[0]
+        bi, bj = bi_raw % nx, bj_raw % ny
+        bc = np.stack([(bi_raw + 0.5 * (bj_raw % 2) + 0.5) * sx, (bj_raw + 0.5) * sy], axis=-1).astype(np.float32)
+        del d2, ii
         edge = (second - best) * 0.5  # ~ distance to the cell border, in tile widths
         grout_w = 0.035
         bevel = _smoothstep(grout_w, grout_w + 0.05, edge)
@@ -186,27 +205,30 @@ def hex_tiles(resolution: int | tuple[int, int] = 512, *, seed: int = 1, columns
         lv = (v - bc[..., 1]) / sy
         tilt = tile_tilt[bj, bi]
         plateau = 0.78 + 0.04 * tile_height[bj, bi] + 0.02 * (tilt[..., 0] * lu + tilt[..., 1] * lv)
-        gn = grout_noise(u, v)
+        gn = grout_noise(u1, v1)
         grout_h = 0.18 + 0.06 * gn
         hh = grout_h + (plateau - grout_h) * bevel
         height[rows] = hh
         is_brass = brass[bj, bi]
-        gl = glaze_noise(u, v)
+        gl = glaze_noise(u1, v1)
         col = base + 0.05 * tile_colour_jitter[bj, bi] + 0.08 * (gl[..., None] - 0.5)
         col = np.where(is_brass[..., None], brass_col + 0.06 * (gl[..., None] - 0.5), col)
         # Glaze pools darker towards the bevel.
         col = col * (0.75 + 0.25 * _smoothstep(grout_w, grout_w + 0.12, edge))[..., None]
-        g = grout_col * (0.85 + 0.3 * gn[..., None]) * (0.9 + 0.2 * speck(u, v)[..., None])
+        sk = speck(u1, v1)
+        g = grout_col * (0.85 + 0.3 * gn[..., None]) * (0.9 + 0.2 * sk[..., None])
         albedo[rows] = np.clip(np.where(in_tile[..., None], col, g), 0.0, 1.0)
         rough[rows] = np.where(in_tile, np.where(is_brass, 0.35, 0.12) + 0.1 * gl, 0.8 + 0.15 * gn)
         metal[rows] = np.where(in_tile & is_brass, 0.95, 0.0)
         # Crackle: thin ridges of a noise's level set, only on glazed tiles.
-        cr = np.abs(crackle(u, v) - 0.5) + np.abs(crackle2(u, v) - 0.5)
+        c1 = crackle(u1, v1) - 0.5
+        c2 = crackle2(u1, v1) - 0.5
+        cr = np.abs(c1) + np.abs(c2)
         ridge = (1.0 - _smoothstep(0.0, 0.02, cr)) * (in_tile & ~is_brass)
-        sp = speck(u, v) - 0.5
+        sp = sk - 0.5
         detail[rows, :, :] = 0.0
-        detail[rows, :, 0] = 0.6 * ridge * np.sign(crackle(u, v) - 0.5) + 0.25 * sp * (~in_tile)
-        detail[rows, :, 1] = 0.6 * ridge * np.sign(crackle2(u, v) - 0.5) - 0.25 * sp * (~in_tile)
+        detail[rows, :, 0] = 0.6 * ridge * np.sign(c1) + 0.25 * sp * (~in_tile)
+        detail[rows, :, 1] = 0.6 * ridge * np.sign(c2) - 0.25 * sp * (~in_tile)
     normal = _normals(height, detail=detail)
     return Material(albedo=albedo, normal=normal, roughness=np.clip(rough, 0, 1), metallic=metal,
                     height=np.clip(height, 0, 1),
@@ -235,7 +257,7 @@ def wood_planks(resolution: int | tuple[int, int] = 512, *, seed: int = 2, rows:
     light = np.array([0.72, 0.50, 0.30], np.float32)
     dark = np.array([0.42, 0.25, 0.12], np.float32)
     sy = 1.0 / ny
-    for rows_, u, v in _rows((h, w)):
+    for rows_, u, v, u1, v1 in _rows((h, w)):
         r = np.minimum((v / sy).astype(np.int64), ny - 1)
         lv = v / sy - r                                       # 0..1 across the plank
         rs = seams[r]                                          # (.., k)
@@ -255,7 +277,8 @@ def wood_planks(resolution: int | tuple[int, int] = 512, *, seed: int = 2, rows:
         g = grain(u + go, v + 0.3 * (wv - 0.5) * sy)
         rings = 0.5 + 0.5 * np.sin(2 * np.pi * (6.0 * g + 3.0 * lv + go * 7.0))
         rings = rings ** 3
-        tone = 0.5 + 0.12 * plank_tone[r, idx] + 0.15 * (blotch(u, v) - 0.5)
+        bl = blotch(u1, v1) - 0.5
+        tone = 0.5 + 0.12 * plank_tone[r, idx] + 0.15 * bl
         t = np.clip(tone - 0.35 * rings, 0.0, 1.0)[..., None]
         col = dark + (light - dark) * t
         col = col * (0.6 + 0.4 * bevel[..., None])             # dirt in the joints
@@ -269,7 +292,7 @@ def wood_planks(resolution: int | tuple[int, int] = 512, *, seed: int = 2, rows:
         col = col * (1 - nails[..., None]) + np.array([0.78, 0.62, 0.38], np.float32) * nails[..., None]
         albedo[rows_] = np.clip(col, 0.0, 1.0)
         height[rows_] = height[rows_] + 0.05 * nails
-        rough[rows_] = np.clip(0.42 + 0.25 * rings - 0.1 * (bevel - 1) + 0.05 * (blotch(u, v) - 0.5), 0, 1) \
+        rough[rows_] = np.clip(0.42 + 0.25 * rings - 0.1 * (bevel - 1) + 0.05 * bl, 0, 1) \
             * (1 - nails) + 0.3 * nails
         metal[rows_] = 0.9 * nails
         p = pores(u + go, v) - 0.5
