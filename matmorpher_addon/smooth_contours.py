@@ -250,18 +250,17 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     sc = np.concatenate([fwd_s[fe], bwd_s[be]])
     when = np.concatenate([fe * 2, be * 2 + 1])
     kind = np.concatenate([np.zeros(fe.size, np.int8), np.ones(be.size, np.int8)])
-    # a link only competes with links sharing its source or its destination
-    pair = src * E + dst
-    upair, inv = np.unique(pair, return_inverse=True)
-    usrc = upair // E
-    udst = upair % E
-    out_deg = np.bincount(usrc, minlength=E)
-    in_deg = np.bincount(udst, minlength=E)
-    contested_u = (out_deg[usrc] > 1) | (in_deg[udst] > 1)
-    free = ~contested_u
-    nxt[usrc[free]] = udst[free]
-    prv[udst[free]] = usrc[free]
-    ev = np.nonzero(contested_u[inv])[0]
+    # a link only competes with links sharing its source or its destination; a backward
+    # proposal b -> e equal to b's forward proposal is the same link
+    dup_b = fwd[bwd[be]] == be
+    out_deg = (fwd >= 0).astype(np.int64) + np.bincount(bwd[be][~dup_b], minlength=E)
+    in_deg = np.bincount(fwd[fe], minlength=E)
+    in_deg[be[~dup_b]] += 1
+    contested = (out_deg[src] > 1) | (in_deg[dst] > 1)
+    free = np.nonzero(~contested)[0]
+    nxt[src[free]] = dst[free]
+    prv[dst[free]] = src[free]
+    ev = np.nonzero(contested)[0]
     stats.contested_events = int(ev.size)
     if ev.size:
         _greedy_contested(nxt, prv, px, py, src[ev], dst[ev], kind[ev], sc[ev], when[ev], stats)
@@ -791,6 +790,10 @@ class _RegionTester:
                 vals.append(self.Dflat[qy[k_] * self.Ww + qx[k_]])
         _t = _clock(); self.stats.stage_s['ev_regions'] = self.stats.stage_s.get('ev_regions', 0.0) + _t - self._t0; self._t0 = _t
         row = np.concatenate(rows)
+        if row.size == 0:
+            none = np.zeros((P, 6))
+            empty = {"U": none, "n1": none, "n2": none, "log_nfa": np.full((P, 6), np.inf), "L": L, "line": line}
+            return (np.zeros(P, bool), empty) if details else np.zeros(P, bool)
         r1 = np.concatenate(r1)
         dist = np.concatenate(dist)
         vals = np.concatenate(vals) + np.where(r1, self.shift, 0.0)
@@ -808,31 +811,33 @@ class _RegionTester:
         counts = np.bincount(row_s * 8 + low, minlength=8 * P).reshape(P, 2, 4).astype(np.float64)
         n1 = counts[:, 0, :]
         n2 = counts[:, 1, :]
-        is2 = low >= 4
-        i1 = np.nonzero(~is2)[0]
+        low8 = low.astype(np.int8)
+        is2 = low8 >= 4
         i2 = np.nonzero(is2)[0]
-        # cum[p, c]: region-1 samples of class c before sorted position p (row 0 = nothing)
-        cum = np.zeros((n + 1, 4), np.int32)
-        cum[i1 + 1, low[i1]] = 1
-        np.cumsum(cum, axis=0, out=cum)
         pstart = np.searchsorted(row_s, np.arange(P), side="left")
-        base = cum[pstart]
+        ps = np.minimum(pstart, n - 1)
         row2 = row_s[i2]
-        c2 = low[i2] - 4
-        # region 1 sorts before region 2 at equal values, so cum[i2 + 1] counts region-1 values <= v
-        w = (cum[i2 + 1] - base[row2]).astype(np.float64)
+        bidx = row2 * 4 + (low8[i2] - 4)
         grp = key >> 3
-        cross_tie = (grp[i2] == grp[np.maximum(i2 - 1, 0)]) & (i2 > 0) & ~is2[np.maximum(i2 - 1, 0)]
+        prev = np.maximum(i2 - 1, 0)
+        cross_tie = (grp[i2] == grp[prev]) & (i2 > 0) & ~is2[prev]
+        gfirst = None
         if cross_tie.any():
             newg = np.ones(n, bool)
             newg[1:] = grp[1:] != grp[:-1]
-            gfirst = np.maximum.accumulate(np.where(newg, np.arange(n), 0))
-            lt = cum[gfirst[i2]] - base[row2]
-            w = 0.5 * (w + lt)
+            gfirst = np.maximum.accumulate(np.where(newg, np.arange(n), 0))[i2]
         U = np.empty((P, 4, 4))
-        bidx = row2 * 4 + c2
         for c in range(4):
-            U[:, :, c] = np.bincount(bidx, weights=w[:, c], minlength=4 * P).reshape(P, 4)
+            m = low8 == c
+            cum = np.cumsum(m, dtype=np.int32)
+            base = cum[ps] - m[ps]
+            base[pstart >= n] = cum[-1]
+            # region 1 sorts before region 2 at equal values: cum[i2] counts region-1 values <= v
+            w = cum[i2] - base[row2]
+            if gfirst is not None:  # half of the ties: (#< + #<=) / 2
+                lt = cum[gfirst] - m[gfirst] - base[row2]
+                w = 0.5 * (w + lt)
+            U[:, :, c] = np.bincount(bidx, weights=w, minlength=4 * P).reshape(P, 4)
         _t = _clock(); self.stats.stage_s['ev_U'] = self.stats.stage_s.get('ev_U', 0.0) + _t - self._t0; self._t0 = _t
         accepted = np.zeros(P, bool)
         log_nt = _log10_nt(self.xy_size, L)

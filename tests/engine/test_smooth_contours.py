@@ -276,11 +276,13 @@ def _brute_force_piece(D, X, Y, i, k, q):
     return out, L, is_line
 
 
-@pytest.mark.parametrize("shape", ["line", "arc_ccw", "arc_cw"])
-def test_batched_mann_whitney_matches_brute_force(shape):
+@pytest.mark.parametrize("shape,ties", [("line", False), ("arc_ccw", False), ("arc_cw", False),
+                                        ("line", True), ("arc_ccw", True)])
+def test_batched_mann_whitney_matches_brute_force(shape, ties):
     rng = np.random.default_rng(7)
     H = W = 80
     D = rng.normal(0, 3, (H, W))
+    q = 0.0 if ties else 2.0
     t = np.linspace(0, 1, 40)
     if shape == "line":
         X, Y = 15 + 45 * t, 20 + 30.0 * t + 0.2 * np.sin(9 * t)
@@ -290,13 +292,15 @@ def test_batched_mann_whitney_matches_brute_force(shape):
     # put a contrast across the curve so U is far from trivial
     yy, xx = np.mgrid[0:H, 0:W]
     D += 2.0 * np.sin(0.3 * xx + 0.2 * yy)
+    if ties:  # integer values and no shift: many ties across the two regions
+        D = np.round(D)
     stats = sc.SmoothContourStats()
-    tester = sc._RegionTester(D, X, Y, 2.0, float(H * W), stats)
+    tester = sc._RegionTester(D, X, Y, q, float(H * W), stats)
     gi = np.array([0, 3, 5, 0])
     gk = np.array([39, 30, 25, 20])
     acc, det = tester.evaluate(gi, gk, details=True)
     for p in range(gi.size):
-        ops, L, is_line = _brute_force_piece(D, X, Y, gi[p], gk[p], 2.0)
+        ops, L, is_line = _brute_force_piece(D, X, Y, gi[p], gk[p], q)
         assert bool(det["line"][p]) == is_line
         assert det["L"][p] == pytest.approx(L, rel=1e-9)
         for o, (U, n1, n2) in enumerate(ops):
