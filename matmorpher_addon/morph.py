@@ -61,6 +61,8 @@ class MorphSettings:
     fixed_point_iterations: int = 16
     tile_rows: int = 128
     """Rows per tile of the NumPy evaluation (memory/cache trade-off, no effect on results)."""
+    threads: int | None = None
+    """Worker threads of the NumPy evaluation (None: min(2, CPUs)); no effect on results."""
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -270,22 +272,39 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
     t = np.asarray(target, F32)
     n = t.shape[0]
     uv = np.asarray(uv, F32)
-    s = np.clip(uv[..., 0], F32(0), F32(1)) * F32(n - 1)
-    r = np.clip(uv[..., 1], F32(0), F32(1)) * F32(n - 1)
-    k0 = np.minimum(s.astype(np.int32), n - 2)
-    l0 = np.minimum(r.astype(np.int32), n - 2)
-    fs = (s - k0)[..., None]
-    fr = (r - l0)[..., None]
-    flat = t.reshape(-1, 2)
-    i00 = l0 * n + k0
-    v00 = flat[i00]
-    v11 = flat[i00 + n + 1]
-    lower = fs >= fr  # triangle (v00, v10, v11): below the diagonal
-    # lower: v00 + fs (v10 - v00) + fr (v11 - v10); upper: v00 + fr (v01 - v00) + fs (v11 - v01)
-    side = np.where(lower, flat[i00 + 1], flat[i00 + n])
-    a1 = np.where(lower, fs, fr)
-    a2 = np.where(lower, fr, fs)
-    return (v00 + a1 * (side - v00) + a2 * (v11 - side)).astype(F32, copy=False)
+    tx = np.ascontiguousarray(t[..., 0]).ravel()
+    ty = np.ascontiguousarray(t[..., 1]).ravel()
+    flat_uv = uv.reshape(-1, uv.shape[-1])
+    out = np.empty((flat_uv.shape[0], 2), F32)
+    step = 1 << 16
+    for s0 in range(0, flat_uv.shape[0], step):
+        q = flat_uv[s0:s0 + step]
+        s = np.clip(q[:, 0], F32(0), F32(1))
+        s *= F32(n - 1)
+        r = np.clip(q[:, 1], F32(0), F32(1))
+        r *= F32(n - 1)
+        k0 = np.minimum(s.astype(np.int32), n - 2)
+        l0 = np.minimum(r.astype(np.int32), n - 2)
+        fs = s - k0
+        fr = r - l0
+        i00 = l0 * n + k0
+        i11 = i00 + (n + 1)
+        lower = fs >= fr  # triangle (v00, v10, v11) below the diagonal, else (v00, v01, v11)
+        iside = np.where(lower, i00 + 1, i00 + n)
+        a1 = np.where(lower, fs, fr)
+        a2 = np.where(lower, fr, fs)
+        for c, tab in enumerate((tx, ty)):
+            v00 = np.take(tab, i00)
+            side = np.take(tab, iside)
+            v11 = np.take(tab, i11)
+            v11 -= side
+            v11 *= a2
+            side -= v00
+            side *= a1
+            v00 += side
+            v00 += v11
+            out[s0:s0 + step, c] = v00
+    return out.reshape(uv.shape[:-1] + (2,))
 
 
 def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -424,7 +443,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
 
     t2 = time.perf_counter()
     out = evaluate(program, ops, {"p1": p1, "p2": p2}, shape, wrap=settings.wrap,
-                   tile_rows=settings.tile_rows, progress=sub_progress if progress is not None else None)
+                   tile_rows=settings.tile_rows, threads=settings.threads, progress=sub_progress if progress is not None else None)
     report.shade_s = time.perf_counter() - t2
     report.total_s = time.perf_counter() - t_start
     last_report.__dict__.update(report.__dict__)

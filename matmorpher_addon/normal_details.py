@@ -98,11 +98,12 @@ def sobel_gradients(height: np.ndarray, wrap: bool = True) -> tuple[np.ndarray, 
 
 
 def coarse_normal_rows(ext: np.ndarray, factor: float, wrap: bool, *, out: np.ndarray | None = None,
-                       sx_scale: float = 1.0, sy_scale: float = 1.0) -> np.ndarray:
+                       sx_scale: float = 1.0, sy_scale: float = 1.0, planar: bool = False) -> np.ndarray:
     """n^h of the interior rows of ``ext`` ((h + 2, W) with one halo row each side) -> (h, W, 3).
 
     ``sx_scale``/``sy_scale`` rescale the gradients (the NumPy backend's
-    ``height_normal`` when the output grid differs from the materials' grid).
+    ``height_normal`` when the output grid differs from the materials' grid);
+    ``planar`` writes a (3, h, W) result instead (the NumPy backend's vector layout).
     """
     sx, sy = _sobel_rows(ext, wrap)
     if sx_scale != 1.0:
@@ -116,12 +117,13 @@ def coarse_normal_rows(ext: np.ndarray, factor: float, wrap: bool, *, out: np.nd
     np.sqrt(inv, out=inv)
     np.divide(F32(1), inv, out=inv)
     if out is None:
-        out = np.empty(sx.shape + (3,), F32)
-    np.multiply(sx, inv, out=out[..., 0])
-    np.negative(out[..., 0], out=out[..., 0])
-    np.multiply(sy, inv, out=out[..., 1])
-    np.negative(out[..., 1], out=out[..., 1])
-    np.multiply(inv, f, out=out[..., 2])
+        out = np.empty((3,) + sx.shape if planar else sx.shape + (3,), F32)
+    ox, oy, oz = (out[0], out[1], out[2]) if planar else (out[..., 0], out[..., 1], out[..., 2])
+    np.multiply(sx, inv, out=ox)
+    np.negative(ox, out=ox)
+    np.multiply(sy, inv, out=oy)
+    np.negative(oy, out=oy)
+    np.multiply(inv, f, out=oz)
     return out
 
 

@@ -3,8 +3,11 @@
 
 SPEC §2 ("one source of truth"): the programs of :mod:`shaders.morph_programs` are
 evaluated here over every output texel at once, tile by tile (bands of rows), in
-float32. A *value* is a float32 array over the tile: ``(h, w)`` for a scalar,
-``(h, w, 3)`` for a vector; Python floats stay floats (constants broadcast).
+float32. A *value* is a float32 array over the (2-D) tile: ``(h, w)`` for a
+scalar, ``(3, h, w)`` for a vector — *planar*, so that scalar × vector broadcasts
+along the leading axis (NumPy is ~5× slower broadcasting over a trailing axis of
+length 3). Python floats stay floats; a constant vector is a ``(3, 1, 1)`` array.
+:func:`evaluate` converts (H, W, C) inputs and outputs to and from this layout.
 
 - ``sample`` is bilinear between texel centres in Blender's UV convention
   (:mod:`.coords`), Repeat (``wrap=True``) or Extend borders. Images whose names
@@ -36,20 +39,13 @@ from . import normal_details
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NumpyOps", "evaluate", "as_uv3"]
+__all__ = ["NumpyOps", "evaluate", "as_uv3", "as_vector", "from_vector"]
 
 F32 = np.float32
 
 
 def _is_arr(x) -> bool:
     return isinstance(x, np.ndarray)
-
-
-def _vec_t(t, like):
-    """A scalar value t broadcast against a vector value ``like``."""
-    if _is_arr(t) and t.ndim >= 1 and _is_arr(like) and like.ndim == t.ndim + 1:
-        return t[..., None]
-    return t
 
 
 class _Bank:
@@ -149,6 +145,14 @@ class NumpyOps:
         """Rows of the whole output image (set by :func:`evaluate`)."""
 
     # ------------------------------------------------------------ evaluation state
+    def fork(self) -> "NumpyOps":
+        """A copy sharing the images and tables, with its own per-tile cache (one per thread)."""
+        import copy
+
+        twin = copy.copy(self)
+        twin._cache = {}
+        return twin
+
     def begin_tile(self, out_shape: tuple[int, int]) -> None:
         """Called by :func:`evaluate` before each tile: forget cached gathers."""
         self.out_shape = tuple(out_shape)
@@ -192,13 +196,22 @@ class NumpyOps:
 
     def less_than(self, a, b):
         if _is_arr(a) or _is_arr(b):
-            return np.less(a, b).astype(F32)
+            mask = np.less(a, b)
+            f = mask.astype(F32)
+            self._cache[("mask", id(f))] = (f, mask)  # select() reuses the boolean mask
+            return f
         return 1.0 if a < b else 0.0
+
+    def _mask(self, cond):
+        hit = self._cache.get(("mask", id(cond)))
+        if hit is not None and hit[0] is cond:
+            return hit[1]
+        return cond >= 0.5
 
     def select(self, cond, a, b):
         if not _is_arr(cond):
             return a if cond >= 0.5 else b
-        return np.where(cond >= 0.5, a, b).astype(F32, copy=False)
+        return np.where(self._mask(cond), a, b).astype(F32, copy=False)
 
     def sqrt(self, x):
         if _is_arr(x):
@@ -227,22 +240,22 @@ class NumpyOps:
         r = np.power(np.maximum(x, 0.0), p)
         return r.astype(F32, copy=False) if _is_arr(r) and r.ndim else float(r)
 
-    # ------------------------------------------------------------ vectors
+    # ------------------------------------------------------------ vectors (planar (3, h, w))
     def vec3(self, x, y, z):
         comps = (x, y, z)
         arrs = [c for c in comps if _is_arr(c)]
         if not arrs:
-            return np.array(comps, dtype=F32)
+            return np.array(comps, dtype=F32).reshape(3, 1, 1)
         shape = np.broadcast_shapes(*(c.shape for c in arrs))
-        out = np.empty(shape + (3,), F32)
+        out = np.empty((3,) + shape, F32)
         for i, c in enumerate(comps):
-            out[..., i] = c
+            out[i] = c
         return out
 
     def separate(self, v):
-        if v.ndim == 1:
-            return float(v[0]), float(v[1]), float(v[2])
-        return v[..., 0], v[..., 1], v[..., 2]
+        if v.shape[1:] == (1, 1):
+            return float(v[0, 0, 0]), float(v[1, 0, 0]), float(v[2, 0, 0])
+        return v[0], v[1], v[2]
 
     def vadd(self, a, b):
         return a + b
@@ -254,7 +267,7 @@ class NumpyOps:
         return a * b
 
     def scale(self, v, s):
-        return v * _vec_t(s, v)
+        return v * s
 
     def vmix(self, a, b, t):
         if not _is_arr(t):
@@ -262,36 +275,31 @@ class NumpyOps:
                 return a
             if t == 1.0:
                 return b
-        return a + _vec_t(t, a) * (b - a)
+        return a + t * (b - a)
 
     def vselect(self, cond, a, b):
         if not _is_arr(cond):
             return a if cond >= 0.5 else b
-        return np.where(cond[..., None] >= 0.5, a, b).astype(F32, copy=False)
+        return np.where(self._mask(cond), a, b).astype(F32, copy=False)
 
     def dot(self, a, b):
-        if a.ndim == 1 and b.ndim == 1:
-            return float(a @ b)
-        if b.ndim == 1:
-            return a @ b
-        if a.ndim == 1:
-            return b @ a
-        return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+        r = a[0] * b[0]
+        r += a[1] * b[1]
+        r += a[2] * b[2]
+        return r
 
     def cross(self, a, b):
-        return np.cross(a, b).astype(F32, copy=False)
+        return np.cross(a, b, axis=0).astype(F32, copy=False)
 
     def length(self, v):
         return np.sqrt(self.dot(v, v))
 
     def normalize(self, v):
-        if v.ndim == 1:
-            n = float(np.sqrt(v @ v))
-            return (v / n).astype(F32) if n > 0 else v * 0
         n2 = self.dot(v, v)
-        inv = np.zeros_like(n2)
-        np.divide(1.0, np.sqrt(n2), out=inv, where=n2 > 0)
-        return v * inv[..., None]
+        np.maximum(n2, F32(1e-30), out=n2)  # v = 0 stays 0 (0 · 1e15)
+        np.sqrt(n2, out=n2)
+        np.divide(F32(1), n2, out=n2)
+        return v * n2
 
     # ------------------------------------------------------------ textures
     def _weights(self, uv, shape, wrap):
@@ -300,23 +308,24 @@ class NumpyOps:
         if hit is not None:
             return hit[1]
         H, W = shape
-        u = uv[..., 0]
-        v = uv[..., 1]
+        u = uv[0]
+        v = uv[1]
         x = u * F32(W) - F32(0.5)
         y = (F32(1) - v) * F32(H) - F32(0.5)
         x0f = np.floor(x)
         y0f = np.floor(y)
-        fx = (x - x0f).astype(F32, copy=False).ravel()
-        fy = (y - y0f).astype(F32, copy=False).ravel()
-        x0 = x0f.astype(np.int32).ravel()
-        y0 = y0f.astype(np.int32).ravel()
+        fx = (x - x0f).ravel()
+        fy = (y - y0f).ravel()
+        x0 = x0f.astype(np.intp).ravel()
+        y0 = y0f.astype(np.intp).ravel()
         if wrap:
-            x0 %= W
-            y0 %= H
             x1 = x0 + 1
-            x1[x1 == W] = 0
             y1 = y0 + 1
-            y1[y1 == H] = 0
+            for a, m in ((x0, W), (x1, W), (y0, H), (y1, H)):
+                if m & (m - 1) == 0:
+                    np.bitwise_and(a, m - 1, out=a)  # power of two: two's complement wraps negatives too
+                else:
+                    np.remainder(a, m, out=a)
         else:
             x1 = np.clip(x0 + 1, 0, W - 1)
             y1 = np.clip(y0 + 1, 0, H - 1)
@@ -324,7 +333,20 @@ class NumpyOps:
             np.clip(y0, 0, H - 1, out=y0)
         y0 *= W
         y1 *= W
-        res = (y0 + x0, y0 + x1, y1 + x0, y1 + x1, fx, fy, uv.shape[:-1])
+        n = x0.size
+        idx = np.empty((n, 4), np.intp)  # the four corners of each sample side by side: one gather
+        np.add(y0, x0, out=idx[:, 0])
+        np.add(y0, x1, out=idx[:, 1])
+        np.add(y1, x0, out=idx[:, 2])
+        np.add(y1, x1, out=idx[:, 3])
+        w = np.empty((n, 4), F32)
+        gx = F32(1) - fx
+        gy = F32(1) - fy
+        np.multiply(gx, gy, out=w[:, 0])
+        np.multiply(fx, gy, out=w[:, 1])
+        np.multiply(gx, fy, out=w[:, 2])
+        np.multiply(fx, fy, out=w[:, 3])
+        res = (idx.ravel(), w, uv.shape[1:])
         self._cache[key] = (uv, res)  # keep uv alive so its id is not reused
         return res
 
@@ -333,24 +355,9 @@ class NumpyOps:
         hit = self._cache.get(key)
         if hit is not None:
             return hit[1]
-        i00, i01, i10, i11, fx, fy, shp = self._weights(uv, bank.shape, wrap)
-        d = bank.data
-        fx = fx[:, None]
-        fy = fy[:, None]
-        top = np.take(d, i00, axis=0)
-        t = np.take(d, i01, axis=0)
-        t -= top
-        t *= fx
-        top += t
-        bot = np.take(d, i10, axis=0)
-        t = np.take(d, i11, axis=0, out=t)
-        t -= bot
-        t *= fx
-        bot += t
-        bot -= top
-        bot *= fy
-        top += bot
-        res = top.reshape(shp + (bank.channels,))
+        idx, w, shp = self._weights(uv, bank.shape, wrap)
+        corners = np.take(bank.data, idx, axis=0).reshape(w.shape[0], 4, bank.channels)
+        res = np.einsum("nk,nkc->cn", w, corners).reshape((bank.channels,) + shp)  # planar
         self._cache[key] = (uv, res)
         return res
 
@@ -362,9 +369,9 @@ class NumpyOps:
         s = bank.slices[image]
         c = s.stop - s.start
         if c >= 3:
-            return g[..., s.start:s.start + 3]
-        out = np.zeros(g.shape[:-1] + (3,), F32)
-        out[..., :c] = g[..., s]
+            return g[s.start:s.start + 3]
+        out = np.zeros((3,) + g.shape[1:], F32)
+        out[:c] = g[s]
         return out
 
     def lut(self, table: str, x, channel: int = 0):
@@ -375,11 +382,19 @@ class NumpyOps:
         n = row.shape[0]
         if not _is_arr(x):
             return float(np.interp(min(max(x, 0.0), 1.0) * (n - 1), np.arange(n), row))
-        s = np.clip(x, F32(0), F32(1)) * F32(n - 1)
-        i0 = np.minimum(s.astype(np.int32), n - 2)
-        f = s - i0
+        key = ("lut", id(x), n)
+        hit = self._cache.get(key)
+        if hit is None:  # the same x is looked up in several tables (A's and B's inverse CDFs)
+            s = np.clip(x, F32(0), F32(1))
+            s *= F32(n - 1)
+            i0 = s.astype(np.intp)
+            np.minimum(i0, n - 2, out=i0)
+            s -= i0
+            hit = (x, i0, i0 + 1, s)
+            self._cache[key] = hit
+        _, i0, i1, f = hit
         lo = np.take(row, i0)
-        hi = np.take(row, i0 + 1)
+        hi = np.take(row, i1)
         hi -= lo
         hi *= f
         hi += lo
@@ -389,26 +404,36 @@ class NumpyOps:
     def height_normal(self, height, factor, wrap: bool = True):
         """Sobel coarse normal over the tile; the tile's first and last rows are halo."""
         if not _is_arr(height):
-            n = np.zeros(self.out_shape + (3,), F32)
-            n[..., 2] = 1.0
-            return n
+            return np.array([0.0, 0.0, 1.0], F32).reshape(3, 1, 1)
         hm, wm = self.material_shape
         ho, wo = height.shape[0] - 2, height.shape[1]
         sx_scale = wo / wm
         sy_scale = self.full_height / hm
-        out = np.empty(height.shape + (3,), F32)
-        normal_details.coarse_normal_rows(height, factor, wrap, out=out[1:-1], sx_scale=sx_scale, sy_scale=sy_scale)
-        out[0] = out[1]
-        out[-1] = out[-2]
+        out = np.empty((3,) + height.shape, F32)
+        normal_details.coarse_normal_rows(height, factor, wrap, out=out[:, 1:-1], sx_scale=sx_scale,
+                                          sy_scale=sy_scale, planar=True)
+        out[:, 0] = out[:, 1]
+        out[:, -1] = out[:, -2]
         return out
 
 
 def as_uv3(uv: np.ndarray) -> np.ndarray:
-    """(..., 2) UV to the (..., 3) vector value (u, v, 0) the programs use, float32."""
-    uv = np.asarray(uv)
-    out = np.zeros(uv.shape[:-1] + (3,), F32)
-    out[..., :2] = uv[..., :2]
+    """(..., 2) UV to the planar vector value (u, v, 0), shape (3, ...), float32."""
+    return as_vector(uv)
+
+
+def as_vector(a: np.ndarray) -> np.ndarray:
+    """(..., C) array (C ≤ 3; missing components 0) to a planar (3, ...) float32 vector value."""
+    a = np.asarray(a)
+    out = np.zeros((3,) + a.shape[:-1], F32)
+    for i in range(min(3, a.shape[-1])):
+        out[i] = a[..., i]
     return out
+
+
+def from_vector(v: np.ndarray) -> np.ndarray:
+    """A planar (3, ...) vector value back to (..., 3)."""
+    return np.moveaxis(np.asarray(v), 0, -1)
 
 
 def _outputs_to_dict(res) -> dict[str, Any]:
@@ -422,16 +447,18 @@ def _outputs_to_dict(res) -> dict[str, Any]:
 
 
 def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, Any], out_shape: tuple[int, int],
-             *, wrap: bool = True, tile_rows: int = 128,
+             *, wrap: bool = True, tile_rows: int = 128, threads: int | None = None,
              progress: Callable[[float, str], bool | None] | None = None) -> dict[str, np.ndarray]:
     """Evaluate ``program(ops, **tile_inputs)`` over an ``out_shape`` image, tile by tile.
 
     ``inputs`` values are per-texel arrays of shape ``out_shape`` (scalars) or
-    ``out_shape + (C,)`` (UV inputs of 2 channels become (u, v, 0) vectors), or
-    Python floats. Each tile carries one halo row above and below (wrapped when
+    ``out_shape + (C,)`` (vectors, C ≤ 3: a 2-channel UV becomes (u, v, 0)), or
+    Python floats. Vector outputs come back as (H, W, 3). Each tile carries one halo row above and below (wrapped when
     ``wrap``, else the edge row repeated) for ``height_normal``. Returns the
     program's outputs (fields of a dataclass, keys of a dict, or ``"0"``, ``"1"`` …)
-    as full-size float32 arrays. ``progress`` returning False raises ``Cancelled``.
+    as full-size float32 arrays. Tiles run on ``threads`` worker threads (default:
+    min(2, CPUs)); results do not depend on it. ``progress`` returning False raises
+    ``Cancelled``.
     """
     from .errors import Cancelled
 
@@ -449,26 +476,69 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
         if not _is_arr(v):
             return v
         t = np.take(v, rows, axis=0)
-        if t.ndim == 3 and t.shape[2] == 2:
-            return as_uv3(t)
+        if t.ndim == 3:
+            return as_vector(t)  # (h, w, C) -> planar (3, h, w)
         return t.astype(F32, copy=False)
     tile_rows = max(1, int(tile_rows))
-    for r0 in range(0, H, tile_rows):
+    starts = list(range(0, H, tile_rows))
+
+    def run_tile(r0: int, worker: NumpyOps) -> tuple[int, int, dict]:
         r1 = min(H, r0 + tile_rows)
         rows = np.arange(r0 - 1, r1 + 1)
         rows = rows % H if wrap else np.clip(rows, 0, H - 1)
         tile_in = {k: rows_of(v, rows) for k, v in prepared.items()}
-        ops.begin_tile((r1 - r0 + 2, W))
-        out = _outputs_to_dict(program(ops, **tile_in))
+        worker.begin_tile((r1 - r0 + 2, W))
+        out = _outputs_to_dict(program(worker, **tile_in))
+        worker.begin_tile((0, 0))
+        return r0, r1, out
+
+    def store(r0: int, r1: int, out: dict) -> None:
+        h = r1 - r0 + 2
         for name, val in out.items():
-            if not _is_arr(val) or val.ndim == 1:
-                tail = () if not _is_arr(val) else val.shape
-                val = np.broadcast_to(np.asarray(val, F32), (r1 - r0 + 2, W) + tail)
+            val = np.asarray(val, F32)
+            if val.ndim == 3:  # planar vector (possibly a (3, 1, 1) constant)
+                val = np.moveaxis(np.broadcast_to(val, (3, h, W)), 0, -1)
+            else:
+                val = np.broadcast_to(val, (h, W))
             dst = results.get(name)
             if dst is None:
                 dst = results[name] = np.empty((H, W) + val.shape[2:], F32)
             dst[r0:r1] = val[1:-1]
-        ops.begin_tile((0, 0))
-        if progress is not None and progress(r1 / H, "morph") is False:
+
+    def report(done_rows: int) -> None:
+        if progress is not None and progress(done_rows / H, "morph") is False:
             raise Cancelled("morph cancelled")
+
+    # the first tile runs here (it fixes the outputs), the others on ``threads`` workers:
+    # NumPy releases the GIL inside ufuncs and np.take, so two cores share the image
+    store(*run_tile(starts[0], ops))
+    done = min(H, tile_rows)
+    report(done)
+    threads = _default_threads() if threads is None else max(1, int(threads))
+    rest = starts[1:]
+    if threads <= 1 or len(rest) <= 1:
+        for r0 in rest:
+            store(*run_tile(r0, ops))
+            done += min(H, r0 + tile_rows) - r0
+            report(done)
+        return results
+    from concurrent.futures import ThreadPoolExecutor
+
+    workers = [ops.fork() for _ in range(threads)]
+    pending = list(rest)
+    with ThreadPoolExecutor(threads, thread_name_prefix="matmorpher-eval") as pool:
+        # each worker takes every threads-th tile so no two threads share a NumpyOps cache
+        futures = [pool.submit(lambda i=i: [run_tile(r0, workers[i]) for r0 in pending[i::threads]])
+                   for i in range(threads)]
+        for f in futures:
+            for r0, r1, out in f.result():
+                store(r0, r1, out)
+                done += r1 - r0
+            report(done)
     return results
+
+
+def _default_threads() -> int:
+    import os
+
+    return max(1, min(2, os.cpu_count() or 1))

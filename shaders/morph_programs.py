@@ -225,14 +225,14 @@ _Z_FLIP = (-1.0, -1.0, 1.0)
 def add_details(ops: Ops, base, detail):
     """RNM addDetails(b, d) = R_b·d, R_b the shortest-arc rotation z → b (FORMULAS.md).
 
-    t = b + z, u = (−dₓ, −d_y, d_z), result normalize(t·(t·u)/t_z − u). t_z ≥ 1 for
-    upper-hemisphere b; guarded for safety.
+    t = b + z, u = (−dₓ, −d_y, d_z), result t·(t·u)/t_z − u: the reflection of u about
+    t, so unit b and d give a unit result and no normalize is needed (one node fewer;
+    callers pass unit vectors). t_z ≥ 1 for upper-hemisphere b; guarded for safety.
     """
     t = ops.vadd(base, ops.vec3(0.0, 0.0, 1.0))
     u = ops.vmul(detail, ops.vec3(*_Z_FLIP))
     tz = ops.max(ops.separate(t)[2], 1e-6)
-    r = ops.vsub(ops.scale(t, ops.div(ops.dot(t, u), tz)), u)
-    return ops.normalize(r)
+    return ops.vsub(ops.scale(t, ops.div(ops.dot(t, u), tz)), u)
 
 
 def get_details(ops: Ops, base, normal):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from matmorpher.matmorpher_addon import histogram_blend as hb
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, as_vector, from_vector
 from matmorpher.shaders import morph_programs as mp
 
 
@@ -123,7 +123,7 @@ def test_ycbcr_round_trip_and_mode():
     # the program's conversion is the same as the module's
     ops = NumpyOps({})
     y = hb.rgb_to_ycbcr(rgb)
-    back = mp.ycbcr_to_rgb(ops, y[..., 0], y[..., 1], y[..., 2])
+    back = from_vector(mp.ycbcr_to_rgb(ops, y[..., 0], y[..., 1], y[..., 2]))
     np.testing.assert_allclose(back, rgb, atol=2e-5)
     g = hb.gaussianise(rgb, "ycbcr")
     np.testing.assert_allclose(g.gauss[..., 1:], y[..., 1:], atol=1e-6)
@@ -155,10 +155,14 @@ def test_histogram_blend_endpoints_and_contrast():
     ga, gb = hb.gaussianise(a), hb.gaussianise(b)
     ops = NumpyOps({}, {"A.lut_rgb": ga.lut, "B.lut_rgb": gb.lut, "T": hb.t_table()})
     cfg = mp.MorphConfig()
-    out0 = mp.blend_albedo_histogram(ops, ga.gauss, gb.gauss, 0.0, cfg)
-    out1 = mp.blend_albedo_histogram(ops, ga.gauss, gb.gauss, 1.0, cfg)
+    g1, g2 = as_vector(ga.gauss), as_vector(gb.gauss)
+
+    def blend(alpha):
+        return from_vector(mp.blend_albedo_histogram(ops, g1, g2, alpha, cfg))
+
+    out0, out1 = blend(0.0), blend(1.0)
     assert np.abs(out0 - a).mean() < 1 / 255 and np.abs(out1 - b).mean() < 1 / 255
-    half = mp.blend_albedo_histogram(ops, ga.gauss, gb.gauss, 0.5, cfg)
+    half = blend(0.5)
     ref = 0.5 * (a.std(axis=(0, 1)) + b.std(axis=(0, 1)))
     assert np.all(half.std(axis=(0, 1)) >= 0.95 * ref)
     assert np.all((0.5 * (a + b)).std(axis=(0, 1)) < 0.85 * ref)

@@ -13,7 +13,7 @@ from matmorpher.matmorpher_addon import morph
 from matmorpher.matmorpher_addon import normal_details as nd
 from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.material import Material, MaterialInfo, flat_material
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, as_vector, from_vector
 from matmorpher.matmorpher_addon.transport_grid import identity_grid
 from matmorpher.shaders import morph_programs as mp
 
@@ -136,7 +136,8 @@ def test_fig6_reoriented_slope_follows_linear_geometry_slerp_does_not():
         expected = math.degrees(math.atan(alpha * 10.0))
         assert abs(theta - expected) < 2.0, (alpha, theta, expected)
         # SLERP of the normal maps gives α·atan(h/d): far from the geometry's slope
-        s = mp.slerp(NumpyOps({}), a.normal[8:9, col], b.normal[8:9, col], alpha)[0]
+        s = from_vector(mp.slerp(NumpyOps({}), as_vector(a.normal[8:9, col:col + 2]),
+                                 as_vector(b.normal[8:9, col:col + 2]), alpha))[0, 0]
         theta_s = math.degrees(math.atan2(math.hypot(s[0], s[1]), s[2]))
         assert abs(theta_s - alpha * math.degrees(math.atan(10.0))) < 0.1
         assert abs(theta_s - expected) > 2.0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from matmorpher.matmorpher_addon import normal_details as nd
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, as_vector, from_vector
 from matmorpher.shaders import morph_programs as mp
 
 
@@ -82,8 +82,13 @@ def test_rnm_program_matches_numpy():
     b = random_normals(rng, 5000)
     n = random_normals(rng, 5000)
     ops = NumpyOps({})
-    assert nd.angle_deg(mp.get_details(ops, b, n), nd.get_details(b, n)).max() < 1e-3
-    assert nd.angle_deg(mp.add_details(ops, b, n), nd.add_details(b, n)).max() < 1e-3
+    bp, np_ = as_vector(b[None]), as_vector(n[None])  # planar (3, 1, N) values
+
+    def prog(f):
+        return from_vector(f(ops, bp, np_))[0]
+
+    assert nd.angle_deg(prog(mp.get_details), nd.get_details(b, n)).max() < 1e-3
+    assert nd.angle_deg(prog(mp.add_details), nd.add_details(b, n)).max() < 1e-3
 
 
 def test_compute_details_equals_get_details_of_coarse_normal():

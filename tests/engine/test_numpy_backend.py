@@ -11,7 +11,7 @@ import pytest
 
 from matmorpher.matmorpher_addon import normal_details as nd
 from matmorpher.matmorpher_addon.coords import texel_centres_uv, uv_to_pixel_xy
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, evaluate
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, as_vector, evaluate, from_vector
 from matmorpher.shaders import morph_programs as mp
 from matmorpher.shaders import ops as ops_mod
 
@@ -38,20 +38,23 @@ def test_shaders_import_neither_numpy_nor_bpy():
 
 def test_op_semantics_match_blender_nodes():
     o = NumpyOps({})
-    x = np.array([-2.0, -0.5, 0.0, 0.5, 2.0], np.float32)
-    np.testing.assert_array_equal(o.div(x, np.array([1, 0, 2, 0, 4], np.float32)), [-2, 0, 0, 0, 0.5])
-    np.testing.assert_array_equal(o.sqrt(x), [0, 0, 0, np.sqrt(0.5, dtype=np.float32), np.sqrt(2, dtype=np.float32)])
+    x = np.array([[-2.0, -0.5, 0.0, 0.5, 2.0]], np.float32)  # values are 2-D tiles
+    np.testing.assert_array_equal(o.div(x, np.array([[1, 0, 2, 0, 4]], np.float32)), [[-2, 0, 0, 0, 0.5]])
+    np.testing.assert_array_equal(o.sqrt(x), [[0, 0, 0, np.sqrt(0.5, dtype=np.float32), np.sqrt(2, dtype=np.float32)]])
     np.testing.assert_allclose(o.acos(x), np.arccos(np.clip(x, -1, 1)))
-    np.testing.assert_array_equal(o.less_than(x, 0.0), [1, 1, 0, 0, 0])
-    np.testing.assert_array_equal(o.select(o.less_than(x, 0.0), x, 10.0), [-2, -0.5, 10, 10, 10])
-    np.testing.assert_array_equal(o.clamp(x, 0.0, 1.0), [0, 0, 0, 0.5, 1])
+    np.testing.assert_array_equal(o.less_than(x, 0.0), [[1, 1, 0, 0, 0]])
+    np.testing.assert_array_equal(o.select(o.less_than(x, 0.0), x, 10.0), [[-2, -0.5, 10, 10, 10]])
+    np.testing.assert_array_equal(o.select(x * 0 + 1, x, 10.0), x)  # a 0/1 value not made by less_than
+    np.testing.assert_array_equal(o.clamp(x, 0.0, 1.0), [[0, 0, 0, 0.5, 1]])
     np.testing.assert_allclose(o.mix(x, 1.0, 0.25), 0.75 * x + 0.25)
     v = o.vec3(x, 0.0, 1.0)
-    assert v.shape == (5, 3) and v.dtype == np.float32
-    z = o.normalize(o.vec3(np.zeros(3, np.float32), 0.0, 0.0))
+    assert v.shape == (3, 1, 5) and v.dtype == np.float32  # planar vectors
+    z = o.normalize(o.vec3(np.zeros((1, 3), np.float32), 0.0, 0.0))
     np.testing.assert_array_equal(z, 0)  # normalize(0) = 0, no NaN
     np.testing.assert_allclose(o.dot(v, o.vec3(1.0, 2.0, 3.0)), x + 3)
-    np.testing.assert_allclose(o.cross(o.vec3(1.0, 0.0, 0.0), o.vec3(0.0, 1.0, 0.0)), [0, 0, 1])
+    np.testing.assert_allclose(o.cross(o.vec3(1.0, 0.0, 0.0), o.vec3(0.0, 1.0, 0.0)).ravel(), [0, 0, 1])
+    np.testing.assert_allclose(o.scale(v, x)[0], x * x)
+    assert o.separate(o.vec3(1.0, 2.0, 3.0)) == (1.0, 2.0, 3.0)
     # Python floats stay Python floats (constant folding)
     assert o.add(1.0, 2.0) == 3.0 and o.sqrt(4.0) == 2.0 and o.clamp(1.5) == 1.0
 
@@ -76,12 +79,12 @@ def test_sample_is_bilinear_in_blender_uv(wrap):
     o.begin_tile((1, 1))
     # at texel centres: the texel itself (v up: v near 1 is row 0)
     uv = texel_centres_uv(13, 17).astype(np.float32)
-    got = o.sample("A.x", o.vec3(uv[..., 0], uv[..., 1], 0.0), wrap)
+    got = from_vector(o.sample("A.x", o.vec3(uv[..., 0], uv[..., 1], 0.0), wrap))
     np.testing.assert_allclose(got, img, atol=1e-6)
     # anywhere, including beyond the borders
     q = rng.uniform(-0.2, 1.2, size=(50, 40, 2)).astype(np.float32)
     o.begin_tile((1, 1))
-    got = o.sample("A.x", o.vec3(q[..., 0], q[..., 1], 0.0), wrap)
+    got = from_vector(o.sample("A.x", o.vec3(q[..., 0], q[..., 1], 0.0), wrap))
     np.testing.assert_allclose(got, _reference_bilinear(img, q.astype(np.float64), wrap), atol=2e-5)
 
 
@@ -93,7 +96,7 @@ def test_packed_views_share_one_bank_and_give_the_same_samples():
     o1, o2 = NumpyOps(views), NumpyOps(copies)
     assert o1._where["A.rmh"].data.base is packed or np.shares_memory(o1._where["A.rmh"].data, packed)
     q = rng.random((10, 11, 2)).astype(np.float32)
-    uv = np.concatenate([q, np.zeros((10, 11, 1), np.float32)], -1)
+    uv = as_vector(q)
     for k in views:
         o1.begin_tile((1, 1))
         o2.begin_tile((1, 1))
@@ -105,8 +108,8 @@ def test_single_channel_image_reads_zero_elsewhere():
     o = NumpyOps({"alpha": a})
     uv = texel_centres_uv(8, 8).astype(np.float32)
     s = o.sample("alpha", o.vec3(uv[..., 0], uv[..., 1], 0.0), False)
-    np.testing.assert_allclose(s[..., 0], a, atol=1e-6)
-    np.testing.assert_array_equal(s[..., 1:], 0)
+    np.testing.assert_allclose(s[0], a, atol=1e-6)
+    np.testing.assert_array_equal(s[1:], 0)
 
 
 def test_lut_is_linear_interpolation_with_clamping():
