@@ -111,6 +111,7 @@ def _check(progress: Progress | None, fraction: float, message: str) -> None:
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
          preview: bool = True, preview_size: int = 160, writer_threads: int = 2,
+         frame_workers: int | None = None,
          progress: Progress | None = None) -> BakeResult:
     """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
 
@@ -126,6 +127,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     sequence : force sequence naming even for one α (default: a list is a sequence).
     preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
     writer_threads : threads encoding files while the next frame is morphed.
+    frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
     Raises
@@ -190,37 +192,61 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
         rows: list = []
         n = len(frames)
-        for i, (al, number) in enumerate(zip(frames, numbers)):
-            label = f"frame {i + 1}/{n}" if seq else "morph"
-            _check(progress, 0.05 + 0.85 * i / n, f"{label}: morphing")
+        if frame_workers is None:
+            # Two frames at once keep both cores busy (NumPy releases the GIL); 4K frames
+            # one at a time so the peak memory stays near 2 GB.
+            frame_workers = 2 if (n > 1 and a.shape[0] * a.shape[1] <= 2048 * 2048) else 1
+        workers = max(1, min(int(frame_workers), n))
+        if preview:
+            from .preview import thumbnail
+
+        def label(j):
+            return f"frame {j + 1}/{n}" if seq else "morph"
+
+        def compute(al):
             t0 = time.perf_counter()
             m = morph_mod.morph_frame(a, b, target, al, settings, pre_a, pre_b)
-            result.morph_s.append(time.perf_counter() - t0)
-            _check(progress, 0.05 + 0.85 * (i + 0.6) / n, f"{label}: writing")
-            waited = drain()
-            if result.write_s:
-                result.write_s[-1] += waited
-            t0 = time.perf_counter()
-            names = output_names(fmt, number)
-            for map_name, file_name in names.items():
-                pending.append(pool.submit(_save, staging / file_name, m.map(map_name), fmt, map_name))
-            result.write_s.append(time.perf_counter() - t0)
-            result.files[number] = {k: out_dir / v for k, v in names.items()}
+            morph_s = time.perf_counter() - t0
+            thumbs = []
             if preview:
-                from .preview import thumbnail
-
-                t0 = time.perf_counter()
                 what = "alpha map" if is_map else f"a={al:.3g}"
-                rows.append((f"{settings.mode}\n{what}", thumbnail(m, preview_size)))
-                del m
+                thumbs.append((f"{settings.mode}\n{what}", thumbnail(m, preview_size)))
                 for other in compare_modes(settings.mode):
-                    _check(progress, 0.05 + 0.85 * (i + 0.8) / n, f"{label}: {other} for the preview")
                     mo = morph_mod.morph_frame(a, b, target, al, replace(settings, mode=other), pre_a, pre_b)
-                    rows.append((f"{other}\n{what}", thumbnail(mo, preview_size)))
+                    thumbs.append((f"{other}\n{what}", thumbnail(mo, preview_size)))
                     del mo
-                result.preview_s += time.perf_counter() - t0
-            else:
+            return m, morph_s, thumbs, time.perf_counter() - t0 - morph_s
+
+        frame_pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="matmorpher-frame")
+        futures: dict = {}
+
+        def submit(j):
+            _check(progress, 0.05 + 0.85 * j / n, f"{label(j)}: morphing")
+            futures[j] = frame_pool.submit(compute, frames[j])
+
+        try:
+            for j in range(workers):
+                submit(j)
+            for i, number in enumerate(numbers):
+                m, morph_s, thumbs, preview_s = futures.pop(i).result()
+                if i + workers < n:
+                    submit(i + workers)
+                result.morph_s.append(morph_s)
+                result.preview_s += preview_s
+                _check(progress, 0.05 + 0.85 * (i + 0.9) / n, f"{label(i)}: writing")
+                waited = drain()
+                if result.write_s:
+                    result.write_s[-1] += waited
+                t0 = time.perf_counter()
+                names = output_names(fmt, number)
+                for map_name, file_name in names.items():
+                    pending.append(pool.submit(_save, staging / file_name, m.map(map_name), fmt, map_name))
+                result.write_s.append(time.perf_counter() - t0)
+                result.files[number] = {k: out_dir / v for k, v in names.items()}
+                rows.extend(thumbs)
                 del m
+        finally:
+            frame_pool.shutdown(wait=True, cancel_futures=True)
         waited = drain()
         if result.write_s:
             result.write_s[-1] += waited

@@ -125,3 +125,18 @@ def test_bad_inputs(pair, grid, tmp_path):
     assert not (tmp_path / "f").exists() or names(tmp_path / "f") == []
     with pytest.raises(MatMorpherError, match="frames"):
         bake_mod.frame_alphas(0)
+
+
+def test_parallel_frames_give_the_same_files(pair, grid, tmp_path):
+    a, b = pair
+    alphas = [0.0, 0.3, 0.7, 1.0]
+    r1 = bake_mod.bake(a, b, grid, alphas, tmp_path / "one", frame_workers=1, preview=True)
+    r2 = bake_mod.bake(a, b, grid, alphas, tmp_path / "two", frame_workers=2, preview=True)
+    for number in r1.files:
+        for m in MAPS:
+            x, _ = read_image(r1.files[number][m])
+            y, _ = read_image(r2.files[number][m])
+            assert np.array_equal(x, y), (number, m)
+    x, _ = read_image(r1.preview)
+    y, _ = read_image(r2.preview)
+    assert np.array_equal(x, y)
