@@ -82,6 +82,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", default="2048,4096")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--sequence", type=int, default=4,
+                   help="also bake an N-frame exr sequence (no preview) and report seconds per frame (0: skip)")
     args = p.parse_args(argv)
     from matmorpher.matmorpher_addon import inverse_warp as iw
     from matmorpher.matmorpher_addon import morph
@@ -117,6 +119,17 @@ def main(argv=None):
             morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b)
             peak = (tracemalloc.get_traced_memory()[1] - base) / 2 ** 20
             tracemalloc.stop()
+        if args.sequence:
+            from matmorpher.matmorpher_addon.bake import bake
+
+            with tempfile.TemporaryDirectory() as d, warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                gc.collect()
+                t0, c0 = time.perf_counter(), time.process_time()
+                bake(a, b, target, list(np.linspace(0, 1, args.sequence)), d, settings=settings, fmt="exr",
+                     preview=False)
+                seq_wall = (time.perf_counter() - t0) / args.sequence
+                seq_cpu = (time.process_time() - c0) / args.sequence
         maxrss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         goal = GOALS.get(size)
         rows.append((size, frame, frame_cpu, goal))
@@ -130,6 +143,9 @@ def main(argv=None):
         print(f"  write 5 maps          png8 {writes['png8'][0]:.3f} / {writes['png8'][1]:.3f} s, "
               f"exr {writes['exr'][0]:.3f} / {writes['exr'][1]:.3f} s")
         print(f"  frame + exr write     {frame_cpu + writes['exr'][1]:7.3f} s CPU{ratio(frame_cpu + writes['exr'][1])}")
+        if args.sequence:
+            print(f"  bake of a {args.sequence}-frame exr sequence: {seq_wall:.3f} s wall, {seq_cpu:.3f} s CPU per frame"
+                  f" (frames and file encoding overlap on both cores){ratio(seq_wall)} (wall)")
         print(f"  precompute (once per material) {pre_time:.3f} s")
         print(f"  peak memory of one frame {peak:7.0f} MiB (tracemalloc); process max RSS {maxrss:.0f} MiB"
               f"   goal well under 4096 MiB")
