@@ -148,7 +148,7 @@ def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
 
 
-def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_px):
+def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_px, progress=None):
     """Resampled detector curves (pixel units) of one 0–255 greyscale image, the Q used, raw point count."""
     lo, hi = float(g.min()), float(g.max())
     if not hi - lo > 1e-6 * max(1.0, abs(hi)):
@@ -161,7 +161,7 @@ def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_p
         g = (g - lo) * stretch
         step *= stretch
     q_eff = Q * max(1.0, step)
-    res = detect_smooth_contours_ex(g, Q=q_eff, wrap=tileable)
+    res = detect_smooth_contours_ex(g, Q=q_eff, wrap=tileable, progress=progress)
     out = []
     W, H = g.shape[1], g.shape[0]
     for c in res.curves:
@@ -259,9 +259,13 @@ def material_contours(m, channels: Iterable[str] | str = ("height",), *, max_siz
         g = downsample(g, int(max_size), wrap=tileable)
         size = (g.shape[1], g.shape[0])
         step *= max(g.shape) / full  # averaging f x f texels leaves steps about 1/f as coarse
+        sub = None
+        if progress is not None:
+            def sub(f, msg, ci=ci):
+                return progress((ci + f) / len(names), f"{name}: {msg}")
         curves, q_eff, n_raw = _grey_curves(g, step, f"contour channel {name!r} of {label}", warn_list,
                                             normalise=(name == "height"), Q=Q, tileable=tileable,
-                                            spacing_px=spacing_px)
+                                            spacing_px=spacing_px, progress=sub)
         raw += n_raw
         if q_eff is not None:
             q_used[name] = q_eff

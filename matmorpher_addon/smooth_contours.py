@@ -50,6 +50,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from .errors import Cancelled
+
 __all__ = [
     "SIGMA", "KAPPA", "detect_smooth_contours", "detect_smooth_contours_ex",
     "SmoothContourResult", "SmoothContourStats", "minimal_length",
@@ -67,7 +69,9 @@ LOG10_NFA_UNDERFLOW = -307.0
 _WINITZKI_A = 8.0 * (math.pi - 3.0) / (3.0 * math.pi * (4.0 - math.pi))
 WRAP_MARGIN = 32
 _SPEC_DEPTH = 0
-_clock = time.process_time  # stage timers (diagnostics); time_s is wall-clock
+"""Speculative pieces added per blocked chain and batch (0: none; measured: speculation costs more than it saves)."""
+_clock = time.process_time
+"""Clock of the per-stage diagnostics (CPU time, meaningful on a shared machine); ``time_s`` is wall-clock."""
 """Pixels of periodic padding on each side when ``wrap=True``."""
 
 # lateral-distance classes: 0: (0, 1/2], 1: (1/2, √2], 2: (√2, 2], 3: (2, 2√2]
@@ -86,13 +90,16 @@ class SmoothContourStats:
     edge_points: int = 0
     links: int = 0
     contested_events: int = 0
-    """greedy chaining steps simulated in Python (the rest of the links are uncontested)."""
+    """greedy chaining steps that compete for a point (the rest of the links are set at once)."""
+    largest_cluster: int = 0
+    """most contested steps that depend on each other (vectorised rounds of the greedy pass)."""
     corner_removals: int = 0
     chains: int = 0
     chained_points: int = 0
     chains_long: int = 0
     """chains with at least L_min + 1 points (the only ones that can hold a piece)."""
     pieces_tested: int = 0
+    """pieces that fitted a line or an arc and were tested (as the reference counts its regions)."""
     pieces_evaluated: int = 0
     """Mann–Whitney evaluations, speculative ones included."""
     pieces_accepted: int = 0
@@ -101,7 +108,9 @@ class SmoothContourStats:
     curves: int = 0
     points: int = 0
     time_s: float = 0.0
+    """wall-clock seconds of the whole detection."""
     stage_s: dict[str, float] = field(default_factory=dict)
+    """CPU seconds per stage: edges, chains (ch_* cumulative inside it), fits, validation (ev_* inside it)."""
 
 
 @dataclass
@@ -296,7 +305,7 @@ def _greedy_contested(nxt, prv, px, py, src, dst, kind, sc, when, stats, max_rou
     sizes = np.diff(np.append(starts, src.size))
     rank = np.arange(src.size) - np.repeat(starts, sizes)
     big = np.repeat(sizes > max_rounds, sizes)
-    stats.stage_s["chain_max_cluster"] = float(sizes.max())
+    stats.largest_cluster = int(sizes.max())
     small = np.nonzero(~big)[0]
     if small.size:
         rk = rank[small]
@@ -680,6 +689,11 @@ class _RegionTester:
         # values are packed as integers at a resolution of span / 2^31 or finer
         self.scale = min(self._VAL_SCALE, (2 ** self._VAL_BITS - 2) / span)
 
+    def _tick(self, name: str) -> None:
+        t = _clock()
+        self.stats.stage_s[name] = self.stats.stage_s.get(name, 0.0) + t - self._t0
+        self._t0 = t
+
     def evaluate(self, gi: np.ndarray, gk: np.ndarray, details: bool = False):
         """Accept flags of pieces (gi, gk); with ``details``, also U, n1, n2, log10 NFA per operator."""
         P = gi.size
@@ -705,7 +719,7 @@ class _RegionTester:
         x1 = np.clip(x1, 0, self.Ww - 1)
         y0 = np.clip(y0, 0, self.Hh - 1)
         y1 = np.clip(y1, 0, self.Hh - 1)
-        _t = _clock(); self.stats.stage_s['ev_box'] = self.stats.stage_s.get('ev_box', 0.0) + _t - self._t0; self._t0 = _t
+        self._tick('ev_box')
         line = md["line"]
         two_pi = 2.0 * math.pi
         a_i = np.arctan2(md["yi"] - md["cy"], md["xi"] - md["cx"])
@@ -788,7 +802,7 @@ class _RegionTester:
                 r1.append(side1[k_])
                 dist.append(dd[k_])
                 vals.append(self.Dflat[qy[k_] * self.Ww + qx[k_]])
-        _t = _clock(); self.stats.stage_s['ev_regions'] = self.stats.stage_s.get('ev_regions', 0.0) + _t - self._t0; self._t0 = _t
+        self._tick('ev_regions')
         row = np.concatenate(rows)
         if row.size == 0:
             none = np.zeros((P, 6))
@@ -802,9 +816,9 @@ class _RegionTester:
         # pack (piece, value, region-2 flag, class) into one sortable integer
         qv = np.floor((vals - self.vmin) * self.scale).astype(np.int64)
         key = (row << (self._VAL_BITS + 3)) | (qv << 3) | ((~r1).astype(np.int64) << 2) | cls
-        _t = _clock(); self.stats.stage_s['ev_key'] = self.stats.stage_s.get('ev_key', 0.0) + _t - self._t0; self._t0 = _t
+        self._tick('ev_key')
         key.sort()
-        _t = _clock(); self.stats.stage_s['ev_sort'] = self.stats.stage_s.get('ev_sort', 0.0) + _t - self._t0; self._t0 = _t
+        self._tick('ev_sort')
         n = key.size
         row_s = key >> (self._VAL_BITS + 3)
         low = key & 7  # region-2 flag << 2 | class
@@ -838,7 +852,7 @@ class _RegionTester:
                 lt = cum[gfirst] - m[gfirst] - base[row2]
                 w = 0.5 * (w + lt)
             U[:, :, c] = np.bincount(bidx, weights=w, minlength=4 * P).reshape(P, 4)
-        _t = _clock(); self.stats.stage_s['ev_U'] = self.stats.stage_s.get('ev_U', 0.0) + _t - self._t0; self._t0 = _t
+        self._tick('ev_U')
         accepted = np.zeros(P, bool)
         log_nt = _log10_nt(self.xy_size, L)
         detail = {"U": [], "n1": [], "n2": [], "log_nfa": [], "L": L, "line": line}
@@ -905,13 +919,14 @@ _ONES = b"\x01" * 65536
 # public entry points
 
 
-def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats):
+def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats, progress=None):
     t0 = _clock()
     Yn, Xn = image.shape
     stats.image_size = (Xn, Yn)
     D, px, py, ix, iy, gx, gy = _edge_points(image)
     stats.edge_points = int(px.size)
     t1 = _clock()
+    _report(progress, 0.1, "contours: chaining edge points")
     nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
     raster = iy * Xn + ix
     seq, sizes, stats.chains, stats.chained_points = _ordered_chains(nxt, prv, raster, l_min + 1)
@@ -924,6 +939,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     Y = py[seq]
     starts = np.cumsum(sizes) - sizes
     ends = np.repeat(starts + sizes - 1, sizes)
+    _report(progress, 0.25, "contours: fitting smooth pieces")
     K = _longest_fits(X, Y, starts, ends, l_min)
     t3 = _clock()
 
@@ -948,9 +964,12 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
             gens[c] = g
         except StopIteration:
             pass
-    spec_depth = _SPEC_DEPTH
+    n_walks = max(len(blocked), 1)
     while blocked:
+        _report(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
         need = []
+        # with few chains left, the fixed cost of a batch dominates: guess their next pieces
+        spec_depth = _SPEC_DEPTH if len(blocked) > 16 else 16
         for c, (a, b) in blocked.items():
             if (a, b) not in cache:
                 need.append((a, b))
@@ -971,14 +990,16 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         if need:
             arr = np.array(need, np.int64)
             res = tester.evaluate(arr[:, 0], arr[:, 1]).tolist()
-            stats.pieces_tested += len(need)
             cache.update(zip(need, res))
         for c in list(blocked):
             g = gens[c]
             req = blocked[c]
             try:
                 while req in cache:
-                    req = g.send(cache[req])
+                    verdict = cache[req]
+                    stats.pieces_tested += 1
+                    stats.pieces_accepted += verdict
+                    req = g.send(verdict)
                 blocked[c] = req
             except StopIteration:
                 del blocked[c]
@@ -995,13 +1016,21 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         edges = np.diff(np.concatenate([[0], v.astype(np.int8), [0]]))
         for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
             curves.append(np.stack([X[st + a:st + b], Y[st + a:st + b]], axis=1))
-    stats.pieces_accepted = int(sum(cache.values()))
     stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "fits": t3 - t2, "validation": t4 - t3})
     return curves
 
 
-def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False) -> SmoothContourResult:
-    """Like :func:`detect_smooth_contours`, returning diagnostics too."""
+def _report(progress, fraction: float, message: str) -> None:
+    if progress is not None and progress(fraction, message) is False:
+        raise Cancelled("contour detection cancelled")
+
+
+def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, progress=None) -> SmoothContourResult:
+    """Like :func:`detect_smooth_contours`, returning diagnostics too.
+
+    ``progress(fraction, message) -> bool | None`` is called between stages and
+    batches; returning False raises :class:`~.errors.Cancelled`.
+    """
     t0 = time.perf_counter()
     img = np.asarray(image, dtype=np.float64)
     if img.ndim != 2:
@@ -1019,11 +1048,11 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False) -> S
         stats.time_s = time.perf_counter() - t0
         return SmoothContourResult([], stats)
     if not wrap:
-        curves = _detect(img, Q, xy_size, l_min, stats)
+        curves = _detect(img, Q, xy_size, l_min, stats, progress)
     else:
         M = WRAP_MARGIN
         padded = np.pad(img, M, mode="wrap")
-        raw = _detect(padded, Q, xy_size, l_min, stats)
+        raw = _detect(padded, Q, xy_size, l_min, stats, progress)
         curves = []
         for c in raw:
             x = c[:, 0] - M

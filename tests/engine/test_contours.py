@@ -50,6 +50,24 @@ def test_channel_names_are_checked():
         material_contours(_material(32), max_size=4)
 
 
+def test_progress_and_cancel():
+    from matmorpher.matmorpher_addon.errors import Cancelled
+
+    m = _material(96)
+    seen = []
+    material_contours(m, ("height", "albedo"), progress=lambda f, msg: seen.append((f, msg)))
+    fr = [f for f, _ in seen]
+    assert fr == sorted(fr) and fr[-1] == 1.0 and len(seen) > 4
+    assert any("albedo" in msg for _, msg in seen)
+    calls = []
+
+    def stop(f, msg):
+        calls.append(f)
+        return len(calls) < 3
+    with pytest.raises(Cancelled):
+        material_contours(m, ("height",), progress=stop)
+
+
 def test_constant_map_gives_no_contours_and_a_warning():
     m = flat_material(64, 64)
     with pytest.warns(UserWarning, match="constant"):
