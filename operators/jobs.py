@@ -184,11 +184,12 @@ class JobOperator:
     def modal(self, context, event):
         job = self._job
         if event.type == 'ESC' and event.value == 'PRESS':
-            job.cancel.set()
+            job.cancel.set()  # the engine sees it at its next progress call and raises Cancelled
             with job.lock:
                 job.message = "cancelling"
-        if event.type != 'TIMER' and not job.done.is_set():
-            return {'PASS_THROUGH'}
+            return {'RUNNING_MODAL'}  # Esc is ours while the job runs
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}  # the rest of the interface keeps working
         with job.lock:
             fraction, message = job.fraction, job.message
         context.window_manager.progress_update(int(100 * fraction))

@@ -241,8 +241,13 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
 
     def prepare(self, context):
         s = context.scene.matmorpher
-        return {"specs": sources.source_specs(s), "resolution": int(s.working_resolution),
-                "convention": sources.normal_convention(s), "target": sources.require_transport(context.scene),
+        specs = sources.source_specs(s)
+        target = sources.require_transport(context.scene)
+        if sources.stored_signature(context.scene) != sources.sources_signature(*specs):
+            self.report({'WARNING'}, "The transport was computed for other sources (or other files): "
+                                     "press Compute again for a matching warp")
+        return {"specs": specs, "resolution": int(s.working_resolution),
+                "convention": sources.normal_convention(s), "target": target,
                 "config": node_bridge.morph_config(s)}
 
     def work(self, p, progress):

@@ -98,7 +98,8 @@ class VIEW3D_PT_matmorpher_morph(MatMorpherPanel, Panel):
         s = context.scene.matmorpher
         layout = self.layout
         layout.use_property_split = True
-        layout.prop(s, "alpha", slider=True)  # decorator on: keyframe α to animate the morph
+        layout.use_property_decorate = True  # the keyframe dot: α is animatable
+        layout.prop(s, "alpha", slider=True)
         layout.use_property_decorate = False
         layout.prop(s, "alpha_source")
         if s.alpha_source == 'IMAGE':

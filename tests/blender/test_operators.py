@@ -469,3 +469,36 @@ def test_error_reports(shared_set, tmp_path):
     finally:
         jobs.set_progress_hook(None)
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_job_thread_cancels_through_the_progress_callback():
+    """The worker-thread path of the UI (Esc sets the job's cancel flag; the engine raises Cancelled)."""
+    import threading
+    import warnings
+
+    from matmorpher.matmorpher_addon.errors import Cancelled
+    from matmorpher.operators import jobs
+
+    started = threading.Event()
+
+    def work(payload, progress):
+        warnings.warn("engine warning kept for the report")
+        for i in range(10_000):
+            if progress(i / 10_000, f"step {i}") is False:
+                raise Cancelled(f"stopped at step {i}")
+            started.set()
+            threading.Event().wait(0.001)
+        return "finished"
+
+    job = jobs._Job("matmorpher.test")
+    t = threading.Thread(target=job.run, args=(work, None))
+    t.start()
+    assert started.wait(10)
+    job.cancel.set()  # what Esc does in the modal handler
+    t.join(10)
+    assert job.done.is_set() and isinstance(job.error, Cancelled) and job.result is None
+    assert 0.0 <= job.fraction < 1.0 and job.message.startswith("step")
+    assert job.warnings == ["engine warning kept for the report"]
+    # background mode: INVOKE_DEFAULT falls back to the synchronous execute()
+    _registered()
+    assert bpy.app.background
