@@ -36,7 +36,7 @@ is rasterised. It converges where α_S (f - id) is a contraction (|∇d| < 1 for
 displacement d = f - id). Measured against the rasterised inverse by
 ``tests/engine/test_inverse_warp.py::test_fixed_point_error_measured``: N = 128
 random smooth periodic grids scaled to a maximum displacement gradient |∇d|, α = 1
-(the largest displacement), 16 iterations, errors in texels of a 4096² texture
+(the largest displacement), 16 iterations on 256² texel centres, errors in texels of a 4096² texture
 (the figure includes the difference between the bilinear f the iteration inverts
 and the triangulated f the rasteriser inverts, about 0.02 texel at 4K):
 

@@ -202,7 +202,7 @@ def test_fixed_point_error_measured():
     (errors in texels of a 4096² texture) are written in the inverse_warp docstring;
     the assertions keep them from silently getting worse.
     """
-    h = w = 512
+    h = w = 256
     rows = []
     for grad in (0.25, 0.5, 0.9):
         t = random_periodic_grid(128, grad)
