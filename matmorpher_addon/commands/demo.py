@@ -10,6 +10,7 @@ cores.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -43,6 +44,18 @@ def save_demo_material(folder: Path, m) -> None:
     save_map(folder / "height.png", m.height, "png16", map_name="height")
 
 
+def save_grid(path: Path, target: np.ndarray) -> None:
+    """Write ``GRID.npz`` (key ``target``) atomically: a temporary name, then a rename."""
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, target=np.asarray(target, np.float64))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def run(args) -> int:
     from ..bake import bake, frame_alphas
     from ..errors import MatMorpherError
@@ -65,7 +78,7 @@ def run(args) -> int:
         a, b = load_pair(dir_a, dir_b)
         bar(0.1, "contours and transport")
         target = compute_grid(a, b, progress=lambda f, m: bar(0.1 + 0.3 * f, f"transport: {m}"))
-        np.savez_compressed(out / "grid.npz", target=target)
+        save_grid(out / "grid.npz", target)
         result = bake(a, b, target, frame_alphas(args.frames), out / "morph",
                       settings=MorphSettings(mode="full"), fmt=args.format,
                       progress=lambda f, m: bar(0.4 + 0.6 * f, m))
