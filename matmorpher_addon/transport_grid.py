@@ -1,0 +1,1090 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+r"""Transport grid: the elastic sparse ICP solve of paper §4.2 (SPEC §4.2). Uses no bpy.
+
+The forward map :math:`f:[0,1]^2\to[0,1]^2` from material A to material B is the
+piecewise-bilinear interpolation of an :math:`N\times N` grid of vertices
+:math:`v_{kl}` (rest position :math:`(k/(N-1), l/(N-1))` in UV). Given contour
+points :math:`P=\{p_i\}` of A and :math:`Q=\{q_j\}` of B, every outer iteration
+:math:`t = 1..T` minimises the quadratic energy
+
+.. math::
+
+    E_t(\mathbf v) = \sum_i \sum_{j \in kNN(f_{t-1}(p_i))} w_{ij}\,
+        \lVert A_i \mathbf v - q_j \rVert^2
+      + \lambda \sum_{k,l} a_{kl}\,\lVert \Delta v_{kl} \rVert^2
+      + \mu\, E_\partial(\mathbf v),
+
+    w_{ij} = \omega_{ij}\, e^{-d_{ij}^2/\kappa}\, \max(\varepsilon, d_{ij})^{s-2},
+    \qquad d_{ij} = \lVert f_{t-1}(p_i) - q_j \rVert,
+
+where :math:`A_i` holds the bilinear coordinates of :math:`p_i` in the *rest* grid,
+:math:`\Delta v_{kl} = v_{k+1,l}+v_{k-1,l}+v_{k,l+1}+v_{k,l-1}-4v_{kl}` is the
+4-point Laplacian, and (periodic boundary, the default) off-grid indices wrap with
+the ±1 offset of the periodic continuation (:math:`x_{-1,l} = x_{N-2,l}-1`,
+:math:`x_{N,l} = x_{1,l}+1`, same for :math:`y` along :math:`l`), and
+
+.. math::
+
+    E_\partial = \sum_l x_{0,l}^2 + (x_{N-1,l}-1)^2 + \sum_k y_{k,0}^2 + (y_{k,N-1}-1)^2
+
+holds the edges sliding (corners fixed). ``boundary="tileable"`` adds
+:math:`(y_{0,l}-y_{N-1,l})^2 + (x_{k,0}-x_{k,N-1})^2`; ``boundary="fixed"`` is
+eq. (3) of the paper with every boundary vertex held at rest and the Laplacian on
+interior vertices only. After the solve the working grid advects by
+:math:`\delta = t/T` towards the solution, :math:`f_t = f_{t-1} + \delta(\hat f_t - f_{t-1})`,
+and the k nearest neighbours are recomputed. x and y decouple: two
+:math:`N^2`-unknown systems that share everything but the boundary rows.
+
+Weightings (:attr:`TransportSettings.weighting`):
+
+``"authors"``
+    The authors' program, reproduced faithfully: each fit row is *multiplied* by
+    :math:`r_{ij} = e^{-d^2/\kappa}(d^2+\varepsilon)^{(s-2)/2}`, so
+    :math:`\omega_{ij}` makes :math:`w_{ij} = r_{ij}^2`, :math:`a_{kl}=1`, and the
+    advection step is computed with an integer division (so the grid never
+    advects before the last iteration). It folds on real pairs: near matched
+    points :math:`r^2 \approx 5\cdot10^5` swamps :math:`\lambda`.
+``"normalized"`` (default)
+    Per point, the L^s weights are normalised over its k neighbours, so each
+    point pulls with a bounded weight towards the L^s-weighted mean of its
+    neighbours, scaled by a per-point confidence :math:`c_i\in(0,1]` that keeps
+    the L^s robustness to outliers (:math:`c_i = (\max(\varepsilon, d_{i1})/\sigma)^{s-2}`
+    clipped to 1, :math:`d_{i1}` the nearest distance) times a global data
+    strength :attr:`TransportSettings.data_weight`. Wherever a solve leaves a
+    folded cell, the local Laplacian weights :math:`a_{kl}` of that neighbourhood
+    are raised and the iteration is solved again (at most
+    :attr:`TransportSettings.fold_repair_rounds` times), so the regulariser is
+    only stiffened where it must be. Any fold left after that is reported in the
+    result (``folds``, ``min_jacobian``) and warned about, never passed on silently.
+
+The linear systems are solved by conjugate gradients preconditioned with a
+Galerkin multigrid V-cycle (Chebyshev–Jacobi smoothing, dense Cholesky on the
+coarsest grid), warm-started from the previous iteration; ``solver="direct"``
+uses SciPy's SuperLU instead (slow; for tests and comparisons).
+
+References
+----------
+Gauthier, Thiery, Boubekeur: *MatMorpher: A Morphing Operator for SVBRDFs*,
+EGSR 2021, §4.2, eqs. (1)–(4).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.spatial import cKDTree
+
+from .errors import Cancelled, MatMorpherError
+
+__all__ = [
+    "TransportSettings", "TransportResult", "solve_transport", "identity_grid",
+    "transport_between", "grid_jacobians", "evaluate_grid", "invert_grid",
+    "symmetric_registration",
+]
+
+log = logging.getLogger(__name__)
+
+Progress = Optional[Callable[[float, str], Optional[bool]]]
+
+BOUNDARIES = ("periodic", "tileable", "fixed")
+DIRECTIONS = ("a2b", "b2a", "auto")
+WEIGHTINGS = ("normalized", "authors")
+SOLVERS = ("multigrid", "direct")
+
+
+@dataclass
+class TransportSettings:
+    """Settings of the transport solve (defaults: the authors' published ones, SPEC §4.2)."""
+
+    grid_size: int = 128
+    """N, vertices per side of the grid."""
+    lam: float = 200.0
+    """λ, weight of the Laplacian regularity term."""
+    mu: float = 4000.0
+    """μ, penalty weight of the boundary terms."""
+    k: int = 10
+    """nearest neighbours in Q of each moved point."""
+    s: float = 0.1
+    """exponent of the L^s fit norm, in (0, 2]; s < 1 is robust to outliers."""
+    eps: float = 1e-3
+    """ε, floor of the distance in the L^s reweighting (UV units)."""
+    iterations: int = 10
+    """T, outer iterations (kNN recomputed and grid advected by t/T after each)."""
+    boundary: str = "periodic"
+    """"periodic" (harmonic wrap + sliding edges), "tileable" (+ tile coupling) or "fixed"."""
+    kernel: float = 0.001
+    """κ of the Gaussian localisation kernel exp(-d²/κ) (UV units squared)."""
+    direction: str = "a2b"
+    """"a2b", "b2a" (solved B→A, returned inverted as A→B) or "auto" (lower deformation energy)."""
+    weighting: str = "normalized"
+    """"normalized" (fold-free, the default) or "authors" (faithful reproduction, folds)."""
+    data_weight: float = 200.0
+    """global strength of the normalised fit term (per point, relative to λ); "normalized" only."""
+    confidence_scale: float = 0.01
+    """σ of the per-point confidence (UV units): points nearer than σ to Q get full weight."""
+    reverse_weight: float = 1.0
+    """weight of the reverse correspondences (each q_j pulls its nearest moved point); "normalized" only."""
+    repair_rounds: int = 4
+    """re-solves per iteration that stiffen the regulariser around folded cells."""
+    repair_radius: int = 2
+    """dilation (in cells) of a folded neighbourhood whose Laplacian weight is raised."""
+    repair_each_iteration: bool = False
+    """stiffen and re-solve in every outer iteration (True) or only in the last one."""
+    """dilation (in cells) of a folded neighbourhood whose Laplacian weight is raised."""
+    untangle_margin: float = 0.02
+    """corner Jacobian below which a cell counts as (nearly) folded and is refilled harmonically."""
+    fold_repair_factor: float = 4.0
+    """factor applied to the local Laplacian weight of a folded neighbourhood per round."""
+    solver: str = "multigrid"
+    """"multigrid" (PCG with a multigrid preconditioner) or "direct" (SuperLU)."""
+    tol: float = 1e-6
+    """relative residual at which the iterative solver stops (last iteration and repairs)."""
+    intermediate_reduction: float = 1e-2
+    """intermediate outer iterations stop once the warm start's residual is reduced by this factor."""
+
+
+@dataclass
+class TransportResult:
+    """The forward map f at the grid vertices and the solve's report."""
+
+    target: np.ndarray
+    """(N, N, 2) float64, target[l, k] = f(v_kl), v_kl = (k/(N-1), l/(N-1)) in UV."""
+    energy: list[float] = field(default_factory=list)
+    """energy E_t of each outer iteration at its solution."""
+    points_used: tuple[int, int] = (0, 0)
+    """(n, m): points of P and Q used."""
+    time_s: float = 0.0
+    min_jacobian: float = 1.0
+    """smallest corner Jacobian determinant of any grid cell (identity = 1); > 0 means no fold."""
+    folds: int = 0
+    """number of grid cells with a corner Jacobian ≤ 0."""
+    direction: str = "a2b"
+    """direction actually solved and kept ("a2b" or "b2a")."""
+    deformation_energy: float = 0.0
+    """Σ‖Δv‖² of the solved grid (periodic Laplacian), the criterion of direction="auto"."""
+    registration: float = 0.0
+    """symmetric mean distance between f(P) and Q (UV units): mean of f(P)→Q and Q→f(P)."""
+    registration_identity: float = 0.0
+    """the same distance before the solve (f = identity)."""
+    repairs: int = 0
+    """re-solves spent on fold repair."""
+    solver_iterations: list[int] = field(default_factory=list)
+    """conjugate-gradient iterations per linear solve (multigrid solver)."""
+    timings: dict[str, float] = field(default_factory=dict)
+    """wall seconds per phase (setup, knn, reverse_knn, weights, assemble, solve, folds, report)."""
+    warnings: list[str] = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------- grid helpers
+
+
+def identity_grid(N: int) -> np.ndarray:
+    """The identity map: target[l, k] = (k/(N-1), l/(N-1)), shape (N, N, 2), float64."""
+    if int(N) < 2:
+        raise MatMorpherError(f"grid size N = {N}: must be at least 2")
+    t = np.linspace(0.0, 1.0, int(N))
+    xx, yy = np.meshgrid(t, t)
+    return np.stack([xx, yy], axis=-1)
+
+
+def _bilinear(points: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex indices (n, 4) and bilinear weights (n, 4) of points in the rest grid."""
+    g = np.clip(np.asarray(points, dtype=np.float64), 0.0, 1.0) * (N - 1)
+    c = np.minimum(np.floor(g).astype(np.int64), N - 2)
+    f = g - c
+    k0, l0 = c[:, 0], c[:, 1]
+    fx, fy = f[:, 0], f[:, 1]
+    base = l0 * N + k0
+    idx = np.stack([base, base + 1, base + N, base + N + 1], axis=1)
+    w = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=1)
+    return idx, w
+
+
+def evaluate_grid(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear f(uv) of a grid ``target`` (N, N, 2) at points uv (..., 2) (clamped to [0,1]²)."""
+    target = np.asarray(target, dtype=np.float64)
+    N = target.shape[0]
+    uv = np.asarray(uv, dtype=np.float64)
+    shape = uv.shape
+    idx, w = _bilinear(uv.reshape(-1, 2), N)
+    flat = target.reshape(-1, 2)
+    out = np.einsum("nc,ncd->nd", w, flat[idx])
+    return out.reshape(shape)
+
+
+def grid_jacobians(target: np.ndarray) -> np.ndarray:
+    """Corner Jacobian determinants of every cell, shape (N-1, N-1, 4), identity = 1.
+
+    A bilinear cell is one-to-one iff its four corner determinants are positive,
+    i.e. iff all four triangles of its two triangulations keep a positive signed area.
+    """
+    v = np.asarray(target, dtype=np.float64)
+    N = v.shape[0]
+    h2 = (1.0 / (N - 1)) ** 2
+    v00, v01 = v[:-1, :-1], v[:-1, 1:]   # [l, k], [l, k+1]
+    v10, v11 = v[1:, :-1], v[1:, 1:]     # [l+1, k], [l+1, k+1]
+
+    def cross(a, b):
+        return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+    d = np.stack([
+        cross(v01 - v00, v10 - v00),
+        cross(v11 - v01, v00 - v01),
+        cross(v10 - v11, v01 - v11),
+        cross(v00 - v10, v11 - v10),
+    ], axis=-1)
+    return d / h2
+
+
+def _fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
+    jac = grid_jacobians(target)
+    cell_min = jac.min(axis=-1)
+    return float(cell_min.min()), int((cell_min <= 0).sum()), cell_min <= 0
+
+
+def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None = None) -> float:
+    """Symmetric mean distance: (mean_i min_j ‖f(p_i)-q_j‖ + mean_j min_i ‖q_j-f(p_i)‖) / 2."""
+    if len(fp) == 0 or len(Q) == 0:
+        return 0.0
+    tree_q = tree_q if tree_q is not None else cKDTree(Q)
+    d1, _ = tree_q.query(fp, k=1, workers=-1)
+    d2, _ = cKDTree(fp).query(Q, k=1, workers=-1)
+    return 0.5 * (float(d1.mean()) + float(d2.mean()))
+
+
+# ----------------------------------------------------------------------------- operators
+
+
+def _laplacian(N: int, boundary: str) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+    """4-point Laplacian rows (one per vertex it applies to) and their constant offsets.
+
+    Returns ``(L, ox, oy)`` with Δx = L·x + ox and Δy = L·y + oy. With a periodic
+    boundary every vertex gets a row and off-grid neighbours wrap to index
+    1 / N-2 with the ±1 offset of the periodic continuation of the identity; with
+    ``"fixed"`` only interior vertices get a row.
+    """
+    ll, kk = np.meshgrid(np.arange(N), np.arange(N), indexing="ij")
+    ll, kk = ll.ravel(), kk.ravel()
+    if boundary == "fixed":
+        keep = (ll > 0) & (ll < N - 1) & (kk > 0) & (kk < N - 1)
+        ll, kk = ll[keep], kk[keep]
+    rows = np.arange(len(ll))
+    ox = np.zeros(len(ll))
+    oy = np.zeros(len(ll))
+    r_list, c_list, v_list = [rows], [ll * N + kk], [np.full(len(ll), -4.0)]
+    for dk, dl in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        k2, l2 = kk + dk, ll + dl
+        if dk:
+            over, under = k2 > N - 1, k2 < 0
+            k2 = np.where(over, 1, np.where(under, N - 2, k2))
+            ox += over * 1.0 - under * 1.0
+        else:
+            over, under = l2 > N - 1, l2 < 0
+            l2 = np.where(over, 1, np.where(under, N - 2, l2))
+            oy += over * 1.0 - under * 1.0
+        r_list.append(rows)
+        c_list.append(l2 * N + k2)
+        v_list.append(np.ones(len(ll)))
+    L = sp.csr_matrix((np.concatenate(v_list), (np.concatenate(r_list), np.concatenate(c_list))),
+                      shape=(len(ll), N * N))
+    return L, ox, oy
+
+
+def _boundary_terms(N: int, boundary: str) -> tuple[list[tuple[sp.csr_matrix, np.ndarray]], ...]:
+    """Penalty rows per axis: lists of (B, b) with the term ‖B·u - b‖² (before μ)."""
+    idx = np.arange(N * N).reshape(N, N)   # [l, k]
+    n = N * N
+
+    def pin(ids, values):
+        ids = np.asarray(ids).ravel()
+        B = sp.csr_matrix((np.ones(len(ids)), (np.arange(len(ids)), ids)), shape=(len(ids), n))
+        return B, np.asarray(values, dtype=np.float64).ravel()
+
+    def couple(a_ids, b_ids):
+        a_ids, b_ids = np.asarray(a_ids).ravel(), np.asarray(b_ids).ravel()
+        r = np.arange(len(a_ids))
+        B = sp.csr_matrix((np.concatenate([np.ones(len(r)), -np.ones(len(r))]),
+                           (np.concatenate([r, r]), np.concatenate([a_ids, b_ids]))), shape=(len(r), n))
+        return B, np.zeros(len(r))
+
+    t = np.linspace(0.0, 1.0, N)
+    if boundary == "fixed":
+        border = np.zeros((N, N), bool)
+        border[0, :] = border[-1, :] = border[:, 0] = border[:, -1] = True
+        xs = np.broadcast_to(t[None, :], (N, N))[border]
+        ys = np.broadcast_to(t[:, None], (N, N))[border]
+        return [pin(idx[border], xs)], [pin(idx[border], ys)]
+    bx = [pin(np.concatenate([idx[:, 0], idx[:, -1]]), np.concatenate([np.zeros(N), np.ones(N)]))]
+    by = [pin(np.concatenate([idx[0, :], idx[-1, :]]), np.concatenate([np.zeros(N), np.ones(N)]))]
+    if boundary == "tileable":
+        bx.append(couple(idx[0, :], idx[-1, :]))     # x equal on bottom/top rows
+        by.append(couple(idx[:, 0], idx[:, -1]))     # y equal on left/right columns
+    return bx, by
+
+
+class _Problem:
+    """Everything about one (N, boundary, λ, μ, points P) that stays fixed over the iterations."""
+
+    def __init__(self, P: np.ndarray, settings: TransportSettings):
+        N = settings.grid_size
+        self.N, self.n = N, N * N
+        self.settings = settings
+        self.L, self.ox, self.oy = _laplacian(N, settings.boundary)
+        bx, by = _boundary_terms(N, settings.boundary)
+        mu = settings.mu
+        self.Bx = sum((mu * (B.T @ B) for B, _ in bx), sp.csr_matrix((self.n, self.n)))
+        self.By = sum((mu * (B.T @ B) for B, _ in by), sp.csr_matrix((self.n, self.n)))
+        self.bx = sum((mu * (B.T @ b) for B, b in bx), np.zeros(self.n))
+        self.by = sum((mu * (B.T @ b) for B, b in by), np.zeros(self.n))
+        self.bconst_x = sum(mu * float(b @ b) for _, b in bx)
+        self.bconst_y = sum(mu * float(b @ b) for _, b in by)
+        self.bterms = (bx, by)
+        self.idx, self.w = _bilinear(P, N)
+        self.P = P
+        # Data part of the normal matrix: sum_i W_i A_i^T A_i, scattered into a fixed pattern.
+        ii = np.repeat(self.idx, 4, axis=1).ravel()
+        jj = np.tile(self.idx, (1, 4)).ravel()
+        self._ww = (self.w[:, :, None] * self.w[:, None, :]).reshape(len(P), 16)
+        pattern = sp.csr_matrix((np.ones(len(ii)), (ii, jj)), shape=(self.n, self.n))
+        # Laplacian part: sum_r a_r L_r^T L_r, also scattered.
+        Lc = self.L.tocsr()
+        Lc.sort_indices()
+        rows_of = np.repeat(np.arange(Lc.shape[0]), np.diff(Lc.indptr))
+        # 5 entries per row -> 25 products per row
+        cols = Lc.indices.reshape(-1, 5)
+        vals = Lc.data.reshape(-1, 5)
+        li = np.repeat(cols, 5, axis=1).ravel()
+        lj = np.tile(cols, (1, 5)).ravel()
+        self._lv = (vals[:, :, None] * vals[:, None, :]).reshape(-1, 25)
+        self._lrows = rows_of
+        patL = sp.csr_matrix((np.ones(len(li)), (li, lj)), shape=(self.n, self.n))
+        full = (pattern + patL).tocsr()
+        full.sort_indices()
+        full.data[:] = 0.0
+        self.pattern = full
+        self._slot_data = self._slots(full, ii, jj).reshape(len(P), 16)
+        self._slot_lap = self._slots(full, li, lj).reshape(-1, 25)
+        self.diag_slots = self._slots(full, np.arange(self.n), np.arange(self.n))
+        self.lap_rhs_x = -(self.L.T @ self.ox)   # times lambda * a
+        self.lap_rhs_y = -(self.L.T @ self.oy)
+
+    @staticmethod
+    def _slots(M: sp.csr_matrix, ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
+        """Position in M.data of each (ii, jj) (which must be in M's pattern)."""
+        starts = M.indptr[ii]
+        ends = M.indptr[ii + 1]
+        # binary search inside each row: indices are sorted
+        out = np.empty(len(ii), dtype=np.int64)
+        lo, hi = starts.copy(), ends.copy()
+        while True:
+            active = lo < hi
+            if not active.any():
+                break
+            mid = (lo + hi) // 2
+            go_right = active & (M.indices[np.minimum(mid, len(M.indices) - 1)] < jj)
+            lo = np.where(go_right, mid + 1, lo)
+            hi = np.where(active & ~go_right, mid, hi)
+        out[:] = lo
+        return out
+
+    def _embed(self, M: sp.csr_matrix, B: sp.csr_matrix) -> np.ndarray:
+        B = B.tocoo()
+        vec = np.zeros(len(M.data))
+        np.add.at(vec, self._slots(M, B.row, B.col), B.data)
+        return vec
+
+    def lap_vector(self, a: np.ndarray) -> np.ndarray:
+        """Pattern data of λ Σ_r a_r L_rᵀ L_r."""
+        lam = self.settings.lam
+        vals = (lam * a)[:, None] * self._lv
+        return np.bincount(self._slot_lap.ravel(), weights=vals.ravel(), minlength=len(self.pattern.data))
+
+    def matrix(self, W: np.ndarray, lapvec: np.ndarray) -> sp.csr_matrix:
+        """S = Σ_i W_i A_iᵀA_i + λ Σ_r a_r L_rᵀL_r, the part of the normal matrix shared by x and y."""
+        S = self.pattern.copy()
+        S.data = np.bincount(self._slot_data.ravel(), weights=(W[:, None] * self._ww).ravel(),
+                             minlength=len(self.pattern.data)) + lapvec
+        return S
+
+    def rhs(self, W: np.ndarray, C: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lam = self.settings.lam
+        out = []
+        for axis, (lr, bb) in enumerate(((self.L.T @ (-(lam * a) * self.ox), self.bx),
+                                         (self.L.T @ (-(lam * a) * self.oy), self.by))):
+            d = np.bincount(self.idx.ravel(), weights=(self.w * (W * C[:, axis])[:, None]).ravel(),
+                            minlength=self.n)
+            out.append(d + lr + bb)
+        return out[0], out[1]
+
+    def energy(self, v: np.ndarray, W: np.ndarray, C: np.ndarray, const: float, a: np.ndarray) -> float:
+        """E_t at v (n, 2) with the data term reduced to per-point centroids (plus its constant)."""
+        fp = np.einsum("nc,ncd->nd", self.w, v[self.idx])
+        e = float((W * ((fp - C) ** 2).sum(1)).sum()) + const
+        lx = self.L @ v[:, 0] + self.ox
+        ly = self.L @ v[:, 1] + self.oy
+        e += self.settings.lam * float((a * (lx ** 2 + ly ** 2)).sum())
+        for axis, terms in enumerate(self.bterms):
+            for B, b in terms:
+                r = B @ v[:, axis] - b
+                e += self.settings.mu * float(r @ r)
+        return e
+
+
+# ----------------------------------------------------------------------------- linear solver
+
+
+def _interp_1d(nf: int, nc: int) -> sp.csr_matrix:
+    """Linear interpolation from nc to nf equally spaced samples of [0, 1]."""
+    t = np.linspace(0.0, 1.0, nf) * (nc - 1)
+    i0 = np.minimum(np.floor(t).astype(np.int64), nc - 2)
+    f = t - i0
+    r = np.arange(nf)
+    return sp.csr_matrix((np.concatenate([1 - f, f]), (np.concatenate([r, r]), np.concatenate([i0, i0 + 1]))),
+                         shape=(nf, nc))
+
+
+class _BlockMultigrid:
+    """Galerkin V-cycle for the pair H_x = S + B_x, H_y = S + B_y, applied to both columns at once.
+
+    S (data + Laplacian) is shared by the two axes; B_x, B_y (boundary penalties)
+    are constant over the solve, so their coarse versions are computed once.
+    Smoothing: Chebyshev polynomial of the Jacobi-scaled operator on
+    [λ_max/30, λ_max]; coarsest grid: SuperLU.
+    """
+
+    COARSEST = 20
+
+    def __init__(self, prolongations: list[sp.csr_matrix], Bx: sp.csr_matrix, By: sp.csr_matrix,
+                 degree: int = 3):
+        self.prolongations = prolongations
+        self.restrictions = [Pm.T.tocsr() for Pm in prolongations]
+        self.degree = degree
+        self.B = [(Bx.tocsr(), By.tocsr())]
+        for Pm in prolongations:
+            bx, by = self.B[-1]
+            self.B.append(((Pm.T @ (bx @ Pm)).tocsr(), (Pm.T @ (by @ Pm)).tocsr()))
+
+    def setup(self, S: sp.csr_matrix) -> None:
+        self.levels = []
+        A = S
+        for lev, Pm in enumerate(self.prolongations):
+            self.levels.append(self._smoother(A, lev))
+            A = (self.restrictions[lev] @ (A @ Pm)).tocsr()
+        lev = len(self.prolongations)
+        bx, by = self.B[lev]
+        self.coarse = [spla.splu((A + B).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                 options=dict(SymmetricMode=True)) for B in (bx, by)]
+
+    def matvec(self, A, lev, X):
+        """(S + B_x) X[0] and (S + B_y) X[1]; arrays are (2, n), one contiguous row per axis."""
+        bx, by = self.B[lev]
+        return np.stack([A @ X[0] + bx @ X[0], A @ X[1] + by @ X[1]])
+
+    def _smoother(self, A, lev):
+        bx, by = self.B[lev]
+        diag = A.diagonal()
+        dinv = 1.0 / np.stack([diag + bx.diagonal(), diag + by.diagonal()])
+        # Gershgorin bound of the Jacobi-scaled spectrum: safe (never below λ_max) and nearly
+        # tight for the bi-Laplacian, whose top mode is the checkerboard.
+        absA = abs(A)
+        ones = np.ones(A.shape[0])
+        rows = absA @ ones
+        lmax = np.stack([(rows + abs(bx) @ ones) * dinv[0], (rows + abs(by) @ ones) * dinv[1]]).max(axis=1)[:, None]
+        return A, dinv, lmax
+
+    def _cheb(self, lev, b, x):
+        A, dinv, lmax = self.levels[lev]
+        lo, hi = lmax / 30.0, lmax
+        theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        sigma = theta / delta
+        rho = 1.0 / sigma
+        r = dinv * (b - self.matvec(A, lev, x)) if x is not None else dinv * b
+        d = r / theta
+        x = d if x is None else x + d
+        for _ in range(self.degree - 1):
+            r = r - dinv * self.matvec(A, lev, d)
+            rho_new = 1.0 / (2.0 * sigma - rho)
+            d = (rho_new * rho) * d + (2.0 * rho_new / delta) * r
+            x = x + d
+            rho = rho_new
+        return x
+
+    def vcycle(self, b: np.ndarray, lev: int = 0) -> np.ndarray:
+        if lev == len(self.levels):
+            return np.stack([self.coarse[0].solve(b[0]), self.coarse[1].solve(b[1])])
+        A = self.levels[lev][0]
+        Pm, PmT = self.prolongations[lev], self.restrictions[lev]
+        x = self._cheb(lev, b, None)
+        r = b - self.matvec(A, lev, x)
+        rc = np.stack([PmT @ r[0], PmT @ r[1]])
+        ec = self.vcycle(rc, lev + 1)
+        x = x + np.stack([Pm @ ec[0], Pm @ ec[1]])
+        return self._cheb(lev, b, x)
+
+
+def _prolongations(N: int) -> list[sp.csr_matrix]:
+    out = []
+    n = N
+    while n > _BlockMultigrid.COARSEST:
+        nc = (n + 1) // 2
+        P1 = _interp_1d(n, nc)
+        out.append(sp.kron(P1, P1, format="csr"))
+        n = nc
+    return out
+
+
+def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple[np.ndarray, int]:
+    """Conjugate gradients on two independent SPD systems, one per row of (2, n) arrays (own α, β each).
+
+    Stops when ‖r‖ ≤ tol·‖b‖, or when ‖r‖ ≤ reduction·‖r₀‖ (a warm start's residual reduced).
+    """
+    X = X0.copy()
+    R = B - matvec(X)
+    bn = np.linalg.norm(B, axis=1, keepdims=True)
+    bn[bn == 0] = 1.0
+    if reduction > 0:
+        r0 = np.linalg.norm(R, axis=1, keepdims=True)
+        bn = np.minimum(bn, reduction * r0 / tol)
+        bn[bn == 0] = 1.0
+    if (np.linalg.norm(R, axis=1, keepdims=True) <= tol * bn).all():
+        return X, 0
+    Z = precond(R)
+    Pd = Z.copy()
+    rz = np.einsum("ij,ij->i", R, Z)[:, None]
+    for it in range(1, maxiter + 1):
+        HP = matvec(Pd)
+        pHp = np.einsum("ij,ij->i", Pd, HP)[:, None]
+        alpha = np.where(pHp > 0, rz / np.where(pHp > 0, pHp, 1.0), 0.0)
+        X += alpha * Pd
+        R -= alpha * HP
+        res = np.linalg.norm(R, axis=1, keepdims=True) / bn
+        if (res <= tol).all():
+            return X, it
+        Z = precond(R)
+        rz_new = np.einsum("ij,ij->i", R, Z)[:, None]
+        beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
+        Pd = Z + beta * Pd
+        rz = rz_new
+    warnings.warn(f"transport solve: conjugate gradients stopped after {maxiter} iterations "
+                  f"(relative residual {res.max():.2e})")
+    return X, maxiter
+
+
+class _LinearSolver:
+    """Solves (S + B_x) x = b_x and (S + B_y) y = b_y, warm-started; keeps iteration counts."""
+
+    def __init__(self, N: int, settings: TransportSettings, Bx: sp.csr_matrix, By: sp.csr_matrix):
+        self.N = N
+        self.kind = settings.solver if N > _BlockMultigrid.COARSEST else "direct"
+        self.tol = settings.tol
+        self.Bx, self.By = Bx, By
+        if self.kind == "multigrid":
+            self.mg = _BlockMultigrid(_prolongations(N), Bx, By)
+        self.iterations: list[int] = []
+
+    def solve(self, S, bx, by, x0, y0, reduction=0.0) -> tuple[np.ndarray, np.ndarray]:
+        tol = self.tol
+        if self.kind == "direct":
+            out = [spla.splu((S + B).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                             options=dict(SymmetricMode=True)).solve(b) for B, b in ((self.Bx, bx), (self.By, by))]
+            return out[0], out[1]
+        self.mg.setup(S)
+        X, it = _block_pcg(lambda X: self.mg.matvec(S, 0, X), self.mg.vcycle,
+                           np.stack([bx, by]), np.stack([x0, y0]), tol, reduction=reduction)
+        self.iterations.append(it)
+        return X[0], X[1]
+
+
+# ----------------------------------------------------------------------------- the solve
+
+
+class _NeighbourCache:
+    """Exact k nearest neighbours of moving query points, reusing earlier kd-tree answers.
+
+    Each query point keeps the ``kc > k`` nearest targets of the position it was
+    last queried at (centre x0, radius r = distance to the kc-th). At a new
+    position x, with shift σ = ‖x - x0‖ and d_k the k-th smallest distance among
+    the kept candidates, every target within d_k of x lies within d_k + σ ≤ r of
+    x0, i.e. among the candidates: the answer is exact. Points failing the test
+    are queried again. ``moving_targets`` handles the reverse case (fixed queries,
+    moving targets) with σ the largest target shift.
+    """
+
+    def __init__(self, k: int, extra: int = 6):
+        self.k = k
+        self.extra = extra
+        self.cand = None
+        self.requeried: list[int] = []
+
+    def forward(self, tree: cKDTree, X: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = self.k
+        kc = min(k + self.extra, tree.n)
+        if self.cand is None:
+            self.tx = np.ascontiguousarray(targets[:, 0])
+            self.ty = np.ascontiguousarray(targets[:, 1])
+            self.x0 = X.copy()
+            self._query(tree, X, np.arange(len(X)), kc, fresh=True)
+            self.requeried.append(len(X))
+            d2 = self.d2
+        else:
+            shift = np.sqrt(((X - self.x0) ** 2).sum(1))
+            d2 = (self.tx[self.cand] - X[:, :1]) ** 2 + (self.ty[self.cand] - X[:, 1:]) ** 2
+            order = np.argsort(d2, axis=1)
+            d2 = np.take_along_axis(d2, order, axis=1)
+            self.cand = np.take_along_axis(self.cand, order, axis=1)
+            bad = np.nonzero((np.sqrt(d2[:, k - 1]) + shift > self.radius) & (kc < tree.n))[0]
+            if len(bad):
+                self.x0[bad] = X[bad]
+                self._query(tree, X[bad], bad, kc)
+                d2[bad] = self.d2_rows
+            self.requeried.append(len(bad))
+        return np.sqrt(d2[:, :k]), self.cand[:, :k]
+
+    def _query(self, tree, X, rows, kc, fresh=False):
+        d, j = tree.query(X, k=kc, workers=-1)
+        if kc == 1:
+            d, j = d[:, None], j[:, None]
+        if fresh:
+            self.cand = j
+            self.radius = d[:, -1].copy()
+            self.d2 = d * d
+        else:
+            self.cand[rows] = j
+            self.radius[rows] = d[:, -1]
+            self.d2_rows = d * d
+
+
+def _check_settings(settings: TransportSettings) -> None:
+    s = settings
+    try:
+        N = int(s.grid_size)
+    except (TypeError, ValueError):
+        raise MatMorpherError(f"grid size {s.grid_size!r}: must be an integer ≥ 2") from None
+    if N != s.grid_size or N < 2:
+        raise MatMorpherError(f"grid size N = {s.grid_size}: must be an integer ≥ 2 (default 128)")
+    checks = [
+        (np.isfinite(s.lam) and s.lam > 0, f"lambda (λ) = {s.lam}: must be > 0 (default 200)"),
+        (np.isfinite(s.mu) and s.mu > 0, f"mu (μ) = {s.mu}: must be > 0 (default 4000)"),
+        (int(s.k) == s.k and s.k >= 1, f"k = {s.k}: the number of nearest neighbours must be an integer ≥ 1 (default 10)"),
+        (np.isfinite(s.s) and 0 < s.s <= 2, f"s = {s.s}: the L^s exponent must be in (0, 2] (default 0.1)"),
+        (np.isfinite(s.eps) and s.eps > 0, f"eps (ε) = {s.eps}: must be > 0 (default 1e-3)"),
+        (int(s.iterations) == s.iterations and s.iterations >= 1,
+         f"iterations T = {s.iterations}: must be an integer ≥ 1 (default 10)"),
+        (np.isfinite(s.kernel) and s.kernel > 0, f"kernel κ = {s.kernel}: must be > 0 (default 0.001)"),
+        (s.boundary in BOUNDARIES, f"boundary {s.boundary!r}: use one of {', '.join(BOUNDARIES)}"),
+        (s.direction in DIRECTIONS, f"direction {s.direction!r}: use one of {', '.join(DIRECTIONS)}"),
+        (s.weighting in WEIGHTINGS, f"weighting {s.weighting!r}: use one of {', '.join(WEIGHTINGS)}"),
+        (s.solver in SOLVERS, f"solver {s.solver!r}: use one of {', '.join(SOLVERS)}"),
+        (np.isfinite(s.data_weight) and s.data_weight > 0, f"data_weight = {s.data_weight}: must be > 0"),
+        (np.isfinite(s.confidence_scale) and s.confidence_scale > 0,
+         f"confidence_scale = {s.confidence_scale}: must be > 0"),
+        (np.isfinite(s.untangle_margin) and s.untangle_margin < 1,
+         f"untangle_margin = {s.untangle_margin}: must be in [0, 1)"),
+        (np.isfinite(s.fold_repair_factor) and s.fold_repair_factor > 1,
+         f"fold_repair_factor = {s.fold_repair_factor}: must be > 1"),
+        (np.isfinite(s.tol) and 0 < s.tol < 1, f"tol = {s.tol}: must be in (0, 1)"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise MatMorpherError(message)
+
+
+def _as_points(X, name: str) -> np.ndarray:
+    X = np.asarray(X, dtype=np.float64)
+    if X.size == 0:
+        return np.zeros((0, 2))
+    if X.ndim != 2 or X.shape[1] != 2:
+        raise MatMorpherError(f"point set {name}: expected an (n, 2) array of UV points, got shape {X.shape}")
+    if not np.isfinite(X).all():
+        raise MatMorpherError(f"point set {name}: contains NaN or infinite coordinates")
+    if X.min() < -1e-9 or X.max() > 1 + 1e-9:
+        raise MatMorpherError(f"point set {name}: coordinates must lie in [0, 1]² (UV); "
+                              f"found range [{X.min():.4g}, {X.max():.4g}]")
+    return np.clip(X, 0.0, 1.0)
+
+
+def _report(progress: Progress, fraction: float, message: str) -> None:
+    if progress is not None and progress(float(fraction), message) is False:
+        raise Cancelled(f"transport solve cancelled ({message})")
+
+
+def _weights(d: np.ndarray, settings: TransportSettings) -> np.ndarray:
+    """Per-neighbour weights w_ij (n, k) of the data term, by weighting scheme."""
+    s = settings
+    d2 = d * d
+    if s.weighting == "authors":
+        # r = exp(-d²/κ) (d² + ε)^((s-2)/2), squared: one exp for both factors.
+        return np.exp(-2.0 * d2 / s.kernel + (s.s - 2.0) * np.log(d2 + s.eps))
+    # exp(-d²/κ) max(ε, d)^(s-2), normalised over the k neighbours of each point.
+    w = np.exp(-d2 / s.kernel + 0.5 * (s.s - 2.0) * np.log(np.maximum(s.eps * s.eps, d2)))
+    tot = w.sum(axis=1, keepdims=True)
+    tot[tot == 0] = 1.0
+    d1 = d[:, :1] if d.shape[1] == 1 else d.min(axis=1, keepdims=True)
+    conf = np.minimum(1.0, (np.maximum(s.eps, d1) / s.confidence_scale) ** (s.s - 2.0)) * np.exp(-(d1 ** 2) / s.kernel)
+    return w * (s.data_weight * conf / tot)
+
+
+def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    out = mask.copy()
+    for _ in range(r):
+        m = out.copy()
+        m[1:] |= out[:-1]
+        m[:-1] |= out[1:]
+        m[:, 1:] |= out[:, :-1]
+        m[:, :-1] |= out[:, 1:]
+        out = m
+    return out
+
+
+def _vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarray:
+    v = np.zeros((N, N), bool)
+    v[:-1, :-1] |= cells
+    v[1:, :-1] |= cells
+    v[:-1, 1:] |= cells
+    v[1:, 1:] |= cells
+    return _dilate(v, radius)
+
+
+def _local_fallback(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float) -> np.ndarray:
+    """Pull folded neighbourhoods of v_new back towards the fold-free v_old, locally.
+
+    Vertices near folded cells take a step τ < 1 from v_old towards v_new (τ
+    halves each round, ramping back to 1 over a few cells), until no cell of the
+    result has a corner Jacobian ≤ margin. v_old itself must be fold-free.
+    """
+    tau = np.ones((N, N))
+    out = v_new
+    for _ in range(30):
+        cell_min = grid_jacobians(out.reshape(N, N, 2)).min(axis=-1)
+        bad = cell_min <= margin
+        if not bad.any():
+            return out
+        vm = _vertex_mask_from_cells(bad, N, 1)
+        ramp = np.zeros((N, N))
+        for r in range(4):
+            ramp = np.maximum(ramp, (1.0 - r / 4.0) * _dilate(vm, r))
+        tau = tau * (1.0 - 0.5 * ramp)
+        tau[tau < 1e-3] = 0.0
+        out = v_old + tau.reshape(-1, 1) * (v_new - v_old)
+    return out
+
+
+def _untangle(v: np.ndarray, N: int, boundary: str, margin: float, max_grow: int = 12):
+    """Replace folded neighbourhoods of the grid by their discrete harmonic fill.
+
+    Returns the repaired grid (n, 2) and the vertex mask (N, N) that was refilled
+    (None when nothing folded). The region grows until every cell's corner
+    Jacobians exceed ``margin`` (or ``max_grow`` dilations were tried).
+    """
+    grid = v.reshape(N, N, 2)
+    cell_min = grid_jacobians(grid).min(axis=-1)
+    bad = cell_min <= margin
+    if not bad.any():
+        return v, None
+    base = _vertex_mask_from_cells(bad, N, 0)
+    L, ox, oy = _laplacian(N, "fixed" if boundary == "fixed" else "periodic")
+    held_x = np.zeros((N, N), bool)
+    held_y = np.zeros((N, N), bool)
+    if boundary == "fixed":
+        held_x[0, :] = held_x[-1, :] = held_x[:, 0] = held_x[:, -1] = True
+        held_y[:] = held_x
+    else:
+        held_x[:, 0] = held_x[:, -1] = True
+        held_y[0, :] = held_y[-1, :] = True
+    out = v.copy()
+    region = base
+    for grow in range(1, max_grow + 1):
+        region = _dilate(base, grow)
+        out = v.copy()
+        for axis, (held, off) in enumerate(((held_x, ox), (held_y, oy))):
+            free = (region & ~held).ravel()
+            if boundary == "fixed":
+                rows_vertex = np.nonzero(((np.arange(N)[:, None] > 0) & (np.arange(N)[:, None] < N - 1)
+                                          & (np.arange(N)[None, :] > 0) & (np.arange(N)[None, :] < N - 1)).ravel())[0]
+            else:
+                rows_vertex = np.arange(N * N)
+            rows = np.nonzero(free[rows_vertex])[0]
+            if len(rows) == 0:
+                continue
+            Lr = L[rows]
+            fi = np.nonzero(free)[0]
+            A = Lr[:, fi].tocsc()
+            rhs = -(Lr @ np.where(free, 0.0, v[:, axis]) + off[rows])
+            out[fi, axis] = spla.spsolve(A, rhs)
+        if grid_jacobians(out.reshape(N, N, 2)).min() > margin:
+            break
+    return out, region
+
+
+def _tick(timings: dict, name: str, since: float) -> float:
+    now = time.perf_counter()
+    timings[name] = timings.get(name, 0.0) + now - since
+    return now
+
+
+def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progress: Progress,
+               frac0: float, frac1: float) -> TransportResult:
+    """One direction: P (source) onto Q (target)."""
+    t0 = time.perf_counter()
+    s = settings
+    N = int(s.grid_size)
+    k = int(min(s.k, len(Q)))
+    T = int(s.iterations)
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
+    prob = _Problem(P, s)
+    solver = _LinearSolver(N, s, prob.Bx, prob.By)
+    tree = cKDTree(Q)
+    clock = _tick(timings, "setup", clock)
+    cache = _NeighbourCache(k)
+    n_lap_rows = prob.L.shape[0]
+    a = np.ones(n_lap_rows)
+    # Laplacian rows are per vertex (periodic) or per interior vertex (fixed): map vertex mask -> rows.
+    if s.boundary == "fixed":
+        ll, kk = np.meshgrid(np.arange(N), np.arange(N), indexing="ij")
+        interior = ((ll > 0) & (ll < N - 1) & (kk > 0) & (kk < N - 1)).ravel()
+        row_vertex = np.nonzero(interior)[0]
+    else:
+        row_vertex = np.arange(N * N)
+    lapvec = prob.lap_vector(a)
+    v_cur = identity_grid(N).reshape(-1, 2)
+    v_sol = v_cur.copy()
+    energies: list[float] = []
+    repairs = 0
+    authors = s.weighting == "authors"
+    last_key = None
+    for t in range(1, T + 1):
+        _report(progress, frac0 + (frac1 - frac0) * (t - 1) / T, f"transport iteration {t}/{T}")
+        delta = (t // T) if authors else t / T
+        fp = np.einsum("nc,ncd->nd", prob.w, v_cur[prob.idx])
+        key = fp.tobytes() if authors else None
+        if authors and key == last_key:
+            # The authors' integer step leaves the grid at rest: the same system again.
+            energies.append(energies[-1])
+            v_cur = v_cur + delta * (v_sol - v_cur)
+            continue
+        last_key = key
+        clock = time.perf_counter()
+        d, j = cache.forward(tree, fp, Q)
+        clock = _tick(timings, "knn", clock)
+        wij = _weights(d, s)
+        W = wij.sum(axis=1)
+        Wsafe = np.where(W > 0, W, 1.0)
+        C = np.einsum("nk,nkd->nd", wij, Q[j]) / Wsafe[:, None]
+        const_raw = float((wij * (Q[j] ** 2).sum(-1)).sum())
+        if not authors and s.reverse_weight > 0:
+            # Reverse correspondences: every q_j pulls its nearest moved point.
+            clock = _tick(timings, "weights", clock)
+            dr, ir = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
+            clock = _tick(timings, "reverse_knn", clock)
+            wr = s.reverse_weight * _weights(dr[:, None], s)[:, 0] * (len(P) / len(Q))
+            Wr = np.bincount(ir, weights=wr, minlength=len(P))
+            Cr = np.stack([np.bincount(ir, weights=wr * Q[:, 0], minlength=len(P)),
+                           np.bincount(ir, weights=wr * Q[:, 1], minlength=len(P))], axis=1)
+            const_raw += float((wr * (Q ** 2).sum(1)).sum())
+            Wt = W + Wr
+            C = (W[:, None] * C + Cr) / np.where(Wt > 0, Wt, 1.0)[:, None]
+            W = Wt
+        const = const_raw - float((W * (C ** 2).sum(1)).sum())
+        clock = _tick(timings, "weights", clock)
+        rounds = 0 if authors or (t < T and not s.repair_each_iteration) else int(s.repair_rounds)
+        for rnd in range(rounds + 1):
+            S = prob.matrix(W, lapvec)
+            bx, by = prob.rhs(W, C, a)
+            clock = _tick(timings, "assemble", clock)
+            x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
+                                reduction=0.0 if (t == T or authors) else s.intermediate_reduction)
+            v_sol = np.stack([x, y], axis=1)
+            new_cur = v_cur + delta * (v_sol - v_cur)
+            clock = _tick(timings, "solve", clock)
+            if authors:
+                break
+            cell_min = grid_jacobians(new_cur.reshape(N, N, 2)).min(axis=-1)
+            bad = cell_min <= s.untangle_margin
+            if not bad.any() or rnd == rounds:
+                break
+            vm = _vertex_mask_from_cells(bad, N, s.repair_radius).ravel()
+            a[vm[row_vertex]] *= s.fold_repair_factor
+            lapvec = prob.lap_vector(a)
+            repairs += 1
+        clock = _tick(timings, "folds", clock)
+        energies.append(prob.energy(v_sol, W, C, const, a))
+        if not authors:
+            new_cur = _local_fallback(v_cur, new_cur, N, s.untangle_margin)
+        clock = _tick(timings, "folds", clock)
+        v_cur = new_cur
+    clock = time.perf_counter()
+    target = v_cur.reshape(N, N, 2)
+    min_jac, folds, _ = _fold_report(target)
+    lx = prob.L @ v_cur[:, 0] + prob.ox
+    ly = prob.L @ v_cur[:, 1] + prob.oy
+    result = TransportResult(
+        target=target, energy=energies, points_used=(len(P), len(Q)), min_jacobian=min_jac, folds=folds,
+        direction="a2b", deformation_energy=float((lx ** 2).sum() + (ly ** 2).sum()),
+        repairs=repairs, solver_iterations=solver.iterations)
+    fp = np.einsum("nc,ncd->nd", prob.w, v_cur[prob.idx])
+    result.registration = symmetric_registration(fp, Q, tree)
+    result.registration_identity = symmetric_registration(P, Q, tree)
+    _tick(timings, "report", clock)
+    result.timings = timings
+    result.time_s = time.perf_counter() - t0
+    return result
+
+
+# ----------------------------------------------------------------------------- inversion and entry points
+
+
+def invert_grid(target: np.ndarray, iterations: int = 40) -> tuple[np.ndarray, float]:
+    """The inverse map g⁻¹ of a fold-free grid g, sampled at the grid's own rest vertices.
+
+    For every rest vertex y, solves g(u) = y by Newton's method on the piecewise-
+    bilinear g, started from the nearest vertex image. Returns ``(inverse (N, N, 2),
+    max residual |g(u) - y|)``. Used to express a B→A solve as an A→B grid.
+    """
+    g = np.asarray(target, dtype=np.float64)
+    N = g.shape[0]
+    rest = identity_grid(N).reshape(-1, 2)
+    flat = g.reshape(-1, 2)
+    _, nearest = cKDTree(flat).query(rest, k=1, workers=-1)
+    u = rest[nearest].copy()
+    h = 1.0 / (N - 1)
+    for _ in range(iterations):
+        gc = np.clip(u, 0.0, 1.0) * (N - 1)
+        c = np.minimum(np.floor(gc).astype(np.int64), N - 2)
+        f = gc - c
+        base = c[:, 1] * N + c[:, 0]
+        v00, v01, v10, v11 = flat[base], flat[base + 1], flat[base + N], flat[base + N + 1]
+        fx, fy = f[:, :1], f[:, 1:]
+        val = (1 - fx) * (1 - fy) * v00 + fx * (1 - fy) * v01 + (1 - fx) * fy * v10 + fx * fy * v11
+        du = ((1 - fy) * (v01 - v00) + fy * (v11 - v10)) / h     # ∂g/∂u_x
+        dv = ((1 - fx) * (v10 - v00) + fx * (v11 - v01)) / h     # ∂g/∂u_y
+        r = val - rest
+        det = du[:, 0] * dv[:, 1] - du[:, 1] * dv[:, 0]
+        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+        sx = (dv[:, 1] * r[:, 0] - dv[:, 0] * r[:, 1]) / det
+        sy = (-du[:, 1] * r[:, 0] + du[:, 0] * r[:, 1]) / det
+        step = np.stack([sx, sy], axis=1)
+        # Damp steps longer than two cells (Newton across a strongly bent cell).
+        length = np.sqrt((step ** 2).sum(1))
+        step *= np.minimum(1.0, 2.0 * h / np.maximum(length, 1e-300))[:, None]
+        u = np.clip(u - step, 0.0, 1.0)
+    resid = np.sqrt(((evaluate_grid(g, u) - rest) ** 2).sum(1))
+    return u.reshape(N, N, 2), float(resid.max())
+
+
+def _distinct(X: np.ndarray) -> bool:
+    return len(X) > 0 and bool((np.ptp(X, axis=0) > 1e-12).any())
+
+
+def solve_transport(P, Q, settings: TransportSettings | None = None, progress: Progress = None) -> TransportResult:
+    """Transport grid from contour points P of A to contour points Q of B (paper §4.2).
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) array_like
+        Contour points in UV, [0, 1]².
+    settings : TransportSettings
+    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
+
+    Returns
+    -------
+    TransportResult
+        ``target`` (N, N, 2) with target[l, k] = f(v_kl), v_kl = (k/(N-1), l/(N-1)).
+
+    Raises
+    ------
+    MatMorpherError
+        Bad settings (naming the setting), both point sets empty, or a point set whose
+        points all coincide.
+    Cancelled
+        When ``progress`` returns False.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.1, 0.9, 200)
+    >>> P = np.stack([t, 0.5 + 0 * t], 1); Q = P + [0, 0.01]
+    >>> r = solve_transport(P, Q, TransportSettings(grid_size=16, iterations=3))
+    >>> r.folds
+    0
+    """
+    t0 = time.perf_counter()
+    s = settings if settings is not None else TransportSettings()
+    _check_settings(s)
+    P = _as_points(P, "P (source, material A)")
+    Q = _as_points(Q, "Q (target, material B)")
+    N = int(s.grid_size)
+    if len(P) == 0 and len(Q) == 0:
+        raise MatMorpherError("transport: both point sets are empty (no contours in A nor in B); "
+                              "enable other contour channels (e.g. albedo, normal) or use other materials")
+    for X, name in ((P, "P (material A)"), (Q, "Q (material B)")):
+        if len(X) and not _distinct(X):
+            raise MatMorpherError(f"transport: all {len(X)} points of {name} coincide at "
+                                  f"({X[0, 0]:.4g}, {X[0, 1]:.4g}); a transport needs contours, not a single point")
+    if len(P) == 0 or len(Q) == 0:
+        side = "A" if len(P) == 0 else "B"
+        msg = (f"transport: material {side} has no contour points; the transport grid is the identity "
+               f"(the morph becomes a plain blend)")
+        warnings.warn(msg, stacklevel=2)
+        tgt = identity_grid(N)
+        return TransportResult(target=tgt, points_used=(len(P), len(Q)), time_s=time.perf_counter() - t0,
+                               min_jacobian=1.0, folds=0, direction="a2b", warnings=[msg])
+    _report(progress, 0.0, "transport: start")
+    if s.direction == "a2b":
+        result = _solve_one(P, Q, s, progress, 0.0, 1.0)
+    else:
+        half = s.direction == "auto"
+        ab = _solve_one(P, Q, s, progress, 0.0, 0.5) if half else None
+        ba = _solve_one(Q, P, s, progress, 0.5 if half else 0.0, 1.0)
+        inv, resid = invert_grid(ba.target)
+        jmin, nf, _ = _fold_report(inv)
+        ba_as_ab = TransportResult(
+            target=inv, energy=ba.energy, points_used=(len(P), len(Q)), min_jacobian=jmin, folds=nf,
+            direction="b2a", deformation_energy=ba.deformation_energy, repairs=ba.repairs,
+            solver_iterations=ba.solver_iterations, timings=ba.timings)
+        ba_as_ab.registration = symmetric_registration(evaluate_grid(inv, P), Q)
+        ba_as_ab.registration_identity = ba.registration_identity
+        if resid > 1e-3:
+            ba_as_ab.warnings.append(f"inverting the B→A grid left a residual of {resid:.2e} (UV)")
+        if ab is None:
+            result = ba_as_ab
+        else:
+            usable = ba_as_ab.folds == 0 or ab.folds > 0
+            result = ba_as_ab if (usable and ba.deformation_energy < ab.deformation_energy) else ab
+            log.info("transport auto: deformation energy a2b %.4g, b2a %.4g -> %s",
+                     ab.deformation_energy, ba.deformation_energy, result.direction)
+    if result.folds:
+        result.warnings.append(
+            f"transport grid still folds on {result.folds} cells (min Jacobian {result.min_jacobian:.3g}); "
+            f"raise lambda or use weighting='normalized'")
+    for w in result.warnings:
+        warnings.warn(w, stacklevel=2)
+    _report(progress, 1.0, "transport: done")
+    result.time_s = time.perf_counter() - t0
+    log.info("transport %s: %d + %d points, N=%d, %.2f s, folds %d, min Jacobian %.3g, registration %.3g",
+             result.direction, len(P), len(Q), N, result.time_s, result.folds, result.min_jacobian,
+             result.registration)
+    return result
+
+
+def transport_between(a, b, settings: TransportSettings | None = None, channels=("height",),
+                      progress: Progress = None) -> TransportResult:
+    """Contours of the materials a and b (``contours.material_contours``), then :func:`solve_transport`."""
+    from .contours import material_contours
+
+    def sub(lo, hi):
+        if progress is None:
+            return None
+        return lambda f, msg: progress(lo + (hi - lo) * f, msg)
+
+    ca = material_contours(a, channels, progress=sub(0.0, 0.2))
+    cb = material_contours(b, channels, progress=sub(0.2, 0.4))
+    return solve_transport(ca.points, cb.points, settings, progress=sub(0.4, 1.0))
