@@ -350,15 +350,18 @@ def test_save_reload_in_a_fresh_process_renders_the_same(contract, tmp_path):
         "bpy.ops.render.render(write_still=True)\n"
         "from matmorpher.operators import sources\n"
         "t = sources.stored_transport(s)\n"
+        f"ok = bpy.ops.matmorpher.bake_sequence(directory={str(tmp_path / 'rebake')!r}, frames=1, resolution=32)\n"
         "print('MMJSON', json.dumps({'alpha': s.matmorpher.alpha, 'grid': None if t is None else list(t.shape),"
-        " 'preview': s.matmorpher.preview_object.name, 'fallback_images': sorted(i.name for i in bpy.data.images"
-        " if i.packed_file is None and i.source == 'GENERATED')}))\n"
+        " 'preview': s.matmorpher.preview_object.name, 'bake': sorted(ok), 'unpacked_generated': sorted("
+        "i.name for i in bpy.data.images if i.packed_file is None and i.source == 'GENERATED' and i.users)}))\n"
     )
     env = dict(os.environ)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     info = json.loads(next(l for l in done.stdout.splitlines() if l.startswith("MMJSON"))[7:])
     assert info["alpha"] == 0.5 and info["grid"] == [32, 32, 2] and info["preview"] == "MatMorpher Preview"
+    assert info["bake"] == ["FINISHED"] and (tmp_path / "rebake" / "albedo.png").is_file()  # no new solve needed
+    assert info["unpacked_generated"] == [], info
     there, _ = read_image(there_path)
     np.testing.assert_allclose(there[..., :3], here, atol=1.5 / 255)
     assert float(np.abs(there[..., :3] - here).mean()) < 0.2 / 255
@@ -502,3 +505,47 @@ def test_job_thread_cancels_through_the_progress_callback():
     # background mode: INVOKE_DEFAULT falls back to the synchronous execute()
     _registered()
     assert bpy.app.background
+
+
+class _FakeLayout:
+    """Records what a panel draws; every property and operator it names must exist."""
+
+    def __init__(self, seen):
+        self.seen = seen
+
+    def __getattr__(self, name):
+        if name in ("column", "row", "box", "split"):
+            return lambda *a, **k: _FakeLayout(self.seen)
+        if name == "operator":
+            def operator(idname, **k):
+                mod, op = idname.split(".")
+                assert hasattr(getattr(bpy.ops, mod), op), idname
+                self.seen.append(idname)
+                return type("OpProps", (), {})()
+            return operator
+        if name == "prop":
+            def prop(data, prop_name, **k):
+                assert prop_name in data.bl_rna.properties, prop_name
+                self.seen.append(prop_name)
+            return prop
+        return lambda *a, **k: None
+
+
+def test_panels_draw_existing_properties_and_operators():
+    scene = empty_scene()
+    from matmorpher.operators import panels, sources
+    scene[sources.TRANSPORT_KEY] = {"grid_size": 2, "target": np.zeros(8, np.float32), "direction": "a2b",
+                                    "sources": ""}
+    seen = []
+    ctx = type("Ctx", (), {"scene": scene, "mode": 'OBJECT'})()
+    for s_type in ('MATERIAL', 'FOLDER'):
+        scene.matmorpher.source_a_type = scene.matmorpher.source_b_type = s_type
+        scene.matmorpher.alpha_source = 'IMAGE'
+        for cls in panels.classes:
+            cls.draw(type("P", (), {"layout": _FakeLayout(seen)})(), ctx)
+    for name in ("alpha", "alpha_source", "alpha_image", "grid_size", "lam", "bake_frames", "bake_directory",
+                 "source_a_material", "source_a_dir", "contour_channels"):
+        assert name in seen, name
+    for op in ("matmorpher.compute_transport", "matmorpher.show_contours", "matmorpher.create_preview",
+               "matmorpher.paint_alpha", "matmorpher.bake_sequence", "matmorpher.apply_to_selected"):
+        assert op in seen, op
