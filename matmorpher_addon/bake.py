@@ -70,6 +70,8 @@ class BakeResult:
     preview_s: float = 0.0
     removed_stale: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    files_moved: bool = False
+    """True once the finished files were moved from the staging folder into ``out_dir``."""
 
 
 def frame_alphas(frames: int) -> list[float]:
@@ -147,9 +149,17 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "
             "are not on one grid; load them with material_io.load_pair")
 
+    from .inverse_warp import folded_triangles, validate_grid
+
+    target = validate_grid(target)
+    folds = folded_triangles(target)
+    if folds:
+        raise MatMorpherError(f"the transport grid folds over ({folds} triangles of negative area), so the warp "
+                              "has no inverse; recompute it with a larger λ (--lambda)")
     is_map = isinstance(alpha, np.ndarray) and alpha.ndim >= 2
     if is_map:
-        frames: list = [alpha]
+        # Checked (NaN, range, size) before anything is written.
+        frames: list = [morph_mod.prepare_alpha(alpha, a.shape, wrap=settings.wrap)]
         seq = bool(sequence)
     elif np.ndim(alpha) == 0:
         frames = [float(alpha)]
@@ -164,6 +174,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     numbers = [first_frame + i for i in range(len(frames))] if seq else [None]
 
     out_dir = Path(out_dir)
+    created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -264,6 +275,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         for p in sorted(staging.iterdir()):
             os.replace(p, out_dir / p.name)
             moved.add(p.name)
+        result.files_moved = True
         if seq:
             for p in out_dir.iterdir():
                 if _SEQUENCE_FILE.match(p.name) and p.name not in moved:
@@ -276,6 +288,11 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(staging, ignore_errors=True)
+        if created and not result.files_moved:
+            try:
+                out_dir.rmdir()  # only if empty: a folder this bake made and never filled
+            except OSError:
+                pass
     result.time_s = time.perf_counter() - t_start
     if progress is not None:
         progress(1.0, "done")

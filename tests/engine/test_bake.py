@@ -97,6 +97,9 @@ def test_error_midway_leaves_no_files(pair, grid, tmp_path):
     with pytest.raises(MatMorpherError, match="alpha map"):
         bake_mod.bake(a, b, grid, bad, tmp_path)
     assert names(tmp_path) == []
+    with pytest.warns(UserWarning, match="resampled"):
+        r = bake_mod.bake(a, b, grid, np.full((10, 10), 0.5, np.float32), tmp_path / "small", preview=False)
+    assert (tmp_path / "small" / "albedo.png").is_file() and r.alphas == [None]
 
 
 def test_alpha_map_bake(pair, grid, tmp_path):
@@ -121,8 +124,14 @@ def test_bad_inputs(pair, grid, tmp_path):
     folded = grid.copy()
     folded[8, 8] = [0.95, 0.95]
     with pytest.raises(MatMorpherError, match="fold"):
-        bake_mod.bake(a, b, folded, 1.0, tmp_path / "f")
-    assert not (tmp_path / "f").exists() or names(tmp_path / "f") == []
+        bake_mod.bake(a, b, folded, 0.3, tmp_path / "f")
+    assert not (tmp_path / "f").exists()
+    with pytest.raises(MatMorpherError, match="grid"):
+        bake_mod.bake(a, b, np.zeros((4, 5, 2)), 0.3, tmp_path / "g")
+    # A failure inside the frame loop removes the output folder the bake created.
+    with pytest.raises(Cancelled):
+        bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path / "h", progress=lambda f, m: f < 0.5)
+    assert not (tmp_path / "h").exists()
     with pytest.raises(MatMorpherError, match="frames"):
         bake_mod.frame_alphas(0)
 
