@@ -95,18 +95,14 @@ class ChannelGaussianisation:
 
 
 _STEP = 3 * (1 << 16)
-_POOL = None
 
 
 def _pool():
-    """Two worker threads: NumPy ufuncs and ``np.take`` release the GIL, ``np.bincount`` does not,
-    so quantising chunk i + 1 overlaps with counting chunk i."""
-    global _POOL
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
+    """The shared pool (:mod:`.parallel`): ufuncs and ``np.take`` release the GIL, ``np.bincount``
+    does not, so quantising chunk i + 1 overlaps with counting chunk i."""
+    from .parallel import pool
 
-        _POOL = ThreadPoolExecutor(2, thread_name_prefix="matmorpher-hist")
-    return _POOL
+    return pool()
 
 
 def _histograms(flat: np.ndarray, channels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,18 +113,26 @@ def _histograms(flat: np.ndarray, channels: int) -> tuple[np.ndarray, np.ndarray
     offsets = np.tile(np.arange(channels, dtype=np.uint16) * BINS, step // channels)
     idx = np.empty(n, np.uint16)
 
+    in_range = bool(flat.min() >= 0.0) and bool(flat.max() <= 1.0)  # two cheap reductions
+
     def quantise(s: int) -> int:
         e = min(n, s + step)
-        b = np.multiply(flat[s:e], F32(BINS))
-        np.maximum(b, F32(0), out=b)
-        np.minimum(b, F32(BINS - 0.5), out=b)
+        if in_range:  # x·(BINS − 1e-3) < BINS for x ≤ 1: no clipping pass needed
+            b = np.multiply(flat[s:e], F32(BINS - 1e-3))
+        else:
+            b = np.multiply(flat[s:e], F32(BINS))
+            np.maximum(b, F32(0), out=b)
+            np.minimum(b, F32(BINS - 0.5), out=b)
         ib = idx[s:e]
         np.copyto(ib, b, casting="unsafe")  # truncation = floor for b >= 0
         ib += offsets[:e - s]
         return s
 
     hist = np.zeros(channels * BINS, np.int64)
-    for s in _pool().map(quantise, range(0, n, step)):
+    from .parallel import default_threads
+
+    it = _pool().map(quantise, range(0, n, step)) if default_threads() > 1 else map(quantise, range(0, n, step))
+    for s in it:
         hist += np.bincount(idx[s:min(n, s + step)], minlength=channels * BINS)
     return idx, hist.reshape(channels, BINS)
 
@@ -173,7 +177,9 @@ def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE):
         e = min(n, s + _STEP)
         np.take(g_all, idx[s:e].astype(np.intp), out=out[s:e])
 
-    list(_pool().map(lookup, range(0, n, _STEP)))
+    from .parallel import map_bands
+
+    map_bands(lookup, range(0, n, _STEP))
     return out.reshape(data.shape), luts, occupied
 
 

@@ -59,10 +59,11 @@ class MorphSettings:
     wrap: bool = True
     """The materials tile: Repeat sampling, wrap-around Sobel, the grid's shifted copies."""
     fixed_point_iterations: int = 16
-    tile_rows: int = 128
-    """Rows per tile of the NumPy evaluation (memory/cache trade-off, no effect on results)."""
+    tile_rows: int | None = None
+    """Rows per tile of the NumPy evaluation (None: ~32K texels a tile); no effect on results."""
     threads: int | None = None
-    """Worker threads of the NumPy evaluation (None: min(2, CPUs)); no effect on results."""
+    """Worker threads of the NumPy evaluation (None: min(2, CPUs) or $MATMORPHER_THREADS);
+    no effect on results."""
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -73,8 +74,8 @@ class MorphSettings:
             raise MatMorpherError(f"inverse warp {self.inverse!r} is not one of {', '.join(INVERSES)}")
         if int(self.fixed_point_iterations) < 0:
             raise MatMorpherError("fixed_point_iterations must be 0 or more")
-        if int(self.tile_rows) < 1:
-            raise MatMorpherError("tile_rows must be 1 or more")
+        if self.tile_rows is not None and int(self.tile_rows) < 1:
+            raise MatMorpherError("tile_rows must be 1 or more (or None for automatic)")
 
 
 @dataclass
@@ -277,7 +278,8 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
     flat_uv = uv.reshape(-1, uv.shape[-1])
     out = np.empty((flat_uv.shape[0], 2), F32)
     step = 1 << 16
-    for s0 in range(0, flat_uv.shape[0], step):
+
+    def band(s0: int) -> None:
         q = flat_uv[s0:s0 + step]
         s = np.clip(q[:, 0], F32(0), F32(1))
         s *= F32(n - 1)
@@ -304,6 +306,10 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
             v00 += side
             v00 += v11
             out[s0:s0 + step, c] = v00
+
+    from .parallel import map_bands
+
+    map_bands(band, range(0, flat_uv.shape[0], step))
     return out.reshape(uv.shape[:-1] + (2,))
 
 

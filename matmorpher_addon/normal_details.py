@@ -38,7 +38,7 @@ __all__ = [
 ]
 
 F32 = np.float32
-_CHUNK = 128
+_CHUNK = 64
 
 #: Search range of the height factor at full resolution. SPEC §4.4 says h ∈ (0, 1], a
 #: range that depends on how gradients are scaled: with Sobel in texels (FORMULAS.md)
@@ -188,13 +188,24 @@ class HeightFactorResult:
 
 
 def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
+    """Mean over k × k blocks (the image cropped to a multiple of k), float32.
+
+    Summed as k strided row slices then k strided column slices: two passes over the
+    data, where ``reshape(...).mean(axis=(1, 3))`` reduces over strided axes ~10× slower.
+    """
+    a = np.asarray(a, F32)
     if k == 1:
-        return np.asarray(a, F32)
+        return a
     H, W = a.shape[:2]
     h, w = H // k, W // k
-    a = a[:h * k, :w * k]
-    sh = (h, k, w, k) + a.shape[2:]
-    return a.reshape(sh).mean(axis=(1, 3), dtype=F32).astype(F32, copy=False)
+    rows = a[0:h * k:k, :w * k].copy()
+    for i in range(1, k):
+        rows += a[i:h * k:k, :w * k]
+    out = rows[:, 0::k].copy()
+    for j in range(1, k):
+        out += rows[:, j::k]
+    out *= F32(1.0 / (k * k))
+    return out
 
 
 def height_factor(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True, max_size: int = 512,
@@ -272,8 +283,12 @@ class DetailResult:
 
 
 def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True,
-                    factor: float | None = None, max_size: int = 512) -> DetailResult:
-    """Height factor (unless given) and the detail map, in one banded pass over the image."""
+                    factor: float | None = None, max_size: int = 512,
+                    out: np.ndarray | None = None) -> DetailResult:
+    """Height factor (unless given) and the detail map, in one banded pass over the image.
+
+    ``out`` (an (H, W, 3) float32 array or view) receives the details in place.
+    """
     t0 = time.perf_counter()
     height = np.asarray(height, F32)
     normal = np.asarray(normal, F32)
@@ -283,35 +298,39 @@ def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True
         hf = HeightFactorResult(factor=float(factor), mean_angle_deg=float("nan"), downsample=1, evaluations=0,
                                 time_s=0.0, at_bound=False)
     H, W = height.shape
-    detail = np.empty((H, W, 3), F32)
+    detail = np.empty((H, W, 3), F32) if out is None else out
     f = F32(hf.factor)
-    for r0 in range(0, H, _CHUNK):
+    f2 = f * f
+
+    def band(r0: int) -> None:
         r1 = min(H, r0 + _CHUNK)
         sx, sy = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
-        # b = (−sx, −sy, f)/L ; mirrored base b' = (sx, sy, f)/L ; d = addDetails(b', n)
-        inv = sx * sx
-        inv += sy * sy
-        inv += f * f
-        np.sqrt(inv, out=inv)
-        np.divide(F32(1), inv, out=inv)
-        bx = sx
-        bx *= inv
-        by = sy
-        by *= inv
-        tz = inv
-        tz *= f
-        tz += F32(1)  # b_z + 1
-        n = normal[r0:r1]
-        nx, ny, nz = n[..., 0], n[..., 1], n[..., 2]
-        k = tz * nz
-        k -= bx * nx
-        k -= by * ny
-        k /= tz
-        out = detail[r0:r1]
-        np.multiply(bx, k, out=out[..., 0])
-        out[..., 0] += nx
-        np.multiply(by, k, out=out[..., 1])
-        out[..., 1] += ny
-        np.multiply(tz, k, out=out[..., 2])
-        out[..., 2] -= nz
+        # b = n^h = (−sx, −sy, f)/L; d = addDetails(b', n), b' = (sx, sy, f)/L the mirrored base
+        # (FORMULAS.md). With s = f + L (= L·t_z) and K = k/L:
+        #   K = (s·n_z − sx·n_x − sy·n_y) / (s·L);  d = (sx·K + n_x, sy·K + n_y, s·K − n_z)
+        L = sx * sx
+        L += sy * sy
+        L += f2
+        np.sqrt(L, out=L)
+        sL = L + f
+        nx, ny, nz = np.moveaxis(normal[r0:r1], -1, 0).copy()  # de-interleave once (contiguous planes)
+        K = sL * nz
+        K -= sx * nx
+        K -= sy * ny
+        L *= sL
+        K /= L
+        sx *= K
+        sx += nx
+        sy *= K
+        sy += ny
+        sL *= K
+        sL -= nz
+        o = detail[r0:r1]
+        o[..., 0] = sx
+        o[..., 1] = sy
+        o[..., 2] = sL
+
+    from .parallel import map_bands
+
+    map_bands(band, range(0, H, _CHUNK))
     return DetailResult(factor=hf, detail=detail, time_s=time.perf_counter() - t0)

@@ -447,7 +447,7 @@ def _outputs_to_dict(res) -> dict[str, Any]:
 
 
 def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, Any], out_shape: tuple[int, int],
-             *, wrap: bool = True, tile_rows: int = 128, threads: int | None = None,
+             *, wrap: bool = True, tile_rows: int | None = None, threads: int | None = None,
              progress: Callable[[float, str], bool | None] | None = None) -> dict[str, np.ndarray]:
     """Evaluate ``program(ops, **tile_inputs)`` over an ``out_shape`` image, tile by tile.
 
@@ -479,7 +479,8 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
         if t.ndim == 3:
             return as_vector(t)  # (h, w, C) -> planar (3, h, w)
         return t.astype(F32, copy=False)
-    tile_rows = max(1, int(tile_rows))
+    # ~32K texels per tile keeps a tile's temporaries in the L2 cache (measured best)
+    tile_rows = max(4, 32768 // max(W, 1)) if tile_rows is None else max(1, int(tile_rows))
     starts = list(range(0, H, tile_rows))
 
     def run_tile(r0: int, worker: NumpyOps) -> tuple[int, int, dict]:
@@ -539,6 +540,6 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
 
 
 def _default_threads() -> int:
-    import os
+    from .parallel import default_threads
 
-    return max(1, min(2, os.cpu_count() or 1))
+    return default_threads()
