@@ -103,6 +103,8 @@ class SmoothContourStats:
     pieces_evaluated: int = 0
     """Mann–Whitney evaluations, speculative ones included."""
     pieces_accepted: int = 0
+    pieces_pretest_rejected: int = 0
+    """evaluated pieces rejected by the binned upper bound of U, without a sort."""
     region_samples: int = 0
     batches: int = 0
     curves: int = 0
@@ -547,11 +549,12 @@ def _ordered_chains(nxt, prv, raster, min_points: int):
 
 
 def _ragged(starts: np.ndarray, lengths: np.ndarray):
-    """Flattened indices start..start+len-1 per row, and the row of each element."""
+    """Flattened indices start..start+len-1 per row, the row of each element, and row offsets."""
+    lengths = np.asarray(lengths, np.int64)
     total = int(lengths.sum())
-    row = np.repeat(np.arange(starts.size), lengths)
     off = np.cumsum(lengths) - lengths
-    pos = np.arange(total) - off[row] + starts[row]
+    row = np.repeat(np.arange(starts.size), lengths)
+    pos = np.arange(total) + np.repeat(starts - off, lengths)
     return pos, row, off
 
 
@@ -585,30 +588,44 @@ def _fits(X, Y, gi, gk, samples: int = 0):
     With ``samples`` > 0, pieces longer than that are checked on ``samples`` evenly
     spread points only (a necessary condition, used to search; verified in full later).
     """
+    out = np.zeros(gi.size, bool)
     if gi.size == 0:
-        return np.zeros(0, bool)
+        return out
     md = _models(X, Y, gi, gk)
-    if samples and int((gk - gi).max()) >= samples:
-        t = np.linspace(0.0, 1.0, samples)
-        pos = gi[:, None] + np.rint(t[None, :] * (gk - gi)[:, None]).astype(np.int64)
-        sh = (slice(None), None)
+    ok_chord = md["chord"] > 0
+    for is_line in (True, False):
+        sel = np.nonzero((md["line"] == is_line) & ok_chord)[0]
+        if sel.size == 0:
+            continue
+        a, k = gi[sel], gk[sel]
+        if is_line:
+            p1, p2, o1, o2 = md["nx"][sel], md["ny"][sel], md["xi"][sel], md["yi"][sel]
+        else:
+            p1, p2, o1 = md["cx"][sel], md["cy"][sel], md["R"][sel]
+        if samples and int((k - a).max()) >= samples:
+            t = np.linspace(0.0, 1.0, samples)
+            pos = a[:, None] + np.rint(t[None, :] * (k - a)[:, None]).astype(np.int64)
+            xl, yl = X[pos], Y[pos]
+            if is_line:
+                dev = np.abs(p1[:, None] * (xl - o1[:, None]) + p2[:, None] * (yl - o2[:, None]))
+            else:
+                dev = np.abs(np.hypot(xl - p1[:, None], yl - p2[:, None]) - o1[:, None])
+            out[sel] = dev.max(axis=1) <= SIGMA
+            continue
+        lengths = k - a + 1
+        pos, _, off = _ragged(a, lengths)
         xl, yl = X[pos], Y[pos]
-        dev_line = np.abs(md["nx"][sh] * (xl - md["xi"][sh]) + md["ny"][sh] * (yl - md["yi"][sh]))
-        dev_arc = np.abs(np.hypot(xl - md["cx"][sh], yl - md["cy"][sh]) - md["R"][sh])
-        bad = np.where(md["line"][sh], dev_line, dev_arc).max(axis=1) > SIGMA
-        return ~bad & (md["chord"] > 0)
-    lengths = gk - gi + 1
-    pos, row, off = _ragged(gi, lengths)
-    xl, yl = X[pos], Y[pos]
-    lin = md["line"][row]
-    dev_line = np.abs(md["nx"][row] * (xl - md["xi"][row]) + md["ny"][row] * (yl - md["yi"][row]))
-    dev_arc = np.abs(np.hypot(xl - md["cx"][row], yl - md["cy"][row]) - md["R"][row])
-    dev = np.where(lin, dev_line, dev_arc)
-    bad = np.maximum.reduceat(dev, off) > SIGMA
-    return ~bad & (md["chord"] > 0)
+        if is_line:
+            dev = np.abs(np.repeat(p1, lengths) * (xl - np.repeat(o1, lengths))
+                         + np.repeat(p2, lengths) * (yl - np.repeat(o2, lengths)))
+        else:
+            dev = np.abs(np.hypot(xl - np.repeat(p1, lengths), yl - np.repeat(p2, lengths))
+                         - np.repeat(o1, lengths))
+        out[sel] = np.maximum.reduceat(dev, off) <= SIGMA
+    return out
 
 
-_SEARCH_SAMPLES = 33
+_SEARCH_SAMPLES = 17
 
 
 def _search_ends(X, Y, lo_i, lo, hi, e, samples):
@@ -673,6 +690,7 @@ class _RegionTester:
 
     _VAL_BITS = 31
     _VAL_SCALE = float(2 ** 20)
+    _BINS = 16
 
     def __init__(self, D: np.ndarray, X: np.ndarray, Y: np.ndarray, q: float, xy_size: float,
                  stats: SmoothContourStats):
@@ -688,6 +706,13 @@ class _RegionTester:
         span = float(D.max()) - dmin + self.shift + 1.0 if D.size else 1.0
         # values are packed as integers at a resolution of span / 2^31 or finer
         self.scale = min(self._VAL_SCALE, (2 ** self._VAL_BITS - 2) / span)
+        # global value bins for the pre-test (any monotone binning gives an upper bound of U)
+        flat = self.Dflat
+        stride = max(1, flat.size // 100_000)
+        sample = np.concatenate([flat[::stride], flat[::stride] + self.shift]) if flat.size else np.zeros(1)
+        edges = np.unique(np.quantile(sample, np.linspace(0.0, 1.0, self._BINS + 1)[1:-1]))
+        self.bin_plain = np.searchsorted(edges, flat, side="right").astype(np.uint8)
+        self.bin_shift = np.searchsorted(edges, flat + self.shift, side="right").astype(np.uint8)
 
     def _tick(self, name: str) -> None:
         t = _clock()
@@ -801,7 +826,7 @@ class _RegionTester:
                 rows.append(q_p[k_])
                 r1.append(side1[k_])
                 dist.append(dd[k_])
-                vals.append(self.Dflat[qy[k_] * self.Ww + qx[k_]])
+                vals.append(qy[k_] * self.Ww + qx[k_])
         self._tick('ev_regions')
         row = np.concatenate(rows)
         if row.size == 0:
@@ -810,12 +835,39 @@ class _RegionTester:
             return (np.zeros(P, bool), empty) if details else np.zeros(P, bool)
         r1 = np.concatenate(r1)
         dist = np.concatenate(dist)
-        vals = np.concatenate(vals) + np.where(r1, self.shift, 0.0)
-        self.stats.region_samples += int(vals.size)
+        pix = np.concatenate(vals)
+        self.stats.region_samples += int(pix.size)
         cls = np.searchsorted(np.asarray(_CLASS_EDGES), dist, side="left").astype(np.int64)
+        r2i = (~r1).astype(np.int64)
+        if not details:
+            # Pre-test: counting same-bin pairs as wins bounds U from above, so a piece whose
+            # bound is not meaningful is rejected without sorting its values.
+            nb = self._BINS
+            b = np.where(r1, self.bin_shift[pix], self.bin_plain[pix]).astype(np.int64)
+            hist = np.bincount(((row * 2 + r2i) * 4 + cls) * nb + b, minlength=P * 8 * nb)
+            hist = hist.reshape(P, 2, 4, nb).astype(np.float64)
+            u_up = np.einsum("pcb,pdb->pcd", hist[:, 1], np.cumsum(hist[:, 0], axis=-1))
+            maybe, _ = self._decide(u_up, hist[:, 0].sum(-1), hist[:, 1].sum(-1), L, False)
+            self._tick('ev_pretest')
+            self.stats.pieces_pretest_rejected += int(P - maybe.sum())
+            if not maybe.any():
+                return np.zeros(P, bool)
+            if not maybe.all():
+                sub = np.nonzero(maybe)[0]
+                newid = np.cumsum(maybe) - 1
+                k_ = maybe[row]
+                acc_sub = self._exact(newid[row[k_]], r2i[k_], cls[k_], pix[k_], sub.size, L[sub], line[sub], False)
+                out = np.zeros(P, bool)
+                out[sub] = acc_sub
+                return out
+        return self._exact(row, r2i, cls, pix, P, L, line, details)
+
+    def _exact(self, row, r2i, cls, pix, P, L, line, details):
+        """Mann–Whitney U of each piece from one packed-integer sort."""
+        vals = self.Dflat[pix] + np.where(r2i == 0, self.shift, 0.0)
         # pack (piece, value, region-2 flag, class) into one sortable integer
         qv = np.floor((vals - self.vmin) * self.scale).astype(np.int64)
-        key = (row << (self._VAL_BITS + 3)) | (qv << 3) | ((~r1).astype(np.int64) << 2) | cls
+        key = (row << (self._VAL_BITS + 3)) | (qv << 3) | (r2i << 2) | cls
         self._tick('ev_key')
         key.sort()
         self._tick('ev_sort')
@@ -853,9 +905,19 @@ class _RegionTester:
                 w = 0.5 * (w + lt)
             U[:, :, c] = np.bincount(bidx, weights=w, minlength=4 * P).reshape(P, 4)
         self._tick('ev_U')
+        accepted, detail = self._decide(U, n1, n2, L, details)
+        if details:
+            detail["L"] = L
+            detail["line"] = line
+            return accepted, detail
+        return accepted
+
+    def _decide(self, U, n1, n2, L, details):
+        """Accept flags from U[p, c2, c1] and the class counts n1[p, c], n2[p, c] (§2.11)."""
+        P = U.shape[0]
         accepted = np.zeros(P, bool)
         log_nt = _log10_nt(self.xy_size, L)
-        detail = {"U": [], "n1": [], "n2": [], "log_nfa": [], "L": L, "line": line}
+        detail = {"U": [], "n1": [], "n2": [], "log_nfa": []}
         for classes in _OPERATOR_CLASSES:
             cl = list(classes)
             N1 = n1[:, cl].sum(1)
@@ -872,8 +934,7 @@ class _RegionTester:
         if details:
             for k_ in ("U", "n1", "n2", "log_nfa"):
                 detail[k_] = np.stack(detail[k_], axis=1)
-            return accepted, detail
-        return accepted
+        return accepted, detail
 
 
 # --------------------------------------------------------------------------------------
