@@ -20,7 +20,11 @@ steeper coarse normals (a small height factor) the Sobel-vs-Bump part grows:
 with the factor clamped at 1 it was 4–7.5° while the derivative parity stayed ≤ 1.2°.
 
 The second test measures the fixed-point node path (what "apply to selected" gives
-UV-mapped objects) against the NumPy morph with the *exact* rasterised inverse.
+UV-mapped objects) against the NumPy morph with the *exact* rasterised inverse
+(16 iterations, α = 1, smooth grid: maps ≤ 1.3/255 mean, normals ≤ 0.4°). The
+third renders the preview grid itself (attributes → geometry-nodes displacement →
+Cycles rasterisation → grid-path group) against the NumPy program fed with
+``inverse_warp.rasterized_inverse`` (α = 0.7: ≤ 1.0/255 mean).
 """
 
 from __future__ import annotations
@@ -256,3 +260,80 @@ def test_fixed_point_node_path_vs_rasterised_numpy(empty_scene, pair):
     for k in ("albedo", "roughness", "metallic", "height"):
         assert e[k] <= 2.0, (k, e[k])
     assert e["normal"] <= 2.0
+
+
+def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair):
+    """The preview pipeline end to end: mesh attributes → geometry-nodes displacement →
+    rasterisation (Cycles render, orthographic, top view) → morph group on the grid path,
+    against the NumPy program with the exact rasterised inverse. Maps only: the normal
+    on the grid path is relative to the displaced surface."""
+    from matmorpher.node_groups import geometry
+    from matmorpher.node_groups.builder import set_modifier_input
+
+    a, b = pair
+    res, n, alpha = RES, 17, 0.7
+    target = smooth_grid(n)
+    cfg = programs.MorphConfig(mode="full", color_space="rgb")
+    images, luts, cfg = program_images(a, b, target, cfg)
+    group = morph_group.ensure_morph_group("MM grid parity", blender_images(images, luts), cfg, path="grid",
+                                           material_size=(RES, RES), uv_map="UVMap")
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=n - 1, y_subdivisions=n - 1, size=1.0)
+    ob = bpy.context.object
+    me = ob.data
+    assert len(me.vertices) == n * n
+    co = np.empty(n * n * 3, np.float32)
+    me.vertices.foreach_get("co", co)
+    rest = co.reshape(-1, 3)[:, :2] + 0.5
+    # each mesh vertex is a transport-grid vertex: target[l, k] with k = u·(N-1), l = v·(N-1)
+    k = np.rint(rest[:, 0] * (n - 1)).astype(int)
+    l_ = np.rint(rest[:, 1] * (n - 1)).astype(int)
+    for name, arr in ((geometry.REST_ATTRIBUTE, rest), (geometry.TARGET_ATTRIBUTE, target[l_, k])):
+        at = me.attributes.new(name, "FLOAT2", "POINT")
+        at.data.foreach_set("vector", arr.astype(np.float32).ravel())
+    mod = geometry.add_displace_modifier(ob)
+    set_modifier_input(mod, "Alpha", alpha)
+    mat = bpy.data.materials.new("mm grid parity")
+    me.materials.append(mat)
+    nt = mat.node_tree
+    nt.nodes.clear()
+    gnode = nt.nodes.new("ShaderNodeGroup")
+    gnode.node_tree = group
+    emit = nt.nodes.new("ShaderNodeEmission")
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(emit.outputs[0], out.inputs["Surface"])
+    bpy.ops.object.camera_add(location=(0.0, 0.0, 2.0))
+    cam = bpy.context.object
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 1.0
+    sc = bpy.context.scene
+    sc.camera = cam
+    sc.render.engine = "CYCLES"
+    sc.cycles.device = "CPU"
+    sc.cycles.samples = 16
+    sc.cycles.pixel_filter_type = "BOX"
+    sc.cycles.filter_width = 1.0
+    sc.render.resolution_x = sc.render.resolution_y = res
+    sc.render.resolution_percentage = 100
+    sc.view_settings.view_transform = "Raw"
+    sc.render.image_settings.file_format = "OPEN_EXR"
+    ops = NumpyOps(images, luts, material_shape=(RES, RES))
+    p1 = inverse_warp.rasterized_inverse(target, alpha, (res, res), wrap=False)
+    ref = evaluate(lambda o, p1, a: programs.morph_grid(o, p1, a, cfg), ops, {"p1": p1, "a": alpha}, (res, res),
+                   wrap=False)
+    import tempfile
+    errs = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for key, output in (("albedo", "Albedo"), ("roughness", "Roughness"), ("height", "Height")):
+            nt.links.new(gnode.outputs[output], emit.inputs["Color"])
+            sc.render.filepath = f"{tmp}/{key}.exr"
+            bpy.ops.render.render(write_still=True)
+            img = bpy.data.images.load(sc.render.filepath)
+            got = image_pixels(img)[..., :3]
+            bpy.data.images.remove(img)
+            r = ref[key] if ref[key].ndim == 3 else ref[key][..., None]
+            # the grid border: half a texel of the sliding boundary
+            errs[key] = float(np.mean(np.abs(got - r)[1:-1, 1:-1]) * 255)
+    print("\npreview grid path (Cycles render of the displaced grid) vs rasterised NumPy, alpha=0.7 (x255):",
+          ", ".join(f"{k} {v:.3f}" for k, v in errs.items()))
+    for key, e in errs.items():
+        assert e <= 2.0, (key, e)
