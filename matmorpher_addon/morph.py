@@ -60,7 +60,7 @@ class MorphSettings:
     """The materials tile: Repeat sampling, wrap-around Sobel, the grid's shifted copies."""
     fixed_point_iterations: int = 16
     tile_rows: int | None = None
-    """Rows per tile of the NumPy evaluation (None: ~32K texels a tile); no effect on results."""
+    """Rows per tile of the NumPy evaluation (None: max(32, 65536 // W)); no effect on results."""
     threads: int | None = None
     """Worker threads of the NumPy evaluation (None: min(2, CPUs) or $MATMORPHER_THREADS);
     no effect on results."""

@@ -144,6 +144,24 @@ class NumpyOps:
         self.full_height = self.material_shape[0]
         """Rows of the whole output image (set by :func:`evaluate`)."""
 
+    def __init_subclass__(cls, **kw):
+        """Subclasses that override ``height_normal`` may still return the interleaved
+        (h, w, 3) layout of the first version of this backend; it is converted to planar."""
+        super().__init_subclass__(**kw)
+        hn = cls.__dict__.get("height_normal")
+        if hn is None:
+            return
+
+        def height_normal(self, height, factor, wrap=True, _hn=hn):
+            v = _hn(self, height, factor, wrap)
+            if (isinstance(v, np.ndarray) and v.ndim == 3 and v.shape[-1] == 3
+                    and v.shape[:2] == np.shape(height) and v.shape[0] != 3):
+                v = np.ascontiguousarray(np.moveaxis(v, -1, 0), dtype=F32)
+            return v
+
+        height_normal.__doc__ = hn.__doc__
+        cls.height_normal = height_normal
+
     # ------------------------------------------------------------ evaluation state
     def fork(self) -> "NumpyOps":
         """A copy sharing the images and tables, with its own per-tile cache (one per thread)."""
@@ -479,8 +497,9 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
         if t.ndim == 3:
             return as_vector(t)  # (h, w, C) -> planar (3, h, w)
         return t.astype(F32, copy=False)
-    # ~32K texels per tile keeps a tile's temporaries in the L2 cache (measured best)
-    tile_rows = max(4, 32768 // max(W, 1)) if tile_rows is None else max(1, int(tile_rows))
+    # ~32–64K texels a tile keeps its temporaries in cache; ≥ 32 rows keeps the two halo
+    # rows (recomputed by both neighbours) under 6% of the work
+    tile_rows = max(32, 65536 // max(W, 1)) if tile_rows is None else max(1, int(tile_rows))
     starts = list(range(0, H, tile_rows))
 
     def run_tile(r0: int, worker: NumpyOps) -> tuple[int, int, dict]:
