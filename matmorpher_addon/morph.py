@@ -17,6 +17,7 @@ reorientation).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 import warnings
@@ -335,8 +336,8 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     displacement image (modes other than ``linear``), ``alpha_map`` the ``alpha``
     image (its value in all three channels).
     """
-    config = programs.MorphConfig(**{**config.__dict__, "height_factor_a": pre_a.height_factor.factor,
-                                     "height_factor_b": pre_b.height_factor.factor})
+    config = dataclasses.replace(config, height_factor_a=pre_a.height_factor.factor,
+                                 height_factor_b=pre_b.height_factor.factor)
     images = {**pre_a.images("A", config), **pre_b.images("B", config)}
     luts = {**pre_a.luts("A", config), **pre_b.luts("B", config)}
     if config.mode == "full":

@@ -248,3 +248,29 @@ def test_fixed_point_program_error_against_rasterised_inverse(real_pair):
         d -= np.round(d)  # periodic
         err = np.abs(d) * np.array([W, H])
         assert err.mean() < 0.1 and err.max() < 0.5, (alpha, err.mean(), err.max())
+
+
+def test_morph_frame_reports_progress_and_cancels():
+    from matmorpher.matmorpher_addon.errors import Cancelled
+
+    a = synthetic_material(64, 64, 1, "a")
+    b = synthetic_material(64, 64, 2, "b")
+    seen = []
+    morph.morph_frame(a, b, smooth_grid(9, 0.02), 0.5, morph.MorphSettings(tile_rows=8),
+                      progress=lambda f, m: seen.append(f))
+    assert seen and seen[-1] == pytest.approx(1.0) and all(0 <= f <= 1 for f in seen)
+    with pytest.raises(Cancelled):
+        morph.morph_frame(a, b, smooth_grid(9, 0.02), 0.5, morph.MorphSettings(tile_rows=8),
+                          progress=lambda f, m: f < 0.5)
+
+
+def test_threads_and_tiles_do_not_change_results():
+    a = synthetic_material(48, 40, 1, "a")
+    b = synthetic_material(48, 40, 2, "b")
+    pa, pb = morph.precompute(a), morph.precompute(b)
+    ref = morph.morph_frame(a, b, smooth_grid(9, 0.03), 0.4, morph.MorphSettings(threads=1, tile_rows=48), pa, pb)
+    for threads, rows in ((2, 5), (3, 7), (1, 1)):
+        m = morph.morph_frame(a, b, smooth_grid(9, 0.03), 0.4, morph.MorphSettings(threads=threads, tile_rows=rows),
+                              pa, pb)
+        for k in ("albedo", "normal", "roughness", "metallic", "height"):
+            np.testing.assert_allclose(getattr(m, k), getattr(ref, k), atol=2e-5, err_msg=k)
