@@ -460,7 +460,8 @@ def test_error_reports(shared_set, tmp_path):
             bpy.ops.matmorpher.compute_transport()
     finally:
         jobs.set_progress_hook(None)
-    assert any(f >= 0.5 for f in seen) and any(0.35 < f < 0.5 for f in seen) or seen, seen
+    # the solve (0.35 -> 1 of the job) had started and was stopped midway, at the hook's first False
+    assert any(0.35 < f < 0.5 for f in seen) and max(seen) < 0.75, seen
     np.testing.assert_array_equal(sources.stored_transport(scene), grid)
     assert (s.report_points_a, s.report_time, s.report_status) == report
     # a cancelled bake leaves no file behind
