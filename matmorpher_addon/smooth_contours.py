@@ -21,18 +21,27 @@ numbers below refer to it):
 
 The only parameter is ``Q``, the quantisation step of the pixel values.
 
-Implementation notes (vectorisation; see ``SmoothContourStats`` for diagnostics):
+Implementation notes (pure NumPy/SciPy; see ``SmoothContourStats`` for diagnostics):
 
-- The greedy chaining pass is simulated in Python only for the links that compete
-  for a source or a destination; uncontested links are final and set at once.
-- Fitted pieces are found per start index ``i`` by galloping + bisection on the
-  piece end ``k`` (all start indices at once), assuming that if ``(i, k)`` fits a line
-  or an arc then so does ``(i, k')`` for ``i + L_min ≤ k' < k``. The reference scans
-  every ``k`` from the chain end down; the two agree except where a longer piece fits
-  after a shorter one failed, which is rare and only changes where a piece starts.
-- The per-chain walk over ``(i, k)`` (skip rules, covered/validated flags) is scalar
-  Python; the Mann–Whitney tests it asks for are evaluated in batches (all chains
-  at once, plus speculative next pieces) with one packed integer sort per batch.
+- Greedy chaining: a link that shares neither its source nor its destination with
+  another proposed link is final and set at once. The contested ones form small
+  independent clusters; the r-th step of every cluster runs in vectorised round r,
+  which is the reference's sequential order restricted to each cluster (clusters
+  longer than 512 steps fall back to a scalar loop).
+- Fitted pieces: for every start index ``i`` at once, the largest end ``k`` whose
+  piece fits is found by galloping + bisection (long pieces checked on 17 evenly
+  spread points while searching, the result verified on all of them), assuming
+  that if ``(i, k)`` fits a line or an arc then so does every ``(i, k')`` with
+  ``i + L_min ≤ k' < k``. The reference scans every ``k`` from the chain end down;
+  the two differ only where a longer piece fits after a shorter one failed, which
+  is rare and only moves where a piece ends.
+- The per-chain walk over ``(i, k)`` (skip rules, covered/validated flags, §2.8) is
+  scalar Python on byte arrays; the pieces it asks for are evaluated in batches
+  across all chains. Lateral regions are rasterised row by row (exact intervals
+  of the strip or annulus, then the exact tests per pixel). A binned upper bound
+  of U (16 global value bins, same-bin pairs counted as wins) rejects most pieces
+  without sorting; the rest get the exact U from one sort of packed integer keys
+  (piece, value at 2⁻²⁰ resolution, region, lateral class), ties counted ½.
 
 References
 ----------
@@ -68,11 +77,12 @@ NT_CURV = 4.6232  # (4 + π²)/3, the reference's literal
 LOG10_NFA_UNDERFLOW = -307.0
 _WINITZKI_A = 8.0 * (math.pi - 3.0) / (3.0 * math.pi * (4.0 - math.pi))
 WRAP_MARGIN = 32
+"""Pixels of periodic padding on each side when ``wrap=True``."""
 _SPEC_DEPTH = 0
-"""Speculative pieces added per blocked chain and batch (0: none; measured: speculation costs more than it saves)."""
+"""Speculative pieces per blocked chain and batch while many chains are blocked (measured: costs more than it
+saves); with 16 or fewer chains left, 16 are guessed, since the fixed cost of a batch then dominates."""
 _clock = time.process_time
 """Clock of the per-stage diagnostics (CPU time, meaningful on a shared machine); ``time_s`` is wall-clock."""
-"""Pixels of periodic padding on each side when ``wrap=True``."""
 
 # lateral-distance classes: 0: (0, 1/2], 1: (1/2, √2], 2: (√2, 2], 3: (2, 2√2]
 _CLASS_EDGES = (0.5, SQRT2, 2.0)
@@ -941,7 +951,8 @@ class _RegionTester:
 # the per-chain walk of §2.8
 
 
-def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, validated: bytearray, l_min: int):
+def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, validated: bytearray, l_min: int,
+          ones: bytes):
     """Generator over the pieces (global indices) one chain tests, in the order of §2.8; receives verdicts.
 
     ``K[g]`` is the largest end whose piece from ``g`` fits (−1: none); every end from
@@ -964,16 +975,14 @@ def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, valid
                 k -= 1
                 continue
             if k - 2 > g + 3:
-                covered[g + 3:k - 2] = _ONES[:k - 5 - g]
+                covered[g + 3:k - 2] = ones[:k - 5 - g]
             ok = yield (g, k)
             if ok:
-                covered[g:k + 1] = _ONES[:k + 1 - g]
-                validated[g:k + 1] = _ONES[:k + 1 - g]
+                covered[g:k + 1] = ones[:k + 1 - g]
+                validated[g:k + 1] = ones[:k + 1 - g]
                 break
             k -= 1
 
-
-_ONES = b"\x01" * 65536
 
 
 # --------------------------------------------------------------------------------------
@@ -1007,9 +1016,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     tester = _RegionTester(D, X, Y, q, xy_size, stats)
     covered = bytearray(X.size)
     validated = bytearray(X.size)
-    global _ONES
-    if len(_ONES) < X.size + 1:
-        _ONES = b"\x01" * (X.size + 1)
+    ones = b"\x01" * (X.size + 1)
     Kl = K.tolist()
     cache: dict[tuple[int, int], bool] = {}
     blocked: dict[int, tuple[int, int]] = {}
@@ -1019,7 +1026,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     for c in np.nonzero(has_piece)[0].tolist():
         st, n = int(starts[c]), int(sizes[c])
         same = bool(X[st] == X[st + n - 1] and Y[st] == Y[st + n - 1])
-        g = _walk(st, n, Kl, same, covered, validated, l_min)
+        g = _walk(st, n, Kl, same, covered, validated, l_min, ones)
         try:
             blocked[c] = next(g)
             gens[c] = g
@@ -1034,6 +1041,8 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         for c, (a, b) in blocked.items():
             if (a, b) not in cache:
                 need.append((a, b))
+                if not spec_depth:
+                    continue
                 # speculation: the next pieces on the reject path, and on the accept path
                 end = int(starts[c] + sizes[c] - 1)
                 for d in range(1, spec_depth + 1):
@@ -1067,16 +1076,16 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
                 del gens[c]
     t4 = _clock()
 
-    curves = []
+    # §2.12: maximal runs of validated points, never across chains
     val = np.frombuffer(bytes(validated), np.uint8).astype(bool)
-    for c in range(sizes.size):
-        st, n = int(starts[c]), int(sizes[c])
-        v = val[st:st + n]
-        if not v.any():
-            continue
-        edges = np.diff(np.concatenate([[0], v.astype(np.int8), [0]]))
-        for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
-            curves.append(np.stack([X[st + a:st + b], Y[st + a:st + b]], axis=1))
+    first = np.zeros(X.size, bool)
+    first[starts] = True
+    last = np.zeros(X.size, bool)
+    last[starts + sizes - 1] = True
+    run_a = np.nonzero(val & (first | ~np.roll(val, 1)))[0]
+    run_b = np.nonzero(val & (last | ~np.roll(val, -1)))[0] + 1
+    xy = np.stack([X, Y], axis=1)
+    curves = [xy[a:b].copy() for a, b in zip(run_a.tolist(), run_b.tolist())]
     stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "fits": t3 - t2, "validation": t4 - t3})
     return curves
 
