@@ -185,7 +185,7 @@ def pair(materials_root):
     return load_pair(materials_root / PAIR[0], materials_root / PAIR[1], resolution=RES)
 
 
-def run_both(a, b, target, config, alphas, alpha_map=None):
+def run_both(a, b, target, config, alphas, alpha_map=None, derivative=True):
     """Bake every output at each α; NumPy references: Sobel backend and derivative backend.
 
     Maps are compared at the materials' resolution (16 samples per texel average the
@@ -210,9 +210,10 @@ def run_both(a, b, target, config, alphas, alpha_map=None):
         baked = {k: baker.bake(out, alpha, RES, 16) for k, out in OUTPUTS.items()}
         e = errors(baked, ref)
         e["normal_vs_sobel"] = e.pop("normal")
-        ref2 = reference_derivative(program, images, luts, alpha, 2 * RES, RES)
-        n2 = baker.bake("Normal Color", alpha, 2 * RES, 4)
-        e["normal"] = errors({"normal": n2}, ref2)["normal"]
+        if derivative:
+            ref2 = reference_derivative(program, images, luts, alpha, 2 * RES, RES)
+            n2 = baker.bake("Normal Color", alpha, 2 * RES, 4)
+            e["normal"] = errors({"normal": n2}, ref2)["normal"]
         results[alpha] = (e, baked, ref)
     return results, images, luts, config
 
@@ -247,7 +248,7 @@ def test_fixed_point_node_path_vs_rasterised_numpy(empty_scene, pair):
     target = smooth_grid()
     cfg = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=16)
     alpha = 1.0  # the largest displacement
-    res, images, luts, cfg = run_both(a, b, target, cfg, (alpha,))
+    res, images, luts, cfg = run_both(a, b, target, cfg, (alpha,), derivative=False)
     _, baked, _ = res[alpha]
     p1 = inverse_warp.rasterized_inverse(target, alpha, (RES, RES), wrap=True)
     p2 = inverse_warp.evaluate_grid(target, p1)
