@@ -34,7 +34,6 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..shaders.ops import LUT_SIZE
 from . import normal_details
 
 log = logging.getLogger(__name__)

@@ -53,9 +53,9 @@ def pair(size: int):
                  for k in ("albedo", "normal", "roughness", "metallic", "height")}
             out.append(Material(**t, info=MaterialInfo(name=n)))
         return out, "+".join(names)
-    from matmorpher.matmorpher_addon import procedural  # noqa: F401  (demo materials, if present)
+    from matmorpher.matmorpher_addon import procedural
 
-    raise SystemExit("shared material sets not found: set MATMORPHER_MATERIALS")
+    return list(procedural.demo_pair(size)), "procedural demo pair"
 
 
 def main(argv=None) -> int:
