@@ -158,8 +158,12 @@ def _tables(counts: np.ndarray, lut_size: int) -> tuple[np.ndarray, np.ndarray, 
     return g_bins, lut, int(occ.size)
 
 
-def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE):
-    """(H, W, C) or (H, W) float32 -> gaussianised (same shape), LUTs (lut_size, C), occupied bins."""
+def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np.ndarray | None = None):
+    """(H, W, C) or (H, W) float32 -> gaussianised (same shape), LUTs (lut_size, C), occupied bins.
+
+    ``out`` (same shape, may be a strided view such as a channel slice of a packed
+    array) receives the result in place.
+    """
     data = np.ascontiguousarray(data, F32)
     channels = 1 if data.ndim == 2 else data.shape[2]
     flat = data.ravel()
@@ -170,17 +174,20 @@ def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE):
     for c in range(channels):
         g_all[c * BINS:(c + 1) * BINS], luts[:, c], o = _tables(hists[c], lut_size)
         occupied.append(o)
-    out = np.empty(flat.size, F32)
+    if out is None:
+        out = np.empty(data.shape, F32)
+    dst = out.reshape(-1, channels)  # a view (no copy) for contiguous pixels, any channel stride
     n = flat.size
+    step = (_STEP // channels) * channels
 
     def lookup(s: int) -> None:
-        e = min(n, s + _STEP)
-        np.take(g_all, idx[s:e].astype(np.intp), out=out[s:e])
+        e = min(n, s + step)
+        dst[s // channels:e // channels] = np.take(g_all, idx[s:e].astype(np.intp)).reshape(-1, channels)
 
     from .parallel import map_bands
 
-    map_bands(lookup, range(0, n, _STEP))
-    return out.reshape(data.shape), luts, occupied
+    map_bands(lookup, range(0, n, step))
+    return out, luts, occupied
 
 
 def gaussianise_channel(channel: np.ndarray, lut_size: int = LUT_SIZE) -> ChannelGaussianisation:
@@ -206,19 +213,27 @@ class Gaussianisation:
     time_s: float
 
 
-def gaussianise(albedo: np.ndarray, color_space: str = "rgb") -> Gaussianisation:
-    """Gaussianise an (H, W, 3) albedo per channel (RGB) or its luma only (YCbCr)."""
+def gaussianise(albedo: np.ndarray, color_space: str = "rgb", *, out: np.ndarray | None = None) -> Gaussianisation:
+    """Gaussianise an (H, W, 3) albedo per channel (RGB) or its luma only (YCbCr).
+
+    ``out``: an (H, W, 3) float32 array or view (e.g. channels of a packed image) to
+    write the gaussianised image into; ``result.gauss`` is then ``out``.
+    """
     t0 = time.perf_counter()
     albedo = np.asarray(albedo, F32)
     if albedo.ndim != 3 or albedo.shape[2] != 3:
         raise ValueError(f"albedo must be (H, W, 3), not {albedo.shape}")
     H, W, _ = albedo.shape
+    if out is not None and (out.shape != albedo.shape or out.dtype != F32):
+        raise ValueError(f"out must be a float32 array of shape {albedo.shape}")
     if color_space == "rgb":
-        gauss, lut, _ = _gaussianise_interleaved(albedo)
+        gauss, lut, _ = _gaussianise_interleaved(albedo, out=out)
     elif color_space == "ycbcr":
         ycc = rgb_to_ycbcr(albedo)
         r = gaussianise_channel(ycc[..., 0])
-        gauss = ycc
+        gauss = ycc if out is None else out
+        if out is not None:
+            gauss[..., 1:] = ycc[..., 1:]
         gauss[..., 0] = r.gauss
         lut = np.empty((LUT_SIZE, 3), F32)
         lut[:, 0] = r.lut

@@ -129,14 +129,12 @@ class MaterialPrecomputation:
                 raise MatMorpherError(f"precomputation of {self.name!r} has no {color_space} albedo; "
                                       f"recompute it with color_spaces including {color_space!r}")
             t0 = time.perf_counter()
-            g = histogram_blend.gaussianise(self._material.albedo, color_space)
-            self.gaussianisation[color_space] = g
-            self.time_s[f"gaussianise_{color_space}"] = g.time_s
             src = self._full_any()
             bank = np.empty(src.shape, F32)
             bank[..., :6] = src[..., :6]
-            bank[..., 6:9] = g.gauss
-            g.gauss = bank[..., 6:9]
+            g = histogram_blend.gaussianise(self._material.albedo, color_space, out=bank[..., 6:9])
+            self.gaussianisation[color_space] = g
+            self.time_s[f"gaussianise_{color_space}"] = g.time_s
             self.banks[key] = bank
             self.time_s["pack"] = self.time_s.get("pack", 0.0) + time.perf_counter() - t0 - g.time_s
         return self.banks[key]
@@ -195,14 +193,11 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = ("rgb",), wrap: b
     bank[..., 0] = m.roughness
     bank[..., 1] = m.metallic
     bank[..., 2] = m.height
-    det = normal_details.compute_details(m.height, m.normal, wrap=wrap)
-    bank[..., 3:6] = det.detail
+    det = normal_details.compute_details(m.height, m.normal, wrap=wrap, out=bank[..., 3:6])
     times["details"] = det.time_s
     step(0.5, "gaussianising the albedo")
     first = color_spaces[0]
-    g = histogram_blend.gaussianise(m.albedo, first)
-    bank[..., 6:9] = g.gauss
-    g.gauss = bank[..., 6:9]
+    g = histogram_blend.gaussianise(m.albedo, first, out=bank[..., 6:9])
     times[f"gaussianise_{first}"] = g.time_s
     pre = MaterialPrecomputation(name=m.info.name, shape=(H, W), wrap=wrap, height_factor=det.factor,
                                  gaussianisation={first: g}, banks={f"full_{first}": bank}, time_s=times,

@@ -293,13 +293,20 @@ def morph_texel(ops: Ops, p1, p2, alpha, config: MorphConfig) -> MorphOutputs:
     return MorphOutputs(albedo=albedo, normal=normal, roughness=roughness, metallic=metallic, height=height)
 
 
-def morph_grid(ops: Ops, p1, alpha, config: MorphConfig) -> MorphOutputs:
-    """Preview-grid path: p1 = f_S⁻¹(q) given; α = α_S(p1); p2 = f(p1) from ``warp``.
+def morph_grid(ops: Ops, p1, alpha, config: MorphConfig, p2=None) -> MorphOutputs:
+    """Preview-grid path: p1 = f_S⁻¹(q) given; α = α_S(p1); p2 = f(p1).
 
-    In ``linear`` mode p1 must be q itself (no warp; the ``warp`` image is not read).
+    ``p2`` may be given too — the rasterised *target*-position attribute of the
+    displaced grid, which is f on the same triangles as p1 and so makes α = 1 return
+    B exactly (the NumPy bake does the same); otherwise p2 comes from the ``warp``
+    displacement image (bilinear f: within ~0.1 texel of the triangles on a coarse
+    grid). In ``linear`` mode p1 must be q itself (no warp; ``warp`` is not read).
     """
     a = alpha_at(ops, p1, alpha, config)
-    p2 = p1 if config.mode == "linear" else warp_forward(ops, p1)
+    if config.mode == "linear":
+        p2 = p1
+    elif p2 is None:
+        p2 = warp_forward(ops, p1)
     return morph_texel(ops, p1, p2, a, config)
 
 

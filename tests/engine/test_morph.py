@@ -57,12 +57,10 @@ def mean_errors(m, ref):
     return errs
 
 
-@pytest.mark.parametrize("mode", ["full", "warp", "linear"])
-@pytest.mark.parametrize("inverse", ["raster", "fixed_point"])
+@pytest.mark.parametrize("mode, inverse", [("full", "raster"), ("warp", "raster"), ("linear", "raster"),
+                                           ("full", "fixed_point"), ("warp", "fixed_point")])
 def test_endpoints_return_the_inputs(real_pair, mode, inverse):
     a, b, pa, pb = real_pair
-    if mode == "linear" and inverse == "fixed_point":
-        pytest.skip("linear mode does not warp")
     s = morph.MorphSettings(mode=mode, inverse=inverse)
     for alpha, ref in ((0.0, a), (1.0, b)):
         m = morph.morph_frame(a, b, smooth_grid(), alpha, s, pa, pb)
