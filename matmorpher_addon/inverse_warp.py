@@ -22,9 +22,9 @@ texel exactly once, shared edges and vertices included. For tileable materials
 (``wrap=True``) texels outside the displaced image of the unit square are covered
 by the copies of the grid shifted by ±1 in u and v (rest positions stay in
 [0, 1]); a grid whose opposite borders match to 0.01 texel is welded so the seams
-also tile exactly. Texels still uncovered (a non-periodic grid's slivers, or
-``wrap=False`` when the border moved inwards) get the fixed-point inverse,
-clamped to [0, 1] without wrap. A folded displaced grid (a triangle of negative
+also tile exactly. Texels still uncovered (the slivers a grid with sliding edges
+leaves at the border, or a band when the border moved inwards with ``wrap=False``)
+take the value of the nearest covered texel (clamping to the grid's border). A folded displaced grid (a triangle of negative
 area) has no inverse: :class:`MatMorpherError`.
 
 Cost: O(triangles + texels), vectorised NumPy over spans; a 128^2 grid to
@@ -48,9 +48,13 @@ and the triangulated f the rasteriser inverts, about 0.02 texel at 4K):
 0.90    0.055             0.31        4.8        106 (no convergence in places)
 ======  ================  ==========  =========  ===========
 
-So for the smooth grids the transport solver returns (|∇d| up to about 0.5) the
-fixed point is within half a texel at 4K, invisible; near |∇d| = 1 it oscillates
-and the rasterised inverse is the one to bake with.
+Grids the transport solver returns on real pairs are rougher: on the shared sets
+at 512 px (``transport_between`` defaults, N = 128) |∇d| has a median of 0.6 but a
+99th percentile of 1.7 (wood_floor_040 -> paving_stones_130) to 2.5
+(facade_005 -> mossy_bricks_075b), and the demo pair 1.3 (max 3.8). There, at α = 1,
+the fixed point is off by 9 / 32 / 60 texels on average at 4K (p99 77 / 200 / 258):
+the iteration does not converge where the grid compresses. Bake with the
+rasterised inverse; the fixed point is only for surfaces that have no grid.
 """
 
 from __future__ import annotations
@@ -481,14 +485,16 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     if ncov < h * w:
         gaps = np.nonzero(~raster.covered)[0]
         result.filled = len(gaps)
-        rows, cols = np.divmod(gaps, w)
-        q = np.stack([(cols + 0.5) / w, 1.0 - (rows + 0.5) / h], axis=-1)
-        pg = _fixed_point(t, alpha_c, q, 16, wrap)
-        p1[gaps] = pg
-        if forward:
-            p2[gaps] = evaluate_grid(t, pg)
+        left = _fill_nearest(raster.outs, raster.covered, h, w, wrap)
+        if len(left):  # nothing covered within reach: the fixed point, clamped or wrapped
+            rows, cols = np.divmod(left, w)
+            q = np.stack([(cols + 0.5) / w, 1.0 - (rows + 0.5) / h], axis=-1)
+            pg = _fixed_point(t, alpha_c, q, 16, wrap)
+            p1[left] = pg
+            if forward:
+                p2[left] = evaluate_grid(t, pg)
         msg = (f"inverse warp: {len(gaps)} texels ({100.0 * len(gaps) / (h * w):.2f}%) outside the displaced "
-               "grid" + (" and its tiled copies" if wrap else "") + " use the fixed-point inverse")
+               "grid" + (" and its tiled copies" if wrap else "") + " take the nearest covered texel's value")
         log.info(msg)
         if len(gaps) > 0.01 * h * w:
             result.warnings.append(msg)
@@ -499,6 +505,36 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
         result.p2 = p2.reshape(h, w, 2)
     result.time_s = time.perf_counter() - t0
     return result
+
+
+def _fill_nearest(outs, covered, h: int, w: int, wrap: bool, max_steps: int = 256) -> np.ndarray:
+    """Give uncovered texels the attributes of a covered 4-neighbour, ring by ring (the
+    border slivers a grid with sliding edges leaves are a few texels wide). Returns the
+    texels still uncovered after ``max_steps`` rings."""
+    gaps = np.nonzero(~covered)[0]
+    for _ in range(max_steps):
+        if len(gaps) == 0:
+            break
+        r, c = np.divmod(gaps, w)
+        done = np.zeros(len(gaps), bool)
+        for dr, dc in ((0, -1), (0, 1), (-1, 0), (1, 0)):
+            rr, cc = r + dr, c + dc
+            if wrap:
+                rr %= h
+                cc %= w
+                ok = np.ones(len(gaps), bool)
+            else:
+                ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            nb = np.where(ok, np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1), 0)
+            take = ok & ~done & covered[nb]
+            for o in outs:
+                o[gaps[take]] = o[nb[take]]
+            done |= take
+        if not done.any():
+            break
+        covered[gaps[done]] = True
+        gaps = gaps[~done]
+    return gaps
 
 
 def rasterized_inverse(target, alpha, shape, *, wrap: bool = True) -> np.ndarray:

@@ -124,9 +124,10 @@ def test_without_wrap_border_is_clamped():
     assert res.filled > 0 and res.overlaps == 0
     p1 = res.p1
     assert p1.min() >= 0.0 and p1.max() <= 1.0
-    # Left band (u < 0.1 in the output) maps to u = 0 of A.
-    assert np.allclose(p1[:, :5, 0], 0.0, atol=1e-6)
-    assert np.allclose(p1[:, -5:, 0], 1.0, atol=1e-6)
+    # The band outside (u < 0.1 of the output) is clamped: it repeats the first covered column,
+    # which shows A's border (u within a texel of 0 of the shrunk grid: 1/(0.8 * 64)).
+    assert np.array_equal(p1[:, :5], np.repeat(p1[:, 6:7], 5, axis=1))
+    assert p1[:, :5, 0].max() < 1.5 / (0.8 * w) and p1[:, -5:, 0].min() > 1 - 1.5 / (0.8 * w)
 
 
 def test_alpha_map_moves_only_where_it_is_one():
