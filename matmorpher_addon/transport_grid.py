@@ -45,17 +45,32 @@ Weightings (:attr:`TransportSettings.weighting`):
     advects before the last iteration). It folds on real pairs: near matched
     points :math:`r^2 \approx 5\cdot10^5` swamps :math:`\lambda`.
 ``"normalized"`` (default)
-    Per point, the L^s weights are normalised over its k neighbours, so each
-    point pulls with a bounded weight towards the L^s-weighted mean of its
-    neighbours, scaled by a per-point confidence :math:`c_i\in(0,1]` that keeps
-    the L^s robustness to outliers (:math:`c_i = (\max(\varepsilon, d_{i1})/\sigma)^{s-2}`
-    clipped to 1, :math:`d_{i1}` the nearest distance) times a global data
-    strength :attr:`TransportSettings.data_weight`. Wherever a solve leaves a
-    folded cell, the local Laplacian weights :math:`a_{kl}` of that neighbourhood
-    are raised and the iteration is solved again (at most
-    :attr:`TransportSettings.fold_repair_rounds` times), so the regulariser is
-    only stiffened where it must be. Any fold left after that is reported in the
-    result (``folds``, ``min_jacobian``) and warned about, never passed on silently.
+    Fold-free by construction, and registering better than the authors' weights:
+
+    1. *Normalised per-point weights.* Per point, the L^s weights
+       :math:`e^{-d^2/\kappa}\max(\varepsilon,d)^{s-2}` are normalised over its k
+       neighbours, so each point pulls towards the L^s-weighted mean of its
+       neighbours with weight :math:`\beta\, c_i`: :math:`\beta` =
+       :attr:`TransportSettings.data_weight` and a confidence
+       :math:`c_i = \min(1, (\max(\varepsilon,d_{i1})/\sigma)^{s-2})\,e^{-d_{i1}^2/\kappa}`
+       from the nearest distance :math:`d_{i1}` that keeps the L^s robustness to
+       outliers without the :math:`5\cdot10^5` dynamic range of the authors' factor.
+    2. *Reverse correspondences.* Every :math:`q_j` also pulls the moved point
+       nearest to it (weight :attr:`TransportSettings.reverse_weight`, same
+       normalised form), so structures of B that no point of A chose are covered
+       instead of the points of A collapsing onto a few targets.
+    3. *Fold-free projection between iterations.* The advected grid
+       :math:`f_{t-1} + \delta(\hat f_t - f_{t-1})` is projected: every cell that
+       would fold gets the largest fraction of its step that keeps its four corner
+       Jacobians above :attr:`TransportSettings.fold_margin` (the smallest root of
+       one quadratic per corner), each vertex takes the smallest fraction of its
+       cells, until no cell folds. Starting from the identity, every iterate — and
+       so the result — is fold-free; cells far from conflicts keep their full step.
+
+    Optionally (``repair_rounds > 0``) the last iteration is first re-solved with
+    λ raised around would-be folds (SPEC's "raise λ and re-solve", locally). Any
+    fold left is reported in the result (``folds``, ``min_jacobian``) and warned
+    about, never passed on silently.
 
 The linear systems are solved by conjugate gradients preconditioned with a
 Galerkin multigrid V-cycle (Chebyshev–Jacobi smoothing, dense Cholesky on the
@@ -127,23 +142,22 @@ class TransportSettings:
     """"a2b", "b2a" (solved B→A, returned inverted as A→B) or "auto" (lower deformation energy)."""
     weighting: str = "normalized"
     """"normalized" (fold-free, the default) or "authors" (faithful reproduction, folds)."""
-    data_weight: float = 200.0
+    data_weight: float = 1000.0
     """global strength of the normalised fit term (per point, relative to λ); "normalized" only."""
     confidence_scale: float = 0.01
     """σ of the per-point confidence (UV units): points nearer than σ to Q get full weight."""
     reverse_weight: float = 1.0
     """weight of the reverse correspondences (each q_j pulls its nearest moved point); "normalized" only."""
-    repair_rounds: int = 4
-    """re-solves per iteration that stiffen the regulariser around folded cells."""
+    fold_margin: float = 0.002
+    """smallest corner Jacobian (identity = 1) a cell may keep; "normalized" only."""
+    repair_rounds: int = 0
+    """extra re-solves of the last iteration that raise λ around cells that would fold (0: projection only)."""
     repair_radius: int = 2
     """dilation (in cells) of a folded neighbourhood whose Laplacian weight is raised."""
-    repair_each_iteration: bool = False
-    """stiffen and re-solve in every outer iteration (True) or only in the last one."""
-    """dilation (in cells) of a folded neighbourhood whose Laplacian weight is raised."""
-    untangle_margin: float = 0.02
-    """corner Jacobian below which a cell counts as (nearly) folded and is refilled harmonically."""
     fold_repair_factor: float = 4.0
-    """factor applied to the local Laplacian weight of a folded neighbourhood per round."""
+    """factor applied to the local Laplacian weight of a folded neighbourhood per repair round."""
+    repair_each_iteration: bool = False
+    """repair in every outer iteration (True) or only in the last one."""
     solver: str = "multigrid"
     """"multigrid" (PCG with a multigrid preconditioner) or "direct" (SuperLU)."""
     tol: float = 1e-6
@@ -687,8 +701,10 @@ def _check_settings(settings: TransportSettings) -> None:
         (np.isfinite(s.data_weight) and s.data_weight > 0, f"data_weight = {s.data_weight}: must be > 0"),
         (np.isfinite(s.confidence_scale) and s.confidence_scale > 0,
          f"confidence_scale = {s.confidence_scale}: must be > 0"),
-        (np.isfinite(s.untangle_margin) and s.untangle_margin < 1,
-         f"untangle_margin = {s.untangle_margin}: must be in [0, 1)"),
+        (np.isfinite(s.fold_margin) and 0 <= s.fold_margin < 1,
+         f"fold_margin = {s.fold_margin}: must be in [0, 1)"),
+        (int(s.repair_rounds) == s.repair_rounds and s.repair_rounds >= 0,
+         f"repair_rounds = {s.repair_rounds}: must be an integer ≥ 0"),
         (np.isfinite(s.fold_repair_factor) and s.fold_repair_factor > 1,
          f"fold_repair_factor = {s.fold_repair_factor}: must be > 1"),
         (np.isfinite(s.tol) and 0 < s.tol < 1, f"tol = {s.tol}: must be in (0, 1)"),
@@ -754,75 +770,70 @@ def _vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarra
     return _dilate(v, radius)
 
 
-def _local_fallback(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float) -> np.ndarray:
-    """Pull folded neighbourhoods of v_new back towards the fold-free v_old, locally.
+def _corner_edges(v: np.ndarray):
+    """The two edge vectors at each of the four corners of every cell, (N-1, N-1, 4, 2) each."""
+    v00, v01 = v[:-1, :-1], v[:-1, 1:]
+    v10, v11 = v[1:, :-1], v[1:, 1:]
+    e1 = np.stack([v01 - v00, v11 - v01, v10 - v11, v00 - v10], axis=2)
+    e2 = np.stack([v10 - v00, v00 - v01, v01 - v11, v11 - v10], axis=2)
+    return e1, e2
 
-    Vertices near folded cells take a step τ < 1 from v_old towards v_new (τ
-    halves each round, ramping back to 1 over a few cells), until no cell of the
-    result has a corner Jacobian ≤ margin. v_old itself must be fold-free.
+
+def _safe_fraction(v_old: np.ndarray, step: np.ndarray, N: int, margin: float) -> np.ndarray:
+    """Per cell, the largest s in [0, 1] keeping all corner Jacobians of v_old + s·step ≥ margin."""
+    h2 = (1.0 / (N - 1)) ** 2
+    e1, e2 = _corner_edges(v_old.reshape(N, N, 2))
+    d1, d2 = _corner_edges(step.reshape(N, N, 2))
+
+    def cross(a, b):
+        return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+    c0 = cross(e1, e2) / h2 - margin
+    c1 = (cross(e1, d2) + cross(d1, e2)) / h2
+    c2 = cross(d1, d2) / h2
+    # smallest positive root of c2 s² + c1 s + c0 = 0 (c0 > 0 at s = 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = c1 * c1 - 4 * c2 * c0
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        r1 = np.where(np.abs(c2) > 1e-15, (-c1 - sq) / (2 * c2), np.where(c1 < 0, -c0 / c1, np.inf))
+        r2 = np.where(np.abs(c2) > 1e-15, (-c1 + sq) / (2 * c2), np.inf)
+        r1 = np.where(disc >= 0, r1, np.inf)
+        r2 = np.where(disc >= 0, r2, np.inf)
+        r1 = np.where(r1 > 0, r1, np.inf)
+        r2 = np.where(r2 > 0, r2, np.inf)
+    root = np.minimum(r1, r2)
+    root = np.where(c0 <= 0, 0.0, root)
+    return np.clip(root.min(axis=-1), 0.0, 1.0)
+
+
+def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float) -> np.ndarray:
+    """Fold-free projection of a step: vertices of cells that would fold take a shorter step.
+
+    ``v_old`` must be fold-free (corner Jacobians > margin). Each folding cell
+    gets the largest fraction of its step that keeps its corner Jacobians above
+    ``margin`` (the smallest root of a quadratic per corner, times 0.9); each vertex
+    takes the smallest fraction of its cells, repeated until no cell folds.
     """
+    step = v_new - v_old
     tau = np.ones((N, N))
     out = v_new
-    for _ in range(30):
+    for _ in range(40):
         cell_min = grid_jacobians(out.reshape(N, N, 2)).min(axis=-1)
         bad = cell_min <= margin
         if not bad.any():
             return out
-        vm = _vertex_mask_from_cells(bad, N, 1)
-        ramp = np.zeros((N, N))
-        for r in range(4):
-            ramp = np.maximum(ramp, (1.0 - r / 4.0) * _dilate(vm, r))
-        tau = tau * (1.0 - 0.5 * ramp)
-        tau[tau < 1e-3] = 0.0
-        out = v_old + tau.reshape(-1, 1) * (v_new - v_old)
+        cur = (tau.reshape(-1, 1) * step)
+        frac = _safe_fraction(v_old, cur, N, margin)
+        frac = np.where(bad, 0.9 * frac, 1.0)
+        vf = np.ones((N, N))
+        vf[:-1, :-1] = np.minimum(vf[:-1, :-1], frac)
+        vf[1:, :-1] = np.minimum(vf[1:, :-1], frac)
+        vf[:-1, 1:] = np.minimum(vf[:-1, 1:], frac)
+        vf[1:, 1:] = np.minimum(vf[1:, 1:], frac)
+        tau = tau * vf
+        tau[tau < 1e-4] = 0.0
+        out = v_old + tau.reshape(-1, 1) * step
     return out
-
-
-def _untangle(v: np.ndarray, N: int, boundary: str, margin: float, max_grow: int = 12):
-    """Replace folded neighbourhoods of the grid by their discrete harmonic fill.
-
-    Returns the repaired grid (n, 2) and the vertex mask (N, N) that was refilled
-    (None when nothing folded). The region grows until every cell's corner
-    Jacobians exceed ``margin`` (or ``max_grow`` dilations were tried).
-    """
-    grid = v.reshape(N, N, 2)
-    cell_min = grid_jacobians(grid).min(axis=-1)
-    bad = cell_min <= margin
-    if not bad.any():
-        return v, None
-    base = _vertex_mask_from_cells(bad, N, 0)
-    L, ox, oy = _laplacian(N, "fixed" if boundary == "fixed" else "periodic")
-    held_x = np.zeros((N, N), bool)
-    held_y = np.zeros((N, N), bool)
-    if boundary == "fixed":
-        held_x[0, :] = held_x[-1, :] = held_x[:, 0] = held_x[:, -1] = True
-        held_y[:] = held_x
-    else:
-        held_x[:, 0] = held_x[:, -1] = True
-        held_y[0, :] = held_y[-1, :] = True
-    out = v.copy()
-    region = base
-    for grow in range(1, max_grow + 1):
-        region = _dilate(base, grow)
-        out = v.copy()
-        for axis, (held, off) in enumerate(((held_x, ox), (held_y, oy))):
-            free = (region & ~held).ravel()
-            if boundary == "fixed":
-                rows_vertex = np.nonzero(((np.arange(N)[:, None] > 0) & (np.arange(N)[:, None] < N - 1)
-                                          & (np.arange(N)[None, :] > 0) & (np.arange(N)[None, :] < N - 1)).ravel())[0]
-            else:
-                rows_vertex = np.arange(N * N)
-            rows = np.nonzero(free[rows_vertex])[0]
-            if len(rows) == 0:
-                continue
-            Lr = L[rows]
-            fi = np.nonzero(free)[0]
-            A = Lr[:, fi].tocsc()
-            rhs = -(Lr @ np.where(free, 0.0, v[:, axis]) + off[rows])
-            out[fi, axis] = spla.spsolve(A, rhs)
-        if grid_jacobians(out.reshape(N, N, 2)).min() > margin:
-            break
-    return out, region
 
 
 def _tick(timings: dict, name: str, since: float) -> float:
@@ -909,7 +920,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             if authors:
                 break
             cell_min = grid_jacobians(new_cur.reshape(N, N, 2)).min(axis=-1)
-            bad = cell_min <= s.untangle_margin
+            bad = cell_min <= s.fold_margin
             if not bad.any() or rnd == rounds:
                 break
             vm = _vertex_mask_from_cells(bad, N, s.repair_radius).ravel()
@@ -919,7 +930,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         clock = _tick(timings, "folds", clock)
         energies.append(prob.energy(v_sol, W, C, const, a))
         if not authors:
-            new_cur = _local_fallback(v_cur, new_cur, N, s.untangle_margin)
+            new_cur = _fold_free_step(v_cur, new_cur, N, s.fold_margin)
         clock = _tick(timings, "folds", clock)
         v_cur = new_cur
     clock = time.perf_counter()
