@@ -105,6 +105,14 @@ def _save(path: Path, array: np.ndarray, fmt: str, map_name: str) -> None:
     save_map(path, array, fmt, map_name=map_name)
 
 
+def reduced_map(alpha: np.ndarray, factor: int, shape) -> np.ndarray:
+    """An α map reduced like ``preview.reduced`` reduces the materials (block mean)."""
+    from .preview import block_mean
+
+    out = block_mean(np.asarray(alpha, np.float32), factor)
+    return np.ascontiguousarray(out[:shape[0], :shape[1]])
+
+
 def _check(progress: Progress | None, fraction: float, message: str) -> None:
     if progress is not None and progress(float(min(max(fraction, 0.0), 1.0)), message) is False:
         raise Cancelled(f"bake cancelled ({message}); nothing was written")
@@ -113,7 +121,7 @@ def _check(progress: Progress | None, fraction: float, message: str) -> None:
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
          preview: bool = True, preview_size: int = 160, writer_threads: int = 2,
-         frame_workers: int | None = None,
+         frame_workers: int | None = None, preview_max: int = 512,
          progress: Progress | None = None) -> BakeResult:
     """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
 
@@ -130,6 +138,8 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
     writer_threads : threads encoding files while the next frame is morphed.
     frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
+    preview_max : the contact sheet's rows are morphed on the output grid up to this
+        size, above it on the materials reduced to it (thumbnails are 160 px anyway).
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
     Raises
@@ -185,7 +195,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next
-    # frame is morphed; at most one frame's maps wait to be written, which bounds memory.
+    # frame is morphed (up to 2K; above, one frame at a time to bound memory).
     pool = ThreadPoolExecutor(max_workers=writer_threads, thread_name_prefix="matmorpher-write")
     pending: list = []
 
@@ -203,10 +213,11 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
         rows: list = []
         n = len(frames)
+        big = a.shape[0] * a.shape[1] > 2048 * 2048
         if frame_workers is None:
             # Two frames at once keep both cores busy (NumPy releases the GIL); 4K frames
             # one at a time so the peak memory stays near 2 GB.
-            frame_workers = 2 if (n > 1 and a.shape[0] * a.shape[1] <= 2048 * 2048) else 1
+            frame_workers = 1 if big else 2
         workers = max(1, min(int(frame_workers), n))
         if preview:
             from .preview import thumbnail
@@ -214,18 +225,39 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         def label(j):
             return f"frame {j + 1}/{n}" if seq else "morph"
 
+        # The contact sheet compares modes on the same grid: the output's own grid up to
+        # ``preview_max`` px, above that the materials reduced to it (a 4K linear/full
+        # comparison at full size would double the bake's time and memory for thumbnails).
+        small = None
+        if preview and max(a.shape) > preview_max:
+            from .preview import reduced
+
+            factor = -(-max(a.shape) // preview_max)
+            sa, sb = reduced(a, factor), reduced(b, factor)
+            small = (sa, sb, factor, morph_mod.precompute(sa, color_spaces=spaces, wrap=settings.wrap),
+                     morph_mod.precompute(sb, color_spaces=spaces, wrap=settings.wrap))
+
+        def preview_rows(al, m):
+            what = "alpha map" if is_map else f"a={al:.3g}"
+            modes = [settings.mode] + compare_modes(settings.mode)
+            out = []
+            for k, mode in enumerate(modes):
+                st = replace(settings, mode=mode)
+                if small is None:
+                    mo = m if k == 0 else morph_mod.morph_frame(a, b, target, al, st, pre_a, pre_b)
+                else:
+                    sa, sb, factor, psa, psb = small
+                    als = al if not is_map else reduced_map(al, factor, sa.shape)
+                    mo = morph_mod.morph_frame(sa, sb, target, als, st, psa, psb)
+                out.append((f"{mode}\n{what}", thumbnail(mo, preview_size)))
+                del mo
+            return out
+
         def compute(al):
             t0 = time.perf_counter()
             m = morph_mod.morph_frame(a, b, target, al, settings, pre_a, pre_b)
             morph_s = time.perf_counter() - t0
-            thumbs = []
-            if preview:
-                what = "alpha map" if is_map else f"a={al:.3g}"
-                thumbs.append((f"{settings.mode}\n{what}", thumbnail(m, preview_size)))
-                for other in compare_modes(settings.mode):
-                    mo = morph_mod.morph_frame(a, b, target, al, replace(settings, mode=other), pre_a, pre_b)
-                    thumbs.append((f"{other}\n{what}", thumbnail(mo, preview_size)))
-                    del mo
+            thumbs = preview_rows(al, m) if preview else []
             return m, morph_s, thumbs, time.perf_counter() - t0 - morph_s
 
         frame_pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="matmorpher-frame")
@@ -240,8 +272,8 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                 submit(j)
             for i, number in enumerate(numbers):
                 m, morph_s, thumbs, preview_s = futures.pop(i).result()
-                if i + workers < n:
-                    submit(i + workers)
+                if not big and i + workers < n:
+                    submit(i + workers)  # morph the next frame while this one is encoded
                 result.morph_s.append(morph_s)
                 result.preview_s += preview_s
                 _check(progress, 0.05 + 0.85 * (i + 0.9) / n, f"{label(i)}: writing")
@@ -256,6 +288,10 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                 result.files[number] = {k: out_dir / v for k, v in names.items()}
                 rows.extend(thumbs)
                 del m
+                if big:
+                    result.write_s[-1] += drain()  # above 2K: one frame in memory at a time
+                    if i + workers < n:
+                        submit(i + workers)
         finally:
             frame_pool.shutdown(wait=True, cancel_futures=True)
         waited = drain()

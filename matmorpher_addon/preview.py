@@ -21,7 +21,7 @@ import numpy as np
 
 from .material import Material
 
-__all__ = ["shade", "thumbnail", "contact_sheet", "COLUMNS"]
+__all__ = ["shade", "thumbnail", "contact_sheet", "reduced", "block_mean", "COLUMNS"]
 
 COLUMNS = ("albedo", "normal", "roughness", "metallic", "height", "shaded")
 _SHADE_MAX = 512
@@ -75,7 +75,7 @@ def shade(m: Material, *, light=(0.22, 0.78, 0.55), intensity: float = 1.3, reli
     return _linear_to_srgb(1.0 - np.exp(-radiance * 1.6))
 
 
-def _block_mean(img: np.ndarray, factor: int) -> np.ndarray:
+def block_mean(img: np.ndarray, factor: int) -> np.ndarray:
     if factor <= 1:
         return img
     h, w = img.shape[:2]
@@ -87,7 +87,7 @@ def _block_mean(img: np.ndarray, factor: int) -> np.ndarray:
 def _resize(img: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """Area-averaging downsample (block mean, then a small bilinear step) to ``shape``."""
     factor = max(1, min(img.shape[0] // shape[0], img.shape[1] // shape[1]))
-    img = _block_mean(img, factor)
+    img = block_mean(img, factor)
     if img.shape[:2] == tuple(shape):
         return img
     from skimage.transform import resize
@@ -96,15 +96,16 @@ def _resize(img: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
                   preserve_range=True).astype(np.float32)
 
 
-def _reduced(m: Material, max_side: int) -> Material:
-    factor = max(1, max(m.shape) // max_side)
+def reduced(m: Material, factor: int) -> Material:
+    """``m`` reduced by an integer factor (block means; normals renormalised)."""
+    factor = max(1, int(factor))
     if factor == 1:
         return m
-    n = _block_mean(m.normal, factor)
+    n = block_mean(m.normal, factor)
     n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-8)
-    return m.with_maps(albedo=_block_mean(m.albedo, factor), normal=n,
-                       roughness=_block_mean(m.roughness, factor), metallic=_block_mean(m.metallic, factor),
-                       height=_block_mean(m.height, factor))
+    return m.with_maps(albedo=block_mean(m.albedo, factor), normal=n,
+                       roughness=block_mean(m.roughness, factor), metallic=block_mean(m.metallic, factor),
+                       height=block_mean(m.height, factor))
 
 
 def thumbnail(m: Material, size: int = 160) -> np.ndarray:
@@ -114,7 +115,7 @@ def thumbnail(m: Material, size: int = 160) -> np.ndarray:
     """
     h, w = m.shape
     th = max(1, int(round(size * h / w)))
-    small = _reduced(m, _SHADE_MAX)
+    small = reduced(m, max(1, max(m.shape) // _SHADE_MAX))
     tiles = [
         _resize(m.albedo, (th, size)),
         _resize(m.normal * 0.5 + 0.5, (th, size)),

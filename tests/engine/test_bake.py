@@ -149,3 +149,16 @@ def test_parallel_frames_give_the_same_files(pair, grid, tmp_path):
     x, _ = read_image(r1.preview)
     y, _ = read_image(r2.preview)
     assert np.array_equal(x, y)
+
+
+def test_preview_of_a_large_grid_is_morphed_reduced(pair, grid, tmp_path):
+    a, b = pair
+    amap = np.tile(np.linspace(0, 1, RES, dtype=np.float32), (RES, 1))
+    r = bake_mod.bake(a, b, grid, amap, tmp_path / "m", preview_max=24, preview_size=40)
+    sheet, _ = read_image(r.preview)
+    r2 = bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path / "s", preview_max=24, preview_size=40)
+    sheet2, _ = read_image(r2.preview)
+    assert sheet2.shape[0] > sheet.shape[0] > 2 * 40  # 2 rows for one frame, 4 for two
+    # The files themselves are full size.
+    x, _ = read_image(r.files[None]["albedo"])
+    assert x.shape[:2] == (RES, RES)
