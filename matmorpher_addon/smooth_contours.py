@@ -721,8 +721,9 @@ class _RegionTester:
         stride = max(1, flat.size // 100_000)
         sample = np.concatenate([flat[::stride], flat[::stride] + self.shift]) if flat.size else np.zeros(1)
         edges = np.unique(np.quantile(sample, np.linspace(0.0, 1.0, self._BINS + 1)[1:-1]))
-        self.bin_plain = np.searchsorted(edges, flat, side="right").astype(np.uint8)
-        self.bin_shift = np.searchsorted(edges, flat + self.shift, side="right").astype(np.uint8)
+        # bins[q]: bin of D(q) (region 2); bins[N + q]: bin of D(q) + κQ (region 1)
+        self.bins = np.concatenate([np.searchsorted(edges, flat, side="right"),
+                                    np.searchsorted(edges, flat + self.shift, side="right")]).astype(np.int64)
 
     def _tick(self, name: str) -> None:
         t = _clock()
@@ -814,29 +815,36 @@ class _RegionTester:
                     xs = np.maximum(xs, prev_end + 1)
                 prev_end = xe
                 cnt = np.maximum(xe - xs + 1, 0)
-                qx, sr, _ = _ragged(xs, cnt)
-                q_p = p_[sr]
-                qy = pos[sr]
-                fx = qx - md["xi"][q_p] if is_line else qx - md["cx"][q_p]
-                fy = qy - md["yi"][q_p] if is_line else qy - md["cy"][q_p]
+                nz = np.nonzero(cnt)[0]  # rows with pixels
+                cnt, xs, pr, yr = cnt[nz], xs[nz], p_[nz], pos[nz]
+                qx, _, _ = _ragged(xs, cnt)
+                qxf = qx.astype(np.float64)
+                q_p = np.repeat(pr, cnt)
+                # per-row constants, repeated over the row's pixels (cheaper than per-pixel gathers)
                 if is_line:
-                    lam = md["nx"][q_p] * fx + md["ny"][q_p] * fy
-                    mu = md["ux"][q_p] * fx + md["uy"][q_p] * fy - 0.5 * md["chord"][q_p]
-                    keep = (np.abs(mu) <= 0.5 * L[q_p]) & (np.abs(lam) <= W_MAX)
-                    side1 = lam < 0.0
+                    nxr, uxr = md["nx"][pr], md["ux"][pr]
+                    dyr = yr - md["yi"][pr]
+                    cl_ = md["ny"][pr] * dyr - nxr * md["xi"][pr]
+                    cm_ = md["uy"][pr] * dyr - uxr * md["xi"][pr] - 0.5 * md["chord"][pr]
+                    lam = np.repeat(nxr, cnt) * qxf + np.repeat(cl_, cnt)
+                    mu = np.repeat(uxr, cnt) * qxf + np.repeat(cm_, cnt)
                     dd = np.abs(lam)
+                    keep = (np.abs(mu) <= np.repeat(0.5 * L[pr], cnt)) & (dd <= W_MAX)
+                    side1 = lam < 0.0
                 else:
-                    rho = np.hypot(fx, fy) - md["R"][q_p]
-                    ang = np.mod(np.arctan2(fy, fx) - alpha0[q_p], two_pi)
-                    keep = (ang <= delta_ang[q_p]) & (np.abs(rho) <= W_MAX)
-                    side1 = s[q_p] * rho > 0.0
+                    fx = qxf - np.repeat(md["cx"][pr], cnt)
+                    fy = np.repeat(yr - md["cy"][pr], cnt)
+                    rho = np.hypot(fx, fy) - np.repeat(md["R"][pr], cnt)
+                    ang = np.mod(np.arctan2(fy, fx) - np.repeat(alpha0[pr], cnt), two_pi)
                     dd = np.abs(rho)
+                    keep = (ang <= np.repeat(delta_ang[pr], cnt)) & (dd <= W_MAX)
+                    side1 = np.repeat(s[pr], cnt) * rho > 0.0
                 keep &= dd > 0.0
                 k_ = np.nonzero(keep)[0]
                 rows.append(q_p[k_])
                 r1.append(side1[k_])
                 dist.append(dd[k_])
-                vals.append(qy[k_] * self.Ww + qx[k_])
+                vals.append(np.repeat(yr * self.Ww, cnt)[k_] + qx[k_])
         self._tick('ev_regions')
         row = np.concatenate(rows)
         if row.size == 0:
@@ -853,7 +861,7 @@ class _RegionTester:
             # Pre-test: counting same-bin pairs as wins bounds U from above, so a piece whose
             # bound is not meaningful is rejected without sorting its values.
             nb = self._BINS
-            b = np.where(r1, self.bin_shift[pix], self.bin_plain[pix]).astype(np.int64)
+            b = self.bins[pix + r1 * self.Dflat.size]
             hist = np.bincount(((row * 2 + r2i) * 4 + cls) * nb + b, minlength=P * 8 * nb)
             hist = hist.reshape(P, 2, 4, nb).astype(np.float64)
             u_up = np.einsum("pcb,pdb->pcd", hist[:, 1], np.cumsum(hist[:, 0], axis=-1))
