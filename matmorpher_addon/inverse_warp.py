@@ -24,8 +24,10 @@ by the copies of the grid shifted by ±1 in u and v (rest positions stay in
 [0, 1]); a grid whose opposite borders match to 0.01 texel is welded so the seams
 also tile exactly. Texels still uncovered (the slivers a grid with sliding edges
 leaves at the border, or a band when the border moved inwards with ``wrap=False``)
-take the value of the nearest covered texel (clamping to the grid's border). A folded displaced grid (a triangle of negative
-area) has no inverse: :class:`MatMorpherError`.
+take the value of the nearest covered texel (clamping to the grid's border). A
+folded displaced grid (a triangle of negative area) has no inverse:
+:class:`MatMorpherError`. ``forward=True`` also interpolates f(v) on the same
+triangles, giving p_2 = f(p_1) for the cost of two more attributes.
 
 Cost: O(triangles + texels), vectorised NumPy over spans; a 128^2 grid to
 4096^2 texels takes about 1 s on one core (``tests/benchmarks/bench_bake.py``).

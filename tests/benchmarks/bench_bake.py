@@ -144,8 +144,8 @@ def main(argv=None):
               f"exr {writes['exr'][0]:.3f} / {writes['exr'][1]:.3f} s")
         print(f"  frame + exr write     {frame_cpu + writes['exr'][1]:7.3f} s CPU{ratio(frame_cpu + writes['exr'][1])}")
         if args.sequence:
-            print(f"  bake of a {args.sequence}-frame exr sequence: {seq_wall:.3f} s wall, {seq_cpu:.3f} s CPU per frame"
-                  f" (frames and file encoding overlap on both cores){ratio(seq_wall)} (wall)")
+            print(f"  bake of a {args.sequence}-frame exr sequence: {seq_wall:.3f} s wall, {seq_cpu:.3f} s CPU "
+                  f"per frame (frames and file encoding overlap on both cores){ratio(seq_wall)} (wall)")
         print(f"  precompute (once per material) {pre_time:.3f} s")
         print(f"  peak memory of one frame {peak:7.0f} MiB (tracemalloc); process max RSS {maxrss:.0f} MiB"
               f"   goal well under 4096 MiB")
