@@ -767,7 +767,7 @@ class _RegionTester:
         delta_ang = np.where(before, np.mod(a_k - a_i, two_pi), np.mod(a_i - a_k, two_pi))
         L = np.where(line, md["chord"], md["R"] * delta_ang)
 
-        rows, vals, r1, dist = [], [], [], []
+        rows, vals, r1 = [], [], []
         for is_line in (True, False):
             sel_p = np.nonzero(line == is_line)[0]
             if sel_p.size == 0:
@@ -841,28 +841,28 @@ class _RegionTester:
                     side1 = np.repeat(s[pr], cnt) * rho > 0.0
                 keep &= dd > 0.0
                 k_ = np.nonzero(keep)[0]
-                rows.append(q_p[k_])
-                r1.append(side1[k_])
-                dist.append(dd[k_])
+                d_ = dd[k_]
+                sd_ = side1[k_]
+                # code = (piece * 2 + region-2 flag) * 4 + lateral class
+                cls_ = (d_ > _CLASS_EDGES[0]).astype(np.int64) + (d_ > _CLASS_EDGES[1]) + (d_ > _CLASS_EDGES[2])
+                rows.append((q_p[k_] * 2 + ~sd_) * 4 + cls_)
+                r1.append(sd_)
                 vals.append(np.repeat(yr * self.Ww, cnt)[k_] + qx[k_])
         self._tick('ev_regions')
-        row = np.concatenate(rows)
-        if row.size == 0:
+        code = np.concatenate(rows)
+        if code.size == 0:
             none = np.zeros((P, 6))
             empty = {"U": none, "n1": none, "n2": none, "log_nfa": np.full((P, 6), np.inf), "L": L, "line": line}
             return (np.zeros(P, bool), empty) if details else np.zeros(P, bool)
         r1 = np.concatenate(r1)
-        dist = np.concatenate(dist)
         pix = np.concatenate(vals)
         self.stats.region_samples += int(pix.size)
-        cls = np.searchsorted(np.asarray(_CLASS_EDGES), dist, side="left").astype(np.int64)
-        r2i = (~r1).astype(np.int64)
         if not details:
             # Pre-test: counting same-bin pairs as wins bounds U from above, so a piece whose
             # bound is not meaningful is rejected without sorting its values.
             nb = self._BINS
             b = self.bins[pix + r1 * self.Dflat.size]
-            hist = np.bincount(((row * 2 + r2i) * 4 + cls) * nb + b, minlength=P * 8 * nb)
+            hist = np.bincount(code * nb + b, minlength=P * 8 * nb)
             hist = hist.reshape(P, 2, 4, nb).astype(np.float64)
             u_up = np.einsum("pcb,pdb->pcd", hist[:, 1], np.cumsum(hist[:, 0], axis=-1))
             maybe, _ = self._decide(u_up, hist[:, 0].sum(-1), hist[:, 1].sum(-1), L, False)
@@ -873,12 +873,13 @@ class _RegionTester:
             if not maybe.all():
                 sub = np.nonzero(maybe)[0]
                 newid = np.cumsum(maybe) - 1
-                k_ = maybe[row]
-                acc_sub = self._exact(newid[row[k_]], r2i[k_], cls[k_], pix[k_], sub.size, L[sub], line[sub], False)
+                k_ = np.nonzero(maybe[code >> 3])[0]
+                c_ = code[k_]
+                acc_sub = self._exact(newid[c_ >> 3], (c_ >> 2) & 1, c_ & 3, pix[k_], sub.size, L[sub], line[sub], False)
                 out = np.zeros(P, bool)
                 out[sub] = acc_sub
                 return out
-        return self._exact(row, r2i, cls, pix, P, L, line, details)
+        return self._exact(code >> 3, (code >> 2) & 1, code & 3, pix, P, L, line, details)
 
     def _exact(self, row, r2i, cls, pix, P, L, line, details):
         """Mann–Whitney U of each piece from one packed-integer sort."""
