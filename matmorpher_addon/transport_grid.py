@@ -345,6 +345,25 @@ def _boundary_terms(N: int, boundary: str) -> tuple[list[tuple[sp.csr_matrix, np
     return bx, by
 
 
+def _boundary_constraints(N: int, boundary: str):
+    """The boundary terms as exact constraints: per axis (pinned ids, values) and coupled id pairs."""
+    idx = np.arange(N * N).reshape(N, N)
+    t = np.linspace(0.0, 1.0, N)
+    if boundary == "fixed":
+        border = np.zeros((N, N), bool)
+        border[0, :] = border[-1, :] = border[:, 0] = border[:, -1] = True
+        ids = idx[border]
+        xs = np.broadcast_to(t[None, :], (N, N))[border]
+        ys = np.broadcast_to(t[:, None], (N, N))[border]
+        return ((ids, xs), (ids, ys)), ([], [])
+    px = (np.concatenate([idx[:, 0], idx[:, -1]]), np.concatenate([np.zeros(N), np.ones(N)]))
+    py = (np.concatenate([idx[0, :], idx[-1, :]]), np.concatenate([np.zeros(N), np.ones(N)]))
+    if boundary == "tileable":
+        # interior of the coupled edges only: the corners are pinned
+        return (px, py), ([(idx[0, 1:-1], idx[-1, 1:-1])], [(idx[1:-1, 0], idx[1:-1, -1])])
+    return (px, py), ([], [])
+
+
 class _Problem:
     """Everything about one (N, boundary, λ, μ, points P) that stays fixed over the iterations."""
 
@@ -362,6 +381,7 @@ class _Problem:
         self.bconst_x = sum(mu * float(b @ b) for _, b in bx)
         self.bconst_y = sum(mu * float(b @ b) for _, b in by)
         self.bterms = (bx, by)
+        self.pins, self.couples = _boundary_constraints(N, settings.boundary)
         self.idx, self.w = _bilinear(P, N)
         self.P = P
         # Data part of the normal matrix: sum_i W_i A_i^T A_i, scattered into a fixed pattern.
@@ -390,6 +410,18 @@ class _Problem:
         self.diag_slots = self._slots(full, np.arange(self.n), np.arange(self.n))
         self.lap_rhs_x = -(self.L.T @ self.ox)   # times lambda * a
         self.lap_rhs_y = -(self.L.T @ self.oy)
+
+    def enforce(self, v: np.ndarray) -> np.ndarray:
+        """Make the penalised boundary constraints exact (pins set, coupled pairs averaged)."""
+        v = v.copy()
+        for axis in (0, 1):
+            ids, vals = self.pins[axis]
+            v[ids, axis] = vals
+            for a_ids, b_ids in self.couples[axis]:
+                m = 0.5 * (v[a_ids, axis] + v[b_ids, axis])
+                v[a_ids, axis] = m
+                v[b_ids, axis] = m
+        return v
 
     @staticmethod
     def _slots(M: sp.csr_matrix, ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
@@ -915,6 +947,8 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
                                 reduction=0.0 if (t == T or authors) else s.intermediate_reduction)
             v_sol = np.stack([x, y], axis=1)
+            if not authors:
+                v_sol = prob.enforce(v_sol)
             new_cur = v_cur + delta * (v_sol - v_cur)
             clock = _tick(timings, "solve", clock)
             if authors:

@@ -1,0 +1,384 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Transport grid (paper §4.2): dense reference, known deformations, outliers, boundary, folds, bad input."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from matmorpher.matmorpher_addon import transport_grid as tg
+from matmorpher.matmorpher_addon.errors import Cancelled, MatMorpherError
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def line_network(spacing=1 / 8, step=1 / 512):
+    """Points on horizontal and vertical lines: a synthetic contour set in UV."""
+    t = np.arange(0, 1, step) + step / 2
+    c = np.arange(spacing / 2, 1, spacing)
+    a = np.stack(np.meshgrid(c, t), -1).reshape(-1, 2)
+    return np.concatenate([a, a[:, ::-1]])
+
+
+def smooth_warp(p, amp):
+    """A smooth periodic deformation that keeps the square's edges sliding."""
+    x, y = p[:, 0], p[:, 1]
+    return np.stack([x + amp * np.sin(2 * np.pi * x) * np.cos(2 * np.pi * y),
+                     y + amp * np.sin(2 * np.pi * y) * np.cos(2 * np.pi * x)], 1)
+
+
+def mean_nearest(X, Y):
+    return float(cKDTree(Y).query(X)[0].mean())
+
+
+def dense_bilinear(P, N):
+    A = np.zeros((len(P), N * N))
+    for i, (u, v) in enumerate(P):
+        gx, gy = u * (N - 1), v * (N - 1)
+        k0, l0 = min(int(gx), N - 2), min(int(gy), N - 2)
+        fx, fy = gx - k0, gy - l0
+        for dl, dk, w in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)),
+                          (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
+            A[i, (l0 + dl) * N + k0 + dk] += w
+    return A
+
+
+def dense_periodic_laplacian(N):
+    """Rows Δ at every vertex with the wrap x_{-1} = x_{N-2} - 1, x_N = x_1 + 1 (same for y along l)."""
+    n = N * N
+    L = np.zeros((n, n))
+    ox, oy = np.zeros(n), np.zeros(n)
+    for l in range(N):
+        for k in range(N):
+            r = l * N + k
+            L[r, r] -= 4
+            for dk, dl in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                kk, ll = k + dk, l + dl
+                if kk == N:
+                    kk, ox[r] = 1, ox[r] + 1
+                elif kk == -1:
+                    kk, ox[r] = N - 2, ox[r] - 1
+                if ll == N:
+                    ll, oy[r] = 1, oy[r] + 1
+                elif ll == -1:
+                    ll, oy[r] = N - 2, oy[r] - 1
+                L[r, ll * N + kk] += 1
+    return L, ox, oy
+
+
+# ----------------------------------------------------------------------------- dense reference
+
+
+@pytest.mark.parametrize("weighting", ["authors", "normalized"])
+def test_small_grid_matches_dense_least_squares(weighting):
+    """N = 8, one iteration (weights fixed at the identity): sparse solve == dense lstsq of the energy."""
+    N, lam, mu, k, s, eps, kern = 8, 200.0, 4000.0, 3, 0.1, 1e-3, 0.001
+    rng = np.random.default_rng(3)
+    P = rng.random((60, 2)) * 0.8 + 0.1
+    Q = np.clip(P + rng.normal(0, 0.02, P.shape), 0, 1)
+    settings = tg.TransportSettings(grid_size=N, lam=lam, mu=mu, k=k, s=s, eps=eps, kernel=kern,
+                                    iterations=1, weighting=weighting, reverse_weight=0.0, solver="direct")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = tg.solve_transport(P, Q, settings)
+    # independent weights from the documented formulas
+    d, j = cKDTree(Q).query(P, k=k)
+    if weighting == "authors":
+        w = (np.exp(-d ** 2 / kern) * (d ** 2 + eps) ** ((s - 2) / 2)) ** 2
+    else:
+        raw = np.exp(-d ** 2 / kern) * np.maximum(eps, d) ** (s - 2)
+        d1 = d[:, 0]
+        conf = np.minimum(1.0, (np.maximum(eps, d1) / settings.confidence_scale) ** (s - 2)) * np.exp(-d1 ** 2 / kern)
+        w = settings.data_weight * conf[:, None] * raw / raw.sum(1, keepdims=True)
+    A = dense_bilinear(P, N)
+    L, ox, oy = dense_periodic_laplacian(N)
+    idx = np.arange(N * N).reshape(N, N)
+    systems, sol = [], []
+    for axis, off in ((0, ox), (1, oy)):
+        rows, rhs = [], []
+        for i in range(len(P)):
+            for c in range(k):
+                rows.append(np.sqrt(w[i, c]) * A[i])
+                rhs.append(np.sqrt(w[i, c]) * Q[j[i, c], axis])
+        rows += list(np.sqrt(lam) * L)
+        rhs += list(-np.sqrt(lam) * off)
+        pins = (np.r_[idx[:, 0], idx[:, -1]] if axis == 0 else np.r_[idx[0, :], idx[-1, :]])
+        vals = np.r_[np.zeros(N), np.ones(N)]
+        for p_, v_ in zip(pins, vals):
+            e = np.zeros(N * N)
+            e[p_] = np.sqrt(mu)
+            rows.append(e)
+            rhs.append(np.sqrt(mu) * v_)
+        M, b = np.array(rows), np.array(rhs)
+        x = np.linalg.lstsq(M, b, rcond=None)[0]
+        if weighting == "normalized":
+            x[pins] = vals     # the default weighting makes the penalised edge constraints exact
+        systems.append((M, b))
+        sol.append(x)
+    dense = np.stack(sol, axis=1).reshape(N, N, 2)
+    energy = sum(float(((M @ x - b) ** 2).sum()) for (M, b), x in zip(systems, sol))
+    if weighting == "normalized":
+        # the default weighting projects the step onto fold-free grids; a gentle case is untouched
+        assert res.folds == 0
+    np.testing.assert_allclose(res.target, dense, atol=1e-7)
+    np.testing.assert_allclose(res.energy[0], energy, rtol=1e-6)
+
+
+def test_multigrid_matches_direct_solver():
+    P = line_network(1 / 4, 1 / 256)
+    Q = smooth_warp(P, 0.01)
+    kw = dict(grid_size=40, iterations=2)
+    a = tg.solve_transport(P, Q, tg.TransportSettings(solver="direct", **kw))
+    b = tg.solve_transport(P, Q, tg.TransportSettings(solver="multigrid", **kw))
+    assert np.abs(a.target - b.target).max() < 1e-5
+
+
+# ----------------------------------------------------------------------------- known deformation
+
+
+@pytest.fixture(scope="module")
+def warped():
+    P = line_network()
+    Q = smooth_warp(P, 0.006)   # about 3 texels at 512 px, 0.2 grid cells at N = 32
+    res = tg.solve_transport(P, Q, tg.TransportSettings(grid_size=32))
+    return P, Q, res
+
+
+def test_known_deformation_is_recovered(warped):
+    P, Q, res = warped
+    fp = tg.evaluate_grid(res.target, P)
+    before, after = mean_nearest(P, Q), mean_nearest(fp, Q)
+    assert after <= 0.3 * before, (before, after)
+    # f ≈ g at the points (pointwise, tangential sliding along the lines allowed for)
+    err0 = np.linalg.norm(P - Q, axis=1).mean()
+    err = np.linalg.norm(fp - Q, axis=1).mean()
+    assert err <= 0.5 * err0, (err0, err)
+    assert res.folds == 0 and res.min_jacobian > 0
+    assert res.registration < 0.3 * res.registration_identity
+    assert len(res.energy) == 10 and res.points_used == (len(P), len(Q))
+
+
+def test_outliers_keep_inlier_registration(warped):
+    P, Q, clean = warped
+    rng = np.random.default_rng(7)
+    noisy = np.concatenate([Q, rng.random((int(0.3 * len(Q)), 2))])
+    res = tg.solve_transport(P, noisy, tg.TransportSettings(grid_size=32))
+    d_clean = mean_nearest(tg.evaluate_grid(clean.target, P), Q)
+    d_noisy = mean_nearest(tg.evaluate_grid(res.target, P), Q)
+    assert d_noisy <= 1.5 * d_clean, (d_clean, d_noisy)
+    assert res.folds == 0
+
+
+def test_default_boundary_slides_on_the_edges(warped):
+    t = warped[2].target
+    assert np.abs(t[:, 0, 0]).max() < 1e-3 and np.abs(t[:, -1, 0] - 1).max() < 1e-3
+    assert np.abs(t[0, :, 1]).max() < 1e-3 and np.abs(t[-1, :, 1] - 1).max() < 1e-3
+    assert np.abs(t[[0, 0, -1, -1], [0, -1, 0, -1]] - [[0, 0], [1, 0], [0, 1], [1, 1]]).max() < 1e-3
+
+
+@pytest.mark.parametrize("boundary", ["fixed", "tileable"])
+def test_other_boundaries(boundary):
+    P = line_network(1 / 4, 1 / 256)
+    Q = smooth_warp(P, 0.01)
+    res = tg.solve_transport(P, Q, tg.TransportSettings(grid_size=24, boundary=boundary, iterations=4))
+    t = res.target
+    assert res.folds == 0
+    if boundary == "fixed":
+        ident = tg.identity_grid(24)
+        edge = np.zeros((24, 24), bool)
+        edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
+        assert np.abs(t[edge] - ident[edge]).max() < 1e-3
+    else:
+        assert np.abs(t[:, 0, 1] - t[:, -1, 1]).max() < 1e-3    # y equal on left/right
+        assert np.abs(t[0, :, 0] - t[-1, :, 0]).max() < 1e-3    # x equal on bottom/top
+
+
+def test_directions_b2a_and_auto():
+    P = line_network(1 / 4, 1 / 256)
+    Q = smooth_warp(P, 0.01)
+    base = dict(grid_size=24, iterations=5)
+    a2b = tg.solve_transport(P, Q, tg.TransportSettings(**base))
+    b2a = tg.solve_transport(P, Q, tg.TransportSettings(direction="b2a", **base))
+    auto = tg.solve_transport(P, Q, tg.TransportSettings(direction="auto", **base))
+    assert b2a.direction == "b2a" and b2a.folds == 0
+    assert b2a.registration < 0.5 * b2a.registration_identity
+    assert auto.direction in ("a2b", "b2a") and auto.folds == 0
+    assert auto.deformation_energy <= max(a2b.deformation_energy, b2a.deformation_energy) + 1e-12
+
+
+def test_invert_grid_round_trip():
+    N = 20
+    u = tg.identity_grid(N).reshape(-1, 2)
+    g = smooth_warp(u, 0.02).reshape(N, N, 2)
+    inv, resid = tg.invert_grid(g)
+    assert resid < 1e-9
+    back = tg.evaluate_grid(g, inv.reshape(-1, 2))
+    np.testing.assert_allclose(back, u, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- folds on real and unrelated textures
+
+
+def _contours_or_skip():
+    try:
+        contours = importlib.import_module("matmorpher.matmorpher_addon.contours")
+        material_io = importlib.import_module("matmorpher.matmorpher_addon.material_io")
+    except ImportError as exc:   # the contours/material modules have not landed
+        pytest.skip(f"contour detection not available: {exc}")
+    return contours, material_io
+
+
+@pytest.mark.parametrize("a, b, channel", [
+    ("paving_stones_130", "metal_plates_006", "height"),
+    ("facade_005", "wood_floor_040", "albedo"),    # unrelated photographic textures
+])
+def test_no_fold_over_on_shared_materials(shared_set, a, b, channel, capsys):
+    contours, material_io = _contours_or_skip()
+    pts = []
+    for name in (a, b):
+        m = material_io.load_material(shared_set(name))
+        pts.append(contours.material_contours(m, (channel,), max_size=512).points)
+    res = tg.solve_transport(pts[0], pts[1], tg.TransportSettings())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = tg.solve_transport(pts[0], pts[1], tg.TransportSettings(weighting="authors"))
+    jac = tg.grid_jacobians(res.target)
+    assert (jac > 0).all() and res.folds == 0 and res.min_jacobian > 0
+    assert res.registration < 0.5 * res.registration_identity
+    with capsys.disabled():
+        print(f"\n  {a} -> {b} ({channel}, 512 px): {len(pts[0])} + {len(pts[1])} points, registration "
+              f"{res.registration:.5f} (identity {res.registration_identity:.5f}, authors' weights "
+              f"{ref.registration:.5f} with {ref.folds} folded cells), min Jacobian {res.min_jacobian:.4f}")
+    # no worse than 1.15x the authors' (folded) registration at this reduced point density
+    assert res.registration <= 1.15 * ref.registration
+
+
+def test_no_fold_over_on_random_unrelated_point_sets():
+    rng = np.random.default_rng(11)
+    # random curves (circles and segments) on each side: nothing corresponds
+    def curves(seed):
+        r = np.random.default_rng(seed)
+        pts = []
+        for _ in range(40):
+            c, rad = r.random(2), r.uniform(0.02, 0.15)
+            t = np.linspace(0, 2 * np.pi, int(rad * 2000))
+            pts.append(np.stack([c[0] + rad * np.cos(t), c[1] + rad * np.sin(t)], 1))
+        return np.clip(np.concatenate(pts), 0, 1)
+    P, Q = curves(1), curves(2)
+    res = tg.solve_transport(P, Q, tg.TransportSettings(grid_size=48))
+    assert res.folds == 0 and (tg.grid_jacobians(res.target) > 0).all()
+    assert res.registration < res.registration_identity
+    del rng
+
+
+# ----------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("kw, word", [
+    (dict(grid_size=1), "grid size"), (dict(grid_size=0), "grid size"),
+    (dict(lam=0.0), "lambda"), (dict(lam=-1.0), "lambda"),
+    (dict(k=0), "k ="), (dict(s=0.0), "s ="), (dict(s=2.5), "s ="),
+    (dict(iterations=0), "iterations"), (dict(boundary="open"), "boundary"),
+    (dict(direction="up"), "direction"), (dict(weighting="x"), "weighting"),
+])
+def test_bad_settings_name_the_setting(kw, word):
+    P = line_network(1 / 4, 1 / 64)
+    with pytest.raises(MatMorpherError, match=word):
+        tg.solve_transport(P, P, tg.TransportSettings(**kw))
+
+
+def test_bad_point_sets():
+    P = line_network(1 / 4, 1 / 64)
+    with pytest.raises(MatMorpherError, match="both point sets are empty"):
+        tg.solve_transport(np.zeros((0, 2)), [], tg.TransportSettings(grid_size=8))
+    with pytest.raises(MatMorpherError, match="coincide"):
+        tg.solve_transport(np.full((50, 2), 0.3), P, tg.TransportSettings(grid_size=8))
+    with pytest.raises(MatMorpherError, match="coincide"):
+        tg.solve_transport(P, np.full((5, 2), 0.7), tg.TransportSettings(grid_size=8))
+    with pytest.raises(MatMorpherError, match=r"\[0, 1\]"):
+        tg.solve_transport(P + 1.5, P, tg.TransportSettings(grid_size=8))
+    with pytest.raises(MatMorpherError, match="NaN"):
+        tg.solve_transport(np.array([[np.nan, 0.2], [0.1, 0.1]]), P, tg.TransportSettings(grid_size=8))
+
+
+@pytest.mark.parametrize("side", ["a", "b"])
+def test_one_empty_side_gives_identity_and_a_warning(side):
+    P = line_network(1 / 4, 1 / 64)
+    args = (np.zeros((0, 2)), P) if side == "a" else (P, np.zeros((0, 2)))
+    with pytest.warns(UserWarning, match="no contour points"):
+        res = tg.solve_transport(*args, tg.TransportSettings(grid_size=16))
+    np.testing.assert_array_equal(res.target, tg.identity_grid(16))
+    assert res.folds == 0 and res.warnings
+
+
+def test_progress_can_cancel():
+    P = line_network(1 / 4, 1 / 128)
+    seen = []
+
+    def progress(f, msg):
+        seen.append(f)
+        return len(seen) < 3
+    with pytest.raises(Cancelled):
+        tg.solve_transport(P, smooth_warp(P, 0.01), tg.TransportSettings(grid_size=16), progress=progress)
+    assert all(0.0 <= f <= 1.0 for f in seen)
+
+
+def test_identity_grid_convention():
+    g = tg.identity_grid(5)
+    assert g.shape == (5, 5, 2)
+    assert tuple(g[0, 4]) == (1.0, 0.0) and tuple(g[4, 0]) == (0.0, 1.0)   # target[l, k] = (k, l)/(N-1)
+    assert (tg.grid_jacobians(g) == pytest.approx(1.0))
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "matmorpher.matmorpher_addon.cli", *args],
+                          capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_point_files(tmp_path):
+    P = line_network(1 / 4, 1 / 128)
+    Q = smooth_warp(P, 0.01)
+    np.savetxt(tmp_path / "p.txt", P)
+    np.savetxt(tmp_path / "q.txt", Q)
+    out = tmp_path / "grid.npz"
+    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
+             "--grid-size", "24", "--iterations", "4", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "folds 0" in r.stdout and len(r.stdout.strip().splitlines()) == 1
+    with np.load(out) as z:
+        assert z["target"].shape == (24, 24, 2)
+        assert int(z["folds"]) == 0 and float(z["min_jacobian"]) > 0
+        assert str(z["direction"]) == "a2b" and tuple(z["points_used"]) == (len(P), len(Q))
+        assert z["energy"].shape == (4,) and float(z["registration"]) < float(z["registration_identity"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.npz", "p.txt", "q.txt"]
+
+
+def test_cli_bad_point_file_names_file_and_line(tmp_path):
+    (tmp_path / "p.txt").write_text("0.1 0.2\n# comment\n0.3 zz\n")
+    (tmp_path / "q.txt").write_text("0.1 0.2\n0.5 0.5\n")
+    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
+             "--out", str(tmp_path / "g.npz"))
+    assert r.returncode == 2
+    assert "p.txt" in r.stderr and "line 3" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "g.npz").exists()
+    (tmp_path / "p.txt").write_text("0.1 1.2\n")
+    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
+             "--out", str(tmp_path / "g.npz"))
+    assert r.returncode == 2 and "line 1" in r.stderr and "[0,1]" in r.stderr
+
+
+def test_cli_bad_setting(tmp_path):
+    np.savetxt(tmp_path / "p.txt", line_network(1 / 4, 1 / 64))
+    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "p.txt"),
+             "--lambda", "0", "--out", str(tmp_path / "g.npz"))
+    assert r.returncode == 2 and "lambda" in r.stderr and not (tmp_path / "g.npz").exists()
