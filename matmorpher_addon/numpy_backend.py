@@ -47,6 +47,16 @@ def _is_arr(x) -> bool:
     return isinstance(x, np.ndarray)
 
 
+def _lerp(a, b, t):
+    """a + t·(b − a), in place on the one fresh temporary when the shapes allow."""
+    r = b - a
+    if _is_arr(r) and r.shape == np.broadcast_shapes(r.shape, np.shape(t), np.shape(a)) and r.dtype == F32:
+        r *= t
+        r += a
+        return r
+    return a + t * r
+
+
 class _Bank:
     """Images of one prefix and size stored as one (H*W, C) float32 array."""
 
@@ -190,7 +200,11 @@ class NumpyOps:
             return a * (1.0 / b) if b != 0 else (a * 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.true_divide(a, b)
-        return np.where(b == 0, F32(0), r).astype(F32, copy=False)
+        zero = b == 0
+        if zero.any():
+            r = np.array(np.broadcast_to(r, np.broadcast_shapes(np.shape(r), zero.shape)), F32)
+            r[np.broadcast_to(zero, r.shape)] = 0.0
+        return r
 
     def min(self, a, b):
         return np.minimum(a, b) if (_is_arr(a) or _is_arr(b)) else min(a, b)
@@ -199,8 +213,9 @@ class NumpyOps:
         return np.maximum(a, b) if (_is_arr(a) or _is_arr(b)) else max(a, b)
 
     def clamp(self, x, lo=0.0, hi=1.0):
-        if _is_arr(x):
-            return np.clip(x, F32(lo), F32(hi))
+        if _is_arr(x):  # maximum/minimum: np.clip costs more per element in NumPy 1.x
+            r = np.maximum(x, F32(lo))
+            return np.minimum(r, F32(hi), out=r)
         return min(max(x, lo), hi)
 
     def mix(self, a, b, t):
@@ -209,7 +224,7 @@ class NumpyOps:
                 return a if _is_arr(a) else a + 0.0 * b
             if t == 1.0:
                 return b if _is_arr(b) else b + 0.0 * a
-        return a + t * (b - a)
+        return _lerp(a, b, t)
 
     def less_than(self, a, b):
         if _is_arr(a) or _is_arr(b):
@@ -232,7 +247,8 @@ class NumpyOps:
 
     def sqrt(self, x):
         if _is_arr(x):
-            return np.sqrt(np.maximum(x, F32(0)))
+            r = np.maximum(x, F32(0))
+            return np.sqrt(r, out=r)
         return float(np.sqrt(max(x, 0.0)))
 
     def exp(self, x):
@@ -243,7 +259,9 @@ class NumpyOps:
 
     def acos(self, x):
         if _is_arr(x):
-            return np.arccos(np.clip(x, F32(-1), F32(1)))
+            r = np.maximum(x, F32(-1))
+            np.minimum(r, F32(1), out=r)
+            return np.arccos(r, out=r)
         return float(np.arccos(min(max(x, -1.0), 1.0)))
 
     def sin(self, x):
@@ -292,7 +310,7 @@ class NumpyOps:
                 return a
             if t == 1.0:
                 return b
-        return a + t * (b - a)
+        return _lerp(a, b, t)
 
     def vselect(self, cond, a, b):
         if not _is_arr(cond):
