@@ -6,8 +6,8 @@ SPEC §2 ("one source of truth"): the per-texel morph lives in
 only call the methods of an :class:`Ops` backend. Two backends exist:
 
 - the NumPy backend (``matmorpher_addon.numpy_backend.NumpyOps``): a *value* is a
-  float32 array over the output texels, shape ``(h, w)`` for a scalar and
-  ``(h, w, 3)`` for a vector; the program runs once per tile of the image;
+  float32 array over a tile of output texels, shape ``(h, w)`` for a scalar and
+  ``(3, h, w)`` (planar) for a vector; the program runs once per tile of the image;
 - the node backend (``node_groups``): a *value* is an output socket of a Blender
   shader node; every op call adds (at most a few) nodes, so a program *traces* into a
   node group.
@@ -84,8 +84,9 @@ Image budget (Eevee ≤ 16 images, SPEC §5): ``full`` mode samples A.gauss_*,
 A.rmh, A.detail, B.gauss_*, B.rmh, B.detail, A.lut_*, B.lut_*, T, warp and, if
 used, alpha: **11 images**. ``linear``/``warp``: X.albedo, X.normal, X.rmh for both,
 warp, alpha: **8**. Attributes (Eevee ≤ 14): the grid path reads 1 (the rest
-position p1, FLOAT2) plus optionally α (a float point attribute); the UV path reads
-the UV map only.
+position p1, FLOAT2) plus optionally α (a float point attribute) and the target
+position p2 (``morph_programs.morph_grid(..., p2=...)``, exact on the grid's
+triangles); the UV path reads the UV map only.
 
 The neighbourhood op
 ====================
