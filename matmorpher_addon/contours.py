@@ -9,22 +9,24 @@ Each selected channel θ of a material becomes one greyscale image on a 0–255 
 - ``height``: min–max normalised to 0–255;
 - ``roughness``, ``metallic``: as is, × 255.
 
-The image is downsampled (area averaging, anti-aliased) to at most ``max_size``
-pixels on its long side, the smooth contour detector
-(:mod:`.smooth_contours`) runs on it with wrap-around borders for tileable
-textures, the curves of all channels are pooled, resampled to an even spacing and
-converted to UV (:mod:`.coords`).
+The image is downsampled (area averaging for integer factors, anti-aliased
+resizing otherwise) to at most ``max_size`` pixels on its long side, the smooth
+contour detector (:mod:`.smooth_contours`) runs on it, with wrap-around borders
+for tileable textures, and the curves of all channels are pooled, resampled at an
+even arc-length spacing (in detection-image pixels) and converted to UV through
+:mod:`.coords`. ``points`` is the pooled set, evenly subsampled to ``max_points``
+when a cap is given; ``curves_uv``/``curves_px`` keep every resampled point.
 
-Quantisation. ``Q`` is given in 8-bit levels of the 0–255 scale, as in the
-detector's own convention (Q = 2 for photographs). When stretching a channel to
-0–255 makes its real quantisation step coarser than one level (an 8-bit height
-map that uses 100 of its 256 levels has steps of 2.55 after min–max
-normalisation), ``Q`` is multiplied by that step, so staircases of the file's own
-quantisation are never taken for contours (downsampling by f divides that step
-by f: averaging f × f texels turns one staircase step into f finer ones). A finer
-real step (16-bit or float maps) does not lower ``Q``: a contour must still stand 2/255 of the channel's range
-above the noise, which keeps JPEG-like noise and the smooth ramps of 16-bit height
-maps from producing contours.
+Quantisation. ``Q`` is given in 8-bit levels of the 0–255 scale, the detector's
+own convention (Q = 2 for photographs). When stretching a channel to 0–255 makes
+its real quantisation step coarser than one level (an 8-bit height map that uses
+100 of its 256 levels has steps of 2.55 after min–max normalisation), ``Q`` is
+multiplied by that step, so the staircases of the file's own quantisation are
+never taken for contours; downsampling by f divides the step by f (averaging
+f × f texels turns one staircase step into f finer ones). A finer real step
+(16-bit, half or float maps) does not lower ``Q``: a contour must still stand
+2/255 of the channel's range above its surroundings, which keeps compression
+noise and the smooth ramps of 16-bit height maps from producing contours.
 """
 
 from __future__ import annotations
