@@ -148,6 +148,8 @@ class TransportSettings:
     """σ of the per-point confidence (UV units): points nearer than σ to Q get full weight."""
     reverse_weight: float = 1.0
     """weight of the reverse correspondences (each q_j pulls its nearest moved point); "normalized" only."""
+    reverse_every: int = 2
+    """recompute the reverse pairs every this many iterations (always in the first and the last)."""
     fold_margin: float = 0.002
     """smallest corner Jacobian (identity = 1) a cell may keep; "normalized" only."""
     repair_rounds: int = 0
@@ -162,7 +164,7 @@ class TransportSettings:
     """"multigrid" (PCG with a multigrid preconditioner) or "direct" (SuperLU)."""
     tol: float = 1e-6
     """relative residual at which the iterative solver stops (last iteration and repairs)."""
-    intermediate_reduction: float = 1e-2
+    intermediate_reduction: float = 0.1
     """intermediate outer iterations stop once the warm start's residual is reduced by this factor."""
 
 
@@ -278,7 +280,7 @@ def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None
 # ----------------------------------------------------------------------------- operators
 
 
-def _laplacian(N: int, boundary: str) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+def _laplacian(N: int, boundary: str, stencil: bool = False):
     """4-point Laplacian rows (one per vertex it applies to) and their constant offsets.
 
     Returns ``(L, ox, oy)`` with Δx = L·x + ox and Δy = L·y + oy. With a periodic
@@ -310,6 +312,8 @@ def _laplacian(N: int, boundary: str) -> tuple[sp.csr_matrix, np.ndarray, np.nda
         v_list.append(np.ones(len(ll)))
     L = sp.csr_matrix((np.concatenate(v_list), (np.concatenate(r_list), np.concatenate(c_list))),
                       shape=(len(ll), N * N))
+    if stencil:
+        return L, ox, oy, np.stack(c_list, axis=1), np.stack(v_list, axis=1)
     return L, ox, oy
 
 
@@ -371,7 +375,7 @@ class _Problem:
         N = settings.grid_size
         self.N, self.n = N, N * N
         self.settings = settings
-        self.L, self.ox, self.oy = _laplacian(N, settings.boundary)
+        self.L, self.ox, self.oy, self.L_cols, self.L_vals = _laplacian(N, settings.boundary, stencil=True)
         bx, by = _boundary_terms(N, settings.boundary)
         mu = settings.mu
         self.Bx = sum((mu * (B.T @ B) for B, _ in bx), sp.csr_matrix((self.n, self.n)))
@@ -389,25 +393,21 @@ class _Problem:
         jj = np.tile(self.idx, (1, 4)).ravel()
         self._ww = (self.w[:, :, None] * self.w[:, None, :]).reshape(len(P), 16)
         pattern = sp.csr_matrix((np.ones(len(ii)), (ii, jj)), shape=(self.n, self.n))
-        # Laplacian part: sum_r a_r L_r^T L_r, also scattered.
-        Lc = self.L.tocsr()
-        Lc.sort_indices()
-        rows_of = np.repeat(np.arange(Lc.shape[0]), np.diff(Lc.indptr))
-        # 5 entries per row -> 25 products per row
-        cols = Lc.indices.reshape(-1, 5)
-        vals = Lc.data.reshape(-1, 5)
+        # Laplacian part: sum_r a_r L_r^T L_r, also scattered (5 stencil entries per row,
+        # duplicates allowed: on tiny periodic grids two wrapped neighbours coincide).
+        cols, vals = self.L_cols, self.L_vals
         li = np.repeat(cols, 5, axis=1).ravel()
         lj = np.tile(cols, (1, 5)).ravel()
         self._lv = (vals[:, :, None] * vals[:, None, :]).reshape(-1, 25)
-        self._lrows = rows_of
-        patL = sp.csr_matrix((np.ones(len(li)), (li, lj)), shape=(self.n, self.n))
-        full = (pattern + patL).tocsr()
-        full.sort_indices()
-        full.data[:] = 0.0
-        self.pattern = full
-        self._slot_data = self._slots(full, ii, jj).reshape(len(P), 16)
-        self._slot_lap = self._slots(full, li, lj).reshape(-1, 25)
-        self.diag_slots = self._slots(full, np.arange(self.n), np.arange(self.n))
+        n = self.n
+        keys = np.unique(np.concatenate([ii * n + jj, li * n + lj]))
+        rows_k, cols_k = keys // n, keys % n
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.add.at(indptr, rows_k + 1, 1)
+        self.pattern = sp.csr_matrix((np.zeros(len(keys)), cols_k.astype(np.int32), np.cumsum(indptr)),
+                                     shape=(n, n))
+        self._slot_data = np.searchsorted(keys, ii * n + jj).reshape(len(P), 16)
+        self._slot_lap = np.searchsorted(keys, li * n + lj).reshape(-1, 25)
         self.lap_rhs_x = -(self.L.T @ self.ox)   # times lambda * a
         self.lap_rhs_y = -(self.L.T @ self.oy)
 
@@ -422,31 +422,6 @@ class _Problem:
                 v[a_ids, axis] = m
                 v[b_ids, axis] = m
         return v
-
-    @staticmethod
-    def _slots(M: sp.csr_matrix, ii: np.ndarray, jj: np.ndarray) -> np.ndarray:
-        """Position in M.data of each (ii, jj) (which must be in M's pattern)."""
-        starts = M.indptr[ii]
-        ends = M.indptr[ii + 1]
-        # binary search inside each row: indices are sorted
-        out = np.empty(len(ii), dtype=np.int64)
-        lo, hi = starts.copy(), ends.copy()
-        while True:
-            active = lo < hi
-            if not active.any():
-                break
-            mid = (lo + hi) // 2
-            go_right = active & (M.indices[np.minimum(mid, len(M.indices) - 1)] < jj)
-            lo = np.where(go_right, mid + 1, lo)
-            hi = np.where(active & ~go_right, mid, hi)
-        out[:] = lo
-        return out
-
-    def _embed(self, M: sp.csr_matrix, B: sp.csr_matrix) -> np.ndarray:
-        B = B.tocoo()
-        vec = np.zeros(len(M.data))
-        np.add.at(vec, self._slots(M, B.row, B.col), B.data)
-        return vec
 
     def lap_vector(self, a: np.ndarray) -> np.ndarray:
         """Pattern data of λ Σ_r a_r L_rᵀ L_r."""
@@ -599,7 +574,7 @@ def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple
     bn[bn == 0] = 1.0
     if reduction > 0:
         r0 = np.linalg.norm(R, axis=1, keepdims=True)
-        bn = np.minimum(bn, reduction * r0 / tol)
+        bn = np.maximum(bn, reduction * r0 / tol)
         bn[bn == 0] = 1.0
     if (np.linalg.norm(R, axis=1, keepdims=True) <= tol * bn).all():
         return X, 0
@@ -887,6 +862,10 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     prob = _Problem(P, s)
     solver = _LinearSolver(N, s, prob.Bx, prob.By)
     tree = cKDTree(Q)
+    Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
+    Q2 = Qx * Qx + Qy * Qy
+    reg_fwd0 = reg_rev0 = None
+    ir = None
     clock = _tick(timings, "setup", clock)
     cache = _NeighbourCache(k)
     n_lap_rows = prob.L.shape[0]
@@ -922,18 +901,25 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         wij = _weights(d, s)
         W = wij.sum(axis=1)
         Wsafe = np.where(W > 0, W, 1.0)
-        C = np.einsum("nk,nkd->nd", wij, Q[j]) / Wsafe[:, None]
-        const_raw = float((wij * (Q[j] ** 2).sum(-1)).sum())
+        C = np.stack([(wij * Qx[j]).sum(1), (wij * Qy[j]).sum(1)], axis=1) / Wsafe[:, None]
+        const_raw = float((wij * Q2[j]).sum())
+        if t == 1:
+            reg_fwd0 = float(d[:, 0].mean())
         if not authors and s.reverse_weight > 0:
             # Reverse correspondences: every q_j pulls its nearest moved point.
             clock = _tick(timings, "weights", clock)
-            dr, ir = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
+            if ir is None or (t - 1) % s.reverse_every == 0 or t == T:
+                dr, ir = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
+            else:   # reuse the pairs, with distances at the current positions
+                dr = np.sqrt((fp[ir, 0] - Qx) ** 2 + (fp[ir, 1] - Qy) ** 2)
             clock = _tick(timings, "reverse_knn", clock)
+            if t == 1:
+                reg_rev0 = float(dr.mean())
             wr = s.reverse_weight * _weights(dr[:, None], s)[:, 0] * (len(P) / len(Q))
             Wr = np.bincount(ir, weights=wr, minlength=len(P))
             Cr = np.stack([np.bincount(ir, weights=wr * Q[:, 0], minlength=len(P)),
                            np.bincount(ir, weights=wr * Q[:, 1], minlength=len(P))], axis=1)
-            const_raw += float((wr * (Q ** 2).sum(1)).sum())
+            const_raw += float((wr * Q2).sum())
             Wt = W + Wr
             C = (W[:, None] * C + Cr) / np.where(Wt > 0, Wt, 1.0)[:, None]
             W = Wt
@@ -951,7 +937,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                 v_sol = prob.enforce(v_sol)
             new_cur = v_cur + delta * (v_sol - v_cur)
             clock = _tick(timings, "solve", clock)
-            if authors:
+            if authors or rnd == rounds:
                 break
             cell_min = grid_jacobians(new_cur.reshape(N, N, 2)).min(axis=-1)
             bad = cell_min <= s.fold_margin
@@ -978,9 +964,13 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         repairs=repairs, solver_iterations=solver.iterations)
     fp = np.einsum("nc,ncd->nd", prob.w, v_cur[prob.idx])
     result.registration = symmetric_registration(fp, Q, tree)
-    result.registration_identity = symmetric_registration(P, Q, tree)
+    if reg_fwd0 is not None and reg_rev0 is not None:
+        result.registration_identity = 0.5 * (reg_fwd0 + reg_rev0)   # exact: iteration 1 queried at rest
+    else:
+        result.registration_identity = symmetric_registration(P, Q, tree)
     _tick(timings, "report", clock)
     result.timings = timings
+    result.requeried = cache.requeried
     result.time_s = time.perf_counter() - t0
     return result
 

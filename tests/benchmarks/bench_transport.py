@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Benchmark of the transport grid (SPEC §6): ~46k + 49k points, N = 128, T = 10; and 80k + 80k.
+
+Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k]``
+
+Points: contours (height) of two 1K shared materials when the contour module and
+the shared sets are present (paving_stones_130 → metal_plates_006 capped at 49k;
+facade_005 → wood_floor_040 capped at 80k each), else realistic synthetic curve
+points. Prints the median wall time of several runs (the machine is shared: read
+medians), the goal (1.0 s; SPEC §6: ≤ 2 s at 80k + 80k), the ratio to the authors'
+12.6 s, and the folds and symmetric registration of the default weighting and of
+the authors' weighting on the same points.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from matmorpher.matmorpher_addon import transport_grid as tg
+
+AUTHORS_S = 12.6
+GOAL_S = 1.0
+GOAL_80K_S = 2.0
+
+
+def synthetic_curves(n: int, seed: int) -> np.ndarray:
+    """Points evenly spaced (1 px at 1K) along random closed curves and wavy lines, in UV."""
+    rng = np.random.default_rng(seed)
+    pts = []
+    total = 0
+    while total < n:
+        if rng.random() < 0.6:
+            c, r = rng.random(2), rng.uniform(0.01, 0.12)
+            m = max(8, int(2 * np.pi * r * 1024))
+            t = np.linspace(0, 2 * np.pi, m, endpoint=False)
+            wob = 1 + 0.2 * np.sin(3 * t + rng.random() * 6)
+            p = np.stack([c[0] + r * wob * np.cos(t), c[1] + r * wob * np.sin(t)], 1)
+        else:
+            y0, a, f = rng.random(), rng.uniform(0.005, 0.03), rng.uniform(1, 6)
+            x = np.linspace(0, 1, 1024)
+            p = np.stack([x, y0 + a * np.sin(2 * np.pi * f * x + rng.random() * 6)], 1)
+            if rng.random() < 0.5:
+                p = p[:, ::-1]
+        p = p[(p >= 0).all(1) & (p <= 1).all(1)]
+        pts.append(p)
+        total += len(p)
+    return np.concatenate(pts)[:n]
+
+
+def material_points(names, caps):
+    root = Path(os.environ.get("MATMORPHER_MATERIALS", Path(__file__).resolve().parents[2].parent / "shared" / "materials"))
+    try:
+        from matmorpher.matmorpher_addon.contours import material_contours
+        from matmorpher.matmorpher_addon.material_io import load_material
+    except ImportError:
+        return None
+    if not all((root / n).is_dir() for n in names):
+        return None
+    out = []
+    for name, cap in zip(names, caps):
+        t = time.perf_counter()
+        r = material_contours(load_material(root / name), ("height",), max_points=cap)
+        print(f"  contours of {name}: {len(r.points)} points ({time.perf_counter() - t:.1f} s)", flush=True)
+        out.append(r.points)
+    return out
+
+
+def run_case(label, P, Q, runs, goal, authors=True):
+    s = tg.TransportSettings()
+    times, res = [], None
+    cpu = []
+    for _ in range(runs):
+        c0 = time.process_time()
+        res = tg.solve_transport(P, Q, s)
+        cpu.append(time.process_time() - c0)
+        times.append(res.time_s)
+    med = statistics.median(times)
+    print(f"{label}: {len(P)} + {len(Q)} points, N={s.grid_size}, T={s.iterations}")
+    print(f"  time (median of {runs}): {med:.2f} s  [runs: {', '.join(f'{t:.2f}' for t in times)}; "
+          f"CPU median {statistics.median(cpu):.2f} s]")
+    print(f"  goal: {goal:.1f} s  -> ratio to goal {med / goal:.2f}x; authors' program {AUTHORS_S} s -> "
+          f"{AUTHORS_S / med:.1f}x faster")
+    print("  phases (last run): " + ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items()))
+    print(f"  default weighting: folds {res.folds} of {(s.grid_size - 1) ** 2} cells, min Jacobian "
+          f"{res.min_jacobian:.4f}, registration {res.registration:.5f} (identity {res.registration_identity:.5f})")
+    if authors:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ra = tg.solve_transport(P, Q, tg.TransportSettings(weighting="authors"))
+        print(f"  authors' weighting: folds {ra.folds} ({100 * ra.folds / (s.grid_size - 1) ** 2:.1f}% of cells), "
+              f"min Jacobian {ra.min_jacobian:.2f}, registration {ra.registration:.5f}, time {ra.time_s:.2f} s")
+        print(f"  registration default / authors: {res.registration / ra.registration:.3f} (< 1 is better)")
+    return med
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--synthetic", action="store_true", help="use synthetic curve points, not material contours")
+    ap.add_argument("--skip-80k", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        load = os.getloadavg()[0]
+        print(f"machine: {os.cpu_count()} CPUs, load average {load:.1f} (shared machine: timings are noisy)")
+    except OSError:
+        pass
+    pts = None if args.synthetic else material_points(("paving_stones_130", "metal_plates_006"), (46000, 49000))
+    if pts is None:
+        print("  (material contours unavailable: synthetic curve points)")
+        pts = [synthetic_curves(46000, 1), synthetic_curves(49000, 2)]
+    run_case("transport ~46k + 49k", pts[0], pts[1], args.runs, GOAL_S)
+    if not args.skip_80k:
+        pts = None if args.synthetic else material_points(("facade_005", "wood_floor_040"), (80000, 80000))
+        if pts is None:
+            pts = [synthetic_curves(80000, 3), synthetic_curves(80000, 4)]
+        run_case("transport 80k + 80k", pts[0], pts[1], max(1, args.runs // 2), GOAL_80K_S)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
