@@ -696,7 +696,7 @@ def _longest_fits(X, Y, starts, ends, l_min):
 
 
 class _RegionTester:
-    """Evaluates pieces (gi, gk) in batches; ``accept(gi, gk)`` results are cached."""
+    """Lateral regions and Mann–Whitney tests (§2.9–2.11) of pieces (gi, gk) of the point arrays X, Y, in batches."""
 
     _VAL_BITS = 31
     _VAL_SCALE = float(2 ** 20)
@@ -875,7 +875,8 @@ class _RegionTester:
                 newid = np.cumsum(maybe) - 1
                 k_ = np.nonzero(maybe[code >> 3])[0]
                 c_ = code[k_]
-                acc_sub = self._exact(newid[c_ >> 3], (c_ >> 2) & 1, c_ & 3, pix[k_], sub.size, L[sub], line[sub], False)
+                acc_sub = self._exact(newid[c_ >> 3], (c_ >> 2) & 1, c_ & 3, pix[k_], sub.size, L[sub], line[sub],
+                                      False)
                 out = np.zeros(P, bool)
                 out[sub] = acc_sub
                 return out

@@ -75,7 +75,8 @@ def main(argv=None) -> int:
     print(f"\nfigure: median over {len(rows)} maps of the per-map median wall time (of {args.repeats} runs): "
           f"{med:.2f} s (cpu {med_cpu:.2f} s)")
     print(f"goal: <= {GOAL_S:.1f} s  ->  ratio figure/goal = {med / GOAL_S:.2f}")
-    print(f"authors' C code: {AUTHORS_S[0]}-{AUTHORS_S[1]} s  ->  ratio {med / AUTHORS_S[1]:.2f}-{med / AUTHORS_S[0]:.2f}")
+    print(f"authors' C code: {AUTHORS_S[0]}-{AUTHORS_S[1]} s  ->  ratio "
+          f"{med / AUTHORS_S[1]:.2f}-{med / AUTHORS_S[0]:.2f} (cpu: {med_cpu / AUTHORS_S[1]:.2f}-{med_cpu / AUTHORS_S[0]:.2f})")
     # the whole D(M, θ) on one material (tileable: wrap-around padding)
     set_name = maps[0].split("/")[0]
     t = time.perf_counter()
