@@ -136,7 +136,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     fmt : ``png8`` | ``png16`` | ``exr``.
     sequence : force sequence naming even for one α (default: a list is a sequence).
     preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
-    writer_threads : threads encoding files while the next frame is morphed.
+    writer_threads : threads encoding files while the next frame is morphed (1 above 2K).
     frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
     preview_max : the contact sheet's rows are morphed on the output grid up to this
         size, above it on the materials reduced to it (thumbnails are 160 px anyway).
@@ -196,7 +196,9 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next
     # frame is morphed (up to 2K; above, one frame at a time to bound memory).
-    pool = ThreadPoolExecutor(max_workers=writer_threads, thread_name_prefix="matmorpher-write")
+    big = a.shape[0] * a.shape[1] > 2048 * 2048
+    # Above 2K one map at a time: each encoder holds copies of its map.
+    pool = ThreadPoolExecutor(max_workers=1 if big else writer_threads, thread_name_prefix="matmorpher-write")
     pending: list = []
 
     def drain():
@@ -213,7 +215,6 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
         rows: list = []
         n = len(frames)
-        big = a.shape[0] * a.shape[1] > 2048 * 2048
         if frame_workers is None:
             # Two frames at once keep both cores busy (NumPy releases the GIL); 4K frames
             # one at a time so the peak memory stays near 2 GB.
