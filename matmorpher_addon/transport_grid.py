@@ -612,13 +612,15 @@ class _LinearSolver:
             self.mg = _BlockMultigrid(_prolongations(N), Bx, By)
         self.iterations: list[int] = []
 
-    def solve(self, S, bx, by, x0, y0, reduction=0.0) -> tuple[np.ndarray, np.ndarray]:
+    def solve(self, S, bx, by, x0, y0, reduction=0.0, refresh=True) -> tuple[np.ndarray, np.ndarray]:
+        """``refresh=False`` keeps the previous multigrid hierarchy as preconditioner (still SPD)."""
         tol = self.tol
         if self.kind == "direct":
             out = [spla.splu((S + B).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                              options=dict(SymmetricMode=True)).solve(b) for B, b in ((self.Bx, bx), (self.By, by))]
             return out[0], out[1]
-        self.mg.setup(S)
+        if refresh or not getattr(self.mg, "levels", None):
+            self.mg.setup(S)
         X, it = _block_pcg(lambda X: self.mg.matvec(S, 0, X), self.mg.vcycle,
                            np.stack([bx, by]), np.stack([x0, y0]), tol, reduction=reduction)
         self.iterations.append(it)
@@ -715,6 +717,11 @@ def _check_settings(settings: TransportSettings) -> None:
         (np.isfinite(s.fold_repair_factor) and s.fold_repair_factor > 1,
          f"fold_repair_factor = {s.fold_repair_factor}: must be > 1"),
         (np.isfinite(s.tol) and 0 < s.tol < 1, f"tol = {s.tol}: must be in (0, 1)"),
+        (np.isfinite(s.intermediate_reduction) and 0 <= s.intermediate_reduction < 1,
+         f"intermediate_reduction = {s.intermediate_reduction}: must be in [0, 1)"),
+        (int(s.reverse_every) == s.reverse_every and s.reverse_every >= 1,
+         f"reverse_every = {s.reverse_every}: must be an integer ≥ 1"),
+        (np.isfinite(s.reverse_weight) and s.reverse_weight >= 0, f"reverse_weight = {s.reverse_weight}: must be ≥ 0"),
     ]
     for ok, message in checks:
         if not ok:
@@ -743,17 +750,17 @@ def _report(progress: Progress, fraction: float, message: str) -> None:
 def _weights(d: np.ndarray, settings: TransportSettings) -> np.ndarray:
     """Per-neighbour weights w_ij (n, k) of the data term, by weighting scheme."""
     s = settings
-    d2 = d * d
+    d2 = (d * d).astype(np.float32)   # weights need no double precision; float32 exp/log are twice as fast
     if s.weighting == "authors":
         # r = exp(-d²/κ) (d² + ε)^((s-2)/2), squared: one exp for both factors.
-        return np.exp(-2.0 * d2 / s.kernel + (s.s - 2.0) * np.log(d2 + s.eps))
+        return np.exp(-2.0 * d2.astype(np.float64) / s.kernel + (s.s - 2.0) * np.log(d2.astype(np.float64) + s.eps))
     # exp(-d²/κ) max(ε, d)^(s-2), normalised over the k neighbours of each point.
     w = np.exp(-d2 / s.kernel + 0.5 * (s.s - 2.0) * np.log(np.maximum(s.eps * s.eps, d2)))
     tot = w.sum(axis=1, keepdims=True)
     tot[tot == 0] = 1.0
     d1 = d[:, :1] if d.shape[1] == 1 else d.min(axis=1, keepdims=True)
     conf = np.minimum(1.0, (np.maximum(s.eps, d1) / s.confidence_scale) ** (s.s - 2.0)) * np.exp(-(d1 ** 2) / s.kernel)
-    return w * (s.data_weight * conf / tot)
+    return (w * (s.data_weight * conf / tot)).astype(np.float64)
 
 
 def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
@@ -931,7 +938,8 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             bx, by = prob.rhs(W, C, a)
             clock = _tick(timings, "assemble", clock)
             x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
-                                reduction=0.0 if (t == T or authors) else s.intermediate_reduction)
+                                reduction=0.0 if (t == T or authors) else s.intermediate_reduction,
+                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0))
             v_sol = np.stack([x, y], axis=1)
             if not authors:
                 v_sol = prob.enforce(v_sol)

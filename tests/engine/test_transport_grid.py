@@ -134,7 +134,7 @@ def test_small_grid_matches_dense_least_squares(weighting):
 def test_multigrid_matches_direct_solver():
     P = line_network(1 / 4, 1 / 256)
     Q = smooth_warp(P, 0.01)
-    kw = dict(grid_size=40, iterations=2)
+    kw = dict(grid_size=40, iterations=2, intermediate_reduction=0.0)   # every solve to tol
     a = tg.solve_transport(P, Q, tg.TransportSettings(solver="direct", **kw))
     b = tg.solve_transport(P, Q, tg.TransportSettings(solver="multigrid", **kw))
     assert np.abs(a.target - b.target).max() < 1e-5
