@@ -195,6 +195,8 @@ class TransportResult:
     """re-solves spent on fold repair."""
     solver_iterations: list[int] = field(default_factory=list)
     """conjugate-gradient iterations per linear solve (multigrid solver)."""
+    knn_requeried: list[int] = field(default_factory=list)
+    """points whose k nearest neighbours needed a new kd-tree query, per iteration (the rest were cached)."""
     timings: dict[str, float] = field(default_factory=dict)
     """wall seconds per phase (setup, knn, reverse_knn, weights, assemble, solve, folds, report)."""
     warnings: list[str] = field(default_factory=list)
@@ -978,7 +980,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         result.registration_identity = symmetric_registration(P, Q, tree)
     _tick(timings, "report", clock)
     result.timings = timings
-    result.requeried = cache.requeried
+    result.knn_requeried = cache.requeried
     result.time_s = time.perf_counter() - t0
     return result
 

@@ -382,3 +382,27 @@ def test_cli_bad_setting(tmp_path):
     r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "p.txt"),
              "--lambda", "0", "--out", str(tmp_path / "g.npz"))
     assert r.returncode == 2 and "lambda" in r.stderr and not (tmp_path / "g.npz").exists()
+
+
+def test_transport_between_materials():
+    contours, _ = _contours_or_skip()
+    from matmorpher.matmorpher_addon.material import flat_material
+
+    def disks(shift):
+        m = flat_material(128, 128)
+        yy, xx = np.mgrid[0:128, 0:128]
+        h = np.zeros((128, 128), np.float32)
+        for cx, cy in ((32, 32), (96, 40), (40, 96), (92, 92)):
+            h[(xx - cx - shift) ** 2 + (yy - cy) ** 2 < 14 ** 2] = 1.0
+        m.height = h
+        return m
+
+    seen = []
+    res = tg.transport_between(disks(0), disks(4), tg.TransportSettings(grid_size=32),
+                               progress=lambda f, msg: seen.append(f))
+    assert res.folds == 0 and res.points_used[0] > 100 and res.points_used[1] > 100
+    assert res.registration < 0.4 * res.registration_identity
+    assert seen and max(seen) == pytest.approx(1.0) and all(0 <= f <= 1 for f in seen)
+    # the disks moved right by 4 texels: f moves their centres right
+    fc = tg.evaluate_grid(res.target, np.array([[32.5 / 128, 1 - 32.5 / 128]]))
+    assert 1.5 / 128 < fc[0, 0] - 32.5 / 128 < 6 / 128
