@@ -99,18 +99,19 @@ def _quant_step(m, name: str) -> float:
 
 
 def channel_image(m, name: str) -> tuple[np.ndarray, float]:
-    """Greyscale (H, W) float64 image of one channel on the 0–255 scale, and its real quantisation step there.
+    """Greyscale (H, W) float32 image of one channel on the 0–255 scale, and its real quantisation step there.
 
     The step is in 0–255 units *before* the min–max stretch of the height (which
-    :func:`material_contours` applies after downsampling).
+    :func:`material_contours` applies after downsampling). float32 keeps an 8K map
+    at 256 MB; the detector works in float64 on the downsampled image.
     """
     step = _quant_step(m, name)
     if name == "albedo":
-        g = np.asarray(m.albedo, np.float64) @ _LUMA * 255.0
+        g = np.asarray(m.albedo, np.float32) @ (_LUMA * 255.0).astype(np.float32)
     elif name == "normal":
-        g = (np.asarray(m.normal[..., 2], np.float64) + 1.0) * 0.5 * 255.0  # one file level = 1
+        g = (np.asarray(m.normal[..., 2], np.float32) + np.float32(1.0)) * np.float32(127.5)  # one file level = 1
     else:
-        g = np.asarray(getattr(m, name), np.float64) * 255.0
+        g = np.asarray(getattr(m, name), np.float32) * np.float32(255.0)
     return g, step * 255.0
 
 
@@ -123,11 +124,12 @@ def downsample(img: np.ndarray, max_size: int, *, wrap: bool = True) -> np.ndarr
     f = long_side / max_size
     fi = int(round(f))
     if abs(f - fi) < 1e-9 and h % fi == 0 and w % fi == 0:
-        return img.reshape(h // fi, fi, w // fi, fi).mean(axis=(1, 3))
+        return img.reshape(h // fi, fi, w // fi, fi).mean(axis=(1, 3), dtype=np.float64)
     from skimage.transform import resize
 
     shape = (max(1, int(round(h / f))), max(1, int(round(w / f))))
-    return resize(img, shape, order=1, mode="wrap" if wrap else "edge", anti_aliasing=True, preserve_range=True)
+    return resize(np.asarray(img, np.float64), shape, order=1, mode="wrap" if wrap else "edge",
+                  anti_aliasing=True, preserve_range=True)
 
 
 def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
@@ -199,7 +201,7 @@ def image_contours(grey: np.ndarray, *, bit_depth: str = "uint8", max_size: int 
     t0 = time.perf_counter()
     _check_settings(max_size, spacing_px, Q, max_points)
     full = max(np.shape(grey))
-    g = downsample(np.asarray(grey, np.float64) * 255.0, int(max_size), wrap=tileable)
+    g = downsample(np.asarray(grey, np.float32) * np.float32(255.0), int(max_size), wrap=tileable).astype(np.float64)
     step = _STEP_OF_DEPTH.get(bit_depth, 0.0) * 255.0 * max(g.shape) / full
     warn_list: list[str] = []
     curves, q_eff, raw = _grey_curves(g, step, name, warn_list, normalise=False, Q=Q, tileable=tileable,
@@ -258,7 +260,7 @@ def material_contours(m, channels: Iterable[str] | str = ("height",), *, max_siz
             raise Cancelled("contour detection cancelled")
         g, step = channel_image(m, name)
         full = max(g.shape)
-        g = downsample(g, int(max_size), wrap=tileable)
+        g = downsample(g, int(max_size), wrap=tileable).astype(np.float64)
         size = (g.shape[1], g.shape[0])
         step *= max(g.shape) / full  # averaging f x f texels leaves steps about 1/f as coarse
         sub = None

@@ -98,7 +98,7 @@ def run(args) -> int:
         grey = pixels[..., :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32) if c >= 3 else pixels[..., 0]
         res = image_contours(grey, bit_depth=info.bit_depth, max_size=args.max_size, tileable=tileable,
                              spacing_px=args.spacing, Q=args.q, name=str(src))
-        back = downsample(np.asarray(grey, np.float64), args.max_size, wrap=tileable) if args.png else None
+        back = downsample(grey, args.max_size, wrap=tileable) if args.png else None
         what = str(src)
     else:
         raise MatMorpherError(f"{src}: no such file or folder; give a material folder or an image file")
