@@ -113,14 +113,10 @@ def _histograms(flat: np.ndarray, channels: int) -> tuple[np.ndarray, np.ndarray
     offsets = np.tile(np.arange(channels, dtype=np.uint16) * BINS, step // channels)
     idx = np.empty(n, np.uint16)
 
-    in_range = bool(flat.min() >= 0.0) and bool(flat.max() <= 1.0)  # two cheap reductions
-
     def quantise(s: int) -> int:
         e = min(n, s + step)
-        if in_range:  # x·(BINS − 1e-3) < BINS for x ≤ 1: no clipping pass needed
-            b = np.multiply(flat[s:e], F32(BINS - 1e-3))
-        else:
-            b = np.multiply(flat[s:e], F32(BINS))
+        b = np.multiply(flat[s:e], F32(BINS - 1e-3))  # x ≤ 1 gives < BINS: no clipping pass
+        if b.min() < 0.0 or b.max() >= BINS:  # (checked on the chunk, in cache) clamp to the end bins
             np.maximum(b, F32(0), out=b)
             np.minimum(b, F32(BINS - 0.5), out=b)
         ib = idx[s:e]

@@ -201,3 +201,12 @@ def test_histogram_blend_keeps_contrast_on_real_materials(shared_set):
     fw = morph.morph_frame(a, b, warped, 0.5, morph.MorphSettings(mode="full"), pa, pb)
     ww = morph.morph_frame(a, b, warped, 0.5, morph.MorphSettings(mode="warp"), pa, pb)
     assert np.all(_std_ratio(fw, a, b) > _std_ratio(ww, a, b) + 0.1)
+
+
+def test_out_of_range_values_go_to_the_end_bins():
+    img = np.random.default_rng(7).uniform(-0.5, 1.5, size=(64, 64, 3)).astype(np.float32)
+    g = hb.gaussianise(img)
+    assert np.all(np.isfinite(g.gauss)) and g.gauss.min() >= 0 and g.gauss.max() <= 1
+    assert g.lut.min() >= 0 and g.lut.max() <= 1
+    low = img[..., 0] < 0
+    assert np.ptp(g.gauss[..., 0][low]) == 0  # all below-range texels share the first bin
