@@ -25,6 +25,21 @@ outputs
 never recompiles Eevee (SPEC §5). The configuration (mode, colour space, path,
 iterations, height factors) is part of the stamp: changing it rebuilds the group
 in place.
+
+Accuracy (tests/blender/test_parity.py, paving_stones_130 → metal_plates_006 at
+128 px, smooth non-identity grid, Cycles emission bakes): against the NumPy backend
+on the same program, maps ≤ 1.5/255 mean error and normals ≤ 0.6° mean at α = 0,
+0.5, 1 and with an α map. The UV path's fixed-point inverse (16 iterations)
+against the exact rasterised inverse at α = 1: maps ≤ 1.3/255, normals ≤ 0.4°.
+The grid path, rendered on the displaced preview grid, against the rasterised
+NumPy inverse at α = 0.7: ≤ 1.0/255. The coarse normal is a Bump node here and a
+Sobel filter in NumPy (shaders/ops.py): they agree closely for the height factors
+real materials get (≈ 10–20 at 128 px) and drift apart (4–7° mean) for steep
+coarse normals (factor ≈ 1).
+
+Size: the full morph is ~190 nodes on the grid path and ~240 on the UV path
+(16 fixed-point iterations), 10 distinct images (≤ 16 for Eevee), 2 geometry
+attributes on the grid path (``mm_rest``, ``mm_alpha_s``) plus the UV map.
 """
 
 from __future__ import annotations
