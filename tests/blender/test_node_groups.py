@@ -220,3 +220,34 @@ def test_eevee_render_of_morph_differs_from_linear_mix(empty_scene, tmp_path):
     diff = np.abs(full[..., :3] - lin[..., :3]).mean()
     print(f"\nEevee 64 px: full vs linear mean |diff| {diff:.4f}; morph group {counts}")
     assert diff > 0.01
+
+
+def test_morph_group_reused_and_rebuilt_on_config_change(empty_scene):
+    a, b = procedural.demo_pair(32)
+    pre = morph.precompute(a, color_spaces=("rgb", "ycbcr")), morph.precompute(b, color_spaces=("rgb", "ycbcr"))
+    target = np.stack(np.meshgrid(np.linspace(0, 1, 5), np.linspace(0, 1, 5)), -1)
+
+    def group_for(color_space):
+        cfg = programs.MorphConfig(mode="full", color_space=color_space)
+        images, luts, cfg = morph.program_inputs(*pre, cfg, target=target)
+        bl = {k: ensure_float_image(f"mm {k}", images[k]) for k in cfg.images()}
+        bl.update({k: ensure_float_image(f"mm {k}", (luts[k] if luts[k].ndim == 2 else luts[k][:, None])[None])
+                   for k in cfg.luts()})
+        return morph_group.ensure_morph_group("MM reuse", bl, cfg, path="grid", material_size=(32, 32),
+                                              uv_map="UVMap")
+
+    g1 = group_for("rgb")
+    stamp, n1 = g1[STAMP_KEY], len(g1.nodes)
+    mat = bpy.data.materials.new("mm reuse")
+    node = morph_group.add_group_node(mat, g1)
+    morph_group.wire_principled(mat, node)
+    linked = {l.from_socket.identifier for l in mat.node_tree.links if l.from_node == node}
+    assert group_for("rgb") == g1 and len(g1.nodes) == n1 and g1[STAMP_KEY] == stamp
+    g2 = group_for("ycbcr")
+    assert g2 == g1 and g2[STAMP_KEY] != stamp
+    assert [g.name for g in bpy.data.node_groups] == ["MM reuse"]
+    # the material's links from the group survive the rebuild (same socket identifiers)
+    assert {l.from_socket.identifier for l in mat.node_tree.links if l.from_node == node} == linked
+    assert len(linked) == 4
+    counts = morph_group.count_nodes(g2)
+    assert counts["images"] <= 16 and counts["total"] < 400
