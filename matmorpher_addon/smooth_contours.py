@@ -88,6 +88,7 @@ _clock = time.process_time
 _CLASS_EDGES = (0.5, SQRT2, 2.0)
 # operators in the reference's order (w, g): (√2,0), (√2,1), (2,0), (2,1), (2√2,0), (2√2,1)
 _OPERATOR_CLASSES = ((0, 1), (1,), (0, 1, 2), (1, 2), (0, 1, 2, 3), (1, 2, 3))
+_OPERATOR_MASK = np.array([[c in cl for c in range(4)] for cl in _OPERATOR_CLASSES], np.float64)
 
 
 @dataclass
@@ -742,15 +743,13 @@ class _RegionTester:
         md = _models(X, Y, gi, gk)
         lengths = gk - gi + 1
         # bounding box of the piece's points, truncated as the reference does
-        idx = np.empty(2 * P, np.int64)
-        idx[0::2] = gi
-        idx[1::2] = gk + 1
-        Xp = np.append(X, 0.0)
-        Yp = np.append(Y, 0.0)
-        x0 = np.floor(np.minimum.reduceat(Xp, idx)[0::2]).astype(np.int64) - 3
-        x1 = np.floor(np.maximum.reduceat(Xp, idx)[0::2]).astype(np.int64) + 2
-        y0 = np.floor(np.minimum.reduceat(Yp, idx)[0::2]).astype(np.int64) - 3
-        y1 = np.floor(np.maximum.reduceat(Yp, idx)[0::2]).astype(np.int64) + 2
+        pos, _, off = _ragged(gi, gk - gi + 1)
+        xs, ys = X[pos], Y[pos]
+        x0 = np.floor(np.minimum.reduceat(xs, off)).astype(np.int64) - 3
+        x1 = np.floor(np.maximum.reduceat(xs, off)).astype(np.int64) + 2
+        y0 = np.floor(np.minimum.reduceat(ys, off)).astype(np.int64) - 3
+        y1 = np.floor(np.maximum.reduceat(ys, off)).astype(np.int64) + 2
+        del pos, xs, ys
         x0 = np.clip(x0, 0, self.Ww - 1)
         x1 = np.clip(x1, 0, self.Ww - 1)
         y0 = np.clip(y0, 0, self.Hh - 1)
@@ -933,27 +932,17 @@ class _RegionTester:
         return accepted
 
     def _decide(self, U, n1, n2, L, details):
-        """Accept flags from U[p, c2, c1] and the class counts n1[p, c], n2[p, c] (§2.11)."""
-        P = U.shape[0]
-        accepted = np.zeros(P, bool)
-        log_nt = _log10_nt(self.xy_size, L)
-        detail = {"U": [], "n1": [], "n2": [], "log_nfa": []}
-        for classes in _OPERATOR_CLASSES:
-            cl = list(classes)
-            N1 = n1[:, cl].sum(1)
-            N2 = n2[:, cl].sum(1)
-            u = U[:, cl][:, :, cl].sum((1, 2))
-            valid = (N1 > 0) & (N2 > 0)
-            sd = np.sqrt(np.where(valid, N1 * N2 * (N1 + N2 + 1.0) / 12.0, 1.0))
-            z = (u - 0.5 * N1 * N2) / sd
-            lnfa = np.where(valid, log_nt + _log10_p_upper(z), np.inf)
-            accepted |= lnfa < 0.0
-            if details:
-                for k_, v_ in (("U", u), ("n1", N1), ("n2", N2), ("log_nfa", lnfa)):
-                    detail[k_].append(v_)
-        if details:
-            for k_ in ("U", "n1", "n2", "log_nfa"):
-                detail[k_] = np.stack(detail[k_], axis=1)
+        """Accept flags from U[p, c2, c1] and the class counts n1[p, c], n2[p, c] (§2.11), all operators at once."""
+        M = _OPERATOR_MASK
+        N1 = n1 @ M.T
+        N2 = n2 @ M.T
+        u = np.einsum("pij,oi,oj->po", U, M, M)
+        valid = (N1 > 0) & (N2 > 0)
+        sd = np.sqrt(np.where(valid, N1 * N2 * (N1 + N2 + 1.0) / 12.0, 1.0))
+        z = (u - 0.5 * N1 * N2) / sd
+        lnfa = np.where(valid, _log10_nt(self.xy_size, L)[:, None] + _log10_p_upper(z), np.inf)
+        accepted = (lnfa < 0.0).any(axis=1)
+        detail = {"U": u, "n1": N1, "n2": N2, "log_nfa": lnfa} if details else {}
         return accepted, detail
 
 
@@ -1045,14 +1034,14 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     n_walks = max(len(blocked), 1)
     while blocked:
         _report(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
-        need = []
         # with few chains left, the fixed cost of a batch dominates: guess their next pieces
         spec_depth = _SPEC_DEPTH if len(blocked) > 16 else 16
-        for c, (a, b) in blocked.items():
-            if (a, b) not in cache:
+        if not spec_depth:  # every blocked request is new (the resume loop ran until a miss)
+            need = list(blocked.values())
+        else:
+            need = []
+            for c, (a, b) in blocked.items():
                 need.append((a, b))
-                if not spec_depth:
-                    continue
                 # speculation: the next pieces on the reject path, and on the accept path
                 end = int(starts[c] + sizes[c] - 1)
                 for d in range(1, spec_depth + 1):
@@ -1066,7 +1055,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
                         nx_ += 1
                         if nx_ >= spec_depth:
                             break
-        need = [p for p in dict.fromkeys(need) if p not in cache]
+            need = [p for p in dict.fromkeys(need) if p not in cache]
         if need:
             arr = np.array(need, np.int64)
             res = tester.evaluate(arr[:, 0], arr[:, 1]).tolist()
