@@ -786,20 +786,19 @@ def _vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarra
     return _dilate(v, radius)
 
 
-def _corner_edges(v: np.ndarray):
-    """The two edge vectors at each of the four corners of every cell, (N-1, N-1, 4, 2) each."""
-    v00, v01 = v[:-1, :-1], v[:-1, 1:]
-    v10, v11 = v[1:, :-1], v[1:, 1:]
-    e1 = np.stack([v01 - v00, v11 - v01, v10 - v11, v00 - v10], axis=2)
-    e2 = np.stack([v10 - v00, v00 - v01, v01 - v11, v11 - v10], axis=2)
-    return e1, e2
-
-
-def _safe_fraction(v_old: np.ndarray, step: np.ndarray, N: int, margin: float) -> np.ndarray:
-    """Per cell, the largest s in [0, 1] keeping all corner Jacobians of v_old + s·step ≥ margin."""
+def _safe_fraction(v_old: np.ndarray, step: np.ndarray, N: int, margin: float,
+                   cells: np.ndarray) -> np.ndarray:
+    """For the cells (l, k) listed in ``cells`` (m, 2), the largest s in [0, 1] keeping all
+    four corner Jacobians of v_old + s·step ≥ margin (smallest positive root per corner)."""
     h2 = (1.0 / (N - 1)) ** 2
-    e1, e2 = _corner_edges(v_old.reshape(N, N, 2))
-    d1, d2 = _corner_edges(step.reshape(N, N, 2))
+    l, k = cells[:, 0], cells[:, 1]
+    base = l * N + k
+    corners = np.stack([base, base + 1, base + N + 1, base + N], axis=1)        # counter-clockwise
+    V, D = v_old[corners], step[corners]                                          # (m, 4, 2)
+    nxt, prv = np.roll(V, -1, axis=1), np.roll(V, 1, axis=1)
+    dn, dp = np.roll(D, -1, axis=1), np.roll(D, 1, axis=1)
+    e1, e2 = nxt - V, prv - V            # edges to the next and previous corner
+    d1, d2 = dn - D, dp - D
 
     def cross(a, b):
         return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
@@ -807,18 +806,16 @@ def _safe_fraction(v_old: np.ndarray, step: np.ndarray, N: int, margin: float) -
     c0 = cross(e1, e2) / h2 - margin
     c1 = (cross(e1, d2) + cross(d1, e2)) / h2
     c2 = cross(d1, d2) / h2
-    # smallest positive root of c2 s² + c1 s + c0 = 0 (c0 > 0 at s = 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         disc = c1 * c1 - 4 * c2 * c0
         sq = np.sqrt(np.maximum(disc, 0.0))
-        r1 = np.where(np.abs(c2) > 1e-15, (-c1 - sq) / (2 * c2), np.where(c1 < 0, -c0 / c1, np.inf))
-        r2 = np.where(np.abs(c2) > 1e-15, (-c1 + sq) / (2 * c2), np.inf)
-        r1 = np.where(disc >= 0, r1, np.inf)
-        r2 = np.where(disc >= 0, r2, np.inf)
-        r1 = np.where(r1 > 0, r1, np.inf)
-        r2 = np.where(r2 > 0, r2, np.inf)
-    root = np.minimum(r1, r2)
-    root = np.where(c0 <= 0, 0.0, root)
+        quad = np.abs(c2) > 1e-15
+        r1 = np.where(quad, (-c1 - sq) / (2 * c2), np.where(c1 < 0, -c0 / c1, np.inf))
+        r2 = np.where(quad, (-c1 + sq) / (2 * c2), np.inf)
+        ok = ~quad | (disc >= 0)
+        r1 = np.where(ok & (r1 > 0), r1, np.inf)
+        r2 = np.where(ok & (r2 > 0), r2, np.inf)
+    root = np.where(c0 <= 0, 0.0, np.minimum(r1, r2))
     return np.clip(root.min(axis=-1), 0.0, 1.0)
 
 
@@ -831,25 +828,21 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
     takes the smallest fraction of its cells, repeated until no cell folds.
     """
     step = v_new - v_old
-    tau = np.ones((N, N))
+    tau = np.ones(N * N)
     out = v_new
-    for _ in range(40):
+    for _ in range(60):
         cell_min = grid_jacobians(out.reshape(N, N, 2)).min(axis=-1)
-        bad = cell_min <= margin
-        if not bad.any():
+        bad = np.argwhere(cell_min <= margin)
+        if len(bad) == 0:
             return out
-        cur = (tau.reshape(-1, 1) * step)
-        frac = _safe_fraction(v_old, cur, N, margin)
-        frac = np.where(bad, 0.9 * frac, 1.0)
-        vf = np.ones((N, N))
-        vf[:-1, :-1] = np.minimum(vf[:-1, :-1], frac)
-        vf[1:, :-1] = np.minimum(vf[1:, :-1], frac)
-        vf[:-1, 1:] = np.minimum(vf[:-1, 1:], frac)
-        vf[1:, 1:] = np.minimum(vf[1:, 1:], frac)
-        tau = tau * vf
+        frac = 0.9 * _safe_fraction(v_old, tau[:, None] * step, N, margin, bad)
+        base = bad[:, 0] * N + bad[:, 1]
+        for corner in (base, base + 1, base + N, base + N + 1):
+            np.minimum.at(tau, corner, frac * tau[corner])
         tau[tau < 1e-4] = 0.0
-        out = v_old + tau.reshape(-1, 1) * step
-    return out
+        out = v_old + tau[:, None] * step
+    warnings.warn("transport: fold-free projection did not converge; falling back to the previous grid")
+    return v_old
 
 
 def _tick(timings: dict, name: str, since: float) -> float:
