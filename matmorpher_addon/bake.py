@@ -220,6 +220,10 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             # one at a time so the peak memory stays near 2 GB.
             frame_workers = 1 if big else 2
         workers = max(1, min(int(frame_workers), n))
+        if workers > 1 and getattr(settings, "threads", 0) is None:
+            # Frames in parallel instead of tiles in parallel: the whole frame (inverse warp,
+            # p2, thumbnails) overlaps, not only the programs.
+            settings = replace(settings, threads=1)
         if preview:
             from .preview import thumbnail
 
