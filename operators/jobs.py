@@ -119,6 +119,13 @@ class JobOperator:
         return {'FINISHED'}
 
     # -- shared machinery -------------------------------------------------------
+    def warn(self, text: str) -> None:
+        """Report a warning once (the engine may both warn and list the same text in its result)."""
+        reported = self.__dict__.setdefault("_warned", set())
+        if text not in reported:
+            reported.add(text)
+            self.report({'WARNING'}, text)
+
     def _fail(self, exc: BaseException, trace: str = "") -> set[str]:
         if isinstance(exc, Cancelled):
             self.report({'ERROR'}, f"{self.job_label} cancelled ({exc}); nothing was changed")
@@ -131,7 +138,7 @@ class JobOperator:
 
     def _apply(self, context, job):
         for text in job.warnings:
-            self.report({'WARNING'}, text)
+            self.warn(text)
         try:
             return self.apply(context, job.result)
         except Exception as exc:
@@ -144,7 +151,7 @@ class JobOperator:
             job.result = job.call(self.work, payload)
         except Exception as exc:
             for text in job.warnings:
-                self.report({'WARNING'}, text)
+                self.warn(text)
             return self._fail(exc)
         return self._apply(context, job)
 
@@ -203,7 +210,7 @@ class JobOperator:
         self._finish_modal(context)
         if job.error is not None:
             for text in job.warnings:
-                self.report({'WARNING'}, text)
+                self.warn(text)
             return self._fail(job.error, job.trace)
         return self._apply(context, job)
 

@@ -33,7 +33,10 @@ MODIFIER_NAME = "MatMorpher Displace"
 # ---------------------------------------------------------------------------
 
 def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: float = 2.0):
-    """The displacement modifier on ``obj``; α and its source driven by ``scene.matmorpher`` (no recompiles)."""
+    """The displacement modifier on ``obj``; α and its source driven by ``scene.matmorpher`` (no recompiles).
+
+    ``size``: object units per UV unit of the offsets (0 keeps the grid flat: the linear baseline).
+    """
     from ..node_groups import builder, geometry
 
     for mod in list(obj.modifiers):  # an older or foreign modifier under our name is replaced

@@ -121,7 +121,7 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
     def apply(self, context, out):
         n = sum(len(maps) for maps in out.files.values())
         for w in out.warnings:
-            self.report({'WARNING'}, str(w))
+            self.warn(str(w))
         self.report({'INFO'}, f"Baked {len(out.files)} frame(s), {n} maps, to {out.out_dir} in {out.time_s:.1f} s")
         return {'FINISHED'}
 

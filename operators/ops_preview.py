@@ -96,10 +96,14 @@ def _link_to_scene(context, obj) -> None:
         context.scene.collection.objects.link(obj)
 
 
-def _grid_mesh(name: str, r: int, target: np.ndarray):
-    """(Re)build the preview mesh in place: r x r vertices, rest/target attributes, UVs, α vertex group data."""
+def _grid_mesh(obj, name: str, r: int, target: np.ndarray):
+    """(Re)build the preview mesh in place: r x r vertices, rest/target attributes, UVs."""
     uv = grid_uv(r)
-    me = bpy.data.meshes.get(name)
+    me = obj.data if obj is not None and obj.type == 'MESH' else None
+    if me is None:
+        me = bpy.data.meshes.get(name)
+        if me is not None and me.users:  # someone else's mesh of that name: leave it alone
+            me = None
     if me is None:
         me = bpy.data.meshes.new(name)
     else:
@@ -136,7 +140,11 @@ def _ensure_alpha_group(obj, old_weights: np.ndarray | None) -> None:
     n = len(obj.data.vertices)
     vg.add(range(n), 0.0, 'REPLACE')
     if old_weights is not None and len(old_weights) == n:
-        for value in np.unique(old_weights):
+        values = np.unique(old_weights)
+        if len(values) > 4096:  # smooth strokes: restore to 1/4096 (one vg.add call per level)
+            old_weights = np.round(old_weights * 4096) / 4096
+            values = np.unique(old_weights)
+        for value in values:
             if value > 0:
                 vg.add(np.flatnonzero(old_weights == value).tolist(), float(value), 'REPLACE')
     obj.vertex_groups.active_index = vg.index
@@ -263,7 +271,7 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
         target = out["target"]
         obj = preview_object(s)
         old_weights = vertex_weights(obj) if obj is not None else None
-        me = _grid_mesh(PREVIEW_NAME, int(s.preview_subdivisions), target)
+        me = _grid_mesh(obj, PREVIEW_NAME, int(s.preview_subdivisions), target)
         if obj is None:
             obj = bpy.data.objects.new(PREVIEW_NAME, me)
         obj.data = me
@@ -273,7 +281,9 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
         alpha_image = s.alpha_image
         if s.alpha_source == 'IMAGE' and alpha_image is None:
             alpha_image = ensure_alpha_image(s)
-        node_bridge.setup_preview_modifier(obj, scene, alpha_image, ALPHA_VERTEX_GROUP, size=PREVIEW_SIZE)
+        # Linear mode is the no-transport baseline: the grid stays flat (offsets scaled by 0).
+        warp_size = 0.0 if out["config"].mode == "linear" else PREVIEW_SIZE
+        node_bridge.setup_preview_modifier(obj, scene, alpha_image, ALPHA_VERTEX_GROUP, size=warp_size)
         mat = node_bridge.build_morph_material(PREVIEW_MATERIAL, 'PREVIEW', out["arrays"], out["config"],
                                                path="grid",
                                                material_size=out["pair"][0].resolution, scene=scene,
@@ -398,7 +408,7 @@ class MATMORPHER_OT_paint_alpha(Operator):
         if kind == 'IMAGE':
             img = ensure_alpha_image(s)
             s.alpha_source = 'IMAGE'
-            node_bridge.setup_preview_modifier(obj, context.scene, img, ALPHA_VERTEX_GROUP, size=PREVIEW_SIZE)
+            node_bridge.set_alpha_image(obj, img)
             bpy.ops.object.mode_set(mode='TEXTURE_PAINT')
             ip = ts.image_paint
             ip.mode = 'IMAGE'

@@ -113,17 +113,8 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         check(progress, 0.0, "loading sources")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
-        if len(ca.points) == 0 or len(cb.points) == 0:
-            # SPEC §8: no contours on a side -> identity transport and a warning
-            from ..matmorpher_addon.transport_grid import TransportResult, identity_grid
-            side = "A" if len(ca.points) == 0 else "B"
-            result = TransportResult(
-                target=identity_grid(p["settings"].grid_size), direction=p["settings"].direction,
-                warnings=[f"material {side} has no contours in the chosen channels, so the transport is the "
-                          "identity (a plain blend); tick another channel (e.g. albedo) or lower Q"])
-        else:
-            result = solve_transport(ca.points, cb.points, p["settings"],
-                                     progress=sub_progress(progress, 0.35, 1.0))
+        # no contours on a side: the engine returns the identity with a warning (SPEC §8)
+        result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_progress(progress, 0.35, 1.0))
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
                 "signature": sources.sources_signature(*p["specs"])}
 
@@ -144,8 +135,10 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         s.report_direction = str(r.direction)
         folds = "no fold-over" if r.folds == 0 else f"{r.folds} folded cells (raise λ)"
         s.report_status = f"{folds}, min Jacobian {r.min_jacobian:.3g}"
-        for w in getattr(r, "warnings", ()) or ():
-            self.report({'WARNING'}, str(w))
+        for w in r.warnings:
+            self.warn(str(w))
+        if s.report_points_a == 0 or s.report_points_b == 0:
+            self.warn("no contours on one side: tick another channel in Contours (e.g. albedo) or lower Q")
         # A preview made from an older grid follows the new one.
         from .ops_preview import refresh_preview_target
         refresh_preview_target(context, target)

@@ -170,7 +170,8 @@ class MATMORPHER_PG_scene(PropertyGroup):
         name="Mode", default='FULL',
         items=(('FULL', "Full", "Transport, histogram-aware colours and reoriented normals (MatMorpher)"),
                ('WARP', "Warp", "Transport only, maps mixed linearly"),
-               ('LINEAR', "Linear", "Plain per-texel mix, no transport (the usual mix, for comparison)")))
+               ('LINEAR', "Linear", "Plain per-texel mix, no transport (the usual mix, for comparison)")),
+        description="How A and B are blended (press Create Preview again to update the preview)")
     preview_subdivisions: IntProperty(
         name="Preview Density", default=256, min=2, soft_max=1024,
         description="Vertices per side of the preview grid (denser: more exact inverse warp)")

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Render the README's workflow pictures with the bpy module (background mode, Eevee).
+"""Render the README's workflow pictures with the bpy module (background mode, Cycles).
 
 Runs the artist's workflow through the operators, exactly as the sidebar buttons
 do (Compute, Show Contours, Create Preview, Paint α, Bake), on two shared
@@ -16,7 +16,10 @@ Usage (from the repository root)::
     .venv/bin/python tools/render_readme_pictures.py [--a DIR] [--b DIR] [--out docs/images]
         [--size 200] [--samples 16] [--resolution 512]
 
-Takes a few minutes on two CPU cores (software Eevee).
+Takes a few minutes on two CPU cores. Cycles (CPU) renders the pictures: on this
+machine's software Eevee the coarse normal of the full morph (a Bump node, which
+Eevee evaluates with screen-space derivatives) shows fine stripes that Cycles,
+which evaluates it analytically, does not. ``--engine eevee`` renders with Eevee.
 """
 
 from __future__ import annotations
@@ -40,18 +43,19 @@ def parse_args(argv=None):
     p.add_argument("--b", type=Path, default=SHARED / "wood_floor_040", help="folder of material B")
     p.add_argument("--out", type=Path, default=REPO / "docs" / "images", help="output folder")
     p.add_argument("--size", type=int, default=200, help="pixels per rendered tile")
-    p.add_argument("--samples", type=int, default=16, help="Eevee samples per render")
+    p.add_argument("--samples", type=int, default=16, help="samples per render")
+    p.add_argument("--engine", choices=("cycles", "eevee"), default="cycles", help="render engine")
     p.add_argument("--resolution", type=int, default=512, help="working resolution of the morph")
     return p.parse_args(argv)
 
 
-def setup_render(scene, size: int, samples: int):
+def setup_render(scene, size: int, samples: int, engine: str = "cycles"):
     import bpy
 
     cam = bpy.data.objects.new("README camera", bpy.data.cameras.new("README camera"))
     scene.collection.objects.link(cam)
-    cam.location = (0.0, -1.2, 1.6)  # looks at the centre, 37° from the vertical: no background in view
-    cam.rotation_euler = (0.6435, 0.0, 0.0)
+    cam.location = (0.0, -0.75, 1.5)  # looks at the centre, 27° from the vertical: only the plane in view
+    cam.rotation_euler = (0.4636, 0.0, 0.0)
     cam.data.lens = 50
     scene.camera = cam
     sun = bpy.data.objects.new("README sun", bpy.data.lights.new("README sun", 'SUN'))
@@ -66,8 +70,14 @@ def setup_render(scene, size: int, samples: int):
         bg.inputs["Color"].default_value = (0.06, 0.06, 0.07, 1.0)
         bg.inputs["Strength"].default_value = 1.0
     scene.world = world
-    scene.render.engine = 'BLENDER_EEVEE'
-    scene.eevee.taa_render_samples = samples
+    if engine == "eevee":
+        scene.render.engine = 'BLENDER_EEVEE'
+        scene.eevee.taa_render_samples = samples
+    else:
+        scene.render.engine = 'CYCLES'
+        scene.cycles.device = 'CPU'
+        scene.cycles.samples = samples
+        scene.cycles.use_denoising = False
     scene.render.resolution_x = scene.render.resolution_y = size
     scene.render.image_settings.file_format = 'PNG'
     scene.view_settings.view_transform = 'AgX'
@@ -166,7 +176,7 @@ def main(argv=None) -> int:
     s.source_b_dir = str(args.b)
     assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}
     assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
-    setup_render(scene, args.size, args.samples)
+    setup_render(scene, args.size, args.samples, args.engine)
     args.out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="matmorpher-readme-"))
     try:

@@ -370,6 +370,8 @@ def test_save_reload_in_a_fresh_process_renders_the_same(contract, tmp_path):
 def test_reruns_replace_their_own_outputs(contract):
     before = datablock_names()
     s = contract["scene"].matmorpher
+    vg = s.preview_object.vertex_groups["matmorpher_alpha"]
+    vg.add([5, 6, 7], 0.25, 'REPLACE')  # painted weights survive a rebuilt preview
     assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}
     assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
     assert bpy.ops.matmorpher.show_contours() == {'FINISHED'}
@@ -382,6 +384,10 @@ def test_reruns_replace_their_own_outputs(contract):
     assert datablock_names() == after
     assert not any(".00" in n for names in after.values() for n in names), after
     assert s.contours_object.parent == s.preview_object and len(s.contours_object.data.edges) > 0
+    from matmorpher.operators.ops_preview import vertex_weights
+    w = vertex_weights(s.preview_object)
+    assert np.allclose(w[[5, 6, 7]], 0.25) and np.count_nonzero(w) == 3
+    vg.add([5, 6, 7], 0.0, 'REPLACE')
 
 
 def test_blender_material_sources_are_read_and_never_modified(shared_set, tmp_path):
