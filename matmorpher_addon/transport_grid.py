@@ -72,10 +72,17 @@ Weightings (:attr:`TransportSettings.weighting`):
     fold left is reported in the result (``folds``, ``min_jacobian``) and warned
     about, never passed on silently.
 
-The linear systems are solved by conjugate gradients preconditioned with a
-Galerkin multigrid V-cycle (Chebyshev–Jacobi smoothing, dense Cholesky on the
-coarsest grid), warm-started from the previous iteration; ``solver="direct"``
-uses SciPy's SuperLU instead (slow; for tests and comparisons).
+The two systems (x and y share the data and Laplacian part S; only the
+boundary rows differ) are solved together by conjugate gradients preconditioned
+with a Galerkin multigrid V-cycle on the grid (bilinear prolongation, Chebyshev–
+Jacobi smoothing with a Gershgorin bound, SuperLU on the 16×16 coarsest grid),
+warm-started from the previous iteration; intermediate iterations only reduce
+the warm start's residual tenfold (their kNN change anyway), the last one goes
+to ``tol``. The Laplacian/boundary part is assembled once; each iteration only
+scatters the new data weights into the fixed sparsity pattern. ``solver="direct"``
+uses SciPy's SuperLU instead (slow; for tests and comparisons). The k nearest
+neighbours come from one ``cKDTree`` of Q with a cache that reuses each point's
+k+6 candidates while an exact test proves them sufficient.
 
 References
 ----------
@@ -86,14 +93,12 @@ EGSR 2021, §4.2, eqs. (1)–(4).
 from __future__ import annotations
 
 import logging
-import math
 import time
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
