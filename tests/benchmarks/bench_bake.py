@@ -103,7 +103,7 @@ def main(argv=None):
             inv, inv_cpu, _ = median_time(lambda: iw.rasterized_inverse(target, 0.5, a.shape), args.repeats)
             frame, frame_cpu, frames = median_time(lambda: morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b),
                                         args.repeats)
-            rep = morph.last_report
+            rep = type(morph.last_report)(**vars(morph.last_report))  # a copy: later calls overwrite it
             m = morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b)
             writes = {}
             with tempfile.TemporaryDirectory() as d:
