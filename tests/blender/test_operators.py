@@ -421,6 +421,9 @@ def test_blender_material_sources_are_read_and_never_modified(shared_set, tmp_pa
     assert applied.nodes["MatMorpher Morph"].node_tree.name == "MatMorpher Morph (UV)"  # the fixed-point path
     assert any('inputs["Alpha"]' in fc.data_path and fc.driver.variables[0].targets[0].data_path == "matmorpher.alpha"
                for fc in applied.animation_data.drivers)
+    names = datablock_names()
+    assert bpy.ops.matmorpher.apply_to_selected() == {'FINISHED'}  # a rerun replaces its own material
+    assert datablock_names() == names
     assert bpy.ops.matmorpher.bake_sequence(directory=str(tmp_path / "b"), frames=2, resolution=32) == {'FINISHED'}
     assert (material_fingerprint(mat_a), material_fingerprint(mat_b)) == before
     assert mat_a.matmorpher.role == 'NONE' and mat_b.matmorpher.role == 'NONE'
