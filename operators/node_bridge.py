@@ -18,7 +18,6 @@ from __future__ import annotations
 import logging
 
 import bpy
-import numpy as np
 
 log = logging.getLogger(__name__)
 
