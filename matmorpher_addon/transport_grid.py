@@ -280,7 +280,7 @@ def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None
         return 0.0
     tree_q = tree_q if tree_q is not None else cKDTree(Q)
     d1, _ = tree_q.query(fp, k=1, workers=-1)
-    d2, _ = cKDTree(fp).query(Q, k=1, workers=-1)
+    d2, _ = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
     return 0.5 * (float(d1.mean()) + float(d2.mean()))
 
 
