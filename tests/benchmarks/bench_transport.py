@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Benchmark of the transport grid (SPEC §6): ~46k + 49k points, N = 128, T = 10; and 80k + 80k.
 
-Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k]``
+Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k] [--all-pairs]``
 
 Points: contours (height) of two 1K shared materials when the contour module and
 the shared sets are present (paving_stones_130 → metal_plates_006 capped at 49k;
@@ -101,11 +101,37 @@ def run_case(label, P, Q, runs, goal, authors=True):
     return med
 
 
+def all_pairs() -> None:
+    """Folds and registration of the default vs the authors' weighting on every pair of shared sets."""
+    import itertools
+    names = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_bricks_075b",
+             "wood_floor_040", "chainmail_004")
+    pts = material_points(names, (None,) * len(names))
+    if pts is None:
+        print("all pairs: shared materials or contour module unavailable")
+        return
+    ratios = []
+    for (a, pa), (b, pb) in itertools.combinations(zip(names, pts), 2):
+        r = tg.solve_transport(pa, pb)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ra = tg.solve_transport(pa, pb, tg.TransportSettings(weighting="authors"))
+        ratios.append(r.registration / ra.registration)
+        print(f"  {a:18s} -> {b:18s} {len(pa):6d}+{len(pb):6d}: folds {r.folds} (min J {r.min_jacobian:.4f}), "
+              f"registration {r.registration:.5f} | authors: folds {ra.folds} "
+              f"({100 * ra.folds / 127 ** 2:.1f}%), registration {ra.registration:.5f} | ratio {ratios[-1]:.3f}",
+              flush=True)
+    print(f"  registration ratio default/authors: median {statistics.median(ratios):.3f}, "
+          f"better on {sum(x < 1 for x in ratios)} of {len(ratios)} pairs")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--synthetic", action="store_true", help="use synthetic curve points, not material contours")
     ap.add_argument("--skip-80k", action="store_true")
+    ap.add_argument("--all-pairs", action="store_true",
+                    help="also solve every pair of the six shared sets (1K height contours) and compare")
     args = ap.parse_args(argv)
     try:
         load = os.getloadavg()[0]
@@ -122,6 +148,9 @@ def main(argv=None) -> int:
         if pts is None:
             pts = [synthetic_curves(80000, 3), synthetic_curves(80000, 4)]
         run_case("transport 80k + 80k", pts[0], pts[1], max(1, args.runs // 2), GOAL_80K_S)
+    if args.all_pairs:
+        print("all pairs of the shared sets (N=128, T=10, default settings):")
+        all_pairs()
     return 0
 
 
