@@ -104,8 +104,8 @@ def load_sources(spec_a: SourceSpec, spec_b: SourceSpec, resolution: int, conven
     kw = {"normal_convention": convention}
     pair = material_io.load_pair(spec_a.source, spec_b.source, resolution=int(resolution), **kw)
     with _cache_lock:
-        if len(_pair_cache) > 3:
-            _pair_cache.clear()
+        if len(_pair_cache) >= 2:  # a 1K pair is ~100 MB: keep the last two (e.g. working and bake sizes)
+            _pair_cache.pop(next(iter(_pair_cache)))
         _pair_cache[key] = pair
     return pair
 
