@@ -38,6 +38,8 @@ __all__ = [
 
 F32 = np.float32
 _CHUNK = 64
+#: Rows per band of the detail pass: ~16 rows of a 4K map keep its ~10 temporaries in L2.
+_DETAIL_ROWS = 16
 
 #: Search range of the height factor at full resolution. SPEC §4.4 says h ∈ (0, 1], a
 #: range that depends on how gradients are scaled: with Sobel in texels (FORMULAS.md)
@@ -302,7 +304,7 @@ def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True
     f2 = f * f
 
     def band(r0: int) -> None:
-        r1 = min(H, r0 + _CHUNK)
+        r1 = min(H, r0 + _DETAIL_ROWS)
         sx, sy = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
         # b = n^h = (−sx, −sy, f)/L; d = addDetails(b', n), b' = (sx, sy, f)/L the mirrored base
         # (FORMULAS.md). With s = f + L (= L·t_z) and K = k/L:
@@ -312,10 +314,13 @@ def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True
         L += f2
         np.sqrt(L, out=L)
         sL = L + f
-        nx, ny, nz = np.moveaxis(normal[r0:r1], -1, 0).copy()  # de-interleave once (contiguous planes)
+        # de-interleave once (contiguous planes; a transposed copy is cheaper than moveaxis)
+        nx, ny, nz = np.ascontiguousarray(normal[r0:r1].reshape(-1, 3).T).reshape(3, r1 - r0, W)
         K = sL * nz
-        K -= sx * nx
-        K -= sy * ny
+        t = sx * nx
+        K -= t
+        np.multiply(sy, ny, out=t)
+        K -= t
         L *= sL
         K /= L
         sx *= K
@@ -324,12 +329,9 @@ def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True
         sy += ny
         sL *= K
         sL -= nz
-        o = detail[r0:r1]
-        o[..., 0] = sx
-        o[..., 1] = sy
-        o[..., 2] = sL
+        np.stack([sx, sy, sL], axis=-1, out=detail[r0:r1])
 
     from .parallel import map_bands
 
-    map_bands(band, range(0, H, _CHUNK))
+    map_bands(band, range(0, H, _DETAIL_ROWS))
     return DetailResult(factor=hf, detail=detail, time_s=time.perf_counter() - t0)

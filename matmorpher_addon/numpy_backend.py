@@ -138,6 +138,7 @@ class NumpyOps:
             for name, _ in members:
                 self._where[name] = bank
         self._luts: dict[str, np.ndarray] = {}
+        self._steps: dict[str, np.ndarray] = {}
         for name, table in (luts or {}).items():
             t = np.asarray(table, dtype=F32)
             if t.ndim == 1:
@@ -145,6 +146,9 @@ class NumpyOps:
             if t.shape[0] < 2:
                 raise ValueError(f"lookup table {name} needs at least 2 entries")
             self._luts[name] = np.ascontiguousarray(t.T)  # (C, N): one contiguous row per channel
+            # the steps L[i + 1] − L[i] (float32, exactly the ``hi − lo`` of the interpolation):
+            # one gather per lookup instead of two
+            self._steps[name] = np.ascontiguousarray(np.diff(self._luts[name], axis=1))
         if material_shape is None:
             material_shape = next(iter(self._banks.values())).shape if self._banks else (1, 1)
         self.material_shape = tuple(material_shape)
@@ -338,19 +342,28 @@ class NumpyOps:
 
     # ------------------------------------------------------------ textures
     def _weights(self, uv, shape, wrap):
+        """Flat corner indices (4·n,) corner-major and bilinear weights (4, n) of the samples at ``uv``.
+
+        Corner-major (all top-left corners, then top-right …) so that every write is
+        contiguous: the texel-major (n, 4) layout of the first version wrote four
+        strided columns and cost ~4× as much. Cached per (uv, shape, wrap): every image
+        of a bank and every bank of the same size sampled at uv reuse it.
+        """
         key = ("w", id(uv), shape, wrap)
         hit = self._cache.get(key)
         if hit is not None:
             return hit[1]
         H, W = shape
-        u = uv[0]
-        v = uv[1]
-        x = u * F32(W) - F32(0.5)
-        y = (F32(1) - v) * F32(H) - F32(0.5)
+        x = uv[0] * F32(W)
+        x -= F32(0.5)
+        y = uv[1] * F32(-H)  # (1 − v)·H − ½
+        y += F32(H - 0.5)
         x0f = np.floor(x)
         y0f = np.floor(y)
-        fx = (x - x0f).ravel()
-        fy = (y - y0f).ravel()
+        fx = x
+        fx -= x0f
+        fy = y
+        fy -= y0f
         x0 = x0f.astype(np.intp).ravel()
         y0 = y0f.astype(np.intp).ravel()
         if wrap:
@@ -369,18 +382,20 @@ class NumpyOps:
         y0 *= W
         y1 *= W
         n = x0.size
-        idx = np.empty((n, 4), np.intp)  # the four corners of each sample side by side: one gather
-        np.add(y0, x0, out=idx[:, 0])
-        np.add(y0, x1, out=idx[:, 1])
-        np.add(y1, x0, out=idx[:, 2])
-        np.add(y1, x1, out=idx[:, 3])
-        w = np.empty((n, 4), F32)
+        idx = np.empty((4, n), np.intp)  # the four corners of all samples: one gather
+        np.add(y0, x0, out=idx[0])
+        np.add(y0, x1, out=idx[1])
+        np.add(y1, x0, out=idx[2])
+        np.add(y1, x1, out=idx[3])
+        fx = fx.ravel()
+        fy = fy.ravel()
         gx = F32(1) - fx
         gy = F32(1) - fy
-        np.multiply(gx, gy, out=w[:, 0])
-        np.multiply(fx, gy, out=w[:, 1])
-        np.multiply(gx, fy, out=w[:, 2])
-        np.multiply(fx, fy, out=w[:, 3])
+        w = np.empty((4, n), F32)
+        np.multiply(gx, gy, out=w[0])
+        np.multiply(fx, gy, out=w[1])
+        np.multiply(gx, fy, out=w[2])
+        np.multiply(fx, fy, out=w[3])
         res = (idx.ravel(), w, uv.shape[1:])
         self._cache[key] = (uv, res)  # keep uv alive so its id is not reused
         return res
@@ -391,8 +406,8 @@ class NumpyOps:
         if hit is not None:
             return hit[1]
         idx, w, shp = self._weights(uv, bank.shape, wrap)
-        corners = np.take(bank.data, idx, axis=0).reshape(w.shape[0], 4, bank.channels)
-        res = np.einsum("nk,nkc->cn", w, corners).reshape((bank.channels,) + shp)  # planar
+        corners = np.take(bank.data, idx, axis=0).reshape(4, w.shape[1], bank.channels)
+        res = np.einsum("kn,knc->cn", w, corners).reshape((bank.channels,) + shp)  # planar
         self._cache[key] = (uv, res)
         return res
 
@@ -420,20 +435,19 @@ class NumpyOps:
         key = ("lut", id(x), n)
         hit = self._cache.get(key)
         if hit is None:  # the same x is looked up in several tables (A's and B's inverse CDFs)
-            s = np.clip(x, F32(0), F32(1))
+            s = np.maximum(x, F32(0))
+            np.minimum(s, F32(1), out=s)
             s *= F32(n - 1)
-            i0 = s.astype(np.intp)
-            np.minimum(i0, n - 2, out=i0)
-            s -= i0
-            hit = (x, i0, i0 + 1, s)
+            i0f = np.floor(s)
+            np.minimum(i0f, F32(n - 2), out=i0f)
+            s -= i0f  # float32 throughout (an intp operand would promote to float64)
+            hit = (x, i0f.astype(np.intp), s)
             self._cache[key] = hit
-        _, i0, i1, f = hit
-        lo = np.take(row, i0)
-        hi = np.take(row, i1)
-        hi -= lo
-        hi *= f
-        hi += lo
-        return hi
+        _, i0, f = hit
+        r = np.take(self._steps[table][channel], i0)
+        r *= f
+        r += np.take(row, i0)
+        return r
 
     # ------------------------------------------------------------ neighbourhood
     def height_normal(self, height, factor, wrap: bool = True):
