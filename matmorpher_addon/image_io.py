@@ -124,6 +124,11 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") 
     tmp = _atomic_target(path)
     try:
         spec = oiio.ImageSpec(w, h, c, type_desc)
+        # zlib level 3 writes ~2.5x faster than the default 6 for ~20% larger files: baking
+        # sequences is write-bound otherwise.
+        spec.attribute("png:compressionLevel", 3)
+        if fmt == "exr":
+            spec.attribute("compression", "zip")
         # The temporary name ends with the real extension so OpenImageIO picks the right writer.
         out = oiio.ImageOutput.create(str(tmp))
         if out is None or not out.open(str(tmp), spec):
