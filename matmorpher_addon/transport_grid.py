@@ -56,8 +56,9 @@ Weightings (:attr:`TransportSettings.weighting`):
        from the nearest distance :math:`d_{i1}` that keeps the L^s robustness to
        outliers without the :math:`5\cdot10^5` dynamic range of the authors' factor.
     2. *Reverse correspondences.* Every :math:`q_j` also pulls the moved point
-       nearest to it (weight :attr:`TransportSettings.reverse_weight`, same
-       normalised form), so structures of B that no point of A chose are covered
+       nearest to it (weight :attr:`TransportSettings.reverse_weight` times
+       :math:`\min(1, |P|/|Q|)`, same normalised form; recomputed every
+       :attr:`TransportSettings.reverse_every` iterations), so structures of B that no point of A chose are covered
        instead of the points of A collapsing onto a few targets.
     3. *Fold-free projection between iterations.* The advected grid
        :math:`f_{t-1} + \delta(\hat f_t - f_{t-1})` is projected: every cell that
@@ -922,7 +923,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             clock = _tick(timings, "reverse_knn", clock)
             if t == 1:
                 reg_rev0 = float(dr.mean())
-            wr = s.reverse_weight * _weights(dr[:, None], s)[:, 0] * (len(P) / len(Q))
+            wr = s.reverse_weight * _weights(dr[:, None], s)[:, 0] * min(1.0, len(P) / len(Q))
             Wr = np.bincount(ir, weights=wr, minlength=len(P))
             Cr = np.stack([np.bincount(ir, weights=wr * Q[:, 0], minlength=len(P)),
                            np.bincount(ir, weights=wr * Q[:, 1], minlength=len(P))], axis=1)
