@@ -88,7 +88,9 @@ class _Job:
                 seen = set()
                 for w in caught:
                     text = str(w.message)
-                    if text not in seen:
+                    if not issubclass(w.category, UserWarning):  # numeric noise (NumPy), not for the artist
+                        log.info("%s: %s: %s", self.idname, w.category.__name__, text)
+                    elif text not in seen:
                         seen.add(text)
                         self.warnings.append(text)
 

@@ -16,10 +16,9 @@ Usage (from the repository root)::
     .venv/bin/python tools/render_readme_pictures.py [--a DIR] [--b DIR] [--out docs/images]
         [--size 200] [--samples 16] [--resolution 512]
 
-Takes a few minutes on two CPU cores. Cycles (CPU) renders the pictures: on this
-machine's software Eevee the coarse normal of the full morph (a Bump node, which
-Eevee evaluates with screen-space derivatives) shows fine stripes that Cycles,
-which evaluates it analytically, does not. ``--engine eevee`` renders with Eevee.
+About three minutes on two CPU cores with Cycles (CPU), the default: on a machine
+without a GPU, Eevee runs in software and takes several times longer per picture.
+``--engine eevee`` renders with Eevee.
 """
 
 from __future__ import annotations

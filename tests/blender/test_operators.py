@@ -251,6 +251,10 @@ def test_preview_mesh_carries_rest_and_target(contract):
     want = (0.5 * rest.reshape(-1, 2) + 0.5 * tgt.reshape(-1, 2) - 0.5) * 2.0
     np.testing.assert_allclose(co.reshape(-1, 3)[:, :2], want, atol=1e-4)
     assert obj.data.materials[0] == s.morph_material and s.morph_material.matmorpher.role == 'PREVIEW'
+    group = s.morph_material.node_tree.nodes["MatMorpher Morph"].node_tree
+    assert group.name == "MatMorpher Morph (preview grid)"
+    luts = [n for n in group.nodes if n.bl_idname == "ShaderNodeTexImage" and (n.label == "T" or ".lut_" in n.label)]
+    assert luts and all(n.interpolation == 'Closest' for n in luts)  # no Eevee mipmaps on table lookups
 
 
 def test_renders_differ_with_alpha(contract):
