@@ -567,3 +567,50 @@ def test_panels_draw_existing_properties_and_operators():
     for op in ("matmorpher.compute_transport", "matmorpher.show_contours", "matmorpher.create_preview",
                "matmorpher.paint_alpha", "matmorpher.bake_sequence", "matmorpher.apply_to_selected"):
         assert op in seen, op
+
+
+def test_material_reader_follows_separate_color_and_bump_and_flips_rows():
+    """Hand-made images: an ORM-style packed image through Separate Color, height through a Bump node."""
+    empty_scene()
+    from matmorpher.operators.material_source import read_material
+    h, w = 4, 6
+    rng = np.random.default_rng(3)
+    packed = rng.random((h, w, 3)).astype(np.float32)  # engine order: row 0 = top
+    height = rng.random((h, w)).astype(np.float32)
+
+    def image(name, rgb):
+        img = bpy.data.images.new(name, w, h, float_buffer=True)
+        img.colorspace_settings.name = "Non-Color"
+        px = np.ones((h, w, 4), np.float32)
+        px[..., :3] = rgb if rgb.ndim == 3 else rgb[..., None]
+        img.pixels.foreach_set(px[::-1].ravel())  # Blender stores the bottom row first
+        return img
+
+    mat = bpy.data.materials.new("Packed")
+    nt = mat.node_tree
+    bsdf = nt.nodes["Principled BSDF"]
+    bsdf.inputs["Base Color"].default_value = (0.2, 0.4, 0.6, 1.0)
+    orm = nt.nodes.new("ShaderNodeTexImage")
+    orm.image = image("orm", packed)
+    sep = nt.nodes.new("ShaderNodeSeparateColor")
+    nt.links.new(orm.outputs["Color"], sep.inputs["Color"])
+    nt.links.new(sep.outputs["Green"], bsdf.inputs["Roughness"])
+    nt.links.new(sep.outputs["Blue"], bsdf.inputs["Metallic"])
+    tex_h = nt.nodes.new("ShaderNodeTexImage")
+    tex_h.image = image("height", height)
+    bump = nt.nodes.new("ShaderNodeBump")
+    nt.links.new(tex_h.outputs["Color"], bump.inputs["Height"])
+    nt.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    m = read_material(mat)
+    np.testing.assert_allclose(m.roughness, packed[..., 1], atol=1e-6)
+    np.testing.assert_allclose(m.metallic, packed[..., 2], atol=1e-6)
+    np.testing.assert_allclose(m.height, height, atol=1e-6)
+    srgb = np.where(np.array([0.2, 0.4, 0.6]) <= 0.0031308, 12.92 * np.array([0.2, 0.4, 0.6]),
+                    1.055 * np.array([0.2, 0.4, 0.6]) ** (1 / 2.4) - 0.055)
+    np.testing.assert_allclose(m.albedo[0, 0], srgb, atol=1e-5)  # linear socket colour -> sRGB-encoded
+    assert any("normal" in d for d in m.info.defaults_applied)  # derived from the height
+    # something MatMorpher cannot read is named in the error
+    noise = nt.nodes.new("ShaderNodeTexNoise")
+    nt.links.new(noise.outputs["Fac"], bsdf.inputs["Roughness"])
+    with pytest.raises(MatMorpherError, match="Noise Texture"):
+        read_material(mat)
