@@ -154,27 +154,55 @@ def _tables(counts: np.ndarray, lut_size: int) -> tuple[np.ndarray, np.ndarray, 
     return g_bins, lut, int(occ.size)
 
 
-def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np.ndarray | None = None):
-    """(H, W, C) or (H, W) float32 -> gaussianised (same shape), LUTs (lut_size, C), occupied bins.
+@dataclass
+class _Plan:
+    """Histograms done, lookup pending: per-texel bin indices and G of every bin (one channel set)."""
 
-    ``out`` (same shape, may be a strided view such as a channel slice of a packed
-    array) receives the result in place.
-    """
+    idx: np.ndarray
+    """(pixels·channels,) uint16 interleaved bin indices ``c·BINS + bin``."""
+    g_all: np.ndarray
+    """(channels·BINS,) float32: G of every bin."""
+    luts: np.ndarray
+    """(lut_size, channels) float32 inverse CDFs."""
+    occupied: list[int]
+    channels: int
+    width: int
+
+    def rows(self, r0: int, r1: int) -> np.ndarray:
+        """The gaussianised rows r0 … r1 − 1, (r1 − r0, W, channels) float32 (contiguous)."""
+        c, w = self.channels, self.width
+        return np.take(self.g_all, self.idx[r0 * w * c:r1 * w * c].astype(np.intp)).reshape(r1 - r0, w, c)
+
+
+def _plan(data: np.ndarray, lut_size: int = LUT_SIZE) -> _Plan:
+    """Histograms and tables of an (H, W, C) or (H, W) float32 image (the lookup is left to the caller)."""
     data = np.ascontiguousarray(data, F32)
     channels = 1 if data.ndim == 2 else data.shape[2]
-    flat = data.ravel()
-    idx, hists = _histograms(flat, channels)
+    idx, hists = _histograms(data.ravel(), channels)
     g_all = np.empty(channels * BINS, F32)
     luts = np.empty((lut_size, channels), F32)
     occupied = []
     for c in range(channels):
         g_all[c * BINS:(c + 1) * BINS], luts[:, c], o = _tables(hists[c], lut_size)
         occupied.append(o)
+    return _Plan(idx=idx, g_all=g_all, luts=luts, occupied=occupied, channels=channels, width=data.shape[1])
+
+
+def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np.ndarray | None = None):
+    """(H, W, C) or (H, W) float32 -> gaussianised (same shape), LUTs (lut_size, C), occupied bins.
+
+    ``out`` (same shape, may be a strided view such as a channel slice of a packed
+    array) receives the result in place.
+    """
+    data = np.asarray(data, F32)
+    plan = _plan(data, lut_size)
+    channels = plan.channels
     if out is None:
         out = np.empty(data.shape, F32)
     dst = out.reshape(-1, channels)  # a view (no copy) for contiguous pixels, any channel stride
-    n = flat.size
+    n = plan.idx.size
     step = (_STEP // channels) * channels
+    g_all, idx = plan.g_all, plan.idx
 
     def lookup(s: int) -> None:
         e = min(n, s + step)
@@ -183,7 +211,7 @@ def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np
     from .parallel import map_bands
 
     map_bands(lookup, range(0, n, step))
-    return out, luts, occupied
+    return out, plan.luts, plan.occupied
 
 
 def gaussianise_channel(channel: np.ndarray, lut_size: int = LUT_SIZE) -> ChannelGaussianisation:

@@ -168,6 +168,10 @@ class MaterialPrecomputation:
         return {f"{prefix}.lut_{config.color_space}": self.gauss(config.color_space).lut}
 
 
+#: Rows per band of the packing pass of :func:`precompute` (a (rows, W, 9) band stays in cache).
+_PACK_ROWS = 8
+
+
 def precompute(m: Material, *, color_spaces: tuple[str, ...] = ("rgb",), wrap: bool = True,
                progress: Progress | None = None) -> MaterialPrecomputation:
     """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (SPEC §4.3–4.4).
@@ -189,16 +193,50 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = ("rgb",), wrap: b
     H, W = m.shape
     times: dict[str, float] = {}
     step(0.0, "height factor and normal details")
-    bank = np.empty((H, W, 9), F32)
-    bank[..., 0] = m.roughness
-    bank[..., 1] = m.metallic
-    bank[..., 2] = m.height
-    det = normal_details.compute_details(m.height, m.normal, wrap=wrap, out=bank[..., 3:6])
-    times["details"] = det.time_s
-    step(0.5, "gaussianising the albedo")
     first = color_spaces[0]
-    g = histogram_blend.gaussianise(m.albedo, first, out=bank[..., 6:9])
-    times[f"gaussianise_{first}"] = g.time_s
+    t0 = time.perf_counter()
+    height = np.asarray(m.height, F32)
+    normal = np.asarray(m.normal, F32)
+    factor = normal_details.height_factor(height, normal, wrap=wrap)
+    times["height_factor"] = time.perf_counter() - t0
+    step(0.3, "gaussianising the albedo")
+    bank = np.empty((H, W, 9), F32)
+    if first == "rgb":
+        # one banded pass assembles all nine channels of a band in cache and writes the
+        # bank once, contiguously: packing channel groups one after another into the
+        # interleaved (H, W, 9) array moves every cache line of it three times (~3× slower)
+        t1 = time.perf_counter()
+        plan = histogram_blend._plan(m.albedo)
+        times["histograms"] = time.perf_counter() - t1
+        t2 = time.perf_counter()
+        rows = _PACK_ROWS
+        src = (np.asarray(m.roughness, F32), np.asarray(m.metallic, F32), height)
+
+        def band(r0: int) -> None:
+            r1 = min(H, r0 + rows)
+            tmp = np.empty((r1 - r0, W, 9), F32)
+            for c, a in enumerate(src):
+                tmp[..., c] = a[r0:r1]
+            normal_details.detail_rows(height, normal, factor.factor, wrap, r0, r1, out=tmp[..., 3:6])
+            tmp[..., 6:9] = plan.rows(r0, r1)
+            bank[r0:r1] = tmp
+
+        from .parallel import map_bands
+
+        map_bands(band, range(0, H, rows))
+        times["pack"] = time.perf_counter() - t2
+        g = histogram_blend.Gaussianisation(color_space="rgb", gauss=bank[..., 6:9], lut=plan.luts,
+                                            time_s=times["histograms"])
+        del plan
+    else:
+        bank[..., 0] = m.roughness
+        bank[..., 1] = m.metallic
+        bank[..., 2] = height
+        det = normal_details.compute_details(height, normal, wrap=wrap, factor=factor.factor, out=bank[..., 3:6])
+        times["details"] = det.time_s
+        g = histogram_blend.gaussianise(m.albedo, first, out=bank[..., 6:9])
+        times[f"gaussianise_{first}"] = g.time_s
+    det = normal_details.DetailResult(factor=factor, detail=bank[..., 3:6], time_s=0.0)
     pre = MaterialPrecomputation(name=m.info.name, shape=(H, W), wrap=wrap, height_factor=det.factor,
                                  gaussianisation={first: g}, banks={f"full_{first}": bank}, time_s=times,
                                  warnings=list(det.factor.warnings), _material=m)

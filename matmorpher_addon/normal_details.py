@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "sobel_gradients", "coarse_normal", "coarse_normal_rows", "get_details", "add_details",
-    "HeightFactorResult", "height_factor", "DetailResult", "compute_details", "angle_deg",
+    "HeightFactorResult", "height_factor", "DetailResult", "compute_details", "detail_rows", "angle_deg",
 ]
 
 F32 = np.float32
@@ -283,6 +283,42 @@ class DetailResult:
     time_s: float
 
 
+def detail_rows(height: np.ndarray, normal: np.ndarray, factor: float, wrap: bool, r0: int, r1: int, *,
+                out: np.ndarray) -> np.ndarray:
+    """d = getDetails(n^h(factor), n) of rows r0 … r1 − 1 into ``out`` ((r1 − r0, W, 3), any strides).
+
+    (H, W) float32 ``height``, (H, W, 3) float32 ``normal``; the banded kernel of
+    :func:`compute_details` (≤ ~16 rows of a 4K map keep its temporaries in cache).
+    """
+    f = F32(factor)
+    W = height.shape[1]
+    sx, sy = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
+    # b = n^h = (−sx, −sy, f)/L; d = addDetails(b', n), b' = (sx, sy, f)/L the mirrored base
+    # (FORMULAS.md). With s = f + L (= L·t_z) and K = k/L:
+    #   K = (s·n_z − sx·n_x − sy·n_y) / (s·L);  d = (sx·K + n_x, sy·K + n_y, s·K − n_z)
+    L = sx * sx
+    L += sy * sy
+    L += f * f
+    np.sqrt(L, out=L)
+    sL = L + f
+    # de-interleave once (contiguous planes; a transposed copy is cheaper than moveaxis)
+    nx, ny, nz = np.ascontiguousarray(normal[r0:r1].reshape(-1, 3).T).reshape(3, r1 - r0, W)
+    K = sL * nz
+    t = sx * nx
+    K -= t
+    np.multiply(sy, ny, out=t)
+    K -= t
+    L *= sL
+    K /= L
+    sx *= K
+    sx += nx
+    sy *= K
+    sy += ny
+    sL *= K
+    sL -= nz
+    return np.stack([sx, sy, sL], axis=-1, out=out)
+
+
 def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True,
                     factor: float | None = None, max_size: int = 512,
                     out: np.ndarray | None = None) -> DetailResult:
@@ -300,36 +336,10 @@ def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True
                                 time_s=0.0, at_bound=False)
     H, W = height.shape
     detail = np.empty((H, W, 3), F32) if out is None else out
-    f = F32(hf.factor)
-    f2 = f * f
 
     def band(r0: int) -> None:
         r1 = min(H, r0 + _DETAIL_ROWS)
-        sx, sy = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
-        # b = n^h = (−sx, −sy, f)/L; d = addDetails(b', n), b' = (sx, sy, f)/L the mirrored base
-        # (FORMULAS.md). With s = f + L (= L·t_z) and K = k/L:
-        #   K = (s·n_z − sx·n_x − sy·n_y) / (s·L);  d = (sx·K + n_x, sy·K + n_y, s·K − n_z)
-        L = sx * sx
-        L += sy * sy
-        L += f2
-        np.sqrt(L, out=L)
-        sL = L + f
-        # de-interleave once (contiguous planes; a transposed copy is cheaper than moveaxis)
-        nx, ny, nz = np.ascontiguousarray(normal[r0:r1].reshape(-1, 3).T).reshape(3, r1 - r0, W)
-        K = sL * nz
-        t = sx * nx
-        K -= t
-        np.multiply(sy, ny, out=t)
-        K -= t
-        L *= sL
-        K /= L
-        sx *= K
-        sx += nx
-        sy *= K
-        sy += ny
-        sL *= K
-        sL -= nz
-        np.stack([sx, sy, sL], axis=-1, out=detail[r0:r1])
+        detail_rows(height, normal, hf.factor, wrap, r0, r1, out=detail[r0:r1])
 
     from .parallel import map_bands
 
