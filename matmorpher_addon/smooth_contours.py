@@ -565,7 +565,8 @@ def _ragged(starts: np.ndarray, lengths: np.ndarray):
     total = int(lengths.sum())
     off = np.cumsum(lengths) - lengths
     row = np.repeat(np.arange(starts.size), lengths)
-    pos = np.arange(total) + np.repeat(starts - off, lengths)
+    pos = np.arange(total)
+    pos += (starts - off)[row]
     return pos, row, off
 
 
@@ -624,14 +625,12 @@ def _fits(X, Y, gi, gk, samples: int = 0):
             out[sel] = dev.max(axis=1) <= SIGMA
             continue
         lengths = k - a + 1
-        pos, _, off = _ragged(a, lengths)
+        pos, row, off = _ragged(a, lengths)
         xl, yl = X[pos], Y[pos]
         if is_line:
-            dev = np.abs(np.repeat(p1, lengths) * (xl - np.repeat(o1, lengths))
-                         + np.repeat(p2, lengths) * (yl - np.repeat(o2, lengths)))
+            dev = np.abs(p1[row] * (xl - o1[row]) + p2[row] * (yl - o2[row]))
         else:
-            dev = np.abs(np.hypot(xl - np.repeat(p1, lengths), yl - np.repeat(p2, lengths))
-                         - np.repeat(o1, lengths))
+            dev = np.abs(np.hypot(xl - p1[row], yl - p2[row]) - o1[row])
         out[sel] = np.maximum.reduceat(dev, off) <= SIGMA
     return out
 
@@ -724,7 +723,7 @@ class _RegionTester:
         edges = np.unique(np.quantile(sample, np.linspace(0.0, 1.0, self._BINS + 1)[1:-1]))
         # bins[q]: bin of D(q) (region 2); bins[N + q]: bin of D(q) + κQ (region 1)
         self.bins = np.concatenate([np.searchsorted(edges, flat, side="right"),
-                                    np.searchsorted(edges, flat + self.shift, side="right")]).astype(np.int64)
+                                    np.searchsorted(edges, flat + self.shift, side="right")]).astype(np.uint8)
 
     def _tick(self, name: str) -> None:
         t = _clock()
@@ -767,8 +766,13 @@ class _RegionTester:
         L = np.where(line, md["chord"], md["R"] * delta_ang)
 
         rows, vals, r1 = [], [], []
+        # lines: exact class intervals per scan line (no per-pixel tests); degenerate ones per pixel below
+        fast = line & self._scan_ok(md)
+        if fast.any():
+            self._line_scan(np.nonzero(fast)[0], md, x0, x1, y0, y1, rows, r1, vals)
+        self._tick('ev_lines')
         for is_line in (True, False):
-            sel_p = np.nonzero(line == is_line)[0]
+            sel_p = np.nonzero((line == is_line) & ~fast)[0]
             if sel_p.size == 0:
                 continue
             bh = y1[sel_p] - y0[sel_p] + 1
@@ -880,6 +884,118 @@ class _RegionTester:
                 out[sub] = acc_sub
                 return out
         return self._exact(code >> 3, (code >> 2) & 1, code & 3, pix, P, L, line, details)
+
+    # scan-line thresholds of λ in order along the scan (for an increasing λ), and strictness:
+    # region 1 class c is −t_{c+1} ≤ λ < −t_c, region 2 class c is t_c < λ ≤ t_{c+1}
+    _LAM_T = np.array([-W_MAX, -2.0, -SQRT2, -0.5, 0.0, 0.0, 0.5, SQRT2, 2.0, W_MAX])
+    _LAM_STRICT = np.array([False] * 5 + [True] * 5)
+    _SEG_CLASS = np.array([3, 2, 1, 0, 0, 1, 2, 3], np.int64)  # segments 0-3 and 5-8 (4: λ == 0, dropped)
+    _SCAN_MIN_SLOPE = 1e-4
+
+    @classmethod
+    def _scan_ok(cls, md):
+        """Line pieces whose λ is constant along the scan lines or varies enough for the interval solution."""
+        rowscan = np.abs(md["ux"]) >= np.abs(md["uy"])
+        a = np.where(rowscan, md["nx"], md["ny"])
+        return (md["chord"] > 0) & ((a == 0.0) | (np.abs(a) >= cls._SCAN_MIN_SLOPE))
+
+    def _line_scan(self, sel, md, x0, x1, y0, y1, rows, r1, vals):
+        """Region samples of line pieces ``sel`` from exact per-scan-line intervals.
+
+        A chord within 45° of the x axis is scanned by rows, the others by columns. Along
+        a scan line t, λ = a·t + c and μ = a_μ·t + c_μ are computed as the per-pixel code
+        would (monotone in t in floating point), so each class of §2.9 is an interval of
+        t whose ends follow from (threshold − c)/a; ends within 1e-6 of an integer are
+        decided by evaluating the predicate exactly on the neighbouring pixels.
+        """
+        W = self.Ww
+        rowscan = np.abs(md["ux"][sel]) >= np.abs(md["uy"][sel])
+        for rs in (True, False):
+            ps = sel[rowscan == rs]
+            if ps.size == 0:
+                continue
+            if rs:
+                l0, l1, t0, t1 = y0[ps], y1[ps], x0[ps], x1[ps]
+            else:
+                l0, l1, t0, t1 = x0[ps], x1[ps], y0[ps], y1[ps]
+            pos, rr, _ = _ragged(l0, l1 - l0 + 1)  # scan lines
+            p_ = ps[rr]
+            lv = pos.astype(np.float64)
+            xi, yi = md["xi"][p_], md["yi"][p_]
+            nx_, ny_, ux_, uy_ = md["nx"][p_], md["ny"][p_], md["ux"][p_], md["uy"][p_]
+            h = 0.5 * md["chord"][p_]
+            if rs:  # the per-pixel formulas: λ = nx·x + (ny·(y − yi) − nx·xi), μ likewise with u, − chord/2
+                a, c = nx_, ny_ * (lv - yi) - nx_ * xi
+                am, cm = ux_, uy_ * (lv - yi) - ux_ * xi - h
+            else:
+                a, c = ny_, nx_ * (lv - xi) - ny_ * yi
+                am, cm = uy_, ux_ * (lv - xi) - uy_ * yi - h
+            tlo = t0[rr]
+            thi = t1[rr] + 1
+            # μ: from the first t with sgn·(μ + sgn·h) ≥ 0 to the first with sgn·(μ − sgn·h) > 0
+            sm = np.where(am >= 0.0, 1.0, -1.0)
+            mthr = np.stack([-sm * h, sm * h], axis=1)
+            mb = self._breaks(am, cm, sm, mthr, np.array([False, True]), tlo, thi)
+            sg = np.where(a >= 0.0, 1.0, -1.0)
+            lb = self._breaks(a, c, sg, sg[:, None] * self._LAM_T[None, :], self._LAM_STRICT, tlo, thi)
+            lb = np.maximum(lb, mb[:, :1])
+            lb = np.minimum(lb, mb[:, 1:])
+            st = np.concatenate([lb[:, 0:4], lb[:, 5:9]], axis=1)
+            en = np.concatenate([lb[:, 1:5], lb[:, 6:10]], axis=1)
+            cnt = (en - st).ravel()
+            nz = np.nonzero(cnt > 0)[0]
+            if nz.size == 0:
+                continue
+            cnt = cnt[nz]
+            line_i, seg = nz // 8, nz % 8
+            reg2 = (seg >= 4) == (sg[line_i] > 0)
+            code_seg = (p_[line_i] * 2 + reg2) * 4 + self._SEG_CLASS[seg]
+            off = np.cumsum(cnt) - cnt
+            sid = np.repeat(np.arange(nz.size), cnt)  # one repeat; the rest are cheaper gathers
+            pix = np.arange(int(cnt.sum()), dtype=np.int64)
+            if rs:
+                pix += (pos[line_i] * W + st.ravel()[nz] - off)[sid]
+            else:
+                pix -= off[sid]
+                pix *= W
+                pix += (pos[line_i] + st.ravel()[nz] * W)[sid]
+            rows.append(code_seg[sid])
+            r1.append((~reg2)[sid])
+            vals.append(pix)
+
+    @staticmethod
+    def _breaks(a, c, sg, thr, strict, tlo, thi):
+        """For each scan line and threshold, the first t in [tlo, thi) where sg·(a·t + c − thr) ≥ 0 (> 0 if
+        strict) holds, else thi; the predicate is monotone in t (sg = sign of a, or +1 when a = 0)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ts = (thr - c[:, None]) / a[:, None]
+            t = np.where(strict[None, :], np.floor(ts) + 1.0, np.ceil(ts))
+            near = np.abs(ts - np.rint(ts)) < 1e-6
+        zero = a == 0.0
+        if zero.any():
+            cz = c[zero, None]
+            ok = np.where(strict[None, :], cz > thr[zero], cz >= thr[zero])
+            t[zero] = np.where(ok, -np.inf, np.inf)
+            near[zero] = False
+        lo = tlo[:, None].astype(np.float64)
+        hi = thi[:, None].astype(np.float64)
+        t = np.minimum(np.maximum(t, lo), hi)
+        near &= (ts > lo - 1.0) & (ts < hi + 1.0)
+        out = t.astype(np.int64)
+        if near.any():
+            li, ji = np.nonzero(near)
+            aa, cc, ss, th, sj = a[li], c[li], sg[li], thr[li, ji], strict[ji]
+
+            def pred(tt):
+                v = ss * (aa * tt.astype(np.float64) + cc - th)
+                return np.where(sj, v > 0.0, v >= 0.0)
+
+            r = np.rint(ts[li, ji])
+            r = np.clip(np.nan_to_num(r), tlo[li] - 1, thi[li] + 1).astype(np.int64)
+            # the true end is within one of the rounded guess: first true among r − 1, r, r + 1
+            res = np.where(pred(r - 1), r - 1, np.where(pred(r), r, r + 1))
+            out[li, ji] = np.clip(res, tlo[li], thi[li])
+        return out
 
     def _exact(self, row, r2i, cls, pix, P, L, line, details):
         """Mann–Whitney U of each piece from one packed-integer sort."""

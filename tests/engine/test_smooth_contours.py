@@ -277,15 +277,22 @@ def _brute_force_piece(D, X, Y, i, k, q):
 
 
 @pytest.mark.parametrize("shape,ties", [("line", False), ("arc_ccw", False), ("arc_cw", False),
-                                        ("line", True), ("arc_ccw", True)])
+                                        ("line", True), ("arc_ccw", True), ("steep", False), ("steep", True),
+                                        ("flat", False), ("upward", False)])
 def test_batched_mann_whitney_matches_brute_force(shape, ties):
     rng = np.random.default_rng(7)
     H = W = 80
     D = rng.normal(0, 3, (H, W))
     q = 0.0 if ties else 2.0
     t = np.linspace(0, 1, 40)
-    if shape == "line":
+    if shape == "line":  # scanned by rows
         X, Y = 15 + 45 * t, 20 + 30.0 * t + 0.2 * np.sin(9 * t)
+    elif shape == "steep":  # scanned by columns
+        X, Y = 20 + 25.0 * t + 0.2 * np.sin(9 * t), 12 + 55 * t
+    elif shape == "flat":  # chords along an integer row: λ constant on each row, the curve's row dropped
+        X, Y = 10 + 55 * t, np.full(t.size, 30.0)
+    elif shape == "upward":  # decreasing λ along the scan lines, the other region on the right
+        X, Y = 62 - 50 * t, 20 + 14.0 * t + 0.2 * np.sin(7 * t)
     else:
         th = (0.3 + 1.6 * t) * (1 if shape == "arc_ccw" else -1)
         X, Y = 40.37 + 22.13 * np.cos(th), 39.81 + 22.13 * np.sin(th)  # generic: no pixel exactly on a class boundary
