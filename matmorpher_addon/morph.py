@@ -315,15 +315,22 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
 
     def band(s0: int) -> None:
         q = flat_uv[s0:s0 + step]
+        # float32 and intp throughout: an int32 operand promotes float32 arithmetic to float64
         s = np.clip(q[:, 0], F32(0), F32(1))
         s *= F32(n - 1)
         r = np.clip(q[:, 1], F32(0), F32(1))
         r *= F32(n - 1)
-        k0 = np.minimum(s.astype(np.int32), n - 2)
-        l0 = np.minimum(r.astype(np.int32), n - 2)
-        fs = s - k0
-        fr = r - l0
-        i00 = l0 * n + k0
+        k0f = np.floor(s)
+        np.minimum(k0f, F32(n - 2), out=k0f)
+        l0f = np.floor(r)
+        np.minimum(l0f, F32(n - 2), out=l0f)
+        fs = s
+        fs -= k0f
+        fr = r
+        fr -= l0f
+        i00 = l0f.astype(np.intp)
+        i00 *= n
+        i00 += k0f.astype(np.intp)
         i11 = i00 + (n + 1)
         lower = fs >= fr  # triangle (v00, v10, v11) below the diagonal, else (v00, v01, v11)
         iside = np.where(lower, i00 + 1, i00 + n)

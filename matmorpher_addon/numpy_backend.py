@@ -524,10 +524,14 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
     def rows_of(v, rows):
         if not _is_arr(v):
             return v
-        t = np.take(v, rows, axis=0)
+        r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        if r1 - r0 == rows.size and r0 >= 0:  # consecutive rows (interior tiles): a view, no copy
+            t = v[r0:r1]
+        else:
+            t = np.take(v, rows, axis=0)
         if t.ndim == 3:
             return as_vector(t)  # (h, w, C) -> planar (3, h, w)
-        return t.astype(F32, copy=False)
+        return np.array(t, F32)  # a fresh array: programs may not alias the caller's inputs
     # ~32–64K texels a tile keeps its temporaries in cache; ≥ 32 rows keeps the two halo
     # rows (recomputed by both neighbours) under 6% of the work
     tile_rows = max(32, 65536 // max(W, 1)) if tile_rows is None else max(1, int(tile_rows))
