@@ -397,6 +397,12 @@ class FrameReport:
     warp_s: float = 0.0
     shade_s: float = 0.0
     total_s: float = 0.0
+    inverse_cpu_s: float = 0.0
+    """CPU seconds of this process (all threads) in each stage: on a loaded machine the
+    wall clock measures the neighbours, the CPU time the work."""
+    warp_cpu_s: float = 0.0
+    shade_cpu_s: float = 0.0
+    total_cpu_s: float = 0.0
 
 
 last_report = FrameReport()
@@ -427,6 +433,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         Different grids, a bad α, a folded grid, a bad setting.
     """
     t_start = time.perf_counter()
+    c_start = time.process_time()
     settings = settings if settings is not None else MorphSettings()
     a.validate()
     b.validate()
@@ -451,6 +458,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
 
     report = FrameReport()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     if settings.mode == "linear":
         p1 = texel_centres_uv(H, W).astype(F32)
         p2 = p1
@@ -464,12 +472,15 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
             p1 = iw.fixed_point_inverse(target, alpha, shape, iterations=settings.fixed_point_iterations,
                                         wrap=settings.wrap)
         report.inverse_s = time.perf_counter() - t0
+        report.inverse_cpu_s = time.process_time() - c0
         t1 = time.perf_counter()
+        c1 = time.process_time()
         p1 = np.asarray(p1, F32)
         # p2 with the interpolant the inverse inverted: triangles for the rasteriser,
         # bilinear for the fixed point (so α = 1 returns B exactly in both)
         p2 = evaluate_grid_triangulated(target, p1) if settings.inverse == "raster" else iw.evaluate_grid(target, p1)
         report.warp_s = time.perf_counter() - t1
+        report.warp_cpu_s = time.process_time() - c1
 
     config = programs.MorphConfig(mode=settings.mode, color_space=settings.color_space, wrap=settings.wrap,
                                   alpha_source="image" if is_map else "value",
@@ -489,10 +500,13 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         return None
 
     t2 = time.perf_counter()
+    c2 = time.process_time()
     out = evaluate(program, ops, {"p1": p1, "p2": p2}, shape, wrap=settings.wrap,
                    tile_rows=settings.tile_rows, threads=settings.threads, progress=sub_progress if progress is not None else None)
     report.shade_s = time.perf_counter() - t2
+    report.shade_cpu_s = time.process_time() - c2
     report.total_s = time.perf_counter() - t_start
+    report.total_cpu_s = time.process_time() - c_start
     last_report.__dict__.update(report.__dict__)
     a_desc = "map" if is_map else f"{alpha:.4g}"
     info = MaterialInfo(name=f"{a.info.name or 'A'}→{b.info.name or 'B'} α={a_desc} ({settings.mode})",

@@ -6,7 +6,7 @@ A real shared pair (tiled to the size; synthetic materials without the shared
 sets) and a smooth non-identity 128² transport grid at α = 0.5. Prints the median
 total (goal: 2K ≤ 1.5 s, 4K ≤ 6 s, including the inverse warp) and its parts:
 the inverse warp (``inverse_warp``), p₂ = f(p₁) and the shading programs (this
-module's part), plus this process's CPU time and peak resident memory. The bake
+module's part), plus this process's CPU time (per stage too) and peak resident memory. The bake
 benchmark (``bench_bake.py``) adds file writing on top.
 """
 
@@ -48,8 +48,8 @@ def pair(size: int):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 m = material_io.load_material(root / n)
-            reps = (size // m.shape[0], size // m.shape[1])
-            t = {k: np.ascontiguousarray(np.tile(getattr(m, k), reps + (1,) * (getattr(m, k).ndim - 2)))
+            reps = (max(1, -(-size // m.shape[0])), max(1, -(-size // m.shape[1])))
+            t = {k: np.ascontiguousarray(np.tile(getattr(m, k), reps + (1,) * (getattr(m, k).ndim - 2))[:size, :size])
                  for k in ("albedo", "normal", "roughness", "metallic", "height")}
             out.append(Material(**t, info=MaterialInfo(name=n)))
         return out, "+".join(names)
@@ -65,12 +65,17 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     target = grid()
     ok = True
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; median of {args.runs} runs")
+    from matmorpher.matmorpher_addon.parallel import default_threads
+
+    threads = default_threads()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; median of {args.runs} runs; "
+          f"{threads} thread(s) (MATMORPHER_THREADS); the wall clock on a loaded machine measures the "
+          f"neighbours, CPU / threads is the figure for an idle one")
     for size in (int(s) for s in args.sizes.split(",")):
         (a, b), what = pair(size)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         pa, pb = morph.precompute(a), morph.precompute(b)
-        pre_s = time.perf_counter() - t0
+        pre_s, pre_cpu = time.perf_counter() - t0, time.process_time() - c0
         morph.morph_frame(a, b, target, 0.5, morph.MorphSettings(), pa, pb)  # warm-up
         reps, cpus = [], []
         for _ in range(args.runs):
@@ -84,10 +89,16 @@ def main(argv=None) -> int:
         ok &= ratio <= 1.0
         mine = med["warp_s"] + med["shade_s"]
         peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
-        print(f"{size}² {what}: frame median {med['total_s']:.2f} s (CPU {statistics.median(cpus):.2f} s)  "
-              f"goal {goal:.1f} s  ratio {ratio:.2f}  {'ok' if ratio <= 1 else 'OVER'}")
-        print(f"    inverse warp {med['inverse_s']:.2f} s, p2 {med['warp_s']:.2f} s, shading {med['shade_s']:.2f} s "
-              f"(morph core: {mine:.2f} s); precompute of both {pre_s:.2f} s; peak RSS {peak_gb:.2f} GB")
+        cpu = statistics.median(cpus)
+        print(f"{size}² {what}: frame median {med['total_s']:.2f} s (CPU {cpu:.2f} s, {threads} thread(s))  "
+              f"goal {goal:.1f} s  ratio {ratio:.2f}  {'ok' if ratio <= 1 else 'OVER'}  "
+              f"[CPU / threads: {cpu / threads:.2f} s, ratio {cpu / threads / goal:.2f}]")
+        c = {k: med.get(k, float("nan")) for k in ("inverse_cpu_s", "warp_cpu_s", "shade_cpu_s")}
+        print(f"    wall: inverse warp {med['inverse_s']:.2f} s, p2 {med['warp_s']:.2f} s, shading {med['shade_s']:.2f} s "
+              f"(morph core: {mine:.2f} s); precompute of both {pre_s:.2f} s (CPU {pre_cpu:.2f} s); "
+              f"peak RSS {peak_gb:.2f} GB")
+        print(f"    CPU:  inverse warp {c['inverse_cpu_s']:.2f} s, p2 {c['warp_cpu_s']:.2f} s, "
+              f"shading {c['shade_cpu_s']:.2f} s")
     return 0 if ok else 1
 
 

@@ -65,8 +65,12 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=4096)
     args = ap.parse_args(argv)
     albedo, height, normal, what = inputs(args.size)
+    from matmorpher.matmorpher_addon.parallel import default_threads
+
+    threads = default_threads()
     print(f"inputs: {what}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
-          f"median of {args.runs} runs")
+          f"median of {args.runs} runs; {threads} thread(s) (MATMORPHER_THREADS); on a loaded machine the "
+          f"wall clock measures the neighbours, CPU / threads is the figure for an idle one")
     stages = {
         "gaussianisation 4K RGB": lambda: histogram_blend.gaussianise(albedo, "rgb"),
         "height factor + details 4K": lambda: normal_details.compute_details(height, normal, wrap=True),
@@ -78,7 +82,19 @@ def main(argv=None) -> int:
         ratio = wall / goal
         ok &= ratio <= 1.0
         print(f"{name:28s} median {wall * 1e3:7.0f} ms (best {best * 1e3:5.0f} ms, CPU {cpu * 1e3:5.0f} ms)  "
-              f"goal {goal * 1e3:4.0f} ms  ratio {ratio:4.2f}  {'ok' if ratio <= 1 else 'OVER'}")
+              f"goal {goal * 1e3:4.0f} ms  ratio {ratio:4.2f}  {'ok' if ratio <= 1 else 'OVER'}  "
+              f"[CPU / threads {cpu / threads * 1e3:4.0f} ms, ratio {cpu / threads / goal:4.2f}]")
+    # what a bake does per material: the above plus packing the (H, W, 9) bank (no goal of its own)
+    from matmorpher.matmorpher_addon import morph
+    from matmorpher.matmorpher_addon.material import flat_material
+
+    m = flat_material(args.size, args.size)
+    m.albedo[...] = albedo
+    m.height[...] = height
+    m.normal[...] = normal
+    wall, cpu, best = measure(lambda: morph.precompute(m), max(1, args.runs // 2))
+    print(f"{'morph.precompute (all, packed)':28s} median {wall * 1e3:7.0f} ms (best {best * 1e3:5.0f} ms, "
+          f"CPU {cpu * 1e3:5.0f} ms)  (no goal: both stages + the bank)")
     r = normal_details.height_factor(height, normal)
     print(f"(height factor found: {r.factor:.4g}, mean angle {r.mean_angle_deg:.2f}°, "
           f"{r.evaluations} evaluations on a ÷{r.downsample} map)")
