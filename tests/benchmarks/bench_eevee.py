@@ -13,14 +13,19 @@ its shaders, then ``--repeats`` times:
 - ``morph grid``: the full morph on the preview-grid path (p1 = the rasterised
   ``mm_rest`` attribute, the paper's pipeline);
 - ``morph uv``: the full morph on the UV path (fixed-point inverse, 16 iterations:
-  what "apply to selected" gives other objects).
+  what "apply to selected" gives other objects);
+- ``warp grid`` (with ``--kinds``): the transport alone, plain blends of the warped
+  fetches, to see what the histogram blend and the coarse normal cost.
 
 Each timed round renders twice, with 1 and with 1 + ``--extra-samples`` samples:
 an Eevee render carries a large fixed cost (scene sync, shadow and light setup;
 several seconds on a software renderer), so the cost of *shading* is measured as
 the time per additional sample, (t(1 + k) − t(1)) / k. Prints, per material, the
-median per-sample time and the median 1-sample render time, their ratios to
-``linear`` (goal ≤ 1.5× per sample; the paper's implementation costs 1.92×), the
+median per-sample time, wall clock and CPU time of this process (all threads:
+on llvmpipe the renderer's threads are in-process, so CPU time is far less
+disturbed by other jobs on shared cores; on a GPU only wall time means anything),
+the median 1-sample render time, their ratios to ``linear`` (goal ≤ 1.5× per
+sample; the paper's implementation costs 1.92×), the
 shader compile time (the first render minus a warm one) and the node and image
 counts of the groups. On this machine Eevee runs on Mesa's llvmpipe (software);
 with a GPU, Eevee uses it and the same command measures that. Timings are noisy on
@@ -80,7 +85,7 @@ def material_for(kind: str, a, b, target, pre, pair_res: int):
     from matmorpher.node_groups.builder import ensure_float_image
     from matmorpher.shaders import morph_programs as programs
 
-    mode = "linear" if kind == "linear" else "full"
+    mode = {"linear": "linear", "warp grid": "warp"}.get(kind, "full")
     path = "uv" if kind in ("linear", "morph uv") else "grid"
     cfg = programs.MorphConfig(mode=mode, fixed_point_iterations=16)
     images, luts, cfg = morph.program_inputs(*pre, cfg, target=target)
@@ -107,6 +112,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--pair-res", type=int, default=512)
     ap.add_argument("--grid", type=int, default=64)
+    ap.add_argument("--kinds", default="linear,morph grid,morph uv",
+                    help="comma-separated: linear (first, the baseline), morph grid, morph uv, warp grid "
+                         "(transport only: plain blends of the warped fetches)")
     args = ap.parse_args(argv)
 
     import bpy
@@ -123,35 +131,37 @@ def main(argv=None) -> int:
     print(f"Eevee {args.res}x{args.res}, 1 and {1 + k} samples, materials {args.pair_res} px, "
           f"grid {args.grid}x{args.grid} quads, {args.repeats} rounds each (medians)")
 
-    def render(samples: int) -> float:
+    def render(samples: int) -> tuple[float, float]:
+        """(wall seconds, CPU seconds of this process, all threads) of one render."""
         sc.eevee.taa_render_samples = samples
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         bpy.ops.render.render()
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
     results = {}
-    for kind in ("linear", "morph grid", "morph uv"):
+    kinds = ["linear"] + [k for k in args.kinds.split(",") if k and k != "linear"]
+    for kind in kinds:
         mat, group = material_for(kind, a, b, target, pre, args.pair_res)
         ob.data.materials.clear()
         ob.data.materials.append(mat)
-        first = render(1)
-        ones, per_sample = [], []
+        first, _ = render(1)
+        ones, per_sample, cpu_per_sample = [], [], []
         for _ in range(args.repeats):
-            t1 = render(1)
-            tk = render(1 + k)
+            t1, c1 = render(1)
+            tk, ck = render(1 + k)
             ones.append(t1)
             per_sample.append((tk - t1) / k)
-        ps, one = statistics.median(per_sample), statistics.median(ones)
-        results[kind] = (ps, one)
+            cpu_per_sample.append((ck - c1) / k)
+        ps, one, cps = (statistics.median(x) for x in (per_sample, ones, cpu_per_sample))
+        results[kind] = (ps, one, cps)
         counts = morph_group.count_nodes(group)
-        line = (f"{kind:11s} per sample {ps * 1000:8.1f} ms (rounds {', '.join(f'{t:.2f}' for t in per_sample)} s)"
-                f"  1-sample render {one:6.2f} s  compile ~{max(first - one, 0.0):5.2f} s"
-                f"  nodes {counts['total']:3d}  images {counts['images']:2d}")
+        line = (f"{kind:11s} per sample: wall {ps * 1000:7.0f} ms (rounds {', '.join(f'{t:.2f}' for t in per_sample)}"
+                f" s), CPU {cps * 1000:7.0f} ms;  1-sample render {one:5.2f} s;  compile ~{max(first - one, 0):5.2f} s;"
+                f"  nodes {counts['total']:3d}, images {counts['images']:2d}")
         if kind != "linear":
-            base_s, base_1 = results["linear"]
-            ratio = ps / base_s
-            line += (f"  ratio {ratio:.2f}x per sample, {one / base_1:.2f}x per render"
-                     f" (goal <= 1.5x; paper 1.92x) {'MET' if ratio <= 1.5 else 'NOT MET'}")
+            base_s, base_1, base_c = results["linear"]
+            line += (f"\n{'':11s} ratio to linear: {ps / base_s:.2f}x wall and {cps / base_c:.2f}x CPU per sample,"
+                     f" {one / base_1:.2f}x per 1-sample render (goal <= 1.5x; paper 1.92x)")
         print(line, flush=True)
     return 0
 
