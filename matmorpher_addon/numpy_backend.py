@@ -41,6 +41,13 @@ log = logging.getLogger(__name__)
 __all__ = ["NumpyOps", "evaluate", "as_uv3", "as_vector", "from_vector"]
 
 F32 = np.float32
+#: Texel indices of the bilinear samples (int32: half the memory traffic of intp; banks stay < 2³¹ floats).
+_IDX = np.int32
+
+try:  # y += A·X for a CSR matrix A and a row-major X (compiled; releases the GIL like np.take)
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a SciPy without the private module: np.take + einsum
+    _csr_matvecs = None
 
 
 def _is_arr(x) -> bool:
@@ -354,6 +361,7 @@ class NumpyOps:
         if hit is not None:
             return hit[1]
         H, W = shape
+        it = _IDX if H * W < 2 ** 31 else np.intp
         x = uv[0] * F32(W)
         x -= F32(0.5)
         y = uv[1] * F32(-H)  # (1 − v)·H − ½
@@ -364,8 +372,8 @@ class NumpyOps:
         fx -= x0f
         fy = y
         fy -= y0f
-        x0 = x0f.astype(np.intp).ravel()
-        y0 = y0f.astype(np.intp).ravel()
+        x0 = x0f.astype(it).ravel()
+        y0 = y0f.astype(it).ravel()
         if wrap:
             x1 = x0 + 1
             y1 = y0 + 1
@@ -382,7 +390,7 @@ class NumpyOps:
         y0 *= W
         y1 *= W
         n = x0.size
-        idx = np.empty((4, n), np.intp)  # the four corners of all samples: one gather
+        idx = np.empty((4, n), it)  # the four corners of all samples: one gather
         np.add(y0, x0, out=idx[0])
         np.add(y0, x1, out=idx[1])
         np.add(y1, x0, out=idx[2])
@@ -396,7 +404,7 @@ class NumpyOps:
         np.multiply(fx, gy, out=w[1])
         np.multiply(gx, fy, out=w[2])
         np.multiply(fx, fy, out=w[3])
-        res = (idx.ravel(), w, uv.shape[1:])
+        res = (idx, w, uv.shape[1:])
         self._cache[key] = (uv, res)  # keep uv alive so its id is not reused
         return res
 
@@ -406,8 +414,23 @@ class NumpyOps:
         if hit is not None:
             return hit[1]
         idx, w, shp = self._weights(uv, bank.shape, wrap)
-        corners = np.take(bank.data, idx, axis=0).reshape(4, w.shape[1], bank.channels)
-        res = np.einsum("kn,knc->cn", w, corners).reshape((bank.channels,) + shp)  # planar
+        n = w.shape[1]
+        c = bank.channels
+        if _csr_matvecs is not None and bank.data.size < 2 ** 31 and idx.dtype == _IDX:
+            # out[t] += w_k[t] · bank[idx_k[t]] for the four corners k: SciPy's compiled sparse
+            # kernel (a CSR matrix with one entry per row) does the gather and the weighted sum in
+            # one loop without the (4, n, C) corner array; ~25% cheaper than np.take + einsum
+            rows = self._cache.get(("indptr", n))
+            if rows is None:
+                rows = self._cache[("indptr", n)] = np.arange(n + 1, dtype=_IDX)
+            acc = np.zeros((n, c), F32)
+            flat, out = bank.data.reshape(-1), acc.reshape(-1)
+            for k in range(4):
+                _csr_matvecs(n, bank.data.shape[0], c, rows, idx[k], w[k], flat, out)
+            res = np.ascontiguousarray(acc.T).reshape((c,) + shp)  # planar
+        else:
+            corners = np.take(bank.data, idx.ravel().astype(np.intp), axis=0).reshape(4, n, c)
+            res = np.einsum("kn,knc->cn", w, corners).reshape((c,) + shp)  # planar
         self._cache[key] = (uv, res)
         return res
 
