@@ -88,6 +88,27 @@ def test_sample_is_bilinear_in_blender_uv(wrap):
     np.testing.assert_allclose(got, _reference_bilinear(img, q.astype(np.float64), wrap), atol=2e-5)
 
 
+@pytest.mark.parametrize("wrap", [True, False])
+def test_compiled_gather_and_numpy_fallback_agree_with_the_reference(wrap, monkeypatch):
+    """The CSR-kernel gather and the np.take + einsum fallback are the same bilinear sample."""
+    from matmorpher.matmorpher_addon import numpy_backend as nbk
+
+    rng = np.random.default_rng(7)
+    img = rng.random((16, 12, 9)).astype(np.float32)  # a 9-channel bank, power-of-two and other sizes
+    q = rng.uniform(-0.3, 1.3, size=(20, 30, 2)).astype(np.float32)
+    ref = np.concatenate([_reference_bilinear(np.ascontiguousarray(img[..., i:i + 3]), q.astype(np.float64), wrap)
+                          for i in (0, 3, 6)], -1)
+    got = {}
+    for name, kernel in (("compiled", nbk._csr_matvecs), ("fallback", None)):
+        monkeypatch.setattr(nbk, "_csr_matvecs", kernel)
+        o = NumpyOps({"A.rmh": img[..., 0:3], "A.detail": img[..., 3:6], "A.gauss_rgb": img[..., 6:9]})
+        o.begin_tile((1, 1))
+        uv = as_vector(q)
+        got[name] = np.concatenate([from_vector(o.sample(k, uv, wrap)) for k in ("A.rmh", "A.detail", "A.gauss_rgb")], -1)
+        np.testing.assert_allclose(got[name], ref, atol=2e-5)
+    np.testing.assert_allclose(got["compiled"], got["fallback"], atol=1e-6)
+
+
 def test_packed_views_share_one_bank_and_give_the_same_samples():
     rng = np.random.default_rng(1)
     packed = rng.random((32, 24, 9)).astype(np.float32)
