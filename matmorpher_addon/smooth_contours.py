@@ -33,12 +33,23 @@ Implementation notes (pure NumPy/SciPy; see ``SmoothContourStats`` for diagnosti
   spread points while searching, the result verified on all of them), assuming
   that if ``(i, k)`` fits a line or an arc then so does every ``(i, k')`` with
   ``i + L_min ≤ k' < k``. The reference scans every ``k`` from the chain end down;
-  the two differ only where a longer piece fits after a shorter one failed, which
-  is rare and only moves where a piece ends.
+  the two differ where a longer piece fits after a shorter one failed, which only
+  moves where a piece ends. The search runs in 8 rounds by index residue: round 0 as
+  above, and in round r > 0 a start g is seeded with the end found for g − 1 (full
+  checks of the seed and by 1, 2, 4… around it). Neither search finds the reference's
+  largest fitting end everywhere (on a random sample of 1500 starts of
+  wood_floor_040/height: plain galloping 82.1 %, seeded 82.3 %); against the plain
+  galloping search the seeded one changes, on the 10 benchmark maps, at most
+  ~1.5 % of the output points (wood_floor_040/height: 121092 → 119721 points, 1784
+  only before, 413 only after, 1239 → 1234 curves; see the benchmark notes).
 - The per-chain walk over ``(i, k)`` (skip rules, covered/validated flags, §2.8) is
   scalar Python on byte arrays; the pieces it asks for are evaluated in batches
-  across all chains. Lateral regions are rasterised row by row (exact intervals
-  of the strip or annulus, then the exact tests per pixel). A binned upper bound
+  across all chains. Lateral regions of line pieces within ~24° of the x or y axis
+  are rasterised along rows or columns as exact per-scan-line intervals of each
+  (side, distance class), solved from λ = a·t + c with the per-pixel formula's
+  rounding checked on the pixels next to each end (no per-pixel tests); the other
+  pieces row by row (exact intervals of the strip or annulus, then the exact tests
+  per pixel). Both give identical samples (checked on 22 814 pieces of a real map). A binned upper bound
   of U (16 global value bins, same-bin pairs counted as wins) rejects most pieces
   without sorting; the rest get the exact U from one sort of packed integer keys
   (piece, value at 2⁻²⁰ resolution, region, lateral class), ties counted ½.
@@ -677,8 +688,72 @@ def _longest_fits(X, Y, starts, ends, l_min):
     if cand.size == 0:
         return best
     ok = _fits(X, Y, cand, cand + l_min)
-    lo_i = cand[ok]
-    e = ends[lo_i]
+    starts_ok = cand[ok]
+    # Rounds by index residue: round r > 0 seeds start g with the end found for g − 1 in
+    # round r − 1 (neighbouring starts mostly share their end: a few full checks instead of a
+    # long search); round 0 and the starts without a usable seed use the galloping search.
+    res = starts_ok % _SEED_ROUNDS
+    for r in range(_SEED_ROUNDS):
+        gi = starts_ok[res == r]
+        if gi.size == 0:
+            continue
+        e = ends[gi]
+        if r:
+            seed = best[gi - 1]
+            good = seed >= gi + l_min
+            sg = np.nonzero(good)[0]
+            if sg.size:
+                best[gi[sg]] = _seeded_ends(X, Y, gi[sg], seed[sg], e[sg], l_min)
+            gi, e = gi[~good], e[~good]
+            if gi.size == 0:
+                continue
+        best[gi] = _galloping_ends(X, Y, gi, e, l_min)
+    return best
+
+
+_SEED_ROUNDS = 8
+
+
+def _seeded_ends(X, Y, gi, seed, e, l_min):
+    """Largest fitting end from a guess ``seed`` (full checks): test it, gallop by 1, 2, 4… up
+    (it fits) or down (it does not, the end gi + l_min being known to fit), then bisect."""
+    f = _fits(X, Y, gi, seed)
+    lo = np.where(f, seed, gi + l_min)
+    hi = np.where(f, -1, seed)
+    step = np.ones(gi.size, np.int64)
+    act = np.nonzero(f & (seed < e))[0]
+    while act.size:  # upward
+        k = np.minimum(lo[act] + step[act], e[act])
+        ff = _fits(X, Y, gi[act], k)
+        lo[act[ff]] = k[ff]
+        hi[act[~ff]] = k[~ff]
+        step[act] *= 2
+        act = act[ff & (k < e[act])]
+    step[:] = 1
+    act = np.nonzero(~f & (hi - 1 > lo))[0]
+    while act.size:  # downward
+        k = hi[act] - step[act]
+        inside = k > lo[act]
+        act, k = act[inside], k[inside]
+        if act.size == 0:
+            break
+        ff = _fits(X, Y, gi[act], k)
+        lo[act[ff]] = k[ff]
+        hi[act[~ff]] = k[~ff]
+        step[act] *= 2
+        act = act[~ff]
+    act = np.nonzero(hi > lo + 1)[0]
+    while act.size:
+        mid = (lo[act] + hi[act]) // 2
+        ff = _fits(X, Y, gi[act], mid)
+        lo[act[ff]] = mid[ff]
+        hi[act[~ff]] = mid[~ff]
+        act = act[hi[act] > lo[act] + 1]
+    return lo
+
+
+def _galloping_ends(X, Y, lo_i, e, l_min):
+    """Largest fitting end by galloping from lo_i + l_min with sampled checks, verified in full."""
     lo = _search_ends(X, Y, lo_i, lo_i + l_min, np.full(lo_i.size, -1, np.int64), e, _SEARCH_SAMPLES)
     # verify in full; where a sampled check was fooled, search again with full checks below it
     long_ = np.nonzero(lo - lo_i >= _SEARCH_SAMPLES)[0]
@@ -687,8 +762,7 @@ def _longest_fits(X, Y, starts, ends, l_min):
         redo = long_[~good]
         if redo.size:
             lo[redo] = _search_ends(X, Y, lo_i[redo], lo_i[redo] + l_min, lo[redo].copy(), e[redo], 0)
-    best[lo_i] = lo
-    return best
+    return lo
 
 
 # --------------------------------------------------------------------------------------
@@ -722,8 +796,13 @@ class _RegionTester:
         sample = np.concatenate([flat[::stride], flat[::stride] + self.shift]) if flat.size else np.zeros(1)
         edges = np.unique(np.quantile(sample, np.linspace(0.0, 1.0, self._BINS + 1)[1:-1]))
         # bins[q]: bin of D(q) (region 2); bins[N + q]: bin of D(q) + κQ (region 1)
-        self.bins = np.concatenate([np.searchsorted(edges, flat, side="right"),
-                                    np.searchsorted(edges, flat + self.shift, side="right")]).astype(np.uint8)
+        # (counting the edges <= v by comparisons: much faster than searchsorted on 10^6 unsorted values)
+        self.bins = np.zeros(2 * flat.size, np.uint8)
+        b2, b1 = self.bins[:flat.size], self.bins[flat.size:]
+        shifted = flat + self.shift
+        for e in edges.tolist():
+            b2 += flat >= e
+            b1 += shifted >= e
 
     def _tick(self, name: str) -> None:
         t = _clock()
@@ -891,13 +970,17 @@ class _RegionTester:
     _LAM_STRICT = np.array([False] * 5 + [True] * 5)
     _SEG_CLASS = np.array([3, 2, 1, 0, 0, 1, 2, 3], np.int64)  # segments 0-3 and 5-8 (4: λ == 0, dropped)
     _SCAN_MIN_SLOPE = 1e-4
+    _SCAN_MAX_SLOPE = 0.4
+    """Beyond this |λ| slope along the scan lines (chords over ~24° from the scan axis) a scan line crosses
+    the strip in under ~14 pixels, and the per-pixel path is cheaper than the per-line interval solution."""
 
     @classmethod
     def _scan_ok(cls, md):
         """Line pieces whose λ is constant along the scan lines or varies enough for the interval solution."""
         rowscan = np.abs(md["ux"]) >= np.abs(md["uy"])
         a = np.where(rowscan, md["nx"], md["ny"])
-        return (md["chord"] > 0) & ((a == 0.0) | (np.abs(a) >= cls._SCAN_MIN_SLOPE))
+        aa = np.abs(a)
+        return (md["chord"] > 0) & ((a == 0.0) | ((aa >= cls._SCAN_MIN_SLOPE) & (aa <= cls._SCAN_MAX_SLOPE)))
 
     def _line_scan(self, sel, md, x0, x1, y0, y1, rows, r1, vals):
         """Region samples of line pieces ``sel`` from exact per-scan-line intervals.
