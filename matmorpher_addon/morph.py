@@ -394,7 +394,9 @@ class FrameReport:
     """Timings of the last :func:`morph_frame` call (seconds), for benchmarks and logs."""
 
     inverse_s: float = 0.0
+    """the inverse warp (with the raster inverse it also interpolates p₂ = f(p₁))"""
     warp_s: float = 0.0
+    """p₂ = f(p₁) evaluated afterwards (fixed-point inverse; 0 when the raster gave it)"""
     shade_s: float = 0.0
     total_s: float = 0.0
     inverse_cpu_s: float = 0.0
@@ -466,8 +468,15 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         iw = _inverse_warp()
         if iw is None:  # pragma: no cover
             raise MatMorpherError("the inverse warp module is missing; reinstall MatMorpher")
+        p2 = None
         if settings.inverse == "raster":
-            p1 = iw.rasterized_inverse(target, alpha, shape, wrap=settings.wrap)
+            if hasattr(iw, "rasterize_inverse"):
+                # p2 = f(p1) as a second rasterised attribute: the same triangles, exact at α = 1
+                # (~1e-5 texel), and cheaper than evaluating f at every p1 afterwards
+                res = iw.rasterize_inverse(target, alpha, shape, wrap=settings.wrap, forward=True)
+                p1, p2 = res.p1, res.p2
+            else:  # pragma: no cover - an inverse_warp without the diagnostics entry point
+                p1 = iw.rasterized_inverse(target, alpha, shape, wrap=settings.wrap)
         else:
             p1 = iw.fixed_point_inverse(target, alpha, shape, iterations=settings.fixed_point_iterations,
                                         wrap=settings.wrap)
@@ -478,7 +487,12 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         p1 = np.asarray(p1, F32)
         # p2 with the interpolant the inverse inverted: triangles for the rasteriser,
         # bilinear for the fixed point (so α = 1 returns B exactly in both)
-        p2 = evaluate_grid_triangulated(target, p1) if settings.inverse == "raster" else iw.evaluate_grid(target, p1)
+        if p2 is not None:
+            p2 = np.asarray(p2, F32)
+        elif settings.inverse == "raster":
+            p2 = evaluate_grid_triangulated(target, p1)
+        else:
+            p2 = iw.evaluate_grid(target, p1)
         report.warp_s = time.perf_counter() - t1
         report.warp_cpu_s = time.process_time() - c1
 
