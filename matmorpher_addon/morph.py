@@ -98,7 +98,9 @@ class MaterialPrecomputation:
     banks: dict[str, np.ndarray]
     """"full_rgb" / "full_ycbcr" / "plain" -> packed (H, W, 9) float32 images."""
     time_s: dict[str, float] = field(default_factory=dict)
-    """seconds per stage: "gaussianise_<cs>", "details", "pack"."""
+    """seconds per stage: "height_factor", then for an RGB first colour space "histograms"
+    and "pack" (details, gaussianised lookup and packing in one banded pass), otherwise
+    "details" and "gaussianise_<cs>"; "gaussianise_<cs>" for colour spaces added later."""
     warnings: list[str] = field(default_factory=list)
     _material: Material | None = field(default=None, repr=False)
 

@@ -13,7 +13,11 @@ length 3). Python floats stay floats; a constant vector is a ``(3, 1, 1)`` array
   (:mod:`.coords`), Repeat (``wrap=True``) or Extend borders. Images whose names
   share a prefix (``"A.rmh"``, ``"A.detail"`` …) and a size are stored together in
   one *bank* and gathered together: sampling three images of A at p1 costs one
-  gather of 9 channels, not three.
+  gather of 9 channels, not three. The corner indices (int32) and weights are
+  computed once per (uv, image size) and shared by every bank sampled there; the
+  weighted gather itself runs in SciPy's compiled CSR kernel (``csr_matvecs``,
+  one entry per row and corner: no (4, n, C) corner array), else ``np.take`` +
+  ``einsum`` — the same sums in the same order.
 - ``lut`` is a linear-interpolated 1-D table lookup (``shaders.ops.Ops.lut``).
 - ``height_normal`` is the wrap-around Sobel of :mod:`.normal_details` on the
   tile, which carries one row of halo above and below (:func:`evaluate` adds it),
