@@ -783,6 +783,9 @@ class _RegionTester:
         self.Hh, self.Ww = D.shape
         self.X, self.Y = X, Y
         self.shift = KAPPA * q
+        self.N = D.size
+        self.Dext = np.concatenate([self.Dflat, self.Dflat + self.shift])
+        """D, then D + κQ (the region-1 values): samples index it by pixel + N·(region 1)."""
         self.xy_size = xy_size
         self.stats = stats
         dmin = float(D.min()) if D.size else 0.0
@@ -844,11 +847,11 @@ class _RegionTester:
         delta_ang = np.where(before, np.mod(a_k - a_i, two_pi), np.mod(a_i - a_k, two_pi))
         L = np.where(line, md["chord"], md["R"] * delta_ang)
 
-        rows, vals, r1 = [], [], []
+        rows, vals = [], []
         # lines: exact class intervals per scan line (no per-pixel tests); degenerate ones per pixel below
         fast = line & self._scan_ok(md)
         if fast.any():
-            self._line_scan(np.nonzero(fast)[0], md, x0, x1, y0, y1, rows, r1, vals)
+            self._line_scan(np.nonzero(fast)[0], md, x0, x1, y0, y1, rows, vals)
         self._tick('ev_lines')
         for is_line in (True, False):
             sel_p = np.nonzero((line == is_line) & ~fast)[0]
@@ -899,52 +902,48 @@ class _RegionTester:
                 cnt = np.maximum(xe - xs + 1, 0)
                 nz = np.nonzero(cnt)[0]  # rows with pixels
                 cnt, xs, pr, yr = cnt[nz], xs[nz], p_[nz], pos[nz]
-                qx, _, _ = _ragged(xs, cnt)
+                qx, rid, _ = _ragged(xs, cnt)  # rid: the row of each pixel (gathers beat repeats)
                 qxf = qx.astype(np.float64)
-                q_p = np.repeat(pr, cnt)
-                # per-row constants, repeated over the row's pixels (cheaper than per-pixel gathers)
                 if is_line:
                     nxr, uxr = md["nx"][pr], md["ux"][pr]
                     dyr = yr - md["yi"][pr]
                     cl_ = md["ny"][pr] * dyr - nxr * md["xi"][pr]
                     cm_ = md["uy"][pr] * dyr - uxr * md["xi"][pr] - 0.5 * md["chord"][pr]
-                    lam = np.repeat(nxr, cnt) * qxf + np.repeat(cl_, cnt)
-                    mu = np.repeat(uxr, cnt) * qxf + np.repeat(cm_, cnt)
+                    lam = nxr[rid] * qxf + cl_[rid]
+                    mu = uxr[rid] * qxf + cm_[rid]
                     dd = np.abs(lam)
-                    keep = (np.abs(mu) <= np.repeat(0.5 * L[pr], cnt)) & (dd <= W_MAX)
+                    keep = (np.abs(mu) <= (0.5 * L[pr])[rid]) & (dd <= W_MAX)
                     side1 = lam < 0.0
                 else:
-                    fx = qxf - np.repeat(md["cx"][pr], cnt)
-                    fy = np.repeat(yr - md["cy"][pr], cnt)
-                    rho = np.hypot(fx, fy) - np.repeat(md["R"][pr], cnt)
-                    ang = np.mod(np.arctan2(fy, fx) - np.repeat(alpha0[pr], cnt), two_pi)
+                    fx = qxf - md["cx"][pr][rid]
+                    fy = (yr - md["cy"][pr])[rid]
+                    rho = np.hypot(fx, fy) - md["R"][pr][rid]
+                    ang = np.mod(np.arctan2(fy, fx) - alpha0[pr][rid], two_pi)
                     dd = np.abs(rho)
-                    keep = (ang <= np.repeat(delta_ang[pr], cnt)) & (dd <= W_MAX)
-                    side1 = np.repeat(s[pr], cnt) * rho > 0.0
+                    keep = (ang <= delta_ang[pr][rid]) & (dd <= W_MAX)
+                    side1 = s[pr][rid] * rho > 0.0
                 keep &= dd > 0.0
                 k_ = np.nonzero(keep)[0]
                 d_ = dd[k_]
                 sd_ = side1[k_]
-                # code = (piece * 2 + region-2 flag) * 4 + lateral class
+                rk = rid[k_]
+                # code = (piece * 2 + region-2 flag) * 64 + lateral class * 16
                 cls_ = (d_ > _CLASS_EDGES[0]).astype(np.int64) + (d_ > _CLASS_EDGES[1]) + (d_ > _CLASS_EDGES[2])
-                rows.append((q_p[k_] * 2 + ~sd_) * 4 + cls_)
-                r1.append(sd_)
-                vals.append(np.repeat(yr * self.Ww, cnt)[k_] + qx[k_])
+                rows.append((pr[rk] * 2 + ~sd_) * 64 + (cls_ << 4))
+                vals.append((yr * self.Ww)[rk] + qx[k_] + sd_ * self.N)
         self._tick('ev_regions')
-        code = np.concatenate(rows)
+        code = np.concatenate(rows)  # (piece * 2 + region-2 flag) * 64 + class * 16 (low 4 bits: pre-test bin)
         if code.size == 0:
             none = np.zeros((P, 6))
             empty = {"U": none, "n1": none, "n2": none, "log_nfa": np.full((P, 6), np.inf), "L": L, "line": line}
             return (np.zeros(P, bool), empty) if details else np.zeros(P, bool)
-        r1 = np.concatenate(r1)
-        pix = np.concatenate(vals)
+        pix = np.concatenate(vals)  # pixel index, + N for region 1 (values shifted by κQ)
         self.stats.region_samples += int(pix.size)
         if not details:
             # Pre-test: counting same-bin pairs as wins bounds U from above, so a piece whose
             # bound is not meaningful is rejected without sorting its values.
             nb = self._BINS
-            b = self.bins[pix + r1 * self.Dflat.size]
-            hist = np.bincount(code * nb + b, minlength=P * 8 * nb)
+            hist = np.bincount(code + self.bins[pix], minlength=P * 8 * nb)
             hist = hist.reshape(P, 2, 4, nb).astype(np.float64)
             u_up = np.einsum("pcb,pdb->pcd", hist[:, 1], np.cumsum(hist[:, 0], axis=-1))
             maybe, _ = self._decide(u_up, hist[:, 0].sum(-1), hist[:, 1].sum(-1), L, False)
@@ -955,14 +954,14 @@ class _RegionTester:
             if not maybe.all():
                 sub = np.nonzero(maybe)[0]
                 newid = np.cumsum(maybe) - 1
-                k_ = np.nonzero(maybe[code >> 3])[0]
+                k_ = np.nonzero(maybe[code >> 7])[0]
                 c_ = code[k_]
-                acc_sub = self._exact(newid[c_ >> 3], (c_ >> 2) & 1, c_ & 3, pix[k_], sub.size, L[sub], line[sub],
-                                      False)
+                acc_sub = self._exact(newid[c_ >> 7], (c_ >> 6) & 1, (c_ >> 4) & 3, pix[k_], sub.size, L[sub],
+                                      line[sub], False)
                 out = np.zeros(P, bool)
                 out[sub] = acc_sub
                 return out
-        return self._exact(code >> 3, (code >> 2) & 1, code & 3, pix, P, L, line, details)
+        return self._exact(code >> 7, (code >> 6) & 1, (code >> 4) & 3, pix, P, L, line, details)
 
     # scan-line thresholds of λ in order along the scan (for an increasing λ), and strictness:
     # region 1 class c is −t_{c+1} ≤ λ < −t_c, region 2 class c is t_c < λ ≤ t_{c+1}
@@ -982,7 +981,7 @@ class _RegionTester:
         aa = np.abs(a)
         return (md["chord"] > 0) & ((a == 0.0) | ((aa >= cls._SCAN_MIN_SLOPE) & (aa <= cls._SCAN_MAX_SLOPE)))
 
-    def _line_scan(self, sel, md, x0, x1, y0, y1, rows, r1, vals):
+    def _line_scan(self, sel, md, x0, x1, y0, y1, rows, vals):
         """Region samples of line pieces ``sel`` from exact per-scan-line intervals.
 
         A chord within 45° of the x axis is scanned by rows, the others by columns. Along
@@ -1032,18 +1031,17 @@ class _RegionTester:
             cnt = cnt[nz]
             line_i, seg = nz // 8, nz % 8
             reg2 = (seg >= 4) == (sg[line_i] > 0)
-            code_seg = (p_[line_i] * 2 + reg2) * 4 + self._SEG_CLASS[seg]
+            code_seg = (p_[line_i] * 2 + reg2) * 64 + (self._SEG_CLASS[seg] << 4)
             off = np.cumsum(cnt) - cnt
             sid = np.repeat(np.arange(nz.size), cnt)  # one repeat; the rest are cheaper gathers
             pix = np.arange(int(cnt.sum()), dtype=np.int64)
             if rs:
-                pix += (pos[line_i] * W + st.ravel()[nz] - off)[sid]
+                pix += (pos[line_i] * W + st.ravel()[nz] - off + ~reg2 * self.N)[sid]
             else:
                 pix -= off[sid]
                 pix *= W
-                pix += (pos[line_i] + st.ravel()[nz] * W)[sid]
+                pix += (pos[line_i] + st.ravel()[nz] * W + ~reg2 * self.N)[sid]
             rows.append(code_seg[sid])
-            r1.append((~reg2)[sid])
             vals.append(pix)
 
     @staticmethod
@@ -1052,18 +1050,17 @@ class _RegionTester:
         strict) holds, else thi; the predicate is monotone in t (sg = sign of a, or +1 when a = 0)."""
         with np.errstate(divide="ignore", invalid="ignore"):
             ts = (thr - c[:, None]) / a[:, None]
-            t = np.where(strict[None, :], np.floor(ts) + 1.0, np.ceil(ts))
-            near = np.abs(ts - np.rint(ts)) < 1e-6
+            # first t >= ts; for a strict predicate that is ceil(ts) too unless ts is an integer,
+            # and ends within 1e-6 of an integer are decided exactly below
+            t = np.ceil(ts)
+            near = np.abs((t - ts) - 0.5) > 0.5 - 1e-6
         zero = a == 0.0
         if zero.any():
             cz = c[zero, None]
             ok = np.where(strict[None, :], cz > thr[zero], cz >= thr[zero])
             t[zero] = np.where(ok, -np.inf, np.inf)
             near[zero] = False
-        lo = tlo[:, None].astype(np.float64)
-        hi = thi[:, None].astype(np.float64)
-        t = np.minimum(np.maximum(t, lo), hi)
-        near &= (ts > lo - 1.0) & (ts < hi + 1.0)
+        t = np.minimum(np.maximum(t, tlo[:, None]), thi[:, None])
         out = t.astype(np.int64)
         if near.any():
             li, ji = np.nonzero(near)
@@ -1082,7 +1079,7 @@ class _RegionTester:
 
     def _exact(self, row, r2i, cls, pix, P, L, line, details):
         """Mann–Whitney U of each piece from one packed-integer sort."""
-        vals = self.Dflat[pix] + np.where(r2i == 0, self.shift, 0.0)
+        vals = self.Dext[pix]
         # pack (piece, value, region-2 flag, class) into one sortable integer
         qv = np.floor((vals - self.vmin) * self.scale).astype(np.int64)
         key = (row << (self._VAL_BITS + 3)) | (qv << 3) | (r2i << 2) | cls
