@@ -260,20 +260,34 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     dyy = py[f_] - py[e_]
     te = tx[e_] * dxx + ty[e_] * dyy
     tf = tx[f_] * dxx + ty[f_] * dyy
-    good = te * tf > 0.0
-    sgood = np.where(te > 0.0, 1.0, -1.0) / np.sqrt(dxx * dxx + dyy * dyy)
-    score = np.zeros((E, no))
-    score.ravel()[flat[good]] = sgood[good]
-    del dxx, dyy, te, tf, good, sgood, e_, f_, flat
+    good = np.nonzero(te * tf > 0.0)[0]
+    e_, f_ = e_[good], f_[good]
+    sgood = np.where(te[good] > 0.0, 1.0, -1.0) / np.sqrt(dxx[good] ** 2 + dyy[good] ** 2)
+    del dxx, dyy, te, tf, flat, good
     stats.stage_s["ch_scores"] = _clock() - _t0
-    rows = np.arange(E)
-    bf = np.argmax(score, axis=1)
-    fwd = np.where(score[rows, bf] > 0.0, nb[rows, bf], -1)
-    fwd_s = np.where(fwd >= 0, score[rows, bf], 0.0)
-    bb = np.argmin(score, axis=1)
-    bwd = np.where(score[rows, bb] < 0.0, nb[rows, bb], -1)
-    bwd_s = np.where(bwd >= 0, -score[rows, bb], 0.0)
-    del score, nb
+    # best forward (largest positive score) and backward (most negative) neighbour per point,
+    # the first one in window order on exact ties, as an argmax over the 24 offsets would give
+    fwd = np.full(E, -1, np.int64)
+    bwd = np.full(E, -1, np.int64)
+    fwd_s = np.zeros(E)
+    bwd_s = np.zeros(E)
+    for sign, best, best_s in ((1.0, fwd, fwd_s), (-1.0, bwd, bwd_s)):
+        m = np.nonzero(sgood * sign > 0.0)[0]
+        if m.size == 0:
+            continue
+        pe, pv = e_[m], sgood[m] * sign
+        first = np.ones(m.size, bool)
+        first[1:] = pe[1:] != pe[:-1]
+        gs = np.nonzero(first)[0]
+        gmax = np.maximum.reduceat(pv, gs)
+        gid = np.cumsum(first) - 1
+        hit = np.nonzero(pv == gmax[gid])[0]
+        hf = np.ones(hit.size, bool)
+        hf[1:] = gid[hit[1:]] != gid[hit[:-1]]
+        w = hit[hf]  # the first maximum of each point's group (e_ is sorted, window order within it)
+        best[pe[w]] = f_[m[w]]
+        best_s[pe[w]] = pv[w]
+    del e_, f_, sgood, nb
 
     # proposals as (src, dst, 1/|d|), processed at (e, 0) for forward, (e, 1) for backward
     fe = np.nonzero(fwd >= 0)[0]
