@@ -40,8 +40,9 @@ Implementation notes (pure NumPy/SciPy; see ``SmoothContourStats`` for diagnosti
   largest fitting end everywhere (on a random sample of 1500 starts of
   wood_floor_040/height: plain galloping 82.1 %, seeded 82.3 %); against the plain
   galloping search the seeded one changes, on the 10 benchmark maps, at most
-  ~1.5 % of the output points (wood_floor_040/height: 121092 → 119721 points, 1784
-  only before, 413 only after, 1239 → 1234 curves; see the benchmark notes).
+  2.2 % of the output points (none on 3 maps; wood_floor_040/height: 121092 →
+  119721 points, 1784 only before, 413 only after, 1239 → 1234 curves;
+  chainmail_004/albedo: 45014 → 44314 points, 852 only before, 152 only after).
 - The per-chain walk over ``(i, k)`` (skip rules, covered/validated flags, §2.8) is
   scalar Python on byte arrays; the pieces it asks for are evaluated in batches
   across all chains. Lateral regions of line pieces within ~24° of the x or y axis
@@ -1242,6 +1243,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         except StopIteration:
             pass
     n_walks = max(len(blocked), 1)
+    n_tested = n_accepted = 0
     while blocked:
         _report(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
         # with few chains left, the fixed cost of a batch dominates: guess their next pieces
@@ -1270,19 +1272,22 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
             arr = np.array(need, np.int64)
             res = tester.evaluate(arr[:, 0], arr[:, 1]).tolist()
             cache.update(zip(need, res))
-        for c in list(blocked):
-            g = gens[c]
-            req = blocked[c]
+        get = cache.get
+        for c, req in list(blocked.items()):
+            send = gens[c].send
             try:
-                while req in cache:
-                    verdict = cache[req]
-                    stats.pieces_tested += 1
-                    stats.pieces_accepted += verdict
-                    req = g.send(verdict)
+                verdict = get(req)
+                while verdict is not None:
+                    n_tested += 1
+                    n_accepted += verdict
+                    req = send(verdict)
+                    verdict = get(req)
                 blocked[c] = req
             except StopIteration:
                 del blocked[c]
                 del gens[c]
+    stats.pieces_tested += n_tested
+    stats.pieces_accepted += n_accepted
     t4 = _clock()
 
     # §2.12: maximal runs of validated points, never across chains
