@@ -172,6 +172,12 @@ class TransportSettings:
     """relative residual at which the iterative solver stops (last iteration and repairs)."""
     intermediate_reduction: float = 0.1
     """intermediate outer iterations stop once the warm start's residual is reduced by this factor."""
+    coarse_stride: int = 3
+    """coarse-to-fine in points: the first iterations use every this-many-th point of P and of Q (1: off)."""
+    fine_iterations: int = 3
+    """the last this-many outer iterations use all points (the earlier ones the coarse subsample)."""
+    coarse_min_points: int = 20000
+    """a point set is subsampled in the coarse iterations only when it has at least this many points."""
 
 
 @dataclass
@@ -275,12 +281,16 @@ def _fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
     return float(cell_min.min()), int((cell_min <= 0).sum()), cell_min <= 0
 
 
-def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None = None) -> float:
-    """Symmetric mean distance: (mean_i min_j ‖f(p_i)-q_j‖ + mean_j min_i ‖q_j-f(p_i)‖) / 2."""
+def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None = None,
+                           d1: np.ndarray | None = None) -> float:
+    """Symmetric mean distance: (mean_i min_j ‖f(p_i)-q_j‖ + mean_j min_i ‖q_j-f(p_i)‖) / 2.
+
+    ``d1``: the distances f(p_i) → Q when already known."""
     if len(fp) == 0 or len(Q) == 0:
         return 0.0
-    tree_q = tree_q if tree_q is not None else cKDTree(Q)
-    d1, _ = tree_q.query(fp, k=1, workers=-1)
+    if d1 is None:
+        tree_q = tree_q if tree_q is not None else cKDTree(Q)
+        d1, _ = tree_q.query(fp, k=1, workers=-1)
     d2, _ = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
     return 0.5 * (float(d1.mean()) + float(d2.mean()))
 
@@ -396,11 +406,14 @@ class _Problem:
         self.pins, self.couples = _boundary_constraints(N, settings.boundary)
         self.idx, self.w = _bilinear(P, N)
         self.P = P
-        # Data part of the normal matrix: sum_i W_i A_i^T A_i, scattered into a fixed pattern.
-        ii = np.repeat(self.idx, 4, axis=1).ravel()
-        jj = np.tile(self.idx, (1, 4)).ravel()
-        self._ww = (self.w[:, :, None] * self.w[:, None, :]).reshape(len(P), 16)
-        pattern = sp.csr_matrix((np.ones(len(ii)), (ii, jj)), shape=(self.n, self.n))
+        # Data part of the normal matrix: sum_i W_i A_i^T A_i, scattered into a fixed pattern
+        # holding every cell's 16 vertex pairs.
+        nc = (N - 1) * (N - 1)
+        cl, ck = np.divmod(np.arange(nc), N - 1)
+        cb = cl * N + ck
+        cverts = np.stack([cb, cb + 1, cb + N, cb + N + 1], axis=1)
+        ii = np.repeat(cverts, 4, axis=1).ravel()
+        jj = np.tile(cverts, (1, 4)).ravel()
         # Laplacian part: sum_r a_r L_r^T L_r, also scattered (5 stencil entries per row,
         # duplicates allowed: on tiny periodic grids two wrapped neighbours coincide).
         cols, vals = self.L_cols, self.L_vals
@@ -414,10 +427,11 @@ class _Problem:
         np.add.at(indptr, rows_k + 1, 1)
         self.pattern = sp.csr_matrix((np.zeros(len(keys)), cols_k.astype(np.int32), np.cumsum(indptr)),
                                      shape=(n, n))
-        self._slot_data = np.searchsorted(keys, ii * n + jj).reshape(len(P), 16)
+        self._cell_slots = np.searchsorted(keys, ii * n + jj).reshape(nc, 16)
         self._slot_lap = np.searchsorted(keys, li * n + lj).reshape(-1, 25)
         self.lap_rhs_x = -(self.L.T @ self.ox)   # times lambda * a
         self.lap_rhs_y = -(self.L.T @ self.oy)
+        self._levels: dict = {}
 
     def enforce(self, v: np.ndarray) -> np.ndarray:
         """Make the penalised boundary constraints exact (pins set, coupled pairs averaged)."""
@@ -437,26 +451,34 @@ class _Problem:
         vals = (lam * a)[:, None] * self._lv
         return np.bincount(self._slot_lap.ravel(), weights=vals.ravel(), minlength=len(self.pattern.data))
 
-    def matrix(self, W: np.ndarray, lapvec: np.ndarray) -> sp.csr_matrix:
+    def level(self, rows: np.ndarray | None) -> "_Level":
+        """The fixed per-point data of the points ``rows`` of P (all when None), computed once."""
+        key = None if rows is None else len(rows)
+        if key not in self._levels:
+            self._levels[key] = _Level(self, rows)
+        return self._levels[key]
+
+    def matrix(self, W: np.ndarray, lapvec: np.ndarray, lev: "_Level | None" = None) -> sp.csr_matrix:
         """S = Σ_i W_i A_iᵀA_i + λ Σ_r a_r L_rᵀL_r, the part of the normal matrix shared by x and y."""
+        lev = lev if lev is not None else self.level(None)
         S = self.pattern.copy()
-        S.data = np.bincount(self._slot_data.ravel(), weights=(W[:, None] * self._ww).ravel(),
-                             minlength=len(self.pattern.data)) + lapvec
+        # Σ_i W_i A_iᵀA_i as one sparse product: cells × 16 local pairs, then a fixed scatter.
+        cellw = lev.cellsum @ W
+        S.data = lev.scatter_data(cellw) + lapvec
         return S
 
-    def rhs(self, W: np.ndarray, C: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def rhs(self, W: np.ndarray, C: np.ndarray, a: np.ndarray, lev: "_Level | None" = None) -> tuple[np.ndarray, np.ndarray]:
+        lev = lev if lev is not None else self.level(None)
         lam = self.settings.lam
-        out = []
-        for axis, (lr, bb) in enumerate(((self.L.T @ (-(lam * a) * self.ox), self.bx),
-                                         (self.L.T @ (-(lam * a) * self.oy), self.by))):
-            d = np.bincount(self.idx.ravel(), weights=(self.w * (W * C[:, axis])[:, None]).ravel(),
-                            minlength=self.n)
-            out.append(d + lr + bb)
-        return out[0], out[1]
+        d = lev.AT @ (W[:, None] * C)
+        lr = self.L.T @ (-(lam * a)[:, None] * np.stack([self.ox, self.oy], axis=1))
+        return d[:, 0] + lr[:, 0] + self.bx, d[:, 1] + lr[:, 1] + self.by
 
-    def energy(self, v: np.ndarray, W: np.ndarray, C: np.ndarray, const: float, a: np.ndarray) -> float:
+    def energy(self, v: np.ndarray, W: np.ndarray, C: np.ndarray, const: float, a: np.ndarray,
+               lev: "_Level | None" = None) -> float:
         """E_t at v (n, 2) with the data term reduced to per-point centroids (plus its constant)."""
-        fp = np.einsum("nc,ncd->nd", self.w, v[self.idx])
+        lev = lev if lev is not None else self.level(None)
+        fp = lev.A @ v
         e = float((W * ((fp - C) ** 2).sum(1)).sum()) + const
         lx = self.L @ v[:, 0] + self.ox
         ly = self.L @ v[:, 1] + self.oy
@@ -466,6 +488,30 @@ class _Problem:
                 r = B @ v[:, axis] - b
                 e += self.settings.mu * float(r @ r)
         return e
+
+
+class _Level:
+    """Fixed sparse operators of a subset of P: bilinear rows A (points × vertices), Aᵀ, and the
+    per-cell sums of the 16 products w_a w_b (cells·16 × points), so Σ_i W_i A_iᵀA_i is two sparse
+    products and one scatter per iteration (the bilinear coordinates at rest never change)."""
+
+    def __init__(self, prob: "_Problem", rows: np.ndarray | None):
+        N, n = prob.N, prob.n
+        idx, w = (prob.idx, prob.w) if rows is None else (prob.idx[rows], prob.w[rows])
+        m = len(idx)
+        self.rows = rows
+        self.A = sp.csr_matrix((w.ravel(), idx.ravel(), np.arange(0, 4 * m + 1, 4)), shape=(m, n))
+        self.AT = self.A.T.tocsr()
+        cell = (idx[:, 0] // N) * (N - 1) + idx[:, 0] % N
+        ww = (w[:, :, None] * w[:, None, :]).reshape(m, 16)
+        nc = (N - 1) * (N - 1)
+        r = (cell[:, None] * 16 + np.arange(16)).ravel()
+        self.cellsum = sp.csr_matrix((ww.ravel(), (r, np.repeat(np.arange(m), 16))), shape=(nc * 16, m))
+        self._slots = prob._cell_slots.ravel()
+        self._nslots = len(prob.pattern.data)
+
+    def scatter_data(self, cellw: np.ndarray) -> np.ndarray:
+        return np.bincount(self._slots, weights=cellw, minlength=self._nslots)
 
 
 # ----------------------------------------------------------------------------- linear solver
@@ -514,20 +560,24 @@ class _BlockMultigrid:
                                  options=dict(SymmetricMode=True)) for B in (bx, by)]
 
     def matvec(self, A, lev, X):
-        """(S + B_x) X[0] and (S + B_y) X[1]; arrays are (2, n), one contiguous row per axis."""
+        """(S + B_x) X[:, 0] and (S + B_y) X[:, 1]; arrays are (n, 2): S is read once for both axes."""
         bx, by = self.B[lev]
-        return np.stack([A @ X[0] + bx @ X[0], A @ X[1] + by @ X[1]])
+        out = A @ X
+        out[:, 0] += bx @ X[:, 0]
+        out[:, 1] += by @ X[:, 1]
+        return out
 
     def _smoother(self, A, lev):
         bx, by = self.B[lev]
         diag = A.diagonal()
-        dinv = 1.0 / np.stack([diag + bx.diagonal(), diag + by.diagonal()])
+        dinv = 1.0 / np.stack([diag + bx.diagonal(), diag + by.diagonal()], axis=1)
         # Gershgorin bound of the Jacobi-scaled spectrum: safe (never below λ_max) and nearly
         # tight for the bi-Laplacian, whose top mode is the checkerboard.
         absA = abs(A)
         ones = np.ones(A.shape[0])
         rows = absA @ ones
-        lmax = np.stack([(rows + abs(bx) @ ones) * dinv[0], (rows + abs(by) @ ones) * dinv[1]]).max(axis=1)[:, None]
+        lmax = np.stack([(rows + abs(bx) @ ones) * dinv[:, 0], (rows + abs(by) @ ones) * dinv[:, 1]],
+                        axis=1).max(axis=0)[None, :]
         return A, dinv, lmax
 
     def _cheb(self, lev, b, x):
@@ -549,14 +599,15 @@ class _BlockMultigrid:
 
     def vcycle(self, b: np.ndarray, lev: int = 0) -> np.ndarray:
         if lev == len(self.levels):
-            return np.stack([self.coarse[0].solve(b[0]), self.coarse[1].solve(b[1])])
+            return np.stack([self.coarse[0].solve(np.ascontiguousarray(b[:, 0])),
+                             self.coarse[1].solve(np.ascontiguousarray(b[:, 1]))], axis=1)
         A = self.levels[lev][0]
         Pm, PmT = self.prolongations[lev], self.restrictions[lev]
         x = self._cheb(lev, b, None)
         r = b - self.matvec(A, lev, x)
-        rc = np.stack([PmT @ r[0], PmT @ r[1]])
+        rc = PmT @ r
         ec = self.vcycle(rc, lev + 1)
-        x = x + np.stack([Pm @ ec[0], Pm @ ec[1]])
+        x = x + Pm @ ec
         return self._cheb(lev, b, x)
 
 
@@ -572,34 +623,34 @@ def _prolongations(N: int) -> list[sp.csr_matrix]:
 
 
 def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple[np.ndarray, int]:
-    """Conjugate gradients on two independent SPD systems, one per row of (2, n) arrays (own α, β each).
+    """Conjugate gradients on two independent SPD systems, one per column of (n, 2) arrays (own α, β each).
 
     Stops when ‖r‖ ≤ tol·‖b‖, or when ‖r‖ ≤ reduction·‖r₀‖ (a warm start's residual reduced).
     """
     X = X0.copy()
     R = B - matvec(X)
-    bn = np.linalg.norm(B, axis=1, keepdims=True)
+    bn = np.linalg.norm(B, axis=0, keepdims=True)
     bn[bn == 0] = 1.0
     if reduction > 0:
-        r0 = np.linalg.norm(R, axis=1, keepdims=True)
+        r0 = np.linalg.norm(R, axis=0, keepdims=True)
         bn = np.maximum(bn, reduction * r0 / tol)
         bn[bn == 0] = 1.0
-    if (np.linalg.norm(R, axis=1, keepdims=True) <= tol * bn).all():
+    if (np.linalg.norm(R, axis=0, keepdims=True) <= tol * bn).all():
         return X, 0
     Z = precond(R)
     Pd = Z.copy()
-    rz = np.einsum("ij,ij->i", R, Z)[:, None]
+    rz = np.einsum("ij,ij->j", R, Z)[None, :]
     for it in range(1, maxiter + 1):
         HP = matvec(Pd)
-        pHp = np.einsum("ij,ij->i", Pd, HP)[:, None]
+        pHp = np.einsum("ij,ij->j", Pd, HP)[None, :]
         alpha = np.where(pHp > 0, rz / np.where(pHp > 0, pHp, 1.0), 0.0)
         X += alpha * Pd
         R -= alpha * HP
-        res = np.linalg.norm(R, axis=1, keepdims=True) / bn
+        res = np.linalg.norm(R, axis=0, keepdims=True) / bn
         if (res <= tol).all():
             return X, it
         Z = precond(R)
-        rz_new = np.einsum("ij,ij->i", R, Z)[:, None]
+        rz_new = np.einsum("ij,ij->j", R, Z)[None, :]
         beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
         Pd = Z + beta * Pd
         rz = rz_new
@@ -630,9 +681,9 @@ class _LinearSolver:
         if refresh or not getattr(self.mg, "levels", None):
             self.mg.setup(S)
         X, it = _block_pcg(lambda X: self.mg.matvec(S, 0, X), self.mg.vcycle,
-                           np.stack([bx, by]), np.stack([x0, y0]), tol, reduction=reduction)
+                           np.stack([bx, by], axis=1), np.stack([x0, y0], axis=1), tol, reduction=reduction)
         self.iterations.append(it)
-        return X[0], X[1]
+        return X[:, 0], X[:, 1]
 
 
 # ----------------------------------------------------------------------------- the solve
@@ -646,52 +697,84 @@ class _NeighbourCache:
     position x, with shift σ = ‖x - x0‖ and d_k the k-th smallest distance among
     the kept candidates, every target within d_k of x lies within d_k + σ ≤ r of
     x0, i.e. among the candidates: the answer is exact. Points failing the test
-    are queried again. ``moving_targets`` handles the reverse case (fixed queries,
-    moving targets) with σ the largest target shift.
+    (or never queried) are queried again. Queries may be for any subset ``rows``
+    of the n points (coarse-to-fine iterations); distances are float32.
     """
 
-    def __init__(self, k: int, extra: int = 6):
+    def __init__(self, k: int, n: int, extra: int = 6):
         self.k = k
+        self.n = n
         self.extra = extra
         self.cand = None
         self.requeried: list[int] = []
 
-    def forward(self, tree: cKDTree, X: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def forward(self, tree: cKDTree, X: np.ndarray, targets: np.ndarray,
+                rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         k = self.k
         kc = min(k + self.extra, tree.n)
         if self.cand is None:
-            self.tx = np.ascontiguousarray(targets[:, 0])
-            self.ty = np.ascontiguousarray(targets[:, 1])
-            self.x0 = X.copy()
-            self._query(tree, X, np.arange(len(X)), kc, fresh=True)
-            self.requeried.append(len(X))
-            d2 = self.d2
+            self.tx = targets[:, 0].astype(np.float32)
+            self.ty = targets[:, 1].astype(np.float32)
+            self.cand = np.zeros((self.n, kc), dtype=np.int64)
+            self.radius = np.full(self.n, -1.0, dtype=np.float32)   # never queried: always fails
+            self.x0 = np.zeros((self.n, 2), dtype=np.float32)
+        rows = np.arange(self.n) if rows is None else rows
+        X32 = X.astype(np.float32)
+        radius = self.radius[rows]
+        fresh = radius < 0
+        if fresh.all():
+            bad = np.arange(len(rows))
+            d2 = np.empty((len(rows), kc), dtype=np.float32)
+            cand = np.empty((len(rows), kc), dtype=np.int64)
         else:
-            shift = np.sqrt(((X - self.x0) ** 2).sum(1))
-            d2 = (self.tx[self.cand] - X[:, :1]) ** 2 + (self.ty[self.cand] - X[:, 1:]) ** 2
+            cand = self.cand[rows]
+            shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
+            d2 = (self.tx[cand] - X32[:, :1]) ** 2 + (self.ty[cand] - X32[:, 1:]) ** 2
             order = np.argsort(d2, axis=1)
             d2 = np.take_along_axis(d2, order, axis=1)
-            self.cand = np.take_along_axis(self.cand, order, axis=1)
-            bad = np.nonzero((np.sqrt(d2[:, k - 1]) + shift > self.radius) & (kc < tree.n))[0]
-            if len(bad):
-                self.x0[bad] = X[bad]
-                self._query(tree, X[bad], bad, kc)
-                d2[bad] = self.d2_rows
-            self.requeried.append(len(bad))
-        return np.sqrt(d2[:, :k]), self.cand[:, :k]
+            cand = np.take_along_axis(cand, order, axis=1)
+            bad = np.nonzero(fresh | ((np.sqrt(d2[:, k - 1]) + shift > radius * (1 - 1e-5))
+                                      & (kc < tree.n)))[0]
+        if len(bad):
+            d, j = tree.query(X[bad], k=kc, workers=-1)
+            if kc == 1:
+                d, j = d[:, None], j[:, None]
+            cand[bad] = j
+            d2[bad] = d * d
+            rb = rows[bad]
+            self.x0[rb] = X32[bad]
+            self.radius[rb] = d[:, -1]
+        self.cand[rows] = cand
+        self.requeried.append(len(bad))
+        j = cand[:, :k]
+        # float32 chose the neighbours; their distances again in float64
+        d = np.sqrt((targets[j, 0] - X[:, :1]) ** 2 + (targets[j, 1] - X[:, 1:]) ** 2)
+        return d, j
 
-    def _query(self, tree, X, rows, kc, fresh=False):
-        d, j = tree.query(X, k=kc, workers=-1)
-        if kc == 1:
-            d, j = d[:, None], j[:, None]
-        if fresh:
-            self.cand = j
-            self.radius = d[:, -1].copy()
-            self.d2 = d * d
-        else:
-            self.cand[rows] = j
-            self.radius[rows] = d[:, -1]
-            self.d2_rows = d * d
+    def seed(self, donor: np.ndarray) -> None:
+        """Points never queried borrow the candidates, centre and radius of ``donor[i]`` (a
+        queried point nearby, e.g. its neighbour along the curve): still exact, since the test
+        only needs the candidates to be the kc nearest of *some* centre x0 with radius r."""
+        if self.cand is None:
+            return
+        new = np.nonzero(self.radius < 0)[0]
+        src = donor[new]
+        ok = self.radius[src] >= 0
+        new, src = new[ok], src[ok]
+        self.cand[new] = self.cand[src]
+        self.x0[new] = self.x0[src]
+        self.radius[new] = self.radius[src]
+
+    def nearest(self, tree: cKDTree, X: np.ndarray) -> np.ndarray:
+        """Exact distance of every point X (all n) to its nearest target, from the candidates."""
+        X32 = X.astype(np.float32)
+        d2 = ((self.tx[self.cand] - X32[:, :1]) ** 2 + (self.ty[self.cand] - X32[:, 1:]) ** 2).min(axis=1)
+        d = np.sqrt(d2).astype(np.float64)
+        shift = np.sqrt(((X32 - self.x0) ** 2).sum(1))
+        bad = np.nonzero((d + shift > self.radius * (1 - 1e-5)) & (self.cand.shape[1] < tree.n))[0]
+        if len(bad):
+            d[bad] = tree.query(X[bad], k=1, workers=-1)[0]
+        return d
 
 
 def _check_settings(settings: TransportSettings) -> None:
@@ -730,6 +813,12 @@ def _check_settings(settings: TransportSettings) -> None:
         (int(s.reverse_every) == s.reverse_every and s.reverse_every >= 1,
          f"reverse_every = {s.reverse_every}: must be an integer ≥ 1"),
         (np.isfinite(s.reverse_weight) and s.reverse_weight >= 0, f"reverse_weight = {s.reverse_weight}: must be ≥ 0"),
+        (int(s.coarse_stride) == s.coarse_stride and s.coarse_stride >= 1,
+         f"coarse_stride = {s.coarse_stride}: must be an integer ≥ 1 (1: no coarse iterations)"),
+        (int(s.fine_iterations) == s.fine_iterations and s.fine_iterations >= 1,
+         f"fine_iterations = {s.fine_iterations}: must be an integer ≥ 1"),
+        (int(s.coarse_min_points) == s.coarse_min_points and s.coarse_min_points >= 0,
+         f"coarse_min_points = {s.coarse_min_points}: must be an integer ≥ 0"),
     ]
     for ok, message in checks:
         if not ok:
@@ -755,8 +844,9 @@ def _report(progress: Progress, fraction: float, message: str) -> None:
         raise Cancelled(f"transport solve cancelled ({message})")
 
 
-def _weights(d: np.ndarray, settings: TransportSettings) -> np.ndarray:
-    """Per-neighbour weights w_ij (n, k) of the data term, by weighting scheme."""
+def _weights(d: np.ndarray, settings: TransportSettings, scale: float = 1.0) -> np.ndarray:
+    """Per-neighbour weights w_ij (n, k) of the data term, by weighting scheme (times ``scale``;
+    float32 for the normalised weighting)."""
     s = settings
     d2 = (d * d).astype(np.float32)   # weights need no double precision; float32 exp/log are twice as fast
     if s.weighting == "authors":
@@ -768,7 +858,7 @@ def _weights(d: np.ndarray, settings: TransportSettings) -> np.ndarray:
     tot[tot == 0] = 1.0
     d1 = d[:, :1] if d.shape[1] == 1 else d.min(axis=1, keepdims=True)
     conf = np.minimum(1.0, (np.maximum(s.eps, d1) / s.confidence_scale) ** (s.s - 2.0)) * np.exp(-(d1 ** 2) / s.kernel)
-    return (w * (s.data_weight * conf / tot)).astype(np.float64)
+    return (w * ((s.data_weight * scale) * conf / tot)).astype(np.float64)
 
 
 def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
@@ -875,7 +965,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     reg_fwd0 = reg_rev0 = None
     ir = None
     clock = _tick(timings, "setup", clock)
-    cache = _NeighbourCache(k)
+    cache = _NeighbourCache(k, len(P))
     n_lap_rows = prob.L.shape[0]
     a = np.ones(n_lap_rows)
     # Laplacian rows are per vertex (periodic) or per interior vertex (fixed): map vertex mask -> rows.
@@ -890,12 +980,31 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     v_sol = v_cur.copy()
     energies: list[float] = []
     repairs = 0
-    authors = s.weighting == "authors"
     last_key = None
+    authors = s.weighting == "authors"
+    # Coarse-to-fine in points: only the last solve (δ = 1) sets the result, the earlier ones
+    # bring the points near their targets; they run on every coarse_stride-th point of P and Q
+    # (contour points are ordered along curves: an even subsample), weights scaled to match.
+    stride = int(s.coarse_stride)
+    coarse_upto = 0 if (authors or stride <= 1) else max(0, T - int(s.fine_iterations))
+    sub_p = np.arange(0, len(P), stride) if (coarse_upto and len(P) >= s.coarse_min_points) else None
+    sub_q = np.arange(0, len(Q), stride) if (coarse_upto and len(Q) >= s.coarse_min_points) else None
+    if sub_p is None and sub_q is None:
+        coarse_upto = 0
+    rev_scale = min(1.0, len(P) / len(Q))
+    ir_level, ir_start = None, 1
     for t in range(1, T + 1):
         _report(progress, frac0 + (frac1 - frac0) * (t - 1) / T, f"transport iteration {t}/{T}")
         delta = (t // T) if authors else t / T
-        fp = np.einsum("nc,ncd->nd", prob.w, v_cur[prob.idx])
+        coarse = t <= coarse_upto
+        rows = sub_p if coarse else None
+        if t == coarse_upto + 1 and sub_p is not None:
+            cache.seed((np.arange(len(P)) // stride) * stride)
+        qrows = sub_q if coarse else None
+        lev = prob.level(rows)
+        scale_p = 1.0 if rows is None else len(P) / len(rows)
+        scale_q = 1.0 if qrows is None else len(Q) / len(qrows)
+        fp = lev.A @ v_cur
         key = fp.tobytes() if authors else None
         if authors and key == last_key:
             # The authors' integer step leaves the grid at rest: the same system again.
@@ -904,30 +1013,35 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             continue
         last_key = key
         clock = time.perf_counter()
-        d, j = cache.forward(tree, fp, Q)
+        d, j = cache.forward(tree, fp, Q, rows)
         clock = _tick(timings, "knn", clock)
-        wij = _weights(d, s)
-        W = wij.sum(axis=1)
+        wij = _weights(d, s, scale_p)
+        W = wij.sum(axis=1, dtype=np.float64)
         Wsafe = np.where(W > 0, W, 1.0)
         C = np.stack([(wij * Qx[j]).sum(1), (wij * Qy[j]).sum(1)], axis=1) / Wsafe[:, None]
         const_raw = float((wij * Q2[j]).sum())
         if t == 1:
-            reg_fwd0 = float(d[:, 0].mean())
+            reg_fwd0 = float(d[:, 0].mean(dtype=np.float64))
         if not authors and s.reverse_weight > 0:
             # Reverse correspondences: every q_j pulls its nearest moved point.
             clock = _tick(timings, "weights", clock)
-            if ir is None or (t - 1) % s.reverse_every == 0 or t == T:
-                dr, ir = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
+            Qr = Q if qrows is None else Q[qrows]
+            level_key = (rows is None, qrows is None)
+            if ir is None or ir_level != level_key or (t - ir_start) % s.reverse_every == 0 or t == T:
+                dr, ir = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Qr, k=1, workers=-1)
+                if ir_level != level_key:
+                    ir_level, ir_start = level_key, t
             else:   # reuse the pairs, with distances at the current positions
-                dr = np.sqrt((fp[ir, 0] - Qx) ** 2 + (fp[ir, 1] - Qy) ** 2)
+                dr = np.sqrt((fp[ir, 0] - Qr[:, 0]) ** 2 + (fp[ir, 1] - Qr[:, 1]) ** 2)
             clock = _tick(timings, "reverse_knn", clock)
             if t == 1:
                 reg_rev0 = float(dr.mean())
-            wr = s.reverse_weight * _weights(dr[:, None], s)[:, 0] * min(1.0, len(P) / len(Q))
-            Wr = np.bincount(ir, weights=wr, minlength=len(P))
-            Cr = np.stack([np.bincount(ir, weights=wr * Q[:, 0], minlength=len(P)),
-                           np.bincount(ir, weights=wr * Q[:, 1], minlength=len(P))], axis=1)
-            const_raw += float((wr * Q2).sum())
+            wr = (s.reverse_weight * rev_scale) * _weights(dr[:, None], s, scale_q)[:, 0]
+            nr = len(fp)
+            Wr = np.bincount(ir, weights=wr, minlength=nr)
+            Cr = np.stack([np.bincount(ir, weights=wr * Qr[:, 0], minlength=nr),
+                           np.bincount(ir, weights=wr * Qr[:, 1], minlength=nr)], axis=1)
+            const_raw += float((wr * (Qr ** 2).sum(1)).sum())
             Wt = W + Wr
             C = (W[:, None] * C + Cr) / np.where(Wt > 0, Wt, 1.0)[:, None]
             W = Wt
@@ -935,12 +1049,12 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         clock = _tick(timings, "weights", clock)
         rounds = 0 if authors or (t < T and not s.repair_each_iteration) else int(s.repair_rounds)
         for rnd in range(rounds + 1):
-            S = prob.matrix(W, lapvec)
-            bx, by = prob.rhs(W, C, a)
+            S = prob.matrix(W, lapvec, lev)
+            bx, by = prob.rhs(W, C, a, lev)
             clock = _tick(timings, "assemble", clock)
             x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
                                 reduction=0.0 if (t == T or authors) else s.intermediate_reduction,
-                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0))
+                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1))
             v_sol = np.stack([x, y], axis=1)
             if not authors:
                 v_sol = prob.enforce(v_sol)
@@ -957,7 +1071,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             lapvec = prob.lap_vector(a)
             repairs += 1
         clock = _tick(timings, "folds", clock)
-        energies.append(prob.energy(v_sol, W, C, const, a))
+        energies.append(prob.energy(v_sol, W, C, const, a, lev))
         if not authors:
             new_cur = _fold_free_step(v_cur, new_cur, N, s.fold_margin)
         clock = _tick(timings, "folds", clock)
@@ -971,8 +1085,9 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         target=target, energy=energies, points_used=(len(P), len(Q)), min_jacobian=min_jac, folds=folds,
         direction="a2b", deformation_energy=float((lx ** 2).sum() + (ly ** 2).sum()),
         repairs=repairs, solver_iterations=solver.iterations)
-    fp = np.einsum("nc,ncd->nd", prob.w, v_cur[prob.idx])
-    result.registration = symmetric_registration(fp, Q, tree)
+    fp = prob.level(None).A @ v_cur
+    d1 = cache.nearest(tree, fp) if (cache.cand is not None and not (cache.radius < 0).any()) else None
+    result.registration = symmetric_registration(fp, Q, tree, d1)
     if reg_fwd0 is not None and reg_rev0 is not None:
         result.registration_identity = 0.5 * (reg_fwd0 + reg_rev0)   # exact: iteration 1 queried at rest
     else:
