@@ -140,6 +140,20 @@ class TreeBuilder:
             socket.default_value = value
 
 
+def prune_unused(tree: bpy.types.NodeTree) -> int:
+    """Remove nodes whose outputs feed nothing (traced values a later op made redundant)."""
+    removed = 0
+    keep = {"NodeGroupOutput", "NodeGroupInput", "ShaderNodeOutputMaterial", "GeometryNodeViewer"}
+    while True:
+        used = {link.from_node.name for link in tree.links}
+        dead = [n for n in tree.nodes if n.bl_idname not in keep and n.name not in used]
+        if not dead:
+            return removed
+        for n in dead:
+            tree.nodes.remove(n)
+        removed += len(dead)
+
+
 def clear_tree(tree: bpy.types.NodeTree) -> None:
     """Remove every node (the interface is synchronised by the builder)."""
     tree.nodes.clear()
@@ -167,6 +181,7 @@ def ensure_node_group(name: str, tree_type: str, version: str,
     b = TreeBuilder(tree)
     build(b)
     b.finish_interface()
+    prune_unused(tree)
     auto_layout(tree)
     tree[STAMP_KEY] = version
     return tree

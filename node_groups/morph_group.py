@@ -131,10 +131,13 @@ def assign_images(tree: bpy.types.NodeTree, images: Mapping[str, bpy.types.Image
     Images replaced under the same name (another size) are new datablocks; this keeps
     a reused group pointing at the current ones without rebuilding it.
     """
-    for node in tree.nodes:
-        if node.bl_idname == "ShaderNodeTexImage" and node.label in images:
-            if node.image != images[node.label]:
-                node.image = images[node.label]
+    from .node_backend import fused_table_images
+
+    texs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage"]
+    images = {**images, **fused_table_images(images, {n.label for n in texs})}
+    for node in texs:
+        if node.label in images and node.image != images[node.label]:
+            node.image = images[node.label]
 
 
 def count_nodes(tree: bpy.types.NodeTree) -> dict[str, int]:

@@ -31,6 +31,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import bpy
+import numpy as np
 
 from ..shaders import ops as shader_ops
 from .builder import TreeBuilder
@@ -70,9 +71,12 @@ class NodeOps:
     """
 
     def __init__(self, builder: TreeBuilder, images: Mapping[str, bpy.types.Image], *,
-                 material_size: tuple[int, int], uv_map: str = "", uv_scale: Any = 1.0):
+                 material_size: tuple[int, int], uv_map: str = "", uv_scale: Any = 1.0,
+                 fuse_luts: bool = True):
         self.b = builder
         self.images = dict(images)
+        self.fuse_luts = fuse_luts
+        self._t_input: dict[int, Any] = {}  # T-lookup result socket -> its input (for fusing)
         self.material_size = material_size
         self.uv_map = uv_map
         self.uv_scale = uv_scale
@@ -238,6 +242,35 @@ class NodeOps:
         return self._tex(image, uv, "REPEAT" if wrap else "EXTEND").outputs["Color"]
 
     def lut(self, table, x, channel=0):
+        if (self.fuse_luts and table != "T" and isinstance(x, bpy.types.NodeSocket)
+                and x.as_pointer() in self._t_input):
+            return self._fused_lut(table, self._t_input[x.as_pointer()], channel)
+        out = self._lut_fetch(table, x, channel)
+        if table == "T" and channel == 0 and isinstance(out, bpy.types.NodeSocket):
+            self._t_input[out.as_pointer()] = x
+        return out
+
+    def _fused_lut(self, table: str, s, channel: int):
+        """table(T(s)) from one precomposed table (the histogram blend's L⁻¹(T(·)), paper Alg. 1).
+
+        The program reads T then, at T's result, both materials' inverse CDFs: three
+        dependent fetches per channel. Eevee's cost of the morph is mostly these
+        fetches (tests/benchmarks/bench_eevee.py), so the backend precomposes, per
+        channel c, (A.lut_c ∘ T, B.lut_c ∘ T) into one 2-channel table sampled at s:
+        one fetch per channel instead of three. The composition is tabulated at the
+        same 4096 knots (error below the tables' own interpolation error; the parity
+        test holds it to the NumPy backend, which composes exactly).
+        """
+        prefix, kind = table.split(".", 1)
+        pair = tuple(f"{m}.{kind}" for m in ("A", "B"))
+        if not all(p in self.images for p in pair):
+            return self._lut_fetch(table, self._lut_fetch("T", s, 0), channel)
+        name = f"fused {kind} {channel}"
+        if name not in self.images:
+            self.images[name] = _fused_table_image(self.images["T"], [self.images[p] for p in pair], channel)
+        return self._lut_fetch(name, s, 0 if prefix == "A" else 1)
+
+    def _lut_fetch(self, table, x, channel=0):
         n = shader_ops.LUT_SIZE
         if _is_const(x):
             coord = min(max(float(x), 0.0), 1.0) * (n - 1) / n + 0.5 / n
@@ -291,6 +324,38 @@ class NodeOps:
             n.uv_map = self.uv_map
             return n.outputs[0]
         return self._cached(("uv",), make)
+
+
+def fused_table_images(images: Mapping[str, bpy.types.Image], labels) -> dict[str, bpy.types.Image]:
+    """The fused tables named ``"fused <kind> <channel>"`` in ``labels``, recomputed from ``images``.
+
+    Called whenever a (reused) morph group is handed new images, so a fused table
+    never lags behind the inverse CDFs it was composed from.
+    """
+    out = {}
+    for label in labels:
+        parts = label.split(" ")
+        if len(parts) == 3 and parts[0] == "fused":
+            kind, channel = parts[1], int(parts[2])
+            pair = [images.get(f"{m}.{kind}") for m in ("A", "B")]
+            if images.get("T") is not None and all(pair):
+                out[label] = _fused_table_image(images["T"], pair, channel)
+    return out
+
+
+def _fused_table_image(t_image: bpy.types.Image, tables: list[bpy.types.Image], channel: int) -> bpy.types.Image:
+    """A 1-row float image whose channel k is ``tables[k][channel] ∘ T`` at the N knots."""
+    from .builder import ensure_float_image, image_pixels
+
+    t = image_pixels(t_image)[0, :, 0].astype(np.float64)
+    n = t.shape[0]
+    out = np.zeros((1, n, 3), np.float32)
+    for k, img in enumerate(tables):
+        row = image_pixels(img)[0, :, channel].astype(np.float64)
+        m = row.shape[0]
+        out[0, :, k] = np.interp(np.clip(t, 0.0, 1.0) * (m - 1), np.arange(m), row)
+    name = f"{tables[0].name}|{tables[1].name} oT {channel}"
+    return ensure_float_image(name[-63:], out)
 
 
 assert not shader_ops.missing_ops(NodeOps), shader_ops.missing_ops(NodeOps)
