@@ -604,19 +604,36 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
             done += min(H, r0 + tile_rows) - r0
             report(done)
         return results
-    from concurrent.futures import ThreadPoolExecutor
+    import threading
+    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
     workers = [ops.fork() for _ in range(threads)]
-    pending = list(rest)
+    lock = threading.Lock()
+    state = {"done": done, "stop": False}
+
+    def work(i: int) -> None:
+        # each worker takes every threads-th tile so no two threads share a NumpyOps cache, and
+        # stores each tile at once (disjoint rows of the outputs the first tile allocated): keeping
+        # the tiles until the worker ends held a second copy of every output (+0.6 GB at 4K)
+        for r0 in rest[i::threads]:
+            if state["stop"]:
+                return
+            r0, r1, out = run_tile(r0, workers[i])
+            store(r0, r1, out)
+            with lock:
+                state["done"] += r1 - r0
+
     with ThreadPoolExecutor(threads, thread_name_prefix="matmorpher-eval") as pool:
-        # each worker takes every threads-th tile so no two threads share a NumpyOps cache
-        futures = [pool.submit(lambda i=i: [run_tile(r0, workers[i]) for r0 in pending[i::threads]])
-                   for i in range(threads)]
-        for f in futures:
-            for r0, r1, out in f.result():
-                store(r0, r1, out)
-                done += r1 - r0
-            report(done)
+        pending = {pool.submit(work, i) for i in range(threads)}
+        try:
+            while pending:  # progress is reported from the calling thread only
+                finished, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    f.result()  # a worker's exception surfaces here
+                report(state["done"])
+        except BaseException:
+            state["stop"] = True
+            raise
     return results
 
 
