@@ -163,6 +163,13 @@ def _log10_p_upper(z: np.ndarray) -> np.ndarray:
     return out
 
 
+def _mod2pi(x: np.ndarray) -> np.ndarray:
+    """``np.mod(x, 2π)`` for x in [−2π, 2π] (differences of two atan2 angles), the same values
+    (up to the sign of zero) at a tenth of the cost."""
+    two_pi = 2.0 * math.pi
+    return np.where(x < 0.0, x + two_pi, np.where(x >= two_pi, x - two_pi, x))
+
+
 def _log10_nt(xy_size: float, length: np.ndarray) -> np.ndarray:
     return 1.5 * math.log10(xy_size) + math.log10(NT_CURV * 6.0) + 2.0 * np.log10(np.maximum(length, 1e-300))
 
@@ -647,7 +654,8 @@ def _fits(X, Y, gi, gk, samples: int = 0):
             if is_line:
                 dev = np.abs(p1[:, None] * (xl - o1[:, None]) + p2[:, None] * (yl - o2[:, None]))
             else:
-                dev = np.abs(np.hypot(xl - p1[:, None], yl - p2[:, None]) - o1[:, None])
+                ex, ey = xl - p1[:, None], yl - p2[:, None]
+                dev = np.abs(np.sqrt(ex * ex + ey * ey) - o1[:, None])
             out[sel] = dev.max(axis=1) <= SIGMA
             continue
         lengths = k - a + 1
@@ -656,7 +664,8 @@ def _fits(X, Y, gi, gk, samples: int = 0):
         if is_line:
             dev = np.abs(p1[row] * (xl - o1[row]) + p2[row] * (yl - o2[row]))
         else:
-            dev = np.abs(np.hypot(xl - p1[row], yl - p2[row]) - o1[row])
+            ex, ey = xl - p1[row], yl - p2[row]
+            dev = np.abs(np.sqrt(ex * ex + ey * ey) - o1[row])
         out[sel] = np.maximum.reduceat(dev, off) <= SIGMA
     return out
 
@@ -932,8 +941,8 @@ class _RegionTester:
                 else:
                     fx = qxf - md["cx"][pr][rid]
                     fy = (yr - md["cy"][pr])[rid]
-                    rho = np.hypot(fx, fy) - md["R"][pr][rid]
-                    ang = np.mod(np.arctan2(fy, fx) - alpha0[pr][rid], two_pi)
+                    rho = np.sqrt(fx * fx + fy * fy) - md["R"][pr][rid]
+                    ang = _mod2pi(np.arctan2(fy, fx) - alpha0[pr][rid])
                     dd = np.abs(rho)
                     keep = (ang <= delta_ang[pr][rid]) & (dd <= W_MAX)
                     side1 = s[pr][rid] * rho > 0.0
@@ -986,7 +995,7 @@ class _RegionTester:
     _SCAN_MIN_SLOPE = 1e-4
     _SCAN_MAX_SLOPE = 0.4
     """Beyond this |λ| slope along the scan lines (chords over ~24° from the scan axis) a scan line crosses
-    the strip in under ~14 pixels, and the per-pixel path is cheaper than the per-line interval solution."""
+    the strip in under ~14 pixels: only the strip's ends are solved per line and the classes per pixel."""
 
     @classmethod
     def _scan_ok(cls, md):
@@ -994,7 +1003,7 @@ class _RegionTester:
         rowscan = np.abs(md["ux"]) >= np.abs(md["uy"])
         a = np.where(rowscan, md["nx"], md["ny"])
         aa = np.abs(a)
-        return (md["chord"] > 0) & ((a == 0.0) | ((aa >= cls._SCAN_MIN_SLOPE) & (aa <= cls._SCAN_MAX_SLOPE)))
+        return (md["chord"] > 0) & ((a == 0.0) | (aa >= cls._SCAN_MIN_SLOPE))
 
     def _line_scan(self, sel, md, x0, x1, y0, y1, rows, vals):
         """Region samples of line pieces ``sel`` from exact per-scan-line intervals.
@@ -1034,6 +1043,13 @@ class _RegionTester:
             mthr = np.stack([-sm * h, sm * h], axis=1)
             mb = self._breaks(am, cm, sm, mthr, np.array([False, True]), tlo, thi)
             sg = np.where(a >= 0.0, 1.0, -1.0)
+            steep = np.abs(a) > self._SCAN_MAX_SLOPE
+            if steep.any():  # short crossings: only the strip's ends per line, classes per pixel
+                self._steep_scan(rs, steep, a, c, sg, mb, tlo, thi, pos, p_, rows, vals)
+                keep = ~steep
+                if not keep.any():
+                    continue
+                a, c, sg, mb, tlo, thi, pos, p_ = (v[keep] for v in (a, c, sg, mb, tlo, thi, pos, p_))
             lb = self._breaks(a, c, sg, sg[:, None] * self._LAM_T[None, :], self._LAM_STRICT, tlo, thi)
             lb = np.maximum(lb, mb[:, :1])
             lb = np.minimum(lb, mb[:, 1:])
@@ -1058,6 +1074,37 @@ class _RegionTester:
                 pix += (pos[line_i] + st.ravel()[nz] * W + ~reg2 * self.N)[sid]
             rows.append(code_seg[sid])
             vals.append(pix)
+
+    def _steep_scan(self, rs, steep, a, c, sg, mb, tlo, thi, pos, p_, rows, vals):
+        """Scan lines that cross the strip in few pixels: exact strip ends, then λ and its class per pixel
+        (the per-pixel formula along the scan line)."""
+        i = np.nonzero(steep)[0]
+        a, c, sg, mb, tlo, thi, pos, p_ = a[i], c[i], sg[i], mb[i], tlo[i], thi[i], pos[i], p_[i]
+        lb = self._breaks(a, c, sg, sg[:, None] * np.array([-W_MAX, W_MAX])[None, :], np.array([False, True]),
+                          tlo, thi)
+        st = np.maximum(lb[:, 0], mb[:, 0])
+        cnt = np.minimum(lb[:, 1], mb[:, 1]) - st
+        nz = np.nonzero(cnt > 0)[0]
+        if nz.size == 0:
+            return
+        cnt = cnt[nz]
+        off = np.cumsum(cnt) - cnt
+        sid = np.repeat(np.arange(nz.size), cnt)
+        t = np.arange(int(cnt.sum()), dtype=np.int64)
+        t += (st[nz] - off)[sid]
+        lam = a[nz][sid] * t.astype(np.float64) + c[nz][sid]
+        d = np.abs(lam)
+        if not d.all():  # a pixel on the curve belongs to neither region
+            k = np.nonzero(d)[0]
+            sid, t, lam, d = sid[k], t[k], lam[k], d[k]
+        reg1 = lam < 0.0
+        cls_ = (d > _CLASS_EDGES[0]).astype(np.int64) + (d > _CLASS_EDGES[1]) + (d > _CLASS_EDGES[2])
+        rows.append((p_[nz][sid] * 2 + ~reg1) * 64 + (cls_ << 4))
+        W = self.Ww
+        if rs:
+            vals.append((pos[nz] * W)[sid] + t + reg1 * self.N)
+        else:
+            vals.append(pos[nz][sid] + t * W + reg1 * self.N)
 
     @staticmethod
     def _breaks(a, c, sg, thr, strict, tlo, thi):
