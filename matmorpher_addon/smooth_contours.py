@@ -45,12 +45,17 @@ Implementation notes (pure NumPy/SciPy; see ``SmoothContourStats`` for diagnosti
   chainmail_004/albedo: 45014 → 44314 points, 852 only before, 152 only after).
 - The per-chain walk over ``(i, k)`` (skip rules, covered/validated flags, §2.8) is
   scalar Python on byte arrays; the pieces it asks for are evaluated in batches
-  across all chains. Lateral regions of line pieces within ~24° of the x or y axis
-  are rasterised along rows or columns as exact per-scan-line intervals of each
-  (side, distance class), solved from λ = a·t + c with the per-pixel formula's
-  rounding checked on the pixels next to each end (no per-pixel tests); the other
-  pieces row by row (exact intervals of the strip or annulus, then the exact tests
-  per pixel). Both give identical samples (checked on 22 814 pieces of a real map). A binned upper bound
+  across all chains. Lateral regions of line pieces are rasterised along rows
+  (chord within 45° of the x axis) or columns: along a scan line t, λ = a·t + c is
+  computed as the per-pixel formula would, so each (side, distance class) is an
+  interval of t solved from (threshold − c)/a, the ends within 1e-6 of an integer
+  decided by evaluating the predicate exactly on the neighbouring pixels; where a
+  scan line crosses the strip in few pixels (|a| > 0.4) only the strip's ends are
+  solved and the classes are taken per pixel. Arc pieces are rasterised row by row
+  (exact intervals of the annulus, then the exact tests per pixel). The interval
+  solution gives the per-pixel path's samples exactly (checked on 22 814 pieces of
+  a real map and by the brute-force tests); region-1 samples carry pixel + N, so one
+  gather gives both their κQ-shifted value and their pre-test bin. A binned upper bound
   of U (16 global value bins, same-bin pairs counted as wins) rejects most pieces
   without sorting; the rest get the exact U from one sort of packed integer keys
   (piece, value at 2⁻²⁰ resolution, region, lateral class), ties counted ½.
