@@ -228,7 +228,9 @@ def height_factor(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True, 
     k = max(1, int(math.ceil(max(H, W) / max_size)))
     hd = _block_mean(height, k)
     nd = _block_mean(np.asarray(normal, F32), k)
-    nd /= np.maximum(np.linalg.norm(nd, axis=-1, keepdims=True), F32(1e-12))
+    # not in place: with k = 1 ``nd`` is the caller's normal map itself (renormalising it in place
+    # changed the material by ~1 ulp per call and made repeated bakes differ)
+    nd = nd / np.maximum(np.linalg.norm(nd, axis=-1, keepdims=True), F32(1e-12))
     sx, sy = sobel_gradients(hd, wrap)
     if not np.any(sx) and not np.any(sy):
         # a flat height map: every h gives n^h = z, the factor is irrelevant

@@ -157,3 +157,17 @@ def test_real_material_factor_and_round_trip(shared_set):
     assert r.factor.mean_angle_deg < 10
     back = nd.add_details(nd.coarse_normal(m.height, r.factor.factor), r.detail)
     assert nd.angle_deg(back, m.normal).max() < 0.1
+
+
+def test_height_factor_leaves_its_inputs_alone_and_repeats():
+    """A map small enough to need no downsampling (k = 1) used to be renormalised in place."""
+    rng = np.random.default_rng(11)
+    height = rng.random((64, 64)).astype(np.float32)
+    normal = nd.coarse_normal(height, 0.7)
+    normal += rng.normal(0.0, 0.01, normal.shape).astype(np.float32)  # not quite unit
+    before = normal.copy(), height.copy()
+    f1 = nd.height_factor(height, normal).factor
+    f2 = nd.height_factor(height, normal).factor
+    np.testing.assert_array_equal(normal, before[0])
+    np.testing.assert_array_equal(height, before[1])
+    assert f1 == f2
