@@ -82,8 +82,20 @@ the warm start's residual tenfold (their kNN change anyway), the last one goes
 to ``tol``. The Laplacian/boundary part is assembled once; each iteration only
 scatters the new data weights into the fixed sparsity pattern. ``solver="direct"``
 uses SciPy's SuperLU instead (slow; for tests and comparisons). The k nearest
-neighbours come from one ``cKDTree`` of Q with a cache that reuses each point's
-k+6 candidates while an exact test proves them sufficient.
+neighbours come from one ``cKDTree`` of Q (built once) with a cache that reuses each
+point's k+6 candidates while an exact test proves them sufficient.
+
+Coarse-to-fine in points (normalised weighting): only the last solve (δ = 1) sets
+the result, the earlier ones only bring f(P) near its targets. The first
+T − ``fine_iterations`` iterations therefore use every ``coarse_stride``-th point of
+P and of Q (contour points are ordered along their curves, so this is an even
+subsample), with the data and reverse weights scaled by the subsampling factor so
+that the balance with λ is kept; sets below ``coarse_min_points`` are not
+subsampled. When the full set starts, each new point borrows the kNN candidates
+of its curve neighbour (still exact). The bilinear rows of the points at rest never
+change: A, Aᵀ and the per-cell sums of w_a·w_b are sparse matrices built once per
+point level, so Σ_i W_i A_iᵀA_i is one sparse product and one fixed scatter per
+iteration.
 
 References
 ----------
@@ -777,6 +789,9 @@ class _NeighbourCache:
         return d
 
 
+_CACHE_EXTRA = 6
+
+
 def _check_settings(settings: TransportSettings) -> None:
     s = settings
     try:
@@ -965,7 +980,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     reg_fwd0 = reg_rev0 = None
     ir = None
     clock = _tick(timings, "setup", clock)
-    cache = _NeighbourCache(k, len(P))
+    cache = _NeighbourCache(k, len(P), extra=_CACHE_EXTRA)
     n_lap_rows = prob.L.shape[0]
     a = np.ones(n_lap_rows)
     # Laplacian rows are per vertex (periodic) or per interior vertex (fixed): map vertex mask -> rows.

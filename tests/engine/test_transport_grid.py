@@ -425,3 +425,35 @@ def test_transport_between_materials():
     # the disks moved right by 4 texels: f moves their centres right
     fc = tg.evaluate_grid(res.target, np.array([[32.5 / 128, 1 - 32.5 / 128]]))
     assert 1.5 / 128 < fc[0, 0] - 32.5 / 128 < 6 / 128
+
+
+def test_neighbour_cache_is_exact_on_subsets_and_seeded_points():
+    """The kNN cache (point subsets, seeding from a neighbour, moving points) equals a fresh kd-tree query."""
+    rng = np.random.default_rng(11)
+    Q = rng.random((3000, 2))
+    P = rng.random((900, 2))
+    tree = cKDTree(Q)
+    cache = tg._NeighbourCache(5, len(P))
+    sub = np.arange(0, len(P), 3)
+    X = P.copy()
+    for it in range(6):
+        X = np.clip(X + rng.normal(0, 0.004, X.shape), 0, 1)
+        rows = sub if it < 3 else None
+        if it == 3:
+            cache.seed((np.arange(len(P)) // 3) * 3)
+        Xr = X if rows is None else X[rows]
+        d, j = cache.forward(tree, Xr, Q, rows)
+        d_ref, j_ref = tree.query(Xr, k=5)
+        np.testing.assert_allclose(np.sort(d, axis=1), d_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cache.nearest(tree, X), tree.query(X, k=1)[0], rtol=0, atol=1e-6)
+
+
+def test_coarse_to_fine_keeps_the_registration(warped):
+    """Coarse iterations on a point subsample register about as well as all points throughout."""
+    P, Q = warped[:2]
+    base = dict(grid_size=32, coarse_min_points=0)
+    full = tg.solve_transport(P, Q, tg.TransportSettings(coarse_stride=1, **base))
+    coarse = tg.solve_transport(P, Q, tg.TransportSettings(**base))   # default coarse_stride, fine_iterations
+    assert coarse.folds == 0 and full.folds == 0
+    assert coarse.registration < 1.15 * full.registration
+    assert coarse.registration < 0.3 * coarse.registration_identity
