@@ -37,9 +37,12 @@ Sobel filter in NumPy (shaders/ops.py): they agree closely for the height factor
 real materials get (≈ 10–20 at 128 px) and drift apart (4–7° mean) for steep
 coarse normals (factor ≈ 1).
 
-Size: the full morph is ~190 nodes on the grid path and ~240 on the UV path
-(16 fixed-point iterations), 10 distinct images (≤ 16 for Eevee), 2 geometry
-attributes on the grid path (``mm_rest``, ``mm_alpha_s``) plus the UV map.
+Size and cost: the full morph is ~170 nodes on the grid path and ~220 on the UV
+path (16 fixed-point iterations), 10 distinct images (≤ 16 for Eevee), 2 geometry
+attributes on the grid path (``mm_rest``, ``mm_alpha_s``) plus the UV map. The
+node backend precomposes T with both inverse CDFs (``NodeOps.fuse_luts``), which
+took the grid path from 2.07× to 1.38× a linear mix in Eevee CPU time per sample
+(llvmpipe, 512², tests/benchmarks/bench_eevee.py).
 """
 
 from __future__ import annotations
