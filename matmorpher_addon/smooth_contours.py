@@ -106,6 +106,8 @@ _CLASS_EDGES = (0.5, SQRT2, 2.0)
 # operators in the reference's order (w, g): (√2,0), (√2,1), (2,0), (2,1), (2√2,0), (2√2,1)
 _OPERATOR_CLASSES = ((0, 1), (1,), (0, 1, 2), (1, 2), (0, 1, 2, 3), (1, 2, 3))
 _OPERATOR_MASK = np.array([[c in cl for c in range(4)] for cl in _OPERATOR_CLASSES], np.float64)
+_OPERATOR_PAIRS = (_OPERATOR_MASK[:, :, None] * _OPERATOR_MASK[:, None, :]).reshape(6, 16).T.copy()
+"""(16, 6): whether operator o counts the pairs of region-2 class i and region-1 class j (row 4·i + j)."""
 
 
 @dataclass
@@ -974,7 +976,7 @@ class _RegionTester:
             nb = self._BINS
             hist = np.bincount(code + self.bins[pix], minlength=P * 8 * nb)
             hist = hist.reshape(P, 2, 4, nb).astype(np.float64)
-            u_up = np.einsum("pcb,pdb->pcd", hist[:, 1], np.cumsum(hist[:, 0], axis=-1))
+            u_up = np.matmul(hist[:, 1], np.cumsum(hist[:, 0], axis=-1).transpose(0, 2, 1))  # (P, c2, c1)
             maybe, _ = self._decide(u_up, hist[:, 0].sum(-1), hist[:, 1].sum(-1), L, False)
             self._tick('ev_pretest')
             self.stats.pieces_pretest_rejected += int(P - maybe.sum())
@@ -1199,7 +1201,7 @@ class _RegionTester:
         M = _OPERATOR_MASK
         N1 = n1 @ M.T
         N2 = n2 @ M.T
-        u = np.einsum("pij,oi,oj->po", U, M, M)
+        u = U.reshape(U.shape[0], 16) @ _OPERATOR_PAIRS  # integer or half-integer sums: exact in any order
         valid = (N1 > 0) & (N2 > 0)
         sd = np.sqrt(np.where(valid, N1 * N2 * (N1 + N2 + 1.0) / 12.0, 1.0))
         z = (u - 0.5 * N1 * N2) / sd
