@@ -1302,8 +1302,22 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
         _report(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
         # with few chains left, the fixed cost of a batch dominates: guess their next pieces
         spec_depth = _SPEC_DEPTH if len(blocked) > 16 else 16
-        if not spec_depth:  # every blocked request is new (the resume loop ran until a miss)
-            need = list(blocked.values())
+        if not spec_depth:
+            # Every blocked request is new and is asked once (a walk never repeats a piece),
+            # so the verdicts go straight back to the walks, without the cache.
+            items = list(blocked.items())
+            n = len(items)
+            res = tester.evaluate(np.fromiter((r[0] for _, r in items), np.int64, n),
+                                  np.fromiter((r[1] for _, r in items), np.int64, n)).tolist()
+            n_tested += n
+            n_accepted += sum(res)
+            for (c, _), verdict in zip(items, res):
+                try:
+                    blocked[c] = gens[c].send(verdict)
+                except StopIteration:
+                    del blocked[c]
+                    del gens[c]
+            continue
         else:
             need = []
             for c, (a, b) in blocked.items():
