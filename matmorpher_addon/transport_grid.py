@@ -92,7 +92,8 @@ P and of Q (contour points are ordered along their curves, so this is an even
 subsample), with the data and reverse weights scaled by the subsampling factor so
 that the balance with λ is kept; sets below ``coarse_min_points`` are not
 subsampled. When the full set starts, each new point borrows the kNN candidates
-of its curve neighbour (still exact). The bilinear rows of the points at rest never
+of its curve neighbour (still exact); the coarse solves stop at a residual reduction
+of ``coarse_reduction``. The bilinear rows of the points at rest never
 change: A, Aᵀ and the per-cell sums of w_a·w_b are sparse matrices built once per
 point level, so Σ_i W_i A_iᵀA_i is one sparse product and one fixed scatter per
 iteration.
@@ -186,10 +187,12 @@ class TransportSettings:
     """intermediate outer iterations stop once the warm start's residual is reduced by this factor."""
     coarse_stride: int = 3
     """coarse-to-fine in points: the first iterations use every this-many-th point of P and of Q (1: off)."""
-    fine_iterations: int = 3
+    fine_iterations: int = 2
     """the last this-many outer iterations use all points (the earlier ones the coarse subsample)."""
     coarse_min_points: int = 20000
     """a point set is subsampled in the coarse iterations only when it has at least this many points."""
+    coarse_reduction: float = 0.3
+    """residual reduction of the coarse iterations' solves (they only guide the kNN of the fine ones)."""
 
 
 @dataclass
@@ -559,6 +562,10 @@ class _BlockMultigrid:
         for Pm in prolongations:
             bx, by = self.B[-1]
             self.B.append(((Pm.T @ (bx @ Pm)).tocsr(), (Pm.T @ (by @ Pm)).tocsr()))
+        self.Bdiag = []
+        for bx, by in self.B:
+            diagonal = all((abs(M - sp.diags(M.diagonal())) > 0).nnz == 0 for M in (bx, by))
+            self.Bdiag.append(np.stack([bx.diagonal(), by.diagonal()], axis=1) if diagonal else None)
 
     def setup(self, S: sp.csr_matrix) -> None:
         self.levels = []
@@ -573,8 +580,12 @@ class _BlockMultigrid:
 
     def matvec(self, A, lev, X):
         """(S + B_x) X[:, 0] and (S + B_y) X[:, 1]; arrays are (n, 2): S is read once for both axes."""
-        bx, by = self.B[lev]
         out = A @ X
+        bd = self.Bdiag[lev]
+        if bd is not None:      # diagonal boundary penalties (pins on the fine grid)
+            out += bd * X
+            return out
+        bx, by = self.B[lev]
         out[:, 0] += bx @ X[:, 0]
         out[:, 1] += by @ X[:, 1]
         return out
@@ -727,7 +738,7 @@ class _NeighbourCache:
         if self.cand is None:
             self.tx = targets[:, 0].astype(np.float32)
             self.ty = targets[:, 1].astype(np.float32)
-            self.cand = np.zeros((self.n, kc), dtype=np.int64)
+            self.cand = np.zeros((self.n, kc), dtype=np.int32)
             self.radius = np.full(self.n, -1.0, dtype=np.float32)   # never queried: always fails
             self.x0 = np.zeros((self.n, 2), dtype=np.float32)
         rows = np.arange(self.n) if rows is None else rows
@@ -737,7 +748,7 @@ class _NeighbourCache:
         if fresh.all():
             bad = np.arange(len(rows))
             d2 = np.empty((len(rows), kc), dtype=np.float32)
-            cand = np.empty((len(rows), kc), dtype=np.int64)
+            cand = np.empty((len(rows), kc), dtype=np.int32)
         else:
             cand = self.cand[rows]
             shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
@@ -832,6 +843,8 @@ def _check_settings(settings: TransportSettings) -> None:
          f"coarse_stride = {s.coarse_stride}: must be an integer ≥ 1 (1: no coarse iterations)"),
         (int(s.fine_iterations) == s.fine_iterations and s.fine_iterations >= 1,
          f"fine_iterations = {s.fine_iterations}: must be an integer ≥ 1"),
+        (np.isfinite(s.coarse_reduction) and 0 <= s.coarse_reduction < 1,
+         f"coarse_reduction = {s.coarse_reduction}: must be in [0, 1)"),
         (int(s.coarse_min_points) == s.coarse_min_points and s.coarse_min_points >= 0,
          f"coarse_min_points = {s.coarse_min_points}: must be an integer ≥ 0"),
     ]
@@ -1068,7 +1081,9 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             bx, by = prob.rhs(W, C, a, lev)
             clock = _tick(timings, "assemble", clock)
             x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
-                                reduction=0.0 if (t == T or authors) else s.intermediate_reduction,
+                                reduction=0.0 if (t == T or authors) else
+                                (max(s.intermediate_reduction, s.coarse_reduction) if coarse
+                                 else s.intermediate_reduction),
                                 refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1))
             v_sol = np.stack([x, y], axis=1)
             if not authors:
