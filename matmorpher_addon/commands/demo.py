@@ -10,7 +10,6 @@ cores.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -44,18 +43,6 @@ def save_demo_material(folder: Path, m) -> None:
     save_map(folder / "height.png", m.height, "png16", map_name="height")
 
 
-def save_grid(path: Path, target: np.ndarray) -> None:
-    """Write ``GRID.npz`` (key ``target``) atomically: a temporary name, then a rename."""
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, target=np.asarray(target, np.float64))
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def run(args) -> int:
     from ..bake import bake, frame_alphas
     from ..errors import MatMorpherError
@@ -63,6 +50,7 @@ def run(args) -> int:
     from ..morph import MorphSettings
     from ..procedural import demo_pair
     from .morph import compute_grid, describe, progress_bar
+    from .transport import save_grid
 
     if args.resolution < 16 or args.resolution > 8192:
         raise MatMorpherError(f"--resolution {args.resolution}: use 16 to 8192 pixels")
@@ -77,8 +65,9 @@ def run(args) -> int:
         # Morph what was saved, exactly what `matmorpher morph` on those folders sees.
         a, b = load_pair(dir_a, dir_b)
         bar(0.1, "contours and transport")
-        target = compute_grid(a, b, progress=lambda f, m: bar(0.1 + 0.3 * f, f"transport: {m}"))
-        save_grid(out / "grid.npz", target)
+        solve, settings = compute_grid(a, b, progress=lambda f, m: bar(0.1 + 0.3 * f, f"transport: {m}"))
+        target = np.asarray(solve.target, np.float64)
+        save_grid(out / "grid.npz", solve, settings)  # the same GRID.npz, report included, as `transport`
         result = bake(a, b, target, frame_alphas(args.frames), out / "morph",
                       settings=MorphSettings(mode="full"), fmt=args.format,
                       progress=lambda f, m: bar(0.4 + 0.6 * f, m))

@@ -129,20 +129,15 @@ def load_grid(path) -> np.ndarray:
     return target
 
 
-def compute_grid(a, b, progress=None) -> np.ndarray:
-    """Contours and transport between two materials; the identity (with a warning) if unavailable."""
-    try:
-        from ..transport_grid import TransportSettings, transport_between
-    except ImportError:
-        warnings.warn("the transport solver is not available in this installation; morphing along the "
-                      "identity grid (no structure motion)", stacklevel=2)
-        s = np.linspace(0.0, 1.0, 128)
-        u, v = np.meshgrid(s, s)
-        return np.stack([u, v], axis=-1)
-    result = transport_between(a, b, TransportSettings(), progress=progress)
+def compute_grid(a, b, progress=None):
+    """Contours and transport between two materials: ``(TransportResult, TransportSettings)``."""
+    from ..transport_grid import TransportSettings, transport_between
+
+    settings = TransportSettings()
+    result = transport_between(a, b, settings, progress=progress)
     for w in getattr(result, "warnings", []) or []:
         warnings.warn(str(w), stacklevel=2)
-    return np.asarray(result.target, np.float64)
+    return result, settings
 
 
 def load_alpha_map(path, shape) -> np.ndarray:
@@ -221,7 +216,8 @@ def run(args) -> int:
     share = 0.3 if solve else 0.0
     with progress_bar(enabled=args.frames is not None or solve) as bar:
         if solve:
-            target = compute_grid(a, b, progress=lambda f, m: bar(0.3 * f, f"transport: {m}"))
+            solve_result, _ = compute_grid(a, b, progress=lambda f, m: bar(0.3 * f, f"transport: {m}"))
+            target = np.asarray(solve_result.target, np.float64)
         settings = MorphSettings(mode=args.mode, color_space=args.color_space)
         result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,
                       progress=lambda f, m: bar(share + (1.0 - share) * f, m))
