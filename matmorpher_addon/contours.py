@@ -94,8 +94,15 @@ def parse_channels(channels) -> tuple[str, ...]:
 
 
 def _quant_step(m, name: str) -> float:
-    depth = getattr(getattr(m, "info", None), "bit_depth", {}) or {}
-    return _STEP_OF_DEPTH.get(str(depth.get(name, "float")), 0.0)
+    info = getattr(m, "info", None)
+    depth = getattr(info, "bit_depth", {}) or {}
+    step = _STEP_OF_DEPTH.get(str(depth.get(name, "float")), 0.0)
+    # A material already brought to a smaller working grid (load_pair(resolution=...)) was averaged
+    # like the detector's own downsampling: its steps are finer than the file's by the same factor.
+    source = (getattr(info, "source_resolution", {}) or {}).get(name)
+    if source:
+        step *= min(1.0, max(m.shape) / max(source))
+    return step
 
 
 def channel_image(m, name: str) -> tuple[np.ndarray, float]:

@@ -252,3 +252,15 @@ def test_cli_contours_on_a_material_folder_and_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "gloss" in err and "valid values" in err and len(err.strip().splitlines()) == 1
     assert main(["contours", str(tmp_path / "missing.png")]) == 2
+
+
+def test_quantisation_step_follows_a_reduced_working_grid(shared_set):
+    """A set loaded at 128 px was averaged 8x: its 8-bit staircase is 8x finer, so Q is not inflated."""
+    from matmorpher.matmorpher_addon.material_io import load_material, resample_material
+
+    full = load_material(shared_set("paving_stones_130"))
+    small = resample_material(full, (128, 128))
+    r_small = material_contours(small)
+    r_direct = material_contours(full, max_size=128)
+    assert r_small.q_used["height"] == pytest.approx(r_direct.q_used["height"], rel=0.05)
+    assert r_small.points.shape[0] > 0
