@@ -228,15 +228,15 @@ class NodeOps:
             raise KeyError(f"the program samples image {name!r}, which was not provided "
                            f"(have: {', '.join(sorted(self.images))})") from None
 
-    def _tex(self, name: str, uv, extension: str) -> bpy.types.Node:
+    def _tex(self, name: str, uv, extension: str, interpolation: str = "Linear") -> bpy.types.Node:
         img = self._image(name)
 
         def make():
-            n = self._node("ShaderNodeTexImage", {0: uv}, interpolation="Linear", extension=extension,
+            n = self._node("ShaderNodeTexImage", {0: uv}, interpolation=interpolation, extension=extension,
                            label=name)
             n.image = img
             return n
-        return self._cached(("tex", name, uv, extension), make)
+        return self._cached(("tex", name, uv, extension, interpolation), make)
 
     def sample(self, image, uv, wrap):
         return self._tex(image, uv, "REPEAT" if wrap else "EXTEND").outputs["Color"]
@@ -278,7 +278,10 @@ class NodeOps:
             coord = self._cached(("lutcoord", x), lambda: self._node(
                 "ShaderNodeMath", {0: x, 1: (n - 1) / n, 2: 0.5 / n}, operation="MULTIPLY_ADD").outputs[0])
         uv = self.vec3(coord, 0.5, 0.0)
-        tex = self._tex(table, uv, "EXTEND")
+        # Closest, not Linear: Eevee picks a mipmap level from screen-space derivatives, and a
+        # table read at a coordinate that jumps with the albedo gets a coarse mip (fine stripes in
+        # the full morph). On 4096 entries Closest moves a lookup by at most half an entry.
+        tex = self._tex(table, uv, "EXTEND", interpolation="Closest")
         sep = self._cached(("lutsep", tex.outputs[0]), lambda: self._node(
             "ShaderNodeSeparateColor", {0: tex.outputs[0]}, mode="RGB"))
         return sep.outputs[channel]

@@ -125,21 +125,6 @@ def _blender_images(images: dict, luts: dict, needed) -> dict:
     return out
 
 
-def _lookups_without_mipmaps(tree, lut_names) -> None:
-    """Sample the lookup tables with Closest interpolation (a workaround, for Eevee).
-
-    Eevee picks a mipmap level for Linear image textures from screen-space
-    derivatives; a lookup table is read at a coordinate that jumps with the albedo
-    value, so it gets a coarse mip and the full morph shows fine stripes in Eevee
-    (Cycles has no mipmaps and is unaffected). Closest on a 4096-entry table moves
-    the lookup by at most half an entry. No-op once ``node_groups`` does this itself.
-    """
-    names = set(lut_names)
-    for node in tree.nodes:
-        if node.bl_idname == "ShaderNodeTexImage" and node.label in names and node.interpolation != 'Closest':
-            node.interpolation = 'Closest'
-
-
 def _own_material(name: str, role: str):
     """The material ``name`` MatMorpher made with ``role`` (reused, emptied), or a new one."""
     mat = bpy.data.materials.get(name)
@@ -168,7 +153,6 @@ def build_morph_material(name: str, role: str, arrays, config, *, path: str, mat
     group_name = "MatMorpher Morph (preview grid)" if path == "grid" else "MatMorpher Morph (UV)"
     tree = morph_group.ensure_morph_group(group_name, bl_images, config, path=path,
                                           material_size=tuple(material_size), uv_map=uv_map)
-    _lookups_without_mipmaps(tree, config.luts())
     mat = _own_material(name, role)
     node = morph_group.add_group_node(mat, tree)
     morph_group.wire_principled(mat, node)

@@ -253,7 +253,8 @@ def test_preview_mesh_carries_rest_and_target(contract):
     assert obj.data.materials[0] == s.morph_material and s.morph_material.matmorpher.role == 'PREVIEW'
     group = s.morph_material.node_tree.nodes["MatMorpher Morph"].node_tree
     assert group.name == "MatMorpher Morph (preview grid)"
-    luts = [n for n in group.nodes if n.bl_idname == "ShaderNodeTexImage" and (n.label == "T" or ".lut_" in n.label)]
+    luts = [n for n in group.nodes if n.bl_idname == "ShaderNodeTexImage"
+            and (n.label == "T" or ".lut_" in n.label or n.label.startswith("fused "))]
     assert luts and all(n.interpolation == 'Closest' for n in luts)  # no Eevee mipmaps on table lookups
 
 
