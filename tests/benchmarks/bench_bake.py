@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import resource
 import statistics
 import sys
@@ -136,7 +137,10 @@ def main(argv=None):
         ratio = (lambda x: f"   ratio {x / goal:.2f}") if goal else (lambda x: "")
         print(f"bake frame {size}x{size} ({what}), mode full, alpha 0.5, median of {args.repeats} "
               f"(wall / CPU seconds):")
-        print(f"  frame (morph_frame)   {frame:7.3f} / {frame_cpu:7.3f} s   goal <= {goal} s{ratio(frame_cpu)} (CPU)")
+        # The goal is wall time on the machine's two cores (SPEC §6); CPU time sums both threads and
+        # is shown for loaded machines, where the wall clock measures the neighbours.
+        print(f"  frame (morph_frame)   {frame:7.3f} / {frame_cpu:7.3f} s   goal <= {goal} s{ratio(frame)} (wall; "
+              f"load average {os.getloadavg()[0]:.1f})")
         print(f"    last run: inverse warp {rep.inverse_s:.3f} s, p2 {rep.warp_s:.3f} s, programs "
               f"{rep.shade_s:.3f} s (wall)   runs: {', '.join(f'{t:.2f}' for t in frames)}")
         print(f"  rasterised inverse    {inv:7.3f} / {inv_cpu:7.3f} s   (alone)")
@@ -151,7 +155,7 @@ def main(argv=None):
               f"   goal well under 4096 MiB")
         del a, b, pre_a, pre_b
         gc.collect()
-    ok = all(goal is None or c <= goal for _, _, c, goal in rows)
+    ok = all(goal is None or w <= goal for _, w, _, goal in rows)
     print("all goals met" if ok else "GOAL MISSED")
     return 0 if ok else 1
 
