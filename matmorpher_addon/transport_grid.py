@@ -118,6 +118,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from .errors import Cancelled, MatMorpherError
+from .inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
 
 __all__ = [
     "TransportSettings", "TransportResult", "solve_transport", "identity_grid",
@@ -252,18 +253,6 @@ def _bilinear(points: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
     idx = np.stack([base, base + 1, base + N, base + N + 1], axis=1)
     w = np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy], axis=1)
     return idx, w
-
-
-def evaluate_grid(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear f(uv) of a grid ``target`` (N, N, 2) at points uv (..., 2) (clamped to [0,1]²)."""
-    target = np.asarray(target, dtype=np.float64)
-    N = target.shape[0]
-    uv = np.asarray(uv, dtype=np.float64)
-    shape = uv.shape
-    idx, w = _bilinear(uv.reshape(-1, 2), N)
-    flat = target.reshape(-1, 2)
-    out = np.einsum("nc,ncd->nd", w, flat[idx])
-    return out.reshape(shape)
 
 
 def grid_jacobians(target: np.ndarray) -> np.ndarray:
