@@ -109,6 +109,16 @@ class JobOperator:
 
     job_label = "MatMorpher"
     """Shown in the status bar while the job runs."""
+    busy_message = "MatMorpher is working on this (Esc cancels it)"
+    """Why the button is greyed out while this operator's job runs."""
+
+    @classmethod
+    def poll_idle(cls) -> bool:
+        """False (with :attr:`busy_message` as the reason) while this operator's job runs."""
+        if is_running(cls.bl_idname):
+            cls.poll_message_set(cls.busy_message)
+            return False
+        return True
 
     # -- to override -----------------------------------------------------------
     def prepare(self, context):

@@ -18,7 +18,7 @@ from bpy.types import Operator
 
 from ..matmorpher_addon.errors import MatMorpherError
 from . import sources
-from .jobs import JobOperator, is_running
+from .jobs import JobOperator
 from .ops_transport import check, sub_progress
 
 log = logging.getLogger(__name__)
@@ -45,10 +45,11 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
     format: EnumProperty(name="Format", default='PNG8',
                          items=(('PNG8', "PNG 8-bit", ""), ('PNG16', "PNG 16-bit", ""), ('EXR', "OpenEXR", "")))
 
+    busy_message = "A bake is running (Esc cancels it)"
+
     @classmethod
     def poll(cls, context):
-        if is_running(cls.bl_idname):
-            cls.poll_message_set("A bake is running (Esc cancels it)")
+        if not cls.poll_idle():
             return False
         if not hasattr(context.scene, "matmorpher"):
             return False

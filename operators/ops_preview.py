@@ -21,7 +21,7 @@ from bpy.props import EnumProperty
 
 from ..matmorpher_addon.errors import MatMorpherError
 from . import node_bridge, sources
-from .jobs import JobOperator, is_running
+from .jobs import JobOperator
 from .ops_transport import check, sub_progress
 from .properties import ALPHA_VERTEX_GROUP
 
@@ -240,12 +240,11 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
     bl_options = {'REGISTER', 'UNDO'}
     job_label = "MatMorpher preview"
 
+    busy_message = "The preview is being built"
+
     @classmethod
     def poll(cls, context):
-        if is_running(cls.bl_idname):
-            cls.poll_message_set("The preview is being built")
-            return False
-        return _poll_transport(cls, context)
+        return cls.poll_idle() and _poll_transport(cls, context)
 
     def prepare(self, context):
         s = context.scene.matmorpher

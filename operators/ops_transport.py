@@ -12,7 +12,7 @@ from bpy.types import Operator
 
 from ..matmorpher_addon.errors import Cancelled, MatMorpherError
 from . import sources
-from .jobs import JobOperator, is_running
+from .jobs import JobOperator
 
 log = logging.getLogger(__name__)
 
@@ -88,12 +88,11 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
     bl_options = {'REGISTER', 'UNDO'}
     job_label = "MatMorpher transport"
 
+    busy_message = "A solve is running (Esc cancels it)"
+
     @classmethod
     def poll(cls, context):
-        if is_running(cls.bl_idname):
-            cls.poll_message_set("A solve is running (Esc cancels it)")
-            return False
-        return _poll_sources(cls, context)
+        return cls.poll_idle() and _poll_sources(cls, context)
 
     def prepare(self, context):
         s = context.scene.matmorpher
@@ -181,12 +180,11 @@ class MATMORPHER_OT_show_contours(JobOperator, Operator):
     bl_options = {'REGISTER', 'UNDO'}
     job_label = "MatMorpher contours"
 
+    busy_message = "Contours are being detected (Esc cancels)"
+
     @classmethod
     def poll(cls, context):
-        if is_running(cls.bl_idname):
-            cls.poll_message_set("Contours are being detected (Esc cancels)")
-            return False
-        return _poll_sources(cls, context)
+        return cls.poll_idle() and _poll_sources(cls, context)
 
     def prepare(self, context):
         s = context.scene.matmorpher
