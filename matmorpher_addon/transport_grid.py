@@ -106,8 +106,10 @@ EGSR 2021, §4.2, eqs. (1)–(4).
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
+import types
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -390,51 +392,66 @@ def _boundary_constraints(N: int, boundary: str):
     return (px, py), ([], [])
 
 
+@functools.lru_cache(maxsize=4)
+def _grid_operators(N: int, boundary: str, mu: float) -> dict:
+    """The fixed operators of an (N, boundary, μ) grid: Laplacian stencil, boundary penalties and
+    the sparsity pattern of the normal matrix with its scatter slots (read-only, shared by solves)."""
+    self = types.SimpleNamespace()
+    self.n = n = N * N
+    self.L, self.ox, self.oy, self.L_cols, self.L_vals = _laplacian(N, boundary, stencil=True)
+    bx, by = _boundary_terms(N, boundary)
+    self.Bx = sum((mu * (B.T @ B) for B, _ in bx), sp.csr_matrix((self.n, self.n)))
+    self.By = sum((mu * (B.T @ B) for B, _ in by), sp.csr_matrix((self.n, self.n)))
+    self.bx = sum((mu * (B.T @ b) for B, b in bx), np.zeros(self.n))
+    self.by = sum((mu * (B.T @ b) for B, b in by), np.zeros(self.n))
+    self.bconst_x = sum(mu * float(b @ b) for _, b in bx)
+    self.bconst_y = sum(mu * float(b @ b) for _, b in by)
+    self.bterms = (bx, by)
+    self.pins, self.couples = _boundary_constraints(N, boundary)
+    # Data part of the normal matrix: sum_i W_i A_i^T A_i, scattered into a fixed pattern
+    # holding every cell's 16 vertex pairs.
+    nc = (N - 1) * (N - 1)
+    cl, ck = np.divmod(np.arange(nc), N - 1)
+    cb = cl * N + ck
+    cverts = np.stack([cb, cb + 1, cb + N, cb + N + 1], axis=1)
+    ii = np.repeat(cverts, 4, axis=1).ravel()
+    jj = np.tile(cverts, (1, 4)).ravel()
+    # Laplacian part: sum_r a_r L_r^T L_r, also scattered (5 stencil entries per row,
+    # duplicates allowed: on tiny periodic grids two wrapped neighbours coincide).
+    cols, vals = self.L_cols, self.L_vals
+    li = np.repeat(cols, 5, axis=1).ravel()
+    lj = np.tile(cols, (1, 5)).ravel()
+    self._lv = (vals[:, :, None] * vals[:, None, :]).reshape(-1, 25)
+    n = self.n
+    keys = np.unique(np.concatenate([ii * n + jj, li * n + lj]))
+    rows_k, cols_k = keys // n, keys % n
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(indptr, rows_k + 1, 1)
+    self.pattern = sp.csr_matrix((np.zeros(len(keys)), cols_k.astype(np.int32), np.cumsum(indptr)),
+                                 shape=(n, n))
+    self._cell_slots = np.searchsorted(keys, ii * n + jj).reshape(nc, 16)
+    self._slot_lap = np.searchsorted(keys, li * n + lj).reshape(-1, 25)
+    self.lap_rhs_x = -(self.L.T @ self.ox)   # times lambda * a
+    self.lap_rhs_y = -(self.L.T @ self.oy)
+    out = dict(vars(self))
+    del out["n"]
+    for value in out.values():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    return out
+
+
 class _Problem:
     """Everything about one (N, boundary, λ, μ, points P) that stays fixed over the iterations."""
 
     def __init__(self, P: np.ndarray, settings: TransportSettings):
-        N = settings.grid_size
+        N = int(settings.grid_size)
         self.N, self.n = N, N * N
         self.settings = settings
-        self.L, self.ox, self.oy, self.L_cols, self.L_vals = _laplacian(N, settings.boundary, stencil=True)
-        bx, by = _boundary_terms(N, settings.boundary)
-        mu = settings.mu
-        self.Bx = sum((mu * (B.T @ B) for B, _ in bx), sp.csr_matrix((self.n, self.n)))
-        self.By = sum((mu * (B.T @ B) for B, _ in by), sp.csr_matrix((self.n, self.n)))
-        self.bx = sum((mu * (B.T @ b) for B, b in bx), np.zeros(self.n))
-        self.by = sum((mu * (B.T @ b) for B, b in by), np.zeros(self.n))
-        self.bconst_x = sum(mu * float(b @ b) for _, b in bx)
-        self.bconst_y = sum(mu * float(b @ b) for _, b in by)
-        self.bterms = (bx, by)
-        self.pins, self.couples = _boundary_constraints(N, settings.boundary)
+        # Everything that depends on the grid alone (N, boundary, μ) is built once per process.
+        self.__dict__.update(_grid_operators(N, settings.boundary, float(settings.mu)))
         self.idx, self.w = _bilinear(P, N)
         self.P = P
-        # Data part of the normal matrix: sum_i W_i A_i^T A_i, scattered into a fixed pattern
-        # holding every cell's 16 vertex pairs.
-        nc = (N - 1) * (N - 1)
-        cl, ck = np.divmod(np.arange(nc), N - 1)
-        cb = cl * N + ck
-        cverts = np.stack([cb, cb + 1, cb + N, cb + N + 1], axis=1)
-        ii = np.repeat(cverts, 4, axis=1).ravel()
-        jj = np.tile(cverts, (1, 4)).ravel()
-        # Laplacian part: sum_r a_r L_r^T L_r, also scattered (5 stencil entries per row,
-        # duplicates allowed: on tiny periodic grids two wrapped neighbours coincide).
-        cols, vals = self.L_cols, self.L_vals
-        li = np.repeat(cols, 5, axis=1).ravel()
-        lj = np.tile(cols, (1, 5)).ravel()
-        self._lv = (vals[:, :, None] * vals[:, None, :]).reshape(-1, 25)
-        n = self.n
-        keys = np.unique(np.concatenate([ii * n + jj, li * n + lj]))
-        rows_k, cols_k = keys // n, keys % n
-        indptr = np.zeros(n + 1, dtype=np.int64)
-        np.add.at(indptr, rows_k + 1, 1)
-        self.pattern = sp.csr_matrix((np.zeros(len(keys)), cols_k.astype(np.int32), np.cumsum(indptr)),
-                                     shape=(n, n))
-        self._cell_slots = np.searchsorted(keys, ii * n + jj).reshape(nc, 16)
-        self._slot_lap = np.searchsorted(keys, li * n + lj).reshape(-1, 25)
-        self.lap_rhs_x = -(self.L.T @ self.ox)   # times lambda * a
-        self.lap_rhs_y = -(self.L.T @ self.oy)
         self._levels: dict = {}
 
     def enforce(self, v: np.ndarray) -> np.ndarray:
@@ -710,7 +727,8 @@ class _NeighbourCache:
     the kept candidates, every target within d_k of x lies within d_k + σ ≤ r of
     x0, i.e. among the candidates: the answer is exact. Points failing the test
     (or never queried) are queried again. Queries may be for any subset ``rows``
-    of the n points (coarse-to-fine iterations); distances are float32.
+    of the n points (coarse-to-fine iterations); distances are computed in float32
+    (returned as float64).
     """
 
     def __init__(self, k: int, n: int, extra: int = 6):
@@ -748,7 +766,7 @@ class _NeighbourCache:
             bad = np.nonzero(fresh | ((np.sqrt(d2[:, k - 1]) + shift > radius * (1 - 1e-5))
                                       & (kc < tree.n)))[0]
         if len(bad):
-            d, j = tree.query(X[bad], k=kc, workers=-1)
+            d, j = tree.query(X[bad], k=kc, workers=-1 if len(bad) >= _THREADED_QUERY else 1)
             if kc == 1:
                 d, j = d[:, None], j[:, None]
             cand[bad] = j
@@ -759,8 +777,9 @@ class _NeighbourCache:
         self.cand[rows] = cand
         self.requeried.append(len(bad))
         j = cand[:, :k]
-        # float32 chose the neighbours; their distances again in float64
-        d = np.sqrt((targets[j, 0] - X[:, :1]) ** 2 + (targets[j, 1] - X[:, 1:]) ** 2)
+        # the float32 distances that chose the neighbours (the weights are float32 anyway):
+        # no second gather of the targets
+        d = np.sqrt(d2[:, :k], dtype=np.float64)
         return d, j
 
     def seed(self, donor: np.ndarray) -> None:
@@ -790,6 +809,8 @@ class _NeighbourCache:
 
 
 _CACHE_EXTRA = 6
+_THREADED_QUERY = 4000
+"""kd-tree queries of fewer points run on one thread (starting the worker threads costs more)."""
 
 
 def _check_settings(settings: TransportSettings) -> None:

@@ -444,7 +444,9 @@ def test_neighbour_cache_is_exact_on_subsets_and_seeded_points():
         Xr = X if rows is None else X[rows]
         d, j = cache.forward(tree, Xr, Q, rows)
         d_ref, j_ref = tree.query(Xr, k=5)
-        np.testing.assert_allclose(np.sort(d, axis=1), d_ref, rtol=0, atol=1e-12)
+        # the neighbours are exact; their distances are the float32 ones that chose them
+        np.testing.assert_array_equal(np.sort(j, axis=1), np.sort(j_ref, axis=1))
+        np.testing.assert_allclose(np.sort(d, axis=1), d_ref, rtol=0, atol=1e-6)
     np.testing.assert_allclose(cache.nearest(tree, X), tree.query(X, k=1)[0], rtol=0, atol=1e-6)
 
 
