@@ -526,8 +526,19 @@ class _Level:
         cell = (idx[:, 0] // N) * (N - 1) + idx[:, 0] % N
         ww = (w[:, :, None] * w[:, None, :]).reshape(m, 16)
         nc = (N - 1) * (N - 1)
-        r = (cell[:, None] * 16 + np.arange(16)).ravel()
-        self.cellsum = sp.csr_matrix((ww.ravel(), (r, np.repeat(np.arange(m), 16))), shape=(nc * 16, m))
+        # CSR built directly (row cell·16 + a holds the points of that cell, in order): no COO sort
+        order = np.argsort(cell, kind="stable")
+        cs = cell[order]
+        count = np.bincount(cell, minlength=nc)
+        start = np.cumsum(count) - count
+        lanes = np.arange(16)
+        pos = ((16 * start[cs] + np.arange(m) - start[cs])[:, None] + lanes[None, :] * count[cs][:, None]).ravel()
+        data = np.empty(16 * m)
+        data[pos] = ww[order].ravel()
+        indices = np.empty(16 * m, dtype=np.int32)
+        indices[pos] = np.repeat(order, 16)
+        indptr = np.append((16 * start[:, None] + lanes[None, :] * count[:, None]).ravel(), 16 * m)
+        self.cellsum = sp.csr_matrix((data, indices, indptr), shape=(nc * 16, m))
         self._slots = prob._cell_slots.ravel()
         self._nslots = len(prob.pattern.data)
 
@@ -760,9 +771,12 @@ class _NeighbourCache:
             cand = self.cand[rows]
             shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
             d2 = (self.tx[cand] - X32[:, :1]) ** 2 + (self.ty[cand] - X32[:, 1:]) ** 2
-            order = np.argsort(d2, axis=1)
-            d2 = np.take_along_axis(d2, order, axis=1)
-            cand = np.take_along_axis(cand, order, axis=1)
+            # sort each row by distance, carrying the candidate along: non-negative float32 bits
+            # order like the floats, so one sort of (d² bits << 32 | index) sorts both
+            key = (d2.view(np.uint32).astype(np.uint64) << np.uint64(32)) | cand.view(np.uint32)
+            key.sort(axis=1)
+            d2 = (key >> np.uint64(32)).astype(np.uint32).view(np.float32)
+            cand = (key & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.int32)
             bad = np.nonzero(fresh | ((np.sqrt(d2[:, k - 1]) + shift > radius * (1 - 1e-5))
                                       & (kc < tree.n)))[0]
         if len(bad):
