@@ -571,18 +571,25 @@ class _BlockMultigrid:
     COARSEST = 20
 
     def __init__(self, prolongations: list[sp.csr_matrix], Bx: sp.csr_matrix, By: sp.csr_matrix,
-                 degree: int = 3):
-        self.prolongations = prolongations
-        self.restrictions = [Pm.T.tocsr() for Pm in prolongations]
+                 degree: int = 3, static: tuple | None = None):
         self.degree = degree
-        self.B = [(Bx.tocsr(), By.tocsr())]
+        if static is None:
+            static = self.static_parts(prolongations, Bx, By)
+        self.prolongations, self.restrictions, self.B, self.Bdiag = static
+
+    @staticmethod
+    def static_parts(prolongations, Bx, By) -> tuple:
+        """Prolongations, restrictions and the coarse boundary penalties (fixed per grid)."""
+        restrictions = [Pm.T.tocsr() for Pm in prolongations]
+        B = [(Bx.tocsr(), By.tocsr())]
         for Pm in prolongations:
-            bx, by = self.B[-1]
-            self.B.append(((Pm.T @ (bx @ Pm)).tocsr(), (Pm.T @ (by @ Pm)).tocsr()))
-        self.Bdiag = []
-        for bx, by in self.B:
+            bx, by = B[-1]
+            B.append(((Pm.T @ (bx @ Pm)).tocsr(), (Pm.T @ (by @ Pm)).tocsr()))
+        Bdiag = []
+        for bx, by in B:
             diagonal = all((abs(M - sp.diags(M.diagonal())) > 0).nnz == 0 for M in (bx, by))
-            self.Bdiag.append(np.stack([bx.diagonal(), by.diagonal()], axis=1) if diagonal else None)
+            Bdiag.append(np.stack([bx.diagonal(), by.diagonal()], axis=1) if diagonal else None)
+        return prolongations, restrictions, B, Bdiag
 
     def setup(self, S: sp.csr_matrix) -> None:
         self.levels = []
@@ -699,16 +706,26 @@ def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple
     return X, maxiter
 
 
+@functools.lru_cache(maxsize=4)
+def _multigrid_static(N: int, boundary: str, mu: float) -> tuple:
+    ops = _grid_operators(N, boundary, mu)
+    return _BlockMultigrid.static_parts(_prolongations(N), ops["Bx"], ops["By"])
+
+
 class _LinearSolver:
     """Solves (S + B_x) x = b_x and (S + B_y) y = b_y, warm-started; keeps iteration counts."""
 
-    def __init__(self, N: int, settings: TransportSettings, Bx: sp.csr_matrix, By: sp.csr_matrix):
+    def __init__(self, N: int, settings: TransportSettings, Bx: sp.csr_matrix, By: sp.csr_matrix,
+                 cached_grid: bool = False):
+        """``cached_grid``: Bx, By are those of ``_grid_operators(N, boundary, μ)``, so the
+        multigrid's fixed parts may come from the per-grid cache too."""
         self.N = N
         self.kind = settings.solver if N > _BlockMultigrid.COARSEST else "direct"
         self.tol = settings.tol
         self.Bx, self.By = Bx, By
         if self.kind == "multigrid":
-            self.mg = _BlockMultigrid(_prolongations(N), Bx, By)
+            static = _multigrid_static(N, settings.boundary, float(settings.mu)) if cached_grid else None
+            self.mg = _BlockMultigrid(_prolongations(N) if static is None else static[0], Bx, By, static=static)
         self.iterations: list[int] = []
 
     def solve(self, S, bx, by, x0, y0, reduction=0.0, refresh=True) -> tuple[np.ndarray, np.ndarray]:
@@ -1010,7 +1027,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     timings: dict[str, float] = {}
     clock = time.perf_counter()
     prob = _Problem(P, s)
-    solver = _LinearSolver(N, s, prob.Bx, prob.By)
+    solver = _LinearSolver(N, s, prob.Bx, prob.By, cached_grid=True)
     tree = cKDTree(Q)
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
     Q2 = Qx * Qx + Qy * Qy
