@@ -281,6 +281,22 @@ def grid_jacobians(target: np.ndarray) -> np.ndarray:
     return d / h2
 
 
+def _cell_min_jacobian(target: np.ndarray) -> np.ndarray:
+    """``grid_jacobians(target).min(axis=-1)`` (N-1, N-1) from shared edge vectors, without the stack."""
+    v = np.asarray(target, dtype=np.float64)
+    N = v.shape[0]
+    x, y = v[..., 0], v[..., 1]
+    hx, hy = x[:, 1:] - x[:, :-1], y[:, 1:] - y[:, :-1]      # edges along k, (N, N-1)
+    vx, vy = x[1:, :] - x[:-1, :], y[1:, :] - y[:-1, :]      # edges along l, (N-1, N)
+    hbx, hby, htx, hty = hx[:-1], hy[:-1], hx[1:], hy[1:]
+    vlx, vly, vrx, vry = vx[:, :-1], vy[:, :-1], vx[:, 1:], vy[:, 1:]
+    m = hbx * vly - hby * vlx                                  # corner (l, k)
+    np.minimum(m, hbx * vry - hby * vrx, out=m)                # corner (l, k+1)
+    np.minimum(m, htx * vry - hty * vrx, out=m)                # corner (l+1, k+1)
+    np.minimum(m, htx * vly - hty * vlx, out=m)                # corner (l+1, k)
+    return m * (N - 1) ** 2
+
+
 def _fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
     jac = grid_jacobians(target)
     cell_min = jac.min(axis=-1)
@@ -996,7 +1012,7 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
     tau = np.ones(N * N)
     out = v_new
     for _ in range(60):
-        cell_min = grid_jacobians(out.reshape(N, N, 2)).min(axis=-1)
+        cell_min = _cell_min_jacobian(out.reshape(N, N, 2))
         bad = np.argwhere(cell_min <= margin)
         if len(bad) == 0:
             return out
@@ -1133,7 +1149,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             clock = _tick(timings, "solve", clock)
             if authors or rnd == rounds:
                 break
-            cell_min = grid_jacobians(new_cur.reshape(N, N, 2)).min(axis=-1)
+            cell_min = _cell_min_jacobian(new_cur.reshape(N, N, 2))
             bad = cell_min <= s.fold_margin
             if not bad.any() or rnd == rounds:
                 break

@@ -459,3 +459,12 @@ def test_coarse_to_fine_keeps_the_registration(warped):
     assert coarse.folds == 0 and full.folds == 0
     assert coarse.registration < 1.15 * full.registration
     assert coarse.registration < 0.3 * coarse.registration_identity
+
+
+def test_cell_min_jacobian_matches_the_corner_jacobians():
+    """The fast per-cell minimum equals the minimum of grid_jacobians' four corners (folded cells included)."""
+    rng = np.random.default_rng(5)
+    g = tg.identity_grid(33) + rng.normal(0, 0.02, (33, 33, 2))
+    ref = tg.grid_jacobians(g).min(axis=-1)
+    assert (ref <= 0).any() and (ref > 0).any()
+    np.testing.assert_allclose(tg._cell_min_jacobian(g), ref, rtol=1e-12, atol=1e-12)
