@@ -34,7 +34,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import MatMorpherError
-from .image_io import SUPPORTED_EXTENSIONS, read_image, write_image
+from .image_io import SAVE_FORMATS, SUPPORTED_EXTENSIONS, read_image, write_image
 from .material import MAP_NAMES, Material, MaterialInfo
 
 log = logging.getLogger(__name__)
@@ -515,8 +515,6 @@ def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, m
 
 def save_material(folder: str | os.PathLike, m: Material, fmt: str = "png8", suffix: str = "") -> dict[str, Path]:
     """Save the five maps of ``m`` as ``folder/<map><suffix>.<ext>``; returns map -> path."""
-    from .image_io import SAVE_FORMATS
-
     if fmt not in SAVE_FORMATS:
         raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
     ext = SAVE_FORMATS[fmt]
