@@ -10,6 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from matmorpher.matmorpher_addon import transport_grid as tg
@@ -134,7 +135,8 @@ def test_small_grid_matches_dense_least_squares(weighting):
 def test_multigrid_matches_direct_solver():
     P = line_network(1 / 4, 1 / 256)
     Q = smooth_warp(P, 0.01)
-    kw = dict(grid_size=40, iterations=2, intermediate_reduction=0.0)   # every solve to tol
+    # every solve to a tight tol: the two solvers then agree to 1e-5 whatever the data weight
+    kw = dict(grid_size=40, iterations=2, intermediate_reduction=0.0, tol=1e-8)
     a = tg.solve_transport(P, Q, tg.TransportSettings(solver="direct", **kw))
     b = tg.solve_transport(P, Q, tg.TransportSettings(solver="multigrid", **kw))
     assert np.abs(a.target - b.target).max() < 1e-5
@@ -274,9 +276,8 @@ def test_no_fold_over_on_shared_materials(shared_set, a, b, channel, capsys):
         print(f"\n  {a} -> {b} ({channel}, 512 px): {len(pts[0])} + {len(pts[1])} points, registration "
               f"{res.registration:.5f} (identity {res.registration_identity:.5f}, authors' weights "
               f"{ref.registration:.5f} with {ref.folds} folded cells), min Jacobian {res.min_jacobian:.4f}")
-    # Fold-free, yet close to the authors' folded grid (better on the 1K height pairs of the
-    # benchmark; within ~15% on the sparse 512 px albedo pair).
-    assert res.registration <= 1.2 * ref.registration
+    # Fold-free, yet at least as close as the authors' folded grid (the issue's quality goal).
+    assert res.registration <= ref.registration
 
 
 def test_no_fold_over_on_random_unrelated_point_sets():
@@ -297,6 +298,54 @@ def test_no_fold_over_on_random_unrelated_point_sets():
     del rng
 
 
+def test_sparse_target_registers_at_least_as_well_as_the_authors():
+    """Q much sparser than P (half of P's lines, warped): the authors' weights fold to collapse P
+    onto Q; ours stays fold-free and registers at least as well, thanks to the fold-free
+    relaxation (the projection alone stops short of the authors)."""
+    P = line_network(1 / 8, 1 / 256)
+    Q = smooth_warp(line_network(1 / 4, 1 / 256), 0.01)
+    base = dict(grid_size=32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = tg.solve_transport(P, Q, tg.TransportSettings(weighting="authors", **base))
+    res = tg.solve_transport(P, Q, tg.TransportSettings(**base))
+    plain = tg.solve_transport(P, Q, tg.TransportSettings(relax_sweeps=0, **base))
+    assert ref.folds > 0
+    assert res.folds == 0 and (tg.grid_jacobians(res.target) > 0).all()
+    assert res.registration <= ref.registration, (res.registration, ref.registration)
+    assert res.registration < plain.registration
+
+
+def test_constrained_relax_stays_fold_free_and_lowers_the_energy():
+    """From a fold-free grid towards a folding target: every sweep keeps the corner Jacobians
+    above the margin, the held boundary coordinates stay put, and ‖v − target‖²_H falls."""
+    N = 17
+    rng = np.random.default_rng(2)
+    ident = tg.identity_grid(N).reshape(-1, 2)
+    target = ident + rng.normal(0, 0.6 / (N - 1), ident.shape)       # folds on many cells
+    target = np.clip(target, 0, 1)
+    ops = tg._grid_operators(N, "periodic", 4000.0)
+    S = (ops["L"].T @ ops["L"]).tocsr() * 200.0 + sp.identity(N * N, format="csr") * 50.0
+    H = (S + ops["Bx"], S + ops["By"])
+    frozen = np.zeros((N * N, 2), bool)
+    for axis in (0, 1):
+        frozen[ops["pins"][axis][0], axis] = True
+    target[frozen] = ident[frozen]
+    assert (tg._cell_min_jacobian(target.reshape(N, N, 2)) <= 0).any()
+
+    def energy(v):
+        d = v - target
+        return float(d[:, 0] @ (H[0] @ d[:, 0]) + d[:, 1] @ (H[1] @ d[:, 1]))
+
+    v, margin = ident.copy(), 0.002
+    for _ in range(4):
+        out = tg._constrained_relax(v, target, H, frozen, N, margin, sweeps=3)
+        assert tg._cell_min_jacobian(out.reshape(N, N, 2)).min() >= margin
+        assert energy(out) < energy(v)
+        np.testing.assert_array_equal(out[frozen], ident[frozen])
+        v = out
+
+
 # ----------------------------------------------------------------------------- bad input
 
 
@@ -306,6 +355,7 @@ def test_no_fold_over_on_random_unrelated_point_sets():
     (dict(k=0), "k ="), (dict(s=0.0), "s ="), (dict(s=2.5), "s ="),
     (dict(iterations=0), "iterations"), (dict(boundary="open"), "boundary"),
     (dict(direction="up"), "direction"), (dict(weighting="x"), "weighting"),
+    (dict(relax_sweeps=-1), "relax_sweeps"), (dict(relax_iterations=0), "relax_iterations"),
 ])
 def test_bad_settings_name_the_setting(kw, word):
     P = line_network(1 / 4, 1 / 64)
