@@ -71,16 +71,17 @@ Weightings (:attr:`TransportSettings.weighting`):
        where the solution folds (on sparse targets the last steps kept only 5–20% of
        their length, and the registration stalled 10–60% above the authors'). In the
        last :attr:`TransportSettings.relax_iterations` iterations the projected grid
-       then gets :attr:`TransportSettings.relax_sweeps` sweeps of a constrained
-       Gauss–Seidel on :math:`\lVert v - \tilde v_t\rVert_H^2` (:math:`\tilde v_t` the
-       advected solution, H the system's own matrix): one vertex colour
-       (k mod 2, l mod 2) at a time, each vertex moves towards its minimiser with the
-       others held, as far as the 12 corner Jacobians that depend on it stay above
-       the margin — affine in that vertex, so the bound is exact and the grid never
-       folds — and slides along the constraint it reached for the rest of its step.
-       This lets a compressed region reach its targets around a conflict instead of
-       freezing, and allows a stronger data term (``data_weight`` 3000 instead of
-       1000) that the projection alone could not use.
+       then gets :attr:`TransportSettings.relax_sweeps` sweeps of a constrained,
+       over-relaxed (:attr:`TransportSettings.relax_omega`) Gauss–Seidel on
+       :math:`\lVert v - \tilde v_t\rVert_H^2` (:math:`\tilde v_t` the advected
+       solution, H the system's own matrix): one vertex colour (k mod 2, l mod 2) at a
+       time, each vertex moves towards its minimiser with the others held, as far as
+       the 12 corner Jacobians that depend on it stay above the margin — affine in that
+       vertex, so the bound is exact and the grid never folds — and slides along the
+       constraint it reached for the rest of its step (without the slide the gain
+       halves). Compressed regions thus reach their targets around a conflict instead
+       of freezing, which also lets a stronger data term pay (``data_weight`` 3000;
+       with the projection alone 1000 was best, stronger pulls only stopped it shorter).
 
     Optionally (``repair_rounds > 0``) the last iteration is first re-solved with
     λ raised around would-be folds (SPEC's "raise λ and re-solve", locally). Any
@@ -189,10 +190,12 @@ class TransportSettings:
     """recompute the reverse pairs every this many iterations (always in the first and the last)."""
     fold_margin: float = 0.002
     """smallest corner Jacobian (identity = 1) a cell may keep; "normalized" only."""
-    relax_sweeps: int = 5
+    relax_sweeps: int = 3
     """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); "normalized" only."""
     relax_iterations: int = 3
     """the last this-many outer iterations get the fold-free relaxation."""
+    relax_omega: float = 1.8
+    """over-relaxation factor of the relaxation's Gauss–Seidel steps (1: plain Gauss–Seidel)."""
     repair_rounds: int = 0
     """extra re-solves of the last iteration that raise λ around cells that would fold (0: projection only)."""
     repair_radius: int = 2
@@ -909,6 +912,8 @@ def _check_settings(settings: TransportSettings) -> None:
          f"relax_sweeps = {s.relax_sweeps}: must be an integer ≥ 0 (0: no fold-free relaxation)"),
         (int(s.relax_iterations) == s.relax_iterations and s.relax_iterations >= 1,
          f"relax_iterations = {s.relax_iterations}: must be an integer ≥ 1"),
+        (np.isfinite(s.relax_omega) and 0 < s.relax_omega < 2,
+         f"relax_omega = {s.relax_omega}: must be in (0, 2) (1: plain Gauss–Seidel)"),
         (int(s.repair_rounds) == s.repair_rounds and s.repair_rounds >= 0,
          f"repair_rounds = {s.repair_rounds}: must be an integer ≥ 0"),
         (np.isfinite(s.fold_repair_factor) and s.fold_repair_factor > 1,
@@ -1055,45 +1060,41 @@ _CCW = ((0, 0), (0, 1), (1, 1), (1, 0))
 
 @functools.lru_cache(maxsize=1)
 def _relax_stencil() -> tuple:
-    """The 12 corner Jacobians that depend on a vertex (3 in each of its 4 cells) on its 3×3
+    """The 12 corner Jacobians that depend on a vertex, 3 in each of its 4 cells, on its 3×3
     neighbourhood (offsets numbered (ol + 1)·3 + ok + 1): the corner, next and previous
-    vertices of each, the cell it lies in, and (α, β) with ∂J/∂v = (α e1_y + β e2_y,
-    −α e1_x − β e2_x) for the edges e1 = next − corner, e2 = previous − corner."""
-    corner, nxt, prv, cell, alpha, beta = [], [], [], [], [], []
-    for ci, (dl, dk) in enumerate(_CCW):          # the vertex is corner m of the cell at −(dl, dk)
-        m = ci
-        pos = [(ol - dl, ok - dk) for ol, ok in _CCW]
-        num = [(ol + 1) * 3 + ok + 1 for ol, ok in pos]
-        for c, (a, b) in ((m, (1.0, -1.0)), ((m + 1) % 4, (-1.0, 0.0)), ((m - 1) % 4, (0.0, 1.0))):
-            corner.append(num[c])
-            nxt.append(num[(c + 1) % 4])
-            prv.append(num[(c - 1) % 4])
-            cell.append(ci)
-            alpha.append(a)
-            beta.append(b)
-    col = lambda x: np.array(x, dtype=np.float64)[:, None]
-    return (np.array(corner), np.array(nxt), np.array(prv), np.array(cell), col(alpha), col(beta))
+    vertices of each (counter-clockwise), and the cell (index in _CCW) it lies in. Rows 0–3:
+    the vertex is the corner; rows 4–7: it is the previous vertex; rows 8–11: the next."""
+    rows = {0: [], 1: [], 2: []}
+    for m, (dl, dk) in enumerate(_CCW):           # the vertex is corner m of the cell at −(dl, dk)
+        num = [(ol - dl + 1) * 3 + (ok - dk + 1) for ol, ok in _CCW]
+        for role, c in ((0, m), (1, (m + 1) % 4), (2, (m - 1) % 4)):
+            rows[role].append((num[c], num[(c + 1) % 4], num[(c - 1) % 4], m))
+    table = np.array(rows[0] + rows[1] + rows[2])
+    return table[:, 0], table[:, 1], table[:, 2], table[:, 3]
+
 
 
 def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
-                       margin: float, sweeps: int) -> np.ndarray:
+                       margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
     """Fold-free Gauss–Seidel on ‖v − target‖²_H (H = (S + B_x, S + B_y)), from a fold-free v.
 
     One vertex colour (l mod 2, k mod 2) at a time: vertices of one colour share no cell,
     so with the others held every corner Jacobian is affine in the one moving vertex of its
     cell. Each vertex of the colour moves towards the minimiser of the energy in it, as far
-    as its (up to 12) dependent corner Jacobians stay ≥ margin — an exact bound, so every
-    iterate stays fold-free — then slides along the constraint that stopped it for the rest
-    of its step. ``frozen`` (n, 2) marks the coordinates held by the boundary."""
+    as its (up to 12) dependent corner Jacobians stay ≥ 1.1·margin — an exact bound, so
+    every iterate stays fold-free — then slides along the constraint that stopped it for the
+    rest of its step. ``frozen`` (n, 2) marks the coordinates held by the boundary."""
     Hx, Hy = H
     g0 = np.stack([Hx @ target[:, 0], Hy @ target[:, 1]], axis=1)
     diag = np.stack([Hx.diagonal(), Hy.diagonal()], axis=1)
     # 10% above the margin, so that the next fold-free projection starts strictly above its own
     floor = 1.1 * margin / (N - 1) ** 2
-    i_c, i_n, i_p, i_cell, alpha, beta = _relax_stencil()
+    tiny = 1e-300
+    i_c, i_n, i_p, i_cell = _relax_stencil()
     # padded grid: the border's missing cells read zeros and are masked out
     X = np.pad(v[:, 0].reshape(N, N), 1)
     Y = np.pad(v[:, 1].reshape(N, N), 1)
+    Xf, Yf = X.reshape(-1), Y.reshape(-1)
     colours = []
     for cl in (0, 1):
         for ck in (0, 1):
@@ -1104,46 +1105,44 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
                             for ol in (-1, 0, 1) for ok in (-1, 0, 1)])
             cell_ok = np.stack([((ll - dl >= 0) & (ll - dl <= N - 2) & (kk - dk >= 0) & (kk - dk <= N - 2)).ravel()
                                 for dl, dk in _CCW])
-            dead = np.where(cell_ok[i_cell], 0.0, np.inf)   # (12, nv): no such cell (border)
-            inv = (~frozen[vid]) / diag[vid]
-            colours.append((nbr, dead, Hx[vid], Hy[vid], g0[vid], inv, ~frozen[vid]))
-    Xf, Yf = X.reshape(-1), Y.reshape(-1)
-    tiny = 1e-300
+            dead = np.where(cell_ok[i_cell], tiny, np.inf)        # (12, nv): +inf where no cell (border)
+            step = omega * (~frozen[vid]) / diag[vid]
+            colours.append((nbr, dead, Hx[vid], Hy[vid], g0[vid], step, ~frozen[vid]))
     for _ in range(sweeps):
-        for nbr, dead, hx, hy, g0c, inv, free in colours:
+        for nbr, dead, hx, hy, g0c, step, free in colours:
             xs = X[1:-1, 1:-1].reshape(-1)
             ys = Y[1:-1, 1:-1].reshape(-1)
             # Gauss–Seidel step of the moving vertices (x and y decouple in H)
-            dx = (g0c[:, 0] - hx @ xs) * inv[:, 0]
-            dy = (g0c[:, 1] - hy @ ys) * inv[:, 1]
-            # The 12 constraints J ≥ floor, J affine in the moving vertex with gradient (ax, ay).
+            dx = (g0c[:, 0] - hx @ xs) * step[:, 0]
+            dy = (g0c[:, 1] - hy @ ys) * step[:, 1]
+            # The 12 constraints J ≥ floor; J is affine in the moving vertex, −∂J/∂v = (bx, by).
             # (Double precision: edges of strongly compressed cells are ~1e-5 long.)
-            gx, gy = Xf[nbr], Yf[nbr]                                          # 3×3 neighbourhoods
+            gx, gy = Xf[nbr], Yf[nbr]                              # 3×3 neighbourhoods
             cx, cy = gx[i_c], gy[i_c]
-            e1x, e1y = gx[i_n] - cx, gy[i_n] - cy
-            e2x, e2y = gx[i_p] - cx, gy[i_p] - cy
-            slack = np.maximum(e1x * e2y - e1y * e2x - floor, 0.0) + dead + tiny
-            ax = alpha * e1y + beta * e2y
-            ay = -(alpha * e1x + beta * e2x)
+            e1x, e1y = gx[i_n] - cx, gy[i_n] - cy                 # edge to the next vertex
+            e2x, e2y = gx[i_p] - cx, gy[i_p] - cy                 # edge to the previous vertex
+            slack = np.maximum(e1x * e2y - e1y * e2x - floor, 0.0) + dead
+            bx, by = np.empty_like(e1x), np.empty_like(e1x)
+            np.subtract(e2y[:4], e1y[:4], out=bx[:4])             # the vertex is the corner
+            np.subtract(e1x[:4], e2x[:4], out=by[:4])
+            bx[4:8], by[4:8] = e1y[4:8], -e1x[4:8]                # it is the previous vertex
+            bx[8:], by[8:] = -e2y[8:], e2x[8:]                    # it is the next vertex
 
-            def rates(sx, sy):
-                """per constraint, the fraction of slack that the step (sx, sy) uses up"""
-                ad = ax * sx + ay * sy
-                return np.maximum(-ad, 0.0) / slack, ad
-
-            # the largest fraction f1 ≤ 1 of the step that keeps every constraint
-            r, ad = rates(dx, dy)
+            # the largest fraction f1 ≤ 1 of the step that keeps every constraint (r: the part
+            # of its slack that the whole step would use up)
+            bd = bx * dx + by * dy
+            r = np.maximum(bd, 0.0) / slack
             rmax = r.max(axis=0)
             f1 = 1.0 / np.maximum(rmax, 1.0)
             # slide: the rest of the step, projected on the line of the constraint(s) reached
             hit = (r >= rmax) & (rmax > 1.0)
-            nx, ny = (ax * hit).sum(axis=0), (ay * hit).sum(axis=0)
+            nx, ny = (bx * hit).sum(axis=0), (by * hit).sum(axis=0)
             rx, ry = (1.0 - f1) * dx, (1.0 - f1) * dy
             nn = nx * nx + ny * ny
             proj = (rx * nx + ry * ny) / np.where(nn > 0, nn, 1.0)
             rx, ry = (rx - proj * nx) * free[:, 0], (ry - proj * ny) * free[:, 1]
-            slack = np.maximum(slack + ad * f1, tiny)   # after the first move
-            f2 = 0.98 / np.maximum(rates(rx, ry)[0].max(axis=0), 1.0)
+            slack = np.maximum(slack - bd * f1, tiny)             # what the first move left
+            f2 = 0.98 / np.maximum((np.maximum(bx * rx + by * ry, 0.0) / slack).max(axis=0), 1.0)
             Xf[nbr[4]] += f1 * dx + f2 * rx
             Yf[nbr[4]] += f1 * dy + f2 * ry
     return np.stack([X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()], axis=1)
@@ -1295,7 +1294,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                 # The projection stopped vertices short of the advected solution: let them get
                 # closer to it, in the system's own metric, around the conflicts.
                 new_cur = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), frozen, N,
-                                             s.fold_margin, int(s.relax_sweeps))
+                                             s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
                 clock = _tick(timings, "relax", clock)
         clock = _tick(timings, "folds", clock)
         v_cur = new_cur

@@ -316,7 +316,8 @@ def test_sparse_target_registers_at_least_as_well_as_the_authors():
     assert res.registration < plain.registration
 
 
-def test_constrained_relax_stays_fold_free_and_lowers_the_energy():
+@pytest.mark.parametrize("omega", [1.0, 1.8])
+def test_constrained_relax_stays_fold_free_and_lowers_the_energy(omega):
     """From a fold-free grid towards a folding target: every sweep keeps the corner Jacobians
     above the margin, the held boundary coordinates stay put, and ‖v − target‖²_H falls."""
     N = 17
@@ -339,7 +340,7 @@ def test_constrained_relax_stays_fold_free_and_lowers_the_energy():
 
     v, margin = ident.copy(), 0.002
     for _ in range(4):
-        out = tg._constrained_relax(v, target, H, frozen, N, margin, sweeps=3)
+        out = tg._constrained_relax(v, target, H, frozen, N, margin, sweeps=3, omega=omega)
         assert tg._cell_min_jacobian(out.reshape(N, N, 2)).min() >= margin
         assert energy(out) < energy(v)
         np.testing.assert_array_equal(out[frozen], ident[frozen])
@@ -356,6 +357,7 @@ def test_constrained_relax_stays_fold_free_and_lowers_the_energy():
     (dict(iterations=0), "iterations"), (dict(boundary="open"), "boundary"),
     (dict(direction="up"), "direction"), (dict(weighting="x"), "weighting"),
     (dict(relax_sweeps=-1), "relax_sweeps"), (dict(relax_iterations=0), "relax_iterations"),
+    (dict(relax_omega=2.0), "relax_omega"),
 ])
 def test_bad_settings_name_the_setting(kw, word):
     P = line_network(1 / 4, 1 / 64)
