@@ -1074,6 +1074,32 @@ def _relax_stencil() -> tuple:
 
 
 
+@functools.lru_cache(maxsize=4)
+def _relax_colours(N: int) -> tuple:
+    """The vertices in colour order (l mod 2, k mod 2), each colour's range in that order, and per
+    colour the flat indices (9, nv) of the 3×3 neighbourhoods in the padded (N+2)² grid with the
+    (12, nv) slack offsets of the stencil's constraints (+inf where the cell is off the grid)."""
+    _, _, _, i_cell = _relax_stencil()
+    order, bounds, stencils = [], [], []
+    for cl in (0, 1):
+        for ck in (0, 1):
+            ll, kk = np.meshgrid(np.arange(cl, N, 2), np.arange(ck, N, 2), indexing="ij")
+            start = sum(len(o) for o in order)
+            order.append((ll * N + kk).ravel())
+            bounds.append((start, start + ll.size))
+            nbr = np.stack([((ll + 1 + ol) * (N + 2) + kk + 1 + ok).ravel()
+                            for ol in (-1, 0, 1) for ok in (-1, 0, 1)])
+            cell_ok = np.stack([((ll - dl >= 0) & (ll - dl <= N - 2) & (kk - dk >= 0) & (kk - dk <= N - 2)).ravel()
+                                for dl, dk in _CCW])
+            dead = np.where(cell_ok[i_cell], 1e-300, np.inf)
+            for a in (nbr, dead):
+                a.setflags(write=False)
+            stencils.append((nbr, dead))
+    order = np.concatenate(order)
+    order.setflags(write=False)
+    return order, tuple(bounds), tuple(stencils)
+
+
 def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
                        margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
     """Fold-free Gauss–Seidel on ‖v − target‖²_H (H = (S + B_x, S + B_y)), from a fold-free v.
@@ -1090,24 +1116,24 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
     # 10% above the margin, so that the next fold-free projection starts strictly above its own
     floor = 1.1 * margin / (N - 1) ** 2
     tiny = 1e-300
-    i_c, i_n, i_p, i_cell = _relax_stencil()
     # padded grid: the border's missing cells read zeros and are masked out
     X = np.pad(v[:, 0].reshape(N, N), 1)
     Y = np.pad(v[:, 1].reshape(N, N), 1)
     Xf, Yf = X.reshape(-1), Y.reshape(-1)
+    order, bounds, stencils = _relax_colours(N)
+    i_c, i_n, i_p, _ = _relax_stencil()
+    Hxo, Hyo = Hx[order].tocsr(), Hy[order].tocsr()     # rows in colour order: each colour a row range
+
+    def rows(M, lo, hi):
+        """rows lo:hi of the CSR matrix M, as a view of its arrays (no copy)"""
+        a, b = M.indptr[lo], M.indptr[hi]
+        return sp.csr_matrix((M.data[a:b], M.indices[a:b], M.indptr[lo:hi + 1] - a), shape=(hi - lo, M.shape[1]))
+
     colours = []
-    for cl in (0, 1):
-        for ck in (0, 1):
-            ll, kk = np.meshgrid(np.arange(cl, N, 2), np.arange(ck, N, 2), indexing="ij")
-            vid = (ll * N + kk).ravel()
-            # flat indices into the padded grid of the 3×3 neighbourhood of every moving vertex
-            nbr = np.stack([((ll + 1 + ol) * (N + 2) + kk + 1 + ok).ravel()
-                            for ol in (-1, 0, 1) for ok in (-1, 0, 1)])
-            cell_ok = np.stack([((ll - dl >= 0) & (ll - dl <= N - 2) & (kk - dk >= 0) & (kk - dk <= N - 2)).ravel()
-                                for dl, dk in _CCW])
-            dead = np.where(cell_ok[i_cell], tiny, np.inf)        # (12, nv): +inf where no cell (border)
-            step = omega * (~frozen[vid]) / diag[vid]
-            colours.append((nbr, dead, Hx[vid], Hy[vid], g0[vid], step, ~frozen[vid]))
+    for (lo, hi), (nbr, dead) in zip(bounds, stencils):
+        vid = order[lo:hi]
+        step = omega * (~frozen[vid]) / diag[vid]
+        colours.append((nbr, dead, rows(Hxo, lo, hi), rows(Hyo, lo, hi), g0[vid], step, ~frozen[vid]))
     for _ in range(sweeps):
         for nbr, dead, hx, hy, g0c, step, free in colours:
             xs = X[1:-1, 1:-1].reshape(-1)
@@ -1135,8 +1161,8 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
             rmax = r.max(axis=0)
             f1 = 1.0 / np.maximum(rmax, 1.0)
             # slide: the rest of the step, projected on the line of the constraint(s) reached
-            hit = (r >= rmax) & (rmax > 1.0)
-            nx, ny = (bx * hit).sum(axis=0), (by * hit).sum(axis=0)
+            hit = ((r >= rmax) & (rmax > 1.0)).astype(np.float64)
+            nx, ny = np.einsum("ij,ij->j", bx, hit), np.einsum("ij,ij->j", by, hit)
             rx, ry = (1.0 - f1) * dx, (1.0 - f1) * dy
             nn = nx * nx + ny * ny
             proj = (rx * nx + ry * ny) / np.where(nn > 0, nn, 1.0)
