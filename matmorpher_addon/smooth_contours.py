@@ -76,6 +76,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from . import smooth_contours_jit as _kernels
 from .errors import Cancelled
 
 __all__ = [
@@ -137,6 +138,8 @@ class SmoothContourStats:
     """evaluated pieces rejected by the binned upper bound of U, without a sort."""
     region_samples: int = 0
     batches: int = 0
+    compiled: bool = False
+    """whether the piece search and validation ran in the compiled kernels (``smooth_contours_jit``)."""
     curves: int = 0
     points: int = 0
     time_s: float = 0.0
@@ -1253,31 +1256,11 @@ def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, valid
 # public entry points
 
 
-def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats, progress=None):
-    t0 = _clock()
-    Yn, Xn = image.shape
-    stats.image_size = (Xn, Yn)
-    D, px, py, ix, iy, gx, gy = _edge_points(image)
-    stats.edge_points = int(px.size)
-    t1 = _clock()
-    _report(progress, 0.1, "contours: chaining edge points")
-    nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
-    raster = iy * Xn + ix
-    seq, sizes, stats.chains, stats.chained_points = _ordered_chains(nxt, prv, raster, l_min + 1)
-    t2 = _clock()
-    stats.chains_long = int(sizes.size)
-    if sizes.size == 0:
-        stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "validation": 0.0})
-        return []
-    X = px[seq]
-    Y = py[seq]
-    starts = np.cumsum(sizes) - sizes
-    ends = np.repeat(starts + sizes - 1, sizes)
-    _report(progress, 0.25, "contours: fitting smooth pieces")
-    K = _longest_fits(X, Y, starts, ends, l_min)
-    t3 = _clock()
+def _validate_numpy(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothContourStats, progress=None):
+    """The walks of §2.8 over all chains, their pieces evaluated in batches across chains (NumPy path).
 
-    tester = _RegionTester(D, X, Y, q, xy_size, stats)
+    Returns the validated flag of every point.
+    """
     covered = bytearray(X.size)
     validated = bytearray(X.size)
     ones = b"\x01" * (X.size + 1)
@@ -1356,10 +1339,62 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
                 del gens[c]
     stats.pieces_tested += n_tested
     stats.pieces_accepted += n_accepted
+    return np.frombuffer(bytes(validated), np.uint8).astype(bool)
+
+
+def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats, progress=None,
+            use_jit: bool = True):
+    t0 = _clock()
+    Yn, Xn = image.shape
+    stats.image_size = (Xn, Yn)
+    D, px, py, ix, iy, gx, gy = _edge_points(image)
+    stats.edge_points = int(px.size)
+    t1 = _clock()
+    _report(progress, 0.1, "contours: chaining edge points")
+    jit = use_jit and _kernels.available()
+    stats.compiled = jit
+    raster = iy * Xn + ix
+    if jit:
+        if not _kernels.loaded():
+            _report(progress, 0.1, "contours: loading the compiled kernels (the first run compiles them, ~20 s)")
+        call = _kernels.call
+        nxt, prv = call(_kernels.chain_links, px, py, ix, iy, gx, gy, Xn, Yn)
+        stats.links = int((nxt >= 0).sum())
+        order = np.argsort(raster, kind="stable")
+        stats.corner_removals = int(call(_kernels.simplify_corners, nxt, prv, px, py, order))
+        seq, sizes, n_chains, n_points = call(_kernels.ordered_chains, nxt, prv, order, l_min + 1)
+        stats.chains, stats.chained_points = int(n_chains), int(n_points)
+    else:
+        nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
+        seq, sizes, stats.chains, stats.chained_points = _ordered_chains(nxt, prv, raster, l_min + 1)
+    t2 = _clock()
+    stats.chains_long = int(sizes.size)
+    if sizes.size == 0:
+        stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "validation": 0.0})
+        return []
+    X = px[seq]
+    Y = py[seq]
+    starts = np.cumsum(sizes) - sizes
+    ends = np.repeat(starts + sizes - 1, sizes)
+    _report(progress, 0.25, "contours: fitting smooth pieces")
+    K = _kernels.call(_kernels.longest_fits, X, Y, ends, l_min) if jit else _longest_fits(X, Y, starts, ends, l_min)
+    t3 = _clock()
+    _report(progress, 0.35, "contours: validating pieces")
+    tester = _RegionTester(D, X, Y, q, xy_size, stats)
+    if jit:
+        counters = np.zeros(4, np.int64)
+        val = _kernels.call(_kernels.validate, X, Y, starts, sizes, K, tester.Dext, tester.bins, tester.vmin,
+                            tester.scale, D.shape[0], D.shape[1], xy_size, l_min, counters).astype(bool)
+        stats.region_samples += int(counters[0])
+        stats.pieces_pretest_rejected += int(counters[1])
+        stats.pieces_evaluated += int(counters[2])
+        stats.pieces_tested += int(counters[2])
+        stats.pieces_accepted += int(counters[3])
+    else:
+        val = _validate_numpy(tester, X, Y, K, starts, sizes, l_min, stats, progress)
     t4 = _clock()
 
     # §2.12: maximal runs of validated points, never across chains
-    val = np.frombuffer(bytes(validated), np.uint8).astype(bool)
     first = np.zeros(X.size, bool)
     first[starts] = True
     last = np.zeros(X.size, bool)
@@ -1377,11 +1412,14 @@ def _report(progress, fraction: float, message: str) -> None:
         raise Cancelled("contour detection cancelled")
 
 
-def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, progress=None) -> SmoothContourResult:
+def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, progress=None,
+                              compiled: bool = True) -> SmoothContourResult:
     """Like :func:`detect_smooth_contours`, returning diagnostics too.
 
     ``progress(fraction, message) -> bool | None`` is called between stages and
-    batches; returning False raises :class:`~.errors.Cancelled`.
+    batches; returning False raises :class:`~.errors.Cancelled`. ``compiled=False``
+    forces the NumPy path even where the compiled kernels are available (both give
+    the same curves; ``stats.compiled`` tells which ran).
     """
     t0 = time.perf_counter()
     img = np.asarray(image, dtype=np.float64)
@@ -1399,12 +1437,23 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
     if Xn < 5 or Yn < 5:
         stats.time_s = time.perf_counter() - t0
         return SmoothContourResult([], stats)
+    def run(source):
+        try:
+            return _detect(source, Q, xy_size, l_min, stats, progress, compiled)
+        except _kernels.KernelFailure as exc:
+            # a broken Numba install (or a compiler bug) must not stop the detection: same curves, slower
+            log.warning("smooth contours: compiled kernels failed (%s); using the NumPy path from now on", exc)
+            _kernels.disable(str(exc))
+            fresh = SmoothContourStats(l_min=stats.l_min)
+            stats.__dict__.update(fresh.__dict__)
+            return _detect(source, Q, xy_size, l_min, stats, progress, False)
+
     if not wrap:
-        curves = _detect(img, Q, xy_size, l_min, stats, progress)
+        curves = run(img)
     else:
         M = WRAP_MARGIN
         padded = np.pad(img, M, mode="wrap")
-        raw = _detect(padded, Q, xy_size, l_min, stats, progress)
+        raw = run(padded)
         curves = []
         for c in raw:
             x = c[:, 0] - M

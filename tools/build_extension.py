@@ -26,7 +26,8 @@ Python (``pip install bpy``) or given with ``--blender-ext`` / ``--blender``.
 
 The pins: SciPy 1.15 and scikit-image 0.25 still accept NumPy 1.24, the oldest
 NumPy a supported Blender (4.2 LTS) may ship; newer SciPy releases require NumPy
-1.26.4 or later.
+1.26.4 or later. Numba 0.68 / llvmlite 0.50 (the contour kernels; ~45–64 MB per
+platform, most of it LLVM) accept NumPy 1.22–2.5.
 """
 
 from __future__ import annotations
@@ -65,6 +66,10 @@ WHEELS: tuple[tuple[str, str, bool], ...] = (
     ("tifffile", "2025.5.10", False),
     ("packaging", "25.0", False),
     ("lazy-loader", "0.4", False),
+    # the contour detector's compiled kernels (matmorpher_addon/smooth_contours_jit.py); Numba 0.68
+    # accepts NumPy 1.22-2.5, so every Blender from 4.2 on
+    ("numba", "0.68.1", True),
+    ("llvmlite", "0.50.0", True),
 )
 
 # Top-level paths never copied into the staging folder (the manifest's

@@ -343,3 +343,140 @@ def test_greedy_pass_matches_scalar_simulation():
         sc._greedy_contested.__defaults__ = old
     assert s1.contested_events > 100
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+# ------------------------------------------------------------------ compiled kernels vs the NumPy path
+
+from matmorpher.matmorpher_addon import smooth_contours_jit as sj  # noqa: E402
+
+needs_jit = pytest.mark.skipif(not sj.available(), reason="numba not installed: only the NumPy path exists")
+
+
+def _same_curves(a, b):
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_kernel_constants_match_the_module():
+    for name in ("SIGMA", "KAPPA", "W_MAX", "SQRT2", "NT_CURV", "LOG10_NFA_UNDERFLOW", "TAU", "WRAP_MARGIN"):
+        if hasattr(sj, name):
+            assert getattr(sj, name) == getattr(sc, name), name
+    assert sj.WINITZKI_A == sc._WINITZKI_A
+    assert sj.SEARCH_SAMPLES == sc._SEARCH_SAMPLES and sj.SEED_ROUNDS == sc._SEED_ROUNDS
+    assert sj.BINS == sc._RegionTester._BINS and sj.SCAN_MIN_SLOPE == sc._RegionTester._SCAN_MIN_SLOPE
+    assert (sj.CLASS_E0, sj.CLASS_E1, sj.CLASS_E2) == sc._CLASS_EDGES
+    assert np.array_equal(sj._OP_CLASSES.astype(bool), sc._OPERATOR_MASK.astype(bool))
+
+
+def _synthetic_cases():
+    rng = np.random.default_rng(11)
+    disk = disk_image(160, 77.3, 80.6, 45.2)
+    sq = np.round(60 + 100 * supersampled(square_inside(90.2, 85.7, 40.0, 0.37), 180))
+    sq = np.round(ndimage.gaussian_filter(sq, 1.0) + rng.normal(0, 3.0, sq.shape))
+    noise = np.round(rng.normal(128, 30, (96, 96)))
+    waves = 128 + 60 * np.sin(np.add.outer(np.arange(200) * 0.11, np.arange(200) * 0.07) ** 1.3)
+    waves = np.round(waves + rng.normal(0, 4.0, waves.shape))
+    return {"disk": (disk, 1.0), "square": (sq, 2.0), "noise": (noise, 1.0), "waves": (waves, 2.0),
+            "texture": (tileable_texture(160), 2.0)}
+
+
+@needs_jit
+@pytest.mark.parametrize("case", ["disk", "square", "noise", "waves", "texture"])
+def test_compiled_kernels_give_the_numpy_curves(case):
+    img, q = _synthetic_cases()[case]
+    fast = detect_smooth_contours_ex(img, Q=q)
+    slow = detect_smooth_contours_ex(img, Q=q, compiled=False)
+    assert fast.stats.compiled and not slow.stats.compiled
+    assert _same_curves(fast.curves, slow.curves)
+    assert fast.stats.pieces_tested == slow.stats.pieces_tested
+    assert fast.stats.pieces_accepted == slow.stats.pieces_accepted
+    assert (fast.stats.chains, fast.stats.chained_points, fast.stats.corner_removals) == \
+           (slow.stats.chains, slow.stats.chained_points, slow.stats.corner_removals)
+
+
+@needs_jit
+def test_compiled_kernels_give_the_numpy_curves_wrapped():
+    img = tileable_texture(128, seed=8)
+    a = detect_smooth_contours_ex(img, Q=2.0, wrap=True)
+    b = detect_smooth_contours_ex(img, Q=2.0, wrap=True, compiled=False)
+    assert a.stats.points > 100 and _same_curves(a.curves, b.curves)
+
+
+@needs_jit
+def test_compiled_piece_verdicts_match_the_batched_tester():
+    """Every fitting piece of a textured image: the compiled verdict equals the NumPy tester's."""
+    img, q = _synthetic_cases()["waves"]
+    Yn, Xn = img.shape
+    l_min = minimal_length(Xn, Yn)
+    D, px, py, ix, iy, gx, gy = sc._edge_points(img)
+    stats = sc.SmoothContourStats()
+    nxt, prv = sc._chain(img.shape, px, py, ix, iy, gx, gy, stats)
+    seq, sizes, _, _ = sc._ordered_chains(nxt, prv, iy * Xn + ix, l_min + 1)
+    X, Y = px[seq], py[seq]
+    starts = np.cumsum(sizes) - sizes
+    ends = np.repeat(starts + sizes - 1, sizes)
+    K = sc._longest_fits(X, Y, starts, ends, l_min)
+    assert np.array_equal(K, sj.longest_fits(X, Y, ends, l_min))
+    gi = np.nonzero(K >= 0)[0]
+    gi = np.repeat(gi, 3)
+    gk = np.maximum(K[gi] - np.tile([0, 2, 5], gi.size // 3), gi + l_min)
+    tester = sc._RegionTester(D, X, Y, q, float(Xn * Yn), stats)
+    want = tester.evaluate(gi, gk)
+    got = sj.test_pieces(X, Y, gi, gk, tester.Dext, tester.bins, tester.vmin, tester.scale, Yn, Xn,
+                         float(Xn * Yn), np.zeros(4, np.int64))
+    assert gi.size > 300 and want.any()
+    assert np.array_equal(want, got)
+
+
+@needs_jit
+@pytest.mark.parametrize("spec", ["paving_stones_130/albedo", "wood_floor_040/height"])
+def test_compiled_kernels_give_the_numpy_curves_on_real_maps(shared_set, spec):
+    """Full-size real maps (the benchmark's images): identical curves from both paths."""
+    import warnings
+
+    from matmorpher.matmorpher_addon.contours import channel_image
+    from matmorpher.matmorpher_addon.material_io import load_material
+
+    set_name, channel = spec.split("/")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        material = load_material(shared_set(set_name))
+    g, _ = channel_image(material, channel)
+    g = np.asarray(g, np.float64)
+    if channel == "height":
+        g = (g - g.min()) * 255.0 / max(float(g.max() - g.min()), 1e-12)
+    fast = detect_smooth_contours_ex(g, Q=2.0)
+    slow = detect_smooth_contours_ex(g, Q=2.0, compiled=False)
+    assert fast.stats.points > 10_000
+    assert _same_curves(fast.curves, slow.curves)
+
+
+@needs_jit
+def test_a_failing_kernel_falls_back_to_numpy(monkeypatch, caplog):
+    img = disk_image(96, 47.3, 48.6, 25.7)
+    want = detect_smooth_contours(img, Q=1.0)
+
+    def broken(*args):
+        raise RuntimeError("simulated LLVM failure")
+
+    monkeypatch.setattr(sj, "validate", broken)
+    monkeypatch.setattr(sj, "_DISABLED", None)
+    with caplog.at_level("WARNING"):
+        res = detect_smooth_contours_ex(img, Q=1.0)
+    assert not res.stats.compiled and not sj.available()
+    assert "simulated LLVM failure" in caplog.text
+    assert _same_curves(res.curves, want)
+    monkeypatch.setattr(sj, "_DISABLED", None)
+    assert sj.available()
+
+
+def test_kernels_can_be_switched_off_by_environment():
+    import subprocess
+    import sys
+
+    code = ("from matmorpher.matmorpher_addon import smooth_contours_jit as k; "
+            "from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex as d; "
+            "import numpy as np; r = d(np.zeros((32, 32))); print(k.available(), r.stats.compiled)")
+    env = dict(__import__("os").environ, MATMORPHER_NO_JIT="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "False"]
