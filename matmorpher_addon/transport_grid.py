@@ -68,8 +68,8 @@ Weightings (:attr:`TransportSettings.weighting`):
        cells, until no cell folds. Starting from the identity, every iterate — and
        so the result — is fold-free; cells far from conflicts keep their full step.
     4. *Fold-free relaxation.* The projection alone stops whole neighbourhoods short
-       where the solution folds (on sparse targets the last steps kept only 5–20% of
-       their length, and the registration stalled 10–60% above the authors'). In the
+       where the solution folds (facade → mossy_bricks: the last four steps kept 5–22%
+       of their length; sparse-target pairs stalled 10–62% above the authors'). In the
        last :attr:`TransportSettings.relax_iterations` iterations the projected grid
        then gets :attr:`TransportSettings.relax_sweeps` sweeps of a constrained,
        over-relaxed (:attr:`TransportSettings.relax_omega`) Gauss–Seidel on
@@ -83,8 +83,19 @@ Weightings (:attr:`TransportSettings.weighting`):
        of freezing, which also lets a stronger data term pay (``data_weight`` 3000;
        with the projection alone 1000 was best, stronger pulls only stopped it shorter).
 
+    Measured on the 15 pairs of the six shared 1K materials (height contours, 11k–120k
+    points, N = 128, T = 10, ``tests/benchmarks/bench_transport.py --all-pairs``): 0
+    folds on every pair (min Jacobian = the margin), symmetric registration 0.50–0.94×
+    the authors' (median 0.72), whose grids fold on 21–65% of their cells. Without the
+    relaxation (``relax_sweeps=0``, ``data_weight=1000``): median 0.86 and 1.10–1.62× the
+    authors' on the five sparse-target pairs (→ mossy_bricks, → chainmail). The
+    relaxation costs about 0.1 s of the 46k + 49k benchmark (+12% CPU, measured A/B on
+    the loaded 2-core machine).
+
     Optionally (``repair_rounds > 0``) the last iteration is first re-solved with
-    λ raised around would-be folds (SPEC's "raise λ and re-solve", locally). Any
+    λ raised around would-be folds (SPEC's "raise λ and re-solve", locally; off by
+    default: on facade → mossy_bricks 2 rounds registered 13% worse than the projection
+    alone, 2.7× worse when repairing every iteration). Any
     fold left is reported in the result (``folds``, ``min_jacobian``) and warned
     about, never passed on silently.
 
