@@ -77,6 +77,7 @@ import numpy as np
 from scipy import ndimage
 
 from . import smooth_contours_jit as _kernels
+from .parallel import default_threads, map_bands
 from .errors import Cancelled
 
 __all__ = [
@@ -206,13 +207,16 @@ def _gaussian_kernel() -> np.ndarray:
     return k / k.sum()
 
 
-def _edge_points(image: np.ndarray):
-    """Edge points of §2.3 in column-major order: (px, py, ix, iy, gx, gy)."""
+def _edge_points(image: np.ndarray, compiled: bool = False):
+    """The difference image D and the edge points of §2.3 in column-major order:
+    (D, px, py, ix, iy, gx, gy); ``compiled``: gradient and selection by the kernel (same values)."""
     Y, X = image.shape
     k = _gaussian_kernel()
     G = ndimage.correlate1d(image, k, axis=1, mode="reflect")
     G = ndimage.correlate1d(G, k, axis=0, mode="reflect")
     D = image - G
+    if compiled and X >= 5 and Y >= 5:
+        return (D,) + tuple(_kernels.call(_kernels.edge_points, G))
     gx = np.zeros_like(G)
     gy = np.zeros_like(G)
     gx[:, 1:-1] = G[:, 2:] - G[:, :-2]
@@ -1342,21 +1346,69 @@ def _validate_numpy(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothCon
     return np.frombuffer(bytes(validated), np.uint8).astype(bool)
 
 
+def _thread_split(costs: np.ndarray, parts: int) -> list[np.ndarray]:
+    """Chain indices for ``parts`` workers, balanced by cost (largest first to the least loaded)."""
+    order = np.argsort(-costs, kind="stable")
+    loads = [0.0] * parts
+    groups: list[list[int]] = [[] for _ in range(parts)]
+    for c, w in zip(order.tolist(), costs[order].tolist()):
+        j = loads.index(min(loads))
+        groups[j].append(c)
+        loads[j] += w
+    return [np.sort(np.asarray(g, np.int64)) for g in groups if g]
+
+
+def _compiled_fits(X, Y, starts, sizes, ends, l_min: int) -> np.ndarray:
+    """``_longest_fits`` by the compiled kernel, in ranges of whole chains on the shared threads."""
+    best = np.full(X.size, -1, np.int64)
+    parts = min(default_threads(), max(1, sizes.size))
+    # range boundaries at chain starts, about equal point counts
+    cuts = np.searchsorted(np.cumsum(sizes), np.linspace(0, X.size, parts + 1)[1:-1])
+    bounds = [0] + [int(starts[c]) for c in cuts if 0 < c < sizes.size] + [X.size]
+    bounds = sorted(set(bounds))
+    map_bands(lambda i: _kernels.call(_kernels.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1],
+                                      best), range(len(bounds) - 1))
+    return best
+
+
+def _compiled_validation(tester, X, Y, K, starts, sizes, l_min: int, shape, xy_size: float):
+    """The walks of §2.8 with the tests of §2.9–2.11 by the compiled kernel; chains are independent, so
+    they are shared out among the threads (the kernels release the GIL). Returns (validated, counters)."""
+    n = np.arange(X.size)
+    cost = np.add.reduceat(np.maximum(K - n - l_min + 1, 0), starts) if starts.size else np.zeros(0)
+    groups = _thread_split(cost.astype(np.float64), min(default_threads(), max(1, starts.size)))
+
+    def run(i):
+        counters = np.zeros(4, np.int64)
+        sel = groups[i]
+        val = _kernels.call(_kernels.validate, X, Y, starts[sel], sizes[sel], K, tester.Dext, tester.bins,
+                            tester.vmin, tester.scale, shape[0], shape[1], xy_size, l_min, counters)
+        return val, counters
+
+    out = map_bands(run, range(len(groups)))
+    val = np.zeros(X.size, bool)
+    counters = np.zeros(4, np.int64)
+    for v, c in out:
+        val |= v.astype(bool)
+        counters += c
+    return val, counters
+
+
 def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats, progress=None,
             use_jit: bool = True):
     t0 = _clock()
     Yn, Xn = image.shape
     stats.image_size = (Xn, Yn)
-    D, px, py, ix, iy, gx, gy = _edge_points(image)
+    jit = use_jit and _kernels.available()
+    stats.compiled = jit
+    if jit and not _kernels.loaded():
+        _report(progress, 0.02, "contours: loading the compiled kernels (the first run compiles them, ~20 s)")
+    D, px, py, ix, iy, gx, gy = _edge_points(image, jit)
     stats.edge_points = int(px.size)
     t1 = _clock()
     _report(progress, 0.1, "contours: chaining edge points")
-    jit = use_jit and _kernels.available()
-    stats.compiled = jit
     raster = iy * Xn + ix
     if jit:
-        if not _kernels.loaded():
-            _report(progress, 0.1, "contours: loading the compiled kernels (the first run compiles them, ~20 s)")
         call = _kernels.call
         nxt, prv = call(_kernels.chain_links, px, py, ix, iy, gx, gy, Xn, Yn)
         stats.links = int((nxt >= 0).sum())
@@ -1377,14 +1429,12 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     starts = np.cumsum(sizes) - sizes
     ends = np.repeat(starts + sizes - 1, sizes)
     _report(progress, 0.25, "contours: fitting smooth pieces")
-    K = _kernels.call(_kernels.longest_fits, X, Y, ends, l_min) if jit else _longest_fits(X, Y, starts, ends, l_min)
+    K = _compiled_fits(X, Y, starts, sizes, ends, l_min) if jit else _longest_fits(X, Y, starts, ends, l_min)
     t3 = _clock()
     _report(progress, 0.35, "contours: validating pieces")
     tester = _RegionTester(D, X, Y, q, xy_size, stats)
     if jit:
-        counters = np.zeros(4, np.int64)
-        val = _kernels.call(_kernels.validate, X, Y, starts, sizes, K, tester.Dext, tester.bins, tester.vmin,
-                            tester.scale, D.shape[0], D.shape[1], xy_size, l_min, counters).astype(bool)
+        val, counters = _compiled_validation(tester, X, Y, K, starts, sizes, l_min, D.shape, xy_size)
         stats.region_samples += int(counters[0])
         stats.pieces_pretest_rejected += int(counters[1])
         stats.pieces_evaluated += int(counters[2])

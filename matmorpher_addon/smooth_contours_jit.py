@@ -38,7 +38,8 @@ import os
 import numpy as np
 
 __all__ = ["available", "call", "disable", "loaded", "KernelFailure", "longest_fits", "validate",
-           "chain_links", "simplify_corners", "ordered_chains", "test_pieces"]
+           "chain_links", "simplify_corners", "ordered_chains", "test_pieces", "edge_points",
+           "longest_fits_range"]
 
 try:  # pragma: no cover - exercised by whichever environment runs the tests
     if os.environ.get("MATMORPHER_NO_JIT", "").strip() not in ("", "0"):
@@ -67,7 +68,7 @@ def disable(reason: str) -> None:
 def loaded() -> bool:
     """Whether the kernels are already compiled or loaded in this process (the first call of a
     process loads them from the on-disk cache, or compiles them: ~20 s once per installation)."""
-    return _nb is not None and bool(getattr(validate, "signatures", ()))
+    return _nb is not None and bool(getattr(edge_points, "signatures", ()))
 
 
 class KernelFailure(RuntimeError):
@@ -283,13 +284,12 @@ def _seeded_end(X, Y, g, seed, e, l_min, md):
 
 
 @_jit
-def longest_fits(X, Y, ends, l_min):
-    """For every global start index, the largest end (same chain) whose piece fits, or −1
-    (``smooth_contours._longest_fits``, the starts in ascending order)."""
-    n = X.size
-    best = np.full(n, -1, np.int64)
+def longest_fits_range(X, Y, ends, l_min, lo, hi, best):
+    """``longest_fits`` for the starts lo <= g < hi into ``best`` (−1 elsewhere untouched); ranges that
+    begin at a chain start are independent (a start's seed is the end found for the start before it
+    in its own chain), so ranges can run on several threads."""
     md = np.empty(15)
-    for g in range(n):
+    for g in range(lo, hi):
         e = ends[g]
         if g + l_min > e:
             continue
@@ -301,6 +301,14 @@ def longest_fits(X, Y, ends, l_min):
                 best[g] = _seeded_end(X, Y, g, seed, e, l_min, md)
                 continue
         best[g] = _galloping_end(X, Y, g, e, l_min, md)
+
+
+@_jit
+def longest_fits(X, Y, ends, l_min):
+    """For every global start index, the largest end (same chain) whose piece fits, or −1
+    (``smooth_contours._longest_fits``, the starts in ascending order)."""
+    best = np.full(X.size, -1, np.int64)
+    longest_fits_range(X, Y, ends, l_min, 0, X.size, best)
     return best
 
 
@@ -927,3 +935,76 @@ def ordered_chains(nxt, prv, raster_order, min_points):
             n_kept += 1
             n_out = pos
     return seq[:n_out].copy(), sizes[:n_kept].copy(), n_chains, n_points
+
+
+# --------------------------------------------------------------------------------------
+# edge points (§2.2–2.3)
+
+
+@_jit
+def edge_points(G):
+    """Gradient of the blurred image ``G`` and the edge points of §2.3 in column-major order
+    (``smooth_contours._edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
+    Yn, Xn = G.shape
+    gxa = np.zeros((Yn, Xn))
+    gya = np.zeros((Yn, Xn))
+    m = np.zeros((Yn, Xn))
+    for y in range(Yn):
+        for x in range(Xn):
+            gxv = G[y, x + 1] - G[y, x - 1] if 0 < x < Xn - 1 else 0.0
+            gyv = G[y + 1, x] - G[y - 1, x] if 0 < y < Yn - 1 else 0.0
+            gxa[y, x] = gxv
+            gya[y, x] = gyv
+            m[y, x] = math.sqrt(gxv * gxv + gyv * gyv)
+    # pass 1: the axis of each edge point (1: along x, 2: along y), column-major
+    kind = np.zeros((Xn, Yn), np.uint8)
+    count = 0
+    for x in range(2, Xn - 2):
+        for y in range(2, Yn - 2):
+            c = m[y, x]
+            left = m[y, x - 1]
+            right = m[y, x + 1]
+            up = m[y - 1, x]
+            down = m[y + 1, x]
+            H = (c - left >= TAU) and not (right - c >= TAU)
+            V = (c - up >= TAU) and not (down - c >= TAU)
+            agx = abs(gxa[y, x])
+            agy = abs(gya[y, x])
+            k = 0
+            if H and V:
+                k = 1 if min(left, right) < min(up, down) else 2
+            elif H and agx >= agy:
+                k = 1
+            elif V and agy >= agx:
+                k = 2
+            if k:
+                kind[x, y] = k
+                count += 1
+    px = np.empty(count)
+    py = np.empty(count)
+    ix = np.empty(count, np.int64)
+    iy = np.empty(count, np.int64)
+    gx = np.empty(count)
+    gy = np.empty(count)
+    i = 0
+    for x in range(2, Xn - 2):
+        for y in range(2, Yn - 2):
+            k = kind[x, y]
+            if k == 0:
+                continue
+            cc = m[y, x]
+            if k == 1:
+                a = m[y, x - 1]
+                b = m[y, x + 1]
+            else:
+                a = m[y - 1, x]
+                b = m[y + 1, x]
+            delta = (a - b) / (2.0 * (a - 2.0 * cc + b))
+            px[i] = x + delta if k == 1 else x + 0.0
+            py[i] = y + 0.0 if k == 1 else y + delta
+            ix[i] = x
+            iy[i] = y
+            gx[i] = gxa[y, x]
+            gy[i] = gya[y, x]
+            i += 1
+    return px, py, ix, iy, gx, gy

@@ -480,3 +480,13 @@ def test_kernels_can_be_switched_off_by_environment():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False"]
+
+
+@needs_jit
+def test_compiled_edge_points_equal_numpy():
+    img, _ = _synthetic_cases()["texture"]
+    a = sc._edge_points(img)
+    b = sc._edge_points(img, compiled=True)
+    assert a[1].size > 1000
+    for u, v in zip(a, b):
+        assert u.dtype == v.dtype and np.array_equal(u, v)
