@@ -11,6 +11,15 @@ photographic texture on this 2-core machine). Also times ``material_contours``
     python tests/benchmarks/bench_contours.py [--repeats 3] [--maps wood_floor_040/height ...]
 
 The machine is shared: figures are medians, and CPU time is printed beside wall time.
+A first call loads the compiled kernels (or compiles them once per installation,
+~20 s) and is timed apart. ``--numpy`` times the NumPy path instead.
+
+Per-map anchor: CPU seconds of the authors' C implementation (Smooth Contours v1.0,
+IPOL 2016, compiled with gcc 12.2 ``-O2 -march=native``, median of 3 runs, Q = 2, the
+same float64 images), measured on this 2-core machine on 2026-12-13. The C code is
+AGPL and not part of this repository; it tests as many pieces as ours (e.g. 204 148
+regions on wood_floor_040/height against our 213 028), so its time grows the same way
+on maps with long smooth low-contrast chains.
 """
 
 from __future__ import annotations
@@ -25,6 +34,13 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 GOAL_S = 1.0
 AUTHORS_S = (0.9, 1.4)
+REFERENCE_C_CPU_S = {
+    "paving_stones_130/height": 1.74, "paving_stones_130/albedo": 1.36,
+    "facade_005/height": 1.44, "facade_005/albedo": 1.57,
+    "metal_plates_006/height": 0.90, "metal_plates_006/albedo": 9.20,
+    "wood_floor_040/height": 10.17, "wood_floor_040/albedo": 8.11,
+    "chainmail_004/height": 4.25, "chainmail_004/albedo": 1.43,
+}
 DEFAULT_SETS = ("paving_stones_130", "facade_005", "metal_plates_006", "wood_floor_040", "chainmail_004")
 
 
@@ -34,6 +50,7 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", nargs="*", help="set/channel pairs, e.g. wood_floor_040/height (default: height and "
                                              "albedo of the 1024² shared sets)")
     ap.add_argument("--materials", default=str(REPO.parent / "shared" / "materials"))
+    ap.add_argument("--numpy", action="store_true", help="time the NumPy path (no compiled kernels)")
     args = ap.parse_args(argv)
 
     from matmorpher.matmorpher_addon.contours import channel_image, material_contours
@@ -45,6 +62,14 @@ def main(argv=None) -> int:
         print(f"shared materials not found at {root}; nothing to measure")
         return 0
     maps = args.maps or [f"{s}/{c}" for s in DEFAULT_SETS for c in ("height", "albedo")]
+    compiled = not args.numpy
+    import numpy as np
+
+    t = time.perf_counter()
+    warm = detect_smooth_contours_ex(np.round(np.random.default_rng(0).normal(128, 30, (64, 64))), Q=1.0,
+                                     compiled=compiled)
+    print(f"path: {'compiled kernels' if warm.stats.compiled else 'NumPy'}; first call (kernel load or "
+          f"one-time compilation) {time.perf_counter() - t:.2f} s")
     cache = {}
     rows = []
     for spec in maps:
@@ -60,13 +85,15 @@ def main(argv=None) -> int:
         walls, cpus = [], []
         for _ in range(args.repeats):
             t, c = time.perf_counter(), time.process_time()
-            res = detect_smooth_contours_ex(g, Q=2.0)
+            res = detect_smooth_contours_ex(g, Q=2.0, compiled=compiled)
             walls.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c)
         st = res.stats
         rows.append((spec, statistics.median(walls), statistics.median(cpus)))
+        ref = REFERENCE_C_CPU_S.get(spec)
+        vs = f"  C {ref:5.2f} s (ratio {statistics.median(walls) / ref:4.2f})" if ref else ""
         print(f"{spec:<32} {g.shape[1]}x{g.shape[0]}  wall {statistics.median(walls):6.2f} s  "
-              f"cpu {statistics.median(cpus):6.2f} s  curves {st.curves:5d}  points {st.points:7d}  "
+              f"cpu {statistics.median(cpus):6.2f} s{vs}  curves {st.curves:5d}  points {st.points:7d}  "
               f"edge points {st.edge_points}  chains>=Lmin {st.chains_long}  pieces tested {st.pieces_tested}  "
               f"stages(cpu) " + " ".join(f"{k}={v:.2f}" for k, v in st.stage_s.items()
                                           if k in ("edges", "chains", "fits", "validation")), flush=True)
@@ -74,7 +101,13 @@ def main(argv=None) -> int:
     med_cpu = statistics.median(r[2] for r in rows)
     print(f"\nfigure: median over {len(rows)} maps of the per-map median wall time (of {args.repeats} runs): "
           f"{med:.2f} s (cpu {med_cpu:.2f} s)")
-    print(f"goal: <= {GOAL_S:.1f} s  ->  ratio figure/goal = {med / GOAL_S:.2f}")
+    print(f"goal: <= {GOAL_S:.1f} s  ->  ratio figure/goal = {med / GOAL_S:.2f}; slowest map "
+          f"{max(r[1] for r in rows):.2f} s (ratio {max(r[1] for r in rows) / GOAL_S:.2f})")
+    known = [r for r in rows if r[0] in REFERENCE_C_CPU_S]
+    if known:
+        ratios = [r[1] / REFERENCE_C_CPU_S[r[0]] for r in known]
+        print(f"authors' C code on the same maps (CPU s, measured here): median ratio ours/C "
+              f"{statistics.median(ratios):.2f}, worst {max(ratios):.2f} over {len(known)} maps")
     print(f"authors' C code: {AUTHORS_S[0]}-{AUTHORS_S[1]} s  ->  ratio "
           f"{med / AUTHORS_S[1]:.2f}-{med / AUTHORS_S[0]:.2f} (cpu: {med_cpu / AUTHORS_S[1]:.2f}-{med_cpu / AUTHORS_S[0]:.2f})")
     # the whole D(M, θ) on one material (tileable: wrap-around padding)
