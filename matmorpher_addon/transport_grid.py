@@ -145,6 +145,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
+from . import smooth_contours_jit as _kernels
+from . import transport_jit as _tkernels
 from .errors import Cancelled, MatMorpherError
 from .inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
 
@@ -833,6 +835,14 @@ class _NeighbourCache:
             bad = np.arange(len(rows))
             d2 = np.empty((len(rows), kc), dtype=np.float32)
             cand = np.empty((len(rows), kc), dtype=np.int32)
+        elif _use_kernels():
+            # the same arithmetic and order as below, in one compiled loop per point
+            cand = self.cand[rows]
+            d2 = np.empty(cand.shape, np.float32)
+            badm = np.empty(len(rows), np.bool_)
+            _kernels.call(_tkernels.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows], radius, k,
+                          tree.n, d2, badm)
+            bad = np.nonzero(badm)[0]
         else:
             cand = self.cand[rows]
             shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
@@ -889,6 +899,13 @@ class _NeighbourCache:
 
 
 _CACHE_EXTRA = 6
+USE_KERNELS = True
+"""Use the compiled kernels of ``transport_jit`` where Numba is available (False: the NumPy code)."""
+
+
+def _use_kernels() -> bool:
+    return USE_KERNELS and _kernels.available()
+
 _THREADED_QUERY = 4000
 """kd-tree queries of fewer points run on one thread (starting the worker threads costs more)."""
 
@@ -1264,11 +1281,17 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         clock = time.perf_counter()
         d, j = cache.forward(tree, fp, Q, rows)
         clock = _tick(timings, "knn", clock)
-        wij = _weights(d, s, scale_p)
-        W = wij.sum(axis=1, dtype=np.float64)
-        Wsafe = np.where(W > 0, W, 1.0)
-        C = np.stack([(wij * Qx[j]).sum(1), (wij * Qy[j]).sum(1)], axis=1) / Wsafe[:, None]
-        const_raw = float((wij * Q2[j]).sum())
+        if not authors and _use_kernels():
+            W, Cx_, Cy_, const_raw = _kernels.call(_tkernels.data_term, d, j, Qx, Qy, Q2, float(s.kernel),
+                                                   float(s.s), float(s.eps), float(s.confidence_scale),
+                                                   float(s.data_weight * scale_p))
+            C = np.stack([Cx_, Cy_], axis=1)
+        else:
+            wij = _weights(d, s, scale_p)
+            W = wij.sum(axis=1, dtype=np.float64)
+            Wsafe = np.where(W > 0, W, 1.0)
+            C = np.stack([(wij * Qx[j]).sum(1), (wij * Qy[j]).sum(1)], axis=1) / Wsafe[:, None]
+            const_raw = float((wij * Q2[j]).sum())
         if t == 1:
             reg_fwd0 = float(d[:, 0].mean(dtype=np.float64))
         if not authors and s.reverse_weight > 0:

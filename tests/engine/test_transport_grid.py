@@ -520,3 +520,64 @@ def test_cell_min_jacobian_matches_the_corner_jacobians():
     ref = tg.grid_jacobians(g).min(axis=-1)
     assert (ref <= 0).any() and (ref > 0).any()
     np.testing.assert_allclose(tg._cell_min_jacobian(g), ref, rtol=1e-12, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- compiled kernels
+
+from matmorpher.matmorpher_addon import transport_jit as tj  # noqa: E402
+
+needs_jit = pytest.mark.skipif(not tj.available(), reason="numba not installed: only the NumPy path exists")
+
+
+@needs_jit
+def test_compiled_candidate_refresh_equals_numpy(monkeypatch):
+    """The compiled kNN cache refresh gives the very same neighbours and distances as the NumPy code."""
+    rng = np.random.default_rng(12)
+    Q = rng.random((4000, 2))
+    P = rng.random((1500, 2))
+    tree = cKDTree(Q)
+    runs = {}
+    for use in (True, False):
+        monkeypatch.setattr(tg, "USE_KERNELS", use)
+        cache = tg._NeighbourCache(7, len(P))
+        X = P.copy()
+        out = []
+        for it in range(5):
+            X = np.clip(X + np.random.default_rng(it).normal(0, 0.003, X.shape), 0, 1)
+            out.append(cache.forward(tree, X, Q))
+        runs[use] = (out, cache.requeried)
+    for (d1, j1), (d2, j2) in zip(runs[True][0], runs[False][0]):
+        np.testing.assert_array_equal(j1, j2)
+        np.testing.assert_array_equal(d1, d2)
+    assert runs[True][1] == runs[False][1]
+
+
+@needs_jit
+def test_compiled_data_term_matches_the_numpy_weights():
+    rng = np.random.default_rng(13)
+    Q = rng.random((2000, 2))
+    d = np.sort(rng.uniform(0, 0.03, (800, 10)), axis=1)
+    d[:5] = 0.0  # points exactly on a target
+    j = rng.integers(0, len(Q), d.shape).astype(np.int32)
+    s = tg.TransportSettings()
+    Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
+    W, Cx, Cy, const = tj.data_term(d, j, Qx, Qy, Qx * Qx + Qy * Qy, s.kernel, s.s, s.eps, s.confidence_scale,
+                                    2.0 * s.data_weight)
+    w = tg._weights(d, s, 2.0)
+    np.testing.assert_allclose(W, w.sum(1), rtol=2e-6)
+    np.testing.assert_allclose(Cx, (w * Qx[j]).sum(1) / w.sum(1), rtol=2e-6)
+    np.testing.assert_allclose(Cy, (w * Qy[j]).sum(1) / w.sum(1), rtol=2e-6)
+    assert const == pytest.approx(float((w * (Qx * Qx + Qy * Qy)[j]).sum()), rel=2e-6)
+
+
+@needs_jit
+def test_compiled_and_numpy_solves_agree(monkeypatch, warped):
+    """Both paths register alike, without folds (their grids differ only by the solve's own noise)."""
+    P, Q = warped[:2]
+    s = tg.TransportSettings(grid_size=32, coarse_min_points=0)
+    a = tg.solve_transport(P, Q, s)
+    monkeypatch.setattr(tg, "USE_KERNELS", False)
+    b = tg.solve_transport(P, Q, s)
+    assert a.folds == 0 and b.folds == 0
+    assert a.registration == pytest.approx(b.registration, rel=0.05)
+    assert np.abs(a.target - b.target).max() < 0.01

@@ -1,0 +1,118 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Compiled kernels of the transport solve's per-point work (``transport_grid``). Uses no bpy.
+
+Two steps of each outer iteration touch every (point, neighbour) pair in several
+NumPy passes: refreshing the cached nearest-neighbour candidates (distances, a sort
+per row, the exactness test of ``_NeighbourCache``) and the normalised data term
+(weights, their sums, the weighted target means and the constant of the energy).
+Fused into one loop per point with Numba they take a fraction of the time; on the
+~46k + 49k benchmark that is ~0.1 s of ~1 s.
+
+- ``refresh_candidates`` reproduces ``_NeighbourCache.forward``'s float32 arithmetic
+  and its (distance, index) order exactly, so the neighbours are the same.
+- ``data_term`` computes the weights of ``transport_grid._weights`` ("normalized") in
+  float64 where NumPy uses float32 (weights need no more), so its sums differ from the
+  NumPy path's in the 7th digit. The solve does not amplify that beyond its own noise:
+  on the benchmark pair the two grids differ by 1.2e-3 UV on average (max 1.4e-2), the
+  same as the NumPy path's own grid moves when its weights are scaled by 1 + 1e-7 (mean
+  1.1e-3, max 1.5e-2), with the same registration (0.00245 vs 0.00247) and no folds.
+
+Without Numba (or with ``MATMORPHER_NO_JIT=1``) the NumPy code runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .smooth_contours_jit import _jit, available
+
+__all__ = ["available", "refresh_candidates", "data_term"]
+
+
+@_jit
+def refresh_candidates(tx, ty, cand, X32, x0, radius, k, n_targets, d2_out, bad_out):
+    """For each row i: distances (float32) from X32[i] to its candidates, the row sorted by
+    (distance², index), and whether the cached candidates may miss one of its k nearest
+    (``_NeighbourCache.forward``: never queried, or the k-th distance plus the shift from the
+    query centre reaches the query radius). Sorts ``cand`` in place; returns the count of bad rows."""
+    m, kc = cand.shape
+    nbad = 0
+    lim = np.float32(1.0 - 1e-5)
+    for i in range(m):
+        px = X32[i, 0]
+        py = X32[i, 1]
+        for c in range(kc):
+            j = cand[i, c]
+            dx = tx[j] - px
+            dy = ty[j] - py
+            d2_out[i, c] = dx * dx + dy * dy
+        # insertion sort of (d², index): kc is ~16
+        for c in range(1, kc):
+            dv = d2_out[i, c]
+            jv = cand[i, c]
+            p = c - 1
+            while p >= 0 and (d2_out[i, p] > dv or (d2_out[i, p] == dv and cand[i, p] > jv)):
+                d2_out[i, p + 1] = d2_out[i, p]
+                cand[i, p + 1] = cand[i, p]
+                p -= 1
+            d2_out[i, p + 1] = dv
+            cand[i, p + 1] = jv
+        sx = px - x0[i, 0]
+        sy = py - x0[i, 1]
+        shift = np.sqrt(sx * sx + sy * sy)
+        r = radius[i]
+        b = r < 0
+        if not b and kc < n_targets:
+            b = np.sqrt(d2_out[i, k - 1]) + shift > r * lim
+        bad_out[i] = b
+        nbad += b
+    return nbad
+
+
+@_jit
+def data_term(d, j, Qx, Qy, Q2, kernel, s_exp, eps, confidence_scale, weight):
+    """Normalised data term of the rows of neighbour distances ``d`` (n, k) and indices ``j``:
+    per point the weight sum W, the weighted mean target (Cx, Cy), and Σ w·|q|² (the constant).
+
+    w_ij = weight · conf_i · g_ij / Σ_j g_ij with g = exp(−d²/κ)·max(ε, d)^(s−2) and
+    conf_i = min(1, (max(ε, d_i1)/σ)^(s−2))·exp(−d_i1²/κ) (``transport_grid._weights``)."""
+    n, k = d.shape
+    W = np.empty(n)
+    Cx = np.empty(n)
+    Cy = np.empty(n)
+    const = 0.0
+    half = 0.5 * (s_exp - 2.0)
+    eps2 = eps * eps
+    g = np.empty(k)
+    for i in range(n):
+        tot = 0.0
+        d1 = d[i, 0]
+        for c in range(k):
+            dc = d[i, c]
+            d2 = dc * dc
+            gc = math.exp(-d2 / kernel + half * math.log(max(eps2, d2)))
+            g[c] = gc
+            tot += gc
+            if dc < d1:
+                d1 = dc
+        if tot == 0.0:
+            tot = 1.0
+        conf = min(1.0, (max(eps, d1) / confidence_scale) ** (s_exp - 2.0)) * math.exp(-(d1 * d1) / kernel)
+        f = weight * conf / tot
+        ws = 0.0
+        sx = 0.0
+        sy = 0.0
+        for c in range(k):
+            w = g[c] * f
+            q = j[i, c]
+            ws += w
+            sx += w * Qx[q]
+            sy += w * Qy[q]
+            const += w * Q2[q]
+        W[i] = ws
+        wsafe = ws if ws > 0 else 1.0
+        Cx[i] = sx / wsafe
+        Cy[i] = sy / wsafe
+    return W, Cx, Cy, const
