@@ -176,6 +176,16 @@ def _rint(x):
     return r
 
 
+@_jit_inline
+def _deviation(X, Y, p, line, md):
+    """Distance of point p to the piece's model: |ν·(p − p_i)| for a line, ||p − c| − R| for an arc."""
+    if line:
+        return abs(md[5] * (X[p] - md[1]) + md[6] * (Y[p] - md[2]))
+    ex = X[p] - md[8]
+    ey = Y[p] - md[9]
+    return abs(math.sqrt(ex * ex + ey * ey) - md[10])
+
+
 @_jit
 def _fits(X, Y, a, k, samples, md):
     """Whether every point of piece (a, k) lies within σ of its model; ``samples`` > 0 checks
@@ -188,24 +198,11 @@ def _fits(X, Y, a, k, samples, md):
     if samples > 0 and span >= samples:
         for s in range(samples):
             t = s / (samples - 1.0) if s < samples - 1 else 1.0
-            p = a + int(_rint(t * span))
-            if line:
-                dev = abs(md[5] * (X[p] - md[1]) + md[6] * (Y[p] - md[2]))
-            else:
-                ex = X[p] - md[8]
-                ey = Y[p] - md[9]
-                dev = abs(math.sqrt(ex * ex + ey * ey) - md[10])
-            if not dev <= SIGMA:
+            if not _deviation(X, Y, a + int(_rint(t * span)), line, md) <= SIGMA:
                 return False
         return True
     for p in range(a, k + 1):
-        if line:
-            dev = abs(md[5] * (X[p] - md[1]) + md[6] * (Y[p] - md[2]))
-        else:
-            ex = X[p] - md[8]
-            ey = Y[p] - md[9]
-            dev = abs(math.sqrt(ex * ex + ey * ey) - md[10])
-        if not dev <= SIGMA:
+        if not _deviation(X, Y, p, line, md) <= SIGMA:
             return False
     return True
 
