@@ -59,6 +59,13 @@ Implementation notes (pure NumPy/SciPy; see ``SmoothContourStats`` for diagnosti
   of U (16 global value bins, same-bin pairs counted as wins) rejects most pieces
   without sorting; the rest get the exact U from one sort of packed integer keys
   (piece, value at 2⁻²⁰ resolution, region, lateral class), ties counted ½.
+- Compiled path (the default where Numba is installed, see ``jit``): edge selection,
+  chaining, the piece search and the walk with its tests run as the kernels of
+  ``smooth_contours_jit``, which follow this module's code operation for operation
+  (region membership decided per pixel with the same expressions the interval
+  rasterisation reproduces): the same curves, 4–5× faster on 1K maps (median 0.33 s
+  over the 10 benchmark maps against 1.3 s). Chains are independent, so the walks are
+  shared out among the threads. ``compiled=False`` runs this module's NumPy code.
 
 References
 ----------
@@ -76,6 +83,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from . import jit as _jit
 from . import smooth_contours_jit as _kernels
 from .parallel import default_threads, map_bands
 from .errors import Cancelled
@@ -216,7 +224,7 @@ def _edge_points(image: np.ndarray, compiled: bool = False):
     G = ndimage.correlate1d(G, k, axis=0, mode="reflect")
     D = image - G
     if compiled and X >= 5 and Y >= 5:
-        return (D,) + tuple(_kernels.call(_kernels.edge_points, G))
+        return (D,) + tuple(_jit.call(_kernels.edge_points, G))
     gx = np.zeros_like(G)
     gy = np.zeros_like(G)
     gx[:, 1:-1] = G[:, 2:] - G[:, :-2]
@@ -1366,7 +1374,7 @@ def _compiled_fits(X, Y, starts, sizes, ends, l_min: int) -> np.ndarray:
     cuts = np.searchsorted(np.cumsum(sizes), np.linspace(0, X.size, parts + 1)[1:-1])
     bounds = [0] + [int(starts[c]) for c in cuts if 0 < c < sizes.size] + [X.size]
     bounds = sorted(set(bounds))
-    map_bands(lambda i: _kernels.call(_kernels.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1],
+    map_bands(lambda i: _jit.call(_kernels.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1],
                                       best), range(len(bounds) - 1))
     return best
 
@@ -1381,7 +1389,7 @@ def _compiled_validation(tester, X, Y, K, starts, sizes, l_min: int, shape, xy_s
     def run(i):
         counters = np.zeros(4, np.int64)
         sel = groups[i]
-        val = _kernels.call(_kernels.validate, X, Y, starts[sel], sizes[sel], K, tester.Dext, tester.bins,
+        val = _jit.call(_kernels.validate, X, Y, starts[sel], sizes[sel], K, tester.Dext, tester.bins,
                             tester.vmin, tester.scale, shape[0], shape[1], xy_size, l_min, counters)
         return val, counters
 
@@ -1399,7 +1407,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     t0 = _clock()
     Yn, Xn = image.shape
     stats.image_size = (Xn, Yn)
-    jit = use_jit and _kernels.available()
+    jit = use_jit and _jit.available()
     stats.compiled = jit
     if jit and not _kernels.loaded():
         _report(progress, 0.02, "contours: loading the compiled kernels (the first run compiles them, ~20 s)")
@@ -1409,7 +1417,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     _report(progress, 0.1, "contours: chaining edge points")
     raster = iy * Xn + ix
     if jit:
-        call = _kernels.call
+        call = _jit.call
         nxt, prv = call(_kernels.chain_links, px, py, ix, iy, gx, gy, Xn, Yn)
         stats.links = int((nxt >= 0).sum())
         order = np.argsort(raster, kind="stable")
@@ -1490,10 +1498,10 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
     def run(source):
         try:
             return _detect(source, Q, xy_size, l_min, stats, progress, compiled)
-        except _kernels.KernelFailure as exc:
+        except _jit.KernelFailure as exc:
             # a broken Numba install (or a compiler bug) must not stop the detection: same curves, slower
             log.warning("smooth contours: compiled kernels failed (%s); using the NumPy path from now on", exc)
-            _kernels.disable(str(exc))
+            _jit.disable(str(exc))
             fresh = SmoothContourStats(l_min=stats.l_min)
             stats.__dict__.update(fresh.__dict__)
             return _detect(source, Q, xy_size, l_min, stats, progress, False)

@@ -25,75 +25,25 @@ synthetic images and on real maps):
   scan line for line pieces, ρ and the angle about the centre for arcs); the NumPy
   code's interval rasterisation gives exactly these per-pixel decisions.
 
-Numba is optional: without it (or with ``MATMORPHER_NO_JIT=1``) the detector uses
-the NumPy path. Compiled code is cached on disk next to this module when that is
-writable (``cache=True``), so the one-time compilation (a few seconds) is paid once.
+Numba is optional (see ``jit``): without it the detector uses the NumPy path.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-__all__ = ["available", "call", "disable", "loaded", "KernelFailure", "longest_fits", "validate",
-           "chain_links", "simplify_corners", "ordered_chains", "test_pieces", "edge_points",
-           "longest_fits_range"]
+from .jit import available, kernel as _jit
 
-try:  # pragma: no cover - exercised by whichever environment runs the tests
-    if os.environ.get("MATMORPHER_NO_JIT", "").strip() not in ("", "0"):
-        raise ImportError("disabled by MATMORPHER_NO_JIT")
-    import numba as _nb
-    _IMPORT_ERROR = None
-except Exception as exc:  # ImportError, or a broken install
-    _nb = None
-    _IMPORT_ERROR = exc
-
-
-def available() -> bool:
-    """Whether the compiled kernels can be used."""
-    return _nb is not None and _DISABLED is None
-
-
-_DISABLED: str | None = None
-
-
-def disable(reason: str) -> None:
-    """Stop using the kernels in this process (after a compilation or runtime failure)."""
-    global _DISABLED
-    _DISABLED = reason
+__all__ = ["loaded", "longest_fits", "longest_fits_range", "validate", "test_pieces", "edge_points",
+           "chain_links", "simplify_corners", "ordered_chains"]
 
 
 def loaded() -> bool:
     """Whether the kernels are already compiled or loaded in this process (the first call of a
     process loads them from the on-disk cache, or compiles them: ~20 s once per installation)."""
-    return _nb is not None and bool(getattr(edge_points, "signatures", ()))
-
-
-class KernelFailure(RuntimeError):
-    """A compiled kernel failed to compile or run; the caller falls back to the NumPy path."""
-
-
-def call(fn, *args):
-    """``fn(*args)``, any failure of the compiler or the kernel raised as :class:`KernelFailure`."""
-    try:
-        return fn(*args)
-    except Exception as exc:  # numba's typing/lowering errors, LLVM failures, …
-        raise KernelFailure(f"{type(exc).__name__}: {exc}") from exc
-
-
-def _jit(fn):
-    if _nb is None:
-        return fn
-    return _nb.njit(cache=True, nogil=True)(fn)
-
-
-def _jit_inline(fn):
-    """For the small per-sample helpers: inlined into their callers by Numba itself."""
-    if _nb is None:
-        return fn
-    return _nb.njit(cache=True, nogil=True)(fn)
+    return available() and bool(getattr(edge_points, "signatures", ()))
 
 
 # constants duplicated from smooth_contours (import cycle otherwise); checked equal by the tests
@@ -166,7 +116,7 @@ def _model(X, Y, gi, gk, out):
     out[14] = yk
 
 
-@_jit_inline
+@_jit
 def _rint(x):
     """Round half to even (np.rint)."""
     r = math.floor(x)
@@ -176,7 +126,7 @@ def _rint(x):
     return r
 
 
-@_jit_inline
+@_jit
 def _deviation(X, Y, p, line, md):
     """Distance of point p to the piece's model: |ν·(p − p_i)| for a line, ||p − c| − R| for an arc."""
     if line:
@@ -313,7 +263,7 @@ def longest_fits(X, Y, ends, l_min):
 # lateral regions, pre-test and Mann–Whitney test (§2.9–2.11)
 
 
-@_jit_inline
+@_jit
 def _npmod(a, b):
     """np.mod for floats (numpy's divmod remainder)."""
     m = np.fmod(a, b)
@@ -325,7 +275,7 @@ def _npmod(a, b):
     return m
 
 
-@_jit_inline
+@_jit
 def _mod2pi(x):
     if x < 0.0:
         return x + TWO_PI
@@ -334,7 +284,7 @@ def _mod2pi(x):
     return x
 
 
-@_jit_inline
+@_jit
 def _log10_p_upper(z):
     x = z / SQRT2
     x2 = x * x
@@ -378,7 +328,7 @@ def _decide(U, n1, n2, log_nt, opc):
     return False
 
 
-@_jit_inline
+@_jit
 def _add_sample(q, reg1, cls, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
     """Record one region sample: with ``collect``, into the sample buffers of the exact test, else into
     the pre-test histogram hist[(region-2 flag · 4 + class) · BINS + bin] (branch-free on the side)."""
@@ -393,13 +343,13 @@ def _add_sample(q, reg1, cls, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
     return nbuf + 1
 
 
-@_jit_inline
+@_jit
 def _classify(d):
     return int(d > CLASS_E0) + int(d > CLASS_E1) + int(d > CLASS_E2)
 
 
 
-@_jit_inline
+@_jit
 def _candidates(a, inv_a, c, bound, lo, hi):
     """Narrow the scan range [lo, hi] to where |a·t + c| ≤ bound may hold (``inv_a`` = 1/a), with a
     pixel of slack on each side: the exact per-pixel tests decide, this only skips pixels that cannot pass."""
@@ -838,7 +788,7 @@ def chain_links(px, py, ix, iy, gx, gy, X, Y):
     return nxt, prv
 
 
-@_jit_inline
+@_jit
 def _ang(ax, ay, bx, by):
     return math.atan2(abs(ax * by - ay * bx), ax * bx + ay * by)
 

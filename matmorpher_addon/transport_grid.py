@@ -145,7 +145,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
-from . import smooth_contours_jit as _kernels
+from . import jit as _jit
 from . import transport_jit as _tkernels
 from .errors import Cancelled, MatMorpherError
 from .inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
@@ -835,26 +835,8 @@ class _NeighbourCache:
             bad = np.arange(len(rows))
             d2 = np.empty((len(rows), kc), dtype=np.float32)
             cand = np.empty((len(rows), kc), dtype=np.int32)
-        elif _use_kernels():
-            # the same arithmetic and order as below, in one compiled loop per point
-            cand = self.cand[rows]
-            d2 = np.empty(cand.shape, np.float32)
-            badm = np.empty(len(rows), np.bool_)
-            _kernels.call(_tkernels.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows], radius, k,
-                          tree.n, d2, badm)
-            bad = np.nonzero(badm)[0]
         else:
-            cand = self.cand[rows]
-            shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
-            d2 = (self.tx[cand] - X32[:, :1]) ** 2 + (self.ty[cand] - X32[:, 1:]) ** 2
-            # sort each row by distance, carrying the candidate along: non-negative float32 bits
-            # order like the floats, so one sort of (d² bits << 32 | index) sorts both
-            key = (d2.view(np.uint32).astype(np.uint64) << np.uint64(32)) | cand.view(np.uint32)
-            key.sort(axis=1)
-            d2 = (key >> np.uint64(32)).astype(np.uint32).view(np.float32)
-            cand = (key & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.int32)
-            bad = np.nonzero(fresh | ((np.sqrt(d2[:, k - 1]) + shift > radius * (1 - 1e-5))
-                                      & (kc < tree.n)))[0]
+            cand, d2, bad = self._refresh(X32, rows, radius, fresh, k, tree.n)
         if len(bad):
             d, j = tree.query(X[bad], k=kc, workers=-1 if len(bad) >= _THREADED_QUERY else 1)
             if kc == 1:
@@ -871,6 +853,31 @@ class _NeighbourCache:
         # no second gather of the targets
         d = np.sqrt(d2[:, :k], dtype=np.float64)
         return d, j
+
+    def _refresh(self, X32, rows, radius, fresh, k, n_targets):
+        """The cached candidates of ``rows`` at the points X32, sorted by (distance², index), their
+        float32 distances², and the rows whose k nearest may lie outside the candidates."""
+        cand = self.cand[rows]
+        if _use_kernels():
+            # the same arithmetic and order as the NumPy code below, in one compiled loop per point
+            d2 = np.empty(cand.shape, np.float32)
+            badm = np.empty(len(rows), np.bool_)
+            if _try_kernel(_tkernels.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows], radius, k,
+                           n_targets, d2, badm):
+                return cand, d2, np.nonzero(badm)[0]
+            cand = self.cand[rows]
+        kc = cand.shape[1]
+        shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
+        d2 = (self.tx[cand] - X32[:, :1]) ** 2 + (self.ty[cand] - X32[:, 1:]) ** 2
+        # sort each row by distance, carrying the candidate along: non-negative float32 bits
+        # order like the floats, so one sort of (d² bits << 32 | index) sorts both
+        key = (d2.view(np.uint32).astype(np.uint64) << np.uint64(32)) | cand.view(np.uint32)
+        key.sort(axis=1)
+        d2 = (key >> np.uint64(32)).astype(np.uint32).view(np.float32)
+        cand = (key & np.uint64(0xFFFFFFFF)).astype(np.uint32).view(np.int32)
+        bad = np.nonzero(fresh | ((np.sqrt(d2[:, k - 1]) + shift > radius * (1 - 1e-5))
+                                  & (kc < n_targets)))[0]
+        return cand, d2, bad
 
     def seed(self, donor: np.ndarray) -> None:
         """Points never queried borrow the candidates, centre and radius of ``donor[i]`` (a
@@ -904,7 +911,19 @@ USE_KERNELS = True
 
 
 def _use_kernels() -> bool:
-    return USE_KERNELS and _kernels.available()
+    return USE_KERNELS and _jit.available()
+
+
+def _try_kernel(fn, *args):
+    """``fn(*args)`` (True where it returns nothing), or False after a kernel failure, which is
+    logged and switches the kernels off for this process: the caller then runs its NumPy code."""
+    try:
+        out = _jit.call(fn, *args)
+    except _jit.KernelFailure as exc:
+        log.warning("transport: compiled kernel failed (%s); using the NumPy code from now on", exc)
+        _jit.disable(str(exc))
+        return False
+    return True if out is None else out
 
 _THREADED_QUERY = 4000
 """kd-tree queries of fewer points run on one thread (starting the worker threads costs more)."""
@@ -1281,10 +1300,12 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         clock = time.perf_counter()
         d, j = cache.forward(tree, fp, Q, rows)
         clock = _tick(timings, "knn", clock)
+        term = None
         if not authors and _use_kernels():
-            W, Cx_, Cy_, const_raw = _kernels.call(_tkernels.data_term, d, j, Qx, Qy, Q2, float(s.kernel),
-                                                   float(s.s), float(s.eps), float(s.confidence_scale),
-                                                   float(s.data_weight * scale_p))
+            term = _try_kernel(_tkernels.data_term, d, j, Qx, Qy, Q2, float(s.kernel), float(s.s), float(s.eps),
+                               float(s.confidence_scale), float(s.data_weight * scale_p))
+        if term:
+            W, Cx_, Cy_, const_raw = term
             C = np.stack([Cx_, Cy_], axis=1)
         else:
             wij = _weights(d, s, scale_p)

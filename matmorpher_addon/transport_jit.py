@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .smooth_contours_jit import _jit, available
+from .jit import available, kernel as _jit
 
 __all__ = ["available", "refresh_candidates", "data_term"]
 

@@ -347,6 +347,7 @@ def test_greedy_pass_matches_scalar_simulation():
 
 # ------------------------------------------------------------------ compiled kernels vs the NumPy path
 
+from matmorpher.matmorpher_addon import jit as mjit  # noqa: E402
 from matmorpher.matmorpher_addon import smooth_contours_jit as sj  # noqa: E402
 
 needs_jit = pytest.mark.skipif(not sj.available(), reason="numba not installed: only the NumPy path exists")
@@ -459,13 +460,13 @@ def test_a_failing_kernel_falls_back_to_numpy(monkeypatch, caplog):
         raise RuntimeError("simulated LLVM failure")
 
     monkeypatch.setattr(sj, "validate", broken)
-    monkeypatch.setattr(sj, "_DISABLED", None)
+    monkeypatch.setattr(mjit, "_DISABLED", None)
     with caplog.at_level("WARNING"):
         res = detect_smooth_contours_ex(img, Q=1.0)
     assert not res.stats.compiled and not sj.available()
     assert "simulated LLVM failure" in caplog.text
     assert _same_curves(res.curves, want)
-    monkeypatch.setattr(sj, "_DISABLED", None)
+    monkeypatch.setattr(mjit, "_DISABLED", None)
     assert sj.available()
 
 
@@ -473,7 +474,7 @@ def test_kernels_can_be_switched_off_by_environment():
     import subprocess
     import sys
 
-    code = ("from matmorpher.matmorpher_addon import smooth_contours_jit as k; "
+    code = ("from matmorpher.matmorpher_addon import jit as k; "
             "from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex as d; "
             "import numpy as np; r = d(np.zeros((32, 32))); print(k.available(), r.stats.compiled)")
     env = dict(__import__("os").environ, MATMORPHER_NO_JIT="1")

@@ -581,3 +581,26 @@ def test_compiled_and_numpy_solves_agree(monkeypatch, warped):
     assert a.folds == 0 and b.folds == 0
     assert a.registration == pytest.approx(b.registration, rel=0.05)
     assert np.abs(a.target - b.target).max() < 0.01
+
+
+@needs_jit
+def test_a_failing_transport_kernel_falls_back_to_numpy(monkeypatch, caplog, warped):
+    from matmorpher.matmorpher_addon import jit as mjit
+
+    P, Q = warped[:2]
+    s = tg.TransportSettings(grid_size=32, coarse_min_points=0)
+    monkeypatch.setattr(tg, "USE_KERNELS", False)
+    want = tg.solve_transport(P, Q, s)
+    monkeypatch.setattr(tg, "USE_KERNELS", True)
+
+    def broken(*args):
+        raise RuntimeError("simulated LLVM failure")
+
+    monkeypatch.setattr(tj, "data_term", broken)
+    monkeypatch.setattr(tj, "refresh_candidates", broken)
+    monkeypatch.setattr(mjit, "_DISABLED", None)
+    with caplog.at_level("WARNING"):
+        got = tg.solve_transport(P, Q, s)
+    assert "simulated LLVM failure" in caplog.text and not mjit.available()
+    np.testing.assert_array_equal(got.target, want.target)
+    monkeypatch.setattr(mjit, "_DISABLED", None)

@@ -1,0 +1,56 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Optional Numba compilation for the engine's few sequential hot loops. Uses no bpy.
+
+Kernel modules (``smooth_contours_jit``, ``transport_jit``) decorate their functions
+with :func:`kernel`; without Numba (not installed, ``MATMORPHER_NO_JIT=1``, or a
+kernel that failed once in this process) :func:`available` is False and the callers
+run their NumPy code instead. Compiled code is cached on disk beside the modules
+(or in Numba's user cache when that is not writable), so the compilation (~20 s for
+all kernels) is paid once per installation; later processes load it in ~0.3 s.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["available", "call", "disable", "kernel", "KernelFailure"]
+
+try:  # pragma: no cover - exercised by whichever environment runs the tests
+    if os.environ.get("MATMORPHER_NO_JIT", "").strip() not in ("", "0"):
+        raise ImportError("disabled by MATMORPHER_NO_JIT")
+    import numba as _nb
+except Exception:  # ImportError, or a broken install
+    _nb = None
+
+_DISABLED: str | None = None
+
+
+def available() -> bool:
+    """Whether compiled kernels can be used in this process."""
+    return _nb is not None and _DISABLED is None
+
+
+def disable(reason: str) -> None:
+    """Stop using the kernels in this process (after a compilation or runtime failure)."""
+    global _DISABLED
+    _DISABLED = reason
+
+
+class KernelFailure(RuntimeError):
+    """A compiled kernel failed to compile or run; the caller falls back to the NumPy path."""
+
+
+def call(fn, *args):
+    """``fn(*args)``, any failure of the compiler or the kernel raised as :class:`KernelFailure`."""
+    try:
+        return fn(*args)
+    except Exception as exc:  # numba's typing/lowering errors, LLVM failures, …
+        raise KernelFailure(f"{type(exc).__name__}: {exc}") from exc
+
+
+def kernel(fn):
+    """``numba.njit(cache=True, nogil=True)`` (nogil: kernels run on the engine's threads), or ``fn``
+    itself without Numba."""
+    if _nb is None:
+        return fn
+    return _nb.njit(cache=True, nogil=True)(fn)
