@@ -109,7 +109,10 @@ to ``tol``. The Laplacian/boundary part is assembled once; each iteration only
 scatters the new data weights into the fixed sparsity pattern. ``solver="direct"``
 uses SciPy's SuperLU instead (slow; for tests and comparisons). The k nearest
 neighbours come from one ``cKDTree`` of Q (built once) with a cache that reuses each
-point's k+6 candidates while an exact test proves them sufficient.
+point's k+6 candidates while an exact test proves them sufficient. Where Numba is
+installed, refreshing those candidates and the normalised data term run as compiled
+kernels (``transport_jit``: the same neighbours, float64 weights): 0.84 s instead of
+~1.04 s on the 46k + 49k benchmark (same registration, 0 folds).
 
 Coarse-to-fine in points (normalised weighting): only the last solve (δ = 1) sets
 the result, the earlier ones only bring f(P) near its targets. The first
