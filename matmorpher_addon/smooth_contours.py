@@ -21,7 +21,8 @@ numbers below refer to it):
 
 The only parameter is ``Q``, the quantisation step of the pixel values.
 
-Implementation notes (pure NumPy/SciPy; see ``SmoothContourStats`` for diagnostics):
+Implementation notes (NumPy/SciPy, with compiled twins of the sequential parts; see
+``SmoothContourStats`` for diagnostics):
 
 - Greedy chaining: a link that shares neither its source nor its destination with
   another proposed link is final and set at once. The contested ones form small
@@ -85,8 +86,8 @@ from scipy import ndimage
 
 from . import jit as _jit
 from . import smooth_contours_jit as _kernels
-from .parallel import default_threads, map_bands
 from .errors import Cancelled
+from .parallel import default_threads, map_bands
 
 __all__ = [
     "SIGMA", "KAPPA", "detect_smooth_contours", "detect_smooth_contours_ex",
@@ -148,7 +149,7 @@ class SmoothContourStats:
     region_samples: int = 0
     batches: int = 0
     compiled: bool = False
-    """whether the piece search and validation ran in the compiled kernels (``smooth_contours_jit``)."""
+    """whether the detection ran in the compiled kernels (``smooth_contours_jit``) or in NumPy."""
     curves: int = 0
     points: int = 0
     time_s: float = 0.0
@@ -1374,8 +1375,8 @@ def _compiled_fits(X, Y, starts, sizes, ends, l_min: int) -> np.ndarray:
     cuts = np.searchsorted(np.cumsum(sizes), np.linspace(0, X.size, parts + 1)[1:-1])
     bounds = [0] + [int(starts[c]) for c in cuts if 0 < c < sizes.size] + [X.size]
     bounds = sorted(set(bounds))
-    map_bands(lambda i: _jit.call(_kernels.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1],
-                                      best), range(len(bounds) - 1))
+    map_bands(lambda i: _jit.call(_kernels.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1], best),
+              range(len(bounds) - 1))
     return best
 
 
@@ -1390,7 +1391,7 @@ def _compiled_validation(tester, X, Y, K, starts, sizes, l_min: int, shape, xy_s
         counters = np.zeros(4, np.int64)
         sel = groups[i]
         val = _jit.call(_kernels.validate, X, Y, starts[sel], sizes[sel], K, tester.Dext, tester.bins,
-                            tester.vmin, tester.scale, shape[0], shape[1], xy_size, l_min, counters)
+                        tester.vmin, tester.scale, shape[0], shape[1], xy_size, l_min, counters)
         return val, counters
 
     out = map_bands(run, range(len(groups)))
@@ -1495,6 +1496,7 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
     if Xn < 5 or Yn < 5:
         stats.time_s = time.perf_counter() - t0
         return SmoothContourResult([], stats)
+
     def run(source):
         try:
             return _detect(source, Q, xy_size, l_min, stats, progress, compiled)
