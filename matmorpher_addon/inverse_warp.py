@@ -68,6 +68,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import inverse_warp_jit as _kernels
+from . import jit as _jit
 from .errors import MatMorpherError
 
 log = logging.getLogger(__name__)
@@ -80,6 +82,13 @@ __all__ = [
 _WELD_TOL_PX = 0.01
 _CHUNK_TEXELS = 1 << 21
 _SUBPIXEL = float(1 << 16)
+USE_KERNELS = True
+"""Scan-convert with the compiled kernel of ``inverse_warp_jit`` where Numba is available (same
+output; False: the NumPy code)."""
+
+
+def _use_kernels() -> bool:
+    return USE_KERNELS and _jit.available()
 
 
 @dataclass
@@ -104,6 +113,8 @@ class InverseWarpResult:
     """opposite borders matched and were welded so the copies tile exactly."""
     min_area_px: float = 0.0
     """smallest signed triangle area of the displaced grid, in texels²."""
+    compiled: bool = False
+    """the scan conversion ran in the compiled kernel (``inverse_warp_jit``)."""
     time_s: float = 0.0
     warnings: list[str] = field(default_factory=list)
 
@@ -251,9 +262,11 @@ def _signed_area_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 class _Raster:
     """Scan converter writing affine attributes (D components) per triangle into (H*W, D)."""
 
-    def __init__(self, h: int, w: int, components: int = 2):
+    def __init__(self, h: int, w: int, components: int = 2, compiled: bool = False):
         self.h, self.w = h, w
         self.d = int(components)
+        self.compiled = bool(compiled)
+        """draw with ``inverse_warp_jit.draw`` (raises :class:`~.jit.KernelFailure` if it fails)."""
         # One (H*W, 2) array per UV pair of attributes (p1, then p2 with ``forward``).
         self.outs = [np.zeros((h * w, 2), np.float32) for _ in range(self.d // 2)]
         self.covered = np.zeros(h * w, bool)
@@ -263,6 +276,8 @@ class _Raster:
         """xs, ys: (T, 3) pixel coordinates (x = col, y = row, centres at integers);
         attr: (T, 3, D). Returns the number of texels written (per ``group`` label
         (T,) ints when given: an array of counts)."""
+        if self.compiled:
+            return self._draw_compiled(xs, ys, attr, only_uncovered, group)
         h, w = self.h, self.w
         ngroups = 0 if group is None else int(group.max()) + 1
         if len(xs) == 0:
@@ -373,6 +388,23 @@ class _Raster:
             return written
         return counts
 
+    def _draw_compiled(self, xs, ys, attr, only_uncovered: bool, group):
+        """:meth:`draw` by the compiled kernel: the same texels, values and counts, no per-span arrays."""
+        ngroups = 0 if group is None else int(group.max()) + 1
+        xs = np.ascontiguousarray(xs, np.float64)
+        ys = np.ascontiguousarray(ys, np.float64)
+        attr = np.ascontiguousarray(attr, np.float64)
+        g = np.zeros(len(xs), np.int64) if group is None else np.ascontiguousarray(group, np.int64)
+        counts = np.zeros(max(ngroups, 1), np.int64)
+        out2 = self.outs[1] if self.d == 4 else np.empty((0, 2), np.float32)
+        args = (xs, ys, attr, self.h, self.w, self.outs[0], out2, self.covered.view(np.uint8), g, counts)
+        if only_uncovered:
+            total = _jit.call(_kernels.draw, *args, _kernels.COUNT, _CHUNK_TEXELS, 0)
+            counts[:] = 0
+            return int(_jit.call(_kernels.draw, *args, _kernels.WRITE_UNCOVERED, _CHUNK_TEXELS, total))
+        written = int(_jit.call(_kernels.draw, *args, _kernels.WRITE, _CHUNK_TEXELS, 0))
+        return written if group is None else counts[:ngroups]
+
 
 def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool = False,
                       progress=None) -> InverseWarpResult:
@@ -449,7 +481,6 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     attr = rest.reshape(-1, 2)[tris]
     if forward:
         attr = np.concatenate([attr, t.reshape(-1, 2)[tris]], axis=2)
-    raster = _Raster(h, w, attr.shape[2])
     shifts = [(dx, dy) for dx in (-w, 0, w) for dy in (-h, 0, h) if (dx, dy) != (0, 0)] if wrap else []
     xmin, xmax, ymin, ymax = xs.min(1), xs.max(1), ys.min(1), ys.max(1)
     copy_sets = []
@@ -458,26 +489,19 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
         near = np.nonzero((xmax + dx > -1) & (xmin + dx < w) & (ymax + dy > -1) & (ymin + dy < h))[0]
         if len(near):
             copy_sets.append((near, dx, dy))
-    if welded:
-        # The copies tile exactly with the grid: one pass, every texel once.
-        allx = np.concatenate([xs] + [xs[i] + dx for i, dx, _ in copy_sets])
-        ally = np.concatenate([ys] + [ys[i] + dy for i, _, dy in copy_sets])
-        alla = np.concatenate([attr] + [attr[i] for i, _, _ in copy_sets])
-        group = np.concatenate([np.zeros(len(xs), np.int64)] + [np.ones(len(i), np.int64) for i, _, _ in copy_sets])
-        counts = raster.draw(allx, ally, alla, group=group)
-        result.emitted, result.from_copies = int(counts[0]), int(counts[1]) if len(counts) > 1 else 0
-        ncov = int(np.count_nonzero(raster.covered))
-        result.overlaps = result.emitted + result.from_copies - ncov
-    else:
-        result.emitted = raster.draw(xs, ys, attr)
-        ncov = int(np.count_nonzero(raster.covered))
-        result.overlaps = result.emitted - ncov
-        if ncov < h * w and copy_sets:
-            copies = 0
-            for near, dx, dy in copy_sets:
-                copies += raster.draw(xs[near] + dx, ys[near] + dy, attr[near], only_uncovered=True)
-            result.from_copies = copies
-            ncov = int(np.count_nonzero(raster.covered))
+    compiled = _use_kernels()
+    while True:
+        raster = _Raster(h, w, attr.shape[2], compiled=compiled)
+        try:
+            ncov = _draw_grid(raster, result, xs, ys, attr, copy_sets, welded)
+            break
+        except _jit.KernelFailure as exc:
+            if not compiled:  # pragma: no cover - the NumPy path raises no KernelFailure
+                raise
+            log.warning("inverse warp: compiled kernel failed (%s); using the NumPy code from now on", exc)
+            _jit.disable(str(exc))
+            compiled = False
+    result.compiled = compiled
     if progress is not None and progress(0.9, "inverse warp: grid rasterised") is False:
         from .errors import Cancelled
         raise Cancelled("inverse warp cancelled")
@@ -507,6 +531,33 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
         result.p2 = p2.reshape(h, w, 2)
     result.time_s = time.perf_counter() - t0
     return result
+
+
+def _draw_grid(raster: _Raster, result: InverseWarpResult, xs, ys, attr, copy_sets, welded: bool) -> int:
+    """Draw the displaced grid and its tiled copies into ``raster``, filling ``result``'s counts;
+    returns the number of covered texels."""
+    h, w = raster.h, raster.w
+    if welded:
+        # The copies tile exactly with the grid: one pass, every texel once.
+        allx = np.concatenate([xs] + [xs[i] + dx for i, dx, _ in copy_sets])
+        ally = np.concatenate([ys] + [ys[i] + dy for i, _, dy in copy_sets])
+        alla = np.concatenate([attr] + [attr[i] for i, _, _ in copy_sets])
+        group = np.concatenate([np.zeros(len(xs), np.int64)] + [np.ones(len(i), np.int64) for i, _, _ in copy_sets])
+        counts = raster.draw(allx, ally, alla, group=group)
+        result.emitted, result.from_copies = int(counts[0]), int(counts[1]) if len(counts) > 1 else 0
+        ncov = int(np.count_nonzero(raster.covered))
+        result.overlaps = result.emitted + result.from_copies - ncov
+    else:
+        result.emitted = raster.draw(xs, ys, attr)
+        ncov = int(np.count_nonzero(raster.covered))
+        result.overlaps = result.emitted - ncov
+        if ncov < h * w and copy_sets:
+            copies = 0
+            for near, dx, dy in copy_sets:
+                copies += raster.draw(xs[near] + dx, ys[near] + dy, attr[near], only_uncovered=True)
+            result.from_copies = copies
+            ncov = int(np.count_nonzero(raster.covered))
+    return ncov
 
 
 def _fill_nearest(outs, covered, h: int, w: int, wrap: bool, max_steps: int = 256) -> np.ndarray:
