@@ -82,6 +82,15 @@ __all__ = [
 _WELD_TOL_PX = 0.01
 _CHUNK_TEXELS = 1 << 21
 _SUBPIXEL = float(1 << 16)
+_BAND_TEXELS = 1 << 19
+"""the compiled scan conversion splits images of at least twice this many texels into bands of rows."""
+
+
+def _band_count(h: int, w: int) -> int:
+    """Bands of rows (one per thread) for the compiled scan conversion of an (h, w) image."""
+    from .parallel import default_threads
+
+    return max(1, min(default_threads(), h * w // _BAND_TEXELS, h))
 USE_KERNELS = True
 """Scan-convert with the compiled kernel of ``inverse_warp_jit`` where Numba is available (same
 output; False: the NumPy code)."""
@@ -389,21 +398,34 @@ class _Raster:
         return counts
 
     def _draw_compiled(self, xs, ys, attr, only_uncovered: bool, group):
-        """:meth:`draw` by the compiled kernel: the same texels, values and counts, no per-span arrays."""
+        """:meth:`draw` by the compiled kernel: the same texels, values and counts, no per-span arrays.
+        Plain draws of large images run as bands of rows on the shared threads."""
+        h, w = self.h, self.w
         ngroups = 0 if group is None else int(group.max()) + 1
         xs = np.ascontiguousarray(xs, np.float64)
         ys = np.ascontiguousarray(ys, np.float64)
         attr = np.ascontiguousarray(attr, np.float64)
         g = np.zeros(len(xs), np.int64) if group is None else np.ascontiguousarray(group, np.int64)
-        counts = np.zeros(max(ngroups, 1), np.int64)
-        out2 = self.outs[1] if self.d == 4 else np.empty((0, 2), np.float32)
-        args = (xs, ys, attr, self.h, self.w, self.outs[0], out2, self.covered.view(np.uint8), g, counts)
+        out1 = self.outs[0].reshape(-1)
+        out2 = self.outs[1].reshape(-1) if self.d == 4 else np.empty(0, np.float32)
+        cov = self.covered.view(np.uint8)
+
+        def run(mode, total, lo, hi):
+            counts = np.zeros(max(ngroups, 1), np.int64)
+            n = _jit.call(_kernels.draw, xs, ys, attr, h, w, out1, out2, cov, g, counts, mode, _CHUNK_TEXELS,
+                          total, lo, hi)
+            return int(n), counts
+
         if only_uncovered:
-            total = _jit.call(_kernels.draw, *args, _kernels.COUNT, _CHUNK_TEXELS, 0)
-            counts[:] = 0
-            return int(_jit.call(_kernels.draw, *args, _kernels.WRITE_UNCOVERED, _CHUNK_TEXELS, total))
-        written = int(_jit.call(_kernels.draw, *args, _kernels.WRITE, _CHUNK_TEXELS, 0))
-        return written if group is None else counts[:ngroups]
+            total = run(_kernels.COUNT, 0, 0, h)[0]
+            return run(_kernels.WRITE_UNCOVERED, total, 0, h)[0]
+        from .parallel import map_bands
+
+        bands = _band_count(h, w)
+        edges = [h * i // bands for i in range(bands + 1)]
+        parts = map_bands(lambda i: run(_kernels.WRITE, 0, edges[i], edges[i + 1]), range(bands))
+        written = sum(p[0] for p in parts)
+        return written if group is None else sum(p[1] for p in parts)[:ngroups]
 
 
 def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool = False,

@@ -42,14 +42,17 @@ WRITE_UNCOVERED = 2
 
 
 @_jit
-def draw(xs, ys, attr, h, w, out1, out2, covered, group, counts, mode, chunk, total):
+def draw(xs, ys, attr, h, w, out1, out2, covered, group, counts, mode, chunk, total, row_lo, row_hi):
     """Scan-convert triangles ``xs``, ``ys`` (T, 3) pixel coordinates with attributes ``attr``
-    (T, 3, D), D = 2 (into ``out1``) or 4 (also ``out2``), both (h*w, 2) float32.
+    (T, 3, D), D = 2 (into ``out1``) or 4 (also ``out2``), both (h*w*2,) float32 (the (h*w, 2)
+    outputs flattened).
 
     ``covered`` (h*w,) uint8 (a bool array's bytes) is set to 1 where written; ``counts``
     (groups,) int64 receives the texel writes per ``group`` label (T,). ``mode``: COUNT,
     WRITE or WRITE_UNCOVERED; the last needs ``total``, the count a COUNT pass returned,
-    and ``chunk`` the NumPy code's chunk size. Returns the number of texel writes.
+    and ``chunk`` the NumPy code's chunk size. Only rows ``row_lo <= r < row_hi`` are drawn
+    (WRITE: bands of rows are independent, so they can run on several threads; the other
+    modes need the whole image). Returns the number of texel writes.
     """
     nt = xs.shape[0]
     d = attr.shape[2]
@@ -88,6 +91,13 @@ def draw(xs, ys, attr, h, w, out1, out2, covered, group, counts, mode, chunk, to
         r0 = int(r0f)
         r2 = int(r2f)
         if det == 0 or r2 <= r0:
+            continue
+        # the band (after the NumPy code's culling, which uses the whole image's rows)
+        if r0 < row_lo:
+            r0 = row_lo
+        if r2 > row_hi:
+            r2 = row_hi
+        if r2 <= r0:
             continue
         xmin = min(xs[t, 0], min(xs[t, 1], xs[t, 2]))
         xmax = max(xs[t, 0], max(xs[t, 1], xs[t, 2]))
@@ -141,8 +151,8 @@ def draw(xs, ys, attr, h, w, out1, out2, covered, group, counts, mode, chunk, to
     kc1 = np.empty(kept, np.int64)
     na = 0
     written = 0
-    st = np.empty(4, np.float32)
-    sp = np.empty(4, np.float32)
+    st = np.zeros(4, np.float32)
+    sp = np.zeros(4, np.float32)
     for r in range(rfirst, rlast):
         m = 0
         for i in range(na):
@@ -225,24 +235,40 @@ def draw(xs, ys, attr, h, w, out1, out2, covered, group, counts, mode, chunk, to
                         covered[buf[b]] = 1
                     nbuf = 0
                     cur_chunk = ch
+            s0, s1, s2, s3 = sp[0], sp[1], sp[2], sp[3]
+            t0, t1, t2, t3 = st[0], st[1], st[2], st[3]
+            if mode == 1:
+                # plain loops over the span (vectorised by the compiler)
+                for o in range(n):
+                    covered[base + o] = 1
+                for o in range(n):
+                    of = np.float32(o)
+                    f2 = 2 * (base + o)
+                    out1[f2] = s0 * of + t0
+                    out1[f2 + 1] = s1 * of + t1
+                if d == 4:
+                    for o in range(n):
+                        of = np.float32(o)
+                        f2 = 2 * (base + o)
+                        out2[f2] = s2 * of + t2
+                        out2[f2 + 1] = s3 * of + t3
+                written += n
+                continue
             for o in range(n):
                 f = base + o
-                if mode == 2:
-                    cv = covered[f]
-                    if cv == 1:
-                        continue
-                    if cv == 0:
-                        covered[f] = 2
-                        buf[nbuf] = f
-                        nbuf += 1
-                else:
-                    covered[f] = 1
+                cv = covered[f]
+                if cv == 1:
+                    continue
+                if cv == 0:
+                    covered[f] = 2
+                    buf[nbuf] = f
+                    nbuf += 1
                 of = np.float32(o)
-                out1[f, 0] = sp[0] * of + st[0]
-                out1[f, 1] = sp[1] * of + st[1]
+                out1[2 * f] = s0 * of + t0
+                out1[2 * f + 1] = s1 * of + t1
                 if d == 4:
-                    out2[f, 0] = sp[2] * of + st[2]
-                    out2[f, 1] = sp[3] * of + st[3]
+                    out2[2 * f] = s2 * of + t2
+                    out2[2 * f + 1] = s3 * of + t3
                 written += 1
     for b in range(nbuf):
         covered[buf[b]] = 1

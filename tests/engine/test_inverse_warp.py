@@ -252,11 +252,27 @@ def overlapping_grid(n=33, cu=0.5):
 
 
 def both_paths(monkeypatch, target, alpha, shape, **kw):
+    """(compiled, NumPy) results; the compiled one also drawn in 3 bands of rows on the threads
+    (large images are), which must give the same result."""
     out = {}
     for use in (False, True):
         monkeypatch.setattr(iw, "USE_KERNELS", use)
         out[use] = iw.rasterize_inverse(target, alpha, shape, **kw)
     assert out[True].compiled and not out[False].compiled
+    bands = []
+    kernel = ij.draw
+
+    def spy(*args):
+        bands.append(args[-2:])
+        return kernel(*args)
+
+    with monkeypatch.context() as m:
+        m.setattr(iw, "_band_count", lambda h, w: 3)
+        m.setattr(ij, "draw", spy)
+        banded = iw.rasterize_inverse(target, alpha, shape, **kw)
+    h = shape[0]
+    assert {(0, h // 3), (h // 3, 2 * h // 3), (2 * h // 3, h)} <= set(bands)
+    assert_same(banded, out[True])
     return out[True], out[False]
 
 
