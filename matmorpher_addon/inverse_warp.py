@@ -29,8 +29,15 @@ folded displaced grid (a triangle of negative area) has no inverse:
 :class:`MatMorpherError`. ``forward=True`` also interpolates f(v) on the same
 triangles, giving p_2 = f(p_1) for the cost of two more attributes.
 
-Cost: O(triangles + texels), vectorised NumPy over spans; a 128^2 grid to
-4096^2 texels takes about 1 s on one core (``tests/benchmarks/bench_bake.py``).
+Cost: O(triangles + texels). Where Numba is available (``jit``) the scan conversion
+runs in the compiled kernel of ``inverse_warp_jit``: one scanline at a time, written
+straight into the outputs, in bands of rows on the shared threads, with the same
+arithmetic and write order as the NumPy code (bit-identical arrays and counts,
+``tests/engine/test_inverse_warp.py``). A 128^2 grid to 4096^2 texels with
+``forward=True`` takes ~0.17 s (CPU ~0.3 s, of which ~0.13 s are the first touches of
+the 0.27 GB of outputs) against ~1.1 s for the NumPy code, whose per-span arrays add
+~0.3 GB above the outputs; 2048^2: ~0.06 s against ~0.45 s. On a kernel failure it
+logs a warning and draws with the NumPy code (vectorised over spans) from then on.
 
 :func:`fixed_point_inverse` iterates p <- q - α_S(p)(f(p) - p) from p = q; it is
 the inverse the Blender material uses on arbitrary UV-mapped objects, where no grid
