@@ -398,3 +398,11 @@ def test_a_failing_raster_kernel_falls_back_to_numpy(monkeypatch, caplog):
     assert not got.compiled
     assert_same(got, want)
     monkeypatch.setattr(mjit, "_DISABLED", None)
+
+
+@needs_jit
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (5, 1), (2, 3)])
+@pytest.mark.parametrize("wrap", [True, False])
+def test_compiled_raster_equals_numpy_on_tiny_images(monkeypatch, shape, wrap):
+    a, b = both_paths(monkeypatch, smooth_grid(17, 0.04), 0.9, shape, wrap=wrap, forward=True)
+    assert_same(a, b)
