@@ -1184,6 +1184,27 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
         vid = order[lo:hi]
         step = omega * (~frozen[vid]) / diag[vid]
         colours.append((nbr, dead, rows(Hxo, lo, hi), rows(Hyo, lo, hi), g0[vid], step, ~frozen[vid]))
+    if _use_kernels():
+        # the same steps, one compiled loop per colour (the 12 constraints per vertex in registers)
+        dxy = np.empty((max(hi - lo for lo, hi in bounds), 2))
+        ic, in_, ip = (np.ascontiguousarray(a, np.int64) for a in (i_c, i_n, i_p))
+        ll, kk = np.divmod(np.arange(N * N), N)
+        pad_of = (ll + 1) * (N + 2) + kk + 1
+        args = [(nbr, dead, hx.indptr, hx.indices, hx.data, hy.indptr, hy.indices, hy.data, g0c,
+                 step, free.astype(np.float64)) for nbr, dead, hx, hy, g0c, step, free in colours]
+        done = True
+        for _ in range(sweeps):
+            for a in args:
+                if not _try_kernel(_tkernels.relax_colour, Xf, Yf, pad_of, *a, ic, in_, ip, floor, tiny, dxy):
+                    done = False
+                    break
+            if not done:
+                break
+        if done:
+            return np.stack([X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()], axis=1)
+        # a kernel failure: start again from v in NumPy
+        X[1:-1, 1:-1] = v[:, 0].reshape(N, N)
+        Y[1:-1, 1:-1] = v[:, 1].reshape(N, N)
     for _ in range(sweeps):
         for nbr, dead, hx, hy, g0c, step, free in colours:
             xs = X[1:-1, 1:-1].reshape(-1)

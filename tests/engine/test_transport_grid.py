@@ -14,6 +14,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from matmorpher.matmorpher_addon import transport_grid as tg
+from matmorpher.matmorpher_addon import transport_jit as tj
 from matmorpher.matmorpher_addon.errors import Cancelled, MatMorpherError
 
 
@@ -316,10 +317,43 @@ def test_sparse_target_registers_at_least_as_well_as_the_authors():
     assert res.registration < plain.registration
 
 
+def _relax_case(N=17, seed=2):
+    rng = np.random.default_rng(seed)
+    ident = tg.identity_grid(N).reshape(-1, 2)
+    target = ident + rng.normal(0, 0.6 / (N - 1), ident.shape)       # folds on many cells
+    target = np.clip(target, 0, 1)
+    ops = tg._grid_operators(N, "periodic", 4000.0)
+    S = (ops["L"].T @ ops["L"]).tocsr() * 200.0 + sp.identity(N * N, format="csr") * 50.0
+    H = (S + ops["Bx"], S + ops["By"])
+    frozen = np.zeros((N * N, 2), bool)
+    for axis in (0, 1):
+        frozen[ops["pins"][axis][0], axis] = True
+    target[frozen] = ident[frozen]
+    return ident, target, H, frozen
+
+
 @pytest.mark.parametrize("omega", [1.0, 1.8])
-def test_constrained_relax_stays_fold_free_and_lowers_the_energy(omega):
+def test_compiled_relaxation_equals_numpy(monkeypatch, omega):
+    if not tj.available():
+        pytest.skip("numba not installed: only the NumPy path exists")
+    N = 17
+    ident, target, H, frozen = _relax_case(N)
+    out = {}
+    for use in (True, False):
+        monkeypatch.setattr(tg, "USE_KERNELS", use)
+        v = ident.copy()
+        for _ in range(3):
+            v = tg._constrained_relax(v, target, H, frozen, N, 0.002, sweeps=3, omega=omega)
+        out[use] = v
+    np.testing.assert_allclose(out[True], out[False], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("omega", [1.0, 1.8])
+def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, omega, compiled):
     """From a fold-free grid towards a folding target: every sweep keeps the corner Jacobians
     above the margin, the held boundary coordinates stay put, and ‖v − target‖²_H falls."""
+    monkeypatch.setattr(tg, "USE_KERNELS", compiled)
     N = 17
     rng = np.random.default_rng(2)
     ident = tg.identity_grid(N).reshape(-1, 2)
@@ -524,7 +558,6 @@ def test_cell_min_jacobian_matches_the_corner_jacobians():
 
 # ----------------------------------------------------------------------------- compiled kernels
 
-from matmorpher.matmorpher_addon import transport_jit as tj  # noqa: E402
 
 needs_jit = pytest.mark.skipif(not tj.available(), reason="numba not installed: only the NumPy path exists")
 
