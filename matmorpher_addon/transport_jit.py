@@ -17,6 +17,11 @@ Fused into one loop per point with Numba they take a fraction of the time; on th
   same as the NumPy path's own grid moves when its weights are scaled by 1 + 1e-7 (mean
   1.1e-3, max 1.5e-2), with the same registration (0.00245 vs 0.00247) and no folds.
 
+- ``relax_colour`` is one vertex colour of the fold-free relaxation
+  (``_constrained_relax``): the same steps per vertex, the 12 constraints of a vertex
+  in registers instead of (12, n) temporaries (equal to the NumPy result to 1e-12; only
+  the order of a few sums differs).
+
 Without Numba (or with ``MATMORPHER_NO_JIT=1``) the NumPy code runs.
 """
 
@@ -28,7 +33,7 @@ import numpy as np
 
 from .jit import available, kernel as _jit
 
-__all__ = ["available", "refresh_candidates", "data_term"]
+__all__ = ["available", "refresh_candidates", "data_term", "relax_colour"]
 
 
 @_jit
