@@ -350,6 +350,16 @@ def _classify(d):
 
 
 @_jit
+def _line_sample(lam, q, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
+    """Pixel q at lateral offset λ from a line piece: a sample of its side's class when 0 < |λ| ≤ w_max
+    (a pixel on the line belongs to neither region); returns the new sample count."""
+    d = abs(lam)
+    if d > W_MAX or d == 0.0:
+        return nbuf
+    return _add_sample(q, lam < 0.0, _classify(d), N, bins, hist, buf_pix, buf_cls, nbuf, collect)
+
+
+@_jit
 def _candidates(a, inv_a, c, bound, lo, hi):
     """Narrow the scan range [lo, hi] to where |a·t + c| ≤ bound may hold (``inv_a`` = 1/a), with a
     pixel of slack on each side: the exact per-pixel tests decide, this only skips pixels that cannot pass."""
@@ -392,11 +402,7 @@ def _line_regions(md, x0, x1, y0, y1, W, N, bins, hist, buf_pix, buf_cls, collec
                 mu = am * tf + cm
                 if not (mu + h >= 0.0 and mu - h <= 0.0):
                     continue
-                lam = a * tf + c
-                d = abs(lam)
-                if d > W_MAX or d == 0.0:
-                    continue
-                nbuf = _add_sample(t * W + xl, lam < 0.0, _classify(d), N, bins, hist, buf_pix, buf_cls, nbuf, collect)
+                nbuf = _line_sample(a * tf + c, t * W + xl, N, bins, hist, buf_pix, buf_cls, nbuf, collect)
         return nbuf
     # rows (fast row scans and the per-pixel path of degenerate lines use the same expressions)
     for yl in range(y0, y1 + 1):
@@ -438,11 +444,7 @@ def _line_regions(md, x0, x1, y0, y1, W, N, bins, hist, buf_pix, buf_cls, collec
                     continue
             elif not abs(mu) <= h:
                 continue
-            lam = nx * tf + c
-            d = abs(lam)
-            if d > W_MAX or d == 0.0:
-                continue
-            nbuf = _add_sample(yl * W + t, lam < 0.0, _classify(d), N, bins, hist, buf_pix, buf_cls, nbuf, collect)
+            nbuf = _line_sample(nx * tf + c, yl * W + t, N, bins, hist, buf_pix, buf_cls, nbuf, collect)
     return nbuf
 
 

@@ -355,17 +355,7 @@ def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, om
     above the margin, the held boundary coordinates stay put, and ‖v − target‖²_H falls."""
     monkeypatch.setattr(tg, "USE_KERNELS", compiled)
     N = 17
-    rng = np.random.default_rng(2)
-    ident = tg.identity_grid(N).reshape(-1, 2)
-    target = ident + rng.normal(0, 0.6 / (N - 1), ident.shape)       # folds on many cells
-    target = np.clip(target, 0, 1)
-    ops = tg._grid_operators(N, "periodic", 4000.0)
-    S = (ops["L"].T @ ops["L"]).tocsr() * 200.0 + sp.identity(N * N, format="csr") * 50.0
-    H = (S + ops["Bx"], S + ops["By"])
-    frozen = np.zeros((N * N, 2), bool)
-    for axis in (0, 1):
-        frozen[ops["pins"][axis][0], axis] = True
-    target[frozen] = ident[frozen]
+    ident, target, H, frozen = _relax_case(N)
     assert (tg._cell_min_jacobian(target.reshape(N, N, 2)) <= 0).any()
 
     def energy(v):
