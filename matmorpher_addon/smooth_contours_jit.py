@@ -712,6 +712,19 @@ TAU = 1000.0 * 2.0 ** -52
 
 
 @_jit
+def _relink(nxt, prv, src, dst):
+    """Link src → dst, cutting src's old successor link and dst's old predecessor link."""
+    old = nxt[src]
+    if old >= 0:
+        prv[old] = -1
+    old = prv[dst]
+    if old >= 0:
+        nxt[old] = -1
+    nxt[src] = dst
+    prv[dst] = src
+
+
+@_jit
 def chain_links(px, py, ix, iy, gx, gy, X, Y):
     """Successor/predecessor arrays after the greedy pass of §2.4 (``smooth_contours._chain``
     without the corner step): best forward/backward neighbour in the 5×5 window (first one in
@@ -759,34 +772,18 @@ def chain_links(px, py, ix, iy, gx, gy, X, Y):
         fwd_s[e] = best_f
         bwd_s[e] = best_b
     for e in range(E):
+        # forward e → f against f's predecessor, then backward b → e against b's successor; a link
+        # is taken when the rival is strictly farther (tolerance τ) from the shared point
         f = fwd[e]
         if f >= 0 and nxt[e] != f:
             a = prv[f]
-            ok = a < 0
-            if not ok:
-                ok = fwd_s[e] - 1.0 / np.hypot(px[f] - px[a], py[f] - py[a]) >= TAU
-            if ok:
-                old = nxt[e]
-                if old >= 0:
-                    prv[old] = -1
-                if a >= 0:
-                    nxt[a] = -1
-                nxt[e] = f
-                prv[f] = e
+            if a < 0 or fwd_s[e] - 1.0 / np.hypot(px[f] - px[a], py[f] - py[a]) >= TAU:
+                _relink(nxt, prv, e, f)
         b = bwd[e]
         if b >= 0 and nxt[b] != e:
             a = nxt[b]
-            ok = a < 0
-            if not ok:
-                ok = bwd_s[e] - 1.0 / np.hypot(px[b] - px[a], py[b] - py[a]) >= TAU
-            if ok:
-                if a >= 0:
-                    prv[a] = -1
-                old = prv[e]
-                if old >= 0:
-                    nxt[old] = -1
-                nxt[b] = e
-                prv[e] = b
+            if a < 0 or bwd_s[e] - 1.0 / np.hypot(px[b] - px[a], py[b] - py[a]) >= TAU:
+                _relink(nxt, prv, b, e)
     return nxt, prv
 
 
