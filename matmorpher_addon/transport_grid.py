@@ -923,10 +923,14 @@ def _try_kernel(fn, *args):
     try:
         out = _jit.call(fn, *args)
     except _jit.KernelFailure as exc:
-        log.warning("transport: compiled kernel failed (%s); using the NumPy code from now on", exc)
-        _jit.disable(str(exc))
+        _kernel_failed(exc)
         return False
     return True if out is None else out
+
+
+def _kernel_failed(exc: Exception) -> None:
+    log.warning("transport: compiled kernel failed (%s); using the NumPy code from now on", exc)
+    _jit.disable(str(exc))
 
 _THREADED_QUERY = 4000
 """kd-tree queries of fewer points run on one thread (starting the worker threads costs more)."""
@@ -1086,6 +1090,17 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
     ``margin`` (the smallest root of a quadratic per corner, times 0.9); each vertex
     takes the smallest fraction of its cells, repeated until no cell folds.
     """
+    if _use_kernels():
+        out = np.empty_like(v_new)
+        try:
+            rounds = _jit.call(_tkernels.fold_free_step, v_old, v_new, N, float(margin), out)
+        except _jit.KernelFailure as exc:
+            _kernel_failed(exc)
+        else:
+            if rounds >= 0:
+                return v_new if rounds == 0 else out
+            warnings.warn("transport: fold-free projection did not converge; falling back to the previous grid")
+            return v_old
     step = v_new - v_old
     tau = np.ones(N * N)
     out = v_new
