@@ -78,6 +78,7 @@ import numpy as np
 from . import inverse_warp_jit as _kernels
 from . import jit as _jit
 from .errors import MatMorpherError
+from .parallel import default_threads, map_bands
 
 log = logging.getLogger(__name__)
 
@@ -95,9 +96,9 @@ _BAND_TEXELS = 1 << 19
 
 def _band_count(h: int, w: int) -> int:
     """Bands of rows (one per thread) for the compiled scan conversion of an (h, w) image."""
-    from .parallel import default_threads
-
     return max(1, min(default_threads(), h * w // _BAND_TEXELS, h))
+
+
 USE_KERNELS = True
 """Scan-convert with the compiled kernel of ``inverse_warp_jit`` where Numba is available (same
 output; False: the NumPy code)."""
@@ -426,8 +427,6 @@ class _Raster:
         if only_uncovered:
             total = run(_kernels.COUNT, 0, 0, h)[0]
             return run(_kernels.WRITE_UNCOVERED, total, 0, h)[0]
-        from .parallel import map_bands
-
         bands = _band_count(h, w)
         edges = [h * i // bands for i in range(bands + 1)]
         parts = map_bands(lambda i: run(_kernels.WRITE, 0, edges[i], edges[i + 1]), range(bands))
