@@ -64,7 +64,7 @@ Implementation notes (NumPy/SciPy, with compiled twins of the sequential parts; 
   chaining, the piece search and the walk with its tests run as the kernels of
   ``smooth_contours_jit``, which follow this module's code operation for operation
   (region membership decided per pixel with the same expressions the interval
-  rasterisation reproduces): the same curves, 4–5× faster on 1K maps (median 0.33 s
+  rasterisation reproduces): the same curves, 4–6× faster on 1K maps (median 0.29 s
   over the 10 benchmark maps against 1.3 s). Chains are independent, so the walks are
   shared out among the threads. ``compiled=False`` runs this module's NumPy code.
 
