@@ -526,8 +526,7 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
         except _jit.KernelFailure as exc:
             if not compiled:  # pragma: no cover - the NumPy path raises no KernelFailure
                 raise
-            log.warning("inverse warp: compiled kernel failed (%s); using the NumPy code from now on", exc)
-            _jit.disable(str(exc))
+            _jit.fall_back(log, "inverse warp", exc)
             compiled = False
     result.compiled = compiled
     if progress is not None and progress(0.9, "inverse warp: grid rasterised") is False:

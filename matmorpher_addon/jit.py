@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["available", "call", "disable", "kernel", "KernelFailure"]
+__all__ = ["available", "call", "disable", "fall_back", "kernel", "KernelFailure"]
 
 try:  # pragma: no cover - exercised by whichever environment runs the tests
     if os.environ.get("MATMORPHER_NO_JIT", "").strip() not in ("", "0"):
@@ -34,6 +34,13 @@ def disable(reason: str) -> None:
     """Stop using the kernels in this process (after a compilation or runtime failure)."""
     global _DISABLED
     _DISABLED = reason
+
+
+def fall_back(log, what: str, exc: Exception) -> None:
+    """After a :class:`KernelFailure` in ``what``: warn on ``log`` and switch the kernels off for this
+    process, so that every caller runs its NumPy code from now on."""
+    log.warning("%s: compiled kernel failed (%s); using the NumPy code from now on", what, exc)
+    disable(str(exc))
 
 
 class KernelFailure(RuntimeError):

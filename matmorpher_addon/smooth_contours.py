@@ -1502,8 +1502,7 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
             return _detect(source, Q, xy_size, l_min, stats, progress, compiled)
         except _jit.KernelFailure as exc:
             # a broken Numba install (or a compiler bug) must not stop the detection: same curves, slower
-            log.warning("smooth contours: compiled kernels failed (%s); using the NumPy path from now on", exc)
-            _jit.disable(str(exc))
+            _jit.fall_back(log, "smooth contours", exc)
             fresh = SmoothContourStats(l_min=stats.l_min)
             stats.__dict__.update(fresh.__dict__)
             return _detect(source, Q, xy_size, l_min, stats, progress, False)

@@ -923,14 +923,11 @@ def _try_kernel(fn, *args):
     try:
         out = _jit.call(fn, *args)
     except _jit.KernelFailure as exc:
-        _kernel_failed(exc)
+        _jit.fall_back(log, "transport", exc)
         return False
     return True if out is None else out
 
 
-def _kernel_failed(exc: Exception) -> None:
-    log.warning("transport: compiled kernel failed (%s); using the NumPy code from now on", exc)
-    _jit.disable(str(exc))
 
 _THREADED_QUERY = 4000
 """kd-tree queries of fewer points run on one thread (starting the worker threads costs more)."""
@@ -1095,7 +1092,7 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
         try:
             rounds = _jit.call(_tkernels.fold_free_step, v_old, v_new, N, float(margin), out)
         except _jit.KernelFailure as exc:
-            _kernel_failed(exc)
+            _jit.fall_back(log, "transport", exc)
         else:
             if rounds >= 0:
                 return v_new if rounds == 0 else out
