@@ -418,38 +418,31 @@ def _greedy_contested(nxt, prv, px, py, src, dst, kind, sc, when, stats, max_rou
     pl = prv.tolist()
     pxl = px.tolist()
     pyl = py.tolist()
+
+    def relink(src_, dst_):
+        """src_ → dst_, cutting src_'s old successor link and dst_'s old predecessor link."""
+        old = nl[src_]
+        if old >= 0:
+            pl[old] = -1
+        old = pl[dst_]
+        if old >= 0:
+            nl[old] = -1
+        nl[src_] = dst_
+        pl[dst_] = src_
+
     for s_, d_, k_, c_ in zip(src[bigi].tolist(), dst[bigi].tolist(), kind[bigi].tolist(), sc[bigi].tolist()):
-        if k_ == 0:
-            if nl[s_] == d_:
+        if nl[s_] == d_:
+            continue
+        # forward e = s_ → f = d_ against f's predecessor; backward b = s_ → e = d_ against b's successor:
+        # the rival must be strictly farther from the shared point (f, resp. b)
+        pivot = d_ if k_ == 0 else s_
+        a = pl[d_] if k_ == 0 else nl[s_]
+        if a >= 0:
+            ddx = pxl[pivot] - pxl[a]
+            ddy = pyl[pivot] - pyl[a]
+            if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
                 continue
-            a = pl[d_]
-            if a >= 0:
-                ddx = pxl[d_] - pxl[a]
-                ddy = pyl[d_] - pyl[a]
-                if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
-                    continue
-            old = nl[s_]
-            if old >= 0:
-                pl[old] = -1
-            if a >= 0:
-                nl[a] = -1
-            nl[s_] = d_
-            pl[d_] = s_
-        else:
-            if pl[d_] == s_:
-                continue
-            a = nl[s_]
-            if a >= 0:
-                ddx = pxl[a] - pxl[s_]
-                ddy = pyl[a] - pyl[s_]
-                if not (c_ - 1.0 / math.sqrt(ddx * ddx + ddy * ddy) >= TAU):
-                    continue
-                pl[a] = -1
-            old = pl[d_]
-            if old >= 0:
-                nl[old] = -1
-            nl[s_] = d_
-            pl[d_] = s_
+        relink(s_, d_)
     nxt[:] = nl
     prv[:] = pl
 
