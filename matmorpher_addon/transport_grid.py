@@ -151,6 +151,8 @@ from scipy.spatial import cKDTree
 from . import jit as _jit
 from . import transport_jit as _tkernels
 from .errors import Cancelled, MatMorpherError
+from .fold_free import path_safe_step
+from .transport_distortion import DistortionTerm
 from .inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
 
 __all__ = [
@@ -167,6 +169,7 @@ BOUNDARIES = ("periodic", "tileable", "fixed")
 DIRECTIONS = ("a2b", "b2a", "auto")
 WEIGHTINGS = ("normalized", "authors")
 SOLVERS = ("multigrid", "direct")
+ENERGIES = ("distortion", "laplacian")
 
 
 @dataclass
@@ -204,8 +207,26 @@ class TransportSettings:
     """weight of the reverse correspondences (each q_j pulls its nearest moved point); "normalized" only."""
     reverse_every: int = 2
     """recompute the reverse pairs every this many iterations (always in the first and the last)."""
-    fold_margin: float = 0.002
-    """smallest corner Jacobian (identity = 1) a cell may keep; "normalized" only."""
+    energy: str = "distortion"
+    """regularity energy: "distortion" (symmetric-Dirichlet barrier on every triangle plus λ's
+    Laplacian, the default) or "laplacian" (the paper's Laplacian alone); "normalized" only."""
+    stiffness: float = 1000.0
+    """β, weight of the distortion energy (energy="distortion")."""
+    stiffness_start: float = 10.0
+    """the distortion weight of the first iteration is stiffness × this, decaying geometrically to
+    stiffness in the last (stiff first, softer at the end)."""
+    reference_points: int = 50000
+    """energy="distortion": the data and reverse weights are scaled by reference_points / |P|, so
+    that β and λ mean the same for sparse and dense contour sets (0: off)."""
+    area_bound: float = 3.6
+    """hard bound of the area ratio: det J ∈ [1/area_bound, area_bound] on every triangle (0: none)."""
+    anisotropy_bound: float = 7.5
+    """hard bound of the anisotropy σ₁/σ₂ of every triangle's J (0: none)."""
+    max_rotation: float = 45.0
+    """largest local rotation (degrees) the distortion energy takes for free."""
+    fold_margin: float = 0.05
+    """smallest det((1−α) I + α J) any triangle may reach for any α in [0, 1] (identity = 1): the
+    grid is fold-free along the whole morph path with this margin; "normalized" only."""
     relax_sweeps: int = 3
     """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); "normalized" only."""
     relax_iterations: int = 3
@@ -959,6 +980,18 @@ def _check_settings(settings: TransportSettings) -> None:
          f"confidence_scale = {s.confidence_scale}: must be > 0"),
         (np.isfinite(s.fold_margin) and 0 <= s.fold_margin < 1,
          f"fold_margin = {s.fold_margin}: must be in [0, 1)"),
+        (s.energy in ENERGIES, f"energy {s.energy!r}: use one of {', '.join(ENERGIES)}"),
+        (np.isfinite(s.stiffness) and s.stiffness > 0, f"stiffness = {s.stiffness}: must be > 0 (default 1000)"),
+        (int(s.reference_points) == s.reference_points and s.reference_points >= 0,
+         f"reference_points = {s.reference_points}: must be an integer ≥ 0 (0: off)"),
+        (np.isfinite(s.area_bound) and (s.area_bound == 0 or s.area_bound > 1),
+         f"area_bound = {s.area_bound}: must be > 1 (0: no bound)"),
+        (np.isfinite(s.anisotropy_bound) and (s.anisotropy_bound == 0 or s.anisotropy_bound > 1),
+         f"anisotropy_bound = {s.anisotropy_bound}: must be > 1 (0: no bound)"),
+        (np.isfinite(s.stiffness_start) and s.stiffness_start >= 1,
+         f"stiffness_start = {s.stiffness_start}: must be ≥ 1 (1: no continuation)"),
+        (np.isfinite(s.max_rotation) and 0 <= s.max_rotation <= 180,
+         f"max_rotation = {s.max_rotation}: must be in [0, 180] degrees"),
         (int(s.relax_sweeps) == s.relax_sweeps and s.relax_sweeps >= 0,
          f"relax_sweeps = {s.relax_sweeps}: must be an integer ≥ 0 (0: no fold-free relaxation)"),
         (int(s.relax_iterations) == s.relax_iterations and s.relax_iterations >= 1,
@@ -1257,6 +1290,14 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
     return np.stack([X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()], axis=1)
 
 
+def _distortion_bounds(s: TransportSettings) -> tuple[float, float, float] | None:
+    """(area₀, area₁, K) for :func:`.fold_free.path_safe_step`, or None without bounds."""
+    if not s.area_bound and not s.anisotropy_bound:
+        return None
+    area = float(s.area_bound) if s.area_bound else np.inf
+    return (1.0 / area, area, float(s.anisotropy_bound) if s.anisotropy_bound else np.inf)
+
+
 def _tick(timings: dict, name: str, since: float) -> float:
     now = time.perf_counter()
     timings[name] = timings.get(name, 0.0) + now - since
@@ -1303,6 +1344,11 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     repairs = 0
     last_key = None
     authors = s.weighting == "authors"
+    distortion = None
+    if not authors and s.energy == "distortion":
+        distortion = DistortionTerm(N, prob._cell_slots, len(prob.pattern.data), s.max_rotation)
+    dist_coef = dist_rot = None
+    bnd = _distortion_bounds(s)
     # Coarse-to-fine in points: only the last solve (δ = 1) sets the result, the earlier ones
     # bring the points near their targets; they run on every coarse_stride-th point of P and Q
     # (contour points are ordered along curves: an even subsample), weights scaled to match.
@@ -1325,6 +1371,10 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         lev = prob.level(rows)
         scale_p = 1.0 if rows is None else len(P) / len(rows)
         scale_q = 1.0 if qrows is None else len(Q) / len(qrows)
+        if distortion is not None and s.reference_points:
+            # the data term's strength per point, not per material: β keeps its meaning
+            scale_p *= s.reference_points / len(P)
+            scale_q *= s.reference_points / len(P)
         fp = lev.A @ v_cur
         key = fp.tobytes() if authors else None
         if authors and key == last_key:
@@ -1377,9 +1427,19 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         const = const_raw - float((W * (C ** 2).sum(1)).sum())
         clock = _tick(timings, "weights", clock)
         rounds = 0 if authors or (t < T and not s.repair_each_iteration) else int(s.repair_rounds)
+        if distortion is not None:
+            # local step: barrier weights and rotations of the previous solution (stiff first)
+            beta = s.stiffness * s.stiffness_start ** ((T - t) / max(1, T - 1))
+            w_t, dist_rot = distortion.local_step(v_sol)
+            dist_coef = 0.5 * beta * w_t
+            dist_mat = distortion.matrix_data(dist_coef)
+            dist_rhs = distortion.rhs(dist_coef, dist_rot)
         for rnd in range(rounds + 1):
             S = prob.matrix(W, lapvec, lev)
             bx, by = prob.rhs(W, C, a, lev)
+            if distortion is not None:
+                S.data += dist_mat
+                bx, by = bx + dist_rhs[:, 0], by + dist_rhs[:, 1]
             clock = _tick(timings, "assemble", clock)
             x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
                                 reduction=0.0 if (t == T or authors) else
@@ -1402,16 +1462,23 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             lapvec = prob.lap_vector(a)
             repairs += 1
         clock = _tick(timings, "folds", clock)
-        energies.append(prob.energy(v_sol, W, C, const, a, lev))
+        e_t = prob.energy(v_sol, W, C, const, a, lev)
+        if distortion is not None:
+            e_t += distortion.energy(v_sol, dist_coef, dist_rot)
+        energies.append(e_t)
         if not authors:
             advected = new_cur
-            new_cur = _fold_free_step(v_cur, advected, N, s.fold_margin)
+            new_cur, converged = path_safe_step(v_cur, advected, N, s.fold_margin, bnd)
+            if not converged:
+                warnings.warn("transport: fold-free projection did not converge; kept the previous grid")
             clock = _tick(timings, "folds", clock)
             if new_cur is not advected and s.relax_sweeps and t > T - s.relax_iterations:
                 # The projection stopped vertices short of the advected solution: let them get
-                # closer to it, in the system's own metric, around the conflicts.
-                new_cur = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), frozen, N,
+                # closer to it, in the system's own metric, around the conflicts (the relaxation
+                # keeps the α = 1 corners; the path projection then keeps the whole path).
+                relaxed = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), frozen, N,
                                              s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
+                new_cur, _ = path_safe_step(new_cur, relaxed, N, s.fold_margin, bnd)
                 clock = _tick(timings, "relax", clock)
         clock = _tick(timings, "folds", clock)
         v_cur = new_cur

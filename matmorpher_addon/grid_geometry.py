@@ -1,0 +1,145 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+r"""Geometry of a transport grid: rest grid, triangles, Jacobians along the morph path. Uses no bpy.
+
+A transport grid is an ``(N, N, 2)`` array, ``target[l, k] = f(v_kl)`` with the rest
+vertex :math:`v_{kl} = (k/(N-1), l/(N-1))` in UV. The bake's inverse warp and the
+preview mesh draw it as triangles: each cell (l, k) is split along its
+:math:`v_{00}`–:math:`v_{11}` diagonal into ``(00, 01, 11)`` and ``(00, 11, 10)``
+(``01`` is one step along k). On a triangle f is affine, with a constant Jacobian J.
+
+The morph at α does not use f but :math:`f_\alpha = \mathrm{id} + \alpha\,(f - \mathrm{id})`,
+whose Jacobian is :math:`(1-\alpha) I + \alpha J`. With :math:`D = J - I`,
+
+.. math:: \det((1-\alpha) I + \alpha J) = 1 + \alpha\,\mathrm{tr}\,D + \alpha^2 \det D,
+
+a quadratic in α. A grid that is fold-free at α = 1 (det J > 0) can still fold in
+between: the path is singular at some α ∈ (0, 1) exactly when J has a negative real
+eigenvalue (a triangle turned by more than a right angle while squashed). The
+minimum over [0, 1] lies at an end or at the vertex :math:`\alpha^* = -\mathrm{tr}\,D / (2 \det D)`
+(when det D > 0 and α* ∈ (0, 1)): :func:`path_min_determinant` evaluates it exactly.
+
+Distortion figures (:func:`distortion_report`) are per triangle at α = 1 and at the worst α:
+the area ratio det J (identity 1) and the anisotropy σ₁/σ₂ of J (its singular values).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MatMorpherError
+
+__all__ = [
+    "identity_grid", "grid_triangles", "triangle_jacobians", "path_min_determinant",
+    "singular_values", "DistortionReport", "distortion_report",
+]
+
+
+def identity_grid(N: int) -> np.ndarray:
+    """The identity map: target[l, k] = (k/(N-1), l/(N-1)), shape (N, N, 2), float64."""
+    if int(N) < 2:
+        raise MatMorpherError(f"grid size N = {N}: must be at least 2")
+    t = np.linspace(0.0, 1.0, int(N))
+    xx, yy = np.meshgrid(t, t)
+    return np.stack([xx, yy], axis=-1)
+
+
+def grid_triangles(N: int) -> np.ndarray:
+    """(2 (N-1)², 3) flat vertex indices (l·N + k), counter-clockwise in UV: first every cell's
+    (00, 01, 11) triangle, then every cell's (00, 11, 10) one (the inverse warp's order)."""
+    l, k = np.meshgrid(np.arange(N - 1), np.arange(N - 1), indexing="ij")
+    a = (l * N + k).ravel()
+    b, c, d = a + 1, a + N + 1, a + N
+    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def triangle_jacobians(target) -> np.ndarray:
+    """Jacobian J of the affine map on every triangle of :func:`grid_triangles`, (T, 2, 2).
+
+    ``J[:, i, j] = ∂f_i/∂u_j`` in UV units (identity grid: J = I). Lower triangle (00, 01, 11):
+    ∂f/∂u = (f₀₁ − f₀₀)/h, ∂f/∂v = (f₁₁ − f₀₁)/h; upper (00, 11, 10): ∂f/∂u = (f₁₁ − f₁₀)/h,
+    ∂f/∂v = (f₁₀ − f₀₀)/h, with h = 1/(N−1)."""
+    v = np.asarray(target, dtype=np.float64)
+    N = v.shape[0]
+    inv_h = N - 1
+    v00, v01 = v[:-1, :-1], v[:-1, 1:]
+    v10, v11 = v[1:, :-1], v[1:, 1:]
+    du = np.concatenate([(v01 - v00).reshape(-1, 2), (v11 - v10).reshape(-1, 2)]) * inv_h
+    dv = np.concatenate([(v11 - v01).reshape(-1, 2), (v10 - v00).reshape(-1, 2)]) * inv_h
+    return np.stack([du, dv], axis=-1)
+
+
+def path_min_determinant(J: np.ndarray, alpha_max: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per triangle, min over α ∈ [0, alpha_max] of det((1−α) I + α J), and the α where it is reached.
+
+    Exact: the determinant is the quadratic 1 + α tr D + α² det D (D = J − I), whose minimum is
+    at an end of the interval or at its vertex. ``J``: (..., 2, 2). Returns (min, argmin)."""
+    J = np.asarray(J, dtype=np.float64)
+    d00, d01 = J[..., 0, 0] - 1.0, J[..., 0, 1]
+    d10, d11 = J[..., 1, 0], J[..., 1, 1] - 1.0
+    tr = d00 + d11
+    dt = d00 * d11 - d01 * d10
+    am = float(alpha_max)
+    end = 1.0 + am * tr + am * am * dt
+    best = np.minimum(1.0, end)
+    arg = np.where(end < 1.0, am, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        star = np.where(dt > 0, -tr / (2.0 * dt), -1.0)
+    inside = (star > 0) & (star < am)
+    mid = 1.0 + star * tr + star * star * dt
+    use = inside & (mid < best)
+    best = np.where(use, mid, best)
+    arg = np.where(use, star, arg)
+    return best, arg
+
+
+def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Singular values σ₁ ≥ σ₂ ≥ 0 of 2×2 matrices (..., 2, 2), in closed form."""
+    a, b, c, d = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
+    # J = [[a, b], [c, d]]: σ₁,₂ = (‖(a+d, c−b)‖ ± ‖(a−d, c+b)‖) / 2
+    p = 0.5 * np.hypot(a + d, c - b)
+    q = 0.5 * np.hypot(a - d, c + b)
+    return p + q, np.abs(p - q)
+
+
+@dataclass
+class DistortionReport:
+    """How much a grid squashes and shears the texture, per triangle (identity: 1, 1, 1)."""
+
+    triangles: int
+    area_in_range: float
+    """fraction of triangles whose area ratio det J lies in [1/4, 4]."""
+    area_ratio_p01: float
+    """1st percentile of det J (the most compressed triangles)."""
+    anisotropy_p99: float
+    """99th percentile of σ₁/σ₂ (inf for a degenerate triangle)."""
+    min_jacobian: float
+    """smallest det J at α = 1."""
+    path_min_jacobian: float
+    """smallest det((1−α) I + α J) over every triangle and every α ∈ [0, 1]."""
+    path_min_alpha: float
+    """the α where that smallest determinant is reached."""
+    path_folds: int
+    """triangles whose determinant reaches 0 or below somewhere on [0, 1]."""
+
+    def summary(self) -> str:
+        return (f"{100 * self.area_in_range:.1f}% of triangles with area ratio in [1/4, 4], anisotropy p99 "
+                f"{self.anisotropy_p99:.2f}, min Jacobian {self.min_jacobian:.3f}, on the α path "
+                f"{self.path_min_jacobian:.3f} (α = {self.path_min_alpha:.2f})")
+
+
+def distortion_report(target) -> DistortionReport:
+    """The :class:`DistortionReport` of a grid (see the module docstring)."""
+    J = triangle_jacobians(target)
+    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+    s1, s2 = singular_values(J)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        aniso = np.where(s2 > 0, s1 / s2, np.inf)
+    pmin, parg = path_min_determinant(J)
+    i = int(np.argmin(pmin))
+    return DistortionReport(
+        triangles=len(J), area_in_range=float(((det >= 0.25) & (det <= 4.0)).mean()),
+        area_ratio_p01=float(np.percentile(det, 1)), anisotropy_p99=float(np.percentile(aniso, 99)),
+        min_jacobian=float(det.min()), path_min_jacobian=float(pmin[i]), path_min_alpha=float(parg[i]),
+        path_folds=int((pmin <= 0).sum()))

@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+r"""The distortion energy of the transport solve: what a viewer sees squash and shear. Uses no bpy.
+
+The paper regularises the grid with the Laplacian :math:`\lambda\sum\lVert\Delta v\rVert^2`,
+which penalises *bending* of the displacement but not the squashing or shearing of
+the texture carried by it: on real pairs the solve then registers by crushing cells
+(15–61% of the triangles below ¼ of their area, anisotropy σ₁/σ₂ in the thousands).
+This module adds, on every triangle t of the bake's triangulation (area :math:`a_t`,
+Jacobian :math:`J_t`), a distortion term in the form of a local–global
+(as-rigid-as-possible / SLIM) proxy of the *symmetric* Dirichlet energy
+
+.. math::
+
+    E_D = \beta \sum_t a_t\, w_t\, \lVert J_t - R_t \rVert_F^2,
+
+with, from the previous solution (the *local step*), :math:`R_t` the rotation closest
+to :math:`J_t` (its angle clamped to ``max_rotation``: a morph should carry structures,
+not spin them) and the weight
+
+.. math::
+
+    w_t = \tfrac14 \max\big(g(\sigma_2),\, g(1/\sigma_1)\big), \qquad
+    g(\sigma) = \frac{(\sigma + 1)(\sigma^2 + 1)}{\sigma^3},
+
+where σ₁ ≥ σ₂ are J's singular values. :math:`g(\sigma)\,(\sigma - 1)^2` has the
+gradient of the Dirichlet barrier :math:`\sigma^2 + \sigma^{-2}` (the SLIM reweighting,
+Rabinovich et al. 2017), :math:`g(1) = 4` (so :math:`w = 1` at rest), g grows like
+σ⁻³ as a triangle collapses; taking the larger of f's and f⁻¹'s (1/σ₁) weight makes
+the barrier symmetric: compressing A's texture and compressing B's (stretching A's)
+cost alike, as the morph shows both. The weight is isotropic (one scalar per
+triangle), so x and y still decouple and share one system matrix: the term adds
+:math:`\beta w_t a_t G_t^\top G_t` (G_t the triangle's gradient operator) to the
+matrix and :math:`\beta w_t a_t G_t^\top r_t` to each axis' right-hand side, into
+the sparsity pattern the data term already uses (a triangle's vertices lie in
+one cell). The global step is the transport's own linear solve.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .grid_geometry import singular_values, triangle_jacobians
+
+__all__ = ["DistortionTerm", "symmetric_weight"]
+
+# local vertex numbers of a cell in the solver's pattern (00, 01, 10, 11) and the two triangles
+# of the bake's split: lower (00, 01, 11), upper (00, 11, 10)
+_LOWER, _UPPER = (0, 1, 3), (0, 3, 2)
+# gradient stencils (rows ∂/∂u, ∂/∂v) over those three vertices, in grid steps
+_G_LOWER = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
+_G_UPPER = np.array([[0.0, 1.0, -1.0], [-1.0, 0.0, 1.0]])
+
+
+def _g(sigma: np.ndarray) -> np.ndarray:
+    return (sigma + 1.0) * (sigma * sigma + 1.0) / sigma ** 3
+
+
+def symmetric_weight(s1: np.ndarray, s2: np.ndarray, floor: float = 0.05) -> np.ndarray:
+    """w = max(g(σ₂), g(1/σ₁)) / 4 (1 at rest); σ₂ below ``floor`` (or a flipped triangle) counts as
+    ``floor``, σ₁ above 1/floor as 1/floor, so the weight stays finite."""
+    s2 = np.maximum(s2, floor)
+    inv1 = np.maximum(1.0 / np.maximum(s1, 1e-300), floor)
+    return 0.25 * np.maximum(_g(s2), _g(inv1))
+
+
+class DistortionTerm:
+    """E_D on an N×N grid: the local step, and its matrix and right-hand side for the solver's pattern."""
+
+    def __init__(self, N: int, cell_slots: np.ndarray, n_pattern: int, max_rotation_deg: float = 45.0):
+        self.N = N
+        self.n_pattern = n_pattern
+        self.max_rotation = np.deg2rad(float(max_rotation_deg))
+        nc = (N - 1) * (N - 1)
+        cl, ck = np.divmod(np.arange(nc), N - 1)
+        base = cl * N + ck
+        cverts = np.stack([base, base + 1, base + N, base + N + 1], axis=1)
+        self.tri_vertices = []        # (nc, 3) per kind
+        self.slots = []               # (nc, 9) pattern slots of the 3×3 pairs per kind
+        self.GtG = []                 # (9,) local GᵀG per kind
+        self.G = (_G_LOWER, _G_UPPER)
+        for loc, G in ((_LOWER, _G_LOWER), (_UPPER, _G_UPPER)):
+            self.tri_vertices.append(cverts[:, loc])
+            pair = [4 * i + j for i in loc for j in loc]
+            self.slots.append(cell_slots[:, pair])
+            self.GtG.append((G.T @ G).ravel())
+        self.n_cells = nc
+
+    def local_step(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weights w (T,) and target rotations R (T, 2, 2) of the grid v (N², 2 flat), lower triangles
+        first (the order of :func:`.grid_geometry.grid_triangles`)."""
+        J = triangle_jacobians(v.reshape(self.N, self.N, 2))
+        s1, s2 = singular_values(J)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        s2 = np.where(det > 0, s2, 0.0)           # a flipped triangle: the barrier's cap
+        w = symmetric_weight(s1, s2)
+        theta = np.arctan2(J[:, 1, 0] - J[:, 0, 1], J[:, 0, 0] + J[:, 1, 1])
+        theta = np.clip(theta, -self.max_rotation, self.max_rotation)
+        c, s = np.cos(theta), np.sin(theta)
+        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], axis=-2)
+        return w, R
+
+    def matrix_data(self, coef: np.ndarray) -> np.ndarray:
+        """Pattern data of Σ_t coef_t G_tᵀ G_t (coef_t = β w_t a_t / h², per triangle, lower first)."""
+        nc = self.n_cells
+        out = np.zeros(self.n_pattern)
+        for kind in (0, 1):
+            vals = coef[kind * nc:(kind + 1) * nc, None] * self.GtG[kind][None, :]
+            out += np.bincount(self.slots[kind].ravel(), weights=vals.ravel(), minlength=self.n_pattern)
+        return out
+
+    def rhs(self, coef: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """(N², 2): Σ_t coef_t h G_tᵀ r_t per axis (r_t row 0 of R_t for x, row 1 for y)."""
+        nc = self.n_cells
+        h_inv = self.N - 1
+        out = np.zeros((self.N * self.N, 2))
+        for kind in (0, 1):
+            sl = slice(kind * nc, (kind + 1) * nc)
+            # (nc, 3, 2): vertex contributions G^T r for both axes (r = R[axis, :])
+            contrib = np.einsum("dv,tad->tva", self.G[kind], R[sl]) * (coef[sl] / h_inv)[:, None, None]
+            ids = self.tri_vertices[kind]
+            for axis in (0, 1):
+                out[:, axis] += np.bincount(ids.ravel(), weights=contrib[:, :, axis].ravel(),
+                                            minlength=self.N * self.N)
+        return out
+
+    def energy(self, v: np.ndarray, coef: np.ndarray, R: np.ndarray) -> float:
+        """Σ_t coef_t h² ‖J_t − R_t‖² at the grid v."""
+        J = triangle_jacobians(v.reshape(self.N, self.N, 2))
+        return float((coef / (self.N - 1) ** 2 * ((J - R) ** 2).sum(axis=(1, 2))).sum())
