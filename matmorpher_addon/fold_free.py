@@ -18,31 +18,33 @@ triangles far from a conflict keep their whole step.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-from .grid_geometry import grid_triangles, path_min_determinant
+from .grid_geometry import grid_triangles, jacobians_of, path_min_determinant, rest_edge_inverses
 
-__all__ = ["path_safe_step", "path_min_per_triangle", "PATH_ALPHAS"]
+__all__ = ["path_safe_step", "path_min_per_triangle", "within_bounds", "PATH_ALPHAS"]
 
 # α samples for the per-triangle step bound (the exact minimum is checked after every round)
 PATH_ALPHAS = np.linspace(1.0 / 16.0, 1.0, 16)
 
 
-def _jacobians_flat(v: np.ndarray, tri: np.ndarray, N: int) -> np.ndarray:
-    """J of the triangles ``tri`` (m, 3) of the flat grid v (N², 2): (m, 2, 2), see grid_geometry."""
-    a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
-    lower = (tri[:, 1] - tri[:, 0]) == 1          # (00, 01, 11); else (00, 11, 10)
-    # lower: ∂u = (01 − 00), ∂v = (11 − 01); upper (a=00, b=11, c=10): ∂u = (11 − 10), ∂v = (10 − 00)
-    du = np.where(lower[:, None], b - a, b - c)
-    dv = np.where(lower[:, None], c - b, c - a)
-    return np.stack([du, dv], axis=-1) * (N - 1)
+@functools.lru_cache(maxsize=4)
+def _triangulation(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both diagonals' triangles of an N-grid and their rest edge inverses (read-only, per process)."""
+    tri = grid_triangles(N, both_diagonals=True)
+    inv = rest_edge_inverses(N, tri)
+    tri.setflags(write=False)
+    inv.setflags(write=False)
+    return tri, inv
 
 
-def path_min_per_triangle(v: np.ndarray, N: int, tri: np.ndarray | None = None) -> np.ndarray:
-    """min over α ∈ [0, 1] of det((1−α) I + α J) for the triangles ``tri`` (all when None) of the
-    flat grid v (N², 2)."""
-    tri = grid_triangles(N) if tri is None else tri
-    return path_min_determinant(_jacobians_flat(v, tri, N))[0]
+def path_min_per_triangle(v: np.ndarray, N: int) -> np.ndarray:
+    """min over α ∈ [0, 1] of det((1−α) I + α J) on the four triangles of every cell of the flat grid
+    v (N², 2) (both diagonals, :func:`.grid_geometry.grid_triangles`)."""
+    tri, inv = _triangulation(N)
+    return path_min_determinant(jacobians_of(v, tri, inv))[0]
 
 
 def _smallest_root(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray) -> np.ndarray:
@@ -115,9 +117,9 @@ def _safe_fraction(J0: np.ndarray, dJ: np.ndarray, margin: float) -> np.ndarray:
     return _smallest_root(c0, c1, c2).min(axis=1)
 
 
-def _violations(v: np.ndarray, N: int, tri: np.ndarray, margin: float,
+def _violations(v: np.ndarray, tri: np.ndarray, inv: np.ndarray, margin: float,
                 bounds: tuple[float, float, float] | None) -> np.ndarray:
-    J = _jacobians_flat(v, tri, N)
+    J = jacobians_of(v, tri, inv)
     return (path_min_determinant(J)[0] < margin) | ~within_bounds(J, bounds)
 
 
@@ -129,17 +131,17 @@ def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
     ``v_old`` must be safe (every triangle's path minimum ≥ ``margin``, and within ``bounds`` =
     (area₀, area₁, K) when given: det J ∈ [area₀, area₁], σ₁/σ₂ ≤ K at α = 1). Returns
     ``(v, converged)``; when the rounds run out, ``v_old`` itself (safe) with ``converged=False``."""
-    tri_all = grid_triangles(N)
-    bad = np.nonzero(_violations(v_new, N, tri_all, margin, bounds))[0]
+    tri_all, inv_all = _triangulation(N)
+    bad = np.nonzero(_violations(v_new, tri_all, inv_all, margin, bounds))[0]
     if len(bad) == 0:
         return v_new, True
     step = v_new - v_old
     tau = np.ones(N * N)
     out = v_new
     for _ in range(max_rounds):
-        tri = tri_all[bad]
-        J0 = _jacobians_flat(v_old, tri, N)
-        J1 = _jacobians_flat(v_old + tau[:, None] * step, tri, N)
+        tri, inv = tri_all[bad], inv_all[bad]
+        J0 = jacobians_of(v_old, tri, inv)
+        J1 = jacobians_of(v_old + tau[:, None] * step, tri, inv)
         # each triangle's step with its vertices' current fractions: J(τ') = J0 + τ' (J1 − J0)
         frac = _safe_fraction(J0, J1 - J0, margin)
         if bounds is not None:
@@ -153,7 +155,7 @@ def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
         # only triangles touching a shortened vertex can have changed
         moved = tau < 1.0
         cand = np.nonzero(moved[tri_all].any(axis=1))[0]
-        bad = cand[_violations(out, N, tri_all[cand], margin, bounds)]
+        bad = cand[_violations(out, tri_all[cand], inv_all[cand], margin, bounds)]
         if len(bad) == 0:
             return out, True
     return v_old, False

@@ -31,7 +31,7 @@ import numpy as np
 from .errors import MatMorpherError
 
 __all__ = [
-    "identity_grid", "grid_triangles", "triangle_jacobians", "path_min_determinant",
+    "identity_grid", "grid_triangles", "rest_edge_inverses", "jacobians_of", "triangle_jacobians", "path_min_determinant",
     "singular_values", "DistortionReport", "distortion_report",
 ]
 
@@ -45,13 +45,35 @@ def identity_grid(N: int) -> np.ndarray:
     return np.stack([xx, yy], axis=-1)
 
 
-def grid_triangles(N: int) -> np.ndarray:
+def grid_triangles(N: int, both_diagonals: bool = False) -> np.ndarray:
     """(2 (N-1)², 3) flat vertex indices (l·N + k), counter-clockwise in UV: first every cell's
-    (00, 01, 11) triangle, then every cell's (00, 11, 10) one (the inverse warp's order)."""
+    (00, 01, 11) triangle, then every cell's (00, 11, 10) one (the inverse warp's order).
+
+    ``both_diagonals``: also the other split's (00, 01, 10) and (01, 11, 10), (4 (N-1)², 3). The
+    four are positive exactly when the bilinear cell is one-to-one (its corner Jacobians)."""
     l, k = np.meshgrid(np.arange(N - 1), np.arange(N - 1), indexing="ij")
     a = (l * N + k).ravel()
     b, c, d = a + 1, a + N + 1, a + N
-    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    tris = [np.stack([a, b, c], 1), np.stack([a, c, d], 1)]
+    if both_diagonals:
+        tris += [np.stack([a, b, d], 1), np.stack([b, c, d], 1)]
+    return np.concatenate(tris)
+
+
+def rest_edge_inverses(N: int, tri: np.ndarray) -> np.ndarray:
+    """Per triangle (a, b, c) of an N-grid, the inverse of its rest edge matrix [r_b − r_a, r_c − r_a]
+    (UV units), so that J = [f_b − f_a, f_c − f_a] · inverse; (T, 2, 2)."""
+    l, k = np.divmod(tri, N)
+    r = np.stack([k, l], axis=-1).astype(np.float64) / (N - 1)       # (T, 3, 2) rest UV
+    E = np.stack([r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]], axis=-1)      # columns: edges
+    return np.linalg.inv(E)
+
+
+def jacobians_of(v: np.ndarray, tri: np.ndarray, inverses: np.ndarray) -> np.ndarray:
+    """J (T, 2, 2) of the flat grid v (N², 2) on the triangles ``tri`` (see :func:`rest_edge_inverses`)."""
+    a = v[tri[:, 0]]
+    F = np.stack([v[tri[:, 1]] - a, v[tri[:, 2]] - a], axis=-1)
+    return F @ inverses
 
 
 def triangle_jacobians(target) -> np.ndarray:
@@ -117,7 +139,8 @@ class DistortionReport:
     min_jacobian: float
     """smallest det J at α = 1."""
     path_min_jacobian: float
-    """smallest det((1−α) I + α J) over every triangle and every α ∈ [0, 1]."""
+    """smallest det((1−α) I + α J) over every α ∈ [0, 1] and every triangle of both diagonals' splits
+    (so the bilinear cells of the preview mesh are one-to-one too)."""
     path_min_alpha: float
     """the α where that smallest determinant is reached."""
     path_folds: int
@@ -136,7 +159,10 @@ def distortion_report(target) -> DistortionReport:
     s1, s2 = singular_values(J)
     with np.errstate(divide="ignore", invalid="ignore"):
         aniso = np.where(s2 > 0, s1 / s2, np.inf)
-    pmin, parg = path_min_determinant(J)
+    # the path on all four triangles of every cell: the bake's and the bilinear preview's
+    tri = grid_triangles(N := np.asarray(target).shape[0], both_diagonals=True)
+    pmin, parg = path_min_determinant(jacobians_of(np.asarray(target, np.float64).reshape(-1, 2), tri,
+                                                   rest_edge_inverses(N, tri)))
     i = int(np.argmin(pmin))
     return DistortionReport(
         triangles=len(J), area_in_range=float(((det >= 0.25) & (det <= 4.0)).mean()),

@@ -228,7 +228,8 @@ class TransportSettings:
     """smallest det((1−α) I + α J) any triangle may reach for any α in [0, 1] (identity = 1): the
     grid is fold-free along the whole morph path with this margin; "normalized" only."""
     relax_sweeps: int = 3
-    """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); "normalized" only."""
+    """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); energy="laplacian"
+    only (with the distortion energy it changed registration by < 1% on five pairs)."""
     relax_iterations: int = 3
     """the last this-many outer iterations get the fold-free relaxation."""
     relax_omega: float = 1.8
@@ -1472,7 +1473,8 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             if not converged:
                 warnings.warn("transport: fold-free projection did not converge; kept the previous grid")
             clock = _tick(timings, "folds", clock)
-            if new_cur is not advected and s.relax_sweeps and t > T - s.relax_iterations:
+            if (new_cur is not advected and s.relax_sweeps and distortion is None
+                    and t > T - s.relax_iterations):
                 # The projection stopped vertices short of the advected solution: let them get
                 # closer to it, in the system's own metric, around the conflicts (the relaxation
                 # keeps the α = 1 corners; the path projection then keeps the whole path).
