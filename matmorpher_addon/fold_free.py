@@ -19,10 +19,15 @@ triangles far from a conflict keep their whole step.
 from __future__ import annotations
 
 import functools
+import logging
 
 import numpy as np
 
+from . import fold_free_jit as _kernels
+from . import jit as _jit
 from .grid_geometry import grid_triangles, jacobians_of, path_min_determinant, rest_edge_inverses
+
+log = logging.getLogger(__name__)
 
 __all__ = ["path_safe_step", "path_min_per_triangle", "within_bounds", "PATH_ALPHAS"]
 
@@ -132,10 +137,24 @@ def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
     (area₀, area₁, K) when given: det J ∈ [area₀, area₁], σ₁/σ₂ ≤ K at α = 1). Returns
     ``(v, converged)``; when the rounds run out, ``v_old`` itself (safe) with ``converged=False``."""
     tri_all, inv_all = _triangulation(N)
-    bad = np.nonzero(_violations(v_new, tri_all, inv_all, margin, bounds))[0]
+    if _jit.available():
+        out = np.empty_like(v_new)
+        lo, hi, K = bounds if bounds is not None else (0.0, np.inf, np.inf)
+        try:
+            rounds = _jit.call(_kernels.path_safe_step, np.ascontiguousarray(v_old, np.float64),
+                               np.ascontiguousarray(v_new, np.float64), tri_all, inv_all, PATH_ALPHAS,
+                               float(margin), bounds is not None, float(lo), float(hi), float(K),
+                               int(max_rounds), out)
+        except _jit.KernelFailure as exc:
+            _jit.fall_back(log, "fold-free projection", exc)
+        else:
+            if rounds == 0:
+                return v_new, True
+            return (out, True) if rounds > 0 else (v_old, False)
+    step = v_new - v_old
+    bad = np.nonzero(_violations(v_old + 1.0 * step, tri_all, inv_all, margin, bounds))[0]
     if len(bad) == 0:
         return v_new, True
-    step = v_new - v_old
     tau = np.ones(N * N)
     out = v_new
     for _ in range(max_rounds):
@@ -147,14 +166,16 @@ def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
         if bounds is not None:
             frac = np.minimum(frac, _bounds_fraction(J0, J1 - J0, bounds))
         frac *= 0.9
+        # every vertex takes the smallest fraction its triangles ask for (of its fraction at the
+        # start of the round, so the order of the triangles does not matter)
+        start = tau.copy()
         for corner in range(3):
             ids = tri[:, corner]
-            np.minimum.at(tau, ids, frac * tau[ids])
+            np.minimum.at(tau, ids, frac * start[ids])
         tau[tau < 1e-4] = 0.0
         out = v_old + tau[:, None] * step
-        # only triangles touching a shortened vertex can have changed
-        moved = tau < 1.0
-        cand = np.nonzero(moved[tri_all].any(axis=1))[0]
+        # only triangles touching a shortened vertex can have changed since the first check
+        cand = np.nonzero((tau[tri_all] < 1.0).any(axis=1))[0]
         bad = cand[_violations(out, tri_all[cand], inv_all[cand], margin, bounds)]
         if len(bad) == 0:
             return out, True

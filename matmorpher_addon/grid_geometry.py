@@ -72,8 +72,15 @@ def rest_edge_inverses(N: int, tri: np.ndarray) -> np.ndarray:
 def jacobians_of(v: np.ndarray, tri: np.ndarray, inverses: np.ndarray) -> np.ndarray:
     """J (T, 2, 2) of the flat grid v (N², 2) on the triangles ``tri`` (see :func:`rest_edge_inverses`)."""
     a = v[tri[:, 0]]
-    F = np.stack([v[tri[:, 1]] - a, v[tri[:, 2]] - a], axis=-1)
-    return F @ inverses
+    e1, e2 = v[tri[:, 1]] - a, v[tri[:, 2]] - a          # image edges, the columns of F
+    i00, i01, i10, i11 = inverses[:, 0, 0], inverses[:, 0, 1], inverses[:, 1, 0], inverses[:, 1, 1]
+    J = np.empty((len(tri), 2, 2))
+    # F · inverse written out (the compiled projection computes the same products in this order)
+    J[:, 0, 0] = e1[:, 0] * i00 + e2[:, 0] * i10
+    J[:, 0, 1] = e1[:, 0] * i01 + e2[:, 0] * i11
+    J[:, 1, 0] = e1[:, 1] * i00 + e2[:, 1] * i10
+    J[:, 1, 1] = e1[:, 1] * i01 + e2[:, 1] * i11
+    return J
 
 
 def triangle_jacobians(target) -> np.ndarray:

@@ -38,6 +38,7 @@ one cell). The global step is the transport's own linear solve.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from .grid_geometry import singular_values, triangle_jacobians
 
@@ -64,26 +65,38 @@ def symmetric_weight(s1: np.ndarray, s2: np.ndarray, floor: float = 0.05) -> np.
 
 
 class DistortionTerm:
-    """E_D on an N×N grid: the local step, and its matrix and right-hand side for the solver's pattern."""
+    """E_D on an N×N grid: the local step, and its matrix and right-hand side for the solver's pattern.
+
+    Both are fixed linear maps of the per-triangle coefficients, built once as sparse matrices:
+    ``matrix_data(coef) = M · coef`` and ``rhs(coef, R) = G · [coef R]`` (one product each)."""
 
     def __init__(self, N: int, cell_slots: np.ndarray, n_pattern: int, max_rotation_deg: float = 45.0):
         self.N = N
         self.n_pattern = n_pattern
         self.max_rotation = np.deg2rad(float(max_rotation_deg))
         nc = (N - 1) * (N - 1)
+        n_tri = 2 * nc
         cl, ck = np.divmod(np.arange(nc), N - 1)
         base = cl * N + ck
         cverts = np.stack([base, base + 1, base + N, base + N + 1], axis=1)
-        self.tri_vertices = []        # (nc, 3) per kind
-        self.slots = []               # (nc, 9) pattern slots of the 3×3 pairs per kind
-        self.GtG = []                 # (9,) local GᵀG per kind
-        self.G = (_G_LOWER, _G_UPPER)
-        for loc, G in ((_LOWER, _G_LOWER), (_UPPER, _G_UPPER)):
-            self.tri_vertices.append(cverts[:, loc])
+        m_rows, m_cols, m_vals = [], [], []
+        g_rows, g_cols, g_vals = [], [], []
+        for kind, (loc, G) in enumerate(((_LOWER, _G_LOWER), (_UPPER, _G_UPPER))):
+            tri_ids = kind * nc + np.arange(nc)
             pair = [4 * i + j for i in loc for j in loc]
-            self.slots.append(cell_slots[:, pair])
-            self.GtG.append((G.T @ G).ravel())
-        self.n_cells = nc
+            GtG = (G.T @ G).ravel()
+            m_rows.append(cell_slots[:, pair].ravel())
+            m_cols.append(np.repeat(tri_ids, 9))
+            m_vals.append(np.tile(GtG, nc))
+            verts = cverts[:, loc]
+            for d in (0, 1):          # column d of the (coef R) block: derivative ∂/∂u, ∂/∂v
+                g_rows.append(verts.ravel())
+                g_cols.append(np.repeat(d * n_tri + tri_ids, 3))
+                g_vals.append(np.tile(G[d] / (N - 1), nc))
+        self._M = sp.csr_matrix((np.concatenate(m_vals), (np.concatenate(m_rows), np.concatenate(m_cols))),
+                                shape=(n_pattern, n_tri))
+        self._G = sp.csr_matrix((np.concatenate(g_vals), (np.concatenate(g_rows), np.concatenate(g_cols))),
+                                shape=(N * N, 2 * n_tri))
 
     def local_step(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Weights w (T,) and target rotations R (T, 2, 2) of the grid v (N², 2 flat), lower triangles
@@ -100,28 +113,15 @@ class DistortionTerm:
         return w, R
 
     def matrix_data(self, coef: np.ndarray) -> np.ndarray:
-        """Pattern data of Σ_t coef_t G_tᵀ G_t (coef_t = β w_t a_t / h², per triangle, lower first)."""
-        nc = self.n_cells
-        out = np.zeros(self.n_pattern)
-        for kind in (0, 1):
-            vals = coef[kind * nc:(kind + 1) * nc, None] * self.GtG[kind][None, :]
-            out += np.bincount(self.slots[kind].ravel(), weights=vals.ravel(), minlength=self.n_pattern)
-        return out
+        """Pattern data of Σ_t coef_t G_tᵀ G_t (coef_t = β w_t a_t / h², per triangle, lower first;
+        G_t in grid steps)."""
+        return self._M @ coef
 
     def rhs(self, coef: np.ndarray, R: np.ndarray) -> np.ndarray:
         """(N², 2): Σ_t coef_t h G_tᵀ r_t per axis (r_t row 0 of R_t for x, row 1 for y)."""
-        nc = self.n_cells
-        h_inv = self.N - 1
-        out = np.zeros((self.N * self.N, 2))
-        for kind in (0, 1):
-            sl = slice(kind * nc, (kind + 1) * nc)
-            # (nc, 3, 2): vertex contributions G^T r for both axes (r = R[axis, :])
-            contrib = np.einsum("dv,tad->tva", self.G[kind], R[sl]) * (coef[sl] / h_inv)[:, None, None]
-            ids = self.tri_vertices[kind]
-            for axis in (0, 1):
-                out[:, axis] += np.bincount(ids.ravel(), weights=contrib[:, :, axis].ravel(),
-                                            minlength=self.N * self.N)
-        return out
+        # block rows: [∂/∂u targets; ∂/∂v targets] × axes (x, y)
+        Z = np.concatenate([coef[:, None] * R[:, :, 0], coef[:, None] * R[:, :, 1]])
+        return self._G @ Z
 
     def energy(self, v: np.ndarray, coef: np.ndarray, R: np.ndarray) -> float:
         """Σ_t coef_t h² ‖J_t − R_t‖² at the grid v."""

@@ -1446,7 +1446,8 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                                 reduction=0.0 if (t == T or authors) else
                                 (max(s.intermediate_reduction, s.coarse_reduction) if coarse
                                  else s.intermediate_reduction),
-                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1))
+                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1
+                                         or distortion is not None))
             v_sol = np.stack([x, y], axis=1)
             if not authors:
                 v_sol = prob.enforce(v_sol)
