@@ -159,14 +159,20 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "
             "are not on one grid; load them with material_io.load_pair")
 
-    from .inverse_warp import folded_triangles, validate_grid
+    from .grid_geometry import path_folds
+    from .inverse_warp import validate_grid
 
     target = validate_grid(target)
-    folds = folded_triangles(target)
-    if folds:
-        raise MatMorpherError(f"the transport grid folds over ({folds} triangles of negative area), so the warp "
-                              "has no inverse; recompute it with a larger λ (--lambda)")
     is_map = isinstance(alpha, np.ndarray) and alpha.ndim >= 2
+    # The frame at α uses id + α (f − id): checked for every α baked, before any work.
+    folds, fold_alpha = path_folds(target) if settings.mode != "linear" else (0, np.inf)
+    if folds:
+        reach = 1.0 if is_map else float(np.max(np.atleast_1d(np.asarray(alpha, np.float64)), initial=0.0))
+        if reach >= fold_alpha:
+            raise MatMorpherError(
+                f"the transport grid folds between the endpoints: {folds} triangles turn over from "
+                f"α = {fold_alpha:.2f} on, so frames from there have no inverse; recompute the transport "
+                "(its default energy keeps every α fold-free)")
     if is_map:
         # Checked (NaN, range, size) before anything is written.
         frames: list = [morph_mod.prepare_alpha(alpha, a.shape, wrap=settings.wrap)]

@@ -32,7 +32,7 @@ from .errors import MatMorpherError
 
 __all__ = [
     "identity_grid", "grid_triangles", "rest_edge_inverses", "jacobians_of", "triangle_jacobians", "path_min_determinant",
-    "singular_values", "DistortionReport", "distortion_report",
+    "singular_values", "DistortionReport", "distortion_report", "path_folds",
 ]
 
 
@@ -176,3 +176,26 @@ def distortion_report(target) -> DistortionReport:
         area_ratio_p01=float(np.percentile(det, 1)), anisotropy_p99=float(np.percentile(aniso, 99)),
         min_jacobian=float(det.min()), path_min_jacobian=float(pmin[i]), path_min_alpha=float(parg[i]),
         path_folds=int((pmin <= 0).sum()))
+
+
+def path_folds(target) -> tuple[int, float]:
+    """Triangles (of both splits of every cell) that fold somewhere on α ∈ (0, 1], and the first α
+    where one does (its determinant 1 + α tr D + α² det D reaches 0); (0, inf) for a grid that holds."""
+    v = np.asarray(target, np.float64)
+    N = v.shape[0]
+    tri = grid_triangles(N, both_diagonals=True)
+    J = jacobians_of(v.reshape(-1, 2), tri, rest_edge_inverses(N, tri))
+    pmin, _ = path_min_determinant(J)
+    bad = pmin <= 0
+    if not bad.any():
+        return 0, float("inf")
+    Jb = J[bad]
+    d00, d01, d10, d11 = Jb[:, 0, 0] - 1.0, Jb[:, 0, 1], Jb[:, 1, 0], Jb[:, 1, 1] - 1.0
+    tr, dt = d00 + d11, d00 * d11 - d01 * d10
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = np.sqrt(np.maximum(tr * tr - 4.0 * dt, 0.0))
+        quad = np.abs(dt) > 1e-15
+        roots = np.stack([np.where(quad, (-tr - disc) / (2 * dt), -1.0 / tr),
+                          np.where(quad, (-tr + disc) / (2 * dt), np.inf)], axis=1)
+    roots = np.where((roots > 0) & (roots <= 1.0 + 1e-12), roots, np.inf)
+    return int(bad.sum()), float(np.clip(roots.min(), 0.0, 1.0))

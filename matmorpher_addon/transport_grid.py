@@ -152,6 +152,8 @@ from . import jit as _jit
 from . import transport_jit as _tkernels
 from .errors import Cancelled, MatMorpherError
 from .fold_free import path_safe_step
+from .grid_geometry import (DistortionReport, distortion_report, identity_grid, singular_values,
+                            triangle_jacobians)
 from .transport_distortion import DistortionTerm
 from .inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
 
@@ -290,18 +292,36 @@ class TransportResult:
     timings: dict[str, float] = field(default_factory=dict)
     """wall seconds per phase (setup, knn, reverse_knn, weights, assemble, solve, folds, relax, report)."""
     warnings: list[str] = field(default_factory=list)
+    path_min_jacobian: float = 1.0
+    """smallest det((1−α) I + α J) over every α ∈ [0, 1] and every triangle of both splits of every
+    cell (identity = 1): > 0 means no frame of the morph folds; the solver keeps it ≥ fold_margin."""
+    distortion: DistortionReport | None = None
+    """area ratios, anisotropy and the α-path minimum per triangle (:mod:`.grid_geometry`)."""
+    quality: float = 0.0
+    """what direction="auto" minimises: registration / registration_identity × (1 + RMS of the log
+    area ratio and log anisotropy over the triangles); lower is better."""
+
+
+def morph_quality(registration_ratio: float, target: np.ndarray) -> float:
+    """Registration relative to the identity, times 1 + the RMS log distortion of the grid's triangles
+    (√ mean((log det J)² + (log σ₁/σ₂)²)): a well-aligned transport that does not crush or shear."""
+    J = triangle_jacobians(target)
+    s1, s2 = singular_values(J)
+    det = s1 * s2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.log(np.maximum(det, 1e-12)) ** 2 + np.log(np.maximum(s1, 1e-12) / np.maximum(s2, 1e-12)) ** 2
+    return float(registration_ratio) * (1.0 + float(np.sqrt(d.mean())))
+
+
+def _finish_report(result: "TransportResult") -> None:
+    """Fill the path minimum, the distortion report and the quality score from the grid."""
+    result.distortion = distortion_report(result.target)
+    result.path_min_jacobian = result.distortion.path_min_jacobian
+    ratio = result.registration / result.registration_identity if result.registration_identity > 0 else 1.0
+    result.quality = morph_quality(ratio, result.target)
 
 
 # ----------------------------------------------------------------------------- grid helpers
-
-
-def identity_grid(N: int) -> np.ndarray:
-    """The identity map: target[l, k] = (k/(N-1), l/(N-1)), shape (N, N, 2), float64."""
-    if int(N) < 2:
-        raise MatMorpherError(f"grid size N = {N}: must be at least 2")
-    t = np.linspace(0.0, 1.0, int(N))
-    xx, yy = np.meshgrid(t, t)
-    return np.stack([xx, yy], axis=-1)
 
 
 def _bilinear(points: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -1545,7 +1565,8 @@ def _newton_bilinear(g: np.ndarray, u: np.ndarray, y: np.ndarray, iterations: in
     return u
 
 
-def invert_grid(target: np.ndarray) -> tuple[np.ndarray, float]:
+def invert_grid(target: np.ndarray, margin: float = 0.0,
+                bounds: tuple[float, float, float] | None = None) -> tuple[np.ndarray, float]:
     """The inverse map g⁻¹ of a fold-free grid g, sampled at the grid's own rest vertices.
 
     Each cell of g is split along its (00)-(11) diagonal into two triangles (both
@@ -1555,7 +1576,10 @@ def invert_grid(target: np.ndarray) -> tuple[np.ndarray, float]:
     the inverse is exact for the piecewise-linear g, however strongly g compresses.
     Vertices no triangle claims (outside the image, e.g. a folded input) keep the
     nearest vertex's preimage. The sampled inverse is finally projected onto
-    fold-free grids (from the identity, as in the solve). Returns ``(inverse (N, N, 2),
+    grids fold-free along the whole α path with ``margin`` (and within ``bounds``, see
+    :func:`.fold_free.path_safe_step`), from the identity as in the solve: the inverse of a
+    path-safe grid is path-safe (J⁻¹ has a negative eigenvalue exactly when J has), but its
+    resampling at the rest vertices is not exactly. Returns ``(inverse (N, N, 2),
     max |g(u) - y|)`` with g evaluated piecewise-linearly on the same triangles.
     """
     g = np.asarray(target, dtype=np.float64)
@@ -1602,8 +1626,8 @@ def invert_grid(target: np.ndarray) -> tuple[np.ndarray, float]:
     inv = _newton_bilinear(g, inv.reshape(-1, 2), rest.reshape(-1, 2)).reshape(N, N, 2)
     resid = float(np.sqrt(((evaluate_grid(g, inv.reshape(-1, 2)) - rest.reshape(-1, 2)) ** 2).sum(1)).max())
     inv = np.clip(inv, 0.0, 1.0)
-    inv = _fold_free_step(rest.reshape(-1, 2), inv.reshape(-1, 2), N, 0.0).reshape(N, N, 2)
-    return inv, resid
+    inv, _ = path_safe_step(rest.reshape(-1, 2), inv.reshape(-1, 2), N, margin, bounds)
+    return inv.reshape(N, N, 2), resid
 
 
 def _distinct(X: np.ndarray) -> bool:
@@ -1669,7 +1693,8 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         half = s.direction == "auto"
         ab = _solve_one(P, Q, s, progress, 0.0, 0.5) if half else None
         ba = _solve_one(Q, P, s, progress, 0.5 if half else 0.0, 1.0)
-        inv, resid = invert_grid(ba.target)
+        inv, resid = invert_grid(ba.target, s.fold_margin if s.weighting == "normalized" else 0.0,
+                                 _distortion_bounds(s) if s.weighting == "normalized" else None)
         jmin, nf, _ = _fold_report(inv)
         ba_as_ab = TransportResult(
             target=inv, energy=ba.energy, points_used=(len(P), len(Q)), min_jacobian=jmin, folds=nf,
@@ -1679,17 +1704,26 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         ba_as_ab.registration_identity = ba.registration_identity
         if resid > 1e-3:
             ba_as_ab.warnings.append(f"inverting the B→A grid left a residual of {resid:.2e} (UV)")
+        _finish_report(ba_as_ab)
         if ab is None:
             result = ba_as_ab
         else:
-            usable = ba_as_ab.folds == 0 or ab.folds > 0
-            result = ba_as_ab if (usable and ba.deformation_energy < ab.deformation_energy) else ab
-            log.info("transport auto: deformation energy a2b %.4g, b2a %.4g -> %s",
-                     ab.deformation_energy, ba.deformation_energy, result.direction)
+            # the morph's quality decides: alignment and distortion (a fold never wins)
+            _finish_report(ab)
+            usable = ba_as_ab.path_min_jacobian > 0 or ab.path_min_jacobian <= 0
+            result = ba_as_ab if (usable and ba_as_ab.quality < ab.quality) else ab
+            log.info("transport auto: quality a2b %.4g, b2a %.4g -> %s", ab.quality, ba_as_ab.quality,
+                     result.direction)
+    if result.distortion is None:
+        _finish_report(result)
     if result.folds:
         result.warnings.append(
             f"transport grid still folds on {result.folds} cells (min Jacobian {result.min_jacobian:.3g}); "
             f"raise lambda or use weighting='normalized'")
+    elif result.path_min_jacobian <= 0:
+        result.warnings.append(
+            f"transport grid folds between the endpoints (from α = {result.distortion.path_min_alpha:.2f}); "
+            f"use weighting='normalized'")
     for w in result.warnings:
         warnings.warn(w, stacklevel=2)
     _report(progress, 1.0, "transport: done")

@@ -71,10 +71,11 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         frames = int(self._setting("frames", "bake_frames"))
         resolution = int(self._setting("resolution", "bake_resolution"))
         fmt = self._setting("format", "bake_format").lower()
-        target = sources.stored_transport(context.scene)
-        if target is None:
-            if s.mode != 'LINEAR':
-                raise MatMorpherError("no transport grid yet: press Compute (Transport panel) before baking")
+        target = None
+        if s.mode != 'LINEAR':
+            target = sources.require_transport(context.scene)   # one line when missing or folding
+        elif sources.stored_transport(context.scene) is not None:
+            target = sources.stored_transport(context.scene)
         alpha_map = None
         if s.alpha_source == 'IMAGE':
             if s.alpha_image is None:

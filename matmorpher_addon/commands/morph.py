@@ -105,7 +105,8 @@ def progress_bar(enabled: bool = True):
 
 def load_grid(path) -> np.ndarray:
     """The ``target`` array of a GRID.npz, checked: (N, N, 2), finite, roughly in [0, 1]."""
-    from ..inverse_warp import folded_triangles, validate_grid
+    from ..grid_geometry import path_folds
+    from ..inverse_warp import validate_grid
 
     path = Path(path)
     if not path.is_file():
@@ -122,10 +123,12 @@ def load_grid(path) -> np.ndarray:
         raise MatMorpherError(f"--grid {path}: not a readable .npz file ({exc}); create it with "
                               "`matmorpher transport`") from exc
     target = validate_grid(target, name=f"--grid {path}")
-    folds = folded_triangles(target)
+    folds, fold_alpha = path_folds(target)
     if folds:
-        raise MatMorpherError(f"--grid {path}: the grid folds over ({folds} triangles of negative area), so the "
-                              "warp has no inverse; recompute it with `matmorpher transport` and a larger --lambda")
+        raise MatMorpherError(
+            f"--grid {path}: the grid folds over from α = {fold_alpha:.2f} on ({folds} triangles turn over), so "
+            f"those frames have no inverse; recompute it with `matmorpher transport A B --out {path}` (its "
+            "default energy keeps every α fold-free)")
     return target
 
 
