@@ -8,8 +8,9 @@ methods (see the rules in :mod:`shaders.ops`); static configuration comes in a
 - :func:`morph_grid` — the preview-grid path: p1 = f_S⁻¹(q) is given (the
   rasterised rest-position attribute in Blender, ``inverse_warp.rasterized_inverse``
   in NumPy); α = α_S(p1); p2 = f(p1) from the ``warp`` displacement image.
-- :func:`morph_uv` — any UV-mapped object: p1 from the fixed-point iteration
-  p ← q − α_S(p)(f(p) − p) (:func:`inverse_fixed_point`), then as above.
+- :func:`morph_uv` — any UV-mapped object: p1 from damped Newton steps on
+  p + α_S(p)(f(p) − p) = q (:func:`inverse_newton`; or the fixed-point iteration
+  p ← q − α_S(p)(f(p) − p), :func:`inverse_fixed_point`), then as above.
 - :func:`morph_texel` — the blend of A at p1 and B at p2 with a given α (what both
   paths end with; the NumPy bake calls it with p2 = ``evaluate_grid(target, p1)``).
 
@@ -30,6 +31,15 @@ from .ops import Ops, image_name
 MODES = ("full", "warp", "linear")
 COLOR_SPACES = ("rgb", "ycbcr")
 ALPHA_SOURCES = ("value", "image")
+UV_INVERSES = ("newton", "fixed_point")
+
+#: Half-width (UV) of the central differences that give the warp image's Jacobian in the Newton
+#: inverse: inside one texel of any warp image up to 2K, where the bilinear image is affine per axis.
+NEWTON_DIFF = 1.0 / 4096.0
+#: Longest Newton step (UV): far from the solution the linearisation is not trusted further.
+NEWTON_MAX_STEP = 0.02
+#: Smallest determinant the Newton step divides by (the transport keeps det ≥ 0.05 on the α path).
+NEWTON_MIN_DET = 0.05
 
 #: Below this sin θ the slerp falls back to a normalised lerp (θ < 0.0057°).
 SLERP_EPS = 1e-4
@@ -52,6 +62,10 @@ class MorphConfig:
     alpha_source: str = "value"
     """"value": α is the value passed in (socket, attribute, array); "image": α = α_S(p)
     sampled from the ``alpha`` image at p (the passed α is ignored)."""
+    uv_inverse: str = "newton"
+    """how the UV path inverts f_S: "newton" (damped Newton steps with the warp image's Jacobian,
+    the default) or "fixed_point" (p ← q − α_S(p) D(p), converges only where α|∇D| < 1)."""
+    newton_iterations: int = 6
     fixed_point_iterations: int = 16
     height_factor_a: float = 1.0
     height_factor_b: float = 1.0
@@ -65,6 +79,10 @@ class MorphConfig:
             raise ValueError(f"alpha_source must be one of {ALPHA_SOURCES}, not {self.alpha_source!r}")
         if self.fixed_point_iterations < 0:
             raise ValueError("fixed_point_iterations must be >= 0")
+        if self.uv_inverse not in UV_INVERSES:
+            raise ValueError(f"uv_inverse must be one of {UV_INVERSES}, not {self.uv_inverse!r}")
+        if self.newton_iterations < 0:
+            raise ValueError("newton_iterations must be >= 0")
         if not (self.height_factor_a > 0 and self.height_factor_b > 0):
             raise ValueError("height factors must be > 0")
 
@@ -140,6 +158,46 @@ def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
         a = alpha_at(ops, p, alpha, config)
         p = ops.vsub(q, ops.scale(ops.sample("warp", p, False), a))
     return p
+
+
+def inverse_newton(ops: Ops, q, alpha, config: MorphConfig):
+    """p1 ≈ f_S⁻¹(q) by damped Newton steps on F(p) = p + α_S(p) D(p) − q, from p = q.
+
+    The Jacobian is I + α ∇D with ∇D from central differences of the ``warp`` image
+    (±:data:`NEWTON_DIFF`; an α image's own gradient is left out: a quasi-Newton step there),
+    its determinant floored at :data:`NEWTON_MIN_DET` (a fold-free transport keeps it above
+    0.05 at every α) and each step shortened to :data:`NEWTON_MAX_STEP`. Unrolled
+    ``config.newton_iterations`` times. Unlike the fixed point it converges where the grid
+    compresses or stretches strongly (|α ∇D| ≥ 1); measured in
+    ``tests/benchmarks/bench_uv_inverse.py``.
+    """
+    p = q
+    h = NEWTON_DIFF
+    ex, ey = ops.vec3(h, 0.0, 0.0), ops.vec3(0.0, h, 0.0)
+    inv2h = 0.5 / h
+    for _ in range(config.newton_iterations):
+        a = alpha_at(ops, p, alpha, config)
+        F = ops.vsub(ops.vadd(p, ops.scale(ops.sample("warp", p, False), a)), q)
+        du = ops.vsub(ops.sample("warp", ops.vadd(p, ex), False), ops.sample("warp", ops.vsub(p, ex), False))
+        dv = ops.vsub(ops.sample("warp", ops.vadd(p, ey), False), ops.sample("warp", ops.vsub(p, ey), False))
+        dux, duy, _ = ops.separate(ops.scale(du, ops.mul(a, inv2h)))
+        dvx, dvy, _ = ops.separate(ops.scale(dv, ops.mul(a, inv2h)))
+        j00, j11 = ops.add(dux, 1.0), ops.add(dvy, 1.0)      # J = I + α ∇D, columns ∂/∂u, ∂/∂v
+        det = ops.max(ops.sub(ops.mul(j00, j11), ops.mul(dvx, duy)), NEWTON_MIN_DET)
+        fx, fy, _ = ops.separate(F)
+        sx = ops.div(ops.sub(ops.mul(j11, fx), ops.mul(dvx, fy)), det)
+        sy = ops.div(ops.sub(ops.mul(j00, fy), ops.mul(duy, fx)), det)
+        length = ops.sqrt(ops.add(ops.mul(sx, sx), ops.mul(sy, sy)))
+        k = ops.div(NEWTON_MAX_STEP, ops.max(length, NEWTON_MAX_STEP))
+        p = ops.vsub(p, ops.scale(ops.vec3(sx, sy, 0.0), k))
+    return p
+
+
+def inverse_uv(ops: Ops, q, alpha, config: MorphConfig):
+    """p1 ≈ f_S⁻¹(q) on a UV-mapped object: :func:`inverse_newton` or :func:`inverse_fixed_point`."""
+    if config.uv_inverse == "newton":
+        return inverse_newton(ops, q, alpha, config)
+    return inverse_fixed_point(ops, q, alpha, config)
 
 
 # ---------------------------------------------------------------- fetches
@@ -311,6 +369,6 @@ def morph_grid(ops: Ops, p1, alpha, config: MorphConfig, p2=None) -> MorphOutput
 
 
 def morph_uv(ops: Ops, q, alpha, config: MorphConfig) -> MorphOutputs:
-    """Any UV-mapped object: p1 from :func:`inverse_fixed_point` at the UV q, then :func:`morph_grid`."""
-    p1 = q if config.mode == "linear" else inverse_fixed_point(ops, q, alpha, config)
+    """Any UV-mapped object: p1 from :func:`inverse_uv` at the UV q, then :func:`morph_grid`."""
+    p1 = q if config.mode == "linear" else inverse_uv(ops, q, alpha, config)
     return morph_grid(ops, p1, alpha, config)
