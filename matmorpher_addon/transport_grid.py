@@ -1449,9 +1449,12 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         clock = _tick(timings, "weights", clock)
         rounds = 0 if authors or (t < T and not s.repair_each_iteration) else int(s.repair_rounds)
         if distortion is not None:
-            # local step: barrier weights and rotations of the previous solution (stiff first)
+            # local step: barrier weights and rotations of the current grid (stiff first)
             beta = s.stiffness * s.stiffness_start ** ((T - t) / max(1, T - 1))
-            w_t, dist_rot = distortion.local_step(v_sol)
+            # (of the current, projected grid: it is within the bounds, so the weights stay moderate
+            # — from the unprojected solution they reached ~2000 and the solves took 4× the iterations —
+            # and it registered better on four pairs)
+            w_t, dist_rot = distortion.local_step(v_cur)
             dist_coef = 0.5 * beta * w_t
             dist_mat = distortion.matrix_data(dist_coef)
             dist_rhs = distortion.rhs(dist_coef, dist_rot)
@@ -1466,8 +1469,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                                 reduction=0.0 if (t == T or authors) else
                                 (max(s.intermediate_reduction, s.coarse_reduction) if coarse
                                  else s.intermediate_reduction),
-                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1
-                                         or distortion is not None))
+                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1))
             v_sol = np.stack([x, y], axis=1)
             if not authors:
                 v_sol = prob.enforce(v_sol)

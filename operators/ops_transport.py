@@ -48,7 +48,8 @@ def transport_settings(s):
         raise MatMorpherError("Transport: grid size N must be at least 2")
     return TransportSettings(grid_size=int(s.grid_size), lam=float(s.lam), k=int(s.neighbours),
                              s=float(s.s_exponent), iterations=int(s.iterations),
-                             boundary=s.boundary.lower(), direction=s.direction.lower())
+                             boundary=s.boundary.lower(), direction=s.direction.lower(),
+                             stiffness=float(s.stiffness))
 
 
 def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
@@ -132,8 +133,13 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         s.report_min_jacobian = float(r.min_jacobian)
         s.report_folds = int(r.folds)
         s.report_direction = str(r.direction)
-        folds = "no fold-over" if r.folds == 0 else f"{r.folds} folded cells (raise λ)"
-        s.report_status = f"{folds}, min Jacobian {r.min_jacobian:.3g}"
+        if r.folds == 0 and r.path_min_jacobian > 0:
+            folds = "no fold-over at any α"
+        else:
+            folds = f"folds between the endpoints (min Jacobian {r.path_min_jacobian:.3g})"
+        rep = r.distortion
+        s.report_status = (f"{folds}; {100 * rep.area_in_range:.0f}% of cells within ¼–4× area, "
+                           f"anisotropy p99 {rep.anisotropy_p99:.1f}" if rep is not None else folds)
         for w in r.warnings:
             self.warn(str(w))
         if s.report_points_a == 0 or s.report_points_b == 0:

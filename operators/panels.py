@@ -72,7 +72,7 @@ class VIEW3D_PT_matmorpher_transport(MatMorpherPanel, Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         col = layout.column(align=True)
-        for name in ("grid_size", "lam", "s_exponent", "neighbours", "iterations"):
+        for name in ("grid_size", "lam", "stiffness", "s_exponent", "neighbours", "iterations"):
             col.prop(s, name)
         layout.prop(s, "boundary")
         layout.prop(s, "direction")

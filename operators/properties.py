@@ -115,8 +115,11 @@ class MATMORPHER_PG_scene(PropertyGroup):
     # --- Transport -------------------------------------------------------------
     grid_size: IntProperty(name="Grid Size N", default=128, min=2, soft_max=256,
                            description="The transport grid has N x N vertices")
-    lam: FloatProperty(name="λ Regularity", default=200.0, min=0.0, soft_max=5000.0,
+    lam: FloatProperty(name="λ Regularity", default=200.0, min=0.001, soft_max=5000.0,
                        description="Weight of the Laplacian smoothness term (higher: smoother, stiffer warp)")
+    stiffness: FloatProperty(name="Stiffness β", default=1000.0, min=0.001, soft_max=100000.0,
+                             description="Resistance to squashing and shearing the texture (higher: closer "
+                                         "to rigid, less aligned). Every frame stays fold-free either way")
     s_exponent: FloatProperty(name="s (L^s Norm)", default=0.1, min=0.01, max=2.0,
                               description="Exponent of the robust L^s reweighting of the fit (2: least squares)")
     neighbours: IntProperty(name="k Neighbours", default=10, min=1, soft_max=64,
@@ -132,7 +135,7 @@ class MATMORPHER_PG_scene(PropertyGroup):
         name="Direction", default='A2B',
         items=(('A2B', "A → B", "Warp A's contours onto B's"),
                ('B2A', "B → A", "Warp B's contours onto A's, then invert the roles"),
-               ('AUTO', "Auto", "Solve both and keep the one with the lower deformation energy")))
+               ('AUTO', "Auto", "Solve both and keep the better morph (alignment and distortion)")))
 
     # --- Report of the last solve (read-only in the UI) ------------------------
     has_transport: BoolProperty(name="Has Transport", default=False)

@@ -5,8 +5,8 @@ Materials are loaded as a pair on one working grid and their contours detected;
 point files hold one ``x y`` per line in [0, 1]² (UV; blank lines and lines
 starting with ``#`` are skipped). GRID.npz holds ``target`` (N, N, 2) with
 target[l, k] = f(v_kl), v_kl = (k/(N-1), l/(N-1)), plus the solve report
-(energy per iteration, time_s, min_jacobian, folds, points_used, direction,
-deformation_energy, registration, registration_identity, settings). It is
+(energy per iteration, time_s, min_jacobian, folds, path_min_jacobian, points_used,
+direction, deformation_energy, registration, registration_identity, settings). It is
 written to a temporary name in the same folder and then renamed.
 """
 
@@ -33,14 +33,21 @@ def add_parser(subparsers) -> None:
     p.add_argument("--channels", default="height",
                    help="contour channels for materials, comma-separated (default: height)")
     p.add_argument("--grid-size", type=int, default=128, help="N, grid vertices per side (default 128)")
-    p.add_argument("--lambda", dest="lam", type=float, default=200.0, help="regularity weight λ (default 200)")
+    p.add_argument("--lambda", dest="lam", type=float, default=200.0,
+                   help="Laplacian weight λ: bending of the warp (default 200; higher: smoother, less aligned)")
+    p.add_argument("--stiffness", type=float, default=1000.0,
+                   help="distortion stiffness β: resistance to squashing and shearing the texture "
+                        "(default 1000; higher: closer to rigid, less aligned)")
+    p.add_argument("--energy", choices=("distortion", "laplacian"), default="distortion",
+                   help="regularity energy: distortion (default: barrier against crushed cells + λ's Laplacian) "
+                        "or laplacian (the paper's λ term alone)")
     p.add_argument("--s", type=float, default=0.1, help="L^s exponent in (0, 2] (default 0.1)")
     p.add_argument("--k", type=int, default=10, help="nearest neighbours per point (default 10)")
     p.add_argument("--iterations", type=int, default=10, help="outer iterations T (default 10)")
     p.add_argument("--boundary", choices=("periodic", "fixed", "tileable"), default="periodic",
                    help="boundary conditions (default periodic: harmonic wrap with sliding edges)")
     p.add_argument("--direction", choices=("a2b", "b2a", "auto"), default="a2b",
-                   help="solve A->B, B->A (inverted), or both keeping the lower deformation energy")
+                   help="solve A->B, B->A (inverted), or both keeping the better morph (alignment and distortion)")
     p.add_argument("--weighting", choices=("normalized", "authors"), default="normalized",
                    help="fit weights: normalized (fold-free, default) or the authors' program (folds)")
     p.add_argument("--out", required=True, metavar="GRID.npz", help="output grid file (.npz)")
@@ -95,6 +102,8 @@ def save_grid(path: str | os.PathLike, result, settings) -> Path:
         deformation_energy=np.float64(result.deformation_energy),
         registration=np.float64(result.registration),
         registration_identity=np.float64(result.registration_identity),
+        path_min_jacobian=np.float64(result.path_min_jacobian),
+        stiffness=np.float64(settings.stiffness), energy=np.str_(settings.energy),
         grid_size=np.int64(settings.grid_size), lam=np.float64(settings.lam), mu=np.float64(settings.mu),
         k=np.int64(settings.k), s=np.float64(settings.s), eps=np.float64(settings.eps),
         iterations=np.int64(settings.iterations), boundary=np.str_(settings.boundary),
@@ -134,7 +143,8 @@ def run(args) -> int:
         raise MatMorpherError(f"--out {out}: the grid file must end in .npz")
     settings = TransportSettings(grid_size=args.grid_size, lam=args.lam, s=args.s, k=args.k,
                                  iterations=args.iterations, boundary=args.boundary,
-                                 direction=args.direction, weighting=args.weighting)
+                                 direction=args.direction, weighting=args.weighting,
+                                 stiffness=args.stiffness, energy=args.energy)
     if have_files:
         P = read_points(args.points_a)
         Q = read_points(args.points_b)
@@ -149,7 +159,8 @@ def run(args) -> int:
     result = solve_transport(P, Q, settings)
     save_grid(out, result, settings)
     print(f"transport {result.direction}: {result.points_used[0]} + {result.points_used[1]} points, "
-          f"N={settings.grid_size}, {result.time_s:.2f} s, folds {result.folds}, "
-          f"min Jacobian {result.min_jacobian:.3g}, registration {result.registration:.4g} "
-          f"(identity {result.registration_identity:.4g}) -> {out}")
+          f"N={settings.grid_size}, {result.time_s:.2f} s, registration {result.registration:.4g} "
+          f"(identity {result.registration_identity:.4g}); "
+          + (result.distortion.summary() if result.distortion is not None else f"folds {result.folds}")
+          + f" -> {out}")
     return 0

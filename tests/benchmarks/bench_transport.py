@@ -8,8 +8,10 @@ the shared sets are present (paving_stones_130 → metal_plates_006 capped at 49
 facade_005 → wood_floor_040 capped at 80k each), else realistic synthetic curve
 points. Prints the median wall time of several runs (the machine is shared: read
 medians), the goal (1.0 s; SPEC §6: ≤ 2 s at 80k + 80k), the ratio to the authors'
-12.6 s, and the folds and symmetric registration of the default weighting and of
-the authors' weighting on the same points.
+12.6 s, the distortion (area ratios, anisotropy, the minimum Jacobian along the
+α path) and the symmetric registration of the defaults and of the authors'
+weighting on the same points. ``--all-pairs``: the same figures on all 15 pairs
+of the shared sets in both directions, against the issue's goals.
 """
 
 from __future__ import annotations
@@ -96,8 +98,8 @@ def run_case(label, P, Q, runs, goal, authors=True):
     print(f"  goal: {goal:.1f} s  -> ratio to goal {med / goal:.2f}x; authors' program {AUTHORS_S} s -> "
           f"{AUTHORS_S / med:.1f}x faster")
     print("  phases (last run): " + ", ".join(f"{k} {v:.2f}" for k, v in res.timings.items()))
-    print(f"  default weighting: folds {res.folds} of {(s.grid_size - 1) ** 2} cells, min Jacobian "
-          f"{res.min_jacobian:.4f}, registration {res.registration:.5f} (identity {res.registration_identity:.5f})")
+    print(f"  default settings: {res.distortion.summary()}; registration {res.registration:.5f} "
+          f"(identity {res.registration_identity:.5f})")
     if authors:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -108,28 +110,47 @@ def run_case(label, P, Q, runs, goal, authors=True):
     return med
 
 
-def all_pairs() -> None:
-    """Folds and registration of the default vs the authors' weighting on every pair of shared sets."""
+def all_pairs(both_directions: bool = True) -> None:
+    """The default transport on every pair of shared sets, both directions: fold-free along the α path,
+    distortion, registration against the identity and against the authors' (folding) weighting."""
     import itertools
+
+    from matmorpher.matmorpher_addon.grid_geometry import distortion_report
+
     names = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_bricks_075b",
              "wood_floor_040", "chainmail_004")
     pts = material_points(names, (None,) * len(names))
     if pts is None:
         print("all pairs: shared materials or contour module unavailable")
         return
-    ratios = []
-    for (a, pa), (b, pb) in itertools.combinations(zip(names, pts), 2):
-        r = tg.solve_transport(pa, pb)
+    pts = dict(zip(names, pts))
+    pairs = list(itertools.combinations(names, 2))
+    if both_directions:
+        pairs += [(b, a) for a, b in pairs]
+    rows = []
+    print(f"  {'pair':40s} {'path folds':>10s} {'path min J':>10s} {'in [1/4,4]':>10s} {'aniso p99':>9s} "
+          f"{'reg/identity':>12s} {'reg/authors':>11s} {'time':>6s}")
+    for a, b in pairs:
+        r = tg.solve_transport(pts[a], pts[b])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            ra = tg.solve_transport(pa, pb, tg.TransportSettings(weighting="authors"))
-        ratios.append(r.registration / ra.registration)
-        print(f"  {a:18s} -> {b:18s} {len(pa):6d}+{len(pb):6d}: folds {r.folds} (min J {r.min_jacobian:.4f}), "
-              f"registration {r.registration:.5f} | authors: folds {ra.folds} "
-              f"({100 * ra.folds / 127 ** 2:.1f}%), registration {ra.registration:.5f} | ratio {ratios[-1]:.3f}",
-              flush=True)
-    print(f"  registration ratio default/authors: median {statistics.median(ratios):.3f}, "
-          f"better on {sum(x < 1 for x in ratios)} of {len(ratios)} pairs")
+            ra = tg.solve_transport(pts[a], pts[b], tg.TransportSettings(weighting="authors"))
+        d = r.distortion
+        da = distortion_report(ra.target)
+        row = (d.path_folds, d.path_min_jacobian, d.area_in_range, d.anisotropy_p99,
+               r.registration / r.registration_identity, r.registration / ra.registration, r.time_s)
+        rows.append(row)
+        print(f"  {a + ' -> ' + b:40s} {row[0]:10d} {row[1]:10.3f} {100 * row[2]:9.1f}% {row[3]:9.2f} "
+              f"{row[4]:12.3f} {row[5]:11.3f} {row[6]:5.2f}s   (authors: {100 * da.area_in_range:.0f}% in range, "
+              f"anisotropy p99 {da.anisotropy_p99:.0f}, {da.path_folds} path folds)", flush=True)
+    r = np.array(rows)
+    n = len(rows)
+    print(f"  goals: 0 grids with a path fold: {int((r[:, 0] > 0).sum())} of {n} fold; path min J >= 0.05: "
+          f"min {r[:, 1].min():.3f}; >= 97% in [1/4, 4]: min {100 * r[:, 2].min():.1f}%; anisotropy p99 <= 8: "
+          f"max {r[:, 3].max():.2f}")
+    print(f"        registration <= 0.6x identity: {int((r[:, 4] <= 0.6).sum())} of {n} (goal: 2/3 of the pairs); "
+          f"<= 1.5x the authors': {int((r[:, 5] <= 1.5).sum())} of {n} (worst {r[:, 5].max():.2f}, median "
+          f"{np.median(r[:, 5]):.2f}); median time {np.median(r[:, 6]):.2f} s")
 
 
 def main(argv=None) -> int:
@@ -138,7 +159,7 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", action="store_true", help="use synthetic curve points, not material contours")
     ap.add_argument("--skip-80k", action="store_true")
     ap.add_argument("--all-pairs", action="store_true",
-                    help="also solve every pair of the six shared sets (1K height contours) and compare")
+                    help="also solve every pair of the six shared sets (1K height contours), both directions")
     args = ap.parse_args(argv)
     try:
         load = os.getloadavg()[0]
@@ -156,7 +177,7 @@ def main(argv=None) -> int:
             pts = [synthetic_curves(80000, 3), synthetic_curves(80000, 4)]
         run_case("transport 80k + 80k", pts[0], pts[1], max(1, args.runs // 2), GOAL_80K_S)
     if args.all_pairs:
-        print("all pairs of the shared sets (N=128, T=10, default settings):")
+        print("all pairs of the shared sets, both directions (N=128, T=10, default settings):")
         all_pairs()
     return 0
 
