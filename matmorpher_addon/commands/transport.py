@@ -103,7 +103,7 @@ def save_grid(path: str | os.PathLike, result, settings) -> Path:
         registration=np.float64(result.registration),
         registration_identity=np.float64(result.registration_identity),
         path_min_jacobian=np.float64(result.path_min_jacobian),
-        stiffness=np.float64(settings.stiffness), energy=np.str_(settings.energy),
+        stiffness=np.float64(settings.stiffness), regularity_energy=np.str_(settings.energy),
         grid_size=np.int64(settings.grid_size), lam=np.float64(settings.lam), mu=np.float64(settings.mu),
         k=np.int64(settings.k), s=np.float64(settings.s), eps=np.float64(settings.eps),
         iterations=np.int64(settings.iterations), boundary=np.str_(settings.boundary),
