@@ -484,10 +484,12 @@ def test_cli_point_files(tmp_path):
     r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
              "--grid-size", "24", "--iterations", "4", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert "folds 0" in r.stdout and len(r.stdout.strip().splitlines()) == 1
+    assert "on the α path" in r.stdout and len(r.stdout.strip().splitlines()) == 1
     with np.load(out) as z:
         assert z["target"].shape == (24, 24, 2)
         assert int(z["folds"]) == 0 and float(z["min_jacobian"]) > 0
+        assert float(z["path_min_jacobian"]) >= tg.TransportSettings().fold_margin
+        assert str(z["regularity_energy"]) == "distortion" and float(z["stiffness"]) == 1000.0
         assert str(z["direction"]) == "a2b" and tuple(z["points_used"]) == (len(P), len(Q))
         assert z["energy"].shape == (4,) and float(z["registration"]) < float(z["registration_identity"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.npz", "p.txt", "q.txt"]
