@@ -39,9 +39,11 @@ the 0.27 GB of outputs) against ~1.1 s for the NumPy code, whose per-span arrays
 ~0.3 GB above the outputs; 2048^2: ~0.06 s against ~0.45 s. On a kernel failure it
 logs a warning and draws with the NumPy code (vectorised over spans) from then on.
 
-:func:`fixed_point_inverse` iterates p <- q - α_S(p)(f(p) - p) from p = q; it is
-the inverse the Blender material uses on arbitrary UV-mapped objects, where no grid
-is rasterised. It converges where α_S (f - id) is a contraction (|∇d| < 1 for the
+:func:`fixed_point_inverse` iterates p <- q - α_S(p)(f(p) - p) from p = q; it was
+the inverse of the Blender material on arbitrary UV-mapped objects (where no grid is
+rasterised), which now takes damped Newton steps instead
+(``shaders.morph_programs.inverse_newton``, measured by
+``tests/benchmarks/bench_uv_inverse.py``); the fixed point stays selectable there. It converges where α_S (f - id) is a contraction (|∇d| < 1 for the
 displacement d = f - id). Measured against the rasterised inverse by
 ``tests/engine/test_inverse_warp.py::test_fixed_point_error_measured``: N = 128
 random smooth periodic grids scaled to a maximum displacement gradient |∇d|, α = 1
@@ -63,7 +65,7 @@ at 512 px (``transport_between`` defaults, N = 128) |∇d| has a median of 0.6 b
 (facade_005 -> mossy_bricks_075b), and the demo pair 1.3 (max 3.8). There, at α = 1,
 the fixed point is off by 9 / 32 / 60 texels on average at 4K (p99 77 / 200 / 258):
 the iteration does not converge where the grid compresses. Bake with the
-rasterised inverse; the fixed point is only for surfaces that have no grid.
+rasterised inverse.
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ import numpy as np
 from . import inverse_warp_jit as _kernels
 from . import jit as _jit
 from .errors import MatMorpherError
+from .grid_geometry import grid_triangles, identity_grid
 from .parallel import default_threads, map_bands
 
 log = logging.getLogger(__name__)
@@ -162,14 +165,8 @@ def validate_grid(target, name: str = "transport grid") -> np.ndarray:
 def folded_triangles(target) -> int:
     """Number of triangles of the grid ``target`` (f itself, α = 1) with negative area."""
     t = np.asarray(target, np.float64)
-    tris = _triangles(t.shape[0])
+    tris = grid_triangles(t.shape[0])
     return int(np.count_nonzero(_signed_area_uv(t[..., 0].ravel()[tris], t[..., 1].ravel()[tris]) < 0))
-
-
-def _rest_grid(n: int) -> np.ndarray:
-    s = np.linspace(0.0, 1.0, n)
-    uu, vv = np.meshgrid(s, s)  # [l, k] -> (k/(N-1), l/(N-1))
-    return np.stack([uu, vv], axis=-1)
 
 
 def evaluate_grid(target, uv) -> np.ndarray:
@@ -255,21 +252,13 @@ def displaced_grid(target, alpha, *, wrap: bool = True) -> np.ndarray:
     """f_S at the grid vertices, (N, N, 2) UV; α_S sampled at each vertex's rest position."""
     t = validate_grid(target)
     alpha = _check_alpha(alpha)
-    rest = _rest_grid(t.shape[0])
+    rest = identity_grid(t.shape[0])
     a = sample_alpha(alpha, rest, wrap=wrap)
     a = np.asarray(a, np.float64)[..., None] if np.ndim(a) else a
     return rest + a * (t - rest)
 
 
 # ----------------------------------------------------------------------------- scan conversion
-
-def _triangles(n: int) -> np.ndarray:
-    """(2 (n-1)^2, 3) vertex indices (l*n + k); cell (l, k) split along its v00-v11 diagonal."""
-    l, k = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
-    a = (l * n + k).ravel()
-    b, c, d = a + 1, a + n + 1, a + n
-    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-
 
 def _signed_area_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Signed area of each triangle (T, 3) in a frame with y up (CCW positive)."""
@@ -462,7 +451,7 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     t = validate_grid(target)
     alpha_c = _check_alpha(alpha)
     n = t.shape[0]
-    rest = _rest_grid(n)
+    rest = identity_grid(n)
     disp = displaced_grid(t, alpha_c, wrap=wrap)
     # Pixel coordinates (x = col, y = row with rows downwards, centres at integers).
     # Snapped to 2^-16 texel (a GPU's sub-pixel grid, finer) so that shifting a copy by a
@@ -471,7 +460,7 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     py = np.round(((1.0 - disp[..., 1]) * h - 0.5) * _SUBPIXEL) / _SUBPIXEL
     result = InverseWarpResult(p1=np.empty((h, w, 2), np.float32))
 
-    tris = _triangles(n)
+    tris = grid_triangles(n)
     result.triangles = len(tris)
     area_uv = _signed_area_uv(disp[..., 0].ravel()[tris], disp[..., 1].ravel()[tris])
     result.min_area_px = float(area_uv.min() * w * h)
@@ -630,7 +619,7 @@ def rasterized_inverse(target, alpha, shape, *, wrap: bool = True) -> np.ndarray
 
 def _fixed_point(t: np.ndarray, alpha, q: np.ndarray, iterations: int, wrap: bool) -> np.ndarray:
     dtype = q.dtype
-    disp = (t - _rest_grid(t.shape[0])).astype(dtype)
+    disp = (t - identity_grid(t.shape[0])).astype(dtype)
     p = q.copy()
     for _ in range(iterations):
         pw = np.mod(p, 1.0) if wrap else np.clip(p, 0.0, 1.0)

@@ -43,9 +43,9 @@ PREVIEW_SIZE = 2.0
 
 def grid_uv(r: int) -> np.ndarray:
     """(r*r, 2) rest UVs of an r x r vertex grid, index l*r + k, u = k/(r-1), v = l/(r-1)."""
-    t = np.linspace(0.0, 1.0, r)
-    uu, vv = np.meshgrid(t, t)
-    return np.stack([uu.ravel(), vv.ravel()], axis=1)
+    from ..matmorpher_addon.grid_geometry import identity_grid
+
+    return identity_grid(r).reshape(-1, 2)
 
 
 def targets_at(target: np.ndarray, uv: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ def parse_args(argv=None):
     p.add_argument("--at", default="0.5,0.5", help="centre of the crop in UV")
     p.add_argument("--out", type=Path, default=REPO / "docs" / "images" / "middle_frames.png")
     p.add_argument("--settings", default="{}", help="JSON of TransportSettings fields (default: the defaults)")
+    p.add_argument("--per-pair", action="store_true", help="also write one PNG per pair beside --out")
     return p.parse_args(argv)
 
 
@@ -98,9 +99,10 @@ def main(argv=None) -> int:
         a_name, b_name = pair.split(":")
         img, line = render_pair(_folder(a_name), _folder(b_name), args, settings)
         print(line, flush=True)
-        out = args.out.with_name(f"{args.out.stem}_{Path(a_name).name}_{Path(b_name).name}.png")
         sheets.append(img)
-        write_image(out, np.clip(img, 0, 1), "png8")
+        if args.per_pair:
+            out = args.out.with_name(f"{args.out.stem}_{Path(a_name).name}_{Path(b_name).name}.png")
+            write_image(out, np.clip(img, 0, 1), "png8")
     gap = np.ones((12, sheets[0].shape[1], 3), np.float32)
     sheet = np.concatenate(sum(([s, gap] for s in sheets), [])[:-1], axis=0)
     args.out.parent.mkdir(parents=True, exist_ok=True)
