@@ -393,7 +393,7 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
 
 @dataclass
 class FrameReport:
-    """Timings of the last :func:`morph_frame` call (seconds), for benchmarks and logs."""
+    """Timings of one :func:`morph_frame` call (seconds), filled in when the caller passes one."""
 
     inverse_s: float = 0.0
     """the inverse warp (with the raster inverse it also interpolates p₂ = f(p₁))"""
@@ -409,12 +409,10 @@ class FrameReport:
     total_cpu_s: float = 0.0
 
 
-last_report = FrameReport()
-
 
 def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: MorphSettings | None = None,
                 pre_a: MaterialPrecomputation | None = None, pre_b: MaterialPrecomputation | None = None,
-                *, progress: Progress | None = None) -> Material:
+                *, progress: Progress | None = None, report: FrameReport | None = None) -> Material:
     """The morph M_α of ``a`` into ``b`` along ``target`` (paper §5.3).
 
     Parameters
@@ -425,6 +423,9 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         warning; a map of another size: resampled with a warning.
     settings : :class:`MorphSettings`.
     pre_a, pre_b : :func:`precompute` results (computed here when None or stale).
+    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
+    report : a :class:`FrameReport` to fill with this call's timings (a returned record, not
+        module state: two frames computed at once each get their own).
 
     Returns
     -------
@@ -460,7 +461,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     if progress is not None and progress(0.05, "inverse warp") is False:
         raise Cancelled("morph cancelled")
 
-    report = FrameReport()
+    report = report if report is not None else FrameReport()
     t0 = time.perf_counter()
     c0 = time.process_time()
     if settings.mode == "linear":
@@ -523,7 +524,6 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     report.shade_cpu_s = time.process_time() - c2
     report.total_s = time.perf_counter() - t_start
     report.total_cpu_s = time.process_time() - c_start
-    last_report.__dict__.update(report.__dict__)
     a_desc = "map" if is_map else f"{alpha:.4g}"
     info = MaterialInfo(name=f"{a.info.name or 'A'}→{b.info.name or 'B'} α={a_desc} ({settings.mode})",
                         bit_depth={k: "float" for k in ("albedo", "normal", "roughness", "metallic", "height")},

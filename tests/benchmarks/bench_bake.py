@@ -104,8 +104,8 @@ def main(argv=None):
             inv, inv_cpu, _ = median_time(lambda: iw.rasterized_inverse(target, 0.5, a.shape), args.repeats)
             frame, frame_cpu, frames = median_time(lambda: morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b),
                                         args.repeats)
-            rep = type(morph.last_report)(**vars(morph.last_report))  # a copy: later calls overwrite it
-            m = morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b)
+            rep = morph.FrameReport()
+            m = morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b, report=rep)
             writes = {}
             with tempfile.TemporaryDirectory() as d:
                 for fmt, ext in (("png8", "png"), ("exr", "exr")):

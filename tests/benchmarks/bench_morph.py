@@ -80,9 +80,10 @@ def main(argv=None) -> int:
         reps, cpus = [], []
         for _ in range(args.runs):
             c0 = time.process_time()
-            morph.morph_frame(a, b, target, 0.5, morph.MorphSettings(), pa, pb)
+            rep = morph.FrameReport()
+            morph.morph_frame(a, b, target, 0.5, morph.MorphSettings(), pa, pb, report=rep)
             cpus.append(time.process_time() - c0)
-            reps.append(dict(morph.last_report.__dict__))
+            reps.append(dict(rep.__dict__))
         med = {k: statistics.median(r[k] for r in reps) for k in reps[0]}
         goal = GOALS_S.get(size, float("nan"))
         ratio = med["total_s"] / goal
