@@ -106,10 +106,21 @@ class DistortionTerm:
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         s2 = np.where(det > 0, s2, 0.0)           # a flipped triangle: the barrier's cap
         w = symmetric_weight(s1, s2)
-        theta = np.arctan2(J[:, 1, 0] - J[:, 0, 1], J[:, 0, 0] + J[:, 1, 1])
-        theta = np.clip(theta, -self.max_rotation, self.max_rotation)
-        c, s = np.cos(theta), np.sin(theta)
-        R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], axis=-2)
+        # the closest rotation: angle of (J00 + J11, J10 − J01); past ±max_rotation, the limit
+        c, s = J[:, 0, 0] + J[:, 1, 1], J[:, 1, 0] - J[:, 0, 1]
+        norm = np.hypot(c, s)
+        degenerate = norm < 1e-300
+        c = np.where(degenerate, 1.0, c / np.where(degenerate, 1.0, norm))
+        s = np.where(degenerate, 0.0, s / np.where(degenerate, 1.0, norm))
+        cmax = np.cos(self.max_rotation)
+        beyond = c < cmax
+        c = np.where(beyond, cmax, c)
+        s = np.where(beyond, np.copysign(np.sin(self.max_rotation), s), s)
+        R = np.empty_like(J)
+        R[:, 0, 0] = c
+        R[:, 0, 1] = -s
+        R[:, 1, 0] = s
+        R[:, 1, 1] = c
         return w, R
 
     def matrix_data(self, coef: np.ndarray) -> np.ndarray:
