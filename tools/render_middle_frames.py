@@ -11,7 +11,7 @@ rows = pairs × (MatMorpher, linear), columns = A, α = 0.25, 0.5, 0.75, B.
 Usage (from the repository root)::
 
     .venv/bin/python tools/render_middle_frames.py [--pairs A:B,C:D,...] [--resolution 1024]
-        [--crop 256] [--out docs/images/middle_frames.png] [--settings '{"stiffness": 1000}']
+        [--crop 256] [--out docs/images/middle_frames.jpg] [--settings '{"stiffness": 1000}'] [--per-pair]
 
 ``--settings``: JSON of :class:`TransportSettings` fields, to compare energies by eye.
 About 20 s per pair at 1K on two cores.
@@ -41,7 +41,8 @@ def parse_args(argv=None):
     p.add_argument("--resolution", type=int, default=1024, help="working resolution of the morph")
     p.add_argument("--crop", type=int, default=256, help="side of the full-resolution crop, in texels")
     p.add_argument("--at", default="0.5,0.5", help="centre of the crop in UV")
-    p.add_argument("--out", type=Path, default=REPO / "docs" / "images" / "middle_frames.png")
+    p.add_argument("--out", type=Path, default=REPO / "docs" / "images" / "middle_frames.jpg",
+                   help="the sheet (.jpg: quality 90, a tenth of the PNG's size for these photographs; or .png)")
     p.add_argument("--settings", default="{}", help="JSON of TransportSettings fields (default: the defaults)")
     p.add_argument("--per-pair", action="store_true", help="also write one PNG per pair beside --out")
     return p.parse_args(argv)
@@ -106,7 +107,12 @@ def main(argv=None) -> int:
     gap = np.ones((12, sheets[0].shape[1], 3), np.float32)
     sheet = np.concatenate(sum(([s, gap] for s in sheets), [])[:-1], axis=0)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_image(args.out, np.clip(sheet, 0, 1), "png8")
+    if args.out.suffix.lower() in (".jpg", ".jpeg"):
+        from PIL import Image
+
+        Image.fromarray((np.clip(sheet, 0, 1) * 255 + 0.5).astype(np.uint8)).save(args.out, quality=90)
+    else:
+        write_image(args.out, np.clip(sheet, 0, 1), "png8")
     print(f"wrote {args.out} (rows per pair: MatMorpher, linear; columns: A, α = "
           f"{', '.join(str(a) for a in ALPHAS)}, B)")
     return 0
