@@ -31,7 +31,6 @@ import re
 import shutil
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
@@ -40,6 +39,7 @@ import numpy as np
 
 from .errors import Cancelled, MatMorpherError
 from .material import MAP_NAMES, Material
+from .parallel import worker_pool
 
 log = logging.getLogger(__name__)
 
@@ -198,7 +198,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     # frame is morphed (up to 2K; above, one frame at a time to bound memory).
     big = a.shape[0] * a.shape[1] > 2048 * 2048
     # Above 2K one map at a time: each encoder holds copies of its map.
-    pool = ThreadPoolExecutor(max_workers=1 if big else writer_threads, thread_name_prefix="matmorpher-write")
+    pool = worker_pool(1 if big else writer_threads, "matmorpher-write")
     pending: list = []
 
     def drain():
@@ -265,7 +265,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             thumbs = preview_rows(al, m) if preview else []
             return m, morph_s, thumbs, time.perf_counter() - t0 - morph_s
 
-        frame_pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="matmorpher-frame")
+        frame_pool = worker_pool(workers, "matmorpher-frame")
         futures: dict = {}
 
         def submit(j):

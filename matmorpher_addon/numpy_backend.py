@@ -605,7 +605,9 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
             report(done)
         return results
     import threading
-    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from .parallel import worker_pool
 
     workers = [ops.fork() for _ in range(threads)]
     lock = threading.Lock()
@@ -623,7 +625,7 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
             with lock:
                 state["done"] += r1 - r0
 
-    with ThreadPoolExecutor(threads, thread_name_prefix="matmorpher-eval") as pool:
+    with worker_pool(threads, "matmorpher-eval") as pool:
         pending = {pool.submit(work, i) for i in range(threads)}
         try:
             while pending:  # progress is reported from the calling thread only

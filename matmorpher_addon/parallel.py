@@ -6,6 +6,14 @@ arrays, so independent bands of an image can run on two threads; the product's
 target machine has two cores (SPEC §6). ``MATMORPHER_THREADS`` (an integer ≥ 1)
 overrides the default of min(2, CPUs). The pool is created on first use and shared
 by gaussianisation, details and the NumPy backend.
+
+Nesting: a band running on a pool worker must not wait on the pool (it would wait
+on itself), and the engine's other worker pools (frames of a bake, tiles of the
+NumPy backend) already keep the cores busy. Such threads are *marked* when they
+start (:func:`worker_pool`), and :func:`map_bands` runs serially on a marked
+thread. The mark is a thread-local flag, not the thread's name: callers name their
+own threads as they like (the sidebar's job thread is "matmorpher-<operator>" and
+must get the parallel bands).
 """
 
 from __future__ import annotations
@@ -15,11 +23,12 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Iterable, TypeVar
 
-__all__ = ["default_threads", "pool", "map_bands"]
+__all__ = ["default_threads", "pool", "map_bands", "worker_pool", "on_worker_thread"]
 
 T = TypeVar("T")
 _LOCK = threading.Lock()
 _POOL: ThreadPoolExecutor | None = None
+_LOCAL = threading.local()
 
 
 def default_threads() -> int:
@@ -30,21 +39,36 @@ def default_threads() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+def _mark_worker() -> None:
+    _LOCAL.worker = True
+
+
+def on_worker_thread() -> bool:
+    """True on a thread of :func:`pool` or of a :func:`worker_pool` (bands run serially there)."""
+    return getattr(_LOCAL, "worker", False)
+
+
+def worker_pool(max_workers: int, name: str) -> ThreadPoolExecutor:
+    """A ``ThreadPoolExecutor`` whose threads are marked as engine workers (see the module docstring)."""
+    return ThreadPoolExecutor(max_workers, thread_name_prefix=name, initializer=_mark_worker)
+
+
 def pool() -> ThreadPoolExecutor:
     """The shared pool of :func:`default_threads` workers."""
     global _POOL
     with _LOCK:
         if _POOL is None:
-            _POOL = ThreadPoolExecutor(default_threads(), thread_name_prefix="matmorpher")
+            _POOL = worker_pool(default_threads(), "matmorpher-band")
         return _POOL
 
 
 def map_bands(fn: Callable[[int], T], starts: Iterable[int]) -> list[T]:
     """``[fn(s) for s in starts]``, on the pool when there are several threads and bands.
 
-    Must not be called from inside a pool worker (it would wait on itself).
+    Serial on a marked worker thread (:func:`on_worker_thread`), where waiting on the
+    pool could deadlock or oversubscribe the cores.
     """
     starts = list(starts)
-    if default_threads() <= 1 or len(starts) <= 1 or threading.current_thread().name.startswith("matmorpher"):
+    if default_threads() <= 1 or len(starts) <= 1 or on_worker_thread():
         return [fn(s) for s in starts]
     return list(pool().map(fn, starts))

@@ -104,6 +104,17 @@ class _Job:
             self.done.set()
 
 
+def start_job_thread(job: _Job, work, payload) -> threading.Thread:
+    """Start ``job.run(work, payload)`` on the interface's worker thread (what ``invoke`` does).
+
+    The thread is not an engine worker (``parallel.on_worker_thread()`` is False on it), so the
+    engine's band-parallel stages use both cores in the sidebar as on the command line.
+    """
+    thread = threading.Thread(target=job.run, args=(work, payload), name=f"matmorpher-{job.idname}", daemon=True)
+    thread.start()
+    return thread
+
+
 class JobOperator:
     """Mixin for operators with long work; see the module docstring."""
 
@@ -181,9 +192,7 @@ class JobOperator:
         self._job = job
         self._started = time.perf_counter()
         _running[self.bl_idname] = job
-        self._thread = threading.Thread(target=job.run, args=(self.work, payload),
-                                        name=f"matmorpher-{self.bl_idname}", daemon=True)
-        self._thread.start()
+        self._thread = start_job_thread(job, self.work, payload)
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, 100)

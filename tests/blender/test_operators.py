@@ -615,3 +615,29 @@ def test_material_reader_follows_separate_color_and_bump_and_flips_rows():
     nt.links.new(noise.outputs["Fac"], bsdf.inputs["Roughness"])
     with pytest.raises(MatMorpherError, match="Noise Texture"):
         read_material(mat)
+
+
+def test_ui_job_thread_runs_the_engine_bands_in_parallel(monkeypatch):
+    """A job started the way ``invoke`` starts it (thread "matmorpher-<idname>") gets parallel bands."""
+    import threading
+
+    from matmorpher.matmorpher_addon.parallel import map_bands
+    from matmorpher.operators import jobs
+
+    monkeypatch.setenv("MATMORPHER_THREADS", "2")
+    barrier = threading.Barrier(2, timeout=5)  # both bands must run at once, or the barrier breaks
+
+    def band(_start):
+        barrier.wait()
+        return threading.get_ident()
+
+    def work(payload, progress):
+        return threading.current_thread().name, map_bands(band, [0, 1])
+
+    job = jobs._Job("matmorpher.compute_transport")
+    thread = jobs.start_job_thread(job, work, None)
+    thread.join(20)
+    assert job.error is None, job.trace
+    name, idents = job.result
+    assert name == "matmorpher-matmorpher.compute_transport"
+    assert len(set(idents)) == 2
