@@ -34,13 +34,13 @@ from __future__ import annotations
 import logging
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
 import numpy as np
 
 from .coords import pixel_xy_to_uv
+from . import notices
 from .errors import Cancelled, MatMorpherError
 from .smooth_contours import detect_smooth_contours_ex
 
@@ -165,7 +165,7 @@ def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_p
     if not hi - lo > 1e-6 * max(1.0, abs(hi)):
         msg = f"{label} is constant: no contours"
         warn_list.append(msg)
-        warnings.warn(msg, stacklevel=3)
+        notices.warn(msg, stacklevel=3)
         return [], None, 0
     if normalise:
         stretch = 255.0 / (hi - lo)
@@ -195,7 +195,7 @@ def _finish(curves_px, channel_of, per_channel, q_used, raw, size, names, warn_l
     if pts.shape[0] == 0 and not warn_list:
         msg = f"no contours found in {', '.join(names)}; the transport will be the identity"
         warn_list.append(msg)
-        warnings.warn(msg, stacklevel=3)
+        notices.warn(msg, stacklevel=3)
     return ContourResult(curves_uv=curves_uv, points=pts, image_size=(W, H), per_channel=per_channel,
                          time_s=time.perf_counter() - t0, warnings=warn_list, curves_px=curves_px,
                          channel_of_curve=channel_of, q_used=q_used, raw_points=raw)

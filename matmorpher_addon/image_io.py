@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import os
 import tempfile
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from . import notices
 from .errors import MatMorpherError
 
 SUPPORTED_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".exr")
@@ -89,7 +89,7 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
     bad = ~np.isfinite(pixels)
     if bad.any():
         info.nonfinite_replaced = int(bad.sum())
-        warnings.warn(f"{path}: {info.nonfinite_replaced} NaN/Inf values replaced with 0", stacklevel=2)
+        notices.warn(f"{path}: {info.nonfinite_replaced} NaN/Inf values replaced with 0", stacklevel=2)
         pixels = np.where(bad, np.float32(0.0), pixels)
     return pixels, info
 

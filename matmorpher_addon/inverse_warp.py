@@ -70,13 +70,13 @@ from __future__ import annotations
 
 import logging
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import inverse_warp_jit as _kernels
 from . import jit as _jit
+from . import notices
 from .errors import MatMorpherError
 from .parallel import default_threads, map_bands
 
@@ -228,7 +228,7 @@ def _check_alpha(alpha):
         if not np.isfinite(a):
             raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
         if a < 0.0 or a > 1.0:
-            warnings.warn(f"alpha = {a:g} is outside [0, 1]; clamped", stacklevel=3)
+            notices.warn(f"alpha = {a:g} is outside [0, 1]; clamped", stacklevel=3)
         return min(max(a, 0.0), 1.0)
     m = np.asarray(alpha, dtype=np.float32)
     if m.ndim == 3 and m.shape[2] >= 1:
@@ -238,8 +238,8 @@ def _check_alpha(alpha):
     if not np.all(np.isfinite(m)):
         raise MatMorpherError("alpha map: contains NaN or infinite values; repaint or re-export it")
     if m.min() < 0.0 or m.max() > 1.0:
-        warnings.warn(f"alpha map values range over [{m.min():g}, {m.max():g}], outside [0, 1]; clamped",
-                      stacklevel=3)
+        notices.warn(f"alpha map values range over [{m.min():g}, {m.max():g}], outside [0, 1]; clamped",
+                     stacklevel=3)
         m = np.clip(m, 0.0, 1.0)
     return m
 

@@ -27,12 +27,12 @@ from __future__ import annotations
 import logging
 import os
 import re
-import warnings
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from . import notices
 from .errors import MatMorpherError
 from .image_io import SAVE_FORMATS, SUPPORTED_EXTENSIONS, read_image, write_image
 from .material import MAP_NAMES, Material, MaterialInfo
@@ -355,15 +355,15 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
     info = MaterialInfo(name=name or default_name)
     raw: dict[str, np.ndarray] = {}
     file_info = {}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    caught: list[str] = []
+    with notices.collect(caught.append):  # kept in the record, then passed on to the caller's sink
         for kind, (path, _) in maps.items():
             pixels, finfo = read_image(path)
             raw[kind] = pixels
             file_info[kind] = finfo
-    for w in caught:
-        info.warnings.append(str(w.message))
-        warnings.warn(str(w.message), stacklevel=2)
+    for text in caught:
+        info.warnings.append(text)
+        notices.warn(text, stacklevel=2)
     for kind, (path, _) in maps.items():
         info.maps["roughness" if kind == "gloss" else kind] = str(path)
         info.bit_depth["roughness" if kind == "gloss" else kind] = file_info[kind].bit_depth
@@ -378,7 +378,7 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
             msg = (f"{maps[kind][0]}: {s[1]}x{s[0]} differs from the other maps ({target[1]}x{target[0]}); "
                    f"resampled to {target[1]}x{target[0]}")
             info.warnings.append(msg)
-            warnings.warn(msg, stacklevel=2)
+            notices.warn(msg, stacklevel=2)
             raw[kind] = resample_image(raw[kind], target)
     h, w = target
 
@@ -429,7 +429,7 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
                 msg = (f"{maps['normal'][0]}: file name says {hint} but the pixels look {detected} "
                        f"(confidence {confidence:.2f}); using {detected} (force it with normal_convention)")
                 info.warnings.append(msg)
-                warnings.warn(msg, stacklevel=2)
+                notices.warn(msg, stacklevel=2)
         info.normal_convention = convention
         if convention == "directx":
             normal[:, :, 1] *= -1.0
@@ -478,7 +478,7 @@ def load_pair(a, b, *, resolution: int | None = None, **kw) -> tuple[Material, M
     if resolution is None and (ma.resolution != mb.resolution):
         msg = (f"materials differ in size ({ma.resolution[0]}x{ma.resolution[1]} vs "
                f"{mb.resolution[0]}x{mb.resolution[1]}); both resampled to {res[0]}x{res[1]}")
-        warnings.warn(msg, stacklevel=2)
+        notices.warn(msg, stacklevel=2)
     return resample_material(ma, res), resample_material(mb, res)
 
 

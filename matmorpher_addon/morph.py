@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -28,7 +27,7 @@ import numpy as np
 
 from ..shaders import morph_programs as programs
 from ..shaders.ops import LUT_SIZE
-from . import histogram_blend, normal_details
+from . import histogram_blend, normal_details, notices
 from .coords import texel_centres_uv
 from .errors import Cancelled, MatMorpherError
 from .material import Material, MaterialInfo
@@ -243,7 +242,7 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = ("rgb",), wrap: b
                                  gaussianisation={first: g}, banks={f"full_{first}": bank}, time_s=times,
                                  warnings=list(det.factor.warnings), _material=m)
     for w in det.factor.warnings:
-        warnings.warn(f"{m.info.name or 'material'}: {w}", stacklevel=2)
+        notices.warn(f"{m.info.name or 'material'}: {w}", stacklevel=2)
     for cs in color_spaces[1:]:
         pre.gauss(cs)
     step(1.0, "precomputed")
@@ -267,7 +266,7 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
         if not np.isfinite(a):
             raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
         if a < 0.0 or a > 1.0:
-            warnings.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
+            notices.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
         return min(max(a, 0.0), 1.0)
     m = np.asarray(alpha, dtype=F32)
     if m.ndim == 3 and m.shape[2] in (1, 2, 3, 4):
@@ -279,12 +278,12 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     if m.shape != tuple(shape):
         from .material_io import resample_image
 
-        warnings.warn(f"alpha map is {m.shape[1]}x{m.shape[0]}, the materials {shape[1]}x{shape[0]}; "
-                      f"resampled to the materials' size", stacklevel=3)
+        notices.warn(f"alpha map is {m.shape[1]}x{m.shape[0]}, the materials {shape[1]}x{shape[0]}; "
+                     f"resampled to the materials' size", stacklevel=3)
         m = resample_image(m, tuple(shape), wrap=wrap)
     lo, hi = float(m.min()), float(m.max())
     if lo < 0.0 or hi > 1.0:
-        warnings.warn(f"alpha map values range over [{lo:g}, {hi:g}], outside [0, 1]; clamped", stacklevel=3)
+        notices.warn(f"alpha map values range over [{lo:g}, {hi:g}], outside [0, 1]; clamped", stacklevel=3)
         m = np.clip(m, F32(0), F32(1))
     return np.ascontiguousarray(m, F32)
 

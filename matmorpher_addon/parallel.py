@@ -18,6 +18,7 @@ must get the parallel bands).
 
 from __future__ import annotations
 
+import contextvars
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -48,9 +49,18 @@ def on_worker_thread() -> bool:
     return getattr(_LOCAL, "worker", False)
 
 
+class _WorkerPool(ThreadPoolExecutor):
+    """Runs each task in a copy of the submitter's ``contextvars`` context, so that what the
+    caller set there (the job's notice sink, :mod:`.notices`) holds on the worker too."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        return super().submit(contextvars.copy_context().run, fn, *args, **kwargs)
+
+
 def worker_pool(max_workers: int, name: str) -> ThreadPoolExecutor:
-    """A ``ThreadPoolExecutor`` whose threads are marked as engine workers (see the module docstring)."""
-    return ThreadPoolExecutor(max_workers, thread_name_prefix=name, initializer=_mark_worker)
+    """A thread pool whose threads are marked as engine workers (see the module docstring) and whose
+    tasks run in the submitter's context."""
+    return _WorkerPool(max_workers, thread_name_prefix=name, initializer=_mark_worker)
 
 
 def pool() -> ThreadPoolExecutor:

@@ -28,10 +28,10 @@ import logging
 import threading
 import time
 import traceback
-import warnings
 
 import bpy
 
+from ..matmorpher_addon import notices
 from ..matmorpher_addon.errors import Cancelled, MatMorpherError
 
 log = logging.getLogger(__name__)
@@ -79,20 +79,19 @@ class _Job:
         return not self.cancel.is_set()
 
     def call(self, work, payload):
-        """``work(payload, progress)``, the engine's warnings kept for the report."""
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                return work(payload, self.progress)
-            finally:
-                seen = set()
-                for w in caught:
-                    text = str(w.message)
-                    if not issubclass(w.category, UserWarning):  # numeric noise (NumPy), not for the artist
-                        log.info("%s: %s: %s", self.idname, w.category.__name__, text)
-                    elif text not in seen:
-                        seen.add(text)
-                        self.warnings.append(text)
+        """``work(payload, progress)``, the engine's notices kept for this job's report.
+
+        The notices reach this job only (``notices.collect`` holds the sink in a context
+        variable); nothing process-wide is touched, so two jobs, or a job and the
+        interface, never lose or mix each other's warnings.
+        """
+        with notices.collect(self._notice):
+            return work(payload, self.progress)
+
+    def _notice(self, text: str) -> None:
+        with self.lock:
+            if text not in self.warnings:
+                self.warnings.append(text)
 
     def run(self, work, payload):
         try:

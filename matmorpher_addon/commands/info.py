@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import json
-import warnings
 
+from .. import notices
 from ..material import MAP_NAMES
 
 
@@ -25,8 +25,7 @@ def material_report(material, normal_convention: str = "auto") -> dict:
     """The ``info`` record of a material folder, as a JSON-ready dict."""
     from ..material_io import load_material
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # they are collected in info.warnings and reported below
+    with notices.collect(lambda _text: None):  # they are collected in info.warnings and reported below
         m = load_material(material, normal_convention=normal_convention)
     i = m.info
     return {

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import notices
 from ..errors import MatMorpherError
 
 
@@ -86,16 +87,25 @@ class ProgressBar:
 
 @contextlib.contextmanager
 def progress_bar(enabled: bool = True):
-    """A :class:`ProgressBar` whose line is not broken by warnings: they are shown after it closes."""
+    """A :class:`ProgressBar` whose line is not broken by warnings: they are shown after it closes.
+
+    The engine's notices (:mod:`..notices`) are collected for the command; Python warnings
+    from code that does not use them yet are caught too (the command line runs one job
+    per process, on the main thread).
+    """
     bar = ProgressBar(enabled=enabled)
+    collected = notices.Collector()
     caught: list = []
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, notices.collect(collected):
             warnings.simplefilter("always")
             yield bar
     finally:
         bar.close()
         seen = set()
+        for text in collected.messages:
+            seen.add((text, UserWarning))
+            warnings.showwarning(text, UserWarning, __file__, 0)
         for w in caught:
             key = (str(w.message), w.category)
             if key not in seen:
@@ -136,7 +146,7 @@ def compute_grid(a, b, progress=None):
     settings = TransportSettings()
     result = transport_between(a, b, settings, progress=progress)
     for w in getattr(result, "warnings", []) or []:
-        warnings.warn(str(w), stacklevel=2)
+        notices.warn(str(w), stacklevel=2)
     return result, settings
 
 
@@ -154,14 +164,14 @@ def load_alpha_map(path, shape) -> np.ndarray:
     if not np.all(np.isfinite(img)):
         raise MatMorpherError(f"--alpha-map {path}: contains NaN or infinite values; re-export the map")
     if img.min() < 0.0 or img.max() > 1.0:
-        warnings.warn(f"--alpha-map {path}: values range over [{img.min():.3g}, {img.max():.3g}], "
-                      "outside [0, 1]; clamped", stacklevel=2)
+        notices.warn(f"--alpha-map {path}: values range over [{img.min():.3g}, {img.max():.3g}], "
+                     "outside [0, 1]; clamped", stacklevel=2)
         img = np.clip(img, 0.0, 1.0)
     if img.shape != tuple(shape):
         from ..material_io import resample_image
 
-        warnings.warn(f"--alpha-map {path}: {img.shape[1]}x{img.shape[0]} differs from the working grid "
-                      f"{shape[1]}x{shape[0]}; resampled", stacklevel=2)
+        notices.warn(f"--alpha-map {path}: {img.shape[1]}x{img.shape[0]} differs from the working grid "
+                     f"{shape[1]}x{shape[0]}; resampled", stacklevel=2)
         img = np.clip(resample_image(img, tuple(shape)), 0.0, 1.0)
     return img.astype(np.float32)
 
@@ -208,7 +218,7 @@ def run(args) -> int:
     else:
         alpha = float(args.alpha)
         if not 0.0 <= alpha <= 1.0:
-            warnings.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
+            notices.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
             alpha = min(max(alpha, 0.0), 1.0)
 
     # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.

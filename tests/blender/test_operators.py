@@ -496,15 +496,16 @@ def test_error_reports(shared_set, tmp_path):
 def test_job_thread_cancels_through_the_progress_callback():
     """The worker-thread path of the UI (Esc sets the job's cancel flag; the engine raises Cancelled)."""
     import threading
-    import warnings
 
     from matmorpher.matmorpher_addon.errors import Cancelled
     from matmorpher.operators import jobs
 
     started = threading.Event()
 
+    from matmorpher.matmorpher_addon import notices
+
     def work(payload, progress):
-        warnings.warn("engine warning kept for the report")
+        notices.warn("engine warning kept for the report")
         for i in range(10_000):
             if progress(i / 10_000, f"step {i}") is False:
                 raise Cancelled(f"stopped at step {i}")
@@ -641,3 +642,46 @@ def test_ui_job_thread_runs_the_engine_bands_in_parallel(monkeypatch):
     name, idents = job.result
     assert name == "matmorpher-matmorpher.compute_transport"
     assert len(set(idents)) == 2
+
+
+def test_two_jobs_keep_their_own_warnings_without_touching_global_state(monkeypatch):
+    """Notices raised on a job's thread and on the engine workers it starts reach that job only."""
+    import threading
+    import warnings
+
+    from matmorpher.matmorpher_addon import notices
+    from matmorpher.matmorpher_addon.parallel import map_bands, worker_pool
+    from matmorpher.operators import jobs
+
+    monkeypatch.setenv("MATMORPHER_THREADS", "2")
+    both_running = threading.Barrier(2, timeout=10)
+    filters_before = list(warnings.filters)
+    showwarning_before = warnings.showwarning
+
+    def work(tag, progress):
+        both_running.wait()  # the two jobs overlap in time
+        notices.warn(f"{tag}: from the job thread")
+        map_bands(lambda s: notices.warn(f"{tag}: from band {s}"), [0, 1])
+        with worker_pool(2, "matmorpher-frame") as pool:
+            list(pool.map(lambda i: notices.warn(f"{tag}: from frame worker {i}"), range(2)))
+        notices.warn("the same text in both jobs")
+        both_running.wait()
+        return tag
+
+    first, second = jobs._Job("matmorpher.first"), jobs._Job("matmorpher.second")
+    threads = [jobs.start_job_thread(first, work, "A"), jobs.start_job_thread(second, work, "B")]
+    for t in threads:
+        t.join(30)
+    for job, tag in ((first, "A"), (second, "B")):
+        assert job.error is None, job.trace
+        assert sorted(job.warnings) == sorted([f"{tag}: from the job thread", f"{tag}: from band 0",
+                                               f"{tag}: from band 1", f"{tag}: from frame worker 0",
+                                               f"{tag}: from frame worker 1", "the same text in both jobs"])
+    assert warnings.filters == filters_before and warnings.showwarning is showwarning_before
+    # a rerun reports the same warning again (nothing was swallowed by a once-per-location registry)
+    again = jobs._Job("matmorpher.first")
+    jobs.start_job_thread(again, lambda p, progress: notices.warn("the same text in both jobs"), None).join(10)
+    assert again.warnings == ["the same text in both jobs"]
+    # outside a job the engine's notice is an ordinary UserWarning
+    with pytest.warns(UserWarning, match="library use"):
+        notices.warn("library use")
