@@ -21,7 +21,7 @@ from bpy.props import EnumProperty
 
 from ..matmorpher_addon.errors import MatMorpherError
 from . import node_bridge, sources
-from .jobs import JobOperator
+from .jobs import JobOperator, is_running
 from .ops_transport import check, sub_progress
 from .properties import ALPHA_VERTEX_GROUP
 
@@ -310,8 +310,15 @@ class MATMORPHER_OT_apply_to_selected(JobOperator, Operator):
     bl_options = {'REGISTER', 'UNDO'}
     job_label = "MatMorpher apply"
 
+    busy_message = "Apply to Selected is running (Esc cancels it)"
+
     @classmethod
     def poll(cls, context):
+        if not cls.poll_idle():
+            return False
+        if is_running("matmorpher.compute_transport"):  # it would apply the grid being replaced
+            cls.poll_message_set("A transport solve is running; apply once it is done (Esc cancels it)")
+            return False
         if not _poll_transport(cls, context):
             return False
         if not any(o.type == 'MESH' and o.matmorpher.role == 'NONE' for o in context.selected_objects):

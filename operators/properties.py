@@ -115,7 +115,7 @@ class MATMORPHER_PG_scene(PropertyGroup):
     # --- Transport -------------------------------------------------------------
     grid_size: IntProperty(name="Grid Size N", default=128, min=2, soft_max=256,
                            description="The transport grid has N x N vertices")
-    lam: FloatProperty(name="λ Regularity", default=200.0, min=0.0, soft_max=5000.0,
+    lam: FloatProperty(name="λ Regularity", default=200.0, min=0.001, soft_min=1.0, soft_max=5000.0,
                        description="Weight of the Laplacian smoothness term (higher: smoother, stiffer warp)")
     s_exponent: FloatProperty(name="s (L^s Norm)", default=0.1, min=0.01, max=2.0,
                               description="Exponent of the robust L^s reweighting of the fit (2: least squares)")

@@ -685,3 +685,47 @@ def test_two_jobs_keep_their_own_warnings_without_touching_global_state(monkeypa
     # outside a job the engine's notice is an ordinary UserWarning
     with pytest.warns(UserWarning, match="library use"):
         notices.warn("library use")
+
+
+def test_sidebar_ranges_are_what_the_engine_accepts():
+    """Every transport and contour field's hard limits pass the engine's own checks (λ = 0 is not offered)."""
+    from matmorpher.matmorpher_addon import contours, transport_grid
+    from matmorpher.operators.ops_transport import contour_options, transport_settings
+
+    s = empty_scene().matmorpher
+    rna = type(s).bl_rna.properties
+    numeric = ("grid_size", "lam", "s_exponent", "neighbours", "iterations", "contour_q", "contour_max_points")
+    assert rna["lam"].hard_min > 0.0
+    for name in numeric:
+        prop = rna[name]
+        ends = [prop.hard_min]
+        if abs(prop.hard_max) < 1e6:
+            ends.append(prop.hard_max)
+        for value in ends:
+            default = getattr(s, name)
+            setattr(s, name, value)
+            assert getattr(s, name) == pytest.approx(value)
+            transport_grid._check_settings(transport_settings(s))  # raises MatMorpherError if rejected
+            opts = contour_options(s)
+            contours._check_settings(1024, 0.0, opts["Q"], opts["max_points"])
+            setattr(s, name, default)
+    # below the hard minimum the field clamps: the artist cannot type a value the engine rejects
+    s.lam = 0.0
+    assert s.lam == pytest.approx(rna["lam"].hard_min)
+    transport_grid._check_settings(transport_settings(s))
+
+
+def test_apply_to_selected_waits_for_running_jobs():
+    from matmorpher.operators import jobs, sources
+
+    scene = empty_scene()
+    sources.store_transport(scene, np.zeros((2, 2, 2), np.float32), direction="a2b", signature="")
+    bpy.ops.mesh.primitive_plane_add()
+    assert bpy.ops.matmorpher.apply_to_selected.poll()
+    for idname in ("matmorpher.apply_to_selected", "matmorpher.compute_transport"):
+        jobs._running[idname] = jobs._Job(idname)
+        try:
+            assert not bpy.ops.matmorpher.apply_to_selected.poll(), idname
+        finally:
+            jobs._running.pop(idname)
+    assert bpy.ops.matmorpher.apply_to_selected.poll()
