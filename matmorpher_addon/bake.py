@@ -78,7 +78,7 @@ def frame_alphas(frames: int) -> list[float]:
     """α of an N-frame sequence: evenly spaced from 0 (A) to 1 (B), both included."""
     frames = int(frames)
     if frames < 1:
-        raise MatMorpherError(f"--frames {frames}: use 1 or more frames")
+        raise MatMorpherError(f"{{setting}} {frames}: use 1 or more frames", setting="frames")
     if frames == 1:
         return [0.5]
     return [float(a) for a in np.linspace(0.0, 1.0, frames)]
@@ -92,7 +92,7 @@ def compare_modes(mode: str) -> list[str]:
 def output_names(fmt: str, frame: int | None) -> dict[str, str]:
     """map name -> file name for one frame (``None``: the single-α names)."""
     if fmt not in FORMATS:
-        raise MatMorpherError(f"--format {fmt!r} is not supported; use one of {', '.join(FORMATS)}")
+        raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
     ext = FORMATS[fmt]
     if frame is None:
         return {m: f"{m}{ext}" for m in MAP_NAMES}
@@ -153,7 +153,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     t_start = time.perf_counter()
     settings = settings if settings is not None else morph_mod.MorphSettings()
     if fmt not in FORMATS:
-        raise MatMorpherError(f"--format {fmt!r} is not supported; use one of {', '.join(FORMATS)}")
+        raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
     if a.shape != b.shape:
         raise MatMorpherError(
             f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "
@@ -165,7 +165,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     folds = folded_triangles(target)
     if folds:
         raise MatMorpherError(f"the transport grid folds over ({folds} triangles of negative area), so the warp "
-                              "has no inverse; recompute it with a larger λ (--lambda)")
+                              "has no inverse; recompute it with a larger {setting}", setting="lambda")
     is_map = isinstance(alpha, np.ndarray) and alpha.ndim >= 2
     if is_map:
         # Checked (NaN, range, size) before anything is written.
@@ -177,7 +177,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     else:
         frames = [float(x) for x in alpha]
         if not frames:
-            raise MatMorpherError("no α values to bake; give --alpha, --frames N or --alpha-map")
+            raise MatMorpherError("no α values to bake; give {alpha}, {frames} or {alpha_map}", setting="alpha")
         seq = True if sequence is None else bool(sequence)
     if len(frames) > 1 and not seq:
         raise MatMorpherError("several α values need sequence naming (sequence=True)")
@@ -189,9 +189,10 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MatMorpherError(f"{out_dir}: cannot create the output folder ({exc.strerror}); "
-                              "choose a writable --out folder") from exc
+                              "choose a writable {setting}", setting="out") from exc
     if not os.access(out_dir, os.W_OK):
-        raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another --out folder")
+        raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another {{setting}}",
+                              setting="out")
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next

@@ -15,7 +15,7 @@ import logging
 import sys
 import warnings
 
-from .errors import MatMorpherError
+from .errors import MatMorpherError, render
 
 COMMANDS = ("info", "contours", "transport", "morph", "demo")
 
@@ -38,12 +38,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _ArgumentParserError(Exception):
-    pass
+def flag_names(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Setting key -> command-line flag, for the engine's ``{key}`` placeholders (``errors``).
+
+    The key of a flag is its long name without dashes, ``-`` read as ``_``:
+    ``--lambda`` -> ``lambda``, ``--alpha-map`` -> ``alpha_map``. Commands add flags; the
+    engine's messages name them without knowing the command line.
+    """
+    names: dict[str, str] = {}
+
+    def walk(p: argparse.ArgumentParser) -> None:
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    walk(sub)
+                continue
+            for opt in action.option_strings:
+                if opt.startswith("--"):
+                    names.setdefault(opt[2:].replace("-", "_"), opt)
+
+    walk(parser)
+    return names
+
+
+_NAMES: dict[str, str] = {}
+"""The running command line's :func:`flag_names` (set by :func:`main`)."""
 
 
 def _format_warning(message, category, filename, lineno, line=None):
-    return f"matmorpher: warning: {message}\n"
+    return f"matmorpher: warning: {render(str(message), _NAMES)}\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,11 +77,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="matmorpher: %(message)s")
+    _NAMES.clear()
+    _NAMES.update(flag_names(parser))
     warnings.formatwarning = _format_warning
     try:
         return int(args.func(args) or 0)
     except MatMorpherError as exc:
-        print(f"matmorpher: error: {exc}", file=sys.stderr)
+        print(f"matmorpher: error: {exc.render(_NAMES)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("matmorpher: interrupted; no partial output was kept", file=sys.stderr)

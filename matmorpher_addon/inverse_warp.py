@@ -485,7 +485,8 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
             f"{where} at {len(folded)} of {len(tris)} triangles (first near u={uv[0]:.3f}, v={uv[1]:.3f}), "
             "so the warp has no inverse; "
             + ("smooth the α map (soften its brush edges)" if np.ndim(alpha_c)
-               else "recompute the grid with a larger --lambda (the transport solver never returns folds)"))
+               else "recompute the grid with a larger {lambda} (the transport solver never returns folds)"),
+            setting="alpha_map" if np.ndim(alpha_c) else "lambda")
 
     welded = False
     if wrap:

@@ -33,6 +33,7 @@ import bpy
 
 from ..matmorpher_addon import notices
 from ..matmorpher_addon.errors import Cancelled, MatMorpherError
+from .setting_names import error_text, render_for_panel
 
 log = logging.getLogger(__name__)
 
@@ -143,6 +144,7 @@ class JobOperator:
     # -- shared machinery -------------------------------------------------------
     def warn(self, text: str) -> None:
         """Report a warning once (the engine may both warn and list the same text in its result)."""
+        text = render_for_panel(str(text))
         reported = self.__dict__.setdefault("_warned", set())
         if text not in reported:
             reported.add(text)
@@ -150,9 +152,9 @@ class JobOperator:
 
     def _fail(self, exc: BaseException, trace: str = "") -> set[str]:
         if isinstance(exc, Cancelled):
-            self.report({'ERROR'}, f"{self.job_label} cancelled ({exc}); nothing was changed")
+            self.report({'ERROR'}, f"{self.job_label} cancelled ({error_text(exc)}); nothing was changed")
         elif isinstance(exc, MatMorpherError):
-            self.report({'ERROR'}, str(exc))
+            self.report({'ERROR'}, error_text(exc))
         else:  # a bug, not a user mistake: keep the traceback for the console, not the user's face
             log.error("%s failed:\n%s", self.bl_idname, trace or traceback.format_exc())
             self.report({'ERROR'}, f"{self.job_label} failed unexpectedly: {exc!r} (details in the system console)")

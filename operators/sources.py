@@ -80,7 +80,7 @@ def source_spec(settings, side: str) -> SourceSpec:
     try:
         m = read_material(mat)
     except MatMorpherError as exc:
-        raise MatMorpherError(f"Source {label}: {exc}") from None
+        raise MatMorpherError(f"Source {label}: {exc.message}", setting=exc.setting) from None
     return SourceSpec(side, m, _material_key(m), mat.name)
 
 

@@ -729,3 +729,28 @@ def test_apply_to_selected_waits_for_running_jobs():
         finally:
             jobs._running.pop(idname)
     assert bpy.ops.matmorpher.apply_to_selected.poll()
+
+
+def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
+    """An engine error about λ tells the sidebar user the field, not the command-line flag."""
+    from matmorpher.matmorpher_addon.errors import SETTINGS, MatMorpherError
+    from matmorpher.operators import setting_names, sources
+
+    names = setting_names.panel_names()
+    assert set(names) == set(setting_names.FIELDS) and set(names) <= set(SETTINGS)
+    assert names["lambda"] == "λ Regularity (Transport panel)" and names["frames"] == "Frames (Bake panel)"
+    err = MatMorpherError("raise {setting} and check {frames}", setting="lambda")
+    assert setting_names.error_text(err) == "raise λ Regularity (Transport panel) and check Frames (Bake panel)"
+
+    a_dir, b_dir = (shared_set(n) for n in PAIR)
+    scene = empty_scene()
+    configure(scene.matmorpher, a_dir, b_dir)
+    n = 4
+    u = np.linspace(0, 1, n)
+    grid = np.stack(np.meshgrid(u, u), axis=-1)
+    grid[1, 1], grid[2, 2] = grid[2, 2].copy(), grid[1, 1].copy()  # folded
+    sources.store_transport(scene, grid, direction="a2b", signature="")
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.matmorpher.bake_sequence(directory=str(tmp_path / "out"), frames=1, resolution=32)
+    text = str(info.value)
+    assert "λ Regularity (Transport panel)" in text and "--" not in text, text

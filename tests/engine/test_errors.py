@@ -1,0 +1,61 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Messages name settings by key; each interface renders the key in its own words (issue 14.5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from matmorpher.matmorpher_addon import cli
+from matmorpher.matmorpher_addon.errors import SETTINGS, Cancelled, MatMorpherError, render
+
+
+def test_placeholders_render_per_interface_and_leave_other_braces():
+    exc = MatMorpherError("folds at α = 0.6; raise {setting} or lower {frames} in {dir}/{x}", setting="lambda")
+    assert exc.setting == "lambda"
+    assert exc.render({"lambda": "--lambda", "frames": "--frames"}) == \
+        "folds at α = 0.6; raise --lambda or lower --frames in {dir}/{x}"
+    # no name in the interface: the plain label; str() is the library's rendering
+    assert str(exc) == f"folds at α = 0.6; raise {SETTINGS['lambda']} or lower {SETTINGS['frames']} in {{dir}}/{{x}}"
+    assert render("no setting: {setting}") == "no setting: {setting}"
+    assert str(Cancelled("stopped")) == "stopped" and isinstance(Cancelled("x"), MatMorpherError)
+
+
+def test_command_line_flags_cover_the_engine_keys_it_offers():
+    names = cli.flag_names(cli.build_parser())
+    assert names["lambda"] == "--lambda" and names["alpha_map"] == "--alpha-map" and names["out"] == "--out"
+    for key in ("frames", "format", "alpha", "grid_size", "direction", "resolution", "mode", "color_space"):
+        assert names[key] == "--" + key.replace("_", "-")
+
+
+def test_an_engine_fold_error_speaks_each_interfaces_language(tmp_path):
+    from matmorpher.matmorpher_addon.bake import bake
+    from matmorpher.matmorpher_addon.procedural import demo_pair
+
+    a, b = demo_pair(32, seed=0)
+    n = 4
+    u = np.linspace(0, 1, n)
+    grid = np.stack(np.meshgrid(u, u), axis=-1)
+    grid[1, 1], grid[2, 2] = grid[2, 2].copy(), grid[1, 1].copy()  # two vertices swapped: folds
+    with pytest.raises(MatMorpherError) as info:
+        bake(a, b, grid, 0.5, tmp_path / "out")
+    exc = info.value
+    assert exc.setting == "lambda"
+    assert "--lambda" in exc.render(cli.flag_names(cli.build_parser()))
+    assert "--" not in str(exc) and SETTINGS["lambda"] in str(exc)
+    assert not (tmp_path / "out").exists()
+
+
+def test_command_line_prints_the_flag(tmp_path, capsys):
+    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.procedural import demo_pair
+
+    a, b = demo_pair(32, seed=0)
+    save_demo_material(tmp_path / "a", a)
+    save_demo_material(tmp_path / "b", b)
+    (tmp_path / "file").write_text("not a folder")
+    code = cli.main(["morph", str(tmp_path / "a"), str(tmp_path / "b"), "--alpha", "0.5", "--mode", "linear",
+                     "--resolution", "32", "--out", str(tmp_path / "file" / "sub")])
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert code == 2 and last.startswith("matmorpher: error: ")
+    assert "--out" in last and "{" not in last
