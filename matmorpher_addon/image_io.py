@@ -13,13 +13,13 @@ write never leaves a file that looks finished.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import notices
+from .atomic import atomic_output
 from .errors import MatMorpherError
 
 SUPPORTED_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".exr")
@@ -94,13 +94,6 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
     return pixels, info
 
 
-def _atomic_target(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{path.suffix}", dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
-
-
 def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") -> Path:
     """Write ``pixels`` (H, W) or (H, W, C) float values atomically.
 
@@ -121,8 +114,7 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") 
         data, type_desc = np.round(np.clip(arr, 0.0, 1.0) * 65535.0).astype(np.uint16), oiio.UINT16
     else:
         data, type_desc = arr.astype(np.float16), oiio.HALF
-    tmp = _atomic_target(path)
-    try:
+    with atomic_output(path) as tmp:
         spec = oiio.ImageSpec(w, h, c, type_desc)
         # zlib level 3 writes ~2.5x faster than the default 6 for ~20% larger files: baking
         # sequences is write-bound otherwise.
@@ -137,8 +129,4 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") 
         out.close()
         if not ok:
             raise MatMorpherError(f"{path}: writing failed ({out.geterror().strip()}); check free disk space")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path

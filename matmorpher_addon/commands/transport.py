@@ -13,7 +13,6 @@ written to a temporary name in the same folder and then renamed.
 from __future__ import annotations
 
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -100,20 +99,10 @@ def save_grid(path: str | os.PathLike, result, settings) -> Path:
         iterations=np.int64(settings.iterations), boundary=np.str_(settings.boundary),
         weighting=np.str_(settings.weighting),
     )
-    fd, tmp = tempfile.mkstemp(prefix="." + path.stem + ".", suffix=".tmp.npz", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from ..atomic import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
     return path
 
 

@@ -1,0 +1,56 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Atomic file writes with the permissions a new file normally gets. Uses no bpy.
+
+Every output (maps, sequences, contact sheets, grids, curve files) is written to a
+temporary name in its destination folder and renamed over the final name once
+complete, so an interrupted write never leaves a file that looks finished. The
+temporary file comes from ``tempfile.mkstemp``, which creates it mode 0600 (private,
+whatever the umask); renaming keeps the mode, so :func:`atomic_output` sets the
+mode an ordinary ``open(path, "w")`` would give (0666 minus the umask) before the
+rename: other users and tools (a render farm, a web server) read the outputs as
+they read any file the user makes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import threading
+from pathlib import Path
+from typing import Iterator
+
+__all__ = ["atomic_output", "new_file_mode"]
+
+_LOCK = threading.Lock()
+
+
+def new_file_mode() -> int:
+    """0666 minus the process's umask: the mode ``open()`` gives a new file."""
+    # os.umask can only be read by setting it; the lock keeps two writers of this process
+    # from reading the temporary 0 (another library creating a file at that instant could).
+    with _LOCK:
+        mask = os.umask(0o077)
+        os.umask(mask)
+    return 0o666 & ~mask
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike, *, keep_suffix: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success give it the normal mode and rename it to
+    ``path``; on any error (or Ctrl-C) remove it. ``keep_suffix``: the temporary name ends with
+    ``path``'s extension (writers that choose the format from the name need it)."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    suffix = f".partial{path.suffix}" if keep_suffix else ".partial"
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=folder)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, new_file_mode())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
