@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MatMorpherError
+from .outputs import check_output_file
 
 
 def add_parser(subparsers) -> None:
@@ -71,6 +72,10 @@ def run(args) -> int:
 
     src = Path(args.source)
     tileable = not args.no_tileable
+    if args.json:
+        check_output_file(args.json, "--json")
+    if args.png:
+        check_output_file(args.png, "--png", (".png",))
     if src.is_dir():
         from ..material_io import load_material
 

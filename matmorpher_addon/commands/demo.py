@@ -50,12 +50,13 @@ def run(args) -> int:
     from ..morph import MorphSettings
     from ..procedural import demo_pair
     from .morph import compute_grid, describe, progress_bar
+    from .outputs import check_output_folder
     from .transport import save_grid
 
     if args.resolution < 16 or args.resolution > 8192:
         raise MatMorpherError(f"--resolution {args.resolution}: use 16 to 8192 pixels")
     t0 = time.perf_counter()
-    out = Path(args.out)
+    out = check_output_folder(args.out)
     with progress_bar() as bar:
         bar(0.0, "generating materials")
         a_gen, b_gen = demo_pair(args.resolution, seed=args.seed)

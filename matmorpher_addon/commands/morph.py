@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import notices
 from ..errors import MatMorpherError
+from .outputs import check_output_folder
 
 
 def add_parser(subparsers) -> None:
@@ -207,6 +208,7 @@ def run(args) -> int:
     for name, path in (("A", args.a), ("B", args.b)):
         if not Path(path).exists():
             raise MatMorpherError(f"material {name} {path}: not found; give a folder of maps (albedo, normal, ...)")
+    check_output_folder(args.out)
     if args.alpha_map and not Path(args.alpha_map).is_file():
         raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
     target = load_grid(args.grid) if args.grid else None

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MatMorpherError
+from .outputs import check_output_file
 
 
 def add_parser(subparsers) -> None:
@@ -77,12 +78,7 @@ def read_points(path: str | os.PathLike) -> np.ndarray:
 
 def save_grid(path: str | os.PathLike, result, settings) -> Path:
     """Write GRID.npz atomically: a temporary file in the same folder, then os.replace."""
-    path = Path(path)
-    if path.suffix.lower() != ".npz":
-        raise MatMorpherError(f"--out {path}: the grid file must end in .npz")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise MatMorpherError(f"--out {path}: folder {folder} does not exist")
+    path = check_output_file(path, "--out", (".npz",))
     arrays = dict(
         target=np.asarray(result.target, dtype=np.float64),
         energy=np.asarray(result.energy, dtype=np.float64),
@@ -118,9 +114,7 @@ def run(args) -> int:
     elif len(args.materials) != 2:
         raise MatMorpherError(f"transport: expected two materials A B (got {len(args.materials)}) "
                               f"or --points-a P.txt --points-b Q.txt")
-    out = Path(args.out)
-    if out.suffix.lower() != ".npz":
-        raise MatMorpherError(f"--out {out}: the grid file must end in .npz")
+    out = check_output_file(args.out, "--out", (".npz",))  # before any work
     settings = TransportSettings(grid_size=args.grid_size, lam=args.lam, s=args.s, k=args.k,
                                  iterations=args.iterations, boundary=args.boundary,
                                  direction=args.direction, weighting=args.weighting)

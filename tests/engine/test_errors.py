@@ -56,6 +56,8 @@ def test_command_line_prints_the_flag(tmp_path, capsys):
     (tmp_path / "file").write_text("not a folder")
     code = cli.main(["morph", str(tmp_path / "a"), str(tmp_path / "b"), "--alpha", "0.5", "--mode", "linear",
                      "--resolution", "32", "--out", str(tmp_path / "file" / "sub")])
-    last = capsys.readouterr().err.strip().splitlines()[-1]
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err  # checked before any work: no progress line either
+    last = err[0]
     assert code == 2 and last.startswith("matmorpher: error: ")
     assert "--out" in last and "{" not in last
