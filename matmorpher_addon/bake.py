@@ -270,7 +270,9 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         futures: dict = {}
 
         def submit(j):
-            _check(progress, 0.05 + 0.85 * j / n, f"{label(j)}: morphing")
+            # The bar advances by frames finished, not frames started: frame j starts while
+            # earlier ones are still being written, and progress must never go back.
+            _check(progress, 0.05 + 0.85 * len(result.morph_s) / n, f"{label(j)}: morphing")
             futures[j] = frame_pool.submit(compute, frames[j])
 
         try:

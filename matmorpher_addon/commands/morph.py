@@ -57,20 +57,30 @@ def add_parser(subparsers) -> None:
 # ----------------------------------------------------------------------------- helpers shared with demo
 
 class ProgressBar:
-    """A one-line text progress bar on stderr (only drawn on a terminal or when forced)."""
+    """One monotone text progress bar on stderr for a whole command.
+
+    The percentage never goes back: stages report their own fractions (a bake starts
+    frame 4 while frame 3 is written), the bar shows the furthest point reached and
+    the latest message. Drawn only on a terminal unless ``enabled`` forces it (a log
+    file gets no carriage returns).
+    """
 
     def __init__(self, stream=None, width: int = 30, enabled: bool | None = None):
         self.stream = stream or sys.stderr
         self.width = width
-        self.enabled = enabled if enabled is not None else True
+        if enabled is None:
+            enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.enabled = enabled
+        self.fraction = 0.0
         self._last = ""
         self._drawn = False
 
     def __call__(self, fraction: float, message: str) -> bool:
+        self.fraction = max(self.fraction, min(1.0, float(fraction)))
         if not self.enabled:
             return True
-        done = int(round(self.width * fraction))
-        line = f"[{'#' * done}{'.' * (self.width - done)}] {100 * fraction:3.0f}% {message}"
+        done = int(round(self.width * self.fraction))
+        line = f"[{'#' * done}{'.' * (self.width - done)}] {100 * self.fraction:3.0f}% {message}"
         if line != self._last:
             pad = max(0, len(self._last) - len(line))
             self.stream.write("\r" + line + " " * pad)
@@ -88,13 +98,14 @@ class ProgressBar:
 
 @contextlib.contextmanager
 def progress_bar(enabled: bool = True):
-    """A :class:`ProgressBar` whose line is not broken by warnings: they are shown after it closes.
+    """A :class:`ProgressBar` (on a terminal, if ``enabled``) whose line is not broken by warnings:
+    they are shown after it closes.
 
     The engine's notices (:mod:`..notices`) are collected for the command; Python warnings
     from code that does not use them yet are caught too (the command line runs one job
     per process, on the main thread).
     """
-    bar = ProgressBar(enabled=enabled)
+    bar = ProgressBar(enabled=None if enabled else False)
     collected = notices.Collector()
     caught: list = []
     try:
@@ -212,27 +223,31 @@ def run(args) -> int:
     if args.alpha_map and not Path(args.alpha_map).is_file():
         raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
     target = load_grid(args.grid) if args.grid else None
-    a, b = load_pair(args.a, args.b, resolution=args.resolution)
-    if args.alpha_map:
-        alpha = load_alpha_map(args.alpha_map, a.shape)
-    elif args.frames is not None:
-        alpha = frame_alphas(args.frames)
-    else:
-        alpha = float(args.alpha)
-        if not 0.0 <= alpha <= 1.0:
-            notices.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
-            alpha = min(max(alpha, 0.0), 1.0)
 
+    # One bar for the whole command: loading, then the transport (when no --grid), then the bake.
     # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
     solve = target is None
-    share = 0.3 if solve else 0.0
-    with progress_bar(enabled=args.frames is not None or solve) as bar:
+    load_end = 0.05
+    solve_end = 0.35 if solve else load_end
+    with progress_bar() as bar:
+        bar(0.0, "loading A and B")
+        a, b = load_pair(args.a, args.b, resolution=args.resolution)
+        if args.alpha_map:
+            alpha = load_alpha_map(args.alpha_map, a.shape)
+        elif args.frames is not None:
+            alpha = frame_alphas(args.frames)
+        else:
+            alpha = float(args.alpha)
+            if not 0.0 <= alpha <= 1.0:
+                notices.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
+                alpha = min(max(alpha, 0.0), 1.0)
         if solve:
-            solve_result, _ = compute_grid(a, b, progress=lambda f, m: bar(0.3 * f, f"transport: {m}"))
+            solve_result, _ = compute_grid(
+                a, b, progress=lambda f, m: bar(load_end + (solve_end - load_end) * f, f"transport: {m}"))
             target = np.asarray(solve_result.target, np.float64)
         settings = MorphSettings(mode=args.mode, color_space=args.color_space)
         result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,
-                      progress=lambda f, m: bar(share + (1.0 - share) * f, m))
+                      progress=lambda f, m: bar(solve_end + (1.0 - solve_end) * f, m))
     print(describe(result))
     print(f"done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
