@@ -43,7 +43,10 @@ def test_morph_one_alpha(folders, tmp_path, capsys):
     assert str(out) in capsys.readouterr().out
 
 
-def test_morph_sequence_with_progress(folders, tmp_path, capsys):
+def test_morph_sequence_with_progress(folders, tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # the bar is drawn on terminals only
     out = tmp_path / "seq"
     rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
                "--frames", "3", "--mode", "warp", "--color-space", "ycbcr", "--format", "png16",
