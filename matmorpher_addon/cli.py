@@ -61,6 +61,11 @@ def flag_names(parser: argparse.ArgumentParser) -> dict[str, str]:
     return names
 
 
+def one_line(text: str) -> str:
+    """A message on one line (a library's text may hold several)."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 _NAMES: dict[str, str] = {}
 """The running command line's :func:`flag_names` (set by :func:`main`)."""
 
@@ -77,13 +82,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="matmorpher: %(message)s")
+    from .image_io import quiet_native_errors
+
+    quiet_native_errors()  # libpng's own "libpng error: ..." lines; the error line says it all
     _NAMES.clear()
     _NAMES.update(flag_names(parser))
     warnings.formatwarning = _format_warning
     try:
         return int(args.func(args) or 0)
     except MatMorpherError as exc:
-        print(f"matmorpher: error: {exc.render(_NAMES)}", file=sys.stderr)
+        print(f"matmorpher: error: {one_line(exc.render(_NAMES))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("matmorpher: interrupted; no partial output was kept", file=sys.stderr)

@@ -12,7 +12,10 @@ write never leaves a file that looks finished.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +36,52 @@ def _oiio():
         raise MatMorpherError(
             "OpenImageIO is not installed: run `pip install openimageio` (Blender bundles it)") from exc
     return oiio
+
+
+def library_message(text: str, default: str = "") -> str:
+    """One line of an image library's error text (libpng gives several lines, repeated and wrapped).
+
+    Keeps the distinct lines, drops the generic ones ("PNG library error"), and joins what is
+    left with "; ", at most 160 characters.
+    """
+    seen: list[str] = []
+    for line in str(text or "").splitlines():
+        line = " ".join(line.split())
+        generic = line.lower().rstrip(".") in ("png library error", "error", "")
+        if not generic and not any(line in s for s in seen):
+            seen = [s for s in seen if s not in line] + [line]
+    out = "; ".join(seen) or default
+    return out if len(out) <= 160 else out[:157] + "..."
+
+
+_QUIET_NATIVE = False
+_STDERR_LOCK = threading.Lock()
+
+
+def quiet_native_errors(on: bool = True) -> None:
+    """Keep libraries' own prints to the process's stderr (libpng writes ``libpng error: ...``
+    straight to file descriptor 2) out of the terminal while reading images; their text is in
+    the :class:`MatMorpherError` already. For the command line, which owns its process: it
+    swaps file descriptor 2 for the length of each read."""
+    global _QUIET_NATIVE
+    _QUIET_NATIVE = bool(on)
+
+
+@contextlib.contextmanager
+def _native_stderr_quiet():
+    if not _QUIET_NATIVE:
+        yield
+        return
+    with _STDERR_LOCK:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        with open(os.devnull, "wb") as sink:
+            os.dup2(sink.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 @dataclass
@@ -65,21 +114,22 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
     path = str(path)
     if not os.path.isfile(path):
         raise MatMorpherError(f"{path}: file not found; check the path")
-    inp = oiio.ImageInput.open(path)
-    if inp is None:
-        raise MatMorpherError(
-            f"{path}: not a readable image ({oiio.geterror().strip() or 'unknown format'}); "
-            f"re-export it as PNG, JPEG, TIFF, TGA or EXR")
-    try:
-        spec = inp.spec()
-        pixels = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
-        error = inp.geterror() if hasattr(inp, "geterror") else ""
-    finally:
-        inp.close()
+    with _native_stderr_quiet():
+        inp = oiio.ImageInput.open(path)
+        if inp is None:
+            raise MatMorpherError(
+                f"{path}: not a readable image ({library_message(oiio.geterror(), 'unknown format')}); "
+                f"re-export it as PNG, JPEG, TIFF, TGA or EXR")
+        try:
+            spec = inp.spec()
+            pixels = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
+            error = inp.geterror() if hasattr(inp, "geterror") else ""
+        finally:
+            inp.close()
     if pixels is None or (error and "error" in error.lower()) or (isinstance(pixels, np.ndarray) and pixels.size == 0):
         raise MatMorpherError(
-            f"{path}: the image data could not be read ({(error or oiio.geterror()).strip() or 'truncated or corrupt'}); "
-            f"re-export the file")
+            f"{path}: the image data could not be read, the file is truncated or corrupt "
+            f"({library_message(error or oiio.geterror(), 'no detail')}); re-export the file")
     pixels = np.asarray(pixels, dtype=np.float32)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
