@@ -37,6 +37,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import notices
 from .errors import Cancelled, MatMorpherError
 from .material import MAP_NAMES, Material
 from .parallel import worker_pool
@@ -193,6 +194,12 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     if not os.access(out_dir, os.W_OK):
         raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another {{setting}}",
                               setting="out")
+    if not seq:
+        earlier = sorted(p.name for p in out_dir.iterdir() if _SEQUENCE_FILE.match(p.name))
+        if earlier:
+            notices.warn(f"{out_dir}: holds {len(earlier)} files of an earlier sequence ({earlier[0]} ... "
+                         f"{earlier[-1]}), left as they are beside the new single-α maps; bake into an "
+                         "empty {out} to keep the two apart")
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next

@@ -20,12 +20,20 @@ from .errors import MatMorpherError, render
 COMMANDS = ("info", "contours", "transport", "morph", "demo")
 
 
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="matmorpher",
         description="Morph one PBR material into another while keeping its structures sharp.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    parser.add_argument("--version", action="version", version=f"matmorpher {_version()}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -71,7 +79,12 @@ _NAMES: dict[str, str] = {}
 
 
 def _format_warning(message, category, filename, lineno, line=None):
-    return f"matmorpher: warning: {render(str(message), _NAMES)}\n"
+    return f"matmorpher: warning: {one_line(render(str(message), _NAMES))}\n"
+
+
+def show_warning(text: str) -> None:
+    """Print one engine notice as the command line's warning line (flags named as flags)."""
+    print(_format_warning(text, UserWarning, "", 0), end="", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

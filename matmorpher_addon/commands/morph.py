@@ -40,7 +40,8 @@ def add_parser(subparsers) -> None:
                                                       "(default: compute contours and transport now)")
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--alpha", type=float, metavar="A", help="one morph ratio in [0, 1] (0 = A, 1 = B)")
-    which.add_argument("--frames", type=int, metavar="N", help="a sequence of N frames, α from 0 to 1")
+    which.add_argument("--frames", type=int, metavar="N",
+                       help="a sequence of N frames, α from 0 to 1 (N = 1: one frame, at α = 0.5)")
     which.add_argument("--alpha-map", metavar="MAP", help="a greyscale image of α over A (spatially varying morph)")
     p.add_argument("--mode", choices=("full", "warp", "linear"), default="full",
                    help="full: transport + histogram blend + normals (default); warp: transport only; "
@@ -115,9 +116,11 @@ def progress_bar(enabled: bool = True):
     finally:
         bar.close()
         seen = set()
+        from ..cli import show_warning
+
         for text in collected.messages:
             seen.add((text, UserWarning))
-            warnings.showwarning(text, UserWarning, __file__, 0)
+            show_warning(text)
         for w in caught:
             key = (str(w.message), w.category)
             if key not in seen:
@@ -172,7 +175,14 @@ def load_alpha_map(path, shape) -> np.ndarray:
     img, _info = read_image(path)
     img = np.asarray(img, np.float32)
     if img.ndim == 3:
-        img = img[..., :3].mean(axis=2) if img.shape[2] >= 3 else img[..., 0]
+        if img.shape[2] >= 3:
+            rgb = img[..., :3]
+            if float(np.ptp(rgb, axis=2).max()) > 1.0 / 255.0:  # really coloured, not grey stored as RGB
+                notices.warn(f"--alpha-map {path}: a colour image; α is the mean of its red, green and blue "
+                             "channels (save it as a greyscale image to choose α exactly)", stacklevel=2)
+            img = rgb.mean(axis=2)
+        else:
+            img = img[..., 0]  # grey, or grey + alpha: the grey channel
     if not np.all(np.isfinite(img)):
         raise MatMorpherError(f"--alpha-map {path}: contains NaN or infinite values; re-export the map")
     if img.min() < 0.0 or img.max() > 1.0:

@@ -65,10 +65,11 @@ def test_morph_sequence_with_progress(folders, tmp_path, capsys, monkeypatch):
 def test_morph_alpha_map_other_size_is_resampled(folders, tmp_path, capsys):
     amap = tmp_path / "alpha.png"
     write_image(amap, np.tile(np.linspace(0, 1, 20, dtype=np.float32), (20, 1)), "png8")
-    with pytest.warns(UserWarning, match="resampled"):
-        rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
-                   "--alpha-map", str(amap), "--out", str(tmp_path / "o")])
+    rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
+               "--alpha-map", str(amap), "--out", str(tmp_path / "o")])
     assert rc == 0
+    err = capsys.readouterr().err
+    assert "matmorpher: warning: --alpha-map" in err and "resampled" in err
     assert (tmp_path / "o" / "height.png").is_file()
 
 
@@ -113,10 +114,10 @@ def test_bad_inputs_exit_2_one_line(folders, tmp_path, capsys):
 
 
 def test_alpha_outside_range_warns(folders, tmp_path, capsys):
-    with pytest.warns(UserWarning, match="clamped"):
-        rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
-                   "--alpha", "1.5", "--out", str(tmp_path / "w")])
+    rc = main(["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"),
+               "--alpha", "1.5", "--out", str(tmp_path / "w")])
     assert rc == 0
+    assert "matmorpher: warning: --alpha 1.5 is outside [0, 1]; clamped" in capsys.readouterr().err
 
 
 def test_demo_small(tmp_path, capsys):
@@ -130,3 +131,37 @@ def test_demo_small(tmp_path, capsys):
     assert (out / "morph" / "albedo_0003.png").is_file()
     text = capsys.readouterr().out
     assert str(out / "morph") in text and "matmorpher morph" in text
+
+
+def test_colour_alpha_map_says_which_channels_make_alpha(folders, tmp_path, capsys):
+    ramp = np.tile(np.linspace(0, 1, 48, dtype=np.float32), (48, 1))
+    grey_rgb, colour = tmp_path / "grey.png", tmp_path / "colour.png"
+    write_image(grey_rgb, np.stack([ramp] * 3, -1), "png8")
+    write_image(colour, np.stack([ramp, 1 - ramp, np.zeros_like(ramp)], -1), "png8")
+    args = ["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz")]
+    assert main(args + ["--alpha-map", str(grey_rgb), "--out", str(tmp_path / "g")]) == 0
+    assert "colour image" not in capsys.readouterr().err  # grey stored as RGB: nothing to say
+    assert main(args + ["--alpha-map", str(colour), "--out", str(tmp_path / "c")]) == 0
+    err = capsys.readouterr().err
+    assert "--alpha-map" in err and "mean of its red, green and blue" in err
+
+
+def test_single_alpha_beside_an_earlier_sequence_says_so(folders, tmp_path, capsys):
+    args = ["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"), "--out",
+            str(tmp_path / "o")]
+    assert main(args + ["--frames", "2"]) == 0
+    capsys.readouterr()
+    assert main(args + ["--alpha", "0.3"]) == 0
+    err = capsys.readouterr().err
+    assert "earlier sequence" in err and "albedo_0001.png" in err and "--out" in err and "{" not in err
+    assert (tmp_path / "o" / "albedo.png").is_file() and (tmp_path / "o" / "albedo_0002.png").is_file()
+
+
+def test_version_and_one_frame_alpha(capsys):
+    from matmorpher import __version__
+    from matmorpher.matmorpher_addon.bake import frame_alphas
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.strip() == f"matmorpher {__version__}"
+    assert frame_alphas(1) == [0.5]  # documented in --frames' help and the README
