@@ -442,9 +442,12 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
         else:
             info.defaults_applied.append("normal: missing, derived from the height map")
 
-    if height is None:
+    if height is None and "normal" in raw:
         height = integrate_normals_frankot_chellappa(normal)
         info.defaults_applied.append("height: missing, integrated from the normal map (Frankot-Chellappa)")
+    elif height is None:  # neither map: a flat surface (integrating the flat normals gives the same)
+        height = np.full((h, w), 0.5, np.float32)
+        info.defaults_applied.append("height: missing, flat (0.5; there is no normal map to integrate)")
 
     m = Material(albedo=albedo.astype(np.float32), normal=normal.astype(np.float32),
                  roughness=roughness.astype(np.float32), metallic=metallic.astype(np.float32),

@@ -335,3 +335,20 @@ def test_info_bad_folder_is_one_line_exit_2(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "material folder not found" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_info_on_an_albedo_only_folder_says_what_was_done(tmp_path, capsys):
+    """No normal map: the height is flat, not "integrated from the normal map" (issue 14.13)."""
+    from matmorpher.matmorpher_addon.cli import main
+    from matmorpher.matmorpher_addon.image_io import write_image
+
+    write_image(tmp_path / "albedo.png", np.random.default_rng(0).random((16, 16, 3), dtype=np.float32), "png8")
+    assert main(["info", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "integrated from the normal map" not in out
+    assert "height: missing, flat" in out and "normal: missing, flat" in out
+    m = load_material(tmp_path)
+    assert np.all(m.height == 0.5) and np.all(m.normal[..., 2] == 1.0)
+    # with a normal map the height is still integrated from it
+    write_image(tmp_path / "normal.png", np.full((16, 16, 3), (0.5, 0.5, 1.0), np.float32), "png8")
+    assert any("integrated from the normal map" in d for d in load_material(tmp_path).info.defaults_applied)
