@@ -6,9 +6,11 @@
     matmorpher morph A B [--grid GRID.npz] (--alpha A | --frames N | --alpha-map MAP)
             [--mode full|warp|linear] [--color-space rgb|ycbcr] [--resolution PX]
             [--format png8|png16|exr] --out DIR
+            [--channels C] [--lambda λ] [--grid-size N] [--direction D] ...   (without --grid)
 
 Without ``--grid`` the contours of both materials and the transport grid are
-computed (``transport_grid.transport_between`` with its default settings).
+computed (``transport_grid.transport_between``), with the options of
+``matmorpher transport`` (``transport_options``: the same flags, defined once).
 Writes ``DIR/<map>.<ext>`` for one α (``--alpha`` or ``--alpha-map``),
 ``DIR/<map>_<frame:04d>.<ext>`` for ``--frames N`` (α from 0 to 1), and
 ``DIR/preview.png``.
@@ -26,6 +28,7 @@ import numpy as np
 
 from .. import notices
 from ..errors import MatMorpherError
+from . import transport_options
 from .outputs import check_output_folder
 
 
@@ -52,6 +55,7 @@ def add_parser(subparsers) -> None:
                                                                 "larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    transport_options.add_arguments(p, "transport (without --grid; the options of `matmorpher transport`)")
     p.set_defaults(func=run)
 
 
@@ -154,12 +158,12 @@ def load_grid(path) -> np.ndarray:
     return target
 
 
-def compute_grid(a, b, progress=None):
+def compute_grid(a, b, progress=None, settings=None, channels=(transport_options.DEFAULT_CHANNELS,)):
     """Contours and transport between two materials: ``(TransportResult, TransportSettings)``."""
     from ..transport_grid import TransportSettings, transport_between
 
-    settings = TransportSettings()
-    result = transport_between(a, b, settings, progress=progress)
+    settings = settings if settings is not None else TransportSettings()
+    result = transport_between(a, b, settings, channels=channels, progress=progress)
     for w in getattr(result, "warnings", []) or []:
         notices.warn(str(w), stacklevel=2)
     return result, settings
@@ -233,6 +237,11 @@ def run(args) -> int:
     if args.alpha_map and not Path(args.alpha_map).is_file():
         raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
     target = load_grid(args.grid) if args.grid else None
+    if target is not None and (transport_options.given(args) or args.channels != transport_options.DEFAULT_CHANNELS):
+        raise MatMorpherError("--grid and the transport options (--lambda, --channels, ...) exclude each other: the "
+                              "grid is already solved; drop --grid to solve with the options, or drop the options")
+    transport_settings = transport_options.settings_from_args(args) if target is None else None
+    channels = transport_options.channels_from_args(args) if target is None else None
 
     # One bar for the whole command: loading, then the transport (when no --grid), then the bake.
     # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
@@ -253,7 +262,8 @@ def run(args) -> int:
                 alpha = min(max(alpha, 0.0), 1.0)
         if solve:
             solve_result, _ = compute_grid(
-                a, b, progress=lambda f, m: bar(load_end + (solve_end - load_end) * f, f"transport: {m}"))
+                a, b, progress=lambda f, m: bar(load_end + (solve_end - load_end) * f, f"transport: {m}"),
+                settings=transport_settings, channels=channels)
             target = np.asarray(solve_result.target, np.float64)
         settings = MorphSettings(mode=args.mode, color_space=args.color_space)
         result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,

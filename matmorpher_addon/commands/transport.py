@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MatMorpherError
+from . import transport_options
 from .outputs import check_output_file
 
 
@@ -30,19 +31,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("materials", nargs="*", metavar="A B", help="two material folders (or omit and give point files)")
     p.add_argument("--points-a", metavar="P.txt", help="contour points of A, one 'x y' per line in [0,1]^2")
     p.add_argument("--points-b", metavar="Q.txt", help="contour points of B, one 'x y' per line in [0,1]^2")
-    p.add_argument("--channels", default="height",
-                   help="contour channels for materials, comma-separated (default: height)")
-    p.add_argument("--grid-size", type=int, default=128, help="N, grid vertices per side (default 128)")
-    p.add_argument("--lambda", dest="lam", type=float, default=200.0, help="regularity weight λ (default 200)")
-    p.add_argument("--s", type=float, default=0.1, help="L^s exponent in (0, 2] (default 0.1)")
-    p.add_argument("--k", type=int, default=10, help="nearest neighbours per point (default 10)")
-    p.add_argument("--iterations", type=int, default=10, help="outer iterations T (default 10)")
-    p.add_argument("--boundary", choices=("periodic", "fixed", "tileable"), default="periodic",
-                   help="boundary conditions (default periodic: harmonic wrap with sliding edges)")
-    p.add_argument("--direction", choices=("a2b", "b2a", "auto"), default="a2b",
-                   help="solve A->B, B->A (inverted), or both keeping the lower deformation energy")
-    p.add_argument("--weighting", choices=("normalized", "authors"), default="normalized",
-                   help="fit weights: normalized (fold-free, default) or the authors' program (folds)")
+    transport_options.add_arguments(p)  # --channels, --grid-size, --lambda, ... (shared with morph, batch)
     p.add_argument("--out", required=True, metavar="GRID.npz", help="output grid file (.npz)")
     p.set_defaults(func=run)
 
@@ -103,7 +92,7 @@ def save_grid(path: str | os.PathLike, result, settings) -> Path:
 
 
 def run(args) -> int:
-    from ..transport_grid import TransportSettings, solve_transport
+    from ..transport_grid import solve_transport
 
     have_files = args.points_a is not None or args.points_b is not None
     if have_files and args.materials:
@@ -115,17 +104,15 @@ def run(args) -> int:
         raise MatMorpherError(f"transport: expected two materials A B (got {len(args.materials)}) "
                               f"or --points-a P.txt --points-b Q.txt")
     out = check_output_file(args.out, "--out", (".npz",))  # before any work
-    settings = TransportSettings(grid_size=args.grid_size, lam=args.lam, s=args.s, k=args.k,
-                                 iterations=args.iterations, boundary=args.boundary,
-                                 direction=args.direction, weighting=args.weighting)
+    settings = transport_options.settings_from_args(args)
     if have_files:
         P = read_points(args.points_a)
         Q = read_points(args.points_b)
     else:
-        from ..contours import material_contours, parse_channels
+        from ..contours import material_contours
         from ..material_io import load_pair
 
-        channels = parse_channels(args.channels)
+        channels = transport_options.channels_from_args(args)
         a, b = load_pair(args.materials[0], args.materials[1])
         P = material_contours(a, channels).points
         Q = material_contours(b, channels).points
