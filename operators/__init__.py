@@ -54,6 +54,10 @@ def register():
     properties.register_properties()
     if _repack_painted_images not in bpy.app.handlers.save_pre:
         bpy.app.handlers.save_pre.append(_repack_painted_images)
+    if not bpy.app.background:
+        # An artist's first Compute would wait ~45 s on Numba: compile while they set up the sources.
+        from ..matmorpher_addon import kernels
+        kernels.warm_up_in_background()
 
 
 def unregister():

@@ -67,6 +67,8 @@ class _Job:
         self.error: BaseException | None = None
         self.trace = ""
         self.warnings: list[str] = []
+        self.note = ""
+        """shown beside the progress for the whole job (the first use's kernel compilation)."""
         self.lock = threading.Lock()
 
     def progress(self, fraction: float, message: str = "") -> bool:
@@ -86,6 +88,11 @@ class _Job:
         variable); nothing process-wide is touched, so two jobs, or a job and the
         interface, never lose or mix each other's warnings.
         """
+        from ..matmorpher_addon import kernels
+
+        if kernels.first_use():  # the first job after install waits ~45 s on Numba: say why
+            self.note = kernels.FIRST_USE_MESSAGE
+            self.progress(0.0, kernels.FIRST_USE_MESSAGE)
         with notices.collect(self._notice):
             return work(payload, self.progress)
 
@@ -102,6 +109,14 @@ class _Job:
             self.trace = traceback.format_exc()
         finally:
             self.done.set()
+
+
+def status_text(label: str, job: _Job, elapsed: float) -> str:
+    """The status bar's line while ``job`` runs."""
+    with job.lock:
+        fraction, message, note = job.fraction, job.message, job.note
+    extra = f" · {note}" if note and note != message else ""
+    return f"{label}: {message} ({100 * fraction:.0f}%, {elapsed:.0f} s){extra} · Esc to cancel"
 
 
 def start_job_thread(job: _Job, work, payload) -> threading.Thread:
@@ -220,12 +235,10 @@ class JobOperator:
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}  # the rest of the interface keeps working
         with job.lock:
-            fraction, message = job.fraction, job.message
+            fraction = job.fraction
         context.window_manager.progress_update(int(100 * fraction))
         if context.workspace is not None:
-            elapsed = time.perf_counter() - self._started
-            context.workspace.status_text_set(
-                f"{self.job_label}: {message} ({100 * fraction:.0f}%, {elapsed:.0f} s) · Esc to cancel")
+            context.workspace.status_text_set(status_text(self.job_label, job, time.perf_counter() - self._started))
         if not job.done.is_set():
             return {'PASS_THROUGH'}
         self._thread.join()
