@@ -473,15 +473,59 @@ def working_resolution(a: Material, b: Material, resolution: int | None = None) 
     return w, h
 
 
-def load_pair(a, b, *, resolution: int | None = None, **kw) -> tuple[Material, Material]:
-    """Load two materials (paths, mappings or :class:`Material`) on one working grid (SPEC §3)."""
+def tile_material(m: Material, rows: int = 1, cols: int = 1) -> Material:
+    """``m`` repeated ``rows`` times down and ``cols`` times across (a tileable material's larger tile)."""
+    def rep(x):
+        return np.ascontiguousarray(np.tile(x, (rows, cols) + (1,) * (x.ndim - 2)))
+    return m.with_maps(**{n: rep(m.map(n)) for n in MAP_NAMES})
+
+
+def match_aspect(a: Material, b: Material, *, tileable: bool = True) -> tuple[Material, Material, str | None]:
+    """Bring two materials to one aspect ratio without stretching texels, when tiling can.
+
+    If one material's aspect (width / height) is n times the other's (n a whole number,
+    within 1 %), the wider one is tiled n times vertically: both then have the
+    narrower one's aspect and every texel keeps its shape. Returns the pair and the
+    sentence that says what was done (None when nothing was).
+    """
+    ra, rb = a.resolution[0] / a.resolution[1], b.resolution[0] / b.resolution[1]
+    if abs(np.log(ra / rb)) < 0.01 or not tileable:
+        return a, b, None
+    wide, narrow = ("A", "B") if ra > rb else ("B", "A")
+    ratio = max(ra, rb) / min(ra, rb)
+    n = int(round(ratio))
+    if n < 2 or abs(ratio - n) > 0.01 * n:
+        return a, b, None
+    m = a if wide == "A" else b
+    tiled = tile_material(m, rows=n)
+    what = (f"material {wide} ({m.resolution[0]}x{m.resolution[1]}) is {n}x as wide for its height as "
+            f"{narrow}; tiled {n}x vertically to {tiled.resolution[0]}x{tiled.resolution[1]} so that its texels "
+            f"keep their shape (materials are taken as tileable)")
+    return (tiled, b, what) if wide == "A" else (a, tiled, what)
+
+
+def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **kw) -> tuple[Material, Material]:
+    """Load two materials (paths, mappings or :class:`Material`) on one working grid (SPEC §3).
+
+    Materials of different aspects: tiled to one aspect when the ratio is a whole number
+    (:func:`match_aspect`), else resampled with a notice naming the stretch.
+    """
     ma = a if isinstance(a, Material) else load_material(a, **kw)
     mb = b if isinstance(b, Material) else load_material(b, **kw)
+    sizes = f"{ma.resolution[0]}x{ma.resolution[1]} vs {mb.resolution[0]}x{mb.resolution[1]}"
+    ma, mb, tiled = match_aspect(ma, mb, tileable=tileable)
+    if tiled:
+        notices.warn(tiled, stacklevel=2)
     res = working_resolution(ma, mb, resolution)
-    if resolution is None and (ma.resolution != mb.resolution):
-        msg = (f"materials differ in size ({ma.resolution[0]}x{ma.resolution[1]} vs "
-               f"{mb.resolution[0]}x{mb.resolution[1]}); both resampled to {res[0]}x{res[1]}")
-        notices.warn(msg, stacklevel=2)
+    stretch = [(name, res[0] / m.resolution[0] / (res[1] / m.resolution[1])) for name, m in (("A", ma), ("B", mb))]
+    stretch = [(name, s) for name, s in stretch if abs(np.log(s)) >= 0.02]  # not the rounding of a size
+    if stretch:
+        parts = ", ".join(f"{name}'s {max(s, 1 / s):.2f}x {'horizontally' if s > 1 else 'vertically'}"
+                          for name, s in stretch)
+        notices.warn(f"materials have different aspects ({sizes}); both resampled to {res[0]}x{res[1]}, "
+                     f"which stretches {parts}; crop them to one aspect for an undistorted morph", stacklevel=2)
+    elif resolution is None and ma.resolution != mb.resolution:
+        notices.warn(f"materials differ in size ({sizes}); both resampled to {res[0]}x{res[1]}", stacklevel=2)
     return resample_material(ma, res), resample_material(mb, res)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -224,11 +225,12 @@ def test_mismatched_sizes_in_one_set_are_resampled_with_a_warning(tmp_path):
 def test_pair_with_different_aspect_goes_to_one_grid(tmp_path):
     a = load_material(_write_set(tmp_path / "a", 32, 64))
     b = load_material(_write_set(tmp_path / "b", 48, 48))
-    with pytest.warns(UserWarning, match="resampled"):
+    with pytest.warns(UserWarning, match="tiled 2x vertically"):  # 2:1 beside 1:1: tiled, not stretched
         ra, rb = load_pair(a, b)
-    assert ra.resolution == rb.resolution == (64, 48)
-    ra, rb = load_pair(a, b, resolution=32)
-    assert ra.resolution == rb.resolution == (32, 24)
+    assert ra.resolution == rb.resolution == (64, 64)
+    with pytest.warns(UserWarning, match="tiled"):
+        ra, rb = load_pair(a, b, resolution=32)
+    assert ra.resolution == rb.resolution == (32, 32)
     assert a.resolution == (64, 32), "the source record is not modified"
 
 
@@ -352,3 +354,49 @@ def test_info_on_an_albedo_only_folder_says_what_was_done(tmp_path, capsys):
     # with a normal map the height is still integrated from it
     write_image(tmp_path / "normal.png", np.full((16, 16, 3), (0.5, 0.5, 1.0), np.float32), "png8")
     assert any("integrated from the normal map" in d for d in load_material(tmp_path).info.defaults_applied)
+
+
+def _random_material(w, h, seed):
+    from matmorpher.matmorpher_addon.material import Material, MaterialInfo
+
+    rng = np.random.default_rng(seed)
+    n = rng.normal(size=(h, w, 3)).astype(np.float32)
+    n[..., 2] = np.abs(n[..., 2]) + 1
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    return Material(albedo=rng.random((h, w, 3), dtype=np.float32), normal=n,
+                    roughness=rng.random((h, w), dtype=np.float32), metallic=rng.random((h, w), dtype=np.float32),
+                    height=rng.random((h, w), dtype=np.float32), info=MaterialInfo(name=f"m{seed}"))
+
+
+def test_a_wide_tileable_material_is_tiled_not_stretched():
+    """2:1 beside 1:1: the wide one is tiled 2x vertically, texels keep their shape (issue 14.10)."""
+    from matmorpher.matmorpher_addon import notices
+
+    wide, square = _random_material(64, 32, 1), _random_material(32, 32, 2)
+    said = notices.Collector()
+    with notices.collect(said):
+        a, b = load_pair(wide, square)
+    assert a.resolution == b.resolution == (64, 64)
+    np.testing.assert_array_equal(a.albedo[:32], wide.albedo)
+    np.testing.assert_array_equal(a.albedo[32:], wide.albedo)  # a tile, not a stretch
+    assert "material A (64x32)" in said.messages[0] and "tiled 2x" in said.messages[0]
+    assert not any("different aspects" in m for m in said.messages)
+    with notices.collect(said):  # B the wide one, with a resolution: tiled too, and said too
+        b2, a2 = load_pair(square, wide, resolution=32)
+    assert a2.resolution == b2.resolution == (32, 32) and "material B" in said.messages[-1]
+
+
+def test_other_aspects_are_resampled_with_a_notice_in_every_case():
+    from matmorpher.matmorpher_addon import notices
+
+    for resolution in (None, 40):
+        said = notices.Collector()
+        with notices.collect(said):
+            a, b = load_pair(_random_material(48, 32, 1), _random_material(32, 32, 2), resolution=resolution)
+        assert a.resolution == b.resolution
+        assert len(said.messages) == 1 and "different aspects" in said.messages[0], said.messages
+        assert re.search(r"B's 1\.(50|48)x horizontally", said.messages[0]), said.messages[0]
+    said = notices.Collector()
+    with notices.collect(said):  # same aspect, other size, resolution given: nothing to say
+        load_pair(_random_material(64, 32, 1), _random_material(32, 16, 2), resolution=32)
+    assert said.messages == []
