@@ -46,6 +46,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def program() -> str:
+    """How to type this command line again, for the hints it prints ("rerun with ...").
+
+    ``matmorpher`` when that name on the PATH is this very script; else the path it was run
+    by (``.venv/bin/matmorpher`` from a virtual environment that is not activated); for
+    ``python -m matmorpher``, that interpreter with ``-m matmorpher``. Paths inside the
+    current folder are shown relative to it.
+    """
+    import os
+    import shutil
+
+    def short(path: str) -> str:
+        rel = os.path.relpath(path)
+        return rel if not rel.startswith("..") else path
+
+    script = sys.argv[0] if sys.argv and sys.argv[0] else ""
+    if os.path.basename(script) == "matmorpher" and os.path.isfile(script):
+        found = shutil.which("matmorpher")
+        if found and os.path.realpath(found) == os.path.realpath(script):
+            return "matmorpher"
+        rel = short(script)
+        return rel if os.sep in rel else os.path.join(".", rel)
+    return f"{short(sys.executable)} -m matmorpher"
+
+
 def flag_names(parser: argparse.ArgumentParser) -> dict[str, str]:
     """Setting key -> command-line flag, for the engine's ``{key}`` placeholders (``errors``).
 

@@ -11,7 +11,8 @@ Usage (from the repository root, with the project's virtual environment)::
 What it does, in order:
 
 1. ``pip download --only-binary=:all: --no-deps --python-version 3.11 --platform <tag>``
-   of SciPy, scikit-image and their dependencies (pinned in :data:`WHEELS`) into
+   of SciPy, scikit-image and their dependencies (pinned once, in ``pyproject.toml``'s
+   ``bundled`` extra, read into :data:`WHEELS`) into
    ``wheels/`` (gitignored; a cache, never committed). NumPy is not downloaded:
    Blender ships it. OpenImageIO is not either: Blender ships the module
    ``OpenImageIO``, the same name the ``openimageio`` wheel installs outside Blender.
@@ -55,22 +56,6 @@ PLATFORMS: dict[str, tuple[str, ...]] = {
     "macos-arm64": ("macosx_12_0_arm64", "macosx_11_0_arm64"),
 }
 
-# (distribution, version, has compiled code). Keep in step with scikit-image's
-# own Requires-Dist (numpy excluded: Blender's).
-WHEELS: tuple[tuple[str, str, bool], ...] = (
-    ("scipy", "1.15.3", True),
-    ("scikit-image", "0.25.2", True),
-    ("pillow", "11.3.0", True),
-    ("networkx", "3.4.2", False),
-    ("imageio", "2.37.0", False),
-    ("tifffile", "2025.5.10", False),
-    ("packaging", "25.0", False),
-    ("lazy-loader", "0.4", False),
-    # the contour detector's compiled kernels (matmorpher_addon/smooth_contours_jit.py); Numba 0.68
-    # accepts NumPy 1.22-2.5, so every Blender from 4.2 on
-    ("numba", "0.68.1", True),
-    ("llvmlite", "0.50.0", True),
-)
 
 # Top-level paths never copied into the staging folder (the manifest's
 # [build] paths_exclude_pattern filters the rest of the tree).
@@ -80,6 +65,27 @@ STAGE_SKIP = {".git", ".venv", "build", "dist", "wheels", "tools", "tests", "out
 
 class BuildError(Exception):
     """A step of the build failed; the message says which and what to do."""
+
+
+def bundled_pins(pyproject: Path = REPO_ROOT / "pyproject.toml") -> tuple[tuple[str, str], ...]:
+    """(distribution, version) of every wheel the extension bundles: ``pyproject.toml``'s
+    ``[project.optional-dependencies] bundled`` list, the one place for these pins (the dev install
+    uses it too, so the tests run the versions artists get)."""
+    import tomllib
+
+    with open(pyproject, "rb") as fh:
+        reqs = tomllib.load(fh)["project"]["optional-dependencies"]["bundled"]
+    pins = []
+    for req in reqs:
+        m = re.fullmatch(r"\s*([A-Za-z0-9][A-Za-z0-9._-]*)\s*==\s*([A-Za-z0-9.+!-]+)\s*", req)
+        if not m:
+            raise BuildError(f"pyproject.toml: bundled requirement {req!r} is not an exact 'name==version' pin")
+        pins.append((m.group(1), m.group(2)))
+    return tuple(pins)
+
+
+WHEELS: tuple[tuple[str, str], ...] = bundled_pins()
+"""(distribution, version) of the bundled wheels (from ``pyproject.toml``)."""
 
 
 @dataclass(frozen=True)
@@ -146,7 +152,7 @@ def select_wheels(wheel_dir: Path, platforms: list[str]) -> list[WheelName]:
     present = [WheelName.parse(p.name) for p in sorted(wheel_dir.glob("*.whl"))]
     chosen: dict[str, WheelName] = {}
     missing = []
-    for dist, version, _compiled in WHEELS:
+    for dist, version in WHEELS:
         for platform in platforms:
             fits = [w for w in present if w.distribution == _normalise(dist)
                     and w.version == version and w.fits(platform)]
@@ -172,10 +178,9 @@ def select_wheels(wheel_dir: Path, platforms: list[str]) -> list[WheelName]:
 def download_wheels(wheel_dir: Path, platforms: list[str], python: str = sys.executable) -> None:
     """``pip download`` every pinned wheel for every platform into ``wheel_dir``."""
     wheel_dir.mkdir(parents=True, exist_ok=True)
-    pure = [f"{d}=={v}" for d, v, compiled in WHEELS if not compiled]
-    jobs: list[tuple[list[str], tuple[str, ...]]] = [(pure, PLATFORMS[platforms[0]])]
-    compiled = [f"{d}=={v}" for d, v, c in WHEELS if c]
-    jobs += [(compiled, PLATFORMS[p]) for p in platforms]
+    # Per platform, all pins: pure-Python wheels ("any") match every platform and are fetched once.
+    jobs: list[tuple[list[str], tuple[str, ...]]] = [([f"{d}=={v}" for d, v in WHEELS], PLATFORMS[p])
+                                                     for p in platforms]
     for reqs, tags in jobs:
         cmd = [python, "-m", "pip", "download", "--only-binary=:all:", "--no-deps",
                "--python-version", PYTHON_VERSION, "--implementation", "cp",

@@ -75,7 +75,9 @@ def run(args) -> int:
     print(f"materials: {dir_a} (A) and {dir_b} (B)")
     print(f"transport grid: {out / 'grid.npz'}")
     print(describe(result))
-    print(f"rerun the morph with: matmorpher morph {dir_a} {dir_b} --grid {out / 'grid.npz'} "
+    from ..cli import program
+
+    print(f"rerun the morph with: {program()} morph {dir_a} {dir_b} --grid {out / 'grid.npz'} "
           f"--frames {args.frames} --out {out / 'morph'}")
     print(f"demo done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0

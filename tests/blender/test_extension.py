@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import os
 import subprocess
 import sys
@@ -85,7 +86,9 @@ def test_split_platforms_with_cached_wheels(tmp_path):
     cache.mkdir()
     tags = {"linux-x64": "manylinux_2_17_x86_64.manylinux2014_x86_64", "windows-x64": "win_amd64",
             "macos-arm64": "macosx_12_0_arm64"}
-    for dist, version, compiled in mod.WHEELS:
+    pure = {"networkx", "imageio", "tifffile", "packaging", "lazy-loader"}
+    for dist, version in mod.WHEELS:
+        compiled = dist not in pure
         stem = f"{dist.replace('-', '_')}-{version}"
         plats = tags.values() if compiled else ["any"]
         for p in plats:
@@ -195,4 +198,27 @@ def test_blender_bundles_openimageio_module():
             for p in Path(loc).glob("*/python/lib/python3.*/site-packages/OpenImageIO")]
     assert hits, "no OpenImageIO module inside the bpy (Blender) distribution"
     mod = _load_build_module()
-    assert not any(d.lower() in ("openimageio", "numpy") for d, _v, _c in mod.WHEELS)
+    assert not any(d.lower() in ("openimageio", "numpy") for d, _v in mod.WHEELS)
+
+
+def test_one_place_for_the_bundled_pins():
+    """The build bundles pyproject's `bundled` pins, and the dev install (the tests) uses the same ones."""
+    mod = _load_build_module()
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    extras = project["optional-dependencies"]
+    assert [f"{d}=={v}" for d, v in mod.WHEELS] == [r.replace(" ", "") for r in extras["bundled"]]
+    assert "matmorpher[bundled]" in extras["dev"]
+    assert {"scipy", "scikit-image", "numba"} <= {d for d, _ in mod.WHEELS}
+    # every bundled library the engine needs is also a runtime dependency, in a range holding the pin
+    names = {re.split(r"[<>=!~ ]", r)[0] for r in project["dependencies"]}
+    assert {"scipy", "scikit-image", "numba", "openimageio", "numpy"} <= names
+
+
+@pytest.mark.skipif(not os.environ.get("CI"), reason="a hand-made environment may hold other versions; "
+                                                       "CI installs `.[dev]` fresh")
+def test_the_tests_run_the_bundled_versions():
+    from importlib.metadata import version
+
+    mod = _load_build_module()
+    wrong = {d: (v, version(d)) for d, v in mod.WHEELS if version(d) != v}
+    assert not wrong, f"installed versions differ from the bundled pins: {wrong}"

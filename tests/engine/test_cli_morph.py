@@ -165,3 +165,24 @@ def test_version_and_one_frame_alpha(capsys):
         main(["--version"])
     assert info.value.code == 0 and capsys.readouterr().out.strip() == f"matmorpher {__version__}"
     assert frame_alphas(1) == [0.5]  # documented in --frames' help and the README
+
+
+def test_rerun_hint_names_the_program_as_it_was_run(tmp_path, monkeypatch):
+    """The demo's "rerun with" hint works when pasted: the venv's script path, or `python -m`."""
+    import os
+    import sys
+
+    from matmorpher.matmorpher_addon.cli import program
+
+    script = tmp_path / ".venv" / "bin" / "matmorpher"
+    script.parent.mkdir(parents=True)
+    script.write_text("#!/bin/sh\n")
+    script.chmod(0o755)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PATH", "/nonexistent")
+    monkeypatch.setattr(sys, "argv", [str(script), "demo"])
+    assert program() == os.path.join(".venv", "bin", "matmorpher")
+    monkeypatch.setenv("PATH", str(script.parent))  # an activated virtual environment
+    assert program() == "matmorpher"
+    monkeypatch.setattr(sys, "argv", ["/somewhere/matmorpher_addon/cli.py", "demo"])
+    assert program().endswith(" -m matmorpher") and "python" in os.path.basename(program().split(" -m")[0])
