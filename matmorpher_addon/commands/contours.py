@@ -13,8 +13,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import MatMorpherError
 from .outputs import check_output_file
 
@@ -49,6 +47,8 @@ def _atomic_write_text(path: Path, text: str) -> None:
 
 def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
     """RGB (H, W, 3) in [0, 1]: the greyscale image, dimmed, with the curves in red (anti-aliased)."""
+    import numpy as np
+
     from skimage.draw import line_aa
 
     h, w = grey01.shape
@@ -67,6 +67,8 @@ def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from ..contours import channel_image, downsample, image_contours, material_contours, parse_channels
     from ..image_io import read_image, write_image
 

@@ -14,8 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -44,6 +42,8 @@ def save_demo_material(folder: Path, m) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from ..bake import bake, frame_alphas
     from ..errors import MatMorpherError
     from ..material_io import load_pair

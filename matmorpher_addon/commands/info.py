@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 
 from .. import notices
-from ..material import MAP_NAMES
 
 
 def add_parser(subparsers) -> None:
@@ -23,6 +22,7 @@ def add_parser(subparsers) -> None:
 
 def material_report(material, normal_convention: str = "auto") -> dict:
     """The ``info`` record of a material folder, as a JSON-ready dict."""
+    from ..material import MAP_NAMES
     from ..material_io import load_material
 
     with notices.collect(lambda _text: None):  # they are collected in info.warnings and reported below
@@ -43,6 +43,8 @@ def material_report(material, normal_convention: str = "auto") -> dict:
 
 
 def run(args) -> int:
+    from ..material import MAP_NAMES
+
     report = material_report(args.material, args.normal_convention)
     if args.json:
         print(json.dumps(report, indent=2))

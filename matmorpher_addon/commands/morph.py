@@ -24,8 +24,6 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from .. import notices
 from ..errors import MatMorpherError
 from . import transport_options
@@ -134,6 +132,8 @@ def progress_bar(enabled: bool = True):
 
 def load_grid(path) -> np.ndarray:
     """The ``target`` array of a GRID.npz, checked: (N, N, 2), finite, roughly in [0, 1]."""
+    import numpy as np
+
     from ..inverse_warp import folded_triangles, validate_grid
 
     path = Path(path)
@@ -171,6 +171,8 @@ def compute_grid(a, b, progress=None, settings=None, channels=(transport_options
 
 def load_alpha_map(path, shape) -> np.ndarray:
     """A greyscale α map from an image file, resampled to ``shape`` (H, W) with a warning if needed."""
+    import numpy as np
+
     from ..image_io import read_image
 
     path = Path(path)
@@ -220,54 +222,78 @@ def describe(result) -> str:
 
 # ----------------------------------------------------------------------------- command
 
-def run(args) -> int:
-    from ..bake import bake, frame_alphas
-    from ..material_io import load_pair
-    from ..morph import MorphSettings
+def check_options(args) -> dict:
+    """The morph options of ``args`` checked before any work (``morph`` and ``batch``): the α
+    choice, the grid (loaded) or the transport settings, and the contour channels."""
+    import numpy as np
 
-    t0 = time.perf_counter()
     if args.alpha is not None and not np.isfinite(args.alpha):
         raise MatMorpherError(f"--alpha {args.alpha}: not a number; use a value in [0, 1]")
     if args.frames is not None and args.frames < 1:
         raise MatMorpherError(f"--frames {args.frames}: use 1 or more frames")
+    if args.alpha_map and not Path(args.alpha_map).is_file():
+        raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
+    grid = getattr(args, "grid", None)
+    target = load_grid(grid) if grid else None
+    if target is not None and (transport_options.given(args) or args.channels != transport_options.DEFAULT_CHANNELS):
+        raise MatMorpherError("--grid and the transport options (--lambda, --channels, ...) exclude each other: the "
+                              "grid is already solved; drop --grid to solve with the options, or drop the options")
+    return {"target": target,
+            "transport": transport_options.settings_from_args(args) if target is None else None,
+            "channels": transport_options.channels_from_args(args) if target is None else None}
+
+
+def morph_pair(path_a, path_b, out_dir, args, plan: dict, bar, lo: float = 0.0, hi: float = 1.0):
+    """Load A and B, solve the transport unless ``plan`` has a grid, bake into ``out_dir``; progress
+    on ``bar`` from ``lo`` to ``hi``. Returns ``(BakeResult, TransportResult or None, TransportSettings
+    or None)``."""
+    import numpy as np
+
+    from ..bake import bake, frame_alphas
+    from ..material_io import load_pair
+    from ..morph import MorphSettings
+
+    def at(f):
+        return lo + (hi - lo) * f
+
+    # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
+    target = plan["target"]
+    solve = target is None
+    load_end = 0.05
+    solve_end = 0.35 if solve else load_end
+    bar(at(0.0), "loading A and B")
+    a, b = load_pair(path_a, path_b, resolution=args.resolution)
+    if args.alpha_map:
+        alpha = load_alpha_map(args.alpha_map, a.shape)
+    elif args.frames is not None:
+        alpha = frame_alphas(args.frames)
+    else:
+        alpha = float(args.alpha)
+        if not 0.0 <= alpha <= 1.0:
+            notices.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
+            alpha = min(max(alpha, 0.0), 1.0)
+    solve_result = settings_used = None
+    if solve:
+        solve_result, settings_used = compute_grid(
+            a, b, progress=lambda f, m: bar(at(load_end + (solve_end - load_end) * f), f"transport: {m}"),
+            settings=plan["transport"], channels=plan["channels"])
+        target = np.asarray(solve_result.target, np.float64)
+    settings = MorphSettings(mode=args.mode, color_space=args.color_space)
+    result = bake(a, b, target, alpha, out_dir, settings=settings, fmt=args.format,
+                  progress=lambda f, m: bar(at(solve_end + (1.0 - solve_end) * f), m))
+    return result, solve_result, settings_used
+
+
+def run(args) -> int:
+    t0 = time.perf_counter()
     for name, path in (("A", args.a), ("B", args.b)):
         if not Path(path).exists():
             raise MatMorpherError(f"material {name} {path}: not found; give a folder of maps (albedo, normal, ...)")
     check_output_folder(args.out)
-    if args.alpha_map and not Path(args.alpha_map).is_file():
-        raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
-    target = load_grid(args.grid) if args.grid else None
-    if target is not None and (transport_options.given(args) or args.channels != transport_options.DEFAULT_CHANNELS):
-        raise MatMorpherError("--grid and the transport options (--lambda, --channels, ...) exclude each other: the "
-                              "grid is already solved; drop --grid to solve with the options, or drop the options")
-    transport_settings = transport_options.settings_from_args(args) if target is None else None
-    channels = transport_options.channels_from_args(args) if target is None else None
-
+    plan = check_options(args)
     # One bar for the whole command: loading, then the transport (when no --grid), then the bake.
-    # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
-    solve = target is None
-    load_end = 0.05
-    solve_end = 0.35 if solve else load_end
     with progress_bar() as bar:
-        bar(0.0, "loading A and B")
-        a, b = load_pair(args.a, args.b, resolution=args.resolution)
-        if args.alpha_map:
-            alpha = load_alpha_map(args.alpha_map, a.shape)
-        elif args.frames is not None:
-            alpha = frame_alphas(args.frames)
-        else:
-            alpha = float(args.alpha)
-            if not 0.0 <= alpha <= 1.0:
-                notices.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
-                alpha = min(max(alpha, 0.0), 1.0)
-        if solve:
-            solve_result, _ = compute_grid(
-                a, b, progress=lambda f, m: bar(load_end + (solve_end - load_end) * f, f"transport: {m}"),
-                settings=transport_settings, channels=channels)
-            target = np.asarray(solve_result.target, np.float64)
-        settings = MorphSettings(mode=args.mode, color_space=args.color_space)
-        result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,
-                      progress=lambda f, m: bar(solve_end + (1.0 - solve_end) * f, m))
+        result, _, _ = morph_pair(args.a, args.b, args.out, args, plan, bar)
     print(describe(result))
     print(f"done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0

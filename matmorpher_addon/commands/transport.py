@@ -16,8 +16,6 @@ import os
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import MatMorpherError
 from . import transport_options
 from .outputs import check_output_file
@@ -38,6 +36,8 @@ def add_parser(subparsers) -> None:
 
 def read_points(path: str | os.PathLike) -> np.ndarray:
     """Points of a text file, one ``x y`` per line in [0, 1]², as an (n, 2) float64 array."""
+    import numpy as np
+
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -67,6 +67,8 @@ def read_points(path: str | os.PathLike) -> np.ndarray:
 
 def save_grid(path: str | os.PathLike, result, settings) -> Path:
     """Write GRID.npz atomically: a temporary file in the same folder, then os.replace."""
+    import numpy as np
+
     path = check_output_file(path, "--out", (".npz",))
     arrays = dict(
         target=np.asarray(result.target, dtype=np.float64),

@@ -1,0 +1,120 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Benchmark: what a whole ``matmorpher`` command costs beyond its work (issue 14, item 17).
+
+Batch users run thousands of commands, so the interpreter start, the imports and
+the loading of the compiled kernels count. For each command this times
+
+- *whole*: the command as a user runs it (``python -m matmorpher ...`` in a new
+  process, wall clock, kernels already cached on disk);
+- *in-process*: the same ``cli.main(argv)`` called again inside one warm process
+  (imports done, kernels loaded): the command's own work;
+
+and prints *overhead* = whole − in-process, against the goal (≤ 0.5 s per
+command) — the ratio overhead / goal is the anchor. Medians of ``--repeats`` runs;
+the machine is shared, so compare runs made in the same minutes.
+
+    python tests/benchmarks/bench_command_overhead.py [--repeats 3] [--pair paving_stones_130 wood_floor_040]
+        [--commands help info contours transport morph batch]
+
+Uses the shared material sets (``../shared/materials``), downsampled copies at 512 px
+for ``morph`` and ``batch`` so that a run takes about a minute.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+GOAL_S = 0.5
+
+
+def _commands(a: Path, b: Path, small_a: Path, small_b: Path, out: Path) -> dict[str, list[str]]:
+    pairs = out / "pairs.csv"
+    pairs.write_text(f"a,b\n{small_a},{small_b}\n")
+    return {
+        "help": ["--help"],
+        "info": ["info", str(a)],
+        "contours": ["contours", str(a), "--json", str(out / "c.json")],
+        "transport": ["transport", str(a), str(b), "--out", str(out / "g.npz")],
+        "morph": ["morph", str(small_a), str(small_b), "--alpha", "0.5", "--out", str(out / "m")],
+        # a fresh folder each run, or the pair would be skipped as complete
+        "batch": ["batch", str(pairs), "--alpha", "0.5", "--out", str(out / "b{run}")],
+    }
+
+
+def _whole(argv: list[str], env: dict) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "matmorpher", *argv], env=env, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if r.returncode not in (0,) and argv != ["--help"]:
+        raise SystemExit(f"{' '.join(argv)} failed ({r.returncode}): {r.stderr.strip()[-400:]}")
+    return dt
+
+
+def _in_process(argv: list[str]) -> float:
+    from matmorpher.matmorpher_addon import cli
+
+    sink = io.StringIO()
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        try:
+            cli.main(argv)
+        except SystemExit:  # --help
+            pass
+    return time.perf_counter() - t0
+
+
+def _small_copy(src: Path, dst: Path, px: int = 512) -> Path:
+    from matmorpher.matmorpher_addon.material_io import load_pair, save_material
+
+    if not dst.is_dir():
+        m, _ = load_pair(src, src, resolution=px)
+        save_material(dst, m)
+    return dst
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--pair", nargs=2, default=("paving_stones_130", "wood_floor_040"))
+    ap.add_argument("--materials", default=str(REPO.parent / "shared" / "materials"))
+    ap.add_argument("--commands", nargs="*", default=["help", "info", "contours", "transport", "morph", "batch"])
+    args = ap.parse_args(argv)
+
+    root = Path(args.materials)
+    a, b = root / args.pair[0], root / args.pair[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    with tempfile.TemporaryDirectory(prefix="matmorpher-overhead-") as tmp:
+        out = Path(tmp)
+        small_a = _small_copy(a, out / "small_a")
+        small_b = _small_copy(b, out / "small_b")
+        table = _commands(a, b, small_a, small_b, out)
+        print(f"{'command':<10} {'whole s':>8} {'in-process s':>13} {'overhead s':>11} {'/ goal':>7}")
+        worst = 0.0
+        for name in args.commands:
+            argv_t = table[name]
+            run = iter(range(10 ** 6))
+
+            def fill():
+                return [x.format(run=next(run)) for x in argv_t]
+            _in_process(fill())  # warm: imports and kernels loaded in this process
+            inside = statistics.median(_in_process(fill()) for _ in range(args.repeats))
+            whole = statistics.median(_whole(fill(), env) for _ in range(args.repeats))
+            overhead = max(0.0, whole - inside)
+            worst = max(worst, overhead)
+            print(f"{name:<10} {whole:8.2f} {inside:13.2f} {overhead:11.2f} {overhead / GOAL_S:7.2f}", flush=True)
+        print(f"worst overhead {worst:.2f} s, goal {GOAL_S:.2f} s: ratio {worst / GOAL_S:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
