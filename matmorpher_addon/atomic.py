@@ -20,19 +20,29 @@ import threading
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["atomic_output", "new_file_mode"]
+__all__ = ["atomic_output", "new_file_mode", "new_dir_mode"]
 
 _LOCK = threading.Lock()
 
 
-def new_file_mode() -> int:
-    """0666 minus the process's umask: the mode ``open()`` gives a new file."""
-    # os.umask can only be read by setting it; the lock keeps two writers of this process
-    # from reading the temporary 0 (another library creating a file at that instant could).
+def _umask() -> int:
+    # os.umask can only be read by setting it; the lock keeps two writers of this process apart,
+    # and the temporary value is the strict 0o077, so a file another thread creates meanwhile
+    # is private rather than world-writable.
     with _LOCK:
         mask = os.umask(0o077)
         os.umask(mask)
-    return 0o666 & ~mask
+    return mask
+
+
+def new_file_mode() -> int:
+    """0666 minus the process's umask: the mode ``open()`` gives a new file."""
+    return 0o666 & ~_umask()
+
+
+def new_dir_mode() -> int:
+    """0777 minus the umask: the mode ``mkdir`` gives a new folder (``mkdtemp`` makes them 0700)."""
+    return 0o777 & ~_umask()
 
 
 @contextlib.contextmanager

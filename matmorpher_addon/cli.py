@@ -17,7 +17,7 @@ import warnings
 
 from .errors import MatMorpherError, render
 
-COMMANDS = ("info", "contours", "transport", "morph", "demo")
+COMMANDS = ("info", "contours", "transport", "morph", "batch", "demo")
 
 
 def _version() -> str:
