@@ -10,14 +10,18 @@ the loading of the compiled kernels count. For each command this times
   (imports done, kernels loaded): the command's own work;
 
 and prints *overhead* = whole − in-process, against the goal (≤ 0.5 s per
-command) — the ratio overhead / goal is the anchor. Medians of ``--repeats`` runs;
-the machine is shared, so compare runs made in the same minutes.
+command) — the ratio overhead / goal is the anchor. Medians of ``--repeats`` runs.
+The machine is shared, so wall times swing with the other users' load: CPU seconds
+(all threads; the child's from ``getrusage``) are printed beside them and are the
+steadier figure of what the imports and kernel loading cost.
 
     python tests/benchmarks/bench_command_overhead.py [--repeats 3] [--pair paving_stones_130 wood_floor_040]
         [--commands help info contours transport morph batch]
 
 Uses the shared material sets (``../shared/materials``), downsampled copies at 512 px
-for ``morph`` and ``batch`` so that a run takes about a minute.
+for ``morph`` and ``batch`` so that a run takes a few minutes. The ``batch`` row runs
+3 pairs in one process and prints per-pair figures, to compare with ``morph`` (one
+process per pair).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import argparse
 import contextlib
 import io
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -35,11 +40,14 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 GOAL_S = 0.5
+BATCH_PAIRS = 3
+"""the batch row morphs this many pairs in one process; its figures are per pair, so they compare
+with the morph row (a separate process per pair)."""
 
 
 def _commands(a: Path, b: Path, small_a: Path, small_b: Path, out: Path) -> dict[str, list[str]]:
-    pairs = out / "pairs.csv"
-    pairs.write_text(f"a,b\n{small_a},{small_b}\n")
+    pairs = out / "pairs.csv"  # the same small pair BATCH_PAIRS times, under distinct names
+    pairs.write_text("a,b,name\n" + "".join(f"{small_a},{small_b},p{i}\n" for i in range(BATCH_PAIRS)))
     return {
         "help": ["--help"],
         "info": ["info", str(a)],
@@ -51,26 +59,37 @@ def _commands(a: Path, b: Path, small_a: Path, small_b: Path, out: Path) -> dict
     }
 
 
-def _whole(argv: list[str], env: dict) -> float:
-    t0 = time.perf_counter()
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _whole(argv: list[str], env: dict) -> tuple[float, float]:
+    """(wall, CPU) seconds of the command in a new process."""
+    c0, t0 = _children_cpu(), time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "matmorpher", *argv], env=env, capture_output=True, text=True)
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, _children_cpu() - c0
     if r.returncode not in (0,) and argv != ["--help"]:
         raise SystemExit(f"{' '.join(argv)} failed ({r.returncode}): {r.stderr.strip()[-400:]}")
-    return dt
+    return dt, dc
 
 
-def _in_process(argv: list[str]) -> float:
+def _in_process(argv: list[str]) -> tuple[float, float]:
+    """(wall, CPU) seconds of ``cli.main(argv)`` in this (warm) process, all threads' CPU included."""
     from matmorpher.matmorpher_addon import cli
 
     sink = io.StringIO()
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
         try:
             cli.main(argv)
         except SystemExit:  # --help
             pass
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def _median_pair(runs: list[tuple[float, float]]) -> tuple[float, float]:
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
 
 
 def _small_copy(src: Path, dst: Path, px: int = 512) -> Path:
@@ -98,7 +117,8 @@ def main(argv=None) -> int:
         small_a = _small_copy(a, out / "small_a")
         small_b = _small_copy(b, out / "small_b")
         table = _commands(a, b, small_a, small_b, out)
-        print(f"{'command':<10} {'whole s':>8} {'in-process s':>13} {'overhead s':>11} {'/ goal':>7}")
+        print(f"{'command':<10} {'whole s':>8} {'in-process s':>13} {'overhead s':>11} {'/ goal':>7}"
+              f"   {'CPU: whole':>10} {'in-process':>10} {'overhead':>9}")
         worst = 0.0
         for name in args.commands:
             argv_t = table[name]
@@ -107,11 +127,15 @@ def main(argv=None) -> int:
             def fill():
                 return [x.format(run=next(run)) for x in argv_t]
             _in_process(fill())  # warm: imports and kernels loaded in this process
-            inside = statistics.median(_in_process(fill()) for _ in range(args.repeats))
-            whole = statistics.median(_whole(fill(), env) for _ in range(args.repeats))
+            inside, inside_cpu = _median_pair([_in_process(fill()) for _ in range(args.repeats)])
+            whole, whole_cpu = _median_pair([_whole(fill(), env) for _ in range(args.repeats)])
+            if name == "batch":  # per pair
+                name = "batch/pair"
+                inside, inside_cpu, whole, whole_cpu = (x / BATCH_PAIRS for x in (inside, inside_cpu, whole, whole_cpu))
             overhead = max(0.0, whole - inside)
             worst = max(worst, overhead)
-            print(f"{name:<10} {whole:8.2f} {inside:13.2f} {overhead:11.2f} {overhead / GOAL_S:7.2f}", flush=True)
+            print(f"{name:<10} {whole:8.2f} {inside:13.2f} {overhead:11.2f} {overhead / GOAL_S:7.2f}"
+                  f"   {whole_cpu:10.2f} {inside_cpu:10.2f} {max(0.0, whole_cpu - inside_cpu):9.2f}", flush=True)
         print(f"worst overhead {worst:.2f} s, goal {GOAL_S:.2f} s: ratio {worst / GOAL_S:.2f}")
     return 0
 
