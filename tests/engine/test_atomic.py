@@ -14,7 +14,7 @@ from matmorpher.matmorpher_addon import cli
 from matmorpher.matmorpher_addon.atomic import atomic_output
 
 
-@pytest.fixture(params=[0o022, 0o002, 0o077])
+@pytest.fixture(params=[0o022, 0o002])  # 0o077 would give 0600 either way: it cannot tell
 def umask(request):
     old = os.umask(request.param)
     yield request.param
