@@ -27,12 +27,12 @@ from __future__ import annotations
 import logging
 import os
 import re
-import warnings
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from . import notices
 from .errors import MatMorpherError
 from .image_io import SAVE_FORMATS, SUPPORTED_EXTENSIONS, read_image, write_image
 from .material import MAP_NAMES, Material, MaterialInfo
@@ -355,15 +355,15 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
     info = MaterialInfo(name=name or default_name)
     raw: dict[str, np.ndarray] = {}
     file_info = {}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    caught: list[str] = []
+    with notices.collect(caught.append):  # kept in the record, then passed on to the caller's sink
         for kind, (path, _) in maps.items():
             pixels, finfo = read_image(path)
             raw[kind] = pixels
             file_info[kind] = finfo
-    for w in caught:
-        info.warnings.append(str(w.message))
-        warnings.warn(str(w.message), stacklevel=2)
+    for text in caught:
+        info.warnings.append(text)
+        notices.warn(text, stacklevel=2)
     for kind, (path, _) in maps.items():
         info.maps["roughness" if kind == "gloss" else kind] = str(path)
         info.bit_depth["roughness" if kind == "gloss" else kind] = file_info[kind].bit_depth
@@ -378,7 +378,7 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
             msg = (f"{maps[kind][0]}: {s[1]}x{s[0]} differs from the other maps ({target[1]}x{target[0]}); "
                    f"resampled to {target[1]}x{target[0]}")
             info.warnings.append(msg)
-            warnings.warn(msg, stacklevel=2)
+            notices.warn(msg, stacklevel=2)
             raw[kind] = resample_image(raw[kind], target)
     h, w = target
 
@@ -429,7 +429,7 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
                 msg = (f"{maps['normal'][0]}: file name says {hint} but the pixels look {detected} "
                        f"(confidence {confidence:.2f}); using {detected} (force it with normal_convention)")
                 info.warnings.append(msg)
-                warnings.warn(msg, stacklevel=2)
+                notices.warn(msg, stacklevel=2)
         info.normal_convention = convention
         if convention == "directx":
             normal[:, :, 1] *= -1.0
@@ -442,9 +442,12 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
         else:
             info.defaults_applied.append("normal: missing, derived from the height map")
 
-    if height is None:
+    if height is None and "normal" in raw:
         height = integrate_normals_frankot_chellappa(normal)
         info.defaults_applied.append("height: missing, integrated from the normal map (Frankot-Chellappa)")
+    elif height is None:  # neither map: a flat surface (integrating the flat normals gives the same)
+        height = np.full((h, w), 0.5, np.float32)
+        info.defaults_applied.append("height: missing, flat (0.5; there is no normal map to integrate)")
 
     m = Material(albedo=albedo.astype(np.float32), normal=normal.astype(np.float32),
                  roughness=roughness.astype(np.float32), metallic=metallic.astype(np.float32),
@@ -470,15 +473,59 @@ def working_resolution(a: Material, b: Material, resolution: int | None = None) 
     return w, h
 
 
-def load_pair(a, b, *, resolution: int | None = None, **kw) -> tuple[Material, Material]:
-    """Load two materials (paths, mappings or :class:`Material`) on one working grid (SPEC §3)."""
+def tile_material(m: Material, rows: int = 1, cols: int = 1) -> Material:
+    """``m`` repeated ``rows`` times down and ``cols`` times across (a tileable material's larger tile)."""
+    def rep(x):
+        return np.ascontiguousarray(np.tile(x, (rows, cols) + (1,) * (x.ndim - 2)))
+    return m.with_maps(**{n: rep(m.map(n)) for n in MAP_NAMES})
+
+
+def match_aspect(a: Material, b: Material, *, tileable: bool = True) -> tuple[Material, Material, str | None]:
+    """Bring two materials to one aspect ratio without stretching texels, when tiling can.
+
+    If one material's aspect (width / height) is n times the other's (n a whole number,
+    within 1 %), the wider one is tiled n times vertically: both then have the
+    narrower one's aspect and every texel keeps its shape. Returns the pair and the
+    sentence that says what was done (None when nothing was).
+    """
+    ra, rb = a.resolution[0] / a.resolution[1], b.resolution[0] / b.resolution[1]
+    if abs(np.log(ra / rb)) < 0.01 or not tileable:
+        return a, b, None
+    wide, narrow = ("A", "B") if ra > rb else ("B", "A")
+    ratio = max(ra, rb) / min(ra, rb)
+    n = int(round(ratio))
+    if n < 2 or abs(ratio - n) > 0.01 * n:
+        return a, b, None
+    m = a if wide == "A" else b
+    tiled = tile_material(m, rows=n)
+    what = (f"material {wide} ({m.resolution[0]}x{m.resolution[1]}) is {n}x as wide for its height as "
+            f"{narrow}; tiled {n}x vertically to {tiled.resolution[0]}x{tiled.resolution[1]} so that its texels "
+            f"keep their shape (materials are taken as tileable)")
+    return (tiled, b, what) if wide == "A" else (a, tiled, what)
+
+
+def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **kw) -> tuple[Material, Material]:
+    """Load two materials (paths, mappings or :class:`Material`) on one working grid (SPEC §3).
+
+    Materials of different aspects: tiled to one aspect when the ratio is a whole number
+    (:func:`match_aspect`), else resampled with a notice naming the stretch.
+    """
     ma = a if isinstance(a, Material) else load_material(a, **kw)
     mb = b if isinstance(b, Material) else load_material(b, **kw)
+    sizes = f"{ma.resolution[0]}x{ma.resolution[1]} vs {mb.resolution[0]}x{mb.resolution[1]}"
+    ma, mb, tiled = match_aspect(ma, mb, tileable=tileable)
+    if tiled:
+        notices.warn(tiled, stacklevel=2)
     res = working_resolution(ma, mb, resolution)
-    if resolution is None and (ma.resolution != mb.resolution):
-        msg = (f"materials differ in size ({ma.resolution[0]}x{ma.resolution[1]} vs "
-               f"{mb.resolution[0]}x{mb.resolution[1]}); both resampled to {res[0]}x{res[1]}")
-        warnings.warn(msg, stacklevel=2)
+    stretch = [(name, res[0] / m.resolution[0] / (res[1] / m.resolution[1])) for name, m in (("A", ma), ("B", mb))]
+    stretch = [(name, s) for name, s in stretch if abs(np.log(s)) >= 0.02]  # not the rounding of a size
+    if stretch:
+        parts = ", ".join(f"{name}'s {max(s, 1 / s):.2f}x {'horizontally' if s > 1 else 'vertically'}"
+                          for name, s in stretch)
+        notices.warn(f"materials have different aspects ({sizes}); both resampled to {res[0]}x{res[1]}, "
+                     f"which stretches {parts}; crop them to one aspect for an undistorted morph", stacklevel=2)
+    elif resolution is None and ma.resolution != mb.resolution:
+        notices.warn(f"materials differ in size ({sizes}); both resampled to {res[0]}x{res[1]}", stacklevel=2)
     return resample_material(ma, res), resample_material(mb, res)
 
 

@@ -149,6 +149,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from . import jit as _jit
+from . import notices
 from . import transport_jit as _tkernels
 from .errors import Cancelled, MatMorpherError
 from .fold_free import path_safe_step
@@ -797,7 +798,7 @@ def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple
         beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
         Pd = Z + beta * Pd
         rz = rz_new
-    warnings.warn(f"transport solve: conjugate gradients stopped after {maxiter} iterations "
+    notices.warn(f"transport solve: conjugate gradients stopped after {maxiter} iterations "
                   f"(relative residual {res.max():.2e})")
     return X, maxiter
 
@@ -1150,7 +1151,7 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
         else:
             if rounds >= 0:
                 return v_new if rounds == 0 else out
-            warnings.warn("transport: fold-free projection did not converge; falling back to the previous grid")
+            notices.warn("transport: fold-free projection did not converge; falling back to the previous grid")
             return v_old
     step = v_new - v_old
     tau = np.ones(N * N)
@@ -1166,7 +1167,7 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
             np.minimum.at(tau, corner, frac * tau[corner])
         tau[tau < 1e-4] = 0.0
         out = v_old + tau[:, None] * step
-    warnings.warn("transport: fold-free projection did not converge; falling back to the previous grid")
+    notices.warn("transport: fold-free projection did not converge; falling back to the previous grid")
     return v_old
 
 
@@ -1494,7 +1495,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             advected = new_cur
             new_cur, converged = path_safe_step(v_cur, advected, N, s.fold_margin, bnd)
             if not converged:
-                warnings.warn("transport: fold-free projection did not converge; kept the previous grid")
+                notices.warn("transport: fold-free projection did not converge; kept the previous grid")
             clock = _tick(timings, "folds", clock)
             if (new_cur is not advected and s.relax_sweeps and distortion is None
                     and t > T - s.relax_iterations):
@@ -1684,7 +1685,7 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         side = "A" if len(P) == 0 else "B"
         msg = (f"transport: material {side} has no contour points; the transport grid is the identity "
                f"(the morph becomes a plain blend)")
-        warnings.warn(msg, stacklevel=2)
+        notices.warn(msg, stacklevel=2)
         tgt = identity_grid(N)
         return TransportResult(target=tgt, points_used=(len(P), len(Q)), time_s=time.perf_counter() - t0,
                                min_jacobian=1.0, folds=0, direction="a2b", warnings=[msg])
@@ -1727,7 +1728,7 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
             f"transport grid folds between the endpoints (from α = {result.distortion.path_min_alpha:.2f}); "
             f"use weighting='normalized'")
     for w in result.warnings:
-        warnings.warn(w, stacklevel=2)
+        notices.warn(w, stacklevel=2)
     _report(progress, 1.0, "transport: done")
     result.time_s = time.perf_counter() - t0
     log.info("transport %s: %d + %d points, N=%d, %.2f s, folds %d, min Jacobian %.3g, registration %.3g",

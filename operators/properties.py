@@ -115,7 +115,7 @@ class MATMORPHER_PG_scene(PropertyGroup):
     # --- Transport -------------------------------------------------------------
     grid_size: IntProperty(name="Grid Size N", default=128, min=2, soft_max=256,
                            description="The transport grid has N x N vertices")
-    lam: FloatProperty(name="λ Regularity", default=200.0, min=0.001, soft_max=5000.0,
+    lam: FloatProperty(name="λ Regularity", default=200.0, min=0.001, soft_min=1.0, soft_max=5000.0,
                        description="Weight of the Laplacian smoothness term (higher: smoother, stiffer warp)")
     stiffness: FloatProperty(name="Stiffness β", default=1000.0, min=0.001, soft_max=100000.0,
                              description="Resistance to squashing and shearing the texture (higher: closer "

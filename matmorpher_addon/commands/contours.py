@@ -11,13 +11,10 @@ convention); ``--png`` draws the curves over the channel.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import MatMorpherError
+from .outputs import check_output_file
 
 
 def add_parser(subparsers) -> None:
@@ -42,20 +39,16 @@ def add_parser(subparsers) -> None:
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from ..atomic import atomic_output
+
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
 
 
 def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
     """RGB (H, W, 3) in [0, 1]: the greyscale image, dimmed, with the curves in red (anti-aliased)."""
+    import numpy as np
+
     from skimage.draw import line_aa
 
     h, w = grey01.shape
@@ -74,11 +67,17 @@ def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from ..contours import channel_image, downsample, image_contours, material_contours, parse_channels
     from ..image_io import read_image, write_image
 
     src = Path(args.source)
     tileable = not args.no_tileable
+    if args.json:
+        check_output_file(args.json, "--json")
+    if args.png:
+        check_output_file(args.png, "--png", (".png",))
     if src.is_dir():
         from ..material_io import load_material
 

@@ -14,8 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -44,18 +42,21 @@ def save_demo_material(folder: Path, m) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from ..bake import bake, frame_alphas
     from ..errors import MatMorpherError
     from ..material_io import load_pair
     from ..morph import MorphSettings
     from ..procedural import demo_pair
     from .morph import compute_grid, describe, progress_bar
+    from .outputs import check_output_folder
     from .transport import save_grid
 
     if args.resolution < 16 or args.resolution > 8192:
         raise MatMorpherError(f"--resolution {args.resolution}: use 16 to 8192 pixels")
     t0 = time.perf_counter()
-    out = Path(args.out)
+    out = check_output_folder(args.out)
     with progress_bar() as bar:
         bar(0.0, "generating materials")
         a_gen, b_gen = demo_pair(args.resolution, seed=args.seed)
@@ -74,7 +75,9 @@ def run(args) -> int:
     print(f"materials: {dir_a} (A) and {dir_b} (B)")
     print(f"transport grid: {out / 'grid.npz'}")
     print(describe(result))
-    print(f"rerun the morph with: matmorpher morph {dir_a} {dir_b} --grid {out / 'grid.npz'} "
+    from ..cli import program
+
+    print(f"rerun the morph with: {program()} morph {dir_a} {dir_b} --grid {out / 'grid.npz'} "
           f"--frames {args.frames} --out {out / 'morph'}")
     print(f"demo done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0

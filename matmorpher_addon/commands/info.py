@@ -4,9 +4,8 @@
 from __future__ import annotations
 
 import json
-import warnings
 
-from ..material import MAP_NAMES
+from .. import notices
 
 
 def add_parser(subparsers) -> None:
@@ -23,10 +22,10 @@ def add_parser(subparsers) -> None:
 
 def material_report(material, normal_convention: str = "auto") -> dict:
     """The ``info`` record of a material folder, as a JSON-ready dict."""
+    from ..material import MAP_NAMES
     from ..material_io import load_material
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # they are collected in info.warnings and reported below
+    with notices.collect(lambda _text: None):  # they are collected in info.warnings and reported below
         m = load_material(material, normal_convention=normal_convention)
     i = m.info
     return {
@@ -44,6 +43,8 @@ def material_report(material, normal_convention: str = "auto") -> dict:
 
 
 def run(args) -> int:
+    from ..material import MAP_NAMES
+
     report = material_report(args.material, args.normal_convention)
     if args.json:
         print(json.dumps(report, indent=2))

@@ -13,13 +13,12 @@ written to a temporary name in the same folder and then renamed.
 from __future__ import annotations
 
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import MatMorpherError
+from . import transport_options
+from .outputs import check_output_file
 
 
 def add_parser(subparsers) -> None:
@@ -30,32 +29,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("materials", nargs="*", metavar="A B", help="two material folders (or omit and give point files)")
     p.add_argument("--points-a", metavar="P.txt", help="contour points of A, one 'x y' per line in [0,1]^2")
     p.add_argument("--points-b", metavar="Q.txt", help="contour points of B, one 'x y' per line in [0,1]^2")
-    p.add_argument("--channels", default="height",
-                   help="contour channels for materials, comma-separated (default: height)")
-    p.add_argument("--grid-size", type=int, default=128, help="N, grid vertices per side (default 128)")
-    p.add_argument("--lambda", dest="lam", type=float, default=200.0,
-                   help="Laplacian weight λ: bending of the warp (default 200; higher: smoother, less aligned)")
-    p.add_argument("--stiffness", type=float, default=1000.0,
-                   help="distortion stiffness β: resistance to squashing and shearing the texture "
-                        "(default 1000; higher: closer to rigid, less aligned)")
-    p.add_argument("--energy", choices=("distortion", "laplacian"), default="distortion",
-                   help="regularity energy: distortion (default: barrier against crushed cells + λ's Laplacian) "
-                        "or laplacian (the paper's λ term alone)")
-    p.add_argument("--s", type=float, default=0.1, help="L^s exponent in (0, 2] (default 0.1)")
-    p.add_argument("--k", type=int, default=10, help="nearest neighbours per point (default 10)")
-    p.add_argument("--iterations", type=int, default=10, help="outer iterations T (default 10)")
-    p.add_argument("--boundary", choices=("periodic", "fixed", "tileable"), default="periodic",
-                   help="boundary conditions (default periodic: harmonic wrap with sliding edges)")
-    p.add_argument("--direction", choices=("a2b", "b2a", "auto"), default="a2b",
-                   help="solve A->B, B->A (inverted), or both keeping the better morph (alignment and distortion)")
-    p.add_argument("--weighting", choices=("normalized", "authors"), default="normalized",
-                   help="fit weights: normalized (fold-free, default) or the authors' program (folds)")
+    transport_options.add_arguments(p)  # --channels, --grid-size, --lambda, ... (shared with morph, batch)
     p.add_argument("--out", required=True, metavar="GRID.npz", help="output grid file (.npz)")
     p.set_defaults(func=run)
 
 
 def read_points(path: str | os.PathLike) -> np.ndarray:
     """Points of a text file, one ``x y`` per line in [0, 1]², as an (n, 2) float64 array."""
+    import numpy as np
+
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -85,12 +67,9 @@ def read_points(path: str | os.PathLike) -> np.ndarray:
 
 def save_grid(path: str | os.PathLike, result, settings) -> Path:
     """Write GRID.npz atomically: a temporary file in the same folder, then os.replace."""
-    path = Path(path)
-    if path.suffix.lower() != ".npz":
-        raise MatMorpherError(f"--out {path}: the grid file must end in .npz")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise MatMorpherError(f"--out {path}: folder {folder} does not exist")
+    import numpy as np
+
+    path = check_output_file(path, "--out", (".npz",))
     arrays = dict(
         target=np.asarray(result.target, dtype=np.float64),
         energy=np.asarray(result.energy, dtype=np.float64),
@@ -109,25 +88,15 @@ def save_grid(path: str | os.PathLike, result, settings) -> Path:
         iterations=np.int64(settings.iterations), boundary=np.str_(settings.boundary),
         weighting=np.str_(settings.weighting),
     )
-    fd, tmp = tempfile.mkstemp(prefix="." + path.stem + ".", suffix=".tmp.npz", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from ..atomic import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
     return path
 
 
 def run(args) -> int:
-    from ..transport_grid import TransportSettings, solve_transport
+    from ..transport_grid import solve_transport
 
     have_files = args.points_a is not None or args.points_b is not None
     if have_files and args.materials:
@@ -138,21 +107,16 @@ def run(args) -> int:
     elif len(args.materials) != 2:
         raise MatMorpherError(f"transport: expected two materials A B (got {len(args.materials)}) "
                               f"or --points-a P.txt --points-b Q.txt")
-    out = Path(args.out)
-    if out.suffix.lower() != ".npz":
-        raise MatMorpherError(f"--out {out}: the grid file must end in .npz")
-    settings = TransportSettings(grid_size=args.grid_size, lam=args.lam, s=args.s, k=args.k,
-                                 iterations=args.iterations, boundary=args.boundary,
-                                 direction=args.direction, weighting=args.weighting,
-                                 stiffness=args.stiffness, energy=args.energy)
+    out = check_output_file(args.out, "--out", (".npz",))  # before any work
+    settings = transport_options.settings_from_args(args)
     if have_files:
         P = read_points(args.points_a)
         Q = read_points(args.points_b)
     else:
-        from ..contours import material_contours, parse_channels
+        from ..contours import material_contours
         from ..material_io import load_pair
 
-        channels = parse_channels(args.channels)
+        channels = transport_options.channels_from_args(args)
         a, b = load_pair(args.materials[0], args.materials[1])
         P = material_contours(a, channels).points
         Q = material_contours(b, channels).points
