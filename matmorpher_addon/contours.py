@@ -17,6 +17,19 @@ even arc-length spacing (in detection-image pixels) and converted to UV through
 :mod:`.coords`. ``points`` is the pooled set, evenly subsampled to ``max_points``
 when a cap is given; ``curves_uv``/``curves_px`` keep every resampled point.
 
+Scales. Each channel is detected at several scales (:mod:`.multiscale_contours`):
+the detection image and its averages by 2 and 4, merged without duplicates, the
+NFA budget shared among the scales. ``scales=(1,)`` is the single-scale detector.
+
+Channels. ``channels="auto"`` (the default) detects every non-constant channel
+and keeps the ones whose curves carry the material's structure
+(:func:`choose_channels`): the channel whose curves explain the largest fraction
+of its own gradient energy (the energy of the channel smoothed at σ = 1 px within
+2 px of a curve point), plus any other that explains at least half as much and
+whose curves are not mostly (≥ 50 %) within 1 px of those already kept (height and
+the normal's z often trace the same edges). ``ContourResult.choice`` records the
+scores; :func:`report_lines` words the report for the CLI and the sidebar.
+
 Quantisation. ``Q`` is given in 8-bit levels of the 0–255 scale, the detector's
 own convention (Q = 2 for photographs). When stretching a channel to 0–255 makes
 its real quantisation step coarser than one level (an 8-bit height map that uses
@@ -42,14 +55,25 @@ import numpy as np
 
 from .coords import pixel_xy_to_uv
 from .errors import Cancelled, MatMorpherError
-from .smooth_contours import detect_smooth_contours_ex
+from .multiscale_contours import SCALES, ScaleReport, multiscale_contours
 
-__all__ = ["CONTOUR_CHANNELS", "ContourResult", "material_contours", "channel_image",
-           "downsample", "resample_polyline", "parse_channels", "image_contours"]
+__all__ = ["CONTOUR_CHANNELS", "AUTO", "LOW_POINTS", "ContourResult", "ChannelChoice", "material_contours",
+           "channel_image", "downsample", "resample_polyline", "parse_channels", "parse_channel_choice",
+           "image_contours", "choose_channels", "explained_energy", "report_lines", "low_points_advice"]
 
 log = logging.getLogger(__name__)
 
 CONTOUR_CHANNELS = ("albedo", "roughness", "metallic", "normal", "height")
+
+AUTO = "auto"
+LOW_POINTS = 3000
+"""Fewer pooled points than this: the report warns and says what to try (a transport needs a few thousand)."""
+AUTO_SHARE = 0.5
+"""A further channel is kept by ``auto`` if it explains at least this share of the best channel's fraction."""
+AUTO_OVERLAP = 0.5
+"""... and if less than this fraction of its points lie within 1 px of the channels already kept."""
+AUTO_MIN_SCORE = 0.02
+"""A channel whose curves explain less of its gradient energy than this is never kept by ``auto`` (noise)."""
 
 _STEP_OF_DEPTH = {"uint8": 1.0 / 255.0, "uint16": 1.0 / 65535.0, "half": 1.0 / 2048.0}
 _LUMA = np.array([0.2126, 0.7152, 0.0722], np.float64)
@@ -76,6 +100,25 @@ class ContourResult:
     """channel -> the Q the detector ran with (see the module docstring)."""
     raw_points: int = 0
     """points output by the detector, before resampling."""
+    scales: dict[str, list[ScaleReport]] = field(default_factory=dict)
+    """channel -> what each scale found (``ScaleReport``: factor, curves and points kept after the merge)."""
+    channels: tuple[str, ...] = ()
+    """the channels whose curves are in the result (the ones ``auto`` chose, or the explicit ones)."""
+    choice: "ChannelChoice | None" = None
+    """how ``auto`` chose (None for an explicit choice)."""
+
+
+@dataclass
+class ChannelChoice:
+    """The automatic choice of channels (``channels="auto"``)."""
+
+    chosen: tuple[str, ...]
+    scores: dict[str, float]
+    """channel -> fraction of its gradient energy its curves explain (0: constant or no curves)."""
+    points: dict[str, int]
+    """channel -> points its curves hold (resampled), chosen or not."""
+    reasons: dict[str, str] = field(default_factory=dict)
+    """channel -> why it was left out."""
 
 
 def parse_channels(channels) -> tuple[str, ...]:
@@ -91,6 +134,18 @@ def parse_channels(channels) -> tuple[str, ...]:
         raise MatMorpherError(
             f"contour channels: unknown {', '.join(repr(b) for b in bad)}; valid values: {', '.join(CONTOUR_CHANNELS)}")
     return tuple(dict.fromkeys(names))
+
+
+def parse_channel_choice(channels) -> str | tuple[str, ...]:
+    """``"auto"`` (any case, alone) or the explicit channels of :func:`parse_channels`."""
+    if isinstance(channels, str) and channels.strip().lower() == AUTO:
+        return AUTO
+    if not isinstance(channels, str) and len(list(channels)) == 1 and str(list(channels)[0]).lower() == AUTO:
+        return AUTO
+    if isinstance(channels, str) and AUTO in [c.strip().lower() for c in channels.split(",")]:
+        raise MatMorpherError("contour channels: 'auto' chooses the channels itself; give it alone "
+                              f"or list channels from {', '.join(CONTOUR_CHANNELS)}")
+    return parse_channels(channels)
 
 
 def _quant_step(m, name: str) -> float:
@@ -159,20 +214,23 @@ def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(t, s, xy[:, 0]), np.interp(t, s, xy[:, 1])], axis=1)
 
 
-def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_px, progress=None):
-    """Resampled detector curves (pixel units) of one 0–255 greyscale image, the Q used, raw point count."""
+def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_px, scales=SCALES,
+                 progress=None, quiet=False):
+    """Resampled multi-scale curves (pixel units) of one 0–255 greyscale image, the Q used, raw point count,
+    the per-scale reports and the (normalised) image the detector saw."""
     lo, hi = float(g.min()), float(g.max())
     if not hi - lo > 1e-6 * max(1.0, abs(hi)):
         msg = f"{label} is constant: no contours"
-        warn_list.append(msg)
-        warnings.warn(msg, stacklevel=3)
-        return [], None, 0
+        if not quiet:
+            warn_list.append(msg)
+            warnings.warn(msg, stacklevel=3)
+        return [], None, 0, [], g
     if normalise:
         stretch = 255.0 / (hi - lo)
         g = (g - lo) * stretch
         step *= stretch
     q_eff = Q * max(1.0, step)
-    res = detect_smooth_contours_ex(g, Q=q_eff, wrap=tileable, progress=progress)
+    res = multiscale_contours(g, Q=Q, step=step, wrap=tileable, scales=scales, progress=progress)
     out = []
     W, H = g.shape[1], g.shape[0]
     for c in res.curves:
@@ -181,11 +239,13 @@ def _grey_curves(g, step, label, warn_list, *, normalise, Q, tileable, spacing_p
             r[:, 0] = np.mod(r[:, 0] + 0.5, W) - 0.5
             r[:, 1] = np.mod(r[:, 1] + 0.5, H) - 0.5
         out.append(r)
-    log.info("%s: %d curves, %d points (Q=%.3g, %.2fs)", label, len(out), res.stats.points, q_eff, res.stats.time_s)
-    return out, q_eff, res.stats.points
+    log.info("%s: %s (Q=%.3g, %.2fs)", label, ", ".join(f"1/{s.factor}: {s.curves} curves {s.points} points"
+                                                        for s in res.scales), q_eff, res.time_s)
+    return out, q_eff, res.raw_points, res.scales, g
 
 
-def _finish(curves_px, channel_of, per_channel, q_used, raw, size, names, warn_list, max_points, t0):
+def _finish(curves_px, channel_of, per_channel, q_used, raw, size, names, warn_list, max_points, t0,
+            scales=None, choice=None):
     W, H = size
     curves_uv = [pixel_xy_to_uv(c, H, W) for c in curves_px]
     pts = np.concatenate(curves_uv, axis=0) if curves_uv else np.zeros((0, 2), np.float64)
@@ -198,12 +258,13 @@ def _finish(curves_px, channel_of, per_channel, q_used, raw, size, names, warn_l
         warnings.warn(msg, stacklevel=3)
     return ContourResult(curves_uv=curves_uv, points=pts, image_size=(W, H), per_channel=per_channel,
                          time_s=time.perf_counter() - t0, warnings=warn_list, curves_px=curves_px,
-                         channel_of_curve=channel_of, q_used=q_used, raw_points=raw)
+                         channel_of_curve=channel_of, q_used=q_used, raw_points=raw, scales=scales or {},
+                         channels=tuple(names), choice=choice)
 
 
 def image_contours(grey: np.ndarray, *, bit_depth: str = "uint8", max_size: int = 1024, tileable: bool = True,
                    spacing_px: float = 1.0, max_points: int | None = None, Q: float = 2.0,
-                   name: str = "image") -> ContourResult:
+                   name: str = "image", scales: tuple[int, ...] = SCALES) -> ContourResult:
     """Contours of one greyscale image with values in [0, 1] (a single map file), same output as a material."""
     t0 = time.perf_counter()
     _check_settings(max_size, spacing_px, Q, max_points)
@@ -211,11 +272,11 @@ def image_contours(grey: np.ndarray, *, bit_depth: str = "uint8", max_size: int 
     g = downsample(np.asarray(grey, np.float32) * np.float32(255.0), int(max_size), wrap=tileable).astype(np.float64)
     step = _STEP_OF_DEPTH.get(bit_depth, 0.0) * 255.0 * max(g.shape) / full
     warn_list: list[str] = []
-    curves, q_eff, raw = _grey_curves(g, step, name, warn_list, normalise=False, Q=Q, tileable=tileable,
-                                      spacing_px=spacing_px)
+    curves, q_eff, raw, reports, _ = _grey_curves(g, step, name, warn_list, normalise=False, Q=Q,
+                                                  tileable=tileable, spacing_px=spacing_px, scales=scales)
     q_used = {"image": q_eff} if q_eff is not None else {}
     return _finish(curves, ["image"] * len(curves), {"image": int(sum(c.shape[0] for c in curves))}, q_used,
-                   raw, (g.shape[1], g.shape[0]), [name], warn_list, max_points, t0)
+                   raw, (g.shape[1], g.shape[0]), ["image"], warn_list, max_points, t0, scales={"image": reports})
 
 
 def _check_settings(max_size, spacing_px, Q, max_points):
@@ -229,21 +290,119 @@ def _check_settings(max_size, spacing_px, Q, max_points):
         raise MatMorpherError(f"contour max_points: {max_points} must be >= 0 (0 or None: no cap)")
 
 
-def material_contours(m, channels: Iterable[str] | str = ("height",), *, max_size: int = 1024,
+@dataclass
+class _Detection:
+    """One channel's multi-scale detection (before the channels are pooled)."""
+
+    name: str
+    curves: list[np.ndarray]
+    q: float | None
+    raw: int
+    scales: list[ScaleReport]
+    image: np.ndarray
+    """the 0–255 image the detector saw at factor 1 (normalised for the height)."""
+
+    @property
+    def points(self) -> int:
+        return int(sum(c.shape[0] for c in self.curves))
+
+
+def explained_energy(g: np.ndarray, curves: list[np.ndarray], *, tileable: bool = True,
+                     radius: float = 2.0) -> float:
+    """Fraction of the gradient energy of ``g`` (smoothed at σ = 1 px) within ``radius`` px of a curve point.
+
+    Why this measure: grain spreads its gradient energy everywhere, a structure
+    concentrates it on its edges; a channel whose validated curves sit where its
+    energy is explains a large share of it, a channel of grain with a few curves a
+    small one. Dense points (≤ 1 px apart) are assumed, as the resampled curves are.
+    """
+    from scipy import ndimage
+
+    if not curves:
+        return 0.0
+    mode = "wrap" if tileable else "nearest"
+    G = ndimage.gaussian_filter(np.asarray(g, np.float64), 1.0, mode=mode)
+    gx = ndimage.correlate1d(G, [-0.5, 0.0, 0.5], axis=1, mode=mode)
+    gy = ndimage.correlate1d(G, [-0.5, 0.0, 0.5], axis=0, mode=mode)
+    E = gx * gx + gy * gy
+    total = float(E.sum())
+    if not total > 0:
+        return 0.0
+    h, w = g.shape
+    pts = np.concatenate(curves)
+    ix = np.mod(np.rint(pts[:, 0]).astype(np.int64), w) if tileable else np.clip(np.rint(pts[:, 0]), 0, w - 1).astype(np.int64)
+    iy = np.mod(np.rint(pts[:, 1]).astype(np.int64), h) if tileable else np.clip(np.rint(pts[:, 1]), 0, h - 1).astype(np.int64)
+    hit = np.zeros((h, w), bool)
+    hit[iy, ix] = True
+    r = int(math.ceil(radius))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    near = ndimage.binary_dilation(hit, structure=(xx * xx + yy * yy) <= radius * radius + 1e-9,
+                                   border_value=0) if not tileable else \
+        ndimage.maximum_filter(hit, footprint=(xx * xx + yy * yy) <= radius * radius + 1e-9, mode="wrap")
+    return float(E[near].sum() / total)
+
+
+def choose_channels(detections: list[_Detection], *, tileable: bool = True) -> ChannelChoice:
+    """The channels ``auto`` keeps (see the module docstring): best explained energy first, then others."""
+    from .multiscale_contours import _Cover
+
+    scores = {d.name: explained_energy(d.image, d.curves, tileable=tileable) for d in detections}
+    points = {d.name: d.points for d in detections}
+    order = sorted((d for d in detections if d.curves), key=lambda d: -scores[d.name])
+    reasons: dict[str, str] = {d.name: ("constant" if d.q is None else "no contours")
+                               for d in detections if not d.curves}
+    chosen: list[str] = []
+    if order:
+        h, w = order[0].image.shape
+        cover = _Cover((h, w), tileable, 1.0)
+        best = scores[order[0].name]
+        for d in order:
+            sc = scores[d.name]
+            if chosen and sc < AUTO_SHARE * best:
+                reasons[d.name] = f"explains {sc:.0%} of its gradient energy (< {AUTO_SHARE:.0%} of {chosen[0]}'s)"
+                continue
+            if chosen and sc < AUTO_MIN_SCORE:
+                reasons[d.name] = f"explains only {sc:.1%} of its gradient energy"
+                continue
+            pts = np.concatenate(d.curves)
+            overlap = float(cover.covered(pts).mean()) if chosen else 0.0
+            if overlap >= AUTO_OVERLAP:
+                reasons[d.name] = f"{overlap:.0%} of its points repeat {', '.join(chosen)}"
+                continue
+            chosen.append(d.name)
+            cover.add(pts)
+    return ChannelChoice(chosen=tuple(chosen), scores=scores, points=points, reasons=reasons)
+
+
+def _detect_channel(m, name, *, max_size, tileable, spacing_px, Q, scales, label, warn_list, progress,
+                    quiet) -> tuple[_Detection, tuple[int, int]]:
+    g, step = channel_image(m, name)
+    full = max(g.shape)
+    g = downsample(g, int(max_size), wrap=tileable).astype(np.float64)
+    step *= max(g.shape) / full  # averaging f x f texels leaves steps about 1/f as coarse
+    curves, q_eff, n_raw, reports, seen = _grey_curves(
+        g, step, f"contour channel {name!r} of {label}", warn_list, normalise=(name == "height"), Q=Q,
+        tileable=tileable, spacing_px=spacing_px, scales=scales, progress=progress, quiet=quiet)
+    return _Detection(name, curves, q_eff, n_raw, reports, seen), (g.shape[1], g.shape[0])
+
+
+def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int = 1024,
                       tileable: bool = True, spacing_px: float = 1.0, max_points: int | None = None,
-                      Q: float = 2.0,
+                      Q: float = 2.0, scales: tuple[int, ...] = SCALES,
                       progress: Callable[[float, str], bool | None] | None = None) -> ContourResult:
     """D(M, θ): smooth contours of the selected channels of a material, pooled, in UV.
 
     Parameters
     ----------
     m : Material
-    channels : names from ``CONTOUR_CHANNELS`` (or "height,albedo")
+    channels : ``"auto"`` (choose, see :func:`choose_channels`), or names from ``CONTOUR_CHANNELS``
+        (or "height,albedo")
     max_size : long side of the detection image (inputs are downsampled, never upsampled)
     tileable : filter with wrap-around borders (no false contours along the image border)
     spacing_px : even spacing of the resampled points, in detection-image pixels (0: the detector's points)
     max_points : optional cap on the pooled points (evenly subsampled); None or 0: no cap
     Q : quantisation parameter of the detector, in 8-bit levels (see the module docstring)
+    scales : downsampling factors of the multi-scale detection (``(1,)``: the single-scale detector)
     progress : ``progress(fraction, message) -> bool | None``; returning False cancels
 
     Raises
@@ -252,37 +411,113 @@ def material_contours(m, channels: Iterable[str] | str = ("height",), *, max_siz
         Unknown channel name, a bad setting.
     """
     t0 = time.perf_counter()
-    names = parse_channels(channels)
+    request = parse_channel_choice(channels)
+    auto = request == AUTO
+    names = CONTOUR_CHANNELS if auto else request
     _check_settings(max_size, spacing_px, Q, max_points)
+    if any(int(f) < 1 for f in scales) or 1 not in [int(f) for f in scales]:
+        raise MatMorpherError(f"contour scales: {tuple(scales)} must hold 1 and factors >= 1 (default {SCALES})")
     warn_list: list[str] = []
+    size = None
+    label = getattr(getattr(m, "info", None), "name", "") or "the material"
+    detections: list[_Detection] = []
+    for ci, name in enumerate(names):
+        if progress is not None and progress(ci / len(names), f"contours: {name}") is False:
+            raise Cancelled("contour detection cancelled")
+        sub = None
+        if progress is not None:
+            def sub(f, msg, ci=ci, name=name):
+                return progress((ci + f) / len(names), f"{name}: {msg}")
+        det, size = _detect_channel(m, name, max_size=max_size, tileable=tileable, spacing_px=spacing_px, Q=Q,
+                                    scales=scales, label=label, warn_list=warn_list, progress=sub, quiet=auto)
+        detections.append(det)
+    choice = None
+    if auto:
+        choice = choose_channels(detections, tileable=tileable)
+        keep = [d for d in detections if d.name in choice.chosen]
+        keep.sort(key=lambda d: choice.chosen.index(d.name))
+        log.info("contour channels auto for %s: %s (explained energy %s)", label, ", ".join(choice.chosen) or "none",
+                 ", ".join(f"{k} {v:.2f}" for k, v in choice.scores.items()))
+    else:
+        keep = detections
     curves_px: list[np.ndarray] = []
     channel_of: list[str] = []
     per_channel: dict[str, int] = {}
     q_used: dict[str, float] = {}
     raw = 0
-    size = None
-    label = getattr(getattr(m, "info", None), "name", "") or "the material"
-    for ci, name in enumerate(names):
-        if progress is not None and progress(ci / len(names), f"contours: {name}") is False:
-            raise Cancelled("contour detection cancelled")
-        g, step = channel_image(m, name)
-        full = max(g.shape)
-        g = downsample(g, int(max_size), wrap=tileable).astype(np.float64)
-        size = (g.shape[1], g.shape[0])
-        step *= max(g.shape) / full  # averaging f x f texels leaves steps about 1/f as coarse
-        sub = None
-        if progress is not None:
-            def sub(f, msg, ci=ci):
-                return progress((ci + f) / len(names), f"{name}: {msg}")
-        curves, q_eff, n_raw = _grey_curves(g, step, f"contour channel {name!r} of {label}", warn_list,
-                                            normalise=(name == "height"), Q=Q, tileable=tileable,
-                                            spacing_px=spacing_px, progress=sub)
-        raw += n_raw
-        if q_eff is not None:
-            q_used[name] = q_eff
-        curves_px.extend(curves)
-        channel_of.extend([name] * len(curves))
-        per_channel[name] = int(sum(c.shape[0] for c in curves))
+    for d in keep:
+        raw += d.raw
+        if d.q is not None:
+            q_used[d.name] = d.q
+        curves_px.extend(d.curves)
+        channel_of.extend([d.name] * len(d.curves))
+        per_channel[d.name] = d.points
     if progress is not None:
         progress(1.0, "contours done")
-    return _finish(curves_px, channel_of, per_channel, q_used, raw, size, names, warn_list, max_points, t0)
+    used = [d.name for d in keep] if keep or not auto else ["any channel (auto)"]
+    res = _finish(curves_px, channel_of, per_channel, q_used, raw, size, used, warn_list, max_points, t0,
+                  scales={d.name: d.scales for d in keep}, choice=choice)
+    res.channels = tuple(d.name for d in keep)
+    return res
+
+
+def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | None = None) -> list[tuple[str, object]]:
+    """What to try when a material gives fewer than ``LOW_POINTS`` points: (setting, value) pairs.
+
+    Settings: ``"channels"`` (a tuple of channel names: the ones used plus the best
+    unused one that has curves), ``"q"`` (half the Q used, not below 0.5), ``"max_size"``
+    (half the detection size, where that still leaves 256 px). Empty when there are
+    enough points.
+    """
+    n = int(sum(c.shape[0] for c in result.curves_px))
+    if n >= LOW_POINTS:
+        return []
+    out: list[tuple[str, object]] = []
+    used = tuple(result.channels) if result.channel_of_curve or result.choice is None else ()
+    if result.choice is not None:
+        spare = sorted((c for c, p in result.choice.points.items() if p and c not in result.choice.chosen),
+                       key=lambda c: -result.choice.points[c])
+        used = tuple(result.choice.chosen)
+    else:
+        spare = [c for c in ("albedo", "normal", "height", "roughness") if c not in used]
+    if spare:
+        out.append(("channels", tuple(used) + (spare[0],)))
+    if Q > 0.5:
+        out.append(("q", max(0.5, Q / 2)))
+    size = max(result.image_size) if result.image_size else 0
+    if size >= 512:
+        out.append(("max_size", size // 2))
+    return out
+
+
+def report_lines(result: ContourResult, *, words: dict[str, Callable[[object], str]] | None = None,
+                 Q: float = 2.0) -> list[str]:
+    """The report of one detection: channels used (and why, for ``auto``), curves and points per channel and
+    scale, and a warning with what to try when there are fewer than ``LOW_POINTS`` points.
+
+    ``words`` maps the settings of :func:`low_points_advice` to the interface's words
+    (e.g. ``{"q": lambda v: f"--q {v:g}"}`` on the command line); a setting without
+    words is not suggested.
+    """
+    lines = []
+    if result.choice is not None:
+        ch = result.choice
+        ranked = sorted(ch.scores.items(), key=lambda kv: -kv[1])
+        lines.append(f"channels (auto): {', '.join(ch.chosen) or 'none'} — explained gradient energy "
+                     + ", ".join(f"{k} {v:.0%}" for k, v in ranked if k in ch.points and (ch.points[k] or v)))
+        for k, why in ch.reasons.items():
+            if why not in ("constant",):
+                lines.append(f"  not used: {k} ({why})")
+    for name in result.channels:
+        reps = result.scales.get(name, [])
+        parts = [f"1/{r.factor}: {r.curves} curves, {r.points} points" for r in reps]
+        lines.append(f"  {name}: {result.per_channel.get(name, 0)} points — " + "; ".join(parts))
+    n = int(sum(c.shape[0] for c in result.curves_px))
+    lines.append(f"total: {len(result.curves_px)} curves, {n} points")
+    advice = low_points_advice(result, Q=Q)
+    if advice:
+        words = words or {}
+        tips = [words[k](v) for k, v in advice if k in words]
+        lines.append(f"warning: only {n} contour points (a transport needs a few thousand)"
+                     + (f"; try {', or '.join(tips)}" if tips else ""))
+    return lines

@@ -1465,13 +1465,17 @@ def _report(progress, fraction: float, message: str) -> None:
 
 
 def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, progress=None,
-                              compiled: bool = True) -> SmoothContourResult:
+                              compiled: bool = True, eps: float = 1.0) -> SmoothContourResult:
     """Like :func:`detect_smooth_contours`, returning diagnostics too.
 
     ``progress(fraction, message) -> bool | None`` is called between stages and
     batches; returning False raises :class:`~.errors.Cancelled`. ``compiled=False``
     forces the NumPy path even where the compiled kernels are available (both give
     the same curves; ``stats.compiled`` tells which ran).
+
+    ``eps``: the NFA threshold ε (accept a piece if NFA < ε; the method's ε = 1). The
+    expected number of false pieces on noise is ≤ ε, so several detections that share
+    a budget of 1 (the scales of :mod:`.multiscale_contours`) each run with a part of it.
     """
     t0 = time.perf_counter()
     img = np.asarray(image, dtype=np.float64)
@@ -1481,24 +1485,29 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
         raise ValueError("image holds NaN or Inf values")
     if Q < 0:
         raise ValueError(f"Q must be >= 0, got {Q}")
+    if not 0.0 < eps <= 1.0:
+        raise ValueError(f"eps must be in (0, 1], got {eps}")
     Yn, Xn = img.shape
     stats = SmoothContourStats()
     l_min = minimal_length(Xn, Yn)
     stats.l_min = l_min
     xy_size = float(Xn) * float(Yn)
+    # NFA = NT·p < ε  ⟺  (NT/ε)·p < 1, and NT grows as xy_size^1.5: testing against ε is testing
+    # with xy_size·ε^(-2/3) (the only use of xy_size below is NT), so the kernels keep their threshold.
+    xy_tests = xy_size * eps ** (-2.0 / 3.0)
     if Xn < 5 or Yn < 5:
         stats.time_s = time.perf_counter() - t0
         return SmoothContourResult([], stats)
 
     def run(source):
         try:
-            return _detect(source, Q, xy_size, l_min, stats, progress, compiled)
+            return _detect(source, Q, xy_tests, l_min, stats, progress, compiled)
         except _jit.KernelFailure as exc:
             # a broken Numba install (or a compiler bug) must not stop the detection: same curves, slower
             _jit.fall_back(log, "smooth contours", exc)
             fresh = SmoothContourStats(l_min=stats.l_min)
             stats.__dict__.update(fresh.__dict__)
-            return _detect(source, Q, xy_size, l_min, stats, progress, False)
+            return _detect(source, Q, xy_tests, l_min, stats, progress, False)
 
     if not wrap:
         curves = run(img)

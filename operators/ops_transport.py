@@ -32,13 +32,36 @@ def check(progress, fraction: float, message: str) -> None:
 
 
 def contour_options(s) -> dict:
-    channels = tuple(c.lower() for c in ("ALBEDO", "ROUGHNESS", "METALLIC", "NORMAL", "HEIGHT")
-                     if c in s.contour_channels)
+    if 'AUTO' in s.contour_channels:
+        channels = "auto"  # Auto wins over channels ticked beside it: it chooses among all of them
+    else:
+        channels = tuple(c.lower() for c in ("ALBEDO", "ROUGHNESS", "METALLIC", "NORMAL", "HEIGHT")
+                         if c in s.contour_channels)
     if not channels:
-        raise MatMorpherError("Contours: no channel selected; tick at least one of albedo, roughness, "
+        raise MatMorpherError("Contours: no channel selected; tick Auto or at least one of albedo, roughness, "
                               "metallic, normal, height")
     return {"channels": channels, "Q": float(s.contour_q),
             "max_points": int(s.contour_max_points) or None}
+
+
+#: the sidebar's words for the settings ``contours.low_points_advice`` suggests
+SIDEBAR_WORDS = {
+    "channels": lambda v: "Channels: " + " + ".join(c.capitalize() for c in v),
+    "q": lambda v: f"Q: {v:g}",
+    "max_size": lambda v: f"Working Resolution (Sources): {v}",
+}
+
+
+def contour_report(ca, cb, q: float) -> str:
+    """The Contours panel's report of A and B, one line each (``contours.report_lines``)."""
+    from ..matmorpher_addon.contours import report_lines
+
+    lines = []
+    for label, res in (("A", ca), ("B", cb)):
+        body = report_lines(res, words=SIDEBAR_WORDS, Q=q)
+        lines.append(f"{label}: {body[-1] if not body[-1].startswith('warning') else body[-2]}")
+        lines.extend(f"  {x.strip()}" for x in body if not x.startswith("total"))
+    return "\n".join(lines)
 
 
 def transport_settings(s):
@@ -132,12 +155,16 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         s.report_min_jacobian = float(r.min_jacobian)
         s.report_folds = int(r.folds)
         s.report_direction = str(r.direction)
+        s.report_contours = contour_report(ca, cb, float(s.contour_q))
         folds = "no fold-over" if r.folds == 0 else f"{r.folds} folded cells (raise λ)"
         s.report_status = f"{folds}, min Jacobian {r.min_jacobian:.3g}"
         for w in r.warnings:
             self.warn(str(w))
         if s.report_points_a == 0 or s.report_points_b == 0:
             self.warn("no contours on one side: tick another channel in Contours (e.g. albedo) or lower Q")
+        for line in s.report_contours.splitlines():
+            if "warning" in line:
+                self.warn(line.strip())
         # A preview made from an older grid follows the new one.
         from .ops_preview import refresh_preview_target
         refresh_preview_target(context, target)
@@ -216,6 +243,10 @@ class MATMORPHER_OT_show_contours(JobOperator, Operator):
             obj.matrix_parent_inverse.identity()
             obj.location = (0.0, 0.0, 0.0)
         s.contours_object = obj
+        s.report_contours = contour_report(ca, cb, float(s.contour_q))
+        for line in s.report_contours.splitlines():
+            if "warning" in line:
+                self.warn(line.strip())
         self.report({'INFO'}, f"Contours: {len(ca.points)} points in A, {len(cb.points)} in B")
         return {'FINISHED'}
 

@@ -60,6 +60,10 @@ class VIEW3D_PT_matmorpher_contours(MatMorpherPanel, Panel):
         layout.prop(s, "contour_q")
         layout.prop(s, "contour_max_points")
         layout.operator("matmorpher.show_contours", icon='IPO_BEZIER')
+        if s.report_contours:
+            box = layout.box().column(align=True)
+            for line in s.report_contours.splitlines():
+                box.label(text=line, icon='ERROR' if "warning" in line else 'NONE')
 
 
 class VIEW3D_PT_matmorpher_transport(MatMorpherPanel, Panel):

@@ -22,6 +22,7 @@ from bpy.props import (
 from bpy.types import PropertyGroup
 
 CONTOUR_CHANNEL_ITEMS = (
+    ("AUTO", "Auto", "Choose the maps whose contours carry the material's structure (the report says which)"),
     ("ALBEDO", "Albedo", "Contours of the albedo's luminance"),
     ("ROUGHNESS", "Roughness", "Contours of the roughness map"),
     ("METALLIC", "Metallic", "Contours of the metallic map"),
@@ -103,8 +104,8 @@ class MATMORPHER_PG_scene(PropertyGroup):
 
     # --- Contours (θ) ----------------------------------------------------------
     contour_channels: EnumProperty(
-        name="Channels", items=CONTOUR_CHANNEL_ITEMS, options={'ENUM_FLAG'}, default={'HEIGHT'},
-        description="Maps whose structures (contours) the transport aligns")
+        name="Channels", items=CONTOUR_CHANNEL_ITEMS, options={'ENUM_FLAG'}, default={'AUTO'},
+        description="Maps whose structures (contours) the transport aligns; Auto chooses them")
     contour_q: FloatProperty(
         name="Q", default=2.0, min=0.1, soft_max=10.0,
         description="Noise parameter of the smooth contour detector (higher: fewer, stronger contours)")
@@ -144,6 +145,10 @@ class MATMORPHER_PG_scene(PropertyGroup):
     report_folds: IntProperty(name="Fold-overs", default=0)
     report_direction: StringProperty(name="Direction Used", default="")
     report_status: StringProperty(name="Status", default="Not computed")
+    report_contours: StringProperty(
+        name="Contours Found", default="",
+        description="What the last contour detection found: channels used, curves and points per channel and "
+                    "scale (one line each)")
 
     # --- Morph -------------------------------------------------------------------
     alpha: FloatProperty(

@@ -1,8 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """``matmorpher contours MATERIAL_OR_IMAGE [--channels ...] [--json OUT] [--png OUT]`` (SPEC §5b). Uses no bpy.
 
-A folder is a material (its selected channels θ, default height); a single image
-file is one greyscale channel (its luma if it has colour). ``--json`` writes
+A folder is a material (its selected channels θ; default ``auto``: the channels
+whose contours carry the material's structure, see ``contours.choose_channels``);
+a single image file is one greyscale channel (its luma if it has colour). Each
+channel is detected at three scales (1, 1/2, 1/4; ``--scales 1`` for the single
+scale). The report gives the channels used, curves and points per channel and
+scale, and a warning naming the flags to try when there are fewer than a few
+thousand points. ``--json`` writes
 ``{"image_size": [W, H], "curves": [[[x, y], ...], ...]}`` in pixel units of the
 detection image, x = column, y = row, pixel centres at integers (the IPOL
 convention); ``--png`` draws the curves over the channel.
@@ -26,9 +31,13 @@ def add_parser(subparsers) -> None:
         description="Detect the smooth contours (Grompone von Gioi & Randall, IPOL 2016) that guide the "
                     "transport: of the selected channels of a material folder, or of one greyscale image.")
     p.add_argument("source", metavar="MATERIAL_OR_IMAGE", help="material folder or one image file")
-    p.add_argument("--channels", default="height",
-                   help="comma-separated channels of a material: albedo, roughness, metallic, normal, height "
-                        "(default: height); ignored for a single image")
+    p.add_argument("--channels", default="auto",
+                   help="'auto' (default: the channels whose contours explain most of their gradient energy) or "
+                        "comma-separated channels of a material: albedo, roughness, metallic, normal, height; "
+                        "ignored for a single image")
+    p.add_argument("--scales", default="1,2,4",
+                   help="downsampling factors of the multi-scale detection, comma-separated, 1 included "
+                        "(default 1,2,4; 1: the single-scale detector)")
     p.add_argument("--json", metavar="OUT", help="write the curves as JSON (pixel units, x = column, y = row)")
     p.add_argument("--png", metavar="OUT", help="write a PNG of the curves drawn over the channel")
     p.add_argument("--q", type=float, default=2.0, help="quantisation parameter Q in 8-bit levels (default 2)")
@@ -73,31 +82,51 @@ def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
     return rgb
 
 
+def parse_scales(text: str) -> tuple[int, ...]:
+    try:
+        scales = tuple(int(t) for t in str(text).split(",") if t.strip())
+    except ValueError:
+        raise MatMorpherError(f"--scales {text}: give whole downsampling factors, e.g. 1,2,4") from None
+    if 1 not in scales or any(f < 1 for f in scales):
+        raise MatMorpherError(f"--scales {text}: the factors must include 1 and be >= 1, e.g. 1,2,4")
+    return tuple(sorted(set(scales)))
+
+
+#: the CLI's words for the settings ``contours.low_points_advice`` suggests
+CLI_WORDS = {
+    "channels": lambda v: "--channels " + ",".join(v),
+    "q": lambda v: f"--q {v:g}",
+    "max_size": lambda v: f"--max-size {v}",
+}
+
+
 def run(args) -> int:
-    from ..contours import channel_image, downsample, image_contours, material_contours, parse_channels
+    from ..contours import (channel_image, downsample, image_contours, material_contours, parse_channel_choice,
+                            report_lines)
     from ..image_io import read_image, write_image
 
     src = Path(args.source)
     tileable = not args.no_tileable
+    scales = parse_scales(args.scales)
     if src.is_dir():
         from ..material_io import load_material
 
-        names = parse_channels(args.channels)
+        names = parse_channel_choice(args.channels)
         m = load_material(src)
         res = material_contours(m, names, max_size=args.max_size, tileable=tileable, spacing_px=args.spacing,
-                                Q=args.q)
+                                Q=args.q, scales=scales)
         back = None
         if args.png:
-            g, _ = channel_image(m, names[0])
+            g, _ = channel_image(m, (res.channels or ("albedo",))[0])
             back = downsample(g, args.max_size, wrap=tileable)
             back = (back - back.min()) / max(float(back.max() - back.min()), 1e-12)
-        what = f"{m.info.name or src.name} [{', '.join(names)}]"
+        what = f"{m.info.name or src.name} [{', '.join(res.channels) or 'no channel'}]"
     elif src.is_file():
         pixels, info = read_image(src)
         c = pixels.shape[2]
         grey = pixels[..., :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32) if c >= 3 else pixels[..., 0]
         res = image_contours(grey, bit_depth=info.bit_depth, max_size=args.max_size, tileable=tileable,
-                             spacing_px=args.spacing, Q=args.q, name=str(src))
+                             spacing_px=args.spacing, Q=args.q, name=str(src), scales=scales)
         back = downsample(grey, args.max_size, wrap=tileable) if args.png else None
         what = str(src)
     else:
@@ -111,4 +140,6 @@ def run(args) -> int:
         write_image(args.png, draw_curves(back, res.curves_px), "png8")
     n_pts = int(sum(c.shape[0] for c in res.curves_px))
     print(f"{what}: {len(res.curves_px)} curves, {n_pts} points, detection image {W}x{H}, {res.time_s:.2f} s")
+    for line in report_lines(res, words=CLI_WORDS, Q=args.q):
+        print(line)
     return 0

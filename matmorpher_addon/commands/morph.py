@@ -134,7 +134,7 @@ def compute_grid(a, b, progress=None):
     from ..transport_grid import TransportSettings, transport_between
 
     settings = TransportSettings()
-    result = transport_between(a, b, settings, progress=progress)
+    result = transport_between(a, b, settings, channels="auto", progress=progress)
     for w in getattr(result, "warnings", []) or []:
         warnings.warn(str(w), stacklevel=2)
     return result, settings

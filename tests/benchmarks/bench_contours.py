@@ -8,7 +8,14 @@ ratio to the authors' C implementation of the same method (0.9–1.4 s on a 1024
 photographic texture on this 2-core machine). Also times ``material_contours``
 (tileable, i.e. with the wrap-around padding) on one map.
 
-    python tests/benchmarks/bench_contours.py [--repeats 3] [--maps wood_floor_040/height ...]
+    python tests/benchmarks/bench_contours.py [--repeats 3] [--maps wood_floor_040/height ...] [--no-multiscale]
+
+Multi-scale part (issue 13, :mod:`multiscale_contours`): on the same maps, the
+multi-scale detection against the single scale — its wall time and ratio to the C
+anchor (goal ≤ 1.0×), and how many of the single-scale points it still finds
+within 0.05 px (goal ≥ 98 %) — then recall and precision within 1 px on the
+procedural painted lines and terraces (``procedural_edges``) at several grain
+levels, single scale against multi-scale.
 
 The machine is shared: figures are medians, and CPU time is printed beside wall time.
 A first call loads the compiled kernels (or compiles them once per installation,
@@ -51,6 +58,7 @@ def main(argv=None) -> int:
                                              "albedo of the 1024² shared sets)")
     ap.add_argument("--materials", default=str(REPO.parent / "shared" / "materials"))
     ap.add_argument("--numpy", action="store_true", help="time the NumPy path (no compiled kernels)")
+    ap.add_argument("--no-multiscale", action="store_true", help="skip the multi-scale part (issue 13)")
     args = ap.parse_args(argv)
 
     from matmorpher.matmorpher_addon.contours import channel_image, material_contours
@@ -116,7 +124,71 @@ def main(argv=None) -> int:
     r = material_contours(cache[set_name], ("height",))
     print(f"material_contours({set_name}, height, tileable): {time.perf_counter() - t:.2f} s, "
           f"{r.points.shape[0]} points")
+    if not args.no_multiscale:
+        multiscale_part(maps, cache, args.repeats, compiled)
     return 0
+
+
+def multiscale_part(maps, cache, repeats, compiled) -> None:
+    """Multi-scale vs single scale on the shared maps, then recall/precision on procedural edges."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from matmorpher.matmorpher_addon.contours import channel_image, resample_polyline
+    from matmorpher.matmorpher_addon.multiscale_contours import multiscale_contours
+    from matmorpher.matmorpher_addon.procedural_edges import edge_scores, painted_lines, terraces
+
+    print("\nmulti-scale (1, 1/2, 1/4) against single scale, Q = 2, not wrapping (as above):")
+    ratios, kept_all = [], []
+    for spec in maps:
+        set_name, channel = spec.split("/")
+        g, _ = channel_image(cache[set_name], channel)
+        if channel == "height":
+            g = (g - g.min()) * 255.0 / max(float(g.max() - g.min()), 1e-12)
+        g = np.asarray(g, np.float64)
+        single, multi = [], []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            r1 = multiscale_contours(g, Q=2.0, wrap=False, scales=(1,))
+            single.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            rm = multiscale_contours(g, Q=2.0, wrap=False)
+            multi.append(time.perf_counter() - t)
+        p1 = np.concatenate(r1.curves) if r1.curves else np.zeros((0, 2))
+        pm = np.concatenate(rm.curves) if rm.curves else np.zeros((0, 2))
+        if len(p1) and len(pm):
+            d, _ = cKDTree(pm).query(p1, distance_upper_bound=1.0)
+            kept = float(np.mean(d <= 0.05))
+        else:
+            kept = 1.0 if not len(p1) else 0.0
+        kept_all.append(kept)
+        ref = REFERENCE_C_CPU_S.get(spec)
+        tm = statistics.median(multi)
+        ratio = tm / ref if ref else float("nan")
+        if ref:
+            ratios.append(ratio)
+        print(f"{spec:<32} single {statistics.median(single):5.2f} s {len(p1):7d} pts | multi {tm:5.2f} s "
+              f"(x{tm / statistics.median(single):.2f}; C {ref} s, ratio {ratio:.2f}) "
+              + " ".join(f"1/{x.factor}:{x.curves}c/{x.points}p" for x in rm.scales)
+              + f" | single-scale points found within 0.05 px: {kept:.1%}", flush=True)
+    print(f"figure: multi-scale time / C: median {statistics.median(ratios):.2f}, worst {max(ratios):.2f} "
+          f"(goal <= 1.00); single-scale points kept within 0.05 px: worst {min(kept_all):.1%} (goal >= 98%)")
+    print("\nprocedural edges (512 px, tileable, 3 seeds): recall / precision within 1 px")
+    for gen, kw, levels in ((painted_lines, {}, (5, 10, 20, 35, 50)), (terraces, {"step": 60.0}, (5, 10, 20, 35))):
+        for noise in levels:
+            row = {}
+            for scales in ((1,), (1, 2, 4)):
+                rec, prec = [], []
+                for seed in range(3):
+                    e = gen(512, noise=noise, seed=seed, **kw)
+                    res = multiscale_contours(e.image, Q=2.0, wrap=True, scales=scales)
+                    sc = edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape)
+                    rec.append(sc.recall)
+                    prec.append(sc.precision)
+                row[scales] = (np.mean(rec), np.mean(prec))
+            (r1, q1), (rm, qm) = row[(1,)], row[(1, 2, 4)]
+            print(f"{e.kind:<14} contrast {e.contrast:5.1f} grain {noise:4.1f} (ratio {e.contrast / noise:4.1f}): "
+                  f"single {r1:.3f} / {q1:.3f}   multi {rm:.3f} / {qm:.3f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -181,7 +181,7 @@ def test_registers_panels_operators_and_properties():
     assert {"Sources", "Contours", "Transport", "Morph", "Paint α", "Bake"} <= labels
     assert all(p.bl_category == "MatMorpher" and p.bl_region_type == 'UI' for p in panels)
     s = empty_scene().matmorpher
-    assert s.contour_channels == {'HEIGHT'} and s.grid_size == 128 and s.lam == 200.0
+    assert s.contour_channels == {'AUTO'} and s.grid_size == 128 and s.lam == 200.0
     assert s.neighbours == 10 and s.iterations == 10 and abs(s.s_exponent - 0.1) < 1e-6
     # α is animatable: a keyframe drives it
     scene = bpy.context.scene

@@ -1,0 +1,339 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Multi-scale smooth contour detection: the a-contrario detector on an image and on coarser versions of it.
+Uses no bpy.
+
+Why. The detector of :mod:`.smooth_contours` works at one fixed scale: its
+Gaussian (σ ≈ 1 px), its 5×5 chaining window and its lateral regions (≤ 2√2 px)
+are a few pixels wide. On a noisy scanned texture (asphalt, rock) an edge that a
+person sees at once is softer than that and its pixels are dominated by grain:
+the edge points of the non-maximum suppression break into chains shorter than
+L_min, and nothing is validated (issue 13: 0 points on a road's four painted
+lines at 1K, 11 curves at 512 px). Averaging f × f pixels divides white grain by
+f and makes a soft edge f times sharper, so the same detector finds those edges
+on the image downsampled by 2 or 4.
+
+What. The detector runs on the image (factor 1) and on its area averages by 2
+and 4 (``SCALES``; a scale is skipped when its short side would be under
+``MIN_SIDE`` pixels). Each scale is an a-contrario detection of its own, with
+its own number of tests (the coarse image's size in NT, its own L_min), so the
+method keeps its single parameter Q and no threshold is added. Multiple testing
+across scales: the expected number of false pieces of one detection is ≤ its ε,
+so the scales share the method's budget ε = 1 (by the union bound, pure noise
+still gives ≤ 1 false piece on average over all scales together): factor 1 keeps
+half of it (ε = 1/2, so today's single-scale detection loses only the pieces with
+½ ≤ NFA < 1) and the coarser scales share the other half equally.
+
+The quantisation step follows the contour module's rule for downsampling
+(averaging f × f texels turns one staircase step into f finer ones): a scale f
+runs with ``Q · max(1, step/f)`` where the factor-1 image runs with
+``Q · max(1, step)``.
+
+Coarse curves are mapped back to the full-resolution pixel grid (a coarse pixel
+centre x_c covers fine pixels f·x_c … f·x_c + f − 1, so x = f·x_c + (f − 1)/2),
+resampled every ``COVER_SPACING`` px, and merged from fine to coarse: a point of a
+coarse curve that lies within ``cover_px`` (1 px) of a point already kept (from a
+finer scale) is dropped, and what remains
+of the curve is kept as its runs of at least ``MIN_RUN_PX`` px. So an edge found
+at several scales comes out once, at the finest scale that found it, and the
+factor-1 detection is never changed by the coarser ones.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .errors import Cancelled
+from .smooth_contours import detect_smooth_contours_ex
+
+__all__ = ["SCALES", "MIN_SIDE", "ScaleReport", "MultiscaleResult", "multiscale_contours", "coarse_image",
+           "to_fine_grid", "merge_coarse_curves"]
+
+SCALES = (1, 2, 4)
+"""Downsampling factors of the scales, finest first."""
+MIN_SIDE = 48
+"""A coarse scale runs only if its image keeps at least this many pixels on its short side."""
+COVER_SPACING = 0.5
+"""Spacing (fine px) at which coarse curves are resampled for the coverage test."""
+MIN_RUN_PX = 6.0
+"""Shortest piece (fine px) of a partly covered coarse curve that is kept."""
+REFINE_PASSES = 2
+"""Relocations of a coarse curve on the fine image (the second starts from the first's smoother normals:
+on the painted lines under grain σ = 35 levels it raises the precision within 1 px from 0.88 to 0.90)."""
+
+
+@dataclass
+class ScaleReport:
+    """What one scale found."""
+
+    factor: int
+    """downsampling factor (1: the detection image itself)."""
+    image_size: tuple[int, int]
+    """(W, H) of the image the detector ran on at this scale."""
+    q: float
+    """the Q it ran with."""
+    eps: float
+    """its share of the NFA budget."""
+    detected_curves: int = 0
+    """curves the detector validated at this scale."""
+    curves: int = 0
+    """curves kept after the merge (coarse curves covered by finer ones are dropped)."""
+    points: int = 0
+    """detector points kept (for coarse scales: points of the kept pieces, on the fine grid, ≈1 px apart)."""
+    time_s: float = 0.0
+
+
+@dataclass
+class MultiscaleResult:
+    curves: list[np.ndarray]
+    """(n, 2) polylines (x = column, y = row) on the pixel grid of the input image, finest scale first."""
+    scale_of_curve: list[int]
+    """downsampling factor that found each curve."""
+    scales: list[ScaleReport] = field(default_factory=list)
+    time_s: float = 0.0
+    raw_points: int = 0
+    """points output by the detector at all scales, before the merge."""
+
+
+def coarse_image(img: np.ndarray, factor: int, *, wrap: bool = True) -> np.ndarray:
+    """Area average of ``img`` by ``factor`` (exact f × f blocks when the sides divide, else anti-aliased)."""
+    if factor == 1:
+        return img
+    h, w = img.shape
+    if h % factor == 0 and w % factor == 0:
+        return img.reshape(h // factor, factor, w // factor, factor).mean(axis=(1, 3), dtype=np.float64)
+    from skimage.transform import resize
+
+    return resize(np.asarray(img, np.float64), (max(1, round(h / factor)), max(1, round(w / factor))), order=1,
+                  mode="wrap" if wrap else "edge", anti_aliasing=True, preserve_range=True)
+
+
+def to_fine_grid(curve: np.ndarray, fine_shape, coarse_shape) -> np.ndarray:
+    """A coarse-scale curve in the pixel coordinates of the fine image (pixel centres at integers)."""
+    sy = fine_shape[0] / coarse_shape[0]
+    sx = fine_shape[1] / coarse_shape[1]
+    out = np.empty_like(curve, dtype=np.float64)
+    out[:, 0] = (curve[:, 0] + 0.5) * sx - 0.5
+    out[:, 1] = (curve[:, 1] + 0.5) * sy - 0.5
+    return out
+
+
+class _FineGradient:
+    """The fine image's gradient after a Gaussian of σ = f/2 px, for relocating the curves of scale f."""
+
+    def __init__(self, img: np.ndarray, wrap: bool):
+        self.img = img
+        self.wrap = wrap
+        self.cache: dict[int, np.ndarray] = {}
+
+    def smoothed(self, f: int) -> np.ndarray:
+        if f not in self.cache:
+            from scipy import ndimage
+
+            self.cache[f] = ndimage.gaussian_filter(self.img, 0.5 * f, mode="wrap" if self.wrap else "mirror")
+        return self.cache[f]
+
+
+def refine_on_fine(curves: list[np.ndarray], grad: "_FineGradient", f: int, *, step: float = 0.25,
+                   reach: float | None = None, spacing: float = COVER_SPACING) -> list[np.ndarray]:
+    """Move the points of mapped coarse curves (resampled every ``spacing`` px) across them to the fine
+    image's edge.
+
+    Why: a coarse scale's sub-pixel position is good to a fraction of a *coarse* pixel,
+    that is f times worse on the fine grid (≈1–2 px at f = 4 on grain), and a coarse
+    curve that retraces a fine one would not be recognised as covered. Each point is
+    moved along the curve's normal, within ±f px (±f/2 on the second pass), to the maximum of the directional
+    derivative of the fine image smoothed at σ = f/2 (the derivative towards the
+    brighter side, the side the detector puts on the right); the offsets are then
+    averaged along the curve over ±2f px, so grain moves no single point on its
+    own, and the positions smoothed over ±f px (two box filters) (the coarse curve itself wanders by a
+    fraction of a coarse pixel between its points; on an arc of radius R this moves
+    points by ≈ f²/2R). A point whose maximum lies at the end of the search keeps its
+    place. All curves of one scale are sampled in one pass.
+    """
+    from scipy import ndimage
+
+    idx = [i for i, c in enumerate(curves) if c.shape[0] >= 3]
+    out = [c.copy() for c in curves]
+    if not idx:
+        return out
+    P = np.concatenate([curves[i] for i in idx])
+    sizes = np.array([curves[i].shape[0] for i in idx])
+    T = np.concatenate([np.gradient(curves[i], axis=0) for i in idx])
+    T /= np.maximum(np.hypot(T[:, 0], T[:, 1]), 1e-12)[:, None]
+    nx, ny = -T[:, 1], T[:, 0]  # right-hand normal (y down): towards the brighter side
+    reach = float(f) if reach is None else float(reach)
+    G = grad.smoothed(f)
+    offs = np.arange(-reach - step, reach + step + 1e-9, step)
+    X = P[:, 0, None] + offs[None, :] * nx[:, None]
+    Y = P[:, 1, None] + offs[None, :] * ny[:, None]
+    mode = "grid-wrap" if grad.wrap else "nearest"
+    v = ndimage.map_coordinates(G, np.stack([Y.ravel(), X.ravel()]), order=1, mode=mode).reshape(X.shape)
+    d = 0.5 * (v[:, 2:] - v[:, :-2]) / step  # derivative along the normal (one field sampled, not two)
+    offs = offs[1:-1]
+    k = np.argmax(d, axis=1)
+    inner = (k > 0) & (k < offs.size - 1)
+    kk = np.clip(k, 1, offs.size - 2)
+    rows = np.arange(P.shape[0])
+    a, b, c = d[rows, kk - 1], d[rows, kk], d[rows, kk + 1]
+    den = a - 2 * b + c
+    delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
+    shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
+    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    ends = starts + np.repeat(sizes, sizes)
+    shift = _segment_mean(shift, starts, ends, int(round(2 * f / spacing)))
+    Q = P + shift[:, None] * np.stack([nx, ny], 1)
+    half = int(round(f / spacing))
+    for _ in range(2):  # two box filters over ±f px: a smooth kernel without per-curve calls
+        Q = _segment_mean(Q, starts, ends, half)
+    start = 0
+    for i, n in zip(idx, sizes.tolist()):
+        out[i] = Q[start:start + n]
+        start += n
+    return out
+
+
+def _segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
+    """Moving average over ±half samples that never crosses a curve's ends (curves concatenated;
+    ``starts``/``ends`` per sample)."""
+    n = v.shape[0]
+    cs = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(v, axis=0)])
+    i = np.arange(n)
+    lo = np.maximum(starts, i - half)
+    hi = np.minimum(ends, i + half + 1)
+    cnt = (hi - lo).astype(np.float64)
+    return (cs[hi] - cs[lo]) / (cnt[:, None] if v.ndim == 2 else cnt)
+
+
+def _resample(xy: np.ndarray, spacing: float) -> np.ndarray:
+    from .contours import resample_polyline
+
+    return resample_polyline(xy, spacing)
+
+
+class _Cover:
+    """Points kept so far, for the ``within cover_px`` test (periodic distances when wrapping)."""
+
+    def __init__(self, shape, wrap: bool, cover_px: float):
+        self.h, self.w = shape
+        self.wrap = wrap
+        self.cover = cover_px
+        self.parts: list[np.ndarray] = []
+        self.tree = None
+
+    def _q(self, p):
+        if not self.wrap:
+            return p
+        q = np.mod(p + 0.5, [self.w, self.h])
+        return np.minimum(q, np.nextafter(np.array([self.w, self.h], np.float64), 0))
+
+    def add(self, pts: np.ndarray) -> None:
+        if len(pts):
+            self.parts.append(np.asarray(pts, np.float64))
+            self.tree = None
+
+    def covered(self, pts: np.ndarray) -> np.ndarray:
+        if not self.parts or len(pts) == 0:
+            return np.zeros(len(pts), bool)
+        if self.tree is None:
+            from scipy.spatial import cKDTree
+
+            allp = self._q(np.concatenate(self.parts))
+            self.tree = cKDTree(allp, boxsize=[self.w, self.h] if self.wrap else None)
+        d, _ = self.tree.query(self._q(pts), distance_upper_bound=self.cover * (1 + 1e-9))
+        return d <= self.cover
+
+
+def merge_coarse_curves(curves: list[np.ndarray], cover: "_Cover", *, spacing: float = COVER_SPACING,
+                        min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
+    """The parts of (fine-grid, resampled every ``spacing`` px) coarse curves not within ``cover`` of what
+    is kept; adds them to ``cover``."""
+    kept = []
+    min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
+    curves = [c for c in curves if c.shape[0] >= 2]
+    if not curves:
+        return kept
+    sizes = np.array([c.shape[0] for c in curves])
+    free_all = ~cover.covered(np.concatenate(curves))
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    for j, r in enumerate(curves):
+        free = free_all[bounds[j]:bounds[j + 1]]
+        if not free.any():
+            continue
+        edges = np.diff(np.concatenate([[0], free.astype(np.int8), [0]]))
+        kept.extend(r[a:b] for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0])
+                    if b - a >= min_pts)
+    # added once per scale (one tree per scale): the detector's curves of one scale do not retrace each other
+    for p in kept:
+        cover.add(p)
+    return kept
+
+
+def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, wrap: bool = True,
+                        scales: tuple[int, ...] = SCALES, cover_px: float = 1.0,
+                        progress: Callable[[float, str], bool | None] | None = None) -> MultiscaleResult:
+    """Smooth contours of a 0–255 greyscale image at several scales, merged without duplicates.
+
+    Parameters
+    ----------
+    img : (H, W) float array, 0–255
+    Q : quantisation parameter (8-bit levels)
+    step : the image's real quantisation step in 0–255 units (0: continuous); see ``contours``
+    wrap : tileable image (periodic filtering, periodic distances in the merge)
+    scales : downsampling factors, 1 first; ``(1,)`` is the single-scale detector
+    cover_px : a coarse point within this distance (fine px) of a kept point is a duplicate
+    """
+    t0 = time.perf_counter()
+    img = np.asarray(img, np.float64)
+    h, w = img.shape
+    factors = [int(f) for f in scales if int(f) == 1 or min(h, w) // int(f) >= MIN_SIDE]
+    if not factors or factors[0] != 1:
+        factors = [1] + [f for f in factors if f != 1]
+    eps_of = {f: (1.0 if len(factors) == 1 else (0.5 if f == 1 else 0.5 / (len(factors) - 1))) for f in factors}
+    cover = _Cover((h, w), wrap, cover_px)
+    grad = _FineGradient(img, wrap)
+    out: list[np.ndarray] = []
+    scale_of: list[int] = []
+    reports: list[ScaleReport] = []
+    raw = 0
+    weights = np.array([1.0 / (f * f) for f in factors])
+    done = 0.0
+    for f, wgt in zip(factors, weights / weights.sum()):
+        t = time.perf_counter()
+        g = coarse_image(img, f, wrap=wrap)
+        q = Q * max(1.0, step / f)
+        sub = None
+        if progress is not None:
+            def sub(frac, msg, lo=done, span=wgt, f=f):
+                return progress(lo + span * frac, f"1/{f} scale: {msg}" if f > 1 else msg)
+        eps = eps_of[f]
+        res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub, eps=eps)
+        raw += res.stats.points
+        rep = ScaleReport(factor=f, image_size=(g.shape[1], g.shape[0]), q=q, eps=eps,
+                          detected_curves=len(res.curves))
+        if f == 1:
+            kept = [c for c in res.curves]
+            for c in kept:  # the detector's points are ≤ 1.2 px apart: a point between two is within 0.6 px
+                cover.add(c)
+            rep.points = int(sum(c.shape[0] for c in kept))
+        else:
+            mapped = [_resample(to_fine_grid(c, (h, w), g.shape), COVER_SPACING) for c in res.curves]
+            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach
+                mapped = refine_on_fine(mapped, grad, f, reach=f / (1 + p))
+            kept = merge_coarse_curves(mapped, cover)
+            # report points as the fine grid would count them (≈ 1 px apart), not the 0.5 px cover samples
+            rep.points = int(sum(max(2, round((c.shape[0] - 1) * COVER_SPACING) + 1) for c in kept))
+        rep.curves = len(kept)
+        rep.time_s = time.perf_counter() - t
+        reports.append(rep)
+        out.extend(kept)
+        scale_of.extend([f] * len(kept))
+        done += wgt
+        if progress is not None and progress(done, "contours: scales merged") is False:
+            raise Cancelled("contour detection cancelled")
+    return MultiscaleResult(curves=out, scale_of_curve=scale_of, scales=reports, time_s=time.perf_counter() - t0,
+                            raw_points=raw)
