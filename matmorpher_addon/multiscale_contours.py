@@ -20,8 +20,11 @@ method keeps its single parameter Q and no threshold is added. Multiple testing
 across scales: the expected number of false pieces of one detection is ≤ its ε,
 so the scales share the method's budget ε = 1 (by the union bound, pure noise
 still gives ≤ 1 false piece on average over all scales together): factor 1 keeps
-half of it (ε = 1/2, so today's single-scale detection loses only the pieces with
-½ ≤ NFA < 1) and the coarser scales share the other half equally.
+``FINE_SHARE`` = 0.9 of it (so today's single-scale detection loses only the
+pieces with 0.9 ≤ NFA < 1: with ε = 1/2 the shared metal_plates_006 albedo lost
+6 % of its points) and the coarser scales share the other 0.1 equally. Their
+threshold is still lower than factor 1's: NT grows as (XY)^1.5, 64 times smaller
+at 1/4 than at full size.
 
 The quantisation step follows the contour module's rule for downsampling
 (averaging f × f texels turns one staircase step into f finer ones): a scale f
@@ -61,6 +64,8 @@ COVER_SPACING = 0.5
 """Spacing (fine px) at which coarse curves are resampled for the coverage test."""
 MIN_RUN_PX = 6.0
 """Shortest piece (fine px) of a partly covered coarse curve that is kept."""
+FINE_SHARE = 0.9
+"""Share of the NFA budget ε = 1 that the factor-1 detection keeps (the coarser scales share the rest)."""
 REFINE_PASSES = 2
 """Relocations of a coarse curve on the fine image (the second starts from the first's smoother normals:
 on the painted lines under grain σ = 35 levels it raises the precision within 1 px from 0.88 to 0.90)."""
@@ -244,7 +249,7 @@ class _Cover:
 
             allp = self._q(np.concatenate(self.parts))
             self.tree = cKDTree(allp, boxsize=[self.w, self.h] if self.wrap else None)
-        d, _ = self.tree.query(self._q(pts), distance_upper_bound=self.cover * (1 + 1e-9))
+        d, _ = self.tree.query(self._q(pts), distance_upper_bound=self.cover * (1 + 1e-9), workers=-1)
         return d <= self.cover
 
 
@@ -293,7 +298,9 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     factors = [int(f) for f in scales if int(f) == 1 or min(h, w) // int(f) >= MIN_SIDE]
     if not factors or factors[0] != 1:
         factors = [1] + [f for f in factors if f != 1]
-    eps_of = {f: (1.0 if len(factors) == 1 else (0.5 if f == 1 else 0.5 / (len(factors) - 1))) for f in factors}
+    rest = 1.0 - FINE_SHARE
+    eps_of = {f: (1.0 if len(factors) == 1 else (FINE_SHARE if f == 1 else rest / (len(factors) - 1)))
+              for f in factors}
     cover = _Cover((h, w), wrap, cover_px)
     grad = _FineGradient(img, wrap)
     out: list[np.ndarray] = []
@@ -322,8 +329,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             rep.points = int(sum(c.shape[0] for c in kept))
         else:
             mapped = [_resample(to_fine_grid(c, (h, w), g.shape), COVER_SPACING) for c in res.curves]
-            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach
-                mapped = refine_on_fine(mapped, grad, f, reach=f / (1 + p))
+            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach, finer steps
+                mapped = refine_on_fine(mapped, grad, f, reach=f / (1 + p), step=0.5 / (1 + p))
             kept = merge_coarse_curves(mapped, cover)
             # report points as the fine grid would count them (≈ 1 px apart), not the 0.5 px cover samples
             rep.points = int(sum(max(2, round((c.shape[0] - 1) * COVER_SPACING) + 1) for c in kept))

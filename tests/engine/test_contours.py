@@ -261,7 +261,7 @@ def test_quantisation_step_follows_a_reduced_working_grid(shared_set):
     full = load_material(shared_set("paving_stones_130"))
     small = resample_material(full, (128, 128))
     # single scale: at 128 px this set's one height curve is near the NFA threshold, which the
-    # multi-scale detection's shared budget (ε = 1/2 at factor 1) moves; the Q rule is what is tested
+    # multi-scale detection's shared budget (ε = 0.9 at factor 1) moves; the Q rule is what is tested
     r_small = material_contours(small, ("height",), scales=(1,))
     r_direct = material_contours(full, ("height",), max_size=128, scales=(1,))
     assert r_small.q_used["height"] == pytest.approx(r_direct.q_used["height"], rel=0.05)
