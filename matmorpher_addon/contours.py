@@ -478,6 +478,8 @@ def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | 
         spare = sorted((c for c, p in result.choice.points.items() if p and c not in result.choice.chosen),
                        key=lambda c: -result.choice.points[c])
         used = tuple(result.choice.chosen)
+    elif tuple(result.channels) == ("image",):
+        spare = []  # one image file: there is no other channel to try
     else:
         spare = [c for c in ("albedo", "normal", "height", "roughness") if c not in used]
     if spare:

@@ -217,7 +217,7 @@ def test_cli_contours_on_an_image(tmp_path, capsys):
     out_json, out_png = tmp_path / "c.json", tmp_path / "c.png"
     rc = main(["contours", str(src), "--json", str(out_json), "--png", str(out_png), "--no-tileable"])
     assert rc == 0
-    line = capsys.readouterr().out.strip().splitlines()[-1]
+    line = capsys.readouterr().out.strip().splitlines()[0]  # the summary; the report follows
     assert "1 curves" in line and "points" in line and " s" in line
     doc = json.loads(out_json.read_text())
     assert doc["image_size"] == [n, n]
