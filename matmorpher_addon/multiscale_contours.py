@@ -54,7 +54,7 @@ from .errors import Cancelled
 from .smooth_contours import detect_smooth_contours_ex
 
 __all__ = ["SCALES", "MIN_SIDE", "ScaleReport", "MultiscaleResult", "multiscale_contours", "coarse_image",
-           "to_fine_grid", "merge_coarse_curves"]
+           "to_fine_grid", "merge_coarse_curves", "refine_on_fine", "resample_many"]
 
 SCALES = (1, 2, 4)
 """Downsampling factors of the scales, finest first."""
@@ -66,6 +66,8 @@ MIN_RUN_PX = 6.0
 """Shortest piece (fine px) of a partly covered coarse curve that is kept."""
 FINE_SHARE = 0.9
 """Share of the NFA budget ε = 1 that the factor-1 detection keeps (the coarser scales share the rest)."""
+REFINE_SPACING = 1.0
+"""Spacing (fine px) of the points relocated on the fine image."""
 REFINE_PASSES = 2
 """Relocations of a coarse curve on the fine image (the second starts from the first's smoother normals:
 on the painted lines under grain σ = 35 levels it raises the precision within 1 px from 0.88 to 0.90)."""
@@ -143,32 +145,39 @@ class _FineGradient:
         return self.cache[f]
 
 
-def refine_on_fine(curves: list[np.ndarray], grad: "_FineGradient", f: int, *, step: float = 0.25,
-                   reach: float | None = None, spacing: float = COVER_SPACING) -> list[np.ndarray]:
-    """Move the points of mapped coarse curves (resampled every ``spacing`` px) across them to the fine
-    image's edge.
+def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, step: float = 0.25,
+                   reach: float | None = None, spacing: float = COVER_SPACING) -> np.ndarray:
+    """Move the points of mapped coarse curves across them to the fine image's edge.
+
+    ``P`` holds the curves one after the other (``sizes`` points each), resampled every
+    ``spacing`` px; the result has the same layout.
 
     Why: a coarse scale's sub-pixel position is good to a fraction of a *coarse* pixel,
     that is f times worse on the fine grid (≈1–2 px at f = 4 on grain), and a coarse
     curve that retraces a fine one would not be recognised as covered. Each point is
-    moved along the curve's normal, within ±f px (±f/2 on the second pass), to the maximum of the directional
-    derivative of the fine image smoothed at σ = f/2 (the derivative towards the
-    brighter side, the side the detector puts on the right); the offsets are then
-    averaged along the curve over ±2f px, so grain moves no single point on its
-    own, and the positions smoothed over ±f px (two box filters) (the coarse curve itself wanders by a
-    fraction of a coarse pixel between its points; on an arc of radius R this moves
-    points by ≈ f²/2R). A point whose maximum lies at the end of the search keeps its
-    place. All curves of one scale are sampled in one pass.
+    moved along the curve's normal, within ±``reach`` px (f by default), to the maximum
+    of the derivative across the curve of the fine image smoothed at σ = f/2 (the
+    derivative towards the brighter side, the side the detector puts on the right);
+    the offsets are then averaged along the curve over ±2f px, so grain moves no
+    single point on its own, and the positions smoothed over ±f px by two box filters
+    (the coarse curve itself wanders by a fraction of a coarse pixel between its
+    points; on an arc of radius R this moves points by ≈ f²/2R). A point whose
+    maximum lies at the end of the search keeps its place. The search steps by
+    ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
+    16-bit height maps (facade_005) are missed and no point moves.
     """
     from scipy import ndimage
 
-    idx = [i for i, c in enumerate(curves) if c.shape[0] >= 3]
-    out = [c.copy() for c in curves]
-    if not idx:
-        return out
-    P = np.concatenate([curves[i] for i in idx])
-    sizes = np.array([curves[i].shape[0] for i in idx])
-    T = np.concatenate([np.gradient(curves[i], axis=0) for i in idx])
+    P = np.asarray(P, np.float64)
+    if P.shape[0] == 0:
+        return P.copy()
+    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    ends = starts + np.repeat(sizes, sizes)
+    # tangent by central differences inside each curve, one-sided at its ends
+    i = np.arange(P.shape[0])
+    fwd = np.minimum(i + 1, ends - 1)
+    bwd = np.maximum(i - 1, starts)
+    T = P[fwd] - P[bwd]
     T /= np.maximum(np.hypot(T[:, 0], T[:, 1]), 1e-12)[:, None]
     nx, ny = -T[:, 1], T[:, 0]  # right-hand normal (y down): towards the brighter side
     reach = float(f) if reach is None else float(reach)
@@ -183,23 +192,44 @@ def refine_on_fine(curves: list[np.ndarray], grad: "_FineGradient", f: int, *, s
     k = np.argmax(d, axis=1)
     inner = (k > 0) & (k < offs.size - 1)
     kk = np.clip(k, 1, offs.size - 2)
-    rows = np.arange(P.shape[0])
-    a, b, c = d[rows, kk - 1], d[rows, kk], d[rows, kk + 1]
+    a, b, c = d[i, kk - 1], d[i, kk], d[i, kk + 1]
     den = a - 2 * b + c
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
     shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
-    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
-    ends = starts + np.repeat(sizes, sizes)
     shift = _segment_mean(shift, starts, ends, int(round(2 * f / spacing)))
     Q = P + shift[:, None] * np.stack([nx, ny], 1)
     half = int(round(f / spacing))
     for _ in range(2):  # two box filters over ±f px: a smooth kernel without per-curve calls
         Q = _segment_mean(Q, starts, ends, half)
-    start = 0
-    for i, n in zip(idx, sizes.tolist()):
-        out[i] = Q[start:start + n]
-        start += n
-    return out
+    return Q
+
+
+def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """All curves resampled every ``spacing`` px along their length (both ends kept), concatenated:
+    ``(points, sizes)``. One pass of NumPy for all curves (a scale holds hundreds to thousands)."""
+    curves = [np.asarray(c, np.float64) for c in curves if len(c) >= 2]
+    if not curves:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    X = np.concatenate(curves)
+    n = np.array([c.shape[0] for c in curves])
+    first = np.cumsum(n) - n
+    seg = np.hypot(*np.diff(X, axis=0).T)
+    seg[first[1:] - 1] = 0.0  # no length between one curve's end and the next one's start
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    s0 = s[first]
+    length = s[first + n - 1] - s0
+    m = np.floor(length / spacing + 1e-9).astype(np.int64) + 1
+    tail = length - (m - 1) * spacing > 0.5 * spacing
+    sizes = m + tail
+    owner = np.repeat(np.arange(len(curves)), sizes)
+    k = np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    t = np.minimum(k * spacing, length[owner])  # the extra last sample of a curve is its end
+    # a strictly increasing abscissa: curve j's samples lie in its own stretch of s, offset by j
+    # so np.interp never blends two curves (where one ends the next starts at the same s)
+    key = s + np.repeat(np.arange(len(curves)), n) * 1.0
+    tk = s0[owner] + t + owner * 1.0
+    out = np.stack([np.interp(tk, key, X[:, 0]), np.interp(tk, key, X[:, 1])], axis=1)
+    return out, sizes
 
 
 def _segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
@@ -212,12 +242,6 @@ def _segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int
     hi = np.minimum(ends, i + half + 1)
     cnt = (hi - lo).astype(np.float64)
     return (cs[hi] - cs[lo]) / (cnt[:, None] if v.ndim == 2 else cnt)
-
-
-def _resample(xy: np.ndarray, spacing: float) -> np.ndarray:
-    from .contours import resample_polyline
-
-    return resample_polyline(xy, spacing)
 
 
 class _Cover:
@@ -253,25 +277,21 @@ class _Cover:
         return d <= self.cover
 
 
-def merge_coarse_curves(curves: list[np.ndarray], cover: "_Cover", *, spacing: float = COVER_SPACING,
+def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, spacing: float = COVER_SPACING,
                         min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
-    """The parts of (fine-grid, resampled every ``spacing`` px) coarse curves not within ``cover`` of what
-    is kept; adds them to ``cover``."""
-    kept = []
+    """The parts of (fine-grid, resampled every ``spacing`` px, concatenated) coarse curves not within
+    ``cover`` of what is kept, as runs of at least ``min_run_px`` px; adds them to ``cover``."""
+    if P.shape[0] == 0:
+        return []
     min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
-    curves = [c for c in curves if c.shape[0] >= 2]
-    if not curves:
-        return kept
-    sizes = np.array([c.shape[0] for c in curves])
-    free_all = ~cover.covered(np.concatenate(curves))
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    for j, r in enumerate(curves):
-        free = free_all[bounds[j]:bounds[j + 1]]
-        if not free.any():
-            continue
-        edges = np.diff(np.concatenate([[0], free.astype(np.int8), [0]]))
-        kept.extend(r[a:b] for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0])
-                    if b - a >= min_pts)
+    free = ~cover.covered(P)
+    first = np.zeros(P.shape[0], bool)
+    first[np.cumsum(sizes) - sizes] = True
+    last = np.zeros(P.shape[0], bool)
+    last[np.cumsum(sizes) - 1] = True
+    run_a = np.nonzero(free & (first | ~np.roll(free, 1)))[0]
+    run_b = np.nonzero(free & (last | ~np.roll(free, -1)))[0] + 1
+    kept = [P[a:b].copy() for a, b in zip(run_a.tolist(), run_b.tolist()) if b - a >= min_pts]
     # added once per scale (one tree per scale): the detector's curves of one scale do not retrace each other
     for p in kept:
         cover.add(p)
@@ -328,10 +348,15 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
                 cover.add(c)
             rep.points = int(sum(c.shape[0] for c in kept))
         else:
-            mapped = [_resample(to_fine_grid(c, (h, w), g.shape), COVER_SPACING) for c in res.curves]
-            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach, finer steps
-                mapped = refine_on_fine(mapped, grad, f, reach=f / (1 + p), step=0.5 / (1 + p))
-            kept = merge_coarse_curves(mapped, cover)
+            # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
+            # resampled finer for the coverage test
+            P, sizes = resample_many([to_fine_grid(c, (h, w), g.shape) for c in res.curves], REFINE_SPACING)
+            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach
+                P = refine_on_fine(P, sizes, grad, f, reach=f / (1 + p), spacing=REFINE_SPACING)
+            if REFINE_SPACING != COVER_SPACING:
+                bounds = np.concatenate([[0], np.cumsum(sizes)])
+                P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
+            kept = merge_coarse_curves(P, sizes, cover)
             # report points as the fine grid would count them (≈ 1 px apart), not the 0.5 px cover samples
             rep.points = int(sum(max(2, round((c.shape[0] - 1) * COVER_SPACING) + 1) for c in kept))
         rep.curves = len(kept)
