@@ -21,13 +21,16 @@ Scales. Each channel is detected at several scales (:mod:`.multiscale_contours`)
 the detection image and its averages by 2 and 4, merged without duplicates, the
 NFA budget shared among the scales. ``scales=(1,)`` is the single-scale detector.
 
-Channels. ``channels="auto"`` (the default) detects every non-constant channel
-and keeps the ones whose curves carry the material's structure
-(:func:`choose_channels`): the channel whose curves explain the largest fraction
-of its own gradient energy (the energy of the channel smoothed at σ = 1 px within
-2 px of a curve point), plus any other that explains at least half as much and
-whose curves are not mostly (≥ 50 %) within 1 px of those already kept (height and
-the normal's z often trace the same edges). ``ContourResult.choice`` records the
+Channels. ``channels="auto"`` (the default) surveys every channel at half the
+detection size (scales 1 and 1/2 there: the full size's 1/2 and 1/4, a quarter of
+the work of a full detection) and keeps the ones whose curves carry the
+material's structure (:func:`choose_channels`): the channel whose curves explain
+the largest fraction of its own gradient energy (the energy of the channel
+smoothed at σ = 1 px within 2 px of a curve point; among channels within 5 % of
+the best, the one with most points, since clean maps all explain nearly 100 %),
+plus any other that explains at least half as much and whose curves are not
+mostly (≥ 50 %) within 1 px of those already kept (height and the normal's z often
+trace the same edges). Only the chosen channels are then detected at full size. ``ContourResult.choice`` records the
 scores; :func:`report_lines` words the report for the CLI and the sidebar.
 
 Quantisation. ``Q`` is given in 8-bit levels of the 0–255 scale, the detector's
@@ -72,6 +75,10 @@ AUTO_SHARE = 0.5
 """A further channel is kept by ``auto`` if it explains at least this share of the best channel's fraction."""
 AUTO_OVERLAP = 0.5
 """... and if less than this fraction of its points lie within 1 px of the channels already kept."""
+AUTO_TIE = 0.05
+"""Channels whose explained fractions are this close to the best one's count as tied (most points first)."""
+AUTO_SURVEY_MIN = 128
+"""``auto`` surveys the channels at half the detection size, unless that would be under this many pixels."""
 AUTO_MIN_SCORE = 0.02
 """A channel whose curves explain less of its gradient energy than this is never kept by ``auto`` (noise)."""
 
@@ -192,6 +199,19 @@ def downsample(img: np.ndarray, max_size: int, *, wrap: bool = True) -> np.ndarr
     shape = (max(1, int(round(h / f))), max(1, int(round(w / f))))
     return resize(np.asarray(img, np.float64), shape, order=1, mode="wrap" if wrap else "edge",
                   anti_aliasing=True, preserve_range=True)
+
+
+def _detection_size(shape, max_size: int) -> tuple[int, int]:
+    """(W, H) of the image :func:`downsample` makes of an (H, W) map."""
+    h, w = shape[:2]
+    long_side = max(h, w)
+    if long_side <= max_size:
+        return (w, h)
+    f = long_side / max_size
+    fi = int(round(f))
+    if abs(f - fi) < 1e-9 and h % fi == 0 and w % fi == 0:
+        return (w // fi, h // fi)
+    return (max(1, int(round(w / f))), max(1, int(round(h / f))))
 
 
 def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
@@ -349,6 +369,14 @@ def choose_channels(detections: list[_Detection], *, tileable: bool = True) -> C
     scores = {d.name: explained_energy(d.image, d.curves, tileable=tileable) for d in detections}
     points = {d.name: d.points for d in detections}
     order = sorted((d for d in detections if d.curves), key=lambda d: -scores[d.name])
+    if order:
+        # clean maps explain nearly all their energy (a binary metallic mask: 100 %): among the channels
+        # within AUTO_TIE of the best, the one with the most structure (points) comes first
+        top = scores[order[0].name]
+        tied = [d for d in order if scores[d.name] >= top - AUTO_TIE]
+        lead = max(tied, key=lambda d: d.points)
+        order.remove(lead)
+        order.insert(0, lead)
     reasons: dict[str, str] = {d.name: ("constant" if d.q is None else "no contours")
                                for d in detections if not d.curves}
     chosen: list[str] = []
@@ -420,26 +448,48 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
     warn_list: list[str] = []
     size = None
     label = getattr(getattr(m, "info", None), "name", "") or "the material"
-    detections: list[_Detection] = []
-    for ci, name in enumerate(names):
-        if progress is not None and progress(ci / len(names), f"contours: {name}") is False:
-            raise Cancelled("contour detection cancelled")
-        sub = None
-        if progress is not None:
-            def sub(f, msg, ci=ci, name=name):
-                return progress((ci + f) / len(names), f"{name}: {msg}")
-        det, size = _detect_channel(m, name, max_size=max_size, tileable=tileable, spacing_px=spacing_px, Q=Q,
-                                    scales=scales, label=label, warn_list=warn_list, progress=sub, quiet=auto)
-        detections.append(det)
+
+    def span(lo, hi, name):
+        if progress is None:
+            return None
+        return lambda f, msg: progress(lo + (hi - lo) * f, f"{name}: {msg}")
+
+    def detect_all(chans, lo, hi, *, size_px, scl, spacing, quiet):
+        out, sz = [], None
+        for ci, name in enumerate(chans):
+            a = lo + (hi - lo) * ci / len(chans)
+            if progress is not None and progress(a, f"contours: {name}") is False:
+                raise Cancelled("contour detection cancelled")
+            det, sz = _detect_channel(m, name, max_size=size_px, tileable=tileable, spacing_px=spacing, Q=Q,
+                                      scales=scl, label=label, warn_list=warn_list, quiet=quiet,
+                                      progress=span(a, a + (hi - lo) / len(chans), name))
+            out.append(det)
+        return out, sz
+
     choice = None
     if auto:
-        choice = choose_channels(detections, tileable=tileable)
-        keep = [d for d in detections if d.name in choice.chosen]
-        keep.sort(key=lambda d: choice.chosen.index(d.name))
+        # survey every channel at half the size (its scales 1, 1/2 are the full size's 1/2, 1/4: a quarter
+        # of the work per channel), choose, then detect only the chosen ones at full size
+        survey_size = int(max_size) // 2 if int(max_size) // 2 >= AUTO_SURVEY_MIN else int(max_size)
+        if survey_size < int(max_size):
+            survey_scales = tuple(f for f in scales if 2 * f <= max(scales)) or (1,)
+        else:
+            survey_scales = tuple(scales)
+        survey, _ = detect_all(CONTOUR_CHANNELS, 0.0, 0.4, size_px=survey_size, scl=survey_scales, spacing=1.0,
+                               quiet=True)
+        choice = choose_channels(survey, tileable=tileable)
         log.info("contour channels auto for %s: %s (explained energy %s)", label, ", ".join(choice.chosen) or "none",
                  ", ".join(f"{k} {v:.2f}" for k, v in choice.scores.items()))
+        if survey_size == int(max_size) and spacing_px == 1.0:  # a small map: the survey was the detection
+            keep = sorted((d for d in survey if d.name in choice.chosen), key=lambda d: choice.chosen.index(d.name))
+        elif choice.chosen:
+            keep, _ = detect_all(choice.chosen, 0.4, 1.0, size_px=max_size, scl=scales, spacing=spacing_px,
+                                 quiet=False)
+        else:
+            keep = []
+        size = _detection_size(m.shape, max_size)
     else:
-        keep = detections
+        keep, size = detect_all(names, 0.0, 1.0, size_px=max_size, scl=scales, spacing=spacing_px, quiet=False)
     curves_px: list[np.ndarray] = []
     channel_of: list[str] = []
     per_channel: dict[str, int] = {}
