@@ -157,9 +157,11 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     curve that retraces a fine one would not be recognised as covered. Each point is
     moved along the curve's normal, within ±``reach`` px (f by default), to the maximum
     of the derivative across the curve of the fine image smoothed at σ = f/2 (the
-    derivative towards the brighter side, the side the detector puts on the right);
-    the offsets are then averaged along the curve over ±2f px, so grain moves no
-    single point on its own, and the positions smoothed over ±f px by two box filters
+    derivative towards the brighter side, the side the detector puts on the right),
+    the derivative profiles first averaged along the curve over ±2f px (a matched
+    filter: grain moves single profiles, not their mean; on the painted lines under
+    grain σ 35 it lifts the precision within 1 px from 0.89 to 0.90, under σ 50 from
+    0.81 to 0.83), and the positions smoothed over ±f px by two box filters
     (the coarse curve itself wanders by a fraction of a coarse pixel between its
     points; on an arc of radius R this moves points by ≈ f²/2R). A point whose
     maximum lies at the end of the search keeps its place. The search steps by
@@ -189,6 +191,9 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     v = ndimage.map_coordinates(G, np.stack([Y.ravel(), X.ravel()]), order=1, mode=mode).reshape(X.shape)
     d = 0.5 * (v[:, 2:] - v[:, :-2]) / step  # derivative along the normal (one field sampled, not two)
     offs = offs[1:-1]
+    # matched filter along the edge: the derivative profiles of the neighbours within ±2f px are averaged
+    # before the maximum is taken (grain blobs a few px across move single profiles, not their mean)
+    d = _segment_mean(d, starts, ends, int(round(2 * f / spacing)))
     k = np.argmax(d, axis=1)
     inner = (k > 0) & (k < offs.size - 1)
     kk = np.clip(k, 1, offs.size - 2)
@@ -196,7 +201,6 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     den = a - 2 * b + c
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
     shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
-    shift = _segment_mean(shift, starts, ends, int(round(2 * f / spacing)))
     Q = P + shift[:, None] * np.stack([nx, ny], 1)
     half = int(round(f / spacing))
     for _ in range(2):  # two box filters over ±f px: a smooth kernel without per-curve calls

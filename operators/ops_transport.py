@@ -59,8 +59,9 @@ def contour_report(ca, cb, q: float) -> str:
     lines = []
     for label, res in (("A", ca), ("B", cb)):
         body = report_lines(res, words=SIDEBAR_WORDS, Q=q)
-        lines.append(f"{label}: {body[-1] if not body[-1].startswith('warning') else body[-2]}")
-        lines.extend(f"  {x.strip()}" for x in body if not x.startswith("total"))
+        total = next(x for x in body if x.startswith("total: "))
+        lines.append(f"{label}: {total[len('total: '):]}")
+        lines.extend(f"  {x.strip()}" for x in body if x is not total)
     return "\n".join(lines)
 
 

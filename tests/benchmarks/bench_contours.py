@@ -139,21 +139,23 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
     from matmorpher.matmorpher_addon.procedural_edges import edge_scores, painted_lines, terraces
 
     print("\nmulti-scale (1, 1/2, 1/4) against single scale, Q = 2, not wrapping (as above):")
-    ratios, kept_all = [], []
+    ratios, cpu_ratios, growth, kept_all = [], [], [], []
     for spec in maps:
         set_name, channel = spec.split("/")
         g, _ = channel_image(cache[set_name], channel)
         if channel == "height":
             g = (g - g.min()) * 255.0 / max(float(g.max() - g.min()), 1e-12)
         g = np.asarray(g, np.float64)
-        single, multi = [], []
+        single, multi, single_cpu, multi_cpu = [], [], [], []
         for _ in range(repeats):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             r1 = multiscale_contours(g, Q=2.0, wrap=False, scales=(1,))
             single.append(time.perf_counter() - t)
-            t = time.perf_counter()
+            single_cpu.append(time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
             rm = multiscale_contours(g, Q=2.0, wrap=False)
             multi.append(time.perf_counter() - t)
+            multi_cpu.append(time.process_time() - c)
         p1 = np.concatenate(r1.curves) if r1.curves else np.zeros((0, 2))
         pm = np.concatenate(rm.curves) if rm.curves else np.zeros((0, 2))
         if len(p1) and len(pm):
@@ -164,15 +166,21 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
         kept_all.append(kept)
         ref = REFERENCE_C_CPU_S.get(spec)
         tm = statistics.median(multi)
+        cm = statistics.median(multi_cpu)
         ratio = tm / ref if ref else float("nan")
         if ref:
             ratios.append(ratio)
-        print(f"{spec:<32} single {statistics.median(single):5.2f} s {len(p1):7d} pts | multi {tm:5.2f} s "
-              f"(x{tm / statistics.median(single):.2f}; C {ref} s, ratio {ratio:.2f}) "
+            cpu_ratios.append(cm / ref)
+        growth.append(cm / max(statistics.median(single_cpu), 1e-9))
+        print(f"{spec:<32} single {statistics.median(single):5.2f} s (cpu {statistics.median(single_cpu):5.2f}) "
+              f"{len(p1):7d} pts | multi {tm:5.2f} s (cpu {cm:5.2f}, x{growth[-1]:.2f} of single; "
+              f"C {ref} s: ratio wall {ratio:.2f}, cpu {cm / ref if ref else float('nan'):.2f}) "
               + " ".join(f"1/{x.factor}:{x.curves}c/{x.points}p" for x in rm.scales)
               + f" | single-scale points found within 0.05 px: {kept:.1%}", flush=True)
-    print(f"figure: multi-scale time / C: median {statistics.median(ratios):.2f}, worst {max(ratios):.2f} "
-          f"(goal <= 1.00); single-scale points kept within 0.05 px: worst {min(kept_all):.1%} (goal >= 98%)")
+    print(f"figure: multi-scale time / C: wall median {statistics.median(ratios):.2f}, worst {max(ratios):.2f}; "
+          f"cpu median {statistics.median(cpu_ratios):.2f}, worst {max(cpu_ratios):.2f} (goal <= 1.00); "
+          f"multi/single cpu median x{statistics.median(growth):.2f}, worst x{max(growth):.2f}; "
+          f"single-scale points kept within 0.05 px: worst {min(kept_all):.1%} (goal >= 98%)")
     print("\nprocedural edges (512 px, tileable, 3 seeds): recall / precision within 1 px")
     for gen, kw, levels in ((painted_lines, {}, (5, 10, 20, 35, 50)), (terraces, {"step": 60.0}, (5, 10, 20, 35))):
         for noise in levels:
