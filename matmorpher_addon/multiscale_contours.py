@@ -90,14 +90,15 @@ class ScaleReport:
     curves: int = 0
     """curves kept after the merge (coarse curves covered by finer ones are dropped)."""
     points: int = 0
-    """detector points kept (for coarse scales: points of the kept pieces, on the fine grid, ≈1 px apart)."""
+    """points kept (for coarse scales: of the kept pieces, on the fine grid, resampled 1 px apart)."""
     time_s: float = 0.0
 
 
 @dataclass
 class MultiscaleResult:
     curves: list[np.ndarray]
-    """(n, 2) polylines (x = column, y = row) on the pixel grid of the input image, finest scale first."""
+    """(n, 2) polylines (x = column, y = row) on the pixel grid of the input image, finest scale first
+    (coarse curves resampled 1 px apart, like the detector's points)."""
     scale_of_curve: list[int]
     """downsampling factor that found each curve."""
     scales: list[ScaleReport] = field(default_factory=list)
@@ -141,7 +142,9 @@ class _FineGradient:
         if f not in self.cache:
             from scipy import ndimage
 
-            self.cache[f] = ndimage.gaussian_filter(self.img, 0.5 * f, mode="wrap" if self.wrap else "mirror")
+            # truncated at 3σ (7 and 13 taps for f = 2, 4): the relocation only needs the maximum's place
+            self.cache[f] = ndimage.gaussian_filter(self.img, 0.5 * f, mode="wrap" if self.wrap else "mirror",
+                                                    truncate=3.0)
         return self.cache[f]
 
 
@@ -346,7 +349,9 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
         raw += res.stats.points
         rep = ScaleReport(factor=f, image_size=(g.shape[1], g.shape[0]), q=q, eps=eps,
                           detected_curves=len(res.curves))
-        if f == 1:
+        if f > 1 and not res.curves:
+            kept = []
+        elif f == 1:
             kept = [c for c in res.curves]
             for c in kept:  # the detector's points are ≤ 1.2 px apart: a point between two is within 0.6 px
                 cover.add(c)
@@ -361,8 +366,11 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
             kept = merge_coarse_curves(P, sizes, cover)
-            # report points as the fine grid would count them (≈ 1 px apart), not the 0.5 px cover samples
-            rep.points = int(sum(max(2, round((c.shape[0] - 1) * COVER_SPACING) + 1) for c in kept))
+            # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
+            P, sizes = resample_many(kept, 1.0)
+            bounds = np.concatenate([[0], np.cumsum(sizes)])
+            kept = [P[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+            rep.points = int(P.shape[0])
         rep.curves = len(kept)
         rep.time_s = time.perf_counter() - t
         reports.append(rep)
