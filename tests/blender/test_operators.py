@@ -53,7 +53,7 @@ def empty_scene():
 def configure(s, a, b):
     s.source_a_dir = str(a)
     s.source_b_dir = str(b)
-    s.working_resolution = 128
+    s.working_resolution = 256  # see the contract fixture: at 128 px paving_stones_130 has no contour
     s.grid_size = 32
     s.preview_subdivisions = 64
 
@@ -150,7 +150,9 @@ def contract(shared_set, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("operators")
     scene = empty_scene()
     s = bpy.context.scene.matmorpher
-    s.working_resolution = 128
+    # 256: at 128 px paving_stones_130 holds one borderline height curve (NFA just under 1), which the
+    # multi-scale detection's shared budget (ε = 0.9 at full size) rejects; at 256 auto finds ~3800 points
+    s.working_resolution = 256
     s.grid_size = 32
     s.preview_subdivisions = 64
     # --- the contract (issue 6, item 5) ---
