@@ -514,8 +514,8 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
 def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | None = None) -> list[tuple[str, object]]:
     """What to try when a material gives fewer than ``LOW_POINTS`` points: (setting, value) pairs.
 
-    Settings: ``"channels"`` (a tuple of channel names: the ones used plus the best
-    unused one that has curves), ``"q"`` (half the Q used, not below 0.5), ``"max_size"``
+    Settings: ``"channels"`` (a tuple of channel names: for ``auto``, the ones used plus
+    the unused one with most points; for an explicit choice, ``("auto",)``), ``"q"`` (half the Q used, not below 0.5), ``"max_size"``
     (half the detection size, where that still leaves 256 px). Empty when there are
     enough points.
     """
@@ -531,7 +531,8 @@ def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | 
     elif tuple(result.channels) == ("image",):
         spare = []  # one image file: there is no other channel to try
     else:
-        spare = [c for c in ("albedo", "normal", "height", "roughness") if c not in used]
+        spare = None  # an explicit choice: let auto compare the channels
+        out.append(("channels", (AUTO,)))
     if spare:
         out.append(("channels", tuple(used) + (spare[0],)))
     if Q > 0.5:
@@ -559,7 +560,7 @@ def report_lines(result: ContourResult, *, words: dict[str, Callable[[object], s
                      + ", ".join(f"{k} {v:.0%}" for k, v in ranked if k in ch.points and (ch.points[k] or v)))
         for k, why in ch.reasons.items():
             if why not in ("constant",):
-                lines.append(f"  not used: {k} ({why})")
+                lines.append(f"  not used: {k}: {why}")
     for name in result.channels:
         reps = result.scales.get(name, [])
         parts = [f"1/{r.factor}: {r.curves} curves, {r.points} points" for r in reps]

@@ -122,7 +122,7 @@ def test_auto_chooses_the_structured_channel_and_reports_it():
         h = material_contours(road, ("height",), max_size=256)
     lines = report_lines(h, words={"q": lambda v: f"--q {v:g}", "channels": lambda v: "--channels " + ",".join(v)})
     assert h.choice is None and lines[-1].startswith("warning: only 0 contour points")
-    assert "--q 1" in lines[-1] and "--channels height,albedo" in lines[-1]
+    assert "--q 1" in lines[-1] and "--channels auto" in lines[-1]
 
 
 def test_channel_choice_parsing():
