@@ -1737,7 +1737,7 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
     return result
 
 
-def transport_between(a, b, settings: TransportSettings | None = None, channels=("height",),
+def transport_between(a, b, settings: TransportSettings | None = None, channels="auto",
                       progress: Progress = None) -> TransportResult:
     """Contours of the materials a and b (``contours.material_contours``), then :func:`solve_transport`."""
     from .contours import material_contours

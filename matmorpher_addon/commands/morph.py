@@ -161,7 +161,7 @@ def load_grid(path) -> np.ndarray:
     return target
 
 
-def compute_grid(a, b, progress=None, settings=None, channels=(transport_options.DEFAULT_CHANNELS,)):
+def compute_grid(a, b, progress=None, settings=None, channels=transport_options.DEFAULT_CHANNELS):
     """Contours and transport between two materials: ``(TransportResult, TransportSettings)``."""
     from ..transport_grid import TransportSettings, transport_between
 

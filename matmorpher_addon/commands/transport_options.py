@@ -64,15 +64,16 @@ OPTIONS: tuple[Option, ...] = (
            choices=("normalized", "authors")),
 )
 
-DEFAULT_CHANNELS = "height"
+DEFAULT_CHANNELS = "auto"
 
 
 def add_arguments(parser: argparse.ArgumentParser, title: str | None = None) -> None:
     """Add ``--channels`` and every row of :data:`OPTIONS` to ``parser`` (in a group if ``title``)."""
     target = parser.add_argument_group(title) if title else parser
     target.add_argument("--channels", default=DEFAULT_CHANNELS,
-                        help="contour channels of the materials, comma-separated: albedo, roughness, metallic, "
-                             f"normal, height (default: {DEFAULT_CHANNELS})")
+                        help="contour channels of the materials: auto (the channels whose contours carry the "
+                             "structure) or a comma-separated list of albedo, roughness, metallic, normal, height "
+                             f"(default: {DEFAULT_CHANNELS})")
     for o in OPTIONS:
         kwargs: dict[str, Any] = dict(dest=o.dest, type=o.type, default=None, help=f"{o.help} (default {o.default})")
         if o.choices:
@@ -97,7 +98,8 @@ def settings_from_args(args: argparse.Namespace, **overrides):
     return settings
 
 
-def channels_from_args(args: argparse.Namespace) -> tuple[str, ...]:
-    from ..contours import parse_channels
+def channels_from_args(args: argparse.Namespace) -> str | tuple[str, ...]:
+    """"auto" or the explicit channels (``contours.parse_channel_choice``)."""
+    from ..contours import parse_channel_choice
 
-    return tuple(parse_channels(getattr(args, "channels", DEFAULT_CHANNELS) or DEFAULT_CHANNELS))
+    return parse_channel_choice(getattr(args, "channels", DEFAULT_CHANNELS) or DEFAULT_CHANNELS)
