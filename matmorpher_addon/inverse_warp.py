@@ -102,13 +102,9 @@ def _band_count(h: int, w: int) -> int:
     return max(1, min(default_threads(), h * w // _BAND_TEXELS, h))
 
 
-USE_KERNELS = True
-"""Scan-convert with the compiled kernel of ``inverse_warp_jit`` where Numba is available (same
-output; False: the NumPy code)."""
-
-
 def _use_kernels() -> bool:
-    return USE_KERNELS and _jit.available()
+    """The one kernel policy (``jit.available``): compiled where Numba works, else the NumPy code."""
+    return _jit.available()
 
 
 @dataclass

@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from matmorpher.matmorpher_addon import jit
+
 from matmorpher.matmorpher_addon import inverse_warp as iw
 from matmorpher.matmorpher_addon.coords import texel_centres_uv
 from matmorpher.matmorpher_addon.errors import MatMorpherError
@@ -256,7 +258,7 @@ def both_paths(monkeypatch, target, alpha, shape, **kw):
     (large images are), which must give the same result."""
     out = {}
     for use in (False, True):
-        monkeypatch.setattr(iw, "USE_KERNELS", use)
+        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
         out[use] = iw.rasterize_inverse(target, alpha, shape, **kw)
     assert out[True].compiled and not out[False].compiled
     bands = []
@@ -380,9 +382,9 @@ def test_a_failing_raster_kernel_falls_back_to_numpy(monkeypatch, caplog):
     from matmorpher.matmorpher_addon import jit as mjit
 
     t = smooth_grid(33, 0.04)
-    monkeypatch.setattr(iw, "USE_KERNELS", False)
+    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
     want = iw.rasterize_inverse(t, 0.7, (80, 96), forward=True)
-    monkeypatch.setattr(iw, "USE_KERNELS", True)
+    monkeypatch.setattr(jit, "_DISABLED", None)
     calls = []
 
     def broken(*args):

@@ -10,6 +10,8 @@ import warnings
 
 import numpy as np
 import pytest
+
+from matmorpher.matmorpher_addon import jit
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
@@ -375,7 +377,7 @@ def test_compiled_relaxation_equals_numpy(monkeypatch, omega):
     ident, target, H, frozen = _relax_case(N)
     out = {}
     for use in (True, False):
-        monkeypatch.setattr(tg, "USE_KERNELS", use)
+        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
         v = ident.copy()
         for _ in range(3):
             v = tg._constrained_relax(v, target, H, frozen, N, 0.002, sweeps=3, omega=omega)
@@ -388,7 +390,7 @@ def test_compiled_relaxation_equals_numpy(monkeypatch, omega):
 def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, omega, compiled):
     """From a fold-free grid towards a folding target: every sweep keeps the corner Jacobians
     above the margin, the held boundary coordinates stay put, and ‖v − target‖²_H falls."""
-    monkeypatch.setattr(tg, "USE_KERNELS", compiled)
+    monkeypatch.setattr(jit, "_DISABLED", None if compiled else "switched off by the test")
     N = 17
     ident, target, H, frozen = _relax_case(N)
     assert (tg._cell_min_jacobian(target.reshape(N, N, 2)) <= 0).any()
@@ -598,7 +600,7 @@ def test_compiled_candidate_refresh_equals_numpy(monkeypatch):
     tree = cKDTree(Q)
     runs = {}
     for use in (True, False):
-        monkeypatch.setattr(tg, "USE_KERNELS", use)
+        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
         cache = tg._NeighbourCache(7, len(P))
         X = P.copy()
         out = []
@@ -636,7 +638,7 @@ def test_compiled_and_numpy_solves_agree(monkeypatch, warped):
     P, Q = warped[:2]
     s = tg.TransportSettings(grid_size=32, coarse_min_points=0)
     a = tg.solve_transport(P, Q, s)
-    monkeypatch.setattr(tg, "USE_KERNELS", False)
+    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
     b = tg.solve_transport(P, Q, s)
     assert a.folds == 0 and b.folds == 0
     assert a.registration == pytest.approx(b.registration, rel=0.05)
@@ -649,9 +651,9 @@ def test_a_failing_transport_kernel_falls_back_to_numpy(monkeypatch, caplog, war
 
     P, Q = warped[:2]
     s = tg.TransportSettings(grid_size=32, coarse_min_points=0)
-    monkeypatch.setattr(tg, "USE_KERNELS", False)
+    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
     want = tg.solve_transport(P, Q, s)
-    monkeypatch.setattr(tg, "USE_KERNELS", True)
+    monkeypatch.setattr(jit, "_DISABLED", None)
 
     def broken(*args):
         raise RuntimeError("simulated LLVM failure")
@@ -674,11 +676,11 @@ def test_compiled_fold_free_projection_equals_numpy(monkeypatch):
     v_new = v_old + rng.normal(0, 1.2 / (N - 1), v_old.shape)      # folds on many cells
     assert (tg._cell_min_jacobian(v_new.reshape(N, N, 2)) <= 0.002).sum() > 50
     got = tg._fold_free_step(v_old, v_new, N, 0.002)
-    monkeypatch.setattr(tg, "USE_KERNELS", False)
+    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
     want = tg._fold_free_step(v_old, v_new, N, 0.002)
     np.testing.assert_array_equal(got, want)
     assert tg._cell_min_jacobian(got.reshape(N, N, 2)).min() > 0.002
     # nothing folds: the very same array back (the solve skips the relaxation then)
-    monkeypatch.setattr(tg, "USE_KERNELS", True)
+    monkeypatch.setattr(jit, "_DISABLED", None)
     small = v_old + 1e-4 / (N - 1)
     assert tg._fold_free_step(v_old, small, N, 0.002) is small
