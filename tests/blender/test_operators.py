@@ -734,7 +734,7 @@ def test_apply_to_selected_waits_for_running_jobs():
 
 
 def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
-    """An engine error about λ tells the sidebar user the field, not the command-line flag."""
+    """Errors tell the sidebar user the field or the button, not the command-line flag."""
     from matmorpher.matmorpher_addon.errors import SETTINGS, MatMorpherError
     from matmorpher.operators import setting_names, sources
 
@@ -750,12 +750,13 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
     n = 4
     u = np.linspace(0, 1, n)
     grid = np.stack(np.meshgrid(u, u), axis=-1)
-    grid[1, 1], grid[2, 2] = grid[2, 2].copy(), grid[1, 1].copy()  # folded
-    sources.store_transport(scene, grid, direction="a2b", signature="")
+    grid[1, 1], grid[2, 2] = grid[2, 2].copy(), grid[1, 1].copy()  # folded (from α = 0.5 on)
+    sources.store_transport(scene, grid, direction="a2b", signature="")   # as an earlier version saved it
     with pytest.raises(RuntimeError) as info:
         bpy.ops.matmorpher.bake_sequence(directory=str(tmp_path / "out"), frames=1, resolution=32)
     text = str(info.value)
-    assert "λ Regularity (Transport panel)" in text and "--" not in text, text
+    assert "α = 0.50" in text and "press Compute in MatMorpher > Transport" in text and "--" not in text, text
+    assert not (tmp_path / "out").exists()
 
 
 def test_first_use_says_the_kernels_are_compiling(monkeypatch):
