@@ -18,14 +18,13 @@ triangles far from a conflict keep their whole step.
 
 from __future__ import annotations
 
-import functools
 import logging
 
 import numpy as np
 
 from . import fold_free_jit as _kernels
 from . import jit as _jit
-from .grid_geometry import grid_triangles, jacobians_of, path_min_determinant, rest_edge_inverses
+from .grid_geometry import cell_triangulation, jacobians_of, path_min_determinant
 
 log = logging.getLogger(__name__)
 
@@ -35,20 +34,10 @@ __all__ = ["path_safe_step", "path_min_per_triangle", "within_bounds", "PATH_ALP
 PATH_ALPHAS = np.linspace(1.0 / 16.0, 1.0, 16)
 
 
-@functools.lru_cache(maxsize=4)
-def _triangulation(N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Both diagonals' triangles of an N-grid and their rest edge inverses (read-only, per process)."""
-    tri = grid_triangles(N, both_diagonals=True)
-    inv = rest_edge_inverses(N, tri)
-    tri.setflags(write=False)
-    inv.setflags(write=False)
-    return tri, inv
-
-
 def path_min_per_triangle(v: np.ndarray, N: int) -> np.ndarray:
     """min over α ∈ [0, 1] of det((1−α) I + α J) on the four triangles of every cell of the flat grid
     v (N², 2) (both diagonals, :func:`.grid_geometry.grid_triangles`)."""
-    tri, inv = _triangulation(N)
+    tri, inv = cell_triangulation(N)
     return path_min_determinant(jacobians_of(v, tri, inv))[0]
 
 
@@ -136,7 +125,7 @@ def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
     ``v_old`` must be safe (every triangle's path minimum ≥ ``margin``, and within ``bounds`` =
     (area₀, area₁, K) when given: det J ∈ [area₀, area₁], σ₁/σ₂ ≤ K at α = 1). Returns
     ``(v, converged)``; when the rounds run out, ``v_old`` itself (safe) with ``converged=False``."""
-    tri_all, inv_all = _triangulation(N)
+    tri_all, inv_all = cell_triangulation(N)
     if _jit.available():
         out = np.empty_like(v_new)
         lo, hi, K = bounds if bounds is not None else (0.0, np.inf, np.inf)

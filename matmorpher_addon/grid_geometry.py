@@ -24,6 +24,7 @@ the area ratio det J (identity 1) and the anisotropy σ₁/σ₂ of J (its singu
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +32,7 @@ import numpy as np
 from .errors import MatMorpherError
 
 __all__ = [
-    "identity_grid", "grid_triangles", "rest_edge_inverses", "jacobians_of", "triangle_jacobians", "path_min_determinant",
+    "identity_grid", "grid_triangles", "rest_edge_inverses", "cell_triangulation", "jacobians_of", "triangle_jacobians", "path_min_determinant",
     "singular_values", "DistortionReport", "distortion_report", "path_folds",
 ]
 
@@ -65,8 +66,23 @@ def rest_edge_inverses(N: int, tri: np.ndarray) -> np.ndarray:
     (UV units), so that J = [f_b − f_a, f_c − f_a] · inverse; (T, 2, 2)."""
     l, k = np.divmod(tri, N)
     r = np.stack([k, l], axis=-1).astype(np.float64) / (N - 1)       # (T, 3, 2) rest UV
-    E = np.stack([r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]], axis=-1)      # columns: edges
-    return np.linalg.inv(E)
+    e1, e2 = r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]                      # the columns of E
+    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+    inv = np.empty((len(tri), 2, 2))                                    # closed form (np.linalg.inv: 0.3 s)
+    inv[:, 0, 0], inv[:, 0, 1] = e2[:, 1] / det, -e2[:, 0] / det
+    inv[:, 1, 0], inv[:, 1, 1] = -e1[:, 1] / det, e1[:, 0] / det
+    return inv
+
+
+@functools.lru_cache(maxsize=4)
+def cell_triangulation(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both diagonals' triangles of an N-grid and their rest edge inverses, read-only and built once
+    per process: what the path checks run on."""
+    tri = grid_triangles(N, both_diagonals=True)
+    inv = rest_edge_inverses(N, tri)
+    tri.setflags(write=False)
+    inv.setflags(write=False)
+    return tri, inv
 
 
 def jacobians_of(v: np.ndarray, tri: np.ndarray, inverses: np.ndarray) -> np.ndarray:
@@ -167,9 +183,8 @@ def distortion_report(target) -> DistortionReport:
     with np.errstate(divide="ignore", invalid="ignore"):
         aniso = np.where(s2 > 0, s1 / s2, np.inf)
     # the path on all four triangles of every cell: the bake's and the bilinear preview's
-    tri = grid_triangles(N := np.asarray(target).shape[0], both_diagonals=True)
-    pmin, parg = path_min_determinant(jacobians_of(np.asarray(target, np.float64).reshape(-1, 2), tri,
-                                                   rest_edge_inverses(N, tri)))
+    tri, inv = cell_triangulation(np.asarray(target).shape[0])
+    pmin, parg = path_min_determinant(jacobians_of(np.asarray(target, np.float64).reshape(-1, 2), tri, inv))
     i = int(np.argmin(pmin))
     return DistortionReport(
         triangles=len(J), area_in_range=float(((det >= 0.25) & (det <= 4.0)).mean()),
@@ -182,9 +197,8 @@ def path_folds(target) -> tuple[int, float]:
     """Triangles (of both splits of every cell) that fold somewhere on α ∈ (0, 1], and the first α
     where one does (its determinant 1 + α tr D + α² det D reaches 0); (0, inf) for a grid that holds."""
     v = np.asarray(target, np.float64)
-    N = v.shape[0]
-    tri = grid_triangles(N, both_diagonals=True)
-    J = jacobians_of(v.reshape(-1, 2), tri, rest_edge_inverses(N, tri))
+    tri, inv = cell_triangulation(v.shape[0])
+    J = jacobians_of(v.reshape(-1, 2), tri, inv)
     pmin, _ = path_min_determinant(J)
     bad = pmin <= 0
     if not bad.any():

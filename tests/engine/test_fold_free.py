@@ -234,3 +234,17 @@ def test_cli_grid_that_folds_on_the_path_gets_one_line(tmp_path, capsys):
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1, err
     assert f"α = {path_folds(g)[1]:.2f}" in lines[0] and "matmorpher transport" in lines[0]
+
+
+def test_rest_edge_inverses_are_the_inverses_of_the_rest_edges():
+    from matmorpher.matmorpher_addon.grid_geometry import cell_triangulation, rest_edge_inverses
+
+    N = 6
+    tri = grid_triangles(N, both_diagonals=True)
+    l, k = np.divmod(tri, N)
+    r = np.stack([k, l], axis=-1) / (N - 1)
+    E = np.stack([r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]], axis=-1)
+    np.testing.assert_allclose(rest_edge_inverses(N, tri), np.linalg.inv(E), atol=1e-12)
+    cached_tri, cached_inv = cell_triangulation(N)
+    np.testing.assert_array_equal(cached_tri, tri)
+    assert not cached_inv.flags.writeable
