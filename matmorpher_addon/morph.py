@@ -28,7 +28,7 @@ import numpy as np
 
 from ..shaders import morph_programs as programs
 from ..shaders.ops import LUT_SIZE
-from . import histogram_blend, normal_details
+from . import histogram_blend, normal_details, resample
 from .coords import texel_centres_uv
 from .errors import Cancelled, MatMorpherError
 from .material import Material, MaterialInfo
@@ -53,8 +53,13 @@ class MorphSettings:
 
     mode: str = "full"
     """"full" | "warp" | "linear"."""
-    color_space: str = "rgb"
-    """"rgb" | "ycbcr": where the histogram-aware albedo blend runs."""
+    color_space: str = "ycbcr"
+    """"ycbcr" (the default: luma histogram-blended, chroma mixed linearly, so every chroma is a
+    convex combination of the inputs' — no invented colours) | "rgb" (each channel on its own:
+    2.6% of texels outside the inputs' chroma hull on a grey road with white lines → wood, README)."""
+    filter: str = resample.DEFAULT_FILTER
+    """Reconstruction filter of the fetches of A and B (``resample.FILTERS``): "bicubic" (sharp,
+    deringed; the default), "catmull_rom", "lanczos3", or "bilinear" (what the live node group does)."""
     inverse: str = "raster"
     """"raster" (exact f_S⁻¹, the bake default) | "fixed_point" (what the Blender UV path uses)."""
     wrap: bool = True
@@ -71,6 +76,8 @@ class MorphSettings:
             raise MatMorpherError(f"morph mode {self.mode!r} is not one of {', '.join(MODES)}; pick one of them")
         if self.color_space not in COLOR_SPACES:
             raise MatMorpherError(f"colour space {self.color_space!r} is not one of {', '.join(COLOR_SPACES)}")
+        if self.filter not in resample.FILTERS:
+            raise MatMorpherError(f"filter {self.filter!r} is not one of {', '.join(resample.FILTERS)}")
         if self.inverse not in INVERSES:
             raise MatMorpherError(f"inverse warp {self.inverse!r} is not one of {', '.join(INVERSES)}")
         if int(self.fixed_point_iterations) < 0:
@@ -174,7 +181,7 @@ class MaterialPrecomputation:
 _PACK_ROWS = 8
 
 
-def precompute(m: Material, *, color_spaces: tuple[str, ...] = ("rgb",), wrap: bool = True,
+def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.color_space,), wrap: bool = True,
                progress: Progress | None = None) -> MaterialPrecomputation:
     """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (SPEC §4.3–4.4).
 
@@ -504,7 +511,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     images, luts, config = program_inputs(pre_a, pre_b, config)
     if is_map:
         images["alpha"] = alpha  # (H, W): the backend reads it as R (no 3-channel copy)
-    ops = NumpyOps(images, luts, material_shape=shape)
+    ops = NumpyOps(images, luts, material_shape=shape, filter=settings.filter)
 
     def program(o, p1, p2):
         al = programs.alpha_at(o, p1, alpha if not is_map else None, config)

@@ -18,6 +18,11 @@ length 3). Python floats stay floats; a constant vector is a ``(3, 1, 1)`` array
   weighted gather itself runs in SciPy's compiled CSR kernel (``csr_matvecs``,
   one entry per row and corner: no (4, n, C) corner array), else ``np.take`` +
   ``einsum`` — the same sums in the same order.
+- ``filter`` (constructor): the reconstruction filter of the *material* images
+  (prefixes ``A`` and ``B``): ``"bilinear"`` as above, or a sharp filter of
+  :mod:`.resample` (``"bicubic"`` …), compiled, clamped to the 2×2 footprint's range.
+  The ``warp`` and ``alpha`` images stay bilinear: they are smooth fields, and the
+  inverse warp interpolates α bilinearly too.
 - ``lut`` is a linear-interpolated 1-D table lookup (``shaders.ops.Ops.lut``).
 - ``height_normal`` is the wrap-around Sobel of :mod:`.normal_details` on the
   tile, which carries one row of halo above and below (:func:`evaluate` adds it),
@@ -71,8 +76,9 @@ def _lerp(a, b, t):
 class _Bank:
     """Images of one prefix and size stored as one (H*W, C) float32 array."""
 
-    def __init__(self, shape: tuple[int, int]):
+    def __init__(self, shape: tuple[int, int], prefix: str = ""):
         self.shape = shape
+        self.prefix = prefix
         self.parts: list[np.ndarray] = []
         self.slices: dict[str, slice] = {}
         self.channels = 0
@@ -123,10 +129,21 @@ class NumpyOps:
     material_shape : (H_m, W_m)
         The materials' texel grid; ``height_normal`` measures its Sobel gradients in
         these texels (shaders/ops.py). Default: the shape of the first image.
+    filter : one of ``resample.FILTERS``
+        Reconstruction filter of the images of A and B (default ``"bilinear"``, what
+        the Blender node group does; the bakes pass ``MorphSettings.filter``).
     """
 
+    #: image prefixes the ``filter`` applies to (the materials; not ``warp`` or ``alpha``)
+    FILTERED_PREFIXES = ("A", "B")
+
     def __init__(self, images: Mapping[str, np.ndarray], luts: Mapping[str, np.ndarray] | None = None,
-                 *, material_shape: tuple[int, int] | None = None):
+                 *, material_shape: tuple[int, int] | None = None, filter: str = "bilinear"):
+        from .resample import FILTERS
+
+        if filter not in FILTERS:
+            raise ValueError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
+        self.filter = filter
         self._banks: dict[tuple[str, tuple[int, int]], _Bank] = {}
         self._where: dict[str, _Bank] = {}
         groups: dict[tuple[str, tuple[int, int]], list[tuple[str, np.ndarray]]] = {}
@@ -134,7 +151,7 @@ class NumpyOps:
             shape = tuple(np.shape(img)[:2])
             groups.setdefault((name.split(".", 1)[0], shape), []).append((name, img))
         for key, members in groups.items():
-            bank = _Bank(key[1])
+            bank = _Bank(key[1], key[0])
             shared = [_channel_view(img) for _, img in members]
             if all(v is not None for v in shared) and len({id(v[0]) for v in shared}) == 1:
                 base = shared[0][0]
@@ -417,6 +434,13 @@ class NumpyOps:
         hit = self._cache.get(key)
         if hit is not None:
             return hit[1]
+        if self.filter != "bilinear" and bank.prefix in self.FILTERED_PREFIXES:
+            from . import resample
+
+            res = resample.sample(bank.data, bank.shape, uv[0], uv[1], wrap=wrap, filter=self.filter)
+            res = res.reshape((bank.channels,) + uv.shape[1:])
+            self._cache[key] = (uv, res)
+            return res
         idx, w, shp = self._weights(uv, bank.shape, wrap)
         n = w.shape[1]
         c = bank.channels

@@ -26,7 +26,7 @@ import numpy as np
 
 from .material import Material, MaterialInfo
 
-__all__ = ["hex_tiles", "wood_planks", "demo_pair", "PeriodicNoise"]
+__all__ = ["hex_tiles", "wood_planks", "road_markings", "demo_pair", "PeriodicNoise"]
 
 _CHUNK_ROWS = 256
 
@@ -302,6 +302,42 @@ def wood_planks(resolution: int | tuple[int, int] = 512, *, seed: int = 2, rows:
     return Material(albedo=albedo, normal=normal, roughness=np.clip(rough, 0, 1), metallic=metal,
                     height=np.clip(height, 0, 1),
                     info=MaterialInfo(name=f"wood_planks (procedural, seed {seed})",
+                                      defaults_applied=["all maps generated procedurally"]))
+
+
+def road_markings(resolution: int | tuple[int, int] = 512, *, seed: int = 3) -> Material:
+    """Neutral grey asphalt with bright white painted lines (a colour test, not a demo material).
+
+    Every albedo texel is grey (R = G = B): a morph of it into a saturated material
+    must not invent hues, so the painted lines show at once when the colour blend
+    does (issue 12: the per-channel RGB blend turned such lines yellow with blue
+    speckles). Aggregate speckle and fbm tone the asphalt; two edge lines and a
+    dashed centre line, slightly raised and smoother, run along v.
+    """
+    h, w = _resolution(resolution)
+    rng = np.random.default_rng(seed)
+    tone = _fbm(rng, 8, 8, 5)
+    grit = PeriodicNoise(rng, max(8, w // 3), max(8, h // 3))
+    albedo, rough, metal, height, detail = _empty((h, w))
+    for rows_, u, v, u1, v1 in _rows((h, w)):
+        t = tone(u1, v1)
+        g = grit(u, v)
+        base = 0.16 + 0.10 * t + 0.12 * (g - 0.5)
+        # edge lines at u = 0.08 and 0.92, a dashed centre line (4 dashes per tile)
+        d_edge = np.minimum(np.abs(u - 0.08), np.abs(u - 0.92))
+        dash = (np.mod(v * 4.0, 1.0) < 0.55).astype(np.float32)
+        paint = np.maximum(1.0 - _smoothstep(0.018, 0.021, d_edge),
+                           (1.0 - _smoothstep(0.012, 0.015, np.abs(u - 0.5))) * dash)
+        paint *= 0.85 + 0.3 * (g > 0.25)  # worn: the aggregate shows through in places
+        paint = np.clip(paint, 0.0, 1.0)
+        grey = base + (0.88 - base) * paint
+        albedo[rows_] = np.clip(grey, 0.0, 1.0)[..., None]
+        rough[rows_] = 0.9 - 0.35 * paint + 0.05 * (g - 0.5)
+        height[rows_] = 0.45 + 0.15 * (t - 0.5) + 0.2 * (g - 0.5) + 0.15 * paint
+    normal = _normals(height)
+    return Material(albedo=albedo, normal=normal, roughness=np.clip(rough, 0, 1), metallic=metal,
+                    height=np.clip(height, 0, 1),
+                    info=MaterialInfo(name=f"road_markings (procedural, seed {seed})",
                                       defaults_applied=["all maps generated procedurally"]))
 
 

@@ -103,7 +103,7 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         return {"specs": sources.source_specs(s), "resolution": resolution,
                 "convention": sources.normal_convention(s), "target": target, "alphas": alphas,
                 "sequence": sequence, "directory": directory, "format": fmt,
-                "mode": s.mode.lower(), "color_space": s.color_space.lower()}
+                "mode": s.mode.lower(), "color_space": s.color_space.lower(), "filter": s.bake_filter.lower()}
 
     def work(self, p, progress):
         from ..matmorpher_addon import bake
@@ -115,7 +115,7 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         if target is None:  # linear mode needs no transport
             from ..matmorpher_addon.transport_grid import identity_grid
             target = identity_grid(2)
-        settings = MorphSettings(mode=p["mode"], color_space=p["color_space"])
+        settings = MorphSettings(mode=p["mode"], color_space=p["color_space"], filter=p["filter"])
         return bake.bake(a, b, target, p["alphas"], p["directory"], settings=settings, fmt=p["format"],
                          sequence=p["sequence"], progress=sub_progress(progress, 0.05, 1.0))
 

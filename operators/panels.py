@@ -143,6 +143,7 @@ class VIEW3D_PT_matmorpher_bake(MatMorpherPanel, Panel):
         layout.prop(s, "bake_frames")
         layout.prop(s, "bake_resolution")
         layout.prop(s, "bake_format")
+        layout.prop(s, "bake_filter")
         layout.prop(s, "bake_directory")
         op = layout.operator("matmorpher.bake_sequence", icon='RENDER_STILL')
         op.directory = s.bake_directory

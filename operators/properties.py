@@ -163,9 +163,12 @@ class MATMORPHER_PG_scene(PropertyGroup):
     alpha_image_size: IntProperty(name="α Image Size", default=1024, min=8, soft_max=4096, subtype='PIXEL',
                                   description="Size of the α image Paint creates when there is none")
     color_space: EnumProperty(
-        name="Colour Space", default='RGB',
-        items=(('RGB', "RGB", "Histogram-blend the three albedo channels"),
-               ('YCBCR', "YCbCr", "Histogram-blend the luma, mix the chroma linearly")))
+        name="Colour Space", default='YCBCR',
+        items=(('YCBCR', "YCbCr", "Histogram-blend the luma, mix the chroma linearly: no invented colours "
+                                  "(the default)"),
+               ('RGB', "RGB", "Histogram-blend the three albedo channels each on its own (more colour "
+                              "contrast, but can invent hues, e.g. yellow on white road markings)")),
+        description="Where the histogram-aware albedo blend runs (Full mode)")
     mode: EnumProperty(
         name="Mode", default='FULL',
         items=(('FULL', "Full", "Transport, histogram-aware colours and reoriented normals (MatMorpher)"),
@@ -181,6 +184,15 @@ class MATMORPHER_PG_scene(PropertyGroup):
                              description="Number of α steps from 0 to 1 (1: bake the current α only)")
     bake_resolution: IntProperty(name="Resolution", default=1024, min=8, soft_max=8192, subtype='PIXEL',
                                  description="Longer side of the baked maps")
+    bake_filter: EnumProperty(
+        name="Filter", default='BICUBIC',
+        items=(('BICUBIC', "Bicubic", "Sharp 4×4 cubic (Keys a = −0.75), clamped to the nearest texels' range: "
+                                      "in-between frames as crisp as the endpoints (the default)"),
+               ('CATMULL_ROM', "Catmull-Rom", "4×4 cubic (a = −0.5): softer than Bicubic"),
+               ('LANCZOS3', "Lanczos-3", "6×6 windowed sinc: the sharpest, about 2× the time of Bicubic"),
+               ('BILINEAR', "Bilinear", "2×2, what the live material's Image Texture nodes do (Linear); "
+                                        "softer in-between frames")),
+        description="How the baked maps fetch A and B between texels (the live material always uses Linear)")
     bake_format: EnumProperty(
         name="Format", default='PNG8',
         items=(('PNG8', "PNG 8-bit", ""), ('PNG16', "PNG 16-bit", ""), ('EXR', "OpenEXR (float)", "")))

@@ -30,6 +30,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--frames", type=int, default=5, metavar="N", help="frames of the sequence (default 5)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the generated materials (default 0)")
+    from .morph import add_blend_arguments
+
+    add_blend_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -69,7 +72,8 @@ def run(args) -> int:
         target = np.asarray(solve.target, np.float64)
         save_grid(out / "grid.npz", solve, settings)  # the same GRID.npz, report included, as `transport`
         result = bake(a, b, target, frame_alphas(args.frames), out / "morph",
-                      settings=MorphSettings(mode="full"), fmt=args.format,
+                      settings=MorphSettings(mode="full", color_space=args.color_space, filter=args.filter),
+                      fmt=args.format,
                       progress=lambda f, m: bar(0.4 + 0.6 * f, m))
     print(f"materials: {dir_a} (A) and {dir_b} (B)")
     print(f"transport grid: {out / 'grid.npz'}")

@@ -4,7 +4,7 @@
 ::
 
     matmorpher morph A B [--grid GRID.npz] (--alpha A | --frames N | --alpha-map MAP)
-            [--mode full|warp|linear] [--color-space rgb|ycbcr] [--resolution PX]
+            [--mode full|warp|linear] [--color-space ycbcr|rgb] [--filter FILTER] [--resolution PX]
             [--format png8|png16|exr] --out DIR
 
 Without ``--grid`` the contours of both materials and the transport grid are
@@ -43,8 +43,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mode", choices=("full", "warp", "linear"), default="full",
                    help="full: transport + histogram blend + normals (default); warp: transport only; "
                         "linear: plain per-texel mix")
-    p.add_argument("--color-space", choices=("rgb", "ycbcr"), default="rgb",
-                   help="space of the histogram-aware albedo blend (default rgb)")
+    add_blend_arguments(p)
     p.add_argument("--resolution", type=int, metavar="PX", help="long side of the output (default: the "
                                                                 "larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
@@ -53,6 +52,21 @@ def add_parser(subparsers) -> None:
 
 
 # ----------------------------------------------------------------------------- helpers shared with demo
+
+def add_blend_arguments(p) -> None:
+    """``--color-space`` and ``--filter`` (``morph`` and ``demo``)."""
+    from ..morph import MorphSettings
+    from ..resample import FILTERS
+
+    d = MorphSettings()
+    p.add_argument("--color-space", choices=("ycbcr", "rgb"), default=d.color_space,
+                   help=f"space of the histogram-aware albedo blend (default {d.color_space}: luma histogram-"
+                        f"blended, chroma mixed, no invented colours; rgb: each channel on its own)")
+    p.add_argument("--filter", choices=FILTERS, default=d.filter,
+                   help=f"reconstruction filter of the fetches of A and B between texels (default {d.filter}: "
+                        f"sharp, clamped to the nearest texels' range; bilinear: what the live Blender "
+                        f"material does, softer in-between frames)")
+
 
 class ProgressBar:
     """A one-line text progress bar on stderr (only drawn on a terminal or when forced)."""
@@ -218,7 +232,7 @@ def run(args) -> int:
         if solve:
             solve_result, _ = compute_grid(a, b, progress=lambda f, m: bar(0.3 * f, f"transport: {m}"))
             target = np.asarray(solve_result.target, np.float64)
-        settings = MorphSettings(mode=args.mode, color_space=args.color_space)
+        settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter)
         result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,
                       progress=lambda f, m: bar(share + (1.0 - share) * f, m))
     print(describe(result))
