@@ -1,0 +1,345 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Benchmark: are the in-between frames as crisp and as true in colour as the endpoints? (issue 12)
+
+Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [--filters]
+[--png DIR] [--cache DIR]``
+
+For three shared CC0 pairs at ``--size`` with their *default* transport grid
+(``transport_grid.transport_between`` with default settings — computed through the
+public API, so it follows any change of the solver's defaults; cached in ``--cache``
+keyed by the pair, the size, the settings and the solver's source) it prints, at
+α = 0.1, 0.25, 0.5, 0.75, 0.9:
+
+- ``std``: the albedo luma's standard deviation over (1 − α)·std(A) + α·std(B);
+- ``g_alb``, ``g_h``: the mean gradient magnitude (central differences, wrapped) of the
+  albedo luma and of the height over the same α-interpolation of the inputs';
+
+for ``full`` mode on the identity grid (the reference: texel-centre fetches, filter
+irrelevant), on the default grid with the bilinear and the default (sharp) filter,
+and ``linear``; then each default-grid figure over the identity-grid one (target ≥ 0.97),
+the endpoints (α = 0 → A, α = 1 → B, max |Δ| ×255, target ≤ 1) and, per colour space,
+the false-colour fraction: texels whose chroma (Cb, Cr) lies more than 0.01 (and 0.02)
+outside the convex hull of the two inputs' chromas (target ≤ 0.1% for the default),
+with the albedo's chroma std over the α-interpolated one (colour contrast kept). The
+colour part adds the procedural grey road with white markings (``procedural.road_markings``)
+→ wood_floor_040, the case the issue reported.
+
+``--filters`` first prints the filter comparison the default was chosen with: each
+filter resampling one albedo luma (paving_stones_130) at a ½-texel shift and along a
+smooth warp (std and gradient kept, 1 = perfect), its overshoot at a hard edge and on
+a 3-texel white line, and its cost per million 9-channel samples.
+``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import inspect
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED = ROOT.parent / "shared" / "materials"
+PAIRS = [("paving_stones_130", "metal_plates_006"), ("wood_floor_040", "paving_stones_130"),
+         ("mossy_bricks_075b", "facade_005")]
+ALPHAS = (0.1, 0.25, 0.5, 0.75, 0.9)
+LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+TARGET_KEEP = 0.97
+TARGET_FALSE = 0.001
+
+
+def luma(albedo):
+    return albedo @ LUMA
+
+
+def grad_mean(x):
+    gx = np.roll(x, -1, 1) - np.roll(x, 1, 1)
+    gy = np.roll(x, -1, 0) - np.roll(x, 1, 0)
+    return float(np.mean(np.hypot(gx, gy)))
+
+
+def figures(m):
+    """(luma std, albedo-luma gradient, height gradient, chroma std) of a material."""
+    from matmorpher.matmorpher_addon.histogram_blend import rgb_to_ycbcr
+
+    y = luma(m.albedo)
+    chroma = rgb_to_ycbcr(m.albedo)[..., 1:]
+    return np.array([y.std(), grad_mean(y), grad_mean(m.height), float(chroma.std(axis=(0, 1)).mean())])
+
+
+def load(name, size):
+    from matmorpher.matmorpher_addon.material_io import load_material, resample_material
+    from matmorpher.matmorpher_addon.procedural import road_markings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if name == "road_markings":
+            return road_markings(size)
+        return resample_material(load_material(SHARED / name), (size, size))
+
+
+def default_grid(a, b, key, cache: Path):
+    """The default transport grid of (a, b) through the public API, cached under a key of the
+    pair, the size, the default settings and the solver's source (a changed default recomputes)."""
+    from matmorpher.matmorpher_addon import contours, transport_grid
+    from matmorpher.matmorpher_addon.transport_grid import TransportSettings, transport_between
+
+    src = inspect.getsource(transport_grid) + inspect.getsource(contours)
+    h = hashlib.sha1(f"{key}|{a.shape}|{TransportSettings()!r}|{src}".encode()).hexdigest()[:16]
+    path = cache / f"grid_{key}_{h}.npy"
+    if path.exists():
+        return np.load(path), 0.0
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        target = np.asarray(transport_between(a, b).target, np.float64)
+    cache.mkdir(parents=True, exist_ok=True)
+    np.save(path, target)
+    return target, time.perf_counter() - t0
+
+
+def chroma_outside(m, a, b, margins=(0.01, 0.02)):
+    """Fractions of the texels of ``m`` whose (Cb, Cr) is more than each margin outside the convex
+    hull of the chromas of a and b (all texels of both)."""
+    from scipy.spatial import ConvexHull
+
+    from matmorpher.matmorpher_addon.histogram_blend import rgb_to_ycbcr
+
+    def chroma(x):
+        return rgb_to_ycbcr(x.reshape(-1, 3))[:, 1:].astype(np.float64)
+
+    pts = np.concatenate([chroma(a.albedo), chroma(b.albedo)])
+    hull = ConvexHull(pts[ConvexHull(pts).vertices])
+    eq = hull.equations  # n·x + d ≤ 0 inside, |n| = 1: the max is the distance outside
+    dist = (chroma(m.albedo) @ eq[:, :2].T + eq[:, 2]).max(axis=1)
+    return [float(np.mean(dist > mg)) for mg in margins]
+
+
+# ----------------------------------------------------------------------------- filter choice
+
+def filter_table():
+    from matmorpher.matmorpher_addon import resample
+
+    img = luma(load("paving_stones_130", 1024).albedo).astype(np.float32)
+    H, W = img.shape
+    data = img.reshape(-1, 1)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    dx = 3.3 * np.sin(2 * np.pi * (2 * xx / W + yy / H))
+    dy = 2.7 * np.sin(2 * np.pi * (3 * yy / H - xx / W))
+    ref = img.std(), grad_mean(img)
+
+    def at(d, ox, oy, name, dering):
+        u = (xx + ox + 0.5) / W
+        v = 1.0 - (yy + oy + 0.5) / H
+        return resample.sample(d, (H, W), u, v, filter=name, dering=dering)[0].reshape(H, W)
+
+    edge = (xx * np.cos(0.3) + yy * np.sin(0.3) > 500).astype(np.float32).reshape(-1, 1)
+    line = (np.abs(xx * np.cos(0.3) + yy * np.sin(0.3) - 500) < 1.5).astype(np.float32).reshape(-1, 1)
+    bank = np.random.default_rng(0).random((2048 * 2048, 9)).astype(np.float32)
+    uu = ((np.arange(2048)[None, :] + 0.3 + 2 * np.sin(np.arange(512)[:, None] / 50)) / 2048).ravel()
+    vv = np.repeat(1.0 - (np.arange(512) + 0.7) / 2048, 2048)
+    print("filter choice: paving_stones_130 albedo luma 1K resampled (1 = nothing lost); edge/line: overshoot "
+          "beyond the step; cost: CPU s per 1M 9-channel samples")
+    print(f"{'filter':<22}{'½-texel std':>12}{'grad':>7}{'warp std':>10}{'grad':>7}{'edge':>7}{'line':>7}"
+          f"{'cost':>7}")
+    for name in resample.FILTERS:
+        for dering in ((False,) if name == "bilinear" else (False, True)):
+            half = at(data, 0.5, 0.5, name, dering)
+            warp = at(data, dx, dy, name, dering)
+            over = [max(float(o.max()) - 1.0, -float(o.min()))
+                    for o in (at(edge, 0.37, 0.21, name, dering), at(line, 0.37, 0.21, name, dering))]
+            if name == "bilinear":
+                from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
+
+                ops = NumpyOps({"A.x": bank[:, 0:3].reshape(2048, 2048, 3), "A.y": bank[:, 3:6].reshape(2048, 2048, 3),
+                                "A.z": bank[:, 6:9].reshape(2048, 2048, 3)})
+                uv = np.stack([uu, vv, 0 * uu]).astype(np.float32).reshape(3, 512, 2048)
+
+                def run():
+                    ops.begin_tile((512, 2048))
+                    ops._gather(ops._where["A.x"], uv, True)
+            else:
+                def run():
+                    resample.sample(bank, (2048, 2048), uu, vv, filter=name, dering=dering)
+            run()
+            c0 = time.process_time()
+            run()
+            cost = time.process_time() - c0
+            label = name + (" + dering" if dering else "")
+            print(f"{label:<22}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}"
+                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{over[0]:7.3f}{over[1]:7.3f}"
+                  f"{cost:7.3f}")
+    print()
+
+
+# ----------------------------------------------------------------------------- the morph figures
+
+FOLDED: set = set()
+
+
+def frame(a, b, target, alpha, pre, dering=True, **kw):
+    """One morph frame; ``dering=False`` (the reference row only) fetches without the clamp. Where
+    the raster inverse refuses a displaced grid that folds (f_S = id + α(f − id) can fold although f
+    does not), the fixed-point inverse is used and the α is marked ``*``."""
+    from matmorpher.matmorpher_addon import morph, resample
+    from matmorpher.matmorpher_addon.errors import MatMorpherError
+
+    original = resample.sample
+    if not dering:
+        resample.sample = lambda *x, **k: original(*x, **{**k, "dering": False})
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                return morph.morph_frame(a, b, target, alpha, morph.MorphSettings(**kw), *pre)
+            except MatMorpherError as exc:
+                if "folds" not in str(exc):
+                    raise
+                FOLDED.add(alpha)
+                kw["inverse"] = "fixed_point"
+                return morph.morph_frame(a, b, target, alpha, morph.MorphSettings(**kw), *pre)
+    finally:
+        resample.sample = original
+
+
+def run_pair(name_a, name_b, size, cache, png_dir, failures):
+    FOLDED.clear()
+    from matmorpher.matmorpher_addon import morph, resample
+    from matmorpher.matmorpher_addon.transport_grid import identity_grid
+
+    a, b = load(name_a, size), load(name_b, size)
+    target, solve_s = default_grid(a, b, f"{name_a}-{name_b}", cache)
+    ident = identity_grid(target.shape[0])
+    pre = (morph.precompute(a, color_spaces=("ycbcr", "rgb")), morph.precompute(b, color_spaces=("ycbcr", "rgb")))
+    fa, fb = figures(a), figures(b)
+    sharp = resample.DEFAULT_FILTER
+    disp = np.abs(target - ident).max() * size
+    print(f"== {name_a} -> {name_b} at {size}² (grid N={target.shape[0]}, max displacement {disp:.1f} texels"
+          f"{f', solved in {solve_s:.0f} s' if solve_s else ', cached'})")
+    cols = ("identity grid (full)", "default grid bilinear", f"default grid {sharp}", "ref: lanczos3, no clamp",
+            "linear", f"{sharp} / identity", "bilinear / identity", "ref / identity")
+    print(f"{'α':>5} | " + " | ".join(f"{c:^22}" for c in cols))
+    print(f"{'':>5} | " + " | ".join([f"{'std':>6} {'g_alb':>7} {'g_h':>7}"] * len(cols)))
+    worst = np.inf
+    worst_ref = np.inf
+    for al in ALPHAS:
+        interp = (1 - al) * fa + al * fb
+        rows = {}
+        for key, tgt, kw in (("ident", ident, {"filter": "bilinear"}), ("bil", target, {"filter": "bilinear"}),
+                             ("sharp", target, {}), ("ref", target, {"filter": "lanczos3", "dering": False}),
+                             ("lin", target, {"mode": "linear"})):
+            m = frame(a, b, tgt, al, pre, **kw)
+            rows[key] = figures(m)[:3] / interp[:3]
+            if png_dir is not None and al in (0.25, 0.5, 0.75) and key in ("sharp", "bil", "lin"):
+                rows.setdefault("_png", {})[key] = m.albedo
+        keep_s = rows["sharp"] / rows["ident"]
+        keep_b = rows["bil"] / rows["ident"]
+        keep_r = rows["ref"] / rows["ident"]
+        if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
+            worst = min(worst, float(keep_s.min()))
+            worst_ref = min(worst_ref, float(keep_r.min()))
+        cells = [rows[k] for k in ("ident", "bil", "sharp", "ref", "lin")] + [keep_s, keep_b, keep_r]
+        mark = "*" if al in FOLDED else " "
+        print(f"{al:5.2f}{mark}| " + " | ".join(f"{c[0]:6.3f} {c[1]:7.3f} {c[2]:7.3f}" for c in cells))
+        if png_dir is not None and "_png" in rows:
+            save_crops(png_dir, f"{name_a}-{name_b}_a{int(al * 100):02d}", rows["_png"])
+    if FOLDED:
+        print("  * the displaced grid id + α(f − id) folds at this α although f does not: fixed-point inverse used "
+              "(the raster inverse refuses folds); left out of the worst figures")
+        FOLDED.clear()
+    print(f"worst reference/identity figure (what the warp's own stretching leaves; no filter does better "
+          f"than this one by much): {worst_ref:.3f}")
+    status = "ok" if worst >= TARGET_KEEP else "BELOW TARGET"
+    print(f"worst {sharp}/identity figure over α: {worst:.3f} (target ≥ {TARGET_KEEP}) {status}")
+    if worst < TARGET_KEEP:
+        failures.append(f"{name_a}->{name_b}: sharp/identity {worst:.3f}")
+    # endpoints with the default grid and the default filter: α = 0 fetches A at texel centres
+    # (p₁ = q), α = 1 fetches B at f(f⁻¹(q)) = q. Compared with the identity-grid frame (the
+    # fetch's own error) and with the input (that adds the histogram tables' round trip, which
+    # misses a few isolated texels in the tails of a histogram, the same on the identity grid)
+    ends = []
+    for al, m_in in ((0.0, a), (1.0, b)):
+        sharp_m = frame(a, b, target, al, pre).albedo
+        ident_m = frame(a, b, ident, al, pre, filter="bilinear").albedo
+        d_in = np.abs(sharp_m - m_in.albedo).max(-1)
+        ends.append((np.abs(sharp_m - ident_m).max() * 255, d_in.max() * 255, 100 * np.mean(d_in > 1 / 255)))
+    worst_end = max(e[0] for e in ends)
+    print(f"endpoints (default grid, {sharp}) vs the identity-grid frame: α=0 {ends[0][0]:.3f}/255, "
+          f"α=1 {ends[1][0]:.3f}/255 (target ≤ 1) {'ok' if worst_end <= 1.0 else 'ABOVE TARGET'}; vs the inputs: "
+          f"max {ends[0][1]:.1f}/255 and {ends[1][1]:.1f}/255, {ends[0][2]:.3f}% and {ends[1][2]:.3f}% of texels "
+          f"> 1/255 (histogram tables, as on the identity grid)")
+    if worst_end > 1.0:
+        failures.append(f"{name_a}->{name_b}: endpoints {worst_end:.2f}/255 off the identity-grid frame")
+    colour_rows(a, b, target, pre, failures, f"{name_a}->{name_b}")
+    print()
+
+
+def colour_rows(a, b, target, pre, failures, label):
+    from matmorpher.matmorpher_addon import morph
+
+    fa, fb = figures(a), figures(b)
+    for cs in ("ycbcr", "rgb"):
+        cells = []
+        for al in (0.25, 0.5, 0.75):
+            m = frame(a, b, target, al, pre, color_space=cs)
+            out = chroma_outside(m, a, b)
+            keep = figures(m) / ((1 - al) * fa + al * fb)
+            cells.append(f"α={al}: {100 * out[0]:6.3f}% ({100 * out[1]:6.3f}% > 0.02), luma std {keep[0]:.3f}, "
+                         f"chroma std {keep[3]:.3f}")
+            if cs == morph.MorphSettings.color_space and out[0] > TARGET_FALSE:
+                failures.append(f"{label}: default colour space {cs} {100 * out[0]:.3f}% outside the hull")
+        tag = " (default)" if cs == morph.MorphSettings.color_space else ""
+        print(f"colour {cs}{tag}: outside the chroma hull (margin 0.01) | " + " | ".join(cells))
+
+
+def save_crops(png_dir: Path, stem: str, albedos: dict):
+    from matmorpher.matmorpher_addon.material_io import save_map
+
+    png_dir.mkdir(parents=True, exist_ok=True)
+    crops = [albedos[k][:256, :256] for k in ("sharp", "bil", "lin")]
+    sheet = np.concatenate([np.concatenate([c, np.ones((256, 4, 3), np.float32)], 1) for c in crops], 1)[:, :-4]
+    save_map(png_dir / f"{stem}.png", np.clip(sheet, 0, 1), "png8", map_name="albedo")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--size", type=int, default=1024)
+    ap.add_argument("--pairs", default="all", help="'all' or comma-separated indices into the three pairs")
+    ap.add_argument("--filters", action="store_true", help="print the filter comparison first")
+    ap.add_argument("--no-road", action="store_true", help="skip the road markings → wood colour pair")
+    ap.add_argument("--png", type=Path, help="write 256² albedo crops (sharp | bilinear | linear) here")
+    ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "matmorpher_bench_grids")
+    args = ap.parse_args(argv)
+    if args.filters:
+        filter_table()
+    failures: list[str] = []
+    pairs = PAIRS if args.pairs == "all" else [PAIRS[int(i)] for i in args.pairs.split(",")]
+    if not SHARED.is_dir():
+        print(f"shared materials not found at {SHARED}; nothing to measure", file=sys.stderr)
+        return 1
+    for pa, pb in pairs:
+        run_pair(pa, pb, args.size, args.cache, args.png, failures)
+    if not args.no_road:
+        from matmorpher.matmorpher_addon import morph
+
+        a, b = load("road_markings", args.size), load("wood_floor_040", args.size)
+        target, _ = default_grid(a, b, "road_markings-wood_floor_040", args.cache)
+        pre = (morph.precompute(a, color_spaces=("ycbcr", "rgb")), morph.precompute(b, color_spaces=("ycbcr", "rgb")))
+        print(f"== road_markings (procedural) -> wood_floor_040 at {args.size}², default grid")
+        colour_rows(a, b, target, pre, failures, "road_markings->wood_floor_040")
+        if args.png is not None:
+            for cs in ("ycbcr", "rgb"):
+                m = frame(a, b, target, 0.5, pre, color_space=cs)
+                save_crops(args.png, f"road_{cs}_a50", {"sharp": m.albedo, "bil": a.albedo, "lin": b.albedo})
+    print("all targets met" if not failures else "targets missed: " + "; ".join(failures))
+    return 0 if not failures else 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
