@@ -3,31 +3,38 @@
 
 Every morph frame samples A at p₁ = f_S⁻¹(q) and B at p₂ = f(p₁), almost never at
 texel centres. A bilinear fetch there is a low-pass filter: at a ½-texel offset it
-keeps ~0.80 of the albedo's standard deviation and ~0.71 of its mean gradient
-(paving_stones_130, luma), so a morph sequence goes soft between its crisp
-endpoints. The filters here (``FILTERS``):
+keeps 0.80 of the albedo luma's standard deviation and 0.71 of its mean gradient
+(paving_stones_130), so a morph sequence goes soft between its crisp endpoints.
+The filters (``FILTERS``), all interpolating (the texel centres return the texels,
+so the endpoints of a morph are unchanged):
 
-- ``bilinear`` — 2×2 taps, the Blender Image Texture node's *Linear*; the live
-  node group's fetch. (The 2×2 case runs in :mod:`.numpy_backend`'s sparse gather.)
-- ``catmull_rom`` — the interpolating cubic (Keys, a = −½), 4×4 taps.
-- ``lanczos3`` — the windowed sinc sinc(x)·sinc(x/3), |x| < 3, 6×6 taps, normalised
-  to sum 1 per axis (the default of the bakes: the only candidate that keeps ≥ 0.97
-  of the gradient energy at every offset; figures in the README, measured by
-  ``tests/benchmarks/bench_sharpness.py --filters``).
+- ``bilinear`` — 2×2 taps, the Blender Image Texture node's *Linear*, what the live
+  node group does. (:mod:`.numpy_backend` runs it in its own sparse gather.)
+- ``catmull_rom`` — Keys' cubic convolution with a = −½, 4×4 taps: exact on quadratics,
+  but softer (0.90 of the std at a ½-texel shift).
+- ``bicubic`` — Keys with a = −0.75 (the "bicubic" of most image editors), 4×4 taps:
+  0.96 of the std and 0.95 of the gradient at a ½-texel shift; **the default of the bakes**.
+- ``lanczos3`` — the windowed sinc sinc(x)·sinc(x/3), |x| < 3, 6×6 taps normalised per
+  axis: the sharpest (0.97 / 0.98), at 2.2× the cost of ``bicubic``, which the 2K bake
+  budget does not leave room for.
 
-The sharp filters overshoot at hard edges (Catmull-Rom 12%, Lanczos-3 21% of the
-step). ``dering`` clamps each channel to the range of the 2×2 texels around the
-sample — the bilinear footprint — so no value leaves the span of its nearest
-texels: no halo at an edge, no value outside [0, 1], and the result is unchanged
-where the content is smooth. Normals are renormalised by the programs after the
-fetch (``shaders.morph_programs.fetch``).
+Sharp filters ring at hard edges (overshoot beyond the step: Catmull-Rom 12%, bicubic
+18%, Lanczos-3 21%). ``dering`` (on in the bakes) clamps each channel to the range of
+the 2×2 texels around the sample — the bilinear footprint: no halo beside an edge, no
+value outside the input's range, at the price of some sharpness on fine texture (bicubic
+0.95 → 0.94 of the gradient at a ½-texel shift) and on 8-bit heights, whose equal
+neighbours hold the value as bilinear does. Normals are renormalised by the programs
+after the fetch (``shaders.morph_programs.fetch``). Figures: ``tests/benchmarks/
+bench_sharpness.py --filters``.
 
-Positions are Blender UVs (:mod:`.coords`): texel (r, c) of an H × W image has
-its centre at u = (c + ½)/W, v = 1 − (r + ½)/H. ``wrap``: Repeat (tileable
-materials), else Extend (the edge texel repeated).
+Positions are Blender UVs (:mod:`.coords`): texel (r, c) of an H × W image has its
+centre at u = (c + ½)/W, v = 1 − (r + ½)/H. ``wrap``: Repeat (tileable materials),
+else Extend (the edge texel repeated).
 
-The compiled kernel (:mod:`.jit`) and the NumPy code compute the same sums; the
-NumPy code runs without Numba and is the reference the tests compare against.
+The compiled kernel (:mod:`.jit`, one pass per sample over its taps, the nine channels
+of a packed bank in registers) and the NumPy code compute the same sums (float32 vs
+float64: within 5e-7); the NumPy code runs without Numba and is the reference the
+tests compare against.
 """
 
 from __future__ import annotations

@@ -127,3 +127,23 @@ def test_demo_small(tmp_path, capsys):
     assert (out / "morph" / "albedo_0003.png").is_file()
     text = capsys.readouterr().out
     assert str(out / "morph") in text and "matmorpher morph" in text
+
+
+def test_morph_filter_and_colour_space_reach_the_bake(folders, tmp_path, monkeypatch):
+    # --filter and --color-space end up in the MorphSettings of the bake; the defaults are the
+    # sharp filter and YCbCr
+    from matmorpher.matmorpher_addon import bake as bake_mod
+
+    seen = []
+    real = bake_mod.bake
+
+    def spy(*args, settings=None, **kw):
+        seen.append(settings)
+        return real(*args, settings=settings, **kw)
+
+    monkeypatch.setattr(bake_mod, "bake", spy)
+    base = ["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"), "--alpha", "0.5"]
+    assert main(base + ["--out", str(tmp_path / "d")]) == 0
+    assert main(base + ["--filter", "bilinear", "--color-space", "rgb", "--out", str(tmp_path / "b")]) == 0
+    assert (seen[0].filter, seen[0].color_space) == ("bicubic", "ycbcr")
+    assert (seen[1].filter, seen[1].color_space) == ("bilinear", "rgb")
