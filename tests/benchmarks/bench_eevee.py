@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Eevee cost of the morph material against a linear mix of the same maps (SPEC §6).
 
-    .venv/bin/python tests/benchmarks/bench_eevee.py [--res 512] [--samples 16] [--repeats 5]
+    .venv/bin/python tests/benchmarks/bench_eevee.py [--res 512] [--samples 16] [--repeats 5] [--color-space ycbcr|rgb]
 
 One scene: the preview grid (64 × 64 quads, rest/target attributes, the
 geometry-nodes displacement) under an orthographic camera filling the frame, a
@@ -77,7 +77,7 @@ def build_scene(pair_res: int, grid_n: int):
     return ob, a, b, target, pre
 
 
-def material_for(kind: str, a, b, target, pre, pair_res: int):
+def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str = "ycbcr"):
     import bpy
 
     from matmorpher.matmorpher_addon import morph
@@ -87,7 +87,7 @@ def material_for(kind: str, a, b, target, pre, pair_res: int):
 
     mode = {"linear": "linear", "warp grid": "warp"}.get(kind, "full")
     path = "uv" if kind in ("linear", "morph uv") else "grid"
-    cfg = programs.MorphConfig(mode=mode, fixed_point_iterations=16)
+    cfg = programs.MorphConfig(mode=mode, color_space=color_space, fixed_point_iterations=16)
     images, luts, cfg = morph.program_inputs(*pre, cfg, target=target)
     for name, m in (("A", a), ("B", b)):
         images.setdefault(f"{name}.albedo", m.albedo)
@@ -115,6 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--kinds", default="linear,morph grid,morph uv",
                     help="comma-separated: linear (first, the baseline), morph grid, morph uv, warp grid "
                          "(transport only: plain blends of the warped fetches)")
+    ap.add_argument("--color-space", choices=("ycbcr", "rgb"), default="ycbcr",
+                    help="colour space of the histogram blend (default ycbcr, the sidebar's default)")
     args = ap.parse_args(argv)
 
     import bpy
@@ -141,7 +143,7 @@ def main(argv=None) -> int:
     results = {}
     kinds = ["linear"] + [k for k in args.kinds.split(",") if k and k != "linear"]
     for kind in kinds:
-        mat, group = material_for(kind, a, b, target, pre, args.pair_res)
+        mat, group = material_for(kind, a, b, target, pre, args.pair_res, args.color_space)
         ob.data.materials.clear()
         ob.data.materials.append(mat)
         first, _ = render(1)
