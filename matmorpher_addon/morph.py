@@ -511,7 +511,9 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     images, luts, config = program_inputs(pre_a, pre_b, config)
     if is_map:
         images["alpha"] = alpha  # (H, W): the backend reads it as R (no 3-channel copy)
-    ops = NumpyOps(images, luts, material_shape=shape, filter=settings.filter)
+    # linear mode fetches at texel centres, where every filter returns the texel: bilinear is cheapest
+    fetch_filter = "bilinear" if settings.mode == "linear" else settings.filter
+    ops = NumpyOps(images, luts, material_shape=shape, filter=fetch_filter)
 
     def program(o, p1, p2):
         al = programs.alpha_at(o, p1, alpha if not is_map else None, config)

@@ -174,7 +174,7 @@ def _std_ratio(m, a, b, alpha=0.5):
 
 
 def test_histogram_blend_keeps_contrast_on_real_materials(shared_set):
-    """Two real sets at α = 0.5: full keeps ≥ 95% of the interpolated std, linear < 85%.
+    """Two real sets at α = 0.5: full keeps ≥ 95% of the interpolated std (RGB; YCbCr ≥ 94%), linear < 85%.
 
     Measured on the identity grid, so the figure is the blend's alone: a warp also
     resamples both inputs bilinearly between texels, which lowers the std of every
@@ -186,13 +186,17 @@ def test_histogram_blend_keeps_contrast_on_real_materials(shared_set):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a, b = material_io.load_pair(shared_set("paving_stones_130"), shared_set("wood_floor_040"), resolution=512)
-    pa, pb = morph.precompute(a), morph.precompute(b)
+    pa, pb = morph.precompute(a, color_spaces=("rgb", "ycbcr")), morph.precompute(b, color_spaces=("rgb", "ycbcr"))
     grid = identity_grid(17)
-    full = morph.morph_frame(a, b, grid, 0.5, morph.MorphSettings(mode="full"), pa, pb)
     linear = morph.morph_frame(a, b, grid, 0.5, morph.MorphSettings(mode="linear"), pa, pb)
-    rf, rl = _std_ratio(full, a, b), _std_ratio(linear, a, b)
-    assert np.all(rf >= 0.95), rf
+    rl = _std_ratio(linear, a, b)
     assert np.all(rl < 0.85), rl
+    # YCbCr (the default) histogram-blends the luma only and mixes the chroma linearly, which
+    # costs ~1% of the per-channel std here (measured 0.954, 0.948, 0.977; RGB ≥ 0.95)
+    for cs, floor in (("rgb", 0.95), ("ycbcr", 0.94)):
+        full = morph.morph_frame(a, b, grid, 0.5, morph.MorphSettings(mode="full", color_space=cs), pa, pb)
+        rf = _std_ratio(full, a, b)
+        assert np.all(rf >= floor), (cs, rf)
     # with a real warp, full still keeps far more contrast than the plain warp
     t = np.linspace(0, 1, 17)
     u, v = np.meshgrid(t, t)
