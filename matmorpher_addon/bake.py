@@ -31,15 +31,16 @@ import re
 import shutil
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 
+from . import notices
 from .errors import Cancelled, MatMorpherError
 from .material import MAP_NAMES, Material
+from .parallel import worker_pool
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +79,7 @@ def frame_alphas(frames: int) -> list[float]:
     """α of an N-frame sequence: evenly spaced from 0 (A) to 1 (B), both included."""
     frames = int(frames)
     if frames < 1:
-        raise MatMorpherError(f"--frames {frames}: use 1 or more frames")
+        raise MatMorpherError(f"{{setting}} {frames}: use 1 or more frames", setting="frames")
     if frames == 1:
         return [0.5]
     return [float(a) for a in np.linspace(0.0, 1.0, frames)]
@@ -92,7 +93,7 @@ def compare_modes(mode: str) -> list[str]:
 def output_names(fmt: str, frame: int | None) -> dict[str, str]:
     """map name -> file name for one frame (``None``: the single-α names)."""
     if fmt not in FORMATS:
-        raise MatMorpherError(f"--format {fmt!r} is not supported; use one of {', '.join(FORMATS)}")
+        raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
     ext = FORMATS[fmt]
     if frame is None:
         return {m: f"{m}{ext}" for m in MAP_NAMES}
@@ -153,20 +154,26 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     t_start = time.perf_counter()
     settings = settings if settings is not None else morph_mod.MorphSettings()
     if fmt not in FORMATS:
-        raise MatMorpherError(f"--format {fmt!r} is not supported; use one of {', '.join(FORMATS)}")
+        raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
     if a.shape != b.shape:
         raise MatMorpherError(
             f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "
             "are not on one grid; load them with material_io.load_pair")
 
-    from .inverse_warp import folded_triangles, validate_grid
+    from .grid_geometry import path_folds
+    from .inverse_warp import validate_grid
 
     target = validate_grid(target)
-    folds = folded_triangles(target)
-    if folds:
-        raise MatMorpherError(f"the transport grid folds over ({folds} triangles of negative area), so the warp "
-                              "has no inverse; recompute it with a larger λ (--lambda)")
     is_map = isinstance(alpha, np.ndarray) and alpha.ndim >= 2
+    # The frame at α uses id + α (f − id): checked for every α baked, before any work.
+    folds, fold_alpha = path_folds(target) if settings.mode != "linear" else (0, np.inf)
+    if folds:
+        reach = 1.0 if is_map else float(np.max(np.atleast_1d(np.asarray(alpha, np.float64)), initial=0.0))
+        if reach >= fold_alpha:
+            raise MatMorpherError(
+                f"the {{setting}} folds between the endpoints: {folds} triangles turn over from "
+                f"α = {fold_alpha:.2f} on, so frames from there have no inverse; recompute the transport "
+                "(its default energy keeps every α fold-free)", setting="grid")
     if is_map:
         # Checked (NaN, range, size) before anything is written.
         frames: list = [morph_mod.prepare_alpha(alpha, a.shape, wrap=settings.wrap)]
@@ -177,7 +184,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     else:
         frames = [float(x) for x in alpha]
         if not frames:
-            raise MatMorpherError("no α values to bake; give --alpha, --frames N or --alpha-map")
+            raise MatMorpherError("no α values to bake; give {alpha}, {frames} or {alpha_map}", setting="alpha")
         seq = True if sequence is None else bool(sequence)
     if len(frames) > 1 and not seq:
         raise MatMorpherError("several α values need sequence naming (sequence=True)")
@@ -189,16 +196,23 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MatMorpherError(f"{out_dir}: cannot create the output folder ({exc.strerror}); "
-                              "choose a writable --out folder") from exc
+                              "choose a writable {setting}", setting="out") from exc
     if not os.access(out_dir, os.W_OK):
-        raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another --out folder")
+        raise MatMorpherError(f"{out_dir}: the output folder is not writable; choose another {{setting}}",
+                              setting="out")
+    if not seq:
+        earlier = sorted(p.name for p in out_dir.iterdir() if _SEQUENCE_FILE.match(p.name))
+        if earlier:
+            notices.warn(f"{out_dir}: holds {len(earlier)} files of an earlier sequence ({earlier[0]} ... "
+                         f"{earlier[-1]}), left as they are beside the new single-α maps; bake into an "
+                         "empty {out} to keep the two apart")
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next
     # frame is morphed (up to 2K; above, one frame at a time to bound memory).
     big = a.shape[0] * a.shape[1] > 2048 * 2048
     # Above 2K one map at a time: each encoder holds copies of its map.
-    pool = ThreadPoolExecutor(max_workers=1 if big else writer_threads, thread_name_prefix="matmorpher-write")
+    pool = worker_pool(1 if big else writer_threads, "matmorpher-write")
     pending: list = []
 
     def drain():
@@ -265,11 +279,13 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             thumbs = preview_rows(al, m) if preview else []
             return m, morph_s, thumbs, time.perf_counter() - t0 - morph_s
 
-        frame_pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="matmorpher-frame")
+        frame_pool = worker_pool(workers, "matmorpher-frame")
         futures: dict = {}
 
         def submit(j):
-            _check(progress, 0.05 + 0.85 * j / n, f"{label(j)}: morphing")
+            # The bar advances by frames finished, not frames started: frame j starts while
+            # earlier ones are still being written, and progress must never go back.
+            _check(progress, 0.05 + 0.85 * len(result.morph_s) / n, f"{label(j)}: morphing")
             futures[j] = frame_pool.submit(compute, frames[j])
 
         try:

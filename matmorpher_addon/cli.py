@@ -15,9 +15,15 @@ import logging
 import sys
 import warnings
 
-from .errors import MatMorpherError
+from .errors import MatMorpherError, render
 
-COMMANDS = ("info", "contours", "transport", "morph", "demo")
+COMMANDS = ("info", "contours", "transport", "morph", "batch", "demo")
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Morph one PBR material into another while keeping its structures sharp.",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    parser.add_argument("--version", action="version", version=f"matmorpher {_version()}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -38,12 +46,70 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _ArgumentParserError(Exception):
-    pass
+def program() -> str:
+    """How to type this command line again, for the hints it prints ("rerun with ...").
+
+    ``matmorpher`` when that name on the PATH is this very script; else the path it was run
+    by (``.venv/bin/matmorpher`` from a virtual environment that is not activated); for
+    ``python -m matmorpher``, that interpreter with ``-m matmorpher``. Paths inside the
+    current folder are shown relative to it.
+    """
+    import os
+    import shutil
+
+    def short(path: str) -> str:
+        rel = os.path.relpath(path)
+        return rel if not rel.startswith("..") else path
+
+    script = sys.argv[0] if sys.argv and sys.argv[0] else ""
+    if os.path.basename(script) == "matmorpher" and os.path.isfile(script):
+        found = shutil.which("matmorpher")
+        if found and os.path.realpath(found) == os.path.realpath(script):
+            return "matmorpher"
+        rel = short(script)
+        return rel if os.sep in rel else os.path.join(".", rel)
+    return f"{short(sys.executable)} -m matmorpher"
+
+
+def flag_names(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Setting key -> command-line flag, for the engine's ``{key}`` placeholders (``errors``).
+
+    The key of a flag is its long name without dashes, ``-`` read as ``_``:
+    ``--lambda`` -> ``lambda``, ``--alpha-map`` -> ``alpha_map``. Commands add flags; the
+    engine's messages name them without knowing the command line.
+    """
+    names: dict[str, str] = {}
+
+    def walk(p: argparse.ArgumentParser) -> None:
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    walk(sub)
+                continue
+            for opt in action.option_strings:
+                if opt.startswith("--"):
+                    names.setdefault(opt[2:].replace("-", "_"), opt)
+
+    walk(parser)
+    return names
+
+
+def one_line(text: str) -> str:
+    """A message on one line (a library's text may hold several)."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+_NAMES: dict[str, str] = {}
+"""The running command line's :func:`flag_names` (set by :func:`main`)."""
 
 
 def _format_warning(message, category, filename, lineno, line=None):
-    return f"matmorpher: warning: {message}\n"
+    return f"matmorpher: warning: {one_line(render(str(message), _NAMES))}\n"
+
+
+def show_warning(text: str) -> None:
+    """Print one engine notice as the command line's warning line (flags named as flags)."""
+    print(_format_warning(text, UserWarning, "", 0), end="", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,11 +120,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="matmorpher: %(message)s")
+    from .image_io import quiet_native_errors
+
+    quiet_native_errors()  # libpng's own "libpng error: ..." lines; the error line says it all
+    _NAMES.clear()
+    _NAMES.update(flag_names(parser))
     warnings.formatwarning = _format_warning
     try:
         return int(args.func(args) or 0)
     except MatMorpherError as exc:
-        print(f"matmorpher: error: {exc}", file=sys.stderr)
+        print(f"matmorpher: error: {one_line(exc.render(_NAMES))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("matmorpher: interrupted; no partial output was kept", file=sys.stderr)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -28,7 +27,7 @@ import numpy as np
 
 from ..shaders import morph_programs as programs
 from ..shaders.ops import LUT_SIZE
-from . import histogram_blend, normal_details, resample
+from . import histogram_blend, normal_details, notices, resample
 from .coords import texel_centres_uv
 from .errors import Cancelled, MatMorpherError
 from .material import Material, MaterialInfo
@@ -250,7 +249,7 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.co
                                  gaussianisation={first: g}, banks={f"full_{first}": bank}, time_s=times,
                                  warnings=list(det.factor.warnings), _material=m)
     for w in det.factor.warnings:
-        warnings.warn(f"{m.info.name or 'material'}: {w}", stacklevel=2)
+        notices.warn(f"{m.info.name or 'material'}: {w}", stacklevel=2)
     for cs in color_spaces[1:]:
         pre.gauss(cs)
     step(1.0, "precomputed")
@@ -274,7 +273,7 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
         if not np.isfinite(a):
             raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
         if a < 0.0 or a > 1.0:
-            warnings.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
+            notices.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
         return min(max(a, 0.0), 1.0)
     m = np.asarray(alpha, dtype=F32)
     if m.ndim == 3 and m.shape[2] in (1, 2, 3, 4):
@@ -286,12 +285,12 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     if m.shape != tuple(shape):
         from .material_io import resample_image
 
-        warnings.warn(f"alpha map is {m.shape[1]}x{m.shape[0]}, the materials {shape[1]}x{shape[0]}; "
-                      f"resampled to the materials' size", stacklevel=3)
+        notices.warn(f"alpha map is {m.shape[1]}x{m.shape[0]}, the materials {shape[1]}x{shape[0]}; "
+                     f"resampled to the materials' size", stacklevel=3)
         m = resample_image(m, tuple(shape), wrap=wrap)
     lo, hi = float(m.min()), float(m.max())
     if lo < 0.0 or hi > 1.0:
-        warnings.warn(f"alpha map values range over [{lo:g}, {hi:g}], outside [0, 1]; clamped", stacklevel=3)
+        notices.warn(f"alpha map values range over [{lo:g}, {hi:g}], outside [0, 1]; clamped", stacklevel=3)
         m = np.clip(m, F32(0), F32(1))
     return np.ascontiguousarray(m, F32)
 
@@ -400,7 +399,7 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
 
 @dataclass
 class FrameReport:
-    """Timings of the last :func:`morph_frame` call (seconds), for benchmarks and logs."""
+    """Timings of one :func:`morph_frame` call (seconds), filled in when the caller passes one."""
 
     inverse_s: float = 0.0
     """the inverse warp (with the raster inverse it also interpolates p₂ = f(p₁))"""
@@ -416,12 +415,10 @@ class FrameReport:
     total_cpu_s: float = 0.0
 
 
-last_report = FrameReport()
-
 
 def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: MorphSettings | None = None,
                 pre_a: MaterialPrecomputation | None = None, pre_b: MaterialPrecomputation | None = None,
-                *, progress: Progress | None = None) -> Material:
+                *, progress: Progress | None = None, report: FrameReport | None = None) -> Material:
     """The morph M_α of ``a`` into ``b`` along ``target`` (paper §5.3).
 
     Parameters
@@ -432,6 +429,9 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         warning; a map of another size: resampled with a warning.
     settings : :class:`MorphSettings`.
     pre_a, pre_b : :func:`precompute` results (computed here when None or stale).
+    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
+    report : a :class:`FrameReport` to fill with this call's timings (a returned record, not
+        module state: two frames computed at once each get their own).
 
     Returns
     -------
@@ -467,7 +467,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     if progress is not None and progress(0.05, "inverse warp") is False:
         raise Cancelled("morph cancelled")
 
-    report = FrameReport()
+    report = report if report is not None else FrameReport()
     t0 = time.perf_counter()
     c0 = time.process_time()
     if settings.mode == "linear":
@@ -532,7 +532,6 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     report.shade_cpu_s = time.process_time() - c2
     report.total_s = time.perf_counter() - t_start
     report.total_cpu_s = time.process_time() - c_start
-    last_report.__dict__.update(report.__dict__)
     a_desc = "map" if is_map else f"{alpha:.4g}"
     info = MaterialInfo(name=f"{a.info.name or 'A'}→{b.info.name or 'B'} α={a_desc} ({settings.mode})",
                         bit_depth={k: "float" for k in ("albedo", "normal", "roughness", "metallic", "height")},

@@ -149,8 +149,13 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from . import jit as _jit
+from . import notices
 from . import transport_jit as _tkernels
 from .errors import Cancelled, MatMorpherError
+from .fold_free import path_safe_step
+from .grid_geometry import (DistortionReport, distortion_report, identity_grid, singular_values,
+                            triangle_jacobians)
+from .transport_distortion import DistortionTerm
 from .inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
 
 __all__ = [
@@ -167,6 +172,7 @@ BOUNDARIES = ("periodic", "tileable", "fixed")
 DIRECTIONS = ("a2b", "b2a", "auto")
 WEIGHTINGS = ("normalized", "authors")
 SOLVERS = ("multigrid", "direct")
+ENERGIES = ("distortion", "laplacian")
 
 
 @dataclass
@@ -204,10 +210,29 @@ class TransportSettings:
     """weight of the reverse correspondences (each q_j pulls its nearest moved point); "normalized" only."""
     reverse_every: int = 2
     """recompute the reverse pairs every this many iterations (always in the first and the last)."""
-    fold_margin: float = 0.002
-    """smallest corner Jacobian (identity = 1) a cell may keep; "normalized" only."""
+    energy: str = "distortion"
+    """regularity energy: "distortion" (symmetric-Dirichlet barrier on every triangle plus λ's
+    Laplacian, the default) or "laplacian" (the paper's Laplacian alone); "normalized" only."""
+    stiffness: float = 1000.0
+    """β, weight of the distortion energy (energy="distortion")."""
+    stiffness_start: float = 10.0
+    """the distortion weight of the first iteration is stiffness × this, decaying geometrically to
+    stiffness in the last (stiff first, softer at the end)."""
+    reference_points: int = 50000
+    """energy="distortion": the data and reverse weights are scaled by reference_points / |P|, so
+    that β and λ mean the same for sparse and dense contour sets (0: off)."""
+    area_bound: float = 3.6
+    """hard bound of the area ratio: det J ∈ [1/area_bound, area_bound] on every triangle (0: none)."""
+    anisotropy_bound: float = 7.5
+    """hard bound of the anisotropy σ₁/σ₂ of every triangle's J (0: none)."""
+    max_rotation: float = 45.0
+    """largest local rotation (degrees) the distortion energy takes for free."""
+    fold_margin: float = 0.05
+    """smallest det((1−α) I + α J) any triangle may reach for any α in [0, 1] (identity = 1): the
+    grid is fold-free along the whole morph path with this margin; "normalized" only."""
     relax_sweeps: int = 3
-    """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); "normalized" only."""
+    """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); energy="laplacian"
+    only (with the distortion energy it changed registration by < 1% on five pairs)."""
     relax_iterations: int = 3
     """the last this-many outer iterations get the fold-free relaxation."""
     relax_omega: float = 1.8
@@ -268,18 +293,36 @@ class TransportResult:
     timings: dict[str, float] = field(default_factory=dict)
     """wall seconds per phase (setup, knn, reverse_knn, weights, assemble, solve, folds, relax, report)."""
     warnings: list[str] = field(default_factory=list)
+    path_min_jacobian: float = 1.0
+    """smallest det((1−α) I + α J) over every α ∈ [0, 1] and every triangle of both splits of every
+    cell (identity = 1): > 0 means no frame of the morph folds; the solver keeps it ≥ fold_margin."""
+    distortion: DistortionReport | None = None
+    """area ratios, anisotropy and the α-path minimum per triangle (:mod:`.grid_geometry`)."""
+    quality: float = 0.0
+    """what direction="auto" minimises: registration / registration_identity × (1 + RMS of the log
+    area ratio and log anisotropy over the triangles); lower is better."""
+
+
+def morph_quality(registration_ratio: float, target: np.ndarray) -> float:
+    """Registration relative to the identity, times 1 + the RMS log distortion of the grid's triangles
+    (√ mean((log det J)² + (log σ₁/σ₂)²)): a well-aligned transport that does not crush or shear."""
+    J = triangle_jacobians(target)
+    s1, s2 = singular_values(J)
+    det = s1 * s2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.log(np.maximum(det, 1e-12)) ** 2 + np.log(np.maximum(s1, 1e-12) / np.maximum(s2, 1e-12)) ** 2
+    return float(registration_ratio) * (1.0 + float(np.sqrt(d.mean())))
+
+
+def _finish_report(result: "TransportResult") -> None:
+    """Fill the path minimum, the distortion report and the quality score from the grid."""
+    result.distortion = distortion_report(result.target)
+    result.path_min_jacobian = result.distortion.path_min_jacobian
+    ratio = result.registration / result.registration_identity if result.registration_identity > 0 else 1.0
+    result.quality = morph_quality(ratio, result.target)
 
 
 # ----------------------------------------------------------------------------- grid helpers
-
-
-def identity_grid(N: int) -> np.ndarray:
-    """The identity map: target[l, k] = (k/(N-1), l/(N-1)), shape (N, N, 2), float64."""
-    if int(N) < 2:
-        raise MatMorpherError(f"grid size N = {N}: must be at least 2")
-    t = np.linspace(0.0, 1.0, int(N))
-    xx, yy = np.meshgrid(t, t)
-    return np.stack([xx, yy], axis=-1)
 
 
 def _bilinear(points: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -755,7 +798,7 @@ def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple
         beta = np.where(rz > 0, rz_new / np.where(rz > 0, rz, 1.0), 0.0)
         Pd = Z + beta * Pd
         rz = rz_new
-    warnings.warn(f"transport solve: conjugate gradients stopped after {maxiter} iterations "
+    notices.warn(f"transport solve: conjugate gradients stopped after {maxiter} iterations "
                   f"(relative residual {res.max():.2e})")
     return X, maxiter
 
@@ -959,6 +1002,18 @@ def _check_settings(settings: TransportSettings) -> None:
          f"confidence_scale = {s.confidence_scale}: must be > 0"),
         (np.isfinite(s.fold_margin) and 0 <= s.fold_margin < 1,
          f"fold_margin = {s.fold_margin}: must be in [0, 1)"),
+        (s.energy in ENERGIES, f"energy {s.energy!r}: use one of {', '.join(ENERGIES)}"),
+        (np.isfinite(s.stiffness) and s.stiffness > 0, f"stiffness = {s.stiffness}: must be > 0 (default 1000)"),
+        (int(s.reference_points) == s.reference_points and s.reference_points >= 0,
+         f"reference_points = {s.reference_points}: must be an integer ≥ 0 (0: off)"),
+        (np.isfinite(s.area_bound) and (s.area_bound == 0 or s.area_bound > 1),
+         f"area_bound = {s.area_bound}: must be > 1 (0: no bound)"),
+        (np.isfinite(s.anisotropy_bound) and (s.anisotropy_bound == 0 or s.anisotropy_bound > 1),
+         f"anisotropy_bound = {s.anisotropy_bound}: must be > 1 (0: no bound)"),
+        (np.isfinite(s.stiffness_start) and s.stiffness_start >= 1,
+         f"stiffness_start = {s.stiffness_start}: must be ≥ 1 (1: no continuation)"),
+        (np.isfinite(s.max_rotation) and 0 <= s.max_rotation <= 180,
+         f"max_rotation = {s.max_rotation}: must be in [0, 180] degrees"),
         (int(s.relax_sweeps) == s.relax_sweeps and s.relax_sweeps >= 0,
          f"relax_sweeps = {s.relax_sweeps}: must be an integer ≥ 0 (0: no fold-free relaxation)"),
         (int(s.relax_iterations) == s.relax_iterations and s.relax_iterations >= 1,
@@ -1096,7 +1151,7 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
         else:
             if rounds >= 0:
                 return v_new if rounds == 0 else out
-            warnings.warn("transport: fold-free projection did not converge; falling back to the previous grid")
+            notices.warn("transport: fold-free projection did not converge; falling back to the previous grid")
             return v_old
     step = v_new - v_old
     tau = np.ones(N * N)
@@ -1112,7 +1167,7 @@ def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float)
             np.minimum.at(tau, corner, frac * tau[corner])
         tau[tau < 1e-4] = 0.0
         out = v_old + tau[:, None] * step
-    warnings.warn("transport: fold-free projection did not converge; falling back to the previous grid")
+    notices.warn("transport: fold-free projection did not converge; falling back to the previous grid")
     return v_old
 
 
@@ -1257,6 +1312,14 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
     return np.stack([X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()], axis=1)
 
 
+def _distortion_bounds(s: TransportSettings) -> tuple[float, float, float] | None:
+    """(area₀, area₁, K) for :func:`.fold_free.path_safe_step`, or None without bounds."""
+    if not s.area_bound and not s.anisotropy_bound:
+        return None
+    area = float(s.area_bound) if s.area_bound else np.inf
+    return (1.0 / area, area, float(s.anisotropy_bound) if s.anisotropy_bound else np.inf)
+
+
 def _tick(timings: dict, name: str, since: float) -> float:
     now = time.perf_counter()
     timings[name] = timings.get(name, 0.0) + now - since
@@ -1303,6 +1366,11 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     repairs = 0
     last_key = None
     authors = s.weighting == "authors"
+    distortion = None
+    if not authors and s.energy == "distortion":
+        distortion = DistortionTerm(N, prob._cell_slots, len(prob.pattern.data), s.max_rotation)
+    dist_coef = dist_rot = None
+    bnd = _distortion_bounds(s)
     # Coarse-to-fine in points: only the last solve (δ = 1) sets the result, the earlier ones
     # bring the points near their targets; they run on every coarse_stride-th point of P and Q
     # (contour points are ordered along curves: an even subsample), weights scaled to match.
@@ -1325,6 +1393,10 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         lev = prob.level(rows)
         scale_p = 1.0 if rows is None else len(P) / len(rows)
         scale_q = 1.0 if qrows is None else len(Q) / len(qrows)
+        if distortion is not None and s.reference_points:
+            # the data term's strength per point, not per material: β keeps its meaning
+            scale_p *= s.reference_points / len(P)
+            scale_q *= s.reference_points / len(P)
         fp = lev.A @ v_cur
         key = fp.tobytes() if authors else None
         if authors and key == last_key:
@@ -1377,9 +1449,22 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         const = const_raw - float((W * (C ** 2).sum(1)).sum())
         clock = _tick(timings, "weights", clock)
         rounds = 0 if authors or (t < T and not s.repair_each_iteration) else int(s.repair_rounds)
+        if distortion is not None:
+            # local step: barrier weights and rotations of the current grid (stiff first)
+            beta = s.stiffness * s.stiffness_start ** ((T - t) / max(1, T - 1))
+            # (of the current, projected grid: it is within the bounds, so the weights stay moderate
+            # — from the unprojected solution they reached ~2000 and the solves took 4× the iterations —
+            # and it registered better on four pairs)
+            w_t, dist_rot = distortion.local_step(v_cur)
+            dist_coef = 0.5 * beta * w_t
+            dist_mat = distortion.matrix_data(dist_coef)
+            dist_rhs = distortion.rhs(dist_coef, dist_rot)
         for rnd in range(rounds + 1):
             S = prob.matrix(W, lapvec, lev)
             bx, by = prob.rhs(W, C, a, lev)
+            if distortion is not None:
+                S.data += dist_mat
+                bx, by = bx + dist_rhs[:, 0], by + dist_rhs[:, 1]
             clock = _tick(timings, "assemble", clock)
             x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
                                 reduction=0.0 if (t == T or authors) else
@@ -1402,16 +1487,24 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             lapvec = prob.lap_vector(a)
             repairs += 1
         clock = _tick(timings, "folds", clock)
-        energies.append(prob.energy(v_sol, W, C, const, a, lev))
+        e_t = prob.energy(v_sol, W, C, const, a, lev)
+        if distortion is not None:
+            e_t += distortion.energy(v_sol, dist_coef, dist_rot)
+        energies.append(e_t)
         if not authors:
             advected = new_cur
-            new_cur = _fold_free_step(v_cur, advected, N, s.fold_margin)
+            new_cur, converged = path_safe_step(v_cur, advected, N, s.fold_margin, bnd)
+            if not converged:
+                notices.warn("transport: fold-free projection did not converge; kept the previous grid")
             clock = _tick(timings, "folds", clock)
-            if new_cur is not advected and s.relax_sweeps and t > T - s.relax_iterations:
+            if (new_cur is not advected and s.relax_sweeps and distortion is None
+                    and t > T - s.relax_iterations):
                 # The projection stopped vertices short of the advected solution: let them get
-                # closer to it, in the system's own metric, around the conflicts.
-                new_cur = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), frozen, N,
+                # closer to it, in the system's own metric, around the conflicts (the relaxation
+                # keeps the α = 1 corners; the path projection then keeps the whole path).
+                relaxed = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), frozen, N,
                                              s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
+                new_cur, _ = path_safe_step(new_cur, relaxed, N, s.fold_margin, bnd)
                 clock = _tick(timings, "relax", clock)
         clock = _tick(timings, "folds", clock)
         v_cur = new_cur
@@ -1475,7 +1568,8 @@ def _newton_bilinear(g: np.ndarray, u: np.ndarray, y: np.ndarray, iterations: in
     return u
 
 
-def invert_grid(target: np.ndarray) -> tuple[np.ndarray, float]:
+def invert_grid(target: np.ndarray, margin: float = 0.0,
+                bounds: tuple[float, float, float] | None = None) -> tuple[np.ndarray, float]:
     """The inverse map g⁻¹ of a fold-free grid g, sampled at the grid's own rest vertices.
 
     Each cell of g is split along its (00)-(11) diagonal into two triangles (both
@@ -1485,7 +1579,10 @@ def invert_grid(target: np.ndarray) -> tuple[np.ndarray, float]:
     the inverse is exact for the piecewise-linear g, however strongly g compresses.
     Vertices no triangle claims (outside the image, e.g. a folded input) keep the
     nearest vertex's preimage. The sampled inverse is finally projected onto
-    fold-free grids (from the identity, as in the solve). Returns ``(inverse (N, N, 2),
+    grids fold-free along the whole α path with ``margin`` (and within ``bounds``, see
+    :func:`.fold_free.path_safe_step`), from the identity as in the solve: the inverse of a
+    path-safe grid is path-safe (J⁻¹ has a negative eigenvalue exactly when J has), but its
+    resampling at the rest vertices is not exactly. Returns ``(inverse (N, N, 2),
     max |g(u) - y|)`` with g evaluated piecewise-linearly on the same triangles.
     """
     g = np.asarray(target, dtype=np.float64)
@@ -1532,8 +1629,8 @@ def invert_grid(target: np.ndarray) -> tuple[np.ndarray, float]:
     inv = _newton_bilinear(g, inv.reshape(-1, 2), rest.reshape(-1, 2)).reshape(N, N, 2)
     resid = float(np.sqrt(((evaluate_grid(g, inv.reshape(-1, 2)) - rest.reshape(-1, 2)) ** 2).sum(1)).max())
     inv = np.clip(inv, 0.0, 1.0)
-    inv = _fold_free_step(rest.reshape(-1, 2), inv.reshape(-1, 2), N, 0.0).reshape(N, N, 2)
-    return inv, resid
+    inv, _ = path_safe_step(rest.reshape(-1, 2), inv.reshape(-1, 2), N, margin, bounds)
+    return inv.reshape(N, N, 2), resid
 
 
 def _distinct(X: np.ndarray) -> bool:
@@ -1588,7 +1685,7 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         side = "A" if len(P) == 0 else "B"
         msg = (f"transport: material {side} has no contour points; the transport grid is the identity "
                f"(the morph becomes a plain blend)")
-        warnings.warn(msg, stacklevel=2)
+        notices.warn(msg, stacklevel=2)
         tgt = identity_grid(N)
         return TransportResult(target=tgt, points_used=(len(P), len(Q)), time_s=time.perf_counter() - t0,
                                min_jacobian=1.0, folds=0, direction="a2b", warnings=[msg])
@@ -1599,7 +1696,8 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         half = s.direction == "auto"
         ab = _solve_one(P, Q, s, progress, 0.0, 0.5) if half else None
         ba = _solve_one(Q, P, s, progress, 0.5 if half else 0.0, 1.0)
-        inv, resid = invert_grid(ba.target)
+        inv, resid = invert_grid(ba.target, s.fold_margin if s.weighting == "normalized" else 0.0,
+                                 _distortion_bounds(s) if s.weighting == "normalized" else None)
         jmin, nf, _ = _fold_report(inv)
         ba_as_ab = TransportResult(
             target=inv, energy=ba.energy, points_used=(len(P), len(Q)), min_jacobian=jmin, folds=nf,
@@ -1609,19 +1707,28 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         ba_as_ab.registration_identity = ba.registration_identity
         if resid > 1e-3:
             ba_as_ab.warnings.append(f"inverting the B→A grid left a residual of {resid:.2e} (UV)")
+        _finish_report(ba_as_ab)
         if ab is None:
             result = ba_as_ab
         else:
-            usable = ba_as_ab.folds == 0 or ab.folds > 0
-            result = ba_as_ab if (usable and ba.deformation_energy < ab.deformation_energy) else ab
-            log.info("transport auto: deformation energy a2b %.4g, b2a %.4g -> %s",
-                     ab.deformation_energy, ba.deformation_energy, result.direction)
+            # the morph's quality decides: alignment and distortion (a fold never wins)
+            _finish_report(ab)
+            usable = ba_as_ab.path_min_jacobian > 0 or ab.path_min_jacobian <= 0
+            result = ba_as_ab if (usable and ba_as_ab.quality < ab.quality) else ab
+            log.info("transport auto: quality a2b %.4g, b2a %.4g -> %s", ab.quality, ba_as_ab.quality,
+                     result.direction)
+    if result.distortion is None:
+        _finish_report(result)
     if result.folds:
         result.warnings.append(
             f"transport grid still folds on {result.folds} cells (min Jacobian {result.min_jacobian:.3g}); "
             f"raise lambda or use weighting='normalized'")
+    elif result.path_min_jacobian <= 0:
+        result.warnings.append(
+            f"transport grid folds between the endpoints (from α = {result.distortion.path_min_alpha:.2f}); "
+            f"use weighting='normalized'")
     for w in result.warnings:
-        warnings.warn(w, stacklevel=2)
+        notices.warn(w, stacklevel=2)
     _report(progress, 1.0, "transport: done")
     result.time_s = time.perf_counter() - t0
     log.info("transport %s: %d + %d points, N=%d, %.2f s, folds %d, min Jacobian %.3g, registration %.3g",
@@ -1630,7 +1737,7 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
     return result
 
 
-def transport_between(a, b, settings: TransportSettings | None = None, channels=("height",),
+def transport_between(a, b, settings: TransportSettings | None = None, channels="auto",
                       progress: Progress = None) -> TransportResult:
     """Contours of the materials a and b (``contours.material_contours``), then :func:`solve_transport`."""
     from .contours import material_contours

@@ -28,11 +28,12 @@ import logging
 import threading
 import time
 import traceback
-import warnings
 
 import bpy
 
+from ..matmorpher_addon import notices
 from ..matmorpher_addon.errors import Cancelled, MatMorpherError
+from .setting_names import error_text, render_for_panel
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +67,8 @@ class _Job:
         self.error: BaseException | None = None
         self.trace = ""
         self.warnings: list[str] = []
+        self.note = ""
+        """shown beside the progress for the whole job (the first use's kernel compilation)."""
         self.lock = threading.Lock()
 
     def progress(self, fraction: float, message: str = "") -> bool:
@@ -79,20 +82,24 @@ class _Job:
         return not self.cancel.is_set()
 
     def call(self, work, payload):
-        """``work(payload, progress)``, the engine's warnings kept for the report."""
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                return work(payload, self.progress)
-            finally:
-                seen = set()
-                for w in caught:
-                    text = str(w.message)
-                    if not issubclass(w.category, UserWarning):  # numeric noise (NumPy), not for the artist
-                        log.info("%s: %s: %s", self.idname, w.category.__name__, text)
-                    elif text not in seen:
-                        seen.add(text)
-                        self.warnings.append(text)
+        """``work(payload, progress)``, the engine's notices kept for this job's report.
+
+        The notices reach this job only (``notices.collect`` holds the sink in a context
+        variable); nothing process-wide is touched, so two jobs, or a job and the
+        interface, never lose or mix each other's warnings.
+        """
+        from ..matmorpher_addon import kernels
+
+        if kernels.first_use():  # the first job after install waits ~45 s on Numba: say why
+            self.note = kernels.FIRST_USE_MESSAGE
+            self.progress(0.0, kernels.FIRST_USE_MESSAGE)
+        with notices.collect(self._notice):
+            return work(payload, self.progress)
+
+    def _notice(self, text: str) -> None:
+        with self.lock:
+            if text not in self.warnings:
+                self.warnings.append(text)
 
     def run(self, work, payload):
         try:
@@ -102,6 +109,25 @@ class _Job:
             self.trace = traceback.format_exc()
         finally:
             self.done.set()
+
+
+def status_text(label: str, job: _Job, elapsed: float) -> str:
+    """The status bar's line while ``job`` runs."""
+    with job.lock:
+        fraction, message, note = job.fraction, job.message, job.note
+    extra = f" · {note}" if note and note != message else ""
+    return f"{label}: {message} ({100 * fraction:.0f}%, {elapsed:.0f} s){extra} · Esc to cancel"
+
+
+def start_job_thread(job: _Job, work, payload) -> threading.Thread:
+    """Start ``job.run(work, payload)`` on the interface's worker thread (what ``invoke`` does).
+
+    The thread is not an engine worker (``parallel.on_worker_thread()`` is False on it), so the
+    engine's band-parallel stages use both cores in the sidebar as on the command line.
+    """
+    thread = threading.Thread(target=job.run, args=(work, payload), name=f"matmorpher-{job.idname}", daemon=True)
+    thread.start()
+    return thread
 
 
 class JobOperator:
@@ -133,6 +159,7 @@ class JobOperator:
     # -- shared machinery -------------------------------------------------------
     def warn(self, text: str) -> None:
         """Report a warning once (the engine may both warn and list the same text in its result)."""
+        text = render_for_panel(str(text))
         reported = self.__dict__.setdefault("_warned", set())
         if text not in reported:
             reported.add(text)
@@ -140,9 +167,9 @@ class JobOperator:
 
     def _fail(self, exc: BaseException, trace: str = "") -> set[str]:
         if isinstance(exc, Cancelled):
-            self.report({'ERROR'}, f"{self.job_label} cancelled ({exc}); nothing was changed")
+            self.report({'ERROR'}, f"{self.job_label} cancelled ({error_text(exc)}); nothing was changed")
         elif isinstance(exc, MatMorpherError):
-            self.report({'ERROR'}, str(exc))
+            self.report({'ERROR'}, error_text(exc))
         else:  # a bug, not a user mistake: keep the traceback for the console, not the user's face
             log.error("%s failed:\n%s", self.bl_idname, trace or traceback.format_exc())
             self.report({'ERROR'}, f"{self.job_label} failed unexpectedly: {exc!r} (details in the system console)")
@@ -181,9 +208,7 @@ class JobOperator:
         self._job = job
         self._started = time.perf_counter()
         _running[self.bl_idname] = job
-        self._thread = threading.Thread(target=job.run, args=(self.work, payload),
-                                        name=f"matmorpher-{self.bl_idname}", daemon=True)
-        self._thread.start()
+        self._thread = start_job_thread(job, self.work, payload)
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, 100)
@@ -210,12 +235,10 @@ class JobOperator:
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}  # the rest of the interface keeps working
         with job.lock:
-            fraction, message = job.fraction, job.message
+            fraction = job.fraction
         context.window_manager.progress_update(int(100 * fraction))
         if context.workspace is not None:
-            elapsed = time.perf_counter() - self._started
-            context.workspace.status_text_set(
-                f"{self.job_label}: {message} ({100 * fraction:.0f}%, {elapsed:.0f} s) · Esc to cancel")
+            context.workspace.status_text_set(status_text(self.job_label, job, time.perf_counter() - self._started))
         if not job.done.is_set():
             return {'PASS_THROUGH'}
         self._thread.join()

@@ -60,6 +60,10 @@ class VIEW3D_PT_matmorpher_contours(MatMorpherPanel, Panel):
         layout.prop(s, "contour_q")
         layout.prop(s, "contour_max_points")
         layout.operator("matmorpher.show_contours", icon='IPO_BEZIER')
+        if s.report_contours:
+            box = layout.box().column(align=True)
+            for line in s.report_contours.splitlines():
+                box.label(text=line, icon='ERROR' if "warning" in line else 'NONE')
 
 
 class VIEW3D_PT_matmorpher_transport(MatMorpherPanel, Panel):
@@ -72,7 +76,7 @@ class VIEW3D_PT_matmorpher_transport(MatMorpherPanel, Panel):
         layout.use_property_split = True
         layout.use_property_decorate = False
         col = layout.column(align=True)
-        for name in ("grid_size", "lam", "s_exponent", "neighbours", "iterations"):
+        for name in ("grid_size", "lam", "stiffness", "s_exponent", "neighbours", "iterations"):
             col.prop(s, name)
         layout.prop(s, "boundary")
         layout.prop(s, "direction")

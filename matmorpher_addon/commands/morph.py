@@ -6,9 +6,11 @@
     matmorpher morph A B [--grid GRID.npz] (--alpha A | --frames N | --alpha-map MAP)
             [--mode full|warp|linear] [--color-space ycbcr|rgb] [--filter FILTER] [--resolution PX]
             [--format png8|png16|exr] --out DIR
+            [--channels C] [--lambda λ] [--grid-size N] [--direction D] ...   (without --grid)
 
 Without ``--grid`` the contours of both materials and the transport grid are
-computed (``transport_grid.transport_between`` with its default settings).
+computed (``transport_grid.transport_between``), with the options of
+``matmorpher transport`` (``transport_options``: the same flags, defined once).
 Writes ``DIR/<map>.<ext>`` for one α (``--alpha`` or ``--alpha-map``),
 ``DIR/<map>_<frame:04d>.<ext>`` for ``--frames N`` (α from 0 to 1), and
 ``DIR/preview.png``.
@@ -22,9 +24,10 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
-
+from .. import notices
 from ..errors import MatMorpherError
+from . import transport_options
+from .outputs import check_output_folder
 
 
 def add_parser(subparsers) -> None:
@@ -38,7 +41,8 @@ def add_parser(subparsers) -> None:
                                                       "(default: compute contours and transport now)")
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--alpha", type=float, metavar="A", help="one morph ratio in [0, 1] (0 = A, 1 = B)")
-    which.add_argument("--frames", type=int, metavar="N", help="a sequence of N frames, α from 0 to 1")
+    which.add_argument("--frames", type=int, metavar="N",
+                       help="a sequence of N frames, α from 0 to 1 (N = 1: one frame, at α = 0.5)")
     which.add_argument("--alpha-map", metavar="MAP", help="a greyscale image of α over A (spatially varying morph)")
     p.add_argument("--mode", choices=("full", "warp", "linear"), default="full",
                    help="full: transport + histogram blend + normals (default); warp: transport only; "
@@ -48,6 +52,7 @@ def add_parser(subparsers) -> None:
                                                                 "larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    transport_options.add_arguments(p, "transport (without --grid; the options of `matmorpher transport`)")
     p.set_defaults(func=run)
 
 
@@ -69,20 +74,30 @@ def add_blend_arguments(p) -> None:
 
 
 class ProgressBar:
-    """A one-line text progress bar on stderr (only drawn on a terminal or when forced)."""
+    """One monotone text progress bar on stderr for a whole command.
+
+    The percentage never goes back: stages report their own fractions (a bake starts
+    frame 4 while frame 3 is written), the bar shows the furthest point reached and
+    the latest message. Drawn only on a terminal unless ``enabled`` forces it (a log
+    file gets no carriage returns).
+    """
 
     def __init__(self, stream=None, width: int = 30, enabled: bool | None = None):
         self.stream = stream or sys.stderr
         self.width = width
-        self.enabled = enabled if enabled is not None else True
+        if enabled is None:
+            enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.enabled = enabled
+        self.fraction = 0.0
         self._last = ""
         self._drawn = False
 
     def __call__(self, fraction: float, message: str) -> bool:
+        self.fraction = max(self.fraction, min(1.0, float(fraction)))
         if not self.enabled:
             return True
-        done = int(round(self.width * fraction))
-        line = f"[{'#' * done}{'.' * (self.width - done)}] {100 * fraction:3.0f}% {message}"
+        done = int(round(self.width * self.fraction))
+        line = f"[{'#' * done}{'.' * (self.width - done)}] {100 * self.fraction:3.0f}% {message}"
         if line != self._last:
             pad = max(0, len(self._last) - len(line))
             self.stream.write("\r" + line + " " * pad)
@@ -100,16 +115,28 @@ class ProgressBar:
 
 @contextlib.contextmanager
 def progress_bar(enabled: bool = True):
-    """A :class:`ProgressBar` whose line is not broken by warnings: they are shown after it closes."""
-    bar = ProgressBar(enabled=enabled)
+    """A :class:`ProgressBar` (on a terminal, if ``enabled``) whose line is not broken by warnings:
+    they are shown after it closes.
+
+    The engine's notices (:mod:`..notices`) are collected for the command; Python warnings
+    from code that does not use them yet are caught too (the command line runs one job
+    per process, on the main thread).
+    """
+    bar = ProgressBar(enabled=None if enabled else False)
+    collected = notices.Collector()
     caught: list = []
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, notices.collect(collected):
             warnings.simplefilter("always")
             yield bar
     finally:
         bar.close()
         seen = set()
+        from ..cli import show_warning
+
+        for text in collected.messages:
+            seen.add((text, UserWarning))
+            show_warning(text)
         for w in caught:
             key = (str(w.message), w.category)
             if key not in seen:
@@ -119,7 +146,10 @@ def progress_bar(enabled: bool = True):
 
 def load_grid(path) -> np.ndarray:
     """The ``target`` array of a GRID.npz, checked: (N, N, 2), finite, roughly in [0, 1]."""
-    from ..inverse_warp import folded_triangles, validate_grid
+    import numpy as np
+
+    from ..grid_geometry import path_folds
+    from ..inverse_warp import validate_grid
 
     path = Path(path)
     if not path.is_file():
@@ -136,26 +166,30 @@ def load_grid(path) -> np.ndarray:
         raise MatMorpherError(f"--grid {path}: not a readable .npz file ({exc}); create it with "
                               "`matmorpher transport`") from exc
     target = validate_grid(target, name=f"--grid {path}")
-    folds = folded_triangles(target)
+    folds, fold_alpha = path_folds(target)
     if folds:
-        raise MatMorpherError(f"--grid {path}: the grid folds over ({folds} triangles of negative area), so the "
-                              "warp has no inverse; recompute it with `matmorpher transport` and a larger --lambda")
+        raise MatMorpherError(
+            f"--grid {path}: the grid folds over from α = {fold_alpha:.2f} on ({folds} triangles turn over), so "
+            f"those frames have no inverse; recompute it with `matmorpher transport A B --out {path}` (its "
+            "default energy keeps every α fold-free)")
     return target
 
 
-def compute_grid(a, b, progress=None):
+def compute_grid(a, b, progress=None, settings=None, channels=transport_options.DEFAULT_CHANNELS):
     """Contours and transport between two materials: ``(TransportResult, TransportSettings)``."""
     from ..transport_grid import TransportSettings, transport_between
 
-    settings = TransportSettings()
-    result = transport_between(a, b, settings, progress=progress)
+    settings = settings if settings is not None else TransportSettings()
+    result = transport_between(a, b, settings, channels=channels, progress=progress)
     for w in getattr(result, "warnings", []) or []:
-        warnings.warn(str(w), stacklevel=2)
+        notices.warn(str(w), stacklevel=2)
     return result, settings
 
 
 def load_alpha_map(path, shape) -> np.ndarray:
     """A greyscale α map from an image file, resampled to ``shape`` (H, W) with a warning if needed."""
+    import numpy as np
+
     from ..image_io import read_image
 
     path = Path(path)
@@ -164,18 +198,25 @@ def load_alpha_map(path, shape) -> np.ndarray:
     img, _info = read_image(path)
     img = np.asarray(img, np.float32)
     if img.ndim == 3:
-        img = img[..., :3].mean(axis=2) if img.shape[2] >= 3 else img[..., 0]
+        if img.shape[2] >= 3:
+            rgb = img[..., :3]
+            if float(np.ptp(rgb, axis=2).max()) > 1.0 / 255.0:  # really coloured, not grey stored as RGB
+                notices.warn(f"--alpha-map {path}: a colour image; α is the mean of its red, green and blue "
+                             "channels (save it as a greyscale image to choose α exactly)", stacklevel=2)
+            img = rgb.mean(axis=2)
+        else:
+            img = img[..., 0]  # grey, or grey + alpha: the grey channel
     if not np.all(np.isfinite(img)):
         raise MatMorpherError(f"--alpha-map {path}: contains NaN or infinite values; re-export the map")
     if img.min() < 0.0 or img.max() > 1.0:
-        warnings.warn(f"--alpha-map {path}: values range over [{img.min():.3g}, {img.max():.3g}], "
-                      "outside [0, 1]; clamped", stacklevel=2)
+        notices.warn(f"--alpha-map {path}: values range over [{img.min():.3g}, {img.max():.3g}], "
+                     "outside [0, 1]; clamped", stacklevel=2)
         img = np.clip(img, 0.0, 1.0)
     if img.shape != tuple(shape):
         from ..material_io import resample_image
 
-        warnings.warn(f"--alpha-map {path}: {img.shape[1]}x{img.shape[0]} differs from the working grid "
-                      f"{shape[1]}x{shape[0]}; resampled", stacklevel=2)
+        notices.warn(f"--alpha-map {path}: {img.shape[1]}x{img.shape[0]} differs from the working grid "
+                     f"{shape[1]}x{shape[0]}; resampled", stacklevel=2)
         img = np.clip(resample_image(img, tuple(shape)), 0.0, 1.0)
     return img.astype(np.float32)
 
@@ -198,23 +239,47 @@ def describe(result) -> str:
 
 # ----------------------------------------------------------------------------- command
 
-def run(args) -> int:
-    from ..bake import bake, frame_alphas
-    from ..material_io import load_pair
-    from ..morph import MorphSettings
+def check_options(args) -> dict:
+    """The morph options of ``args`` checked before any work (``morph`` and ``batch``): the α
+    choice, the grid (loaded) or the transport settings, and the contour channels."""
+    import numpy as np
 
-    t0 = time.perf_counter()
     if args.alpha is not None and not np.isfinite(args.alpha):
         raise MatMorpherError(f"--alpha {args.alpha}: not a number; use a value in [0, 1]")
     if args.frames is not None and args.frames < 1:
         raise MatMorpherError(f"--frames {args.frames}: use 1 or more frames")
-    for name, path in (("A", args.a), ("B", args.b)):
-        if not Path(path).exists():
-            raise MatMorpherError(f"material {name} {path}: not found; give a folder of maps (albedo, normal, ...)")
     if args.alpha_map and not Path(args.alpha_map).is_file():
         raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
-    target = load_grid(args.grid) if args.grid else None
-    a, b = load_pair(args.a, args.b, resolution=args.resolution)
+    grid = getattr(args, "grid", None)
+    target = load_grid(grid) if grid else None
+    if target is not None and (transport_options.given(args) or args.channels != transport_options.DEFAULT_CHANNELS):
+        raise MatMorpherError("--grid and the transport options (--lambda, --channels, ...) exclude each other: the "
+                              "grid is already solved; drop --grid to solve with the options, or drop the options")
+    return {"target": target,
+            "transport": transport_options.settings_from_args(args) if target is None else None,
+            "channels": transport_options.channels_from_args(args) if target is None else None}
+
+
+def morph_pair(path_a, path_b, out_dir, args, plan: dict, bar, lo: float = 0.0, hi: float = 1.0):
+    """Load A and B, solve the transport unless ``plan`` has a grid, bake into ``out_dir``; progress
+    on ``bar`` from ``lo`` to ``hi``. Returns ``(BakeResult, TransportResult or None, TransportSettings
+    or None)``."""
+    import numpy as np
+
+    from ..bake import bake, frame_alphas
+    from ..material_io import load_pair
+    from ..morph import MorphSettings
+
+    def at(f):
+        return lo + (hi - lo) * f
+
+    # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
+    target = plan["target"]
+    solve = target is None
+    load_end = 0.05
+    solve_end = 0.35 if solve else load_end
+    bar(at(0.0), "loading A and B")
+    a, b = load_pair(path_a, path_b, resolution=args.resolution)
     if args.alpha_map:
         alpha = load_alpha_map(args.alpha_map, a.shape)
     elif args.frames is not None:
@@ -222,19 +287,30 @@ def run(args) -> int:
     else:
         alpha = float(args.alpha)
         if not 0.0 <= alpha <= 1.0:
-            warnings.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
+            notices.warn(f"--alpha {alpha:g} is outside [0, 1]; clamped", stacklevel=1)
             alpha = min(max(alpha, 0.0), 1.0)
+    solve_result = settings_used = None
+    if solve:
+        solve_result, settings_used = compute_grid(
+            a, b, progress=lambda f, m: bar(at(load_end + (solve_end - load_end) * f), f"transport: {m}"),
+            settings=plan["transport"], channels=plan["channels"])
+        target = np.asarray(solve_result.target, np.float64)
+    settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter)
+    result = bake(a, b, target, alpha, out_dir, settings=settings, fmt=args.format,
+                  progress=lambda f, m: bar(at(solve_end + (1.0 - solve_end) * f), m))
+    return result, solve_result, settings_used
 
-    # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
-    solve = target is None
-    share = 0.3 if solve else 0.0
-    with progress_bar(enabled=args.frames is not None or solve) as bar:
-        if solve:
-            solve_result, _ = compute_grid(a, b, progress=lambda f, m: bar(0.3 * f, f"transport: {m}"))
-            target = np.asarray(solve_result.target, np.float64)
-        settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter)
-        result = bake(a, b, target, alpha, args.out, settings=settings, fmt=args.format,
-                      progress=lambda f, m: bar(share + (1.0 - share) * f, m))
+
+def run(args) -> int:
+    t0 = time.perf_counter()
+    for name, path in (("A", args.a), ("B", args.b)):
+        if not Path(path).exists():
+            raise MatMorpherError(f"material {name} {path}: not found; give a folder of maps (albedo, normal, ...)")
+    check_output_folder(args.out)
+    plan = check_options(args)
+    # One bar for the whole command: loading, then the transport (when no --grid), then the bake.
+    with progress_bar() as bar:
+        result, _, _ = morph_pair(args.a, args.b, args.out, args, plan, bar)
     print(describe(result))
     print(f"done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0

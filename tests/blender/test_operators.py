@@ -53,7 +53,7 @@ def empty_scene():
 def configure(s, a, b):
     s.source_a_dir = str(a)
     s.source_b_dir = str(b)
-    s.working_resolution = 128
+    s.working_resolution = 256  # see the contract fixture: at 128 px paving_stones_130 has no contour
     s.grid_size = 32
     s.preview_subdivisions = 64
 
@@ -150,7 +150,9 @@ def contract(shared_set, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("operators")
     scene = empty_scene()
     s = bpy.context.scene.matmorpher
-    s.working_resolution = 128
+    # 256: at 128 px paving_stones_130 holds one borderline height curve (NFA just under 1), which the
+    # multi-scale detection's shared budget (ε = 0.9 at full size) rejects; at 256 auto finds ~3800 points
+    s.working_resolution = 256
     s.grid_size = 32
     s.preview_subdivisions = 64
     # --- the contract (issue 6, item 5) ---
@@ -181,7 +183,7 @@ def test_registers_panels_operators_and_properties():
     assert {"Sources", "Contours", "Transport", "Morph", "Paint α", "Bake"} <= labels
     assert all(p.bl_category == "MatMorpher" and p.bl_region_type == 'UI' for p in panels)
     s = empty_scene().matmorpher
-    assert s.contour_channels == {'HEIGHT'} and s.grid_size == 128 and s.lam == 200.0
+    assert s.contour_channels == {'AUTO'} and s.grid_size == 128 and s.lam == 200.0
     assert s.neighbours == 10 and s.iterations == 10 and abs(s.s_exponent - 0.1) < 1e-6
     # α is animatable: a keyframe drives it
     scene = bpy.context.scene
@@ -496,15 +498,16 @@ def test_error_reports(shared_set, tmp_path):
 def test_job_thread_cancels_through_the_progress_callback():
     """The worker-thread path of the UI (Esc sets the job's cancel flag; the engine raises Cancelled)."""
     import threading
-    import warnings
 
     from matmorpher.matmorpher_addon.errors import Cancelled
     from matmorpher.operators import jobs
 
     started = threading.Event()
 
+    from matmorpher.matmorpher_addon import notices
+
     def work(payload, progress):
-        warnings.warn("engine warning kept for the report")
+        notices.warn("engine warning kept for the report")
         for i in range(10_000):
             if progress(i / 10_000, f"step {i}") is False:
                 raise Cancelled(f"stopped at step {i}")
@@ -615,3 +618,158 @@ def test_material_reader_follows_separate_color_and_bump_and_flips_rows():
     nt.links.new(noise.outputs["Fac"], bsdf.inputs["Roughness"])
     with pytest.raises(MatMorpherError, match="Noise Texture"):
         read_material(mat)
+
+
+def test_ui_job_thread_runs_the_engine_bands_in_parallel(monkeypatch):
+    """A job started the way ``invoke`` starts it (thread "matmorpher-<idname>") gets parallel bands."""
+    import threading
+
+    from matmorpher.matmorpher_addon.parallel import map_bands
+    from matmorpher.operators import jobs
+
+    monkeypatch.setenv("MATMORPHER_THREADS", "2")
+    barrier = threading.Barrier(2, timeout=5)  # both bands must run at once, or the barrier breaks
+
+    def band(_start):
+        barrier.wait()
+        return threading.get_ident()
+
+    def work(payload, progress):
+        return threading.current_thread().name, map_bands(band, [0, 1])
+
+    job = jobs._Job("matmorpher.compute_transport")
+    thread = jobs.start_job_thread(job, work, None)
+    thread.join(20)
+    assert job.error is None, job.trace
+    name, idents = job.result
+    assert name == "matmorpher-matmorpher.compute_transport"
+    assert len(set(idents)) == 2
+
+
+def test_two_jobs_keep_their_own_warnings_without_touching_global_state(monkeypatch):
+    """Notices raised on a job's thread and on the engine workers it starts reach that job only."""
+    import threading
+    import warnings
+
+    from matmorpher.matmorpher_addon import notices
+    from matmorpher.matmorpher_addon.parallel import map_bands, worker_pool
+    from matmorpher.operators import jobs
+
+    monkeypatch.setenv("MATMORPHER_THREADS", "2")
+    both_running = threading.Barrier(2, timeout=10)
+    filters_before = list(warnings.filters)
+    showwarning_before = warnings.showwarning
+
+    def work(tag, progress):
+        both_running.wait()  # the two jobs overlap in time
+        notices.warn(f"{tag}: from the job thread")
+        map_bands(lambda s: notices.warn(f"{tag}: from band {s}"), [0, 1])
+        with worker_pool(2, "matmorpher-frame") as pool:
+            list(pool.map(lambda i: notices.warn(f"{tag}: from frame worker {i}"), range(2)))
+        notices.warn("the same text in both jobs")
+        both_running.wait()
+        return tag
+
+    first, second = jobs._Job("matmorpher.first"), jobs._Job("matmorpher.second")
+    threads = [jobs.start_job_thread(first, work, "A"), jobs.start_job_thread(second, work, "B")]
+    for t in threads:
+        t.join(30)
+    for job, tag in ((first, "A"), (second, "B")):
+        assert job.error is None, job.trace
+        assert sorted(job.warnings) == sorted([f"{tag}: from the job thread", f"{tag}: from band 0",
+                                               f"{tag}: from band 1", f"{tag}: from frame worker 0",
+                                               f"{tag}: from frame worker 1", "the same text in both jobs"])
+    assert warnings.filters == filters_before and warnings.showwarning is showwarning_before
+    # a rerun reports the same warning again (nothing was swallowed by a once-per-location registry)
+    again = jobs._Job("matmorpher.first")
+    jobs.start_job_thread(again, lambda p, progress: notices.warn("the same text in both jobs"), None).join(10)
+    assert again.warnings == ["the same text in both jobs"]
+    # outside a job the engine's notice is an ordinary UserWarning
+    with pytest.warns(UserWarning, match="library use"):
+        notices.warn("library use")
+
+
+def test_sidebar_ranges_are_what_the_engine_accepts():
+    """Every transport and contour field's hard limits pass the engine's own checks (λ = 0 is not offered)."""
+    from matmorpher.matmorpher_addon import contours, transport_grid
+    from matmorpher.operators.ops_transport import contour_options, transport_settings
+
+    s = empty_scene().matmorpher
+    rna = type(s).bl_rna.properties
+    numeric = ("grid_size", "lam", "s_exponent", "neighbours", "iterations", "contour_q", "contour_max_points")
+    assert rna["lam"].hard_min > 0.0
+    for name in numeric:
+        prop = rna[name]
+        ends = [prop.hard_min]
+        if abs(prop.hard_max) < 1e6:
+            ends.append(prop.hard_max)
+        for value in ends:
+            default = getattr(s, name)
+            setattr(s, name, value)
+            assert getattr(s, name) == pytest.approx(value)
+            transport_grid._check_settings(transport_settings(s))  # raises MatMorpherError if rejected
+            opts = contour_options(s)
+            contours._check_settings(1024, 0.0, opts["Q"], opts["max_points"])
+            setattr(s, name, default)
+    # below the hard minimum the field clamps: the artist cannot type a value the engine rejects
+    s.lam = 0.0
+    assert s.lam == pytest.approx(rna["lam"].hard_min)
+    transport_grid._check_settings(transport_settings(s))
+
+
+def test_apply_to_selected_waits_for_running_jobs():
+    from matmorpher.operators import jobs, sources
+
+    scene = empty_scene()
+    sources.store_transport(scene, np.zeros((2, 2, 2), np.float32), direction="a2b", signature="")
+    bpy.ops.mesh.primitive_plane_add()
+    assert bpy.ops.matmorpher.apply_to_selected.poll()
+    for idname in ("matmorpher.apply_to_selected", "matmorpher.compute_transport"):
+        jobs._running[idname] = jobs._Job(idname)
+        try:
+            assert not bpy.ops.matmorpher.apply_to_selected.poll(), idname
+        finally:
+            jobs._running.pop(idname)
+    assert bpy.ops.matmorpher.apply_to_selected.poll()
+
+
+def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
+    """An engine error about λ tells the sidebar user the field, not the command-line flag."""
+    from matmorpher.matmorpher_addon.errors import SETTINGS, MatMorpherError
+    from matmorpher.operators import setting_names, sources
+
+    names = setting_names.panel_names()
+    assert set(names) == set(setting_names.FIELDS) and set(names) <= set(SETTINGS)
+    assert names["lambda"] == "λ Regularity (Transport panel)" and names["frames"] == "Frames (Bake panel)"
+    err = MatMorpherError("raise {setting} and check {frames}", setting="lambda")
+    assert setting_names.error_text(err) == "raise λ Regularity (Transport panel) and check Frames (Bake panel)"
+
+    a_dir, b_dir = (shared_set(n) for n in PAIR)
+    scene = empty_scene()
+    configure(scene.matmorpher, a_dir, b_dir)
+    n = 4
+    u = np.linspace(0, 1, n)
+    grid = np.stack(np.meshgrid(u, u), axis=-1)
+    grid[1, 1], grid[2, 2] = grid[2, 2].copy(), grid[1, 1].copy()  # folded
+    sources.store_transport(scene, grid, direction="a2b", signature="")
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.matmorpher.bake_sequence(directory=str(tmp_path / "out"), frames=1, resolution=32)
+    text = str(info.value)
+    assert "λ Regularity (Transport panel)" in text and "--" not in text, text
+
+
+def test_first_use_says_the_kernels_are_compiling(monkeypatch):
+    """A job that will compile the kernels says so in the status bar, for the whole job."""
+    from matmorpher.matmorpher_addon import kernels
+    from matmorpher.operators import jobs
+
+    monkeypatch.setattr(kernels, "first_use", lambda: True)
+    job = jobs._Job("matmorpher.compute_transport")
+    assert job.call(lambda p, progress: progress(0.4, "contours of A") and "ok", None) == "ok"
+    line = jobs.status_text("MatMorpher transport", job, 12.0)
+    assert line == (f"MatMorpher transport: contours of A (40%, 12 s) · {kernels.FIRST_USE_MESSAGE} · "
+                    "Esc to cancel")
+    monkeypatch.setattr(kernels, "first_use", lambda: False)
+    job = jobs._Job("matmorpher.compute_transport")
+    job.call(lambda p, progress: progress(0.4, "contours of A"), None)
+    assert kernels.FIRST_USE_MESSAGE not in jobs.status_text("MatMorpher transport", job, 1.0)
