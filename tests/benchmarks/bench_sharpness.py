@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import inspect
+import os
 import sys
 import tempfile
 import time
@@ -45,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-SHARED = ROOT.parent / "shared" / "materials"
+SHARED = Path(os.environ.get("MATMORPHER_MATERIALS", ROOT.parent / "shared" / "materials"))
 PAIRS = [("paving_stones_130", "metal_plates_006"), ("wood_floor_040", "paving_stones_130"),
          ("mossy_bricks_075b", "facade_005")]
 ALPHAS = (0.1, 0.25, 0.5, 0.75, 0.9)
