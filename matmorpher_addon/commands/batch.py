@@ -58,7 +58,9 @@ def add_parser(subparsers) -> None:
                        help="a sequence of N frames per pair, α from 0 to 1 (N = 1: α = 0.5)")
     which.add_argument("--alpha-map", metavar="MAP", help="a greyscale image of α, resampled to each pair")
     p.add_argument("--mode", choices=("full", "warp", "linear"), default="full", help="as for morph (default full)")
-    p.add_argument("--color-space", choices=("rgb", "ycbcr"), default="rgb", help="as for morph (default rgb)")
+    from .morph import add_blend_arguments
+
+    add_blend_arguments(p)  # --color-space and --filter, as for morph
     p.add_argument("--resolution", type=int, metavar="PX", help="long side of the outputs (default: the larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder; one sub-folder per pair")
@@ -134,7 +136,7 @@ def _fingerprint(folder: Path) -> list:
 
 
 def _options(args) -> dict:
-    keys = ("alpha", "frames", "alpha_map", "mode", "color_space", "resolution", "format", "channels")
+    keys = ("alpha", "frames", "alpha_map", "mode", "color_space", "filter", "resolution", "format", "channels")
     opts = {k: getattr(args, k) for k in keys}
     if args.alpha_map:
         opts["alpha_map"] = _fingerprint(Path(args.alpha_map).parent) + [str(Path(args.alpha_map).resolve())]
