@@ -10,17 +10,17 @@ chains (wood grain, brushed metal: ~200k pieces per 1024² map) it still spends
 loops compiled with Numba (a well-kept, BSD-licensed JIT on LLVM with wheels for
 every platform Blender runs on) take a small fraction of that.
 
-The kernels mirror the NumPy code of ``smooth_contours`` operation for operation, so
+The kernels mirror the NumPy code of the ``smooth_contours`` package operation for operation, so
 both give the same curves (checked by ``tests/engine/test_smooth_contours.py`` on
 synthetic images and on real maps):
 
 - ``longest_fits``: for each start, the largest fitting end by the same galloping /
-  seeded searches (``_longest_fits``, ``_seeded_ends``, ``_galloping_ends``); each
+  seeded searches (``fits._longest_fits``, ``_seeded_ends``, ``_galloping_ends``); each
   start's search only reads its own chain and the end found for the start before it,
   so running the starts in ascending order reproduces the NumPy rounds exactly.
-- ``validate``: the per-chain walk of ``_walk`` with the same covered/validated
+- ``validate``: the per-chain walk of ``walk._walk`` with the same covered/validated
   flags, and for each piece the lateral regions, the binned pre-test bound and the
-  exact Mann–Whitney U of ``_RegionTester.evaluate``. Region membership is decided
+  exact Mann–Whitney U of ``regions._RegionTester.evaluate``. Region membership is decided
   per pixel with the same floating-point expressions as the NumPy code (λ along the
   scan line for line pieces, ρ and the angle about the centre for arcs); the NumPy
   code's interval rasterisation gives exactly these per-pixel decisions.
@@ -35,6 +35,11 @@ import math
 import numpy as np
 
 from .jit import available, kernel as _jit
+# the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
+# see the cache note in smooth_contours.constants)
+from .smooth_contours.constants import (
+    BINS, CLASS_E0, CLASS_E1, CLASS_E2, LOG10_NFA_UNDERFLOW, NT_CURV, OPERATOR_MASK, SCAN_MIN_SLOPE,
+    SEARCH_SAMPLES, SEED_ROUNDS, SIGMA, SQRT2, TAU, TWO_PI, W_MAX, WINITZKI_A)
 
 __all__ = ["loaded", "longest_fits", "longest_fits_range", "validate", "test_pieces", "edge_points",
            "chain_links", "simplify_corners", "ordered_chains"]
@@ -46,20 +51,6 @@ def loaded() -> bool:
     return available() and bool(getattr(edge_points, "signatures", ()))
 
 
-# constants duplicated from smooth_contours (import cycle otherwise); checked equal by the tests
-SIGMA = 0.8 * math.sqrt(1.6 * 1.6 - 1.0)
-KAPPA = 0.616793
-W_MAX = 2.0 * math.sqrt(2.0)
-SQRT2 = math.sqrt(2.0)
-NT_CURV = 4.6232
-LOG10_NFA_UNDERFLOW = -307.0
-WINITZKI_A = 8.0 * (math.pi - 3.0) / (3.0 * math.pi * (4.0 - math.pi))
-TWO_PI = 2.0 * math.pi
-SEARCH_SAMPLES = 17
-SEED_ROUNDS = 8
-SCAN_MIN_SLOPE = 1e-4
-CLASS_E0, CLASS_E1, CLASS_E2 = 0.5, SQRT2, 2.0
-BINS = 16
 ANGLE_MARGIN = 1e-9
 """sine of the angle within which the arc sector test falls back to atan2 (rounding is ~1e-15)."""
 
@@ -70,7 +61,7 @@ ANGLE_MARGIN = 1e-9
 
 @_jit
 def _model(X, Y, gi, gk, out):
-    """Line/arc model of piece (gi, gk) into ``out`` (see ``smooth_contours._models``):
+    """Line/arc model of piece (gi, gk) into ``out`` (see ``smooth_contours.fits._models``):
     [line, xi, yi, ux, uy, nx, ny, chord, cx, cy, R, xj, yj, xk, yk]."""
     gj = gi + (gk - gi) // 2
     xi = X[gi]
@@ -159,7 +150,7 @@ def _fits(X, Y, a, k, samples, md):
 
 @_jit
 def _search_end(X, Y, g, lo, hi, e, samples, md):
-    """``smooth_contours._search_ends`` for one start: gallop from ``lo`` (fits), then bisect."""
+    """``smooth_contours.fits._search_ends`` for one start: gallop from ``lo`` (fits), then bisect."""
     if hi < 0:
         span = lo - g
         while True:
@@ -253,7 +244,7 @@ def longest_fits_range(X, Y, ends, l_min, lo, hi, best):
 @_jit
 def longest_fits(X, Y, ends, l_min):
     """For every global start index, the largest end (same chain) whose piece fits, or −1
-    (``smooth_contours._longest_fits``, the starts in ascending order)."""
+    (``smooth_contours.fits._longest_fits``, the starts in ascending order)."""
     best = np.full(X.size, -1, np.int64)
     longest_fits_range(X, Y, ends, l_min, 0, X.size, best)
     return best
@@ -299,8 +290,7 @@ def _log10_p_upper(z):
 
 
 # operators (w, g) in the reference's order: the lateral classes each uses
-_OP_CLASSES = np.array([[1, 1, 0, 0], [0, 1, 0, 0], [1, 1, 1, 0], [0, 1, 1, 0], [1, 1, 1, 1], [0, 1, 1, 1]],
-                       np.int64)
+_OP_CLASSES = OPERATOR_MASK.astype(np.int64)
 
 
 @_jit
@@ -708,8 +698,6 @@ def test_pieces(X, Y, gi, gk, Dext, bins, vmin, scale, Hh, Ww, xy_size, counters
 # chaining (§2.4–2.6), sequential as the reference describes it
 
 
-TAU = 1000.0 * 2.0 ** -52
-
 
 @_jit
 def _relink(nxt, prv, src, dst):
@@ -726,7 +714,7 @@ def _relink(nxt, prv, src, dst):
 
 @_jit
 def chain_links(px, py, ix, iy, gx, gy, X, Y):
-    """Successor/predecessor arrays after the greedy pass of §2.4 (``smooth_contours._chain``
+    """Successor/predecessor arrays after the greedy pass of §2.4 (``smooth_contours.chaining._chain``
     without the corner step): best forward/backward neighbour in the 5×5 window (first one in
     window order on exact ties), then the conflicts resolved in column-major point order,
     which is the order of the edge points."""
@@ -832,7 +820,7 @@ def ordered_chains(nxt, prv, raster_order, min_points):
     """§2.6: the chains in the order their first raster point is met, each from its head (a cycle
     from that first point, repeated at its end); only those with ``min_points`` or more points.
 
-    Returns (seq, sizes, n_chains, n_points) like ``smooth_contours._ordered_chains``.
+    Returns (seq, sizes, n_chains, n_points) like ``smooth_contours.chaining._ordered_chains``.
     """
     E = nxt.size
     seen = np.zeros(E, np.uint8)
@@ -890,7 +878,7 @@ def ordered_chains(nxt, prv, raster_order, min_points):
 @_jit
 def edge_points(G):
     """Gradient of the blurred image ``G`` and the edge points of §2.3 in column-major order
-    (``smooth_contours._edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
+    (``smooth_contours.edges._edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
     Yn, Xn = G.shape
     gxa = np.zeros((Yn, Xn))
     gya = np.zeros((Yn, Xn))

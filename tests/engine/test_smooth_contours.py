@@ -357,15 +357,30 @@ def _same_curves(a, b):
     return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
 
 
-def test_kernel_constants_match_the_module():
-    for name in ("SIGMA", "KAPPA", "W_MAX", "SQRT2", "NT_CURV", "LOG10_NFA_UNDERFLOW", "TAU", "WRAP_MARGIN"):
-        if hasattr(sj, name):
-            assert getattr(sj, name) == getattr(sc, name), name
-    assert sj.WINITZKI_A == sc._WINITZKI_A
-    assert sj.SEARCH_SAMPLES == sc._SEARCH_SAMPLES and sj.SEED_ROUNDS == sc._SEED_ROUNDS
-    assert sj.BINS == sc._RegionTester._BINS and sj.SCAN_MIN_SLOPE == sc._RegionTester._SCAN_MIN_SLOPE
-    assert (sj.CLASS_E0, sj.CLASS_E1, sj.CLASS_E2) == sc._CLASS_EDGES
-    assert np.array_equal(sj._OP_CLASSES.astype(bool), sc._OPERATOR_MASK.astype(bool))
+def test_kernels_use_the_package_constants():
+    """The kernels take their constants from ``smooth_contours.constants`` (the same objects the NumPy
+    code uses) and define none of them again."""
+    import ast
+    from pathlib import Path
+
+    from matmorpher.matmorpher_addon.smooth_contours import constants
+
+    shared = [n for n in constants.__all__ if hasattr(sj, n)]
+    assert {"SIGMA", "TAU", "W_MAX", "WINITZKI_A", "SEARCH_SAMPLES", "SEED_ROUNDS", "BINS",
+            "SCAN_MIN_SLOPE", "CLASS_E1"} <= set(shared)
+    for name in shared:
+        assert getattr(sj, name) is getattr(constants, name), name
+    for name in ("SIGMA", "KAPPA", "W_MAX", "TAU", "WRAP_MARGIN", "SEARCH_SAMPLES", "BINS", "OPERATOR_MASK"):
+        assert getattr(sc, name) is getattr(constants, name), name
+    tree = ast.parse(Path(sj.__file__).read_text(encoding="utf-8"))
+    assigned = {t.id for node in tree.body if isinstance(node, (ast.Assign, ast.AnnAssign))
+                for t in (node.targets if isinstance(node, ast.Assign) else [node.target])
+                if isinstance(t, ast.Name)}
+    assigned |= {e.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
+                 if isinstance(t, ast.Tuple) for e in t.elts if isinstance(e, ast.Name)}
+    assert not assigned & set(constants.__all__), "constants copied into smooth_contours_jit"
+    assert np.array_equal(sj._OP_CLASSES.astype(bool), constants.OPERATOR_MASK.astype(bool))
+    assert (constants.CLASS_E0, constants.CLASS_E1, constants.CLASS_E2) == constants.CLASS_EDGES
 
 
 def _synthetic_cases():
