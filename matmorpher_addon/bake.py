@@ -2,7 +2,7 @@
 """Baking morphs to texture files: one α or a sequence, with a contact sheet. Uses no bpy.
 
 Paper §5.3 and §6 (the morph of A into B at α, and its use to grow material data
-sets); SPEC §5b gives the file names, which other tools script against:
+sets); the command line's interface (docs/design/product.md) gives the file names, which other tools script against:
 
 - one α (a number or an α map): ``DIR/<map>.<ext>``;
 - a sequence: ``DIR/<map>_<frame:04d>.<ext>`` (Blender's image-sequence naming,
@@ -13,7 +13,7 @@ with maps albedo, normal, roughness, metallic, height and formats png8, png16,
 exr (albedo sRGB-encoded in PNG, linear in EXR, normals as (n + 1)/2; see
 ``material_io.save_map``).
 
-Nothing half-done is left looking complete (SPEC §8): every file is first written
+Nothing half-done is left looking complete (docs/design/product.md, bad input): every file is first written
 into a hidden temporary folder beside the outputs, and only once every frame and
 the preview are written are they renamed into ``DIR``; a cancel (the progress
 callback returns False: :class:`Cancelled`) or an error removes the temporary

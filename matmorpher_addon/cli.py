@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The ``matmorpher`` command line (SPEC §5b). Uses no bpy.
+"""The ``matmorpher`` command line (docs/design/product.md, command line). Uses no bpy.
 
 Each sub-command lives in ``commands/<name>.py`` and provides
 ``add_parser(subparsers)`` (which sets ``func`` on its parser) so that one

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The contour extraction operator D(M, θ) of the MatMorpher paper (§4.1; SPEC §4.1). Uses no bpy.
+"""The contour extraction operator D(M, θ) of the MatMorpher paper (§4.1; docs/design/formulas.md). Uses no bpy.
 
 Each selected channel θ of a material becomes one greyscale image on a 0–255 scale:
 

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Gaussianisation and inverse-CDF lookup tables for histogram-aware colour blending (paper §5.1). Uses no bpy.
 
-Precomputation of Alg. 1 (SPEC §4.3, FORMULAS.md): per channel I, the empirical
+Precomputation of Alg. 1 (docs/design/formulas.md, histogram-aware blend): per channel I, the empirical
 CDF F with 4096 bins, the gaussianised channel G = T⁻¹(F(I)) with T the CDF of a
 Gaussian (μ = ½, σ = ⅙) truncated to [0, 1], and the 4096-entry inverse-CDF table
 LUT⁻¹(u_j) = F⁻¹(u_j), u_j = j/4095. The per-texel blend itself is the program
@@ -70,7 +70,7 @@ _YCC_INV = np.array([[1.0, 0.0, 1.402],
 
 
 def rgb_to_ycbcr(rgb: np.ndarray) -> np.ndarray:
-    """Full-range BT.601 (FORMULAS.md): (..., 3) RGB -> (Y, Cb, Cr), chroma offset ½, float32."""
+    """Full-range BT.601 (docs/design/formulas.md): (..., 3) RGB -> (Y, Cb, Cr), chroma offset ½, float32."""
     out = np.asarray(rgb, F32) @ _YCC.T
     out[..., 1:] += F32(0.5)
     return out

@@ -3,7 +3,7 @@
 
 OpenImageIO is bundled with Blender (module ``OpenImageIO``) and available outside
 it as the ``openimageio`` wheel, so the same code reads PNG 8/16, JPEG, TIFF, TGA
-and EXR everywhere, keeping 16-bit and float precision (SPEC §3).
+and EXR everywhere, keeping 16-bit and float precision (docs/design/formulas.md, conventions).
 
 Writes are atomic: pixels go to a temporary name in the destination folder, which
 is renamed over the final name only once the file is complete, so an interrupted

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The inverse of the morph's warp f_S, by rasterising the displaced grid. Uses no bpy.
 
-Paper §5.3 (SPEC §4.5, FORMULAS.md "Warp"). The transport grid gives the forward
+Paper §5.3 (docs/design/formulas.md, "Warp and its inverse"). The transport grid gives the forward
 map f at the vertices v_kl = (k/(N-1), l/(N-1)) of an N x N grid
 (``target[l, k] = f(v_kl)``). With a blend field α_S (a scalar or a map over A's
 domain) the warp is

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The in-memory SVBRDF record shared by every engine stage. Uses no bpy.
 
-A material is five maps on one texel grid (SPEC §3), float32 arrays indexed
+A material is five maps on one texel grid (docs/design/formulas.md, conventions), float32 arrays indexed
 ``[row, col(, channel)]`` with row 0 at the top:
 
 - ``albedo``    (H, W, 3), sRGB-encoded values in [0, 1], as artists author them;
@@ -24,7 +24,7 @@ SCALAR_MAPS = ("roughness", "metallic", "height")
 
 @dataclass
 class MaterialInfo:
-    """What the loader found and did (SPEC §5b ``info``)."""
+    """What the loader found and did (``matmorpher info``, docs/design/product.md)."""
 
     name: str = ""
     maps: dict[str, str] = field(default_factory=dict)

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Loading PBR material sets into :class:`Material` records, and saving maps. Uses no bpy.
 
-SPEC §3. A material comes from a folder (maps found by name, any case, any
+Conventions: docs/design/formulas.md. A material comes from a folder (maps found by name, any case, any
 supported extension: plain names such as ``albedo``/``normal``/``roughness``,
 ambientCG ``*_Color``/``*_NormalGL``/``*_NormalDX``/``*_Roughness``/``*_Metalness``/
 ``*_Displacement``, Poly Haven ``*_diff_*``/``*_nor_gl_*``/``*_nor_dx_*``/``*_rough_*``/
@@ -332,7 +332,7 @@ def _map_sources(source) -> tuple[dict[str, tuple[Path, str | None]], str]:
 
 
 def load_material(source, *, normal_convention: str = "auto", name: str | None = None) -> Material:
-    """Load a material from a folder or a ``{map name: path}`` mapping (SPEC §3).
+    """Load a material from a folder or a ``{map name: path}`` mapping (docs/design/formulas.md, conventions).
 
     Parameters
     ----------
@@ -505,7 +505,7 @@ def match_aspect(a: Material, b: Material, *, tileable: bool = True) -> tuple[Ma
 
 
 def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **kw) -> tuple[Material, Material]:
-    """Load two materials (paths, mappings or :class:`Material`) on one working grid (SPEC §3).
+    """Load two materials (paths, mappings or :class:`Material`) on one working grid (docs/design/formulas.md).
 
     Materials of different aspects: tiled to one aspect when the ratio is a whole number
     (:func:`match_aspect`), else resampled with a notice naming the stretch.

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Coarse normals from height, the height factor, and RNM detail maps (paper §5.2.1–5.2.2). Uses no bpy.
 
-- **Coarse normal** (FORMULAS.md "Normals"): n^h(h) = normalize(−S_x H, −S_y H, h)
+- **Coarse normal** (docs/design/formulas.md, "Height and normals"): n^h(h) = normalize(−S_x H, −S_y H, h)
   with the 3×3 Sobel filters, wrap-around borders for tileable maps (else the edge
   texel repeated), and y pointing *up* (OpenGL) although arrays store row 0 at the
   top: ``S_y = Σ w·(H[row−1] − H[row+1])``. S_x, S_y are 8× the per-texel
@@ -13,7 +13,7 @@
   gradients by k, so h_full = h_down / k.
 - **Details** (Reoriented Normal Mapping, Barré-Brisebois & Hill 2012):
   getDetails(b, n) = R_b⁻¹·n, addDetails(b, d) = R_b·d, R_b the shortest-arc
-  rotation z → b; the two round-trip exactly (FORMULAS.md). The arithmetic is the
+  rotation z → b; the two round-trip exactly (docs/design/formulas.md). The arithmetic is the
   same as ``shaders.morph_programs.add_details``/``get_details`` (tests hold them
   together), fused here for speed.
 
@@ -41,8 +41,8 @@ _CHUNK = 64
 #: Rows per band of the detail pass: ~16 rows of a 4K map keep its ~10 temporaries in L2.
 _DETAIL_ROWS = 16
 
-#: Search range of the height factor at full resolution. SPEC §4.4 says h ∈ (0, 1], a
-#: range that depends on how gradients are scaled: with Sobel in texels (FORMULAS.md)
+#: Search range of the height factor at full resolution. The paper searches h ∈ [0, 1], a
+#: range that depends on how gradients are scaled: with Sobel in texels (docs/design/formulas.md)
 #: the six shared 1K sets give h = 0.29 … 6.5 (convex objective, clear minimum), so
 #: the search covers eight decades in log h instead.
 FACTOR_MIN = 1e-4
@@ -87,7 +87,7 @@ def _row_band(height: np.ndarray, r0: int, r1: int, wrap: bool) -> np.ndarray:
 
 
 def sobel_gradients(height: np.ndarray, wrap: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(S_x, S_y) of a (H, W) map, float32, S_y with y up (FORMULAS.md)."""
+    """(S_x, S_y) of a (H, W) map, float32, S_y with y up (docs/design/formulas.md)."""
     height = np.asarray(height, F32)
     H, W = height.shape
     sx = np.empty((H, W), F32)
@@ -140,7 +140,7 @@ def coarse_normal(height: np.ndarray, factor: float, wrap: bool = True) -> np.nd
 
 
 def add_details(base: np.ndarray, detail: np.ndarray) -> np.ndarray:
-    """RNM addDetails(b, d) = R_b·d for (..., 3) unit vectors (FORMULAS.md), float32.
+    """RNM addDetails(b, d) = R_b·d for (..., 3) unit vectors (docs/design/formulas.md), float32.
 
     t = b + z, u = (−dₓ, −d_y, d_z): r = t·(t·u)/t_z − u, a reflection, so unit in,
     unit out.
@@ -296,7 +296,7 @@ def detail_rows(height: np.ndarray, normal: np.ndarray, factor: float, wrap: boo
     W = height.shape[1]
     sx, sy = _sobel_rows(_row_band(height, r0, r1, wrap), wrap)
     # b = n^h = (−sx, −sy, f)/L; d = addDetails(b', n), b' = (sx, sy, f)/L the mirrored base
-    # (FORMULAS.md). With s = f + L (= L·t_z) and K = k/L:
+    # (docs/design/formulas.md). With s = f + L (= L·t_z) and K = k/L:
     #   K = (s·n_z − sx·n_x − sy·n_y) / (s·L);  d = (sx·K + n_x, sy·K + n_y, s·K − n_z)
     L = sx * sx
     L += sy * sy

@@ -3,7 +3,7 @@
 
 NumPy releases the GIL inside ufuncs, ``np.take`` and ``np.einsum`` on large
 arrays, so independent bands of an image can run on two threads; the product's
-target machine has two cores (SPEC §6). ``MATMORPHER_THREADS`` (an integer ≥ 1)
+target machine has two cores (docs/design/product.md, performance goals). ``MATMORPHER_THREADS`` (an integer ≥ 1)
 overrides the default of min(2, CPUs). The pool is created on first use and shared
 by gaussianisation, details and the NumPy backend.
 

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Contact sheets of morphs: the five maps and a shaded rendering per frame. Uses no bpy.
 
-SPEC §5b (``DIR/preview.png``). One row per frame and mode: albedo, normal,
+``matmorpher morph``'s ``DIR/preview.png`` (docs/design/product.md). One row per frame and mode: albedo, normal,
 roughness, metallic, height and a shaded rendering; the baked mode's row sits next
 to the ``linear`` row (and the ``full`` row when the bake used another mode), so
 the ghosting of a plain lerp and the sharp structures of the morph are compared on

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-r"""Transport grid: the elastic sparse ICP solve of paper §4.2 (SPEC §4.2). Uses no bpy.
+r"""Transport grid: the elastic sparse ICP solve of paper §4.2 (docs/design/formulas.md, transport grid). Uses no bpy.
 
 The forward map :math:`f:[0,1]^2\to[0,1]^2` from material A to material B is the
 piecewise-bilinear interpolation of an :math:`N\times N` grid of vertices
@@ -177,7 +177,7 @@ ENERGIES = ("distortion", "laplacian")
 
 @dataclass
 class TransportSettings:
-    """Settings of the transport solve (defaults: the authors' published ones, SPEC §4.2)."""
+    """Settings of the transport solve (defaults: the authors' published ones, docs/design/formulas.md)."""
 
     grid_size: int = 128
     """N, vertices per side of the grid."""

@@ -3,7 +3,7 @@
 
 - :mod:`.builder`: idempotent, version-stamped node-tree builder and packed float images;
 - :mod:`.node_backend`: the ``shaders`` op set implemented with shader nodes, so that
-  tracing a ``shaders`` program builds a shader node group (SPEC §2);
+  tracing a ``shaders`` program builds a shader node group (docs/design/product.md, layout);
 - :mod:`.geometry`: the geometry-nodes group that displaces the preview grid to f_S;
 - :mod:`.morph_group`: the morph material's node groups traced from ``shaders``.
 

@@ -19,7 +19,7 @@ feeds its inputs, each either a socket (linked) or a constant (default value).
 
 Float images (lookup tables, displacement offsets) go through
 :func:`ensure_float_image`: Non-Color, packed into the .blend, fake user, so they
-come back bit-exact after save and reload (BLENDER_NOTES).
+come back bit-exact after save and reload (docs/design/blender.md).
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def ensure_float_image(name: str, array: np.ndarray, *, version: str | None = No
 
     Reused by name when its size matches (pixels rewritten), otherwise replaced
     under the same name. Packed with a fake user so it survives save and reload
-    bit-exact (BLENDER_NOTES); never a ``.001`` copy.
+    bit-exact (docs/design/blender.md); never a ``.001`` copy.
     """
     a = np.asarray(array, dtype=np.float32)
     if a.ndim == 2:

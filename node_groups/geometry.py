@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The geometry-nodes group that displaces the preview grid to f_S (paper §5.3, SPEC §5).
+"""The geometry-nodes group that displaces the preview grid to f_S (paper §5.3, docs/design/product.md).
 
 The preview grid is a plane whose mesh carries, per vertex (POINT domain):
 
@@ -19,7 +19,7 @@ or float attribute named ``Alpha Attribute``, 2 = the red channel of
 ``Alpha Image`` sampled at p (α over A's domain). The α actually used is stored
 as the float point attribute ``mm_alpha_s`` (:data:`ALPHA_OUT_ATTRIBUTE`), which
 the morph material reads: Eevee does not see vertex groups through the
-Attribute node, Cycles does (BLENDER_NOTES).
+Attribute node, Cycles does (docs/design/blender.md).
 """
 
 from __future__ import annotations

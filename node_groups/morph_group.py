@@ -22,7 +22,7 @@ outputs
     0.5·n + 0.5, for baking).
 
 α never changes the graph (it is a socket value or an attribute), so dragging it
-never recompiles Eevee (SPEC §5). The configuration (mode, colour space, path,
+never recompiles Eevee (docs/design/product.md, the Blender layer). The configuration (mode, colour space, path,
 iterations, height factors) is part of the stamp: changing it rebuilds the group
 in place.
 

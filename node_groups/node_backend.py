@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The node backend of the ``shaders`` op set: tracing a program builds shader nodes.
 
-SPEC §2 ("one source of truth"). :class:`NodeOps` implements every op of
+One source of truth (docs/design/product.md). :class:`NodeOps` implements every op of
 :class:`shaders.ops.Ops` by adding Blender shader nodes to the tree of a
 :class:`~.builder.TreeBuilder`; a *value* is an output socket (or a Python
 constant, which lands in a socket's default value). Running a ``shaders``
@@ -21,7 +21,7 @@ tangent frame of the UV map (Tangent node, geometry normal).
 
 Constant arguments fold in Python (no node for ``1 - 0.5``), and identical op
 calls return the same socket (common-subexpression elimination), which keeps the
-generated groups lean (Eevee's instruction limits, SPEC §5).
+generated groups lean (Eevee's instruction limits, docs/design/product.md, the Blender layer).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The artist's side of MatMorpher: properties, sidebar panels, operators and long jobs (SPEC §1, §5).
+"""The artist's side of MatMorpher: properties, sidebar panels, operators and long jobs (docs/design/product.md).
 
 Modules, each with one ``classes`` tuple registered in order here:
 

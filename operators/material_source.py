@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Read a Blender material into an engine :class:`Material` by following its Principled BSDF links.
 
-SPEC §3: Base Color, Roughness, Metallic, Normal (through a Normal Map node) and
+Conventions (docs/design/formulas.md, materials): Base Color, Roughness, Metallic, Normal (through a Normal Map node) and
 height (through a Displacement node on the output, or a Bump node on the
 Normal input) are traced back to Image Texture nodes, passing through Reroute
 and Separate Color nodes. Pixels are read with ``image.pixels.foreach_get``;

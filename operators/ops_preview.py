@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The preview grid, α painting and Apply to Selected (paper §5.3, SPEC §5).
+"""The preview grid, α painting and Apply to Selected (paper §5.3, docs/design/product.md, the Blender layer).
 
 The preview grid is a dense plane whose mesh carries, per vertex, the rest
 position p (``mm_rest``) and the transport target f(p) (``mm_target``) as float
@@ -55,7 +55,7 @@ def targets_at(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 def offsets_map(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """f(p) − p at texel centres, (H, W, 2): the warp offsets the fixed-point path samples (SPEC §4.5)."""
+    """f(p) − p at texel centres, (H, W, 2): the warp offsets the fixed-point path samples (docs/design/formulas.md)."""
     from ..matmorpher_addon.coords import texel_centres_uv
 
     uv = texel_centres_uv(*shape)

@@ -137,7 +137,7 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         check(progress, 0.0, "loading sources")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
-        # no contours on a side: the engine returns the identity with a warning (SPEC §8)
+        # no contours on a side: the engine returns the identity with a warning (docs/design/product.md, bad input)
         result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_progress(progress, 0.35, 1.0))
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
                 "signature": sources.sources_signature(*p["specs"])}

@@ -7,7 +7,7 @@ albedo, roughness/metallic/height blends, normal reorientation). This package
 imports nothing of the project and neither NumPy nor bpy: the NumPy backend
 (``matmorpher_addon.numpy_backend``) evaluates the programs over whole images,
 the node backend (``node_groups``) traces them into Blender shader nodes
-(SPEC §2, "one source of truth").
+(docs/design/product.md, "one source of truth").
 """
 
 from .ops import Ops  # noqa: F401

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The per-texel morph programs of MatMorpher (paper §5, SPEC §4.3–4.5). Uses no bpy.
+"""The per-texel morph programs of MatMorpher (paper §5, docs/design/formulas.md). Uses no bpy.
 
 Every function takes an :class:`~.ops.Ops` backend first and only calls its
 methods (see the rules in :mod:`shaders.ops`); static configuration comes in a
@@ -14,7 +14,7 @@ methods (see the rules in :mod:`shaders.ops`); static configuration comes in a
 - :func:`morph_texel` — the blend of A at p1 and B at p2 with a given α (what both
   paths end with; the NumPy bake calls it with p2 = ``evaluate_grid(target, p1)``).
 
-Modes (SPEC §4.5): ``linear`` — per-texel lerp at q, no warp (the Mix-node
+Modes (docs/design/formulas.md, warp): ``linear`` — per-texel lerp at q, no warp (the Mix-node
 baseline); ``warp`` — the same plain blends, A fetched at p1 and B at p2;
 ``full`` — warp + histogram-aware albedo (§5.1, Alg. 1) + roughness in squared
 space + normal reorientation (§5.2, Alg. 2). Height and metallic blend linearly in
@@ -137,7 +137,7 @@ def alpha_at(ops: Ops, p, alpha, config: MorphConfig):
 
 
 def warp_forward(ops: Ops, p1):
-    """p2 = f(p1) = p1 + D(p1), D = the ``warp`` displacement image (offsets, SPEC §4.5)."""
+    """p2 = f(p1) = p1 + D(p1), D = the ``warp`` displacement image (offsets, docs/design/formulas.md, warp)."""
     return ops.vadd(p1, ops.sample("warp", p1, False))
 
 
@@ -147,7 +147,7 @@ def warp_partial(ops: Ops, p1, alpha):
 
 
 def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
-    """p1 ≈ f_S⁻¹(q) by p ← q − α_S(p)·(f(p) − p), starting at p = q (FORMULAS.md "Warp").
+    """p1 ≈ f_S⁻¹(q) by p ← q − α_S(p)·(f(p) − p), starting at p = q (docs/design/formulas.md, warp).
 
     Unrolled ``config.fixed_point_iterations`` times (a static count). Converges where
     α_S·(f − id) is a contraction; its error against the rasterised inverse is
@@ -216,7 +216,7 @@ def fetch(ops: Ops, material: str, p, config: MorphConfig) -> Fetch:
 
 # ---------------------------------------------------------------- albedo (§5.1)
 def soft_clip(ops: Ops, x, w):
-    """Burley's soft-clipping contrast operator S*(x, W) (FORMULAS.md), for W ≥ 2/3.
+    """Burley's soft-clipping contrast operator S*(x, W) (docs/design/formulas.md), for W ≥ 2/3.
 
     Only the two branches reachable for a blend of two inputs are built:
     W = √((1−α)² + α²) ≥ 1/√2 > 2/3 for every α, so the ``W < 2/3`` branches of the
@@ -246,7 +246,7 @@ def histogram_channel(ops: Ops, g1, g2, alpha, w, lut1: str, lut2: str, channel:
     return ops.mix(ops.lut(lut1, c, channel), ops.lut(lut2, c, channel), alpha)
 
 
-# Full-range BT.601 (FORMULAS.md), the inverse of matmorpher_addon.histogram_blend.rgb_to_ycbcr.
+# Full-range BT.601 (docs/design/formulas.md), the inverse of matmorpher_addon.histogram_blend.rgb_to_ycbcr.
 def ycbcr_to_rgb(ops: Ops, y, cb, cr):
     """(Y, Cb, Cr) full-range BT.601 (chroma offset ½) to RGB."""
     cb = ops.sub(cb, 0.5)
@@ -281,7 +281,7 @@ _Z_FLIP = (-1.0, -1.0, 1.0)
 
 
 def add_details(ops: Ops, base, detail):
-    """RNM addDetails(b, d) = R_b·d, R_b the shortest-arc rotation z → b (FORMULAS.md).
+    """RNM addDetails(b, d) = R_b·d, R_b the shortest-arc rotation z → b (docs/design/formulas.md).
 
     t = b + z, u = (−dₓ, −d_y, d_z), result t·(t·u)/t_z − u: the reflection of u about
     t, so unit b and d give a unit result and no normalize is needed (one node fewer;
@@ -298,7 +298,7 @@ def get_details(ops: Ops, base, normal):
 
     R_b⁻¹ is the shortest-arc rotation z → (−bₓ, −b_y, b_z), so it is add_details
     with the mirrored base. (Not the paper's literal "apply R(n^h → n) to z", which
-    does not round-trip: FORMULAS.md.)
+    does not round-trip: docs/design/formulas.md.)
     """
     return add_details(ops, ops.vmul(base, ops.vec3(*_Z_FLIP)), normal)
 

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The backend-neutral op set the morph programs are written against. Uses no bpy.
 
-SPEC §2 ("one source of truth"): the per-texel morph lives in
+One source of truth (docs/design/product.md): the per-texel morph lives in
 :mod:`shaders.morph_programs` as plain Python functions ``program(ops, ...)`` that
 only call the methods of an :class:`Ops` backend. Two backends exist:
 
@@ -20,7 +20,7 @@ Rules that keep programs traceable
    so each must be finite everywhere (guard divisions with :meth:`Ops.max`).
    Python control flow on *static* configuration (mode, colour space, number of
    fixed-point iterations, which α source) is fine: it fixes the graph once, and
-   the graph never depends on α (SPEC §5: dragging α never recompiles Eevee).
+   the graph never depends on α (docs/design/product.md, the Blender layer: dragging α never recompiles Eevee).
 2. **Constants are Python floats** (or ints), accepted wherever a scalar value is.
    ``vec3`` accepts floats or scalar values per component. Constant-folding is the
    backend's business (the node backend writes floats into socket default values).
@@ -53,14 +53,14 @@ stored raw (no sRGB decoding, negative values allowed). The names (see
 =================  ========================================================================
 ``X.albedo``       albedo, sRGB-encoded values in [0, 1] (``linear``/``warp`` modes)
 ``X.normal``       tangent-space unit normal, OpenGL +Y, raw xyz in [-1, 1] (``linear``/``warp``)
-``X.rmh``          **packed scalars of one material** (SPEC §5): R = roughness,
+``X.rmh``          **packed scalars of one material** (docs/design/product.md, the Blender layer): R = roughness,
                    G = metallic, B = height (raw height in [0, 1]) — all modes
 ``X.detail``       RNM detail normal d = getDetails(n^h, n), raw xyz in [-1, 1] (``full``)
 ``X.gauss_rgb``    gaussianised albedo G = T⁻¹(F(I)) per R, G, B channel, in [0, 1] (``full``, RGB)
 ``X.gauss_ycbcr``  R = gaussianised luma Y, G = raw Cb, B = raw Cr (``full``, YCbCr)
 ``warp``           displacement f(p) − p of the transport map, R = du, G = dv, B = 0,
                    sampled with ``wrap=False`` (textures store offsets, never absolute
-                   positions: SPEC §4.5)
+                   positions: docs/design/formulas.md, warp)
 ``alpha``          the morph-ratio map α_S over A's domain, in R (G, B ignored)
 =================  ========================================================================
 
@@ -80,7 +80,7 @@ Math nodes, and the table is shared by all channels (one Eevee sampler; a materi
 may use ≤ 16). Abramowitz–Stegun 7.1.26 would cost ~14 Math nodes per channel plus
 the sign handling, for an error of 1.5e-7: more instructions, no better result.
 
-Image budget (Eevee ≤ 16 images, SPEC §5): ``full`` mode samples A.gauss_*,
+Image budget (Eevee ≤ 16 images, docs/design/product.md, the Blender layer): ``full`` mode samples A.gauss_*,
 A.rmh, A.detail, B.gauss_*, B.rmh, B.detail, A.lut_*, B.lut_*, T, warp and, if
 used, alpha: **11 images**. ``linear``/``warp``: X.albedo, X.normal, X.rmh for both,
 warp, alpha: **8**. Attributes (Eevee ≤ 14): the grid path reads 1 (the rest
@@ -95,13 +95,13 @@ coarse normal of the height *field* whose value at this texel is ``height``:
 
     n = normalize(−S_x(height), −S_y(height), factor)
 
-with ``S_x``, ``S_y`` the 3×3 Sobel filters of FORMULAS.md **in texels of the
+with ``S_x``, ``S_y`` the 3×3 Sobel filters of docs/design/formulas.md **in texels of the
 materials' grid** (W_m × H_m, the size of the ``X.*`` images) with y pointing up
 (OpenGL), i.e. ``S_x ≈ 8·∂height/∂u / W_m`` and ``S_y ≈ 8·∂height/∂v / H_m``. NumPy:
 Sobel over the output image (wrap-around borders when ``wrap``; rescaled by
 W_out/W_m and H_out/H_m when the output grid differs). Nodes: a Bump node, Strength
 1, Height = ``height``, Distance = 8/(W_m·factor) on a surface where one UV unit is
-one world unit along u (see BLENDER_NOTES.md: the Bump node reproduces
+one world unit along u (see docs/design/blender.md: the Bump node reproduces
 normalize(−∇(d·H), 1)), expressed in tangent space. ``height`` must not itself
 depend on another ``height_normal``.
 """
@@ -113,7 +113,7 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 #: Number of entries of every lookup table (inverse CDFs and T).
 LUT_SIZE = 4096
 
-#: Truncated Gaussian parameters on [0, 1] (Burley 2019; SPEC §4.3).
+#: Truncated Gaussian parameters on [0, 1] (Burley 2019; docs/design/formulas.md, histogram-aware blend).
 GAUSS_MU = 0.5
 GAUSS_SIGMA = 1.0 / 6.0
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher contours MATERIAL_OR_IMAGE [--channels ...] [--json OUT] [--png OUT]`` (SPEC §5b). Uses no bpy.
+"""``matmorpher contours MATERIAL_OR_IMAGE [--channels ...] [--json OUT] [--png OUT]`` (docs/design/product.md). Uses no bpy.
 
 A folder is a material (its selected channels θ; default ``auto``: the channels
 whose contours carry the material's structure, see ``contours.choose_channels``);

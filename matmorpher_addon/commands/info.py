@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher info MATERIAL [--json]``: what the loader finds in a material (SPEC §5b). Uses no bpy."""
+"""``matmorpher info MATERIAL [--json]``: what the loader finds in a material (docs/design/product.md). Uses no bpy."""
 
 from __future__ import annotations
 

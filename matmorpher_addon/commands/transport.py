@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher transport (A B | --points-a P.txt --points-b Q.txt) ... --out GRID.npz`` (SPEC §5b). Uses no bpy.
+"""``matmorpher transport (A B | --points-a P.txt --points-b Q.txt) ... --out GRID.npz`` (docs/design/product.md). Uses no bpy.
 
 Materials are loaded as a pair on one working grid and their contours detected;
 point files hold one ``x y`` per line in [0, 1]² (UV; blank lines and lines

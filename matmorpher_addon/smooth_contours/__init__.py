@@ -2,7 +2,7 @@
 """Unsupervised smooth contour detection (Grompone von Gioi & Randall, IPOL 2016). Uses no bpy.
 
 The contour detector behind D(M, θ) of the MatMorpher paper (§4.1), written from
-the published description summarised in ``design/SMOOTH_CONTOURS.md`` (section
+the published description summarised in ``docs/design/smooth_contours.md`` (section
 numbers below refer to it):
 
 1. Gaussian pre-filter ``G = g_σ * I`` (σ = 0.8·√(1.6²−1), 9 taps) and the

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: one full bake frame (5 maps, mode full) at 2K and 4K, with peak memory (SPEC §6).
+"""Benchmark: one full bake frame (5 maps, mode full) at 2K and 4K, with peak memory (docs/design/product.md).
 
 Run: ``python tests/benchmarks/bench_bake.py [--sizes 2048,4096] [--repeats 3]``
 
@@ -137,7 +137,7 @@ def main(argv=None):
         ratio = (lambda x: f"   ratio {x / goal:.2f}") if goal else (lambda x: "")
         print(f"bake frame {size}x{size} ({what}), mode full, alpha 0.5, median of {args.repeats} "
               f"(wall / CPU seconds):")
-        # The goal is wall time on the machine's two cores (SPEC §6); CPU time sums both threads and
+        # The goal is wall time on the machine's two cores (docs/design/product.md); CPU time sums both threads and
         # is shown for loaded machines, where the wall clock measures the neighbours.
         print(f"  frame (morph_frame)   {frame:7.3f} / {frame_cpu:7.3f} s   goal <= {goal} s{ratio(frame)} (wall; "
               f"load average {os.getloadavg()[0]:.1f})")

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: smooth contour detection on one 1024² map (SPEC §6; issue 4).
+"""Benchmark: smooth contour detection on one 1024² map (docs/design/product.md, performance goals; issue 4).
 
 Times :func:`detect_smooth_contours` on the greyscale images D(M, θ) feeds it (the
 height and the albedo luma of the shared 1024² material sets), several runs each,

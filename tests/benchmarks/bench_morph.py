@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark of one morph frame, ``morph.morph_frame`` (5 maps, mode full), at 2K and 4K (SPEC §6).
+"""Benchmark of one morph frame, ``morph.morph_frame`` (5 maps, mode full), at 2K and 4K (docs/design/product.md).
 
 Run: ``.venv/bin/python tests/benchmarks/bench_morph.py [--runs 3] [--sizes 2048,4096]``.
 A real shared pair (tiled to the size; synthetic materials without the shared

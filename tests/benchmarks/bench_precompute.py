@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark of the per-material precomputation (SPEC §6): gaussianisation 4K RGB, height factor + details 4K.
+"""Benchmark of the per-material precomputation (docs/design/product.md): gaussianisation 4K RGB, height factor + details 4K.
 
 Run: ``.venv/bin/python tests/benchmarks/bench_precompute.py [--runs 5] [--size 4096]``.
 Inputs are a shared CC0 set tiled 4 × 4 to 4K (tileable, real histograms and

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark of the transport grid (SPEC §6): ~46k + 49k points, N = 128, T = 10; and 80k + 80k.
+"""Benchmark of the transport grid (docs/design/product.md): ~46k + 49k points, N = 128, T = 10; and 80k + 80k.
 
 Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k] [--all-pairs]``
 
@@ -7,7 +7,7 @@ Points: contours (height) of two 1K shared materials when the contour module and
 the shared sets are present (paving_stones_130 → metal_plates_006 capped at 49k;
 facade_005 → wood_floor_040 capped at 80k each), else realistic synthetic curve
 points. Prints the median wall time of several runs (the machine is shared: read
-medians), the goal (1.0 s; SPEC §6: ≤ 2 s at 80k + 80k), the ratio to the authors'
+medians), the goal (1.0 s; docs/design/product.md, performance goals: ≤ 2 s at 80k + 80k), the ratio to the authors'
 12.6 s, the distortion (area ratios, anisotropy, the minimum Jacobian along the
 α path) and the symmetric registration of the defaults and of the authors'
 weighting on the same points. ``--all-pairs``: the same figures on all 15 pairs

@@ -180,7 +180,7 @@ def test_install_enable_uninstall(plain_zip, tmp_path):
         pytest.skip("operators/__init__.py has no register() yet (operators issue): install and "
                     f"uninstall checked, enabling not: {res}")
     assert res["enabled"], res
-    # what it registers (SPEC §5, issue 6): the operators and the scene settings
+    # what it registers (docs/design/product.md, the Blender layer, issue 6): the operators and the scene settings
     for op in ("compute_transport", "create_preview", "bake_sequence", "apply_to_selected"):
         assert op in res["ops"], (op, res["ops"])
     assert res["scene_prop"]

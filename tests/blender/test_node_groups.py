@@ -211,7 +211,7 @@ def render(path) -> np.ndarray:
 def test_eevee_render_of_morph_differs_from_linear_mix(empty_scene, tmp_path):
     group = morph_scene("full")
     counts = morph_group.count_nodes(group)
-    assert counts["images"] <= 16  # Eevee's sampler limit (SPEC §5)
+    assert counts["images"] <= 16  # Eevee's sampler limit (docs/design/product.md, the Blender layer)
     full = render(tmp_path / "full.exr")
     bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
     morph_scene("linear")

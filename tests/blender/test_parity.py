@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Parity: the traced node group, baked by Cycles, against the NumPy backend (SPEC §7).
+"""Parity: the traced node group, baked by Cycles, against the NumPy backend (docs/design/product.md, tests).
 
 Both backends run the same ``shaders`` program (``morph_uv``: the fixed-point
 inverse on the UV map) on the same images of a real shared pair, downsampled to

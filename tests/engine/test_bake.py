@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Baking morphs to files: names of SPEC §5b, formats, atomicity, cancel, bad inputs (SPEC §8)."""
+"""Baking morphs to files: the command line's names, formats, atomicity, cancel, bad inputs (docs/design/product.md)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Material loading and saving (SPEC §3, §8): real sets, conventions, bad inputs."""
+"""Material loading and saving (docs/design/formulas.md; docs/design/product.md): real sets, conventions, bad inputs."""
 
 from __future__ import annotations
 

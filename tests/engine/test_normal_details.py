@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Sobel coarse normals, the height factor and RNM details (paper §5.2, FORMULAS.md "Normals")."""
+"""Sobel coarse normals, the height factor and RNM details (paper §5.2, docs/design/formulas.md)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Contact sheet and its GGX point-light shading (SPEC §5b preview.png)."""
+"""Contact sheet and its GGX point-light shading (``DIR/preview.png``, docs/design/product.md)."""
 
 from __future__ import annotations
 

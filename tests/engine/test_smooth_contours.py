@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Tests of the smooth contour detector (SMOOTH_CONTOURS.md §5; issue 4)."""
+"""Tests of the smooth contour detector (docs/design/smooth_contours.md §5; issue 4)."""
 
 from __future__ import annotations
 
@@ -85,7 +85,7 @@ def test_winitzki_tail_close_to_exact():
 # ------------------------------------------------------------------ accuracy
 
 def test_blurred_disk_reference_case():
-    """SMOOTH_CONTOURS §5.1: one closed curve, radial RMS < 0.1 px (reference: 146 points, RMS 0.049)."""
+    """smooth_contours.md §5.1: one closed curve, radial RMS < 0.1 px (reference: 146 points, RMS 0.049)."""
     img = disk_image(96, 47.3, 48.6, 25.7)
     curves = detect_smooth_contours(img, Q=1.0)
     assert len(curves) == 1
