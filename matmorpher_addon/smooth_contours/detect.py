@@ -90,14 +90,27 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
                               compiled: bool = True, eps: float = 1.0) -> SmoothContourResult:
     """Like :func:`detect_smooth_contours`, returning diagnostics too.
 
-    ``progress(fraction, message) -> bool | None`` is called between stages and
-    batches; returning False raises :class:`~.errors.Cancelled`. ``compiled=False``
-    forces the NumPy path even where the compiled kernels are available (both give
-    the same curves; ``stats.compiled`` tells which ran).
+    Parameters
+    ----------
+    image, Q, wrap
+        As for :func:`detect_smooth_contours`.
+    progress : callable ``(fraction, message) -> bool | None``, optional
+        Called between stages and batches; returning False raises
+        :class:`~.errors.Cancelled`.
+    compiled : bool
+        False forces the NumPy path even where the compiled kernels are available
+        (both give the same curves; ``stats.compiled`` tells which ran).
+    eps : float
+        The NFA threshold ε (accept a piece if NFA < ε; the method's ε = 1). The
+        expected number of false pieces on noise is ≤ ε, so several detections that
+        share a budget of 1 (the scales of :mod:`.multiscale_contours`) each run with a
+        part of it.
 
-    ``eps``: the NFA threshold ε (accept a piece if NFA < ε; the method's ε = 1). The
-    expected number of false pieces on noise is ≤ ε, so several detections that share
-    a budget of 1 (the scales of :mod:`.multiscale_contours`) each run with a part of it.
+    Returns
+    -------
+    SmoothContourResult
+        ``curves`` as :func:`detect_smooth_contours` returns them, and ``stats``
+        (:class:`SmoothContourStats`: counts per stage, CPU time per stage, wall time).
     """
     t0 = time.perf_counter()
     img = np.asarray(image, dtype=np.float64)
@@ -156,7 +169,7 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
 
 
 def detect_smooth_contours(image, *, Q: float = 2.0, wrap: bool = False) -> list[np.ndarray]:
-    """Detect smooth contours in a grey-level image (IPOL 2016 method, see the module docstring).
+    """Detect smooth contours in a grey-level image (IPOL 2016 method, docs/design/smooth_contours.md).
 
     Parameters
     ----------

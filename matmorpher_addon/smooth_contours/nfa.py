@@ -37,7 +37,18 @@ def _log10_nt(xy_size: float, length: np.ndarray) -> np.ndarray:
 
 
 def minimal_length(width: int, height: int) -> int:
-    """L_min of §2.7: one more than the shortest length whose best possible piece is meaningful."""
+    """L_min of §2.7: one more than the shortest length whose best possible piece is meaningful.
+
+    Parameters
+    ----------
+    width, height : int
+        Size of the image the detector runs on (padded size when wrapping).
+
+    Returns
+    -------
+    int
+        The smallest index span k − i of a piece that is tried (14 for 1024²).
+    """
     xy = float(width) * float(height)
     for L in range(1, 100000):
         n = L * W_MAX
