@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""One morph frame M_α of two materials along a transport grid (paper §5.3, SPEC §4.5). Uses no bpy.
+"""One morph frame M_α of two materials along a transport grid (paper §5.3, docs/design/formulas.md "Warp and its inverse"). Uses no bpy.
 
-:func:`precompute` prepares what each material needs once (SPEC §4.3–4.4): the
+:func:`precompute` prepares what each material needs once (docs/design/formulas.md, paper §5.1–5.2): the
 gaussianised albedo and its inverse-CDF table (:mod:`.histogram_blend`), the
 height factor and the RNM detail map (:mod:`.normal_details`), packed into the
 images the ``shaders`` programs sample (``X.rmh``, ``X.detail``, ``X.gauss_*``).
@@ -48,7 +48,7 @@ INVERSES = ("raster", "fixed_point")
 
 @dataclass
 class MorphSettings:
-    """How a frame is morphed (SPEC §4.5, §5b ``morph``)."""
+    """How a frame is morphed (docs/design/formulas.md; ``matmorpher morph``)."""
 
     mode: str = "full"
     """"full" | "warp" | "linear"."""
@@ -182,7 +182,7 @@ _PACK_ROWS = 8
 
 def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.color_space,), wrap: bool = True,
                progress: Progress | None = None) -> MaterialPrecomputation:
-    """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (SPEC §4.3–4.4).
+    """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (docs/design/formulas.md, paper §5.1–5.2).
 
     Other colour spaces are computed on first use (:meth:`MaterialPrecomputation.gauss`).
     ``progress(fraction, message)`` returning False raises :class:`Cancelled`.
@@ -365,7 +365,7 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
 def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``, (H, W, 3) float32.
 
-    Textures store the displacement, not the absolute position (SPEC §4.5).
+    Textures store the displacement, not the absolute position (docs/design/formulas.md, "Grid target convention").
     """
     iw = _inverse_warp()
     uv = texel_centres_uv(*shape).astype(F32)

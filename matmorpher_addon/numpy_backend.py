@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """NumPy backend of the ``shaders`` op protocol: evaluates morph programs over whole images. Uses no bpy.
 
-SPEC §2 ("one source of truth"): the programs of :mod:`shaders.morph_programs` are
+docs/design/product.md ("One source of truth for the shading"): the programs of :mod:`shaders.morph_programs` are
 evaluated here over every output texel at once, tile by tile (bands of rows), in
 float32. A *value* is a float32 array over the (2-D) tile: ``(h, w)`` for a
 scalar, ``(3, h, w)`` for a vector — *planar*, so that scalar × vector broadcasts

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Two structured demo materials generated procedurally: hexagonal tiles and wood planks. Uses no bpy.
 
-SPEC §5b (``matmorpher demo``): the whole pipeline must run offline on materials
+docs/design/product.md ("Command line", ``matmorpher demo``): the whole pipeline must run offline on materials
 the project makes itself, with the structures the paper's method is about
 (tiles, planks, joints; paper §6, Fig. 11). Each generator returns a
 :class:`Material` with all five maps:

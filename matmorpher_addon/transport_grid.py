@@ -93,7 +93,7 @@ Weightings (:attr:`TransportSettings.weighting`):
     the loaded 2-core machine).
 
     Optionally (``repair_rounds > 0``) the last iteration is first re-solved with
-    λ raised around would-be folds (SPEC's "raise λ and re-solve", locally; off by
+    λ raised around would-be folds (the product notes' "raise λ and re-solve", locally; off by
     default: on facade → mossy_bricks 2 rounds registered 13% worse than the projection
     alone, 2.7× worse when repairing every iteration). Any
     fold left is reported in the result (``folds``, ``min_jacobian``) and warned

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Bake Sequence: the morphed maps written as files, the same ones ``matmorpher morph`` writes (SPEC §5b).
+"""Bake Sequence: the morphed maps written as files, the same ones ``matmorpher morph`` writes (docs/design/product.md, "Command line").
 
 A sequence of ``frames`` steps writes ``<map>_<frame:04d>.<ext>`` (frames from
 1) with α going from 0 to 1; a single frame writes ``<map>.<ext>`` at the current

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher demo [--out DIR]``: the whole pipeline on two procedural materials (SPEC §5b). Uses no bpy.
+"""``matmorpher demo [--out DIR]``: the whole pipeline on two procedural materials (docs/design/product.md, "Command line"). Uses no bpy.
 
 Generates hexagonal tiles (A) and wood planks (B) with :mod:`..procedural`, saves
 them as material folders (so ``matmorpher morph`` can be rerun on them), computes

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher morph A B ...``: bake the morph of A into B to texture files (SPEC §5b). Uses no bpy.
+"""``matmorpher morph A B ...``: bake the morph of A into B to texture files (docs/design/product.md, "Command line"). Uses no bpy.
 
 ::
 

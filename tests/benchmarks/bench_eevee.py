@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Eevee cost of the morph material against a linear mix of the same maps (SPEC §6).
+"""Eevee cost of the morph material against a linear mix of the same maps (docs/design/product.md, "Performance goals").
 
     .venv/bin/python tests/benchmarks/bench_eevee.py [--res 512] [--samples 16] [--repeats 5] [--color-space ycbcr|rgb]
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher morph`` and ``matmorpher demo`` end to end (SPEC §5b), small sizes."""
+"""``matmorpher morph`` and ``matmorpher demo`` end to end (docs/design/product.md, "Command line"), small sizes."""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ from matmorpher.shaders import morph_programs as mp
 
 
 def soft_clip_reference(x, w):
-    """Burley's S*(x, W), all four branches, written from FORMULAS.md (scalar, float64)."""
+    """Burley's S*(x, W), all four branches, written from docs/design/formulas.md (scalar, float64)."""
     u = min(x, 1.0 - x)
     if u >= 0.5 - 0.25 * w:
         r = (u - 0.5) / w + 0.5
