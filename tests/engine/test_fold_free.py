@@ -16,7 +16,7 @@ from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.grid_geometry import (
     distortion_report, grid_triangles, identity_grid, path_folds, path_min_determinant, singular_values,
     triangle_jacobians)
-from matmorpher.matmorpher_addon.transport_distortion import DistortionTerm, symmetric_weight
+from matmorpher.matmorpher_addon.transport_grid.distortion import DistortionTerm, symmetric_weight
 
 
 def rotation(theta: float) -> np.ndarray:

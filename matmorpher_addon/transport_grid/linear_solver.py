@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The transport's linear solver: two SPD systems sharing one matrix, by multigrid-preconditioned CG. Uses no bpy.
 
-Each outer iteration of the transport (:mod:`.transport_grid`) solves
+Each outer iteration of the transport (:mod:`.solve`) solves
 (S + B_x) x = b_x and (S + B_y) y = b_y, where S (data, Laplacian and distortion terms)
 is shared by the two axes and B_x, B_y are the boundary penalties, constant over a
 solve. :class:`_LinearSolver` runs conjugate gradients on both columns at once
@@ -20,7 +20,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import notices
+from .. import notices
+from .system import _grid_operators
 
 __all__ = ["_LinearSolver"]
 
@@ -184,8 +185,6 @@ def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple
 
 @functools.lru_cache(maxsize=4)
 def _multigrid_static(N: int, boundary: str, mu: float) -> tuple:
-    from .transport_grid import _grid_operators   # the grid's own operators, cached there
-
     ops = _grid_operators(N, boundary, mu)
     return _BlockMultigrid.static_parts(_prolongations(N), ops["Bx"], ops["By"])
 

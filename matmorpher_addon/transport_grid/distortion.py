@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .grid_geometry import singular_values, triangle_jacobians
+from ..grid_geometry import singular_values, triangle_jacobians
 
 __all__ = ["DistortionTerm", "symmetric_weight"]
 

@@ -1,0 +1,155 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+r"""Transport grid: the elastic sparse ICP solve of paper §4.2 (docs/design/formulas.md, transport grid). Uses no bpy.
+
+The forward map :math:`f:[0,1]^2\to[0,1]^2` from material A to material B is the
+piecewise-bilinear interpolation of an :math:`N\times N` grid of vertices
+:math:`v_{kl}` (rest position :math:`(k/(N-1), l/(N-1))` in UV). Given contour
+points :math:`P=\{p_i\}` of A and :math:`Q=\{q_j\}` of B, every outer iteration
+:math:`t = 1..T` minimises the quadratic energy
+
+.. math::
+
+    E_t(\mathbf v) = \sum_i \sum_{j \in kNN(f_{t-1}(p_i))} w_{ij}\,
+        \lVert A_i \mathbf v - q_j \rVert^2
+      + \lambda \sum_{k,l} a_{kl}\,\lVert \Delta v_{kl} \rVert^2
+      + \mu\, E_\partial(\mathbf v),
+
+    w_{ij} = \omega_{ij}\, e^{-d_{ij}^2/\kappa}\, \max(\varepsilon, d_{ij})^{s-2},
+    \qquad d_{ij} = \lVert f_{t-1}(p_i) - q_j \rVert,
+
+where :math:`A_i` holds the bilinear coordinates of :math:`p_i` in the *rest* grid,
+:math:`\Delta v_{kl} = v_{k+1,l}+v_{k-1,l}+v_{k,l+1}+v_{k,l-1}-4v_{kl}` is the
+4-point Laplacian, and (periodic boundary, the default) off-grid indices wrap with
+the ±1 offset of the periodic continuation (:math:`x_{-1,l} = x_{N-2,l}-1`,
+:math:`x_{N,l} = x_{1,l}+1`, same for :math:`y` along :math:`l`), and
+
+.. math::
+
+    E_\partial = \sum_l x_{0,l}^2 + (x_{N-1,l}-1)^2 + \sum_k y_{k,0}^2 + (y_{k,N-1}-1)^2
+
+holds the edges sliding (corners fixed). ``boundary="tileable"`` adds
+:math:`(y_{0,l}-y_{N-1,l})^2 + (x_{k,0}-x_{k,N-1})^2`; ``boundary="fixed"`` is
+eq. (3) of the paper with every boundary vertex held at rest and the Laplacian on
+interior vertices only. After the solve the working grid advects by
+:math:`\delta = t/T` towards the solution, :math:`f_t = f_{t-1} + \delta(\hat f_t - f_{t-1})`,
+and the k nearest neighbours are recomputed. x and y decouple: two
+:math:`N^2`-unknown systems that share everything but the boundary rows.
+
+Weightings (:attr:`TransportSettings.weighting`):
+
+``"authors"``
+    The authors' program, reproduced faithfully: each fit row is *multiplied* by
+    :math:`r_{ij} = e^{-d^2/\kappa}(d^2+\varepsilon)^{(s-2)/2}`, so
+    :math:`\omega_{ij}` makes :math:`w_{ij} = r_{ij}^2`, :math:`a_{kl}=1`, and the
+    advection step is computed with an integer division (so the grid never
+    advects before the last iteration). It folds on real pairs: near matched
+    points :math:`r^2 \approx 5\cdot10^5` swamps :math:`\lambda`.
+``"normalized"`` (default)
+    Fold-free by construction, and registering better than the authors' weights:
+
+    1. *Normalised per-point weights.* Per point, the L^s weights
+       :math:`e^{-d^2/\kappa}\max(\varepsilon,d)^{s-2}` are normalised over its k
+       neighbours, so each point pulls towards the L^s-weighted mean of its
+       neighbours with weight :math:`\beta\, c_i`: :math:`\beta` =
+       :attr:`TransportSettings.data_weight` and a confidence
+       :math:`c_i = \min(1, (\max(\varepsilon,d_{i1})/\sigma)^{s-2})\,e^{-d_{i1}^2/\kappa}`
+       from the nearest distance :math:`d_{i1}` that keeps the L^s robustness to
+       outliers without the :math:`5\cdot10^5` dynamic range of the authors' factor.
+    2. *Reverse correspondences.* Every :math:`q_j` also pulls the moved point
+       nearest to it (weight :attr:`TransportSettings.reverse_weight` times
+       :math:`\min(1, |P|/|Q|)`, same normalised form; recomputed every
+       :attr:`TransportSettings.reverse_every` iterations), so structures of B that no point of A chose are covered
+       instead of the points of A collapsing onto a few targets.
+    3. *Fold-free projection between iterations.* The advected grid
+       :math:`f_{t-1} + \delta(\hat f_t - f_{t-1})` is projected: every cell that
+       would fold gets the largest fraction of its step that keeps its four corner
+       Jacobians above :attr:`TransportSettings.fold_margin` (the smallest root of
+       one quadratic per corner), each vertex takes the smallest fraction of its
+       cells, until no cell folds. Starting from the identity, every iterate — and
+       so the result — is fold-free; cells far from conflicts keep their full step.
+    4. *Fold-free relaxation.* The projection alone stops whole neighbourhoods short
+       where the solution folds (facade → mossy_bricks: the last four steps kept 5–22%
+       of their length; sparse-target pairs stalled 10–62% above the authors'). In the
+       last :attr:`TransportSettings.relax_iterations` iterations the projected grid
+       then gets :attr:`TransportSettings.relax_sweeps` sweeps of a constrained,
+       over-relaxed (:attr:`TransportSettings.relax_omega`) Gauss–Seidel on
+       :math:`\lVert v - \tilde v_t\rVert_H^2` (:math:`\tilde v_t` the advected
+       solution, H the system's own matrix): one vertex colour (k mod 2, l mod 2) at a
+       time, each vertex moves towards its minimiser with the others held, as far as
+       the 12 corner Jacobians that depend on it stay above the margin — affine in that
+       vertex, so the bound is exact and the grid never folds — and slides along the
+       constraint it reached for the rest of its step (without the slide the gain
+       halves). Compressed regions thus reach their targets around a conflict instead
+       of freezing, which also lets a stronger data term pay (``data_weight`` 3000;
+       with the projection alone 1000 was best, stronger pulls only stopped it shorter).
+
+    Measured on the 15 pairs of the six shared 1K materials (height contours, 11k–120k
+    points, N = 128, T = 10, ``tests/benchmarks/bench_transport.py --all-pairs``): 0
+    folds on every pair (min Jacobian = the margin), symmetric registration 0.50–0.94×
+    the authors' (median 0.72), whose grids fold on 21–65% of their cells. Without the
+    relaxation (``relax_sweeps=0``, ``data_weight=1000``): median 0.86 and 1.10–1.62× the
+    authors' on the five sparse-target pairs (→ mossy_bricks, → chainmail). The
+    relaxation costs about 0.1 s of the 46k + 49k benchmark (+12% CPU, measured A/B on
+    the loaded 2-core machine).
+
+    Optionally (``repair_rounds > 0``) the last iteration is first re-solved with
+    λ raised around would-be folds (the product notes' "raise λ and re-solve", locally; off by
+    default: on facade → mossy_bricks 2 rounds registered 13% worse than the projection
+    alone, 2.7× worse when repairing every iteration). Any
+    fold left is reported in the result (``folds``, ``min_jacobian``) and warned
+    about, never passed on silently.
+
+The two systems (x and y share the data and Laplacian part S; only the
+boundary rows differ) are solved together by conjugate gradients preconditioned
+with a Galerkin multigrid V-cycle on the grid (bilinear prolongation, Chebyshev–
+Jacobi smoothing with a Gershgorin bound, SuperLU on the 16×16 coarsest grid),
+warm-started from the previous iteration; intermediate iterations only reduce
+the warm start's residual tenfold (their kNN change anyway), the last one goes
+to ``tol``. The Laplacian/boundary part is assembled once; each iteration only
+scatters the new data weights into the fixed sparsity pattern. ``solver="direct"``
+uses SciPy's SuperLU instead (slow; for tests and comparisons). The k nearest
+neighbours come from one ``cKDTree`` of Q (built once) with a cache that reuses each
+point's k+6 candidates while an exact test proves them sufficient. Where Numba is
+installed, refreshing those candidates and the normalised data term run as compiled
+kernels (``transport_jit``: the same neighbours, float64 weights): 0.84 s instead of
+~1.04 s on the 46k + 49k benchmark (same registration, 0 folds).
+
+Coarse-to-fine in points (normalised weighting): only the last solve (δ = 1) sets
+the result, the earlier ones only bring f(P) near its targets. The first
+T − ``fine_iterations`` iterations therefore use every ``coarse_stride``-th point of
+P and of Q (contour points are ordered along their curves, so this is an even
+subsample), with the data and reverse weights scaled by the subsampling factor so
+that the balance with λ is kept; sets below ``coarse_min_points`` are not
+subsampled. When the full set starts, each new point borrows the kNN candidates
+of its curve neighbour (still exact); the coarse solves stop at a residual reduction
+of ``coarse_reduction``. The bilinear rows of the points at rest never
+change: A, Aᵀ and the per-cell sums of w_a·w_b are sparse matrices built once per
+point level, so Σ_i W_i A_iᵀA_i is one sparse product and one fixed scatter per
+iteration.
+
+References
+----------
+Gauthier, Thiery, Boubekeur: *MatMorpher: A Morphing Operator for SVBRDFs*,
+EGSR 2021, §4.2, eqs. (1)–(4).
+"""
+
+from __future__ import annotations
+
+# (the private names below are re-exported for the tests and the shared options table)
+
+from ..grid_geometry import identity_grid
+from ..inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
+from .corners import (_cell_min_jacobian, _constrained_relax, _fold_free_step, _fold_report, _safe_fraction,
+                      grid_jacobians)
+from .inversion import invert_grid
+from .neighbours import _NeighbourCache
+from .settings import (BOUNDARIES, DIRECTIONS, ENERGIES, SOLVERS, WEIGHTINGS, Progress, TransportResult,
+                       TransportSettings, _check_settings)
+from .solve import morph_quality, solve_transport, symmetric_registration, transport_between
+from .system import _grid_operators, _weights
+
+__all__ = [
+    "TransportSettings", "TransportResult", "solve_transport", "identity_grid",
+    "transport_between", "grid_jacobians", "evaluate_grid", "invert_grid",
+    "symmetric_registration", "morph_quality",
+]
