@@ -28,6 +28,7 @@ import numpy as np
 from ..shaders import morph_programs as programs
 from ..shaders.ops import LUT_SIZE
 from . import histogram_blend, normal_details, notices, resample
+from . import inverse_warp as iw
 from .coords import texel_centres_uv
 from .errors import Cancelled, MatMorpherError
 from .material import Material, MaterialInfo
@@ -295,14 +296,6 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     return np.ascontiguousarray(m, F32)
 
 
-def _inverse_warp():
-    """The inverse-warp module (the warp colleague's); ``None`` if it cannot be imported."""
-    try:
-        from . import inverse_warp
-    except ImportError:  # pragma: no cover - only before inverse_warp.py existed
-        return None
-    return inverse_warp
-
 
 def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """f(uv) interpolated linearly on the triangles the rasteriser draws, (..., 2) float32.
@@ -367,7 +360,6 @@ def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray
 
     Textures store the displacement, not the absolute position (docs/design/formulas.md, "Grid target convention").
     """
-    iw = _inverse_warp()
     uv = texel_centres_uv(*shape).astype(F32)
     out = np.zeros(tuple(shape) + (3,), F32)
     out[..., :2] = iw.evaluate_grid(target, uv) - uv
@@ -474,18 +466,12 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         p1 = texel_centres_uv(H, W).astype(F32)
         p2 = p1
     else:
-        iw = _inverse_warp()
-        if iw is None:  # pragma: no cover
-            raise MatMorpherError("the inverse warp module is missing; reinstall MatMorpher")
         p2 = None
         if settings.inverse == "raster":
-            if hasattr(iw, "rasterize_inverse"):
-                # p2 = f(p1) as a second rasterised attribute: the same triangles, exact at α = 1
-                # (~1e-5 texel), and cheaper than evaluating f at every p1 afterwards
-                res = iw.rasterize_inverse(target, alpha, shape, wrap=settings.wrap, forward=True)
-                p1, p2 = res.p1, res.p2
-            else:  # pragma: no cover - an inverse_warp without the diagnostics entry point
-                p1 = iw.rasterized_inverse(target, alpha, shape, wrap=settings.wrap)
+            # p2 = f(p1) as a second rasterised attribute: the same triangles, exact at α = 1
+            # (~1e-5 texel), and cheaper than evaluating f at every p1 afterwards
+            res = iw.rasterize_inverse(target, alpha, shape, wrap=settings.wrap, forward=True)
+            p1, p2 = res.p1, res.p2
         else:
             p1 = iw.fixed_point_inverse(target, alpha, shape, iterations=settings.fixed_point_iterations,
                                         wrap=settings.wrap)

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib
 import subprocess
 import sys
 import warnings
@@ -278,12 +277,9 @@ def test_invert_grid_strong_compression_stays_fold_free():
 # ----------------------------------------------------------------------------- folds on real and unrelated textures
 
 
-def _contours_or_skip():
-    try:
-        contours = importlib.import_module("matmorpher.matmorpher_addon.contours")
-        material_io = importlib.import_module("matmorpher.matmorpher_addon.material_io")
-    except ImportError as exc:   # the contours/material modules have not landed
-        pytest.skip(f"contour detection not available: {exc}")
+def _contour_modules():
+    from matmorpher.matmorpher_addon import contours, material_io
+
     return contours, material_io
 
 
@@ -292,7 +288,7 @@ def _contours_or_skip():
     ("facade_005", "wood_floor_040", "albedo"),    # unrelated photographic textures
 ])
 def test_no_fold_over_on_shared_materials(shared_set, a, b, channel, capsys):
-    contours, material_io = _contours_or_skip()
+    contours, material_io = _contour_modules()
     pts = []
     for name in (a, b):
         m = material_io.load_material(shared_set(name))
@@ -519,7 +515,7 @@ def test_cli_bad_setting(tmp_path):
 
 
 def test_transport_between_materials():
-    contours, _ = _contours_or_skip()
+    contours, _ = _contour_modules()
     from matmorpher.matmorpher_addon.material import flat_material
 
     def disks(shift):
