@@ -20,21 +20,12 @@ from __future__ import annotations
 import numpy as np
 
 from .material import Material
+from .material_io import linear_to_srgb, srgb_to_linear
 
 __all__ = ["shade", "thumbnail", "contact_sheet", "reduced", "block_mean", "COLUMNS"]
 
 COLUMNS = ("albedo", "normal", "roughness", "metallic", "height", "shaded")
 _SHADE_MAX = 512
-
-
-def _srgb_to_linear(c):
-    c = np.clip(c, 0.0, 1.0)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
-def _linear_to_srgb(c):
-    c = np.clip(c, 0.0, 1.0)
-    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1 / 2.4) - 0.055).astype(np.float32)
 
 
 def shade(m: Material, *, light=(0.22, 0.78, 0.55), intensity: float = 1.3, relief: float = 0.02,
@@ -60,7 +51,7 @@ def shade(m: Material, *, light=(0.22, 0.78, 0.55), intensity: float = 1.3, reli
     nv = np.clip(n[..., 2], 1e-4, 1.0)
     nh = np.clip(np.sum(n * half, -1), 0.0, 1.0)
     vh = np.clip(half[..., 2], 0.0, 1.0)
-    base = _srgb_to_linear(m.albedo)
+    base = srgb_to_linear(np.clip(m.albedo, 0.0, 1.0))
     metal = m.metallic[..., None]
     a = np.maximum(m.roughness, 0.03) ** 2
     a2 = a * a
@@ -72,7 +63,7 @@ def shade(m: Material, *, light=(0.22, 0.78, 0.55), intensity: float = 1.3, reli
     spec = fres * (ndf * g / np.maximum(4.0 * nl * nv, 1e-4))[..., None]
     diffuse = (1 - fres) * (1 - metal) * base / np.pi
     radiance = (diffuse + spec) * (nl * intensity / d2)[..., None] + ambient * base * (1 - 0.5 * metal)
-    return _linear_to_srgb(1.0 - np.exp(-radiance * 1.6))
+    return linear_to_srgb(np.clip(1.0 - np.exp(-radiance * 1.6), 0.0, 1.0))
 
 
 def block_mean(img: np.ndarray, factor: int) -> np.ndarray:

@@ -60,16 +60,6 @@ from .node_backend import NodeOps
 PATHS = ("grid", "uv")
 
 
-def _srgb_to_linear(ops: NodeOps, c):
-    """The sRGB EOTF per channel (what Blender applies to an sRGB albedo texture)."""
-    out = []
-    for x in ops.separate(c):
-        lin_lo = ops.mul(x, 1.0 / 12.92)
-        lin_hi = ops.power(ops.mul(ops.add(x, 0.055), 1.0 / 1.055), 2.4)
-        out.append(ops.select(ops.less_than(x, 0.04045), lin_lo, lin_hi))
-    return ops.vec3(*out)
-
-
 def group_version(config: programs.MorphConfig, path: str, material_size, uv_map: str,
                   alpha_from_attribute: bool) -> str:
     return (f"{GROUP_VERSION}|{path}|{config!r}|{tuple(material_size)}|uv={uv_map}"
@@ -110,7 +100,7 @@ def ensure_morph_group(name: str, images: Mapping[str, bpy.types.Image], config:
             out = programs.morph_grid(ops, ops.uv(), alpha, config)
         else:
             out = programs.morph_uv(ops, ops.uv(), alpha, config)
-        b.output("Base Color", "color", _srgb_to_linear(ops, out.albedo))
+        b.output("Base Color", "color", programs.srgb_to_linear(ops, out.albedo))
         b.output("Albedo", "color", out.albedo)
         b.output("Roughness", "float", out.roughness)
         b.output("Metallic", "float", out.metallic)

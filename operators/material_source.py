@@ -108,8 +108,9 @@ def find_principled(material):
 # ---------------------------------------------------------------------------
 
 def _srgb_encode(linear: np.ndarray) -> np.ndarray:
-    x = np.clip(linear, 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055).astype(np.float32)
+    from ..matmorpher_addon.material_io import linear_to_srgb   # the one sRGB curve of the engine
+
+    return linear_to_srgb(np.clip(linear, 0.0, 1.0))
 
 
 def image_pixels(image) -> np.ndarray:

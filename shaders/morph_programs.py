@@ -200,6 +200,18 @@ def inverse_uv(ops: Ops, q, alpha, config: MorphConfig):
     return inverse_fixed_point(ops, q, alpha, config)
 
 
+def srgb_to_linear(ops: Ops, c):
+    """The sRGB EOTF per channel (what Blender applies to an sRGB albedo texture): the programs' albedo
+    is sRGB-encoded, the Principled BSDF's Base Color linear. The NumPy twin is
+    ``matmorpher_addon.material_io.srgb_to_linear``."""
+    out = []
+    for x in ops.separate(c):
+        lin_lo = ops.mul(x, 1.0 / 12.92)
+        lin_hi = ops.power(ops.mul(ops.add(x, 0.055), 1.0 / 1.055), 2.4)
+        out.append(ops.select(ops.less_than(x, 0.04045), lin_lo, lin_hi))
+    return ops.vec3(*out)
+
+
 # ---------------------------------------------------------------- fetches
 def fetch(ops: Ops, material: str, p, config: MorphConfig) -> Fetch:
     """Sample the images of material ``"A"`` or ``"B"`` that ``config.mode`` needs at p."""
