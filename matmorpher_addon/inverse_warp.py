@@ -215,16 +215,22 @@ def _bilinear_map(img: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
 
 
 def _check_alpha(alpha):
-    """A float in [0, 1] or a (h, w) float map, clamped with a warning; NaN is an error."""
+    """A float in [0, 1] or a (h, w) float map, clamped with a warning; NaN is an error.
+
+    The one validation of α in the engine (``morph.prepare_alpha`` adds the resampling to the
+    working grid)."""
     if np.ndim(alpha) == 0:
-        a = float(alpha)
+        try:
+            a = float(alpha)
+        except (TypeError, ValueError):
+            raise MatMorpherError(f"alpha = {alpha!r}: use a number in [0, 1] or a greyscale map") from None
         if not np.isfinite(a):
             raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
         if a < 0.0 or a > 1.0:
-            notices.warn(f"alpha = {a:g} is outside [0, 1]; clamped", stacklevel=3)
+            notices.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
         return min(max(a, 0.0), 1.0)
     m = np.asarray(alpha, dtype=np.float32)
-    if m.ndim == 3 and m.shape[2] >= 1:
+    if m.ndim == 3 and m.shape[2] in (1, 2, 3, 4):
         m = m[..., 0]
     if m.ndim != 2 or min(m.shape) < 1:
         raise MatMorpherError(f"alpha map: expected a greyscale image (H, W), got shape {np.shape(alpha)}")

@@ -266,33 +266,16 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     (anti-aliased), each with a warning; NaN/Inf and maps that are not greyscale
     images raise :class:`MatMorpherError`.
     """
-    if np.ndim(alpha) == 0:
-        try:
-            a = float(alpha)
-        except (TypeError, ValueError):
-            raise MatMorpherError(f"alpha = {alpha!r}: use a number in [0, 1] or a greyscale map") from None
-        if not np.isfinite(a):
-            raise MatMorpherError(f"alpha = {alpha}: not a number; use a value in [0, 1]")
-        if a < 0.0 or a > 1.0:
-            notices.warn(f"alpha = {a:g} is outside [0, 1]; clamped to {min(max(a, 0.0), 1.0):g}", stacklevel=3)
-        return min(max(a, 0.0), 1.0)
-    m = np.asarray(alpha, dtype=F32)
-    if m.ndim == 3 and m.shape[2] in (1, 2, 3, 4):
-        m = m[..., 0]
-    if m.ndim != 2 or min(m.shape) < 1:
-        raise MatMorpherError(f"alpha map: expected a greyscale image (H, W), got shape {np.shape(alpha)}")
-    if not np.all(np.isfinite(m)):
-        raise MatMorpherError("alpha map: contains NaN or infinite values; repaint or re-export it")
+    checked = iw._check_alpha(alpha)          # the one validation: numbers, NaN, shape, range
+    if np.ndim(checked) == 0:
+        return checked
+    m = checked
     if m.shape != tuple(shape):
         from .material_io import resample_image
 
         notices.warn(f"alpha map is {m.shape[1]}x{m.shape[0]}, the materials {shape[1]}x{shape[0]}; "
                      f"resampled to the materials' size", stacklevel=3)
-        m = resample_image(m, tuple(shape), wrap=wrap)
-    lo, hi = float(m.min()), float(m.max())
-    if lo < 0.0 or hi > 1.0:
-        notices.warn(f"alpha map values range over [{lo:g}, {hi:g}], outside [0, 1]; clamped", stacklevel=3)
-        m = np.clip(m, F32(0), F32(1))
+        m = np.clip(resample_image(m, tuple(shape), wrap=wrap), F32(0), F32(1))
     return np.ascontiguousarray(m, F32)
 
 
