@@ -22,8 +22,7 @@ Fused into one loop per point with Numba they take a fraction of the time; on th
   in registers instead of (12, n) temporaries (equal to the NumPy result to 1e-12; only
   the order of a few sums differs).
 
-- ``fold_free_step`` is ``_fold_free_step`` (the fold-free projection) with the same
-  per-cell arithmetic, bit-identical in the tests.
+(The fold-free projection along the α path has its own kernel module, ``fold_free_jit``.)
 
 Without Numba (or with ``MATMORPHER_NO_JIT=1``) the NumPy code runs.
 """
@@ -36,7 +35,7 @@ import numpy as np
 
 from .jit import available, kernel as _jit
 
-__all__ = ["available", "refresh_candidates", "data_term", "relax_colour", "fold_free_step"]
+__all__ = ["available", "refresh_candidates", "data_term", "relax_colour"]
 
 
 @_jit
@@ -203,107 +202,3 @@ def relax_colour(Xf, Yf, pad_of, nbr, dead, hx_ptr, hx_ind, hx_val, hy_ptr, hy_i
         me = nbr[4, r]
         Xf[me] += f1 * dx + f2 * rx
         Yf[me] += f1 * dy + f2 * ry
-
-
-@_jit
-def _cell_min(v, N, l, k):
-    """``transport_grid._cell_min_jacobian`` of cell (l, k) of the flat grid v (N², 2), unscaled."""
-    a = l * N + k
-    b = a + 1
-    c = a + N + 1
-    d = a + N
-    hbx = v[b, 0] - v[a, 0]
-    hby = v[b, 1] - v[a, 1]
-    htx = v[c, 0] - v[d, 0]
-    hty = v[c, 1] - v[d, 1]
-    vlx = v[d, 0] - v[a, 0]
-    vly = v[d, 1] - v[a, 1]
-    vrx = v[c, 0] - v[b, 0]
-    vry = v[c, 1] - v[b, 1]
-    m = hbx * vly - hby * vlx
-    m = min(m, hbx * vry - hby * vrx)
-    m = min(m, htx * vry - hty * vrx)
-    return min(m, htx * vly - hty * vlx)
-
-
-@_jit
-def _safe_fraction(v_old, step, tau, N, margin, l, k):
-    """``transport_grid._safe_fraction`` of one cell, the step of each vertex scaled by ``tau``."""
-    h2 = (1.0 / (N - 1)) ** 2
-    base = l * N + k
-    cs = (base, base + 1, base + N + 1, base + N)  # counter-clockwise
-    best = np.inf
-    for i in range(4):
-        p = cs[i]
-        q = cs[(i + 1) % 4]   # next corner
-        r = cs[(i + 3) % 4]   # previous corner
-        e1x = v_old[q, 0] - v_old[p, 0]
-        e1y = v_old[q, 1] - v_old[p, 1]
-        e2x = v_old[r, 0] - v_old[p, 0]
-        e2y = v_old[r, 1] - v_old[p, 1]
-        Dpx = tau[p] * step[p, 0]
-        Dpy = tau[p] * step[p, 1]
-        d1x = tau[q] * step[q, 0] - Dpx
-        d1y = tau[q] * step[q, 1] - Dpy
-        d2x = tau[r] * step[r, 0] - Dpx
-        d2y = tau[r] * step[r, 1] - Dpy
-        c0 = (e1x * e2y - e1y * e2x) / h2 - margin
-        c1 = ((e1x * d2y - e1y * d2x) + (d1x * e2y - d1y * e2x)) / h2
-        c2 = (d1x * d2y - d1y * d2x) / h2
-        disc = c1 * c1 - 4 * c2 * c0
-        sq = math.sqrt(max(disc, 0.0))
-        quad = abs(c2) > 1e-15
-        if quad:
-            r1 = (-c1 - sq) / (2 * c2)
-            r2 = (-c1 + sq) / (2 * c2)
-        else:
-            r1 = -c0 / c1 if c1 < 0 else np.inf
-            r2 = np.inf
-        ok = (not quad) or disc >= 0
-        if not (ok and r1 > 0):
-            r1 = np.inf
-        if not (ok and r2 > 0):
-            r2 = np.inf
-        root = 0.0 if c0 <= 0 else min(r1, r2)
-        best = min(best, root)
-    return min(max(best, 0.0), 1.0)
-
-
-@_jit
-def fold_free_step(v_old, v_new, N, margin, out):
-    """``transport_grid._fold_free_step`` into ``out``: the number of rounds that shortened steps (0:
-    nothing folds, ``out`` = v_new), or −1 when cells still fold after 60 rounds (the caller falls
-    back to the previous grid)."""
-    n = N * N
-    step = v_new - v_old
-    tau = np.ones(n)
-    out[:, :] = v_new
-    scale = (N - 1) ** 2
-    bad_l = np.empty((N - 1) * (N - 1), np.int64)
-    bad_k = np.empty((N - 1) * (N - 1), np.int64)
-    frac = np.empty((N - 1) * (N - 1))
-    rounds = 0
-    for _ in range(60):
-        nb = 0
-        for l in range(N - 1):
-            for k in range(N - 1):
-                if _cell_min(out, N, l, k) * scale <= margin:
-                    bad_l[nb] = l
-                    bad_k[nb] = k
-                    nb += 1
-        if nb == 0:
-            return rounds
-        rounds += 1
-        for b in range(nb):
-            frac[b] = 0.9 * _safe_fraction(v_old, step, tau, N, margin, bad_l[b], bad_k[b])
-        for corner in range(4):  # base, base + 1, base + N, base + N + 1, as the NumPy code
-            off = (0, 1, N, N + 1)[corner]
-            for b in range(nb):
-                i = bad_l[b] * N + bad_k[b] + off
-                tau[i] = min(tau[i], frac[b] * tau[i])
-        for i in range(n):
-            if tau[i] < 1e-4:
-                tau[i] = 0.0
-            out[i, 0] = v_old[i, 0] + tau[i] * step[i, 0]
-            out[i, 1] = v_old[i, 1] + tau[i] * step[i, 1]
-    return -1

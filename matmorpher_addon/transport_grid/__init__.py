@@ -45,12 +45,12 @@ Weightings (:attr:`TransportSettings.weighting`):
     advects before the last iteration). It folds on real pairs: near matched
     points :math:`r^2 \approx 5\cdot10^5` swamps :math:`\lambda`.
 ``"normalized"`` (default)
-    Fold-free by construction, and registering better than the authors' weights:
+    Fold-free along the whole morph path by construction:
 
     1. *Normalised per-point weights.* Per point, the L^s weights
        :math:`e^{-d^2/\kappa}\max(\varepsilon,d)^{s-2}` are normalised over its k
        neighbours, so each point pulls towards the L^s-weighted mean of its
-       neighbours with weight :math:`\beta\, c_i`: :math:`\beta` =
+       neighbours with weight :math:`\beta_d\, c_i`: :math:`\beta_d` =
        :attr:`TransportSettings.data_weight` and a confidence
        :math:`c_i = \min(1, (\max(\varepsilon,d_{i1})/\sigma)^{s-2})\,e^{-d_{i1}^2/\kappa}`
        from the nearest distance :math:`d_{i1}` that keeps the L^s robustness to
@@ -60,44 +60,47 @@ Weightings (:attr:`TransportSettings.weighting`):
        :math:`\min(1, |P|/|Q|)`, same normalised form; recomputed every
        :attr:`TransportSettings.reverse_every` iterations), so structures of B that no point of A chose are covered
        instead of the points of A collapsing onto a few targets.
-    3. *Fold-free projection between iterations.* The advected grid
-       :math:`f_{t-1} + \delta(\hat f_t - f_{t-1})` is projected: every cell that
-       would fold gets the largest fraction of its step that keeps its four corner
-       Jacobians above :attr:`TransportSettings.fold_margin` (the smallest root of
-       one quadratic per corner), each vertex takes the smallest fraction of its
-       cells, until no cell folds. Starting from the identity, every iterate — and
-       so the result — is fold-free; cells far from conflicts keep their full step.
-    4. *Fold-free relaxation.* The projection alone stops whole neighbourhoods short
-       where the solution folds (facade → mossy_bricks: the last four steps kept 5–22%
-       of their length; sparse-target pairs stalled 10–62% above the authors'). In the
-       last :attr:`TransportSettings.relax_iterations` iterations the projected grid
-       then gets :attr:`TransportSettings.relax_sweeps` sweeps of a constrained,
-       over-relaxed (:attr:`TransportSettings.relax_omega`) Gauss–Seidel on
-       :math:`\lVert v - \tilde v_t\rVert_H^2` (:math:`\tilde v_t` the advected
-       solution, H the system's own matrix): one vertex colour (k mod 2, l mod 2) at a
-       time, each vertex moves towards its minimiser with the others held, as far as
-       the 12 corner Jacobians that depend on it stay above the margin — affine in that
-       vertex, so the bound is exact and the grid never folds — and slides along the
-       constraint it reached for the rest of its step (without the slide the gain
-       halves). Compressed regions thus reach their targets around a conflict instead
-       of freezing, which also lets a stronger data term pay (``data_weight`` 3000;
-       with the projection alone 1000 was best, stronger pulls only stopped it shorter).
+    3. *The distortion energy* (``energy="distortion"``, the default; :mod:`.distortion`):
+       :math:`\beta \sum_t a_t w_t \lVert J_t - R_t\rVert^2` on the bake's triangles, a
+       local–global proxy of a symmetric Dirichlet barrier taken from the current grid
+       before each solve, β = :attr:`TransportSettings.stiffness` (10× stiffer in the first
+       iteration, :attr:`TransportSettings.stiffness_start`), the data term weighed per
+       point (× :attr:`TransportSettings.reference_points` / |P|). ``energy="laplacian"``
+       keeps the Laplacian alone.
+    4. *Steps bounded along the α path* (:mod:`matmorpher_addon.fold_free`): the advected
+       grid :math:`f_{t-1} + \delta(\hat f_t - f_{t-1})` moves each vertex only as far as
+       every triangle of both diagonals of every cell keeps
+       :math:`\det((1-\alpha)I + \alpha J) \ge` :attr:`TransportSettings.fold_margin` for all
+       α ∈ [0, 1] and, with the bounds set, det J within
+       [1/:attr:`~TransportSettings.area_bound`, :attr:`~TransportSettings.area_bound`] and
+       σ₁/σ₂ ≤ :attr:`TransportSettings.anisotropy_bound`. Starting from the identity,
+       every iterate — and so the result — is safe; cells far from conflicts keep their
+       whole step.
+    5. *Fold-free relaxation* (``energy="laplacian"`` only: with the distortion energy it
+       changed registration by < 1%). The bounded step alone stops whole neighbourhoods
+       short where the Laplacian solution folds, so in the last
+       :attr:`TransportSettings.relax_iterations` iterations the grid gets
+       :attr:`TransportSettings.relax_sweeps` sweeps of a constrained, over-relaxed
+       (:attr:`TransportSettings.relax_omega`) Gauss–Seidel on
+       :math:`\lVert v - \tilde v_t\rVert_H^2` (:math:`\tilde v_t` the advected solution,
+       H the system's own matrix): one vertex colour (k mod 2, l mod 2) at a time, each
+       vertex moves towards its minimiser with the others held, as far as the 12 corner
+       Jacobians that depend on it stay above the margin — affine in that vertex, so the
+       bound is exact — and slides along the constraint it reached for the rest of its
+       step; the step bound of 4 then applies to the relaxed grid.
 
-    Measured on the 15 pairs of the six shared 1K materials (height contours, 11k–120k
-    points, N = 128, T = 10, ``tests/benchmarks/bench_transport.py --all-pairs``): 0
-    folds on every pair (min Jacobian = the margin), symmetric registration 0.50–0.94×
-    the authors' (median 0.72), whose grids fold on 21–65% of their cells. Without the
-    relaxation (``relax_sweeps=0``, ``data_weight=1000``): median 0.86 and 1.10–1.62× the
-    authors' on the five sparse-target pairs (→ mossy_bricks, → chainmail). The
-    relaxation costs about 0.1 s of the 46k + 49k benchmark (+12% CPU, measured A/B on
-    the loaded 2-core machine).
+    Measured on the 15 pairs of the six shared 1K materials in both directions (height
+    contours, 11k–120k points, N = 128, T = 10, ``tests/benchmarks/bench_transport.py
+    --all-pairs``): no grid folds at any α (smallest path Jacobian 0.272), 100% of the
+    triangles within ¼–4× their area, anisotropy p99 ≤ 6.6; registration ≤ 0.6× the
+    identity map's on 23 of 30 and ≤ 1.5× the authors' on 20 of 30 (their grids fold on
+    21–65% of their cells; on dense-to-sparse pairs they register by crushing cells).
 
     Optionally (``repair_rounds > 0``) the last iteration is first re-solved with
-    λ raised around would-be folds (the product notes' "raise λ and re-solve", locally; off by
-    default: on facade → mossy_bricks 2 rounds registered 13% worse than the projection
-    alone, 2.7× worse when repairing every iteration). Any
-    fold left is reported in the result (``folds``, ``min_jacobian``) and warned
-    about, never passed on silently.
+    λ raised around would-be folds (locally; off by default: on facade → mossy_bricks
+    2 rounds registered 13% worse than the projection alone, 2.7× worse when repairing
+    every iteration). Any fold left is reported in the result (``folds``,
+    ``min_jacobian``, ``path_min_jacobian``) and warned about, never passed on silently.
 
 The two systems (x and y share the data and Laplacian part S; only the
 boundary rows differ) are solved together by conjugate gradients preconditioned
@@ -139,8 +142,7 @@ from __future__ import annotations
 
 from ..grid_geometry import identity_grid
 from ..inverse_warp import evaluate_grid  # one bilinear f(uv) for the whole engine
-from .corners import (_cell_min_jacobian, _constrained_relax, _fold_free_step, _fold_report, _safe_fraction,
-                      grid_jacobians)
+from .corners import _cell_min_jacobian, _constrained_relax, _fold_report, grid_jacobians
 from .inversion import invert_grid
 from .neighbours import _NeighbourCache
 from .settings import (BOUNDARIES, DIRECTIONS, ENERGIES, SOLVERS, WEIGHTINGS, Progress, TransportResult,

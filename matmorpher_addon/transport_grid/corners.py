@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Fold-free constraints at α = 1 on the bilinear cells' corner Jacobians: the earlier projection and the
-fold-free relaxation of the Laplacian energy (``energy="laplacian"``), and the corner-Jacobian report.
-The default solve bounds whole α paths instead (``matmorpher_addon.fold_free``). Uses no bpy."""
+"""Constraints at α = 1 on the bilinear cells' corner Jacobians: the fold-free relaxation of the Laplacian
+energy (``energy="laplacian"``), the corner-Jacobian report and the repair mask. Every step itself is
+bounded along the whole α path by ``matmorpher_addon.fold_free``. Uses no bpy."""
 
 from __future__ import annotations
 
@@ -10,10 +10,8 @@ import functools
 import numpy as np
 import scipy.sparse as sp
 
-from .. import jit as _jit
-from .. import notices
 from .. import transport_jit as _tkernels
-from .compiled import _try_kernel, _use_kernels, log
+from .compiled import _try_kernel, _use_kernels
 
 
 def grid_jacobians(target: np.ndarray) -> np.ndarray:
@@ -83,76 +81,7 @@ def _vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarra
     return _dilate(v, radius)
 
 
-def _safe_fraction(v_old: np.ndarray, step: np.ndarray, N: int, margin: float,
-                   cells: np.ndarray) -> np.ndarray:
-    """For the cells (l, k) listed in ``cells`` (m, 2), the largest s in [0, 1] keeping all
-    four corner Jacobians of v_old + s·step ≥ margin (smallest positive root per corner)."""
-    h2 = (1.0 / (N - 1)) ** 2
-    l, k = cells[:, 0], cells[:, 1]
-    base = l * N + k
-    corners = np.stack([base, base + 1, base + N + 1, base + N], axis=1)        # counter-clockwise
-    V, D = v_old[corners], step[corners]                                          # (m, 4, 2)
-    nxt, prv = np.roll(V, -1, axis=1), np.roll(V, 1, axis=1)
-    dn, dp = np.roll(D, -1, axis=1), np.roll(D, 1, axis=1)
-    e1, e2 = nxt - V, prv - V            # edges to the next and previous corner
-    d1, d2 = dn - D, dp - D
-
-    def cross(a, b):
-        return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-
-    c0 = cross(e1, e2) / h2 - margin
-    c1 = (cross(e1, d2) + cross(d1, e2)) / h2
-    c2 = cross(d1, d2) / h2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        disc = c1 * c1 - 4 * c2 * c0
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        quad = np.abs(c2) > 1e-15
-        r1 = np.where(quad, (-c1 - sq) / (2 * c2), np.where(c1 < 0, -c0 / c1, np.inf))
-        r2 = np.where(quad, (-c1 + sq) / (2 * c2), np.inf)
-        ok = ~quad | (disc >= 0)
-        r1 = np.where(ok & (r1 > 0), r1, np.inf)
-        r2 = np.where(ok & (r2 > 0), r2, np.inf)
-    root = np.where(c0 <= 0, 0.0, np.minimum(r1, r2))
-    return np.clip(root.min(axis=-1), 0.0, 1.0)
-
-
-def _fold_free_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float) -> np.ndarray:
-    """Fold-free projection of a step: vertices of cells that would fold take a shorter step.
-
-    ``v_old`` must be fold-free (corner Jacobians > margin). Each folding cell
-    gets the largest fraction of its step that keeps its corner Jacobians above
-    ``margin`` (the smallest root of a quadratic per corner, times 0.9); each vertex
-    takes the smallest fraction of its cells, repeated until no cell folds.
-    """
-    if _use_kernels():
-        out = np.empty_like(v_new)
-        try:
-            rounds = _jit.call(_tkernels.fold_free_step, v_old, v_new, N, float(margin), out)
-        except _jit.KernelFailure as exc:
-            _jit.fall_back(log, "transport", exc)
-        else:
-            if rounds >= 0:
-                return v_new if rounds == 0 else out
-            notices.warn("transport: fold-free projection did not converge; falling back to the previous grid")
-            return v_old
-    step = v_new - v_old
-    tau = np.ones(N * N)
-    out = v_new
-    for _ in range(60):
-        cell_min = _cell_min_jacobian(out.reshape(N, N, 2))
-        bad = np.argwhere(cell_min <= margin)
-        if len(bad) == 0:
-            return out
-        frac = 0.9 * _safe_fraction(v_old, tau[:, None] * step, N, margin, bad)
-        base = bad[:, 0] * N + bad[:, 1]
-        for corner in (base, base + 1, base + N, base + N + 1):
-            np.minimum.at(tau, corner, frac * tau[corner])
-        tau[tau < 1e-4] = 0.0
-        out = v_old + tau[:, None] * step
-    notices.warn("transport: fold-free projection did not converge; falling back to the previous grid")
-    return v_old
-
-
+# corners of a cell counter-clockwise, as (dl, dk) offsets from its (l, k) vertex
 _CCW = ((0, 0), (0, 1), (1, 1), (1, 0))
 
 

@@ -662,21 +662,3 @@ def test_a_failing_transport_kernel_falls_back_to_numpy(monkeypatch, caplog, war
     assert "simulated LLVM failure" in caplog.text and not mjit.available()
     np.testing.assert_array_equal(got.target, want.target)
     monkeypatch.setattr(mjit, "_DISABLED", None)
-
-
-@needs_jit
-def test_compiled_fold_free_projection_equals_numpy(monkeypatch):
-    N = 24
-    rng = np.random.default_rng(21)
-    v_old = tg.identity_grid(N).reshape(-1, 2)
-    v_new = v_old + rng.normal(0, 1.2 / (N - 1), v_old.shape)      # folds on many cells
-    assert (tg._cell_min_jacobian(v_new.reshape(N, N, 2)) <= 0.002).sum() > 50
-    got = tg._fold_free_step(v_old, v_new, N, 0.002)
-    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
-    want = tg._fold_free_step(v_old, v_new, N, 0.002)
-    np.testing.assert_array_equal(got, want)
-    assert tg._cell_min_jacobian(got.reshape(N, N, 2)).min() > 0.002
-    # nothing folds: the very same array back (the solve skips the relaxation then)
-    monkeypatch.setattr(jit, "_DISABLED", None)
-    small = v_old + 1e-4 / (N - 1)
-    assert tg._fold_free_step(v_old, small, N, 0.002) is small
