@@ -33,7 +33,7 @@ from .errors import MatMorpherError
 
 __all__ = [
     "identity_grid", "grid_triangles", "rest_edge_inverses", "cell_triangulation", "jacobians_of", "triangle_jacobians", "path_min_determinant",
-    "singular_values", "DistortionReport", "distortion_report", "path_folds",
+    "singular_values", "log_distortion_rms", "DistortionReport", "distortion_report", "path_folds",
 ]
 
 
@@ -148,6 +148,14 @@ def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p + q, np.abs(p - q)
 
 
+def log_distortion_rms(s1: np.ndarray, s2: np.ndarray) -> float:
+    """√ mean((log det J)² + (log σ₁/σ₂)²) over triangles with singular values σ₁ ≥ σ₂: 0 for rigid
+    motions, growing as triangles are squashed, stretched or sheared (the morph's quality score uses it)."""
+    tiny = 1e-12
+    d = np.log(np.maximum(s1 * s2, tiny)) ** 2 + np.log(np.maximum(s1, tiny) / np.maximum(s2, tiny)) ** 2
+    return float(np.sqrt(d.mean()))
+
+
 @dataclass
 class DistortionReport:
     """How much a grid squashes and shears the texture, per triangle (identity: 1, 1, 1)."""
@@ -168,6 +176,8 @@ class DistortionReport:
     """the α where that smallest determinant is reached."""
     path_folds: int
     """triangles whose determinant reaches 0 or below somewhere on [0, 1]."""
+    log_distortion: float = 0.0
+    """:func:`log_distortion_rms` of the bake's triangles."""
 
     def summary(self) -> str:
         return (f"{100 * self.area_in_range:.1f}% of triangles with area ratio in [1/4, 4], anisotropy p99 "
@@ -190,7 +200,7 @@ def distortion_report(target) -> DistortionReport:
         triangles=len(J), area_in_range=float(((det >= 0.25) & (det <= 4.0)).mean()),
         area_ratio_p01=float(np.percentile(det, 1)), anisotropy_p99=float(np.percentile(aniso, 99)),
         min_jacobian=float(det.min()), path_min_jacobian=float(pmin[i]), path_min_alpha=float(parg[i]),
-        path_folds=int((pmin <= 0).sum()))
+        path_folds=int((pmin <= 0).sum()), log_distortion=log_distortion_rms(s1, s2))
 
 
 def path_folds(target) -> tuple[int, float]:

@@ -13,7 +13,8 @@ from .. import notices
 from .. import transport_jit as _tkernels
 from ..errors import Cancelled, MatMorpherError
 from ..fold_free import path_safe_step
-from ..grid_geometry import distortion_report, identity_grid, singular_values, triangle_jacobians
+from ..grid_geometry import (distortion_report, identity_grid, log_distortion_rms, singular_values,
+                            triangle_jacobians)
 from ..inverse_warp import evaluate_grid
 from .compiled import _try_kernel, _use_kernels
 from .corners import _cell_min_jacobian, _constrained_relax, _fold_report, _vertex_mask_from_cells
@@ -30,12 +31,11 @@ log = logging.getLogger(__name__)
 def morph_quality(registration_ratio: float, target: np.ndarray) -> float:
     """Registration relative to the identity, times 1 + the RMS log distortion of the grid's triangles
     (√ mean((log det J)² + (log σ₁/σ₂)²)): a well-aligned transport that does not crush or shear."""
-    J = triangle_jacobians(target)
-    s1, s2 = singular_values(J)
-    det = s1 * s2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.log(np.maximum(det, 1e-12)) ** 2 + np.log(np.maximum(s1, 1e-12) / np.maximum(s2, 1e-12)) ** 2
-    return float(registration_ratio) * (1.0 + float(np.sqrt(d.mean())))
+    return _quality(registration_ratio, log_distortion_rms(*singular_values(triangle_jacobians(target))))
+
+
+def _quality(registration_ratio: float, log_distortion: float) -> float:
+    return float(registration_ratio) * (1.0 + log_distortion)
 
 
 def _finish_report(result: "TransportResult") -> None:
@@ -43,7 +43,7 @@ def _finish_report(result: "TransportResult") -> None:
     result.distortion = distortion_report(result.target)
     result.path_min_jacobian = result.distortion.path_min_jacobian
     ratio = result.registration / result.registration_identity if result.registration_identity > 0 else 1.0
-    result.quality = morph_quality(ratio, result.target)
+    result.quality = _quality(ratio, result.distortion.log_distortion)   # the report's triangles, once
 
 
 def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None = None,
