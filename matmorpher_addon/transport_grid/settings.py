@@ -113,6 +113,9 @@ class TransportSettings:
     """a point set is subsampled in the coarse iterations only when it has at least this many points."""
     coarse_reduction: float = 0.3
     """residual reduction of the coarse iterations' solves (they only guide the kNN of the fine ones)."""
+    coarse_grid_size: int = 64
+    """coarse-to-fine in the grid: the first T − fine_iterations iterations run on a grid with this many
+    vertices per side, the last ones on the full grid from the coarse map (0, or ≥ grid_size: off)."""
 
 
 @dataclass
@@ -217,6 +220,8 @@ def _check_settings(settings: TransportSettings) -> None:
          f"fine_iterations = {s.fine_iterations}: must be an integer ≥ 1"),
         (np.isfinite(s.coarse_reduction) and 0 <= s.coarse_reduction < 1,
          f"coarse_reduction = {s.coarse_reduction}: must be in [0, 1)"),
+        (int(s.coarse_grid_size) == s.coarse_grid_size and (s.coarse_grid_size == 0 or s.coarse_grid_size >= 16),
+         f"coarse_grid_size = {s.coarse_grid_size}: must be 0 (off) or an integer ≥ 16"),
         (int(s.coarse_min_points) == s.coarse_min_points and s.coarse_min_points >= 0,
          f"coarse_min_points = {s.coarse_min_points}: must be an integer ≥ 0"),
     ]

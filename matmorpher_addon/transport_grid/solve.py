@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -23,7 +25,7 @@ from .inversion import invert_grid
 from .linear_solver import _LinearSolver
 from .neighbours import _CACHE_EXTRA, _NeighbourCache
 from .settings import Progress, TransportResult, TransportSettings, _check_settings, _distortion_bounds
-from .system import _Problem, _weights
+from .system import _grid_operators, _Problem, _weights
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +91,44 @@ def _distinct(X: np.ndarray) -> bool:
     return len(X) > 0 and bool((np.ptp(X, axis=0) > 1e-12).any())
 
 
+class _GridStage:
+    """What the outer iterations keep per grid size: the fixed system, its linear solver, the
+    distortion term and the local Laplacian weights (raised by the fold repair)."""
+
+    def __init__(self, P: np.ndarray, settings: TransportSettings, N: int):
+        s = settings
+        if N != int(s.grid_size):
+            # λ's Laplacian is in grid steps: λ h² ∫|Δv|² stays the same energy on the coarser grid
+            # with λ (h_fine / h)²; the distortion and data terms do not depend on the grid.
+            s = replace(s, grid_size=N, lam=s.lam * ((N - 1) / (int(s.grid_size) - 1)) ** 2)
+        self.N = N
+        self.prob = _Problem(P, s)
+        self.solver = _LinearSolver(N, s, self.prob.Bx, self.prob.By, cached_grid=True)
+        self.a = np.ones(self.prob.L.shape[0])
+        # Laplacian rows are per vertex (periodic) or per interior vertex (fixed): vertex mask -> rows
+        if s.boundary == "fixed":
+            ll, kk = np.meshgrid(np.arange(N), np.arange(N), indexing="ij")
+            self.row_vertex = np.nonzero(((ll > 0) & (ll < N - 1) & (kk > 0) & (kk < N - 1)).ravel())[0]
+        else:
+            self.row_vertex = np.arange(N * N)
+        self.lapvec = self.prob.lap_vector(self.a)
+        self.frozen = np.zeros((N * N, 2), bool)
+        for axis in (0, 1):
+            self.frozen[self.prob.pins[axis][0], axis] = True
+            for a_ids, b_ids in self.prob.couples[axis]:
+                self.frozen[a_ids, axis] = self.frozen[b_ids, axis] = True
+        self.distortion = None
+        if s.weighting != "authors" and s.energy == "distortion":
+            self.distortion = _distortion_term(N, s.boundary, float(s.mu), float(s.max_rotation))
+
+
+@functools.lru_cache(maxsize=4)
+def _distortion_term(N: int, boundary: str, mu: float, max_rotation: float) -> DistortionTerm:
+    """The distortion term's operators depend on the grid alone: built once per process."""
+    ops = _grid_operators(N, boundary, mu)
+    return DistortionTerm(N, ops["_cell_slots"], len(ops["pattern"].data), max_rotation)
+
+
 def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progress: Progress,
                frac0: float, frac1: float) -> TransportResult:
     """One direction: P (source) onto Q (target)."""
@@ -99,8 +139,14 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     T = int(s.iterations)
     timings: dict[str, float] = {}
     clock = time.perf_counter()
-    prob = _Problem(P, s)
-    solver = _LinearSolver(N, s, prob.Bx, prob.By, cached_grid=True)
+    authors = s.weighting == "authors"
+    # Coarse-to-fine in the grid: the first T − fine_iterations iterations run on a coarser grid
+    # (they only bring the points near their targets, as the coarse point subsample below does),
+    # the last ones on the full grid, started from the coarse grid's map.
+    n_coarse = int(s.coarse_grid_size)
+    coarse_grid_upto = (max(0, T - int(s.fine_iterations))
+                        if (not authors and 16 <= n_coarse < N and T > int(s.fine_iterations)) else 0)
+    stage = _GridStage(P, s, n_coarse if coarse_grid_upto else N)
     tree = cKDTree(Q)
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
     Q2 = Qx * Qx + Qy * Qy
@@ -108,30 +154,11 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     ir = None
     clock = _tick(timings, "setup", clock)
     cache = _NeighbourCache(k, len(P), extra=_CACHE_EXTRA)
-    n_lap_rows = prob.L.shape[0]
-    a = np.ones(n_lap_rows)
-    # Laplacian rows are per vertex (periodic) or per interior vertex (fixed): map vertex mask -> rows.
-    if s.boundary == "fixed":
-        ll, kk = np.meshgrid(np.arange(N), np.arange(N), indexing="ij")
-        interior = ((ll > 0) & (ll < N - 1) & (kk > 0) & (kk < N - 1)).ravel()
-        row_vertex = np.nonzero(interior)[0]
-    else:
-        row_vertex = np.arange(N * N)
-    lapvec = prob.lap_vector(a)
-    v_cur = identity_grid(N).reshape(-1, 2)
+    v_cur = identity_grid(stage.N).reshape(-1, 2)
     v_sol = v_cur.copy()
-    frozen = np.zeros((N * N, 2), bool)
-    for axis in (0, 1):
-        frozen[prob.pins[axis][0], axis] = True
-        for a_ids, b_ids in prob.couples[axis]:
-            frozen[a_ids, axis] = frozen[b_ids, axis] = True
     energies: list[float] = []
     repairs = 0
     last_key = None
-    authors = s.weighting == "authors"
-    distortion = None
-    if not authors and s.energy == "distortion":
-        distortion = DistortionTerm(N, prob._cell_slots, len(prob.pattern.data), s.max_rotation)
     dist_coef = dist_rot = None
     bnd = _distortion_bounds(s)
     # Coarse-to-fine in points: only the last solve (δ = 1) sets the result, the earlier ones
@@ -153,6 +180,19 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         if t == coarse_upto + 1 and sub_p is not None:
             cache.seed((np.arange(len(P)) // stride) * stride)
         qrows = sub_q if coarse else None
+        if coarse_grid_upto and t == coarse_grid_upto + 1:
+            # to the full grid: the coarse map at the fine vertices, projected from the identity
+            # (always safe) onto the path bounds, as every step is
+            fine = _GridStage(P, s, N)
+            rest = identity_grid(N)
+            v_cur, _ = path_safe_step(rest.reshape(-1, 2), fine.prob.enforce(
+                evaluate_grid(v_cur.reshape(stage.N, stage.N, 2), rest).reshape(-1, 2)), N, s.fold_margin, bnd)
+            v_sol = fine.prob.enforce(evaluate_grid(v_sol.reshape(stage.N, stage.N, 2), rest).reshape(-1, 2))
+            earlier_iterations = stage.solver.iterations
+            stage = fine
+            stage.solver.iterations[:0] = earlier_iterations
+        prob, solver, distortion, a, lapvec = stage.prob, stage.solver, stage.distortion, stage.a, stage.lapvec
+        n_grid = stage.N
         lev = prob.level(rows)
         scale_p = 1.0 if rows is None else len(P) / len(rows)
         scale_q = 1.0 if qrows is None else len(Q) / len(qrows)
@@ -241,13 +281,13 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             clock = _tick(timings, "solve", clock)
             if authors or rnd == rounds:
                 break
-            cell_min = _cell_min_jacobian(new_cur.reshape(N, N, 2))
+            cell_min = _cell_min_jacobian(new_cur.reshape(n_grid, n_grid, 2))
             bad = cell_min <= s.fold_margin
             if not bad.any() or rnd == rounds:
                 break
-            vm = _vertex_mask_from_cells(bad, N, s.repair_radius).ravel()
-            a[vm[row_vertex]] *= s.fold_repair_factor
-            lapvec = prob.lap_vector(a)
+            vm = _vertex_mask_from_cells(bad, n_grid, s.repair_radius).ravel()
+            a[vm[stage.row_vertex]] *= s.fold_repair_factor
+            lapvec = stage.lapvec = prob.lap_vector(a)
             repairs += 1
         clock = _tick(timings, "folds", clock)
         e_t = prob.energy(v_sol, W, C, const, a, lev)
@@ -256,7 +296,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         energies.append(e_t)
         if not authors:
             advected = new_cur
-            new_cur, converged = path_safe_step(v_cur, advected, N, s.fold_margin, bnd)
+            new_cur, converged = path_safe_step(v_cur, advected, n_grid, s.fold_margin, bnd)
             if not converged:
                 notices.warn("transport: fold-free projection did not converge; kept the previous grid")
             clock = _tick(timings, "folds", clock)
@@ -265,9 +305,9 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                 # The projection stopped vertices short of the advected solution: let them get
                 # closer to it, in the system's own metric, around the conflicts (the relaxation
                 # keeps the α = 1 corners; the path projection then keeps the whole path).
-                relaxed = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), frozen, N,
+                relaxed = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), stage.frozen, n_grid,
                                              s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
-                new_cur, _ = path_safe_step(new_cur, relaxed, N, s.fold_margin, bnd)
+                new_cur, _ = path_safe_step(new_cur, relaxed, n_grid, s.fold_margin, bnd)
                 clock = _tick(timings, "relax", clock)
         clock = _tick(timings, "folds", clock)
         v_cur = new_cur

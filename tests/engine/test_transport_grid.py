@@ -572,6 +572,23 @@ def test_coarse_to_fine_keeps_the_registration(warped):
     assert coarse.registration < 0.3 * coarse.registration_identity
 
 
+def test_coarse_grid_iterations_recover_the_known_deformation(warped):
+    """The first iterations on a grid of half the vertices, then the full grid: the known warp is
+    recovered as well as on the full grid throughout, and the result keeps every path bound."""
+    P, Q = warped[:2]
+    base = dict(grid_size=64, coarse_min_points=0)
+    full = tg.solve_transport(P, Q, tg.TransportSettings(coarse_grid_size=0, **base))
+    two = tg.solve_transport(P, Q, tg.TransportSettings(coarse_grid_size=32, **base))
+    assert len(two.solver_iterations) == len(full.solver_iterations) == 10
+    err0 = np.linalg.norm(P - Q, axis=1).mean()
+    for res in (full, two):
+        assert res.target.shape == (64, 64, 2)
+        assert res.distortion.path_min_jacobian >= 0.05 - 1e-9 and res.distortion.area_in_range == 1.0
+        assert np.linalg.norm(tg.evaluate_grid(res.target, P) - Q, axis=1).mean() <= 0.5 * err0
+    assert two.registration < 1.15 * full.registration
+    assert two.registration < 0.3 * two.registration_identity
+
+
 def test_cell_min_jacobian_matches_the_corner_jacobians():
     """The fast per-cell minimum equals the minimum of grid_jacobians' four corners (folded cells included)."""
     rng = np.random.default_rng(5)
