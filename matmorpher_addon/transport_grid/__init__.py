@@ -130,17 +130,18 @@ change: A, Aᵀ and the per-cell sums of w_a·w_b are sparse matrices built once
 point level, so Σ_i W_i A_iᵀA_i is one sparse product and one fixed scatter per
 iteration.
 
-Coarse-to-fine in the grid (normalised weighting): the same first T −
-``fine_iterations`` iterations also run on a grid of ``coarse_grid_size`` (64) vertices
-per side instead of N = 128 — a quarter of the unknowns for the assembly, the
-multigrid solve, the local step and the fold-free projection. λ's Laplacian is in
-grid steps, so the coarse grid uses λ·(h_N / h_64)² for the same continuous
+Coarse-to-fine in the grid (normalised weighting): the first T −
+``fine_grid_iterations`` (3) iterations run on a grid of ``coarse_grid_size`` (64)
+vertices per side instead of N = 128 — a quarter of the unknowns for the assembly,
+the multigrid solve, the local step and the fold-free projection. λ's Laplacian is
+in grid steps, so the coarse grid uses λ·(h_N / h_64)² for the same continuous
 energy; the distortion and data terms are per unit area and per point. At the switch
 the coarse map is evaluated (bilinearly) at the fine vertices and the step from the
 identity to it is projected onto the path bounds like every other step, so the fine
-iterations start from a safe grid. On the 46k + 49k benchmark this took the solve's
-CPU time from 1.47 to 1.20 s with a slightly better registration (0.419 against
-0.425 of the identity's) and the same bounds.
+iterations start from a safe grid. On the 46k + 49k benchmark (A/B in one process)
+the solve's CPU time fell by about 30% with the same bounds and a slightly better
+registration (0.415 against 0.425 of the identity's); on six other pairs the
+registration stayed within 1% of the full grid's.
 
 References
 ----------

@@ -144,8 +144,8 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     # (they only bring the points near their targets, as the coarse point subsample below does),
     # the last ones on the full grid, started from the coarse grid's map.
     n_coarse = int(s.coarse_grid_size)
-    coarse_grid_upto = (max(0, T - int(s.fine_iterations))
-                        if (not authors and 16 <= n_coarse < N and T > int(s.fine_iterations)) else 0)
+    fine_grid = int(s.fine_grid_iterations)
+    coarse_grid_upto = (T - fine_grid if (not authors and 16 <= n_coarse < N and T > fine_grid) else 0)
     stage = _GridStage(P, s, n_coarse if coarse_grid_upto else N)
     tree = cKDTree(Q)
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])

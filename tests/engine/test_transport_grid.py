@@ -576,7 +576,7 @@ def test_coarse_grid_iterations_recover_the_known_deformation(warped):
     """The first iterations on a grid of half the vertices, then the full grid: the known warp is
     recovered as well as on the full grid throughout, and the result keeps every path bound."""
     P, Q = warped[:2]
-    base = dict(grid_size=64, coarse_min_points=0)
+    base = dict(grid_size=64, coarse_min_points=0, fine_grid_iterations=2)
     full = tg.solve_transport(P, Q, tg.TransportSettings(coarse_grid_size=0, **base))
     two = tg.solve_transport(P, Q, tg.TransportSettings(coarse_grid_size=32, **base))
     assert len(two.solver_iterations) == len(full.solver_iterations) == 10
