@@ -12,8 +12,9 @@ its shaders, then ``--repeats`` times:
   normal, roughness/metallic/height images: what an artist wires by hand);
 - ``morph grid``: the full morph on the preview-grid path (p1 = the rasterised
   ``mm_rest`` attribute, the paper's pipeline);
-- ``morph uv``: the full morph on the UV path (fixed-point inverse, 16 iterations:
-  what "apply to selected" gives other objects);
+- ``morph uv``: the full morph on the UV path (Newton inverse, 6 steps: what "apply to
+  selected" gives other objects); ``morph uv fixed`` (with ``--kinds``): the same with the
+  16-step fixed-point inverse it replaced;
 - ``warp grid`` (with ``--kinds``): the transport alone, plain blends of the warped
   fetches, to see what the histogram blend and the coarse normal cost.
 
@@ -86,8 +87,10 @@ def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str =
     from matmorpher.shaders import morph_programs as programs
 
     mode = {"linear": "linear", "warp grid": "warp"}.get(kind, "full")
-    path = "uv" if kind in ("linear", "morph uv") else "grid"
-    cfg = programs.MorphConfig(mode=mode, color_space=color_space, fixed_point_iterations=16)
+    path = "uv" if kind in ("linear", "morph uv", "morph uv fixed") else "grid"
+    # "morph uv": the UV path's default inverse (Newton); "morph uv fixed": the 16-step fixed point
+    cfg = programs.MorphConfig(mode=mode, color_space=color_space, fixed_point_iterations=16,
+                               uv_inverse="fixed_point" if kind == "morph uv fixed" else "newton")
     images, luts, cfg = morph.program_inputs(*pre, cfg, target=target)
     for name, m in (("A", a), ("B", b)):
         images.setdefault(f"{name}.albedo", m.albedo)
@@ -113,7 +116,8 @@ def main(argv=None) -> int:
     ap.add_argument("--pair-res", type=int, default=512)
     ap.add_argument("--grid", type=int, default=64)
     ap.add_argument("--kinds", default="linear,morph grid,morph uv",
-                    help="comma-separated: linear (first, the baseline), morph grid, morph uv, warp grid "
+                    help="comma-separated: linear (first, the baseline), morph grid, morph uv (Newton inverse), "
+                         "morph uv fixed (the 16-step fixed-point inverse), warp grid "
                          "(transport only: plain blends of the warped fetches)")
     ap.add_argument("--color-space", choices=("ycbcr", "rgb"), default="ycbcr",
                     help="colour space of the histogram blend (default ycbcr, the sidebar's default)")
