@@ -91,8 +91,8 @@ def run_case(label, P, Q, runs, goal, authors=True):
         load = ""
     print(f"{label}: {len(P)} + {len(Q)} points, N={s.grid_size}, T={s.iterations} "
           f"(coarse-to-fine: first {max(0, s.iterations - s.fine_iterations)} iterations on 1 point in "
-          f"{s.coarse_stride}; fold-free relaxation: {s.relax_sweeps} sweeps (ω {s.relax_omega}) in the last "
-          f"{s.relax_iterations}){load}")
+          f"{s.coarse_stride}, first {max(0, s.iterations - s.fine_grid_iterations)} on a "
+          f"{s.coarse_grid_size}² grid){load}")
     print(f"  time (median of {runs}): {med:.2f} s  [runs: {', '.join(f'{t:.2f}' for t in times)}; "
           f"CPU median {statistics.median(cpu):.2f} s]")
     print(f"  goal: {goal:.1f} s  -> ratio to goal {med / goal:.2f}x; authors' program {AUTHORS_S} s -> "
