@@ -33,14 +33,15 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from . import notices
-from .errors import Cancelled, MatMorpherError
+from .errors import MatMorpherError
 from .material import MAP_NAMES, Material
 from .parallel import worker_pool
+from .progress import Progress, check, report
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +50,6 @@ __all__ = ["BakeResult", "bake", "compare_modes", "frame_alphas", "output_names"
 FORMATS = {"png8": ".png", "png16": ".png", "exr": ".exr"}
 _SEQUENCE_FILE = re.compile(r"^(albedo|normal|roughness|metallic|height)_\d{4}\.(png|exr)$")
 
-Progress = Callable[[float, str], "bool | None"]
 
 
 @dataclass
@@ -115,8 +115,8 @@ def reduced_map(alpha: np.ndarray, factor: int, shape) -> np.ndarray:
 
 
 def _check(progress: Progress | None, fraction: float, message: str) -> None:
-    if progress is not None and progress(float(min(max(fraction, 0.0), 1.0)), message) is False:
-        raise Cancelled(f"bake cancelled ({message}); nothing was written")
+    # a cancel removes the staging folder before anything reaches ``out_dir``
+    check(progress, fraction, message, job="bake", outcome="nothing was written")
 
 
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
@@ -351,6 +351,5 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             except OSError:
                 pass
     result.time_s = time.perf_counter() - t_start
-    if progress is not None:
-        progress(1.0, "done")
+    report(progress, 1.0, "done")  # everything is written: too late to cancel
     return result

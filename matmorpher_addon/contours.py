@@ -57,11 +57,12 @@ import numpy as np
 
 from .coords import pixel_xy_to_uv
 from . import notices
-from .errors import Cancelled, MatMorpherError
+from .errors import MatMorpherError
 from .multiscale_contours import SCALES, ScaleReport, multiscale_contours
+from .progress import Progress, check, report, sub_range
 
 __all__ = ["CONTOUR_CHANNELS", "AUTO", "LOW_POINTS", "ContourResult", "ChannelChoice", "material_contours",
-           "channel_image", "downsample", "resample_polyline", "parse_channels", "parse_channel_choice",
+           "pair_contours", "channel_image", "downsample", "resample_polyline", "parse_channels", "parse_channel_choice",
            "image_contours", "choose_channels", "explained_energy", "report_lines", "low_points_advice"]
 
 log = logging.getLogger(__name__)
@@ -417,7 +418,7 @@ def _detect_channel(m, name, *, max_size, tileable, spacing_px, Q, scales, label
 def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int = 1024,
                       tileable: bool = True, spacing_px: float = 1.0, max_points: int | None = None,
                       Q: float = 2.0, scales: tuple[int, ...] = SCALES,
-                      progress: Callable[[float, str], bool | None] | None = None) -> ContourResult:
+                      progress: Progress | None = None) -> ContourResult:
     """D(M, θ): smooth contours of the selected channels of a material, pooled, in UV.
 
     Parameters
@@ -449,20 +450,14 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
     size = None
     label = getattr(getattr(m, "info", None), "name", "") or "the material"
 
-    def span(lo, hi, name):
-        if progress is None:
-            return None
-        return lambda f, msg: progress(lo + (hi - lo) * f, f"{name}: {msg}")
-
     def detect_all(chans, lo, hi, *, size_px, scl, spacing, quiet):
         out, sz = [], None
         for ci, name in enumerate(chans):
             a = lo + (hi - lo) * ci / len(chans)
-            if progress is not None and progress(a, f"contours: {name}") is False:
-                raise Cancelled("contour detection cancelled")
+            check(progress, a, f"contours: {name}", job="contour detection")
             det, sz = _detect_channel(m, name, max_size=size_px, tileable=tileable, spacing_px=spacing, Q=Q,
                                       scales=scl, label=label, warn_list=warn_list, quiet=quiet,
-                                      progress=span(a, a + (hi - lo) / len(chans), name))
+                                      progress=sub_range(progress, a, a + (hi - lo) / len(chans), name))
             out.append(det)
         return out, sz
 
@@ -502,8 +497,7 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
         curves_px.extend(d.curves)
         channel_of.extend([d.name] * len(d.curves))
         per_channel[d.name] = d.points
-    if progress is not None:
-        progress(1.0, "contours done")
+    report(progress, 1.0, "contours done")
     used = [d.name for d in keep] if keep or not auto else ["any channel (auto)"]
     res = _finish(curves_px, channel_of, per_channel, q_used, raw, size, used, warn_list, max_points, t0,
                   scales={d.name: d.scales for d in keep}, choice=choice)
@@ -541,6 +535,39 @@ def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | 
     if size >= 512:
         out.append(("max_size", size // 2))
     return out
+
+
+def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progress | None = None,
+                  **options) -> tuple[ContourResult, ContourResult]:
+    """:func:`material_contours` of A and of B with the same channels and options.
+
+    Parameters
+    ----------
+    a, b : Material
+        The two materials of a transport.
+    channels : str or names
+        As for :func:`material_contours` (``"auto"`` chooses per material).
+    progress : Progress, optional
+        A takes the first half, B the second; returning False cancels.
+    **options
+        Passed to :func:`material_contours` (``max_size``, ``Q``, ``max_points``, ``tileable``, ...).
+
+    Returns
+    -------
+    (ContourResult, ContourResult)
+        The contours of A and of B.
+
+    Raises
+    ------
+    Cancelled
+        When ``progress`` returns False.
+    """
+    out = []
+    for i, (m, label) in enumerate(((a, "A"), (b, "B"))):
+        check(progress, 0.5 * i, f"contours of {label}", job="contour detection")
+        out.append(material_contours(m, channels, progress=sub_range(progress, 0.5 * i, 0.5 * (i + 1)), **options))
+    check(progress, 1.0, "contours done", job="contour detection")
+    return out[0], out[1]
 
 
 def report_lines(result: ContourResult, *, words: dict[str, Callable[[object], str]] | None = None,

@@ -32,7 +32,7 @@ import numpy as np
 from .errors import MatMorpherError
 
 __all__ = [
-    "identity_grid", "grid_triangles", "rest_edge_inverses", "cell_triangulation", "jacobians_of", "triangle_jacobians", "path_min_determinant",
+    "identity_grid", "vertex_values_image", "grid_triangles", "rest_edge_inverses", "cell_triangulation", "jacobians_of", "triangle_jacobians", "path_min_determinant",
     "singular_values", "log_distortion_rms", "DistortionReport", "distortion_report", "path_folds",
 ]
 
@@ -44,6 +44,37 @@ def identity_grid(N: int) -> np.ndarray:
     t = np.linspace(0.0, 1.0, int(N))
     xx, yy = np.meshgrid(t, t)
     return np.stack([xx, yy], axis=-1)
+
+
+def vertex_values_image(values, name: str = "vertex values") -> np.ndarray:
+    """Values at the vertices of an r × r grid as an (r, r) float32 image, row 0 at the top.
+
+    The vertices are numbered like :func:`identity_grid` (index l·r + k, v = l/(r-1) up),
+    images like the materials (row 0 is v = 1), so the rows are flipped. The Bake panel
+    bakes the preview grid's painted α weights this way.
+
+    Parameters
+    ----------
+    values : array_like, r² values (any shape)
+        One value per vertex, in vertex order.
+    name : str
+        What the values are, for the error message.
+
+    Returns
+    -------
+    (r, r) float32 array
+        ``image[r - 1 - l, k] = values[l·r + k]``.
+
+    Raises
+    ------
+    MatMorpherError
+        When the count is not a square r² with r >= 2.
+    """
+    v = np.asarray(values, np.float32).ravel()
+    r = int(round(np.sqrt(v.size)))
+    if r < 2 or r * r != v.size:
+        raise MatMorpherError(f"{name}: {v.size} values are not one per vertex of a square grid (r x r, r >= 2)")
+    return np.ascontiguousarray(v.reshape(r, r)[::-1])
 
 
 def grid_triangles(N: int, both_diagonals: bool = False) -> np.ndarray:

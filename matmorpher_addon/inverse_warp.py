@@ -82,6 +82,7 @@ from . import notices
 from .errors import MatMorpherError
 from .grid_geometry import grid_triangles, identity_grid
 from .parallel import default_threads, map_bands
+from .progress import check
 
 log = logging.getLogger(__name__)
 
@@ -521,9 +522,7 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
             _jit.fall_back(log, "inverse warp", exc)
             compiled = False
     result.compiled = compiled
-    if progress is not None and progress(0.9, "inverse warp: grid rasterised") is False:
-        from .errors import Cancelled
-        raise Cancelled("inverse warp cancelled")
+    check(progress, 0.9, "inverse warp: grid rasterised", job="inverse warp")
 
     p1 = raster.outs[0]
     p2 = raster.outs[1] if forward else None

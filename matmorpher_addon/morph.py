@@ -21,7 +21,6 @@ import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -30,17 +29,17 @@ from ..shaders.ops import LUT_SIZE
 from . import histogram_blend, normal_details, notices, resample
 from . import inverse_warp as iw
 from .coords import texel_centres_uv
-from .errors import Cancelled, MatMorpherError
+from .errors import MatMorpherError
 from .material import Material, MaterialInfo
 from .numpy_backend import NumpyOps, evaluate
+from .progress import Progress, check, sub_range
 
 log = logging.getLogger(__name__)
 
 __all__ = ["MorphSettings", "MaterialPrecomputation", "precompute", "morph_frame", "program_inputs",
-           "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image"]
+           "pair_program_inputs", "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image"]
 
 F32 = np.float32
-Progress = Callable[[float, str], "bool | None"]
 
 MODES = programs.MODES
 COLOR_SPACES = programs.COLOR_SPACES
@@ -195,9 +194,10 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.co
         if cs not in COLOR_SPACES:
             raise MatMorpherError(f"colour space {cs!r} is not one of {', '.join(COLOR_SPACES)}")
 
+    job = f"precomputation of {m.info.name or 'material'}"
+
     def step(f, msg):
-        if progress is not None and progress(f, msg) is False:
-            raise Cancelled(f"precomputation of {m.info.name or 'material'} cancelled")
+        check(progress, f, msg, job=job)
 
     H, W = m.shape
     times: dict[str, float] = {}
@@ -372,6 +372,40 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     return images, luts, config
 
 
+def pair_program_inputs(a: Material, b: Material, config: programs.MorphConfig, *, target: np.ndarray | None = None,
+                        progress: Progress | None = None,
+                        ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], programs.MorphConfig]:
+    """:func:`precompute` A and B in ``config``'s colour space, then :func:`program_inputs`.
+
+    What the Blender morph material packs as float images (the node groups run the same
+    ``shaders`` programs on them as the NumPy bake).
+
+    Parameters
+    ----------
+    a, b : Material
+        The two materials, on the same texel grid.
+    config : shaders.morph_programs.MorphConfig
+        Mode, colour space and wrap of the programs.
+    target : (N, N, 2) array, optional
+        The transport grid; adds the ``warp`` displacement image (modes other than ``linear``).
+    progress : Progress, optional
+        ``progress(fraction, message)``; A takes the first half, B the second; False cancels.
+
+    Returns
+    -------
+    images, luts, config
+        As :func:`program_inputs`: the config carries the height factors h_A, h_B.
+
+    Raises
+    ------
+    Cancelled
+        When ``progress`` returns False.
+    """
+    pre_a = precompute(a, color_spaces=(config.color_space,), wrap=config.wrap, progress=sub_range(progress, 0.0, 0.5))
+    pre_b = precompute(b, color_spaces=(config.color_space,), wrap=config.wrap, progress=sub_range(progress, 0.5, 1.0))
+    return program_inputs(pre_a, pre_b, config, target=target)
+
+
 @dataclass
 class FrameReport:
     """Timings of one :func:`morph_frame` call (seconds), filled in when the caller passes one."""
@@ -439,8 +473,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
             pre = precompute(m, color_spaces=(settings.color_space,), wrap=settings.wrap)
         pres.append(pre)
     pre_a, pre_b = pres
-    if progress is not None and progress(0.05, "inverse warp") is False:
-        raise Cancelled("morph cancelled")
+    check(progress, 0.05, "inverse warp", job="morph")
 
     report = report if report is not None else FrameReport()
     t0 = time.perf_counter()
@@ -488,15 +521,10 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         al = programs.alpha_at(o, p1, alpha if not is_map else None, config)
         return programs.morph_texel(o, p1, p2, al, config)
 
-    def sub_progress(f, msg):
-        if progress is not None:
-            return progress(0.1 + 0.9 * f, msg)
-        return None
-
     t2 = time.perf_counter()
     c2 = time.process_time()
     out = evaluate(program, ops, {"p1": p1, "p2": p2}, shape, wrap=settings.wrap,
-                   tile_rows=settings.tile_rows, threads=settings.threads, progress=sub_progress if progress is not None else None)
+                   tile_rows=settings.tile_rows, threads=settings.threads, progress=sub_range(progress, 0.1, 1.0))
     report.shade_s = time.perf_counter() - t2
     report.shade_cpu_s = time.process_time() - c2
     report.total_s = time.perf_counter() - t_start

@@ -46,11 +46,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
-from .errors import Cancelled
+from .progress import Progress, check, sub_range
 from .smooth_contours import detect_smooth_contours_ex
 
 __all__ = ["SCALES", "MIN_SIDE", "ScaleReport", "MultiscaleResult", "multiscale_contours", "coarse_image",
@@ -307,7 +306,7 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
 
 def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, wrap: bool = True,
                         scales: tuple[int, ...] = SCALES, cover_px: float = 1.0,
-                        progress: Callable[[float, str], bool | None] | None = None) -> MultiscaleResult:
+                        progress: Progress | None = None) -> MultiscaleResult:
     """Smooth contours of a 0–255 greyscale image at several scales, merged without duplicates.
 
     Parameters
@@ -340,10 +339,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
         t = time.perf_counter()
         g = coarse_image(img, f, wrap=wrap)
         q = Q * max(1.0, step / f)
-        sub = None
-        if progress is not None:
-            def sub(frac, msg, lo=done, span=wgt, f=f):
-                return progress(lo + span * frac, f"1/{f} scale: {msg}" if f > 1 else msg)
+        sub = sub_range(progress, done, done + wgt, f"1/{f} scale" if f > 1 else None)
         eps = eps_of[f]
         res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub, eps=eps)
         raw += res.stats.points
@@ -377,7 +373,6 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
         out.extend(kept)
         scale_of.extend([f] * len(kept))
         done += wgt
-        if progress is not None and progress(done, "contours: scales merged") is False:
-            raise Cancelled("contour detection cancelled")
+        check(progress, done, "contours: scales merged", job="contour detection")
     return MultiscaleResult(curves=out, scale_of_curve=scale_of, scales=reports, time_s=time.perf_counter() - t0,
                             raw_points=raw)

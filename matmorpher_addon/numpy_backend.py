@@ -44,6 +44,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import normal_details
+from .progress import Progress, check
 
 log = logging.getLogger(__name__)
 
@@ -548,7 +549,7 @@ def _outputs_to_dict(res) -> dict[str, Any]:
 
 def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, Any], out_shape: tuple[int, int],
              *, wrap: bool = True, tile_rows: int | None = None, threads: int | None = None,
-             progress: Callable[[float, str], bool | None] | None = None) -> dict[str, np.ndarray]:
+             progress: Progress | None = None) -> dict[str, np.ndarray]:
     """Evaluate ``program(ops, **tile_inputs)`` over an ``out_shape`` image, tile by tile.
 
     ``inputs`` values are per-texel arrays of shape ``out_shape`` (scalars) or
@@ -560,8 +561,6 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
     min(2, CPUs)); results do not depend on it. ``progress`` returning False raises
     ``Cancelled``.
     """
-    from .errors import Cancelled
-
     H, W = out_shape
     ops.full_height = H
     results: dict[str, np.ndarray] = {}
@@ -612,8 +611,7 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
             dst[r0:r1] = val[1:-1]
 
     def report(done_rows: int) -> None:
-        if progress is not None and progress(done_rows / H, "morph") is False:
-            raise Cancelled("morph cancelled")
+        check(progress, done_rows / H, "morph", job="morph")
 
     # the first tile runs here (it fixes the outputs), the others on ``threads`` workers:
     # NumPy releases the GIL inside ufuncs and np.take, so two cores share the image

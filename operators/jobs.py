@@ -167,7 +167,8 @@ class JobOperator:
 
     def _fail(self, exc: BaseException, trace: str = "") -> set[str]:
         if isinstance(exc, Cancelled):
-            self.report({'ERROR'}, f"{self.job_label} cancelled ({error_text(exc)}); nothing was changed")
+            # the engine's text names the stage: "transport solve cancelled (transport iteration 3/10)"
+            self.report({'ERROR'}, f"{self.job_label}: {error_text(exc)}; nothing was changed")
         elif isinstance(exc, MatMorpherError):
             self.report({'ERROR'}, error_text(exc))
         else:  # a bug, not a user mistake: keep the traceback for the console, not the user's face

@@ -4,8 +4,8 @@
 The node groups themselves (the traced ``shaders/`` programs and the geometry-nodes
 displacement) belong to ``node_groups``. This module only
 
-- computes the arrays the programs sample (``program_arrays``: engine calls, no bpy,
-  safe on a worker thread) and turns them into packed Non-Color float images;
+- turns the arrays the programs sample (``morph.pair_program_inputs``, computed by the
+  engine on a worker thread) into packed Non-Color float images;
 - wires the displacement group onto the preview grid and the morph group into a
   material, with α driven by ``Scene.matmorpher.alpha`` (a simple driver: no Python
   needed, animatable, and α never changes the node graph, so Eevee never recompiles).
@@ -96,19 +96,9 @@ def morph_config(s, *, alpha_image: bool = False):
                        alpha_source="image" if alpha_image else "value")
 
 
-def program_arrays(a, b, target, config, progress=None):
-    """The programs' images and tables (``morph.program_inputs``: one source for NumPy and nodes). Uses no bpy.
-
-    Returns (images, luts, config) with the height factors h_A, h_B set in config.
-    """
-    from ..matmorpher_addon import morph
-
-    def part(lo, hi):
-        return None if progress is None else (lambda f, msg="": progress(lo + (hi - lo) * f, msg))
-
-    pre_a = morph.precompute(a, color_spaces=(config.color_space,), wrap=config.wrap, progress=part(0.0, 0.5))
-    pre_b = morph.precompute(b, color_spaces=(config.color_space,), wrap=config.wrap, progress=part(0.5, 1.0))
-    return morph.program_inputs(pre_a, pre_b, config, target=target)
+def image_name(key: str) -> str:
+    """The Blender image holding the programs' image or table ``key`` (``"warp"``, ``"lut_A"``, ...)."""
+    return f"MatMorpher {key}"
 
 
 def _blender_images(images: dict, luts: dict, needed) -> dict:
@@ -117,11 +107,11 @@ def _blender_images(images: dict, luts: dict, needed) -> dict:
     out = {}
     for k in needed:
         if k in images:
-            out[k] = ensure_float_image(f"MatMorpher {k}", images[k])
+            out[k] = ensure_float_image(image_name(k), images[k])
         elif k in luts:
             t = luts[k]
             t = t if t.ndim == 2 else t[:, None]
-            out[k] = ensure_float_image(f"MatMorpher {k}", t[None])
+            out[k] = ensure_float_image(image_name(k), t[None])
     return out
 
 

@@ -12,21 +12,16 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
 from bpy.props import EnumProperty, IntProperty, StringProperty
 from bpy.types import Operator
 
 from ..matmorpher_addon.errors import MatMorpherError
+from ..matmorpher_addon.progress import check, sub_range
 from . import sources
 from .jobs import JobOperator
-from .ops_transport import check, sub_progress
+from .preview_grid import preview_object, vertex_weights
 
 log = logging.getLogger(__name__)
-
-
-def alpha_map_from_weights(weights: np.ndarray, r: int) -> np.ndarray:
-    """Vertex weights of the r x r preview grid (index l*r + k, v up) as an α map, row 0 at the top."""
-    return np.ascontiguousarray(np.asarray(weights, np.float32).reshape(r, r)[::-1])
 
 
 class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
@@ -84,14 +79,12 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
             from .material_source import image_pixels
             alpha_map = image_pixels(s.alpha_image)[..., 0].copy()
         elif s.alpha_source == 'VERTEX_WEIGHTS':
-            from .ops_preview import preview_object, vertex_weights
-            obj = preview_object(s)
-            w = vertex_weights(obj)
+            from ..matmorpher_addon.grid_geometry import vertex_values_image
+            w = vertex_weights(preview_object(s))
             if w is None:
                 raise MatMorpherError("α Source is Vertex Weights but the preview grid has no α vertex group: "
                                       "press Create Preview, then Paint α")
-            r = int(round(np.sqrt(len(w))))
-            alpha_map = alpha_map_from_weights(w, r)
+            alpha_map = vertex_values_image(w, "the preview grid's α weights (press Create Preview again)")
         if alpha_map is not None:
             if frames > 1:
                 self.report({'WARNING'}, "A painted α bakes one frame (the painted α); Frames ignored")
@@ -110,15 +103,15 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         from ..matmorpher_addon import bake
         from ..matmorpher_addon.morph import MorphSettings
 
-        check(progress, 0.0, "loading sources")
+        check(progress, 0.0, "loading sources", job="bake", outcome="nothing was written")
         a, b = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         target = p["target"]
         if target is None:  # linear mode needs no transport
-            from ..matmorpher_addon.transport_grid import identity_grid
+            from ..matmorpher_addon.grid_geometry import identity_grid
             target = identity_grid(2)
         settings = MorphSettings(mode=p["mode"], color_space=p["color_space"], filter=p["filter"])
         return bake.bake(a, b, target, p["alphas"], p["directory"], settings=settings, fmt=p["format"],
-                         sequence=p["sequence"], progress=sub_progress(progress, 0.05, 1.0))
+                         sequence=p["sequence"], progress=sub_range(progress, 0.05, 1.0))
 
     def apply(self, context, out):
         n = sum(len(maps) for maps in out.files.values())

@@ -1,9 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The preview grid, α painting and Apply to Selected (paper §5.3, docs/design/product.md, the Blender layer).
 
-The preview grid is a dense plane whose mesh carries, per vertex, the rest
-position p (``mm_rest``) and the transport target f(p) (``mm_target``) as float
-attributes, and a vertex group ``matmorpher_alpha`` for weight-painted α. The
+The preview grid (its mesh, α vertex group and α image: ``preview_grid``) carries,
+per vertex, the rest position p and the transport target f(p). The
 geometry-nodes modifier (``node_groups.geometry``) moves each vertex to
 f_S(p) = (1 − α_S(p))p + α_S(p)f(p); rasterising it interpolates ``mm_rest`` to
 f_S⁻¹(q), the exact inverse the morph material reads. Objects that are not the
@@ -20,47 +19,21 @@ from bpy.types import Operator
 from bpy.props import EnumProperty
 
 from ..matmorpher_addon.errors import MatMorpherError
+from ..matmorpher_addon.progress import check, sub_range
 from . import node_bridge, sources
 from .jobs import JobOperator, is_running
-from .ops_transport import check, sub_progress
-from .properties import ALPHA_VERTEX_GROUP
+from .preview_grid import (ALPHA_VERTEX_GROUP, PREVIEW_NAME, PREVIEW_SIZE, ensure_alpha_group, ensure_alpha_image,
+                           grid_mesh, link_to_scene, preview_object, vertex_weights)
 
 log = logging.getLogger(__name__)
 
-PREVIEW_NAME = "MatMorpher Preview"
 PREVIEW_MATERIAL = "MatMorpher Morph"
 APPLIED_MATERIAL = "MatMorpher Morph (UV)"
-ALPHA_IMAGE = "MatMorpher Alpha"
-WARP_IMAGE = "MatMorpher warp"
-"""The offsets f(p) − p the morph groups sample (``shaders`` image ``warp``)."""
-PREVIEW_SIZE = 2.0
-"""The preview plane spans [-1, 1]² in object units: 2 units per UV unit."""
 
 
 # ---------------------------------------------------------------------------
-# engine-side helpers (no bpy)
+# helpers of these operators
 # ---------------------------------------------------------------------------
-
-def grid_uv(r: int) -> np.ndarray:
-    """(r*r, 2) rest UVs of an r x r vertex grid, index l*r + k, u = k/(r-1), v = l/(r-1)."""
-    from ..matmorpher_addon.grid_geometry import identity_grid
-
-    return identity_grid(r).reshape(-1, 2)
-
-
-def targets_at(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    from ..matmorpher_addon.inverse_warp import evaluate_grid
-
-    return np.asarray(evaluate_grid(target, uv), np.float64)
-
-
-def offsets_map(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """f(p) − p at texel centres, (H, W, 2): the warp offsets the fixed-point path samples (docs/design/formulas.md)."""
-    from ..matmorpher_addon.coords import texel_centres_uv
-
-    uv = texel_centres_uv(*shape)
-    return (targets_at(target, uv.reshape(-1, 2)).reshape(uv.shape) - uv).astype(np.float32)
-
 
 def uv_scale_of(obj) -> float:
     """World units per UV unit on ``obj`` (sqrt of surface area over UV area): the Bump distance scale."""
@@ -87,131 +60,6 @@ def uv_scale_of(obj) -> float:
     return float(np.sqrt(world_area / uv_area))
 
 
-# ---------------------------------------------------------------------------
-# bpy helpers
-# ---------------------------------------------------------------------------
-
-def _link_to_scene(context, obj) -> None:
-    if not obj.users_collection:
-        context.scene.collection.objects.link(obj)
-
-
-def _grid_mesh(obj, name: str, r: int, target: np.ndarray):
-    """(Re)build the preview mesh in place: r x r vertices, rest/target attributes, UVs."""
-    uv = grid_uv(r)
-    me = obj.data if obj is not None and obj.type == 'MESH' else None
-    if me is None:
-        me = bpy.data.meshes.get(name)
-        if me is not None and me.users:  # someone else's mesh of that name: leave it alone
-            me = None
-    if me is None:
-        me = bpy.data.meshes.new(name)
-    else:
-        me.clear_geometry()
-    n = r * r
-    co = np.zeros((n, 3), np.float32)
-    co[:, :2] = (uv - 0.5) * PREVIEW_SIZE
-    k, l = np.meshgrid(np.arange(r - 1), np.arange(r - 1))
-    base = (l * r + k).ravel()
-    quads = np.stack([base, base + 1, base + r + 1, base + r], axis=1).astype(np.int32)
-    me.vertices.add(n)
-    me.vertices.foreach_set("co", co.ravel())
-    me.loops.add(quads.size)
-    me.loops.foreach_set("vertex_index", quads.ravel())
-    me.polygons.add(len(quads))
-    me.polygons.foreach_set("loop_start", np.arange(0, quads.size, 4, dtype=np.int32))
-    me.update(calc_edges=True)
-    me.validate(verbose=False)
-    uv_layer = me.uv_layers.new(name="UVMap")
-    uv_layer.data.foreach_set("uv", uv[quads.ravel()].astype(np.float32).ravel())
-    for attr_name, values in ((node_bridge.ATTR_REST, uv), (node_bridge.ATTR_TARGET, targets_at(target, uv))):
-        if attr_name in me.attributes:
-            me.attributes.remove(me.attributes[attr_name])
-        a = me.attributes.new(attr_name, 'FLOAT2', 'POINT')
-        a.data.foreach_set("vector", np.asarray(values, np.float32).ravel())
-    me.polygons.foreach_set("use_smooth", np.ones(len(quads), bool))
-    return me
-
-
-def _ensure_alpha_group(obj, old_weights: np.ndarray | None) -> None:
-    vg = obj.vertex_groups.get(ALPHA_VERTEX_GROUP)
-    if vg is None:
-        vg = obj.vertex_groups.new(name=ALPHA_VERTEX_GROUP)
-    n = len(obj.data.vertices)
-    vg.add(range(n), 0.0, 'REPLACE')
-    if old_weights is not None and len(old_weights) == n:
-        values = np.unique(old_weights)
-        if len(values) > 4096:  # smooth strokes: restore to 1/4096 (one vg.add call per level)
-            old_weights = np.round(old_weights * 4096) / 4096
-            values = np.unique(old_weights)
-        for value in values:
-            if value > 0:
-                vg.add(np.flatnonzero(old_weights == value).tolist(), float(value), 'REPLACE')
-    obj.vertex_groups.active_index = vg.index
-
-
-def vertex_weights(obj) -> np.ndarray | None:
-    """Weights of the α vertex group, one per vertex (0 where unassigned), or None."""
-    vg = obj.vertex_groups.get(ALPHA_VERTEX_GROUP) if obj is not None else None
-    if vg is None:
-        return None
-    w = np.zeros(len(obj.data.vertices), np.float32)
-    gi = vg.index
-    for v in obj.data.vertices:
-        for g in v.groups:
-            if g.group == gi:
-                w[v.index] = g.weight
-                break
-    return w
-
-
-def ensure_alpha_image(s, size: int | None = None):
-    """The α image (Non-Color, packed, black = A), created when the scene has none."""
-    img = s.alpha_image
-    if img is None:
-        img = bpy.data.images.get(ALPHA_IMAGE)
-    if img is None:
-        size = int(size or s.alpha_image_size)
-        img = bpy.data.images.new(ALPHA_IMAGE, size, size, alpha=False)
-        img.colorspace_settings.name = "Non-Color"
-        black = np.zeros((size * size, 4), np.float32)
-        black[:, 3] = 1.0
-        img.pixels.foreach_set(black.ravel())  # a generated image packs only once it has pixels
-        img.file_format = 'PNG'
-        img.pack()
-    s.alpha_image = img
-    img.use_fake_user = True
-    return img
-
-
-def preview_object(s):
-    obj = s.preview_object
-    if obj is not None and obj.matmorpher.role == 'PREVIEW' and obj.name in bpy.data.objects:
-        return obj
-    obj = bpy.data.objects.get(PREVIEW_NAME)
-    if obj is not None and obj.matmorpher.role == 'PREVIEW':
-        return obj
-    return None
-
-
-def refresh_preview_target(context, target: np.ndarray) -> None:
-    """After a new solve: the existing preview (if any) and the offsets image follow the new grid."""
-    s = context.scene.matmorpher
-    obj = preview_object(s)
-    if obj is not None and node_bridge.ATTR_REST in obj.data.attributes:
-        me = obj.data
-        rest = np.empty(len(me.vertices) * 2, np.float32)
-        me.attributes[node_bridge.ATTR_REST].data.foreach_get("vector", rest)
-        tgt = targets_at(target, rest.reshape(-1, 2).astype(np.float64))
-        me.attributes[node_bridge.ATTR_TARGET].data.foreach_set("vector", tgt.astype(np.float32).ravel())
-        me.update()
-    img = bpy.data.images.get(WARP_IMAGE)
-    if img is not None:
-        from ..node_groups.builder import ensure_float_image
-        w, h = img.size
-        d = offsets_map(target, (h, w))
-        ensure_float_image(WARP_IMAGE, np.concatenate([d, np.zeros((h, w, 1), np.float32)], -1))
-
 
 def _poll_transport(cls, context) -> bool:
     if not hasattr(context.scene, "matmorpher"):
@@ -224,8 +72,10 @@ def _poll_transport(cls, context) -> bool:
 
 def _morph_arrays(pair, target, config, progress):
     """Engine side of a morph material: the programs' images, tables and config (no bpy)."""
-    check(progress, 0.3, "precomputing look-up tables and normal details")
-    return node_bridge.program_arrays(pair[0], pair[1], target, config, progress=sub_progress(progress, 0.3, 0.9))
+    from ..matmorpher_addon.morph import pair_program_inputs
+
+    check(progress, 0.3, "precomputing look-up tables and normal details", job="morph material")
+    return pair_program_inputs(pair[0], pair[1], config, target=target, progress=sub_range(progress, 0.3, 0.9))
 
 
 # ---------------------------------------------------------------------------
@@ -258,10 +108,10 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
                 "config": node_bridge.morph_config(s)}
 
     def work(self, p, progress):
-        check(progress, 0.0, "loading sources")
+        check(progress, 0.0, "loading sources", job="preview")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         images, luts, config = _morph_arrays(pair, p["target"], p["config"], progress)
-        check(progress, 0.9, "building the preview")
+        check(progress, 0.9, "building the preview", job="preview")
         return {"pair": pair, "arrays": (images, luts), "config": config, "target": p["target"]}
 
     def apply(self, context, out):
@@ -270,13 +120,13 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
         target = out["target"]
         obj = preview_object(s)
         old_weights = vertex_weights(obj) if obj is not None else None
-        me = _grid_mesh(obj, PREVIEW_NAME, int(s.preview_subdivisions), target)
+        me = grid_mesh(obj, PREVIEW_NAME, int(s.preview_subdivisions), target)
         if obj is None:
             obj = bpy.data.objects.new(PREVIEW_NAME, me)
         obj.data = me
         obj.matmorpher.role = 'PREVIEW'
-        _link_to_scene(context, obj)
-        _ensure_alpha_group(obj, old_weights)
+        link_to_scene(context, obj)
+        ensure_alpha_group(obj, old_weights)
         alpha_image = s.alpha_image
         if s.alpha_source == 'IMAGE' and alpha_image is None:
             alpha_image = ensure_alpha_image(s)
@@ -341,7 +191,7 @@ class MATMORPHER_OT_apply_to_selected(JobOperator, Operator):
                 "objects": [o.name for o in usable], "skipped": skipped}
 
     def work(self, p, progress):
-        check(progress, 0.0, "loading sources")
+        check(progress, 0.0, "loading sources", job="apply")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         images, luts, config = _morph_arrays(pair, p["target"], p["config"], progress)
         return {**p, "pair": pair, "arrays": (images, luts), "config": config}
@@ -430,7 +280,7 @@ class MATMORPHER_OT_paint_alpha(Operator):
             s.alpha_source = 'VERTEX_WEIGHTS'
             vg = obj.vertex_groups.get(ALPHA_VERTEX_GROUP)
             if vg is None:
-                _ensure_alpha_group(obj, None)
+                ensure_alpha_group(obj, None)
                 vg = obj.vertex_groups[ALPHA_VERTEX_GROUP]
             obj.vertex_groups.active_index = vg.index
             bpy.ops.object.mode_set(mode='WEIGHT_PAINT')

@@ -10,25 +10,15 @@ import bpy
 import numpy as np
 from bpy.types import Operator
 
-from ..matmorpher_addon.errors import Cancelled, MatMorpherError
+from ..matmorpher_addon.errors import MatMorpherError
+from ..matmorpher_addon.progress import check, sub_range
 from . import sources
 from .jobs import JobOperator
+from .preview_grid import refresh_preview_target
 
 log = logging.getLogger(__name__)
 
 CONTOURS_NAME = "MatMorpher Contours"
-
-
-def sub_progress(progress, lo: float, hi: float):
-    """A progress callback mapping [0, 1] to [lo, hi] of ``progress``."""
-    def cb(fraction, message=""):
-        return progress(lo + (hi - lo) * float(fraction), message)
-    return cb
-
-
-def check(progress, fraction: float, message: str) -> None:
-    if progress(fraction, message) is False:
-        raise Cancelled(f"stopped during '{message}'")
 
 
 def contour_options(s) -> dict:
@@ -77,17 +67,11 @@ def transport_settings(s):
 
 
 def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
-    """Contours of A and B with the sidebar's channels and Q (engine call)."""
-    from ..matmorpher_addon.contours import material_contours
+    """Contours of A and B with the sidebar's channels and Q (engine call), on ``lo..hi`` of ``progress``."""
+    from ..matmorpher_addon.contours import pair_contours
 
-    out = []
-    for i, (m, label) in enumerate(zip(pair, "AB")):
-        a0 = lo + (hi - lo) * i / 2
-        check(progress, a0, f"contours of {label}")
-        out.append(material_contours(m, opts["channels"], max_points=opts["max_points"], Q=opts["Q"],
-                                     tileable=True, progress=sub_progress(progress, a0, a0 + (hi - lo) / 2)))
-    check(progress, hi, "contours done")
-    return out
+    return pair_contours(*pair, opts["channels"], max_points=opts["max_points"], Q=opts["Q"], tileable=True,
+                         progress=sub_range(progress, lo, hi))
 
 
 def _poll_sources(cls, context) -> bool:
@@ -134,11 +118,11 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         from ..matmorpher_addon.transport_grid import solve_transport
 
         t0 = time.perf_counter()
-        check(progress, 0.0, "loading sources")
+        check(progress, 0.0, "loading sources", job="transport")
         pair = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
         # no contours on a side: the engine returns the identity with a warning (docs/design/product.md, bad input)
-        result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_progress(progress, 0.35, 1.0))
+        result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_range(progress, 0.35, 1.0))
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
                 "signature": sources.sources_signature(*p["specs"])}
 
@@ -173,7 +157,6 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
             if "warning" in line:
                 self.warn(line.strip())
         # A preview made from an older grid follows the new one.
-        from .ops_preview import refresh_preview_target
         refresh_preview_target(context, target)
         self.report({'INFO'}, f"Transport computed in {out['time']:.1f} s: {s.report_points_a} + "
                               f"{s.report_points_b} contour points, {folds}")

@@ -21,6 +21,9 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from . import node_bridge
+from .preview_grid import ALPHA_VERTEX_GROUP, preview_object
+
 CONTOUR_CHANNEL_ITEMS = (
     ("AUTO", "Auto", "Choose the maps whose contours carry the material's structure (the report says which)"),
     ("ALBEDO", "Albedo", "Contours of the albedo's luminance"),
@@ -29,10 +32,6 @@ CONTOUR_CHANNEL_ITEMS = (
     ("NORMAL", "Normal", "Contours of the normal map's z component"),
     ("HEIGHT", "Height", "Contours of the height map (the authors' default)"),
 )
-
-ALPHA_VERTEX_GROUP = "matmorpher_alpha"
-"""Vertex group of the preview grid that holds painted α weights."""
-
 
 def _is_source_candidate(_self, material) -> bool:
     """Materials MatMorpher created are not offered as sources."""
@@ -56,9 +55,6 @@ def _tag_scene(self, _context):
 
 
 def _alpha_image_changed(self, context):
-    from .ops_preview import preview_object
-    from . import node_bridge
-
     obj = preview_object(self)
     if obj is not None:
         node_bridge.set_alpha_image(obj, self.alpha_image)

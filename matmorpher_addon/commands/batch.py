@@ -38,6 +38,7 @@ from pathlib import Path
 
 from .. import notices
 from ..errors import MatMorpherError
+from ..progress import sub_range
 from . import transport_options
 from .outputs import check_output_folder
 
@@ -158,7 +159,7 @@ def is_complete(folder: Path, record: dict) -> bool:
         return False
 
 
-def _run_pair(pair: Pair, out: Path, args, plan: dict, bar, lo: float, hi: float, outcome: Outcome) -> None:
+def _run_pair(pair: Pair, out: Path, args, plan: dict, progress, outcome: Outcome) -> None:
     from ..atomic import new_dir_mode, new_file_mode
     from .morph import morph_pair
     from .transport import save_grid
@@ -175,7 +176,7 @@ def _run_pair(pair: Pair, out: Path, args, plan: dict, bar, lo: float, hi: float
             raise MatMorpherError(f"material {name} {folder}: not found; check line {pair.line} of the pairs file")
     staging = Path(tempfile.mkdtemp(prefix=f".{pair.name}.", suffix=".partial", dir=out))
     try:
-        result, solve, settings = morph_pair(pair.a, pair.b, staging, args, plan, bar, lo, hi)
+        result, solve, settings = morph_pair(pair.a, pair.b, staging, args, plan, progress)
         if solve is not None:
             save_grid(staging / "grid.npz", solve, settings)
         (staging / RECORD).write_text(json.dumps(record, indent=1, default=str))
@@ -233,8 +234,8 @@ def run(args) -> int:
             try:
                 with notices.collect(said), warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
-                    _run_pair(pair, out, args, plan, lambda f, m: bar(f, f"{label}: {m}"),
-                              i / len(pairs), (i + 1) / len(pairs), outcome)
+                    _run_pair(pair, out, args, plan, sub_range(bar, i / len(pairs), (i + 1) / len(pairs), label),
+                              outcome)
                     said.messages.extend(str(w.message) for w in caught
                                          if issubclass(w.category, UserWarning) and str(w.message) not in said.messages)
             except MatMorpherError as exc:

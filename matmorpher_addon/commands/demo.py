@@ -52,6 +52,7 @@ def run(args) -> int:
     from ..material_io import load_pair
     from ..morph import MorphSettings
     from ..procedural import demo_pair
+    from ..progress import sub_range
     from .morph import compute_grid, describe, progress_bar
     from .outputs import check_output_folder
     from .transport import save_grid
@@ -69,13 +70,13 @@ def run(args) -> int:
         # Morph what was saved, exactly what `matmorpher morph` on those folders sees.
         a, b = load_pair(dir_a, dir_b)
         bar(0.1, "contours and transport")
-        solve, settings = compute_grid(a, b, progress=lambda f, m: bar(0.1 + 0.3 * f, f"transport: {m}"))
+        solve, settings = compute_grid(a, b, progress=sub_range(bar, 0.1, 0.4, "transport"))
         target = np.asarray(solve.target, np.float64)
         save_grid(out / "grid.npz", solve, settings)  # the same GRID.npz, report included, as `transport`
         result = bake(a, b, target, frame_alphas(args.frames), out / "morph",
                       settings=MorphSettings(mode="full", color_space=args.color_space, filter=args.filter),
                       fmt=args.format,
-                      progress=lambda f, m: bar(0.4 + 0.6 * f, m))
+                      progress=sub_range(bar, 0.4, 1.0))
     print(f"materials: {dir_a} (A) and {dir_b} (B)")
     print(f"transport grid: {out / 'grid.npz'}")
     print(describe(result))

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from .. import notices
 from ..errors import MatMorpherError
+from ..progress import sub_range
 from . import transport_options
 from .outputs import check_output_folder
 
@@ -260,25 +261,22 @@ def check_options(args) -> dict:
             "channels": transport_options.channels_from_args(args) if target is None else None}
 
 
-def morph_pair(path_a, path_b, out_dir, args, plan: dict, bar, lo: float = 0.0, hi: float = 1.0):
-    """Load A and B, solve the transport unless ``plan`` has a grid, bake into ``out_dir``; progress
-    on ``bar`` from ``lo`` to ``hi``. Returns ``(BakeResult, TransportResult or None, TransportSettings
-    or None)``."""
+def morph_pair(path_a, path_b, out_dir, args, plan: dict, progress):
+    """Load A and B, solve the transport unless ``plan`` has a grid, bake into ``out_dir``; ``progress``
+    (a :data:`..progress.Progress`) goes from 0 to 1. Returns ``(BakeResult, TransportResult or None,
+    TransportSettings or None)``."""
     import numpy as np
 
     from ..bake import bake, frame_alphas
     from ..material_io import load_pair
     from ..morph import MorphSettings
 
-    def at(f):
-        return lo + (hi - lo) * f
-
     # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
     target = plan["target"]
     solve = target is None
     load_end = 0.05
     solve_end = 0.35 if solve else load_end
-    bar(at(0.0), "loading A and B")
+    progress(0.0, "loading A and B")
     a, b = load_pair(path_a, path_b, resolution=args.resolution)
     if args.alpha_map:
         alpha = load_alpha_map(args.alpha_map, a.shape)
@@ -292,12 +290,12 @@ def morph_pair(path_a, path_b, out_dir, args, plan: dict, bar, lo: float = 0.0, 
     solve_result = settings_used = None
     if solve:
         solve_result, settings_used = compute_grid(
-            a, b, progress=lambda f, m: bar(at(load_end + (solve_end - load_end) * f), f"transport: {m}"),
+            a, b, progress=sub_range(progress, load_end, solve_end, "transport"),
             settings=plan["transport"], channels=plan["channels"])
         target = np.asarray(solve_result.target, np.float64)
     settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter)
     result = bake(a, b, target, alpha, out_dir, settings=settings, fmt=args.format,
-                  progress=lambda f, m: bar(at(solve_end + (1.0 - solve_end) * f), m))
+                  progress=sub_range(progress, solve_end, 1.0))
     return result, solve_result, settings_used
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import Cancelled
+from ..progress import check
 
 _clock = time.process_time
 """Clock of the per-stage diagnostics (CPU time, meaningful on a shared machine); ``time_s`` is wall-clock."""
@@ -71,5 +71,5 @@ def _ragged(starts: np.ndarray, lengths: np.ndarray):
 
 
 def _report(progress, fraction: float, message: str) -> None:
-    if progress is not None and progress(fraction, message) is False:
-        raise Cancelled("contour detection cancelled")
+    """The detector's cancel check (:func:`..progress.check`, job "contour detection")."""
+    check(progress, fraction, message, job="contour detection")

@@ -4,14 +4,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 
 from ..errors import MatMorpherError
 from ..grid_geometry import DistortionReport
+from ..progress import Progress as _Callback
 
-Progress = Optional[Callable[[float, str], Optional[bool]]]
+Progress = Optional[_Callback]
+"""The solve's ``progress`` argument: a :data:`..progress.Progress` callback or None."""
 
 
 BOUNDARIES = ("periodic", "tileable", "fixed")

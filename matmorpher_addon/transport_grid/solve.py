@@ -11,11 +11,12 @@ from scipy.spatial import cKDTree
 
 from .. import notices
 from .. import transport_jit as _tkernels
-from ..errors import Cancelled, MatMorpherError
+from ..errors import MatMorpherError
 from ..fold_free import path_safe_step
 from ..grid_geometry import (distortion_report, identity_grid, log_distortion_rms, singular_values,
                             triangle_jacobians)
 from ..inverse_warp import evaluate_grid
+from ..progress import check, sub_range
 from .compiled import _try_kernel, _use_kernels
 from .corners import _cell_min_jacobian, _constrained_relax, _fold_report, _vertex_mask_from_cells
 from .distortion import DistortionTerm
@@ -75,8 +76,7 @@ def _as_points(X, name: str) -> np.ndarray:
 
 
 def _report(progress: Progress, fraction: float, message: str) -> None:
-    if progress is not None and progress(float(fraction), message) is False:
-        raise Cancelled(f"transport solve cancelled ({message})")
+    check(progress, fraction, message, job="transport solve")
 
 
 def _tick(timings: dict, name: str, since: float) -> float:
@@ -399,11 +399,6 @@ def transport_between(a, b, settings: TransportSettings | None = None, channels=
     """Contours of the materials a and b (``contours.material_contours``), then :func:`solve_transport`."""
     from ..contours import material_contours
 
-    def sub(lo, hi):
-        if progress is None:
-            return None
-        return lambda f, msg: progress(lo + (hi - lo) * f, msg)
-
-    ca = material_contours(a, channels, progress=sub(0.0, 0.2))
-    cb = material_contours(b, channels, progress=sub(0.2, 0.4))
-    return solve_transport(ca.points, cb.points, settings, progress=sub(0.4, 1.0))
+    ca = material_contours(a, channels, progress=sub_range(progress, 0.0, 0.2))
+    cb = material_contours(b, channels, progress=sub_range(progress, 0.2, 0.4))
+    return solve_transport(ca.points, cb.points, settings, progress=sub_range(progress, 0.4, 1.0))

@@ -391,7 +391,7 @@ def test_reruns_replace_their_own_outputs(contract):
     assert datablock_names() == after
     assert not any(".00" in n for names in after.values() for n in names), after
     assert s.contours_object.parent == s.preview_object and len(s.contours_object.data.edges) > 0
-    from matmorpher.operators.ops_preview import vertex_weights
+    from matmorpher.operators.preview_grid import vertex_weights
     w = vertex_weights(s.preview_object)
     assert np.allclose(w[[5, 6, 7]], 0.25) and np.count_nonzero(w) == 3
     vg.add([5, 6, 7], 0.0, 'REPLACE')

@@ -248,3 +248,16 @@ def test_rest_edge_inverses_are_the_inverses_of_the_rest_edges():
     cached_tri, cached_inv = cell_triangulation(N)
     np.testing.assert_array_equal(cached_tri, tri)
     assert not cached_inv.flags.writeable
+
+
+def test_vertex_values_image_puts_v_up_in_row_zero():
+    from matmorpher.matmorpher_addon.grid_geometry import vertex_values_image
+
+    g = identity_grid(5)
+    v_img = vertex_values_image(g[..., 1].ravel())  # the value at each vertex is its own v
+    u_img = vertex_values_image(g[..., 0])
+    assert v_img.dtype == np.float32 and v_img.shape == (5, 5) and v_img.flags.c_contiguous
+    np.testing.assert_allclose(v_img, np.repeat(np.linspace(1.0, 0.0, 5)[:, None], 5, axis=1))  # row 0 is v = 1
+    np.testing.assert_allclose(u_img, np.repeat(np.linspace(0.0, 1.0, 5)[None], 5, axis=0))
+    with pytest.raises(MatMorpherError, match="the α weights: 10 values"):
+        vertex_values_image(np.zeros(10), "the α weights")

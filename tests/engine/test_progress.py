@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 
 import numpy as np
+import pytest
 
 from matmorpher.matmorpher_addon import cli
 from matmorpher.matmorpher_addon.commands import morph as morph_cmd
@@ -57,3 +58,41 @@ def test_morph_command_progress_is_monotone_from_loading_to_the_last_frame(tmp_p
     assert raw[0][1] == "loading A and B" and any(m.startswith("transport") for _, m in raw)
     assert fractions == sorted(fractions), [r for r, nxt in zip(raw, raw[1:]) if nxt[0] < r[0]]
     assert fractions[-1] == 1.0
+
+
+def test_sub_ranges_nest_and_a_cancel_goes_through():
+    from matmorpher.matmorpher_addon.errors import Cancelled
+    from matmorpher.matmorpher_addon.progress import check, report, sub_range
+
+    seen = []
+
+    def parent(f, m):
+        seen.append((round(f, 6), m))
+        return f < 0.7
+
+    child = sub_range(parent, 0.2, 0.8, "transport")
+    grandchild = sub_range(child, 0.5, 1.0, "solve")
+    assert child(0.0, "start") is True and grandchild(0.0, "iteration 1") is True
+    assert seen == [(0.2, "transport: start"), (0.5, "transport: solve: iteration 1")]
+    assert sub_range(None, 0.0, 0.5) is None
+    check(None, 0.5, "nothing to report")  # no callback: never cancels
+    check(grandchild, 0.2, "iteration 2")   # 0.2 + 0.6 * (0.5 + 0.5 * 0.2) = 0.56 < 0.7: goes on
+    with pytest.raises(Cancelled, match=r"^bake cancelled \(iteration 9\); nothing was written$"):
+        check(sub_range(child, 0.5, 1.0, "solve"), 0.9, "iteration 9", job="bake", outcome="nothing was written")
+    assert seen[-1] == (0.2 + 0.6 * 0.95, "transport: solve: iteration 9")
+    # report clamps and never raises
+    assert report(parent, 1.5, "done") is False and seen[-1] == (1.0, "done")
+    assert report(lambda f, m: None, 0.5, "x") is True
+
+
+def test_the_engine_has_one_progress_helper():
+    """No engine or operator module writes its own "returns False: raise Cancelled" check again."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    pattern = re.compile(r"progress\([^)]*\)\s+is\s+False")
+    offenders = [str(p.relative_to(root)) for pkg in ("matmorpher_addon", "operators", "node_groups")
+                 for p in (root / pkg).rglob("*.py")
+                 if p.name != "progress.py" and pattern.search(p.read_text(encoding="utf-8"))]
+    assert offenders == []
