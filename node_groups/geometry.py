@@ -11,8 +11,11 @@ The modifier moves every vertex by ``Size · α_S(p) · (f(p) − p)`` in the pl
 (so f_S(p) = (1 − α_S)p + α_S f(p), the plane spanning ``Size`` object units
 per UV unit) and along z by ``Height Scale · (h_α − Midlevel)`` with
 h_α = (1 − α)·H_A(p) + α·H_B(f(p)), the morphed height at the displaced vertex.
-Rasterising the displaced grid then interpolates ``mm_rest`` to f_S⁻¹(q): the
-paper's exact inverse warp.
+Both come from tracing ``shaders.morph_programs.grid_vertex`` with
+:class:`~.node_backend.GeometryNodeOps` (the math lives once, in ``shaders/``);
+this module adds only the plumbing: attributes, the α source switch, Size and the
+height's scale. Rasterising the displaced grid then interpolates ``mm_rest`` to
+f_S⁻¹(q): the paper's exact inverse warp.
 
 α_S(p) comes from ``Alpha Source``: 0 = the ``Alpha`` value, 1 = the vertex group
 or float attribute named ``Alpha Attribute``, 2 = the red channel of
@@ -26,8 +29,10 @@ from __future__ import annotations
 
 import bpy
 
+from ..shaders import morph_programs as programs
 from . import GROUP_VERSION
 from .builder import TreeBuilder, ensure_node_group
+from .node_backend import GeometryNodeOps
 
 GROUP_NAME = "MatMorpher Displace Grid"
 REST_ATTRIBUTE = "mm_rest"
@@ -46,11 +51,15 @@ def _build(b: TreeBuilder) -> None:
     alpha_attr_name = b.input("Alpha Attribute", "string", ALPHA_WEIGHT_ATTRIBUTE,
                               description="vertex group or float point attribute holding α")
     alpha_image = b.input("Alpha Image", "image", description="α map over A's UV domain (red channel)")
-    height_a = b.input("Height A", "image", description="height map of A (red channel)")
-    height_b = b.input("Height B", "image", description="height map of B (red channel)")
+    height_a = b.input("Height A", "image",
+                       description="A's packed roughness/metallic/height image (height in blue, ``A.rmh``)")
+    height_b = b.input("Height B", "image",
+                       description="B's packed roughness/metallic/height image (height in blue, ``B.rmh``)")
     height_scale = b.input("Height Scale", "float", 0.0, description="object units per height unit")
     midlevel = b.input("Midlevel", "float", 0.5)
     size = b.input("Size", "vector", (1.0, 1.0, 1.0), description="object units per UV unit (x, y)")
+    # the program's images are the group's image inputs (set on the modifier, never baked into the group)
+    ops = GeometryNodeOps(b, {"A.rmh": height_a, "B.rmh": height_b, "alpha": alpha_image})
 
     rest = b.node("GeometryNodeInputNamedAttribute", {"Name": REST_ATTRIBUTE},
                   data_type="FLOAT_VECTOR", label="rest p").outputs["Attribute"]
@@ -59,37 +68,21 @@ def _build(b: TreeBuilder) -> None:
     weight = b.node("GeometryNodeInputNamedAttribute", {"Name": alpha_attr_name},
                     data_type="FLOAT", label="α weights").outputs["Attribute"]
 
-    def red(image, uv):
-        tex = b.node("GeometryNodeImageTexture", {"Image": image, "Vector": uv},
-                     interpolation="Linear", extension="REPEAT")
-        return b.node("ShaderNodeSeparateXYZ", {0: tex.outputs["Color"]}).outputs[0]
-
-    alpha_img = red(alpha_image, rest)
+    # α_S(p) from the source the scene's enum drives (a switch, so changing it rebuilds nothing)
     switch = b.node("GeometryNodeIndexSwitch", data_type="FLOAT", label="α source")
     switch.index_switch_items.new()
     b.set_input(switch.inputs[0], source)
     b.set_input(switch.inputs[1], alpha_value)
     b.set_input(switch.inputs[2], weight)
-    b.set_input(switch.inputs[3], alpha_img)
-    alpha = b.node("ShaderNodeMath", {0: switch.outputs[0], 1: 0.0}, operation="ADD",
-                   use_clamp=True, label="α_S(p)").outputs[0]
+    b.set_input(switch.inputs[3], ops.separate(ops.sample("alpha", rest, True))[0])
 
-    disp = b.node("ShaderNodeVectorMath", {0: target, 1: rest}, operation="SUBTRACT").outputs[0]
-    disp = b.node("ShaderNodeVectorMath", {0: disp, 3: alpha}, operation="SCALE").outputs[0]
-    disp = b.node("ShaderNodeVectorMath", {0: disp, 1: size}, operation="MULTIPLY").outputs[0]
-    dxy = b.node("ShaderNodeSeparateXYZ", {0: disp})
-
-    h_a = red(height_a, rest)
-    h_b = red(height_b, target)
-    h = b.node("ShaderNodeMix", {0: alpha, 2: h_a, 3: h_b}, data_type="FLOAT",
-               clamp_factor=False, label="h_α").outputs[0]
-    z = b.node("ShaderNodeMath", {0: h, 1: midlevel}, operation="SUBTRACT").outputs[0]
-    z = b.node("ShaderNodeMath", {0: z, 1: height_scale}, operation="MULTIPLY").outputs[0]
-    offset = b.node("ShaderNodeCombineXYZ", {0: dxy.outputs[0], 1: dxy.outputs[1], 2: z}).outputs[0]
-
-    moved = b.node("GeometryNodeSetPosition", {"Geometry": geo, "Offset": offset})
+    vertex = programs.grid_vertex(ops, rest, target, switch.outputs[0], programs.MorphConfig(wrap=True))
+    dx, dy, _ = ops.separate(ops.vmul(vertex.offset, size))
+    z = ops.mul(ops.sub(vertex.height, midlevel), height_scale)
+    moved = b.node("GeometryNodeSetPosition", {"Geometry": geo, "Offset": ops.vec3(dx, dy, z)})
     stored = b.node("GeometryNodeStoreNamedAttribute",
-                    {"Geometry": moved.outputs[0], "Name": ALPHA_OUT_ATTRIBUTE, "Value": alpha},
+                    {"Geometry": moved.outputs[0], "Name": ALPHA_OUT_ATTRIBUTE,
+                     "Value": ops.clamp(switch.outputs[0], 0.0, 1.0)},
                     data_type="FLOAT", domain="POINT")
     b.output("Geometry", "geometry", stored.outputs[0])
 

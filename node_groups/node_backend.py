@@ -329,6 +329,36 @@ class NodeOps:
         return self._cached(("uv",), make)
 
 
+class GeometryNodeOps(NodeOps):
+    """:class:`NodeOps` in a geometry-nodes tree: the program runs per vertex, not per pixel.
+
+    Math, Vector Math, Mix, Clamp and Separate/Combine XYZ are the same nodes in both
+    tree types; ``sample`` is the geometry Image Texture node, whose image is a socket
+    (``images`` maps a protocol name to a group input, or to a ``bpy.types.Image``).
+    The ops that need a surface (``height_normal``, ``lut`` tables are not used per
+    vertex) are not available here.
+    """
+
+    def __init__(self, builder: TreeBuilder, images: Mapping[str, Any]):
+        super().__init__(builder, images, material_size=(1, 1), fuse_luts=False)
+
+    def sample(self, image, uv, wrap):
+        src = self._image(image)
+        extension = "REPEAT" if wrap else "EXTEND"
+
+        def make():
+            n = self._node("GeometryNodeImageTexture", {"Image": src, "Vector": uv}, interpolation="Linear",
+                           extension=extension, label=image)
+            return n.outputs["Color"]
+        return self._cached(("gtex", image, uv, extension), make)
+
+    def lut(self, table, x, channel=0):
+        raise NotImplementedError("lookup tables are not sampled per vertex (geometry nodes)")
+
+    def height_normal(self, height, factor, wrap=True):
+        raise NotImplementedError("height_normal needs a shaded surface (shader nodes)")
+
+
 def fused_table_images(images: Mapping[str, bpy.types.Image], labels) -> dict[str, bpy.types.Image]:
     """The fused tables named ``"fused <kind> <channel>"`` in ``labels``, recomputed from ``images``.
 

@@ -13,6 +13,8 @@ methods (see the rules in :mod:`shaders.ops`); static configuration comes in a
   p ← q − α_S(p)(f(p) − p), :func:`inverse_fixed_point`), then as above.
 - :func:`morph_texel` — the blend of A at p1 and B at p2 with a given α (what both
   paths end with; the NumPy bake calls it with p2 = ``evaluate_grid(target, p1)``).
+- :func:`grid_vertex` — where a preview-grid vertex goes (f_S and h_α), traced into the
+  geometry-nodes group that displaces the grid.
 
 Modes (docs/design/formulas.md, warp): ``linear`` — per-texel lerp at q, no warp (the Mix-node
 baseline); ``warp`` — the same plain blends, A fetched at p1 and B at p2;
@@ -141,9 +143,13 @@ def warp_forward(ops: Ops, p1):
     return ops.vadd(p1, ops.sample("warp", p1, False))
 
 
-def warp_partial(ops: Ops, p1, alpha):
-    """f_S(p1) = p1 + α·D(p1) (the displaced grid vertex; α already at p1)."""
-    return ops.vadd(p1, ops.scale(ops.sample("warp", p1, False), alpha))
+def warp_partial(ops: Ops, p, d, alpha):
+    """f_S(p) = p + α·D(p), D(p) = f(p) − p the displacement at p (α already α_S(p)).
+
+    The partial warp of the paper (§5.3): the preview grid's vertices go there
+    (:func:`grid_vertex`), and the UV path's Newton inverse solves f_S(p) = q.
+    """
+    return ops.vadd(p, ops.scale(d, alpha))
 
 
 def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
@@ -177,7 +183,7 @@ def inverse_newton(ops: Ops, q, alpha, config: MorphConfig):
     inv2h = 0.5 / h
     for _ in range(config.newton_iterations):
         a = alpha_at(ops, p, alpha, config)
-        F = ops.vsub(ops.vadd(p, ops.scale(ops.sample("warp", p, False), a)), q)
+        F = ops.vsub(warp_partial(ops, p, ops.sample("warp", p, False), a), q)
         du = ops.vsub(ops.sample("warp", ops.vadd(p, ex), False), ops.sample("warp", ops.vsub(p, ex), False))
         dv = ops.vsub(ops.sample("warp", ops.vadd(p, ey), False), ops.sample("warp", ops.vsub(p, ey), False))
         dux, duy, _ = ops.separate(ops.scale(du, ops.mul(a, inv2h)))
@@ -328,6 +334,11 @@ def slerp(ops: Ops, a, b, t):
     return ops.normalize(r)
 
 
+def blend_height(ops: Ops, h1, h2, alpha):
+    """h_α = (1 − α)·H₁ + α·H₂: the morphed height map (linear in every mode, paper §5.3)."""
+    return ops.mix(h1, h2, alpha)
+
+
 def geometric_height(ops: Ops, h1, h2, alpha, config: MorphConfig):
     """(1 − α)·H₁/h₁ + α·H₂/h₂: the morphed height surface in normal units.
 
@@ -351,7 +362,7 @@ def morph_texel(ops: Ops, p1, p2, alpha, config: MorphConfig) -> MorphOutputs:
     f1 = fetch(ops, "A", p1, config)
     f2 = fetch(ops, "B", p2, config)
     metallic = ops.mix(f1.metallic, f2.metallic, alpha)
-    height = ops.mix(f1.height, f2.height, alpha)
+    height = blend_height(ops, f1.height, f2.height, alpha)
     if config.mode == "full":
         albedo = blend_albedo_histogram(ops, f1.gauss, f2.gauss, alpha, config)
         roughness = blend_roughness_squared(ops, f1.roughness, f2.roughness, alpha)
@@ -378,6 +389,30 @@ def morph_grid(ops: Ops, p1, alpha, config: MorphConfig, p2=None) -> MorphOutput
     elif p2 is None:
         p2 = warp_forward(ops, p1)
     return morph_texel(ops, p1, p2, a, config)
+
+
+@dataclass
+class GridVertex:
+    """Where a preview-grid vertex goes: its UV offset f_S(p) − p (z = 0) and the morphed height h_α."""
+
+    offset: Any
+    height: Any
+
+
+def grid_vertex(ops: Ops, p, fp, alpha, config: MorphConfig) -> GridVertex:
+    """The preview grid's displacement at a vertex: rest position p, target f(p) (both given per vertex).
+
+    α = α_S(p) is clamped to [0, 1]; the vertex moves to :func:`warp_partial` with the exact
+    D(p) = f(p) − p (not the ``warp`` image: the vertex carries f(p)), and its height is
+    :func:`blend_height` of A's height at p and B's at f(p) (the ``rmh`` images' third channel).
+    Rasterising the displaced grid then interpolates p to f_S⁻¹(q), the exact inverse
+    :func:`morph_grid` reads. The geometry-nodes group traces this program.
+    """
+    a = ops.clamp(alpha, 0.0, 1.0)
+    moved = warp_partial(ops, p, ops.vsub(fp, p), a)
+    h1 = ops.separate(ops.sample(image_name("A", "rmh"), p, config.wrap))[2]
+    h2 = ops.separate(ops.sample(image_name("B", "rmh"), fp, config.wrap))[2]
+    return GridVertex(offset=ops.vsub(moved, p), height=blend_height(ops, h1, h2, a))
 
 
 def morph_uv(ops: Ops, q, alpha, config: MorphConfig) -> MorphOutputs:

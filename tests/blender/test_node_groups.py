@@ -96,9 +96,10 @@ def test_displacement_value_weights_image_and_height(empty_scene):
     for i in range(n):
         vg.add([i], float(weights[i]), "REPLACE")
     mod = geometry.add_displace_modifier(ob)
-    # constant heights: h_α = (1 - α)·0.2 + α·0.8 exactly, whatever the sampling
-    set_modifier_input(mod, "Height A", ensure_float_image("mm test hA", np.full((8, 8), 0.2, np.float32)))
-    set_modifier_input(mod, "Height B", ensure_float_image("mm test hB", np.full((8, 8), 0.8, np.float32)))
+    # constant heights: h_α = (1 - α)·0.2 + α·0.8 exactly, whatever the sampling; the height is the
+    # third channel of the packed rmh images (roughness and metallic differ, so a wrong channel shows)
+    for name, rmh in (("Height A", (0.9, 0.1, 0.2)), ("Height B", (0.3, 0.6, 0.8))):
+        set_modifier_input(mod, name, ensure_float_image(f"mm test {name}", np.full((8, 8, 3), rmh, np.float32)))
     set_modifier_input(mod, "Height Scale", 0.5)
     set_modifier_input(mod, "Size", (2.0, 1.0, 1.0))
     # α image: a function of u only, constant along v; sampled at the rest position

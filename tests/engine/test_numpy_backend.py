@@ -199,6 +199,34 @@ def test_warp_program_matches_evaluate_grid():
     assert err_texels < 0.05
 
 
+def test_grid_vertex_program_matches_the_engines_displaced_grid():
+    """The program the geometry-nodes group traces, against ``inverse_warp.displaced_grid`` (f_S at the
+    vertices, α_S sampled at the rest positions) and the height blend's known answer."""
+    from matmorpher.matmorpher_addon import inverse_warp
+    from matmorpher.matmorpher_addon.grid_geometry import identity_grid
+
+    target = _smooth_grid()
+    n = target.shape[0]
+    alpha_map = np.clip(texel_centres_uv(32, 32)[..., 0] * 1.4 - 0.2, 0.0, 1.0).astype(np.float32)
+    rest = identity_grid(n)
+    a = np.asarray(inverse_warp.sample_alpha(alpha_map, rest, wrap=True), np.float32)
+    rmh = {"A.rmh": np.full((8, 8, 3), (0.9, 0.1, 0.2), np.float32),  # height 0.2, 0.8: the third channel
+           "B.rmh": np.full((8, 8, 3), (0.3, 0.6, 0.8), np.float32)}
+    cfg = mp.MorphConfig()
+
+    def program(ops, p, fp, alpha):
+        v = mp.grid_vertex(ops, p, fp, alpha, cfg)
+        return {"offset": v.offset, "height": v.height}
+
+    out = evaluate(program, NumpyOps(rmh), {"p": rest.astype(np.float32), "fp": target.astype(np.float32),
+                                            "alpha": a}, (n, n))
+    moved = rest + out["offset"][..., :2]
+    np.testing.assert_allclose(moved, inverse_warp.displaced_grid(target, alpha_map), atol=1e-6)
+    assert np.abs(out["offset"][..., 2]).max() == 0.0
+    np.testing.assert_allclose(out["height"], 0.2 + 0.6 * a, atol=1e-6)
+    assert a.min() < 0.2 and a.max() > 0.8  # a real spread of α, not a constant
+
+
 def test_fixed_point_program_matches_engine_and_inverts():
     from matmorpher.matmorpher_addon import inverse_warp
     from matmorpher.matmorpher_addon.morph import displacement_image
