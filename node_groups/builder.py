@@ -216,7 +216,7 @@ def auto_layout(tree: bpy.types.NodeTree, dx: float = 220.0, dy: float = 40.0) -
         columns[c] = y + height + dy
 
 
-def ensure_float_image(name: str, array: np.ndarray, *, version: str | None = None) -> bpy.types.Image:
+def ensure_float_image(name: str, array: np.ndarray) -> bpy.types.Image:
     """A packed, Non-Color float image holding ``array`` (H, W[, C]) with row 0 at the top.
 
     Reused by name when its size matches (pixels rewritten), otherwise replaced
@@ -245,8 +245,6 @@ def ensure_float_image(name: str, array: np.ndarray, *, version: str | None = No
     img.file_format = "OPEN_EXR"
     img.pack()
     img.use_fake_user = True
-    if version is not None:
-        img[STAMP_KEY] = version
     return img
 
 

@@ -39,15 +39,18 @@ REST_ATTRIBUTE = "mm_rest"
 TARGET_ATTRIBUTE = "mm_target"
 ALPHA_WEIGHT_ATTRIBUTE = "mm_alpha"
 ALPHA_OUT_ATTRIBUTE = "mm_alpha_s"
-ALPHA_SOURCES = {"VALUE": 0, "WEIGHTS": 1, "IMAGE": 2}
+ALPHA_SOURCES = {"VALUE": 0, "VERTEX_WEIGHTS": 1, "IMAGE": 2}
+"""The ``Alpha Source`` index of each source, keyed by the scene's ``alpha_source`` items: the
+property numbers its items with these, so the driver that copies the enum into the modifier
+input needs no translation."""
 
 
 def _build(b: TreeBuilder) -> None:
     b.tree.is_modifier = True
     geo = b.input("Geometry", "geometry")
     alpha_value = b.input("Alpha", "float", 0.5, min=0.0, max=1.0, description="morph ratio α")
-    source = b.input("Alpha Source", "int", 0, min=0, max=2,
-                     description="0: the Alpha value, 1: vertex weights / float attribute, 2: image")
+    source = b.input("Alpha Source", "int", 0, min=0, max=len(ALPHA_SOURCES) - 1,
+                     description=", ".join(f"{i}: {k.lower().replace('_', ' ')}" for k, i in ALPHA_SOURCES.items()))
     alpha_attr_name = b.input("Alpha Attribute", "string", ALPHA_WEIGHT_ATTRIBUTE,
                               description="vertex group or float point attribute holding α")
     alpha_image = b.input("Alpha Image", "image", description="α map over A's UV domain (red channel)")
@@ -70,11 +73,13 @@ def _build(b: TreeBuilder) -> None:
 
     # α_S(p) from the source the scene's enum drives (a switch, so changing it rebuilds nothing)
     switch = b.node("GeometryNodeIndexSwitch", data_type="FLOAT", label="α source")
-    switch.index_switch_items.new()
+    while len(switch.index_switch_items) < len(ALPHA_SOURCES):
+        switch.index_switch_items.new()
     b.set_input(switch.inputs[0], source)
-    b.set_input(switch.inputs[1], alpha_value)
-    b.set_input(switch.inputs[2], weight)
-    b.set_input(switch.inputs[3], ops.separate(ops.sample("alpha", rest, True))[0])
+    by_source = {"VALUE": alpha_value, "VERTEX_WEIGHTS": weight,
+                 "IMAGE": ops.separate(ops.sample("alpha", rest, True))[0]}
+    for key, index in ALPHA_SOURCES.items():
+        b.set_input(switch.inputs[1 + index], by_source[key])
 
     vertex = programs.grid_vertex(ops, rest, target, switch.outputs[0], programs.MorphConfig(wrap=True))
     dx, dy, _ = ops.separate(ops.vmul(vertex.offset, size))

@@ -49,7 +49,7 @@ def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: flo
     alpha_id = builder.group_input_identifier(tree, "Alpha")
     add_scene_driver(obj, f'modifiers["{mod.name}"]["{alpha_id}"]', scene, "matmorpher.alpha")
     source_id = builder.group_input_identifier(tree, "Alpha Source")
-    # the scene enum's items are in the group's order (VALUE 0, VERTEX_WEIGHTS 1, IMAGE 2)
+    # the scene enum's items are numbered with the group's indices (node_groups.geometry.ALPHA_SOURCES)
     add_scene_driver(obj, f'modifiers["{mod.name}"]["{source_id}"]', scene, "matmorpher.alpha_source")
     obj.update_tag()
     return mod
@@ -149,5 +149,4 @@ def build_morph_material(name: str, role: str, arrays, config, *, path: str, mat
     node.inputs["UV Scale"].default_value = float(uv_scale)
     add_scene_driver(mat.node_tree, f'nodes["{node.name}"].inputs["Alpha"].default_value', scene,
                      "matmorpher.alpha")
-    mat.matmorpher.version = 1
     return mat

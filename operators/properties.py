@@ -21,6 +21,7 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from ..node_groups.geometry import ALPHA_SOURCES
 from . import node_bridge
 from .preview_grid import ALPHA_VERTEX_GROUP, preview_object
 
@@ -155,11 +156,13 @@ class MATMORPHER_PG_scene(PropertyGroup):
         description="Morph ratio: 0 shows material A, 1 material B (keyframe it to animate the morph)")
     alpha_source: EnumProperty(
         name="α Source", default='VALUE', update=_tag_scene,
-        # Item order = the displacement group's "Alpha Source" index (a driver passes it on).
-        items=(('VALUE', "Value", "One α for the whole surface (the slider)", 0),
+        # Item numbers = the displacement group's "Alpha Source" index (a driver passes the number on).
+        items=(('VALUE', "Value", "One α for the whole surface (the slider)", ALPHA_SOURCES['VALUE']),
                ('VERTEX_WEIGHTS', "Vertex Weights",
-                f"α weight-painted on the preview grid's '{ALPHA_VERTEX_GROUP}' vertex group", 1),
-               ('IMAGE', "Painted Image", "α painted in an image over A's texture space (white: B)", 2)),
+                f"α weight-painted on the preview grid's '{ALPHA_VERTEX_GROUP}' vertex group",
+                ALPHA_SOURCES['VERTEX_WEIGHTS']),
+               ('IMAGE', "Painted Image", "α painted in an image over A's texture space (white: B)",
+                ALPHA_SOURCES['IMAGE'])),
         description="Where the per-texel morph ratio comes from")
     alpha_image: PointerProperty(
         name="α Image", type=bpy.types.Image, update=_alpha_image_changed,
@@ -217,7 +220,6 @@ class MATMORPHER_PG_material(PropertyGroup):
         items=(('NONE', "None", "Not made by MatMorpher"),
                ('PREVIEW', "Preview", "Morph material of the preview grid (rasterised inverse warp)"),
                ('APPLIED', "Applied", "Morph material for UV-mapped objects (fixed-point inverse warp)")))
-    version: IntProperty(name="Version", default=0)
 
 
 class MATMORPHER_PG_object(PropertyGroup):

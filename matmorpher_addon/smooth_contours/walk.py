@@ -12,9 +12,11 @@ from .. import smooth_contours_jit as _kernels
 from ..parallel import default_threads, map_bands
 from .base import SmoothContourStats, _report
 
-_SPEC_DEPTH = 0
-"""Speculative pieces per blocked chain and batch while many chains are blocked (measured: costs more than it
-saves); with 16 or fewer chains left, 16 are guessed, since the fixed cost of a batch then dominates."""
+_FEW_CHAINS = 16
+"""With this many blocked chains or fewer, a batch's fixed cost dominates: their next pieces are guessed.
+With more, guessing cost more than it saved (measured), so every batch holds only the asked pieces."""
+_GUESSED_PIECES = 16
+"""Pieces guessed per blocked chain and batch (on the reject path and on the accept path) when few are left."""
 
 
 def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, validated: bytearray, l_min: int,
@@ -82,7 +84,7 @@ def _validate_numpy(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothCon
     while blocked:
         _report(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
         # with few chains left, the fixed cost of a batch dominates: guess their next pieces
-        spec_depth = _SPEC_DEPTH if len(blocked) > 16 else 16
+        spec_depth = _GUESSED_PIECES if len(blocked) <= _FEW_CHAINS else 0
         if not spec_depth:
             # Every blocked request is new and is asked once (a walk never repeats a piece),
             # so the verdicts go straight back to the walks, without the cache.

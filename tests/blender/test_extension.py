@@ -175,10 +175,6 @@ def test_install_enable_uninstall(plain_zip, tmp_path):
     print("install result:", res)
     assert res["installed"], res
     assert "tests" not in res["files"] and "tools" not in res["files"]
-    operators_init = REPO / "operators" / "__init__.py"
-    if not operators_init.exists() or "def register" not in operators_init.read_text():
-        pytest.skip("operators/__init__.py has no register() yet (operators issue): install and "
-                    f"uninstall checked, enabling not: {res}")
     assert res["enabled"], res
     # what it registers (docs/design/product.md, the Blender layer, issue 6): the operators and the scene settings
     for op in ("compute_transport", "create_preview", "bake_sequence", "apply_to_selected"):

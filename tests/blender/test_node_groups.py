@@ -107,7 +107,7 @@ def test_displacement_value_weights_image_and_height(empty_scene):
     set_modifier_input(mod, "Alpha Image", ensure_float_image("mm test alpha", ramp))
     img_alpha = np.clip((rest[:, 0] * 64 - 0.5) / 63.0, 0.0, 1.0)
     for source, expected in ((geometry.ALPHA_SOURCES["VALUE"], np.full(n, 0.3)),
-                             (geometry.ALPHA_SOURCES["WEIGHTS"], weights),
+                             (geometry.ALPHA_SOURCES["VERTEX_WEIGHTS"], weights),
                              (geometry.ALPHA_SOURCES["IMAGE"], img_alpha)):
         set_modifier_input(mod, "Alpha", 0.3)
         set_modifier_input(mod, "Alpha Source", source)
