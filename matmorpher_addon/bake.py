@@ -76,7 +76,23 @@ class BakeResult:
 
 
 def frame_alphas(frames: int) -> list[float]:
-    """α of an N-frame sequence: evenly spaced from 0 (A) to 1 (B), both included."""
+    """α of an N-frame sequence: evenly spaced from 0 (A) to 1 (B), both included.
+
+    Parameters
+    ----------
+    frames : int
+        Number of frames, 1 or more.
+
+    Returns
+    -------
+    list of float
+        ``frames`` values; one frame is the half-way morph, ``[0.5]``.
+
+    Raises
+    ------
+    MatMorpherError
+        Fewer than one frame (named as the interface's frames setting).
+    """
     frames = int(frames)
     if frames < 1:
         raise MatMorpherError(f"{{setting}} {frames}: use 1 or more frames", setting="frames")
@@ -86,12 +102,40 @@ def frame_alphas(frames: int) -> list[float]:
 
 
 def compare_modes(mode: str) -> list[str]:
-    """Modes the preview shows beside the baked one: ``linear`` and ``full`` always appear."""
+    """Modes the preview shows beside the baked one: ``linear`` and ``full`` always appear.
+
+    Parameters
+    ----------
+    mode : str
+        The baked mode.
+
+    Returns
+    -------
+    list of str
+        The other rows of the contact sheet.
+    """
     return [m for m in ("full", "linear") if m != mode]
 
 
 def output_names(fmt: str, frame: int | None) -> dict[str, str]:
-    """map name -> file name for one frame (``None``: the single-α names)."""
+    """Map name -> file name for one frame.
+
+    Parameters
+    ----------
+    fmt : {"png8", "png16", "exr"}
+    frame : int or None
+        The frame number (``albedo_0003.png``), or None for the single-α names (``albedo.png``).
+
+    Returns
+    -------
+    dict
+        One file name per map of ``MAP_NAMES``.
+
+    Raises
+    ------
+    MatMorpherError
+        An unknown format (named as the interface's format setting).
+    """
     if fmt not in FORMATS:
         raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
     ext = FORMATS[fmt]
@@ -107,7 +151,20 @@ def _save(path: Path, array: np.ndarray, fmt: str, map_name: str) -> None:
 
 
 def reduced_map(alpha: np.ndarray, factor: int, shape) -> np.ndarray:
-    """An α map reduced like ``preview.reduced`` reduces the materials (block mean)."""
+    """An α map reduced like ``preview.reduced`` reduces the materials (block mean).
+
+    Parameters
+    ----------
+    alpha : (H, W) ndarray
+    factor : int
+        The block size.
+    shape : (int, int)
+        (H', W') of the reduced materials: the result is cropped to it.
+
+    Returns
+    -------
+    (H', W') float32 ndarray
+    """
     from .preview import block_mean
 
     out = block_mean(np.asarray(alpha, np.float32), factor)
@@ -136,18 +193,28 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     settings : ``morph.MorphSettings`` (mode, colour space, inverse, wrap).
     fmt : ``png8`` | ``png16`` | ``exr``.
     sequence : force sequence naming even for one α (default: a list is a sequence).
+    first_frame : number of the first frame's files.
     preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
+    preview_size : thumbnail size in the contact sheet, px.
     writer_threads : threads encoding files while the next frame is morphed (1 above 2K).
     frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
     preview_max : the contact sheet's rows are morphed on the output grid up to this
         size, above it on the materials reduced to it (thumbnails are 160 px anyway).
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
+    Returns
+    -------
+    BakeResult
+        The files written per frame, the preview, the α of each frame, the stale files of
+        an earlier sequence that were removed, the warnings and the time of each stage.
+
     Raises
     ------
     MatMorpherError
         Bad format, materials of different sizes, a folded grid, a bad α map, an
-        unwritable folder. :class:`Cancelled` when the callback returns False.
+        unwritable folder.
+    Cancelled
+        When the callback returns False; nothing is written then.
     """
     from . import morph as morph_mod
 
@@ -161,7 +228,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             "are not on one grid; load them with material_io.load_pair")
 
     from .grid_geometry import path_folds
-    from .inverse_warp import validate_grid
+    from .grid_geometry import validate_grid
 
     target = validate_grid(target)
     is_map = isinstance(alpha, np.ndarray) and alpha.ndim >= 2

@@ -31,7 +31,7 @@ the best, the one with most points, since clean maps all explain nearly 100 %),
 plus any other that explains at least half as much and whose curves are not
 mostly (≥ 50 %) within 1 px of those already kept (height and the normal's z often
 trace the same edges). Only the chosen channels are then detected at full size. ``ContourResult.choice`` records the
-scores; :func:`report_lines` words the report for the CLI and the sidebar.
+scores; ``contour_report.report_lines`` words the report for the CLI and the sidebar.
 
 Quantisation. ``Q`` is given in 8-bit levels of the 0–255 scale, the detector's
 own convention (Q = 2 for photographs). When stretching a channel to 0–255 makes
@@ -51,7 +51,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import Iterable
 
 import numpy as np
 
@@ -63,7 +63,7 @@ from .progress import Progress, check, report, sub_range
 
 __all__ = ["CONTOUR_CHANNELS", "AUTO", "LOW_POINTS", "ContourResult", "ChannelChoice", "material_contours",
            "pair_contours", "channel_image", "downsample", "resample_polyline", "parse_channels", "parse_channel_choice",
-           "image_contours", "choose_channels", "explained_energy", "report_lines", "low_points_advice"]
+           "image_contours", "choose_channels", "explained_energy"]
 
 log = logging.getLogger(__name__)
 
@@ -130,7 +130,23 @@ class ChannelChoice:
 
 
 def parse_channels(channels) -> tuple[str, ...]:
-    """Channels as a tuple of valid names; accepts "height,albedo" or an iterable."""
+    """Channels as a tuple of valid names, duplicates dropped, order kept.
+
+    Parameters
+    ----------
+    channels : str or iterable of str
+        ``"height,albedo"`` or ``("height", "albedo")``, any case.
+
+    Returns
+    -------
+    tuple of str
+        Names from ``CONTOUR_CHANNELS``.
+
+    Raises
+    ------
+    MatMorpherError
+        No channel, or a name that is not a contour channel (the message lists the valid ones).
+    """
     if isinstance(channels, str):
         names = [c.strip().lower() for c in channels.split(",") if c.strip()]
     else:
@@ -145,7 +161,22 @@ def parse_channels(channels) -> tuple[str, ...]:
 
 
 def parse_channel_choice(channels) -> str | tuple[str, ...]:
-    """``"auto"`` (any case, alone) or the explicit channels of :func:`parse_channels`."""
+    """``"auto"`` (any case, alone) or the explicit channels of :func:`parse_channels`.
+
+    Parameters
+    ----------
+    channels : str or iterable of str
+
+    Returns
+    -------
+    str or tuple of str
+        ``AUTO``, or the explicit channels.
+
+    Raises
+    ------
+    MatMorpherError
+        ``auto`` listed with other channels, or as :func:`parse_channels`.
+    """
     if isinstance(channels, str) and channels.strip().lower() == AUTO:
         return AUTO
     if not isinstance(channels, str) and len(list(channels)) == 1 and str(list(channels)[0]).lower() == AUTO:
@@ -174,6 +205,17 @@ def channel_image(m, name: str) -> tuple[np.ndarray, float]:
     The step is in 0–255 units *before* the min–max stretch of the height (which
     :func:`material_contours` applies after downsampling). float32 keeps an 8K map
     at 256 MB; the detector works in float64 on the downsampled image.
+
+    Parameters
+    ----------
+    m : Material
+    name : str
+        A contour channel (albedo is its luminance, normal its z component).
+
+    Returns
+    -------
+    (ndarray, float)
+        The image, and its quantisation step (0 for float files: continuous).
     """
     step = _quant_step(m, name)
     if name == "albedo":
@@ -186,7 +228,20 @@ def channel_image(m, name: str) -> tuple[np.ndarray, float]:
 
 
 def downsample(img: np.ndarray, max_size: int, *, wrap: bool = True) -> np.ndarray:
-    """Anti-aliased downsampling so the long side is ≤ max_size (area averaging for integer factors)."""
+    """Anti-aliased downsampling so the long side is ≤ max_size (area averaging for integer factors).
+
+    Parameters
+    ----------
+    img : (H, W) ndarray
+    max_size : int
+        Longest side allowed; a smaller image is returned as it is (never upsampled).
+    wrap : bool
+        Tileable image: the filter wraps around the borders.
+
+    Returns
+    -------
+    (H', W') ndarray
+    """
     h, w = img.shape
     long_side = max(h, w)
     if long_side <= max_size:
@@ -216,7 +271,19 @@ def _detection_size(shape, max_size: int) -> tuple[int, int]:
 
 
 def resample_polyline(xy: np.ndarray, spacing: float) -> np.ndarray:
-    """Points at even arc-length spacing along a polyline, both ends kept (closed curves not repeated)."""
+    """Points at even arc-length spacing along a polyline, both ends kept (closed curves not repeated).
+
+    Parameters
+    ----------
+    xy : (n, 2) ndarray
+        The polyline (a closed curve repeats its first point last).
+    spacing : float
+        Arc length between points, in the polyline's units; 0 or less returns a copy.
+
+    Returns
+    -------
+    (m, 2) ndarray
+    """
     xy = np.asarray(xy, np.float64)
     if xy.shape[0] < 2 or spacing <= 0:
         return xy.copy()
@@ -286,7 +353,29 @@ def _finish(curves_px, channel_of, per_channel, q_used, raw, size, names, warn_l
 def image_contours(grey: np.ndarray, *, bit_depth: str = "uint8", max_size: int = 1024, tileable: bool = True,
                    spacing_px: float = 1.0, max_points: int | None = None, Q: float = 2.0,
                    name: str = "image", scales: tuple[int, ...] = SCALES) -> ContourResult:
-    """Contours of one greyscale image with values in [0, 1] (a single map file), same output as a material."""
+    """Contours of one greyscale image with values in [0, 1] (a single map file), same output as a material.
+
+    Parameters
+    ----------
+    grey : (H, W) ndarray
+        Values in [0, 1].
+    bit_depth : str
+        Storage of the file (``"uint8"``, ``"uint16"``, ``"half"``, ``"float"``): sets the quantisation step.
+    max_size, tileable, spacing_px, max_points, Q, scales
+        As for :func:`material_contours`.
+    name : str
+        The image's name in warnings.
+
+    Returns
+    -------
+    ContourResult
+        Its one channel is called ``"image"``.
+
+    Raises
+    ------
+    MatMorpherError
+        A bad setting.
+    """
     t0 = time.perf_counter()
     _check_settings(max_size, spacing_px, Q, max_points)
     full = max(np.shape(grey))
@@ -336,6 +425,22 @@ def explained_energy(g: np.ndarray, curves: list[np.ndarray], *, tileable: bool 
     concentrates it on its edges; a channel whose validated curves sit where its
     energy is explains a large share of it, a channel of grain with a few curves a
     small one. Dense points (≤ 1 px apart) are assumed, as the resampled curves are.
+
+    Parameters
+    ----------
+    g : (H, W) ndarray
+        The image the detector saw.
+    curves : list of (n, 2) ndarray
+        Curves in its pixel units.
+    tileable : bool
+        Periodic smoothing and distances.
+    radius : float
+        In pixels.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0 for a flat image or no curve.
     """
     from scipy import ndimage
 
@@ -364,7 +469,20 @@ def explained_energy(g: np.ndarray, curves: list[np.ndarray], *, tileable: bool 
 
 
 def choose_channels(detections: list[_Detection], *, tileable: bool = True) -> ChannelChoice:
-    """The channels ``auto`` keeps (see the module docstring): best explained energy first, then others."""
+    """The channels ``auto`` keeps (see the module docstring): best explained energy first, then others.
+
+    Parameters
+    ----------
+    detections : list
+        One survey detection per channel (what :func:`material_contours` made of each).
+    tileable : bool
+        As for :func:`explained_energy`.
+
+    Returns
+    -------
+    ChannelChoice
+        The chosen channels in order, and every channel's score, points and reason.
+    """
     from .multiscale_contours import _Cover
 
     scores = {d.name: explained_energy(d.image, d.curves, tileable=tileable) for d in detections}
@@ -434,10 +552,18 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
     scales : downsampling factors of the multi-scale detection (``(1,)``: the single-scale detector)
     progress : ``progress(fraction, message) -> bool | None``; returning False cancels
 
+    Returns
+    -------
+    ContourResult
+        The curves (UV and pixels), the pooled points, per-channel and per-scale counts, the
+        channels used (and how ``auto`` chose) and the warnings (constant channels, few points).
+
     Raises
     ------
     MatMorpherError
         Unknown channel name, a bad setting.
+    Cancelled
+        When ``progress`` returns False.
     """
     t0 = time.perf_counter()
     request = parse_channel_choice(channels)
@@ -505,38 +631,6 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
     return res
 
 
-def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | None = None) -> list[tuple[str, object]]:
-    """What to try when a material gives fewer than ``LOW_POINTS`` points: (setting, value) pairs.
-
-    Settings: ``"channels"`` (a tuple of channel names: for ``auto``, the ones used plus
-    the unused one with most points; for an explicit choice, ``("auto",)``), ``"q"`` (half the Q used, not below 0.5), ``"max_size"``
-    (half the detection size, where that still leaves 256 px). Empty when there are
-    enough points.
-    """
-    n = int(sum(c.shape[0] for c in result.curves_px))
-    if n >= LOW_POINTS:
-        return []
-    out: list[tuple[str, object]] = []
-    used = tuple(result.channels) if result.channel_of_curve or result.choice is None else ()
-    if result.choice is not None:
-        spare = sorted((c for c, p in result.choice.points.items() if p and c not in result.choice.chosen),
-                       key=lambda c: -result.choice.points[c])
-        used = tuple(result.choice.chosen)
-    elif tuple(result.channels) == ("image",):
-        spare = []  # one image file: there is no other channel to try
-    else:
-        spare = None  # an explicit choice: let auto compare the channels
-        out.append(("channels", (AUTO,)))
-    if spare:
-        out.append(("channels", tuple(used) + (spare[0],)))
-    if Q > 0.5:
-        out.append(("q", max(0.5, Q / 2)))
-    size = max(result.image_size) if result.image_size else 0
-    if size >= 512:
-        out.append(("max_size", size // 2))
-    return out
-
-
 def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progress | None = None,
                   **options) -> tuple[ContourResult, ContourResult]:
     """:func:`material_contours` of A and of B with the same channels and options.
@@ -568,36 +662,3 @@ def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progr
         out.append(material_contours(m, channels, progress=sub_range(progress, 0.5 * i, 0.5 * (i + 1)), **options))
     check(progress, 1.0, "contours done", job="contour detection")
     return out[0], out[1]
-
-
-def report_lines(result: ContourResult, *, words: dict[str, Callable[[object], str]] | None = None,
-                 Q: float = 2.0) -> list[str]:
-    """The report of one detection: channels used (and why, for ``auto``), curves and points per channel and
-    scale, and a warning with what to try when there are fewer than ``LOW_POINTS`` points.
-
-    ``words`` maps the settings of :func:`low_points_advice` to the interface's words
-    (e.g. ``{"q": lambda v: f"--q {v:g}"}`` on the command line); a setting without
-    words is not suggested.
-    """
-    lines = []
-    if result.choice is not None:
-        ch = result.choice
-        ranked = sorted(ch.scores.items(), key=lambda kv: -kv[1])
-        lines.append(f"channels (auto): {', '.join(ch.chosen) or 'none'} — explained gradient energy "
-                     + ", ".join(f"{k} {v:.0%}" for k, v in ranked if k in ch.points and (ch.points[k] or v)))
-        for k, why in ch.reasons.items():
-            if why not in ("constant",):
-                lines.append(f"  not used: {k}: {why}")
-    for name in result.channels:
-        reps = result.scales.get(name, [])
-        parts = [f"1/{r.factor}: {r.curves} curves, {r.points} points" for r in reps]
-        lines.append(f"  {name}: {result.per_channel.get(name, 0)} points — " + "; ".join(parts))
-    n = int(sum(c.shape[0] for c in result.curves_px))
-    lines.append(f"total: {len(result.curves_px)} curves, {n} points")
-    advice = low_points_advice(result, Q=Q)
-    if advice:
-        words = words or {}
-        tips = [words[k](v) for k, v in advice if k in words]
-        lines.append(f"warning: only {n} contour points (a transport needs a few thousand)"
-                     + (f"; try {', or '.join(tips)}" if tips else ""))
-    return lines

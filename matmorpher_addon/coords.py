@@ -16,7 +16,16 @@ import numpy as np
 
 
 def texel_centres_uv(height: int, width: int) -> np.ndarray:
-    """UV of every texel centre, shape (height, width, 2), float64."""
+    """UV of every texel centre: ((c + 0.5)/W, 1 − (r + 0.5)/H), row 0 at the top.
+
+    Parameters
+    ----------
+    height, width : int
+
+    Returns
+    -------
+    (height, width, 2) float64 ndarray
+    """
     u = (np.arange(width) + 0.5) / width
     v = 1.0 - (np.arange(height) + 0.5) / height
     uu, vv = np.meshgrid(u, v)
@@ -24,7 +33,18 @@ def texel_centres_uv(height: int, width: int) -> np.ndarray:
 
 
 def pixel_xy_to_uv(xy: np.ndarray, height: int, width: int) -> np.ndarray:
-    """IPOL pixel coordinates (x = col, y = row, centres at integers) to UV."""
+    """IPOL pixel coordinates (x = col, y = row, centres at integers) to UV.
+
+    Parameters
+    ----------
+    xy : (..., 2) array_like
+    height, width : int
+        The image's size.
+
+    Returns
+    -------
+    (..., 2) float64 ndarray
+    """
     xy = np.asarray(xy, dtype=np.float64)
     u = (xy[..., 0] + 0.5) / width
     v = 1.0 - (xy[..., 1] + 0.5) / height
@@ -32,7 +52,18 @@ def pixel_xy_to_uv(xy: np.ndarray, height: int, width: int) -> np.ndarray:
 
 
 def uv_to_pixel_xy(uv: np.ndarray, height: int, width: int) -> np.ndarray:
-    """UV to IPOL pixel coordinates (x = col, y = row, centres at integers)."""
+    """UV to IPOL pixel coordinates (x = col, y = row, centres at integers): the inverse of :func:`pixel_xy_to_uv`.
+
+    Parameters
+    ----------
+    uv : (..., 2) array_like
+    height, width : int
+        The image's size.
+
+    Returns
+    -------
+    (..., 2) float64 ndarray
+    """
     uv = np.asarray(uv, dtype=np.float64)
     x = uv[..., 0] * width - 0.5
     y = (1.0 - uv[..., 1]) * height - 0.5

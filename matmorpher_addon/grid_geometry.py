@@ -32,18 +32,108 @@ import numpy as np
 from .errors import MatMorpherError
 
 __all__ = [
-    "identity_grid", "vertex_values_image", "grid_triangles", "rest_edge_inverses", "cell_triangulation", "jacobians_of", "triangle_jacobians", "path_min_determinant",
+    "identity_grid", "validate_grid", "evaluate_grid", "vertex_values_image", "grid_triangles", "rest_edge_inverses", "cell_triangulation", "jacobians_of", "triangle_jacobians", "path_min_determinant",
     "singular_values", "log_distortion_rms", "DistortionReport", "distortion_report", "path_folds",
 ]
 
 
 def identity_grid(N: int) -> np.ndarray:
-    """The identity map: target[l, k] = (k/(N-1), l/(N-1)), shape (N, N, 2), float64."""
+    """The identity map: target[l, k] = (k/(N-1), l/(N-1)).
+
+    Parameters
+    ----------
+    N : int
+        Vertices per side, 2 or more.
+
+    Returns
+    -------
+    (N, N, 2) float64 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        N < 2.
+    """
     if int(N) < 2:
         raise MatMorpherError(f"grid size N = {N}: must be at least 2")
     t = np.linspace(0.0, 1.0, int(N))
     xx, yy = np.meshgrid(t, t)
     return np.stack([xx, yy], axis=-1)
+
+
+def validate_grid(target, name: str = "transport grid") -> np.ndarray:
+    """Check a transport grid of finite UV values.
+
+    Parameters
+    ----------
+    target : array_like
+        The grid, (N, N, 2).
+    name : str
+        What it is, for the message (e.g. the ``--grid`` file).
+
+    Returns
+    -------
+    (N, N, 2) float64 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        Wrong shape, N < 2, not numbers, NaN/Inf, or values far outside the UV square.
+    """
+    t = np.asarray(target)
+    if t.ndim != 3 or t.shape[2] != 2 or t.shape[0] != t.shape[1]:
+        raise MatMorpherError(
+            f"{name}: expected an array of shape (N, N, 2), got {t.shape}; "
+            "recompute it with `matmorpher transport`")
+    if t.shape[0] < 2:
+        raise MatMorpherError(f"{name}: N = {t.shape[0]} is too small; use a grid of N >= 2")
+    if not np.issubdtype(t.dtype, np.number):
+        raise MatMorpherError(f"{name}: values are {t.dtype}, not numbers; recompute the grid")
+    t = t.astype(np.float64)
+    if not np.all(np.isfinite(t)):
+        raise MatMorpherError(f"{name}: contains NaN or infinite values; recompute the grid")
+    if t.min() < -0.5 or t.max() > 1.5:
+        raise MatMorpherError(
+            f"{name}: values range over [{t.min():.3g}, {t.max():.3g}], far outside the UV square "
+            "[0, 1]; is it a grid of absolute UV positions? Recompute it with `matmorpher transport`")
+    return t
+
+
+def evaluate_grid(target, uv) -> np.ndarray:
+    """Bilinear f(uv) from the grid.
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+        ``target[l, k] = f(k/(N-1), l/(N-1))``.
+    uv : (..., 2) array_like
+        Points in UV, clamped to [0, 1].
+
+    Returns
+    -------
+    (..., 2) ndarray
+        float32 when ``uv`` is float32, float64 otherwise.
+    """
+    t = np.asarray(target)
+    uv = np.asarray(uv)
+    dtype = np.float32 if uv.dtype == np.float32 else np.float64
+    t = t.astype(dtype, copy=False)
+    n = t.shape[0]
+    s = np.clip(uv[..., 0].astype(dtype, copy=False), 0.0, 1.0) * dtype(n - 1)
+    r = np.clip(uv[..., 1].astype(dtype, copy=False), 0.0, 1.0) * dtype(n - 1)
+    k0 = np.minimum(s.astype(np.int32), n - 2)
+    l0 = np.minimum(r.astype(np.int32), n - 2)
+    fs = (s - k0)[..., None]
+    fr = (r - l0)[..., None]
+    flat = t.reshape(-1, 2)
+    i00 = l0 * n + k0
+    a = flat[i00]
+    b = flat[i00 + 1]
+    c = flat[i00 + n]
+    d = flat[i00 + n + 1]
+    bottom = a + (b - a) * fs
+    top = c + (d - c) * fs
+    return bottom + (top - bottom) * fr
 
 
 def vertex_values_image(values, name: str = "vertex values") -> np.ndarray:
@@ -78,11 +168,24 @@ def vertex_values_image(values, name: str = "vertex values") -> np.ndarray:
 
 
 def grid_triangles(N: int, both_diagonals: bool = False) -> np.ndarray:
-    """(2 (N-1)², 3) flat vertex indices (l·N + k), counter-clockwise in UV: first every cell's
-    (00, 01, 11) triangle, then every cell's (00, 11, 10) one (the inverse warp's order).
+    """The grid's triangles as flat vertex indices (l·N + k), counter-clockwise in UV.
 
-    ``both_diagonals``: also the other split's (00, 01, 10) and (01, 11, 10), (4 (N-1)², 3). The
-    four are positive exactly when the bilinear cell is one-to-one (its corner Jacobians)."""
+    First every cell's (00, 01, 11) triangle, then every cell's (00, 11, 10) one (the
+    inverse warp's order).
+
+    Parameters
+    ----------
+    N : int
+        Vertices per side.
+    both_diagonals : bool
+        Also the other split's (00, 01, 10) and (01, 11, 10). The four are positive exactly
+        when the bilinear cell is one-to-one (its corner Jacobians).
+
+    Returns
+    -------
+    (2 (N-1)², 3) int ndarray
+        (4 (N-1)², 3) with ``both_diagonals``.
+    """
     l, k = np.meshgrid(np.arange(N - 1), np.arange(N - 1), indexing="ij")
     a = (l * N + k).ravel()
     b, c, d = a + 1, a + N + 1, a + N
@@ -93,8 +196,21 @@ def grid_triangles(N: int, both_diagonals: bool = False) -> np.ndarray:
 
 
 def rest_edge_inverses(N: int, tri: np.ndarray) -> np.ndarray:
-    """Per triangle (a, b, c) of an N-grid, the inverse of its rest edge matrix [r_b − r_a, r_c − r_a]
-    (UV units), so that J = [f_b − f_a, f_c − f_a] · inverse; (T, 2, 2)."""
+    """Per triangle (a, b, c) of an N-grid, the inverse of its rest edge matrix [r_b − r_a, r_c − r_a] (UV units).
+
+    So that J = [f_b − f_a, f_c − f_a] · inverse.
+
+    Parameters
+    ----------
+    N : int
+        Vertices per side.
+    tri : (T, 3) int ndarray
+        Triangles as :func:`grid_triangles` gives them.
+
+    Returns
+    -------
+    (T, 2, 2) float64 ndarray
+    """
     l, k = np.divmod(tri, N)
     r = np.stack([k, l], axis=-1).astype(np.float64) / (N - 1)       # (T, 3, 2) rest UV
     e1, e2 = r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]                      # the columns of E
@@ -107,8 +223,20 @@ def rest_edge_inverses(N: int, tri: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=4)
 def cell_triangulation(N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Both diagonals' triangles of an N-grid and their rest edge inverses, read-only and built once
-    per process: what the path checks run on."""
+    """Both diagonals' triangles of an N-grid and their rest edge inverses, read-only, built once per process.
+
+    What the path checks run on.
+
+    Parameters
+    ----------
+    N : int
+        Vertices per side.
+
+    Returns
+    -------
+    tri : (4 (N-1)², 3) int ndarray
+    inverses : (4 (N-1)², 2, 2) float64 ndarray
+    """
     tri = grid_triangles(N, both_diagonals=True)
     inv = rest_edge_inverses(N, tri)
     tri.setflags(write=False)
@@ -117,7 +245,21 @@ def cell_triangulation(N: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def jacobians_of(v: np.ndarray, tri: np.ndarray, inverses: np.ndarray) -> np.ndarray:
-    """J (T, 2, 2) of the flat grid v (N², 2) on the triangles ``tri`` (see :func:`rest_edge_inverses`)."""
+    """Jacobians J of the flat grid ``v`` on the triangles ``tri``.
+
+    Parameters
+    ----------
+    v : (N², 2) ndarray
+        Vertex targets, index l·N + k.
+    tri : (T, 3) int ndarray
+    inverses : (T, 2, 2) ndarray
+        :func:`rest_edge_inverses` of ``tri``.
+
+    Returns
+    -------
+    (T, 2, 2) ndarray
+        ``J[:, i, j] = ∂f_i/∂u_j``.
+    """
     a = v[tri[:, 0]]
     e1, e2 = v[tri[:, 1]] - a, v[tri[:, 2]] - a          # image edges, the columns of F
     i00, i01, i10, i11 = inverses[:, 0, 0], inverses[:, 0, 1], inverses[:, 1, 0], inverses[:, 1, 1]
@@ -131,11 +273,20 @@ def jacobians_of(v: np.ndarray, tri: np.ndarray, inverses: np.ndarray) -> np.nda
 
 
 def triangle_jacobians(target) -> np.ndarray:
-    """Jacobian J of the affine map on every triangle of :func:`grid_triangles`, (T, 2, 2).
+    """Jacobian J of the affine map on every triangle of :func:`grid_triangles`.
 
     ``J[:, i, j] = ∂f_i/∂u_j`` in UV units (identity grid: J = I). Lower triangle (00, 01, 11):
     ∂f/∂u = (f₀₁ − f₀₀)/h, ∂f/∂v = (f₁₁ − f₀₁)/h; upper (00, 11, 10): ∂f/∂u = (f₁₁ − f₁₀)/h,
-    ∂f/∂v = (f₁₀ − f₀₀)/h, with h = 1/(N−1)."""
+    ∂f/∂v = (f₁₀ − f₀₀)/h, with h = 1/(N−1).
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+
+    Returns
+    -------
+    (2 (N-1)², 2, 2) float64 ndarray
+    """
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]
     inv_h = N - 1
@@ -150,7 +301,18 @@ def path_min_determinant(J: np.ndarray, alpha_max: float = 1.0) -> tuple[np.ndar
     """Per triangle, min over α ∈ [0, alpha_max] of det((1−α) I + α J), and the α where it is reached.
 
     Exact: the determinant is the quadratic 1 + α tr D + α² det D (D = J − I), whose minimum is
-    at an end of the interval or at its vertex. ``J``: (..., 2, 2). Returns (min, argmin)."""
+    at an end of the interval or at its vertex.
+
+    Parameters
+    ----------
+    J : (..., 2, 2) ndarray
+    alpha_max : float
+        The end of the α interval.
+
+    Returns
+    -------
+    min, argmin : (...) ndarrays
+    """
     J = np.asarray(J, dtype=np.float64)
     d00, d01 = J[..., 0, 0] - 1.0, J[..., 0, 1]
     d10, d11 = J[..., 1, 0], J[..., 1, 1] - 1.0
@@ -171,7 +333,16 @@ def path_min_determinant(J: np.ndarray, alpha_max: float = 1.0) -> tuple[np.ndar
 
 
 def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Singular values σ₁ ≥ σ₂ ≥ 0 of 2×2 matrices (..., 2, 2), in closed form."""
+    """Singular values σ₁ ≥ σ₂ ≥ 0 of 2×2 matrices, in closed form.
+
+    Parameters
+    ----------
+    J : (..., 2, 2) ndarray
+
+    Returns
+    -------
+    s1, s2 : (...) ndarrays
+    """
     a, b, c, d = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
     # J = [[a, b], [c, d]]: σ₁,₂ = (‖(a+d, c−b)‖ ± ‖(a−d, c+b)‖) / 2
     p = 0.5 * np.hypot(a + d, c - b)
@@ -180,8 +351,20 @@ def singular_values(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def log_distortion_rms(s1: np.ndarray, s2: np.ndarray) -> float:
-    """√ mean((log det J)² + (log σ₁/σ₂)²) over triangles with singular values σ₁ ≥ σ₂: 0 for rigid
-    motions, growing as triangles are squashed, stretched or sheared (the morph's quality score uses it)."""
+    """√ mean((log det J)² + (log σ₁/σ₂)²) over triangles with singular values σ₁ ≥ σ₂.
+
+    0 for rigid motions, growing as triangles are squashed, stretched or sheared (the
+    morph's quality score uses it).
+
+    Parameters
+    ----------
+    s1, s2 : ndarrays
+        :func:`singular_values` of the triangles' Jacobians.
+
+    Returns
+    -------
+    float
+    """
     tiny = 1e-12
     d = np.log(np.maximum(s1 * s2, tiny)) ** 2 + np.log(np.maximum(s1, tiny) / np.maximum(s2, tiny)) ** 2
     return float(np.sqrt(d.mean()))
@@ -217,7 +400,18 @@ class DistortionReport:
 
 
 def distortion_report(target) -> DistortionReport:
-    """The :class:`DistortionReport` of a grid (see the module docstring)."""
+    """The :class:`DistortionReport` of a grid (see the module docstring).
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+
+    Returns
+    -------
+    DistortionReport
+        Area ratios and anisotropy at α = 1, the path's minimum Jacobian and where it is,
+        the triangles that fold on the path, the log-distortion score.
+    """
     J = triangle_jacobians(target)
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     s1, s2 = singular_values(J)
@@ -235,8 +429,19 @@ def distortion_report(target) -> DistortionReport:
 
 
 def path_folds(target) -> tuple[int, float]:
-    """Triangles (of both splits of every cell) that fold somewhere on α ∈ (0, 1], and the first α
-    where one does (its determinant 1 + α tr D + α² det D reaches 0); (0, inf) for a grid that holds."""
+    """Triangles (of both splits of every cell) that fold somewhere on α ∈ (0, 1], and the first α where one does.
+
+    A triangle folds where its determinant 1 + α tr D + α² det D reaches 0.
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+
+    Returns
+    -------
+    (int, float)
+        The count and the first α; (0, inf) for a grid that holds.
+    """
     v = np.asarray(target, np.float64)
     tri, inv = cell_triangulation(v.shape[0])
     J = jacobians_of(v.reshape(-1, 2), tri, inv)

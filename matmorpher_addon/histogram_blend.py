@@ -41,7 +41,21 @@ _ERF_HALF = math.erf(1.0 / (2.0 * GAUSS_SIGMA * math.sqrt(2.0)))
 
 
 def truncated_gaussian_cdf(x):
-    """T(x) = ½(1 + erf((x − μ)/(σ√2)) / erf(1/(2σ√2))) on [0, 1] (float64)."""
+    """T(x) = ½(1 + erf((x − μ)/(σ√2)) / erf(1/(2σ√2))) on [0, 1] (float64).
+
+    The CDF of the Gaussian N(μ, σ²) truncated to [0, 1] (``GAUSS_MU``, ``GAUSS_SIGMA``):
+    the target histogram of the Gaussianised albedo (paper §5.1).
+
+    Parameters
+    ----------
+    x : float or ndarray
+        In [0, 1].
+
+    Returns
+    -------
+    float or ndarray
+        T(x) in [0, 1].
+    """
     from scipy.special import erf
 
     x = np.clip(np.asarray(x, np.float64), 0.0, 1.0)
@@ -49,7 +63,18 @@ def truncated_gaussian_cdf(x):
 
 
 def truncated_gaussian_inv(u):
-    """T⁻¹(u) = μ + σ√2·erfinv((2u − 1)·erf(1/(2σ√2))) (float64)."""
+    """T⁻¹(u) = μ + σ√2·erfinv((2u − 1)·erf(1/(2σ√2))), clipped to [0, 1] (float64).
+
+    Parameters
+    ----------
+    u : float or ndarray
+        In [0, 1].
+
+    Returns
+    -------
+    float or ndarray
+        T⁻¹(u).
+    """
     from scipy.special import erfinv
 
     u = np.clip(np.asarray(u, np.float64), 0.0, 1.0)
@@ -57,7 +82,17 @@ def truncated_gaussian_inv(u):
 
 
 def t_table(n: int = LUT_SIZE) -> np.ndarray:
-    """The ``T`` lookup table of ``shaders.ops``: T(i/(n − 1)), shape (n,), float32."""
+    """The ``T`` lookup table of ``shaders.ops``: T(i/(n − 1)).
+
+    Parameters
+    ----------
+    n : int
+        Entries (``LUT_SIZE``).
+
+    Returns
+    -------
+    (n,) float32 ndarray
+    """
     return truncated_gaussian_cdf(np.linspace(0.0, 1.0, n)).astype(F32)
 
 
@@ -70,14 +105,33 @@ _YCC_INV = np.array([[1.0, 0.0, 1.402],
 
 
 def rgb_to_ycbcr(rgb: np.ndarray) -> np.ndarray:
-    """Full-range BT.601 (docs/design/formulas.md): (..., 3) RGB -> (Y, Cb, Cr), chroma offset ½, float32."""
+    """Full-range BT.601 (docs/design/formulas.md): RGB -> (Y, Cb, Cr), chroma offset ½.
+
+    Parameters
+    ----------
+    rgb : (..., 3) ndarray
+
+    Returns
+    -------
+    (..., 3) float32 ndarray
+    """
     out = np.asarray(rgb, F32) @ _YCC.T
     out[..., 1:] += F32(0.5)
     return out
 
 
 def ycbcr_to_rgb(ycc: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rgb_to_ycbcr` (the same constants as the program's ``ycbcr_to_rgb``)."""
+    """Inverse of :func:`rgb_to_ycbcr` (the same constants as the program's ``ycbcr_to_rgb``).
+
+    Parameters
+    ----------
+    ycc : (..., 3) ndarray
+
+    Returns
+    -------
+    (..., 3) ndarray
+        RGB (not clamped).
+    """
     y = np.array(ycc, F32, copy=True)
     y[..., 1:] -= F32(0.5)
     return y @ _YCC_INV.T
@@ -215,10 +269,22 @@ def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np
 
 
 def gaussianise_channel(channel: np.ndarray, lut_size: int = LUT_SIZE) -> ChannelGaussianisation:
-    """Gaussianise one (H, W) channel with a 4096-bin histogram; O(pixels), no sort.
+    """Gaussianise one channel with a 4096-bin histogram; O(pixels), no sort.
 
     G of a texel is T⁻¹ of the CDF at the middle of its bin (so G is quantised to the
     4096 bins); LUT⁻¹ maps that back to the bin centre, within 1/8192 of the input.
+
+    Parameters
+    ----------
+    channel : (H, W) ndarray
+        Values in [0, 1].
+    lut_size : int
+        Entries of the inverse-CDF table.
+
+    Returns
+    -------
+    ChannelGaussianisation
+        G (H, W) float32, the table F⁻¹(j/(n − 1)) and the number of occupied bins.
     """
     g, luts, occ = _gaussianise_interleaved(np.asarray(channel, F32), lut_size)
     return ChannelGaussianisation(gauss=g, lut=luts[:, 0], occupied_bins=occ[0])
@@ -238,10 +304,28 @@ class Gaussianisation:
 
 
 def gaussianise(albedo: np.ndarray, color_space: str = "rgb", *, out: np.ndarray | None = None) -> Gaussianisation:
-    """Gaussianise an (H, W, 3) albedo per channel (RGB) or its luma only (YCbCr).
+    """Gaussianise an albedo per channel (RGB) or its luma only (YCbCr), paper §5.1.
 
-    ``out``: an (H, W, 3) float32 array or view (e.g. channels of a packed image) to
-    write the gaussianised image into; ``result.gauss`` is then ``out``.
+    Parameters
+    ----------
+    albedo : (H, W, 3) ndarray
+        sRGB-encoded values in [0, 1].
+    color_space : {"rgb", "ycbcr"}
+    out : (H, W, 3) float32 ndarray, optional
+        An array or view (e.g. channels of a packed image) to write the gaussianised
+        image into; ``result.gauss`` is then ``out``.
+
+    Returns
+    -------
+    Gaussianisation
+        The gaussianised image, the (4096, 3) inverse CDFs (YCbCr: Y in channel 0, the
+        others the identity) and the time.
+
+    Raises
+    ------
+    ValueError
+        An unknown colour space or an ``out`` of another shape or type (callers check
+        the user's settings before: a programming error here).
     """
     t0 = time.perf_counter()
     albedo = np.asarray(albedo, F32)

@@ -105,6 +105,16 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
     precision); float formats are returned as stored. NaN and Inf are replaced by 0
     (finite values kept) with a warning naming the file.
 
+    Parameters
+    ----------
+    path : str or PathLike
+
+    Returns
+    -------
+    pixels : (H, W, C) float32 ndarray
+    info : ImageFileInfo
+        Size, channels, storage format of the file and how many values were replaced.
+
     Raises
     ------
     MatMorpherError
@@ -145,10 +155,24 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
 
 
 def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") -> Path:
-    """Write ``pixels`` (H, W) or (H, W, C) float values atomically.
+    """Write float pixels atomically (a temporary name, then rename).
 
-    ``fmt`` is ``png8`` / ``png16`` (values clipped to [0, 1] and quantised) or
-    ``exr`` (half float, values as given). Returns the final path.
+    Parameters
+    ----------
+    path : str or PathLike
+    pixels : (H, W) or (H, W, C) ndarray
+    fmt : {"png8", "png16", "exr"}
+        PNG: values clipped to [0, 1] and quantised; EXR: half float, values as given.
+
+    Returns
+    -------
+    Path
+        The final path.
+
+    Raises
+    ------
+    MatMorpherError
+        An unknown format, or a file that cannot be written (the message names it).
     """
     oiio = _oiio()
     if fmt not in SAVE_FORMATS:

@@ -80,12 +80,13 @@ from . import inverse_warp_jit as _kernels
 from . import jit as _jit
 from . import notices
 from .errors import MatMorpherError
-from .grid_geometry import grid_triangles, identity_grid
+from .grid_geometry import evaluate_grid, grid_triangles, identity_grid, validate_grid
 from .parallel import default_threads, map_bands
 from .progress import check
 
 log = logging.getLogger(__name__)
 
+# evaluate_grid and validate_grid live in grid_geometry; still importable from here for older callers
 __all__ = [
     "InverseWarpResult", "evaluate_grid", "displaced_grid", "rasterize_inverse",
     "rasterized_inverse", "fixed_point_inverse", "validate_grid", "sample_alpha", "folded_triangles",
@@ -138,59 +139,21 @@ class InverseWarpResult:
 
 # ----------------------------------------------------------------------------- grid helpers
 
-def validate_grid(target, name: str = "transport grid") -> np.ndarray:
-    """Check a transport grid (N, N, 2) of finite UV values; returns it as float64."""
-    t = np.asarray(target)
-    if t.ndim != 3 or t.shape[2] != 2 or t.shape[0] != t.shape[1]:
-        raise MatMorpherError(
-            f"{name}: expected an array of shape (N, N, 2), got {t.shape}; "
-            "recompute it with `matmorpher transport`")
-    if t.shape[0] < 2:
-        raise MatMorpherError(f"{name}: N = {t.shape[0]} is too small; use a grid of N >= 2")
-    if not np.issubdtype(t.dtype, np.number):
-        raise MatMorpherError(f"{name}: values are {t.dtype}, not numbers; recompute the grid")
-    t = t.astype(np.float64)
-    if not np.all(np.isfinite(t)):
-        raise MatMorpherError(f"{name}: contains NaN or infinite values; recompute the grid")
-    if t.min() < -0.5 or t.max() > 1.5:
-        raise MatMorpherError(
-            f"{name}: values range over [{t.min():.3g}, {t.max():.3g}], far outside the UV square "
-            "[0, 1]; is it a grid of absolute UV positions? Recompute it with `matmorpher transport`")
-    return t
-
-
 def folded_triangles(target) -> int:
-    """Number of triangles of the grid ``target`` (f itself, α = 1) with negative area."""
+    """Number of triangles of the grid ``target`` (f itself, α = 1) with negative area.
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+
+    Returns
+    -------
+    int
+        0 for a fold-free grid.
+    """
     t = np.asarray(target, np.float64)
     tris = grid_triangles(t.shape[0])
     return int(np.count_nonzero(_signed_area_uv(t[..., 0].ravel()[tris], t[..., 1].ravel()[tris]) < 0))
-
-
-def evaluate_grid(target, uv) -> np.ndarray:
-    """Bilinear f(uv) from the grid; ``uv`` (..., 2) is clamped to [0, 1].
-
-    float32 in gives float32 out, anything else float64.
-    """
-    t = np.asarray(target)
-    uv = np.asarray(uv)
-    dtype = np.float32 if uv.dtype == np.float32 else np.float64
-    t = t.astype(dtype, copy=False)
-    n = t.shape[0]
-    s = np.clip(uv[..., 0].astype(dtype, copy=False), 0.0, 1.0) * dtype(n - 1)
-    r = np.clip(uv[..., 1].astype(dtype, copy=False), 0.0, 1.0) * dtype(n - 1)
-    k0 = np.minimum(s.astype(np.int32), n - 2)
-    l0 = np.minimum(r.astype(np.int32), n - 2)
-    fs = (s - k0)[..., None]
-    fr = (r - l0)[..., None]
-    flat = t.reshape(-1, 2)
-    i00 = l0 * n + k0
-    a = flat[i00]
-    b = flat[i00 + 1]
-    c = flat[i00 + n]
-    d = flat[i00 + n + 1]
-    bottom = a + (b - a) * fs
-    top = c + (d - c) * fs
-    return bottom + (top - bottom) * fr
 
 
 def _bilinear_map(img: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
@@ -245,14 +208,47 @@ def _check_alpha(alpha):
 
 
 def sample_alpha(alpha, uv: np.ndarray, *, wrap: bool = True) -> np.ndarray | float:
-    """α_S at UV positions: the scalar itself, or the map sampled bilinearly (wrap or clamp)."""
+    """α_S at UV positions: the scalar itself, or the map sampled bilinearly.
+
+    Parameters
+    ----------
+    alpha : float or (h, w) ndarray
+        A value or an α map over A's domain (texel centres at ((c + 0.5)/w, 1 − (r + 0.5)/h)).
+    uv : (..., 2) ndarray
+    wrap : bool
+        Wrap around the map's borders (else clamp).
+
+    Returns
+    -------
+    float or (...) ndarray
+    """
     if np.ndim(alpha) == 0:
         return float(alpha)
     return _bilinear_map(np.asarray(alpha, np.float32), uv, wrap)
 
 
 def displaced_grid(target, alpha, *, wrap: bool = True) -> np.ndarray:
-    """f_S at the grid vertices, (N, N, 2) UV; α_S sampled at each vertex's rest position."""
+    """f_S at the grid vertices, α_S sampled at each vertex's rest position.
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+        The transport grid.
+    alpha : float or (h, w) ndarray
+        α or an α map (values in [0, 1]).
+    wrap : bool
+        Sample the α map with wrap-around.
+
+    Returns
+    -------
+    (N, N, 2) float64 ndarray
+        rest + α_S(rest)·(f(rest) − rest).
+
+    Raises
+    ------
+    MatMorpherError
+        A bad grid or α (as :func:`validate_grid`).
+    """
     t = validate_grid(target)
     alpha = _check_alpha(alpha)
     rest = identity_grid(t.shape[0])
@@ -441,11 +437,20 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     forward : also interpolate f(v) as a second attribute: ``result.p2`` = f(p1) on
         the same triangles (the interpolant whose f_S the rasteriser inverts, so
         α = 1 gives p2 = q), far cheaper than evaluating f at every p1 afterwards.
+    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
+
+    Returns
+    -------
+    InverseWarpResult
+        ``p1`` (H, W, 2) float32, ``p2`` with ``forward``, and what the rasteriser saw
+        (overlaps, texels from the copies or filled, the smallest triangle, warnings).
 
     Raises
     ------
     MatMorpherError
         The grid is not (N, N, 2) of finite values, or the displaced grid folds over.
+    Cancelled
+        When ``progress`` returns False.
     """
     t0 = time.perf_counter()
     h, w = int(shape[0]), int(shape[1])
@@ -609,10 +614,20 @@ def _fill_nearest(outs, covered, h: int, w: int, wrap: bool, max_steps: int = 25
 
 
 def rasterized_inverse(target, alpha, shape, *, wrap: bool = True) -> np.ndarray:
-    """f_S^{-1}(q) at every texel centre q of ``shape`` = (H, W): (H, W, 2) float32 UV.
+    """f_S^{-1}(q) at every texel centre q of ``shape`` = (H, W).
 
     The exact inverse of the piecewise-linear warp (paper §5.3): see
     :func:`rasterize_inverse` for parameters and the diagnostics record.
+
+    Parameters
+    ----------
+    target, alpha, shape, wrap
+        As for :func:`rasterize_inverse`.
+
+    Returns
+    -------
+    (H, W, 2) float32 ndarray
+        UV of the rest position seen at each texel centre.
     """
     return rasterize_inverse(target, alpha, shape, wrap=wrap).p1
 
@@ -638,10 +653,32 @@ def _fixed_point(t: np.ndarray, alpha, q: np.ndarray, iterations: int, wrap: boo
 def fixed_point_inverse(target, alpha, shape, *, iterations: int = 16, wrap: bool = True) -> np.ndarray:
     """f_S^{-1} by the fixed-point iteration p <- q - α_S(p)(f(p) - p), from p = q.
 
-    Returns (H, W, 2) float32 UV at the texel centres of ``shape`` = (H, W): in
-    [0, 1) with wrap (the displacement is read periodically), clamped to [0, 1]
-    without. It converges where α_S (f - id) is a contraction; its measured error
-    against :func:`rasterized_inverse` is in the module docstring.
+    It converges where α_S (f - id) is a contraction; its measured error against
+    :func:`rasterized_inverse` is in the module docstring.
+
+    Parameters
+    ----------
+    target : (N, N, 2) array_like
+        The transport grid.
+    alpha : float or (h, w) ndarray
+        α or an α map over A's domain.
+    shape : (int, int)
+        (H, W) of the output.
+    iterations : int
+        Steps of the iteration (0: p = q).
+    wrap : bool
+        The displacement is read periodically and the result lies in [0, 1); without,
+        it is clamped to [0, 1].
+
+    Returns
+    -------
+    (H, W, 2) float32 ndarray
+        UV at the texel centres.
+
+    Raises
+    ------
+    MatMorpherError
+        Negative ``iterations``, a bad grid or α.
     """
     from .coords import texel_centres_uv
 

@@ -36,6 +36,8 @@ from . import notices
 from .errors import MatMorpherError
 from .image_io import SAVE_FORMATS, SUPPORTED_EXTENSIONS, read_image, write_image
 from .material import MAP_NAMES, Material, MaterialInfo
+from .normal_maps import (decode_normals, detect_normal_convention, integrate_normals_frankot_chellappa,
+                          normals_from_height)
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +82,17 @@ def classify_map_file(path: str | os.PathLike) -> tuple[str | None, str | None]:
 
     The last recognised token wins, because material sets name the asset first and
     the map last ("metal_plate_diff_1k" is an albedo).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A file name (only the name is read, not the file).
+
+    Returns
+    -------
+    (str or None, str or None)
+        The map kind (``"albedo"``, ``"normal"``, ``"roughness"``, ``"metallic"``, ``"height"``,
+        ``"gloss"``) or None, and ``"opengl"``/``"directx"`` when the name says so (``_gl``, ``_dx``).
     """
     p = Path(path)
     if p.suffix.lower() not in SUPPORTED_EXTENSIONS:
@@ -93,7 +106,24 @@ def classify_map_file(path: str | os.PathLike) -> tuple[str | None, str | None]:
 
 
 def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
-    """Map kind -> (file, convention hint) for the recognisable files of ``folder``."""
+    """Map kind -> (file, convention hint) for the recognisable files of ``folder``.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+        A material folder.
+
+    Returns
+    -------
+    dict
+        ``{kind: (path, hint)}`` with one file per kind: OpenGL normals before DirectX ones, then
+        the better file format; a gloss map only when there is no roughness map.
+
+    Raises
+    ------
+    MatMorpherError
+        The folder does not exist, is not a folder, or holds no recognisable map.
+    """
     folder = Path(folder)
     if not folder.exists():
         raise MatMorpherError(f"{folder}: material folder not found; check the path")
@@ -124,11 +154,37 @@ def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
 # ----------------------------------------------------------------------------- conversions
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """The sRGB EOTF per channel: sRGB-encoded values in [0, 1] to linear ones (float32).
+
+    The op-set twin is ``shaders.morph_programs.srgb_to_linear``.
+
+    Parameters
+    ----------
+    c : array_like
+        sRGB-encoded values.
+
+    Returns
+    -------
+    ndarray, float32
+        Linear values, same shape.
+    """
     c = np.asarray(c, np.float32)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`srgb_to_linear`: linear values (negatives clamped to 0) to sRGB-encoded ones.
+
+    Parameters
+    ----------
+    c : array_like
+        Linear values.
+
+    Returns
+    -------
+    ndarray, float32
+        sRGB-encoded values, same shape.
+    """
     c = np.clip(np.asarray(c, np.float32), 0.0, None)
     return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1 / 2.4) - 0.055).astype(np.float32)
 
@@ -149,136 +205,22 @@ def _to_rgb(pixels: np.ndarray) -> np.ndarray:
     return pixels[:, :, :3]
 
 
-def decode_normals(pixels: np.ndarray, is_float: bool, path: str = "normal map") -> tuple[np.ndarray, list[str]]:
-    """Stored normal-map pixels to unit vectors (convention unchanged).
-
-    Integer files hold ``(n + 1) / 2``; float files either that or raw vectors
-    (recognised by negative values). Two-channel maps get ``z = sqrt(1 - x² - y²)``;
-    zero-length texels become +Z. Returns the normals and notes for the report.
-    """
-    notes: list[str] = []
-    c = pixels.shape[2]
-    if c == 1:
-        raise MatMorpherError(f"{path}: a one-channel image cannot be a normal map; "
-                              f"pass it as the height map instead")
-    xy_or_xyz = pixels[:, :, : min(c, 3)]
-    raw = is_float and float(np.min(xy_or_xyz)) < -0.01
-    v = xy_or_xyz if raw else xy_or_xyz * 2.0 - 1.0
-    if c == 2 or (c >= 3 and float(np.abs(pixels[:, :, 2]).max()) == 0.0 and not raw):
-        xy = v[:, :, :2]
-        z = np.sqrt(np.clip(1.0 - (xy * xy).sum(axis=2), 0.0, 1.0))
-        v = np.concatenate([xy, z[:, :, None]], axis=2)
-        notes.append(f"{path}: two-channel normal map, z reconstructed")
-    length = np.linalg.norm(v, axis=2)
-    # Under 0.1 the stored vector is quantisation noise around (0, 0, 0): it has no usable direction.
-    zero = length < 0.1
-    if zero.any():
-        notes.append(f"{path}: {int(zero.sum())} zero-length normals replaced by +Z")
-        v = np.where(zero[:, :, None], np.array([0, 0, 1], np.float32), v)
-        length = np.where(zero, 1.0, length)
-    n = (v / length[:, :, None]).astype(np.float32)
-    # Normals pointing into the surface are invalid in tangent space; lift them onto the horizon.
-    if (n[:, :, 2] < 0).any():
-        n[:, :, 2] = np.abs(n[:, :, 2])
-    return n, notes
-
-
-def height_gradient_rows_cols(height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Central differences (wrap-around) of a height map: (d/d_col, d/d_row), in height units per texel."""
-    gx = 0.5 * (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1))
-    gr = 0.5 * (np.roll(height, -1, axis=0) - np.roll(height, 1, axis=0))
-    return gx, gr
-
-
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    a = a.ravel().astype(np.float64) - a.mean()
-    b = b.ravel().astype(np.float64) - b.mean()
-    d = np.sqrt((a * a).sum() * (b * b).sum())
-    return float((a * b).sum() / d) if d > 0 else 0.0
-
-
-def detect_normal_convention(normal: np.ndarray, height: np.ndarray | None) -> tuple[str, float]:
-    """Guess the convention of a decoded normal map: ("opengl" | "directx", confidence).
-
-    With a height map: an OpenGL (+Y up) normal has n_y ∝ -dh/dv = +dh/d_row, so
-    ``corr(n_y, dh/d_row) > 0``; DirectX flips the sign. Without one: the gradient
-    field (-n_x/n_z, -n_y/n_z) of the right convention is integrable, the wrong one
-    has a large curl; compare the two curls.
-    """
-    n, h = _downsample_for_analysis(normal, height)
-    if h is not None and float(h.std()) > 1e-6:
-        _, gr = height_gradient_rows_cols(h)
-        c = _corr(n[:, :, 1], gr)
-        if abs(c) > 0.02:
-            return ("opengl" if c > 0 else "directx"), abs(c)
-    # The curl lives in the finest scales, which averaging would erase: use full-resolution texels
-    # (a central crop keeps the cost bounded on 4K/8K maps).
-    rows, cols = normal.shape[:2]
-    r0, c0 = max(0, (rows - 1024) // 2), max(0, (cols - 1024) // 2)
-    n = normal[r0:r0 + 1024, c0:c0 + 1024]
-    nz = np.clip(n[:, :, 2], 0.05, None)
-    p = -n[:, :, 0] / nz              # dh/d_col
-    q_gl = n[:, :, 1] / nz            # dh/d_row for OpenGL (dh/dv = -n_y/n_z, v = -row)
-
-    def curl(q: np.ndarray) -> float:
-        dq_dcol = 0.5 * (np.roll(q, -1, 1) - np.roll(q, 1, 1))
-        dp_drow = 0.5 * (np.roll(p, -1, 0) - np.roll(p, 1, 0))
-        return float(np.mean(np.abs(dq_dcol - dp_drow)))
-
-    c_gl, c_dx = curl(q_gl), curl(-q_gl)
-    total = c_gl + c_dx
-    if total <= 0:
-        return "opengl", 0.0
-    return ("opengl" if c_gl <= c_dx else "directx"), abs(c_dx - c_gl) / total
-
-
-def _downsample_for_analysis(normal, height, max_size=512):
-    h_, w_ = normal.shape[:2]
-    step = max(1, int(np.ceil(max(h_, w_) / max_size)))
-    if step == 1:
-        return normal, height
-    n = normal[: h_ // step * step, : w_ // step * step].reshape(h_ // step, step, w_ // step, step, 3).mean(axis=(1, 3))
-    hh = None
-    if height is not None and height.shape == normal.shape[:2]:
-        hh = height[: h_ // step * step, : w_ // step * step].reshape(h_ // step, step, w_ // step, step).mean(axis=(1, 3))
-    return n, hh
-
-
-def integrate_normals_frankot_chellappa(normal: np.ndarray) -> np.ndarray:
-    """Height from an OpenGL normal map by Frankot–Chellappa FFT integration, min-max normalised to [0, 1].
-
-    The gradient (dh/d_col, dh/d_row) = (-n_x/n_z, +n_y/n_z) is projected onto the
-    integrable (periodic) fields in the Fourier domain. Heights are relative: the
-    scale of a normal map's relief is unknown, hence the normalisation.
-    """
-    nz = np.clip(normal[:, :, 2].astype(np.float64), 0.05, None)
-    p = -normal[:, :, 0] / nz
-    q = normal[:, :, 1] / nz
-    rows, cols = p.shape
-    wx = 2 * np.pi * np.fft.fftfreq(cols)[None, :]
-    wy = 2 * np.pi * np.fft.fftfreq(rows)[:, None]
-    # Spectral derivative of the central difference used elsewhere would be i·sin(w); i·w is the
-    # classic choice and matches smooth fields best.
-    denom = wx ** 2 + wy ** 2
-    denom[0, 0] = 1.0
-    hf = (-1j * wx * np.fft.fft2(p) - 1j * wy * np.fft.fft2(q)) / denom
-    hf[0, 0] = 0.0
-    h = np.real(np.fft.ifft2(hf))
-    lo, hi = h.min(), h.max()
-    if hi - lo < 1e-12:
-        return np.full(p.shape, 0.5, np.float32)
-    return ((h - lo) / (hi - lo)).astype(np.float32)
-
-
-def normals_from_height(height: np.ndarray, strength: float = 8.0) -> np.ndarray:
-    """OpenGL normals of a height map (central differences, wrap-around), relief ``strength`` texels per unit height."""
-    gx, gr = height_gradient_rows_cols(height.astype(np.float32))
-    n = np.stack([-strength * gx, strength * gr, np.ones_like(gx)], axis=2)
-    return (n / np.linalg.norm(n, axis=2, keepdims=True)).astype(np.float32)
-
-
 def resample_image(img: np.ndarray, shape: tuple[int, int], *, wrap: bool = True) -> np.ndarray:
-    """Anti-aliased resampling of (H, W) or (H, W, C) float32 to ``shape`` = (H', W')."""
+    """Anti-aliased resampling of an image to another grid.
+
+    Parameters
+    ----------
+    img : (H, W) or (H, W, C) float32 ndarray
+    shape : (int, int)
+        The new (H', W').
+    wrap : bool
+        Tileable image: the filter wraps around the borders.
+
+    Returns
+    -------
+    (H', W'[, C]) float32 ndarray
+        ``img`` itself when the shape is already ``shape``.
+    """
     if img.shape[:2] == tuple(shape):
         return img
     from skimage.transform import resize
@@ -290,7 +232,19 @@ def resample_image(img: np.ndarray, shape: tuple[int, int], *, wrap: bool = True
 
 
 def resample_material(m: Material, resolution: tuple[int, int]) -> Material:
-    """The material on a (W, H) grid; normals renormalised. The input record is not changed."""
+    """The material on another texel grid; normals renormalised. The input record is not changed.
+
+    Parameters
+    ----------
+    m : Material
+    resolution : (int, int)
+        The new (W, H).
+
+    Returns
+    -------
+    Material
+        ``m`` itself when it already has that resolution, else a new record.
+    """
     w, h = resolution
     if (w, h) == m.resolution:
         return m
@@ -342,6 +296,15 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
     normal_convention : {"auto", "opengl", "directx"}
         Convention of the normal file; "auto" detects it (file name hint first,
         then the comparison with the height gradient).
+    name : str, optional
+        The material's name in reports (default: the folder's name).
+
+    Returns
+    -------
+    Material
+        The five maps in engine conventions (sRGB-encoded albedo, OpenGL unit normals,
+        maps in [0, 1]); missing maps get defaults, and ``info`` says what was found,
+        assumed and converted.
 
     Raises
     ------
@@ -460,8 +423,22 @@ def load_material(source, *, normal_convention: str = "auto", name: str | None =
 def working_resolution(a: Material, b: Material, resolution: int | None = None) -> tuple[int, int]:
     """(W, H) of the common grid of two materials.
 
-    Without ``resolution``: the larger of the two on each axis. With it: the long
-    side becomes ``resolution`` and the aspect of that common grid is kept.
+    Parameters
+    ----------
+    a, b : Material
+    resolution : int, optional
+        Without it: the larger of the two on each axis. With it: the long side becomes
+        ``resolution`` and the aspect of that common grid is kept.
+
+    Returns
+    -------
+    (int, int)
+        (W, H).
+
+    Raises
+    ------
+    MatMorpherError
+        ``resolution`` below 8.
     """
     w = max(a.resolution[0], b.resolution[0])
     h = max(a.resolution[1], b.resolution[1])
@@ -474,7 +451,19 @@ def working_resolution(a: Material, b: Material, resolution: int | None = None) 
 
 
 def tile_material(m: Material, rows: int = 1, cols: int = 1) -> Material:
-    """``m`` repeated ``rows`` times down and ``cols`` times across (a tileable material's larger tile)."""
+    """``m`` repeated ``rows`` times down and ``cols`` times across (a tileable material's larger tile).
+
+    Parameters
+    ----------
+    m : Material
+    rows, cols : int
+        Repeats along the height and the width.
+
+    Returns
+    -------
+    Material
+        A new record of (cols·W, rows·H) texels.
+    """
     def rep(x):
         return np.ascontiguousarray(np.tile(x, (rows, cols) + (1,) * (x.ndim - 2)))
     return m.with_maps(**{n: rep(m.map(n)) for n in MAP_NAMES})
@@ -485,8 +474,18 @@ def match_aspect(a: Material, b: Material, *, tileable: bool = True) -> tuple[Ma
 
     If one material's aspect (width / height) is n times the other's (n a whole number,
     within 1 %), the wider one is tiled n times vertically: both then have the
-    narrower one's aspect and every texel keeps its shape. Returns the pair and the
-    sentence that says what was done (None when nothing was).
+    narrower one's aspect and every texel keeps its shape.
+
+    Parameters
+    ----------
+    a, b : Material
+    tileable : bool
+        Only tileable materials may be tiled; False leaves both as they are.
+
+    Returns
+    -------
+    (Material, Material, str or None)
+        The pair, and the sentence that says what was done (None when nothing was).
     """
     ra, rb = a.resolution[0] / a.resolution[1], b.resolution[0] / b.resolution[1]
     if abs(np.log(ra / rb)) < 0.01 or not tileable:
@@ -505,10 +504,31 @@ def match_aspect(a: Material, b: Material, *, tileable: bool = True) -> tuple[Ma
 
 
 def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **kw) -> tuple[Material, Material]:
-    """Load two materials (paths, mappings or :class:`Material`) on one working grid (docs/design/formulas.md).
+    """Load two materials on one working grid (docs/design/formulas.md).
 
     Materials of different aspects: tiled to one aspect when the ratio is a whole number
     (:func:`match_aspect`), else resampled with a notice naming the stretch.
+
+    Parameters
+    ----------
+    a, b : path, mapping or Material
+        What :func:`load_material` takes, or a loaded material.
+    resolution : int, optional
+        Long side of the working grid (see :func:`working_resolution`).
+    tileable : bool
+        The materials tile (allows :func:`match_aspect` to tile them).
+    **kw
+        Passed to :func:`load_material` (``normal_convention``).
+
+    Returns
+    -------
+    (Material, Material)
+        A and B with the same resolution.
+
+    Raises
+    ------
+    MatMorpherError
+        As :func:`load_material`.
     """
     ma = a if isinstance(a, Material) else load_material(a, **kw)
     mb = b if isinstance(b, Material) else load_material(b, **kw)
@@ -532,7 +552,23 @@ def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **k
 # ----------------------------------------------------------------------------- saving
 
 def encode_map(array: np.ndarray, map_name: str | None, fmt: str) -> np.ndarray:
-    """Engine values to stored values: normals as (n + 1) / 2, albedo linear in EXR files."""
+    """Engine values to stored values.
+
+    Parameters
+    ----------
+    array : ndarray
+        An engine map.
+    map_name : str or None
+        Which map: normals are stored as (n + 1) / 2, albedo as linear values in EXR
+        files (sRGB-encoded otherwise), other maps (and None) as they are.
+    fmt : str
+        The file format (``"png8"``, ``"png16"``, ``"exr"``).
+
+    Returns
+    -------
+    float32 ndarray
+        The values to write.
+    """
     if map_name == "normal":
         return (np.asarray(array, np.float32) * 0.5 + 0.5).astype(np.float32)
     if map_name == "albedo" and fmt == "exr":
@@ -551,9 +587,26 @@ def _map_name_of(path: Path) -> str | None:
 def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, map_name: str | None = None) -> Path:
     """Save one engine map atomically (temporary name, then rename).
 
-    ``map_name`` (default: taken from the file name, e.g. ``normal_0003.png``)
-    selects the encoding: normals stored as (n + 1) / 2, albedo as sRGB-encoded
-    values in PNG and linear values in EXR, other maps as they are.
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    array : ndarray
+        The engine map.
+    fmt : {"png8", "png16", "exr"}
+    map_name : str, optional
+        Selects the encoding (:func:`encode_map`); default: taken from the file name,
+        e.g. ``normal_0003.png``.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    MatMorpherError
+        The file cannot be written (the message names it).
     """
     path = Path(path)
     name = map_name or _map_name_of(path)
@@ -561,7 +614,26 @@ def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, m
 
 
 def save_material(folder: str | os.PathLike, m: Material, fmt: str = "png8", suffix: str = "") -> dict[str, Path]:
-    """Save the five maps of ``m`` as ``folder/<map><suffix>.<ext>``; returns map -> path."""
+    """Save the five maps of ``m`` as ``folder/<map><suffix>.<ext>``.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+    m : Material
+    fmt : {"png8", "png16", "exr"}
+    suffix : str
+        Appended to each map's name (``"_0003"`` for a sequence frame).
+
+    Returns
+    -------
+    dict
+        Map name -> the file written.
+
+    Raises
+    ------
+    MatMorpherError
+        Unknown format, or a file that cannot be written.
+    """
     if fmt not in SAVE_FORMATS:
         raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
     ext = SAVE_FORMATS[fmt]

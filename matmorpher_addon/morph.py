@@ -30,6 +30,7 @@ from . import histogram_blend, normal_details, notices, resample
 from . import inverse_warp as iw
 from .coords import texel_centres_uv
 from .errors import MatMorpherError
+from .grid_geometry import evaluate_grid
 from .material import Material, MaterialInfo
 from .numpy_backend import NumpyOps, evaluate
 from .progress import Progress, check, sub_range
@@ -184,8 +185,29 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.co
                progress: Progress | None = None) -> MaterialPrecomputation:
     """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (docs/design/formulas.md, paper §5.1–5.2).
 
-    Other colour spaces are computed on first use (:meth:`MaterialPrecomputation.gauss`).
-    ``progress(fraction, message)`` returning False raises :class:`Cancelled`.
+    Parameters
+    ----------
+    m : Material
+    color_spaces : tuple of {"rgb", "ycbcr"}
+        The albedo's Gaussianisations computed now; others are computed on first use
+        (:meth:`MaterialPrecomputation.gauss`).
+    wrap : bool
+        The material tiles (periodic filters for the height factor and the details).
+    progress : Progress, optional
+        ``progress(fraction, message)``; returning False cancels.
+
+    Returns
+    -------
+    MaterialPrecomputation
+        What every frame of a morph reuses: the packed images, the tables, the height
+        factor, and the time of each stage.
+
+    Raises
+    ------
+    MatMorpherError
+        An invalid material, no or an unknown colour space.
+    Cancelled
+        When ``progress`` returns False.
     """
     m.validate()
     if not color_spaces:
@@ -263,8 +285,25 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     """α as a float in [0, 1] or an (H, W) float32 map on the working grid.
 
     Out-of-range values are clamped and a map of another size is resampled
-    (anti-aliased), each with a warning; NaN/Inf and maps that are not greyscale
-    images raise :class:`MatMorpherError`.
+    (anti-aliased), each with a warning.
+
+    Parameters
+    ----------
+    alpha : float or array_like
+        A value, or a greyscale map over A's domain.
+    shape : (int, int)
+        (H, W) of the working grid.
+    wrap : bool
+        Tileable: the resampling wraps around the borders.
+
+    Returns
+    -------
+    float or (H, W) float32 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        NaN/Inf, or a map that is not a greyscale image.
     """
     checked = iw._check_alpha(alpha)          # the one validation: numbers, NaN, shape, range
     if np.ndim(checked) == 0:
@@ -281,12 +320,23 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
 
 
 def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """f(uv) interpolated linearly on the triangles the rasteriser draws, (..., 2) float32.
+    """f(uv) interpolated linearly on the triangles the rasteriser draws.
 
     ``inverse_warp`` splits grid cell (l, k) along its v00–v11 diagonal; p₂ = f(p₁)
     must use the same interpolant as the rasterised p₁ = f_S⁻¹(q), or α = 1 would not
     return B exactly (bilinear and triangulated f differ by up to ~0.1 texel on a
-    coarse grid). ``uv`` is clamped to [0, 1].
+    coarse grid).
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The transport grid.
+    uv : (..., 2) ndarray
+        Points in UV, clamped to [0, 1].
+
+    Returns
+    -------
+    (..., 2) float32 ndarray
     """
     t = np.asarray(target, F32)
     n = t.shape[0]
@@ -339,13 +389,25 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
 
 
 def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``, (H, W, 3) float32.
+    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``.
 
     Textures store the displacement, not the absolute position (docs/design/formulas.md, "Grid target convention").
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The transport grid (bilinear f).
+    shape : (int, int)
+        (H, W) of the image.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        (du, dv, 0).
     """
     uv = texel_centres_uv(*shape).astype(F32)
     out = np.zeros(tuple(shape) + (3,), F32)
-    out[..., :2] = iw.evaluate_grid(target, uv) - uv
+    out[..., :2] = evaluate_grid(target, uv) - uv
     return out
 
 
@@ -355,9 +417,27 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     """Images, lookup tables and the config (with the height factors) for the ``shaders`` programs.
 
     One source for both backends: the NumPy bake uses it, and the Blender node
-    groups pack the same arrays as float images. ``target`` adds the ``warp``
-    displacement image (modes other than ``linear``), ``alpha_map`` the ``alpha``
-    image (its value in all three channels).
+    groups pack the same arrays as float images.
+
+    Parameters
+    ----------
+    pre_a, pre_b : MaterialPrecomputation
+        :func:`precompute` of A and B.
+    config : shaders.morph_programs.MorphConfig
+        Mode, colour space, wrap.
+    target : (N, N, 2) ndarray, optional
+        Adds the ``warp`` displacement image (modes other than ``linear``).
+    alpha_map : (H, W) ndarray, optional
+        Adds the ``alpha`` image (its value in all three channels).
+
+    Returns
+    -------
+    images : dict
+        Protocol image name (``"A.rmh"``, ``"warp"``, ...) -> (H, W, 3) float32.
+    luts : dict
+        Table name (``"A.lut_rgb"``, ``"T"``, ...) -> an (N, 3) or (N,) float32 table (N = ``LUT_SIZE``).
+    config : MorphConfig
+        ``config`` with the height factors h_A, h_B set.
     """
     config = dataclasses.replace(config, height_factor_a=pre_a.height_factor.factor,
                                  height_factor_b=pre_b.height_factor.factor)
@@ -503,7 +583,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         elif settings.inverse == "raster":
             p2 = evaluate_grid_triangulated(target, p1)
         else:
-            p2 = iw.evaluate_grid(target, p1)
+            p2 = evaluate_grid(target, p1)
         report.warp_s = time.perf_counter() - t1
         report.warp_cpu_s = time.process_time() - c1
 

@@ -107,7 +107,20 @@ class MultiscaleResult:
 
 
 def coarse_image(img: np.ndarray, factor: int, *, wrap: bool = True) -> np.ndarray:
-    """Area average of ``img`` by ``factor`` (exact f × f blocks when the sides divide, else anti-aliased)."""
+    """Area average of ``img`` by ``factor`` (exact f × f blocks when the sides divide, else anti-aliased).
+
+    Parameters
+    ----------
+    img : (H, W) ndarray
+    factor : int
+        1 returns ``img`` itself.
+    wrap : bool
+        Tileable image (periodic filter in the anti-aliased case).
+
+    Returns
+    -------
+    (H / f, W / f) float64 ndarray
+    """
     if factor == 1:
         return img
     h, w = img.shape
@@ -120,7 +133,19 @@ def coarse_image(img: np.ndarray, factor: int, *, wrap: bool = True) -> np.ndarr
 
 
 def to_fine_grid(curve: np.ndarray, fine_shape, coarse_shape) -> np.ndarray:
-    """A coarse-scale curve in the pixel coordinates of the fine image (pixel centres at integers)."""
+    """A coarse-scale curve in the pixel coordinates of the fine image (pixel centres at integers).
+
+    Parameters
+    ----------
+    curve : (n, 2) ndarray
+        (x, y) in the coarse image's pixels.
+    fine_shape, coarse_shape : (int, int)
+        (H, W) of the two images.
+
+    Returns
+    -------
+    (n, 2) float64 ndarray
+    """
     sy = fine_shape[0] / coarse_shape[0]
     sx = fine_shape[1] / coarse_shape[1]
     out = np.empty_like(curve, dtype=np.float64)
@@ -169,6 +194,24 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     maximum lies at the end of the search keeps its place. The search steps by
     ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
     16-bit height maps (facade_005) are missed and no point moves.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        The curves' points in fine pixels, concatenated.
+    sizes : int ndarray
+        Points per curve.
+    grad : _FineGradient
+        The fine image and its smoothed derivatives.
+    f : int
+        The coarse scale's factor.
+    step, reach, spacing : float
+        Search step, search half-width (default f) and the curves' resampling, in fine pixels.
+
+    Returns
+    -------
+    (M, 2) float64 ndarray
+        The moved points, same layout.
     """
     from scipy import ndimage
 
@@ -211,8 +254,23 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
 
 
 def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """All curves resampled every ``spacing`` px along their length (both ends kept), concatenated:
-    ``(points, sizes)``. One pass of NumPy for all curves (a scale holds hundreds to thousands)."""
+    """All curves resampled every ``spacing`` px along their length (both ends kept), concatenated.
+
+    One pass of NumPy for all curves (a scale holds hundreds to thousands).
+
+    Parameters
+    ----------
+    curves : list of (n, 2) ndarray
+    spacing : float
+        In pixels.
+
+    Returns
+    -------
+    points : (M, 2) float64 ndarray
+        The curves one after the other.
+    sizes : (len(curves),) int64 ndarray
+        Points per curve.
+    """
     curves = [np.asarray(c, np.float64) for c in curves if len(c) >= 2]
     if not curves:
         return np.zeros((0, 2)), np.zeros(0, np.int64)
@@ -285,8 +343,25 @@ class _Cover:
 
 def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, spacing: float = COVER_SPACING,
                         min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
-    """The parts of (fine-grid, resampled every ``spacing`` px, concatenated) coarse curves not within
-    ``cover`` of what is kept, as runs of at least ``min_run_px`` px; adds them to ``cover``."""
+    """The parts of coarse curves not within ``cover`` of what is kept, as runs of at least ``min_run_px`` px.
+
+    Parameters
+    ----------
+    P, sizes
+        The coarse curves on the fine grid, resampled every ``spacing`` px and concatenated
+        (as :func:`resample_many` returns them).
+    cover
+        What the finer scales kept; the runs returned are added to it.
+    spacing : float
+        The resampling of ``P``, in fine pixels.
+    min_run_px : float
+        Shortest run kept, in fine pixels.
+
+    Returns
+    -------
+    list of (n, 2) ndarray
+        The new runs.
+    """
     if P.shape[0] == 0:
         return []
     min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
@@ -317,6 +392,18 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     wrap : tileable image (periodic filtering, periodic distances in the merge)
     scales : downsampling factors, 1 first; ``(1,)`` is the single-scale detector
     cover_px : a coarse point within this distance (fine px) of a kept point is a duplicate
+    progress : ``progress(fraction, message) -> bool | None``; returning False cancels
+
+    Returns
+    -------
+    MultiscaleResult
+        The curves in the fine image's pixels (x = column, y = row), the scale of each, what
+        each scale found and kept (``ScaleReport``), the detector's raw point count, the time.
+
+    Raises
+    ------
+    Cancelled
+        When ``progress`` returns False.
     """
     t0 = time.perf_counter()
     img = np.asarray(img, np.float64)

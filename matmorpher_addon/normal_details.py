@@ -87,7 +87,18 @@ def _row_band(height: np.ndarray, r0: int, r1: int, wrap: bool) -> np.ndarray:
 
 
 def sobel_gradients(height: np.ndarray, wrap: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(S_x, S_y) of a (H, W) map, float32, S_y with y up (docs/design/formulas.md)."""
+    """Sobel gradients (S_x, S_y) of a height map, S_y with y up (docs/design/formulas.md).
+
+    Parameters
+    ----------
+    height : (H, W) ndarray
+    wrap : bool
+        Periodic borders (else the edge rows and columns repeat).
+
+    Returns
+    -------
+    S_x, S_y : (H, W) float32 ndarrays
+    """
     height = np.asarray(height, F32)
     H, W = height.shape
     sx = np.empty((H, W), F32)
@@ -129,7 +140,21 @@ def coarse_normal_rows(ext: np.ndarray, factor: float, wrap: bool, *, out: np.nd
 
 
 def coarse_normal(height: np.ndarray, factor: float, wrap: bool = True) -> np.ndarray:
-    """n^h(factor) = normalize(−S_x H, −S_y H, factor) of a (H, W) map -> (H, W, 3) float32."""
+    """n^h(factor) = normalize(−S_x H, −S_y H, factor) of a height map (paper §5.2.1).
+
+    Parameters
+    ----------
+    height : (H, W) ndarray
+    factor : float
+        The height factor h.
+    wrap : bool
+        Periodic borders.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        Unit OpenGL normals.
+    """
     height = np.asarray(height, F32)
     H, W = height.shape
     out = np.empty((H, W, 3), F32)
@@ -140,10 +165,19 @@ def coarse_normal(height: np.ndarray, factor: float, wrap: bool = True) -> np.nd
 
 
 def add_details(base: np.ndarray, detail: np.ndarray) -> np.ndarray:
-    """RNM addDetails(b, d) = R_b·d for (..., 3) unit vectors (docs/design/formulas.md), float32.
+    """RNM addDetails(b, d) = R_b·d for unit vectors (docs/design/formulas.md).
 
     t = b + z, u = (−dₓ, −d_y, d_z): r = t·(t·u)/t_z − u, a reflection, so unit in,
     unit out.
+
+    Parameters
+    ----------
+    base, detail : (..., 3) ndarrays
+        Unit vectors: the base normal b and the detail d.
+
+    Returns
+    -------
+    (..., 3) float32 ndarray
     """
     b = np.asarray(base, F32)
     d = np.asarray(detail, F32)
@@ -157,14 +191,34 @@ def add_details(base: np.ndarray, detail: np.ndarray) -> np.ndarray:
 
 
 def get_details(base: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """RNM getDetails(b, n) = R_b⁻¹·n = addDetails((−bₓ, −b_y, b_z), n), float32."""
+    """RNM getDetails(b, n) = R_b⁻¹·n = addDetails((−bₓ, −b_y, b_z), n), the inverse of :func:`add_details`.
+
+    Parameters
+    ----------
+    base, normal : (..., 3) ndarrays
+        Unit vectors.
+
+    Returns
+    -------
+    (..., 3) float32 ndarray
+        The detail d with addDetails(b, d) = n.
+    """
     b = np.array(base, F32, copy=True)
     b[..., :2] *= -1
     return add_details(b, normal)
 
 
 def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle between (..., 3) vectors in degrees (robust near 0)."""
+    """Angle between vectors in degrees (robust near 0).
+
+    Parameters
+    ----------
+    a, b : (..., 3) ndarrays
+
+    Returns
+    -------
+    (...) ndarray
+    """
     a = np.asarray(a, np.float64)
     b = np.asarray(b, np.float64)
     c = np.linalg.norm(np.cross(a, b), axis=-1)
@@ -216,9 +270,26 @@ def height_factor(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True, 
     A flat (constant) height map has no factor to find: h = 1.
 
     Runs on a block-averaged copy whose longer side is ≤ ``max_size`` (factor k),
-    and returns h for the full-resolution map (h_down / k). A result at a bound of
-    ``bounds`` is reported in ``warnings`` (the normal map is flatter/steeper than
-    any h in range would make it).
+    and returns h for the full-resolution map (h_down / k).
+
+    Parameters
+    ----------
+    height : (H, W) ndarray
+    normal : (H, W, 3) ndarray
+        The material's unit OpenGL normals.
+    wrap : bool
+        Periodic borders.
+    max_size : int
+        Longer side of the copy the search runs on.
+    bounds : (float, float)
+        The range of h searched.
+
+    Returns
+    -------
+    HeightFactorResult
+        h, the mean angle at the optimum, the downsampling, the evaluations, the time; a
+        result at a bound is reported in ``warnings`` (the normal map is flatter/steeper
+        than any h in range would make it).
     """
     from scipy.optimize import minimize_scalar
 
@@ -324,9 +395,26 @@ def detail_rows(height: np.ndarray, normal: np.ndarray, factor: float, wrap: boo
 def compute_details(height: np.ndarray, normal: np.ndarray, *, wrap: bool = True,
                     factor: float | None = None, max_size: int = 512,
                     out: np.ndarray | None = None) -> DetailResult:
-    """Height factor (unless given) and the detail map, in one banded pass over the image.
+    """Height factor (unless given) and the detail map, in one banded pass over the image (paper Alg. 2, lines 1–4).
 
-    ``out`` (an (H, W, 3) float32 array or view) receives the details in place.
+    Parameters
+    ----------
+    height : (H, W) ndarray
+    normal : (H, W, 3) ndarray
+        Unit OpenGL normals.
+    wrap : bool
+        Periodic borders.
+    factor : float, optional
+        A known height factor (skips :func:`height_factor`).
+    max_size : int
+        As for :func:`height_factor`.
+    out : (H, W, 3) float32 ndarray, optional
+        An array or view that receives the details in place.
+
+    Returns
+    -------
+    DetailResult
+        The height factor record, d = getDetails(n^h, n) (unit vectors) and the time.
     """
     t0 = time.perf_counter()
     height = np.asarray(height, F32)

@@ -552,14 +552,40 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
              progress: Progress | None = None) -> dict[str, np.ndarray]:
     """Evaluate ``program(ops, **tile_inputs)`` over an ``out_shape`` image, tile by tile.
 
-    ``inputs`` values are per-texel arrays of shape ``out_shape`` (scalars) or
-    ``out_shape + (C,)`` (vectors, C ≤ 3: a 2-channel UV becomes (u, v, 0)), or
-    Python floats. Vector outputs come back as (H, W, 3). Each tile carries one halo row above and below (wrapped when
-    ``wrap``, else the edge row repeated) for ``height_normal``. Returns the
-    program's outputs (fields of a dataclass, keys of a dict, or ``"0"``, ``"1"`` …)
-    as full-size float32 arrays. Tiles run on ``threads`` worker threads (default:
-    min(2, CPUs)); results do not depend on it. ``progress`` returning False raises
-    ``Cancelled``.
+    Each tile carries one halo row above and below (wrapped when ``wrap``, else the
+    edge row repeated) for ``height_normal``. Tiles run on ``threads`` worker threads;
+    results do not depend on it.
+
+    Parameters
+    ----------
+    program : callable
+        A ``shaders`` program ``program(ops, **inputs)``.
+    ops : NumpyOps
+        The backend holding the images and tables the program samples.
+    inputs : mapping
+        Per-texel arrays of shape ``out_shape`` (scalars) or ``out_shape + (C,)`` (vectors,
+        C ≤ 3: a 2-channel UV becomes (u, v, 0)), or Python floats.
+    out_shape : (int, int)
+        (H, W).
+    wrap : bool
+        Periodic halo rows.
+    tile_rows : int, optional
+        Rows per tile (default: sized to stay in cache).
+    threads : int, optional
+        Worker threads (default min(2, CPUs)).
+    progress : Progress, optional
+        ``progress(fraction, message)``; returning False cancels.
+
+    Returns
+    -------
+    dict
+        The program's outputs (fields of a dataclass, keys of a dict, or ``"0"``, ``"1"`` …)
+        as full-size float32 arrays; vectors as (H, W, 3).
+
+    Raises
+    ------
+    Cancelled
+        When ``progress`` returns False.
     """
     H, W = out_shape
     ops.full_height = H

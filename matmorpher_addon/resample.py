@@ -60,7 +60,23 @@ KEYS_A = {"catmull_rom": -0.5, "bicubic": -0.75}
 
 
 def taps(name: str) -> int:
-    """Taps per axis of filter ``name``."""
+    """Taps per axis of filter ``name``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`FILTERS`.
+
+    Returns
+    -------
+    int
+        2 (bilinear), 4 (Catmull-Rom, bicubic) or 6 (Lanczos-3).
+
+    Raises
+    ------
+    KeyError
+        An unknown filter.
+    """
     return _TAPS[name]
 
 
@@ -78,8 +94,20 @@ def _keys(d: np.ndarray, a: float) -> np.ndarray:
 
 
 def weights(name: str, t: np.ndarray) -> np.ndarray:
-    """Per-axis weights (taps, ...) of the taps at x₀ − taps/2 + 1 … x₀ + taps/2 for the
-    fractional offset t ∈ [0, 1) of the sample from texel x₀ (float64)."""
+    """Per-axis weights of the taps at x₀ − taps/2 + 1 … x₀ + taps/2 (float64).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`FILTERS`.
+    t : ndarray
+        The fractional offset, in [0, 1), of each sample from its texel x₀.
+
+    Returns
+    -------
+    (taps, ...) float64 ndarray
+        The weights of each sample's taps; they sum to 1.
+    """
     _check(name)
     t = np.asarray(t, np.float64)
     if name == "bilinear":
@@ -261,9 +289,32 @@ def _compiled(data: np.ndarray, shape, u, v, wrap: bool, name: str, dering: bool
 
 def sample(data: np.ndarray, shape: tuple[int, int], u: np.ndarray, v: np.ndarray, *, wrap: bool = True,
            filter: str = DEFAULT_FILTER, dering: bool = True) -> np.ndarray:
-    """Sample an image stored as (H·W, C) rows at the UVs (u, v) (same shape, any), planar (C, n) float32.
+    """Sample an image stored as (H·W, C) rows at the UVs (u, v), with a reconstruction filter.
 
-    ``filter`` is one of :data:`FILTERS`; ``dering`` clamps to the 2×2 footprint's range.
+    Parameters
+    ----------
+    data : (H·W, C) ndarray
+        The image's texels, row 0 at the top.
+    shape : (int, int)
+        (H, W).
+    u, v : ndarray
+        UV positions (same shape, any); texel centres at ((c + 0.5)/W, 1 − (r + 0.5)/H).
+    wrap : bool
+        Tileable image (Repeat); else the border texels extend (Extend).
+    filter : str
+        One of :data:`FILTERS`.
+    dering : bool
+        Clamp each sample to the range of its 2×2 nearest texels (no overshoot at edges).
+
+    Returns
+    -------
+    (C, n) float32 ndarray
+        Planar samples, n = ``u.size``.
+
+    Raises
+    ------
+    ValueError
+        An unknown filter or ``data`` of the wrong shape.
     """
     _check(filter)
     H, W = (int(shape[0]), int(shape[1]))

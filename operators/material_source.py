@@ -25,7 +25,7 @@ import logging
 
 import numpy as np
 
-from ..matmorpher_addon import material_io
+from ..matmorpher_addon import material_io, normal_maps
 from ..matmorpher_addon.errors import MatMorpherError
 from ..matmorpher_addon.material import Material, MaterialInfo
 
@@ -247,7 +247,7 @@ def read_material(material) -> Material:
             info.defaults_applied.append("height: flat 0.5 (no height or normal map linked)")
     if "normal" not in arrays:
         if "height" in traced:
-            arrays["normal"] = material_io.normals_from_height(arrays["height"])
+            arrays["normal"] = normal_maps.normals_from_height(arrays["height"])
             info.defaults_applied.append("normal: derived from the height map")
         else:
             n = np.zeros((h, w, 3), np.float32)
@@ -270,4 +270,4 @@ def read_material(material) -> Material:
 def _height_from_normal(normal: np.ndarray, info: MaterialInfo) -> np.ndarray:
     """Height integrated from the normals (Frankot–Chellappa, the folder loader's routine)."""
     info.defaults_applied.append("height: integrated from the normal map (Frankot-Chellappa)")
-    return material_io.integrate_normals_frankot_chellappa(normal)
+    return normal_maps.integrate_normals_frankot_chellappa(normal)

@@ -5,7 +5,7 @@ Shared by the operators (``ops_preview``, ``ops_transport``, ``ops_bake``) and t
 properties' update callbacks; it holds no operator, and imports none of those
 modules, so they all import it and not each other. The grid's geometry itself
 (rest vertices, bilinear f, f(q) − q) is the engine's (``grid_geometry``,
-``inverse_warp.evaluate_grid``, ``morph.displacement_image``).
+``grid_geometry.evaluate_grid``, ``morph.displacement_image``).
 
 The preview grid is a dense plane whose mesh carries, per vertex, the rest
 position p (``mm_rest``) and the transport target f(p) (``mm_target``) as float
@@ -17,8 +17,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..matmorpher_addon.grid_geometry import identity_grid
-from ..matmorpher_addon.inverse_warp import evaluate_grid
+from ..matmorpher_addon.grid_geometry import evaluate_grid, identity_grid
 from . import node_bridge
 
 PREVIEW_NAME = "MatMorpher Preview"

@@ -85,7 +85,7 @@ def parse_scales(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(scales)))
 
 
-#: the CLI's words for the settings ``contours.low_points_advice`` suggests
+#: the CLI's words for the settings ``contour_report.low_points_advice`` suggests
 CLI_WORDS = {
     "channels": lambda v: "--channels " + ",".join(v),
     "q": lambda v: f"--q {v:g}",
@@ -96,8 +96,8 @@ CLI_WORDS = {
 def run(args) -> int:
     import numpy as np
 
-    from ..contours import (channel_image, downsample, image_contours, material_contours, parse_channel_choice,
-                            report_lines)
+    from ..contour_report import report_lines
+    from ..contours import channel_image, downsample, image_contours, material_contours, parse_channel_choice
     from ..image_io import read_image, write_image
 
     src = Path(args.source)

@@ -150,7 +150,7 @@ def load_grid(path) -> np.ndarray:
     import numpy as np
 
     from ..grid_geometry import path_folds
-    from ..inverse_warp import validate_grid
+    from ..grid_geometry import validate_grid
 
     path = Path(path)
     if not path.is_file():

@@ -15,10 +15,18 @@ from .compiled import _try_kernel, _use_kernels
 
 
 def grid_jacobians(target: np.ndarray) -> np.ndarray:
-    """Corner Jacobian determinants of every cell, shape (N-1, N-1, 4), identity = 1.
+    """Corner Jacobian determinants of every cell (identity = 1).
 
     A bilinear cell is one-to-one iff its four corner determinants are positive,
     i.e. iff all four triangles of its two triangulations keep a positive signed area.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+
+    Returns
+    -------
+    (N-1, N-1, 4) ndarray
     """
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]

@@ -57,8 +57,23 @@ def _g(sigma: np.ndarray) -> np.ndarray:
 
 
 def symmetric_weight(s1: np.ndarray, s2: np.ndarray, floor: float = 0.05) -> np.ndarray:
-    """w = max(g(σ₂), g(1/σ₁)) / 4 (1 at rest); σ₂ below ``floor`` (or a flipped triangle) counts as
-    ``floor``, σ₁ above 1/floor as 1/floor, so the weight stays finite."""
+    """The symmetric distortion weight w = max(g(σ₂), g(1/σ₁)) / 4 of each triangle (1 at rest).
+
+    g(σ) = (σ + 1)(σ² + 1)/σ³. σ₂ below ``floor`` (or a flipped triangle) counts as
+    ``floor``, σ₁ above 1/floor as 1/floor, so the weight stays finite.
+
+    Parameters
+    ----------
+    s1, s2 : ndarrays
+        Singular values σ₁ ≥ σ₂ of the triangles' Jacobians.
+    floor : float
+        The smallest σ₂ (and 1/σ₁) the weight sees.
+
+    Returns
+    -------
+    ndarray
+        w, same shape, >= 1.
+    """
     s2 = np.maximum(s2, floor)
     inv1 = np.maximum(1.0 / np.maximum(s1, 1e-300), floor)
     return 0.25 * np.maximum(_g(s2), _g(inv1))

@@ -59,8 +59,22 @@ def invert_grid(target: np.ndarray, margin: float = 0.0,
     grids fold-free along the whole α path with ``margin`` (and within ``bounds``, see
     :func:`.fold_free.path_safe_step`), from the identity as in the solve: the inverse of a
     path-safe grid is path-safe (J⁻¹ has a negative eigenvalue exactly when J has), but its
-    resampling at the rest vertices is not exactly. Returns ``(inverse (N, N, 2),
-    max |g(u) - y|)`` with g evaluated piecewise-linearly on the same triangles.
+    resampling at the rest vertices is not exactly.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The grid g.
+    margin : float
+        Smallest Jacobian determinant kept along the α path.
+    bounds : (float, float, float), optional
+        The distortion bounds of :func:`.fold_free.path_safe_step`.
+
+    Returns
+    -------
+    inverse : (N, N, 2) ndarray
+    residual : float
+        max |g(u) − y| over the rest vertices y, g evaluated piecewise-linearly on the same triangles.
     """
     g = np.asarray(target, dtype=np.float64)
     N = g.shape[0]

@@ -35,7 +35,7 @@ def procedural_sets(root: Path, size: int) -> list[tuple[str, str]]:
     """Material folders the tests never see: the demo pair, and cells against stripes."""
     from matmorpher.matmorpher_addon.commands.demo import save_demo_material
     from matmorpher.matmorpher_addon.material import Material, MaterialInfo
-    from matmorpher.matmorpher_addon.material_io import normals_from_height
+    from matmorpher.matmorpher_addon.normal_maps import normals_from_height
     from matmorpher.matmorpher_addon.procedural import demo_pair
 
     a, b = demo_pair(size)

@@ -18,9 +18,8 @@ import pytest
 from matmorpher.matmorpher_addon import MatMorpherError
 from matmorpher.matmorpher_addon.cli import main
 from matmorpher.matmorpher_addon.image_io import read_image, write_image
-from matmorpher.matmorpher_addon.material_io import (
-    classify_map_file, integrate_normals_frankot_chellappa, load_material, load_pair, save_map,
-    save_material)
+from matmorpher.matmorpher_addon.material_io import classify_map_file, load_material, load_pair, save_map, save_material
+from matmorpher.matmorpher_addon.normal_maps import integrate_normals_frankot_chellappa
 
 SOURCES_CONVENTION = {
     "paving_stones_130": "opengl", "facade_005": "opengl", "metal_plates_006": "opengl",

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from matmorpher.matmorpher_addon.contours import (
-    material_contours, parse_channel_choice, report_lines, resample_polyline)
+from matmorpher.matmorpher_addon.contour_report import report_lines
+from matmorpher.matmorpher_addon.contours import material_contours, parse_channel_choice, resample_polyline
 from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.multiscale_contours import (
     coarse_image, multiscale_contours, to_fine_grid)
