@@ -47,9 +47,24 @@ def new_dir_mode() -> int:
 
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike, *, keep_suffix: bool = True) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success give it the normal mode and rename it to
-    ``path``; on any error (or Ctrl-C) remove it. ``keep_suffix``: the temporary name ends with
-    ``path``'s extension (writers that choose the format from the name need it)."""
+    """A temporary path beside ``path`` that becomes ``path`` only when the block succeeds.
+
+    On success the file gets the normal mode (:func:`new_file_mode`) and is renamed to
+    ``path``; on any error (or Ctrl-C) it is removed. A context manager.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The final file.
+    keep_suffix : bool
+        The temporary name ends with ``path``'s extension (writers that choose the
+        format from the name need it).
+
+    Yields
+    ------
+    Path
+        The temporary path to write.
+    """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)

@@ -76,7 +76,23 @@ _PLACEHOLDER = re.compile(r"\{([a-z][a-z0-9_]*)\}")
 
 
 def render(text: str, names: Mapping[str, str] | None = None, setting: str | None = None) -> str:
-    """``text`` with each ``{key}`` (and ``{setting}``) replaced by the interface's name for it."""
+    """``text`` with each ``{key}`` (and ``{setting}``) replaced by the interface's name for it.
+
+    Parameters
+    ----------
+    text : str
+        An engine message with placeholders for settings (keys of :data:`SETTINGS`).
+    names : mapping, optional
+        Key -> the interface's name (``"--lambda"`` on the command line, "λ (Transport panel)"
+        in the sidebar); keys it lacks get the engine's own word from :data:`SETTINGS`.
+    setting : str, optional
+        The key ``{setting}`` stands for.
+
+    Returns
+    -------
+    str
+        Unknown placeholders are left as they are.
+    """
     names = names or {}
 
     def name(match: re.Match) -> str:

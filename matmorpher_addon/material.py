@@ -83,7 +83,18 @@ class Material:
 
 
 def flat_material(height: int, width: int, name: str = "flat") -> Material:
-    """A neutral material: grey albedo, flat normal, roughness 0.5, metallic 0, height 0.5."""
+    """A neutral material: grey albedo, flat normal, roughness 0.5, metallic 0, height 0.5.
+
+    Parameters
+    ----------
+    height, width : int
+        The texel grid.
+    name : str
+
+    Returns
+    -------
+    Material
+    """
     normal = np.zeros((height, width, 3), np.float32)
     normal[..., 2] = 1.0
     return Material(

@@ -32,7 +32,15 @@ _SINK: contextvars.ContextVar[Callable[[str], None] | None] = contextvars.Contex
 
 
 def warn(message: str, stacklevel: int = 1) -> None:
-    """Tell the user ``message``: to the current :func:`collect` sink, else as a ``UserWarning``."""
+    """Tell the user ``message``: to the current :func:`collect` sink, else as a ``UserWarning``.
+
+    Parameters
+    ----------
+    message : str
+        One line in the words of the interface.
+    stacklevel : int
+        For the ``UserWarning`` (1: the caller of ``warn``).
+    """
     sink = _SINK.get()
     if sink is not None:
         sink(str(message))
@@ -42,7 +50,19 @@ def warn(message: str, stacklevel: int = 1) -> None:
 
 @contextlib.contextmanager
 def collect(sink: Callable[[str], None]) -> Iterator[None]:
-    """Deliver the notices raised in this context (and the engine workers it starts) to ``sink``."""
+    """Deliver the notices raised in this context (and the engine workers it starts) to ``sink``.
+
+    A context manager; the sink lives in a context variable, so two jobs never mix their notices.
+
+    Parameters
+    ----------
+    sink : callable
+        ``sink(message)``, called once per notice.
+
+    Yields
+    ------
+    None
+    """
     token = _SINK.set(sink)
     try:
         yield

@@ -59,7 +59,18 @@ class _WorkerPool(ThreadPoolExecutor):
 
 def worker_pool(max_workers: int, name: str) -> ThreadPoolExecutor:
     """A thread pool whose threads are marked as engine workers (see the module docstring) and whose
-    tasks run in the submitter's context."""
+    tasks run in the submitter's context.
+
+    Parameters
+    ----------
+    max_workers : int
+    name : str
+        Prefix of the threads' names.
+
+    Returns
+    -------
+    ThreadPoolExecutor
+    """
     return _WorkerPool(max_workers, thread_name_prefix=name, initializer=_mark_worker)
 
 
@@ -77,6 +88,18 @@ def map_bands(fn: Callable[[int], T], starts: Iterable[int]) -> list[T]:
 
     Serial on a marked worker thread (:func:`on_worker_thread`), where waiting on the
     pool could deadlock or oversubscribe the cores.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(start)`` for one band.
+    starts : iterable of int
+        The bands' first rows.
+
+    Returns
+    -------
+    list
+        The results in the order of ``starts``; a band's exception is raised here.
     """
     starts = list(starts)
     if default_threads() <= 1 or len(starts) <= 1 or on_worker_thread():

@@ -30,9 +30,22 @@ _SHADE_MAX = 512
 
 def shade(m: Material, *, light=(0.22, 0.78, 0.55), intensity: float = 1.3, relief: float = 0.02,
           ambient: float = 0.06) -> np.ndarray:
-    """Render ``m`` lit by a point light at UV ``light`` = (u, v, z): (H, W, 3) sRGB in [0, 1].
+    """Render ``m`` lit by a point light at UV ``light`` = (u, v, z).
 
-    ``relief``: the height map's range in UV units (moves the shaded point up).
+    Parameters
+    ----------
+    m : Material
+    light : (float, float, float)
+        The light's position in UV, z above the surface.
+    intensity, ambient : float
+        Light and ambient strength.
+    relief : float
+        The height map's range in UV units (moves the shaded point up).
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        sRGB values in [0, 1].
     """
     h, w = m.shape
     u = ((np.arange(w, dtype=np.float32) + 0.5) / w)[None, :]
@@ -67,6 +80,18 @@ def shade(m: Material, *, light=(0.22, 0.78, 0.55), intensity: float = 1.3, reli
 
 
 def block_mean(img: np.ndarray, factor: int) -> np.ndarray:
+    """Mean of ``factor`` × ``factor`` blocks (the rows and columns beyond whole blocks dropped).
+
+    Parameters
+    ----------
+    img : (H, W[, C]) ndarray
+    factor : int
+        1 or less returns ``img`` itself.
+
+    Returns
+    -------
+    (H // f, W // f[, C]) float32 ndarray
+    """
     if factor <= 1:
         return img
     h, w = img.shape[:2]
@@ -88,7 +113,18 @@ def _resize(img: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 
 def reduced(m: Material, factor: int) -> Material:
-    """``m`` reduced by an integer factor (block means; normals renormalised)."""
+    """``m`` reduced by an integer factor (block means; normals renormalised).
+
+    Parameters
+    ----------
+    m : Material
+    factor : int
+
+    Returns
+    -------
+    Material
+        ``m`` itself for a factor of 1.
+    """
     factor = max(1, int(factor))
     if factor == 1:
         return m
@@ -102,7 +138,16 @@ def reduced(m: Material, factor: int) -> Material:
 def thumbnail(m: Material, size: int = 160) -> np.ndarray:
     """One contact-sheet row for ``m``: the five maps and the shaded rendering side by side.
 
-    Returns (th, 6 * size, 3) sRGB float32, th = size·H/W.
+    Parameters
+    ----------
+    m : Material
+    size : int
+        Width of each of the six pictures, px.
+
+    Returns
+    -------
+    (th, 6 * size, 3) float32 ndarray
+        sRGB, th = size·H/W.
     """
     h, w = m.shape
     th = max(1, int(round(size * h / w)))
@@ -163,11 +208,25 @@ def _stamp(img: np.ndarray, text: str, r: int, c: int, colour=(1.0, 1.0, 1.0), s
 
 def contact_sheet(rows: list[tuple[str, np.ndarray]], path=None, *, labels: bool = True,
                   gap: int = 4) -> np.ndarray:
-    """Stack thumbnail rows (label, (th, 6*size, 3)) into one sheet; write it to ``path`` if given.
+    """Stack thumbnail rows into one sheet; write it to ``path`` if given.
 
     The first column is a label gutter (the row's mode and α) when ``labels``; a
-    header names the six columns. Returns the sheet (sRGB float32); the file is
-    written atomically as an 8-bit PNG.
+    header names the six columns. The file is written atomically as an 8-bit PNG.
+
+    Parameters
+    ----------
+    rows : list of (str, ndarray)
+        (label, :func:`thumbnail`) pairs.
+    path : path, optional
+    labels : bool
+        Draw the label gutter.
+    gap : int
+        Pixels between pictures.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        The sheet, sRGB.
     """
     if not rows:
         raise ValueError("contact_sheet needs at least one row")

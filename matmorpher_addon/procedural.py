@@ -147,8 +147,20 @@ def _resolution(resolution) -> tuple[int, int]:
 def hex_tiles(resolution: int | tuple[int, int] = 512, *, seed: int = 1, columns: int = 7) -> Material:
     """Glazed hexagonal tiles with grout, a few brass tiles, crackle in the glaze.
 
-    ``resolution``: side in pixels or (W, H). ``columns``: tiles across (rows: 8/7 of
-    that, rounded to an even number so the staggered lattice tiles the square).
+    Parameters
+    ----------
+    resolution : int or (int, int)
+        Side in pixels, or (W, H).
+    seed : int
+        The random seed (same seed, same material).
+    columns : int
+        Tiles across (rows: 8/7 of that, rounded to an even number so the staggered
+        lattice tiles the square).
+
+    Returns
+    -------
+    Material
+        The five maps on the (W, H) grid.
     """
     h, w = _resolution(resolution)
     rng = np.random.default_rng(seed)
@@ -238,7 +250,21 @@ def hex_tiles(resolution: int | tuple[int, int] = 512, *, seed: int = 1, columns
 
 def wood_planks(resolution: int | tuple[int, int] = 512, *, seed: int = 2, rows: int = 5,
                 planks_per_row: int = 2) -> Material:
-    """Oiled wood planks in staggered rows: grain, pores, bevelled seams, brass nail heads."""
+    """Oiled wood planks in staggered rows: grain, pores, bevelled seams, brass nail heads.
+
+    Parameters
+    ----------
+    resolution : int or (int, int)
+        Side in pixels, or (W, H).
+    seed : int
+    rows, planks_per_row : int
+        The plank layout.
+
+    Returns
+    -------
+    Material
+        The five maps on the (W, H) grid.
+    """
     h, w = _resolution(resolution)
     rng = np.random.default_rng(seed)
     ny = int(rows)
@@ -313,6 +339,15 @@ def road_markings(resolution: int | tuple[int, int] = 512, *, seed: int = 3) -> 
     does (issue 12: the per-channel RGB blend turned such lines yellow with blue
     speckles). Aggregate speckle and fbm tone the asphalt; two edge lines and a
     dashed centre line, slightly raised and smoother, run along v.
+
+    Parameters
+    ----------
+    resolution : int or (int, int)
+    seed : int
+
+    Returns
+    -------
+    Material
     """
     h, w = _resolution(resolution)
     rng = np.random.default_rng(seed)
@@ -342,5 +377,16 @@ def road_markings(resolution: int | tuple[int, int] = 512, *, seed: int = 3) -> 
 
 
 def demo_pair(resolution: int | tuple[int, int] = 512, *, seed: int = 0) -> tuple[Material, Material]:
-    """The demo's A (hexagonal tiles) and B (wood planks), deterministic for a seed."""
+    """The demo's A (hexagonal tiles) and B (wood planks), deterministic for a seed.
+
+    Parameters
+    ----------
+    resolution : int or (int, int)
+    seed : int
+        A takes ``seed + 1``, B ``seed + 2``.
+
+    Returns
+    -------
+    (Material, Material)
+    """
     return hex_tiles(resolution, seed=seed + 1), wood_planks(resolution, seed=seed + 2)
