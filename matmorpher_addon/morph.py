@@ -21,7 +21,6 @@ import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -30,17 +29,18 @@ from ..shaders.ops import LUT_SIZE
 from . import histogram_blend, normal_details, notices, resample
 from . import inverse_warp as iw
 from .coords import texel_centres_uv
-from .errors import Cancelled, MatMorpherError
+from .errors import MatMorpherError
+from .grid_geometry import evaluate_grid
 from .material import Material, MaterialInfo
 from .numpy_backend import NumpyOps, evaluate
+from .progress import Progress, check, sub_range
 
 log = logging.getLogger(__name__)
 
 __all__ = ["MorphSettings", "MaterialPrecomputation", "precompute", "morph_frame", "program_inputs",
-           "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image"]
+           "pair_program_inputs", "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image"]
 
 F32 = np.float32
-Progress = Callable[[float, str], "bool | None"]
 
 MODES = programs.MODES
 COLOR_SPACES = programs.COLOR_SPACES
@@ -185,8 +185,29 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.co
                progress: Progress | None = None) -> MaterialPrecomputation:
     """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (docs/design/formulas.md, paper §5.1–5.2).
 
-    Other colour spaces are computed on first use (:meth:`MaterialPrecomputation.gauss`).
-    ``progress(fraction, message)`` returning False raises :class:`Cancelled`.
+    Parameters
+    ----------
+    m : Material
+    color_spaces : tuple of {"rgb", "ycbcr"}
+        The albedo's Gaussianisations computed now; others are computed on first use
+        (:meth:`MaterialPrecomputation.gauss`).
+    wrap : bool
+        The material tiles (periodic filters for the height factor and the details).
+    progress : Progress, optional
+        ``progress(fraction, message)``; returning False cancels.
+
+    Returns
+    -------
+    MaterialPrecomputation
+        What every frame of a morph reuses: the packed images, the tables, the height
+        factor, and the time of each stage.
+
+    Raises
+    ------
+    MatMorpherError
+        An invalid material, no or an unknown colour space.
+    Cancelled
+        When ``progress`` returns False.
     """
     m.validate()
     if not color_spaces:
@@ -195,9 +216,10 @@ def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.co
         if cs not in COLOR_SPACES:
             raise MatMorpherError(f"colour space {cs!r} is not one of {', '.join(COLOR_SPACES)}")
 
+    job = f"precomputation of {m.info.name or 'material'}"
+
     def step(f, msg):
-        if progress is not None and progress(f, msg) is False:
-            raise Cancelled(f"precomputation of {m.info.name or 'material'} cancelled")
+        check(progress, f, msg, job=job)
 
     H, W = m.shape
     times: dict[str, float] = {}
@@ -263,8 +285,25 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     """α as a float in [0, 1] or an (H, W) float32 map on the working grid.
 
     Out-of-range values are clamped and a map of another size is resampled
-    (anti-aliased), each with a warning; NaN/Inf and maps that are not greyscale
-    images raise :class:`MatMorpherError`.
+    (anti-aliased), each with a warning.
+
+    Parameters
+    ----------
+    alpha : float or array_like
+        A value, or a greyscale map over A's domain.
+    shape : (int, int)
+        (H, W) of the working grid.
+    wrap : bool
+        Tileable: the resampling wraps around the borders.
+
+    Returns
+    -------
+    float or (H, W) float32 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        NaN/Inf, or a map that is not a greyscale image.
     """
     checked = iw._check_alpha(alpha)          # the one validation: numbers, NaN, shape, range
     if np.ndim(checked) == 0:
@@ -281,12 +320,23 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
 
 
 def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """f(uv) interpolated linearly on the triangles the rasteriser draws, (..., 2) float32.
+    """f(uv) interpolated linearly on the triangles the rasteriser draws.
 
     ``inverse_warp`` splits grid cell (l, k) along its v00–v11 diagonal; p₂ = f(p₁)
     must use the same interpolant as the rasterised p₁ = f_S⁻¹(q), or α = 1 would not
     return B exactly (bilinear and triangulated f differ by up to ~0.1 texel on a
-    coarse grid). ``uv`` is clamped to [0, 1].
+    coarse grid).
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The transport grid.
+    uv : (..., 2) ndarray
+        Points in UV, clamped to [0, 1].
+
+    Returns
+    -------
+    (..., 2) float32 ndarray
     """
     t = np.asarray(target, F32)
     n = t.shape[0]
@@ -339,13 +389,25 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
 
 
 def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``, (H, W, 3) float32.
+    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``.
 
     Textures store the displacement, not the absolute position (docs/design/formulas.md, "Grid target convention").
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The transport grid (bilinear f).
+    shape : (int, int)
+        (H, W) of the image.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        (du, dv, 0).
     """
     uv = texel_centres_uv(*shape).astype(F32)
     out = np.zeros(tuple(shape) + (3,), F32)
-    out[..., :2] = iw.evaluate_grid(target, uv) - uv
+    out[..., :2] = evaluate_grid(target, uv) - uv
     return out
 
 
@@ -355,9 +417,27 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     """Images, lookup tables and the config (with the height factors) for the ``shaders`` programs.
 
     One source for both backends: the NumPy bake uses it, and the Blender node
-    groups pack the same arrays as float images. ``target`` adds the ``warp``
-    displacement image (modes other than ``linear``), ``alpha_map`` the ``alpha``
-    image (its value in all three channels).
+    groups pack the same arrays as float images.
+
+    Parameters
+    ----------
+    pre_a, pre_b : MaterialPrecomputation
+        :func:`precompute` of A and B.
+    config : shaders.morph_programs.MorphConfig
+        Mode, colour space, wrap.
+    target : (N, N, 2) ndarray, optional
+        Adds the ``warp`` displacement image (modes other than ``linear``).
+    alpha_map : (H, W) ndarray, optional
+        Adds the ``alpha`` image (its value in all three channels).
+
+    Returns
+    -------
+    images : dict
+        Protocol image name (``"A.rmh"``, ``"warp"``, ...) -> (H, W, 3) float32.
+    luts : dict
+        Table name (``"A.lut_rgb"``, ``"T"``, ...) -> an (N, 3) or (N,) float32 table (N = ``LUT_SIZE``).
+    config : MorphConfig
+        ``config`` with the height factors h_A, h_B set.
     """
     config = dataclasses.replace(config, height_factor_a=pre_a.height_factor.factor,
                                  height_factor_b=pre_b.height_factor.factor)
@@ -370,6 +450,40 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     if alpha_map is not None:
         images["alpha"] = np.repeat(np.asarray(alpha_map, F32)[..., None], 3, axis=2)
     return images, luts, config
+
+
+def pair_program_inputs(a: Material, b: Material, config: programs.MorphConfig, *, target: np.ndarray | None = None,
+                        progress: Progress | None = None,
+                        ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], programs.MorphConfig]:
+    """:func:`precompute` A and B in ``config``'s colour space, then :func:`program_inputs`.
+
+    What the Blender morph material packs as float images (the node groups run the same
+    ``shaders`` programs on them as the NumPy bake).
+
+    Parameters
+    ----------
+    a, b : Material
+        The two materials, on the same texel grid.
+    config : shaders.morph_programs.MorphConfig
+        Mode, colour space and wrap of the programs.
+    target : (N, N, 2) array, optional
+        The transport grid; adds the ``warp`` displacement image (modes other than ``linear``).
+    progress : Progress, optional
+        ``progress(fraction, message)``; A takes the first half, B the second; False cancels.
+
+    Returns
+    -------
+    images, luts, config
+        As :func:`program_inputs`: the config carries the height factors h_A, h_B.
+
+    Raises
+    ------
+    Cancelled
+        When ``progress`` returns False.
+    """
+    pre_a = precompute(a, color_spaces=(config.color_space,), wrap=config.wrap, progress=sub_range(progress, 0.0, 0.5))
+    pre_b = precompute(b, color_spaces=(config.color_space,), wrap=config.wrap, progress=sub_range(progress, 0.5, 1.0))
+    return program_inputs(pre_a, pre_b, config, target=target)
 
 
 @dataclass
@@ -439,8 +553,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
             pre = precompute(m, color_spaces=(settings.color_space,), wrap=settings.wrap)
         pres.append(pre)
     pre_a, pre_b = pres
-    if progress is not None and progress(0.05, "inverse warp") is False:
-        raise Cancelled("morph cancelled")
+    check(progress, 0.05, "inverse warp", job="morph")
 
     report = report if report is not None else FrameReport()
     t0 = time.perf_counter()
@@ -470,7 +583,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         elif settings.inverse == "raster":
             p2 = evaluate_grid_triangulated(target, p1)
         else:
-            p2 = iw.evaluate_grid(target, p1)
+            p2 = evaluate_grid(target, p1)
         report.warp_s = time.perf_counter() - t1
         report.warp_cpu_s = time.process_time() - c1
 
@@ -488,15 +601,10 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         al = programs.alpha_at(o, p1, alpha if not is_map else None, config)
         return programs.morph_texel(o, p1, p2, al, config)
 
-    def sub_progress(f, msg):
-        if progress is not None:
-            return progress(0.1 + 0.9 * f, msg)
-        return None
-
     t2 = time.perf_counter()
     c2 = time.process_time()
     out = evaluate(program, ops, {"p1": p1, "p2": p2}, shape, wrap=settings.wrap,
-                   tile_rows=settings.tile_rows, threads=settings.threads, progress=sub_progress if progress is not None else None)
+                   tile_rows=settings.tile_rows, threads=settings.threads, progress=sub_range(progress, 0.1, 1.0))
     report.shade_s = time.perf_counter() - t2
     report.shade_cpu_s = time.process_time() - c2
     report.total_s = time.perf_counter() - t_start

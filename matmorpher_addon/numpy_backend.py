@@ -44,6 +44,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from . import normal_details
+from .progress import Progress, check
 
 log = logging.getLogger(__name__)
 
@@ -548,20 +549,44 @@ def _outputs_to_dict(res) -> dict[str, Any]:
 
 def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, Any], out_shape: tuple[int, int],
              *, wrap: bool = True, tile_rows: int | None = None, threads: int | None = None,
-             progress: Callable[[float, str], bool | None] | None = None) -> dict[str, np.ndarray]:
+             progress: Progress | None = None) -> dict[str, np.ndarray]:
     """Evaluate ``program(ops, **tile_inputs)`` over an ``out_shape`` image, tile by tile.
 
-    ``inputs`` values are per-texel arrays of shape ``out_shape`` (scalars) or
-    ``out_shape + (C,)`` (vectors, C ≤ 3: a 2-channel UV becomes (u, v, 0)), or
-    Python floats. Vector outputs come back as (H, W, 3). Each tile carries one halo row above and below (wrapped when
-    ``wrap``, else the edge row repeated) for ``height_normal``. Returns the
-    program's outputs (fields of a dataclass, keys of a dict, or ``"0"``, ``"1"`` …)
-    as full-size float32 arrays. Tiles run on ``threads`` worker threads (default:
-    min(2, CPUs)); results do not depend on it. ``progress`` returning False raises
-    ``Cancelled``.
-    """
-    from .errors import Cancelled
+    Each tile carries one halo row above and below (wrapped when ``wrap``, else the
+    edge row repeated) for ``height_normal``. Tiles run on ``threads`` worker threads;
+    results do not depend on it.
 
+    Parameters
+    ----------
+    program : callable
+        A ``shaders`` program ``program(ops, **inputs)``.
+    ops : NumpyOps
+        The backend holding the images and tables the program samples.
+    inputs : mapping
+        Per-texel arrays of shape ``out_shape`` (scalars) or ``out_shape + (C,)`` (vectors,
+        C ≤ 3: a 2-channel UV becomes (u, v, 0)), or Python floats.
+    out_shape : (int, int)
+        (H, W).
+    wrap : bool
+        Periodic halo rows.
+    tile_rows : int, optional
+        Rows per tile (default: sized to stay in cache).
+    threads : int, optional
+        Worker threads (default min(2, CPUs)).
+    progress : Progress, optional
+        ``progress(fraction, message)``; returning False cancels.
+
+    Returns
+    -------
+    dict
+        The program's outputs (fields of a dataclass, keys of a dict, or ``"0"``, ``"1"`` …)
+        as full-size float32 arrays; vectors as (H, W, 3).
+
+    Raises
+    ------
+    Cancelled
+        When ``progress`` returns False.
+    """
     H, W = out_shape
     ops.full_height = H
     results: dict[str, np.ndarray] = {}
@@ -612,8 +637,7 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
             dst[r0:r1] = val[1:-1]
 
     def report(done_rows: int) -> None:
-        if progress is not None and progress(done_rows / H, "morph") is False:
-            raise Cancelled("morph cancelled")
+        check(progress, done_rows / H, "morph", job="morph")
 
     # the first tile runs here (it fixes the outputs), the others on ``threads`` workers:
     # NumPy releases the GIL inside ufuncs and np.take, so two cores share the image

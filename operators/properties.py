@@ -21,6 +21,10 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from ..node_groups.geometry import ALPHA_SOURCES
+from . import node_bridge
+from .preview_grid import ALPHA_VERTEX_GROUP, preview_object
+
 CONTOUR_CHANNEL_ITEMS = (
     ("AUTO", "Auto", "Choose the maps whose contours carry the material's structure (the report says which)"),
     ("ALBEDO", "Albedo", "Contours of the albedo's luminance"),
@@ -29,10 +33,6 @@ CONTOUR_CHANNEL_ITEMS = (
     ("NORMAL", "Normal", "Contours of the normal map's z component"),
     ("HEIGHT", "Height", "Contours of the height map (the authors' default)"),
 )
-
-ALPHA_VERTEX_GROUP = "matmorpher_alpha"
-"""Vertex group of the preview grid that holds painted α weights."""
-
 
 def _is_source_candidate(_self, material) -> bool:
     """Materials MatMorpher created are not offered as sources."""
@@ -56,9 +56,6 @@ def _tag_scene(self, _context):
 
 
 def _alpha_image_changed(self, context):
-    from .ops_preview import preview_object
-    from . import node_bridge
-
     obj = preview_object(self)
     if obj is not None:
         node_bridge.set_alpha_image(obj, self.alpha_image)
@@ -159,11 +156,13 @@ class MATMORPHER_PG_scene(PropertyGroup):
         description="Morph ratio: 0 shows material A, 1 material B (keyframe it to animate the morph)")
     alpha_source: EnumProperty(
         name="α Source", default='VALUE', update=_tag_scene,
-        # Item order = the displacement group's "Alpha Source" index (a driver passes it on).
-        items=(('VALUE', "Value", "One α for the whole surface (the slider)", 0),
+        # Item numbers = the displacement group's "Alpha Source" index (a driver passes the number on).
+        items=(('VALUE', "Value", "One α for the whole surface (the slider)", ALPHA_SOURCES['VALUE']),
                ('VERTEX_WEIGHTS', "Vertex Weights",
-                f"α weight-painted on the preview grid's '{ALPHA_VERTEX_GROUP}' vertex group", 1),
-               ('IMAGE', "Painted Image", "α painted in an image over A's texture space (white: B)", 2)),
+                f"α weight-painted on the preview grid's '{ALPHA_VERTEX_GROUP}' vertex group",
+                ALPHA_SOURCES['VERTEX_WEIGHTS']),
+               ('IMAGE', "Painted Image", "α painted in an image over A's texture space (white: B)",
+                ALPHA_SOURCES['IMAGE'])),
         description="Where the per-texel morph ratio comes from")
     alpha_image: PointerProperty(
         name="α Image", type=bpy.types.Image, update=_alpha_image_changed,
@@ -221,7 +220,6 @@ class MATMORPHER_PG_material(PropertyGroup):
         items=(('NONE', "None", "Not made by MatMorpher"),
                ('PREVIEW', "Preview", "Morph material of the preview grid (rasterised inverse warp)"),
                ('APPLIED', "Applied", "Morph material for UV-mapped objects (fixed-point inverse warp)")))
-    version: IntProperty(name="Version", default=0)
 
 
 class MATMORPHER_PG_object(PropertyGroup):

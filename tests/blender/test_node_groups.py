@@ -96,9 +96,10 @@ def test_displacement_value_weights_image_and_height(empty_scene):
     for i in range(n):
         vg.add([i], float(weights[i]), "REPLACE")
     mod = geometry.add_displace_modifier(ob)
-    # constant heights: h_α = (1 - α)·0.2 + α·0.8 exactly, whatever the sampling
-    set_modifier_input(mod, "Height A", ensure_float_image("mm test hA", np.full((8, 8), 0.2, np.float32)))
-    set_modifier_input(mod, "Height B", ensure_float_image("mm test hB", np.full((8, 8), 0.8, np.float32)))
+    # constant heights: h_α = (1 - α)·0.2 + α·0.8 exactly, whatever the sampling; the height is the
+    # third channel of the packed rmh images (roughness and metallic differ, so a wrong channel shows)
+    for name, rmh in (("Height A", (0.9, 0.1, 0.2)), ("Height B", (0.3, 0.6, 0.8))):
+        set_modifier_input(mod, name, ensure_float_image(f"mm test {name}", np.full((8, 8, 3), rmh, np.float32)))
     set_modifier_input(mod, "Height Scale", 0.5)
     set_modifier_input(mod, "Size", (2.0, 1.0, 1.0))
     # α image: a function of u only, constant along v; sampled at the rest position
@@ -106,7 +107,7 @@ def test_displacement_value_weights_image_and_height(empty_scene):
     set_modifier_input(mod, "Alpha Image", ensure_float_image("mm test alpha", ramp))
     img_alpha = np.clip((rest[:, 0] * 64 - 0.5) / 63.0, 0.0, 1.0)
     for source, expected in ((geometry.ALPHA_SOURCES["VALUE"], np.full(n, 0.3)),
-                             (geometry.ALPHA_SOURCES["WEIGHTS"], weights),
+                             (geometry.ALPHA_SOURCES["VERTEX_WEIGHTS"], weights),
                              (geometry.ALPHA_SOURCES["IMAGE"], img_alpha)):
         set_modifier_input(mod, "Alpha", 0.3)
         set_modifier_input(mod, "Alpha Source", source)
