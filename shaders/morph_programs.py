@@ -35,7 +35,7 @@ COLOR_SPACES = ("rgb", "ycbcr")
 ALPHA_SOURCES = ("value", "image")
 UV_INVERSES = ("newton", "fixed_point")
 
-#: Half-width (UV) of the central differences that give the warp image's Jacobian in the Newton
+#: Step (UV) of the forward differences that give the warp image's Jacobian in the Newton
 #: inverse: inside one texel of any warp image up to 2K, where the bilinear image is affine per axis.
 NEWTON_DIFF = 1.0 / 4096.0
 #: Longest Newton step (UV): far from the solution the linearisation is not trusted further.
@@ -67,7 +67,10 @@ class MorphConfig:
     uv_inverse: str = "newton"
     """how the UV path inverts f_S: "newton" (damped Newton steps with the warp image's Jacobian,
     the default) or "fixed_point" (p ← q − α_S(p) D(p), converges only where α|∇D| < 1)."""
-    newton_iterations: int = 6
+    newton_iterations: int = 4
+    """Newton steps of the UV path (3 warp samples each). On the default grids of three shared pairs at
+    1K the error against the exact inverse is the same for 4 as for 6 (mean ≤ 0.21, p99 ≤ 1.13 texel:
+    the warp image's own resolution); bench_uv_inverse.py."""
     fixed_point_iterations: int = 16
     height_factor_a: float = 1.0
     height_factor_b: float = 1.0
@@ -169,25 +172,28 @@ def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
 def inverse_newton(ops: Ops, q, alpha, config: MorphConfig):
     """p1 ≈ f_S⁻¹(q) by damped Newton steps on F(p) = p + α_S(p) D(p) − q, from p = q.
 
-    The Jacobian is I + α ∇D with ∇D from central differences of the ``warp`` image
-    (±:data:`NEWTON_DIFF`; an α image's own gradient is left out: a quasi-Newton step there),
-    its determinant floored at :data:`NEWTON_MIN_DET` (a fold-free transport keeps it above
-    0.05 at every α) and each step shortened to :data:`NEWTON_MAX_STEP`. Unrolled
-    ``config.newton_iterations`` times. Unlike the fixed point it converges where the grid
-    compresses or stretches strongly (|α ∇D| ≥ 1); measured in
-    ``tests/benchmarks/bench_uv_inverse.py``.
+    The Jacobian is I + α ∇D with ∇D from forward differences of the ``warp`` image
+    (+:data:`NEWTON_DIFF`, reusing the sample at p that F needs: 3 samples per step; an α
+    image's own gradient is left out: a quasi-Newton step there), its determinant floored
+    at :data:`NEWTON_MIN_DET` (a fold-free transport keeps it above 0.05 at every α) and
+    each step shortened to :data:`NEWTON_MAX_STEP`. Unrolled ``config.newton_iterations``
+    times. Unlike the fixed point it converges where the grid compresses or stretches
+    strongly (|α ∇D| ≥ 1); measured in ``tests/benchmarks/bench_uv_inverse.py``. (Central
+    differences, 5 samples per step, gave the same error: the bilinear warp image is
+    affine within a texel, where both differences read the same slope.)
     """
     p = q
     h = NEWTON_DIFF
     ex, ey = ops.vec3(h, 0.0, 0.0), ops.vec3(0.0, h, 0.0)
-    inv2h = 0.5 / h
+    inv_h = 1.0 / h
     for _ in range(config.newton_iterations):
         a = alpha_at(ops, p, alpha, config)
-        F = ops.vsub(warp_partial(ops, p, ops.sample("warp", p, False), a), q)
-        du = ops.vsub(ops.sample("warp", ops.vadd(p, ex), False), ops.sample("warp", ops.vsub(p, ex), False))
-        dv = ops.vsub(ops.sample("warp", ops.vadd(p, ey), False), ops.sample("warp", ops.vsub(p, ey), False))
-        dux, duy, _ = ops.separate(ops.scale(du, ops.mul(a, inv2h)))
-        dvx, dvy, _ = ops.separate(ops.scale(dv, ops.mul(a, inv2h)))
+        d = ops.sample("warp", p, False)
+        F = ops.vsub(warp_partial(ops, p, d, a), q)
+        du = ops.vsub(ops.sample("warp", ops.vadd(p, ex), False), d)
+        dv = ops.vsub(ops.sample("warp", ops.vadd(p, ey), False), d)
+        dux, duy, _ = ops.separate(ops.scale(du, ops.mul(a, inv_h)))
+        dvx, dvy, _ = ops.separate(ops.scale(dv, ops.mul(a, inv_h)))
         j00, j11 = ops.add(dux, 1.0), ops.add(dvy, 1.0)      # J = I + α ∇D, columns ∂/∂u, ∂/∂v
         det = ops.max(ops.sub(ops.mul(j00, j11), ops.mul(dvx, duy)), NEWTON_MIN_DET)
         fx, fy, _ = ops.separate(F)
