@@ -59,17 +59,22 @@ def add_parser(subparsers) -> None:
 
 # ----------------------------------------------------------------------------- helpers shared with demo
 
-def add_blend_arguments(p) -> None:
-    """``--color-space`` and ``--filter`` (``morph`` and ``demo``)."""
-    from ..morph import MorphSettings
-    from ..resample import FILTERS
+#: The blend flags' choices and defaults, written here: building the parser must not import
+#: the engine (every command, ``--help`` included, would pay for NumPy and Numba). A test checks
+#: them against ``MorphSettings``, ``morph.COLOR_SPACES`` and ``resample.FILTERS``.
+COLOR_SPACE_CHOICES = ("ycbcr", "rgb")
+FILTER_CHOICES = ("bilinear", "catmull_rom", "bicubic", "lanczos3")
+BLEND_DEFAULTS = {"color_space": "ycbcr", "filter": "bicubic"}
 
-    d = MorphSettings()
-    p.add_argument("--color-space", choices=("ycbcr", "rgb"), default=d.color_space,
-                   help=f"space of the histogram-aware albedo blend (default {d.color_space}: luma histogram-"
+
+def add_blend_arguments(p) -> None:
+    """``--color-space`` and ``--filter`` (``morph``, ``batch`` and ``demo``)."""
+    cs, filt = BLEND_DEFAULTS["color_space"], BLEND_DEFAULTS["filter"]
+    p.add_argument("--color-space", choices=COLOR_SPACE_CHOICES, default=cs,
+                   help=f"space of the histogram-aware albedo blend (default {cs}: luma histogram-"
                         f"blended, chroma mixed, no invented colours; rgb: each channel on its own)")
-    p.add_argument("--filter", choices=FILTERS, default=d.filter,
-                   help=f"reconstruction filter of the fetches of A and B between texels (default {d.filter}: "
+    p.add_argument("--filter", choices=FILTER_CHOICES, default=filt,
+                   help=f"reconstruction filter of the fetches of A and B between texels (default {filt}: "
                         f"sharp, clamped to the nearest texels' range; bilinear: what the live Blender "
                         f"material does, softer in-between frames)")
 

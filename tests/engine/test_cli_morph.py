@@ -206,3 +206,27 @@ def test_rerun_hint_names_the_program_as_it_was_run(tmp_path, monkeypatch):
     assert program() == "matmorpher"
     monkeypatch.setattr(sys, "argv", ["/somewhere/matmorpher_addon/cli.py", "demo"])
     assert program().endswith(" -m matmorpher") and "python" in os.path.basename(program().split(" -m")[0])
+
+
+def test_blend_flags_match_the_engine():
+    """The parser's own table of the blend flags (it imports no engine) says what the engine does."""
+    from matmorpher.matmorpher_addon import resample
+    from matmorpher.matmorpher_addon.commands import morph as morph_command
+    from matmorpher.matmorpher_addon.morph import COLOR_SPACES, MorphSettings
+
+    d = MorphSettings()
+    assert morph_command.BLEND_DEFAULTS == {"color_space": d.color_space, "filter": d.filter}
+    assert set(morph_command.COLOR_SPACE_CHOICES) == set(COLOR_SPACES)
+    assert tuple(morph_command.FILTER_CHOICES) == tuple(resample.FILTERS)
+
+
+def test_building_the_parser_imports_neither_numpy_nor_the_engine():
+    """``--help``, ``--version`` and every command's argument parsing start without NumPy or Numba."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from matmorpher.matmorpher_addon import cli; cli.build_parser(); "
+            "print(sorted(m for m in ('numpy', 'numba', 'scipy', 'matmorpher.matmorpher_addon.morph') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
