@@ -3,8 +3,8 @@
 
 Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k] [--all-pairs]``
 
-Points: contours (height) of two 1K shared materials when the contour module and
-the shared sets are present (paving_stones_130 → metal_plates_006 capped at 49k;
+Points: contours (height) of two 1K shared materials when the shared sets are
+present (paving_stones_130 → metal_plates_006 capped at 49k;
 facade_005 → wood_floor_040 capped at 80k each), else realistic synthetic curve
 points. Prints the median wall time of several runs (the machine is shared: read
 medians), the goal (1.0 s; docs/design/product.md, performance goals: ≤ 2 s at 80k + 80k), the ratio to the authors'
@@ -59,11 +59,9 @@ def synthetic_curves(n: int, seed: int) -> np.ndarray:
 
 def material_points(names, caps):
     root = Path(os.environ.get("MATMORPHER_MATERIALS", Path(__file__).resolve().parents[2].parent / "shared" / "materials"))
-    try:
-        from matmorpher.matmorpher_addon.contours import material_contours
-        from matmorpher.matmorpher_addon.material_io import load_material
-    except ImportError:
-        return None
+    from matmorpher.matmorpher_addon.contours import material_contours
+    from matmorpher.matmorpher_addon.material_io import load_material
+
     if not all((root / n).is_dir() for n in names):
         return None
     out = []
