@@ -33,7 +33,20 @@ log = logging.getLogger(__name__)
 
 def morph_quality(registration_ratio: float, target: np.ndarray) -> float:
     """Registration relative to the identity, times 1 + the RMS log distortion of the grid's triangles
-    (√ mean((log det J)² + (log σ₁/σ₂)²)): a well-aligned transport that does not crush or shear."""
+    (√ mean((log det J)² + (log σ₁/σ₂)²)): a well-aligned transport that does not crush or shear.
+
+    Parameters
+    ----------
+    registration_ratio : float
+        Symmetric registration of the grid divided by the identity map's (1: no alignment gained).
+    target : (N, N, 2) array_like
+        The grid.
+
+    Returns
+    -------
+    float
+        The score *Auto* direction minimises (lower is better; the identity scores 1).
+    """
     return _quality(registration_ratio, log_distortion_rms(*singular_values(triangle_jacobians(target))))
 
 
@@ -53,7 +66,22 @@ def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None
                            d1: np.ndarray | None = None) -> float:
     """Symmetric mean distance: (mean_i min_j ‖f(p_i)-q_j‖ + mean_j min_i ‖q_j-f(p_i)‖) / 2.
 
-    ``d1``: the distances f(p_i) → Q when already known."""
+    Parameters
+    ----------
+    fp : (n, 2) ndarray
+        The moved points f(p_i), UV.
+    Q : (m, 2) ndarray
+        The target points, UV.
+    tree_q : cKDTree, optional
+        A kd-tree of Q, when one is at hand.
+    d1 : (n,) ndarray, optional
+        The distances f(p_i) → Q when already known.
+
+    Returns
+    -------
+    float
+        In UV units; 0 when either set is empty.
+    """
     if len(fp) == 0 or len(Q) == 0:
         return 0.0
     if d1 is None:
@@ -436,7 +464,23 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
 
 def transport_between(a, b, settings: TransportSettings | None = None, channels="auto",
                       progress: Progress = None) -> TransportResult:
-    """Contours of the materials a and b (``contours.material_contours``), then :func:`solve_transport`."""
+    """Contours of the materials a and b (``contours.material_contours``), then :func:`solve_transport`.
+
+    Parameters
+    ----------
+    a, b : Material
+        The source and target materials.
+    settings : TransportSettings, optional
+        Defaults when None.
+    channels : "auto" or sequence of str
+        Contour channels (``contours.parse_channel_choice``); "auto" picks them per material.
+    progress : ``progress(fraction, message) -> bool | None``, optional
+        Contours take the first 40%, the solve the rest; returning False cancels.
+
+    Returns
+    -------
+    TransportResult
+    """
     from ..contours import material_contours
 
     ca = material_contours(a, channels, progress=sub_range(progress, 0.0, 0.2))
