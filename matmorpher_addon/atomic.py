@@ -36,12 +36,24 @@ def _umask() -> int:
 
 
 def new_file_mode() -> int:
-    """0666 minus the process's umask: the mode ``open()`` gives a new file."""
+    """0666 minus the process's umask: the mode ``open()`` gives a new file.
+
+    Returns
+    -------
+    int
+        The permission bits an output written through a temporary file is given.
+    """
     return 0o666 & ~_umask()
 
 
 def new_dir_mode() -> int:
-    """0777 minus the umask: the mode ``mkdir`` gives a new folder (``mkdtemp`` makes them 0700)."""
+    """0777 minus the umask: the mode ``mkdir`` gives a new folder (``mkdtemp`` makes them 0700).
+
+    Returns
+    -------
+    int
+        The permission bits an output folder built under a temporary name is given.
+    """
     return 0o777 & ~_umask()
 
 

@@ -36,7 +36,20 @@ PATH_ALPHAS = np.linspace(1.0 / 16.0, 1.0, 16)
 
 def path_min_per_triangle(v: np.ndarray, N: int) -> np.ndarray:
     """min over α ∈ [0, 1] of det((1−α) I + α J) on the four triangles of every cell of the flat grid
-    v (N², 2) (both diagonals, :func:`.grid_geometry.grid_triangles`)."""
+    v (N², 2) (both diagonals, :func:`.grid_geometry.grid_triangles`).
+
+    Parameters
+    ----------
+    v : (N², 2) ndarray
+        The grid's vertices, flat (row-major, as the solver keeps them).
+    N : int
+        Vertices per side.
+
+    Returns
+    -------
+    (4 (N−1)²,) ndarray
+        Per triangle, the smallest determinant along the morph path (1 at rest; ≤ 0: it folds).
+    """
     tri, inv = cell_triangulation(N)
     return path_min_determinant(jacobians_of(v, tri, inv))[0]
 
@@ -82,7 +95,20 @@ def _bounds_fraction(J0: np.ndarray, dJ: np.ndarray, bounds: tuple[float, float,
 
 
 def within_bounds(J: np.ndarray, bounds: tuple[float, float, float] | None) -> np.ndarray:
-    """Per triangle: det J ∈ [area₀, area₁] and σ₁/σ₂ ≤ K (True everywhere when bounds is None)."""
+    """Per triangle: det J ∈ [area₀, area₁] and σ₁/σ₂ ≤ K (True everywhere when bounds is None).
+
+    Parameters
+    ----------
+    J : (T, 2, 2) ndarray
+        The triangles' Jacobians.
+    bounds : (area₀, area₁, K) or None
+        ``TransportSettings``' area and anisotropy bounds (``solve._distortion_bounds``).
+
+    Returns
+    -------
+    (T,) bool ndarray
+        σ₁/σ₂ ≤ K is tested as ‖J‖²_F ≤ (K + 1/K) det J, no singular values needed.
+    """
     if bounds is None:
         return np.ones(J.shape[0], bool)
     lo, hi, K = bounds

@@ -43,6 +43,18 @@ def library_message(text: str, default: str = "") -> str:
 
     Keeps the distinct lines, drops the generic ones ("PNG library error"), and joins what is
     left with "; ", at most 160 characters.
+
+    Parameters
+    ----------
+    text : str
+        The library's message, any number of lines.
+    default : str
+        What to say when nothing specific is left.
+
+    Returns
+    -------
+    str
+        One line.
     """
     seen: list[str] = []
     for line in str(text or "").splitlines():
@@ -62,7 +74,13 @@ def quiet_native_errors(on: bool = True) -> None:
     """Keep libraries' own prints to the process's stderr (libpng writes ``libpng error: ...``
     straight to file descriptor 2) out of the terminal while reading images; their text is in
     the :class:`MatMorpherError` already. For the command line, which owns its process: it
-    swaps file descriptor 2 for the length of each read."""
+    swaps file descriptor 2 for the length of each read.
+
+    Parameters
+    ----------
+    on : bool
+        False restores the default (libraries print to stderr; Blender keeps its console).
+    """
     global _QUIET_NATIVE
     _QUIET_NATIVE = bool(on)
 

@@ -29,19 +29,41 @@ _DISABLED: str | None = None
 
 
 def available() -> bool:
-    """Whether compiled kernels can be used in this process."""
+    """Whether compiled kernels can be used in this process.
+
+    Returns
+    -------
+    bool
+        False without Numba, with ``MATMORPHER_NO_JIT=1``, or after :func:`disable`.
+    """
     return _nb is not None and _DISABLED is None
 
 
 def disable(reason: str) -> None:
-    """Stop using the kernels in this process (after a compilation or runtime failure)."""
+    """Stop using the kernels in this process (after a compilation or runtime failure).
+
+    Parameters
+    ----------
+    reason : str
+        Why, kept for the log and the tests.
+    """
     global _DISABLED
     _DISABLED = reason
 
 
 def fall_back(log, what: str, exc: Exception) -> None:
     """After a :class:`KernelFailure` in ``what``: warn on ``log`` and switch the kernels off for this
-    process, so that every caller runs its NumPy code from now on."""
+    process, so that every caller runs its NumPy code from now on.
+
+    Parameters
+    ----------
+    log : logging.Logger
+        The caller's logger.
+    what : str
+        The stage, for the warning ("fold-free projection").
+    exc : Exception
+        The failure.
+    """
     log.warning("%s: compiled kernel failed (%s); using the NumPy code from now on", what, exc)
     disable(str(exc))
 
@@ -51,7 +73,24 @@ class KernelFailure(RuntimeError):
 
 
 def call(fn, *args):
-    """``fn(*args)``, any failure of the compiler or the kernel raised as :class:`KernelFailure`."""
+    """``fn(*args)``, any failure of the compiler or the kernel raised as :class:`KernelFailure`.
+
+    Parameters
+    ----------
+    fn : callable
+        A :func:`kernel`.
+    *args
+        Its arguments.
+
+    Returns
+    -------
+    What ``fn`` returns.
+
+    Raises
+    ------
+    KernelFailure
+        On any exception from Numba's typing, lowering or the kernel itself.
+    """
     try:
         return fn(*args)
     except Exception as exc:  # numba's typing/lowering errors, LLVM failures, …
@@ -60,7 +99,17 @@ def call(fn, *args):
 
 def kernel(fn):
     """``numba.njit(cache=True, nogil=True)`` (nogil: kernels run on the engine's threads), or ``fn``
-    itself without Numba."""
+    itself without Numba.
+
+    Parameters
+    ----------
+    fn : function
+        Plain Python over NumPy arrays and scalars (Numba's nopython subset).
+
+    Returns
+    -------
+    The compiled dispatcher, or ``fn``.
+    """
     if _nb is None:
         return fn
     return _nb.njit(cache=True, nogil=True)(fn)

@@ -42,7 +42,13 @@ def _cached(dispatcher) -> bool:
 
 
 def first_use() -> bool:
-    """True when a job will have to compile kernels first (Numba on, no cache found for them)."""
+    """True when a job will have to compile kernels first (Numba on, no cache found for them).
+
+    Returns
+    -------
+    bool
+        The sidebar then shows :data:`FIRST_USE_MESSAGE` while the job waits.
+    """
     if not jit.available():
         return False
     import importlib
@@ -82,7 +88,13 @@ def warm_up() -> float:
 def warm_up_in_background() -> threading.Thread | None:
     """Start a daemon thread that runs :func:`warm_up` if this is the kernels' first use (the check,
     which imports Numba, runs on the thread too: enabling the extension stays instant). Once per
-    process; returns the thread, or None when one was started before."""
+    process.
+
+    Returns
+    -------
+    threading.Thread or None
+        The thread, or None when one was started before.
+    """
     global _warm_thread
     if _warm_thread is not None:
         return None

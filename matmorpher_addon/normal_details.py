@@ -113,9 +113,26 @@ def coarse_normal_rows(ext: np.ndarray, factor: float, wrap: bool, *, out: np.nd
                        sx_scale: float = 1.0, sy_scale: float = 1.0, planar: bool = False) -> np.ndarray:
     """n^h of the interior rows of ``ext`` ((h + 2, W) with one halo row each side) -> (h, W, 3).
 
-    ``sx_scale``/``sy_scale`` rescale the gradients (the NumPy backend's
-    ``height_normal`` when the output grid differs from the materials' grid);
-    ``planar`` writes a (3, h, W) result instead (the NumPy backend's vector layout).
+    Parameters
+    ----------
+    ext : (h + 2, W) float32 ndarray
+        Height rows with one halo row above and below (wrapped or clamped by the caller).
+    factor : float
+        The height factor h of the material (paper §5.2.1).
+    wrap : bool
+        Wrap-around Sobel along the rows (tileable materials).
+    out : ndarray, optional
+        Where to write the result.
+    sx_scale, sy_scale : float
+        Rescale the gradients (the NumPy backend's ``height_normal`` when the output grid
+        differs from the materials' grid).
+    planar : bool
+        Write (3, h, W) instead (the NumPy backend's vector layout).
+
+    Returns
+    -------
+    (h, W, 3) or (3, h, W) float32 ndarray
+        Unit normals.
     """
     sx, sy = _sobel_rows(ext, wrap)
     if sx_scale != 1.0:
@@ -360,8 +377,26 @@ def detail_rows(height: np.ndarray, normal: np.ndarray, factor: float, wrap: boo
                 out: np.ndarray) -> np.ndarray:
     """d = getDetails(n^h(factor), n) of rows r0 … r1 − 1 into ``out`` ((r1 − r0, W, 3), any strides).
 
-    (H, W) float32 ``height``, (H, W, 3) float32 ``normal``; the banded kernel of
-    :func:`compute_details` (≤ ~16 rows of a 4K map keep its temporaries in cache).
+    The banded kernel of :func:`compute_details` (≤ ~16 rows of a 4K map keep its
+    temporaries in cache).
+
+    Parameters
+    ----------
+    height : (H, W) float32 ndarray
+    normal : (H, W, 3) float32 ndarray
+    factor : float
+        The height factor h.
+    wrap : bool
+        Tileable material (wrap-around Sobel).
+    r0, r1 : int
+        The rows to compute.
+    out : (r1 − r0, W, 3) ndarray
+        Any strides.
+
+    Returns
+    -------
+    ndarray
+        ``out``.
     """
     f = F32(factor)
     W = height.shape[1]

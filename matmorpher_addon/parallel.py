@@ -33,7 +33,13 @@ _LOCAL = threading.local()
 
 
 def default_threads() -> int:
-    """min(2, CPUs), or ``$MATMORPHER_THREADS``."""
+    """min(2, CPUs), or ``$MATMORPHER_THREADS``.
+
+    Returns
+    -------
+    int
+        At least 1.
+    """
     env = os.environ.get("MATMORPHER_THREADS", "")
     if env.strip().isdigit() and int(env) >= 1:
         return int(env)
@@ -45,7 +51,12 @@ def _mark_worker() -> None:
 
 
 def on_worker_thread() -> bool:
-    """True on a thread of :func:`pool` or of a :func:`worker_pool` (bands run serially there)."""
+    """True on a thread of :func:`pool` or of a :func:`worker_pool` (bands run serially there).
+
+    Returns
+    -------
+    bool
+    """
     return getattr(_LOCAL, "worker", False)
 
 
@@ -75,7 +86,13 @@ def worker_pool(max_workers: int, name: str) -> ThreadPoolExecutor:
 
 
 def pool() -> ThreadPoolExecutor:
-    """The shared pool of :func:`default_threads` workers."""
+    """The shared pool of :func:`default_threads` workers.
+
+    Returns
+    -------
+    ThreadPoolExecutor
+        Created on first use, shared by the whole process (its threads are marked workers).
+    """
     global _POOL
     with _LOCK:
         if _POOL is None:
