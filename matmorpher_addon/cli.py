@@ -27,6 +27,15 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``matmorpher`` parser with every sub-command of :data:`COMMANDS`.
+
+    Building it imports no NumPy and no engine module (a test checks): ``--help`` and
+    ``--version`` stay instant.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     parser = argparse.ArgumentParser(
         prog="matmorpher",
         description="Morph one PBR material into another while keeping its structures sharp.",
@@ -47,6 +56,10 @@ def program() -> str:
     by (``.venv/bin/matmorpher`` from a virtual environment that is not activated); for
     ``python -m matmorpher``, that interpreter with ``-m matmorpher``. Paths inside the
     current folder are shown relative to it.
+
+    Returns
+    -------
+    str
     """
     import os
     import shutil
@@ -71,6 +84,16 @@ def flag_names(parser: argparse.ArgumentParser) -> dict[str, str]:
     The key of a flag is its long name without dashes, ``-`` read as ``_``:
     ``--lambda`` -> ``lambda``, ``--alpha-map`` -> ``alpha_map``. Commands add flags; the
     engine's messages name them without knowing the command line.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        Walked with its sub-parsers.
+
+    Returns
+    -------
+    dict
+        Key → ``--flag`` (the first command to define a flag names it).
     """
     names: dict[str, str] = {}
 
@@ -89,7 +112,17 @@ def flag_names(parser: argparse.ArgumentParser) -> dict[str, str]:
 
 
 def one_line(text: str) -> str:
-    """A message on one line (a library's text may hold several)."""
+    """A message on one line (a library's text may hold several).
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str
+        The non-empty lines, stripped, joined with "; ".
+    """
     return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
@@ -102,11 +135,30 @@ def _format_warning(message, category, filename, lineno, line=None):
 
 
 def show_warning(text: str) -> None:
-    """Print one engine notice as the command line's warning line (flags named as flags)."""
+    """Print one engine notice as the command line's warning line (flags named as flags).
+
+    Parameters
+    ----------
+    text : str
+        The notice, with the engine's ``{setting}`` placeholders (``errors``).
+    """
     print(_format_warning(text, UserWarning, "", 0), end="", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one ``matmorpher`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (``sys.argv[1:]`` when None).
+
+    Returns
+    -------
+    int
+        Exit status: 0 done, 1 a command's own failure (e.g. a batch pair), 2 a user mistake
+        (one line on stderr naming the flag or file), 130 interrupted.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
