@@ -519,12 +519,31 @@ class NumpyOps:
 
 
 def as_uv3(uv: np.ndarray) -> np.ndarray:
-    """(..., 2) UV to the planar vector value (u, v, 0), shape (3, ...), float32."""
+    """(..., 2) UV to the planar vector value (u, v, 0), shape (3, ...), float32.
+
+    Parameters
+    ----------
+    uv : (..., 2) ndarray
+
+    Returns
+    -------
+    (3, ...) float32 ndarray
+    """
     return as_vector(uv)
 
 
 def as_vector(a: np.ndarray) -> np.ndarray:
-    """(..., C) array (C ≤ 3; missing components 0) to a planar (3, ...) float32 vector value."""
+    """(..., C) array (C ≤ 3; missing components 0) to a planar (3, ...) float32 vector value.
+
+    Parameters
+    ----------
+    a : (..., C) array_like
+
+    Returns
+    -------
+    (3, ...) float32 ndarray
+        The layout :class:`NumpyOps` computes vectors in (one contiguous plane per component).
+    """
     a = np.asarray(a)
     out = np.zeros((3,) + a.shape[:-1], F32)
     for i in range(min(3, a.shape[-1])):
@@ -533,7 +552,17 @@ def as_vector(a: np.ndarray) -> np.ndarray:
 
 
 def from_vector(v: np.ndarray) -> np.ndarray:
-    """A planar (3, ...) vector value back to (..., 3)."""
+    """A planar (3, ...) vector value back to (..., 3).
+
+    Parameters
+    ----------
+    v : (3, ...) array_like
+
+    Returns
+    -------
+    (..., 3) ndarray
+        A view (no copy).
+    """
     return np.moveaxis(np.asarray(v), 0, -1)
 
 
