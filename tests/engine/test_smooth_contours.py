@@ -372,13 +372,16 @@ def test_kernels_use_the_package_constants():
         assert getattr(sj, name) is getattr(constants, name), name
     for name in ("SIGMA", "KAPPA", "W_MAX", "TAU", "WRAP_MARGIN", "SEARCH_SAMPLES", "BINS", "OPERATOR_MASK"):
         assert getattr(sc, name) is getattr(constants, name), name
-    tree = ast.parse(Path(sj.__file__).read_text(encoding="utf-8"))
-    assigned = {t.id for node in tree.body if isinstance(node, (ast.Assign, ast.AnnAssign))
-                for t in (node.targets if isinstance(node, ast.Assign) else [node.target])
-                if isinstance(t, ast.Name)}
-    assigned |= {e.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
-                 if isinstance(t, ast.Tuple) for e in t.elts if isinstance(e, ast.Name)}
-    assert not assigned & set(constants.__all__), "constants copied into smooth_contours_jit"
+    modules = sorted(Path(sj.__file__).parent.glob("*.py"))      # the kernel package's modules
+    assert len(modules) >= 5
+    for module in modules:
+        tree = ast.parse(module.read_text(encoding="utf-8"))
+        assigned = {t.id for node in tree.body if isinstance(node, (ast.Assign, ast.AnnAssign))
+                    for t in (node.targets if isinstance(node, ast.Assign) else [node.target])
+                    if isinstance(t, ast.Name)}
+        assigned |= {e.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
+                     if isinstance(t, ast.Tuple) for e in t.elts if isinstance(e, ast.Name)}
+        assert not assigned & set(constants.__all__), f"constants copied into {module.name}"
     assert np.array_equal(sj._OP_CLASSES.astype(bool), constants.OPERATOR_MASK.astype(bool))
     assert (constants.CLASS_E0, constants.CLASS_E1, constants.CLASS_E2) == constants.CLASS_EDGES
 
