@@ -26,6 +26,21 @@ pieces with 0.9 ≤ NFA < 1: with ε = 1/2 the shared metal_plates_006 albedo lo
 threshold is still lower than factor 1's: NT grows as (XY)^1.5, 64 times smaller
 at 1/4 than at full size.
 
+The coarse images are edge-preserving averages (``scale_images``): the fine image
+goes through a 3 × 3 median before the 2 × 2 average (scale 1/2), and the 1/2
+image through a 5 × 5 median before the next 2 × 2 average (scale 1/4). Why: real
+grain has a heavy tail (stones, pores) and is correlated over a few pixels, so a
+plain f × f average lowers it far less than f times (σ 20 → 13.5 at 1/4) and the
+terraces under grain σ 20 (step 60) were found at 0.39 recall; with the medians,
+0.96. The a-contrario test then runs on these images, and its ≤ ε bound assumes
+independent pixels under the noise model: a median taken *before* each average
+keeps neighbouring coarse pixels almost independent (a window of 3 or 5 spans one
+or two pixels of the next block, against 6 of 9 shared inputs for a 3 × 3 median
+taken on the coarse image, which gave 1.0 and 0.5 false curves per 512² grain image
+at ε = 1 for scales 1/2 and 1/4). Measured on pure noise (``test_pure_noise…`` and
+the benchmark): 0 false curves on 20 512² images (grain rounded, Q = 1; white,
+Q = 0) with each coarse scale at ε = 1, twenty times its share.
+
 The quantisation step follows the contour module's rule for downsampling
 (averaging f × f texels turns one staircase step into f finer ones): a scale f
 runs with ``Q · max(1, step/f)`` where the factor-1 image runs with
@@ -54,7 +69,7 @@ from .errors import Cancelled
 from .smooth_contours import detect_smooth_contours_ex
 
 __all__ = ["SCALES", "MIN_SIDE", "ScaleReport", "MultiscaleResult", "multiscale_contours", "coarse_image",
-           "to_fine_grid", "merge_coarse_curves", "refine_on_fine", "resample_many"]
+           "scale_images", "to_fine_grid", "merge_coarse_curves", "refine_on_fine", "resample_many"]
 
 SCALES = (1, 2, 4)
 """Downsampling factors of the scales, finest first."""
@@ -64,6 +79,12 @@ COVER_SPACING = 0.5
 """Spacing (fine px) at which coarse curves are resampled for the coverage test."""
 MIN_RUN_PX = 6.0
 """Shortest piece (fine px) of a partly covered coarse curve that is kept."""
+RUN_PER_FACTOR = 4.0
+"""...and at scale f at least ``RUN_PER_FACTOR · f`` px: the short remnants of coarse curves that finer ones
+cover are where a coarse curve rounds a junction (painted lines crossing: at grain σ 20 the 1/4 remnants
+were 0.04 precise within 1 px); dropping them raises that test's precision from 0.95 to 0.98."""
+MEDIANS = {2: 3, 4: 5}
+"""Median width applied before the 2 × 2 average that makes scale f from scale f/2 (see the module text)."""
 FINE_SHARE = 0.9
 """Share of the NFA budget ε = 1 that the factor-1 detection keeps (the coarser scales share the rest)."""
 REFINE_SPACING = 1.0
@@ -71,6 +92,12 @@ REFINE_SPACING = 1.0
 REFINE_PASSES = 2
 """Relocations of a coarse curve on the fine image (the second starts from the first's smoother normals:
 on the painted lines under grain σ = 35 levels it raises the precision within 1 px from 0.88 to 0.90)."""
+MATCH_HALF = 4.0
+"""Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
+FIT_HALF = 8.0
+"""Half-length, in units of f px, of the local quadratic fit that smooths the relocated positions."""
+FINAL_SIGMA = 1.0
+"""σ (fine px) of the smoothing of the last relocation pass (the first uses f/2 to catch the edge)."""
 
 
 @dataclass
@@ -131,25 +158,30 @@ def to_fine_grid(curve: np.ndarray, fine_shape, coarse_shape) -> np.ndarray:
 
 
 class _FineGradient:
-    """The fine image's gradient after a Gaussian of σ = f/2 px, for relocating the curves of scale f."""
+    """The fine image after its 3 × 3 median and a Gaussian of σ px, for relocating coarse curves.
 
-    def __init__(self, img: np.ndarray, wrap: bool):
-        self.img = img
+    The median (the one scale 1/2 is made from, computed once) removes the grain's heavy tail
+    without moving a straight edge; on the painted lines under grain σ 50 it raises the
+    relocation's precision within 1 px from 0.87 to 0.88, and it costs nothing more."""
+
+    def __init__(self, img: np.ndarray, wrap: bool, median: np.ndarray | None = None):
+        self.img = img if median is None else median
         self.wrap = wrap
-        self.cache: dict[int, np.ndarray] = {}
+        self.cache: dict[float, np.ndarray] = {}
 
-    def smoothed(self, f: int) -> np.ndarray:
-        if f not in self.cache:
+    def smoothed(self, sigma: float) -> np.ndarray:
+        if sigma not in self.cache:
             from scipy import ndimage
 
-            # truncated at 3σ (7 and 13 taps for f = 2, 4): the relocation only needs the maximum's place
-            self.cache[f] = ndimage.gaussian_filter(self.img, 0.5 * f, mode="wrap" if self.wrap else "mirror",
-                                                    truncate=3.0)
-        return self.cache[f]
+            # truncated at 3σ: the relocation only needs the maximum's place
+            self.cache[sigma] = ndimage.gaussian_filter(self.img, sigma, mode="wrap" if self.wrap else "mirror",
+                                                        truncate=3.0)
+        return self.cache[sigma]
 
 
 def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, step: float = 0.25,
-                   reach: float | None = None, spacing: float = COVER_SPACING) -> np.ndarray:
+                   reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
+                   match_half: float = MATCH_HALF, fit_half: float = FIT_HALF) -> np.ndarray:
     """Move the points of mapped coarse curves across them to the fine image's edge.
 
     ``P`` holds the curves one after the other (``sizes`` points each), resampled every
@@ -159,15 +191,18 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     that is f times worse on the fine grid (≈1–2 px at f = 4 on grain), and a coarse
     curve that retraces a fine one would not be recognised as covered. Each point is
     moved along the curve's normal, within ±``reach`` px (f by default), to the maximum
-    of the derivative across the curve of the fine image smoothed at σ = f/2 (the
-    derivative towards the brighter side, the side the detector puts on the right),
-    the derivative profiles first averaged along the curve over ±2f px (a matched
-    filter: grain moves single profiles, not their mean; on the painted lines under
-    grain σ 35 it lifts the precision within 1 px from 0.89 to 0.90, under σ 50 from
-    0.81 to 0.83), and the positions smoothed over ±f px by two box filters
+    of the derivative across the curve of the fine image smoothed at ``sigma`` (f/2 by
+    default; the derivative towards the brighter side, the side the detector puts on
+    the right), the derivative profiles first averaged along the curve over
+    ±``match_half``·f px (a matched filter: grain moves single profiles, not their mean),
+    and the positions then smoothed by a local quadratic fit over ±``fit_half``·f px
     (the coarse curve itself wanders by a fraction of a coarse pixel between its
-    points; on an arc of radius R this moves points by ≈ f²/2R). A point whose
-    maximum lies at the end of the search keeps its place. The search steps by
+    points, and the located maxima by the grain; a quadratic fit, unlike a moving
+    average, keeps arcs in place). Measured on the painted lines under grain σ 50
+    (precision within 1 px): ±2f matched filter and ±f box smoothing 0.81; ±4f and a
+    ±2f box 0.90 but curved terraces lose; ±4f and the ±8f quadratic fit, with the
+    second pass at σ = 1 px, 0.89 with the terraces at 0.97. A point whose maximum
+    lies at the end of the search keeps its place. The search steps by
     ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
     16-bit height maps (facade_005) are missed and no point moves.
     """
@@ -186,7 +221,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     T /= np.maximum(np.hypot(T[:, 0], T[:, 1]), 1e-12)[:, None]
     nx, ny = -T[:, 1], T[:, 0]  # right-hand normal (y down): towards the brighter side
     reach = float(f) if reach is None else float(reach)
-    G = grad.smoothed(f)
+    G = grad.smoothed(0.5 * f if sigma is None else float(sigma))
     offs = np.arange(-reach - step, reach + step + 1e-9, step)
     X = P[:, 0, None] + offs[None, :] * nx[:, None]
     Y = P[:, 1, None] + offs[None, :] * ny[:, None]
@@ -196,7 +231,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     offs = offs[1:-1]
     # matched filter along the edge: the derivative profiles of the neighbours within ±2f px are averaged
     # before the maximum is taken (grain blobs a few px across move single profiles, not their mean)
-    d = _segment_mean(d, starts, ends, int(round(2 * f / spacing)))
+    d = _segment_mean(d, starts, ends, int(round(match_half * f / spacing)))
     k = np.argmax(d, axis=1)
     inner = (k > 0) & (k < offs.size - 1)
     kk = np.clip(k, 1, offs.size - 2)
@@ -205,10 +240,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
     shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
     Q = P + shift[:, None] * np.stack([nx, ny], 1)
-    half = int(round(f / spacing))
-    for _ in range(2):  # two box filters over ±f px: a smooth kernel without per-curve calls
-        Q = _segment_mean(Q, starts, ends, half)
-    return Q
+    return _segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)))
 
 
 def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -237,6 +269,37 @@ def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray,
     tk = s0[owner] + t + owner * 1.0
     out = np.stack([np.interp(tk, key, X[:, 0]), np.interp(tk, key, X[:, 1])], axis=1)
     return out, sizes
+
+
+def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
+    """Local quadratic fit in the sample index over ±half samples, never across a curve's ends, evaluated at
+    each sample (curves concatenated; ``starts``/``ends`` per sample). Sums of t^k and t^k·v over each window
+    (t = j − i, the offset from the sample) come from cumulative sums, so all curves go in one pass."""
+    n = v.shape[0]
+    i = np.arange(n)
+    lo = np.maximum(starts, i - half)
+    hi = np.minimum(ends, i + half + 1)
+    # centre the index on each curve's start so the powers stay small (|j| < the curve's size)
+    j = (i - starts).astype(np.float64)
+    c = j  # the sample's own centred index
+
+    def window(a):
+        cs = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(a, axis=0)])
+        return cs[hi] - cs[lo]
+
+    s = [window(j ** m) for m in range(5)]
+    w = [window(j[:, None] ** m * v) for m in range(3)]
+    # moments of t = j − c from those of j (binomial expansion)
+    binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
+    T = [sum(binom[k][m] * s[m] * (-c) ** (k - m) for m in range(k + 1)) for k in range(5)]
+    TV = [sum(binom[k][m] * w[m] * ((-c) ** (k - m))[:, None] for m in range(k + 1)) for k in range(3)]
+    A = np.stack([np.stack(T[r:r + 3], -1) for r in range(3)], -2)  # (n, 3, 3)
+    B = np.stack(TV, 1)  # (n, 3, d)
+    ok = (hi - lo) >= 5  # a quadratic on fewer samples is no smoothing: those keep their place
+    out = v.copy()
+    if ok.any():
+        out[ok] = np.linalg.solve(A[ok], B[ok])[:, 0, :]  # the fit's value at t = 0
+    return out
 
 
 def _segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
@@ -305,6 +368,27 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
     return kept
 
 
+def scale_images(img: np.ndarray, factors, *, wrap: bool = True) -> tuple[dict[int, np.ndarray], np.ndarray]:
+    """The images the detector runs on at each factor, and the fine image's 3 × 3 median (shared with the
+    relocation). Factor 2^k is made from factor 2^(k−1) by its ``MEDIANS`` median, then a 2 × 2 area average;
+    other factors by the f × f average of the fine median."""
+    from scipy import ndimage
+
+    mode = "wrap" if wrap else "mirror"
+    need = [int(f) for f in factors if int(f) > 1]
+    out: dict[int, np.ndarray] = {1: img}
+    med1 = ndimage.median_filter(img, MEDIANS[2], mode=mode) if need else img
+    prev, f = img, 1
+    while f * 2 <= max(need, default=1):
+        f *= 2
+        src = med1 if f == 2 else ndimage.median_filter(prev, MEDIANS.get(f, MEDIANS[4]), mode=mode)
+        prev = out[f] = coarse_image(src, 2, wrap=wrap)
+    for f in need:
+        if f not in out:
+            out[f] = coarse_image(med1, f, wrap=wrap)
+    return out, med1
+
+
 def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, wrap: bool = True,
                         scales: tuple[int, ...] = SCALES, cover_px: float = 1.0,
                         progress: Callable[[float, str], bool | None] | None = None) -> MultiscaleResult:
@@ -329,7 +413,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     eps_of = {f: (1.0 if len(factors) == 1 else (FINE_SHARE if f == 1 else rest / (len(factors) - 1)))
               for f in factors}
     cover = _Cover((h, w), wrap, cover_px)
-    grad = _FineGradient(img, wrap)
+    images, med1 = scale_images(img, factors, wrap=wrap)
+    grad = _FineGradient(img, wrap, median=med1)
     out: list[np.ndarray] = []
     scale_of: list[int] = []
     reports: list[ScaleReport] = []
@@ -338,7 +423,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     done = 0.0
     for f, wgt in zip(factors, weights / weights.sum()):
         t = time.perf_counter()
-        g = coarse_image(img, f, wrap=wrap)
+        g = images[f]
         q = Q * max(1.0, step / f)
         sub = None
         if progress is not None:
@@ -360,12 +445,13 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
             # resampled finer for the coverage test
             P, sizes = resample_many([to_fine_grid(c, (h, w), g.shape) for c in res.curves], REFINE_SPACING)
-            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach
-                P = refine_on_fine(P, sizes, grad, f, reach=f / (1 + p), spacing=REFINE_SPACING)
+            for p in range(REFINE_PASSES):  # later passes start near the edge: less reach, finer smoothing
+                P = refine_on_fine(P, sizes, grad, f, reach=f / (1 + p), spacing=REFINE_SPACING,
+                                   sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f))
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
-            kept = merge_coarse_curves(P, sizes, cover)
+            kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f))
             # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
             P, sizes = resample_many(kept, 1.0)
             bounds = np.concatenate([[0], np.cumsum(sizes)])
