@@ -83,8 +83,9 @@ RUN_PER_FACTOR = 4.0
 """...and at scale f at least ``RUN_PER_FACTOR · f`` px: the short remnants of coarse curves that finer ones
 cover are where a coarse curve rounds a junction (painted lines crossing: at grain σ 20 the 1/4 remnants
 were 0.04 precise within 1 px); dropping them raises that test's precision from 0.95 to 0.98."""
-MEDIANS = {2: 3, 4: 5}
-"""Median width applied before the 2 × 2 average that makes scale f from scale f/2 (see the module text)."""
+MEDIAN_PASSES = {2: 1, 4: 2}
+"""3 × 3 median passes applied before the 2 × 2 average that makes scale f from scale f/2 (two passes: about a
+5 × 5 median's footprint at a fraction of its cost; see the module text)."""
 FINE_SHARE = 0.9
 """Share of the NFA budget ε = 1 that the factor-1 detection keeps (the coarser scales share the rest)."""
 REFINE_SPACING = 1.0
@@ -293,12 +294,16 @@ def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half
     binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
     T = [sum(binom[k][m] * s[m] * (-c) ** (k - m) for m in range(k + 1)) for k in range(5)]
     TV = [sum(binom[k][m] * w[m] * ((-c) ** (k - m))[:, None] for m in range(k + 1)) for k in range(3)]
-    A = np.stack([np.stack(T[r:r + 3], -1) for r in range(3)], -2)  # (n, 3, 3)
-    B = np.stack(TV, 1)  # (n, 3, d)
-    ok = (hi - lo) >= 5  # a quadratic on fewer samples is no smoothing: those keep their place
+    # the fit's value at t = 0 is the first unknown of the 3 × 3 normal equations [T0 T1 T2; T1 T2 T3; T2 T3 T4]:
+    # Cramer's rule on all samples at once (a batched LAPACK solve took 10 times longer)
+    c0 = T[2] * T[4] - T[3] * T[3]
+    c1 = T[2] * T[3] - T[1] * T[4]
+    c2 = T[1] * T[3] - T[2] * T[2]
+    det = T[0] * c0 + T[1] * c1 + T[2] * c2
+    ok = ((hi - lo) >= 5) & (np.abs(det) > 1e-9 * np.maximum(np.abs(T[0] * c0), 1e-300))
     out = v.copy()
-    if ok.any():
-        out[ok] = np.linalg.solve(A[ok], B[ok])[:, 0, :]  # the fit's value at t = 0
+    num = c0[:, None] * TV[0] + c1[:, None] * TV[1] + c2[:, None] * TV[2]
+    out[ok] = num[ok] / det[ok, None]  # windows of < 5 samples (a curve's shortest ends) keep their place
     return out
 
 
@@ -368,20 +373,37 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
     return kept
 
 
+def median3(img: np.ndarray, *, wrap: bool = True) -> np.ndarray:
+    """Exact 3 × 3 median (borders periodic, or mirrored like scipy's "reflect"), by a sorting network: sort
+    each vertical triple, then the median is med(max of the lows, med of the mids, min of the highs) across
+    the three columns (1.7× faster than ``scipy.ndimage.median_filter`` here, same values)."""
+    p = np.pad(np.asarray(img, np.float64), 1, mode="wrap" if wrap else "symmetric")
+    a, b, c = p[:-2], p[1:-1], p[2:]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    mid, hi = np.minimum(hi, c), np.maximum(hi, c)
+    lo, mid = np.minimum(lo, mid), np.maximum(lo, mid)
+    maxlo = np.maximum(np.maximum(lo[:, :-2], lo[:, 1:-1]), lo[:, 2:])
+    minhi = np.minimum(np.minimum(hi[:, :-2], hi[:, 1:-1]), hi[:, 2:])
+    m0, m1, m2 = mid[:, :-2], mid[:, 1:-1], mid[:, 2:]
+    medmid = np.maximum(np.minimum(m0, m1), np.minimum(np.maximum(m0, m1), m2))
+    return np.maximum(np.minimum(maxlo, medmid), np.minimum(np.maximum(maxlo, medmid), minhi))
+
+
 def scale_images(img: np.ndarray, factors, *, wrap: bool = True) -> tuple[dict[int, np.ndarray], np.ndarray]:
     """The images the detector runs on at each factor, and the fine image's 3 × 3 median (shared with the
-    relocation). Factor 2^k is made from factor 2^(k−1) by its ``MEDIANS`` median, then a 2 × 2 area average;
+    relocation). Factor 2^k is made from factor 2^(k−1) by ``MEDIAN_PASSES`` 3 × 3 medians, then a 2 × 2 average;
     other factors by the f × f average of the fine median."""
-    from scipy import ndimage
-
-    mode = "wrap" if wrap else "mirror"
     need = [int(f) for f in factors if int(f) > 1]
     out: dict[int, np.ndarray] = {1: img}
-    med1 = ndimage.median_filter(img, MEDIANS[2], mode=mode) if need else img
+    med1 = median3(img, wrap=wrap) if need else img
     prev, f = img, 1
     while f * 2 <= max(need, default=1):
         f *= 2
-        src = med1 if f == 2 else ndimage.median_filter(prev, MEDIANS.get(f, MEDIANS[4]), mode=mode)
+        src = med1
+        if f > 2:
+            src = prev
+            for _ in range(MEDIAN_PASSES.get(f, MEDIAN_PASSES[4])):
+                src = median3(src, wrap=wrap)
         prev = out[f] = coarse_image(src, 2, wrap=wrap)
     for f in need:
         if f not in out:
@@ -445,9 +467,12 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
             # resampled finer for the coverage test
             P, sizes = resample_many([to_fine_grid(c, (h, w), g.shape) for c in res.curves], REFINE_SPACING)
-            for p in range(REFINE_PASSES):  # later passes start near the edge: less reach, finer smoothing
+            passes = REFINE_PASSES if f > 2 else 1
+            for p in range(passes):  # later passes start near the edge: less reach, finer smoothing
+                # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
                 P = refine_on_fine(P, sizes, grad, f, reach=f / (1 + p), spacing=REFINE_SPACING,
-                                   sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f))
+                                   sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
+                                   step=0.5 if p < passes - 1 else 0.25)
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
