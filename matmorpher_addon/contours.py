@@ -62,7 +62,8 @@ from .multiscale_contours import SCALES, ScaleReport, multiscale_contours
 
 __all__ = ["CONTOUR_CHANNELS", "AUTO", "LOW_POINTS", "ContourResult", "ChannelChoice", "material_contours",
            "channel_image", "downsample", "resample_polyline", "parse_channels", "parse_channel_choice",
-           "image_contours", "choose_channels", "explained_energy", "report_lines", "low_points_advice"]
+           "image_contours", "choose_channels", "explained_energy", "report_lines", "low_points_advice",
+           "material_digest", "ContourMemo"]
 
 log = logging.getLogger(__name__)
 
@@ -509,6 +510,58 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
                   scales={d.name: d.scales for d in keep}, choice=choice)
     res.channels = tuple(d.name for d in keep)
     return res
+
+
+def material_digest(m) -> str:
+    """A digest of a material's maps (values, shapes, types): equal digests, equal contours for equal settings."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for name in CONTOUR_CHANNELS:
+        a = np.ascontiguousarray(m.map(name))
+        h.update(f"{name}:{a.shape}:{a.dtype};".encode())
+        h.update(memoryview(a).cast("B"))
+    h.update(str(getattr(getattr(m, "info", None), "bit_depth", "")).encode())  # Q follows the maps' bit depths
+    return h.hexdigest()
+
+
+class ContourMemo:
+    """The last few :func:`material_contours` results, by the material's content and the settings.
+
+    Why: the sidebar's *Show Contours* and *Compute Transport* each load the sources and
+    detect their contours; with ``auto`` that is a survey of five channels plus the full
+    detection (about 2–2.5× one channel). Asked again for the same maps and settings,
+    the memo hands back the same result (the digest costs ~0.05 s on a 1K material,
+    the detection seconds). Thread-safe: jobs run off Blender's main thread."""
+
+    def __init__(self, size: int = 4):
+        import threading
+        from collections import OrderedDict
+
+        self.size = int(size)
+        self._items: "OrderedDict[tuple, ContourResult]" = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+
+    def get(self, m, channels="auto", **settings) -> ContourResult:
+        """``material_contours(m, channels, **settings)``, or the stored result for the same maps and settings
+        (``progress`` is not part of the key)."""
+        progress = settings.pop("progress", None)
+        ch = parse_channel_choice(channels)
+        key = (material_digest(m), ch, tuple(sorted((k, repr(v)) for k, v in settings.items())))
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                self.hits += 1
+                if progress is not None:
+                    progress(1.0, "contours: unchanged, reused")
+                return self._items[key]
+        res = material_contours(m, ch, progress=progress, **settings)
+        with self._lock:
+            self._items[key] = res
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return res
 
 
 def low_points_advice(result: ContourResult, *, Q: float = 2.0, max_size: int | None = None) -> list[tuple[str, object]]:

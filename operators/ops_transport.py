@@ -76,16 +76,23 @@ def transport_settings(s):
                              stiffness=float(s.stiffness))
 
 
-def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
-    """Contours of A and B with the sidebar's channels and Q (engine call)."""
-    from ..matmorpher_addon.contours import material_contours
+_MEMO = None
 
+
+def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
+    """Contours of A and B with the sidebar's channels and Q (engine call). *Show Contours* then *Compute
+    Transport* on unchanged sources and settings detect once (``contours.ContourMemo``)."""
+    global _MEMO
+    from ..matmorpher_addon.contours import ContourMemo
+
+    if _MEMO is None:
+        _MEMO = ContourMemo()
     out = []
     for i, (m, label) in enumerate(zip(pair, "AB")):
         a0 = lo + (hi - lo) * i / 2
         check(progress, a0, f"contours of {label}")
-        out.append(material_contours(m, opts["channels"], max_points=opts["max_points"], Q=opts["Q"],
-                                     tileable=True, progress=sub_progress(progress, a0, a0 + (hi - lo) / 2)))
+        out.append(_MEMO.get(m, opts["channels"], max_points=opts["max_points"], Q=opts["Q"],
+                             tileable=True, progress=sub_progress(progress, a0, a0 + (hi - lo) / 2)))
     check(progress, hi, "contours done")
     return out
 

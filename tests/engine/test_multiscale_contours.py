@@ -14,7 +14,7 @@ from matmorpher.matmorpher_addon.contours import (
     material_contours, parse_channel_choice, report_lines, resample_polyline)
 from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.multiscale_contours import (
-    coarse_image, multiscale_contours, to_fine_grid)
+    _segment_mean, _segment_quadratic, coarse_image, median3, multiscale_contours, scale_images, to_fine_grid)
 from matmorpher.matmorpher_addon.procedural_edges import (
     edge_scores, grain, painted_lines, road_material, terrace_material, terraces)
 from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex
@@ -24,34 +24,77 @@ def _scores(res, e, tol=1.0):
     return edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape, tol=tol)
 
 
-@pytest.mark.parametrize("noise", [20.0])
-def test_painted_lines_recall_and_precision(noise):
-    """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once (the benchmark
-    covers σ 5–50)."""
+@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.9, 0.95), (35.0, 0.85, 0.92), (50.0, 0.75, 0.85)])
+def test_painted_lines_recall_and_precision(noise, recall, precision):
+    """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once; under σ 35 and 50
+    still clearly (the benchmark's 3 seeds: 0.93/0.97, 0.89/0.94, 0.80/0.89 recall/precision within 1 px;
+    the goal 0.9 precision is missed under σ 50, by localisation: within 2 px 0.97)."""
     e = painted_lines(512, noise=noise, seed=1)
     multi = _scores(multiscale_contours(e.image, wrap=True), e)
-    single = _scores(multiscale_contours(e.image, wrap=True, scales=(1,)), e)
-    assert multi.recall >= 0.9 and multi.precision >= 0.9, (multi, single)
+    assert multi.recall >= recall and multi.precision >= precision, multi
     if noise == 20.0:  # where the single scale loses the edges, the coarse scales find them
-        assert single.recall < 0.8 and multi.recall > single.recall + 0.15
+        single = _scores(multiscale_contours(e.image, wrap=True, scales=(1,)), e)
+        assert single.recall < 0.8 and multi.recall > single.recall + 0.15, (multi, single)
+    if noise == 50.0:
+        assert _scores(multiscale_contours(e.image, wrap=True), e, tol=2.0).precision >= 0.95
 
 
-@pytest.mark.parametrize("noise", [10.0])
+@pytest.mark.parametrize("noise", [10.0, 20.0])
 def test_terrace_recall_and_precision(noise):
+    """Terraces of step 60 under grain σ 10 and 20: a person sees every riser (under σ 20 the plain 4 × 4
+    average of the previous version found 0.39 of them; the median-then-average coarse images 0.95)."""
     e = terraces(512, noise=noise, seed=2, step=60.0)
     s = _scores(multiscale_contours(e.image, wrap=True), e)
     assert s.recall >= 0.9 and s.precision >= 0.9, s
 
 
 def test_pure_noise_gives_at_most_one_false_curve_on_average():
-    """The scales share ε = 1: grain and white noise (rounded, Q = 1; unrounded, Q = 0), 5 seeds each."""
-    counts = []
+    """The scales share ε = 1: grain and white noise (rounded, Q = 1; unrounded, Q = 0), 5 seeds each.
+    The coarse images go through medians, so their pixels are not exactly independent under the noise
+    model: each coarse scale is also run alone at the whole ε = 1 (20 times its share), and must still stay
+    within the method's bound."""
+    counts, alone = [], []
     for seed in range(5):
-        g = 128.0 + grain((256, 256), 30.0, seed)
-        counts.append(len(multiscale_contours(np.round(g), Q=1.0, wrap=True).curves))
+        g = np.round(128.0 + grain((256, 256), 30.0, seed))
         w = np.random.default_rng(seed).normal(128.0, 30.0, (256, 256))
-        counts.append(len(multiscale_contours(w, Q=0.0, wrap=True).curves))
+        for img, q in ((g, 1.0), (w, 0.0)):
+            counts.append(len(multiscale_contours(img, Q=q, wrap=True).curves))
+            images, _ = scale_images(img, (1, 2, 4), wrap=True)
+            alone.append(sum(len(detect_smooth_contours_ex(images[f], Q=q, wrap=True, eps=1.0).curves)
+                             for f in (2, 4)))
     assert np.mean(counts) <= 1.0, counts
+    assert np.mean(alone) <= 1.0, alone
+
+
+def test_median3_is_the_exact_median():
+    rng = np.random.default_rng(0)
+    a = np.round(rng.normal(100, 30, (37, 50)))  # ties included
+    assert np.array_equal(median3(a, wrap=True), ndimage.median_filter(a, 3, mode="wrap"))
+    assert np.array_equal(median3(a, wrap=False), ndimage.median_filter(a, 3, mode="reflect"))
+    images, med = scale_images(a[:36, :48], (1, 2, 4))
+    assert images[2].shape == (18, 24) and images[4].shape == (9, 12)
+    assert np.allclose(images[2], coarse_image(med, 2))
+
+
+def test_quadratic_smoothing_keeps_arcs_in_place_and_curves_apart():
+    """The relocation's smoothing: exact on a quadratic run (an arc's local shape), where a moving average
+    pulls an arc inwards; two curves side by side never mix."""
+    t = np.arange(40.0)
+    quad = np.stack([t, 0.02 * (t - 17.0) ** 2], 1)
+    line = np.stack([t, 50.0 + 0 * t], 1)
+    v = np.concatenate([quad, line])
+    sizes = np.array([40, 40])
+    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    ends = starts + np.repeat(sizes, sizes)
+    out = _segment_quadratic(v, starts, ends, 8)
+    assert np.allclose(out, v, atol=1e-8)
+    box = _segment_mean(v, starts, ends, 8)
+    assert np.abs(box[10:30, 1] - v[10:30, 1]).max() > 0.3  # the box filter lifts the parabola's bottom
+    arc = np.stack([60 * np.cos(t / 60), 60 * np.sin(t / 60)], 1)  # radius 60 px, 1 px apart
+    st = np.zeros(40, np.int64)
+    en = np.full(40, 40)
+    r = np.hypot(*_segment_quadratic(arc, st, en, 8).T)
+    assert np.abs(r - 60).max() < 0.01
 
 
 def test_factor_one_is_the_detector_with_most_of_the_budget():
@@ -101,7 +144,7 @@ def test_coarse_curves_are_relocated_on_the_fine_edge():
     coarse = [c for c, f in zip(res.curves, res.scale_of_curve) if f == 4]
     assert coarse
     s = edge_scores(coarse, e.edges, e.image.shape, tol=1.0)
-    assert s.precision >= 0.8, s
+    assert s.precision >= 0.9, s
 
 
 def test_auto_chooses_the_structured_channel_and_reports_it():
@@ -146,3 +189,20 @@ def test_cli_contours_auto_report(tmp_path, capsys):
     assert "channels (auto): albedo" in out and "1/2:" in out
     assert main(["contours", str(folder), "--scales", "2,4"]) == 2
     assert "--scales" in capsys.readouterr().err
+
+
+def test_contour_memo_reuses_a_result_for_the_same_maps_and_settings():
+    """Show Contours then Compute Transport on unchanged sources detect once (the sidebar's memo)."""
+    from matmorpher.matmorpher_addon.contours import ContourMemo
+
+    road, _ = road_material(128, noise=10.0, seed=0)
+    memo = ContourMemo(size=2)
+    calls = []
+    a = memo.get(road, "albedo", max_size=128, Q=2.0, progress=lambda f, m: calls.append(m))
+    b = memo.get(road.with_maps(albedo=road.albedo.copy()), "albedo", max_size=128, Q=2.0)
+    assert b is a and memo.hits == 1
+    assert memo.get(road, "albedo", max_size=128, Q=1.0) is not a  # another setting
+    changed = road.albedo.copy()
+    changed[0, 0, 0] += 0.01
+    assert memo.get(road.with_maps(albedo=changed), "albedo", max_size=128, Q=2.0) is not a  # another map
+    assert memo.hits == 1
