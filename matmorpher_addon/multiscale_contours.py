@@ -83,6 +83,8 @@ RUN_PER_FACTOR = 4.0
 """...and at scale f at least ``RUN_PER_FACTOR · f`` px: the short remnants of coarse curves that finer ones
 cover are where a coarse curve rounds a junction (painted lines crossing: at grain σ 20 the 1/4 remnants
 were 0.04 precise within 1 px); dropping them raises that test's precision from 0.95 to 0.98."""
+COVER_PER_FACTOR = 0.5
+REACH_PER_FACTOR = 1.5
 MEDIAN_PASSES = {2: 1, 4: 2}
 """3 × 3 median passes applied before the 2 × 2 average that makes scale f from scale f/2 (two passes: about a
 5 × 5 median's footprint at a fraction of its cost; see the module text)."""
@@ -340,7 +342,7 @@ class _Cover:
             self.parts.append(np.asarray(pts, np.float64))
             self.tree = None
 
-    def covered(self, pts: np.ndarray) -> np.ndarray:
+    def covered(self, pts: np.ndarray, within: float | None = None) -> np.ndarray:
         if not self.parts or len(pts) == 0:
             return np.zeros(len(pts), bool)
         if self.tree is None:
@@ -348,18 +350,20 @@ class _Cover:
 
             allp = self._q(np.concatenate(self.parts))
             self.tree = cKDTree(allp, boxsize=[self.w, self.h] if self.wrap else None)
-        d, _ = self.tree.query(self._q(pts), distance_upper_bound=self.cover * (1 + 1e-9), workers=-1)
-        return d <= self.cover
+        tol = self.cover if within is None else float(within)
+        d, _ = self.tree.query(self._q(pts), distance_upper_bound=tol * (1 + 1e-9), workers=-1)
+        return d <= tol
 
 
 def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, spacing: float = COVER_SPACING,
+                        within: float | None = None,
                         min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
     """The parts of (fine-grid, resampled every ``spacing`` px, concatenated) coarse curves not within
     ``cover`` of what is kept, as runs of at least ``min_run_px`` px; adds them to ``cover``."""
     if P.shape[0] == 0:
         return []
     min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
-    free = ~cover.covered(P)
+    free = ~cover.covered(P, within)
     first = np.zeros(P.shape[0], bool)
     first[np.cumsum(sizes) - sizes] = True
     last = np.zeros(P.shape[0], bool)
@@ -470,13 +474,14 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             passes = REFINE_PASSES if f > 2 else 1
             for p in range(passes):  # later passes start near the edge: less reach, finer smoothing
                 # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
-                P = refine_on_fine(P, sizes, grad, f, reach=f / (1 + p), spacing=REFINE_SPACING,
+                P = refine_on_fine(P, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=REFINE_SPACING,
                                    sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
                                    step=0.5 if p < passes - 1 else 0.25)
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
-            kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f))
+            kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f),
+                                       within=max(cover_px, COVER_PER_FACTOR * f))
             # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
             P, sizes = resample_many(kept, 1.0)
             bounds = np.concatenate([[0], np.cumsum(sizes)])
