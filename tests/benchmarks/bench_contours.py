@@ -186,17 +186,44 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
         for noise in levels:
             row = {}
             for scales in ((1,), (1, 2, 4)):
-                rec, prec = [], []
+                rec, prec, prec2 = [], [], []
                 for seed in range(3):
                     e = gen(512, noise=noise, seed=seed, **kw)
                     res = multiscale_contours(e.image, Q=2.0, wrap=True, scales=scales)
-                    sc = edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape)
+                    pts = [resample_polyline(c, 0.5) for c in res.curves]
+                    sc = edge_scores(pts, e.edges, e.image.shape)
                     rec.append(sc.recall)
                     prec.append(sc.precision)
-                row[scales] = (np.mean(rec), np.mean(prec))
-            (r1, q1), (rm, qm) = row[(1,)], row[(1, 2, 4)]
+                    prec2.append(edge_scores(pts, e.edges, e.image.shape, tol=2.0).precision)
+                row[scales] = (np.mean(rec), np.mean(prec), np.mean(prec2))
+            (r1, q1, _), (rm, qm, qm2) = row[(1,)], row[(1, 2, 4)]
             print(f"{e.kind:<14} contrast {e.contrast:5.1f} grain {noise:4.1f} (ratio {e.contrast / noise:4.1f}): "
-                  f"single {r1:.3f} / {q1:.3f}   multi {rm:.3f} / {qm:.3f}", flush=True)
+                  f"single {r1:.3f} / {q1:.3f}   multi {rm:.3f} / {qm:.3f} (precision within 2 px {qm2:.3f})",
+                  flush=True)
+    noise_part()
+
+
+def noise_part(seeds: int = 5) -> None:
+    """False curves on pure noise (512², grain rounded with Q = 1, white unrounded with Q = 0): the whole
+    multi-scale detection, and each coarse scale alone at the method's whole ε = 1 (its share is 0.05), since
+    its image went through medians and its pixels are not exactly independent under the noise model."""
+    import numpy as np
+
+    from matmorpher.matmorpher_addon.multiscale_contours import multiscale_contours, scale_images
+    from matmorpher.matmorpher_addon.procedural_edges import grain
+    from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex
+
+    full, alone = [], {2: [], 4: []}
+    for seed in range(seeds):
+        for img, q in ((np.round(128.0 + grain((512, 512), 30.0, seed)), 1.0),
+                       (np.random.default_rng(seed).normal(128.0, 30.0, (512, 512)), 0.0)):
+            full.append(len(multiscale_contours(img, Q=q, wrap=True).curves))
+            images, _ = scale_images(img, (1, 2, 4), wrap=True)
+            for f in (2, 4):
+                alone[f].append(len(detect_smooth_contours_ex(images[f], Q=q, wrap=True, eps=1.0).curves))
+    print(f"\npure noise ({len(full)} images 512², grain and white): false curves per image, multi-scale "
+          f"{np.mean(full):.2f} (goal <= 1); coarse scale alone at eps = 1: 1/2 {np.mean(alone[2]):.2f}, "
+          f"1/4 {np.mean(alone[4]):.2f}")
 
 
 if __name__ == "__main__":
