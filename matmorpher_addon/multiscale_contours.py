@@ -99,6 +99,13 @@ MATCH_HALF = 4.0
 """Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
 FIT_HALF = 8.0
 """Half-length, in units of f px, of the local quadratic fit that smooths the relocated positions."""
+LONG_FIT_HALF = 16.0
+"""...and of the longer fit the last pass uses wherever the curve is that smooth: where the two fits agree
+within ``LONG_FIT_AGREE_PX`` (on straight or gently curved stretches; not at ends, junctions, tight bends)."""
+LONG_FIT_AGREE_PX = 0.75
+"""About the relocation's own error on heavy grain (0.7 px RMS under σ 50): where the fits differ by more, the
+long window is bending the curve, not averaging noise. Painted lines under σ 50: precision within 1 px
+0.89 → 0.91, σ 35 0.94 → 0.95; nothing lost elsewhere."""
 FINAL_SIGMA = 1.0
 """σ (fine px) of the smoothing of the last relocation pass (the first uses f/2 to catch the edge)."""
 
@@ -184,7 +191,8 @@ class _FineGradient:
 
 def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, step: float = 0.25,
                    reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
-                   match_half: float = MATCH_HALF, fit_half: float = FIT_HALF) -> np.ndarray:
+                   match_half: float = MATCH_HALF, fit_half: float = FIT_HALF,
+                   long_half: float | None = None) -> np.ndarray:
     """Move the points of mapped coarse curves across them to the fine image's edge.
 
     ``P`` holds the curves one after the other (``sizes`` points each), resampled every
@@ -204,8 +212,9 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     average, keeps arcs in place). Measured on the painted lines under grain σ 50
     (precision within 1 px): ±2f matched filter and ±f box smoothing 0.81; ±4f and a
     ±2f box 0.90 but curved terraces lose; ±4f and the ±8f quadratic fit, with the
-    second pass at σ = 1 px, 0.89 with the terraces at 0.97. A point whose maximum
-    lies at the end of the search keeps its place. The search steps by
+    second pass at σ = 1 px, 0.89 with the terraces at 0.97; with ``long_half`` (the
+    ±16f fit where it agrees with the ±8f one) 0.91. A point whose maximum lies at the
+    end of the search keeps its place. The search steps by
     ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
     16-bit height maps (facade_005) are missed and no point moves.
     """
@@ -243,7 +252,12 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
     shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
     Q = P + shift[:, None] * np.stack([nx, ny], 1)
-    return _segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)))
+    short = _segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)))
+    if not long_half:
+        return short
+    long = _segment_quadratic(Q, starts, ends, int(round(long_half * f / spacing)))
+    agree = np.hypot(long[:, 0] - short[:, 0], long[:, 1] - short[:, 1]) <= LONG_FIT_AGREE_PX
+    return np.where(agree[:, None], long, short)
 
 
 def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -476,7 +490,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
                 # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
                 P = refine_on_fine(P, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=REFINE_SPACING,
                                    sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
-                                   step=0.5 if p < passes - 1 else 0.25)
+                                   step=0.5 if p < passes - 1 else 0.25,
+                                   long_half=LONG_FIT_HALF if p == passes - 1 else None)
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)

@@ -24,11 +24,10 @@ def _scores(res, e, tol=1.0):
     return edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape, tol=tol)
 
 
-@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.9, 0.95), (35.0, 0.85, 0.92), (50.0, 0.75, 0.85)])
+@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.9, 0.95), (35.0, 0.85, 0.93), (50.0, 0.78, 0.9)])
 def test_painted_lines_recall_and_precision(noise, recall, precision):
     """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once; under σ 35 and 50
-    still clearly (the benchmark's 3 seeds: 0.93/0.97, 0.89/0.94, 0.80/0.89 recall/precision within 1 px;
-    the goal 0.9 precision is missed under σ 50, by localisation: within 2 px 0.97)."""
+    still clearly (the benchmark's 3 seeds: 0.93/0.98, 0.89/0.95, 0.82/0.91 recall/precision within 1 px)."""
     e = painted_lines(512, noise=noise, seed=1)
     multi = _scores(multiscale_contours(e.image, wrap=True), e)
     assert multi.recall >= recall and multi.precision >= precision, multi
