@@ -99,6 +99,14 @@ MATCH_HALF = 4.0
 """Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
 FIT_HALF = 8.0
 """Half-length, in units of f px, of the local quadratic fit that smooths the relocated positions."""
+PRE_COVER = {2: 2.0}
+"""Before relocating the curves of scale f, their points within ``PRE_COVER[f]`` px of finer ones are taken as
+duplicates, and only the other runs (with ``PRE_MARGIN``·f px of context on each side, for the filters along
+the curve) are relocated. At 1/2 a curve maps within 2 px of the edge it retraces (a 2-px groove's wall) and a
+coarse scale cannot separate edges closer than that: on metal_plates_006/height every 1/2 curve was such a
+duplicate, and skipping their relocation saves 0.13 s of 0.9 (a sixth of the whole). Not at 1/4: there it cost
+precision under heavy grain (painted lines σ 50: 0.91 → 0.90) for little time."""
+PRE_MARGIN = 2.0
 LONG_FIT_HALF = 16.0
 """...and of the longer fit the last pass uses wherever the curve is that smooth: where the two fits agree
 within ``LONG_FIT_AGREE_PX`` (on straight or gently curved stretches; not at ends, junctions, tight bends)."""
@@ -369,6 +377,29 @@ class _Cover:
         return d <= tol
 
 
+def _uncovered_runs(P, sizes, cover, within, min_len, spacing, margin=0):
+    """The runs of (concatenated, ``spacing`` px apart) curve points farther than ``within`` px from the kept
+    points, widened by ``margin`` samples on each side within their curve, at least ``min_len`` px long."""
+    if P.shape[0] == 0:
+        return P, sizes
+    free = ~cover.covered(P, within)
+    if margin:
+        st = np.repeat(np.cumsum(sizes) - sizes, sizes)
+        free = _segment_mean(free.astype(np.float64), st, st + np.repeat(sizes, sizes), margin) > 0
+    first = np.zeros(P.shape[0], bool)
+    first[np.cumsum(sizes) - sizes] = True
+    last = np.zeros(P.shape[0], bool)
+    last[np.cumsum(sizes) - 1] = True
+    a = np.nonzero(free & (first | ~np.roll(free, 1)))[0]
+    b = np.nonzero(free & (last | ~np.roll(free, -1)))[0] + 1
+    keep = (b - a) * spacing >= min_len
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    idx = np.concatenate([np.arange(x, y) for x, y in zip(a.tolist(), b.tolist())])
+    return P[idx], (b - a).astype(np.int64)
+
+
 def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, spacing: float = COVER_SPACING,
                         within: float | None = None,
                         min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
@@ -485,6 +516,9 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
             # resampled finer for the coverage test
             P, sizes = resample_many([to_fine_grid(c, (h, w), g.shape) for c in res.curves], REFINE_SPACING)
+            if f in PRE_COVER:
+                P, sizes = _uncovered_runs(P, sizes, cover, PRE_COVER[f], max(MIN_RUN_PX, RUN_PER_FACTOR * f),
+                                           REFINE_SPACING, int(round(PRE_MARGIN * f / REFINE_SPACING)))
             passes = REFINE_PASSES if f > 2 else 1
             for p in range(passes):  # later passes start near the edge: less reach, finer smoothing
                 # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
