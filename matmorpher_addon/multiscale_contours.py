@@ -28,18 +28,19 @@ at 1/4 than at full size.
 
 The coarse images are edge-preserving averages (``scale_images``): the fine image
 goes through a 3 × 3 median before the 2 × 2 average (scale 1/2), and the 1/2
-image through a 5 × 5 median before the next 2 × 2 average (scale 1/4). Why: real
-grain has a heavy tail (stones, pores) and is correlated over a few pixels, so a
-plain f × f average lowers it far less than f times (σ 20 → 13.5 at 1/4) and the
-terraces under grain σ 20 (step 60) were found at 0.39 recall; with the medians,
-0.96. The a-contrario test then runs on these images, and its ≤ ε bound assumes
-independent pixels under the noise model: a median taken *before* each average
-keeps neighbouring coarse pixels almost independent (a window of 3 or 5 spans one
-or two pixels of the next block, against 6 of 9 shared inputs for a 3 × 3 median
-taken on the coarse image, which gave 1.0 and 0.5 false curves per 512² grain image
-at ε = 1 for scales 1/2 and 1/4). Measured on pure noise (``test_pure_noise…`` and
-the benchmark): 0 false curves on 20 512² images (grain rounded, Q = 1; white,
-Q = 0) with each coarse scale at ε = 1, twenty times its share.
+image through two 3 × 3 median passes (about a 5 × 5 median's footprint) before the
+next 2 × 2 average (scale 1/4). Why: real grain has a heavy tail (stones, pores)
+and is correlated over a few pixels, so a plain f × f average lowers it far less
+than f times (σ 20 → 13.5 at 1/4) and the terraces under grain σ 20 (step 60) were
+found at 0.39 recall; with the medians, 0.94. The a-contrario test then runs on
+these images, and its ≤ ε bound assumes independent pixels under the noise model:
+a median taken *before* each average keeps neighbouring coarse pixels almost
+independent (its window reaches one or two pixels into the next block, against 6
+of 9 shared inputs for a 3 × 3 median taken on the coarse image, which gave 1.0 and
+0.5 false curves per 512² grain image at ε = 1 for scales 1/2 and 1/4). Measured on
+pure noise (``test_pure_noise…`` and the benchmark): 0 false curves on 20 512²
+images (grain rounded, Q = 1; white, Q = 0) with each coarse scale at ε = 1, twenty
+times its share.
 
 The quantisation step follows the contour module's rule for downsampling
 (averaging f × f texels turns one staircase step into f finer ones): a scale f
@@ -93,8 +94,9 @@ FINE_SHARE = 0.9
 REFINE_SPACING = 1.0
 """Spacing (fine px) of the points relocated on the fine image."""
 REFINE_PASSES = 2
-"""Relocations of a coarse curve on the fine image (the second starts from the first's smoother normals:
-on the painted lines under grain σ = 35 levels it raises the precision within 1 px from 0.88 to 0.90)."""
+"""Relocations of a 1/4 (and coarser) curve on the fine image: the first catches the edge (σ = f/2, 1/2 px
+steps), the second places it (σ = ``FINAL_SIGMA``, 1/4 px steps, half the reach). A 1/2 curve is relocated
+once, at σ = 1 px: its second pass changed no figure."""
 MATCH_HALF = 4.0
 """Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
 FIT_HALF = 8.0
