@@ -632,7 +632,7 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
 
 
 def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progress | None = None,
-                  **options) -> tuple[ContourResult, ContourResult]:
+                  memo=None, **options) -> tuple[ContourResult, ContourResult]:
     """:func:`material_contours` of A and of B with the same channels and options.
 
     Parameters
@@ -643,6 +643,8 @@ def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progr
         As for :func:`material_contours` (``"auto"`` chooses per material).
     progress : Progress, optional
         A takes the first half, B the second; returning False cancels.
+    memo : ``contour_memo.ContourMemo``, optional
+        Results of earlier detections to reuse for unchanged maps and settings (the sidebar's).
     **options
         Passed to :func:`material_contours` (``max_size``, ``Q``, ``max_points``, ``tileable``, ...).
 
@@ -659,6 +661,7 @@ def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progr
     out = []
     for i, (m, label) in enumerate(((a, "A"), (b, "B"))):
         check(progress, 0.5 * i, f"contours of {label}", job="contour detection")
-        out.append(material_contours(m, channels, progress=sub_range(progress, 0.5 * i, 0.5 * (i + 1)), **options))
+        detect = material_contours if memo is None else memo.get
+        out.append(detect(m, channels, progress=sub_range(progress, 0.5 * i, 0.5 * (i + 1)), **options))
     check(progress, 1.0, "contours done", job="contour detection")
     return out[0], out[1]

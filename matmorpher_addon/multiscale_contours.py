@@ -26,6 +26,22 @@ pieces with 0.9 ≤ NFA < 1: with ε = 1/2 the shared metal_plates_006 albedo lo
 threshold is still lower than factor 1's: NT grows as (XY)^1.5, 64 times smaller
 at 1/4 than at full size.
 
+The coarse images are edge-preserving averages (``scale_images``): the fine image
+goes through a 3 × 3 median before the 2 × 2 average (scale 1/2), and the 1/2
+image through two 3 × 3 median passes (about a 5 × 5 median's footprint) before the
+next 2 × 2 average (scale 1/4). Why: real grain has a heavy tail (stones, pores)
+and is correlated over a few pixels, so a plain f × f average lowers it far less
+than f times (σ 20 → 13.5 at 1/4) and the terraces under grain σ 20 (step 60) were
+found at 0.39 recall; with the medians, 0.94. The a-contrario test then runs on
+these images, and its ≤ ε bound assumes independent pixels under the noise model:
+a median taken *before* each average keeps neighbouring coarse pixels almost
+independent (its window reaches one or two pixels into the next block, against 6
+of 9 shared inputs for a 3 × 3 median taken on the coarse image, which gave 1.0 and
+0.5 false curves per 512² grain image at ε = 1 for scales 1/2 and 1/4). Measured on
+pure noise (``test_pure_noise…`` and the benchmark): 0 false curves on 20 512²
+images (grain rounded, Q = 1; white, Q = 0) with each coarse scale at ε = 1, twenty
+times its share.
+
 The quantisation step follows the contour module's rule for downsampling
 (averaging f × f texels turns one staircase step into f finer ones): a scale f
 runs with ``Q · max(1, step/f)`` where the factor-1 image runs with
@@ -53,7 +69,7 @@ from .progress import Progress, check, sub_range
 from .smooth_contours import detect_smooth_contours_ex
 
 __all__ = ["SCALES", "MIN_SIDE", "ScaleReport", "MultiscaleResult", "multiscale_contours", "coarse_image",
-           "to_fine_grid", "merge_coarse_curves", "refine_on_fine", "resample_many"]
+           "scale_images", "to_fine_grid", "merge_coarse_curves", "refine_on_fine", "resample_many"]
 
 SCALES = (1, 2, 4)
 """Downsampling factors of the scales, finest first."""
@@ -63,13 +79,44 @@ COVER_SPACING = 0.5
 """Spacing (fine px) at which coarse curves are resampled for the coverage test."""
 MIN_RUN_PX = 6.0
 """Shortest piece (fine px) of a partly covered coarse curve that is kept."""
+RUN_PER_FACTOR = 4.0
+"""...and at scale f at least ``RUN_PER_FACTOR · f`` px: the short remnants of coarse curves that finer ones
+cover are where a coarse curve rounds a junction (painted lines crossing: at grain σ 20 the 1/4 remnants
+were 0.04 precise within 1 px); dropping them raises that test's precision from 0.95 to 0.98."""
+COVER_PER_FACTOR = 0.5
+REACH_PER_FACTOR = 1.5
+MEDIAN_PASSES = {2: 1, 4: 2}
+"""3 × 3 median passes applied before the 2 × 2 average that makes scale f from scale f/2 (two passes: about a
+5 × 5 median's footprint at a fraction of its cost; see the module text)."""
 FINE_SHARE = 0.9
 """Share of the NFA budget ε = 1 that the factor-1 detection keeps (the coarser scales share the rest)."""
 REFINE_SPACING = 1.0
 """Spacing (fine px) of the points relocated on the fine image."""
 REFINE_PASSES = 2
-"""Relocations of a coarse curve on the fine image (the second starts from the first's smoother normals:
-on the painted lines under grain σ = 35 levels it raises the precision within 1 px from 0.88 to 0.90)."""
+"""Relocations of a 1/4 (and coarser) curve on the fine image: the first catches the edge (σ = f/2, 1/2 px
+steps), the second places it (σ = ``FINAL_SIGMA``, 1/4 px steps, half the reach). A 1/2 curve is relocated
+once, at σ = 1 px: its second pass changed no figure."""
+MATCH_HALF = 4.0
+"""Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
+FIT_HALF = 8.0
+"""Half-length, in units of f px, of the local quadratic fit that smooths the relocated positions."""
+PRE_COVER = {2: 2.0}
+"""Before relocating the curves of scale f, their points within ``PRE_COVER[f]`` px of finer ones are taken as
+duplicates, and only the other runs (with ``PRE_MARGIN``·f px of context on each side, for the filters along
+the curve) are relocated. At 1/2 a curve maps within 2 px of the edge it retraces (a 2-px groove's wall) and a
+coarse scale cannot separate edges closer than that: on metal_plates_006/height every 1/2 curve was such a
+duplicate, and skipping their relocation saves 0.13 s of 0.9 (a sixth of the whole). Not at 1/4: there it cost
+precision under heavy grain (painted lines σ 50: 0.91 → 0.90) for little time."""
+PRE_MARGIN = 2.0
+LONG_FIT_HALF = 16.0
+"""...and of the longer fit the last pass uses wherever the curve is that smooth: where the two fits agree
+within ``LONG_FIT_AGREE_PX`` (on straight or gently curved stretches; not at ends, junctions, tight bends)."""
+LONG_FIT_AGREE_PX = 0.75
+"""About the relocation's own error on heavy grain (0.7 px RMS under σ 50): where the fits differ by more, the
+long window is bending the curve, not averaging noise. Painted lines under σ 50: precision within 1 px
+0.89 → 0.91, σ 35 0.94 → 0.95; nothing lost elsewhere."""
+FINAL_SIGMA = 1.0
+"""σ (fine px) of the smoothing of the last relocation pass (the first uses f/2 to catch the edge)."""
 
 
 @dataclass
@@ -155,25 +202,31 @@ def to_fine_grid(curve: np.ndarray, fine_shape, coarse_shape) -> np.ndarray:
 
 
 class _FineGradient:
-    """The fine image's gradient after a Gaussian of σ = f/2 px, for relocating the curves of scale f."""
+    """The fine image after its 3 × 3 median and a Gaussian of σ px, for relocating coarse curves.
 
-    def __init__(self, img: np.ndarray, wrap: bool):
-        self.img = img
+    The median (the one scale 1/2 is made from, computed once) removes the grain's heavy tail
+    without moving a straight edge; on the painted lines under grain σ 50 it raises the
+    relocation's precision within 1 px from 0.87 to 0.88, and it costs nothing more."""
+
+    def __init__(self, img: np.ndarray, wrap: bool, median: np.ndarray | None = None):
+        self.img = img if median is None else median
         self.wrap = wrap
-        self.cache: dict[int, np.ndarray] = {}
+        self.cache: dict[float, np.ndarray] = {}
 
-    def smoothed(self, f: int) -> np.ndarray:
-        if f not in self.cache:
+    def smoothed(self, sigma: float) -> np.ndarray:
+        if sigma not in self.cache:
             from scipy import ndimage
 
-            # truncated at 3σ (7 and 13 taps for f = 2, 4): the relocation only needs the maximum's place
-            self.cache[f] = ndimage.gaussian_filter(self.img, 0.5 * f, mode="wrap" if self.wrap else "mirror",
-                                                    truncate=3.0)
-        return self.cache[f]
+            # truncated at 3σ: the relocation only needs the maximum's place
+            self.cache[sigma] = ndimage.gaussian_filter(self.img, sigma, mode="wrap" if self.wrap else "mirror",
+                                                        truncate=3.0)
+        return self.cache[sigma]
 
 
 def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, step: float = 0.25,
-                   reach: float | None = None, spacing: float = COVER_SPACING) -> np.ndarray:
+                   reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
+                   match_half: float = MATCH_HALF, fit_half: float = FIT_HALF,
+                   long_half: float | None = None) -> np.ndarray:
     """Move the points of mapped coarse curves across them to the fine image's edge.
 
     ``P`` holds the curves one after the other (``sizes`` points each), resampled every
@@ -183,15 +236,19 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     that is f times worse on the fine grid (≈1–2 px at f = 4 on grain), and a coarse
     curve that retraces a fine one would not be recognised as covered. Each point is
     moved along the curve's normal, within ±``reach`` px (f by default), to the maximum
-    of the derivative across the curve of the fine image smoothed at σ = f/2 (the
-    derivative towards the brighter side, the side the detector puts on the right),
-    the derivative profiles first averaged along the curve over ±2f px (a matched
-    filter: grain moves single profiles, not their mean; on the painted lines under
-    grain σ 35 it lifts the precision within 1 px from 0.89 to 0.90, under σ 50 from
-    0.81 to 0.83), and the positions smoothed over ±f px by two box filters
+    of the derivative across the curve of the fine image smoothed at ``sigma`` (f/2 by
+    default; the derivative towards the brighter side, the side the detector puts on
+    the right), the derivative profiles first averaged along the curve over
+    ±``match_half``·f px (a matched filter: grain moves single profiles, not their mean),
+    and the positions then smoothed by a local quadratic fit over ±``fit_half``·f px
     (the coarse curve itself wanders by a fraction of a coarse pixel between its
-    points; on an arc of radius R this moves points by ≈ f²/2R). A point whose
-    maximum lies at the end of the search keeps its place. The search steps by
+    points, and the located maxima by the grain; a quadratic fit, unlike a moving
+    average, keeps arcs in place). Measured on the painted lines under grain σ 50
+    (precision within 1 px): ±2f matched filter and ±f box smoothing 0.81; ±4f and a
+    ±2f box 0.90 but curved terraces lose; ±4f and the ±8f quadratic fit, with the
+    second pass at σ = 1 px, 0.89 with the terraces at 0.97; with ``long_half`` (the
+    ±16f fit where it agrees with the ±8f one) 0.91. A point whose maximum lies at the
+    end of the search keeps its place. The search steps by
     ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
     16-bit height maps (facade_005) are missed and no point moves.
 
@@ -228,7 +285,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     T /= np.maximum(np.hypot(T[:, 0], T[:, 1]), 1e-12)[:, None]
     nx, ny = -T[:, 1], T[:, 0]  # right-hand normal (y down): towards the brighter side
     reach = float(f) if reach is None else float(reach)
-    G = grad.smoothed(f)
+    G = grad.smoothed(0.5 * f if sigma is None else float(sigma))
     offs = np.arange(-reach - step, reach + step + 1e-9, step)
     X = P[:, 0, None] + offs[None, :] * nx[:, None]
     Y = P[:, 1, None] + offs[None, :] * ny[:, None]
@@ -238,7 +295,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     offs = offs[1:-1]
     # matched filter along the edge: the derivative profiles of the neighbours within ±2f px are averaged
     # before the maximum is taken (grain blobs a few px across move single profiles, not their mean)
-    d = _segment_mean(d, starts, ends, int(round(2 * f / spacing)))
+    d = _segment_mean(d, starts, ends, int(round(match_half * f / spacing)))
     k = np.argmax(d, axis=1)
     inner = (k > 0) & (k < offs.size - 1)
     kk = np.clip(k, 1, offs.size - 2)
@@ -247,10 +304,12 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
     shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
     Q = P + shift[:, None] * np.stack([nx, ny], 1)
-    half = int(round(f / spacing))
-    for _ in range(2):  # two box filters over ±f px: a smooth kernel without per-curve calls
-        Q = _segment_mean(Q, starts, ends, half)
-    return Q
+    short = _segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)))
+    if not long_half:
+        return short
+    long = _segment_quadratic(Q, starts, ends, int(round(long_half * f / spacing)))
+    agree = np.hypot(long[:, 0] - short[:, 0], long[:, 1] - short[:, 1]) <= LONG_FIT_AGREE_PX
+    return np.where(agree[:, None], long, short)
 
 
 def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -296,6 +355,41 @@ def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray,
     return out, sizes
 
 
+def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
+    """Local quadratic fit in the sample index over ±half samples, never across a curve's ends, evaluated at
+    each sample (curves concatenated; ``starts``/``ends`` per sample). Sums of t^k and t^k·v over each window
+    (t = j − i, the offset from the sample) come from cumulative sums, so all curves go in one pass."""
+    n = v.shape[0]
+    i = np.arange(n)
+    lo = np.maximum(starts, i - half)
+    hi = np.minimum(ends, i + half + 1)
+    # centre the index on each curve's start so the powers stay small (|j| < the curve's size)
+    j = (i - starts).astype(np.float64)
+    c = j  # the sample's own centred index
+
+    def window(a):
+        cs = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(a, axis=0)])
+        return cs[hi] - cs[lo]
+
+    s = [window(j ** m) for m in range(5)]
+    w = [window(j[:, None] ** m * v) for m in range(3)]
+    # moments of t = j − c from those of j (binomial expansion)
+    binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
+    T = [sum(binom[k][m] * s[m] * (-c) ** (k - m) for m in range(k + 1)) for k in range(5)]
+    TV = [sum(binom[k][m] * w[m] * ((-c) ** (k - m))[:, None] for m in range(k + 1)) for k in range(3)]
+    # the fit's value at t = 0 is the first unknown of the 3 × 3 normal equations [T0 T1 T2; T1 T2 T3; T2 T3 T4]:
+    # Cramer's rule on all samples at once (a batched LAPACK solve took 10 times longer)
+    c0 = T[2] * T[4] - T[3] * T[3]
+    c1 = T[2] * T[3] - T[1] * T[4]
+    c2 = T[1] * T[3] - T[2] * T[2]
+    det = T[0] * c0 + T[1] * c1 + T[2] * c2
+    ok = ((hi - lo) >= 5) & (np.abs(det) > 1e-9 * np.maximum(np.abs(T[0] * c0), 1e-300))
+    out = v.copy()
+    num = c0[:, None] * TV[0] + c1[:, None] * TV[1] + c2[:, None] * TV[2]
+    out[ok] = num[ok] / det[ok, None]  # windows of < 5 samples (a curve's shortest ends) keep their place
+    return out
+
+
 def _segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
     """Moving average over ±half samples that never crosses a curve's ends (curves concatenated;
     ``starts``/``ends`` per sample)."""
@@ -329,7 +423,7 @@ class _Cover:
             self.parts.append(np.asarray(pts, np.float64))
             self.tree = None
 
-    def covered(self, pts: np.ndarray) -> np.ndarray:
+    def covered(self, pts: np.ndarray, within: float | None = None) -> np.ndarray:
         if not self.parts or len(pts) == 0:
             return np.zeros(len(pts), bool)
         if self.tree is None:
@@ -337,11 +431,36 @@ class _Cover:
 
             allp = self._q(np.concatenate(self.parts))
             self.tree = cKDTree(allp, boxsize=[self.w, self.h] if self.wrap else None)
-        d, _ = self.tree.query(self._q(pts), distance_upper_bound=self.cover * (1 + 1e-9), workers=-1)
-        return d <= self.cover
+        tol = self.cover if within is None else float(within)
+        d, _ = self.tree.query(self._q(pts), distance_upper_bound=tol * (1 + 1e-9), workers=-1)
+        return d <= tol
+
+
+def _uncovered_runs(P, sizes, cover, within, min_len, spacing, margin=0):
+    """The runs of (concatenated, ``spacing`` px apart) curve points farther than ``within`` px from the kept
+    points, widened by ``margin`` samples on each side within their curve, at least ``min_len`` px long."""
+    if P.shape[0] == 0:
+        return P, sizes
+    free = ~cover.covered(P, within)
+    if margin:
+        st = np.repeat(np.cumsum(sizes) - sizes, sizes)
+        free = _segment_mean(free.astype(np.float64), st, st + np.repeat(sizes, sizes), margin) > 0
+    first = np.zeros(P.shape[0], bool)
+    first[np.cumsum(sizes) - sizes] = True
+    last = np.zeros(P.shape[0], bool)
+    last[np.cumsum(sizes) - 1] = True
+    a = np.nonzero(free & (first | ~np.roll(free, 1)))[0]
+    b = np.nonzero(free & (last | ~np.roll(free, -1)))[0] + 1
+    keep = (b - a) * spacing >= min_len
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    idx = np.concatenate([np.arange(x, y) for x, y in zip(a.tolist(), b.tolist())])
+    return P[idx], (b - a).astype(np.int64)
 
 
 def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, spacing: float = COVER_SPACING,
+                        within: float | None = None,
                         min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
     """The parts of coarse curves not within ``cover`` of what is kept, as runs of at least ``min_run_px`` px.
 
@@ -365,7 +484,7 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
     if P.shape[0] == 0:
         return []
     min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
-    free = ~cover.covered(P)
+    free = ~cover.covered(P, within)
     first = np.zeros(P.shape[0], bool)
     first[np.cumsum(sizes) - sizes] = True
     last = np.zeros(P.shape[0], bool)
@@ -377,6 +496,44 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
     for p in kept:
         cover.add(p)
     return kept
+
+
+def median3(img: np.ndarray, *, wrap: bool = True) -> np.ndarray:
+    """Exact 3 × 3 median (borders periodic, or mirrored like scipy's "reflect"), by a sorting network: sort
+    each vertical triple, then the median is med(max of the lows, med of the mids, min of the highs) across
+    the three columns (1.7× faster than ``scipy.ndimage.median_filter`` here, same values)."""
+    p = np.pad(np.asarray(img, np.float64), 1, mode="wrap" if wrap else "symmetric")
+    a, b, c = p[:-2], p[1:-1], p[2:]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    mid, hi = np.minimum(hi, c), np.maximum(hi, c)
+    lo, mid = np.minimum(lo, mid), np.maximum(lo, mid)
+    maxlo = np.maximum(np.maximum(lo[:, :-2], lo[:, 1:-1]), lo[:, 2:])
+    minhi = np.minimum(np.minimum(hi[:, :-2], hi[:, 1:-1]), hi[:, 2:])
+    m0, m1, m2 = mid[:, :-2], mid[:, 1:-1], mid[:, 2:]
+    medmid = np.maximum(np.minimum(m0, m1), np.minimum(np.maximum(m0, m1), m2))
+    return np.maximum(np.minimum(maxlo, medmid), np.minimum(np.maximum(maxlo, medmid), minhi))
+
+
+def scale_images(img: np.ndarray, factors, *, wrap: bool = True) -> tuple[dict[int, np.ndarray], np.ndarray]:
+    """The images the detector runs on at each factor, and the fine image's 3 × 3 median (shared with the
+    relocation). Factor 2^k is made from factor 2^(k−1) by ``MEDIAN_PASSES`` 3 × 3 medians, then a 2 × 2 average;
+    other factors by the f × f average of the fine median."""
+    need = [int(f) for f in factors if int(f) > 1]
+    out: dict[int, np.ndarray] = {1: img}
+    med1 = median3(img, wrap=wrap) if need else img
+    prev, f = img, 1
+    while f * 2 <= max(need, default=1):
+        f *= 2
+        src = med1
+        if f > 2:
+            src = prev
+            for _ in range(MEDIAN_PASSES.get(f, MEDIAN_PASSES[4])):
+                src = median3(src, wrap=wrap)
+        prev = out[f] = coarse_image(src, 2, wrap=wrap)
+    for f in need:
+        if f not in out:
+            out[f] = coarse_image(med1, f, wrap=wrap)
+    return out, med1
 
 
 def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, wrap: bool = True,
@@ -415,7 +572,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     eps_of = {f: (1.0 if len(factors) == 1 else (FINE_SHARE if f == 1 else rest / (len(factors) - 1)))
               for f in factors}
     cover = _Cover((h, w), wrap, cover_px)
-    grad = _FineGradient(img, wrap)
+    images, med1 = scale_images(img, factors, wrap=wrap)
+    grad = _FineGradient(img, wrap, median=med1)
     out: list[np.ndarray] = []
     scale_of: list[int] = []
     reports: list[ScaleReport] = []
@@ -424,7 +582,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     done = 0.0
     for f, wgt in zip(factors, weights / weights.sum()):
         t = time.perf_counter()
-        g = coarse_image(img, f, wrap=wrap)
+        g = images[f]
         q = Q * max(1.0, step / f)
         sub = sub_range(progress, done, done + wgt, f"1/{f} scale" if f > 1 else None)
         eps = eps_of[f]
@@ -443,12 +601,21 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
             # resampled finer for the coverage test
             P, sizes = resample_many([to_fine_grid(c, (h, w), g.shape) for c in res.curves], REFINE_SPACING)
-            for p in range(REFINE_PASSES):  # the second pass starts near the edge: half the reach
-                P = refine_on_fine(P, sizes, grad, f, reach=f / (1 + p), spacing=REFINE_SPACING)
+            if f in PRE_COVER:
+                P, sizes = _uncovered_runs(P, sizes, cover, PRE_COVER[f], max(MIN_RUN_PX, RUN_PER_FACTOR * f),
+                                           REFINE_SPACING, int(round(PRE_MARGIN * f / REFINE_SPACING)))
+            passes = REFINE_PASSES if f > 2 else 1
+            for p in range(passes):  # later passes start near the edge: less reach, finer smoothing
+                # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
+                P = refine_on_fine(P, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=REFINE_SPACING,
+                                   sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
+                                   step=0.5 if p < passes - 1 else 0.25,
+                                   long_half=LONG_FIT_HALF if p == passes - 1 else None)
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
-            kept = merge_coarse_curves(P, sizes, cover)
+            kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f),
+                                       within=max(cover_px, COVER_PER_FACTOR * f))
             # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
             P, sizes = resample_many(kept, 1.0)
             bounds = np.concatenate([[0], np.cumsum(sizes)])

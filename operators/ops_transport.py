@@ -66,12 +66,21 @@ def transport_settings(s):
                              stiffness=float(s.stiffness))
 
 
+_MEMO = None
+"""The sidebar's :class:`ContourMemo`: *Show Contours* then *Compute Transport* on unchanged
+sources and settings detect once."""
+
+
 def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
     """Contours of A and B with the sidebar's channels and Q (engine call), on ``lo..hi`` of ``progress``."""
+    global _MEMO
+    from ..matmorpher_addon.contour_memo import ContourMemo
     from ..matmorpher_addon.contours import pair_contours
 
+    if _MEMO is None:
+        _MEMO = ContourMemo()
     return pair_contours(*pair, opts["channels"], max_points=opts["max_points"], Q=opts["Q"], tileable=True,
-                         progress=sub_range(progress, lo, hi))
+                         progress=sub_range(progress, lo, hi), memo=_MEMO)
 
 
 def _poll_sources(cls, context) -> bool:
