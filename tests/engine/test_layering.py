@@ -126,3 +126,17 @@ def test_the_engine_imports_neither_blender_nor_the_blender_layer():
             for n in names:
                 top = n.removeprefix("matmorpher.").lstrip(".").split(".")[0]
                 assert top not in ("bpy", "mathutils", "operators", "node_groups"), (path, n)
+
+
+def test_every_package_is_listed_for_installation():
+    """pyproject's explicit package list names every package folder (a non-editable install would drop
+    an unlisted one without a word)."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {"matmorpher"} | {
+        "matmorpher." + ".".join(p.parent.relative_to(ROOT).parts)
+        for p in ROOT.rglob("__init__.py")
+        if p.parent != ROOT and not ({"tests", "tools", ".venv", "build", "docs"} & set(p.relative_to(ROOT).parts))
+        and not any(part.startswith(".") or part.endswith(".egg-info") for part in p.relative_to(ROOT).parts)}
+    assert found == listed, (sorted(found - listed), sorted(listed - found))
