@@ -501,7 +501,18 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
 def median3(img: np.ndarray, *, wrap: bool = True) -> np.ndarray:
     """Exact 3 × 3 median (borders periodic, or mirrored like scipy's "reflect"), by a sorting network: sort
     each vertical triple, then the median is med(max of the lows, med of the mids, min of the highs) across
-    the three columns (1.7× faster than ``scipy.ndimage.median_filter`` here, same values)."""
+    the three columns (1.7× faster than ``scipy.ndimage.median_filter`` here, same values).
+
+    Parameters
+    ----------
+    img : (H, W) array_like
+    wrap : bool
+        Periodic borders (tileable maps); else mirrored.
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+    """
     p = np.pad(np.asarray(img, np.float64), 1, mode="wrap" if wrap else "symmetric")
     a, b, c = p[:-2], p[1:-1], p[2:]
     lo, hi = np.minimum(a, b), np.maximum(a, b)
@@ -517,7 +528,22 @@ def median3(img: np.ndarray, *, wrap: bool = True) -> np.ndarray:
 def scale_images(img: np.ndarray, factors, *, wrap: bool = True) -> tuple[dict[int, np.ndarray], np.ndarray]:
     """The images the detector runs on at each factor, and the fine image's 3 × 3 median (shared with the
     relocation). Factor 2^k is made from factor 2^(k−1) by ``MEDIAN_PASSES`` 3 × 3 medians, then a 2 × 2 average;
-    other factors by the f × f average of the fine median."""
+    other factors by the f × f average of the fine median.
+
+    Parameters
+    ----------
+    img : (H, W) ndarray
+        The detection image (factor 1).
+    factors : iterable of int
+        The scales' factors (1, 2, 4, ...).
+    wrap : bool
+        Periodic borders.
+
+    Returns
+    -------
+    (dict, ndarray)
+        Factor → image (factor 1 is ``img`` itself), and the 3 × 3 median of ``img``.
+    """
     need = [int(f) for f in factors if int(f) > 1]
     out: dict[int, np.ndarray] = {1: img}
     med1 = median3(img, wrap=wrap) if need else img

@@ -75,7 +75,21 @@ def _periodic_blur(white: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def grain(shape, sigma: float, seed: int = 0) -> np.ndarray:
-    """Tileable grain noise, zero mean, standard deviation ``sigma`` (0–255 levels)."""
+    """Tileable grain noise, zero mean, standard deviation ``sigma`` (0–255 levels).
+
+    Parameters
+    ----------
+    shape : (H, W)
+    sigma : float
+        Standard deviation in 0–255 levels.
+    seed : int
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+        Correlated over a few pixels (white noise filtered at several scales, heavy-tailed), as
+        scanned textures are.
+    """
     h, w = shape
     rng = np.random.default_rng(seed)
     out = np.zeros((h, w))
@@ -92,8 +106,27 @@ def painted_lines(size: int = 512, *, noise: float = 20.0, seed: int = 0, low: f
                   width: float = 12.0, softness: float = 1.0, bands: int = 3) -> EdgeImage:
     """Painted bands on grain: ``bands`` vertical ones and one at 45° (``size`` × ``size``, tileable).
 
-    ``softness``: σ in px of the paint's edge profile (an erf). The true edges lie at
-    ± width/2 from each band's centre line.
+    Parameters
+    ----------
+    size : int
+        Side in px.
+    noise : float
+        Grain σ in 0–255 levels (:func:`grain`).
+    seed : int
+    low, high : float
+        Asphalt and paint luma in [0, 1].
+    width : float
+        Band width in px.
+    softness : float
+        σ in px of the paint's edge profile (an erf).
+    bands : int
+        Vertical bands (one 45° band is added).
+
+    Returns
+    -------
+    EdgeImage
+        The image (0–255 levels) and its true edges, which lie at ± width/2 from each band's
+        centre line.
     """
     n = int(size)
     y, x = np.mgrid[0:n, 0:n].astype(np.float64)
@@ -134,7 +167,24 @@ def terraces(size: int = 512, *, noise: float = 20.0, seed: int = 0, levels: int
              softness: float = 1.0) -> EdgeImage:
     """Terraces: ``levels`` level lines of a smooth periodic field, each a soft step of ``step`` levels.
 
-    ``softness``: σ in px of each riser (an erf across the level line).
+    Parameters
+    ----------
+    size : int
+        Side in px.
+    noise : float
+        Grain σ in 0–255 levels.
+    seed : int
+    levels : int
+        Number of level lines (risers).
+    step : float
+        Height of each riser in 0–255 levels.
+    softness : float
+        σ in px of each riser (an erf across the level line).
+
+    Returns
+    -------
+    EdgeImage
+        The image and its true edges (from a 4× supersampled level crossing).
     """
     n = int(size)
     phases = np.random.default_rng(1000 + seed).random(3)
@@ -182,7 +232,25 @@ def terraces(size: int = 512, *, noise: float = 20.0, seed: int = 0, levels: int
 
 
 def edge_scores(curves, truth: np.ndarray, shape, *, tol: float = 1.0, wrap: bool = True) -> EdgeScores:
-    """Recall of ``truth`` by the points of ``curves`` and their precision, within ``tol`` px."""
+    """Recall of ``truth`` by the points of ``curves`` and their precision, within ``tol`` px.
+
+    Parameters
+    ----------
+    curves : sequence of (n, 2) arrays
+        Detected curves, pixel (x, y).
+    truth : (m, 2) ndarray
+        True edge points, pixel (x, y), densely sampled.
+    shape : (H, W)
+    tol : float
+        Distance in px within which a point counts as found (recall) or as true (precision).
+    wrap : bool
+        Distances on the torus (tileable images).
+
+    Returns
+    -------
+    EdgeScores
+        Recall, precision and the number of curve points scored.
+    """
     from scipy.spatial import cKDTree
 
     h, w = shape
@@ -216,7 +284,20 @@ def _material(height01, albedo_grey01, roughness01, name) -> Material:
 
 
 def road_material(size: int = 512, *, noise: float = 20.0, seed: int = 0) -> tuple[Material, EdgeImage]:
-    """Asphalt with painted lines: the lines are in the albedo only (height and roughness are grain)."""
+    """Asphalt with painted lines: the lines are in the albedo only (height and roughness are grain).
+
+    Parameters
+    ----------
+    size : int
+    noise : float
+        Grain σ in 0–255 levels.
+    seed : int
+
+    Returns
+    -------
+    (Material, EdgeImage)
+        The material and the true edges of its albedo (for ``auto`` channel tests).
+    """
     lines = painted_lines(size, noise=noise, seed=seed)
     n = int(size)
     height = 0.5 + grain((n, n), 40.0, seed + 11) / 255.0
@@ -225,7 +306,20 @@ def road_material(size: int = 512, *, noise: float = 20.0, seed: int = 0) -> tup
 
 
 def terrace_material(size: int = 512, *, noise: float = 20.0, seed: int = 0) -> tuple[Material, EdgeImage]:
-    """Rock terraces: the structure is in the height; the albedo is grain."""
+    """Rock terraces: the structure is in the height; the albedo is grain.
+
+    Parameters
+    ----------
+    size : int
+    noise : float
+        Grain σ in 0–255 levels.
+    seed : int
+
+    Returns
+    -------
+    (Material, EdgeImage)
+        The material and the true edges of its height.
+    """
     ter = terraces(size, noise=noise, seed=seed, step=60.0)
     n = int(size)
     albedo = 0.35 + grain((n, n), 30.0, seed + 21) / 255.0
