@@ -35,7 +35,8 @@ interior vertices only. After the solve the working grid advects by
 and the k nearest neighbours are recomputed. x and y decouple: two
 :math:`N^2`-unknown systems that share everything but the boundary rows.
 
-Weightings (:attr:`TransportSettings.weighting`):
+Weightings (:attr:`TransportSettings.weighting`; each a strategy of the outer iterations in
+:mod:`.weighting`, which :mod:`.solve` asks instead of branching on the name):
 
 ``"authors"``
     The authors' program, reproduced faithfully: each fit row is *multiplied* by
@@ -161,7 +162,8 @@ from .neighbours import _NeighbourCache
 from .settings import (BOUNDARIES, DIRECTIONS, ENERGIES, SOLVERS, WEIGHTINGS, Progress, TransportResult,
                        TransportSettings, _check_settings)
 from .solve import morph_quality, solve_transport, symmetric_registration, transport_between
-from .system import _grid_operators, _weights
+from .system import _grid_operators
+from .weighting import pair_weights as _weights
 
 __all__ = [
     "TransportSettings", "TransportResult", "solve_transport", "identity_grid",

@@ -12,21 +12,20 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import notices
-from .. import transport_jit as _tkernels
 from ..errors import MatMorpherError
 from ..fold_free import path_safe_step
 from ..grid_geometry import (distortion_report, identity_grid, log_distortion_rms, singular_values,
                             triangle_jacobians)
 from ..inverse_warp import evaluate_grid
 from ..progress import check, sub_range
-from .compiled import _try_kernel, _use_kernels
 from .corners import _cell_min_jacobian, _constrained_relax, _fold_report, _vertex_mask_from_cells
 from .distortion import DistortionTerm
 from .inversion import invert_grid
 from .linear_solver import _LinearSolver
 from .neighbours import _CACHE_EXTRA, _NeighbourCache
 from .settings import Progress, TransportResult, TransportSettings, _check_settings, _distortion_bounds
-from .system import _grid_operators, _Problem, _weights
+from .system import _grid_operators, _Problem
+from .weighting import weighting
 
 log = logging.getLogger(__name__)
 
@@ -146,7 +145,7 @@ class _GridStage:
             for a_ids, b_ids in self.prob.couples[axis]:
                 self.frozen[a_ids, axis] = self.frozen[b_ids, axis] = True
         self.distortion = None
-        if s.weighting != "authors" and s.energy == "distortion":
+        if weighting(s).projects and s.energy == "distortion":
             self.distortion = _distortion_term(N, s.boundary, float(s.mu), float(s.max_rotation))
 
 
@@ -167,13 +166,13 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     T = int(s.iterations)
     timings: dict[str, float] = {}
     clock = time.perf_counter()
-    authors = s.weighting == "authors"
+    wt = weighting(s)   # what the weighting changes in the iterations (normalised or the authors')
     # Coarse-to-fine in the grid: the first T − fine_iterations iterations run on a coarser grid
     # (they only bring the points near their targets, as the coarse point subsample below does),
     # the last ones on the full grid, started from the coarse grid's map.
     n_coarse = int(s.coarse_grid_size)
     fine_grid = int(s.fine_grid_iterations)
-    coarse_grid_upto = (T - fine_grid if (not authors and 16 <= n_coarse < N and T > fine_grid) else 0)
+    coarse_grid_upto = (T - fine_grid if (wt.coarse_to_fine and 16 <= n_coarse < N and T > fine_grid) else 0)
     stage = _GridStage(P, s, n_coarse if coarse_grid_upto else N)
     tree = cKDTree(Q)
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
@@ -186,14 +185,13 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     v_sol = v_cur.copy()
     energies: list[float] = []
     repairs = 0
-    last_key = None
     dist_coef = dist_rot = None
     bnd = _distortion_bounds(s)
     # Coarse-to-fine in points: only the last solve (δ = 1) sets the result, the earlier ones
     # bring the points near their targets; they run on every coarse_stride-th point of P and Q
     # (contour points are ordered along curves: an even subsample), weights scaled to match.
     stride = int(s.coarse_stride)
-    coarse_upto = 0 if (authors or stride <= 1) else max(0, T - int(s.fine_iterations))
+    coarse_upto = 0 if (not wt.coarse_to_fine or stride <= 1) else max(0, T - int(s.fine_iterations))
     sub_p = np.arange(0, len(P), stride) if (coarse_upto and len(P) >= s.coarse_min_points) else None
     sub_q = np.arange(0, len(Q), stride) if (coarse_upto and len(Q) >= s.coarse_min_points) else None
     if sub_p is None and sub_q is None:
@@ -202,7 +200,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     ir_level, ir_start = None, 1
     for t in range(1, T + 1):
         _report(progress, frac0 + (frac1 - frac0) * (t - 1) / T, f"transport iteration {t}/{T}")
-        delta = (t // T) if authors else t / T
+        delta = wt.delta(t, T)
         coarse = t <= coarse_upto
         rows = sub_p if coarse else None
         if t == coarse_upto + 1 and sub_p is not None:
@@ -229,32 +227,17 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             scale_p *= s.reference_points / len(P)
             scale_q *= s.reference_points / len(P)
         fp = lev.A @ v_cur
-        key = fp.tobytes() if authors else None
-        if authors and key == last_key:
-            # The authors' integer step leaves the grid at rest: the same system again.
+        if wt.unchanged(fp):   # the same system as the last iteration: its solution again
             energies.append(energies[-1])
             v_cur = v_cur + delta * (v_sol - v_cur)
             continue
-        last_key = key
         clock = time.perf_counter()
         d, j = cache.forward(tree, fp, Q, rows)
         clock = _tick(timings, "knn", clock)
-        term = None
-        if not authors and _use_kernels():
-            term = _try_kernel(_tkernels.data_term, d, j, Qx, Qy, Q2, float(s.kernel), float(s.s), float(s.eps),
-                               float(s.confidence_scale), float(s.data_weight * scale_p))
-        if term:
-            W, Cx_, Cy_, const_raw = term
-            C = np.stack([Cx_, Cy_], axis=1)
-        else:
-            wij = _weights(d, s, scale_p)
-            W = wij.sum(axis=1, dtype=np.float64)
-            Wsafe = np.where(W > 0, W, 1.0)
-            C = np.stack([(wij * Qx[j]).sum(1), (wij * Qy[j]).sum(1)], axis=1) / Wsafe[:, None]
-            const_raw = float((wij * Q2[j]).sum())
+        W, C, const_raw = wt.data_term(d, j, Qx, Qy, Q2, scale_p)
         if t == 1:
             reg_fwd0 = float(d[:, 0].mean(dtype=np.float64))
-        if not authors and s.reverse_weight > 0:
+        if wt.reverse_pairs and s.reverse_weight > 0:
             # Reverse correspondences: every q_j pulls its nearest moved point.
             clock = _tick(timings, "weights", clock)
             Qr = Q if qrows is None else Q[qrows]
@@ -268,7 +251,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             clock = _tick(timings, "reverse_knn", clock)
             if t == 1:
                 reg_rev0 = float(dr.mean())
-            wr = (s.reverse_weight * rev_scale) * _weights(dr[:, None], s, scale_q)[:, 0]
+            wr = (s.reverse_weight * rev_scale) * wt.weights(dr[:, None], scale_q)[:, 0]
             nr = len(fp)
             Wr = np.bincount(ir, weights=wr, minlength=nr)
             Cr = np.stack([np.bincount(ir, weights=wr * Qr[:, 0], minlength=nr),
@@ -279,7 +262,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             W = Wt
         const = const_raw - float((W * (C ** 2).sum(1)).sum())
         clock = _tick(timings, "weights", clock)
-        rounds = 0 if authors or (t < T and not s.repair_each_iteration) else int(s.repair_rounds)
+        rounds = wt.repair_rounds(t, T)
         if distortion is not None:
             # local step: barrier weights and rotations of the current grid (stiff first)
             beta = s.stiffness * s.stiffness_start ** ((T - t) / max(1, T - 1))
@@ -297,17 +280,14 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                 S.data += dist_mat
                 bx, by = bx + dist_rhs[:, 0], by + dist_rhs[:, 1]
             clock = _tick(timings, "assemble", clock)
-            x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1],
-                                reduction=0.0 if (t == T or authors) else
-                                (max(s.intermediate_reduction, s.coarse_reduction) if coarse
-                                 else s.intermediate_reduction),
-                                refresh=(t == T or authors or t % 3 == 1 or rnd > 0 or t == coarse_upto + 1))
+            reduction, refresh = wt.solve_options(t, T, coarse, rnd, coarse_upto)
+            x, y = solver.solve(S, bx, by, v_sol[:, 0], v_sol[:, 1], reduction=reduction, refresh=refresh)
             v_sol = np.stack([x, y], axis=1)
-            if not authors:
+            if wt.projects:
                 v_sol = prob.enforce(v_sol)
             new_cur = v_cur + delta * (v_sol - v_cur)
             clock = _tick(timings, "solve", clock)
-            if authors or rnd == rounds:
+            if rnd == rounds:
                 break
             cell_min = _cell_min_jacobian(new_cur.reshape(n_grid, n_grid, 2))
             bad = cell_min <= s.fold_margin
@@ -322,7 +302,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         if distortion is not None:
             e_t += distortion.energy(v_sol, dist_coef, dist_rot)
         energies.append(e_t)
-        if not authors:
+        if wt.projects:
             advected = new_cur
             new_cur, converged = path_safe_step(v_cur, advected, n_grid, s.fold_margin, bnd)
             if not converged:

@@ -266,20 +266,3 @@ class _Level:
 
     def scatter_data(self, cellw: np.ndarray) -> np.ndarray:
         return np.bincount(self._slots, weights=cellw, minlength=self._nslots)
-
-
-def _weights(d: np.ndarray, settings: TransportSettings, scale: float = 1.0) -> np.ndarray:
-    """Per-neighbour weights w_ij (n, k) of the data term, by weighting scheme (times ``scale``;
-    float32 for the normalised weighting)."""
-    s = settings
-    d2 = (d * d).astype(np.float32)   # weights need no double precision; float32 exp/log are twice as fast
-    if s.weighting == "authors":
-        # r = exp(-d²/κ) (d² + ε)^((s-2)/2), squared: one exp for both factors.
-        return np.exp(-2.0 * d2.astype(np.float64) / s.kernel + (s.s - 2.0) * np.log(d2.astype(np.float64) + s.eps))
-    # exp(-d²/κ) max(ε, d)^(s-2), normalised over the k neighbours of each point.
-    w = np.exp(-d2 / s.kernel + 0.5 * (s.s - 2.0) * np.log(np.maximum(s.eps * s.eps, d2)))
-    tot = w.sum(axis=1, keepdims=True)
-    tot[tot == 0] = 1.0
-    d1 = d[:, :1] if d.shape[1] == 1 else d.min(axis=1, keepdims=True)
-    conf = np.minimum(1.0, (np.maximum(s.eps, d1) / s.confidence_scale) ** (s.s - 2.0)) * np.exp(-(d1 ** 2) / s.kernel)
-    return (w * ((s.data_weight * scale) * conf / tot)).astype(np.float64)

@@ -679,3 +679,29 @@ def test_a_failing_transport_kernel_falls_back_to_numpy(monkeypatch, caplog, war
     assert "simulated LLVM failure" in caplog.text and not mjit.available()
     np.testing.assert_array_equal(got.target, want.target)
     monkeypatch.setattr(mjit, "_DISABLED", None)
+
+
+def test_weighting_strategies_say_what_differs():
+    """The solve asks the weighting's strategy: the authors' integer step, unchanged-system reuse and no
+    projection; the normalised weighting's fractional steps, reverse pairs and projection."""
+    from matmorpher.matmorpher_addon.transport_grid.weighting import Authors, Normalized, weighting
+
+    auth = weighting(tg.TransportSettings(weighting="authors"))
+    norm = weighting(tg.TransportSettings())
+    assert isinstance(auth, Authors) and isinstance(norm, Normalized)
+    assert [auth.delta(t, 10) for t in (1, 9, 10)] == [0, 0, 1]
+    assert [norm.delta(t, 10) for t in (1, 10)] == [0.1, 1.0]
+    fp = np.random.default_rng(0).random((50, 2))
+    assert not auth.unchanged(fp) and auth.unchanged(fp.copy()) and not auth.unchanged(fp + 1e-9)
+    assert not norm.unchanged(fp) and not norm.unchanged(fp)
+    assert (auth.projects, auth.reverse_pairs, auth.coarse_to_fine) == (False, False, False)
+    assert (norm.projects, norm.reverse_pairs, norm.coarse_to_fine) == (True, True, True)
+    assert auth.solve_options(3, 10, True, 0, 8) == (0.0, True)
+    assert norm.solve_options(10, 10, False, 0, 8) == (0.0, True)
+    d = np.sort(np.random.default_rng(1).random((40, 5)) * 0.02, axis=1)
+    j = np.random.default_rng(2).integers(0, 30, (40, 5))
+    Qx, Qy = np.random.default_rng(3).random((2, 30))
+    W, C, const = Normalized.data_term(norm, d, j, Qx, Qy, Qx ** 2 + Qy ** 2, 1.0)   # compiled when available
+    W0, C0, const0 = super(Normalized, norm).data_term(d, j, Qx, Qy, Qx ** 2 + Qy ** 2, 1.0)  # NumPy
+    np.testing.assert_allclose(W, W0, rtol=1e-5)
+    np.testing.assert_allclose(C, C0, rtol=1e-5, atol=1e-12)
