@@ -22,6 +22,11 @@ Fused into one loop per point with Numba they take a fraction of the time; on th
   in registers instead of (12, n) temporaries (equal to the NumPy result to 1e-12; only
   the order of a few sums differs).
 
+- ``bucket_points`` / ``nearest_in_cells``: the exact nearest moved point of every target
+  point (the reverse pairs and the final registration, ``neighbours.nearest_points``) by a
+  grid of cells scanned in rings, instead of building a kd-tree of points that move every
+  iteration: the same answers, 2–3× faster; the solve 1.32 → 1.14 s on the benchmark (A/B).
+
 (The fold-free projection along the α path has its own kernel module, ``fold_free_jit``.)
 
 Without Numba (or with ``MATMORPHER_NO_JIT=1``) the NumPy code runs.
@@ -35,7 +40,7 @@ import numpy as np
 
 from .jit import available, kernel as _jit
 
-__all__ = ["available", "refresh_candidates", "data_term", "relax_colour"]
+__all__ = ["available", "refresh_candidates", "data_term", "relax_colour", "bucket_points", "nearest_in_cells"]
 
 
 @_jit
@@ -202,3 +207,70 @@ def relax_colour(Xf, Yf, pad_of, nbr, dead, hx_ptr, hx_ind, hx_val, hy_ptr, hy_i
         me = nbr[4, r]
         Xf[me] += f1 * dx + f2 * rx
         Yf[me] += f1 * dy + f2 * ry
+
+
+@_jit
+def bucket_points(px, py, g, start, order):
+    """Counting sort of the points into a g × g grid of cells over [0, 1]² (points outside go to the
+    border cells): ``order[start[c]:start[c + 1]]`` are the points of cell c = cy·g + cx."""
+    n = px.shape[0]
+    cell = np.empty(n, np.int64)
+    count = np.zeros(g * g + 1, np.int64)
+    for i in range(n):
+        cx = min(max(int(px[i] * g), 0), g - 1)
+        cy = min(max(int(py[i] * g), 0), g - 1)
+        cell[i] = cy * g + cx
+        count[cell[i] + 1] += 1
+    for c in range(g * g):
+        count[c + 1] += count[c]
+    for c in range(g * g + 1):
+        start[c] = count[c]
+    fill = count[:-1].copy()
+    for i in range(n):
+        order[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+
+
+@_jit
+def nearest_in_cells(px, py, g, start, order, qx, qy, lo, hi, out_d, out_i):
+    """For queries lo … hi − 1 (in [0, 1]²): the exact nearest point of ``bucket_points``' grid and its
+    distance. Rings of cells are scanned outwards until the best distance is no more than the
+    distance to any unscanned ring (r·h after ring r: the query lies inside its own cell, and a
+    point bucketed into a border cell from outside the square is farther still); ties keep the
+    lower index."""
+    h = 1.0 / g
+    for q in range(lo, hi):
+        x, y = qx[q], qy[q]
+        cx = min(max(int(x * g), 0), g - 1)
+        cy = min(max(int(y * g), 0), g - 1)
+        best = np.inf
+        bi = -1
+        r = 0
+        while True:
+            for yy in range(cy - r, cy + r + 1):
+                if yy < 0 or yy >= g:
+                    continue
+                edge_row = yy == cy - r or yy == cy + r
+                step = 1 if edge_row else 2 * r
+                xx = cx - r
+                while xx <= cx + r:
+                    if 0 <= xx < g:
+                        c = yy * g + xx
+                        for s in range(start[c], start[c + 1]):
+                            i = order[s]
+                            dx = px[i] - x
+                            dy = py[i] - y
+                            d2 = dx * dx + dy * dy
+                            if d2 < best or (d2 == best and i < bi):
+                                best = d2
+                                bi = i
+                    if step == 0:
+                        break
+                    xx += step
+            if bi >= 0 and best <= (r * h) * (r * h):
+                break
+            r += 1
+            if r > g:
+                break
+        out_d[q] = math.sqrt(best)
+        out_i[q] = bi

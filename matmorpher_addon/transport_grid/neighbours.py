@@ -7,6 +7,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import transport_jit as _tkernels
+from ..parallel import default_threads, map_bands
 from .compiled import _try_kernel, _use_kernels
 
 
@@ -123,3 +124,35 @@ _CACHE_EXTRA = 6
 
 _THREADED_QUERY = 4000
 """kd-tree queries of fewer points run on one thread (starting the worker threads costs more)."""
+
+
+def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest point of X (n, 2) to every query (m, 2, in [0, 1]²): distances and indices.
+
+    The reverse pairs of every other iteration and the final registration need this for a new
+    X each time (the moved points), so a kd-tree would be built for one query pass. With the
+    compiled kernels the points are bucketed into a grid of about two per cell and each
+    query scans rings of cells outwards until no unscanned cell can hold a nearer point
+    (``transport_jit.nearest_in_cells``: exact, the same answers as ``cKDTree.query(k=1)``
+    up to the order of exact ties; 2–3× faster on the benchmark's 46k + 49k points). Without
+    them: ``cKDTree``.
+    """
+    X = np.asarray(X, np.float64)
+    queries = np.asarray(queries, np.float64)
+    if len(X) and len(queries) and _use_kernels():
+        g = max(1, int(np.sqrt(len(X) / 2.0)))
+        px, py = np.ascontiguousarray(X[:, 0]), np.ascontiguousarray(X[:, 1])
+        qx, qy = np.ascontiguousarray(queries[:, 0]), np.ascontiguousarray(queries[:, 1])
+        start = np.empty(g * g + 1, np.int64)
+        order = np.empty(len(X), np.int64)
+        d = np.empty(len(queries))
+        idx = np.empty(len(queries), np.int64)
+        if _try_kernel(_tkernels.bucket_points, px, py, g, start, order) is not False:
+            m = len(queries)
+            bands = max(1, min(default_threads(), m // 4000))
+            edges = [m * b // bands for b in range(bands + 1)]
+            done = map_bands(lambda b: _try_kernel(_tkernels.nearest_in_cells, px, py, g, start, order, qx, qy,
+                                                   edges[b], edges[b + 1], d, idx) is not False, range(bands))
+            if all(done):
+                return d, idx
+    return cKDTree(X, balanced_tree=False, compact_nodes=False).query(queries, k=1, workers=-1)

@@ -22,7 +22,7 @@ from .corners import _cell_min_jacobian, _constrained_relax, _fold_report, _vert
 from .distortion import DistortionTerm
 from .inversion import invert_grid
 from .linear_solver import _LinearSolver
-from .neighbours import _CACHE_EXTRA, _NeighbourCache
+from .neighbours import _CACHE_EXTRA, _NeighbourCache, nearest_points
 from .settings import Progress, TransportResult, TransportSettings, _check_settings, _distortion_bounds
 from .system import _grid_operators, _Problem
 from .weighting import weighting
@@ -86,7 +86,7 @@ def symmetric_registration(fp: np.ndarray, Q: np.ndarray, tree_q: cKDTree | None
     if d1 is None:
         tree_q = tree_q if tree_q is not None else cKDTree(Q)
         d1, _ = tree_q.query(fp, k=1, workers=-1)
-    d2, _ = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Q, k=1, workers=-1)
+    d2, _ = nearest_points(fp, Q)
     return 0.5 * (float(d1.mean()) + float(d2.mean()))
 
 
@@ -243,7 +243,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             Qr = Q if qrows is None else Q[qrows]
             level_key = (rows is None, qrows is None)
             if ir is None or ir_level != level_key or (t - ir_start) % s.reverse_every == 0 or t == T:
-                dr, ir = cKDTree(fp, balanced_tree=False, compact_nodes=False).query(Qr, k=1, workers=-1)
+                dr, ir = nearest_points(fp, Qr)
                 if ir_level != level_key:
                     ir_level, ir_start = level_key, t
             else:   # reuse the pairs, with distances at the current positions

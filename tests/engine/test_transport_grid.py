@@ -705,3 +705,24 @@ def test_weighting_strategies_say_what_differs():
     W0, C0, const0 = super(Normalized, norm).data_term(d, j, Qx, Qy, Qx ** 2 + Qy ** 2, 1.0)  # NumPy
     np.testing.assert_allclose(W, W0, rtol=1e-5)
     np.testing.assert_allclose(C, C0, rtol=1e-5, atol=1e-12)
+
+
+def test_nearest_points_equal_the_kd_tree(monkeypatch):
+    """The compiled grid search gives the kd-tree's exact nearest points: clustered, outside the square,
+    duplicated, a single point, more queries than points; and the NumPy path (the kd-tree) the same."""
+    from matmorpher.matmorpher_addon.transport_grid.neighbours import nearest_points
+
+    rng = np.random.default_rng(4)
+    P = line_network()
+    cases = [(P + rng.normal(0, 0.003, P.shape), rng.random((5000, 2))),
+             (np.clip(P * 1.2 - 0.1, -0.15, 1.15), rng.random((3000, 2))),   # some points outside [0, 1]²
+             (np.repeat(P[:50], 3, axis=0), P[::7]),
+             (P[:1], rng.random((100, 2))),
+             (rng.random((20, 2)) * 0.05 + 0.9, rng.random((9000, 2)))]      # one corner holds all points
+    for use in (True, False):
+        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
+        for X, q in cases:
+            d, i = nearest_points(X, q)
+            d0, i0 = cKDTree(X).query(q, k=1)
+            np.testing.assert_allclose(d, d0, rtol=0, atol=1e-15)
+            assert np.allclose(np.hypot(*(X[i] - q).T), d0, rtol=0, atol=1e-15)
