@@ -26,6 +26,10 @@ Fused into one loop per point with Numba they take a fraction of the time; on th
   point (the reverse pairs and the final registration, ``neighbours.nearest_points``) by a
   grid of cells scanned in rings, instead of building a kd-tree of points that move every
   iteration: the same answers, 2–3× faster; the solve 1.32 → 1.14 s on the benchmark (A/B).
+- ``knn_in_cells``: the k nearest targets of the points whose cached candidates fail the
+  exactness test (``_NeighbourCache``), by the same ring search over the targets bucketed
+  once per solve: the kd-tree's very neighbours and distances, ~2.5× faster. With both,
+  the benchmark's solve went from 1.18 to 0.95 s (A/B in one process, load ≈ 2).
 
 (The fold-free projection along the α path has its own kernel module, ``fold_free_jit``.)
 
@@ -274,3 +278,57 @@ def nearest_in_cells(px, py, g, start, order, qx, qy, lo, hi, out_d, out_i):
                 break
         out_d[q] = math.sqrt(best)
         out_i[q] = bi
+
+
+@_jit
+def knn_in_cells(px, py, g, start, order, qx, qy, k, rows, out_d, out_i):
+    """For each query ``rows[r]``: its k nearest points of ``bucket_points``' grid, nearest first (ties:
+    lower index first), and their distances, into row r of ``out_d``/``out_i`` (k ≤ the number of
+    points). The same ring search as :func:`nearest_in_cells`, stopping once the k-th distance is no
+    more than the distance to any unscanned ring."""
+    h = 1.0 / g
+    bd = np.empty(k, np.float64)
+    bi = np.empty(k, np.int64)
+    for r_ in range(rows.shape[0]):
+        q = rows[r_]
+        x, y = qx[q], qy[q]
+        cx = min(max(int(x * g), 0), g - 1)
+        cy = min(max(int(y * g), 0), g - 1)
+        found = 0
+        r = 0
+        while True:
+            for yy in range(cy - r, cy + r + 1):
+                if yy < 0 or yy >= g:
+                    continue
+                step = 1 if (yy == cy - r or yy == cy + r) else 2 * r
+                xx = cx - r
+                while xx <= cx + r:
+                    if 0 <= xx < g:
+                        c = yy * g + xx
+                        for s in range(start[c], start[c + 1]):
+                            i = order[s]
+                            dx = px[i] - x
+                            dy = py[i] - y
+                            d2 = dx * dx + dy * dy
+                            if found == k and (d2 > bd[k - 1] or (d2 == bd[k - 1] and i > bi[k - 1])):
+                                continue
+                            # insert (d2, i) into the sorted list
+                            pos = found if found < k else k - 1
+                            while pos > 0 and (bd[pos - 1] > d2 or (bd[pos - 1] == d2 and bi[pos - 1] > i)):
+                                if pos < k:
+                                    bd[pos] = bd[pos - 1]
+                                    bi[pos] = bi[pos - 1]
+                                pos -= 1
+                            bd[pos] = d2
+                            bi[pos] = i
+                            if found < k:
+                                found += 1
+                    xx += step
+            if found == k and bd[k - 1] <= (r * h) * (r * h):
+                break
+            r += 1
+            if r > g:
+                break
+        for m in range(k):
+            out_d[r_, m] = math.sqrt(bd[m])
+            out_i[r_, m] = bi[m]

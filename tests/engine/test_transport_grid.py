@@ -726,3 +726,23 @@ def test_nearest_points_equal_the_kd_tree(monkeypatch):
             d0, i0 = cKDTree(X).query(q, k=1)
             np.testing.assert_allclose(d, d0, rtol=0, atol=1e-15)
             assert np.allclose(np.hypot(*(X[i] - q).T), d0, rtol=0, atol=1e-15)
+
+
+def test_neighbour_cache_queries_equal_with_and_without_kernels(monkeypatch):
+    """The cache's fresh queries (the compiled grid search, or the kd-tree) give the very same neighbours
+    and distances, on a moving point set that needs requeries every step."""
+    rng = np.random.default_rng(21)
+    Q = rng.random((6000, 2))
+    positions = [rng.random((2500, 2))]
+    for _ in range(3):
+        positions.append(np.clip(positions[-1] + rng.normal(0, 0.01, positions[-1].shape), 0, 1))
+    tree = cKDTree(Q)
+    runs = {}
+    for use in (True, False):
+        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
+        cache = tg._NeighbourCache(7, len(positions[0]))
+        runs[use] = ([cache.forward(tree, X, Q) for X in positions], list(cache.requeried))
+    for (d1, j1), (d0, j0) in zip(runs[True][0], runs[False][0]):
+        np.testing.assert_array_equal(j1, j0)
+        np.testing.assert_array_equal(d1, d0)
+    assert runs[True][1] == runs[False][1] and sum(runs[True][1][1:]) > 0
