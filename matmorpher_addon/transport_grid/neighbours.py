@@ -19,7 +19,7 @@ class _NeighbourCache:
     position x, with shift σ = ‖x - x0‖ and d_k the k-th smallest distance among
     the kept candidates, every target within d_k of x lies within d_k + σ ≤ r of
     x0, i.e. among the candidates: the answer is exact. Points failing the test
-    (or never queried) are queried again. Queries may be for any subset ``rows``
+    (or never queried) are queried again (compiled grid search, else the kd-tree). Queries may be for any subset ``rows``
     of the n points (coarse-to-fine iterations); distances are computed in float32
     (returned as float64).
     """
