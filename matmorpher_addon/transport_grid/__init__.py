@@ -112,8 +112,11 @@ the warm start's residual tenfold (their kNN change anyway), the last one goes
 to ``tol``. The Laplacian/boundary part is assembled once; each iteration only
 scatters the new data weights into the fixed sparsity pattern. ``solver="direct"``
 uses SciPy's SuperLU instead (slow; for tests and comparisons). The k nearest
-neighbours come from one ``cKDTree`` of Q (built once) with a cache that reuses each
-point's k+6 candidates while an exact test proves them sufficient. Where Numba is
+neighbours come from a cache that reuses each point's k+6 candidates while an exact
+test proves them sufficient; the points that fail it are queried again by a compiled
+ring search over Q bucketed once into a grid of cells (the kd-tree's very answers,
+~2.5× faster; ``cKDTree`` without Numba), and the reverse pairs' nearest moved points
+by the same search over the moved points (no kd-tree rebuilt every iteration). Where Numba is
 installed, refreshing those candidates and the normalised data term run as compiled
 kernels (``transport_jit``: the same neighbours, float64 weights): 0.84 s instead of
 ~1.04 s on the 46k + 49k benchmark (same registration, 0 folds).
