@@ -58,8 +58,9 @@ class MorphSettings:
     convex combination of the inputs' — no invented colours) | "rgb" (each channel on its own:
     2.6% of texels outside the inputs' chroma hull on a grey road with white lines → wood, README)."""
     filter: str = resample.DEFAULT_FILTER
-    """Reconstruction filter of the fetches of A and B (``resample.FILTERS``): "bicubic" (sharp,
-    deringed; the default), "catmull_rom", "lanczos3", or "bilinear" (what the live node group does)."""
+    """Reconstruction filter of the fetches of A and B (``resample.FILTERS``): "bicubic_sharp" (Keys
+    a = −1, deringed; the default), "bicubic" (a = −0.75), "catmull_rom", "lanczos3", or "bilinear"
+    (what the live node group does)."""
     inverse: str = "raster"
     """"raster" (exact f_S⁻¹, the bake default) | "fixed_point" (what the Blender UV path uses)."""
     wrap: bool = True
@@ -109,6 +110,8 @@ class MaterialPrecomputation:
     and "pack" (details, gaussianised lookup and packing in one banded pass), otherwise
     "details" and "gaussianise_<cs>"; "gaussianise_<cs>" for colour spaces added later."""
     warnings: list[str] = field(default_factory=list)
+    bounds: dict[tuple[str, str, bool], resample.FetchBounds] = field(default_factory=dict, repr=False)
+    """(bank, filter, wrap) -> the sharp fetch's dering bounds of that packed bank (:meth:`fetch_bounds`)"""
     _material: Material | None = field(default=None, repr=False)
 
     # views into the packed arrays --------------------------------------------------
@@ -169,6 +172,21 @@ class MaterialPrecomputation:
         bank = self._ensure_plain()
         return {f"{prefix}.rmh": bank[..., 0:3], f"{prefix}.albedo": bank[..., 3:6],
                 f"{prefix}.normal": bank[..., 6:9]}
+
+    def fetch_bounds(self, config: programs.MorphConfig, filter: str) -> resample.FetchBounds:
+        """The dering bounds (``resample.FetchBounds``) of the bank the programs of ``config`` sample, for
+        ``filter``: computed on first use (half the bank's memory; "fetch_bounds" in ``time_s``) and kept
+        here, so every frame of a bake reads them instead of searching its taps' range."""
+        name = f"full_{config.color_space}" if config.mode == "full" else "plain"
+        bank = self._ensure_full(config.color_space) if config.mode == "full" else self._ensure_plain()
+        key = (name, filter, bool(config.wrap))
+        hit = self.bounds.get(key)
+        if hit is None:
+            t0 = time.perf_counter()
+            hit = self.bounds[key] = resample.fetch_bounds(bank.reshape(-1, bank.shape[2]), self.shape,
+                                                           filter=filter, wrap=config.wrap)
+            self.time_s["fetch_bounds"] = self.time_s.get("fetch_bounds", 0.0) + time.perf_counter() - t0
+        return hit
 
     def luts(self, prefix: str, config: programs.MorphConfig) -> dict[str, np.ndarray]:
         """The ``prefix.lut_*`` table (4096, 3) of ``config`` (none outside ``full``)."""
@@ -482,7 +500,9 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         images["alpha"] = alpha  # (H, W): the backend reads it as R (no 3-channel copy)
     # linear mode fetches at texel centres, where every filter returns the texel: bilinear is cheapest
     fetch_filter = "bilinear" if settings.mode == "linear" else settings.filter
-    ops = NumpyOps(images, luts, material_shape=shape, filter=fetch_filter)
+    bounds = ({"A": pre_a.fetch_bounds(config, fetch_filter), "B": pre_b.fetch_bounds(config, fetch_filter)}
+              if fetch_filter in resample.SHARP_FILTERS else None)
+    ops = NumpyOps(images, luts, material_shape=shape, filter=fetch_filter, bounds=bounds)
 
     def program(o, p1, p2):
         al = programs.alpha_at(o, p1, alpha if not is_map else None, config)

@@ -20,7 +20,9 @@ length 3). Python floats stay floats; a constant vector is a ``(3, 1, 1)`` array
   ``einsum`` — the same sums in the same order.
 - ``filter`` (constructor): the reconstruction filter of the *material* images
   (prefixes ``A`` and ``B``): ``"bilinear"`` as above, or a sharp filter of
-  :mod:`.resample` (``"bicubic"`` …), compiled, clamped to the 2×2 footprint's range.
+  :mod:`.resample` (``"bicubic"`` …), compiled, each channel clamped to the range of the
+  texels its taps read (``resample.FetchBounds``: given per prefix by the caller, which
+  keeps them with the material — ``bounds`` — else computed once per bank here).
   The ``warp`` and ``alpha`` images stay bilinear: they are smooth fields, and the
   inverse warp interpolates α bilinearly too.
 - ``lut`` is a linear-interpolated 1-D table lookup (``shaders.ops.Ops.lut``).
@@ -38,6 +40,7 @@ Example::
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import fields, is_dataclass
 from typing import Any, Callable, Mapping
 
@@ -83,6 +86,9 @@ class _Bank:
         self.slices: dict[str, slice] = {}
         self.channels = 0
         self.data: np.ndarray | None = None
+        self.bounds: dict = {}
+        """(filter, wrap) -> resample.FetchBounds computed by the backend (sharp filters only)"""
+        self.lock = threading.Lock()
 
     def add(self, name: str, img: np.ndarray) -> None:
         img = np.asarray(img, dtype=F32)
@@ -132,18 +138,24 @@ class NumpyOps:
     filter : one of ``resample.FILTERS``
         Reconstruction filter of the images of A and B (default ``"bilinear"``, what
         the Blender node group does; the bakes pass ``MorphSettings.filter``).
+    bounds : mapping prefix -> ``resample.FetchBounds``
+        The dering bounds of the ``prefix`` bank for ``filter`` (``MaterialPrecomputation.fetch_bounds``),
+        used where they were computed from that bank's array and fit its shape, filter and wrap;
+        otherwise the backend computes them on first use.
     """
 
     #: image prefixes the ``filter`` applies to (the materials; not ``warp`` or ``alpha``)
     FILTERED_PREFIXES = ("A", "B")
 
     def __init__(self, images: Mapping[str, np.ndarray], luts: Mapping[str, np.ndarray] | None = None,
-                 *, material_shape: tuple[int, int] | None = None, filter: str = "bilinear"):
+                 *, material_shape: tuple[int, int] | None = None, filter: str = "bilinear",
+                 bounds: Mapping[str, Any] | None = None):
         from .resample import FILTERS
 
         if filter not in FILTERS:
             raise ValueError(f"filter must be one of {', '.join(FILTERS)}, not {filter!r}")
         self.filter = filter
+        self._given_bounds = dict(bounds or {})
         self._banks: dict[tuple[str, tuple[int, int]], _Bank] = {}
         self._where: dict[str, _Bank] = {}
         groups: dict[tuple[str, tuple[int, int]], list[tuple[str, np.ndarray]]] = {}
@@ -437,7 +449,8 @@ class NumpyOps:
         if self.filter != "bilinear" and bank.prefix in self.FILTERED_PREFIXES:
             from . import resample
 
-            res = resample.sample(bank.data, bank.shape, uv[0], uv[1], wrap=wrap, filter=self.filter)
+            res = resample.sample(bank.data, bank.shape, uv[0], uv[1], wrap=wrap, filter=self.filter,
+                                  bounds=self._fetch_bounds(bank, wrap))
             res = res.reshape((bank.channels,) + uv.shape[1:])
             self._cache[key] = (uv, res)
             return res
@@ -461,6 +474,22 @@ class NumpyOps:
             res = np.einsum("kn,knc->cn", w, corners).reshape((c,) + shp)  # planar
         self._cache[key] = (uv, res)
         return res
+
+    def _fetch_bounds(self, bank: _Bank, wrap: bool):
+        """The dering bounds of ``bank``: the caller's where they belong to this very array, else
+        computed once (under the bank's lock: the tiles' threads share the bank)."""
+        from . import resample
+
+        given = self._given_bounds.get(bank.prefix)
+        if (given is not None and given.source == resample._address(bank.data)
+                and given.fits(bank.shape, bank.channels, self.filter, wrap)):
+            return given
+        key = (self.filter, wrap)
+        with bank.lock:
+            hit = bank.bounds.get(key)
+            if hit is None:
+                hit = bank.bounds[key] = resample.fetch_bounds(bank.data, bank.shape, filter=self.filter, wrap=wrap)
+        return hit
 
     def sample(self, image: str, uv, wrap: bool):
         bank = self._where.get(image)

@@ -11,21 +11,31 @@ so the endpoints of a morph are unchanged):
 - ``bilinear`` — 2×2 taps, the Blender Image Texture node's *Linear*, what the live
   node group does. (:mod:`.numpy_backend` runs it in its own sparse gather.)
 - ``catmull_rom`` — Keys' cubic convolution with a = −½, 4×4 taps: exact on quadratics,
-  but softer (0.90 of the std at a ½-texel shift).
-- ``bicubic`` — Keys with a = −0.75 (the "bicubic" of most image editors), 4×4 taps:
-  0.96 of the std and 0.95 of the gradient at a ½-texel shift; **the default of the bakes**.
+  but the softest of the sharp ones.
+- ``bicubic`` — Keys with a = −0.75 (the "bicubic" of most image editors), 4×4 taps.
+- ``bicubic_sharp`` — Keys with a = −1 (Rifman's original cubic convolution), 4×4 taps:
+  **the default of the bakes**. Against the band-limited (Fourier) shift of six CC0 maps
+  (albedo luma and height, three sub-texel shifts) its error is that of the best Keys
+  kernel (rms 0.107 of the std; a = −0.75: 0.108, −0.9: 0.106, −½: 0.105 unclamped but
+  softest) and it keeps the most of the gradient (0.978 on average; the band-limited
+  shift 1.00, a = −0.75 0.948): the sharper kernel is not an over-sharpening one.
 - ``lanczos3`` — the windowed sinc sinc(x)·sinc(x/3), |x| < 3, 6×6 taps normalised per
-  axis: the sharpest (0.97 / 0.98), at 2.2× the cost of ``bicubic``, which the 2K bake
-  budget does not leave room for.
+  axis: the truest (rms 0.093) but softer than ``bicubic_sharp`` after the clamp, at 2.2× its
+  cost, which the 2K bake budget does not leave room for.
 
-Sharp filters ring at hard edges (overshoot beyond the step: Catmull-Rom 12%, bicubic
-18%, Lanczos-3 21%). ``dering`` (on in the bakes) clamps each channel to the range of
-the 2×2 texels around the sample — the bilinear footprint: no halo beside an edge, no
-value outside the input's range, at the price of some sharpness on fine texture (bicubic
-0.95 → 0.94 of the gradient at a ½-texel shift) and on 8-bit heights, whose equal
-neighbours hold the value as bilinear does. Normals are renormalised by the programs
-after the fetch (``shaders.morph_programs.fetch``). Figures: ``tests/benchmarks/
-bench_sharpness.py --filters``.
+Sharp filters ring at hard edges (overshoot beyond the step: 12–34%). ``dering`` (on in the
+bakes) clamps each channel to the range of the texels the taps read — the 4×4 (6×6) footprint,
+not only the 2×2 texels around the sample: a step edge's overshoot lies beyond both its
+levels, so it is removed either way, but fine texture keeps more of its contrast (paving →
+metal, worst mean gradient 0.932 against 0.924 with bicubic). The range is precomputed once
+per image (:func:`fetch_bounds`, 2 bytes per channel, kept with the material's packed bank by
+``morph.MaterialPrecomputation.fetch_bounds``), so the kernel reads two codes per channel
+instead of comparing 16 taps (which cost 1.5× the 2×2 clamp). What no clamp keeps: lines
+one or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
+above their texels — clamped filters keep 0.82 of their gradient at a ½-texel shift, the
+unclamped ones 0.95 by ringing beside them. Normals are renormalised by the programs after
+the fetch (``shaders.morph_programs.fetch``). Figures: ``tests/benchmarks/bench_sharpness.py
+--filters``.
 
 Positions are Blender UVs (:mod:`.coords`): texel (r, c) of an H × W image has its
 centre at u = (c + ½)/W, v = 1 − (r + ½)/H. ``wrap``: Repeat (tileable materials),
@@ -41,6 +51,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -48,15 +59,15 @@ from . import jit
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FILTERS", "SHARP_FILTERS", "DEFAULT_FILTER", "taps", "weights", "sample"]
+__all__ = ["FILTERS", "SHARP_FILTERS", "DEFAULT_FILTER", "FetchBounds", "fetch_bounds", "taps", "weights", "sample"]
 
 F32 = np.float32
-FILTERS = ("bilinear", "catmull_rom", "bicubic", "lanczos3")
-SHARP_FILTERS = ("catmull_rom", "bicubic", "lanczos3")
-DEFAULT_FILTER = "bicubic"
-_TAPS = {"bilinear": 2, "catmull_rom": 4, "bicubic": 4, "lanczos3": 6}
+FILTERS = ("bilinear", "catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
+SHARP_FILTERS = ("catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
+DEFAULT_FILTER = "bicubic_sharp"
+_TAPS = {"bilinear": 2, "catmull_rom": 4, "bicubic": 4, "bicubic_sharp": 4, "lanczos3": 6}
 #: the parameter a of Keys' cubic convolution kernel per 4-tap filter
-KEYS_A = {"catmull_rom": -0.5, "bicubic": -0.75}
+KEYS_A = {"catmull_rom": -0.5, "bicubic": -0.75, "bicubic_sharp": -1.0}
 
 
 def taps(name: str) -> int:
@@ -91,7 +102,7 @@ def weights(name: str, t: np.ndarray) -> np.ndarray:
     return w / w.sum(axis=0)
 
 
-def _sample_numpy(data: np.ndarray, shape, u, v, wrap: bool, name: str, dering: bool) -> np.ndarray:
+def _sample_numpy(data: np.ndarray, shape, u, v, wrap: bool, name: str, bounds: "FetchBounds | None") -> np.ndarray:
     H, W = shape
     C = data.shape[1]
     x = np.asarray(u, np.float64).ravel() * W - 0.5
@@ -110,10 +121,129 @@ def _sample_numpy(data: np.ndarray, shape, u, v, wrap: bool, name: str, dering: 
         row = index(y0 + off + j, H) * W
         for i in range(k):
             acc += (wy[j] * wx[i])[:, None] * data[row + index(x0 + off + i, W)]
-    if dering:
-        corners = [data[index(y0 + a, H) * W + index(x0 + b, W)] for a in (0, 1) for b in (0, 1)]
-        np.clip(acc, np.minimum.reduce(corners), np.maximum.reduce(corners), out=acc)
+    if bounds is not None:  # the range of the taps, looked up at the floor texel (see FetchBounds)
+        lo, hi = bounds.decode()
+        t = index(y0, H) * W + index(x0, W)
+        np.clip(acc, lo[t], hi[t], out=acc)
     return np.ascontiguousarray(acc.T, F32)
+
+
+# ------------------------------------------------------------------ the dering bounds
+@dataclass(frozen=True)
+class FetchBounds:
+    """Per texel t and channel c, the range of the texels a filter's taps read for a sample whose
+    floor texel (x₀, y₀) is t: the dering clamp of :func:`sample`. Computed once per image and
+    filter (:func:`fetch_bounds`; the bakes keep it with the material's packed bank), so the
+    kernel reads 2 bytes per channel instead of finding the min and max of 16 or 36 taps.
+
+    Stored as uint8 codes rounded outwards on a per-channel scale (``lo ≥ offset + code·scale``
+    … ``hi ≤``): 18 bytes per texel of a nine-channel bank (half the bank), the range widened by
+    at most 1/255 of the channel's range. With Extend borders a sample within half a texel of the
+    image's edge (floor texel −1) reads the bounds of texel 0: one row or column more than its taps.
+    """
+
+    codes: np.ndarray
+    """(H·W, 2C) uint8: the C lower codes, then the C upper codes of each texel"""
+    offset: np.ndarray
+    """(C,) float32: the value of code 0 per channel (the channel's minimum)"""
+    scale: np.ndarray
+    """(C,) float32: value per code step per channel"""
+    shape: tuple[int, int]
+    taps: int
+    wrap: bool
+    source: int = 0
+    """address of the data it was computed from (the backend's check that a given bank matches)"""
+
+    @property
+    def channels(self) -> int:
+        return self.offset.shape[0]
+
+    def fits(self, shape, channels: int, filter: str, wrap: bool) -> bool:
+        return (tuple(shape) == self.shape and channels == self.channels and taps(filter) == self.taps
+                and bool(wrap) == self.wrap)
+
+    def decode(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi), each (H·W, C) float32."""
+        C = self.channels
+        lo = self.offset + self.scale * self.codes[:, :C].astype(F32)
+        hi = self.offset + self.scale * self.codes[:, C:].astype(F32)
+        return lo.astype(F32), hi.astype(F32)
+
+    def select(self, start: int, stop: int) -> "FetchBounds":
+        """The bounds of channels start … stop − 1 (padded with constant-0 channels past the end)."""
+        C = self.channels
+        idx = np.arange(start, stop)
+        ok = idx < C
+        n = stop - start
+        codes = np.zeros((self.codes.shape[0], 2 * n), np.uint8)
+        codes[:, :n][:, ok] = self.codes[:, idx[ok]]
+        codes[:, n:][:, ok] = self.codes[:, C + idx[ok]]
+        offset = np.zeros(n, F32)
+        scale = np.zeros(n, F32)
+        offset[ok], scale[ok] = self.offset[idx[ok]], self.scale[idx[ok]]
+        return FetchBounds(codes, offset, scale, self.shape, self.taps, self.wrap, self.source)
+
+
+#: a code rounded outwards by this much more than float32 decoding can err (~1e-5 of a step)
+_CODE_GUARD = 1e-3
+
+
+def _quantise(lo: np.ndarray, hi: np.ndarray, offset, inv):
+    qlo = np.floor((lo.astype(np.float64) - offset) * inv - _CODE_GUARD)
+    qhi = np.ceil((hi.astype(np.float64) - offset) * inv + _CODE_GUARD)
+    return np.clip(qlo, 0, 255).astype(np.uint8), np.clip(qhi, 0, 255).astype(np.uint8)
+
+
+def _bounds_numpy(data: np.ndarray, shape, k: int, wrap: bool, offset, inv) -> np.ndarray:
+    H, W = shape
+    C = data.shape[1]
+    img = data.reshape(H, W, C)
+    r = np.arange(H)
+    c = np.arange(W)
+    lo = hi = None
+    for j in range(k):  # the window of the taps: rows t − (k/2 − 1) … t + k/2, the same for columns
+        rows = (r + j - (k // 2 - 1))
+        rows = rows % H if wrap else np.clip(rows, 0, H - 1)
+        for i in range(k):
+            cols = (c + i - (k // 2 - 1))
+            cols = cols % W if wrap else np.clip(cols, 0, W - 1)
+            tap = img[rows][:, cols]
+            lo = tap.copy() if lo is None else np.minimum(lo, tap)
+            hi = tap.copy() if hi is None else np.maximum(hi, tap)
+    qlo, qhi = _quantise(lo.reshape(-1, C), hi.reshape(-1, C), offset, inv)
+    return np.concatenate([qlo, qhi], axis=1)
+
+
+def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFAULT_FILTER,
+                 wrap: bool = True) -> FetchBounds:
+    """The dering bounds of the image ``data`` ((H·W, C) rows) for ``filter``'s taps (see :class:`FetchBounds`)."""
+    _check(filter)
+    H, W = (int(shape[0]), int(shape[1]))
+    data = np.asarray(data, F32)
+    if data.ndim != 2 or data.shape[0] != H * W:
+        raise ValueError(f"data must be (H·W, C) = ({H * W}, C), not {data.shape}")
+    C = data.shape[1]
+    k = taps(filter)
+    offset = data.min(axis=0).astype(np.float64)
+    span = data.max(axis=0).astype(np.float64) - offset
+    inv = np.where(span > 0, 255.0 / np.where(span > 0, span, 1.0), 0.0)
+    scale = (span / 255.0).astype(F32)
+    codes = None
+    if jit.available() and C == CHANNELS:
+        try:
+            codes = np.empty((H * W, 2 * C), np.uint8)
+            jit.call(_bounds9, np.ascontiguousarray(data).reshape(-1), H, W, k, bool(wrap), offset, inv,
+                     _CODE_GUARD, codes.reshape(-1))
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "resample bounds", exc)
+            codes = None
+    if codes is None:
+        codes = _bounds_numpy(data, (H, W), k, bool(wrap), offset, inv)
+    return FetchBounds(codes, offset.astype(F32), scale, (H, W), k, bool(wrap), _address(data))
+
+
+def _address(data: np.ndarray) -> int:
+    return int(data.__array_interface__["data"][0])
 
 
 # ------------------------------------------------------------------ compiled kernels
@@ -124,7 +254,7 @@ CHANNELS = 9
 
 
 @jit.kernel
-def _sample9(data, H, W, u, v, wrap, lanczos, a, dering, out):  # pragma: no cover - compiled
+def _sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, out):  # pragma: no cover - compiled
     # one function with the taps' loop and the nine channels written out: LLVM keeps the nine
     # sums in registers (an accumulator array, or the taps in a called kernel, went through
     # memory: 1.5× slower)
@@ -171,15 +301,60 @@ def _sample9(data, H, W, u, v, wrap, lanczos, a, dering, out):  # pragma: no cov
         out[7, s] = a7
         out[8, s] = a8
         if dering:
-            # clamp to the range of the 2×2 texels around the sample (taps centre, centre + 1
-            # of each axis); the range of all taps would cost 2× the whole fetch
-            b00 = (rows[centre] + cols[centre]) * 9
-            b01 = (rows[centre] + cols[centre + 1]) * 9
-            b10 = (rows[centre + 1] + cols[centre]) * 9
-            b11 = (rows[centre + 1] + cols[centre + 1]) * 9
+            # clamp to the range of the taps: FetchBounds at the floor texel (x₀, y₀) (rows[centre],
+            # cols[centre]), 2 bytes per channel (finding the min and max of the taps here cost 1.5× the
+            # 2×2 clamp of the first version)
+            t = (rows[centre] + cols[centre]) * 18
             for c in range(9):
-                p, q, d, e = data[b00 + c], data[b01 + c], data[b10 + c], data[b11 + c]
-                out[c, s] = min(max(out[c, s], min(min(p, q), min(d, e))), max(max(p, q), max(d, e)))
+                lo = offset[c] + scale[c] * np.float32(codes[t + c])
+                hi = offset[c] + scale[c] * np.float32(codes[t + 9 + c])
+                out[c, s] = min(max(out[c, s], lo), hi)
+
+
+@jit.kernel
+def _bounds9(data, H, W, k, wrap, offset, inv, guard, codes):  # pragma: no cover - compiled
+    # separable: the min and max over the k columns of each input row (a ring of the k rows a
+    # window needs, each row computed once), then over the k rows; then outward-rounded codes
+    off = k // 2 - 1
+    hlo = np.empty((k, W, 9), np.float32)
+    hhi = np.empty((k, W, 9), np.float32)
+    held = np.full(k, -(2 ** 62), np.int64)  # the (unwrapped) input row each ring slot holds
+    for r in range(H):
+        for j in range(k):
+            ur = r - off + j
+            slot = ur % k
+            if held[slot] == ur:
+                continue
+            held[slot] = ur
+            yr = ur % H if wrap else min(max(ur, 0), H - 1)
+            base = yr * W
+            for x in range(W):
+                for c in range(9):
+                    hlo[slot, x, c] = np.inf
+                    hhi[slot, x, c] = -np.inf
+                for i in range(k):
+                    xc = x - off + i
+                    xc = xc % W if wrap else min(max(xc, 0), W - 1)
+                    b = (base + xc) * 9
+                    for c in range(9):
+                        q = data[b + c]
+                        if q < hlo[slot, x, c]:
+                            hlo[slot, x, c] = q
+                        if q > hhi[slot, x, c]:
+                            hhi[slot, x, c] = q
+        for x in range(W):
+            t = (r * W + x) * 18
+            for c in range(9):
+                lo = np.inf
+                hi = -np.inf
+                for j in range(k):
+                    slot = (r - off + j) % k
+                    lo = min(lo, hlo[slot, x, c])
+                    hi = max(hi, hhi[slot, x, c])
+                qlo = math.floor((lo - offset[c]) * inv[c] - guard)
+                qhi = math.ceil((hi - offset[c]) * inv[c] + guard)
+                codes[t + c] = min(max(qlo, 0), 255)
+                codes[t + 9 + c] = min(max(qhi, 0), 255)
 
 
 @jit.kernel
@@ -243,27 +418,35 @@ def _indices(cx0, cy0, W, H, wrap, cols, rows, k):  # pragma: no cover - compile
             rows[j] = min(max(cy0 + j, 0), H - 1) * W
 
 
-def _compiled(data: np.ndarray, shape, u, v, wrap: bool, name: str, dering: bool) -> np.ndarray:
+def _compiled(data: np.ndarray, shape, u, v, wrap: bool, name: str, bounds: "FetchBounds | None") -> np.ndarray:
     H, W = shape
     C = data.shape[1]
     if C != CHANNELS:  # the kernels read nine channels: pad (small images, tests) or split
-        if C > CHANNELS:
-            return np.concatenate([_compiled(data[:, i:i + CHANNELS], shape, u, v, wrap, name, dering)
-                                   for i in range(0, C, CHANNELS)])
-        padded = np.zeros((data.shape[0], CHANNELS), F32)
-        padded[:, :C] = data
-        return _compiled(padded, shape, u, v, wrap, name, dering)[:C]
+        parts = []
+        for i in range(0, C, CHANNELS):
+            part = np.zeros((data.shape[0], CHANNELS), F32)
+            part[:, :min(C, i + CHANNELS) - i] = data[:, i:i + CHANNELS]
+            sub = None if bounds is None else bounds.select(i, i + CHANNELS)
+            parts.append(_compiled(part, shape, u, v, wrap, name, sub)[:min(C, i + CHANNELS) - i])
+        return np.concatenate(parts)
     flat = np.ascontiguousarray(data, F32).reshape(-1)
     out = np.empty((CHANNELS, u.size), F32)
-    jit.call(_sample9, flat, H, W, u, v, wrap, name == "lanczos3", KEYS_A.get(name, 0.0), dering, out)
+    if bounds is None:
+        codes, offset, scale = np.zeros(1, np.uint8), np.zeros(CHANNELS, F32), np.zeros(CHANNELS, F32)
+    else:
+        codes, offset, scale = bounds.codes.reshape(-1), bounds.offset, bounds.scale
+    jit.call(_sample9, flat, H, W, u, v, wrap, name == "lanczos3", KEYS_A.get(name, 0.0), bounds is not None,
+             codes, offset, scale, out)
     return out
 
 
 def sample(data: np.ndarray, shape: tuple[int, int], u: np.ndarray, v: np.ndarray, *, wrap: bool = True,
-           filter: str = DEFAULT_FILTER, dering: bool = True) -> np.ndarray:
+           filter: str = DEFAULT_FILTER, dering: bool = True, bounds: FetchBounds | None = None) -> np.ndarray:
     """Sample an image stored as (H·W, C) rows at the UVs (u, v) (same shape, any), planar (C, n) float32.
 
-    ``filter`` is one of :data:`FILTERS`; ``dering`` clamps to the 2×2 footprint's range.
+    ``filter`` is one of :data:`FILTERS`; ``dering`` clamps each channel to the range of the texels
+    the taps read, from ``bounds`` (:func:`fetch_bounds` of this image, filter and wrap; computed
+    here when not given — pass it when sampling one image many times).
     """
     _check(filter)
     H, W = (int(shape[0]), int(shape[1]))
@@ -272,9 +455,16 @@ def sample(data: np.ndarray, shape: tuple[int, int], u: np.ndarray, v: np.ndarra
         raise ValueError(f"data must be (H·W, C) = ({H * W}, C), not {data.shape}")
     u = np.ascontiguousarray(u, F32).ravel()
     v = np.ascontiguousarray(v, F32).ravel()
+    if not dering or filter == "bilinear":  # bilinear stays within the range of its 2×2 taps
+        bounds = None
+    elif bounds is None:
+        bounds = fetch_bounds(data, (H, W), filter=filter, wrap=wrap)
+    elif not bounds.fits((H, W), data.shape[1], filter, wrap):
+        raise ValueError(f"bounds for {bounds.shape} × {bounds.channels} channels, {bounds.taps} taps, wrap "
+                         f"{bounds.wrap} do not fit this image ({H}, {W}) × {data.shape[1]}, {filter}, wrap {wrap}")
     if jit.available() and filter in SHARP_FILTERS:
         try:
-            return _compiled(data, (H, W), u, v, bool(wrap), filter, bool(dering))
+            return _compiled(data, (H, W), u, v, bool(wrap), filter, bounds)
         except jit.KernelFailure as exc:
             jit.fall_back(log, "resample", exc)
-    return _sample_numpy(data, (H, W), u, v, bool(wrap), filter, bool(dering))
+    return _sample_numpy(data, (H, W), u, v, bool(wrap), filter, bounds)

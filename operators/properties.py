@@ -193,9 +193,11 @@ class MATMORPHER_PG_scene(PropertyGroup):
     bake_resolution: IntProperty(name="Resolution", default=1024, min=8, soft_max=8192, subtype='PIXEL',
                                  description="Longer side of the baked maps")
     bake_filter: EnumProperty(
-        name="Filter", default='BICUBIC',
-        items=(('BICUBIC', "Bicubic", "Sharp 4×4 cubic (Keys a = −0.75), clamped to the nearest texels' range: "
-                                      "in-between frames as crisp as the endpoints (the default)"),
+        name="Filter", default='BICUBIC_SHARP',
+        items=(('BICUBIC_SHARP', "Sharp Bicubic", "4×4 cubic (Keys a = −1), clamped to the range of the texels "
+                                                  "it reads: in-between frames as crisp as the endpoints, no halos "
+                                                  "(the default)"),
+               ('BICUBIC', "Bicubic", "4×4 cubic (Keys a = −0.75), clamped the same way: a little softer"),
                ('CATMULL_ROM', "Catmull-Rom", "4×4 cubic (a = −0.5): softer than Bicubic"),
                ('LANCZOS3', "Lanczos-3", "6×6 windowed sinc: the sharpest, about 2× the time of Bicubic"),
                ('BILINEAR', "Bilinear", "2×2, what the live material's Image Texture nodes do (Linear); "

@@ -69,7 +69,7 @@ def add_blend_arguments(p) -> None:
                         f"blended, chroma mixed, no invented colours; rgb: each channel on its own)")
     p.add_argument("--filter", choices=FILTERS, default=d.filter,
                    help=f"reconstruction filter of the fetches of A and B between texels (default {d.filter}: "
-                        f"sharp, clamped to the nearest texels' range; bilinear: what the live Blender "
+                        f"sharp, clamped to the range of the texels it reads; bilinear: what the live Blender "
                         f"material does, softer in-between frames)")
 
 

@@ -26,8 +26,10 @@ colour part adds the procedural grey road with white markings (``procedural.road
 
 ``--filters`` first prints the filter comparison the default was chosen with: each
 filter resampling one albedo luma (paving_stones_130) at a ½-texel shift and along a
-smooth warp (std and gradient kept, 1 = perfect), its overshoot at a hard edge and on
-a 3-texel white line, and its cost per million 9-channel samples.
+smooth warp (std and gradient kept, 1 = perfect), its error against the band-limited
+(Fourier) shift, the gradient it keeps of facade_005's 2-texel-wide height lines, its
+overshoot at a hard edge and on a 3-texel white line, and its cost per million
+9-channel samples.
 ``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear).
 """
 
@@ -124,16 +126,26 @@ def chroma_outside(m, a, b, margins=(0.01, 0.02)):
 
 # ----------------------------------------------------------------------------- filter choice
 
+def ideal_shift(img, ox, oy):
+    """``img`` (periodic) shifted by (ox, oy) texels with the band-limited (Fourier) interpolation: the
+    reference no 4- or 6-tap filter can beat, independent of every filter here."""
+    H, W = img.shape
+    ky, kx = np.fft.fftfreq(H)[:, None], np.fft.fftfreq(W)[None, :]
+    return np.real(np.fft.ifft2(np.fft.fft2(img) * np.exp(2j * np.pi * (kx * ox + ky * oy))))
+
+
 def filter_table():
     from matmorpher.matmorpher_addon import resample
 
     img = luma(load("paving_stones_130", 1024).albedo).astype(np.float32)
+    lines = np.asarray(load("facade_005", 1024).height, np.float32)  # a grid of 2-texel-wide lines
     H, W = img.shape
     data = img.reshape(-1, 1)
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
     dx = 3.3 * np.sin(2 * np.pi * (2 * xx / W + yy / H))
     dy = 2.7 * np.sin(2 * np.pi * (3 * yy / H - xx / W))
     ref = img.std(), grad_mean(img)
+    ideal = ideal_shift(img.astype(np.float64), 0.5, 0.5)
 
     def at(d, ox, oy, name, dering):
         u = (xx + ox + 0.5) / W
@@ -145,14 +157,18 @@ def filter_table():
     bank = np.random.default_rng(0).random((2048 * 2048, 9)).astype(np.float32)
     uu = ((np.arange(2048)[None, :] + 0.3 + 2 * np.sin(np.arange(512)[:, None] / 50)) / 2048).ravel()
     vv = np.repeat(1.0 - (np.arange(512) + 0.7) / 2048, 2048)
-    print("filter choice: paving_stones_130 albedo luma 1K resampled (1 = nothing lost); edge/line: overshoot "
-          "beyond the step; cost: CPU s per 1M 9-channel samples")
-    print(f"{'filter':<22}{'½-texel std':>12}{'grad':>7}{'warp std':>10}{'grad':>7}{'edge':>7}{'line':>7}"
-          f"{'cost':>7}")
+    print("filter choice: paving_stones_130 albedo luma 1K resampled (1 = nothing lost); rms: error against the "
+          "band-limited (Fourier) ½-texel shift over the std (lower is truer); lines: facade_005's height (2-texel "
+          "lines), gradient kept at a ½-texel shift; edge/line: overshoot beyond the step; cost: CPU s per 1M "
+          "9-channel samples (dering bounds computed beforehand, as the bakes keep them)")
+    print(f"{'filter':<24}{'½-texel std':>12}{'grad':>7}{'rms':>7}{'warp std':>10}{'grad':>7}{'lines':>7}"
+          f"{'edge':>7}{'line':>7}{'cost':>7}")
     for name in resample.FILTERS:
         for dering in ((False,) if name == "bilinear" else (False, True)):
             half = at(data, 0.5, 0.5, name, dering)
             warp = at(data, dx, dy, name, dering)
+            kept = grad_mean(at(lines.reshape(-1, 1), 0.5, 0.5, name, dering)) / grad_mean(lines)
+            rms = float(np.sqrt(np.mean((half - ideal) ** 2)) / img.std())
             over = [max(float(o.max()) - 1.0, -float(o.min()))
                     for o in (at(edge, 0.37, 0.21, name, dering), at(line, 0.37, 0.21, name, dering))]
             if name == "bilinear":
@@ -166,16 +182,20 @@ def filter_table():
                     ops.begin_tile((512, 2048))
                     ops._gather(ops._where["A.x"], uv, True)
             else:
+                bounds = resample.fetch_bounds(bank, (2048, 2048), filter=name) if dering else None
+
                 def run():
-                    resample.sample(bank, (2048, 2048), uu, vv, filter=name, dering=dering)
+                    resample.sample(bank, (2048, 2048), uu, vv, filter=name, dering=dering, bounds=bounds)
             run()
             c0 = time.process_time()
             run()
             cost = time.process_time() - c0
             label = name + (" + dering" if dering else "")
-            print(f"{label:<22}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}"
-                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{over[0]:7.3f}{over[1]:7.3f}"
+            print(f"{label:<24}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}{rms:7.4f}"
+                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept:7.3f}{over[0]:7.3f}{over[1]:7.3f}"
                   f"{cost:7.3f}")
+    print(f"{'(band-limited shift)':<24}{ideal.std() / ref[0]:12.4f}{grad_mean(ideal) / ref[1]:7.4f}{0:7.4f}"
+          f"{'':>17}{grad_mean(ideal_shift(lines.astype(np.float64), 0.5, 0.5)) / grad_mean(lines):7.3f}")
     print()
 
 

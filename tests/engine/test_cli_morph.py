@@ -149,7 +149,7 @@ def test_morph_filter_and_colour_space_reach_the_bake(folders, tmp_path, monkeyp
     base = ["morph", str(folders / "A"), str(folders / "B"), "--grid", str(folders / "grid.npz"), "--alpha", "0.5"]
     assert main(base + ["--out", str(tmp_path / "d")]) == 0
     assert main(base + ["--filter", "bilinear", "--color-space", "rgb", "--out", str(tmp_path / "b")]) == 0
-    assert (seen[0].filter, seen[0].color_space) == ("bicubic", "ycbcr")
+    assert (seen[0].filter, seen[0].color_space) == ("bicubic_sharp", "ycbcr")
     assert (seen[1].filter, seen[1].color_space) == ("bilinear", "rgb")
 
 

@@ -43,9 +43,84 @@ def test_compiled_kernel_matches_the_numpy_reference(name, wrap, channels):
     v = rng.uniform(-0.3, 1.3, 4000).astype(np.float32)
     for dering in (True, False):
         got = resample.sample(data, (h, w), u, v, wrap=wrap, filter=name, dering=dering)
-        ref = resample._sample_numpy(data, (h, w), u, v, wrap, name, dering)
+        bounds = resample.fetch_bounds(data, (h, w), filter=name, wrap=wrap) if dering else None
+        ref = resample._sample_numpy(data, (h, w), u, v, wrap, name, bounds)
         assert got.shape == (channels, 4000)
         assert np.abs(got - ref).max() < 2e-6
+
+
+@pytest.mark.parametrize("name", ["bicubic", "lanczos3"])
+@pytest.mark.parametrize("wrap", [True, False])
+def test_the_bounds_are_the_range_of_the_taps(name, wrap):
+    # brute force, independent of both implementations: for each sample, the min and max of the
+    # k × k texels its taps read (wrapped or clamped indices); the dering clamp must be that range,
+    # widened by at most one code step (1/255 of the channel's range), and the compiled bounds
+    # must equal the NumPy ones code for code
+    rng = np.random.default_rng(12)
+    h, w, C = 15, 21, 9
+    data = rng.random((h * w, C)).astype(np.float32)
+    data[:, 4] *= 0.01  # channels of very different ranges
+    data[:, 5] = 0.25  # a constant channel
+    b = resample.fetch_bounds(data, (h, w), filter=name, wrap=wrap)
+    span = data.max(0) - data.min(0)
+    inv = np.where(span > 0, 255.0 / np.where(span > 0, span, 1), 0).astype(np.float64)
+    ref_codes = resample._bounds_numpy(data, (h, w), resample.taps(name), wrap, data.min(0).astype(np.float64), inv)
+    assert np.array_equal(b.codes, ref_codes)
+    u = rng.uniform(0.02, 0.98, 3000).astype(np.float32)
+    v = rng.uniform(0.02, 0.98, 3000).astype(np.float32)
+    if wrap:
+        u, v = u * 1.4 - 0.2, v * 1.4 - 0.2
+    k = resample.taps(name)
+    x0 = np.floor(u.astype(np.float64) * w - 0.5).astype(int)
+    y0 = np.floor((1 - v.astype(np.float64)) * h - 0.5).astype(int)
+    if not wrap:  # Extend: within half a texel of the border, the range of the nearest texel's taps
+        x0, y0 = np.clip(x0, 0, w - 1), np.clip(y0, 0, h - 1)  # (one more row or column than read)
+    img = data.reshape(h, w, C)
+    lo = np.full((u.size, C), np.inf)
+    hi = np.full((u.size, C), -np.inf)
+    for j in range(k):
+        for i in range(k):
+            rr, cc = y0 + j - (k // 2 - 1), x0 + i - (k // 2 - 1)
+            rr, cc = (rr % h, cc % w) if wrap else (np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1))
+            lo, hi = np.minimum(lo, img[rr, cc]), np.maximum(hi, img[rr, cc])
+    free = resample.sample(data, (h, w), u, v, wrap=wrap, filter=name, dering=False).T
+    got = resample.sample(data, (h, w), u, v, wrap=wrap, filter=name, bounds=b).T
+    step = span / 255 + 1e-6
+    assert (got >= lo - step).all() and (got <= hi + step).all()
+    inside = (free >= lo) & (free <= hi)
+    assert np.abs(got - free)[inside].max() < 1e-6  # within the range: untouched
+    assert np.abs(got - np.clip(free, lo, hi)).max() <= step.max()
+    assert np.abs(got[:, 5] - 0.25).max() < 1e-6
+    assert (~inside).mean() > 0.05  # the filter did overshoot the range somewhere
+
+
+def test_given_bounds_are_used_only_for_their_own_array():
+    rng = np.random.default_rng(13)
+    img = rng.random((16, 16, 9)).astype(np.float32)
+    other = (img * 0.1).astype(np.float32)
+    uv = np.stack([*shifted(16, 16, 0.4, 0.3), np.zeros((16, 16), np.float32)])
+    own = resample.fetch_bounds(img.reshape(-1, 9), (16, 16), filter="bicubic")
+    wrong = resample.fetch_bounds(other.reshape(-1, 9), (16, 16), filter="bicubic")
+    outs = []
+    for bounds in (None, {"A": own}, {"A": wrong}):
+        ops = NumpyOps({"A.x": img}, filter="bicubic", bounds=bounds)
+        ops.begin_tile((16, 16))
+        outs.append(ops.sample("A.x", uv, True))
+    assert np.abs(outs[0] - outs[1]).max() < 1e-6 and np.abs(outs[0] - outs[2]).max() < 1e-6
+    with pytest.raises(ValueError, match="do not fit"):
+        resample.sample(img.reshape(-1, 9), (16, 16), uv[0], uv[1], filter="lanczos3", bounds=own)
+
+
+def test_the_precomputation_keeps_the_bounds_of_its_bank():
+    a = _material(16, 16, 14)
+    pre = morph.precompute(a)
+    from matmorpher.shaders import morph_programs as programs
+
+    cfg = programs.MorphConfig(mode="full", color_space=morph.MorphSettings.color_space)
+    first = pre.fetch_bounds(cfg, "bicubic")
+    assert pre.fetch_bounds(cfg, "bicubic") is first and "fetch_bounds" in pre.time_s
+    bank = pre.banks[f"full_{cfg.color_space}"]
+    assert first.source == resample._address(bank.reshape(-1, 9)) and first.shape == (16, 16)
 
 
 def test_catmull_rom_reproduces_quadratics_the_others_constants():
