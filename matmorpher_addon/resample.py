@@ -231,9 +231,16 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
     codes = None
     if jit.available() and C == CHANNELS:
         try:
+            from .parallel import map_bands
+
             codes = np.empty((H * W, 2 * C), np.uint8)
-            jit.call(_bounds9, np.ascontiguousarray(data).reshape(-1), H, W, k, bool(wrap), offset, inv,
-                     _CODE_GUARD, codes.reshape(-1))
+            flat, out = np.ascontiguousarray(data).reshape(-1), codes.reshape(-1)
+            rows = max(16, -(-H // 8))
+
+            def band(r0: int) -> None:
+                jit.call(_bounds9, flat, H, W, k, bool(wrap), offset, inv, _CODE_GUARD, r0, min(H, r0 + rows), out)
+
+            map_bands(band, range(0, H, rows))
         except jit.KernelFailure as exc:
             jit.fall_back(log, "resample bounds", exc)
             codes = None
@@ -312,14 +319,22 @@ def _sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, o
 
 
 @jit.kernel
-def _bounds9(data, H, W, k, wrap, offset, inv, guard, codes):  # pragma: no cover - compiled
+def _bounds9(data, H, W, k, wrap, offset, inv, guard, r0, r1, codes):  # pragma: no cover - compiled
     # separable: the min and max over the k columns of each input row (a ring of the k rows a
-    # window needs, each row computed once), then over the k rows; then outward-rounded codes
+    # window needs, each row computed once), then over the k rows; then outward-rounded codes.
+    # Scalar accumulators and one store per value (min/max into the ring arrays tap by tap was
+    # 10× slower). Rows r0 … r1 − 1 of the output (bands on the engine's threads).
     off = k // 2 - 1
-    hlo = np.empty((k, W, 9), np.float32)
-    hhi = np.empty((k, W, 9), np.float32)
+    hlo = np.empty((k, W * 9), np.float32)
+    hhi = np.empty((k, W * 9), np.float32)
     held = np.full(k, -(2 ** 62), np.int64)  # the (unwrapped) input row each ring slot holds
-    for r in range(H):
+    order = np.empty(k, np.int64)
+    cols = np.empty((W, k), np.int64)  # the k columns of each window, wrapped or clamped, × 9
+    for x in range(W):
+        for i in range(k):
+            xc = x - off + i
+            cols[x, i] = (xc % W if wrap else min(max(xc, 0), W - 1)) * 9
+    for r in range(r0, r1):
         for j in range(k):
             ur = r - off + j
             slot = ur % k
@@ -327,34 +342,32 @@ def _bounds9(data, H, W, k, wrap, offset, inv, guard, codes):  # pragma: no cove
                 continue
             held[slot] = ur
             yr = ur % H if wrap else min(max(ur, 0), H - 1)
-            base = yr * W
+            base = yr * W * 9
             for x in range(W):
                 for c in range(9):
-                    hlo[slot, x, c] = np.inf
-                    hhi[slot, x, c] = -np.inf
-                for i in range(k):
-                    xc = x - off + i
-                    xc = xc % W if wrap else min(max(xc, 0), W - 1)
-                    b = (base + xc) * 9
-                    for c in range(9):
-                        q = data[b + c]
-                        if q < hlo[slot, x, c]:
-                            hlo[slot, x, c] = q
-                        if q > hhi[slot, x, c]:
-                            hhi[slot, x, c] = q
+                    q = data[base + cols[x, 0] + c]
+                    lo = q
+                    hi = q
+                    for i in range(1, k):
+                        q = data[base + cols[x, i] + c]
+                        lo = min(lo, q)
+                        hi = max(hi, q)
+                    hlo[slot, x * 9 + c] = lo
+                    hhi[slot, x * 9 + c] = hi
+        for j in range(k):  # the ring's slots in window order (no modulo in the loops below)
+            order[j] = (r - off + j) % k
+        t0 = r * W * 18
         for x in range(W):
-            t = (r * W + x) * 18
             for c in range(9):
-                lo = np.inf
-                hi = -np.inf
-                for j in range(k):
-                    slot = (r - off + j) % k
-                    lo = min(lo, hlo[slot, x, c])
-                    hi = max(hi, hhi[slot, x, c])
+                lo = hlo[order[0], x * 9 + c]
+                hi = hhi[order[0], x * 9 + c]
+                for j in range(1, k):
+                    lo = min(lo, hlo[order[j], x * 9 + c])
+                    hi = max(hi, hhi[order[j], x * 9 + c])
                 qlo = math.floor((lo - offset[c]) * inv[c] - guard)
                 qhi = math.ceil((hi - offset[c]) * inv[c] + guard)
-                codes[t + c] = min(max(qlo, 0), 255)
-                codes[t + 9 + c] = min(max(qhi, 0), 255)
+                codes[t0 + x * 18 + c] = min(max(qlo, 0.0), 255.0)
+                codes[t0 + x * 18 + 9 + c] = min(max(qhi, 0.0), 255.0)
 
 
 @jit.kernel

@@ -27,7 +27,8 @@ colour part adds the procedural grey road with white markings (``procedural.road
 ``--filters`` first prints the filter comparison the default was chosen with: each
 filter resampling one albedo luma (paving_stones_130) at a ½-texel shift and along a
 smooth warp (std and gradient kept, 1 = perfect), its error against the band-limited
-(Fourier) shift, the gradient it keeps of facade_005's 2-texel-wide height lines, its
+(Fourier) shift, the gradient it keeps of facade_005's 2-texel-wide height lines and of
+wood_floor_040's height grain (where even the band-limited shift keeps less than 0.97), its
 overshoot at a hard edge and on a 3-texel white line, and its cost per million
 9-channel samples.
 ``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear).
@@ -139,6 +140,7 @@ def filter_table():
 
     img = luma(load("paving_stones_130", 1024).albedo).astype(np.float32)
     lines = np.asarray(load("facade_005", 1024).height, np.float32)  # a grid of 2-texel-wide lines
+    grain = np.asarray(load("wood_floor_040", 1024).height, np.float32)  # grain near the Nyquist frequency
     H, W = img.shape
     data = img.reshape(-1, 1)
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
@@ -159,15 +161,15 @@ def filter_table():
     vv = np.repeat(1.0 - (np.arange(512) + 0.7) / 2048, 2048)
     print("filter choice: paving_stones_130 albedo luma 1K resampled (1 = nothing lost); rms: error against the "
           "band-limited (Fourier) ½-texel shift over the std (lower is truer); lines: facade_005's height (2-texel "
-          "lines), gradient kept at a ½-texel shift; edge/line: overshoot beyond the step; cost: CPU s per 1M "
+          "lines) and grain: wood_floor_040's height (grain near the Nyquist frequency), gradient kept at a ½-texel shift; edge/line: overshoot beyond the step; cost: CPU s per 1M "
           "9-channel samples (dering bounds computed beforehand, as the bakes keep them)")
-    print(f"{'filter':<24}{'½-texel std':>12}{'grad':>7}{'rms':>7}{'warp std':>10}{'grad':>7}{'lines':>7}"
+    print(f"{'filter':<24}{'½-texel std':>12}{'grad':>7}{'rms':>7}{'warp std':>10}{'grad':>7}{'lines':>7}{'grain':>7}"
           f"{'edge':>7}{'line':>7}{'cost':>7}")
     for name in resample.FILTERS:
         for dering in ((False,) if name == "bilinear" else (False, True)):
             half = at(data, 0.5, 0.5, name, dering)
             warp = at(data, dx, dy, name, dering)
-            kept = grad_mean(at(lines.reshape(-1, 1), 0.5, 0.5, name, dering)) / grad_mean(lines)
+            kept = [grad_mean(at(h.reshape(-1, 1), 0.5, 0.5, name, dering)) / grad_mean(h) for h in (lines, grain)]
             rms = float(np.sqrt(np.mean((half - ideal) ** 2)) / img.std())
             over = [max(float(o.max()) - 1.0, -float(o.min()))
                     for o in (at(edge, 0.37, 0.21, name, dering), at(line, 0.37, 0.21, name, dering))]
@@ -192,10 +194,11 @@ def filter_table():
             cost = time.process_time() - c0
             label = name + (" + dering" if dering else "")
             print(f"{label:<24}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}{rms:7.4f}"
-                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept:7.3f}{over[0]:7.3f}{over[1]:7.3f}"
+                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept[0]:7.3f}{kept[1]:7.3f}{over[0]:7.3f}{over[1]:7.3f}"
                   f"{cost:7.3f}")
     print(f"{'(band-limited shift)':<24}{ideal.std() / ref[0]:12.4f}{grad_mean(ideal) / ref[1]:7.4f}{0:7.4f}"
-          f"{'':>17}{grad_mean(ideal_shift(lines.astype(np.float64), 0.5, 0.5)) / grad_mean(lines):7.3f}")
+          f"{'':>17}" + "".join(f"{grad_mean(ideal_shift(h.astype(np.float64), 0.5, 0.5)) / grad_mean(h):7.3f}"
+                                 for h in (lines, grain)))
     print()
 
 
