@@ -227,6 +227,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         spaces = (settings.color_space,)
         pre_a = morph_mod.precompute(a, color_spaces=spaces, wrap=settings.wrap)
         pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
+        morph_mod.frame_bounds(pre_a, pre_b, settings)  # the sharp fetch's bounds, once, on all cores
         rows: list = []
         n = len(frames)
         if frame_workers is None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -173,19 +174,21 @@ class MaterialPrecomputation:
         return {f"{prefix}.rmh": bank[..., 0:3], f"{prefix}.albedo": bank[..., 3:6],
                 f"{prefix}.normal": bank[..., 6:9]}
 
-    def fetch_bounds(self, config: programs.MorphConfig, filter: str) -> resample.FetchBounds:
-        """The dering bounds (``resample.FetchBounds``) of the bank the programs of ``config`` sample, for
-        ``filter``: computed on first use (half the bank's memory; "fetch_bounds" in ``time_s``) and kept
-        here, so every frame of a bake reads them instead of searching its taps' range."""
-        name = f"full_{config.color_space}" if config.mode == "full" else "plain"
-        bank = self._ensure_full(config.color_space) if config.mode == "full" else self._ensure_plain()
-        key = (name, filter, bool(config.wrap))
-        hit = self.bounds.get(key)
-        if hit is None:
-            t0 = time.perf_counter()
-            hit = self.bounds[key] = resample.fetch_bounds(bank.reshape(-1, bank.shape[2]), self.shape,
-                                                           filter=filter, wrap=config.wrap)
-            self.time_s["fetch_bounds"] = self.time_s.get("fetch_bounds", 0.0) + time.perf_counter() - t0
+    def fetch_bounds(self, mode: str, color_space: str, filter: str, wrap: bool) -> resample.FetchBounds:
+        """The dering bounds (``resample.FetchBounds``) of the bank the programs of ``mode`` and
+        ``color_space`` sample, for ``filter``: computed on first use (half the bank's memory;
+        "fetch_bounds" in ``time_s``) and kept here, so every frame of a bake reads them instead of
+        searching its taps' range. Thread-safe: a bake's parallel frames compute them once."""
+        name = f"full_{color_space}" if mode == "full" else "plain"
+        key = (name, filter, bool(wrap))
+        with _BOUNDS_LOCK:
+            hit = self.bounds.get(key)
+            if hit is None:
+                bank = self._ensure_full(color_space) if mode == "full" else self._ensure_plain()
+                t0 = time.perf_counter()
+                hit = self.bounds[key] = resample.fetch_bounds(bank.reshape(-1, bank.shape[2]), self.shape,
+                                                               filter=filter, wrap=wrap)
+                self.time_s["fetch_bounds"] = self.time_s.get("fetch_bounds", 0.0) + time.perf_counter() - t0
         return hit
 
     def luts(self, prefix: str, config: programs.MorphConfig) -> dict[str, np.ndarray]:
@@ -193,6 +196,22 @@ class MaterialPrecomputation:
         if config.mode != "full":
             return {}
         return {f"{prefix}.lut_{config.color_space}": self.gauss(config.color_space).lut}
+
+
+#: One computation of a material's fetch bounds at a time (a bake's frames run in parallel).
+_BOUNDS_LOCK = threading.Lock()
+
+
+def frame_bounds(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
+                 settings: MorphSettings) -> dict[str, resample.FetchBounds] | None:
+    """The ``A`` and ``B`` dering bounds a frame with ``settings`` fetches with (None for the
+    bilinear fetch, and in ``linear`` mode, which fetches at texel centres). A bake calls it once
+    before its frames, so the bounds are computed on all cores before the frames run."""
+    fetch = "bilinear" if settings.mode == "linear" else settings.filter
+    if fetch not in resample.SHARP_FILTERS:
+        return None
+    return {p: pre.fetch_bounds(settings.mode, settings.color_space, fetch, settings.wrap)
+            for p, pre in (("A", pre_a), ("B", pre_b))}
 
 
 #: Rows per band of the packing pass of :func:`precompute` (a (rows, W, 9) band stays in cache).
@@ -500,8 +519,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
         images["alpha"] = alpha  # (H, W): the backend reads it as R (no 3-channel copy)
     # linear mode fetches at texel centres, where every filter returns the texel: bilinear is cheapest
     fetch_filter = "bilinear" if settings.mode == "linear" else settings.filter
-    bounds = ({"A": pre_a.fetch_bounds(config, fetch_filter), "B": pre_b.fetch_bounds(config, fetch_filter)}
-              if fetch_filter in resample.SHARP_FILTERS else None)
+    bounds = frame_bounds(pre_a, pre_b, settings)
     ops = NumpyOps(images, luts, material_shape=shape, filter=fetch_filter, bounds=bounds)
 
     def program(o, p1, p2):

@@ -17,13 +17,13 @@ so the endpoints of a morph are unchanged):
   **the default of the bakes**. Against the band-limited (Fourier) shift of six CC0 maps
   (albedo luma and height, three sub-texel shifts) its error is that of the best Keys
   kernel (rms 0.107 of the std; a = −0.75: 0.108, −0.9: 0.106, −½: 0.105 unclamped but
-  softest) and it keeps the most of the gradient (0.978 on average; the band-limited
-  shift 1.00, a = −0.75 0.948): the sharper kernel is not an over-sharpening one.
+  softest) and it keeps the most of the gradient (0.978 on average, a = −0.75 0.948; the
+  band-limited shift keeps 0.91–1.02 per map): not sharper than the signal on average.
 - ``lanczos3`` — the windowed sinc sinc(x)·sinc(x/3), |x| < 3, 6×6 taps normalised per
-  axis: the truest (rms 0.093) but softer than ``bicubic_sharp`` after the clamp, at 2.2× its
+  axis: the truest (rms 0.093) but softer than ``bicubic_sharp`` after the clamp, at 2.6× its
   cost, which the 2K bake budget does not leave room for.
 
-Sharp filters ring at hard edges (overshoot beyond the step: 12–34%). ``dering`` (on in the
+Sharp filters ring at hard edges (overshoot beyond the step: 12–30%). ``dering`` (on in the
 bakes) clamps each channel to the range of the texels the taps read — the 4×4 (6×6) footprint,
 not only the 2×2 texels around the sample: a step edge's overshoot lies beyond both its
 levels, so it is removed either way, but fine texture keeps more of its contrast (paving →
@@ -33,7 +33,7 @@ per image (:func:`fetch_bounds`, 2 bytes per channel, kept with the material's p
 instead of comparing 16 taps (which cost 1.5× the 2×2 clamp). What no clamp keeps: lines
 one or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
 above their texels — clamped filters keep 0.82 of their gradient at a ½-texel shift, the
-unclamped ones 0.95 by ringing beside them. Normals are renormalised by the programs after
+unclamped ones 0.90–1.01 by ringing beside them. Normals are renormalised by the programs after
 the fetch (``shaders.morph_programs.fetch``). Figures: ``tests/benchmarks/bench_sharpness.py
 --filters``.
 

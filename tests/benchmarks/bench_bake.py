@@ -8,7 +8,8 @@ For each size it prints the median seconds of
 - ``frame``: ``morph.morph_frame`` in ``full`` mode at α = 0.5 (inverse warp,
   fetches, histogram blend, normal reorientation) — the figure the goal is about;
 - ``write``: saving the five maps (png8 and exr) through ``material_io.save_map``;
-plus the precomputation of one material (done once per bake, not per frame) and
+plus the precomputation of one material and the sharp fetch's bounds of both (done once
+per bake, not per frame) and
 the peak memory of one frame (tracemalloc, NumPy allocations) and the process's
 maximum resident size. Materials: the shared CC0 sets wood_floor_040 and
 paving_stones_130 resampled to the size (the procedural demo pair when the sets
@@ -101,6 +102,10 @@ def main(argv=None):
             pre_a = morph.precompute(a)
             pre_time = time.perf_counter() - t0
             pre_b = morph.precompute(b)
+            # the sharp fetch's dering bounds: once per material, as bake() computes them before its frames
+            t0 = time.perf_counter()
+            morph.frame_bounds(pre_a, pre_b, settings)
+            bounds_time = time.perf_counter() - t0
             inv, inv_cpu, _ = median_time(lambda: iw.rasterized_inverse(target, 0.5, a.shape), args.repeats)
             frame, frame_cpu, frames = median_time(lambda: morph.morph_frame(a, b, target, 0.5, settings, pre_a, pre_b),
                                         args.repeats)
@@ -150,7 +155,8 @@ def main(argv=None):
         if args.sequence:
             print(f"  bake of a {args.sequence}-frame exr sequence: {seq_wall:.3f} s wall, {seq_cpu:.3f} s CPU "
                   f"per frame (frames and file encoding overlap on both cores){ratio(seq_wall)} (wall)")
-        print(f"  precompute (once per material) {pre_time:.3f} s")
+        print(f"  precompute (once per material) {pre_time:.3f} s; fetch bounds of both materials "
+              f"{bounds_time:.3f} s (once per bake)")
         print(f"  peak memory of one frame {peak:7.0f} MiB (tracemalloc); process max RSS {maxrss:.0f} MiB"
               f"   goal well under 4096 MiB")
         del a, b, pre_a, pre_b

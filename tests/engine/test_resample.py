@@ -114,12 +114,13 @@ def test_given_bounds_are_used_only_for_their_own_array():
 def test_the_precomputation_keeps_the_bounds_of_its_bank():
     a = _material(16, 16, 14)
     pre = morph.precompute(a)
-    from matmorpher.shaders import morph_programs as programs
-
-    cfg = programs.MorphConfig(mode="full", color_space=morph.MorphSettings.color_space)
-    first = pre.fetch_bounds(cfg, "bicubic")
-    assert pre.fetch_bounds(cfg, "bicubic") is first and "fetch_bounds" in pre.time_s
-    bank = pre.banks[f"full_{cfg.color_space}"]
+    cs = morph.MorphSettings.color_space
+    first = pre.fetch_bounds("full", cs, "bicubic", True)
+    assert pre.fetch_bounds("full", cs, "bicubic", True) is first and "fetch_bounds" in pre.time_s
+    assert morph.frame_bounds(pre, pre, morph.MorphSettings(mode="linear")) is None
+    assert morph.frame_bounds(pre, pre, morph.MorphSettings(filter="bilinear")) is None
+    assert morph.frame_bounds(pre, pre, morph.MorphSettings(filter="bicubic"))["A"] is first
+    bank = pre.banks[f"full_{cs}"]
     assert first.source == resample._address(bank.reshape(-1, 9)) and first.shape == (16, 16)
 
 
