@@ -161,7 +161,8 @@ def filter_table():
     vv = np.repeat(1.0 - (np.arange(512) + 0.7) / 2048, 2048)
     print("filter choice: paving_stones_130 albedo luma 1K resampled (1 = nothing lost); rms: error against the "
           "band-limited (Fourier) ½-texel shift over the std (lower is truer); lines: facade_005's height (2-texel "
-          "lines) and grain: wood_floor_040's height (grain near the Nyquist frequency), gradient kept at a ½-texel shift; edge/line: overshoot beyond the step; cost: CPU s per 1M "
+          "lines) and grain: wood_floor_040's height (grain near the Nyquist frequency), gradient kept at a "
+          "½-texel shift; edge/line: overshoot beyond the step; cost: CPU s per 1M "
           "9-channel samples (dering bounds computed beforehand, as the bakes keep them)")
     print(f"{'filter':<24}{'½-texel std':>12}{'grad':>7}{'rms':>7}{'warp std':>10}{'grad':>7}{'lines':>7}{'grain':>7}"
           f"{'edge':>7}{'line':>7}{'cost':>7}")
@@ -194,7 +195,8 @@ def filter_table():
             cost = time.process_time() - c0
             label = name + (" + dering" if dering else "")
             print(f"{label:<24}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}{rms:7.4f}"
-                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept[0]:7.3f}{kept[1]:7.3f}{over[0]:7.3f}{over[1]:7.3f}"
+                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept[0]:7.3f}{kept[1]:7.3f}"
+                  f"{over[0]:7.3f}{over[1]:7.3f}"
                   f"{cost:7.3f}")
     print(f"{'(band-limited shift)':<24}{ideal.std() / ref[0]:12.4f}{grad_mean(ideal) / ref[1]:7.4f}{0:7.4f}"
           f"{'':>17}" + "".join(f"{grad_mean(ideal_shift(h.astype(np.float64), 0.5, 0.5)) / grad_mean(h):7.3f}"
