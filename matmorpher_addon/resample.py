@@ -30,8 +30,8 @@ levels, so it is removed either way, but fine texture keeps more of its contrast
 metal with the a = −0.75 kernel: worst mean gradient 0.932 against 0.924 with the 2×2
 clamp). The range is precomputed once per image (:func:`fetch_bounds`, 2 bytes per channel,
 kept with the material's packed bank by ``morph.MaterialPrecomputation.fetch_bounds``), so
-the kernel reads two codes per channel instead of comparing 16 taps (which cost 1.5× the 2×2 clamp). What no clamp keeps: lines
-one or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
+the kernel reads two codes per channel instead of comparing 16 taps (which cost 1.5× the
+2×2 clamp). What no clamp keeps: lines one or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
 above their texels — clamped filters keep 0.82 of their gradient at a ½-texel shift, the
 unclamped ones 0.90–1.01 by ringing beside them. Normals are renormalised by the programs after
 the fetch (``shaders.morph_programs.fetch``). Figures: ``tests/benchmarks/bench_sharpness.py
