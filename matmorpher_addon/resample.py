@@ -24,18 +24,19 @@ so the endpoints of a morph are unchanged):
   cost, which the 2K bake budget does not leave room for.
 
 Sharp filters ring at hard edges (overshoot beyond the step: 12–30%). ``dering`` (on in the
-bakes) clamps each channel to the range of the texels the taps read — the 4×4 (6×6) footprint,
-not only the 2×2 texels around the sample: a step edge's overshoot lies beyond both its
-levels, so it is removed either way, but fine texture keeps more of its contrast (paving →
-metal with the a = −0.75 kernel: worst mean gradient 0.932 against 0.924 with the 2×2
-clamp). The range is precomputed once per image (:func:`fetch_bounds`, 2 bytes per channel,
-kept with the material's packed bank by ``morph.MaterialPrecomputation.fetch_bounds``), so
-the kernel reads two codes per channel instead of comparing 16 taps (which cost 1.5× the
-2×2 clamp). What no clamp keeps: lines one or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
+bakes) clamps each channel to the range of the texels the taps read — the 4×4 (6×6)
+footprint, not only the 2×2 texels around the sample: a step edge's overshoot lies beyond
+both its levels, so it is removed either way, but fine texture keeps more of its contrast
+(paving → metal with the a = −0.75 kernel: worst mean gradient 0.932 against 0.924 with the
+2×2 clamp). The range is precomputed once per image (:func:`fetch_bounds`, 2 bytes per
+channel, kept with the material's packed bank by
+``morph.MaterialPrecomputation.fetch_bounds``), so the kernel reads two codes per channel
+instead of comparing 16 taps (which cost 1.5× the 2×2 clamp). What no clamp keeps: lines one
+or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
 above their texels — clamped filters keep 0.82 of their gradient at a ½-texel shift, the
-unclamped ones 0.90–1.01 by ringing beside them. Normals are renormalised by the programs after
-the fetch (``shaders.morph_programs.fetch``). Figures: ``tests/benchmarks/bench_sharpness.py
---filters``.
+unclamped ones 0.90–1.01 by ringing beside them. Normals are renormalised by the programs
+after the fetch (``shaders.morph_programs.fetch``). Figures:
+``tests/benchmarks/bench_sharpness.py --filters``.
 
 Positions are Blender UVs (:mod:`.coords`): texel (r, c) of an H × W image has its
 centre at u = (c + ½)/W, v = 1 − (r + ½)/H. ``wrap``: Repeat (tileable materials),
