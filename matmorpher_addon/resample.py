@@ -225,8 +225,9 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
         raise ValueError(f"data must be (H·W, C) = ({H * W}, C), not {data.shape}")
     C = data.shape[1]
     k = taps(filter)
-    offset = data.min(axis=0).astype(np.float64)
-    span = data.max(axis=0).astype(np.float64) - offset
+    lo, hi = _channel_range(data)
+    offset = lo.astype(np.float64)
+    span = hi.astype(np.float64) - offset
     inv = np.where(span > 0, 255.0 / np.where(span > 0, span, 1.0), 0.0)
     scale = (span / 255.0).astype(F32)
     codes = None
@@ -248,6 +249,19 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
     if codes is None:
         codes = _bounds_numpy(data, (H, W), k, bool(wrap), offset, inv)
     return FetchBounds(codes, offset.astype(F32), scale, (H, W), k, bool(wrap), _address(data))
+
+
+def _channel_range(data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-channel (min, max) of (n, C) rows. NumPy reduces over the long axis of an (n, C) array
+    one element at a time (0.34 s at 2K × 9); as rows of 256 texels it vectorises (~10× faster)."""
+    n, C = data.shape
+    m = n - n % 256
+    parts = [data[m:]] if m < n else []
+    if m:
+        rows = data[:m].reshape(-1, 256 * C)
+        parts += [rows.min(axis=0).reshape(256, C), rows.max(axis=0).reshape(256, C)]
+    both = np.concatenate(parts)
+    return both.min(axis=0), both.max(axis=0)
 
 
 def _address(data: np.ndarray) -> int:
