@@ -63,8 +63,8 @@ def add_parser(subparsers) -> None:
 #: the engine (every command, ``--help`` included, would pay for NumPy and Numba). A test checks
 #: them against ``MorphSettings``, ``morph.COLOR_SPACES`` and ``resample.FILTERS``.
 COLOR_SPACE_CHOICES = ("ycbcr", "rgb")
-FILTER_CHOICES = ("bilinear", "catmull_rom", "bicubic", "lanczos3")
-BLEND_DEFAULTS = {"color_space": "ycbcr", "filter": "bicubic"}
+FILTER_CHOICES = ("bilinear", "catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
+BLEND_DEFAULTS = {"color_space": "ycbcr", "filter": "bicubic_sharp"}
 
 
 def add_blend_arguments(p) -> None:
@@ -75,7 +75,7 @@ def add_blend_arguments(p) -> None:
                         f"blended, chroma mixed, no invented colours; rgb: each channel on its own)")
     p.add_argument("--filter", choices=FILTER_CHOICES, default=filt,
                    help=f"reconstruction filter of the fetches of A and B between texels (default {filt}: "
-                        f"sharp, clamped to the nearest texels' range; bilinear: what the live Blender "
+                        f"sharp, clamped to the range of the texels it reads; bilinear: what the live Blender "
                         f"material does, softer in-between frames)")
 
 
