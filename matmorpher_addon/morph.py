@@ -33,7 +33,8 @@ from .coords import texel_centres_uv
 from .errors import MatMorpherError
 from .grid_geometry import evaluate_grid
 from .material import Material, MaterialInfo
-from .numpy_backend import NumpyOps, evaluate
+from .numpy_backend import NumpyOps
+from .numpy_evaluate import evaluate
 from .progress import Progress, check, sub_range
 
 log = logging.getLogger(__name__)
@@ -206,7 +207,19 @@ def frame_bounds(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
                  settings: MorphSettings) -> dict[str, resample.FetchBounds] | None:
     """The ``A`` and ``B`` dering bounds a frame with ``settings`` fetches with (None for the
     bilinear fetch, and in ``linear`` mode, which fetches at texel centres). A bake calls it once
-    before its frames, so the bounds are computed on all cores before the frames run."""
+    before its frames, so the bounds are computed on all cores before the frames run.
+
+    Parameters
+    ----------
+    pre_a, pre_b : MaterialPrecomputation
+        The two materials' precomputations (the bounds are kept there, per filter and wrap).
+    settings : MorphSettings
+
+    Returns
+    -------
+    dict or None
+        ``{"A": FetchBounds, "B": FetchBounds}``, or None when the frames need none.
+    """
     fetch = "bilinear" if settings.mode == "linear" else settings.filter
     if fetch not in resample.SHARP_FILTERS:
         return None

@@ -245,7 +245,23 @@ def _bounds_numpy(data: np.ndarray, shape, k: int, wrap: bool, offset, inv) -> n
 
 def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFAULT_FILTER,
                  wrap: bool = True) -> FetchBounds:
-    """The dering bounds of the image ``data`` ((H·W, C) rows) for ``filter``'s taps (see :class:`FetchBounds`)."""
+    """The dering bounds of the image ``data`` ((H·W, C) rows) for ``filter``'s taps (see :class:`FetchBounds`).
+
+    Parameters
+    ----------
+    data : (H·W, C) ndarray
+        The image's texels, row 0 at the top.
+    shape : (int, int)
+        (H, W).
+    filter : str
+        One of :data:`SHARP_FILTERS` (its footprint sets the range each sample is clamped to).
+    wrap : bool
+        Tileable image (the footprint wraps around); else it is clamped at the borders.
+
+    Returns
+    -------
+    FetchBounds
+    """
     _check(filter)
     H, W = (int(shape[0]), int(shape[1]))
     data = np.asarray(data, F32)

@@ -165,6 +165,18 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
     (``transport_jit.nearest_in_cells``: exact, the same answers as ``cKDTree.query(k=1)``
     up to the order of exact ties; 2–3× faster on the benchmark's 46k + 49k points). Without
     them: ``cKDTree``.
+
+    Parameters
+    ----------
+    X : (n, 2) array_like
+        The points searched (the moved points).
+    queries : (m, 2) array_like
+        The query points, in [0, 1]² (X may stray outside).
+
+    Returns
+    -------
+    ((m,) float64 ndarray, (m,) int ndarray)
+        Distances and indices into X.
     """
     X = np.asarray(X, np.float64)
     queries = np.asarray(queries, np.float64)

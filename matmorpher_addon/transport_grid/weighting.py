@@ -152,5 +152,15 @@ class Authors(Weighting):
 
 
 def weighting(settings) -> Weighting:
-    """The strategy of ``settings.weighting`` (a new one per solve: :class:`Authors` keeps state)."""
+    """The strategy of ``settings.weighting`` (a new one per solve: :class:`Authors` keeps state).
+
+    Parameters
+    ----------
+    settings : TransportSettings
+
+    Returns
+    -------
+    Weighting
+        :class:`Normalized` or :class:`Authors`.
+    """
     return {"normalized": Normalized, "authors": Authors}[settings.weighting](settings)

@@ -44,7 +44,8 @@ def main(argv=None) -> int:
     from matmorpher.matmorpher_addon import inverse_warp, morph, transport_grid as tg
     from matmorpher.matmorpher_addon.coords import texel_centres_uv
     from matmorpher.matmorpher_addon.material_io import load_pair
-    from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, evaluate
+    from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
+    from matmorpher.matmorpher_addon.numpy_evaluate import evaluate
     from matmorpher.shaders import morph_programs as mp
 
     if not SHARED.is_dir():

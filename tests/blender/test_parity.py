@@ -37,7 +37,8 @@ bpy = pytest.importorskip("bpy")
 from matmorpher.matmorpher_addon import inverse_warp, morph, normal_details  # noqa: E402
 from matmorpher.matmorpher_addon.coords import texel_centres_uv  # noqa: E402
 from matmorpher.matmorpher_addon.material_io import load_pair  # noqa: E402
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, evaluate  # noqa: E402
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps  # noqa: E402
+from matmorpher.matmorpher_addon.numpy_evaluate import evaluate  # noqa: E402
 from matmorpher.node_groups import morph_group  # noqa: E402
 from matmorpher.node_groups.builder import ensure_float_image, image_pixels  # noqa: E402
 from matmorpher.shaders import morph_programs as programs  # noqa: E402

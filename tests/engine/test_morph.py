@@ -231,7 +231,7 @@ def test_fixed_point_program_error_against_rasterised_inverse(real_pair):
     """The UV-object path (shaders fixed-point program) against the exact rasterised inverse."""
     from matmorpher.matmorpher_addon import inverse_warp
     from matmorpher.matmorpher_addon.coords import texel_centres_uv
-    from matmorpher.matmorpher_addon.numpy_backend import evaluate
+    from matmorpher.matmorpher_addon.numpy_evaluate import evaluate
 
     a, _, _, _ = real_pair
     H, W = a.shape

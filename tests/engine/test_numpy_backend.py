@@ -11,7 +11,8 @@ import pytest
 
 from matmorpher.matmorpher_addon import normal_details as nd
 from matmorpher.matmorpher_addon.coords import texel_centres_uv, uv_to_pixel_xy
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, as_vector, evaluate, from_vector
+from matmorpher.matmorpher_addon.numpy_backend import NumpyOps, as_vector, from_vector
+from matmorpher.matmorpher_addon.numpy_evaluate import evaluate
 from matmorpher.shaders import morph_programs as mp
 from matmorpher.shaders import ops as ops_mod
 
