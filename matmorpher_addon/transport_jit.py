@@ -22,7 +22,7 @@ Fused into one loop per point with Numba they take a fraction of the time; on th
   in registers instead of (12, n) temporaries (equal to the NumPy result to 1e-12; only
   the order of a few sums differs).
 
-- ``bucket_points`` / ``nearest_in_cells``: the exact nearest moved point of every target
+- ``bucket_points`` / ``knn_in_cells`` with k = 1: the exact nearest moved point of every target
   point (the reverse pairs and the final registration, ``neighbours.nearest_points``) by a
   grid of cells scanned in rings, instead of building a kd-tree of points that move every
   iteration: the same answers, 2–3× faster; the solve 1.32 → 1.14 s on the benchmark (A/B).
@@ -44,7 +44,7 @@ import numpy as np
 
 from .jit import available, kernel as _jit
 
-__all__ = ["available", "refresh_candidates", "data_term", "relax_colour", "bucket_points", "nearest_in_cells"]
+__all__ = ["available", "refresh_candidates", "data_term", "relax_colour", "bucket_points", "knn_in_cells"]
 
 
 @_jit
@@ -236,56 +236,12 @@ def bucket_points(px, py, g, start, order):
 
 
 @_jit
-def nearest_in_cells(px, py, g, start, order, qx, qy, lo, hi, out_d, out_i):
-    """For queries lo … hi − 1 (in [0, 1]²): the exact nearest point of ``bucket_points``' grid and its
-    distance. Rings of cells are scanned outwards until the best distance is no more than the
-    distance to any unscanned ring (r·h after ring r: the query lies inside its own cell, and a
-    point bucketed into a border cell from outside the square is farther still); ties keep the
-    lower index."""
-    h = 1.0 / g
-    for q in range(lo, hi):
-        x, y = qx[q], qy[q]
-        cx = min(max(int(x * g), 0), g - 1)
-        cy = min(max(int(y * g), 0), g - 1)
-        best = np.inf
-        bi = -1
-        r = 0
-        while True:
-            for yy in range(cy - r, cy + r + 1):
-                if yy < 0 or yy >= g:
-                    continue
-                edge_row = yy == cy - r or yy == cy + r
-                step = 1 if edge_row else 2 * r
-                xx = cx - r
-                while xx <= cx + r:
-                    if 0 <= xx < g:
-                        c = yy * g + xx
-                        for s in range(start[c], start[c + 1]):
-                            i = order[s]
-                            dx = px[i] - x
-                            dy = py[i] - y
-                            d2 = dx * dx + dy * dy
-                            if d2 < best or (d2 == best and i < bi):
-                                best = d2
-                                bi = i
-                    if step == 0:
-                        break
-                    xx += step
-            if bi >= 0 and best <= (r * h) * (r * h):
-                break
-            r += 1
-            if r > g:
-                break
-        out_d[q] = math.sqrt(best)
-        out_i[q] = bi
-
-
-@_jit
 def knn_in_cells(px, py, g, start, order, qx, qy, k, rows, out_d, out_i):
     """For each query ``rows[r]``: its k nearest points of ``bucket_points``' grid, nearest first (ties:
     lower index first), and their distances, into row r of ``out_d``/``out_i`` (k ≤ the number of
-    points). The same ring search as :func:`nearest_in_cells`, stopping once the k-th distance is no
-    more than the distance to any unscanned ring."""
+    points). Rings of cells are scanned outwards until the k-th distance is no more than the
+    distance to any unscanned ring (r·h after ring r: the query lies inside its own cell, and a
+    point bucketed into a border cell from outside the square is farther still)."""
     h = 1.0 / g
     bd = np.empty(k, np.float64)
     bi = np.empty(k, np.int64)

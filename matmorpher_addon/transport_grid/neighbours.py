@@ -162,7 +162,7 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
     X each time (the moved points), so a kd-tree would be built for one query pass. With the
     compiled kernels the points are bucketed into a grid of about two per cell and each
     query scans rings of cells outwards until no unscanned cell can hold a nearer point
-    (``transport_jit.nearest_in_cells``: exact, the same answers as ``cKDTree.query(k=1)``
+    (``transport_jit.knn_in_cells`` with k = 1: exact, the same answers as ``cKDTree.query(k=1)``
     up to the order of exact ties; 2–3× faster on the benchmark's 46k + 49k points). Without
     them: ``cKDTree``.
 
@@ -186,14 +186,15 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
         qx, qy = np.ascontiguousarray(queries[:, 0]), np.ascontiguousarray(queries[:, 1])
         start = np.empty(g * g + 1, np.int64)
         order = np.empty(len(X), np.int64)
-        d = np.empty(len(queries))
-        idx = np.empty(len(queries), np.int64)
+        d = np.empty((len(queries), 1))
+        idx = np.empty((len(queries), 1), np.int64)
         if _try_kernel(_tkernels.bucket_points, px, py, g, start, order) is not False:
             m = len(queries)
-            bands = max(1, min(default_threads(), m // 4000))
+            bands = max(1, min(default_threads(), m // _THREADED_QUERY))
             edges = [m * b // bands for b in range(bands + 1)]
-            done = map_bands(lambda b: _try_kernel(_tkernels.nearest_in_cells, px, py, g, start, order, qx, qy,
-                                                   edges[b], edges[b + 1], d, idx) is not False, range(bands))
+            done = map_bands(lambda b: _try_kernel(_tkernels.knn_in_cells, px, py, g, start, order, qx, qy, 1,
+                                                   np.arange(edges[b], edges[b + 1]), d[edges[b]:edges[b + 1]],
+                                                   idx[edges[b]:edges[b + 1]]) is not False, range(bands))
             if all(done):
-                return d, idx
+                return d[:, 0], idx[:, 0]
     return cKDTree(X, balanced_tree=False, compact_nodes=False).query(queries, k=1, workers=-1)
