@@ -68,30 +68,13 @@ class _NeighbourCache:
         return d, j
 
     def _query(self, tree: cKDTree, targets: np.ndarray, X: np.ndarray, bad: np.ndarray, kc: int):
-        """The kc nearest targets of the points X[bad], nearest first: the compiled grid search over
+        """The kc nearest targets of the points X[bad], nearest first: the compiled ring search over
         the targets (bucketed once; exact, the kd-tree's very answers, 2–3× faster), else the kd-tree."""
-        if _use_kernels():
-            if self._grid is None:
-                g = max(1, int(np.sqrt(len(targets) / 2.0)))
-                start, order = np.empty(g * g + 1, np.int64), np.empty(len(targets), np.int64)
-                gx, gy = np.ascontiguousarray(targets[:, 0], np.float64), np.ascontiguousarray(targets[:, 1], np.float64)
-                self._grid = (g, start, order, gx, gy) if _try_kernel(_tkernels.bucket_points, gx, gy, g, start,
-                                                                      order) is not False else False
-            if self._grid:
-                g, start, order, gx, gy = self._grid
-                Xb = np.ascontiguousarray(X, np.float64)
-                d = np.empty((len(bad), kc))
-                j = np.empty((len(bad), kc), np.int64)
-                bands = max(1, min(default_threads(), len(bad) // _THREADED_QUERY))
-                edges = [len(bad) * b // bands for b in range(bands + 1)]
-
-                def band(b):
-                    lo, hi = edges[b], edges[b + 1]
-                    return _try_kernel(_tkernels.knn_in_cells, gx, gy, g, start, order, Xb[:, 0].copy(),
-                                       Xb[:, 1].copy(), kc, bad[lo:hi], d[lo:hi], j[lo:hi]) is not False
-
-                if all(map_bands(band, range(bands))):
-                    return d, j
+        if self._grid is None:
+            self._grid = _CellGrid.build(targets) or False
+        found = self._grid.knn(X, bad, kc) if self._grid else None
+        if found is not None:
+            return found
         d, j = tree.query(X[bad], k=kc, workers=-1 if len(bad) >= _THREADED_QUERY else 1)
         if kc == 1:
             d, j = d[:, None], j[:, None]
@@ -180,21 +163,47 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
     """
     X = np.asarray(X, np.float64)
     queries = np.asarray(queries, np.float64)
-    if len(X) and len(queries) and _use_kernels():
-        g = max(1, int(np.sqrt(len(X) / 2.0)))
-        px, py = np.ascontiguousarray(X[:, 0]), np.ascontiguousarray(X[:, 1])
-        qx, qy = np.ascontiguousarray(queries[:, 0]), np.ascontiguousarray(queries[:, 1])
-        start = np.empty(g * g + 1, np.int64)
-        order = np.empty(len(X), np.int64)
-        d = np.empty((len(queries), 1))
-        idx = np.empty((len(queries), 1), np.int64)
-        if _try_kernel(_tkernels.bucket_points, px, py, g, start, order) is not False:
-            m = len(queries)
-            bands = max(1, min(default_threads(), m // _THREADED_QUERY))
-            edges = [m * b // bands for b in range(bands + 1)]
-            done = map_bands(lambda b: _try_kernel(_tkernels.knn_in_cells, px, py, g, start, order, qx, qy, 1,
-                                                   np.arange(edges[b], edges[b + 1]), d[edges[b]:edges[b + 1]],
-                                                   idx[edges[b]:edges[b + 1]]) is not False, range(bands))
-            if all(done):
-                return d[:, 0], idx[:, 0]
+    grid = _CellGrid.build(X) if len(X) and len(queries) else None
+    found = grid.knn(queries, np.arange(len(queries)), 1) if grid is not None else None
+    if found is not None:
+        return found[0][:, 0], found[1][:, 0]
     return cKDTree(X, balanced_tree=False, compact_nodes=False).query(queries, k=1, workers=-1)
+
+
+class _CellGrid:
+    """Points bucketed into a g × g grid of cells (about two per cell) for the compiled ring search
+    (``transport_jit.bucket_points`` / ``knn_in_cells``)."""
+
+    def __init__(self, points: np.ndarray):
+        self.g = max(1, int(np.sqrt(len(points) / 2.0)))
+        self.px = np.ascontiguousarray(points[:, 0], np.float64)
+        self.py = np.ascontiguousarray(points[:, 1], np.float64)
+        self.start = np.empty(self.g * self.g + 1, np.int64)
+        self.order = np.empty(len(points), np.int64)
+
+    @classmethod
+    def build(cls, points: np.ndarray) -> "_CellGrid | None":
+        """The grid of ``points`` ((n, 2), n ≥ 1), or None without the compiled kernels (or after one failed)."""
+        if not _use_kernels():
+            return None
+        grid = cls(points)
+        ok = _try_kernel(_tkernels.bucket_points, grid.px, grid.py, grid.g, grid.start, grid.order) is not False
+        return grid if ok else None
+
+    def knn(self, queries: np.ndarray, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The k nearest points of the grid (nearest first) of the queries ``rows`` of ``queries`` (m, 2):
+        (len(rows), k) distances and indices, or None after a kernel failure. In bands of rows on the
+        engine's threads when there are enough."""
+        qx = np.ascontiguousarray(queries[:, 0], np.float64)
+        qy = np.ascontiguousarray(queries[:, 1], np.float64)
+        d = np.empty((len(rows), k))
+        j = np.empty((len(rows), k), np.int64)
+        bands = max(1, min(default_threads(), len(rows) // _THREADED_QUERY))
+        edges = [len(rows) * b // bands for b in range(bands + 1)]
+
+        def band(b):
+            lo, hi = edges[b], edges[b + 1]
+            return _try_kernel(_tkernels.knn_in_cells, self.px, self.py, self.g, self.start, self.order, qx, qy, k,
+                               rows[lo:hi], d[lo:hi], j[lo:hi]) is not False
+
+        return (d, j) if all(map_bands(band, range(bands))) else None
