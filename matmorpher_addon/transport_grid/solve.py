@@ -120,9 +120,10 @@ def _distinct(X: np.ndarray) -> bool:
 
 class _GridStage:
     """What the outer iterations keep per grid size: the fixed system, its linear solver, the
-    distortion term and the local Laplacian weights (raised by the fold repair)."""
+    distortion term (only for a weighting that ``projects``: the normalised one) and the local
+    Laplacian weights (raised by the fold repair)."""
 
-    def __init__(self, P: np.ndarray, settings: TransportSettings, N: int):
+    def __init__(self, P: np.ndarray, settings: TransportSettings, N: int, projects: bool):
         s = settings
         if N != int(s.grid_size):
             # λ's Laplacian is in grid steps: λ h² ∫|Δv|² stays the same energy on the coarser grid
@@ -145,7 +146,7 @@ class _GridStage:
             for a_ids, b_ids in self.prob.couples[axis]:
                 self.frozen[a_ids, axis] = self.frozen[b_ids, axis] = True
         self.distortion = None
-        if weighting(s).projects and s.energy == "distortion":
+        if projects and s.energy == "distortion":
             self.distortion = _distortion_term(N, s.boundary, float(s.mu), float(s.max_rotation))
 
 
@@ -167,13 +168,13 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     timings: dict[str, float] = {}
     clock = time.perf_counter()
     wt = weighting(s)   # what the weighting changes in the iterations (normalised or the authors')
-    # Coarse-to-fine in the grid: the first T − fine_iterations iterations run on a coarser grid
+    # Coarse-to-fine in the grid: the first T − fine_grid_iterations iterations run on a coarser grid
     # (they only bring the points near their targets, as the coarse point subsample below does),
     # the last ones on the full grid, started from the coarse grid's map.
     n_coarse = int(s.coarse_grid_size)
     fine_grid = int(s.fine_grid_iterations)
     coarse_grid_upto = (T - fine_grid if (wt.coarse_to_fine and 16 <= n_coarse < N and T > fine_grid) else 0)
-    stage = _GridStage(P, s, n_coarse if coarse_grid_upto else N)
+    stage = _GridStage(P, s, n_coarse if coarse_grid_upto else N, wt.projects)
     tree = cKDTree(Q)
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
     Q2 = Qx * Qx + Qy * Qy
@@ -209,7 +210,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         if coarse_grid_upto and t == coarse_grid_upto + 1:
             # to the full grid: the coarse map at the fine vertices, projected from the identity
             # (always safe) onto the path bounds, as every step is
-            fine = _GridStage(P, s, N)
+            fine = _GridStage(P, s, N, wt.projects)
             rest = identity_grid(N)
             v_cur, _ = path_safe_step(rest.reshape(-1, 2), fine.prob.enforce(
                 evaluate_grid(v_cur.reshape(stage.N, stage.N, 2), rest).reshape(-1, 2)), N, s.fold_margin, bnd)
