@@ -2,6 +2,6 @@
 """``python -m matmorpher``: the same command line as the ``matmorpher`` script."""
 import sys
 
-from .matmorpher_addon.cli import main
+from .matmorpher_addon.cli import entry
 
-sys.exit(main())
+sys.exit(entry())

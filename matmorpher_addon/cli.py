@@ -17,7 +17,7 @@ import warnings
 
 from .errors import MatMorpherError, render
 
-COMMANDS = ("info", "contours", "transport", "morph", "batch", "demo")
+COMMANDS = ("info", "contours", "transport", "morph", "batch", "demo", "server")
 
 
 def _version() -> str:
@@ -182,5 +182,21 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> int:
+    """The ``matmorpher`` program: the command line run by this installation's command server when
+    one is running (``matmorpher server start``; it skips the ~2 s of imports and kernel loading),
+    else by :func:`main` in this process.
+
+    Returns
+    -------
+    int
+        The exit status, as :func:`main`'s.
+    """
+    from .command_server import run_through_server
+
+    status = run_through_server(sys.argv[1:])
+    return main() if status is None else status
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())

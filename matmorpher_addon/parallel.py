@@ -100,6 +100,18 @@ def pool() -> ThreadPoolExecutor:
         return _POOL
 
 
+def _forget_pool_after_fork() -> None:
+    # A forked child (the command server's, matmorpher.command_server) has none of the parent's
+    # threads: the parent's pool object would queue bands that nobody runs.
+    global _POOL, _LOCK
+    _POOL = None
+    _LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool_after_fork)
+
+
 def map_bands(fn: Callable[[int], T], starts: Iterable[int]) -> list[T]:
     """``[fn(s) for s in starts]``, on the pool when there are several threads and bands.
 

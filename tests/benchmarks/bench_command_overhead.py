@@ -9,14 +9,21 @@ the loading of the compiled kernels count. For each command this times
 - *in-process*: the same ``cli.main(argv)`` called again inside one warm process
   (imports done, kernels loaded): the command's own work;
 
-and prints *overhead* = whole − in-process, against the goal (≤ 0.5 s per
-command) — the ratio overhead / goal is the anchor. Medians of ``--repeats`` runs.
-The machine is shared, so wall times swing with the other users' load: CPU seconds
-(all threads; the child's from ``getrusage``) are printed beside them and are the
-steadier figure of what the imports and kernel loading cost.
+- *served*: the same command as a user runs it while a command server of this
+  installation runs (``matmorpher server start``, :mod:`matmorpher_addon.command_server`):
+  a new client process whose command runs in a warm fork of the server (wall clock);
+
+and prints *overhead* = whole − in-process for both ways of running, against the goal
+(≤ 0.5 s per command) — the ratio overhead / goal is the anchor. Medians of
+``--repeats`` runs; each repeat runs the three one after the other, so that the
+machine's drift touches all three alike. The machine is shared, so wall times swing
+with the other users' load: CPU seconds of the plain command (all threads; the child's
+from ``getrusage``) are printed beside them and are the steadier figure of what the
+imports and kernel loading cost (a served command's CPU is spent in the server's child,
+which ``getrusage`` of the client cannot see, so only its wall time is given).
 
     python tests/benchmarks/bench_command_overhead.py [--repeats 3] [--pair paving_stones_130 wood_floor_040]
-        [--commands help info contours transport morph batch]
+        [--commands help info contours transport morph batch] [--no-server]
 
 Uses the shared material sets (``../shared/materials``), downsampled copies at 512 px
 for ``morph`` and ``batch`` so that a run takes a few minutes. The ``batch`` row runs
@@ -74,6 +81,14 @@ def _whole(argv: list[str], env: dict) -> tuple[float, float]:
     return dt, dc
 
 
+def _start_server(env: dict) -> None:
+    r = subprocess.run([sys.executable, "-m", "matmorpher", "server", "start"], env=env, capture_output=True,
+                       text=True)
+    if r.returncode:
+        raise SystemExit(f"server start failed ({r.returncode}): {r.stderr.strip()[-400:]}")
+    print(f"# {r.stdout.strip()}", flush=True)
+
+
 def _in_process(argv: list[str]) -> tuple[float, float]:
     """(wall, CPU) seconds of ``cli.main(argv)`` in this (warm) process, all threads' CPU included."""
     from matmorpher.matmorpher_addon import cli
@@ -107,6 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pair", nargs=2, default=("paving_stones_130", "wood_floor_040"))
     ap.add_argument("--materials", default=str(REPO.parent / "shared" / "materials"))
     ap.add_argument("--commands", nargs="*", default=["help", "info", "contours", "transport", "morph", "batch"])
+    ap.add_argument("--no-server", action="store_true", help="time the plain commands only")
     args = ap.parse_args(argv)
 
     root = Path(args.materials)
@@ -114,30 +130,57 @@ def main(argv=None) -> int:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
     with tempfile.TemporaryDirectory(prefix="matmorpher-overhead-") as tmp:
         out = Path(tmp)
+        plain_env = dict(env, MATMORPHER_SERVER="off")
+        served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"))
         small_a = _small_copy(a, out / "small_a")
         small_b = _small_copy(b, out / "small_b")
         table = _commands(a, b, small_a, small_b, out)
-        print(f"{'command':<10} {'whole s':>8} {'in-process s':>13} {'overhead s':>11} {'/ goal':>7}"
-              f"   {'CPU: whole':>10} {'in-process':>10} {'overhead':>9}")
-        worst = 0.0
-        for name in args.commands:
-            argv_t = table[name]
-            run = iter(range(10 ** 6))
-
-            def fill():
-                return [x.format(run=next(run)) for x in argv_t]
-            _in_process(fill())  # warm: imports and kernels loaded in this process
-            inside, inside_cpu = _median_pair([_in_process(fill()) for _ in range(args.repeats)])
-            whole, whole_cpu = _median_pair([_whole(fill(), env) for _ in range(args.repeats)])
-            if name == "batch":  # per pair
-                name = "batch/pair"
-                inside, inside_cpu, whole, whole_cpu = (x / BATCH_PAIRS for x in (inside, inside_cpu, whole, whole_cpu))
-            overhead = max(0.0, whole - inside)
-            worst = max(worst, overhead)
-            print(f"{name:<10} {whole:8.2f} {inside:13.2f} {overhead:11.2f} {overhead / GOAL_S:7.2f}"
-                  f"   {whole_cpu:10.2f} {inside_cpu:10.2f} {max(0.0, whole_cpu - inside_cpu):9.2f}", flush=True)
-        print(f"worst overhead {worst:.2f} s, goal {GOAL_S:.2f} s: ratio {worst / GOAL_S:.2f}")
+        if not args.no_server:
+            _start_server(served_env)
+        try:
+            _table(args, table, plain_env, None if args.no_server else served_env)
+        finally:
+            if not args.no_server:
+                subprocess.run([sys.executable, "-m", "matmorpher", "server", "stop"], env=served_env,
+                               capture_output=True)
     return 0
+
+
+def _table(args, table: dict, plain_env: dict, served_env: dict | None) -> None:
+    print(f"{'command':<10} {'whole s':>8} {'in-process s':>13} {'overhead s':>11} {'/ goal':>7}"
+          f"   {'CPU: whole':>10} {'in-process':>10} {'overhead':>9}   {'served s':>8} {'overhead s':>11}"
+          f" {'/ goal':>7}")
+    worst = worst_served = 0.0
+    for name in args.commands:
+        argv_t = table[name]
+        run = iter(range(10 ** 6))
+
+        def fill():
+            return [x.format(run=next(run)) for x in argv_t]
+        _in_process(fill())  # warm: imports and kernels loaded in this process
+        inside, whole, served = [], [], []
+        for _ in range(args.repeats):
+            inside.append(_in_process(fill()))
+            whole.append(_whole(fill(), plain_env))
+            if served_env is not None:
+                served.append(_whole(fill(), served_env))
+        (inside, inside_cpu), (whole, whole_cpu) = _median_pair(inside), _median_pair(whole)
+        served_s = statistics.median(r[0] for r in served) if served else float("nan")
+        if name == "batch":  # per pair
+            name = "batch/pair"
+            inside, inside_cpu, whole, whole_cpu, served_s = (
+                x / BATCH_PAIRS for x in (inside, inside_cpu, whole, whole_cpu, served_s))
+        overhead, served_overhead = max(0.0, whole - inside), max(0.0, served_s - inside)
+        worst = max(worst, overhead)
+        if served:
+            worst_served = max(worst_served, served_overhead)
+        print(f"{name:<10} {whole:8.2f} {inside:13.2f} {overhead:11.2f} {overhead / GOAL_S:7.2f}"
+              f"   {whole_cpu:10.2f} {inside_cpu:10.2f} {max(0.0, whole_cpu - inside_cpu):9.2f}"
+              f"   {served_s:8.2f} {served_overhead:11.2f} {served_overhead / GOAL_S:7.2f}", flush=True)
+    print(f"worst overhead of a plain command {worst:.2f} s, goal {GOAL_S:.2f} s: ratio {worst / GOAL_S:.2f}")
+    if served_env is not None:
+        print(f"worst overhead with the command server {worst_served:.2f} s, goal {GOAL_S:.2f} s: "
+              f"ratio {worst_served / GOAL_S:.2f}")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 
 import pytest
@@ -54,3 +55,23 @@ def test_bands_are_serial_on_an_engine_worker(monkeypatch):
     assert not parallel.on_worker_thread()
     # the shared pool's own threads are marked too: a band that calls map_bands again stays serial
     assert parallel.map_bands(lambda s: parallel.map_bands(lambda x: x + s, [0, 1]), [10, 20]) == [[10, 11], [20, 21]]
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_bands_run_in_a_forked_child_after_the_pool_was_used(monkeypatch):
+    """The command server forks a warm process: the child has none of the pool's threads, so it must
+    start its own pool instead of queueing bands that nobody runs."""
+    monkeypatch.setenv("MATMORPHER_THREADS", "2")
+    assert parallel.map_bands(lambda s: s * 2, [1, 2, 3]) == [2, 4, 6]  # the parent's pool exists now
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child's result is its exit status
+        import threading
+
+        result: list = []
+        t = threading.Thread(target=lambda: result.append(parallel.map_bands(lambda s: s + 1, [1, 2, 3])),
+                             daemon=True)
+        t.start()
+        t.join(20)
+        os._exit(0 if result == [[2, 3, 4]] else 1)
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
