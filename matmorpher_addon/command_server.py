@@ -16,7 +16,7 @@ thousands of commands starts one *command server* instead (``matmorpher server s
   same permissions as when it runs on its own.
 - The server forks a child per command: the child is the warm process, so its imports and
   kernels cost nothing, and what one command changes in its memory never reaches another.
-  The child runs :func:`cli.main` and sends back its exit status.
+  The child runs the command line's ``main`` and sends back its exit status.
 - The client waits, forwards Ctrl-C, termination and hang-up to the child (which then
   cancels as a plain command does: no partial output), and exits with the child's status.
   A child whose client disappears interrupts itself.
@@ -25,7 +25,8 @@ A server is only used when its *key* matches the client's: the interpreter, the 
 files (paths, sizes, modification times) and the environment variables read at import time
 (``MATMORPHER_NO_JIT``, ``NUMBA_*``). An edited or upgraded installation therefore never
 runs on a stale server: the client finds no socket for its key and runs the command itself.
-``MATMORPHER_SERVER=off`` never uses a server. The socket lives in a folder only the user
+``MATMORPHER_SERVER=off`` never uses a server; ``MATMORPHER_SERVER_STATS=1`` makes the
+client print the worker's CPU and wall time (the benchmark reads it). The socket lives in a folder only the user
 can open (``$XDG_RUNTIME_DIR/matmorpher`` or ``/tmp/matmorpher-<uid>``;
 ``MATMORPHER_RUNTIME_DIR`` chooses another). The server stops after ``idle_minutes``
 without a command or with ``matmorpher server stop``. POSIX only (it needs ``fork`` and
@@ -254,6 +255,9 @@ def _wait_for_child(sock: socket.socket, pid: int) -> int:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+    if done is not None and os.environ.get("MATMORPHER_SERVER_STATS", "").strip() not in ("", "0"):
+        print(f"matmorpher: served by the command server's worker pid {pid}: CPU {done.get('cpu_s', 0):.3f} s, "
+              f"wall {done.get('wall_s', 0):.3f} s", file=sys.stderr)
     if done is None or "status" not in done:
         print(f"matmorpher: error: the command server's worker (pid {pid}) ended without an exit status; "
               "rerun with MATMORPHER_SERVER=off to run the command on its own", file=sys.stderr)
@@ -330,16 +334,15 @@ def stop(path: Path | None = None, timeout_s: float = 10.0) -> int | None:
 
 # --- server ----------------------------------------------------------------------------------
 
-def _warm_up() -> float:
-    """Load the kernels the commands use: the demo pipeline on small materials, its prints and
-    warnings discarded (a warning shown here would count as shown for every later command)."""
+def _warm_up(main) -> float:
+    """Load the kernels the commands use: the demo pipeline on small materials through ``main`` (the
+    command line's), its prints and warnings discarded (a warning shown here would count as shown for
+    every later command)."""
     import contextlib
     import io
     import logging
     import tempfile
     import warnings
-
-    from . import cli
 
     t0 = time.perf_counter()
     threads = os.environ.get("MATMORPHER_THREADS")
@@ -348,8 +351,8 @@ def _warm_up() -> float:
         with tempfile.TemporaryDirectory(prefix="matmorpher-warm-up-") as tmp, warnings.catch_warnings(), \
                 contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             warnings.simplefilter("ignore")
-            cli.main(["demo", "--out", os.path.join(tmp, "demo"), "--resolution", "128", "--frames", "2"])
-            cli.main(["contours", os.path.join(tmp, "demo", "tiles"), "--json", os.path.join(tmp, "c.json")])
+            main(["demo", "--out", os.path.join(tmp, "demo"), "--resolution", "128", "--frames", "2"])
+            main(["contours", os.path.join(tmp, "demo", "tiles"), "--json", os.path.join(tmp, "c.json")])
     finally:
         if threads is None:
             os.environ.pop("MATMORPHER_THREADS", None)
@@ -391,8 +394,10 @@ def _watch_client(conn: socket.socket) -> None:
     threading.Thread(target=watch, name="matmorpher-client-watch", daemon=True).start()
 
 
-def _run_child(conn: socket.socket, request: dict, fds: list[int]) -> None:
-    """In the forked child: become the client's command and run it. Never returns."""
+def _run_child(main, conn: socket.socket, request: dict, fds: list[int]) -> None:
+    """In the forked child: become the client's command and run ``main`` (the command line's). Never
+    returns."""
+    started = time.perf_counter()
     status = 1
     try:
         signal.signal(signal.SIGCHLD, signal.SIG_DFL)
@@ -423,10 +428,8 @@ def _run_child(conn: socket.socket, request: dict, fds: list[int]) -> None:
             print(f"matmorpher: error: cannot enter the folder {request['cwd']} ({exc.strerror})", file=sys.stderr)
             status = 2
         else:
-            from . import cli
-
             try:
-                status = cli.main(list(request["argv"]))
+                status = main(list(request["argv"]))
             except SystemExit as exc:  # argparse: --help, a usage error
                 status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
             except KeyboardInterrupt:  # outside main's own handler (before it started)
@@ -447,17 +450,24 @@ def _run_child(conn: socket.socket, request: dict, fds: list[int]) -> None:
             except BaseException:
                 pass
         try:
-            _send(conn, {"status": int(status)})
+            import resource
+
+            usage = resource.getrusage(resource.RUSAGE_SELF)  # this child's threads, not the server's
+            _send(conn, {"status": int(status), "cpu_s": round(usage.ru_utime + usage.ru_stime, 4),
+                         "wall_s": round(time.perf_counter() - started, 4)})
         except BaseException:
             pass
         os._exit(int(status) & 0xFF)
 
 
-def serve(idle_minutes: float = 30.0, warm_up: bool = True, ready=None) -> int:
+def serve(main, idle_minutes: float = 30.0, warm_up: bool = True, ready=None) -> int:
     """Run a command server in this process until it is stopped or idle for ``idle_minutes``.
 
     Parameters
     ----------
+    main : callable
+        ``main(argv) -> int``: the command line (``cli.main``; passed in, so that this module, which
+        the entry point imports, imports no command line).
     idle_minutes : float
         Minutes without a command after which it stops.
     warm_up : bool
@@ -482,7 +492,11 @@ def serve(idle_minutes: float = 30.0, warm_up: bool = True, ready=None) -> int:
         lock.close()
         return 1  # another server of this key is starting or running
     try:
-        warm_up_s = _warm_up() if warm_up else 0.0
+        warm_up_s = _warm_up(main) if warm_up else 0.0
+        import gc
+
+        gc.collect()
+        gc.freeze()  # the children's collections then skip the warm objects: no copy of their pages
         if path.exists():
             path.unlink()  # left by a server that was killed (the lock says none runs)
         listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -523,7 +537,7 @@ def serve(idle_minutes: float = 30.0, warm_up: bool = True, ready=None) -> int:
                             try:
                                 listener.close()
                                 conn.settimeout(None)
-                                _run_child(conn, request, fds)
+                                _run_child(main, conn, request, fds)
                             finally:  # never back into the server's loop (or its clean-up) in a child
                                 os._exit(1)
                     for fd in fds:

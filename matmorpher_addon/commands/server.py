@@ -64,8 +64,10 @@ def run(args) -> int:
         def ready(status):
             print(f"matmorpher: {_describe(status)}; Ctrl-C stops it", file=sys.stderr, flush=True)
 
+        from ..cli import main
+
         try:
-            code = cs.serve(args.idle_minutes, warm_up=not args.no_warm_up, ready=ready)
+            code = cs.serve(main, args.idle_minutes, warm_up=not args.no_warm_up, ready=ready)
         except KeyboardInterrupt:
             return 0
         if code == 1:

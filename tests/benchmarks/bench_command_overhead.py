@@ -37,6 +37,7 @@ import argparse
 import contextlib
 import io
 import os
+import re
 import resource
 import statistics
 import subprocess
@@ -72,13 +73,17 @@ def _children_cpu() -> float:
 
 
 def _whole(argv: list[str], env: dict) -> tuple[float, float]:
-    """(wall, CPU) seconds of the command in a new process."""
+    """(wall, CPU) seconds of the command in a new process; a served command's CPU adds the server's
+    worker's, which it reports on stderr (``MATMORPHER_SERVER_STATS=1``)."""
     c0, t0 = _children_cpu(), time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "matmorpher", *argv], env=env, capture_output=True, text=True)
     dt, dc = time.perf_counter() - t0, _children_cpu() - c0
     if r.returncode not in (0,) and argv != ["--help"]:
         raise SystemExit(f"{' '.join(argv)} failed ({r.returncode}): {r.stderr.strip()[-400:]}")
-    return dt, dc
+    worker = re.search(r"served by the command server's worker pid \d+: CPU ([0-9.]+) s", r.stderr)
+    if env.get("MATMORPHER_SERVER") != "off" and argv != ["--help"] and not worker:
+        raise SystemExit(f"{' '.join(argv)} was not run by the command server: {r.stderr.strip()[-400:]}")
+    return dt, dc + (float(worker.group(1)) if worker else 0.0)
 
 
 def _start_server(env: dict) -> None:
@@ -131,7 +136,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="matmorpher-overhead-") as tmp:
         out = Path(tmp)
         plain_env = dict(env, MATMORPHER_SERVER="off")
-        served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"))
+        served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"), MATMORPHER_SERVER_STATS="1")
         small_a = _small_copy(a, out / "small_a")
         small_b = _small_copy(b, out / "small_b")
         table = _commands(a, b, small_a, small_b, out)
@@ -147,9 +152,10 @@ def main(argv=None) -> int:
 
 
 def _table(args, table: dict, plain_env: dict, served_env: dict | None) -> None:
+    print(f"{'':<10} {'plain command':^48}   {'with the command server':^31}")
     print(f"{'command':<10} {'whole s':>8} {'in-process s':>13} {'overhead s':>11} {'/ goal':>7}"
-          f"   {'CPU: whole':>10} {'in-process':>10} {'overhead':>9}   {'served s':>8} {'overhead s':>11}"
-          f" {'/ goal':>7}")
+          f"   {'CPU: whole':>10} {'in-process':>10} {'overhead':>9}   {'whole s':>8} {'overhead s':>11}"
+          f" {'/ goal':>7}   {'CPU overhead':>12}")
     worst = worst_served = 0.0
     for name in args.commands:
         argv_t = table[name]
@@ -165,18 +171,19 @@ def _table(args, table: dict, plain_env: dict, served_env: dict | None) -> None:
             if served_env is not None:
                 served.append(_whole(fill(), served_env))
         (inside, inside_cpu), (whole, whole_cpu) = _median_pair(inside), _median_pair(whole)
-        served_s = statistics.median(r[0] for r in served) if served else float("nan")
+        served_s, served_cpu = _median_pair(served) if served else (float("nan"), float("nan"))
         if name == "batch":  # per pair
             name = "batch/pair"
-            inside, inside_cpu, whole, whole_cpu, served_s = (
-                x / BATCH_PAIRS for x in (inside, inside_cpu, whole, whole_cpu, served_s))
+            inside, inside_cpu, whole, whole_cpu, served_s, served_cpu = (
+                x / BATCH_PAIRS for x in (inside, inside_cpu, whole, whole_cpu, served_s, served_cpu))
         overhead, served_overhead = max(0.0, whole - inside), max(0.0, served_s - inside)
         worst = max(worst, overhead)
         if served:
             worst_served = max(worst_served, served_overhead)
         print(f"{name:<10} {whole:8.2f} {inside:13.2f} {overhead:11.2f} {overhead / GOAL_S:7.2f}"
               f"   {whole_cpu:10.2f} {inside_cpu:10.2f} {max(0.0, whole_cpu - inside_cpu):9.2f}"
-              f"   {served_s:8.2f} {served_overhead:11.2f} {served_overhead / GOAL_S:7.2f}", flush=True)
+              f"   {served_s:8.2f} {served_overhead:11.2f} {served_overhead / GOAL_S:7.2f}"
+              f"   {max(0.0, served_cpu - inside_cpu):12.2f}", flush=True)
     print(f"worst overhead of a plain command {worst:.2f} s, goal {GOAL_S:.2f} s: ratio {worst / GOAL_S:.2f}")
     if served_env is not None:
         print(f"worst overhead with the command server {worst_served:.2f} s, goal {GOAL_S:.2f} s: "
