@@ -49,8 +49,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["ServerStatus", "supported", "server_key", "socket_path", "run_through_server", "ping",
-           "stop", "serve", "IMPORT_TIME_ENV"]
+__all__ = ["ServerStatus", "supported", "server_key", "socket_path", "prepare_runtime_dir", "run_through_server",
+           "ping", "stop", "serve", "IMPORT_TIME_ENV"]
 
 IMPORT_TIME_ENV = ("MATMORPHER_NO_JIT",)
 """Environment variables the engine reads when it is imported (plus every ``NUMBA_*``): a server
@@ -59,6 +59,8 @@ part of the key."""
 
 _HEADER = struct.Struct("!I")
 _MAX_MESSAGE = 16 << 20
+_MAX_SOCKET_PATH = 100
+"""Bytes of a socket's path that every POSIX system accepts (Linux 107, macOS 103)."""
 _CONNECT_TIMEOUT_S = 2.0
 """How long a client waits for a server to accept and fork; past it the command runs on its own."""
 
@@ -138,6 +140,32 @@ def _private_dir(path: Path) -> None:
     if st.st_uid != os.getuid() or st.st_mode & 0o077:
         raise PermissionError(f"{path} is not a private folder of this user (owner {st.st_uid}, mode "
                               f"{st.st_mode & 0o777:o}); remove it or set MATMORPHER_RUNTIME_DIR")
+
+
+def prepare_runtime_dir(path: Path) -> None:
+    """Check that a server can listen at ``path`` and create its private folder.
+
+    Parameters
+    ----------
+    path : Path
+        The socket's path (:func:`socket_path`).
+
+    Raises
+    ------
+    MatMorpherError
+        A path too long for a Unix socket, or a folder that is not private to this user, in words
+        that say what to do.
+    """
+    from .errors import MatMorpherError
+
+    if len(os.fsencode(path)) > _MAX_SOCKET_PATH:
+        raise MatMorpherError(f"the command server's socket path {path} is too long for a Unix socket "
+                              f"({len(os.fsencode(path))} bytes, at most {_MAX_SOCKET_PATH}); set "
+                              "MATMORPHER_RUNTIME_DIR to a shorter folder")
+    try:
+        _private_dir(path.parent)
+    except OSError as exc:
+        raise MatMorpherError(f"cannot use {path.parent} for the command server's socket: {exc}") from exc
 
 
 # --- messages: a 4-byte length and a JSON object ---------------------------------------------
@@ -484,7 +512,7 @@ def serve(main, idle_minutes: float = 30.0, warm_up: bool = True, ready=None) ->
 
     key = server_key()
     path = socket_path(key)
-    _private_dir(path.parent)
+    prepare_runtime_dir(path)
     lock = open(path.with_suffix(".lock"), "w")
     try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)

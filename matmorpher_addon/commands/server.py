@@ -83,10 +83,7 @@ def _start(args, cs) -> int:
         print(f"already running: {_describe(status)}")
         return 0
     log_path = cs.socket_path().with_suffix(".log")
-    try:
-        cs._private_dir(log_path.parent)
-    except OSError as exc:
-        raise MatMorpherError(f"cannot use the folder for the server's socket: {exc}") from exc
+    cs.prepare_runtime_dir(cs.socket_path())
     command = [sys.executable, "-c", f"import sys; from {__package__.rpartition('.')[0]}.cli import main; "
                "sys.exit(main(sys.argv[1:]))", "server", "run", "--idle-minutes", str(args.idle_minutes)]
     if args.no_warm_up:

@@ -146,3 +146,11 @@ def test_server_status_and_a_second_start(server):
     assert r.returncode == 0 and f"socket {path}" in r.stdout
     r = _matmorpher(["server", "start"], env)
     assert r.returncode == 0 and r.stdout.startswith("already running")
+
+
+def test_a_socket_path_too_long_is_one_line_naming_the_setting(tmp_path):
+    env = _env(tmp_path / ("d" * 120))
+    r = _matmorpher(["server", "start"], env)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "too long" in r.stderr and "MATMORPHER_RUNTIME_DIR" in r.stderr
+    assert not (tmp_path / ("d" * 120)).exists()
