@@ -312,6 +312,142 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     return np.where(agree[:, None], long, short)
 
 
+_DEBUG = None
+EXTEND_PER_FACTOR = 4.0
+"""Longest extension (fine px, in units of f) tried at each end of a relocated curve of scale f (see
+:func:`extend_ends`): a coarse scale's smoothing (σ ≈ f/2 on the coarse grid's f-px pixels, plus its chaining)
+stops or rounds a curve that far from a corner or junction."""
+EXTEND_BACK_PER_FACTOR = 2.0
+"""The prolongation starts this far (fine px, in units of f) inside the curve's end, and replaces that end."""
+TANGENT_PER_FACTOR = 4.0
+"""Length (fine px, in units of f) of the chord before that point which gives the prolongation's direction."""
+EXTEND_SHARE = 0.2
+"""Share of each coarse scale's ε that its curves' extensions use (the detection keeps the rest)."""
+EXTEND_NULL_PATHS = 4096
+"""Random straight paths of the fine image that give the null distribution of the extension statistic."""
+
+
+def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, eps: float, *,
+                spacing: float = REFINE_SPACING, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Prolong relocated coarse curves straight on at their ends as far as the fine image carries the edge,
+    each prolongation validated a contrario.
+
+    Why. A coarse scale sees an edge through a blur of a few f px and a chaining of its own: where two
+    painted bands cross, its curves stop or round the corner up to ~2f–3f px before it (under grain σ 50,
+    half of the true edges within 20 px of a crossing were missed, 0.47 recall against 0.93 elsewhere).
+    The fine image still holds the edge there, and where it ends: each end is prolonged along its
+    tangent (the chord of its last 2f px), and the prolongation is kept up to the length where it is the
+    most meaningful, if it is meaningful at all.
+
+    The test. Along a candidate of k samples (``spacing`` px apart) the statistic is the sum S_k of the
+    fine image's derivative across the path, towards the side the curve has bright (the 3 × 3 median
+    smoothed at σ = ``FINAL_SIGMA``). Its law under the background model "no edge along this path" is
+    measured on the image itself: S_k of ``EXTEND_NULL_PATHS`` straight paths at random places and
+    directions (grain is what they mostly see; an edge they cross only widens the law, so the test is
+    conservative). A prolongation of k samples has p = P(S ≥ S_k) (a Gaussian tail with the null's mean
+    and standard deviation for that k) and NFA = N_T · p with N_T = (number of ends) × (lengths tried),
+    and is kept when NFA ≤ ``eps``: so the prolongations of all curves of one scale add at most ``eps``
+    false pieces on average, and no threshold is added.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        The relocated curves, concatenated, points ``spacing`` px apart.
+    sizes : int ndarray
+        Points per curve.
+    grad : _FineGradient
+    f : int
+        The scale's factor.
+    eps : float
+        The prolongations' share of the NFA budget.
+    spacing : float
+    seed : int
+        Of the null paths (the result is deterministic).
+
+    Returns
+    -------
+    (P, sizes)
+        The curves with their validated prolongations, same layout.
+    """
+    from scipy import ndimage
+    from scipy.special import log_ndtr
+
+    sizes = np.asarray(sizes, np.int64)
+    m = max(3, int(round(TANGENT_PER_FACTOR * f / spacing)))  # samples of the chord giving the tangent
+    back = int(round(EXTEND_BACK_PER_FACTOR * f / spacing))  # samples of the end that the test may replace
+    K = back + int(math.ceil(EXTEND_PER_FACTOR * f / spacing))
+    ok = np.nonzero(sizes >= 2 * (back + m) + 2)[0]
+    if ok.size == 0 or K < 1:
+        return P, sizes
+    starts = np.cumsum(sizes) - sizes
+    G = grad.smoothed(FINAL_SIGMA)
+    H, W = G.shape
+    mode = "grid-wrap" if grad.wrap else "nearest"
+    # ends: (point, outward direction, bright-side normal); the right-hand normal of the curve's direction
+    # is its bright side (the detector's convention, as in refine_on_fine). The prolongation starts ``back``
+    # samples inside the curve, along the chord of the ``m`` samples before: the last ~2f px of a coarse
+    # curve are where its scale's blur bends it (into a corner's rounding, or off towards a crossing band)
+    a, b = starts[ok] + back, starts[ok] + sizes[ok] - 1 - back
+    p_end = np.concatenate([P[b], P[a]])
+    t = np.concatenate([P[b] - P[b - m], P[a] - P[a + m]])
+    t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+    sgn = np.concatenate([np.ones(ok.size), -np.ones(ok.size)])  # a head's outward direction is backwards
+    nrm = sgn[:, None] * np.stack([-t[:, 1], t[:, 0]], 1)
+    k = np.arange(1, K + 1) * spacing
+
+    def stat(p0, d, nv):
+        """S_1..S_K along p0 + k·d of the derivative across (towards nv), central difference ±1/2 px."""
+        X = p0[:, None, 0] + k[None, :] * d[:, None, 0]
+        Y = p0[:, None, 1] + k[None, :] * d[:, None, 1]
+        hx, hy = 0.5 * nv[:, None, 0], 0.5 * nv[:, None, 1]
+        coords = np.stack([np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
+                           np.concatenate([(X + hx).ravel(), (X - hx).ravel()])])
+        v = ndimage.map_coordinates(G, coords, order=1, mode=mode)
+        n = X.size
+        return np.cumsum((v[:n] - v[n:]).reshape(X.shape), axis=1)
+
+    S = stat(p_end, t, nrm)
+    rng = np.random.default_rng(seed)
+    R = EXTEND_NULL_PATHS
+    ang = rng.uniform(0, 2 * math.pi, R)
+    d0 = np.stack([np.cos(ang), np.sin(ang)], 1)
+    lo = 0.0 if grad.wrap else K * spacing + 1
+    p0 = np.stack([rng.uniform(lo, max(lo + 1, W - 1 - lo), R), rng.uniform(lo, max(lo + 1, H - 1 - lo), R)], 1)
+    S0 = stat(p0, d0, np.stack([-d0[:, 1], d0[:, 0]], 1))
+    # robust location and scale: the random paths that run along one of the image's own edges (a few in a
+    # hundred) have S growing like the edge's contrast, and the plain standard deviation would grow with them
+    mu = np.median(S0, axis=0)
+    sd = np.maximum(1.4826 * np.median(np.abs(S0 - mu[None, :]), axis=0), 1e-12)
+    log_p = log_ndtr(-(S - mu[None, :]) / sd[None, :]) / math.log(10)
+    log_nt = math.log10(2 * ok.size * K)
+    best = np.argmin(log_p, axis=1)
+    take = np.where(log_nt + log_p[np.arange(best.size), best] <= math.log10(eps), best + 1, 0)
+    if _DEBUG is not None:
+        _DEBUG.append(dict(f=f, p_end=p_end, t=t, lognfa=log_nt + log_p[np.arange(best.size), best], best=best + 1, take=take, sd=sd, S=S))
+    if not take.any():
+        return P, sizes
+    parts, new_sizes = [], sizes.copy()
+    tail_n, head_n = np.zeros(sizes.size, np.int64), np.zeros(sizes.size, np.int64)
+    tail_n[ok], head_n[ok] = take[:ok.size], take[ok.size:]
+    for c in range(sizes.size):
+        s0, n = int(starts[c]), int(sizes[c])
+        lo, hi = s0, s0 + n
+        j = np.searchsorted(ok, c)
+        head = tail = None
+        if j < ok.size and ok[j] == c:
+            e = ok.size + j
+            if head_n[c]:  # the prolongation replaces the curve's first ``back`` samples
+                head = (p_end[e] + k[:head_n[c], None] * t[e])[::-1]
+                lo = s0 + back
+            if tail_n[c]:
+                tail = p_end[j] + k[:tail_n[c], None] * t[j]
+                hi = s0 + n - back
+        seg = [x for x in (head, P[lo:hi], tail) if x is not None]
+        parts.append(np.concatenate(seg))
+        new_sizes[c] = parts[-1].shape[0]
+    return np.concatenate(parts), new_sizes
+
+
 def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """All curves resampled every ``spacing`` px along their length (both ends kept), concatenated.
 
@@ -612,7 +748,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
         q = Q * max(1.0, step / f)
         sub = sub_range(progress, done, done + wgt, f"1/{f} scale" if f > 1 else None)
         eps = eps_of[f]
-        res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub, eps=eps)
+        res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub, eps=eps if f == 1 else (1 - EXTEND_SHARE) * eps)
         raw += res.stats.points
         rep = ScaleReport(factor=f, image_size=(g.shape[1], g.shape[0]), q=q, eps=eps,
                           detected_curves=len(res.curves))
@@ -637,6 +773,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
                                    sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
                                    step=0.5 if p < passes - 1 else 0.25,
                                    long_half=LONG_FIT_HALF if p == passes - 1 else None)
+            if EXTEND_SHARE > 0:
+                P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps)
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)

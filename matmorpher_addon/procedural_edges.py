@@ -10,7 +10,8 @@ against itself:
 
 - :func:`painted_lines`: bands of paint (luma 0.30 → 0.70 by default, 12 px wide)
   with soft edges on an asphalt-like grain, vertical and at 45° (both tile);
-  the true edges are the two borders of each band.
+  the true edges are the outline of the bands' union (each band's two borders, less where they run
+  inside another band: the paint is flat there).
 - :func:`terraces`: a staircase of a smooth periodic field (levels of a few
   low-frequency waves) with soft risers, under the same grain; the true edges are
   the level lines, found on a 4× supersampled grid.
@@ -52,6 +53,10 @@ class EdgeImage:
     noise: float
     """standard deviation of the grain in 0–255 levels."""
     kind: str = ""
+    hidden: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """(k, 2) points of the shapes' borders that are no edge of the image (a painted band's border where it
+    runs inside another band), left out of ``edges``; kept to show what earlier versions of the benchmark
+    counted as missed."""
 
 
 @dataclass
@@ -126,7 +131,7 @@ def painted_lines(size: int = 512, *, noise: float = 20.0, seed: int = 0, low: f
     -------
     EdgeImage
         The image (0–255 levels) and its true edges, which lie at ± width/2 from each band's
-        centre line.
+        centre line and outside the other bands (``hidden``: the borders' points inside them).
     """
     n = int(size)
     y, x = np.mgrid[0:n, 0:n].astype(np.float64)
@@ -151,9 +156,23 @@ def painted_lines(size: int = 512, *, noise: float = 20.0, seed: int = 0, low: f
         off = side / diag
         ex = np.mod(t + c + off + 0.5, n) - 0.5
         edges.append(np.stack([ex, np.mod(t + 0.5, n) - 0.5], 1))
+    # where two bands cross, the paint is the larger of the two (np.maximum above): a band's border that
+    # runs inside the other band is no edge of the image (the paint is flat there). The true edges are the
+    # outline of the union of the bands: the borders' points outside every other band.
+    owner = np.repeat(np.arange(len(edges)) // 2, [e.shape[0] for e in edges])
+    pts = np.concatenate(edges)
+    inside = np.zeros(pts.shape[0], bool)
+    for b in range(bands + 1):
+        if b < bands:
+            cx = (b + 0.5) * n / bands + 0.13 * n / bands
+            d = np.abs((pts[:, 0] - cx + n / 2) % n - n / 2)
+        else:
+            s_ = (pts[:, 0] - pts[:, 1] - c) * diag
+            d = np.abs((s_ + period / 2) % period - period / 2)
+        inside |= (owner != b) & (d < half - 1e-9)
     img = 255.0 * (low + (high - low) * paint) + grain((n, n), noise, seed)
-    return EdgeImage(image=img, edges=np.concatenate(edges), contrast=255.0 * (high - low), noise=noise,
-                     kind="painted lines")
+    return EdgeImage(image=img, edges=pts[~inside], contrast=255.0 * (high - low), noise=noise,
+                     kind="painted lines", hidden=pts[inside])
 
 
 def _terrace_field(u, v, phases):
