@@ -312,19 +312,86 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     return np.where(agree[:, None], long, short)
 
 
-_DEBUG = None
 EXTEND_PER_FACTOR = 4.0
-"""Longest extension (fine px, in units of f) tried at each end of a relocated curve of scale f (see
-:func:`extend_ends`): a coarse scale's smoothing (σ ≈ f/2 on the coarse grid's f-px pixels, plus its chaining)
-stops or rounds a curve that far from a corner or junction."""
+"""Longest prolongation (fine px, in units of f) tried beyond each end of a relocated curve of scale f (see
+:func:`extend_ends`), counted from the curve's end: a coarse scale stops or rounds its curves up to ~2f–3f px
+before a corner or a junction (its blur and its chaining). Under grain σ 50 on the painted lines, 8f gained
+0.002 recall for 0.007 precision, and 12f with a longer chord lost 0.04 precision (straight prolongations
+drift off a curve, and off a straight border after ~30 px of a chord's direction error)."""
 EXTEND_BACK_PER_FACTOR = 2.0
-"""The prolongation starts this far (fine px, in units of f) inside the curve's end, and replaces that end."""
+"""The prolongation starts this far (fine px, in units of f) inside the curve's end and replaces that end."""
 TANGENT_PER_FACTOR = 4.0
 """Length (fine px, in units of f) of the chord before that point which gives the prolongation's direction."""
-EXTEND_SHARE = 0.2
-"""Share of each coarse scale's ε that its curves' extensions use (the detection keeps the rest)."""
+EXTEND_LENGTH_STEP = 0.5
+"""Lengths tried: every this many f px (the scale's own resolution; every 1 px tested 8f times more lengths
+and raised N_T accordingly)."""
+EXTEND_SHARE = 0.5
+"""Share of each coarse scale's ε that its curves' prolongations use (its detection keeps the rest)."""
 EXTEND_NULL_PATHS = 4096
-"""Random straight paths of the fine image that give the null distribution of the extension statistic."""
+"""Random straight paths of the fine image that give the null law of the prolongation statistic."""
+BEND_RADIUS_PER_FACTOR = 3.0
+"""A relocated curve of scale f is cut where its radius of curvature (between the tangents ±f px away) is
+below this many f px: a corner seen through scale f comes out as a bend of radius 2–2.5f (8–10 px measured
+at f = 4 on the painted bands' 45° crossings); the grain's wobble of a straight relocated border has radii
+of ~90 px, the terraces' level lines mostly over 30 px."""
+
+
+def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float = REFINE_SPACING
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Cut relocated coarse curves where they bend tighter than their scale can resolve.
+
+    Why. Scale f sees the image through a blur of about f fine px: a corner of the image (two painted bands
+    crossing at 45°, a paving stone's corner) comes out as a round bend of radius ~f, which the
+    relocation cannot place (the profiles across a tight bend point in all directions) and which is
+    off the corner's two sides by up to a few f px (under grain σ 50, 0.5 recall within 20 px of the
+    crossings against 0.92 elsewhere). The stretch where the radius of curvature, measured between the
+    tangents f px before and after, is below ``BEND_RADIUS_PER_FACTOR`` · f is removed, and the two sides
+    become curves of their own whose ends :func:`extend_ends` may prolong into the corner (if the fine
+    image carries them there; else they stay as they are). Curves that bend more gently are untouched.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        Relocated curves, concatenated, ``spacing`` px apart.
+    sizes : int ndarray
+    f : int
+    spacing : float
+
+    Returns
+    -------
+    (P, sizes)
+        The pieces (runs of at least 2 points), same layout.
+    """
+    sizes = np.asarray(sizes, np.int64)
+    if P.shape[0] == 0:
+        return P, sizes
+    h = max(1, int(round(f / spacing)))
+    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    ends = starts + np.repeat(sizes, sizes)
+    i = np.arange(P.shape[0])
+    fwd = np.minimum(i + 1, ends - 1)
+    bwd = np.maximum(i - 1, starts)
+    T = P[fwd] - P[bwd]
+    ang = np.arctan2(T[:, 1], T[:, 0])
+    a, b = np.maximum(i - h, starts), np.minimum(i + h, ends - 1)
+    turn = np.abs(np.angle(np.exp(1j * (ang[b] - ang[a]))))
+    arc = np.maximum((b - a) * spacing, 1e-9)
+    bend = turn * BEND_RADIUS_PER_FACTOR * f > arc  # radius arc / turn below the limit
+    if not bend.any():
+        return P, sizes
+    keep = ~bend
+    first = np.zeros(P.shape[0], bool)
+    first[np.cumsum(sizes) - sizes] = True
+    last = np.zeros(P.shape[0], bool)
+    last[np.cumsum(sizes) - 1] = True
+    ra = np.nonzero(keep & (first | ~np.roll(keep, 1)))[0]
+    rb = np.nonzero(keep & (last | ~np.roll(keep, -1)))[0] + 1
+    sel = rb - ra >= 2
+    ra, rb = ra[sel], rb[sel]
+    if ra.size == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    idx = np.concatenate([np.arange(x, y) for x, y in zip(ra.tolist(), rb.tolist())])
+    return P[idx], (rb - ra).astype(np.int64)
 
 
 def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, eps: float, *,
@@ -376,7 +443,7 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     m = max(3, int(round(TANGENT_PER_FACTOR * f / spacing)))  # samples of the chord giving the tangent
     back = int(round(EXTEND_BACK_PER_FACTOR * f / spacing))  # samples of the end that the test may replace
     K = back + int(math.ceil(EXTEND_PER_FACTOR * f / spacing))
-    ok = np.nonzero(sizes >= 2 * (back + m) + 2)[0]
+    ok = np.nonzero(sizes >= max(2 * back + 2, back + m + 1))[0]
     if ok.size == 0 or K < 1:
         return P, sizes
     starts = np.cumsum(sizes) - sizes
@@ -419,11 +486,21 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     mu = np.median(S0, axis=0)
     sd = np.maximum(1.4826 * np.median(np.abs(S0 - mu[None, :]), axis=0), 1e-12)
     log_p = log_ndtr(-(S - mu[None, :]) / sd[None, :]) / math.log(10)
-    log_nt = math.log10(2 * ok.size * K)
+    # lengths tried: every ``EXTEND_LENGTH_STEP``·f px (the scale's own resolution); fewer tests, lower N_T
+    tried = np.arange(K) % max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) == \
+        max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) - 1
+    # an edge's contrast keeps its sign along it: a prolongation ends before the first length step over
+    # which the derivative sums to ≤ 0 (past a corner, or across a crossing band's flat paint to the same
+    # border beyond it, which S alone would reach again)
+    idx = np.nonzero(tried)[0]
+    inc = np.diff(np.concatenate([np.zeros((S.shape[0], 1)), S[:, idx]], axis=1), axis=1)
+    stop = np.where((inc <= 0).any(axis=1), np.argmax(inc <= 0, axis=1), idx.size)
+    allowed = np.zeros_like(S, bool)
+    allowed[:, idx] = np.arange(idx.size)[None, :] < stop[:, None]
+    log_p = np.where(allowed, log_p, 0.0)
+    log_nt = math.log10(2 * ok.size * int(tried.sum()))
     best = np.argmin(log_p, axis=1)
     take = np.where(log_nt + log_p[np.arange(best.size), best] <= math.log10(eps), best + 1, 0)
-    if _DEBUG is not None:
-        _DEBUG.append(dict(f=f, p_end=p_end, t=t, lognfa=log_nt + log_p[np.arange(best.size), best], best=best + 1, take=take, sd=sd, S=S))
     if not take.any():
         return P, sizes
     parts, new_sizes = [], sizes.copy()
@@ -748,7 +825,9 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
         q = Q * max(1.0, step / f)
         sub = sub_range(progress, done, done + wgt, f"1/{f} scale" if f > 1 else None)
         eps = eps_of[f]
-        res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub, eps=eps if f == 1 else (1 - EXTEND_SHARE) * eps)
+        # a coarse scale's ε is shared by its detection and its curves' prolongations (extend_ends)
+        res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub,
+                                        eps=eps if f == 1 else (1 - EXTEND_SHARE) * eps)
         raw += res.stats.points
         rep = ScaleReport(factor=f, image_size=(g.shape[1], g.shape[0]), q=q, eps=eps,
                           detected_curves=len(res.curves))
@@ -774,6 +853,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
                                    step=0.5 if p < passes - 1 else 0.25,
                                    long_half=LONG_FIT_HALF if p == passes - 1 else None)
             if EXTEND_SHARE > 0:
+                P, sizes = split_at_bends(P, sizes, f)
                 P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps)
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
