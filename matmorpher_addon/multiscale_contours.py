@@ -500,7 +500,9 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     log_p = np.where(allowed, log_p, 0.0)
     log_nt = math.log10(2 * ok.size * int(tried.sum()))
     best = np.argmin(log_p, axis=1)
-    take = np.where(log_nt + log_p[np.arange(best.size), best] <= math.log10(eps), best + 1, 0)
+    # kept when meaningful and reaching past the curve's own end (a shorter one would only swap the end's
+    # relocated points for a straight stretch: on the curved terraces that lost 0.006 recall)
+    take = np.where((log_nt + log_p[np.arange(best.size), best] <= math.log10(eps)) & (best + 1 > back), best + 1, 0)
     if not take.any():
         return P, sizes
     parts, new_sizes = [], sizes.copy()
