@@ -505,26 +505,36 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     take = np.where((log_nt + log_p[np.arange(best.size), best] <= math.log10(eps)) & (best + 1 > back), best + 1, 0)
     if not take.any():
         return P, sizes
-    parts, new_sizes = [], sizes.copy()
     tail_n, head_n = np.zeros(sizes.size, np.int64), np.zeros(sizes.size, np.int64)
     tail_n[ok], head_n[ok] = take[:ok.size], take[ok.size:]
+    where = np.full(sizes.size, -1)
+    where[ok] = np.arange(ok.size)
+    parts, flags, new_sizes = [], [], sizes.copy()
     for c in range(sizes.size):
         s0, n = int(starts[c]), int(sizes[c])
         lo, hi = s0, s0 + n
-        j = np.searchsorted(ok, c)
-        head = tail = None
-        if j < ok.size and ok[j] == c:
-            e = ok.size + j
-            if head_n[c]:  # the prolongation replaces the curve's first ``back`` samples
-                head = (p_end[e] + k[:head_n[c], None] * t[e])[::-1]
-                lo = s0 + back
-            if tail_n[c]:
-                tail = p_end[j] + k[:tail_n[c], None] * t[j]
-                hi = s0 + n - back
-        seg = [x for x in (head, P[lo:hi], tail) if x is not None]
-        parts.append(np.concatenate(seg))
+        j = int(where[c])
+        head = tail = np.zeros((0, 2))
+        if head_n[c]:  # the prolongation replaces the curve's first ``back`` samples
+            head = (p_end[ok.size + j] + k[:head_n[c], None] * t[ok.size + j])[::-1]
+            lo = s0 + back
+        if tail_n[c]:
+            tail = p_end[j] + k[:tail_n[c], None] * t[j]
+            hi = s0 + n - back
+        parts.append(np.concatenate([head, P[lo:hi], tail]))
+        flags.append(np.concatenate([np.ones(len(head), bool), np.zeros(hi - lo, bool), np.ones(len(tail), bool)]))
         new_sizes[c] = parts[-1].shape[0]
-    return np.concatenate(parts), new_sizes
+    P, new = np.concatenate(parts), np.concatenate(flags)
+    # the straight prolongations are then placed on the fine image like the last relocation pass (matched
+    # filter, local fits): a curved border leaves its end's tangent (terraces: off by ~1 px after 10 px)
+    grown = (head_n > 0) | (tail_n > 0)
+    st = np.cumsum(new_sizes) - new_sizes
+    idx = np.concatenate([np.arange(a, a + m_) for a, m_ in zip(st[grown].tolist(), new_sizes[grown].tolist())])
+    moved = refine_on_fine(P[idx], new_sizes[grown], grad, f, reach=0.5 * REACH_PER_FACTOR * f, spacing=spacing,
+                           sigma=min(FINAL_SIGMA, 0.5 * f), step=0.25, long_half=LONG_FIT_HALF)
+    sel = new[idx]
+    P[idx[sel]] = moved[sel]  # only the new stretches move: the rest was placed already
+    return P, new_sizes
 
 
 def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -829,7 +839,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
         eps = eps_of[f]
         # a coarse scale's ε is shared by its detection and its curves' prolongations (extend_ends)
         res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub,
-                                        eps=eps if f == 1 else (1 - EXTEND_SHARE) * eps)
+                                        eps=eps if f == 1 else (1 - EXTEND_SHARE) * eps,
+                                        seam_points=f > 1)
         raw += res.stats.points
         rep = ScaleReport(factor=f, image_size=(g.shape[1], g.shape[0]), q=q, eps=eps,
                           detected_curves=len(res.curves))

@@ -86,8 +86,24 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     return curves
 
 
+def _border_crossing(inside, outside, Xn: int, Yn: int) -> np.ndarray:
+    """The point where the segment from ``inside`` (in the tile [−0.5, X − 0.5) × [−0.5, Y − 0.5)) to
+    ``outside`` leaves the tile, nudged inside it."""
+    p = np.asarray(inside, np.float64)
+    d = np.asarray(outside, np.float64) - p
+    t = 1.0
+    for k, hi in ((0, Xn - 0.5), (1, Yn - 0.5)):
+        if d[k] > 0:
+            t = min(t, (hi - p[k]) / d[k])
+        elif d[k] < 0:
+            t = min(t, (-0.5 - p[k]) / d[k])
+    q = p + max(0.0, t) * d
+    return np.array([np.clip(q[0], -0.5, np.nextafter(Xn - 0.5, -1.0)), np.clip(q[1], -0.5, np.nextafter(Yn - 0.5, -1.0))])
+
+
 def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, progress=None,
-                              compiled: bool = True, eps: float = 1.0) -> SmoothContourResult:
+                              compiled: bool = True, eps: float = 1.0, seam_points: bool = False
+                              ) -> SmoothContourResult:
     """Like :func:`detect_smooth_contours`, returning diagnostics too.
 
     Parameters
@@ -105,6 +121,13 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
         expected number of false pieces on noise is ≤ ε, so several detections that
         share a budget of 1 (the scales of :mod:`.multiscale_contours`) each run with a
         part of it.
+    seam_points : bool
+        With ``wrap``: a curve cut at the tile's border also gets the point where it
+        crosses the border (interpolated between its last point inside and its first
+        outside). Without it the two pieces of a curve through the seam stop up to one
+        point spacing short of it on each side: on a coarse scale's image that is up to
+        f fine pixels of edge lost at each seam (:mod:`.multiscale_contours` asks for it
+        on its coarse scales).
 
     Returns
     -------
@@ -160,7 +183,13 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
             edges = np.diff(np.concatenate([[0], inside.astype(np.int8), [0]]))
             for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
                 if b - a >= 2:
-                    curves.append(np.stack([x[a:b], y[a:b]], axis=1))
+                    piece = np.stack([x[a:b], y[a:b]], axis=1)
+                    if seam_points:
+                        head = _border_crossing(piece[0], (x[a - 1], y[a - 1]), Xn, Yn) if a > 0 else None
+                        tail = _border_crossing(piece[-1], (x[b], y[b]), Xn, Yn) if b < x.size else None
+                        piece = np.concatenate([p for p in ([head] if head is not None else [], piece,
+                                                            [tail] if tail is not None else []) if len(p)])
+                    curves.append(piece)
     stats.curves = len(curves)
     stats.points = int(sum(c.shape[0] for c in curves))
     stats.time_s = time.perf_counter() - t0
