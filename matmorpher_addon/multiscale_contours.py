@@ -395,7 +395,8 @@ def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float =
 
 
 def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, eps: float, *,
-                spacing: float = REFINE_SPACING, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                spacing: float = REFINE_SPACING, seed: int = 0, cover: "_Cover | None" = None,
+                within: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Prolong relocated coarse curves straight on at their ends as far as the fine image carries the edge,
     each prolongation validated a contrario.
 
@@ -430,6 +431,10 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     spacing : float
     seed : int
         Of the null paths (the result is deterministic).
+    cover, within
+        What the finer scales kept, and the duplicate distance: a prolongation stops before its first
+        point within ``within`` of it (it is for the edges that nothing found; the same edge found finer
+        needs none, and a tangent run beside a curved edge found finer must not be taken for a new one).
 
     Returns
     -------
@@ -443,7 +448,10 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     m = max(3, int(round(TANGENT_PER_FACTOR * f / spacing)))  # samples of the chord giving the tangent
     back = int(round(EXTEND_BACK_PER_FACTOR * f / spacing))  # samples of the end that the test may replace
     K = back + int(math.ceil(EXTEND_PER_FACTOR * f / spacing))
-    ok = np.nonzero(sizes >= max(2 * back + 2, back + m + 1))[0]
+    first, last = np.cumsum(sizes) - sizes, np.cumsum(sizes) - 1
+    closed = np.hypot(*(P[first] - P[last]).T) <= 2 * spacing if P.shape[0] else np.zeros(0, bool)
+    # a closed curve has no end to prolong
+    ok = np.nonzero((sizes >= max(2 * back + 2, back + m + 1)) & ~closed)[0]
     if ok.size == 0 or K < 1:
         return P, sizes
     starts = np.cumsum(sizes) - sizes
@@ -497,6 +505,12 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     stop = np.where((inc <= 0).any(axis=1), np.argmax(inc <= 0, axis=1), idx.size)
     allowed = np.zeros_like(S, bool)
     allowed[:, idx] = np.arange(idx.size)[None, :] < stop[:, None]
+    if cover is not None and cover.parts:
+        # past the curve's own end, no point may duplicate what a finer scale kept
+        C = p_end[:, None, :] + k[None, :, None] * t[:, None, :]
+        dup = cover.covered(C.reshape(-1, 2), within).reshape(C.shape[:2])
+        dup[:, :back] = False
+        allowed &= ~np.logical_or.accumulate(dup, axis=1)
     log_p = np.where(allowed, log_p, 0.0)
     log_nt = math.log10(2 * ok.size * int(tried.sum()))
     best = np.argmin(log_p, axis=1)
@@ -867,7 +881,8 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
                                    long_half=LONG_FIT_HALF if p == passes - 1 else None)
             if EXTEND_SHARE > 0:
                 P, sizes = split_at_bends(P, sizes, f)
-                P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps)
+                P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps, cover=cover,
+                                       within=max(cover_px, COVER_PER_FACTOR * f))
             if REFINE_SPACING != COVER_SPACING:
                 bounds = np.concatenate([[0], np.cumsum(sizes)])
                 P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)

@@ -9,12 +9,14 @@ import warnings
 import numpy as np
 import pytest
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from matmorpher.matmorpher_addon.contour_report import report_lines
 from matmorpher.matmorpher_addon.contours import material_contours, parse_channel_choice, resample_polyline
 from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.multiscale_contours import (
-    _segment_mean, _segment_quadratic, coarse_image, median3, multiscale_contours, scale_images, to_fine_grid)
+    _FineGradient, _segment_mean, _segment_quadratic, coarse_image, extend_ends, median3, multiscale_contours,
+    scale_images, split_at_bends, to_fine_grid)
 from matmorpher.matmorpher_addon.procedural_edges import (
     edge_scores, grain, painted_lines, road_material, terrace_material, terraces)
 from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex
@@ -24,10 +26,11 @@ def _scores(res, e, tol=1.0):
     return edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape, tol=tol)
 
 
-@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.9, 0.95), (35.0, 0.85, 0.93), (50.0, 0.78, 0.9)])
+@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.9, 0.93), (50.0, 0.83, 0.9)])
 def test_painted_lines_recall_and_precision(noise, recall, precision):
     """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once; under σ 35 and 50
-    still clearly (the benchmark's 3 seeds: 0.93/0.98, 0.89/0.95, 0.82/0.91 recall/precision within 1 px)."""
+    still clearly (the benchmark's 3 seeds: 0.96/0.98, 0.94/0.96, 0.87/0.92 recall/precision within 1 px of
+    the bands' outline)."""
     e = painted_lines(512, noise=noise, seed=1)
     multi = _scores(multiscale_contours(e.image, wrap=True), e)
     assert multi.recall >= recall and multi.precision >= precision, multi
@@ -205,3 +208,117 @@ def test_contour_memo_reuses_a_result_for_the_same_maps_and_settings():
     changed[0, 0, 0] += 0.01
     assert memo.get(road.with_maps(albedo=changed), "albedo", max_size=128, Q=2.0) is not a  # another map
     assert memo.hits == 1
+
+
+def test_painted_lines_truth_is_the_outline_of_the_bands():
+    """Where two bands cross, the paint is flat: the borders' points inside the other band are no edge.
+    Their count follows from the geometry (per crossing: a vertical border runs 12·√2 px inside the 45°
+    band, a 45° border 12 px (in y) inside a vertical one; points every 1/4 px in y), and the noise-free
+    image has no gradient there."""
+    e = painted_lines(512, noise=0.0, seed=0)
+    expected = 3 * 2 * (12 * np.sqrt(2) * 4) + 3 * 2 * (12 * 4)
+    assert abs(len(e.hidden) - expected) <= 12, len(e.hidden)
+    assert len(e.edges) + len(e.hidden) == 8 * 2048
+    gy, gx = np.gradient(e.image)
+    mag = np.hypot(gx, gy)
+    at = lambda p: mag[np.round(p[:, 1]).astype(int) % 512, np.round(p[:, 0]).astype(int) % 512]
+    deep = e.hidden[cKDTree(e.edges).query(e.hidden)[0] > 5]  # away from the outline's corners
+    assert len(deep) > 200 and at(deep).max() < 0.05 * np.median(at(e.edges)), (len(deep), at(deep).max())
+
+
+def test_recall_near_the_crossings_of_the_bands():
+    """Within 20 px of the crossings the coarse scale rounds the 45° corners and stops its curves short
+    (before the bend cut and the validated prolongations: 0.72 of the outline found within 1 px there on this
+    image, 0.94 elsewhere; now 0.81)."""
+    e = painted_lines(512, noise=35.0, seed=1)
+    near = cKDTree(e.hidden).query(e.edges)[0] < 20
+    res = multiscale_contours(e.image, wrap=True)
+    pts = [resample_polyline(c, 0.5) for c in res.curves]
+    s = edge_scores(pts, e.edges[near], e.image.shape)
+    assert s.recall >= 0.77, s
+
+
+def test_split_at_bends_cuts_corners_not_arcs():
+    """A 45° corner rounded with radius 8 px (what scale 1/4 makes of it) is cut out; an arc of radius 40 px
+    and a straight line are left whole."""
+    f = 4
+    leg = np.arange(0.0, 40.0)
+    phi = np.arange(1.0, 19.0) / 8.0  # 1 px steps along a 135° bend of radius 8
+    bend = np.stack([40 + 8 * np.sin(phi), 8 - 8 * np.cos(phi)], 1)
+    d = np.array([np.cos(3 * np.pi / 4), np.sin(3 * np.pi / 4)])
+    corner = np.concatenate([np.stack([leg, 0 * leg], 1), bend,
+                             bend[-1] + np.arange(1.0, 41.0)[:, None] * d[None]])
+    arc = 40 * np.stack([np.cos(leg / 40), np.sin(leg / 40)], 1) + 200
+    line = np.stack([leg, leg * 0 + 300], 1)
+    P = np.concatenate([corner, arc, line])
+    sizes = np.array([len(corner), len(arc), len(line)])
+    Q, s = split_at_bends(P, sizes, f)
+    assert list(s[-2:]) == [len(arc), len(line)] and np.array_equal(Q[-len(arc) - len(line):], P[len(corner):])
+    assert len(s) == 4 and s[0] + s[1] < len(corner) - 8 and min(s[:2]) >= 30  # the two sides, bend cut out
+
+
+def _step_corner(noise, seed):
+    """A bright rectangle's corner: bright for x < 40.3 and y < 80 (σ 1 px soft), grain σ ``noise``."""
+    n = 128
+    y, x = np.mgrid[0:n, 0:n].astype(np.float64)
+    from scipy.special import ndtr
+
+    img = 60.0 + 100.0 * ndtr((40.3 - x) / 1.0) * ndtr((80.0 - y) / 1.0) + grain((n, n), noise, seed)
+    return img
+
+
+def test_prolongation_follows_the_edge_to_its_corner():
+    """A curve relocated on x = 40.3 from y = 25 to 55 (its bright side on its right, as the detector orients
+    curves) is prolonged at its tail towards the corner at y = 80 (as far as its 4f px reach) and at its head
+    towards the image's border, on the edge; a curve across flat grain is not."""
+    f = 4
+    img = _step_corner(10.0, 0)
+    med = median3(img, wrap=False)
+    grad = _FineGradient(img, False, median=med)
+    y = np.arange(25.0, 56.0)
+    curve = np.stack([40.3 + 0 * y, y], 1)
+    flat = np.stack([100.0 + 0 * y, y], 1)  # x = 100: grain only
+    P, s = extend_ends(np.concatenate([curve, flat]), np.array([len(y), len(y)]), grad, f, eps=0.05,
+                       spacing=1.0)
+    c, g = P[:s[0]], P[s[0]:]
+    assert c[-1, 1] >= 62 and c[0, 1] <= 18, (c[0], c[-1])
+    assert np.abs(c[:, 0] - 40.3).max() < 0.5
+    assert s[1] == len(y) and np.array_equal(g, flat)
+
+
+def test_prolongations_on_pure_noise_stay_within_their_budget():
+    """Fake curves at random on grain: the prolongations accepted at ε = 1 stay ≤ 1 on average (the null law
+    comes from random paths of the same image)."""
+    f = 4
+    counts = []
+    for seed in range(4):
+        img = 128.0 + grain((256, 256), 30.0, seed)
+        grad = _FineGradient(img, True, median=median3(img))
+        rng = np.random.default_rng(seed)
+        curves = []
+        for _ in range(60):
+            p0 = rng.uniform(0, 256, 2)
+            a = rng.uniform(0, 2 * np.pi)
+            t = np.arange(40.0)[:, None]
+            curves.append(p0 + t * np.array([np.cos(a), np.sin(a)]))
+        P, s = extend_ends(np.concatenate(curves), np.full(60, 40), grad, f, eps=1.0, spacing=1.0)
+        counts.append(int(np.sum(s != 40)))
+    assert np.mean(counts) <= 1.0, counts
+
+
+def test_seam_points_close_the_gap_at_the_tile_border():
+    """A tileable vertical band, detected wrapping: with ``seam_points`` each piece ends on the tile's border
+    (y = −0.5 or y → 63.5), without it up to one point spacing short of it."""
+    n = 64
+    x = np.arange(n, dtype=np.float64)
+    from scipy.special import ndtr
+
+    img = np.repeat((60.0 + 100.0 * ndtr((6.0 - np.abs(x - 30.3)) / 1.0))[None, :], n, axis=0)
+    img = img + 0.01 * np.random.default_rng(0).standard_normal((n, n))
+    plain = detect_smooth_contours_ex(img, Q=0.0, wrap=True).curves
+    seam = detect_smooth_contours_ex(img, Q=0.0, wrap=True, seam_points=True).curves
+    assert len(seam) == len(plain) >= 2
+    for a, b in zip(plain, seam):
+        assert np.array_equal(b[1:-1], a) or np.array_equal(b[1:], a) or np.array_equal(b[:-1], a)
+        ys = np.sort([b[0, 1], b[-1, 1]])
+        assert ys[0] == pytest.approx(-0.5, abs=1e-6) and ys[1] == pytest.approx(63.5, abs=1e-6)
