@@ -181,12 +181,14 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
           f"cpu median {statistics.median(cpu_ratios):.2f}, worst {max(cpu_ratios):.2f} (goal <= 1.00); "
           f"multi/single cpu median x{statistics.median(growth):.2f}, worst x{max(growth):.2f}; "
           f"single-scale points kept within 0.05 px: worst {min(kept_all):.1%} (goal >= 98%)")
-    print("\nprocedural edges (512 px, tileable, 3 seeds): recall / precision within 1 px")
+    print("\nprocedural edges (512 px, tileable, 3 seeds): recall / precision within 1 px of the true edges "
+          "(painted lines: the outline of the bands' union; in brackets, counting as true also the bands' borders "
+          "inside the crossings, as before issue 13's third session; near x-ings: recall within 20 px of them)")
     for gen, kw, levels in ((painted_lines, {}, (5, 10, 20, 35, 50)), (terraces, {"step": 60.0}, (5, 10, 20, 35))):
         for noise in levels:
             row = {}
             for scales in ((1,), (1, 2, 4)):
-                rec, prec, prec2 = [], [], []
+                rec, prec, prec2, old, near_r = [], [], [], [], []
                 for seed in range(3):
                     e = gen(512, noise=noise, seed=seed, **kw)
                     res = multiscale_contours(e.image, Q=2.0, wrap=True, scales=scales)
@@ -195,11 +197,18 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
                     rec.append(sc.recall)
                     prec.append(sc.precision)
                     prec2.append(edge_scores(pts, e.edges, e.image.shape, tol=2.0).precision)
-                row[scales] = (np.mean(rec), np.mean(prec), np.mean(prec2))
-            (r1, q1, _), (rm, qm, qm2) = row[(1,)], row[(1, 2, 4)]
+                    if len(e.hidden):
+                        o = edge_scores(pts, np.concatenate([e.edges, e.hidden]), e.image.shape)
+                        old.append((o.recall, o.precision))
+                        near = cKDTree(e.hidden).query(e.edges)[0] < 20
+                        near_r.append(edge_scores(pts, e.edges[near], e.image.shape).recall)
+                extra = (f" [{np.mean([a for a, _ in old]):.3f} / {np.mean([b for _, b in old]):.3f}; near x-ings "
+                         f"{np.mean(near_r):.3f}]") if old else ""
+                row[scales] = (np.mean(rec), np.mean(prec), np.mean(prec2), extra)
+            (r1, q1, _, x1), (rm, qm, qm2, xm) = row[(1,)], row[(1, 2, 4)]
             print(f"{e.kind:<14} contrast {e.contrast:5.1f} grain {noise:4.1f} (ratio {e.contrast / noise:4.1f}): "
-                  f"single {r1:.3f} / {q1:.3f}   multi {rm:.3f} / {qm:.3f} (precision within 2 px {qm2:.3f})",
-                  flush=True)
+                  f"single {r1:.3f} / {q1:.3f}{x1}   multi {rm:.3f} / {qm:.3f}{xm} (precision within 2 px "
+                  f"{qm2:.3f})", flush=True)
     noise_part()
 
 
