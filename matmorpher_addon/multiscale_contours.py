@@ -47,9 +47,16 @@ The quantisation step follows the contour module's rule for downsampling
 runs with ``Q · max(1, step/f)`` where the factor-1 image runs with
 ``Q · max(1, step)``.
 
-Coarse curves are mapped back to the full-resolution pixel grid (a coarse pixel
-centre x_c covers fine pixels f·x_c … f·x_c + f − 1, so x = f·x_c + (f − 1)/2),
-resampled every ``COVER_SPACING`` px, and merged from fine to coarse: a point of a
+Coarse curves are mapped back to the full-resolution pixel grid, relocated on the
+full-size image (:func:`refine_on_fine`), cut where they bend tighter than their
+scale resolves (:func:`split_at_bends`: a corner comes out of scale f as a round bend
+of radius 2–2.5f) and prolonged at their ends as far as the full-size image carries
+the edge (:func:`extend_ends`: each prolongation an a-contrario test of its own, with
+half of the scale's ε; the coarse scale stops its curves 2–3f px before corners and
+junctions). Tileable maps: a coarse curve through the seam keeps its crossing of the
+tile border (``seam_points``). Mapping back: a coarse pixel centre x_c covers fine
+pixels f·x_c … f·x_c + f − 1, so x = f·x_c + (f − 1)/2. The curves are then
+resampled every ``COVER_SPACING`` px and merged from fine to coarse: a point of a
 coarse curve that lies within ``cover_px`` (1 px) of a point already kept (from a
 finer scale) is dropped, and what remains
 of the curve is kept as its runs of at least ``MIN_RUN_PX`` px. So an edge found
