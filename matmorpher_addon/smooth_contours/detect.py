@@ -98,7 +98,8 @@ def _border_crossing(inside, outside, Xn: int, Yn: int) -> np.ndarray:
         elif d[k] < 0:
             t = min(t, (-0.5 - p[k]) / d[k])
     q = p + max(0.0, t) * d
-    return np.array([np.clip(q[0], -0.5, np.nextafter(Xn - 0.5, -1.0)), np.clip(q[1], -0.5, np.nextafter(Yn - 0.5, -1.0))])
+    return np.array([np.clip(q[0], -0.5, np.nextafter(Xn - 0.5, -1.0)),
+                     np.clip(q[1], -0.5, np.nextafter(Yn - 0.5, -1.0))])
 
 
 def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, progress=None,
