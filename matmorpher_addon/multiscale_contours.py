@@ -319,12 +319,16 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     return np.where(agree[:, None], long, short)
 
 
-EXTEND_PER_FACTOR = 4.0
+EXTEND_PER_FACTOR = 24.0
 """Longest prolongation (fine px, in units of f) tried beyond each end of a relocated curve of scale f (see
-:func:`extend_ends`), counted from the curve's end: a coarse scale stops or rounds its curves up to ~2f–3f px
-before a corner or a junction (its blur and its chaining). Under grain σ 50 on the painted lines, 8f gained
-0.002 recall for 0.007 precision, and 12f with a longer chord lost 0.04 precision (straight prolongations
-drift off a curve, and off a straight border after ~30 px of a chord's direction error)."""
+:func:`extend_ends`), counted from the curve's end. A coarse scale stops or rounds its curves 2–3f px before a
+corner or a junction, but under heavy grain it also misses 30–60 px of a border leading into a crossing (no
+chain of its own validates there), and a longer prolongation is also easier to validate (the evidence grows
+with its length faster than the grain's). Painted lines σ 50 (recall / precision within 1 px; measured with
+4,096 null paths and two turns each way): 4f 0.870 /
+0.917, 8f 0.876 / 0.913, 16f 0.888 / 0.917, 24f 0.893 / 0.916, 32f 0.890 / 0.917; σ 35's precision falls
+from 0.961 (4f) to 0.950 (24f), the terraces σ 20 gain recall (0.949 → 0.960). Straight prolongations (no
+tracking) had gained nothing past 4f: they leave the border after ~30 px of a chord's direction error."""
 EXTEND_BACK_PER_FACTOR = 2.0
 """The prolongation starts this far (fine px, in units of f) inside the curve's end and replaces that end."""
 TANGENT_PER_FACTOR = 4.0
@@ -334,7 +338,16 @@ EXTEND_LENGTH_STEP = 0.5
 and raised N_T accordingly)."""
 EXTEND_SHARE = 0.5
 """Share of each coarse scale's ε that its curves' prolongations use (its detection keeps the rest)."""
-EXTEND_NULL_PATHS = 4096
+EXTEND_NULL_PATHS = 1024
+"""Random paths of the fine image, tracked like the prolongations, that give the null law of their statistic
+(its median and MAD per length: with 1,024 paths their relative error is ~4 %, a few hundredths of z)."""
+TRACK_TURNS = 1
+"""At each step of f px a prolongation turns by one of −1, 0, +1 × ``TRACK_SHIFT_PX`` (a lateral move of that
+many px over the step), the one whose derivative across sums highest: it follows a border that curves
+(radius ≥ ~8f px) or whose first direction was a little off. Two turns each way (±0.5 and ±0.25 px) gave the
+same recall (painted lines σ 50: 0.893 against 0.892) for less precision (0.910 against 0.918) at 1.2×
+the cost; ±0.25 px alone lost 0.01 recall."""
+TRACK_SHIFT_PX = 0.5
 """Random straight paths of the fine image that give the null law of the prolongation statistic."""
 BEND_RADIUS_PER_FACTOR = 3.0
 """A relocated curve of scale f is cut where its radius of curvature (between the tangents ±f px away) is
@@ -404,23 +417,26 @@ def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float =
 def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, eps: float, *,
                 spacing: float = REFINE_SPACING, seed: int = 0, cover: "_Cover | None" = None,
                 within: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Prolong relocated coarse curves straight on at their ends as far as the fine image carries the edge,
-    each prolongation validated a contrario.
+    """Prolong relocated coarse curves at their ends as far as the fine image carries the edge, each
+    prolongation tracked along the edge and validated a contrario.
 
     Why. A coarse scale sees an edge through a blur of a few f px and a chaining of its own: where two
     painted bands cross, its curves stop or round the corner up to ~2f–3f px before it (under grain σ 50,
     half of the true edges within 20 px of a crossing were missed, 0.47 recall against 0.93 elsewhere).
-    The fine image still holds the edge there, and where it ends: each end is prolonged along its
-    tangent (the chord of its last 2f px), and the prolongation is kept up to the length where it is the
-    most meaningful, if it is meaningful at all.
+    The fine image still holds the edge there, and where it ends: each end is prolonged from 2f px inside
+    it, first along the chord of the 4f px before, then step by step (f px each), each step turning by
+    at most ``TRACK_SHIFT_PX`` towards where the derivative across is highest, up to
+    ``EXTEND_PER_FACTOR``·f px past the end; the prolongation is kept up to the length where it is the
+    most meaningful, if it is meaningful at all, and placed on the edge like the last relocation pass.
 
     The test. Along a candidate of k samples (``spacing`` px apart) the statistic is the sum S_k of the
     fine image's derivative across the path, towards the side the curve has bright (the 3 × 3 median
     smoothed at σ = ``FINAL_SIGMA``). Its law under the background model "no edge along this path" is
-    measured on the image itself: S_k of ``EXTEND_NULL_PATHS`` straight paths at random places and
-    directions (grain is what they mostly see; an edge they cross only widens the law, so the test is
-    conservative). A prolongation of k samples has p = P(S ≥ S_k) (a Gaussian tail with the null's mean
-    and standard deviation for that k) and NFA = N_T · p with N_T = (number of ends) × (lengths tried),
+    measured on the image itself: S_k of ``EXTEND_NULL_PATHS`` paths from random places and directions,
+    tracked the same way (so the law includes what the tracking's choices add; grain is what they mostly
+    see, and an edge they meet only widens the law: conservative). A prolongation of k samples has
+    p = P(S ≥ S_k) (a Gaussian tail with the null's median and MAD-based spread for that k) and
+    NFA = N_T · p with N_T = (number of ends tried) × (lengths tried),
     and is kept when NFA ≤ ``eps``: so the prolongations of all curves of one scale add at most ``eps``
     false pieces on average, and no threshold is added.
 
@@ -477,29 +493,65 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     nrm = sgn[:, None] * np.stack([-t[:, 1], t[:, 0]], 1)
     k = np.arange(1, K + 1) * spacing
 
-    def stat(p0, d, nv):
-        """S_1..S_K along p0 + k·d of the derivative across (towards nv), central difference ±1/2 px."""
-        X = p0[:, None, 0] + k[None, :] * d[:, None, 0]
-        Y = p0[:, None, 1] + k[None, :] * d[:, None, 1]
-        hx, hy = 0.5 * nv[:, None, 0], 0.5 * nv[:, None, 1]
-        coords = np.stack([np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
-                           np.concatenate([(X + hx).ravel(), (X - hx).ravel()])])
-        v = ndimage.map_coordinates(G, coords, order=1, mode=mode)
-        n = X.size
-        return np.cumsum((v[:n] - v[n:]).reshape(X.shape), axis=1)
+    c = max(1, int(round(f / spacing)))  # samples per step of the tracker
+    steps = int(math.ceil(K / c))
+    turns = np.arange(-TRACK_TURNS, TRACK_TURNS + 1) * (TRACK_SHIFT_PX / (c * spacing))
 
-    S = stat(p_end, t, nrm)
-    rng = np.random.default_rng(seed)
-    R = EXTEND_NULL_PATHS
-    ang = rng.uniform(0, 2 * math.pi, R)
-    d0 = np.stack([np.cos(ang), np.sin(ang)], 1)
-    lo = 0.0 if grad.wrap else K * spacing + 1
-    p0 = np.stack([rng.uniform(lo, max(lo + 1, W - 1 - lo), R), rng.uniform(lo, max(lo + 1, H - 1 - lo), R)], 1)
-    S0 = stat(p0, d0, np.stack([-d0[:, 1], d0[:, 0]], 1))
-    # robust location and scale: the random paths that run along one of the image's own edges (a few in a
-    # hundred) have S growing like the edge's contrast, and the plain standard deviation would grow with them
-    mu = np.median(S0, axis=0)
-    sd = np.maximum(1.4826 * np.median(np.abs(S0 - mu[None, :]), axis=0), 1e-12)
+    def track(p0, d, side):
+        """Follow the edge from p0 along d, one step of c samples at a time, each step turning by the one of
+        ``turns`` whose derivative across (towards the ``side`` · right-hand normal) sums highest. Returns the
+        cumulative sums S_1..S_K and the path's points."""
+        n = p0.shape[0]
+        ang = np.arctan2(d[:, 1], d[:, 0])
+        cur = p0.copy()
+        jj = np.arange(1, c + 1) * spacing
+        vals, pts = [], []
+        for _ in range(steps):
+            th = ang[:, None] + turns[None, :]  # (n, T)
+            ux, uy = np.cos(th), np.sin(th)
+            X = cur[:, None, None, 0] + jj[None, None, :] * ux[..., None]
+            Y = cur[:, None, None, 1] + jj[None, None, :] * uy[..., None]
+            hx = (-0.5 * uy * side[:, None])[..., None]
+            hy = (0.5 * ux * side[:, None])[..., None]
+            coords = np.stack([np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
+                               np.concatenate([(X + hx).ravel(), (X - hx).ravel()])])
+            v = ndimage.map_coordinates(G, coords, order=1, mode=mode)
+            half = X.size
+            dv = (v[:half] - v[half:]).reshape(X.shape)  # (n, T, c)
+            best_t = np.argmax(dv.sum(axis=2), axis=1)
+            r = np.arange(n)
+            vals.append(dv[r, best_t])
+            pts.append(np.stack([X[r, best_t], Y[r, best_t]], axis=2))
+            cur = pts[-1][:, -1]
+            ang = th[r, best_t]
+        S_ = np.cumsum(np.concatenate(vals, axis=1)[:, :K], axis=1)
+        return S_, np.concatenate(pts, axis=1)[:, :K]
+
+    # an end that lies on what a finer scale kept is not tried (its prolongation could only duplicate it,
+    # and the tracking is the costly part: on metal_plates_006/height every coarse curve is such a duplicate)
+    rows = np.arange(2 * ok.size)
+    if cover is not None and cover.parts:
+        rows = np.nonzero(~cover.covered(np.concatenate([P[last[ok]], P[first[ok]]]), within))[0]
+    if rows.size == 0:
+        return P, sizes
+    S = np.zeros((2 * ok.size, K))
+    C = np.zeros((2 * ok.size, K, 2))
+    S[rows], C[rows] = track(p_end[rows], t[rows], sgn[rows])
+    tried_row = np.zeros(2 * ok.size, bool)
+    tried_row[rows] = True
+    key = ("null", f, K, seed)
+    if key not in grad.cache:  # the same tracker from random places and directions of the same image
+        rng = np.random.default_rng(seed)
+        R = EXTEND_NULL_PATHS
+        ang = rng.uniform(0, 2 * math.pi, R)
+        d0 = np.stack([np.cos(ang), np.sin(ang)], 1)
+        lo = 0.0 if grad.wrap else K * spacing + 1
+        p0 = np.stack([rng.uniform(lo, max(lo + 1, W - 1 - lo), R), rng.uniform(lo, max(lo + 1, H - 1 - lo), R)],
+                      1)
+        S0, _ = track(p0, d0, np.ones(R))
+        mu = np.median(S0, axis=0)
+        grad.cache[key] = (mu, np.maximum(1.4826 * np.median(np.abs(S0 - mu[None, :]), axis=0), 1e-12))
+    mu, sd = grad.cache[key]
     log_p = log_ndtr(-(S - mu[None, :]) / sd[None, :]) / math.log(10)
     # lengths tried: every ``EXTEND_LENGTH_STEP``·f px (the scale's own resolution); fewer tests, lower N_T
     tried = np.arange(K) % max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) == \
@@ -514,12 +566,15 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     allowed[:, idx] = np.arange(idx.size)[None, :] < stop[:, None]
     if cover is not None and cover.parts:
         # past the curve's own end, no point may duplicate what a finer scale kept
-        C = p_end[:, None, :] + k[None, :, None] * t[:, None, :]
         dup = cover.covered(C.reshape(-1, 2), within).reshape(C.shape[:2])
         dup[:, :back] = False
         allowed &= ~np.logical_or.accumulate(dup, axis=1)
+    allowed &= tried_row[:, None]
+    if not grad.wrap:  # a map that does not tile ends at its border: so do the prolongations
+        inside = (C[..., 0] >= -0.5) & (C[..., 0] <= W - 0.5) & (C[..., 1] >= -0.5) & (C[..., 1] <= H - 0.5)
+        allowed &= np.logical_and.accumulate(inside, axis=1)
     log_p = np.where(allowed, log_p, 0.0)
-    log_nt = math.log10(2 * ok.size * int(tried.sum()))
+    log_nt = math.log10(rows.size * int(tried.sum()))
     best = np.argmin(log_p, axis=1)
     # kept when meaningful and reaching past the curve's own end (a shorter one would only swap the end's
     # relocated points for a straight stretch: on the curved terraces that lost 0.006 recall)
@@ -531,20 +586,20 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     where = np.full(sizes.size, -1)
     where[ok] = np.arange(ok.size)
     parts, flags, new_sizes = [], [], sizes.copy()
-    for c in range(sizes.size):
-        s0, n = int(starts[c]), int(sizes[c])
+    for ci in range(sizes.size):
+        s0, n = int(starts[ci]), int(sizes[ci])
         lo, hi = s0, s0 + n
-        j = int(where[c])
+        j = int(where[ci])
         head = tail = np.zeros((0, 2))
-        if head_n[c]:  # the prolongation replaces the curve's first ``back`` samples
-            head = (p_end[ok.size + j] + k[:head_n[c], None] * t[ok.size + j])[::-1]
+        if head_n[ci]:  # the prolongation replaces the curve's first ``back`` samples
+            head = C[ok.size + j, :head_n[ci]][::-1]
             lo = s0 + back
-        if tail_n[c]:
-            tail = p_end[j] + k[:tail_n[c], None] * t[j]
+        if tail_n[ci]:
+            tail = C[j, :tail_n[ci]]
             hi = s0 + n - back
         parts.append(np.concatenate([head, P[lo:hi], tail]))
         flags.append(np.concatenate([np.ones(len(head), bool), np.zeros(hi - lo, bool), np.ones(len(tail), bool)]))
-        new_sizes[c] = parts[-1].shape[0]
+        new_sizes[ci] = parts[-1].shape[0]
     P, new = np.concatenate(parts), np.concatenate(flags)
     # the straight prolongations are then placed on the fine image like the last relocation pass (matched
     # filter, local fits): a curved border leaves its end's tangent (terraces: off by ~1 px after 10 px)

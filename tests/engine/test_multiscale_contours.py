@@ -269,8 +269,8 @@ def _step_corner(noise, seed):
 
 def test_prolongation_follows_the_edge_to_its_corner():
     """A curve relocated on x = 40.3 from y = 25 to 55 (its bright side on its right, as the detector orients
-    curves) is prolonged at its tail towards the corner at y = 80 (as far as its 4f px reach) and at its head
-    towards the image's border, on the edge; a curve across flat grain is not."""
+    curves) is prolonged at its tail to the corner at y = 80 (where the contrast ends) and at its head to the
+    image's border (the map does not tile), on the edge; a curve across flat grain is not."""
     f = 4
     img = _step_corner(10.0, 0)
     med = median3(img, wrap=False)
@@ -281,7 +281,7 @@ def test_prolongation_follows_the_edge_to_its_corner():
     P, s = extend_ends(np.concatenate([curve, flat]), np.array([len(y), len(y)]), grad, f, eps=0.05,
                        spacing=1.0)
     c, g = P[:s[0]], P[s[0]:]
-    assert c[-1, 1] >= 62 and c[0, 1] <= 18, (c[0], c[-1])
+    assert 77 <= c[-1, 1] <= 84 and -0.5 <= c[0, 1] <= 4, (c[0], c[-1])
     assert np.abs(c[:, 0] - 40.3).max() < 0.5
     assert s[1] == len(y) and np.array_equal(g, flat)
 
