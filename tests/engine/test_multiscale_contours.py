@@ -26,10 +26,10 @@ def _scores(res, e, tol=1.0):
     return edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape, tol=tol)
 
 
-@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.9, 0.93), (50.0, 0.83, 0.9)])
+@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.92, 0.93), (50.0, 0.86, 0.9)])
 def test_painted_lines_recall_and_precision(noise, recall, precision):
     """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once; under σ 35 and 50
-    still clearly (the benchmark's 3 seeds: 0.96/0.98, 0.94/0.96, 0.87/0.92 recall/precision within 1 px of
+    still clearly (the benchmark's 3 seeds: 0.97/0.98, 0.95/0.95, 0.89/0.92 recall/precision within 1 px of
     the bands' outline)."""
     e = painted_lines(512, noise=noise, seed=1)
     multi = _scores(multiscale_contours(e.image, wrap=True), e)
@@ -229,13 +229,13 @@ def test_painted_lines_truth_is_the_outline_of_the_bands():
 def test_recall_near_the_crossings_of_the_bands():
     """Within 20 px of the crossings the coarse scale rounds the 45° corners and stops its curves short
     (before the bend cut and the validated prolongations: 0.72 of the outline found within 1 px there on this
-    image, 0.94 elsewhere; now 0.81)."""
+    image, 0.94 elsewhere; with straight prolongations of ≤ 4f px 0.81; tracked ones to 24f px 0.86)."""
     e = painted_lines(512, noise=35.0, seed=1)
     near = cKDTree(e.hidden).query(e.edges)[0] < 20
     res = multiscale_contours(e.image, wrap=True)
     pts = [resample_polyline(c, 0.5) for c in res.curves]
     s = edge_scores(pts, e.edges[near], e.image.shape)
-    assert s.recall >= 0.77, s
+    assert s.recall >= 0.8, s
 
 
 def test_split_at_bends_cuts_corners_not_arcs():
