@@ -293,6 +293,20 @@ def _wait_for_child(sock: socket.socket, pid: int) -> int:
     return int(done["status"])
 
 
+def _ask(path: Path, op: str) -> dict | None:
+    """The server's reply to one request without descriptors ("ping", "stop"); None when none answers."""
+    sock = _connect(path)
+    if sock is None:
+        return None
+    with sock:
+        try:
+            _send(sock, {"op": op})
+            reply, _ = _receive(sock)
+        except (OSError, ValueError):
+            return None
+    return reply
+
+
 @dataclass(frozen=True)
 class ServerStatus:
     """What a running server says of itself (``matmorpher server status``)."""
@@ -319,15 +333,7 @@ def ping(path: Path | None = None) -> ServerStatus | None:
     -------
     ServerStatus or None
     """
-    sock = _connect(path or socket_path())
-    if sock is None:
-        return None
-    with sock:
-        try:
-            _send(sock, {"op": "ping"})
-            reply, _ = _receive(sock)
-        except (OSError, ValueError):
-            return None
+    reply = _ask(path or socket_path(), "ping")
     return ServerStatus(**reply) if reply else None
 
 
@@ -345,19 +351,13 @@ def stop(path: Path | None = None, timeout_s: float = 10.0) -> int | None:
         The stopped server's pid, or None when none was running.
     """
     path = path or socket_path()
-    sock = _connect(path)
-    if sock is None:
+    reply = _ask(path, "stop")
+    if reply is None:
         return None
-    with sock:
-        try:
-            _send(sock, {"op": "stop"})
-            reply, _ = _receive(sock)
-        except (OSError, ValueError):
-            return None
     deadline = time.monotonic() + timeout_s
     while path.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
-    return int(reply["pid"]) if reply else None
+    return int(reply["pid"])
 
 
 # --- server ----------------------------------------------------------------------------------
