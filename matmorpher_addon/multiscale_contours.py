@@ -233,7 +233,7 @@ class _FineGradient:
 def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, step: float = 0.25,
                    reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
                    match_half: float = MATCH_HALF, fit_half: float = FIT_HALF,
-                   long_half: float | None = None) -> np.ndarray:
+                   long_half: float | None = None, weighted: bool = True) -> np.ndarray:
     """Move the points of mapped coarse curves across them to the fine image's edge.
 
     ``P`` holds the curves one after the other (``sizes`` points each), resampled every
@@ -254,8 +254,10 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     (precision within 1 px): ±2f matched filter and ±f box smoothing 0.81; ±4f and a
     ±2f box 0.90 but curved terraces lose; ±4f and the ±8f quadratic fit, with the
     second pass at σ = 1 px, 0.89 with the terraces at 0.97; with ``long_half`` (the
-    ±16f fit where it agrees with the ±8f one) 0.91. A point whose maximum lies at the
-    end of the search keeps its place. The search steps by
+    ±16f fit where it agrees with the ±8f one) 0.91. The fits are weighted (``weighted``)
+    by each maximum's height squared, the inverse of its localisation variance; a maximum
+    at the end of the search has no weight (the point takes its neighbours' fit; with
+    none in its window, it keeps its place). The search steps by
     ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
     16-bit height maps (facade_005) are missed and no point moves.
 
@@ -271,6 +273,9 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
         The coarse scale's factor.
     step, reach, spacing : float
         Search step, search half-width (default f) and the curves' resampling, in fine pixels.
+    weighted : bool
+        Weight the local fits by the located maxima's squared heights (False: all points alike, as before
+        issue 13's fourth session).
 
     Returns
     -------
@@ -311,10 +316,17 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
     shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
     Q = P + shift[:, None] * np.stack([nx, ny], 1)
-    short = _segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)))
+    # the fits weight each located maximum by its height squared: a step edge of contrast C under noise is
+    # located with a variance ∝ 1/C² (the peak's curvature scales with C), so this is the inverse-variance
+    # weighting; where a grain blob eats into the border, the (matched-filtered) peak drops and that stretch
+    # leans on its neighbours. A maximum at the end of the search (no edge within reach) gets no weight.
+    wts = np.where(inner, np.maximum(d[i, kk], 0.0), 0.0) ** 2 if weighted else None
+    if wts is not None:
+        wts /= max(float(wts.mean()), 1e-300)  # scale-free (the sums of powers of j stay of order 1·n)
+    short = _segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)), wts)
     if not long_half:
         return short
-    long = _segment_quadratic(Q, starts, ends, int(round(long_half * f / spacing)))
+    long = _segment_quadratic(Q, starts, ends, int(round(long_half * f / spacing)), wts)
     agree = np.hypot(long[:, 0] - short[:, 0], long[:, 1] - short[:, 1]) <= LONG_FIT_AGREE_PX
     return np.where(agree[:, None], long, short)
 
@@ -656,10 +668,13 @@ def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray,
     return out, sizes
 
 
-def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
+def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int,
+                       weights: np.ndarray | None = None) -> np.ndarray:
     """Local quadratic fit in the sample index over ±half samples, never across a curve's ends, evaluated at
-    each sample (curves concatenated; ``starts``/``ends`` per sample). Sums of t^k and t^k·v over each window
-    (t = j − i, the offset from the sample) come from cumulative sums, so all curves go in one pass."""
+    each sample (curves concatenated; ``starts``/``ends`` per sample), each sample weighted by ``weights``
+    (default: all 1; a window whose weights are all 0 keeps its sample in place). Sums of w·t^k and w·t^k·v
+    over each window (t = j − i, the offset from the sample) come from cumulative sums, so all curves go in
+    one pass."""
     n = v.shape[0]
     i = np.arange(n)
     lo = np.maximum(starts, i - half)
@@ -672,8 +687,9 @@ def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half
         cs = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(a, axis=0)])
         return cs[hi] - cs[lo]
 
-    s = [window(j ** m) for m in range(5)]
-    w = [window(j[:, None] ** m * v) for m in range(3)]
+    wt = np.ones(n) if weights is None else np.asarray(weights, np.float64)
+    s = [window(wt * j ** m) for m in range(5)]
+    w = [window((wt * j ** m)[:, None] * v) for m in range(3)]
     # moments of t = j − c from those of j (binomial expansion)
     binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
     T = [sum(binom[k][m] * s[m] * (-c) ** (k - m) for m in range(k + 1)) for k in range(5)]
@@ -684,7 +700,10 @@ def _segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half
     c1 = T[2] * T[3] - T[1] * T[4]
     c2 = T[1] * T[3] - T[2] * T[2]
     det = T[0] * c0 + T[1] * c1 + T[2] * c2
-    ok = ((hi - lo) >= 5) & (np.abs(det) > 1e-9 * np.maximum(np.abs(T[0] * c0), 1e-300))
+    # at least 5 samples' worth of weight ((Σw)² / Σw², Kish's effective count): a window whose weight sits on
+    # two or three samples would extrapolate a parabola through them
+    n_eff = T[0] ** 2 / np.maximum(window(wt * wt), 1e-300) if weights is not None else (hi - lo)
+    ok = ((hi - lo) >= 5) & (n_eff >= 5) & (np.abs(det) > 1e-9 * np.maximum(np.abs(T[0] * c0), 1e-300))
     out = v.copy()
     num = c0[:, None] * TV[0] + c1[:, None] * TV[1] + c2[:, None] * TV[2]
     out[ok] = num[ok] / det[ok, None]  # windows of < 5 samples (a curve's shortest ends) keep their place
