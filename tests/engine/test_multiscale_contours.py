@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
+from scipy.special import ndtr
 
 from matmorpher.matmorpher_addon.contour_report import report_lines
 from matmorpher.matmorpher_addon.contours import material_contours, parse_channel_choice, resample_polyline
 from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.multiscale_contours import (
     _FineGradient, _segment_mean, _segment_quadratic, coarse_image, extend_ends, median3, multiscale_contours,
-    scale_images, split_at_bends, to_fine_grid)
+    refine_on_fine, scale_images, split_at_bends, to_fine_grid)
 from matmorpher.matmorpher_addon.procedural_edges import (
     edge_scores, grain, painted_lines, road_material, terrace_material, terraces)
 from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex
@@ -322,3 +323,55 @@ def test_seam_points_close_the_gap_at_the_tile_border():
         assert np.array_equal(b[1:-1], a) or np.array_equal(b[1:], a) or np.array_equal(b[:-1], a)
         ys = np.sort([b[0, 1], b[-1, 1]])
         assert ys[0] == pytest.approx(-0.5, abs=1e-6) and ys[1] == pytest.approx(63.5, abs=1e-6)
+
+
+def test_relocation_fit_leans_on_the_strong_stretch_where_the_edge_fades():
+    """The relocation's local fits weight each located maximum by its height squared (inverse variance): where
+    an edge's contrast drops (a grain blob eating into a border), the maxima found there are mostly grain and
+    the fit follows the strong stretches around. Known answer: a straight edge at x = 48.3 whose contrast falls
+    from 100 to 5 over 32 rows, grain σ 20; the curve starts 1 px off. Unweighted, the faded stretch ends up
+    0.45 px off on 2 of 8 seeds (mean RMS 0.25); weighted, at most 0.2 px (mean RMS 0.13)."""
+    H, W, x0 = 192, 96, 48.3
+    y, x = np.mgrid[0:H, 0:W].astype(float)
+    contrast = np.where(np.abs(y - 96) < 16, 5.0, 100.0)
+    ys = np.arange(H - 5.0, 3.0, -1.0)  # upwards: the bright side (x > x0) is on the curve's right
+    P = np.stack([np.full(ys.size, x0 + 1.0), ys], 1)
+    rms, worst = [], []
+    for seed in range(8):
+        img = 80 + contrast * ndtr(x - x0) + grain((H, W), 20.0, seed=seed)
+        grad = _FineGradient(img, False, median=median3(img, wrap=False))
+        Q = refine_on_fine(P, np.array([P.shape[0]]), grad, 4, reach=3.0, spacing=1.0, sigma=1.0, step=0.25,
+                           long_half=16.0)
+        err = (Q[:, 0] - x0)[np.abs(Q[:, 1] - 96) < 16]
+        rms.append(np.sqrt(np.mean(err ** 2)))
+        worst.append(np.abs(err).max())
+    assert np.mean(rms) <= 0.18, rms
+    assert max(worst) <= 0.3, worst
+
+
+def test_relocation_does_not_bias_a_circles_radius():
+    """Curved edges: the coarse scales' relocation (matched filter, weighted local quadratic fits, bend cut,
+    prolongations) keeps a circle's radius. Two bright disks (R = 30 and 60 px, soft edge, contrast 102)
+    under grain σ 35, 4 seeds: the coarse curves' points near each circle lie on average within 0.2 px of
+    its radius (measured: −0.06 / −0.08 px over 6 seeds; per image the mean wanders by ±0.3 px with the
+    grain), 90 % of them within 1 px."""
+    n = 256
+    y, x = np.mgrid[0:n, 0:n].astype(float)
+    disks = ((70.3, 80.6, 30.0), (175.2, 170.1, 60.0))
+    dev = {R: [] for _, _, R in disks}
+    for seed in range(4):
+        img = np.full((n, n), 0.30 * 255)
+        for cx, cy, R in disks:
+            img += 0.40 * 255 * ndtr(R - np.hypot(x - cx, y - cy))
+        res = multiscale_contours(img + grain((n, n), 35.0, seed=seed), wrap=True)
+        coarse = [c for c, f in zip(res.curves, res.scale_of_curve) if f > 1]
+        assert coarse
+        P = np.concatenate(coarse)
+        for cx, cy, R in disks:
+            r = np.hypot(P[:, 0] - cx, P[:, 1] - cy)
+            dev[R].append(r[np.abs(r - R) < 3] - R)
+    for R, d in dev.items():
+        d = np.concatenate(d)
+        assert d.size >= 4 * 0.7 * 2 * np.pi * R, (R, d.size)  # the coarse curves go most of the way round
+        assert abs(d.mean()) <= 0.2, (R, d.mean())
+        assert np.mean(np.abs(d) <= 1) >= 0.9, (R, np.mean(np.abs(d) <= 1))
