@@ -230,6 +230,41 @@ class _FineGradient:
         return self.cache[sigma]
 
 
+def _curve_spans(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For concatenated curves of ``sizes`` points: each point's curve's first index and one past its last."""
+    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
+    return starts, starts + np.repeat(sizes, sizes)
+
+
+def _chord_tangents(P: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Tangents (not normalised) by central differences inside each curve, one-sided at its ends."""
+    i = np.arange(P.shape[0])
+    return P[np.minimum(i + 1, ends - 1)] - P[np.maximum(i - 1, starts)]
+
+
+def _run_bounds(mask: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First index and one past the last of each run of ``mask``-ed points, runs cut at the curves' ends."""
+    first = np.zeros(mask.shape[0], bool)
+    first[np.cumsum(sizes) - sizes] = True
+    last = np.zeros(mask.shape[0], bool)
+    last[np.cumsum(sizes) - 1] = True
+    return (np.nonzero(mask & (first | ~np.roll(mask, 1)))[0],
+            np.nonzero(mask & (last | ~np.roll(mask, -1)))[0] + 1)
+
+
+def _runs_of(P: np.ndarray, sizes: np.ndarray, mask: np.ndarray, min_len: float,
+             spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The runs of ``mask``-ed points within each curve (a run never spans two curves) whose
+    ``points × spacing`` is at least ``min_len``, as concatenated curves ``(P, sizes)``."""
+    a, b = _run_bounds(mask, sizes)
+    keep = (b - a) * spacing >= min_len
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    idx = np.concatenate([np.arange(x, y) for x, y in zip(a.tolist(), b.tolist())])
+    return P[idx], (b - a).astype(np.int64)
+
+
 def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, step: float = 0.25,
                    reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
                    match_half: float = MATCH_HALF, fit_half: float = FIT_HALF,
@@ -287,13 +322,8 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     P = np.asarray(P, np.float64)
     if P.shape[0] == 0:
         return P.copy()
-    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
-    ends = starts + np.repeat(sizes, sizes)
-    # tangent by central differences inside each curve, one-sided at its ends
-    i = np.arange(P.shape[0])
-    fwd = np.minimum(i + 1, ends - 1)
-    bwd = np.maximum(i - 1, starts)
-    T = P[fwd] - P[bwd]
+    starts, ends = _curve_spans(sizes)
+    T = _chord_tangents(P, starts, ends)
     T /= np.maximum(np.hypot(T[:, 0], T[:, 1]), 1e-12)[:, None]
     nx, ny = -T[:, 1], T[:, 0]  # right-hand normal (y down): towards the brighter side
     reach = float(f) if reach is None else float(reach)
@@ -311,6 +341,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     k = np.argmax(d, axis=1)
     inner = (k > 0) & (k < offs.size - 1)
     kk = np.clip(k, 1, offs.size - 2)
+    i = np.arange(P.shape[0])
     a, b, c = d[i, kk - 1], d[i, kk], d[i, kk + 1]
     den = a - 2 * b + c
     delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
@@ -398,12 +429,9 @@ def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float =
     if P.shape[0] == 0:
         return P, sizes
     h = max(1, int(round(f / spacing)))
-    starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
-    ends = starts + np.repeat(sizes, sizes)
+    starts, ends = _curve_spans(sizes)
+    T = _chord_tangents(P, starts, ends)
     i = np.arange(P.shape[0])
-    fwd = np.minimum(i + 1, ends - 1)
-    bwd = np.maximum(i - 1, starts)
-    T = P[fwd] - P[bwd]
     ang = np.arctan2(T[:, 1], T[:, 0])
     a, b = np.maximum(i - h, starts), np.minimum(i + h, ends - 1)
     turn = np.abs(np.angle(np.exp(1j * (ang[b] - ang[a]))))
@@ -411,19 +439,7 @@ def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float =
     bend = turn * BEND_RADIUS_PER_FACTOR * f > arc  # radius arc / turn below the limit
     if not bend.any():
         return P, sizes
-    keep = ~bend
-    first = np.zeros(P.shape[0], bool)
-    first[np.cumsum(sizes) - sizes] = True
-    last = np.zeros(P.shape[0], bool)
-    last[np.cumsum(sizes) - 1] = True
-    ra = np.nonzero(keep & (first | ~np.roll(keep, 1)))[0]
-    rb = np.nonzero(keep & (last | ~np.roll(keep, -1)))[0] + 1
-    sel = rb - ra >= 2
-    ra, rb = ra[sel], rb[sel]
-    if ra.size == 0:
-        return np.zeros((0, 2)), np.zeros(0, np.int64)
-    idx = np.concatenate([np.arange(x, y) for x, y in zip(ra.tolist(), rb.tolist())])
-    return P[idx], (rb - ra).astype(np.int64)
+    return _runs_of(P, sizes, ~bend, 2)
 
 
 def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, eps: float, *,
@@ -763,20 +779,8 @@ def _uncovered_runs(P, sizes, cover, within, min_len, spacing, margin=0):
         return P, sizes
     free = ~cover.covered(P, within)
     if margin:
-        st = np.repeat(np.cumsum(sizes) - sizes, sizes)
-        free = _segment_mean(free.astype(np.float64), st, st + np.repeat(sizes, sizes), margin) > 0
-    first = np.zeros(P.shape[0], bool)
-    first[np.cumsum(sizes) - sizes] = True
-    last = np.zeros(P.shape[0], bool)
-    last[np.cumsum(sizes) - 1] = True
-    a = np.nonzero(free & (first | ~np.roll(free, 1)))[0]
-    b = np.nonzero(free & (last | ~np.roll(free, -1)))[0] + 1
-    keep = (b - a) * spacing >= min_len
-    a, b = a[keep], b[keep]
-    if a.size == 0:
-        return np.zeros((0, 2)), np.zeros(0, np.int64)
-    idx = np.concatenate([np.arange(x, y) for x, y in zip(a.tolist(), b.tolist())])
-    return P[idx], (b - a).astype(np.int64)
+        free = _segment_mean(free.astype(np.float64), *_curve_spans(sizes), margin) > 0
+    return _runs_of(P, sizes, free, min_len, spacing)
 
 
 def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, spacing: float = COVER_SPACING,
@@ -804,13 +808,7 @@ def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "_Cover", *, sp
     if P.shape[0] == 0:
         return []
     min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
-    free = ~cover.covered(P, within)
-    first = np.zeros(P.shape[0], bool)
-    first[np.cumsum(sizes) - sizes] = True
-    last = np.zeros(P.shape[0], bool)
-    last[np.cumsum(sizes) - 1] = True
-    run_a = np.nonzero(free & (first | ~np.roll(free, 1)))[0]
-    run_b = np.nonzero(free & (last | ~np.roll(free, -1)))[0] + 1
+    run_a, run_b = _run_bounds(~cover.covered(P, within), sizes)
     kept = [P[a:b].copy() for a, b in zip(run_a.tolist(), run_b.tolist()) if b - a >= min_pts]
     # added once per scale (one tree per scale): the detector's curves of one scale do not retrace each other
     for p in kept:
