@@ -42,6 +42,7 @@ import inspect
 import os
 import sys
 import tempfile
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -204,20 +205,245 @@ def filter_table():
     print()
 
 
+# ----------------------------------------------------------------------------- the ideal (band-limited) fetch
+# A reference for measurement only: what a perfect resampler of a tileable map returns between
+# texels. The periodic band-limited interpolant of an image is exact trigonometric interpolation
+# (its DFT evaluated at any position); evaluated directly it costs O(H·W) per sample, so the image
+# is upsampled IDEAL_UP× by zero-padding its spectrum (exact at the new grid points) and the
+# upsampled image interpolated with a cubic B-spline (prefiltered in the same spectrum). The band
+# then fills only 1/IDEAL_UP of the spline's Nyquist range, where it errs by < 1e-3 of a
+# band-edge component; ideal_check measures it against the direct DFT.
+
+IDEAL_UP = 4
+_IDEAL: dict = {}
+"""(address, shape) of a bank -> its (H·up, W·up, C) B-spline coefficients (cleared per pair)"""
+_IDEAL_LOCK = threading.Lock()
+
+
+def _pad_full(F, n, m):
+    """A full spectrum axis 0 of length n on a grid of m ≥ n bins: zeros above the band, and for even
+    n the Nyquist bin split evenly between ±n/2 (the real interpolant cos(πx), not e^{iπx})."""
+    out = np.zeros((m,) + F.shape[1:], F.dtype)
+    h = (n + 1) // 2  # bins 0 … h − 1: non-negative and below Nyquist
+    out[:h] = F[:h]
+    if n % 2 == 0:
+        out[n // 2] = F[n // 2] / 2
+        out[m - n // 2] = F[n // 2] / 2
+        out[m - n // 2 + 1:] = F[n // 2 + 1:]
+    else:
+        out[m - (n - h):] = F[h:]
+    return out
+
+
+def _pad_half(F, n, m):
+    """The same for the last axis of an rfft (bins 0 … n//2): irfft counts bin n/2 twice once it is inside
+    the band of the larger grid, hence the halving."""
+    out = np.zeros(F.shape[:-1] + (m // 2 + 1,), F.dtype)
+    out[..., :F.shape[-1]] = F
+    if n % 2 == 0:
+        out[..., n // 2] /= 2
+    return out
+
+
+def bandlimited_coefficients(img, up=IDEAL_UP):
+    """Cubic B-spline coefficients (float32, (H·up, W·up)) of the periodic image ``img`` band-limitedly
+    upsampled ``up``×: sample (j, i) of the upsampled image lies at texel (j/up, i/up)."""
+    from scipy import fft as sfft
+
+    H, W = img.shape
+    Hu, Wu = H * up, W * up
+    F = _pad_half(_pad_full(sfft.rfft2(np.asarray(img, np.float64)), H, Hu), W, Wu)
+    # the cubic B-spline's values at −1, 0, 1 are 1/6, 4/6, 1/6: dividing by their spectrum makes
+    # the spline pass through the upsampled samples (the prefilter, done here exactly and periodically)
+    by = (4.0 + 2.0 * np.cos(2 * np.pi * np.fft.fftfreq(Hu))) / 6.0
+    bx = (4.0 + 2.0 * np.cos(2 * np.pi * np.fft.rfftfreq(Wu))) / 6.0
+    F *= (up * up) / (by[:, None] * bx[None, :])
+    return sfft.irfft2(F, s=(Hu, Wu)).astype(np.float32)
+
+
+def _bspline_numpy(coef, X, Y):
+    from scipy import ndimage
+
+    out = np.empty((coef.shape[2], X.size), np.float64)
+    for c in range(coef.shape[2]):
+        out[c] = ndimage.map_coordinates(np.ascontiguousarray(coef[..., c]), [Y, X], order=3, prefilter=False,
+                                         mode="grid-wrap")
+    return out
+
+
+_BSPLINE = []
+
+
+def _bspline(coef, X, Y):
+    """The cubic B-spline with coefficients ``coef`` ((Hu, Wu, C), periodic) at (X, Y) in its grid's units:
+    (C, n) float64 (compiled with Numba where it is installed, else SciPy's map_coordinates, 10× slower)."""
+    if not _BSPLINE:
+        try:
+            import numba
+
+            @numba.njit(parallel=True, cache=False)
+            def run(coef, X, Y, out):
+                Hu, Wu, C = coef.shape
+                for s in numba.prange(X.shape[0]):
+                    fx, fy = np.floor(X[s]), np.floor(Y[s])
+                    tx, ty = X[s] - fx, Y[s] - fy
+                    wx = ((1 - tx) ** 3 / 6, (3 * tx ** 3 - 6 * tx ** 2 + 4) / 6,
+                          (-3 * tx ** 3 + 3 * tx ** 2 + 3 * tx + 1) / 6, tx ** 3 / 6)
+                    wy = ((1 - ty) ** 3 / 6, (3 * ty ** 3 - 6 * ty ** 2 + 4) / 6,
+                          (-3 * ty ** 3 + 3 * ty ** 2 + 3 * ty + 1) / 6, ty ** 3 / 6)
+                    for j in range(4):
+                        r = (int(fy) - 1 + j) % Hu
+                        for i in range(4):
+                            col = (int(fx) - 1 + i) % Wu
+                            w = wy[j] * wx[i]
+                            for c in range(C):
+                                out[c, s] += w * coef[r, col, c]
+
+            def compiled(coef, X, Y):
+                out = np.zeros((coef.shape[2], X.size), np.float64)
+                run(coef, X, Y, out)
+                return out
+
+            _BSPLINE.append(compiled)
+        except ImportError:
+            _BSPLINE.append(_bspline_numpy)
+    return _BSPLINE[0](coef, np.ascontiguousarray(X, np.float64), np.ascontiguousarray(Y, np.float64))
+
+
+def _ideal_coefficients(data, shape):
+    from matmorpher.matmorpher_addon import resample
+
+    key = (resample._address(data), data.shape, tuple(shape))
+    with _IDEAL_LOCK:
+        hit = _IDEAL.get(key)
+        if hit is None:
+            H, W = shape
+            img = np.asarray(data).reshape(H, W, -1)
+            hit = np.empty((H * IDEAL_UP, W * IDEAL_UP, img.shape[2]), np.float32)
+            for c in range(img.shape[2]):
+                hit[..., c] = bandlimited_coefficients(img[..., c])
+            _IDEAL[key] = hit
+    return hit
+
+
+class IdealFetch:
+    """A stand-in for ``resample.sample`` (same arguments) that fetches a tileable bank band-limitedly;
+    ``clamp``: then clamps each channel to the range of the taps' footprint, the ``bounds`` the backend
+    passes (those of the frame's filter: run it with a 4×4 one so that the clamp is today's)."""
+
+    def __init__(self, clamp: bool):
+        self.clamp = clamp
+
+    def __call__(self, data, shape, u, v, *, wrap=True, filter="bicubic_sharp", dering=True, bounds=None):
+        from matmorpher.matmorpher_addon import resample
+
+        if not wrap:
+            raise ValueError("the band-limited reference fetch is for tileable (Repeat) maps only")
+        H, W = int(shape[0]), int(shape[1])
+        coef = _ideal_coefficients(data, (H, W))
+        x = np.asarray(u, np.float64).ravel() * W - 0.5
+        y = (1.0 - np.asarray(v, np.float64).ravel()) * H - 0.5
+        out = _bspline(coef, x * IDEAL_UP, y * IDEAL_UP)
+        if self.clamp and dering:
+            if bounds is None:
+                bounds = resample.fetch_bounds(np.asarray(data, np.float32), (H, W), filter=filter, wrap=True)
+            lo, hi = bounds.decode()
+            t = (np.floor(y).astype(np.int64) % H) * W + np.floor(x).astype(np.int64) % W
+            out = np.clip(out, lo[t].T, hi[t].T)
+        return out.astype(np.float32)
+
+
+def ideal_check(data, shape, n=300, seed=0):
+    """Max error of the ideal fetch against the direct DFT evaluation of each channel at n random
+    positions, over the channel's std (worst channel), and the largest absolute error."""
+    H, W = shape
+    img = np.asarray(data, np.float64).reshape(H, W, -1)
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(0, W, n), rng.uniform(0, H, n)
+
+    def basis(k_count, pos):
+        k = np.fft.fftfreq(k_count) * k_count  # signed integer frequencies; −n/2 is the Nyquist bin
+        e = np.exp(2j * np.pi * k[:, None] * pos[None, :] / k_count)
+        if k_count % 2 == 0:
+            e[k_count // 2] = np.cos(np.pi * pos)  # the symmetric (real) Nyquist component
+        return e
+
+    ex, ey = basis(W, x), basis(H, y)
+    got = IdealFetch(clamp=False)(np.asarray(data, np.float32), shape, (x + 0.5) / W, 1.0 - (y + 0.5) / H)
+    worst_rel, worst_abs = 0.0, 0.0
+    for c in range(img.shape[2]):
+        F = np.fft.fft2(img[..., c])
+        direct = np.real(np.sum((F @ ex) * ey, axis=0)) / (H * W)
+        err = float(np.abs(got[c] - direct).max())
+        worst_abs = max(worst_abs, err)
+        worst_rel = max(worst_rel, err / max(float(img[..., c].std()), 1e-12))
+    return worst_rel, worst_abs
+
+
+def grad_rms(x):
+    gx = np.roll(x, -1, 1) - np.roll(x, 1, 1)
+    gy = np.roll(x, -1, 0) - np.roll(x, 1, 0)
+    return float(np.sqrt(np.mean(gx * gx + gy * gy)))
+
+
+def phase_table(names, size, n_phase=12, seed=1):
+    """What a pure sub-texel translation by random phases keeps of each map's mean gradient (mean and
+    worst over the phases), fetched ideally, ideally with the footprint clamp, with the default filter
+    and bilinearly; and the ideal one's RMS gradient (the gradient *energy*). The identity-grid reference
+    of the morph figures reads the texel centres, a morph reads every phase: this is the figure the
+    phases alone leave, before any warp."""
+    from matmorpher.matmorpher_addon import resample
+
+    phases = np.random.default_rng(seed).uniform(0.0, 1.0, (n_phase, 2))
+    print(f"sub-texel translation by {n_phase} random phases at {size}²: mean gradient kept, mean (worst) over the "
+          f"phases; 'rms': the ideal fetch's RMS gradient kept (gradient energy)")
+    print(f"  {'map':<32}{'ideal':>16}{'ideal + clamp':>16}{resample.DEFAULT_FILTER:>16}{'bilinear':>16}"
+          f"{'ideal rms':>16}")
+    for name in names:
+        m = load(name, size)
+        for label, img in (("height", m.height), ("albedo luma", luma(m.albedo))):
+            img = np.ascontiguousarray(img, np.float32)
+            H, W = img.shape
+            data = img.reshape(-1, 1)
+            bounds = resample.fetch_bounds(data, (H, W), filter=resample.DEFAULT_FILTER)
+            yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+            g0, r0 = grad_mean(img), grad_rms(img)
+            fetches = (lambda u, v: IdealFetch(False)(data, (H, W), u, v),
+                       lambda u, v: IdealFetch(True)(data, (H, W), u, v, bounds=bounds),
+                       lambda u, v: resample.sample(data, (H, W), u, v, bounds=bounds),
+                       lambda u, v: resample.sample(data, (H, W), u, v, filter="bilinear"))
+            kept = np.empty((n_phase, 5))
+            for i, (ox, oy) in enumerate(phases):
+                u, v = (xx + ox + 0.5) / W, 1.0 - (yy + oy + 0.5) / H
+                for j, f in enumerate(fetches):
+                    out = f(u, v)[0].reshape(H, W)
+                    kept[i, j] = grad_mean(out) / g0
+                    if j == 0:
+                        kept[i, 4] = grad_rms(out) / r0
+            _IDEAL.clear()
+            print(f"  {name + ' ' + label:<32}" + "".join(f"{kept[:, j].mean():9.3f} ({kept[:, j].min():.3f})"
+                                                         for j in range(5)))
+    print()
+
+
 # ----------------------------------------------------------------------------- the morph figures
 
 FOLDED: set = set()
 
 
-def frame(a, b, target, alpha, pre, dering=True, **kw):
-    """One morph frame; ``dering=False`` (the reference row only) fetches without the clamp. Where
-    the raster inverse refuses a displaced grid that folds (f_S = id + α(f − id) can fold although f
-    does not), the fixed-point inverse is used and the α is marked ``*``."""
+def frame(a, b, target, alpha, pre, dering=True, fetch=None, **kw):
+    """One morph frame; ``dering=False`` (the reference row only) fetches without the clamp; ``fetch``
+    (an :class:`IdealFetch`) replaces ``resample.sample`` for the frame (the backend calls it for the
+    sharp filters, so the frame's filter must be one). Where the raster inverse refuses a displaced grid
+    that folds (f_S = id + α(f − id) can fold although f does not), the fixed-point inverse is used and
+    the α is marked ``*``."""
     from matmorpher.matmorpher_addon import morph, resample
     from matmorpher.matmorpher_addon.errors import MatMorpherError
 
     original = resample.sample
-    if not dering:
+    if fetch is not None:
+        resample.sample = fetch
+    elif not dering:
         resample.sample = lambda *x, **k: original(*x, **{**k, "dering": False})
     try:
         with warnings.catch_warnings():
@@ -234,7 +460,7 @@ def frame(a, b, target, alpha, pre, dering=True, **kw):
         resample.sample = original
 
 
-def run_pair(name_a, name_b, size, cache, png_dir, failures):
+def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False):
     FOLDED.clear()
     from matmorpher.matmorpher_addon import morph, resample
     from matmorpher.matmorpher_addon.transport_grid import identity_grid
@@ -252,25 +478,29 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures):
             "linear", f"{sharp} / identity", "bilinear / identity", "ref / identity")
     print(f"{'α':>5} | " + " | ".join(f"{c:^22}" for c in cols))
     print(f"{'':>5} | " + " | ".join([f"{'std':>6} {'g_alb':>7} {'g_h':>7}"] * len(cols)))
-    worst = np.inf
-    worst_ref = np.inf
+    variants = [("ident", ident, {"filter": "bilinear"}), ("bil", target, {"filter": "bilinear"}),
+                ("sharp", target, {}), ("ref", target, {"filter": "lanczos3", "dering": False}),
+                ("lin", target, {"mode": "linear"})]
+    if ideal:  # the band-limited fetch; run as bicubic_sharp so the clamped one gets today's 4×4 footprint bounds
+        variants += [("ideal", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=False)}),
+                     ("ideal_c", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=True)})]
+    keeps: dict = {}  # variant -> α -> its figures over the identity grid's
+    heights: dict = {}  # (variant, α) -> the frame's height, for the pictures
     for al in ALPHAS:
         interp = (1 - al) * fa + al * fb
         rows = {}
-        for key, tgt, kw in (("ident", ident, {"filter": "bilinear"}), ("bil", target, {"filter": "bilinear"}),
-                             ("sharp", target, {}), ("ref", target, {"filter": "lanczos3", "dering": False}),
-                             ("lin", target, {"mode": "linear"})):
+        for key, tgt, kw in variants:
             m = frame(a, b, tgt, al, pre, **kw)
             rows[key] = figures(m)[:3] / interp[:3]
             if png_dir is not None and al in (0.25, 0.5, 0.75) and key in ("sharp", "bil", "lin"):
                 rows.setdefault("_png", {})[key] = m.albedo
-        keep_s = rows["sharp"] / rows["ident"]
-        keep_b = rows["bil"] / rows["ident"]
-        keep_r = rows["ref"] / rows["ident"]
-        if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
-            worst = min(worst, float(keep_s.min()))
-            worst_ref = min(worst_ref, float(keep_r.min()))
-        cells = [rows[k] for k in ("ident", "bil", "sharp", "ref", "lin")] + [keep_s, keep_b, keep_r]
+            if png_dir is not None and ideal and key in ("ident", "ideal", "ideal_c", "sharp"):
+                heights[key, al] = np.asarray(m.height, np.float32)
+        for key, _, _ in variants[1:]:
+            if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
+                keeps.setdefault(key, {})[al] = rows[key] / rows["ident"]
+        cells = [rows[k] for k in ("ident", "bil", "sharp", "ref", "lin")] + [rows[k] / rows["ident"]
+                                                                             for k in ("sharp", "bil", "ref")]
         mark = "*" if al in FOLDED else " "
         print(f"{al:5.2f}{mark}| " + " | ".join(f"{c[0]:6.3f} {c[1]:7.3f} {c[2]:7.3f}" for c in cells))
         if png_dir is not None and "_png" in rows:
@@ -279,8 +509,30 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures):
         print("  * the displaced grid id + α(f − id) folds at this α although f does not: fixed-point inverse used "
               "(the raster inverse refuses folds); left out of the worst figures")
         FOLDED.clear()
+    labels = {"bil": "bilinear", "sharp": sharp, "ref": "lanczos3, no clamp", "lin": "linear mode",
+              "ideal": "ideal (band-limited)", "ideal_c": "ideal, footprint clamp"}
+    print("worst over α of each default-grid figure over the identity grid's (at α):")
+    print(f"  {'fetch':<24}" + "".join(f"{c:>15}" for c in ("std", "g_alb", "g_h")))
+    for key in [k for k in labels if k in keeps and k != "lin"]:
+        arr = np.array([keeps[key][al] for al in keeps[key]])
+        als = list(keeps[key])
+        print(f"  {labels[key]:<24}" + "".join(f"{arr[:, i].min():8.3f} ({als[int(arr[:, i].argmin())]:.2f})"
+                                               for i in range(3)))
+    worst = min(float(v.min()) for v in keeps["sharp"].values())
+    worst_ref = min(float(v.min()) for v in keeps["ref"].values())
     print(f"worst reference/identity figure (what the warp's own stretching leaves; no filter does better "
           f"than this one by much): {worst_ref:.3f}")
+    if ideal:
+        worst_ideal = min(float(v.min()) for v in keeps["ideal"].values())
+        errs = [ideal_check(p.banks["full_ycbcr"].reshape(-1, 9), (size, size)) for p in pre]
+        print(f"worst ideal (band-limited) figure: {worst_ideal:.3f}; the ideal fetch against the direct DFT at "
+              f"300 random points: max error {max(e[0] for e in errs):.1e} of a channel's std "
+              f"({max(e[1] for e in errs):.1e} absolute)")
+        if png_dir is not None:
+            al = min(keeps["sharp"], key=lambda x: keeps["sharp"][x][2])
+            save_heights(png_dir, f"{name_a}-{name_b}_height_a{int(al * 100):02d}",
+                         [heights[k, al] for k in ("ident", "ideal", "ideal_c", "sharp")])
+        _IDEAL.clear()
     status = "ok" if worst >= TARGET_KEEP else "BELOW TARGET"
     print(f"worst {sharp}/identity figure over α: {worst:.3f} (target ≥ {TARGET_KEEP}) {status}")
     if worst < TARGET_KEEP:
@@ -333,11 +585,28 @@ def save_crops(png_dir: Path, stem: str, albedos: dict):
     save_map(png_dir / f"{stem}.png", np.clip(sheet, 0, 1), "png8", map_name="albedo")
 
 
+def save_heights(png_dir: Path, stem: str, maps: list):
+    """256² crops of height maps side by side (stretched to the first one's 0.5–99.5% range), and a 4×
+    enlargement (nearest texel) of their top-left 64² corner, where single texels can be seen."""
+    from matmorpher.matmorpher_addon.material_io import save_map
+
+    png_dir.mkdir(parents=True, exist_ok=True)
+    lo, hi = np.percentile(maps[0][:256, :256], [0.5, 99.5])
+    for suffix, crops in (("", [m[:256, :256] for m in maps]),
+                          ("_zoom", [np.kron(m[:64, :64], np.ones((4, 4), np.float32)) for m in maps])):
+        sheet = np.concatenate([np.concatenate([(c - lo) / (hi - lo), np.ones((256, 4), np.float32)], 1)
+                                for c in crops], 1)[:, :-4]
+        save_map(png_dir / f"{stem}{suffix}.png", np.clip(sheet, 0, 1), "png8", map_name="height")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--pairs", default="all", help="'all' or comma-separated indices into the three pairs")
     ap.add_argument("--filters", action="store_true", help="print the filter comparison first")
+    ap.add_argument("--ideal", action="store_true",
+                    help="add the band-limited (ideal) fetch, unclamped and clamped, as a reference: the "
+                         "translation-by-random-phases table and two more rows per pair (≈ 4× the time)")
     ap.add_argument("--no-road", action="store_true", help="skip the road markings → wood colour pair")
     ap.add_argument("--png", type=Path, help="write 256² albedo crops (sharp | bilinear | linear) here")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "matmorpher_bench_grids")
@@ -349,8 +618,10 @@ def main(argv=None):
     if not SHARED.is_dir():
         print(f"shared materials not found at {SHARED}; nothing to measure", file=sys.stderr)
         return 1
+    if args.ideal:
+        phase_table(list(dict.fromkeys(n for pair in pairs for n in pair)), args.size)
     for pa, pb in pairs:
-        run_pair(pa, pb, args.size, args.cache, args.png, failures)
+        run_pair(pa, pb, args.size, args.cache, args.png, failures, ideal=args.ideal)
     if not args.no_road:
         from matmorpher.matmorpher_addon import morph
 
