@@ -136,7 +136,7 @@ def ideal_shift(img, ox, oy):
     return np.real(np.fft.ifft2(np.fft.fft2(img) * np.exp(2j * np.pi * (kx * ox + ky * oy))))
 
 
-def filter_table():
+def filter_table(ridge_k=None):
     from matmorpher.matmorpher_addon import resample
 
     img = luma(load("paving_stones_130", 1024).albedo).astype(np.float32)
@@ -150,10 +150,10 @@ def filter_table():
     ref = img.std(), grad_mean(img)
     ideal = ideal_shift(img.astype(np.float64), 0.5, 0.5)
 
-    def at(d, ox, oy, name, dering):
+    def at(d, ox, oy, name, dering, fetch=None):
         u = (xx + ox + 0.5) / W
         v = 1.0 - (yy + oy + 0.5) / H
-        return resample.sample(d, (H, W), u, v, filter=name, dering=dering)[0].reshape(H, W)
+        return (fetch or resample.sample)(d, (H, W), u, v, filter=name, dering=dering)[0].reshape(H, W)
 
     edge = (xx * np.cos(0.3) + yy * np.sin(0.3) > 500).astype(np.float32).reshape(-1, 1)
     line = (np.abs(xx * np.cos(0.3) + yy * np.sin(0.3) - 500) < 1.5).astype(np.float32).reshape(-1, 1)
@@ -202,6 +202,21 @@ def filter_table():
     print(f"{'(band-limited shift)':<24}{ideal.std() / ref[0]:12.4f}{grad_mean(ideal) / ref[1]:7.4f}{0:7.4f}"
           f"{'':>17}" + "".join(f"{grad_mean(ideal_shift(h.astype(np.float64), 0.5, 0.5)) / grad_mean(h):7.3f}"
                                  for h in (lines, grain)))
+    if ridge_k is not None:  # the reference fetches of --ideal (no cost column: NumPy stand-ins)
+        for label, make in (("ideal fetch", lambda: IdealFetch(False)), ("ideal + clamp", lambda: IdealFetch(True)),
+                            (f"ridge clamp {ridge_k:g}", lambda: RidgeFetch(ridge_k))):
+            def f(d, ox, oy):
+                out = at(d, ox, oy, "bicubic_sharp", True, make())
+                _IDEAL.clear()
+                return out
+
+            half, warp = f(data, 0.5, 0.5), f(data, dx, dy)
+            kept = [grad_mean(f(h.reshape(-1, 1), 0.5, 0.5)) / grad_mean(h) for h in (lines, grain)]
+            rms = float(np.sqrt(np.mean((half - ideal) ** 2)) / img.std())
+            over = [max(float(o.max()) - 1.0, -float(o.min())) for o in (f(edge, 0.37, 0.21), f(line, 0.37, 0.21))]
+            print(f"{label:<24}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}{rms:7.4f}"
+                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept[0]:7.3f}{kept[1]:7.3f}"
+                  f"{over[0]:7.3f}{over[1]:7.3f}{'—':>7}")
     print()
 
 
@@ -353,6 +368,61 @@ class IdealFetch:
         return out.astype(np.float32)
 
 
+class RidgeFetch:
+    """An experiment, a stand-in for ``resample.sample``: the frame's filter unclamped, then clamped to the
+    taps' footprint range widened by ``k`` times the height of a ridge (valley) the sample lies on: per
+    axis, where the two core texels of both core rows (those around the sample) lie above (below) the two
+    outer texels of their row, by their smallest excess. A step edge has no ridge, so its overshoot is
+    still clamped (no halos); a 2-texel line's band-limited peak between its texels (+27% of its height for
+    the ideal fetch, +25% for Keys a = −1) is kept up to k. Bounds per floor texel, computed in NumPy here."""
+
+    def __init__(self, k: float):
+        self.k = k
+        self._bounds: dict = {}
+
+    def bounds(self, data, shape, filter, bounds):
+        from matmorpher.matmorpher_addon import resample
+
+        key = (resample._address(data), data.shape, tuple(shape))
+        with _IDEAL_LOCK:
+            hit = self._bounds.get(key)
+            if hit is None:
+                H, W = shape
+                if bounds is None:
+                    bounds = resample.fetch_bounds(np.asarray(data, np.float32), (H, W), filter=filter)
+                lo, hi = bounds.decode()
+                img = np.asarray(data, np.float32).reshape(H, W, -1)
+                up_r, dn_r = np.zeros_like(img), np.zeros_like(img)
+                for axis in (1, 0):  # axis 1: a line along y (core columns x₀, x₀+1); axis 0: along x
+                    near, far = np.roll(img, -1, axis), np.roll(img, -2, axis)
+                    before = np.roll(img, 1, axis)
+                    ridge = np.minimum(img, near) - np.maximum(before, far)
+                    valley = np.minimum(before, far) - np.maximum(img, near)
+                    other = 0 if axis == 1 else 1  # both core rows (columns) must show it
+                    up_r = np.maximum(up_r, np.minimum(ridge, np.roll(ridge, -1, other)))
+                    dn_r = np.maximum(dn_r, np.minimum(valley, np.roll(valley, -1, other)))
+                C = img.shape[2]
+                hit = (lo - self.k * dn_r.reshape(-1, C),
+                       hi + self.k * up_r.reshape(-1, C))
+                self._bounds[key] = hit
+        return hit
+
+    def __call__(self, data, shape, u, v, *, wrap=True, filter="bicubic_sharp", dering=True, bounds=None):
+        from matmorpher.matmorpher_addon import resample
+
+        if not wrap:
+            raise ValueError("the ridge-clamp experiment is for tileable (Repeat) maps only")
+        out = resample.sample(data, shape, u, v, wrap=True, filter=filter, dering=False)
+        if not dering:
+            return out
+        H, W = int(shape[0]), int(shape[1])
+        lo, hi = self.bounds(data, (H, W), filter, bounds)
+        x = np.asarray(u, np.float64).ravel() * W - 0.5
+        y = (1.0 - np.asarray(v, np.float64).ravel()) * H - 0.5
+        t = (np.floor(y).astype(np.int64) % H) * W + np.floor(x).astype(np.int64) % W
+        return np.clip(out, lo[t].T, hi[t].T).astype(np.float32)
+
+
 def ideal_check(data, shape, n=300, seed=0):
     """Max error of the ideal fetch against the direct DFT evaluation of each channel at n random
     positions, over the channel's std (worst channel), and the largest absolute error."""
@@ -386,7 +456,7 @@ def grad_rms(x):
     return float(np.sqrt(np.mean(gx * gx + gy * gy)))
 
 
-def phase_table(names, size, n_phase=12, seed=1):
+def phase_table(names, size, ridge_k, n_phase=12, seed=1):
     """What a pure sub-texel translation by random phases keeps of each map's mean gradient (mean and
     worst over the phases), fetched ideally, ideally with the footprint clamp, with the default filter
     and bilinearly; and the ideal one's RMS gradient (the gradient *energy*). The identity-grid reference
@@ -398,7 +468,7 @@ def phase_table(names, size, n_phase=12, seed=1):
     print(f"sub-texel translation by {n_phase} random phases at {size}²: mean gradient kept, mean (worst) over the "
           f"phases; 'rms': the ideal fetch's RMS gradient kept (gradient energy)")
     print(f"  {'map':<32}{'ideal':>16}{'ideal + clamp':>16}{resample.DEFAULT_FILTER:>16}{'bilinear':>16}"
-          f"{'ideal rms':>16}")
+          f"{f'ridge clamp {ridge_k:g}':>18}{'ideal rms':>14}")
     for name in names:
         m = load(name, size)
         for label, img in (("height", m.height), ("albedo luma", luma(m.albedo))):
@@ -411,18 +481,19 @@ def phase_table(names, size, n_phase=12, seed=1):
             fetches = (lambda u, v: IdealFetch(False)(data, (H, W), u, v),
                        lambda u, v: IdealFetch(True)(data, (H, W), u, v, bounds=bounds),
                        lambda u, v: resample.sample(data, (H, W), u, v, bounds=bounds),
-                       lambda u, v: resample.sample(data, (H, W), u, v, filter="bilinear"))
-            kept = np.empty((n_phase, 5))
+                       lambda u, v: resample.sample(data, (H, W), u, v, filter="bilinear"),
+                       lambda u, v, r=RidgeFetch(ridge_k): r(data, (H, W), u, v, bounds=bounds))
+            kept = np.empty((n_phase, 6))
             for i, (ox, oy) in enumerate(phases):
                 u, v = (xx + ox + 0.5) / W, 1.0 - (yy + oy + 0.5) / H
                 for j, f in enumerate(fetches):
                     out = f(u, v)[0].reshape(H, W)
                     kept[i, j] = grad_mean(out) / g0
                     if j == 0:
-                        kept[i, 4] = grad_rms(out) / r0
+                        kept[i, 5] = grad_rms(out) / r0
             _IDEAL.clear()
             print(f"  {name + ' ' + label:<32}" + "".join(f"{kept[:, j].mean():9.3f} ({kept[:, j].min():.3f})"
-                                                         for j in range(5)))
+                                                         for j in range(6)))
     print()
 
 
@@ -460,7 +531,7 @@ def frame(a, b, target, alpha, pre, dering=True, fetch=None, **kw):
         resample.sample = original
 
 
-def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False):
+def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_k=0.25):
     FOLDED.clear()
     from matmorpher.matmorpher_addon import morph, resample
     from matmorpher.matmorpher_addon.transport_grid import identity_grid
@@ -483,7 +554,8 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False):
                 ("lin", target, {"mode": "linear"})]
     if ideal:  # the band-limited fetch; run as bicubic_sharp so the clamped one gets today's 4×4 footprint bounds
         variants += [("ideal", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=False)}),
-                     ("ideal_c", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=True)})]
+                     ("ideal_c", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=True)}),
+                     ("ridge", target, {"filter": "bicubic_sharp", "fetch": RidgeFetch(ridge_k)})]
     keeps: dict = {}  # variant -> α -> its figures over the identity grid's
     heights: dict = {}  # (variant, α) -> the frame's height, for the pictures
     for al in ALPHAS:
@@ -494,7 +566,7 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False):
             rows[key] = figures(m)[:3] / interp[:3]
             if png_dir is not None and al in (0.25, 0.5, 0.75) and key in ("sharp", "bil", "lin"):
                 rows.setdefault("_png", {})[key] = m.albedo
-            if png_dir is not None and ideal and key in ("ident", "ideal", "ideal_c", "sharp"):
+            if png_dir is not None and ideal and key in ("ident", "ideal", "ideal_c", "sharp", "ridge"):
                 heights[key, al] = np.asarray(m.height, np.float32)
         for key, _, _ in variants[1:]:
             if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
@@ -510,14 +582,18 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False):
               "(the raster inverse refuses folds); left out of the worst figures")
         FOLDED.clear()
     labels = {"bil": "bilinear", "sharp": sharp, "ref": "lanczos3, no clamp", "lin": "linear mode",
-              "ideal": "ideal (band-limited)", "ideal_c": "ideal, footprint clamp"}
-    print("worst over α of each default-grid figure over the identity grid's (at α):")
-    print(f"  {'fetch':<24}" + "".join(f"{c:>15}" for c in ("std", "g_alb", "g_h")))
-    for key in [k for k in labels if k in keeps and k != "lin"]:
+              "ideal": "ideal (band-limited)", "ideal_c": "ideal, footprint clamp", "ridge": f"ridge clamp {ridge_k:g}"}
+    shown = [k for k in labels if k in keeps and k != "lin"]
+    print("each default-grid figure over the identity grid's (std, g_alb, g_h), per α; then the worst (at α) "
+          "and the largest (over 1: contrast added)")
+    print(f"  {'fetch':<24}" + "".join(f"{f'α = {al}':>22}" for al in keeps["sharp"]) + f"{'worst (α)':>45}"
+          + f"{'largest':>22}")
+    for key in shown:
         arr = np.array([keeps[key][al] for al in keeps[key]])
         als = list(keeps[key])
-        print(f"  {labels[key]:<24}" + "".join(f"{arr[:, i].min():8.3f} ({als[int(arr[:, i].argmin())]:.2f})"
-                                               for i in range(3)))
+        print(f"  {labels[key]:<24}" + "".join(f"{r[0]:8.3f}{r[1]:7.3f}{r[2]:7.3f}" for r in arr)
+              + "".join(f"{arr[:, i].min():8.3f} ({als[int(arr[:, i].argmin())]:.2f})" for i in range(3))
+              + f"{arr[:, 0].max():8.3f}{arr[:, 1].max():7.3f}{arr[:, 2].max():7.3f}")
     worst = min(float(v.min()) for v in keeps["sharp"].values())
     worst_ref = min(float(v.min()) for v in keeps["ref"].values())
     print(f"worst reference/identity figure (what the warp's own stretching leaves; no filter does better "
@@ -531,7 +607,7 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False):
         if png_dir is not None:
             al = min(keeps["sharp"], key=lambda x: keeps["sharp"][x][2])
             save_heights(png_dir, f"{name_a}-{name_b}_height_a{int(al * 100):02d}",
-                         [heights[k, al] for k in ("ident", "ideal", "ideal_c", "sharp")])
+                         [heights[k, al] for k in ("ident", "ideal", "ideal_c", "sharp", "ridge")])
         _IDEAL.clear()
     status = "ok" if worst >= TARGET_KEEP else "BELOW TARGET"
     print(f"worst {sharp}/identity figure over α: {worst:.3f} (target ≥ {TARGET_KEEP}) {status}")
@@ -607,21 +683,23 @@ def main(argv=None):
     ap.add_argument("--ideal", action="store_true",
                     help="add the band-limited (ideal) fetch, unclamped and clamped, as a reference: the "
                          "translation-by-random-phases table and two more rows per pair (≈ 4× the time)")
+    ap.add_argument("--ridge", type=float, default=0.25, metavar="K",
+                    help="with --ideal or --filters: the ridge-clamp experiment's k (RidgeFetch; default 0.25)")
     ap.add_argument("--no-road", action="store_true", help="skip the road markings → wood colour pair")
     ap.add_argument("--png", type=Path, help="write 256² albedo crops (sharp | bilinear | linear) here")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "matmorpher_bench_grids")
     args = ap.parse_args(argv)
     if args.filters:
-        filter_table()
+        filter_table(args.ridge if args.ideal else None)
     failures: list[str] = []
     pairs = PAIRS if args.pairs == "all" else [PAIRS[int(i)] for i in args.pairs.split(",")]
     if not SHARED.is_dir():
         print(f"shared materials not found at {SHARED}; nothing to measure", file=sys.stderr)
         return 1
     if args.ideal:
-        phase_table(list(dict.fromkeys(n for pair in pairs for n in pair)), args.size)
+        phase_table(list(dict.fromkeys(n for pair in pairs for n in pair)), args.size, args.ridge)
     for pa, pb in pairs:
-        run_pair(pa, pb, args.size, args.cache, args.png, failures, ideal=args.ideal)
+        run_pair(pa, pb, args.size, args.cache, args.png, failures, ideal=args.ideal, ridge_k=args.ridge)
     if not args.no_road:
         from matmorpher.matmorpher_addon import morph
 
