@@ -377,8 +377,11 @@ class RidgeFetch:
     the ideal fetch, +25% for Keys a = −1) is kept up to k. Bounds per floor texel, computed in NumPy here."""
 
     def __init__(self, k: float):
+        from matmorpher.matmorpher_addon import resample
+
         self.k = k
         self._bounds: dict = {}
+        self._sample = resample.sample  # the real one: frame() puts this object in its place
 
     def bounds(self, data, shape, filter, bounds):
         from matmorpher.matmorpher_addon import resample
@@ -412,7 +415,7 @@ class RidgeFetch:
 
         if not wrap:
             raise ValueError("the ridge-clamp experiment is for tileable (Repeat) maps only")
-        out = resample.sample(data, shape, u, v, wrap=True, filter=filter, dering=False)
+        out = self._sample(data, shape, u, v, wrap=True, filter=filter, dering=False)
         if not dering:
             return out
         H, W = int(shape[0]), int(shape[1])
