@@ -427,8 +427,8 @@ class RidgeFetch:
 
 
 def ideal_check(data, shape, n=300, seed=0):
-    """Max error of the ideal fetch against the direct DFT evaluation of each channel at n random
-    positions, over the channel's std (worst channel), and the largest absolute error."""
+    """Per channel, the max error of the ideal fetch against the direct DFT evaluation at n random
+    positions over the channel's std (0 for a constant channel), and the max absolute error."""
     H, W = shape
     img = np.asarray(data, np.float64).reshape(H, W, -1)
     rng = np.random.default_rng(seed)
@@ -443,14 +443,14 @@ def ideal_check(data, shape, n=300, seed=0):
 
     ex, ey = basis(W, x), basis(H, y)
     got = IdealFetch(clamp=False)(np.asarray(data, np.float32), shape, (x + 0.5) / W, 1.0 - (y + 0.5) / H)
-    worst_rel, worst_abs = 0.0, 0.0
+    rel, absolute = np.zeros(img.shape[2]), np.zeros(img.shape[2])
     for c in range(img.shape[2]):
         F = np.fft.fft2(img[..., c])
         direct = np.real(np.sum((F @ ex) * ey, axis=0)) / (H * W)
-        err = float(np.abs(got[c] - direct).max())
-        worst_abs = max(worst_abs, err)
-        worst_rel = max(worst_rel, err / max(float(img[..., c].std()), 1e-12))
-    return worst_rel, worst_abs
+        absolute[c] = float(np.abs(got[c] - direct).max())
+        std = float(img[..., c].std())
+        rel[c] = absolute[c] / std if std > 0 else 0.0
+    return rel, absolute
 
 
 def grad_rms(x):
@@ -604,9 +604,11 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_
     if ideal:
         worst_ideal = min(float(v.min()) for v in keeps["ideal"].values())
         errs = [ideal_check(p.banks["full_ycbcr"].reshape(-1, 9), (size, size)) for p in pre]
+        rel = np.max([e[0] for e in errs], axis=0)  # the banks' channels: roughness, metallic, height,
+        ab = np.max([e[1] for e in errs], axis=0)  # the three detail channels, the three gaussianised albedo ones
         print(f"worst ideal (band-limited) figure: {worst_ideal:.3f}; the ideal fetch against the direct DFT at "
-              f"300 random points: max error {max(e[0] for e in errs):.1e} of a channel's std "
-              f"({max(e[1] for e in errs):.1e} absolute)")
+              f"300 random points of both banks, max error over the channel's std: height {rel[2]:.1e}, albedo "
+              f"{rel[6:9].max():.1e}, worst channel ({int(rel.argmax())}) {rel.max():.1e}; absolute ≤ {ab.max():.1e}")
         if png_dir is not None:
             al = min(keeps["sharp"], key=lambda x: keeps["sharp"][x][2])
             save_heights(png_dir, f"{name_a}-{name_b}_height_a{int(al * 100):02d}",
