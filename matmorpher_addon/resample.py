@@ -60,7 +60,8 @@ from . import jit
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FILTERS", "SHARP_FILTERS", "DEFAULT_FILTER", "FetchBounds", "fetch_bounds", "taps", "weights", "sample"]
+__all__ = ["FILTERS", "SHARP_FILTERS", "DEFAULT_FILTER", "RIDGE_OVERSHOOT", "FetchBounds", "fetch_bounds", "taps",
+           "weights", "sample"]
 
 F32 = np.float32
 FILTERS = ("bilinear", "catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
@@ -69,6 +70,10 @@ DEFAULT_FILTER = "bicubic_sharp"
 _TAPS = {"bilinear": 2, "catmull_rom": 4, "bicubic": 4, "bicubic_sharp": 4, "lanczos3": 6}
 #: the parameter a of Keys' cubic convolution kernel per 4-tap filter
 KEYS_A = {"catmull_rom": -0.5, "bicubic": -0.75, "bicubic_sharp": -1.0}
+#: the dering clamp's allowance on 2-texel ridges and valleys, as a fraction of their height above
+#: their sides (:func:`fetch_bounds`): the band-limited peak of a 2-texel line between its texels is
+#: +27% of its height, Keys a = −1 gives +25%
+RIDGE_OVERSHOOT = 0.25
 
 
 def taps(name: str) -> int:
@@ -182,6 +187,8 @@ class FetchBounds:
     wrap: bool
     source: int = 0
     """address of the data it was computed from (the backend's check that a given bank matches)"""
+    ridge: float = 0.0
+    """the overshoot allowed on 2-texel ridges and valleys (:func:`fetch_bounds`)"""
 
     @property
     def channels(self) -> int:
@@ -210,20 +217,54 @@ class FetchBounds:
         offset = np.zeros(n, F32)
         scale = np.zeros(n, F32)
         offset[ok], scale[ok] = self.offset[idx[ok]], self.scale[idx[ok]]
-        return FetchBounds(codes, offset, scale, self.shape, self.taps, self.wrap, self.source)
+        return FetchBounds(codes, offset, scale, self.shape, self.taps, self.wrap, self.source, self.ridge)
 
 
 #: a code rounded outwards by this much more than float32 decoding can err (~1e-5 of a step)
 _CODE_GUARD = 1e-3
 
 
-def _quantise(lo: np.ndarray, hi: np.ndarray, offset, inv):
-    qlo = np.floor((lo.astype(np.float64) - offset) * inv - _CODE_GUARD)
-    qhi = np.ceil((hi.astype(np.float64) - offset) * inv + _CODE_GUARD)
+def _quantise(lo: np.ndarray, hi: np.ndarray, offset, inv, margin: int = 0):
+    # codes margin and 255 − margin are the channel's min and max (margin > 0 leaves room for the
+    # ridge allowance beyond them): a bound at the channel's extreme gets that code, not one more
+    # step outwards, so the clamp keeps the values in the channel's range where no ridge widens it
+    x = (lo.astype(np.float64) - offset) * inv
+    y = (hi.astype(np.float64) - offset) * inv
+    qlo = np.floor(x - _CODE_GUARD)
+    qhi = np.ceil(y + _CODE_GUARD)
+    qlo = np.where(x > margin - 0.5, np.maximum(qlo, margin), qlo)
+    qhi = np.where(y < 255 - margin + 0.5, np.minimum(qhi, 255 - margin), qhi)
     return np.clip(qlo, 0, 255).astype(np.uint8), np.clip(qhi, 0, 255).astype(np.uint8)
 
 
-def _bounds_numpy(data: np.ndarray, shape, k: int, wrap: bool, offset, inv) -> np.ndarray:
+def _code_margin(ridge: float) -> int:
+    """Codes kept below the channel's min and above its max for the ridge allowance (≤ ridge × its range)."""
+    return int(math.ceil(255.0 * ridge / (1.0 + 2.0 * ridge) - 1e-9)) if ridge > 0 else 0
+
+
+def _along(img: np.ndarray, d: int, axis: int, wrap: bool) -> np.ndarray:
+    """img[t + d] along ``axis`` at each t (wrapped, or clamped at the borders)."""
+    n = img.shape[axis]
+    idx = np.arange(n) + d
+    return np.take(img, idx % n if wrap else np.clip(idx, 0, n - 1), axis=axis)
+
+
+def _ridge_excess(img: np.ndarray, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per floor texel (x₀, y₀) and channel, how far a 2-texel ridge (valley) through the sample's
+    core rises above (sinks below) its sides: along x, min over the core rows y₀, y₀ + 1 of
+    min(v[x₀], v[x₀+1]) − max(v[x₀−1], v[x₀+2]); the same along y; the larger of the two, ≥ 0."""
+    up = np.zeros_like(img)
+    dn = np.zeros_like(img)
+    for axis, other in ((1, 0), (0, 1)):
+        before, near, far = (_along(img, d, axis, wrap) for d in (-1, 1, 2))
+        ridge = np.minimum(img, near) - np.maximum(before, far)
+        valley = np.minimum(before, far) - np.maximum(img, near)
+        up = np.maximum(up, np.minimum(ridge, _along(ridge, 1, other, wrap)))
+        dn = np.maximum(dn, np.minimum(valley, _along(valley, 1, other, wrap)))
+    return up, dn
+
+
+def _bounds_numpy(data: np.ndarray, shape, k: int, wrap: bool, offset, inv, ridge: float = 0.0) -> np.ndarray:
     H, W = shape
     C = data.shape[1]
     img = data.reshape(H, W, C)
@@ -239,12 +280,17 @@ def _bounds_numpy(data: np.ndarray, shape, k: int, wrap: bool, offset, inv) -> n
             tap = img[rows][:, cols]
             lo = tap.copy() if lo is None else np.minimum(lo, tap)
             hi = tap.copy() if hi is None else np.maximum(hi, tap)
-    qlo, qhi = _quantise(lo.reshape(-1, C), hi.reshape(-1, C), offset, inv)
+    if ridge > 0:
+        up, dn = _ridge_excess(img, wrap)
+        # in float64, as the compiled kernel does: the codes then agree exactly
+        lo = lo.astype(np.float64) - ridge * dn.astype(np.float64)
+        hi = hi.astype(np.float64) + ridge * up.astype(np.float64)
+    qlo, qhi = _quantise(lo.reshape(-1, C), hi.reshape(-1, C), offset, inv, _code_margin(ridge))
     return np.concatenate([qlo, qhi], axis=1)
 
 
 def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFAULT_FILTER,
-                 wrap: bool = True) -> FetchBounds:
+                 wrap: bool = True, ridge: float | None = None) -> FetchBounds:
     """The dering bounds of the image ``data`` ((H·W, C) rows) for ``filter``'s taps (see :class:`FetchBounds`).
 
     Parameters
@@ -257,12 +303,18 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
         One of :data:`SHARP_FILTERS` (its footprint sets the range each sample is clamped to).
     wrap : bool
         Tileable image (the footprint wraps around); else it is clamped at the borders.
+    ridge : float, optional
+        The overshoot allowed on 2-texel ridges and valleys, as a fraction of their height above
+        their sides (:data:`RIDGE_OVERSHOOT` when not given; 0: the plain footprint range).
 
     Returns
     -------
     FetchBounds
     """
     _check(filter)
+    ridge = RIDGE_OVERSHOOT if ridge is None else float(ridge)
+    if not 0.0 <= ridge <= 1.0:
+        raise ValueError(f"ridge must be in [0, 1], not {ridge}")
     H, W = (int(shape[0]), int(shape[1]))
     data = np.asarray(data, F32)
     if data.ndim != 2 or data.shape[0] != H * W:
@@ -270,10 +322,13 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
     C = data.shape[1]
     k = taps(filter)
     lo, hi = _channel_range(data)
-    offset = lo.astype(np.float64)
-    span = hi.astype(np.float64) - offset
-    inv = np.where(span > 0, 255.0 / np.where(span > 0, span, 1.0), 0.0)
-    scale = (span / 255.0).astype(F32)
+    # a ridge's excess is at most the channel's range: codes 0 … 255 span it widened by ≥ ridge × the
+    # range on each side, with the channel's min and max at codes m and 255 − m
+    m = _code_margin(ridge)
+    step = (hi.astype(np.float64) - lo) / (255 - 2 * m)
+    offset = lo - m * step
+    inv = np.where(step > 0, 1.0 / np.where(step > 0, step, 1.0), 0.0)
+    scale = step.astype(F32)
     codes = None
     if jit.available() and C == CHANNELS:
         try:
@@ -284,15 +339,16 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
             rows = max(16, -(-H // 8))
 
             def band(r0: int) -> None:
-                jit.call(_bounds9, flat, H, W, k, bool(wrap), offset, inv, _CODE_GUARD, r0, min(H, r0 + rows), out)
+                jit.call(_bounds9, flat, H, W, k, bool(wrap), offset, inv, _CODE_GUARD, ridge, m, r0,
+                         min(H, r0 + rows), out)
 
             map_bands(band, range(0, H, rows))
         except jit.KernelFailure as exc:
             jit.fall_back(log, "resample bounds", exc)
             codes = None
     if codes is None:
-        codes = _bounds_numpy(data, (H, W), k, bool(wrap), offset, inv)
-    return FetchBounds(codes, offset.astype(F32), scale, (H, W), k, bool(wrap), _address(data))
+        codes = _bounds_numpy(data, (H, W), k, bool(wrap), offset, inv, ridge)
+    return FetchBounds(codes, offset.astype(F32), scale, (H, W), k, bool(wrap), _address(data), ridge)
 
 
 def _channel_range(data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -378,7 +434,7 @@ def _sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, o
 
 
 @jit.kernel
-def _bounds9(data, H, W, k, wrap, offset, inv, guard, r0, r1, codes):  # pragma: no cover - compiled
+def _bounds9(data, H, W, k, wrap, offset, inv, guard, ridge, margin, r0, r1, codes):  # pragma: no cover - compiled
     # separable: the min and max over the k columns of each input row (a ring of the k rows a
     # window needs, each row computed once), then over the k rows; then outward-rounded codes.
     # Scalar accumulators and one store per value (min/max into the ring arrays tap by tap was
@@ -393,6 +449,12 @@ def _bounds9(data, H, W, k, wrap, offset, inv, guard, r0, r1, codes):  # pragma:
         for i in range(k):
             xc = x - off + i
             cols[x, i] = (xc % W if wrap else min(max(xc, 0), W - 1)) * 9
+    near = np.empty((W, 4), np.int64)  # columns x − 1 … x + 2 × 9 (the ridge test's, for any k)
+    for x in range(W):
+        for i in range(4):
+            xc = x - 1 + i
+            near[x, i] = (xc % W if wrap else min(max(xc, 0), W - 1)) * 9
+    rb = np.empty(4, np.int64)  # rows r − 1 … r + 2 × W × 9
     for r in range(r0, r1):
         for j in range(k):
             ur = r - off + j
@@ -416,6 +478,9 @@ def _bounds9(data, H, W, k, wrap, offset, inv, guard, r0, r1, codes):  # pragma:
         for j in range(k):  # the ring's slots in window order (no modulo in the loops below)
             order[j] = (r - off + j) % k
         t0 = r * W * 18
+        for j in range(4):
+            yr = r - 1 + j
+            rb[j] = (yr % H if wrap else min(max(yr, 0), H - 1)) * W * 9
         for x in range(W):
             for c in range(9):
                 lo = hlo[order[0], x * 9 + c]
@@ -423,8 +488,39 @@ def _bounds9(data, H, W, k, wrap, offset, inv, guard, r0, r1, codes):  # pragma:
                 for j in range(1, k):
                     lo = min(lo, hlo[order[j], x * 9 + c])
                     hi = max(hi, hhi[order[j], x * 9 + c])
-                qlo = math.floor((lo - offset[c]) * inv[c] - guard)
-                qhi = math.ceil((hi - offset[c]) * inv[c] + guard)
+                if ridge > 0.0:  # the NumPy twin is _ridge_excess
+                    up = 0.0
+                    dn = 0.0
+                    for axis in range(2):
+                        rise = np.inf
+                        sink = np.inf
+                        for m in range(1, 3):  # the two core rows (axis 0) or columns (axis 1)
+                            if axis == 0:
+                                b = rb[m] + c
+                                p0 = data[b + near[x, 0]]
+                                p1 = data[b + near[x, 1]]
+                                p2 = data[b + near[x, 2]]
+                                p3 = data[b + near[x, 3]]
+                            else:
+                                b = near[x, m] + c
+                                p0 = data[rb[0] + b]
+                                p1 = data[rb[1] + b]
+                                p2 = data[rb[2] + b]
+                                p3 = data[rb[3] + b]
+                            rise = min(rise, min(p1, p2) - max(p0, p3))
+                            sink = min(sink, min(p0, p3) - max(p1, p2))
+                        up = max(up, rise)
+                        dn = max(dn, sink)
+                    lo = lo - ridge * dn
+                    hi = hi + ridge * up
+                xl = (lo - offset[c]) * inv[c]
+                xh = (hi - offset[c]) * inv[c]
+                qlo = math.floor(xl - guard)
+                qhi = math.ceil(xh + guard)
+                if xl > margin - 0.5:  # at the channel's extreme: its code (see _quantise)
+                    qlo = max(qlo, margin)
+                if xh < 255 - margin + 0.5:
+                    qhi = min(qhi, 255 - margin)
                 codes[t0 + x * 18 + c] = min(max(qlo, 0.0), 255.0)
                 codes[t0 + x * 18 + 9 + c] = min(max(qhi, 0.0), 255.0)
 

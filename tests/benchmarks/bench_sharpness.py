@@ -203,11 +203,13 @@ def filter_table(ridge_k=None):
           f"{'':>17}" + "".join(f"{grad_mean(ideal_shift(h.astype(np.float64), 0.5, 0.5)) / grad_mean(h):7.3f}"
                                  for h in (lines, grain)))
     if ridge_k is not None:  # the reference fetches of --ideal (no cost column: NumPy stand-ins)
-        for label, make in (("ideal fetch", lambda: IdealFetch(False)), ("ideal + clamp", lambda: IdealFetch(True)),
+        for label, make in (("sharp, no ridge allow.", lambda: RidgeFetch(0.0)),
+                            ("ideal fetch", lambda: IdealFetch(False)), ("ideal + clamp", lambda: IdealFetch(True)),
                             (f"ridge clamp {ridge_k:g}", lambda: RidgeFetch(ridge_k))):
             def f(d, ox, oy):
                 out = at(d, ox, oy, "bicubic_sharp", True, make())
                 _IDEAL.clear()
+                _PLAIN.clear()
                 return out
 
             half, warp = f(data, 0.5, 0.5), f(data, dx, dy)
@@ -341,6 +343,22 @@ def _ideal_coefficients(data, shape):
     return hit
 
 
+_PLAIN: dict = {}
+
+
+def _plain_bounds(data, shape, filter):
+    """(lo, hi) of the taps' footprint per floor texel, without the ridge allowance (cleared with _IDEAL)."""
+    from matmorpher.matmorpher_addon import resample
+
+    key = (resample._address(data), data.shape, tuple(shape), filter)
+    with _IDEAL_LOCK:
+        hit = _PLAIN.get(key)
+        if hit is None:
+            hit = _PLAIN[key] = resample.fetch_bounds(np.asarray(data, np.float32), shape, filter=filter,
+                                                      ridge=0.0).decode()
+    return hit
+
+
 class IdealFetch:
     """A stand-in for ``resample.sample`` (same arguments) that fetches a tileable bank band-limitedly;
     ``clamp``: then clamps each channel to the range of the taps' footprint, the ``bounds`` the backend
@@ -359,10 +377,8 @@ class IdealFetch:
         x = np.asarray(u, np.float64).ravel() * W - 0.5
         y = (1.0 - np.asarray(v, np.float64).ravel()) * H - 0.5
         out = _bspline(coef, x * IDEAL_UP, y * IDEAL_UP)
-        if self.clamp and dering:
-            if bounds is None:
-                bounds = resample.fetch_bounds(np.asarray(data, np.float32), (H, W), filter=filter, wrap=True)
-            lo, hi = bounds.decode()
+        if self.clamp and dering:  # the plain footprint range (no ridge allowance), computed here
+            lo, hi = _plain_bounds(data, (H, W), filter)
             t = (np.floor(y).astype(np.int64) % H) * W + np.floor(x).astype(np.int64) % W
             out = np.clip(out, lo[t].T, hi[t].T)
         return out.astype(np.float32)
@@ -391,9 +407,7 @@ class RidgeFetch:
             hit = self._bounds.get(key)
             if hit is None:
                 H, W = shape
-                if bounds is None:
-                    bounds = resample.fetch_bounds(np.asarray(data, np.float32), (H, W), filter=filter)
-                lo, hi = bounds.decode()
+                lo, hi = _plain_bounds(data, (H, W), filter)
                 img = np.asarray(data, np.float32).reshape(H, W, -1)
                 up_r, dn_r = np.zeros_like(img), np.zeros_like(img)
                 for axis in (1, 0):  # axis 1: a line along y (core columns x₀, x₀+1); axis 0: along x
@@ -495,6 +509,7 @@ def phase_table(names, size, ridge_k, n_phase=12, seed=1):
                     if j == 0:
                         kept[i, 5] = grad_rms(out) / r0
             _IDEAL.clear()
+            _PLAIN.clear()
             print(f"  {name + ' ' + label:<32}" + "".join(f"{kept[:, j].mean():9.3f} ({kept[:, j].min():.3f})"
                                                          for j in range(6)))
     print()
@@ -555,8 +570,10 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_
     variants = [("ident", ident, {"filter": "bilinear"}), ("bil", target, {"filter": "bilinear"}),
                 ("sharp", target, {}), ("ref", target, {"filter": "lanczos3", "dering": False}),
                 ("lin", target, {"mode": "linear"})]
-    if ideal:  # the band-limited fetch; run as bicubic_sharp so the clamped one gets today's 4×4 footprint bounds
-        variants += [("ideal", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=False)}),
+    if ideal:  # the band-limited fetch, unclamped and clamped to bicubic_sharp's 4×4 footprint; the default
+        # filter with that plain clamp (the previous default); the ridge clamp re-done in NumPy at --ridge K
+        variants += [("plain", target, {"filter": "bicubic_sharp", "fetch": RidgeFetch(0.0)}),
+                     ("ideal", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=False)}),
                      ("ideal_c", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=True)}),
                      ("ridge", target, {"filter": "bicubic_sharp", "fetch": RidgeFetch(ridge_k)})]
     keeps: dict = {}  # variant -> α -> its figures over the identity grid's
@@ -569,7 +586,7 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_
             rows[key] = figures(m)[:3] / interp[:3]
             if png_dir is not None and al in (0.25, 0.5, 0.75) and key in ("sharp", "bil", "lin"):
                 rows.setdefault("_png", {})[key] = m.albedo
-            if png_dir is not None and ideal and key in ("ident", "ideal", "ideal_c", "sharp", "ridge"):
+            if png_dir is not None and ideal and key in ("ident", "ideal", "ideal_c", "sharp", "plain"):
                 heights[key, al] = np.asarray(m.height, np.float32)
         for key, _, _ in variants[1:]:
             if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
@@ -584,8 +601,10 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_
         print("  * the displaced grid id + α(f − id) folds at this α although f does not: fixed-point inverse used "
               "(the raster inverse refuses folds); left out of the worst figures")
         FOLDED.clear()
-    labels = {"bil": "bilinear", "sharp": sharp, "ref": "lanczos3, no clamp", "lin": "linear mode",
-              "ideal": "ideal (band-limited)", "ideal_c": "ideal, footprint clamp", "ridge": f"ridge clamp {ridge_k:g}"}
+    labels = {"bil": "bilinear", "sharp": f"{sharp} (default)", "plain": f"{sharp}, no ridge allowance",
+              "ref": "lanczos3, no clamp", "lin": "linear mode",
+              "ideal": "ideal (band-limited)", "ideal_c": "ideal, footprint clamp",
+              "ridge": f"ridge clamp {ridge_k:g} (NumPy)"}
     shown = [k for k in labels if k in keeps and k != "lin"]
     print("each default-grid figure over the identity grid's (std, g_alb, g_h), per α; then the worst (at α) "
           "and the largest (over 1: contrast added)")

@@ -61,7 +61,7 @@ def test_the_bounds_are_the_range_of_the_taps(name, wrap):
     data = rng.random((h * w, C)).astype(np.float32)
     data[:, 4] *= 0.01  # channels of very different ranges
     data[:, 5] = 0.25  # a constant channel
-    b = resample.fetch_bounds(data, (h, w), filter=name, wrap=wrap)
+    b = resample.fetch_bounds(data, (h, w), filter=name, wrap=wrap, ridge=0.0)  # the plain footprint range
     span = data.max(0) - data.min(0)
     inv = np.where(span > 0, 255.0 / np.where(span > 0, span, 1), 0).astype(np.float64)
     ref_codes = resample._bounds_numpy(data, (h, w), resample.taps(name), wrap, data.min(0).astype(np.float64), inv)
@@ -92,6 +92,70 @@ def test_the_bounds_are_the_range_of_the_taps(name, wrap):
     assert np.abs(got - np.clip(free, lo, hi)).max() <= step.max()
     assert np.abs(got[:, 5] - 0.25).max() < 1e-6
     assert (~inside).mean() > 0.05  # the filter did overshoot the range somewhere
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_ridges_and_valleys_widen_the_bounds_by_their_excess(wrap):
+    # brute force, independent of both implementations: per floor texel, the excess of a 2-texel
+    # ridge (valley) across x over the core rows y0, y0+1, and across y over the core columns; the
+    # bounds must be the footprint range widened by RIDGE_OVERSHOOT × that excess (within a code step),
+    # and the compiled codes must equal the NumPy ones
+    rng = np.random.default_rng(21)
+    h, w, C = 11, 13, 9
+    img = rng.random((h, w, C)).astype(np.float32) * 0.2
+    img[:, 5:7, 0] += 0.8  # a 2-texel line along y, another along x, a groove
+    img[3:5, :, 1] += 0.8
+    img[:, 8:10, 2] -= 0.5
+    data = img.reshape(-1, C)
+    k = resample.RIDGE_OVERSHOOT
+    b = resample.fetch_bounds(data, (h, w), wrap=wrap)
+    plain = resample.fetch_bounds(data, (h, w), wrap=wrap, ridge=0.0)
+    assert b.ridge == k and plain.ridge == 0.0
+    m = resample._code_margin(k)
+    step = (data.max(0) - data.min(0)).astype(np.float64) / (255 - 2 * m)
+    ref = resample._bounds_numpy(data, (h, w), 4, wrap, data.min(0) - m * step, 1.0 / step, k)
+    assert np.array_equal(b.codes, ref)
+
+    def at(r, c):
+        return img[r % h, c % w] if wrap else img[min(max(r, 0), h - 1), min(max(c, 0), w - 1)]
+
+    up = np.zeros((h, w, C))
+    dn = np.zeros((h, w, C))
+    for r in range(h):
+        for c in range(w):
+            rx = np.min([np.minimum(at(y, c), at(y, c + 1)) - np.maximum(at(y, c - 1), at(y, c + 2))
+                         for y in (r, r + 1)], axis=0)
+            ry = np.min([np.minimum(at(r, x), at(r + 1, x)) - np.maximum(at(r - 1, x), at(r + 2, x))
+                         for x in (c, c + 1)], axis=0)
+            vx = np.min([np.minimum(at(y, c - 1), at(y, c + 2)) - np.maximum(at(y, c), at(y, c + 1))
+                         for y in (r, r + 1)], axis=0)
+            vy = np.min([np.minimum(at(r - 1, x), at(r + 2, x)) - np.maximum(at(r, x), at(r + 1, x))
+                         for x in (c, c + 1)], axis=0)
+            up[r, c] = np.maximum(0, np.maximum(rx, ry))
+            dn[r, c] = np.maximum(0, np.maximum(vx, vy))
+    lo0, hi0 = plain.decode()
+    lo, hi = b.decode()
+    assert np.abs(lo - (lo0 - k * dn.reshape(-1, C))).max(axis=0).max() <= 2 * step.max() + 1e-6
+    assert np.abs(hi - (hi0 + k * up.reshape(-1, C))).max(axis=0).max() <= 2 * step.max() + 1e-6
+    assert up[:, 5, 0].min() > 0.5 and up[3, :, 1].min() > 0.5 and dn[:, 8, 2].min() > 0.2  # the lines are found
+    assert (up.reshape(-1, C) > 0).mean() < 0.5  # … and not everywhere
+
+
+def test_a_two_texel_line_keeps_its_peak_between_its_texels():
+    # the band-limited value half-way between a 2-texel line's texels is 1.27 × its height (Keys a = −1:
+    # 1.25); the plain footprint clamp cuts it to 1, the ridge allowance keeps it, and a step edge beside
+    # it still does not overshoot
+    h, w = 32, 32
+    r, c = np.mgrid[0:h, 0:w]
+    img = ((c == 10) | (c == 11)).astype(np.float32) + (c >= 22).astype(np.float32)
+    data = img.reshape(-1, 1)
+    u, v = shifted(h, w, 0.5, 0.3)
+    out = resample.sample(data, (h, w), u, v).reshape(h, w)
+    plain = resample.sample(data, (h, w), u, v, bounds=resample.fetch_bounds(data, (h, w), ridge=0.0)).reshape(h, w)
+    assert plain[:, 10].max() <= 1.0 + 1e-6 and out[:, 10].min() > 1.2
+    assert out[:, 16:].min() >= -1e-6 and out[:, 16:].max() <= 1.0 + 1e-6  # the step at column 22
+    with pytest.raises(ValueError, match="ridge"):
+        resample.fetch_bounds(data, (h, w), ridge=2.0)
 
 
 def test_given_bounds_are_used_only_for_their_own_array():
