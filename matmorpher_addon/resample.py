@@ -31,12 +31,19 @@ both its levels, so it is removed either way, but fine texture keeps more of its
 2×2 clamp). The range is precomputed once per image (:func:`fetch_bounds`, 2 bytes per
 channel, kept with the material's packed bank by
 ``morph.MaterialPrecomputation.fetch_bounds``), so the kernel reads two codes per channel
-instead of comparing 16 taps (which cost 1.5× the 2×2 clamp). What no clamp keeps: lines one
-or two texels wide (the mortar grid of facade_005's height) whose band-limited peak lies
-above their texels — clamped filters keep 0.82 of their gradient at a ½-texel shift, the
-unclamped ones 0.90–1.01 by ringing beside them. Normals are renormalised by the programs
-after the fetch (``shaders.morph_programs.fetch``). Figures:
-``tests/benchmarks/bench_sharpness.py --filters``.
+instead of comparing 16 taps (which cost 1.5× the 2×2 clamp).
+
+The range is widened on 2-texel ridges and valleys (``RIDGE_OVERSHOOT``): a line two texels
+wide (facade_005's mortar grid in its height, wood grain near the Nyquist frequency, a metal
+plate's seam) has its band-limited peak *between* its texels, 27% of its height above them, and
+a plain clamp cuts it off — the line goes dim and wide at a ½-texel phase. Where the sample's
+two core texels of both core rows (columns) lie above the two outer ones, the clamp lets the
+filter overshoot by a quarter of that excess (Keys a = −1 gives 25%). A step edge is no ridge,
+so its overshoot is still removed: no halos. Measured through the morph against an ideal
+(band-limited) fetch, ``bench_sharpness.py --ideal``: the plain clamp lost 5–7% of the height
+gradient on those maps, 80–95% of it beside 2-texel ridges. Normals are renormalised by the
+programs after the fetch (``shaders.morph_programs.fetch``). Figures:
+``tests/benchmarks/bench_sharpness.py --filters [--ideal]``.
 
 Positions are Blender UVs (:mod:`.coords`): texel (r, c) of an H × W image has its
 centre at u = (c + ½)/W, v = 1 − (r + ½)/H. ``wrap``: Repeat (tileable materials),
@@ -172,7 +179,8 @@ class FetchBounds:
 
     Stored as uint8 codes rounded outwards on a per-channel scale (``lo ≥ offset + code·scale``
     … ``hi ≤``): 18 bytes per texel of a nine-channel bank (half the bank), the range widened by
-    at most 1/255 of the channel's range. With Extend borders a sample within half a texel of the
+    at most one code step: 1/255 of the channel's range, or 1/169 with the ridge allowance (whose
+    codes reach a quarter of the range beyond the channel's min and max, which keep codes of their own). With Extend borders a sample within half a texel of the
     image's edge (floor texel −1) reads the bounds of texel 0: one row or column more than its taps.
     """
 
