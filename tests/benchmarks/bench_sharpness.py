@@ -234,7 +234,7 @@ def filter_table(ridge_k=None):
 IDEAL_UP = 4
 _IDEAL: dict = {}
 """(address, shape) of a bank -> its (H·up, W·up, C) B-spline coefficients (cleared per pair)"""
-_IDEAL_LOCK = threading.Lock()
+_IDEAL_LOCK = threading.RLock()  # re-entered: RidgeFetch.bounds calls _plain_bounds
 
 
 def _pad_full(F, n, m):
