@@ -631,7 +631,7 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_
         if png_dir is not None:
             al = min(keeps["sharp"], key=lambda x: keeps["sharp"][x][2])
             save_heights(png_dir, f"{name_a}-{name_b}_height_a{int(al * 100):02d}",
-                         [heights[k, al] for k in ("ident", "ideal", "ideal_c", "sharp", "ridge")])
+                         [heights[k, al] for k in ("ident", "ideal", "ideal_c", "plain", "sharp")])
         _IDEAL.clear()
     status = "ok" if worst >= TARGET_KEEP else "BELOW TARGET"
     print(f"worst {sharp}/identity figure over α: {worst:.3f} (target ≥ {TARGET_KEEP}) {status}")
