@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Benchmark: are the in-between frames as crisp and as true in colour as the endpoints? (issue 12)
 
-Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [--filters]
+Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [--filters] [--ideal [--ridge K]]
 [--png DIR] [--cache DIR]``
 
 For three shared CC0 pairs at ``--size`` with their *default* transport grid
@@ -31,7 +31,17 @@ smooth warp (std and gradient kept, 1 = perfect), its error against the band-lim
 wood_floor_040's height grain (where even the band-limited shift keeps less than 0.97), its
 overshoot at a hard edge and on a 3-texel white line, and its cost per million
 9-channel samples.
-``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear).
+``--ideal`` adds an ideal (band-limited) fetch as a reference, for measurement only (:class:`IdealFetch`:
+the map's spectrum zero-padded 4×, then a cubic B-spline; checked against the direct DFT, whose max
+error it prints): first a table of what a pure sub-texel translation by random phases keeps of each
+map's mean gradient (the identity-grid reference reads texel centres, a morph every phase), then per
+pair the ideal fetch unclamped and clamped to the taps' footprint, the default filter without its
+ridge allowance (the previous default) and the ridge clamp redone in NumPy with ``--ridge K``
+(:class:`RidgeFetch`, a cross-check of the compiled one at K = 0.25), with a per-α table of every
+figure over the identity grid's, its worst and its largest (above 1: contrast added).
+``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear), and with
+``--ideal`` height crops at the default filter's worst α (identity grid | ideal | ideal + footprint
+clamp | default filter without the ridge allowance | default), with 4× enlargements.
 """
 
 from __future__ import annotations
