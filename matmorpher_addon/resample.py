@@ -180,8 +180,9 @@ class FetchBounds:
     Stored as uint8 codes rounded outwards on a per-channel scale (``lo ≥ offset + code·scale``
     … ``hi ≤``): 18 bytes per texel of a nine-channel bank (half the bank), the range widened by
     at most one code step: 1/255 of the channel's range, or 1/169 with the ridge allowance (whose
-    codes reach a quarter of the range beyond the channel's min and max, which keep codes of their own). With Extend borders a sample within half a texel of the
-    image's edge (floor texel −1) reads the bounds of texel 0: one row or column more than its taps.
+    codes reach a quarter of the range beyond the channel's min and max, which keep codes of their
+    own). With Extend borders a sample within half a texel of the image's edge (floor texel −1)
+    reads the bounds of texel 0: one row or column more than its taps.
     """
 
     codes: np.ndarray
