@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Benchmark: are the in-between frames as crisp and as true in colour as the endpoints? (issue 12)
 
-Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [--filters]
+Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [--filters] [--ideal [--ridge K]]
 [--png DIR] [--cache DIR]``
 
 For three shared CC0 pairs at ``--size`` with their *default* transport grid
@@ -31,7 +31,17 @@ smooth warp (std and gradient kept, 1 = perfect), its error against the band-lim
 wood_floor_040's height grain (where even the band-limited shift keeps less than 0.97), its
 overshoot at a hard edge and on a 3-texel white line, and its cost per million
 9-channel samples.
-``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear).
+``--ideal`` adds an ideal (band-limited) fetch as a reference, for measurement only (:class:`IdealFetch`:
+the map's spectrum zero-padded 4×, then a cubic B-spline; checked against the direct DFT, whose max
+error it prints): first a table of what a pure sub-texel translation by random phases keeps of each
+map's mean gradient (the identity-grid reference reads texel centres, a morph every phase), then per
+pair the ideal fetch unclamped and clamped to the taps' footprint, the default filter without its
+ridge allowance (the previous default) and the ridge clamp redone in NumPy with ``--ridge K``
+(:class:`RidgeFetch`, a cross-check of the compiled one at K = 0.25), with a per-α table of every
+figure over the identity grid's, its worst and its largest (above 1: contrast added).
+``--png DIR`` writes 256² crops of α = 0.25, 0.5, 0.75 (full sharp | full bilinear | linear), and with
+``--ideal`` height crops at the default filter's worst α (identity grid | ideal | ideal + footprint
+clamp | default filter without the ridge allowance | default), with 4× enlargements.
 """
 
 from __future__ import annotations
@@ -42,6 +52,7 @@ import inspect
 import os
 import sys
 import tempfile
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -135,7 +146,7 @@ def ideal_shift(img, ox, oy):
     return np.real(np.fft.ifft2(np.fft.fft2(img) * np.exp(2j * np.pi * (kx * ox + ky * oy))))
 
 
-def filter_table():
+def filter_table(ridge_k=None):
     from matmorpher.matmorpher_addon import resample
 
     img = luma(load("paving_stones_130", 1024).albedo).astype(np.float32)
@@ -149,10 +160,10 @@ def filter_table():
     ref = img.std(), grad_mean(img)
     ideal = ideal_shift(img.astype(np.float64), 0.5, 0.5)
 
-    def at(d, ox, oy, name, dering):
+    def at(d, ox, oy, name, dering, fetch=None):
         u = (xx + ox + 0.5) / W
         v = 1.0 - (yy + oy + 0.5) / H
-        return resample.sample(d, (H, W), u, v, filter=name, dering=dering)[0].reshape(H, W)
+        return (fetch or resample.sample)(d, (H, W), u, v, filter=name, dering=dering)[0].reshape(H, W)
 
     edge = (xx * np.cos(0.3) + yy * np.sin(0.3) > 500).astype(np.float32).reshape(-1, 1)
     line = (np.abs(xx * np.cos(0.3) + yy * np.sin(0.3) - 500) < 1.5).astype(np.float32).reshape(-1, 1)
@@ -201,6 +212,316 @@ def filter_table():
     print(f"{'(band-limited shift)':<24}{ideal.std() / ref[0]:12.4f}{grad_mean(ideal) / ref[1]:7.4f}{0:7.4f}"
           f"{'':>17}" + "".join(f"{grad_mean(ideal_shift(h.astype(np.float64), 0.5, 0.5)) / grad_mean(h):7.3f}"
                                  for h in (lines, grain)))
+    if ridge_k is not None:  # the reference fetches of --ideal (no cost column: NumPy stand-ins)
+        for label, make in (("sharp, no ridge allow.", lambda: RidgeFetch(0.0)),
+                            ("ideal fetch", lambda: IdealFetch(False)), ("ideal + clamp", lambda: IdealFetch(True)),
+                            (f"ridge clamp {ridge_k:g}", lambda: RidgeFetch(ridge_k))):
+            def f(d, ox, oy):
+                out = at(d, ox, oy, "bicubic_sharp", True, make())
+                _IDEAL.clear()
+                _PLAIN.clear()
+                return out
+
+            half, warp = f(data, 0.5, 0.5), f(data, dx, dy)
+            kept = [grad_mean(f(h.reshape(-1, 1), 0.5, 0.5)) / grad_mean(h) for h in (lines, grain)]
+            rms = float(np.sqrt(np.mean((half - ideal) ** 2)) / img.std())
+            over = [max(float(o.max()) - 1.0, -float(o.min())) for o in (f(edge, 0.37, 0.21), f(line, 0.37, 0.21))]
+            print(f"{label:<24}{half.std() / ref[0]:12.4f}{grad_mean(half) / ref[1]:7.4f}{rms:7.4f}"
+                  f"{warp.std() / ref[0]:10.4f}{grad_mean(warp) / ref[1]:7.4f}{kept[0]:7.3f}{kept[1]:7.3f}"
+                  f"{over[0]:7.3f}{over[1]:7.3f}{'—':>7}")
+    print()
+
+
+# ----------------------------------------------------------------------------- the ideal (band-limited) fetch
+# A reference for measurement only: what a perfect resampler of a tileable map returns between
+# texels. The periodic band-limited interpolant of an image is exact trigonometric interpolation
+# (its DFT evaluated at any position); evaluated directly it costs O(H·W) per sample, so the image
+# is upsampled IDEAL_UP× by zero-padding its spectrum (exact at the new grid points) and the
+# upsampled image interpolated with a cubic B-spline (prefiltered in the same spectrum). The band
+# then fills only 1/IDEAL_UP of the spline's Nyquist range, where it errs by < 1e-3 of a
+# band-edge component; ideal_check measures it against the direct DFT.
+
+IDEAL_UP = 4
+_IDEAL: dict = {}
+"""(address, shape) of a bank -> its (H·up, W·up, C) B-spline coefficients (cleared per pair)"""
+_IDEAL_LOCK = threading.RLock()  # re-entered: RidgeFetch.bounds calls _plain_bounds
+
+
+def _pad_full(F, n, m):
+    """A full spectrum axis 0 of length n on a grid of m ≥ n bins: zeros above the band, and for even
+    n the Nyquist bin split evenly between ±n/2 (the real interpolant cos(πx), not e^{iπx})."""
+    out = np.zeros((m,) + F.shape[1:], F.dtype)
+    h = (n + 1) // 2  # bins 0 … h − 1: non-negative and below Nyquist
+    out[:h] = F[:h]
+    if n % 2 == 0:
+        out[n // 2] = F[n // 2] / 2
+        out[m - n // 2] = F[n // 2] / 2
+        out[m - n // 2 + 1:] = F[n // 2 + 1:]
+    else:
+        out[m - (n - h):] = F[h:]
+    return out
+
+
+def _pad_half(F, n, m):
+    """The same for the last axis of an rfft (bins 0 … n//2): irfft counts bin n/2 twice once it is inside
+    the band of the larger grid, hence the halving."""
+    out = np.zeros(F.shape[:-1] + (m // 2 + 1,), F.dtype)
+    out[..., :F.shape[-1]] = F
+    if n % 2 == 0:
+        out[..., n // 2] /= 2
+    return out
+
+
+def bandlimited_coefficients(img, up=IDEAL_UP):
+    """Cubic B-spline coefficients (float32, (H·up, W·up)) of the periodic image ``img`` band-limitedly
+    upsampled ``up``×: sample (j, i) of the upsampled image lies at texel (j/up, i/up)."""
+    from scipy import fft as sfft
+
+    H, W = img.shape
+    Hu, Wu = H * up, W * up
+    F = _pad_half(_pad_full(sfft.rfft2(np.asarray(img, np.float64)), H, Hu), W, Wu)
+    # the cubic B-spline's values at −1, 0, 1 are 1/6, 4/6, 1/6: dividing by their spectrum makes
+    # the spline pass through the upsampled samples (the prefilter, done here exactly and periodically)
+    by = (4.0 + 2.0 * np.cos(2 * np.pi * np.fft.fftfreq(Hu))) / 6.0
+    bx = (4.0 + 2.0 * np.cos(2 * np.pi * np.fft.rfftfreq(Wu))) / 6.0
+    F *= (up * up) / (by[:, None] * bx[None, :])
+    return sfft.irfft2(F, s=(Hu, Wu)).astype(np.float32)
+
+
+def _bspline_numpy(coef, X, Y):
+    from scipy import ndimage
+
+    out = np.empty((coef.shape[2], X.size), np.float64)
+    for c in range(coef.shape[2]):
+        out[c] = ndimage.map_coordinates(np.ascontiguousarray(coef[..., c]), [Y, X], order=3, prefilter=False,
+                                         mode="grid-wrap")
+    return out
+
+
+_BSPLINE = []
+
+
+def _bspline(coef, X, Y):
+    """The cubic B-spline with coefficients ``coef`` ((Hu, Wu, C), periodic) at (X, Y) in its grid's units:
+    (C, n) float64 (compiled with Numba where it is installed, else SciPy's map_coordinates, 10× slower)."""
+    if not _BSPLINE:
+        try:
+            import numba
+
+            @numba.njit(parallel=True, cache=False)
+            def run(coef, X, Y, out):
+                Hu, Wu, C = coef.shape
+                for s in numba.prange(X.shape[0]):
+                    fx, fy = np.floor(X[s]), np.floor(Y[s])
+                    tx, ty = X[s] - fx, Y[s] - fy
+                    wx = ((1 - tx) ** 3 / 6, (3 * tx ** 3 - 6 * tx ** 2 + 4) / 6,
+                          (-3 * tx ** 3 + 3 * tx ** 2 + 3 * tx + 1) / 6, tx ** 3 / 6)
+                    wy = ((1 - ty) ** 3 / 6, (3 * ty ** 3 - 6 * ty ** 2 + 4) / 6,
+                          (-3 * ty ** 3 + 3 * ty ** 2 + 3 * ty + 1) / 6, ty ** 3 / 6)
+                    for j in range(4):
+                        r = (int(fy) - 1 + j) % Hu
+                        for i in range(4):
+                            col = (int(fx) - 1 + i) % Wu
+                            w = wy[j] * wx[i]
+                            for c in range(C):
+                                out[c, s] += w * coef[r, col, c]
+
+            def compiled(coef, X, Y):
+                out = np.zeros((coef.shape[2], X.size), np.float64)
+                run(coef, X, Y, out)
+                return out
+
+            _BSPLINE.append(compiled)
+        except ImportError:
+            _BSPLINE.append(_bspline_numpy)
+    return _BSPLINE[0](coef, np.ascontiguousarray(X, np.float64), np.ascontiguousarray(Y, np.float64))
+
+
+def _ideal_coefficients(data, shape):
+    from matmorpher.matmorpher_addon import resample
+
+    key = (resample._address(data), data.shape, tuple(shape))
+    with _IDEAL_LOCK:
+        hit = _IDEAL.get(key)
+        if hit is None:
+            H, W = shape
+            img = np.asarray(data).reshape(H, W, -1)
+            hit = np.empty((H * IDEAL_UP, W * IDEAL_UP, img.shape[2]), np.float32)
+            for c in range(img.shape[2]):
+                hit[..., c] = bandlimited_coefficients(img[..., c])
+            _IDEAL[key] = hit
+    return hit
+
+
+_PLAIN: dict = {}
+
+
+def _plain_bounds(data, shape, filter):
+    """(lo, hi) of the taps' footprint per floor texel, without the ridge allowance (cleared with _IDEAL)."""
+    from matmorpher.matmorpher_addon import resample
+
+    key = (resample._address(data), data.shape, tuple(shape), filter)
+    with _IDEAL_LOCK:
+        hit = _PLAIN.get(key)
+        if hit is None:
+            hit = _PLAIN[key] = resample.fetch_bounds(np.asarray(data, np.float32), shape, filter=filter,
+                                                      ridge=0.0).decode()
+    return hit
+
+
+class IdealFetch:
+    """A stand-in for ``resample.sample`` (same arguments) that fetches a tileable bank band-limitedly;
+    ``clamp``: then clamps each channel to the range of the taps' footprint, the ``bounds`` the backend
+    passes (those of the frame's filter: run it with a 4×4 one so that the clamp is today's)."""
+
+    def __init__(self, clamp: bool):
+        self.clamp = clamp
+
+    def __call__(self, data, shape, u, v, *, wrap=True, filter="bicubic_sharp", dering=True, bounds=None):
+        from matmorpher.matmorpher_addon import resample
+
+        if not wrap:
+            raise ValueError("the band-limited reference fetch is for tileable (Repeat) maps only")
+        H, W = int(shape[0]), int(shape[1])
+        coef = _ideal_coefficients(data, (H, W))
+        x = np.asarray(u, np.float64).ravel() * W - 0.5
+        y = (1.0 - np.asarray(v, np.float64).ravel()) * H - 0.5
+        out = _bspline(coef, x * IDEAL_UP, y * IDEAL_UP)
+        if self.clamp and dering:  # the plain footprint range (no ridge allowance), computed here
+            lo, hi = _plain_bounds(data, (H, W), filter)
+            t = (np.floor(y).astype(np.int64) % H) * W + np.floor(x).astype(np.int64) % W
+            out = np.clip(out, lo[t].T, hi[t].T)
+        return out.astype(np.float32)
+
+
+class RidgeFetch:
+    """An experiment, a stand-in for ``resample.sample``: the frame's filter unclamped, then clamped to the
+    taps' footprint range widened by ``k`` times the height of a ridge (valley) the sample lies on: per
+    axis, where the two core texels of both core rows (those around the sample) lie above (below) the two
+    outer texels of their row, by their smallest excess. A step edge has no ridge, so its overshoot is
+    still clamped (no halos); a 2-texel line's band-limited peak between its texels (+27% of its height for
+    the ideal fetch, +25% for Keys a = −1) is kept up to k. Bounds per floor texel, computed in NumPy here."""
+
+    def __init__(self, k: float):
+        from matmorpher.matmorpher_addon import resample
+
+        self.k = k
+        self._bounds: dict = {}
+        self._sample = resample.sample  # the real one: frame() puts this object in its place
+
+    def bounds(self, data, shape, filter, bounds):
+        from matmorpher.matmorpher_addon import resample
+
+        key = (resample._address(data), data.shape, tuple(shape))
+        with _IDEAL_LOCK:
+            hit = self._bounds.get(key)
+            if hit is None:
+                H, W = shape
+                lo, hi = _plain_bounds(data, (H, W), filter)
+                img = np.asarray(data, np.float32).reshape(H, W, -1)
+                up_r, dn_r = np.zeros_like(img), np.zeros_like(img)
+                for axis in (1, 0):  # axis 1: a line along y (core columns x₀, x₀+1); axis 0: along x
+                    near, far = np.roll(img, -1, axis), np.roll(img, -2, axis)
+                    before = np.roll(img, 1, axis)
+                    ridge = np.minimum(img, near) - np.maximum(before, far)
+                    valley = np.minimum(before, far) - np.maximum(img, near)
+                    other = 0 if axis == 1 else 1  # both core rows (columns) must show it
+                    up_r = np.maximum(up_r, np.minimum(ridge, np.roll(ridge, -1, other)))
+                    dn_r = np.maximum(dn_r, np.minimum(valley, np.roll(valley, -1, other)))
+                C = img.shape[2]
+                hit = (lo - self.k * dn_r.reshape(-1, C),
+                       hi + self.k * up_r.reshape(-1, C))
+                self._bounds[key] = hit
+        return hit
+
+    def __call__(self, data, shape, u, v, *, wrap=True, filter="bicubic_sharp", dering=True, bounds=None):
+        from matmorpher.matmorpher_addon import resample
+
+        if not wrap:
+            raise ValueError("the ridge-clamp experiment is for tileable (Repeat) maps only")
+        out = self._sample(data, shape, u, v, wrap=True, filter=filter, dering=False)
+        if not dering:
+            return out
+        H, W = int(shape[0]), int(shape[1])
+        lo, hi = self.bounds(data, (H, W), filter, bounds)
+        x = np.asarray(u, np.float64).ravel() * W - 0.5
+        y = (1.0 - np.asarray(v, np.float64).ravel()) * H - 0.5
+        t = (np.floor(y).astype(np.int64) % H) * W + np.floor(x).astype(np.int64) % W
+        return np.clip(out, lo[t].T, hi[t].T).astype(np.float32)
+
+
+def ideal_check(data, shape, n=300, seed=0):
+    """Per channel, the max error of the ideal fetch against the direct DFT evaluation at n random
+    positions over the channel's std (0 for a constant channel), and the max absolute error."""
+    H, W = shape
+    img = np.asarray(data, np.float64).reshape(H, W, -1)
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(0, W, n), rng.uniform(0, H, n)
+
+    def basis(k_count, pos):
+        k = np.fft.fftfreq(k_count) * k_count  # signed integer frequencies; −n/2 is the Nyquist bin
+        e = np.exp(2j * np.pi * k[:, None] * pos[None, :] / k_count)
+        if k_count % 2 == 0:
+            e[k_count // 2] = np.cos(np.pi * pos)  # the symmetric (real) Nyquist component
+        return e
+
+    ex, ey = basis(W, x), basis(H, y)
+    got = IdealFetch(clamp=False)(np.asarray(data, np.float32), shape, (x + 0.5) / W, 1.0 - (y + 0.5) / H)
+    rel, absolute = np.zeros(img.shape[2]), np.zeros(img.shape[2])
+    for c in range(img.shape[2]):
+        F = np.fft.fft2(img[..., c])
+        direct = np.real(np.sum((F @ ex) * ey, axis=0)) / (H * W)
+        absolute[c] = float(np.abs(got[c] - direct).max())
+        std = float(img[..., c].std())
+        rel[c] = absolute[c] / std if std > 0 else 0.0
+    return rel, absolute
+
+
+def grad_rms(x):
+    gx = np.roll(x, -1, 1) - np.roll(x, 1, 1)
+    gy = np.roll(x, -1, 0) - np.roll(x, 1, 0)
+    return float(np.sqrt(np.mean(gx * gx + gy * gy)))
+
+
+def phase_table(names, size, ridge_k, n_phase=12, seed=1):
+    """What a pure sub-texel translation by random phases keeps of each map's mean gradient (mean and
+    worst over the phases), fetched ideally, ideally with the footprint clamp, with the default filter
+    and bilinearly; and the ideal one's RMS gradient (the gradient *energy*). The identity-grid reference
+    of the morph figures reads the texel centres, a morph reads every phase: this is the figure the
+    phases alone leave, before any warp."""
+    from matmorpher.matmorpher_addon import resample
+
+    phases = np.random.default_rng(seed).uniform(0.0, 1.0, (n_phase, 2))
+    print(f"sub-texel translation by {n_phase} random phases at {size}²: mean gradient kept, mean (worst) over the "
+          f"phases; 'rms': the ideal fetch's RMS gradient kept (gradient energy)")
+    print(f"  {'map':<32}{'ideal':>16}{'ideal + clamp':>16}{resample.DEFAULT_FILTER:>16}{'bilinear':>16}"
+          f"{f'ridge clamp {ridge_k:g}':>18}{'ideal rms':>14}")
+    for name in names:
+        m = load(name, size)
+        for label, img in (("height", m.height), ("albedo luma", luma(m.albedo))):
+            img = np.ascontiguousarray(img, np.float32)
+            H, W = img.shape
+            data = img.reshape(-1, 1)
+            bounds = resample.fetch_bounds(data, (H, W), filter=resample.DEFAULT_FILTER)
+            yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+            g0, r0 = grad_mean(img), grad_rms(img)
+            fetches = (lambda u, v: IdealFetch(False)(data, (H, W), u, v),
+                       lambda u, v: IdealFetch(True)(data, (H, W), u, v, bounds=bounds),
+                       lambda u, v: resample.sample(data, (H, W), u, v, bounds=bounds),
+                       lambda u, v: resample.sample(data, (H, W), u, v, filter="bilinear"),
+                       lambda u, v, r=RidgeFetch(ridge_k): r(data, (H, W), u, v, bounds=bounds))
+            kept = np.empty((n_phase, 6))
+            for i, (ox, oy) in enumerate(phases):
+                u, v = (xx + ox + 0.5) / W, 1.0 - (yy + oy + 0.5) / H
+                for j, f in enumerate(fetches):
+                    out = f(u, v)[0].reshape(H, W)
+                    kept[i, j] = grad_mean(out) / g0
+                    if j == 0:
+                        kept[i, 5] = grad_rms(out) / r0
+            _IDEAL.clear()
+            _PLAIN.clear()
+            print(f"  {name + ' ' + label:<32}" + "".join(f"{kept[:, j].mean():9.3f} ({kept[:, j].min():.3f})"
+                                                         for j in range(6)))
     print()
 
 
@@ -209,15 +530,19 @@ def filter_table():
 FOLDED: set = set()
 
 
-def frame(a, b, target, alpha, pre, dering=True, **kw):
-    """One morph frame; ``dering=False`` (the reference row only) fetches without the clamp. Where
-    the raster inverse refuses a displaced grid that folds (f_S = id + α(f − id) can fold although f
-    does not), the fixed-point inverse is used and the α is marked ``*``."""
+def frame(a, b, target, alpha, pre, dering=True, fetch=None, **kw):
+    """One morph frame; ``dering=False`` (the reference row only) fetches without the clamp; ``fetch``
+    (an :class:`IdealFetch`) replaces ``resample.sample`` for the frame (the backend calls it for the
+    sharp filters, so the frame's filter must be one). Where the raster inverse refuses a displaced grid
+    that folds (f_S = id + α(f − id) can fold although f does not), the fixed-point inverse is used and
+    the α is marked ``*``."""
     from matmorpher.matmorpher_addon import morph, resample
     from matmorpher.matmorpher_addon.errors import MatMorpherError
 
     original = resample.sample
-    if not dering:
+    if fetch is not None:
+        resample.sample = fetch
+    elif not dering:
         resample.sample = lambda *x, **k: original(*x, **{**k, "dering": False})
     try:
         with warnings.catch_warnings():
@@ -234,7 +559,7 @@ def frame(a, b, target, alpha, pre, dering=True, **kw):
         resample.sample = original
 
 
-def run_pair(name_a, name_b, size, cache, png_dir, failures):
+def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_k=0.25):
     FOLDED.clear()
     from matmorpher.matmorpher_addon import morph, resample
     from matmorpher.matmorpher_addon.transport_grid import identity_grid
@@ -252,25 +577,32 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures):
             "linear", f"{sharp} / identity", "bilinear / identity", "ref / identity")
     print(f"{'α':>5} | " + " | ".join(f"{c:^22}" for c in cols))
     print(f"{'':>5} | " + " | ".join([f"{'std':>6} {'g_alb':>7} {'g_h':>7}"] * len(cols)))
-    worst = np.inf
-    worst_ref = np.inf
+    variants = [("ident", ident, {"filter": "bilinear"}), ("bil", target, {"filter": "bilinear"}),
+                ("sharp", target, {}), ("ref", target, {"filter": "lanczos3", "dering": False}),
+                ("lin", target, {"mode": "linear"})]
+    if ideal:  # the band-limited fetch, unclamped and clamped to bicubic_sharp's 4×4 footprint; the default
+        # filter with that plain clamp (the previous default); the ridge clamp re-done in NumPy at --ridge K
+        variants += [("plain", target, {"filter": "bicubic_sharp", "fetch": RidgeFetch(0.0)}),
+                     ("ideal", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=False)}),
+                     ("ideal_c", target, {"filter": "bicubic_sharp", "fetch": IdealFetch(clamp=True)}),
+                     ("ridge", target, {"filter": "bicubic_sharp", "fetch": RidgeFetch(ridge_k)})]
+    keeps: dict = {}  # variant -> α -> its figures over the identity grid's
+    heights: dict = {}  # (variant, α) -> the frame's height, for the pictures
     for al in ALPHAS:
         interp = (1 - al) * fa + al * fb
         rows = {}
-        for key, tgt, kw in (("ident", ident, {"filter": "bilinear"}), ("bil", target, {"filter": "bilinear"}),
-                             ("sharp", target, {}), ("ref", target, {"filter": "lanczos3", "dering": False}),
-                             ("lin", target, {"mode": "linear"})):
+        for key, tgt, kw in variants:
             m = frame(a, b, tgt, al, pre, **kw)
             rows[key] = figures(m)[:3] / interp[:3]
             if png_dir is not None and al in (0.25, 0.5, 0.75) and key in ("sharp", "bil", "lin"):
                 rows.setdefault("_png", {})[key] = m.albedo
-        keep_s = rows["sharp"] / rows["ident"]
-        keep_b = rows["bil"] / rows["ident"]
-        keep_r = rows["ref"] / rows["ident"]
-        if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
-            worst = min(worst, float(keep_s.min()))
-            worst_ref = min(worst_ref, float(keep_r.min()))
-        cells = [rows[k] for k in ("ident", "bil", "sharp", "ref", "lin")] + [keep_s, keep_b, keep_r]
+            if png_dir is not None and ideal and key in ("ident", "ideal", "ideal_c", "sharp", "plain"):
+                heights[key, al] = np.asarray(m.height, np.float32)
+        for key, _, _ in variants[1:]:
+            if al not in FOLDED:  # the fixed-point inverse over a fold duplicates texels: no sharpness figure
+                keeps.setdefault(key, {})[al] = rows[key] / rows["ident"]
+        cells = [rows[k] for k in ("ident", "bil", "sharp", "ref", "lin")] + [rows[k] / rows["ident"]
+                                                                             for k in ("sharp", "bil", "ref")]
         mark = "*" if al in FOLDED else " "
         print(f"{al:5.2f}{mark}| " + " | ".join(f"{c[0]:6.3f} {c[1]:7.3f} {c[2]:7.3f}" for c in cells))
         if png_dir is not None and "_png" in rows:
@@ -279,8 +611,38 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures):
         print("  * the displaced grid id + α(f − id) folds at this α although f does not: fixed-point inverse used "
               "(the raster inverse refuses folds); left out of the worst figures")
         FOLDED.clear()
+    labels = {"bil": "bilinear", "sharp": f"{sharp} (default)", "plain": f"{sharp}, no ridge allowance",
+              "ref": "lanczos3, no clamp", "lin": "linear mode",
+              "ideal": "ideal (band-limited)", "ideal_c": "ideal, footprint clamp",
+              "ridge": f"ridge clamp {ridge_k:g} (NumPy)"}
+    shown = [k for k in labels if k in keeps and k != "lin"]
+    print("each default-grid figure over the identity grid's (std, g_alb, g_h), per α; then the worst (at α) "
+          "and the largest (over 1: contrast added)")
+    print(f"  {'fetch':<24}" + "".join(f"{f'α = {al}':>22}" for al in keeps["sharp"]) + f"{'worst (α)':>45}"
+          + f"{'largest':>22}")
+    for key in shown:
+        arr = np.array([keeps[key][al] for al in keeps[key]])
+        als = list(keeps[key])
+        print(f"  {labels[key]:<24}" + "".join(f"{r[0]:8.3f}{r[1]:7.3f}{r[2]:7.3f}" for r in arr)
+              + "".join(f"{arr[:, i].min():8.3f} ({als[int(arr[:, i].argmin())]:.2f})" for i in range(3))
+              + f"{arr[:, 0].max():8.3f}{arr[:, 1].max():7.3f}{arr[:, 2].max():7.3f}")
+    worst = min(float(v.min()) for v in keeps["sharp"].values())
+    worst_ref = min(float(v.min()) for v in keeps["ref"].values())
     print(f"worst reference/identity figure (what the warp's own stretching leaves; no filter does better "
           f"than this one by much): {worst_ref:.3f}")
+    if ideal:
+        worst_ideal = min(float(v.min()) for v in keeps["ideal"].values())
+        errs = [ideal_check(p.banks["full_ycbcr"].reshape(-1, 9), (size, size)) for p in pre]
+        rel = np.max([e[0] for e in errs], axis=0)  # the banks' channels: roughness, metallic, height,
+        ab = np.max([e[1] for e in errs], axis=0)  # the three detail channels, the three gaussianised albedo ones
+        print(f"worst ideal (band-limited) figure: {worst_ideal:.3f}; the ideal fetch against the direct DFT at "
+              f"300 random points of both banks, max error over the channel's std: height {rel[2]:.1e}, albedo "
+              f"{rel[6:9].max():.1e}, worst channel ({int(rel.argmax())}) {rel.max():.1e}; absolute ≤ {ab.max():.1e}")
+        if png_dir is not None:
+            al = min(keeps["sharp"], key=lambda x: keeps["sharp"][x][2])
+            save_heights(png_dir, f"{name_a}-{name_b}_height_a{int(al * 100):02d}",
+                         [heights[k, al] for k in ("ident", "ideal", "ideal_c", "plain", "sharp")])
+        _IDEAL.clear()
     status = "ok" if worst >= TARGET_KEEP else "BELOW TARGET"
     print(f"worst {sharp}/identity figure over α: {worst:.3f} (target ≥ {TARGET_KEEP}) {status}")
     if worst < TARGET_KEEP:
@@ -333,24 +695,45 @@ def save_crops(png_dir: Path, stem: str, albedos: dict):
     save_map(png_dir / f"{stem}.png", np.clip(sheet, 0, 1), "png8", map_name="albedo")
 
 
+def save_heights(png_dir: Path, stem: str, maps: list):
+    """256² crops of height maps side by side (stretched to the first one's 0.5–99.5% range), and a 4×
+    enlargement (nearest texel) of their top-left 64² corner, where single texels can be seen."""
+    from matmorpher.matmorpher_addon.material_io import save_map
+
+    png_dir.mkdir(parents=True, exist_ok=True)
+    lo, hi = np.percentile(maps[0][:256, :256], [0.5, 99.5])
+    for suffix, crops in (("", [m[:256, :256] for m in maps]),
+                          ("_zoom", [np.kron(m[:64, :64], np.ones((4, 4), np.float32)) for m in maps])):
+        sheet = np.concatenate([np.concatenate([(c - lo) / (hi - lo), np.ones((256, 4), np.float32)], 1)
+                                for c in crops], 1)[:, :-4]
+        save_map(png_dir / f"{stem}{suffix}.png", np.clip(sheet, 0, 1), "png8", map_name="height")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--pairs", default="all", help="'all' or comma-separated indices into the three pairs")
     ap.add_argument("--filters", action="store_true", help="print the filter comparison first")
+    ap.add_argument("--ideal", action="store_true",
+                    help="add the band-limited (ideal) fetch, unclamped and clamped, as a reference: the "
+                         "translation-by-random-phases table and two more rows per pair (≈ 4× the time)")
+    ap.add_argument("--ridge", type=float, default=0.25, metavar="K",
+                    help="with --ideal or --filters: the ridge-clamp experiment's k (RidgeFetch; default 0.25)")
     ap.add_argument("--no-road", action="store_true", help="skip the road markings → wood colour pair")
     ap.add_argument("--png", type=Path, help="write 256² albedo crops (sharp | bilinear | linear) here")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "matmorpher_bench_grids")
     args = ap.parse_args(argv)
     if args.filters:
-        filter_table()
+        filter_table(args.ridge if args.ideal else None)
     failures: list[str] = []
     pairs = PAIRS if args.pairs == "all" else [PAIRS[int(i)] for i in args.pairs.split(",")]
     if not SHARED.is_dir():
         print(f"shared materials not found at {SHARED}; nothing to measure", file=sys.stderr)
         return 1
+    if args.ideal:
+        phase_table(list(dict.fromkeys(n for pair in pairs for n in pair)), args.size, args.ridge)
     for pa, pb in pairs:
-        run_pair(pa, pb, args.size, args.cache, args.png, failures)
+        run_pair(pa, pb, args.size, args.cache, args.png, failures, ideal=args.ideal, ridge_k=args.ridge)
     if not args.no_road:
         from matmorpher.matmorpher_addon import morph
 
