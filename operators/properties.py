@@ -194,8 +194,8 @@ class MATMORPHER_PG_scene(PropertyGroup):
     bake_filter: EnumProperty(
         name="Filter", default='BICUBIC_SHARP',
         items=(('BICUBIC_SHARP', "Sharp Bicubic", "4×4 cubic (Keys a = −1), clamped to the range of the texels "
-                                                  "it reads: in-between frames as crisp as the endpoints, no halos "
-                                                  "(the default)"),
+                                                  "it reads (2-texel lines may keep their true peak): in-between "
+                                                  "frames as crisp as the endpoints, no halos (the default)"),
                ('BICUBIC', "Bicubic", "4×4 cubic (Keys a = −0.75), clamped the same way: a little softer"),
                ('CATMULL_ROM', "Catmull-Rom", "4×4 cubic (a = −0.5): softer than Bicubic"),
                ('LANCZOS3', "Lanczos-3", "6×6 windowed sinc: the sharpest, about 2× the time of Bicubic"),
