@@ -45,3 +45,20 @@ def shared_set(materials_root):
             pytest.skip(f"shared material set {name} not found under {materials_root}")
         return p
     return get
+
+
+@pytest.fixture(scope="session")
+def demo_folders(tmp_path_factory):
+    """``demo_folders(name, resolution, seed)``: the demo's two generated materials saved as material folders
+    ``<tmp>/<name>/tiles`` and ``.../planks`` (what the command line reads); returns that folder."""
+    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.procedural import demo_pair
+
+    def make(name: str, resolution: int, seed: int) -> Path:
+        root = tmp_path_factory.mktemp(name)
+        a, b = demo_pair(resolution, seed=seed)
+        save_demo_material(root / "tiles", a)
+        save_demo_material(root / "planks", b)
+        return root
+
+    return make

@@ -10,18 +10,13 @@ import pytest
 
 from matmorpher.matmorpher_addon import cli
 from matmorpher.matmorpher_addon.commands import batch
-from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-from matmorpher.matmorpher_addon.procedural import demo_pair
 
 MAPS = ("albedo", "normal", "roughness", "metallic", "height")
 
 
 @pytest.fixture(scope="module")
-def library(tmp_path_factory):
-    root = tmp_path_factory.mktemp("library")
-    a, b = demo_pair(32, seed=5)
-    save_demo_material(root / "tiles", a)
-    save_demo_material(root / "planks", b)
+def library(demo_folders):
+    root = demo_folders("library", 32, seed=5)
     (root / "broken").mkdir()
     (root / "broken" / "albedo.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"x" * 40)  # not an image
     return root

@@ -55,15 +55,8 @@ def server(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def material(tmp_path_factory):
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-    from matmorpher.matmorpher_addon.procedural import demo_pair
-
-    root = tmp_path_factory.mktemp("materials")
-    a, b = demo_pair(96, seed=3)
-    save_demo_material(root / "tiles", a)
-    save_demo_material(root / "planks", b)
-    return root
+def material(demo_folders):
+    return demo_folders("materials", 96, seed=3)
 
 
 def _served(path: Path) -> int:
