@@ -119,13 +119,14 @@ def test_ctrl_c_reaches_the_served_command_and_leaves_no_output(server, material
     env, path = server
     before = _served(path)
     out = tmp_path / "g.npz"
+    # 300 outer iterations: ~10 s of work whatever the machine, so the Ctrl-C always lands inside it
     proc = subprocess.Popen([sys.executable, "-m", "matmorpher", "transport", str(material / "tiles"),
-                             str(material / "planks"), "--out", str(out)],
+                             str(material / "planks"), "--iterations", "300", "--out", str(out)],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
     while _served(path) == before and time.monotonic() < deadline:  # the server has forked its child
         time.sleep(0.05)
-    time.sleep(0.5)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
