@@ -274,12 +274,7 @@ def _wait_for_child(sock: socket.socket, pid: int) -> int:
     previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         sock.settimeout(None)
-        while True:
-            try:
-                done, _ = _receive(sock)
-                break
-            except InterruptedError:  # a forwarded signal; keep waiting for the status
-                continue
+        done, _ = _receive(sock)  # a forwarded signal does not end the wait: recv resumes after the handler
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)

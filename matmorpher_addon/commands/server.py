@@ -78,12 +78,13 @@ def run(args) -> int:
 
 
 def _start(args, cs) -> int:
-    status = cs.ping()
+    path = cs.socket_path()  # the installation's key, read once (it walks the engine's files)
+    status = cs.ping(path)
     if status:
         print(f"already running: {_describe(status)}")
         return 0
-    log_path = cs.socket_path().with_suffix(".log")
-    cs.prepare_runtime_dir(cs.socket_path())
+    log_path = path.with_suffix(".log")
+    cs.prepare_runtime_dir(path)
     command = [sys.executable, "-c", f"import sys; from {__package__.rpartition('.')[0]}.cli import main; "
                "sys.exit(main(sys.argv[1:]))", "server", "run", "--idle-minutes", str(args.idle_minutes)]
     if args.no_warm_up:
@@ -96,12 +97,12 @@ def _start(args, cs) -> int:
                                 start_new_session=True, close_fds=True,
                                 env={**os.environ, "MATMORPHER_SERVER": "off"})
     while time.perf_counter() - t0 < START_TIMEOUT_S:
-        status = cs.ping()
+        status = cs.ping(path)
         if status:
             print(f"ready in {time.perf_counter() - t0:.1f} s: {_describe(status)}")
             return 0
         if proc.poll() is not None:
-            status = cs.ping()  # another start won the race
+            status = cs.ping(path)  # another start won the race
             if status:
                 print(f"already running: {_describe(status)}")
                 return 0
