@@ -31,6 +31,11 @@ Fused into one loop per point with Numba they take a fraction of the time; on th
   once per solve: the kd-tree's very neighbours and distances, ~2.5× faster. With both,
   the benchmark's solve went from 1.18 to 0.95 s (A/B in one process, load ≈ 2).
 
+- ``scatter_point_products``: the data term's part of the normal matrix, Σ_i W_i A_iᵀA_i, added point
+  by point into the fixed sparsity pattern (``system._Problem.matrix``), so no per-subset
+  (cells·16 × points) matrix has to be built (45 ms for the benchmark's 46k points, three times a
+  solve); the same matrix up to the order of its sums.
+
 (The fold-free projection along the α path has its own kernel module, ``fold_free_jit``.)
 
 Without Numba (or with ``MATMORPHER_NO_JIT=1``) the NumPy code runs.
@@ -44,7 +49,8 @@ import numpy as np
 
 from .jit import available, kernel as _jit
 
-__all__ = ["available", "refresh_candidates", "data_term", "relax_colour", "bucket_points", "knn_in_cells"]
+__all__ = ["available", "refresh_candidates", "data_term", "relax_colour", "bucket_points", "knn_in_cells",
+           "scatter_point_products"]
 
 
 @_jit
@@ -240,8 +246,10 @@ def knn_in_cells(px, py, g, start, order, qx, qy, k, rows, out_d, out_i):
     """For each query ``rows[r]``: its k nearest points of ``bucket_points``' grid, nearest first (ties:
     lower index first), and their distances, into row r of ``out_d``/``out_i`` (k ≤ the number of
     points). Rings of cells are scanned outwards until the k-th distance is no more than the
-    distance to any unscanned ring (r·h after ring r: the query lies inside its own cell, and a
-    point bucketed into a border cell from outside the square is farther still)."""
+    distance from the query to the nearest unscanned cell: after ring r, the nearest side of the
+    scanned (2r + 1)² square of cells that has cells beyond it (a point bucketed into a border cell
+    from outside the square is farther still). That is r·h plus the query's distance to that side of
+    its own cell: about half a ring fewer on average than the bound r·h, the same answers."""
     h = 1.0 / g
     bd = np.empty(k, np.float64)
     bi = np.empty(k, np.int64)
@@ -280,11 +288,38 @@ def knn_in_cells(px, py, g, start, order, qx, qy, k, rows, out_d, out_i):
                             if found < k:
                                 found += 1
                     xx += step
-            if found == k and bd[k - 1] <= (r * h) * (r * h):
-                break
+            if found == k:
+                # distance to the unscanned cells; sides with no cells beyond them do not count
+                # (1e-12: a product x·g rounded across a cell boundary)
+                reach = np.inf
+                if cx - r > 0:
+                    reach = min(reach, x - (cx - r) * h)
+                if cx + r + 1 < g:
+                    reach = min(reach, (cx + r + 1) * h - x)
+                if cy - r > 0:
+                    reach = min(reach, y - (cy - r) * h)
+                if cy + r + 1 < g:
+                    reach = min(reach, (cy + r + 1) * h - y)
+                reach -= 1e-12
+                if reach == np.inf or (reach > 0 and bd[k - 1] <= reach * reach):
+                    break
             r += 1
             if r > g:
                 break
         for m in range(k):
             out_d[r_, m] = math.sqrt(bd[m])
             out_i[r_, m] = bi[m]
+
+
+
+@_jit
+def scatter_point_products(cell, ww, W, cell_slots, data):
+    """Σ_i W_i A_iᵀA_i into the normal matrix's pattern data, in place: point i (in grid cell
+    ``cell[i]``) adds W_i · w_a w_b (``ww[i]``, its 16 bilinear products) at the 16 slots of its cell
+    (``cell_slots[cell[i]]``). One pass over the points instead of a (cells·16 × points) sparse
+    product and a scatter (``system._Level``: building that matrix cost more than the products)."""
+    for i in range(cell.shape[0]):
+        c = cell[i]
+        wi = W[i]
+        for a in range(16):
+            data[cell_slots[c, a]] += wi * ww[i, a]

@@ -10,6 +10,8 @@ import types
 import numpy as np
 import scipy.sparse as sp
 
+from .. import transport_jit as _tkernels
+from .compiled import _try_kernel, _use_kernels
 from .settings import TransportSettings
 
 
@@ -205,6 +207,12 @@ class _Problem:
         """S = Σ_i W_i A_iᵀA_i + λ Σ_r a_r L_rᵀL_r, the part of the normal matrix shared by x and y."""
         lev = lev if lev is not None else self.level(None)
         S = self.pattern.copy()
+        if _use_kernels():
+            data = lapvec.copy()
+            if _try_kernel(_tkernels.scatter_point_products, lev.cell, lev.ww, np.ascontiguousarray(W, np.float64),
+                           self._cell_slots, data):
+                S.data = data
+                return S
         # Σ_i W_i A_iᵀA_i as one sparse product: cells × 16 local pairs, then a fixed scatter.
         cellw = lev.cellsum @ W
         S.data = lev.scatter_data(cellw) + lapvec
@@ -234,9 +242,10 @@ class _Problem:
 
 
 class _Level:
-    """Fixed sparse operators of a subset of P: bilinear rows A (points × vertices), Aᵀ, and the
-    per-cell sums of the 16 products w_a w_b (cells·16 × points), so Σ_i W_i A_iᵀA_i is two sparse
-    products and one scatter per iteration (the bilinear coordinates at rest never change)."""
+    """Fixed sparse operators of a subset of P: bilinear rows A (points × vertices), Aᵀ, each point's
+    grid cell and its 16 products w_a w_b (the bilinear coordinates at rest never change), so
+    Σ_i W_i A_iᵀA_i is one compiled scatter per iteration; without the kernels, the per-cell sums
+    of those products (cells·16 × points, built on first use) make it two sparse products and a scatter."""
 
     def __init__(self, prob: "_Problem", rows: np.ndarray | None):
         N, n = prob.N, prob.n
@@ -245,8 +254,23 @@ class _Level:
         self.rows = rows
         self.A = sp.csr_matrix((w.ravel(), idx.ravel(), np.arange(0, 4 * m + 1, 4)), shape=(m, n))
         self.AT = self.A.T.tocsr()
-        cell = (idx[:, 0] // N) * (N - 1) + idx[:, 0] % N
-        ww = (w[:, :, None] * w[:, None, :]).reshape(m, 16)
+        self.cell = np.ascontiguousarray((idx[:, 0] // N) * (N - 1) + idx[:, 0] % N)
+        self.ww = np.ascontiguousarray((w[:, :, None] * w[:, None, :]).reshape(m, 16))
+        self._N = N
+        self._slots = prob._cell_slots.ravel()
+        self._nslots = len(prob.pattern.data)
+        self._cellsum = None
+
+    @property
+    def cellsum(self) -> sp.csr_matrix:
+        """(cells·16 × points): row cell·16 + a sums w_a w_b of the points of that cell."""
+        if self._cellsum is None:
+            self._cellsum = self._build_cellsum()
+        return self._cellsum
+
+    def _build_cellsum(self) -> sp.csr_matrix:
+        N, cell, ww = self._N, self.cell, self.ww
+        m = len(cell)
         nc = (N - 1) * (N - 1)
         # CSR built directly (row cell·16 + a holds the points of that cell, in order): no COO sort
         order = np.argsort(cell, kind="stable")
@@ -260,9 +284,7 @@ class _Level:
         indices = np.empty(16 * m, dtype=np.int32)
         indices[pos] = np.repeat(order, 16)
         indptr = np.append((16 * start[:, None] + lanes[None, :] * count[:, None]).ravel(), 16 * m)
-        self.cellsum = sp.csr_matrix((data, indices, indptr), shape=(nc * 16, m))
-        self._slots = prob._cell_slots.ravel()
-        self._nslots = len(prob.pattern.data)
+        return sp.csr_matrix((data, indices, indptr), shape=(nc * 16, m))
 
     def scatter_data(self, cellw: np.ndarray) -> np.ndarray:
         return np.bincount(self._slots, weights=cellw, minlength=self._nslots)

@@ -728,6 +728,52 @@ def test_nearest_points_equal_the_kd_tree(monkeypatch):
             assert np.allclose(np.hypot(*(X[i] - q).T), d0, rtol=0, atol=1e-15)
 
 
+@needs_jit
+def test_compiled_normal_matrix_equals_the_sparse_products(monkeypatch):
+    """Σ_i W_i A_iᵀA_i + the Laplacian part, scattered point by point into the pattern, equals the
+    NumPy path's (cells·16 × points) product and scatter, on every point and on a subset."""
+    from matmorpher.matmorpher_addon.transport_grid.system import _Problem
+
+    rng = np.random.default_rng(5)
+    P = np.concatenate([rng.random((3000, 2)), [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]]])   # corners: last cells
+    prob = _Problem(P, tg.TransportSettings(grid_size=24))
+    lap = prob.lap_vector(rng.random(prob.L.shape[0]))
+    for rows in (None, np.arange(0, len(P), 3)):
+        lev = prob.level(rows)
+        W = rng.random(len(P) if rows is None else len(rows))
+        monkeypatch.setattr(jit, "_DISABLED", None)
+        got = prob.matrix(W, lap, lev)
+        monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
+        want = prob.matrix(W, lap, lev)
+        np.testing.assert_array_equal(got.indices, want.indices)
+        np.testing.assert_allclose(got.data, want.data, rtol=1e-13, atol=1e-13 * np.abs(want.data).max())
+        dense = (lev.A.T @ sp.diags(W) @ lev.A).toarray()
+        np.testing.assert_allclose(got.toarray() - sp.csr_matrix((lap, want.indices, want.indptr)).toarray(),
+                                   dense, atol=1e-12)
+
+
+@needs_jit
+def test_ring_search_stops_at_the_nearest_unscanned_cell():
+    """``knn_in_cells`` stops once no unscanned cell can hold a nearer point (the nearest side of the
+    scanned square of cells, not r cell widths): the kd-tree's k nearest on points and queries that
+    sit on and just beside the cell boundaries, far outside the square, and in a sparse corner."""
+    from matmorpher.matmorpher_addon.transport_grid.neighbours import _CellGrid
+
+    rng = np.random.default_rng(9)
+    g = 40
+    lattice = np.stack(np.meshgrid(np.arange(g + 1) / g, np.arange(g + 1) / g), -1).reshape(-1, 2)
+    points = np.concatenate([lattice[rng.random(len(lattice)) < 0.35], rng.random((600, 2)) * 0.3 + 0.7,
+                             [[1.3, 0.5], [-0.2, 0.1]]])
+    near_edges = np.concatenate([lattice + rng.choice([-1e-9, 1e-9, 0.0], lattice.shape),
+                                 rng.random((3000, 2)), rng.random((200, 2)) * 1.6 - 0.3])
+    tree = cKDTree(points)
+    for k in (1, 8):
+        grid = _CellGrid.build(points)
+        d, j = grid.knn(np.clip(near_edges, -0.3, 1.3), np.arange(len(near_edges)), k)
+        d0, _ = tree.query(np.clip(near_edges, -0.3, 1.3), k=k)
+        np.testing.assert_allclose(d, d0.reshape(d.shape), rtol=0, atol=1e-15)
+
+
 def test_neighbour_cache_queries_equal_with_and_without_kernels(monkeypatch):
     """The cache's fresh queries (the compiled grid search, or the kd-tree) give the very same neighbours
     and distances, on a moving point set that needs requeries every step."""
