@@ -103,8 +103,10 @@ class TransportSettings:
     """repair in every outer iteration (True) or only in the last one."""
     solver: str = "multigrid"
     """"multigrid" (PCG with a multigrid preconditioner) or "direct" (SuperLU)."""
-    tol: float = 1e-6
-    """relative residual at which the iterative solver stops (last iteration and repairs)."""
+    tol: float = 3e-6
+    """relative residual at which the iterative solver stops (last iteration and repairs). 3e-6 saves
+    one of the last solve's four V-cycles against 1e-6 on the benchmark; the grids differ by ≤ 0.1 texel
+    at 1K on three pairs, the registration by < 1e-5 of itself."""
     intermediate_reduction: float = 0.1
     """intermediate outer iterations stop once the warm start's residual is reduced by this factor."""
     coarse_stride: int = 3
