@@ -149,6 +149,16 @@ def all_pairs(both_directions: bool = True) -> None:
     print(f"        registration <= 0.6x identity: {int((r[:, 4] <= 0.6).sum())} of {n} (goal: 2/3 of the pairs); "
           f"<= 1.5x the authors': {int((r[:, 5] <= 1.5).sum())} of {n} (worst {r[:, 5].max():.2f}, median "
           f"{np.median(r[:, 5]):.2f}); median time {np.median(r[:, 6]):.2f} s")
+    if both_directions:
+        # each unordered pair's better direction, each measured in its own direction (its source's
+        # points onto its target's): not the figure of a morph A -> B, whose grid is measured A -> B
+        half = n // 2
+        best = np.minimum(r[:half, 5], r[half:, 5])
+        sparse_first = np.array([len(pts[a]) <= len(pts[b]) for a, b in pairs[:half]])
+        sparse_better = np.where(sparse_first, r[:half, 5] <= r[half:, 5], r[half:, 5] <= r[:half, 5])
+        print(f"        per unordered pair, the better of its two directions: <= 1.5x the authors' on "
+              f"{int((best <= 1.5).sum())} of {half} (worst {best.max():.2f}); the sparser point set as the "
+              f"source is the better direction on {int(sparse_better.sum())} of {half}")
 
 
 def main(argv=None) -> int:
