@@ -379,6 +379,14 @@ TANGENT_PER_FACTOR = 4.0
 EXTEND_LENGTH_STEP = 0.5
 """Lengths tried: every this many f px (the scale's own resolution; every 1 px tested 8f times more lengths
 and raised N_T accordingly)."""
+SIGN_STOP_PER_FACTOR = 2.0
+"""A prolongation stops where the derivative across it sums to ≤ 0 over its last this many f px: the footprint
+of the scale's own derivative (two coarse pixels). Why not each length step (f/2 px, as before issue 13's fifth
+session): under heavy grain a true border has such a step often — on the painted lines under grain σ 50 the
+derivative along the exact border sums to ≤ 0 over 3–4 % of its 2-px steps, so half of the 40-px prolongations
+into the crossings stopped at a grain blob; over 8 px, 1–2 % (measured on the true borders). The window stays
+shorter than what it must stop at (a crossing band's flat paint, 17 px, or past a corner). Painted lines σ 50
+(recall / precision, bench seeds): step 0.893 / 0.917, 1f 0.897 / 0.914, 2f 0.904 / 0.910, 3f 0.904 / 0.905."""
 EXTEND_SHARE = 0.5
 """Share of each coarse scale's ε that its curves' prolongations use (its detection keeps the rest)."""
 EXTEND_NULL_PATHS = 1024
@@ -584,11 +592,13 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     # lengths tried: every ``EXTEND_LENGTH_STEP``·f px (the scale's own resolution); fewer tests, lower N_T
     tried = np.arange(K) % max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) == \
         max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) - 1
-    # an edge's contrast keeps its sign along it: a prolongation ends before the first length step over
-    # which the derivative sums to ≤ 0 (past a corner, or across a crossing band's flat paint to the same
-    # border beyond it, which S alone would reach again)
+    # an edge's contrast keeps its sign along it: a prolongation ends before the first length whose last
+    # ``SIGN_STOP_PER_FACTOR``·f px sum the derivative to ≤ 0 (past a corner, or across a crossing band's flat
+    # paint to the same border beyond it, which S alone would reach again)
     idx = np.nonzero(tried)[0]
-    inc = np.diff(np.concatenate([np.zeros((S.shape[0], 1)), S[:, idx]], axis=1), axis=1)
+    wn = max(1, int(round(SIGN_STOP_PER_FACTOR * f / spacing)))
+    Sp = np.concatenate([np.zeros((S.shape[0], 1)), S], axis=1)
+    inc = Sp[:, idx + 1] - Sp[:, np.maximum(idx + 1 - wn, 0)]
     stop = np.where((inc <= 0).any(axis=1), np.argmax(inc <= 0, axis=1), idx.size)
     allowed = np.zeros_like(S, bool)
     allowed[:, idx] = np.arange(idx.size)[None, :] < stop[:, None]

@@ -27,11 +27,12 @@ def _scores(res, e, tol=1.0):
     return edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape, tol=tol)
 
 
-@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.92, 0.93), (50.0, 0.86, 0.9)])
+@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.92, 0.93), (50.0, 0.89, 0.89)])
 def test_painted_lines_recall_and_precision(noise, recall, precision):
     """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once; under σ 35 and 50
-    still clearly (the benchmark's 3 seeds: 0.97/0.98, 0.95/0.95, 0.89/0.92 recall/precision within 1 px of
-    the bands' outline)."""
+    still clearly (the benchmark's 3 seeds: 0.97/0.98, 0.95/0.95, 0.90/0.91 recall/precision within 1 px of
+    the bands' outline). This seed under σ 50 reads 0.898 / 0.898; with the prolongations' sign stop tested
+    over each f/2 px step instead of 2f px it read 0.882 / 0.911 (recall below the bound)."""
     e = painted_lines(512, noise=noise, seed=1)
     multi = _scores(multiscale_contours(e.image, wrap=True), e)
     assert multi.recall >= recall and multi.precision >= precision, multi
@@ -285,6 +286,28 @@ def test_prolongation_follows_the_edge_to_its_corner():
     assert 77 <= c[-1, 1] <= 84 and -0.5 <= c[0, 1] <= 4, (c[0], c[-1])
     assert np.abs(c[:, 0] - 40.3).max() < 0.5
     assert s[1] == len(y) and np.array_equal(g, flat)
+
+
+def test_prolongation_passes_a_grain_blob_on_the_border():
+    """A curve on x = 40.3 from y = 20 to 50 along a long straight edge (to y = 190) whose contrast is reversed
+    over 3 rows at y = 100–102 (what a grain blob does to a border under heavy grain): the prolongation goes on
+    past the blob, to about its longest reach (24f px past the end), on the edge. With the contrast's sign
+    tested over each length step (f/2 px) instead of the scale's derivative footprint (2f px) it stopped at
+    y ≈ 98 on every seed."""
+    f = 4
+    n = 256
+    y, x = np.mgrid[0:n, 0:n].astype(np.float64)
+    bright = ndtr((40.3 - x) / 1.0) * ndtr((190.0 - y) / 1.0)
+    blob = (y >= 100) & (y < 103) & (np.abs(x - 40.3) < 5)
+    bright = np.where(blob, 1.0 - bright, bright)
+    yy = np.arange(20.0, 51.0)
+    curve = np.stack([40.3 + 0 * yy, yy], 1)
+    for seed in range(3):
+        img = 60.0 + 100.0 * bright + grain((n, n), 10.0, seed)
+        grad = _FineGradient(img, False, median=median3(img, wrap=False))
+        P, s = extend_ends(curve, np.array([len(yy)]), grad, f, eps=0.05, spacing=1.0)
+        assert P[-1, 1] >= 130, (seed, P[-1])
+        assert np.abs(P[:, 0] - 40.3).max() < 0.6, seed
 
 
 def test_prolongations_on_pure_noise_stay_within_their_budget():
