@@ -463,7 +463,8 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     it, first along the chord of the 4f px before, then step by step (f px each), each step turning by
     at most ``TRACK_SHIFT_PX`` towards where the derivative across is highest, up to
     ``EXTEND_PER_FACTOR``·f px past the end; the prolongation is kept up to the length where it is the
-    most meaningful, if it is meaningful at all, and placed on the edge like the last relocation pass.
+    most meaningful, if it is meaningful at all, and placed on the edge in the relocation passes of the curves
+    themselves.
 
     The test. Along a candidate of k samples (``spacing`` px apart) the statistic is the sum S_k of the
     fine image's derivative across the path, towards the side the curve has bright (the 3 × 3 median
@@ -639,12 +640,20 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
         flags.append(np.concatenate([np.ones(len(head), bool), np.zeros(hi - lo, bool), np.ones(len(tail), bool)]))
         new_sizes[ci] = parts[-1].shape[0]
     P, new = np.concatenate(parts), np.concatenate(flags)
-    # the straight prolongations are then placed on the fine image like the last relocation pass (matched
+    # the tracked prolongations are then placed on the fine image like the curves themselves (matched
     # filter, local fits): a curved border leaves its end's tangent (terraces: off by ~1 px after 10 px)
     grown = (head_n > 0) | (tail_n > 0)
     st = np.cumsum(new_sizes) - new_sizes
     idx = np.concatenate([np.arange(a, a + m_) for a, m_ in zip(st[grown].tolist(), new_sizes[grown].tolist())])
-    moved = refine_on_fine(P[idx], new_sizes[grown], grad, f, reach=0.5 * REACH_PER_FACTOR * f, spacing=spacing,
+    src = P[idx]
+    if REFINE_PASSES > 1 and f > 2:
+        # ...in the same passes as the curves of this scale: the tracked path wanders up to a few px off the
+        # edge (each step turns towards a noisy maximum), which the last pass's ±0.75f px at σ 1 px is too
+        # local to catch (painted lines σ 50, 9 seeds: precision 0.910 → 0.916 with the 2f sign stop)
+        first = refine_on_fine(src, new_sizes[grown], grad, f, reach=REACH_PER_FACTOR * f, spacing=spacing,
+                               sigma=None, step=0.5)
+        src = np.where(new[idx][:, None], first, src)
+    moved = refine_on_fine(src, new_sizes[grown], grad, f, reach=0.5 * REACH_PER_FACTOR * f, spacing=spacing,
                            sigma=min(FINAL_SIGMA, 0.5 * f), step=0.25, long_half=LONG_FIT_HALF)
     sel = new[idx]
     P[idx[sel]] = moved[sel]  # only the new stretches move: the rest was placed already

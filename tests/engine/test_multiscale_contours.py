@@ -27,12 +27,13 @@ def _scores(res, e, tol=1.0):
     return edge_scores([resample_polyline(c, 0.5) for c in res.curves], e.edges, e.image.shape, tol=tol)
 
 
-@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.92, 0.93), (50.0, 0.89, 0.89)])
+@pytest.mark.parametrize("noise, recall, precision", [(20.0, 0.93, 0.95), (35.0, 0.92, 0.93), (50.0, 0.89, 0.9)])
 def test_painted_lines_recall_and_precision(noise, recall, precision):
     """Lines of contrast 102 under grain of σ 20 levels: the eye sees every edge at once; under σ 35 and 50
-    still clearly (the benchmark's 3 seeds: 0.97/0.98, 0.95/0.95, 0.90/0.91 recall/precision within 1 px of
-    the bands' outline). This seed under σ 50 reads 0.898 / 0.898; with the prolongations' sign stop tested
-    over each f/2 px step instead of 2f px it read 0.882 / 0.911 (recall below the bound)."""
+    still clearly (the benchmark's 3 seeds: 0.97/0.98, 0.95/0.95, 0.90/0.92 recall/precision within 1 px of
+    the bands' outline). This seed under σ 50 reads 0.896 / 0.912; with the prolongations' sign stop tested
+    over each f/2 px step instead of 2f px, and one relocation pass of them instead of two, it read
+    0.882 / 0.911 (recall below the bound)."""
     e = painted_lines(512, noise=noise, seed=1)
     multi = _scores(multiscale_contours(e.image, wrap=True), e)
     assert multi.recall >= recall and multi.precision >= precision, multi
