@@ -362,6 +362,38 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     return np.where(agree[:, None], long, short)
 
 
+def relocate(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, spacing: float = REFINE_SPACING,
+             movable: np.ndarray | None = None) -> np.ndarray:
+    """Place mapped coarse curves of scale f on the fine image's edge: ``REFINE_PASSES`` passes of
+    :func:`refine_on_fine` at f ≥ 4 (one at f = 2). Later passes start near the edge, so they reach less and
+    smooth finer: the first only has to catch the edge (σ f/2, 1/2 px steps); the last places it (σ
+    ``FINAL_SIGMA``, 1/4 px steps, the long fit where it agrees).
+
+    Parameters
+    ----------
+    P, sizes
+        The curves, concatenated, ``spacing`` px apart.
+    grad : _FineGradient
+    f : int
+    spacing : float
+    movable : bool ndarray, optional
+        Only these points move (the others, placed already, stay as they are in every pass).
+
+    Returns
+    -------
+    (M, 2) float64 ndarray
+    """
+    passes = REFINE_PASSES if f > 2 else 1
+    out = np.asarray(P, np.float64)
+    for p in range(passes):
+        moved = refine_on_fine(out, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=spacing,
+                               sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
+                               step=0.5 if p < passes - 1 else 0.25,
+                               long_half=LONG_FIT_HALF if p == passes - 1 else None)
+        out = moved if movable is None else np.where(movable[:, None], moved, out)
+    return out
+
+
 EXTEND_PER_FACTOR = 24.0
 """Longest prolongation (fine px, in units of f) tried beyond each end of a relocated curve of scale f (see
 :func:`extend_ends`), counted from the curve's end. A coarse scale stops or rounds its curves 2–3f px before a
@@ -645,18 +677,11 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     grown = (head_n > 0) | (tail_n > 0)
     st = np.cumsum(new_sizes) - new_sizes
     idx = np.concatenate([np.arange(a, a + m_) for a, m_ in zip(st[grown].tolist(), new_sizes[grown].tolist())])
-    src = P[idx]
-    if REFINE_PASSES > 1 and f > 2:
-        # ...in the same passes as the curves of this scale: the tracked path wanders up to a few px off the
-        # edge (each step turns towards a noisy maximum), which the last pass's ±0.75f px at σ 1 px is too
-        # local to catch (painted lines σ 50, 9 seeds: precision 0.910 → 0.916 with the 2f sign stop)
-        first = refine_on_fine(src, new_sizes[grown], grad, f, reach=REACH_PER_FACTOR * f, spacing=spacing,
-                               sigma=None, step=0.5)
-        src = np.where(new[idx][:, None], first, src)
-    moved = refine_on_fine(src, new_sizes[grown], grad, f, reach=0.5 * REACH_PER_FACTOR * f, spacing=spacing,
-                           sigma=min(FINAL_SIGMA, 0.5 * f), step=0.25, long_half=LONG_FIT_HALF)
-    sel = new[idx]
-    P[idx[sel]] = moved[sel]  # only the new stretches move: the rest was placed already
+    # ...in the same passes as the curves of this scale (``relocate``): the tracked path wanders up to a few px
+    # off the edge (each step turns towards a noisy maximum), which the last pass alone is too local to catch
+    # (painted lines σ 50, 9 seeds: precision 0.910 → 0.916 with the 2f sign stop)
+    moved = relocate(P[idx], new_sizes[grown], grad, f, spacing=spacing, movable=new[idx])
+    P[idx] = moved  # only the new stretches moved: the rest was placed already
     return P, new_sizes
 
 
@@ -970,13 +995,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             if f in PRE_COVER:
                 P, sizes = _uncovered_runs(P, sizes, cover, PRE_COVER[f], max(MIN_RUN_PX, RUN_PER_FACTOR * f),
                                            REFINE_SPACING, int(round(PRE_MARGIN * f / REFINE_SPACING)))
-            passes = REFINE_PASSES if f > 2 else 1
-            for p in range(passes):  # later passes start near the edge: less reach, finer smoothing
-                # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
-                P = refine_on_fine(P, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=REFINE_SPACING,
-                                   sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
-                                   step=0.5 if p < passes - 1 else 0.25,
-                                   long_half=LONG_FIT_HALF if p == passes - 1 else None)
+            P = relocate(P, sizes, grad, f, spacing=REFINE_SPACING)
             if EXTEND_SHARE > 0:
                 P, sizes = split_at_bends(P, sizes, f)
                 P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps, cover=cover,
