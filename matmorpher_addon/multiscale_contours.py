@@ -362,6 +362,38 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: i
     return np.where(agree[:, None], long, short)
 
 
+def relocate(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int, *, spacing: float = REFINE_SPACING,
+             movable: np.ndarray | None = None) -> np.ndarray:
+    """Place mapped coarse curves of scale f on the fine image's edge: ``REFINE_PASSES`` passes of
+    :func:`refine_on_fine` at f ≥ 4 (one at f = 2). Later passes start near the edge, so they reach less and
+    smooth finer: the first only has to catch the edge (σ f/2, 1/2 px steps); the last places it (σ
+    ``FINAL_SIGMA``, 1/4 px steps, the long fit where it agrees).
+
+    Parameters
+    ----------
+    P, sizes
+        The curves, concatenated, ``spacing`` px apart.
+    grad : _FineGradient
+    f : int
+    spacing : float
+    movable : bool ndarray, optional
+        Only these points move (the others, placed already, stay as they are in every pass).
+
+    Returns
+    -------
+    (M, 2) float64 ndarray
+    """
+    passes = REFINE_PASSES if f > 2 else 1
+    out = np.asarray(P, np.float64)
+    for p in range(passes):
+        moved = refine_on_fine(out, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=spacing,
+                               sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
+                               step=0.5 if p < passes - 1 else 0.25,
+                               long_half=LONG_FIT_HALF if p == passes - 1 else None)
+        out = moved if movable is None else np.where(movable[:, None], moved, out)
+    return out
+
+
 EXTEND_PER_FACTOR = 24.0
 """Longest prolongation (fine px, in units of f) tried beyond each end of a relocated curve of scale f (see
 :func:`extend_ends`), counted from the curve's end. A coarse scale stops or rounds its curves 2–3f px before a
@@ -379,6 +411,14 @@ TANGENT_PER_FACTOR = 4.0
 EXTEND_LENGTH_STEP = 0.5
 """Lengths tried: every this many f px (the scale's own resolution; every 1 px tested 8f times more lengths
 and raised N_T accordingly)."""
+SIGN_STOP_PER_FACTOR = 2.0
+"""A prolongation stops where the derivative across it sums to ≤ 0 over its last this many f px: the footprint
+of the scale's own derivative (two coarse pixels). Why not each length step (f/2 px, as before issue 13's fifth
+session): under heavy grain a true border has such a step often — on the painted lines under grain σ 50 the
+derivative along the exact border sums to ≤ 0 over 3–4 % of its 2-px steps, so half of the 40-px prolongations
+into the crossings stopped at a grain blob; over 8 px, 1–2 % (measured on the true borders). The window stays
+shorter than what it must stop at (a crossing band's flat paint, 17 px, or past a corner). Painted lines σ 50
+(recall / precision, bench seeds): step 0.893 / 0.917, 1f 0.897 / 0.914, 2f 0.904 / 0.910, 3f 0.904 / 0.905."""
 EXTEND_SHARE = 0.5
 """Share of each coarse scale's ε that its curves' prolongations use (its detection keeps the rest)."""
 EXTEND_NULL_PATHS = 1024
@@ -455,7 +495,8 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     it, first along the chord of the 4f px before, then step by step (f px each), each step turning by
     at most ``TRACK_SHIFT_PX`` towards where the derivative across is highest, up to
     ``EXTEND_PER_FACTOR``·f px past the end; the prolongation is kept up to the length where it is the
-    most meaningful, if it is meaningful at all, and placed on the edge like the last relocation pass.
+    most meaningful, if it is meaningful at all, and placed on the edge in the relocation passes of the curves
+    themselves.
 
     The test. Along a candidate of k samples (``spacing`` px apart) the statistic is the sum S_k of the
     fine image's derivative across the path, towards the side the curve has bright (the 3 × 3 median
@@ -584,11 +625,13 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
     # lengths tried: every ``EXTEND_LENGTH_STEP``·f px (the scale's own resolution); fewer tests, lower N_T
     tried = np.arange(K) % max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) == \
         max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) - 1
-    # an edge's contrast keeps its sign along it: a prolongation ends before the first length step over
-    # which the derivative sums to ≤ 0 (past a corner, or across a crossing band's flat paint to the same
-    # border beyond it, which S alone would reach again)
+    # an edge's contrast keeps its sign along it: a prolongation ends before the first length whose last
+    # ``SIGN_STOP_PER_FACTOR``·f px sum the derivative to ≤ 0 (past a corner, or across a crossing band's flat
+    # paint to the same border beyond it, which S alone would reach again)
     idx = np.nonzero(tried)[0]
-    inc = np.diff(np.concatenate([np.zeros((S.shape[0], 1)), S[:, idx]], axis=1), axis=1)
+    wn = max(1, int(round(SIGN_STOP_PER_FACTOR * f / spacing)))
+    Sp = np.concatenate([np.zeros((S.shape[0], 1)), S], axis=1)
+    inc = Sp[:, idx + 1] - Sp[:, np.maximum(idx + 1 - wn, 0)]
     stop = np.where((inc <= 0).any(axis=1), np.argmax(inc <= 0, axis=1), idx.size)
     allowed = np.zeros_like(S, bool)
     allowed[:, idx] = np.arange(idx.size)[None, :] < stop[:, None]
@@ -629,15 +672,16 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "_FineGradient", f: int,
         flags.append(np.concatenate([np.ones(len(head), bool), np.zeros(hi - lo, bool), np.ones(len(tail), bool)]))
         new_sizes[ci] = parts[-1].shape[0]
     P, new = np.concatenate(parts), np.concatenate(flags)
-    # the straight prolongations are then placed on the fine image like the last relocation pass (matched
+    # the tracked prolongations are then placed on the fine image like the curves themselves (matched
     # filter, local fits): a curved border leaves its end's tangent (terraces: off by ~1 px after 10 px)
     grown = (head_n > 0) | (tail_n > 0)
     st = np.cumsum(new_sizes) - new_sizes
     idx = np.concatenate([np.arange(a, a + m_) for a, m_ in zip(st[grown].tolist(), new_sizes[grown].tolist())])
-    moved = refine_on_fine(P[idx], new_sizes[grown], grad, f, reach=0.5 * REACH_PER_FACTOR * f, spacing=spacing,
-                           sigma=min(FINAL_SIGMA, 0.5 * f), step=0.25, long_half=LONG_FIT_HALF)
-    sel = new[idx]
-    P[idx[sel]] = moved[sel]  # only the new stretches move: the rest was placed already
+    # ...in the same passes as the curves of this scale (``relocate``): the tracked path wanders up to a few px
+    # off the edge (each step turns towards a noisy maximum), which the last pass alone is too local to catch
+    # (painted lines σ 50, 9 seeds: precision 0.910 → 0.916 with the 2f sign stop)
+    moved = relocate(P[idx], new_sizes[grown], grad, f, spacing=spacing, movable=new[idx])
+    P[idx] = moved  # only the new stretches moved: the rest was placed already
     return P, new_sizes
 
 
@@ -951,13 +995,7 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
             if f in PRE_COVER:
                 P, sizes = _uncovered_runs(P, sizes, cover, PRE_COVER[f], max(MIN_RUN_PX, RUN_PER_FACTOR * f),
                                            REFINE_SPACING, int(round(PRE_MARGIN * f / REFINE_SPACING)))
-            passes = REFINE_PASSES if f > 2 else 1
-            for p in range(passes):  # later passes start near the edge: less reach, finer smoothing
-                # the first pass only has to catch the edge (1/2 px steps); the last one places it (1/4 px)
-                P = refine_on_fine(P, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=REFINE_SPACING,
-                                   sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
-                                   step=0.5 if p < passes - 1 else 0.25,
-                                   long_half=LONG_FIT_HALF if p == passes - 1 else None)
+            P = relocate(P, sizes, grad, f, spacing=REFINE_SPACING)
             if EXTEND_SHARE > 0:
                 P, sizes = split_at_bends(P, sizes, f)
                 P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps, cover=cover,
