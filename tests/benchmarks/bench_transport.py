@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Benchmark of the transport grid (docs/design/product.md): ~46k + 49k points, N = 128, T = 10; and 80k + 80k.
 
-Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k] [--all-pairs]``
+Run: ``python tests/benchmarks/bench_transport.py [--runs 5] [--synthetic] [--skip-80k] [--all-pairs] [--against DIR]``
 
 Points: contours (height) of two 1K shared materials when the shared sets are
 present (paving_stones_130 → metal_plates_006 capped at 49k;
@@ -11,7 +11,10 @@ medians), the goal (1.0 s; docs/design/product.md, performance goals: ≤ 2 s at
 12.6 s, the distortion (area ratios, anisotropy, the minimum Jacobian along the
 α path) and the symmetric registration of the defaults and of the authors'
 weighting on the same points. ``--all-pairs``: the same figures on all 15 pairs
-of the shared sets in both directions, against the issue's goals.
+of the shared sets in both directions, against the issue's goals. ``--against DIR``: an
+A/B of the 46k + 49k solve against another checkout of the project (e.g. ``git worktree add
+/tmp/old REV``), both loaded in this one process and solved old, new, old in turn, so that
+the machine's drift (±25% between processes minutes apart here) cancels in each round's ratio.
 """
 
 from __future__ import annotations
@@ -161,6 +164,37 @@ def all_pairs(both_directions: bool = True) -> None:
               f"source is the better direction on {int(sparse_better.sum())} of {half}")
 
 
+def against(other_checkout: str, P: np.ndarray, Q: np.ndarray, rounds: int) -> None:
+    """Old, new, old solves of P → Q in one process, the other checkout imported under another name."""
+    import tempfile
+
+    root = Path(other_checkout).resolve()
+    if not (root / "matmorpher_addon" / "transport_grid").is_dir():
+        print(f"--against {other_checkout}: not a checkout of this project (no matmorpher_addon/transport_grid)")
+        return
+    link_dir = Path(tempfile.mkdtemp(prefix="matmorpher-against-"))
+    (link_dir / "matmorpher_against").symlink_to(root, target_is_directory=True)
+    sys.path.insert(0, str(link_dir))
+    import importlib
+
+    old = importlib.import_module("matmorpher_against.matmorpher_addon.transport_grid")
+    old.solve_transport(P, Q)   # compile / load both versions' kernels first
+    tg.solve_transport(P, Q)
+    t_old, t_new, ratios = [], [], []
+    for _ in range(rounds):
+        a = old.solve_transport(P, Q).time_s
+        b = tg.solve_transport(P, Q).time_s
+        c = old.solve_transport(P, Q).time_s
+        t_old += [a, c]
+        t_new.append(b)
+        ratios.append(b / (0.5 * (a + c)))
+    print(f"A/B against {root} ({rounds} rounds of old, new, old in one process): this code / that one "
+          f"{np.median(ratios):.3f} (median paired ratio; quartiles {np.percentile(ratios, 25):.3f}–"
+          f"{np.percentile(ratios, 75):.3f}); medians {np.median(t_new):.2f} s here, {np.median(t_old):.2f} s there")
+    (link_dir / "matmorpher_against").unlink()   # the modules stay loaded; the link is not needed any more
+    link_dir.rmdir()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
@@ -168,6 +202,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-80k", action="store_true")
     ap.add_argument("--all-pairs", action="store_true",
                     help="also solve every pair of the six shared sets (1K height contours), both directions")
+    ap.add_argument("--against", metavar="DIR",
+                    help="also time the 46k + 49k solve against another checkout of the project, in this process")
     args = ap.parse_args(argv)
     try:
         load = os.getloadavg()[0]
@@ -179,6 +215,8 @@ def main(argv=None) -> int:
         print("  (material contours unavailable: synthetic curve points)")
         pts = [synthetic_curves(46000, 1), synthetic_curves(49000, 2)]
     run_case("transport ~46k + 49k", pts[0], pts[1], args.runs, GOAL_S)
+    if args.against:
+        against(args.against, pts[0], pts[1], max(3, args.runs * 2))
     if not args.skip_80k:
         pts = None if args.synthetic else material_points(("facade_005", "wood_floor_040"), (80000, 80000))
         if pts is None:
