@@ -311,7 +311,6 @@ def knn_in_cells(px, py, g, start, order, qx, qy, k, rows, out_d, out_i):
             out_i[r_, m] = bi[m]
 
 
-
 @_jit
 def scatter_point_products(cell, ww, W, cell_slots, data):
     """Σ_i W_i A_iᵀA_i into the normal matrix's pattern data, in place: point i (in grid cell

@@ -166,6 +166,7 @@ def all_pairs(both_directions: bool = True) -> None:
 
 def against(other_checkout: str, P: np.ndarray, Q: np.ndarray, rounds: int) -> None:
     """Old, new, old solves of P → Q in one process, the other checkout imported under another name."""
+    import importlib
     import tempfile
 
     root = Path(other_checkout).resolve()
@@ -173,26 +174,28 @@ def against(other_checkout: str, P: np.ndarray, Q: np.ndarray, rounds: int) -> N
         print(f"--against {other_checkout}: not a checkout of this project (no matmorpher_addon/transport_grid)")
         return
     link_dir = Path(tempfile.mkdtemp(prefix="matmorpher-against-"))
-    (link_dir / "matmorpher_against").symlink_to(root, target_is_directory=True)
+    link = link_dir / "matmorpher_against"
+    link.symlink_to(root, target_is_directory=True)
     sys.path.insert(0, str(link_dir))
-    import importlib
-
-    old = importlib.import_module("matmorpher_against.matmorpher_addon.transport_grid")
-    old.solve_transport(P, Q)   # compile / load both versions' kernels first
-    tg.solve_transport(P, Q)
-    t_old, t_new, ratios = [], [], []
-    for _ in range(rounds):
-        a = old.solve_transport(P, Q).time_s
-        b = tg.solve_transport(P, Q).time_s
-        c = old.solve_transport(P, Q).time_s
-        t_old += [a, c]
-        t_new.append(b)
-        ratios.append(b / (0.5 * (a + c)))
+    try:   # the link stays until the last solve: Numba loads and saves its cached kernels through it
+        old = importlib.import_module("matmorpher_against.matmorpher_addon.transport_grid")
+        old.solve_transport(P, Q)   # compile / load both versions' kernels first
+        tg.solve_transport(P, Q)
+        t_old, t_new, ratios = [], [], []
+        for _ in range(rounds):
+            a = old.solve_transport(P, Q).time_s
+            b = tg.solve_transport(P, Q).time_s
+            c = old.solve_transport(P, Q).time_s
+            t_old += [a, c]
+            t_new.append(b)
+            ratios.append(b / (0.5 * (a + c)))
+    finally:
+        sys.path.remove(str(link_dir))
+        link.unlink()
+        link_dir.rmdir()
     print(f"A/B against {root} ({rounds} rounds of old, new, old in one process): this code / that one "
           f"{np.median(ratios):.3f} (median paired ratio; quartiles {np.percentile(ratios, 25):.3f}–"
           f"{np.percentile(ratios, 75):.3f}); medians {np.median(t_new):.2f} s here, {np.median(t_old):.2f} s there")
-    (link_dir / "matmorpher_against").unlink()   # the modules stay loaded; the link is not needed any more
-    link_dir.rmdir()
 
 
 def main(argv=None) -> int:
