@@ -60,7 +60,7 @@ def synthetic_curves(n: int, seed: int) -> np.ndarray:
     return np.concatenate(pts)[:n]
 
 
-def material_points(names, caps):
+def material_points(names, caps, channels=("height",)):
     root = Path(os.environ.get("MATMORPHER_MATERIALS", Path(__file__).resolve().parents[2].parent / "shared" / "materials"))
     from matmorpher.matmorpher_addon.contours import material_contours
     from matmorpher.matmorpher_addon.material_io import load_material
@@ -70,8 +70,9 @@ def material_points(names, caps):
     out = []
     for name, cap in zip(names, caps):
         t = time.perf_counter()
-        r = material_contours(load_material(root / name), ("height",), max_points=cap)
-        print(f"  contours of {name}: {len(r.points)} points ({time.perf_counter() - t:.1f} s)", flush=True)
+        r = material_contours(load_material(root / name), channels, max_points=cap)
+        print(f"  contours of {name}: {len(r.points)} points, {'+'.join(r.channels)} "
+              f"({time.perf_counter() - t:.1f} s)", flush=True)
         out.append(r.points)
     return out
 
@@ -111,39 +112,63 @@ def run_case(label, P, Q, runs, goal, authors=True):
     return med
 
 
-def all_pairs(both_directions: bool = True) -> None:
+SHARED_NAMES = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_bricks_075b",
+                "wood_floor_040", "chainmail_004")
+
+
+def projected_onto_bounds(target: np.ndarray) -> np.ndarray:
+    """A grid made admissible: the step from the identity to ``target`` projected onto the defaults'
+    α-path and distortion bounds, by the same per-vertex projection every solver step goes through."""
+    from matmorpher.matmorpher_addon.fold_free import path_safe_step
+    from matmorpher.matmorpher_addon.grid_geometry import identity_grid
+    from matmorpher.matmorpher_addon.transport_grid.settings import _distortion_bounds
+
+    s = tg.TransportSettings()
+    N = target.shape[0]
+    v, _ = path_safe_step(identity_grid(N).reshape(-1, 2), target.reshape(-1, 2), N, s.fold_margin,
+                          _distortion_bounds(s))
+    return v.reshape(N, N, 2)
+
+
+def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool = False) -> None:
     """The default transport on every pair of shared sets, both directions: fold-free along the α path,
-    distortion, registration against the identity and against the authors' (folding) weighting."""
+    distortion, registration against the identity, against the authors' (folding) weighting and against
+    the authors' grid projected onto the same bounds (the nearest admissible grid along its own step)."""
     import itertools
 
     from matmorpher.matmorpher_addon.grid_geometry import distortion_report
+    from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
 
-    names = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_bricks_075b",
-             "wood_floor_040", "chainmail_004")
-    pts = material_points(names, (None,) * len(names))
+    pts = material_points(SHARED_NAMES, (None,) * len(SHARED_NAMES), channels)
     if pts is None:
         print("all pairs: shared materials or contour module unavailable")
         return
-    pts = dict(zip(names, pts))
-    pairs = list(itertools.combinations(names, 2))
+    pts = dict(zip(SHARED_NAMES, pts))
+    pairs = list(itertools.combinations(SHARED_NAMES, 2))
     if both_directions:
         pairs += [(b, a) for a, b in pairs]
-    rows = []
+    rows, lines = [], []
     print(f"  {'pair':40s} {'path folds':>10s} {'path min J':>10s} {'in [1/4,4]':>10s} {'aniso p99':>9s} "
-          f"{'reg/identity':>12s} {'reg/authors':>11s} {'time':>6s}")
+          f"{'reg/identity':>12s} {'reg/authors':>11s} {'reg/projected':>13s} {'time':>6s}")
     for a, b in pairs:
         r = tg.solve_transport(pts[a], pts[b])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             ra = tg.solve_transport(pts[a], pts[b], tg.TransportSettings(weighting="authors"))
+        reg_projected = tg.symmetric_registration(evaluate_grid(projected_onto_bounds(ra.target), pts[a]), pts[b])
         d = r.distortion
         da = distortion_report(ra.target)
         row = (d.path_folds, d.path_min_jacobian, d.area_in_range, d.anisotropy_p99,
-               r.registration / r.registration_identity, r.registration / ra.registration, r.time_s)
+               r.registration / r.registration_identity, r.registration / ra.registration,
+               r.registration / reg_projected, r.time_s)
         rows.append(row)
         print(f"  {a + ' -> ' + b:40s} {row[0]:10d} {row[1]:10.3f} {100 * row[2]:9.1f}% {row[3]:9.2f} "
-              f"{row[4]:12.3f} {row[5]:11.3f} {row[6]:5.2f}s   (authors: {100 * da.area_in_range:.0f}% in range, "
-              f"anisotropy p99 {da.anisotropy_p99:.0f}, {da.path_folds} path folds)", flush=True)
+              f"{row[4]:12.3f} {row[5]:11.3f} {row[6]:13.3f} {row[7]:5.2f}s   (authors: "
+              f"{100 * da.area_in_range:.0f}% in range, anisotropy p99 {da.anisotropy_p99:.0f}, "
+              f"{da.path_folds} path folds)", flush=True)
+        lines.append(f"| {a} → {b} | {row[1]:.3f} | {100 * row[2]:.1f}% | {row[3]:.2f} | {row[4]:.3f} | "
+                     f"{row[5]:.3f} | {row[6]:.3f} | {100 * da.area_in_range:.0f}%, {da.anisotropy_p99:.0f}, "
+                     f"{da.path_folds:,} |")
     r = np.array(rows)
     n = len(rows)
     print(f"  goals: 0 grids with a path fold: {int((r[:, 0] > 0).sum())} of {n} fold; path min J >= 0.05: "
@@ -151,7 +176,9 @@ def all_pairs(both_directions: bool = True) -> None:
           f"max {r[:, 3].max():.2f}")
     print(f"        registration <= 0.6x identity: {int((r[:, 4] <= 0.6).sum())} of {n} (goal: 2/3 of the pairs); "
           f"<= 1.5x the authors': {int((r[:, 5] <= 1.5).sum())} of {n} (worst {r[:, 5].max():.2f}, median "
-          f"{np.median(r[:, 5]):.2f}); median time {np.median(r[:, 6]):.2f} s")
+          f"{np.median(r[:, 5]):.2f}); median time {np.median(r[:, 7]):.2f} s")
+    print(f"        against the authors' grid projected onto the same bounds: better on {int((r[:, 6] < 1).sum())} "
+          f"of {n} (ratios {r[:, 6].min():.2f}–{r[:, 6].max():.2f}, median {np.median(r[:, 6]):.2f})")
     if both_directions:
         # each unordered pair's better direction, each measured in its own direction (its source's
         # points onto its target's): not the figure of a morph A -> B, whose grid is measured A -> B
@@ -162,6 +189,9 @@ def all_pairs(both_directions: bool = True) -> None:
         print(f"        per unordered pair, the better of its two directions: <= 1.5x the authors' on "
               f"{int((best <= 1.5).sum())} of {half} (worst {best.max():.2f}); the sparser point set as the "
               f"source is the better direction on {int(sparse_better.sum())} of {half}")
+    if markdown:
+        print("\n".join(["", "README rows (path min J, in [1/4, 4], anisotropy p99, registration / identity, / authors', "
+                          "/ authors' projected; authors': in range, anisotropy p99, path-folding triangles):"] + lines))
 
 
 def against(other_checkout: str, P: np.ndarray, Q: np.ndarray, rounds: int) -> None:
@@ -204,7 +234,11 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", action="store_true", help="use synthetic curve points, not material contours")
     ap.add_argument("--skip-80k", action="store_true")
     ap.add_argument("--all-pairs", action="store_true",
-                    help="also solve every pair of the six shared sets (1K height contours), both directions")
+                    help="also solve every pair of the six shared sets (1K contours), both directions")
+    ap.add_argument("--channels", default="height",
+                    help="contour channels of --all-pairs: height (the issue's figures), auto (the default of "
+                         "`matmorpher morph`), or names joined by commas")
+    ap.add_argument("--markdown", action="store_true", help="--all-pairs also prints its rows as README table rows")
     ap.add_argument("--against", metavar="DIR",
                     help="also time the 46k + 49k solve against another checkout of the project, in this process")
     args = ap.parse_args(argv)
@@ -227,7 +261,8 @@ def main(argv=None) -> int:
         run_case("transport 80k + 80k", pts[0], pts[1], max(1, args.runs // 2), GOAL_80K_S)
     if args.all_pairs:
         print("all pairs of the shared sets, both directions (N=128, T=10, default settings):")
-        all_pairs()
+        channels = args.channels if args.channels == "auto" else tuple(args.channels.split(","))
+        all_pairs(channels=channels, markdown=args.markdown)
     return 0
 
 
