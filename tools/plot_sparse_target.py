@@ -2,7 +2,7 @@
 """Why a bounded transport registers worse than the authors' onto a sparse target: a picture.
 
 For one pair whose target has far fewer contour points than its source (default
-facade_005 → mossy_bricks_075b, 1K height contours: 105k points onto 14k), solves the
+facade_005 → mossy_bricks_075b, 1K height contours: 105k points onto 27k), solves the
 transport with the defaults and with the authors' weighting, and draws
 
 - top: a UV crop of B's contour points (orange) with A's points moved by each grid
@@ -60,9 +60,12 @@ def main(argv=None) -> int:
     from matmorpher.matmorpher_addon.contours import material_contours
     from matmorpher.matmorpher_addon.grid_geometry import distortion_report, triangle_jacobians
     from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
-    from matmorpher.matmorpher_addon.material_io import load_material
+    from matmorpher.matmorpher_addon.material_io import load_pair
 
-    P, Q = (material_contours(load_material(d), ("height",)).points for d in dirs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # the notice that a 2:1 material is tiled to the square
+        pair = load_pair(*dirs)   # as the morph loads them
+    P, Q = (material_contours(m, ("height",)).points for m in pair)
     grids = {}
     for label, settings in (("default (bounded)", tg.TransportSettings()),
                             ("authors' weighting", tg.TransportSettings(weighting="authors"))):

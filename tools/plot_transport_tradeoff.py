@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     from matmorpher.matmorpher_addon import transport_grid as tg
     from matmorpher.matmorpher_addon.contours import material_contours
     from matmorpher.matmorpher_addon.grid_geometry import distortion_report
-    from matmorpher.matmorpher_addon.material_io import load_material
+    from matmorpher.matmorpher_addon.material_io import load_pair
 
     def point(P, Q, **kw):
         with warnings.catch_warnings():
@@ -61,8 +61,11 @@ def main(argv=None) -> int:
     colours = ("tab:blue", "tab:orange", "tab:green")
     print(f"{'pair':40s} {'energy':22s} {'outside [1/4,4]':>15s} {'aniso p99':>10s} {'reg/identity':>12s}")
     for (a, b), colour in zip(PAIRS, colours):
-        P = material_contours(load_material(SHARED / a), ("height",)).points
-        Q = material_contours(load_material(SHARED / b), ("height",)).points
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # the notice that a 2:1 material is tiled to the square
+            ma, mb = load_pair(SHARED / a, SHARED / b)   # as the morph loads them
+        P = material_contours(ma, ("height",)).points
+        Q = material_contours(mb, ("height",)).points
         label = f"{a.split('_')[0]} → {b.split('_')[0]}"
         curves = {
             "laplacian": [point(P, Q, lam=lam, **LEGACY) for lam in LAMBDAS],

@@ -11,7 +11,9 @@ medians), the goal (1.0 s; docs/design/product.md, performance goals: ≤ 2 s at
 12.6 s, the distortion (area ratios, anisotropy, the minimum Jacobian along the
 α path) and the symmetric registration of the defaults and of the authors'
 weighting on the same points. ``--all-pairs``: the same figures on all 15 pairs
-of the shared sets in both directions, against the issue's goals. ``--against DIR``: an
+of the shared sets in both directions, against the issue's goals. Every pair is loaded
+as the morph loads it (``material_io.load_pair``: the 2:1 mossy_bricks_075b is tiled to
+its partner's square, so its bricks keep their shape and its contours their density). ``--against DIR``: an
 A/B of the 46k + 49k solve against another checkout of the project (e.g. ``git worktree add
 /tmp/old REV``), both loaded in this one process and solved old, new, old in turn, so that
 the machine's drift (±25% between processes minutes apart here) cancels in each round's ratio.
@@ -60,21 +62,50 @@ def synthetic_curves(n: int, seed: int) -> np.ndarray:
     return np.concatenate(pts)[:n]
 
 
-def material_points(names, caps, channels=("height",)):
-    root = Path(os.environ.get("MATMORPHER_MATERIALS", Path(__file__).resolve().parents[2].parent / "shared" / "materials"))
-    from matmorpher.matmorpher_addon.contours import material_contours
-    from matmorpher.matmorpher_addon.material_io import load_material
+def materials_root() -> Path:
+    return Path(os.environ.get("MATMORPHER_MATERIALS",
+                               Path(__file__).resolve().parents[2].parent / "shared" / "materials"))
 
-    if not all((root / n).is_dir() for n in names):
-        return None
-    out = []
-    for name, cap in zip(names, caps):
-        t = time.perf_counter()
-        r = material_contours(load_material(root / name), channels, max_points=cap)
-        print(f"  contours of {name}: {len(r.points)} points, {'+'.join(r.channels)} "
-              f"({time.perf_counter() - t:.1f} s)", flush=True)
-        out.append(r.points)
-    return out
+
+class PairPoints:
+    """Contour points of shared materials as the morph sees them: each pair loaded onto one working grid
+    by ``material_io.load_pair``, as ``matmorpher morph`` and the sidebar load it (mossy_bricks_075b,
+    1024 × 512, is tiled twice to the square of a 1024² partner, so its bricks keep their shape and
+    its contours their density), then ``material_contours``; one detection per material and grid."""
+
+    def __init__(self, channels=("height",), caps: dict | None = None):
+        self.root = materials_root()
+        self.channels = channels
+        self.caps = caps or {}
+        self._points: dict = {}
+
+    def available(self, names) -> bool:
+        return all((self.root / n).is_dir() for n in names)
+
+    def pair(self, a: str, b: str) -> tuple[np.ndarray, np.ndarray]:
+        from matmorpher.matmorpher_addon.contours import material_contours
+        from matmorpher.matmorpher_addon.material_io import load_pair
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")   # the notice that a 2:1 material is tiled to the square
+            ma, mb = load_pair(self.root / a, self.root / b)
+        out = []
+        for name, m in ((a, ma), (b, mb)):
+            key = (name, m.resolution)
+            if key not in self._points:
+                t = time.perf_counter()
+                r = material_contours(m, self.channels, max_points=self.caps.get(name))
+                print(f"  contours of {name} ({m.resolution[0]}x{m.resolution[1]}): {len(r.points)} points, "
+                      f"{'+'.join(r.channels)} ({time.perf_counter() - t:.1f} s)", flush=True)
+                self._points[key] = r.points
+            out.append(self._points[key])
+        return out[0], out[1]
+
+
+def material_points(names, caps, channels=("height",)):
+    """The contour points of a pair of shared materials (capped), or None when the sets are absent."""
+    source = PairPoints(channels, dict(zip(names, caps)))
+    return list(source.pair(*names)) if source.available(names) else None
 
 
 def run_case(label, P, Q, runs, goal, authors=True):
@@ -139,23 +170,25 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
     from matmorpher.matmorpher_addon.grid_geometry import distortion_report
     from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
 
-    pts = material_points(SHARED_NAMES, (None,) * len(SHARED_NAMES), channels)
-    if pts is None:
-        print("all pairs: shared materials or contour module unavailable")
+    source = PairPoints(channels)
+    if not source.available(SHARED_NAMES):
+        print("all pairs: shared materials unavailable")
         return
-    pts = dict(zip(SHARED_NAMES, pts))
     pairs = list(itertools.combinations(SHARED_NAMES, 2))
     if both_directions:
         pairs += [(b, a) for a, b in pairs]
     rows, lines = [], []
     print(f"  {'pair':40s} {'path folds':>10s} {'path min J':>10s} {'in [1/4,4]':>10s} {'aniso p99':>9s} "
           f"{'reg/identity':>12s} {'reg/authors':>11s} {'reg/projected':>13s} {'time':>6s}")
+    sizes = []
     for a, b in pairs:
-        r = tg.solve_transport(pts[a], pts[b])
+        P, Q = source.pair(a, b)
+        sizes.append((len(P), len(Q)))
+        r = tg.solve_transport(P, Q)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            ra = tg.solve_transport(pts[a], pts[b], tg.TransportSettings(weighting="authors"))
-        reg_projected = tg.symmetric_registration(evaluate_grid(projected_onto_bounds(ra.target), pts[a]), pts[b])
+            ra = tg.solve_transport(P, Q, tg.TransportSettings(weighting="authors"))
+        reg_projected = tg.symmetric_registration(evaluate_grid(projected_onto_bounds(ra.target), P), Q)
         d = r.distortion
         da = distortion_report(ra.target)
         row = (d.path_folds, d.path_min_jacobian, d.area_in_range, d.anisotropy_p99,
@@ -184,7 +217,7 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
         # points onto its target's): not the figure of a morph A -> B, whose grid is measured A -> B
         half = n // 2
         best = np.minimum(r[:half, 5], r[half:, 5])
-        sparse_first = np.array([len(pts[a]) <= len(pts[b]) for a, b in pairs[:half]])
+        sparse_first = np.array([p <= q for p, q in sizes[:half]])
         sparse_better = np.where(sparse_first, r[:half, 5] <= r[half:, 5], r[half:, 5] <= r[:half, 5])
         print(f"        per unordered pair, the better of its two directions: <= 1.5x the authors' on "
               f"{int((best <= 1.5).sum())} of {half} (worst {best.max():.2f}); the sparser point set as the "
