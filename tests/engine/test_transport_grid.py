@@ -350,6 +350,36 @@ def test_sparse_target_registers_at_least_as_well_as_the_authors_with_the_laplac
     assert res.registration < plain.registration
 
 
+def test_dense_to_sparse_known_warp_the_bounded_grid_is_nearer_the_truth_than_the_authors():
+    """A dense source and a sparse target that is a third of its lines under a known smooth warp (issue
+    11's dense -> sparse pairs, with a known answer). The true warp maps the matched lines exactly and
+    leaves the other two thirds between the target's lines: its symmetric registration is over 3x the
+    authors' (folding) grid's, which reaches its figure by crushing the unmatched lines onto the target.
+    The bounded default stays fold-free within the bounds and puts the matched lines nearer their true
+    places than the authors' grid does, while registering about 2x the authors' (what the real dense ->
+    sparse pairs show)."""
+    amp = 0.012
+    P = line_network(1 / 18, 1 / 300)
+    matched = line_network(1 / 6, 1 / 300)          # every third line of P (the same points)
+    assert mean_nearest(matched, P) < 1e-12
+    Q = smooth_warp(matched, amp)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = tg.solve_transport(P, Q, tg.TransportSettings(grid_size=64, weighting="authors"))
+    res = tg.solve_transport(P, Q, tg.TransportSettings(grid_size=64))
+
+    def error(target):   # distance of the matched lines' points to where the known warp puts them
+        return float(np.linalg.norm(tg.evaluate_grid(target, matched) - Q, axis=1).mean())
+
+    truth = tg.symmetric_registration(smooth_warp(P, amp), Q)
+    assert truth > 3.0 * ref.registration                      # the figure rewards crushing, not the truth
+    d = res.distortion
+    assert d.path_folds == 0 and d.area_in_range == 1.0 and d.anisotropy_p99 <= 8.0
+    assert error(res.target) <= 0.95 * error(ref.target), (error(res.target), error(ref.target))
+    assert error(res.target) <= 0.6 * error(tg.identity_grid(64))
+    assert res.registration < 0.7 * truth                      # it too pulls unmatched lines, within the bounds
+
+
 def _relax_case(N=17, seed=2):
     rng = np.random.default_rng(seed)
     ident = tg.identity_grid(N).reshape(-1, 2)
