@@ -147,6 +147,39 @@ SHARED_NAMES = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_br
                 "wood_floor_040", "chainmail_004")
 
 
+def forward_floor(P: np.ndarray, Q: np.ndarray, area_bound: float = 4.0, crushed: float = 0.03,
+                  crushed_det: float = 0.05, samples: int = 768) -> float:
+    """The least forward term (mean distance of the moved P to Q) that any map whose area ratio stays in
+    [1/area_bound, area_bound] on all but ``crushed`` of the area can reach, for a source spread evenly.
+
+    The bathtub principle: the moved points' density is 1/det J, within [1/c, c], and integrates to 1,
+    so the mean of the distance D to Q is least with density c on the area nearest Q (area 1/(c + 1))
+    and 1/c on the rest; the allowance sits at 1/crushed_det (the α-path margin) nearest of all. It
+    needs no smoothness, anisotropy bound nor fold-freeness: it holds for any map, ours or the authors'
+    held to the bounds. Dense sources are nearly even at this scale: the floor is scaled by P's real
+    identity forward term over the even source's (within 2% on the shared sets).
+    """
+    from scipy.spatial import cKDTree
+
+    g = (np.arange(samples) + 0.5) / samples
+    Y = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    tree = cKDTree(Q)
+    D = np.sort(tree.query(Y, workers=-1)[0])
+    cum = np.concatenate([[0.0], np.cumsum(D)]) / len(D)   # ∫ D over the nearest k samples' area
+    c, lo = area_bound, 1.0 / area_bound
+    levels = ((1.0 / crushed_det, crushed), (c, None))      # (density, source mass it may carry)
+    pos, mass, total = 0, 0.0, 0.0
+    for rho, cap in levels:
+        # the area this density can fill: its mass cap, or what leaves 1/c for the rest of the square
+        fill = (1.0 - mass - lo * (1.0 - pos / len(D))) / (rho - lo)
+        k = int(round(max(0.0, min(fill, cap / rho if cap is not None else fill)) * len(D)))
+        total += rho * (cum[pos + k] - cum[pos])
+        mass += rho * k / len(D)
+        pos += k
+    total += lo * (cum[-1] - cum[pos])
+    return total / D.mean() * float(tree.query(P, workers=-1)[0].mean())
+
+
 def projected_onto_bounds(target: np.ndarray) -> np.ndarray:
     """A grid made admissible: the step from the identity to ``target`` projected onto the defaults'
     α-path and distortion bounds, by the same per-vertex projection every solver step goes through."""
@@ -163,8 +196,9 @@ def projected_onto_bounds(target: np.ndarray) -> np.ndarray:
 
 def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool = False) -> None:
     """The default transport on every pair of shared sets, both directions: fold-free along the α path,
-    distortion, registration against the identity, against the authors' (folding) weighting and against
-    the authors' grid projected onto the same bounds (the nearest admissible grid along its own step)."""
+    distortion, registration against the identity, against the authors' (folding) weighting, against
+    the authors' grid projected onto the same bounds (the nearest admissible grid along its own step)
+    and the floor any map within the issue's area range allows (:func:`forward_floor`), over the authors'."""
     import itertools
 
     from matmorpher.matmorpher_addon.grid_geometry import distortion_report
@@ -179,7 +213,7 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
         pairs += [(b, a) for a, b in pairs]
     rows, lines = [], []
     print(f"  {'pair':40s} {'path folds':>10s} {'path min J':>10s} {'in [1/4,4]':>10s} {'aniso p99':>9s} "
-          f"{'reg/identity':>12s} {'reg/authors':>11s} {'reg/projected':>13s} {'time':>6s}")
+          f"{'reg/identity':>12s} {'reg/authors':>11s} {'reg/projected':>13s} {'floor/authors':>13s} {'time':>6s}")
     sizes = []
     for a, b in pairs:
         P, Q = source.pair(a, b)
@@ -189,18 +223,21 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
             warnings.simplefilter("ignore")
             ra = tg.solve_transport(P, Q, tg.TransportSettings(weighting="authors"))
         reg_projected = tg.symmetric_registration(evaluate_grid(projected_onto_bounds(ra.target), P), Q)
+        # the least symmetric registration any map within [1/4, 4] (3% spared) allows: the forward floor
+        # with a perfect reverse term
+        floor = 0.5 * forward_floor(P, Q) / ra.registration
         d = r.distortion
         da = distortion_report(ra.target)
         row = (d.path_folds, d.path_min_jacobian, d.area_in_range, d.anisotropy_p99,
                r.registration / r.registration_identity, r.registration / ra.registration,
-               r.registration / reg_projected, r.time_s)
+               r.registration / reg_projected, r.time_s, floor)
         rows.append(row)
         print(f"  {a + ' -> ' + b:40s} {row[0]:10d} {row[1]:10.3f} {100 * row[2]:9.1f}% {row[3]:9.2f} "
-              f"{row[4]:12.3f} {row[5]:11.3f} {row[6]:13.3f} {row[7]:5.2f}s   (authors: "
+              f"{row[4]:12.3f} {row[5]:11.3f} {row[6]:13.3f} {row[8]:13.2f} {row[7]:5.2f}s   (authors: "
               f"{100 * da.area_in_range:.0f}% in range, anisotropy p99 {da.anisotropy_p99:.0f}, "
               f"{da.path_folds} path folds)", flush=True)
         lines.append(f"| {a} → {b} | {row[1]:.3f} | {100 * row[2]:.1f}% | {row[3]:.2f} | {row[4]:.3f} | "
-                     f"{row[5]:.3f} | {row[6]:.3f} | {100 * da.area_in_range:.0f}%, {da.anisotropy_p99:.0f}, "
+                     f"{row[5]:.3f} | {row[6]:.3f} | {row[8]:.2f} | {100 * da.area_in_range:.0f}%, {da.anisotropy_p99:.0f}, "
                      f"{da.path_folds:,} |")
     r = np.array(rows)
     n = len(rows)
@@ -212,6 +249,11 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
           f"{np.median(r[:, 5]):.2f}); median time {np.median(r[:, 7]):.2f} s")
     print(f"        against the authors' grid projected onto the same bounds: better on {int((r[:, 6] < 1).sum())} "
           f"of {n} (ratios {r[:, 6].min():.2f}–{r[:, 6].max():.2f}, median {np.median(r[:, 6]):.2f})")
+    over = r[:, 5] > 1.5
+    print(f"        the floor of any map within [1/4, 4] (3% spared, a perfect reverse term), over the authors': "
+          f"above 1.5 on {int((r[:, 8] > 1.5).sum())} of {n}; on the {int(over.sum())} directions over 1.5x, "
+          f"the floor is {r[over, 8].min() if over.any() else 0:.2f}–{r[over, 8].max() if over.any() else 0:.2f}"
+          f" and the defaults {r[over, 5].min() if over.any() else 0:.2f}–{r[over, 5].max() if over.any() else 0:.2f}")
     if both_directions:
         # each unordered pair's better direction, each measured in its own direction (its source's
         # points onto its target's): not the figure of a morph A -> B, whose grid is measured A -> B
@@ -224,7 +266,7 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
               f"source is the better direction on {int(sparse_better.sum())} of {half}")
     if markdown:
         print("\n".join(["", "README rows (path min J, in [1/4, 4], anisotropy p99, registration / identity, / authors', "
-                          "/ authors' projected; authors': in range, anisotropy p99, path-folding triangles):"] + lines))
+                          "/ authors' projected, floor / authors'; authors': in range, anisotropy p99, path-folding triangles):"] + lines))
 
 
 def against(other_checkout: str, P: np.ndarray, Q: np.ndarray, rounds: int) -> None:
