@@ -26,6 +26,21 @@ def _version() -> str:
     return __version__
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with its usage errors (an unknown choice, a missing argument) on one line.
+
+    argparse prints the whole usage (up to 15 lines for ``morph``) above its error; the command
+    line's rule is one line naming the flag and what to do, so the usage is left to ``--help``.
+    Sub-parsers inherit the class (``add_subparsers`` uses ``type(parser)``).
+    """
+
+    def error(self, message: str):
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        where = f"{command}: " if command else ""
+        self.exit(2, f"matmorpher: error: {where}{one_line(message)}; see "
+                     f"`{program()}{' ' + command if command else ''} --help`\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``matmorpher`` parser with every sub-command of :data:`COMMANDS`.
 
@@ -36,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="matmorpher",
         description="Morph one PBR material into another while keeping its structures sharp.",
     )

@@ -61,3 +61,23 @@ def test_command_line_prints_the_flag(tmp_path, capsys):
     last = err[0]
     assert code == 2 and last.startswith("matmorpher: error: ")
     assert "--out" in last and "{" not in last
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["morph", "a", "b", "--alpha", "0.5", "--format", "jpg", "--out", "x"], ("morph:", "--format", "'jpg'", "png8")),
+    (["morph", "a", "--alpha", "0.5", "--out", "x"], ("morph:", "required: B")),
+    (["morph", "a", "b", "--alpha", "0.5", "--frames", "2", "--out", "x"], ("--frames", "--alpha")),
+    (["transport", "a", "b", "--boundary", "peroidic", "--out", "g.npz"], ("transport:", "--boundary", "periodic")),
+    (["nosuch"], ("'nosuch'", "morph")),
+])
+def test_usage_errors_are_one_line_naming_the_flag(argv, needles, capsys):
+    # argparse's own errors (a misspelt choice, a missing argument) print the whole usage above
+    # the error by default: 15 lines for morph. The command line's rule is one line.
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("matmorpher: error: ") and "--help" in err[0], err
+    for needle in needles:
+        assert needle in err[0], (needle, err)
