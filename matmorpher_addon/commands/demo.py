@@ -59,6 +59,7 @@ def run(args) -> int:
 
     if args.resolution < 16 or args.resolution > 8192:
         raise MatMorpherError(f"--resolution {args.resolution}: use 16 to 8192 pixels")
+    alphas = frame_alphas(args.frames)  # a bad --frames fails now, not after the materials and the transport
     t0 = time.perf_counter()
     out = check_output_folder(args.out)
     with progress_bar() as bar:
@@ -73,7 +74,7 @@ def run(args) -> int:
         solve, settings = compute_grid(a, b, progress=sub_range(bar, 0.1, 0.4, "transport"))
         target = np.asarray(solve.target, np.float64)
         save_grid(out / "grid.npz", solve, settings)  # the same GRID.npz, report included, as `transport`
-        result = bake(a, b, target, frame_alphas(args.frames), out / "morph",
+        result = bake(a, b, target, alphas, out / "morph",
                       settings=MorphSettings(mode="full", color_space=args.color_space, filter=args.filter),
                       fmt=args.format,
                       progress=sub_range(bar, 0.4, 1.0))

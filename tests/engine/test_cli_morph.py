@@ -230,3 +230,13 @@ def test_building_the_parser_imports_neither_numpy_nor_the_engine():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", out
+
+
+def test_demo_bad_frames_fails_before_any_work(tmp_path, capsys):
+    # --frames 0 used to be found by the bake, after the materials were written and the transport
+    # solved (~10 s at the default size), leaving DIR/materials/ behind.
+    out = tmp_path / "demo"
+    rc = main(["demo", "--out", str(out), "--resolution", "32", "--frames", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--frames 0" in err[0], err
+    assert not out.exists()
