@@ -59,6 +59,8 @@ _JOINED = {("base", "color"): "basecolor", ("nor", "gl"): "normalgl", ("nor", "d
 _EXT_RANK = {".exr": 0, ".tif": 1, ".tiff": 1, ".png": 2, ".tga": 3, ".jpg": 4, ".jpeg": 4}
 
 NORMAL_CONVENTIONS = ("auto", "opengl", "directx")
+MIN_RESOLUTION = 8
+"""the smallest working resolution (long side, pixels) a pair can be brought to."""
 
 
 def _tokens(stem: str) -> list[str]:
@@ -443,8 +445,8 @@ def working_resolution(a: Material, b: Material, resolution: int | None = None) 
     w = max(a.resolution[0], b.resolution[0])
     h = max(a.resolution[1], b.resolution[1])
     if resolution is not None:
-        if int(resolution) < 8:
-            raise MatMorpherError(f"resolution {resolution} is too small; use 8 pixels or more")
+        if int(resolution) < MIN_RESOLUTION:
+            raise MatMorpherError(f"resolution {resolution} is too small; use {MIN_RESOLUTION} pixels or more")
         scale = int(resolution) / max(w, h)
         w, h = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
     return w, h

@@ -250,10 +250,14 @@ def check_options(args) -> dict:
     choice, the grid (loaded) or the transport settings, and the contour channels."""
     import numpy as np
 
+    from ..material_io import MIN_RESOLUTION
+
     if args.alpha is not None and not np.isfinite(args.alpha):
         raise MatMorpherError(f"--alpha {args.alpha}: not a number; use a value in [0, 1]")
     if args.frames is not None and args.frames < 1:
         raise MatMorpherError(f"--frames {args.frames}: use 1 or more frames")
+    if args.resolution is not None and args.resolution < MIN_RESOLUTION:  # before loading (batch: before every pair)
+        raise MatMorpherError(f"--resolution {args.resolution} is too small; use {MIN_RESOLUTION} pixels or more")
     if args.alpha_map and not Path(args.alpha_map).is_file():
         raise MatMorpherError(f"--alpha-map {args.alpha_map}: file not found; give a greyscale image of α")
     grid = getattr(args, "grid", None)

@@ -94,6 +94,16 @@ def test_bad_pairs_file_is_one_line_before_any_work(library, tmp_path, capsys, t
     assert not (tmp_path / "o").exists()
 
 
+def test_bad_resolution_is_one_line_before_the_first_pair(library, tmp_path, capsys):
+    # it used to fail in every pair in turn, after loading each, naming no flag
+    pairs = _csv(library, "a,b\ntiles,planks\nplanks,tiles\n")
+    assert _batch(library, pairs, tmp_path / "o", "--resolution", "0") == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "--resolution 0" in err[0] and "8 pixels" in err[0], err
+    assert "pairs:" not in captured.out and not (tmp_path / "o").exists()
+
+
 def test_batch_outputs_have_normal_permissions(library, tmp_path):
     old = os.umask(0o022)
     try:

@@ -103,6 +103,7 @@ def test_bad_inputs_exit_2_one_line(folders, tmp_path, capsys):
         (["morph", a, b, "--grid", grid, "--alpha-map", str(tmp_path / "nomap.png")], "nomap.png"),
         (["morph", a, b, "--grid", grid, "--alpha-map", str(broken_map)], "broken.png"),
         (["morph", a, b, "--grid", grid, "--frames", "0"], "--frames"),
+        (["morph", a, b, "--grid", grid, "--alpha", "0.5", "--resolution", "0"], "--resolution 0"),
     ]
     for argv, needle in cases:
         out = tmp_path / "out_bad"
