@@ -149,7 +149,8 @@ def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
         names = ", ".join(files[:6]) + (f" and {len(files) - 6} more" if len(files) > 6 else "") if files else "no files"
         raise MatMorpherError(
             f"{folder}: no recognisable map (found: {names}); name files e.g. albedo.png, normal.png, "
-            f"roughness.png, metallic.png, height.png, or pass explicit map paths")
+            f"roughness.png, metallic.png, height.png (ambientCG's *_Color, *_NormalGL, ... and Poly Haven's "
+            f"*_diff_*, *_nor_gl_*, ... names work as they are)")
     return maps
 
 

@@ -254,8 +254,12 @@ def test_missing_folder_error(tmp_path):
 def test_folder_without_maps_error(tmp_path):
     (tmp_path / "readme.txt").write_text("hello")
     (tmp_path / "photo.png").write_bytes(b"")
-    with pytest.raises(MatMorpherError, match="no recognisable map"):
+    with pytest.raises(MatMorpherError, match="no recognisable map") as info:
         load_material(tmp_path)
+    # the hint is what a command-line or sidebar user can do: rename the files (neither can
+    # pass per-map paths, which the message used to suggest)
+    assert "albedo.png" in str(info.value) and "_NormalGL" in str(info.value)
+    assert "explicit" not in str(info.value)
 
 
 def test_truncated_png_error_and_nothing_written(tmp_path):
