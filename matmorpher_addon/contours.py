@@ -152,11 +152,11 @@ def parse_channels(channels) -> tuple[str, ...]:
     else:
         names = [str(c).strip().lower() for c in channels]
     if not names:
-        raise MatMorpherError(f"contour channels: none selected; choose one or more of {', '.join(CONTOUR_CHANNELS)}")
+        raise MatMorpherError(f"{{channels}}: none selected; choose one or more of {', '.join(CONTOUR_CHANNELS)}")
     bad = [n for n in names if n not in CONTOUR_CHANNELS]
     if bad:
         raise MatMorpherError(
-            f"contour channels: unknown {', '.join(repr(b) for b in bad)}; valid values: {', '.join(CONTOUR_CHANNELS)}")
+            f"{{channels}}: unknown {', '.join(repr(b) for b in bad)}; valid values: {', '.join(CONTOUR_CHANNELS)}")
     return tuple(dict.fromkeys(names))
 
 
@@ -182,7 +182,7 @@ def parse_channel_choice(channels) -> str | tuple[str, ...]:
     if not isinstance(channels, str) and len(list(channels)) == 1 and str(list(channels)[0]).lower() == AUTO:
         return AUTO
     if isinstance(channels, str) and AUTO in [c.strip().lower() for c in channels.split(",")]:
-        raise MatMorpherError("contour channels: 'auto' chooses the channels itself; give it alone "
+        raise MatMorpherError("{channels}: 'auto' chooses the channels itself; give it alone "
                               f"or list channels from {', '.join(CONTOUR_CHANNELS)}")
     return parse_channels(channels)
 
@@ -391,13 +391,13 @@ def image_contours(grey: np.ndarray, *, bit_depth: str = "uint8", max_size: int 
 
 def _check_settings(max_size, spacing_px, Q, max_points):
     if int(max_size) < 16:
-        raise MatMorpherError(f"contour max_size: {max_size} is too small; use 16 or more (default 1024)")
+        raise MatMorpherError(f"{{max_size}} {max_size} is too small; use 16 or more (default 1024)")
     if not spacing_px >= 0:
-        raise MatMorpherError(f"contour spacing_px: {spacing_px} must be >= 0 (0: keep the detector's points)")
+        raise MatMorpherError(f"{{spacing}} {spacing_px} must be >= 0 (0: keep the detector's points)")
     if not Q >= 0:
-        raise MatMorpherError(f"contour Q: {Q} must be >= 0 (default 2)")
+        raise MatMorpherError(f"{{q}} {Q} must be >= 0 (default 2)")
     if max_points is not None and int(max_points) < 0:
-        raise MatMorpherError(f"contour max_points: {max_points} must be >= 0 (0 or None: no cap)")
+        raise MatMorpherError(f"{{max_points}} {max_points} must be >= 0 (0 or None: no cap)")
 
 
 @dataclass

@@ -56,6 +56,8 @@ SETTINGS: dict[str, str] = {
     "channels": "contour channels",
     "q": "contour Q",
     "max_points": "contour max points",
+    "max_size": "contour max size",
+    "spacing": "contour spacing",
     # sources
     "normal_convention": "normal convention",
     "working_resolution": "working resolution",

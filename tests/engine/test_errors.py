@@ -81,3 +81,20 @@ def test_usage_errors_are_one_line_naming_the_flag(argv, needles, capsys):
     assert err[0].startswith("matmorpher: error: ") and "--help" in err[0], err
     for needle in needles:
         assert needle in err[0], (needle, err)
+
+
+@pytest.mark.parametrize("extra, start", [
+    (["--channels", "hieght"], "--channels: unknown 'hieght'"),
+    (["--channels", ","], "--channels: none selected"),
+    (["--max-size", "0"], "--max-size 0 is too small"),
+    (["--q", "-1"], "--q -1.0 must be >= 0"),
+])
+def test_contour_setting_errors_name_the_flag(tmp_path, capsys, extra, start):
+    # they used to name the engine's parameter ("contour max_size: 0", "contour channels: ...")
+    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.procedural import demo_pair
+
+    save_demo_material(tmp_path / "a", demo_pair(32, seed=0)[0])
+    assert cli.main(["contours", str(tmp_path / "a"), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"matmorpher: error: {start}"), err
