@@ -102,7 +102,7 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
         target = sources.require_transport(context.scene)
         if sources.stored_signature(context.scene) != sources.sources_signature(*specs):
             self.report({'WARNING'}, "The transport was computed for other sources (or other files): "
-                                     "press Compute again for a matching warp")
+                                     "press Compute Transport again for a matching warp")
         return {"specs": specs, "resolution": int(s.working_resolution),
                 "convention": sources.normal_convention(s), "target": target,
                 "config": node_bridge.morph_config(s)}

@@ -159,13 +159,13 @@ def require_transport(scene) -> np.ndarray:
 
     t = stored_transport(scene)
     if t is None:
-        raise MatMorpherError("no transport grid yet: set sources A and B, then press Compute "
+        raise MatMorpherError("no transport grid yet: set sources A and B, then press Compute Transport "
                               "(MatMorpher > Transport)")
     folds, fold_alpha = path_folds(t)
     if folds:
         # a grid saved by an earlier version, whose solver kept only α = 1 fold-free
         raise MatMorpherError(f"the stored transport grid folds over from α = {fold_alpha:.2f} on ({folds} "
-                              "triangles turn over): press Compute in MatMorpher > Transport to recompute it")
+                              "triangles turn over): press Compute Transport in MatMorpher > Transport to recompute it")
     return t
 
 

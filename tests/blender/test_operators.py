@@ -755,7 +755,7 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
     with pytest.raises(RuntimeError) as info:
         bpy.ops.matmorpher.bake_sequence(directory=str(tmp_path / "out"), frames=1, resolution=32)
     text = str(info.value)
-    assert "α = 0.50" in text and "press Compute in MatMorpher > Transport" in text and "--" not in text, text
+    assert "α = 0.50" in text and "press Compute Transport in MatMorpher > Transport" in text and "--" not in text, text
     assert not (tmp_path / "out").exists()
 
 
