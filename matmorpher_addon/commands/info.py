@@ -57,7 +57,10 @@ def run(args) -> int:
             print(f"  {name:<10} {report['maps'][name]}  [{report['bit_depth'][name]}, {sw}x{sh}]")
         else:
             print(f"  {name:<10} (missing)")
-    print(f"normal     {report['normal_convention']} ({report['normal_convention_source']})")
+    if "normal" in report["maps"]:
+        print(f"normal     {report['normal_convention']} ({report['normal_convention_source']})")
+    else:  # nothing to detect: "opengl (none (no normal map))" read as if a file had been found
+        print("normal     (no normal map file)")
     for d in report["defaults_applied"]:
         print(f"default    {d}")
     for wmsg in report["warnings"]:

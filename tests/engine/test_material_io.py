@@ -403,3 +403,14 @@ def test_other_aspects_are_resampled_with_a_notice_in_every_case():
     with notices.collect(said):  # same aspect, other size, resolution given: nothing to say
         load_pair(_random_material(64, 32, 1), _random_material(32, 16, 2), resolution=32)
     assert said.messages == []
+
+
+def test_info_text_without_a_normal_map(tmp_path, capsys):
+    # no normal file: no convention was detected or given, so none is printed as if it were
+    from matmorpher.matmorpher_addon.image_io import write_image
+
+    (tmp_path / "m").mkdir()
+    write_image(tmp_path / "m" / "albedo.png", np.full((16, 16, 3), 0.5, np.float32), "png8")
+    assert main(["info", str(tmp_path / "m")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "normal     (no normal map file)" in lines and not any("opengl" in ln for ln in lines), lines
