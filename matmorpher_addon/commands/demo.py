@@ -4,8 +4,8 @@
 Generates hexagonal tiles (A) and wood planks (B) with :mod:`..procedural`, saves
 them as material folders (so ``matmorpher morph`` can be rerun on them), computes
 contours and the transport grid, bakes a 5-frame sequence and ``preview.png``, and
-prints where everything is. Works offline; about 20 s at the default 512 px on two
-cores.
+prints where everything is. Works offline; about 12 s at the default 512 px on two
+cores (55 s the first time after an install, compiling the kernels).
 """
 
 from __future__ import annotations
