@@ -599,6 +599,14 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
         survey, _ = detect_all(CONTOUR_CHANNELS, 0.0, 0.4, size_px=survey_size, scl=survey_scales, spacing=1.0,
                                quiet=True)
         choice = choose_channels(survey, tileable=tileable)
+        if not choice.chosen and _detection_size(m.shape, survey_size) != _detection_size(m.shape, max_size):
+            # nothing at half size is not nothing at full size: structures 2-3 px wide at the full size
+            # (paving_stones_130's joints at 256 px: 1,599 height points) vanish when it is halved, so
+            # survey again at the full size before giving up (the transport would be the identity)
+            survey_size, survey_scales = int(max_size), tuple(scales)
+            survey, _ = detect_all(CONTOUR_CHANNELS, 0.0, 0.4, size_px=survey_size, scl=survey_scales, spacing=1.0,
+                                   quiet=True)
+            choice = choose_channels(survey, tileable=tileable)
         log.info("contour channels auto for %s: %s (explained energy %s)", label, ", ".join(choice.chosen) or "none",
                  ", ".join(f"{k} {v:.2f}" for k, v in choice.scores.items()))
         if survey_size == int(max_size) and spacing_px == 1.0:  # a small map: the survey was the detection

@@ -266,3 +266,17 @@ def test_quantisation_step_follows_a_reduced_working_grid(shared_set):
     r_direct = material_contours(full, ("height",), max_size=128, scales=(1,))
     assert r_small.q_used["height"] == pytest.approx(r_direct.q_used["height"], rel=0.05)
     assert r_small.points.shape[0] > 0
+
+
+def test_auto_surveys_again_at_full_size_when_half_size_finds_nothing(shared_set):
+    """Auto surveys the channels at half the size; paving_stones_130's 2-3 px joints at 256 px vanish
+    at 128, which made auto pick no channel (an identity transport) although the height has curves."""
+    from matmorpher.matmorpher_addon.material_io import load_material
+
+    m = load_material(shared_set("paving_stones_130"))
+    half = material_contours(m, ("height",), max_size=128)
+    assert half.points.shape[0] == 0  # the premise: nothing at the survey's size
+    full = material_contours(m, ("height",), max_size=256)
+    auto = material_contours(m, "auto", max_size=256)
+    assert auto.channels == ("height",)
+    assert auto.points.shape[0] >= 0.9 * full.points.shape[0] > 1000
