@@ -55,6 +55,24 @@ def contour_report(ca, cb, q: float) -> str:
     return "\n".join(lines)
 
 
+def contour_warnings(report: str) -> list[str]:
+    """The warnings of a :func:`contour_report`, each naming its material, for the status bar.
+
+    The report's lines read "warning: only 0 contour points ..." under their material's "A: ..."
+    line; the status bar adds its own "Warning:", and without the material the artist cannot
+    tell which source to fix ("Warning: warning: only 0 ..." before).
+    """
+    out, side = [], ""
+    for line in report.splitlines():
+        if not line.startswith(" "):
+            side = line.split(":", 1)[0]
+        elif "warning" in line:
+            text = line.strip()
+            text = text[len("warning: "):] if text.startswith("warning: ") else text
+            out.append(f"Contours of {side}: {text}")
+    return out
+
+
 def transport_settings(s):
     from ..matmorpher_addon.transport_grid import TransportSettings
 
@@ -162,9 +180,8 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
             self.warn(str(w))
         if s.report_points_a == 0 or s.report_points_b == 0:
             self.warn("no contours on one side: tick another channel in Contours (e.g. albedo) or lower Q")
-        for line in s.report_contours.splitlines():
-            if "warning" in line:
-                self.warn(line.strip())
+        for text in contour_warnings(s.report_contours):
+            self.warn(text)
         # A preview made from an older grid follows the new one.
         refresh_preview_target(context, target)
         self.report({'INFO'}, f"Transport computed in {out['time']:.1f} s: {s.report_points_a} + "
@@ -243,9 +260,8 @@ class MATMORPHER_OT_show_contours(JobOperator, Operator):
             obj.location = (0.0, 0.0, 0.0)
         s.contours_object = obj
         s.report_contours = contour_report(ca, cb, float(s.contour_q))
-        for line in s.report_contours.splitlines():
-            if "warning" in line:
-                self.warn(line.strip())
+        for text in contour_warnings(s.report_contours):
+            self.warn(text)
         self.report({'INFO'}, f"Contours: {len(ca.points)} points in A, {len(cb.points)} in B")
         return {'FINISHED'}
 

@@ -774,3 +774,21 @@ def test_first_use_says_the_kernels_are_compiling(monkeypatch):
     job = jobs._Job("matmorpher.compute_transport")
     job.call(lambda p, progress: progress(0.4, "contours of A"), None)
     assert kernels.FIRST_USE_MESSAGE not in jobs.status_text("MatMorpher transport", job, 1.0)
+
+
+def test_contour_warnings_name_their_material_once():
+    """The status bar's contour warnings say which source gives too few points, with one "Warning:"."""
+    import warnings
+
+    from matmorpher.matmorpher_addon.contours import material_contours
+    from matmorpher.matmorpher_addon.material import flat_material
+    from matmorpher.operators.ops_transport import contour_report, contour_warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flat = material_contours(flat_material(64, 64), ("height",))  # no contours: the low-points warning
+    report = contour_report(flat, flat, 2.0)
+    assert sum("warning: only 0 contour points" in ln for ln in report.splitlines()) == 2, report
+    texts = contour_warnings(report)
+    assert [t.split(":", 1)[0] for t in texts] == ["Contours of A", "Contours of B"], texts
+    assert all("warning" not in t.lower() and "only 0 contour points" in t for t in texts), texts
