@@ -176,6 +176,39 @@ def _check(progress: Progress | None, fraction: float, message: str) -> None:
     check(progress, fraction, message, job="bake", outcome="nothing was written")
 
 
+def check_not_a_source(out_dir, folders) -> None:
+    """Refuse an output folder that holds a source's maps: the bake writes ``albedo.png`` ... there,
+    over the material's own files (sources are only ever read).
+
+    Parameters
+    ----------
+    out_dir : path
+        The folder the maps would be written to.
+    folders : iterable of (str, path)
+        (material label, the folder of one of its map files).
+
+    Raises
+    ------
+    MatMorpherError
+        ``out_dir`` is one of ``folders``; names ``{out}`` (``--out``, the Bake panel's Folder).
+    """
+    out = Path(out_dir).resolve()
+    for label, folder in folders:
+        if folder and Path(folder).resolve() == out:
+            raise MatMorpherError(f"{{setting}} {out_dir} is the folder of material {label}'s maps: the bake would "
+                                  "write over them; choose another folder", setting="out")
+
+
+def _source_folders(a: Material, b: Material) -> list[tuple[str, Path]]:
+    """(label, folder) of every map file A and B were loaded from that exists as a file (none for
+    generated materials; a Blender image's "<image name>" or blend-relative "//..." is not a path here)."""
+    out = []
+    for label, m in (("A", a), ("B", b)):
+        maps = getattr(getattr(m, "info", None), "maps", None) or {}
+        out.extend((label, Path(str(p)).parent) for p in maps.values() if p and os.path.isfile(str(p)))
+    return out
+
+
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
          preview: bool = True, preview_size: int = 160, writer_threads: int = 2,
@@ -222,6 +255,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     settings = settings if settings is not None else morph_mod.MorphSettings()
     if fmt not in FORMATS:
         raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
+    check_not_a_source(out_dir, _source_folders(a, b))
     if a.shape != b.shape:
         raise MatMorpherError(
             f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "

@@ -314,6 +314,9 @@ def run(args) -> int:
         if not Path(path).exists():
             raise MatMorpherError(f"material {name} {path}: not found; give a folder of maps (albedo, normal, ...)")
     check_output_folder(args.out)
+    from ..bake import check_not_a_source
+
+    check_not_a_source(args.out, (("A", args.a), ("B", args.b)))  # before the transport, not only in the bake
     plan = check_options(args)
     # One bar for the whole command: loading, then the transport (when no --grid), then the bake.
     with progress_bar() as bar:

@@ -241,3 +241,33 @@ def test_demo_bad_frames_fails_before_any_work(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--frames 0" in err[0], err
     assert not out.exists()
+
+
+def test_out_into_a_source_folder_is_refused_before_any_work(tmp_path, capsys):
+    # `--out` naming A's own folder used to write albedo.png ... over A's maps, silently
+    import os
+
+    from matmorpher.matmorpher_addon.bake import bake
+    from matmorpher.matmorpher_addon.errors import MatMorpherError
+    from matmorpher.matmorpher_addon.material_io import load_pair
+
+    a, b = demo_pair(32)
+    save_demo_material(tmp_path / "A", a)
+    save_demo_material(tmp_path / "B", b)
+    before = {p.name: p.read_bytes() for p in (tmp_path / "A").iterdir()}
+    cwd = os.getcwd()
+    try:
+        os.chdir(tmp_path / "A")  # the same folder written another way: `--out .`
+        for out, label in ((str(tmp_path / "A"), "A"), (".", "A"), (str(tmp_path / "B") + "/", "B")):
+            rc = main(["morph", str(tmp_path / "A"), str(tmp_path / "B"), "--alpha", "0.5", "--out", out])
+            line = one_error_line(capsys.readouterr().err)
+            assert rc == 2 and f"material {label}'s maps" in line and "--out" in line, line
+    finally:
+        os.chdir(cwd)
+    assert {p.name: p.read_bytes() for p in (tmp_path / "A").iterdir()} == before
+    # the engine's own check (the sidebar's Bake goes through it), named in the engine's words
+    ma, mb = load_pair(tmp_path / "A", tmp_path / "B")
+    with pytest.raises(MatMorpherError) as info:
+        bake(ma, mb, np.stack(np.meshgrid(np.linspace(0, 1, 4), np.linspace(0, 1, 4)), -1), 0.5, tmp_path / "B")
+    assert info.value.setting == "out" and "material B's maps" in str(info.value)
+    assert {p.name: p.read_bytes() for p in (tmp_path / "A").iterdir()} == before
