@@ -59,6 +59,8 @@ _JOINED = {("base", "color"): "basecolor", ("nor", "gl"): "normalgl", ("nor", "d
 _EXT_RANK = {".exr": 0, ".tif": 1, ".tiff": 1, ".png": 2, ".tga": 3, ".jpg": 4, ".jpeg": 4}
 
 NORMAL_CONVENTIONS = ("auto", "opengl", "directx")
+MIN_RESOLUTION = 8
+"""the smallest working resolution (long side, pixels) a pair can be brought to."""
 
 
 def _tokens(stem: str) -> list[str]:
@@ -147,7 +149,8 @@ def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
         names = ", ".join(files[:6]) + (f" and {len(files) - 6} more" if len(files) > 6 else "") if files else "no files"
         raise MatMorpherError(
             f"{folder}: no recognisable map (found: {names}); name files e.g. albedo.png, normal.png, "
-            f"roughness.png, metallic.png, height.png, or pass explicit map paths")
+            f"roughness.png, metallic.png, height.png (ambientCG's *_Color, *_NormalGL, ... and Poly Haven's "
+            f"*_diff_*, *_nor_gl_*, ... names work as they are)")
     return maps
 
 
@@ -443,8 +446,8 @@ def working_resolution(a: Material, b: Material, resolution: int | None = None) 
     w = max(a.resolution[0], b.resolution[0])
     h = max(a.resolution[1], b.resolution[1])
     if resolution is not None:
-        if int(resolution) < 8:
-            raise MatMorpherError(f"resolution {resolution} is too small; use 8 pixels or more")
+        if int(resolution) < MIN_RESOLUTION:
+            raise MatMorpherError(f"resolution {resolution} is too small; use {MIN_RESOLUTION} pixels or more")
         scale = int(resolution) / max(w, h)
         w, h = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
     return w, h

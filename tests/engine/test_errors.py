@@ -61,3 +61,40 @@ def test_command_line_prints_the_flag(tmp_path, capsys):
     last = err[0]
     assert code == 2 and last.startswith("matmorpher: error: ")
     assert "--out" in last and "{" not in last
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["morph", "a", "b", "--alpha", "0.5", "--format", "jpg", "--out", "x"], ("morph:", "--format", "'jpg'", "png8")),
+    (["morph", "a", "--alpha", "0.5", "--out", "x"], ("morph:", "required: B")),
+    (["morph", "a", "b", "--alpha", "0.5", "--frames", "2", "--out", "x"], ("--frames", "--alpha")),
+    (["transport", "a", "b", "--boundary", "peroidic", "--out", "g.npz"], ("transport:", "--boundary", "periodic")),
+    (["nosuch"], ("'nosuch'", "morph")),
+])
+def test_usage_errors_are_one_line_naming_the_flag(argv, needles, capsys):
+    # argparse's own errors (a misspelt choice, a missing argument) print the whole usage above
+    # the error by default: 15 lines for morph. The command line's rule is one line.
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("matmorpher: error: ") and "--help" in err[0], err
+    for needle in needles:
+        assert needle in err[0], (needle, err)
+
+
+@pytest.mark.parametrize("extra, start", [
+    (["--channels", "hieght"], "--channels: unknown 'hieght'"),
+    (["--channels", ","], "--channels: none selected"),
+    (["--max-size", "0"], "--max-size 0 is too small"),
+    (["--q", "-1"], "--q -1.0 must be >= 0"),
+])
+def test_contour_setting_errors_name_the_flag(tmp_path, capsys, extra, start):
+    # they used to name the engine's parameter ("contour max_size: 0", "contour channels: ...")
+    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.procedural import demo_pair
+
+    save_demo_material(tmp_path / "a", demo_pair(32, seed=0)[0])
+    assert cli.main(["contours", str(tmp_path / "a"), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"matmorpher: error: {start}"), err

@@ -254,8 +254,12 @@ def test_missing_folder_error(tmp_path):
 def test_folder_without_maps_error(tmp_path):
     (tmp_path / "readme.txt").write_text("hello")
     (tmp_path / "photo.png").write_bytes(b"")
-    with pytest.raises(MatMorpherError, match="no recognisable map"):
+    with pytest.raises(MatMorpherError, match="no recognisable map") as info:
         load_material(tmp_path)
+    # the hint is what a command-line or sidebar user can do: rename the files (neither can
+    # pass per-map paths, which the message used to suggest)
+    assert "albedo.png" in str(info.value) and "_NormalGL" in str(info.value)
+    assert "explicit" not in str(info.value)
 
 
 def test_truncated_png_error_and_nothing_written(tmp_path):
@@ -399,3 +403,14 @@ def test_other_aspects_are_resampled_with_a_notice_in_every_case():
     with notices.collect(said):  # same aspect, other size, resolution given: nothing to say
         load_pair(_random_material(64, 32, 1), _random_material(32, 16, 2), resolution=32)
     assert said.messages == []
+
+
+def test_info_text_without_a_normal_map(tmp_path, capsys):
+    # no normal file: no convention was detected or given, so none is printed as if it were
+    from matmorpher.matmorpher_addon.image_io import write_image
+
+    (tmp_path / "m").mkdir()
+    write_image(tmp_path / "m" / "albedo.png", np.full((16, 16, 3), 0.5, np.float32), "png8")
+    assert main(["info", str(tmp_path / "m")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "normal     (no normal map file)" in lines and not any("opengl" in ln for ln in lines), lines
