@@ -168,33 +168,36 @@ class TransportResult:
 
 
 def _check_settings(settings: TransportSettings) -> None:
+    """Refuse an unusable setting in one line. The settings a user can reach (a flag of ``matmorpher
+    transport`` / ``morph``, a field of the Transport panel) are named by their ``errors`` key, so each
+    interface words them (``--lambda``, *λ Regularity*); the others are the Python API's field names."""
     s = settings
     try:
         N = int(s.grid_size)
     except (TypeError, ValueError):
-        raise MatMorpherError(f"grid size {s.grid_size!r}: must be an integer ≥ 2") from None
+        raise MatMorpherError(f"{{grid_size}} {s.grid_size!r}: must be an integer ≥ 2 (default 128)") from None
     if N != s.grid_size or N < 2:
-        raise MatMorpherError(f"grid size N = {s.grid_size}: must be an integer ≥ 2 (default 128)")
+        raise MatMorpherError(f"{{grid_size}} = {s.grid_size}: must be an integer ≥ 2 (default 128)")
     checks = [
-        (np.isfinite(s.lam) and s.lam > 0, f"lambda (λ) = {s.lam}: must be > 0 (default 200)"),
+        (np.isfinite(s.lam) and s.lam > 0, f"{{lambda}} = {s.lam}: must be > 0 (default 200)"),
         (np.isfinite(s.mu) and s.mu > 0, f"mu (μ) = {s.mu}: must be > 0 (default 4000)"),
-        (int(s.k) == s.k and s.k >= 1, f"k = {s.k}: the number of nearest neighbours must be an integer ≥ 1 (default 10)"),
-        (np.isfinite(s.s) and 0 < s.s <= 2, f"s = {s.s}: the L^s exponent must be in (0, 2] (default 0.1)"),
+        (int(s.k) == s.k and s.k >= 1, f"{{k}} = {s.k}: must be an integer ≥ 1 (default 10)"),
+        (np.isfinite(s.s) and 0 < s.s <= 2, f"{{s}} = {s.s}: the L^s exponent must be in (0, 2] (default 0.1)"),
         (np.isfinite(s.eps) and s.eps > 0, f"eps (ε) = {s.eps}: must be > 0 (default 1e-3)"),
         (int(s.iterations) == s.iterations and s.iterations >= 1,
-         f"iterations T = {s.iterations}: must be an integer ≥ 1 (default 10)"),
+         f"{{iterations}} = {s.iterations}: must be an integer ≥ 1 (default 10)"),
         (np.isfinite(s.kernel) and s.kernel > 0, f"kernel κ = {s.kernel}: must be > 0 (default 0.001)"),
-        (s.boundary in BOUNDARIES, f"boundary {s.boundary!r}: use one of {', '.join(BOUNDARIES)}"),
-        (s.direction in DIRECTIONS, f"direction {s.direction!r}: use one of {', '.join(DIRECTIONS)}"),
-        (s.weighting in WEIGHTINGS, f"weighting {s.weighting!r}: use one of {', '.join(WEIGHTINGS)}"),
+        (s.boundary in BOUNDARIES, f"{{boundary}} {s.boundary!r}: use one of {', '.join(BOUNDARIES)}"),
+        (s.direction in DIRECTIONS, f"{{direction}} {s.direction!r}: use one of {', '.join(DIRECTIONS)}"),
+        (s.weighting in WEIGHTINGS, f"{{weighting}} {s.weighting!r}: use one of {', '.join(WEIGHTINGS)}"),
         (s.solver in SOLVERS, f"solver {s.solver!r}: use one of {', '.join(SOLVERS)}"),
         (np.isfinite(s.data_weight) and s.data_weight > 0, f"data_weight = {s.data_weight}: must be > 0"),
         (np.isfinite(s.confidence_scale) and s.confidence_scale > 0,
          f"confidence_scale = {s.confidence_scale}: must be > 0"),
         (np.isfinite(s.fold_margin) and 0 <= s.fold_margin < 1,
          f"fold_margin = {s.fold_margin}: must be in [0, 1)"),
-        (s.energy in ENERGIES, f"energy {s.energy!r}: use one of {', '.join(ENERGIES)}"),
-        (np.isfinite(s.stiffness) and s.stiffness > 0, f"stiffness = {s.stiffness}: must be > 0 (default 1000)"),
+        (s.energy in ENERGIES, f"{{energy}} {s.energy!r}: use one of {', '.join(ENERGIES)}"),
+        (np.isfinite(s.stiffness) and s.stiffness > 0, f"{{stiffness}} = {s.stiffness}: must be > 0 (default 1000)"),
         (int(s.reference_points) == s.reference_points and s.reference_points >= 0,
          f"reference_points = {s.reference_points}: must be an integer ≥ 0 (0: off)"),
         (np.isfinite(s.area_bound) and (s.area_bound == 0 or s.area_bound > 1),

@@ -439,8 +439,8 @@ def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, om
 
 @pytest.mark.parametrize("kw, word", [
     (dict(grid_size=1), "grid size"), (dict(grid_size=0), "grid size"),
-    (dict(lam=0.0), "lambda"), (dict(lam=-1.0), "lambda"),
-    (dict(k=0), "k ="), (dict(s=0.0), "s ="), (dict(s=2.5), "s ="),
+    (dict(lam=0.0), "λ"), (dict(lam=-1.0), "λ"),
+    (dict(k=0), "k nearest neighbours ="), (dict(s=0.0), "s ="), (dict(s=2.5), "s ="),
     (dict(iterations=0), "iterations"), (dict(boundary="open"), "boundary"),
     (dict(direction="up"), "direction"), (dict(weighting="x"), "weighting"),
     (dict(relax_sweeps=-1), "relax_sweeps"), (dict(relax_iterations=0), "relax_iterations"),

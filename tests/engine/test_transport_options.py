@@ -73,8 +73,12 @@ def test_bad_options_fail_before_loading(folders, monkeypatch, capsys):
 
     monkeypatch.setattr(material_io, "load_pair", lambda *a, **k: pytest.fail("loaded before the check"))
     base = ["morph", str(folders / "A"), str(folders / "B"), "--alpha", "0.5", "--out", str(folders / "o")]
-    assert cli.main(base + ["--lambda", "0"]) == 2
-    assert "lambda" in capsys.readouterr().err
+    # each flag's own name, not the engine's field: "--lambda = 0.0: must be > 0 (default 200)"
+    for flag, value in (("--lambda", "0"), ("--stiffness", "-1"), ("--grid-size", "1"), ("--k", "0"),
+                        ("--iterations", "0"), ("--s", "3")):
+        assert cli.main(base + [flag, value]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"matmorpher: error: {flag} = ") and len(err.splitlines()) == 1, err
     assert cli.main(base + ["--channels", "colour"]) == 2
     assert "'colour'" in capsys.readouterr().err
     import numpy as np
