@@ -50,8 +50,13 @@ def panel_names() -> dict[str, str]:
         from .properties import MATMORPHER_PG_scene
 
         props = MATMORPHER_PG_scene.bl_rna.properties
-        _cache = {key: f"{props[prop].name} ({panel} panel)" for key, (prop, panel) in FIELDS.items()
-                  if prop in props}
+        names = {key: f"{props[prop].name} ({panel} panel)" for key, (prop, panel) in FIELDS.items()
+                 if prop in props}
+        if len(names) < len(FIELDS):
+            # asked before the add-on registered its properties: their labels are not there yet, so
+            # the plain labels serve this once and the next call looks again (never cache a partial map)
+            return names
+        _cache = names
     return _cache
 
 

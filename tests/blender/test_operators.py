@@ -738,11 +738,17 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
     from matmorpher.matmorpher_addon.errors import SETTINGS, MatMorpherError
     from matmorpher.operators import setting_names, sources
 
+    _registered()   # the labels are the registered properties' (in Blender the add-on is always registered first)
     names = setting_names.panel_names()
     assert set(names) == set(setting_names.FIELDS) and set(names) <= set(SETTINGS)
     assert names["lambda"] == "λ Regularity (Transport panel)" and names["frames"] == "Frames (Bake panel)"
     err = MatMorpherError("raise {setting} and check {frames}", setting="lambda")
     assert setting_names.error_text(err) == "raise λ Regularity (Transport panel) and check Frames (Bake panel)"
+    from matmorpher.matmorpher_addon.transport_grid import TransportSettings, _check_settings
+
+    with pytest.raises(MatMorpherError) as bad:   # a transport setting: its panel field, not the engine's name
+        _check_settings(TransportSettings(lam=-1.0))
+    assert setting_names.error_text(bad.value).startswith("λ Regularity (Transport panel) = -1.0: must be > 0")
 
     a_dir, b_dir = (shared_set(n) for n in PAIR)
     scene = empty_scene()
