@@ -78,6 +78,7 @@ class PairPoints:
         self.channels = channels
         self.caps = caps or {}
         self._points: dict = {}
+        self._pairs: dict = {}   # (a, b) -> (P, Q): the reversed direction reads the same pair, not loads it again
 
     def available(self, names) -> bool:
         return all((self.root / n).is_dir() for n in names)
@@ -86,6 +87,9 @@ class PairPoints:
         from matmorpher.matmorpher_addon.contours import material_contours
         from matmorpher.matmorpher_addon.material_io import load_pair
 
+        if (b, a) in self._pairs:
+            Q, P = self._pairs[(b, a)]
+            return P, Q
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # the notice that a 2:1 material is tiled to the square
             ma, mb = load_pair(self.root / a, self.root / b)
@@ -99,6 +103,7 @@ class PairPoints:
                       f"{'+'.join(r.channels)} ({time.perf_counter() - t:.1f} s)", flush=True)
                 self._points[key] = r.points
             out.append(self._points[key])
+        self._pairs[(a, b)] = (out[0], out[1])
         return out[0], out[1]
 
 
