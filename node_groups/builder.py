@@ -31,6 +31,8 @@ from typing import Any
 import bpy
 import numpy as np
 
+from . import blender_compat
+
 log = logging.getLogger(__name__)
 
 STAMP_KEY = "matmorpher_version"
@@ -266,4 +268,14 @@ def group_input_identifier(tree: bpy.types.NodeTree, name: str) -> str:
 
 def set_modifier_input(modifier: bpy.types.Modifier, name: str, value: Any) -> None:
     """Set a geometry-nodes modifier input by its interface *name*."""
-    modifier[group_input_identifier(modifier.node_group, name)] = value
+    blender_compat.set_modifier_input(modifier, group_input_identifier(modifier.node_group, name), value)
+
+
+def get_modifier_input(modifier: bpy.types.Modifier, name: str) -> Any:
+    """A geometry-nodes modifier input's value, by its interface *name*."""
+    return blender_compat.get_modifier_input(modifier, group_input_identifier(modifier.node_group, name))
+
+
+def modifier_input_path(modifier: bpy.types.Modifier, name: str) -> str:
+    """The data path (from the object) of a geometry-nodes modifier input, by its interface *name*."""
+    return blender_compat.modifier_input_path(modifier, group_input_identifier(modifier.node_group, name))

@@ -45,12 +45,9 @@ def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: flo
     builder.set_modifier_input(mod, "Alpha Attribute", vertex_group)
     builder.set_modifier_input(mod, "Alpha Image", alpha_image)
     builder.set_modifier_input(mod, "Size", (size, size, 1.0))
-    tree = mod.node_group
-    alpha_id = builder.group_input_identifier(tree, "Alpha")
-    add_scene_driver(obj, f'modifiers["{mod.name}"]["{alpha_id}"]', scene, "matmorpher.alpha")
-    source_id = builder.group_input_identifier(tree, "Alpha Source")
+    add_scene_driver(obj, builder.modifier_input_path(mod, "Alpha"), scene, "matmorpher.alpha")
     # the scene enum's items are numbered with the group's indices (node_groups.geometry.ALPHA_SOURCES)
-    add_scene_driver(obj, f'modifiers["{mod.name}"]["{source_id}"]', scene, "matmorpher.alpha_source")
+    add_scene_driver(obj, builder.modifier_input_path(mod, "Alpha Source"), scene, "matmorpher.alpha_source")
     obj.update_tag()
     return mod
 
@@ -119,7 +116,9 @@ def _own_material(name: str, role: str):
     """The material ``name`` MatMorpher made with ``role`` (reused, emptied), or a new one."""
     mat = bpy.data.materials.get(name)
     if mat is None or mat.matmorpher.role != role:
-        mat = bpy.data.materials.new(name)
+        from ..node_groups.blender_compat import new_node_material
+
+        mat = new_node_material(name)
     mat.matmorpher.role = role
     mat.node_tree.nodes.clear()
     return mat

@@ -20,6 +20,7 @@ from bpy.props import EnumProperty
 
 from ..matmorpher_addon.errors import MatMorpherError
 from ..matmorpher_addon.progress import check, sub_range
+from ..node_groups.blender_compat import unified_paint_settings
 from . import node_bridge, sources
 from .jobs import JobOperator, is_running
 from .preview_grid import (ALPHA_VERTEX_GROUP, PREVIEW_NAME, PREVIEW_SIZE, ensure_alpha_group, ensure_alpha_image,
@@ -269,7 +270,7 @@ class MATMORPHER_OT_paint_alpha(Operator):
             ip = ts.image_paint
             ip.mode = 'IMAGE'
             ip.canvas = img
-            ups = ip.unified_paint_settings
+            ups = unified_paint_settings(ts, ip)
             ups.use_unified_color = True
             ups.color = (1.0, 1.0, 1.0)
             ups.secondary_color = (0.0, 0.0, 0.0)
@@ -284,7 +285,7 @@ class MATMORPHER_OT_paint_alpha(Operator):
                 vg = obj.vertex_groups[ALPHA_VERTEX_GROUP]
             obj.vertex_groups.active_index = vg.index
             bpy.ops.object.mode_set(mode='WEIGHT_PAINT')
-            ups = ts.weight_paint.unified_paint_settings
+            ups = unified_paint_settings(ts, ts.weight_paint)
             ups.use_unified_weight = True
             ups.weight = 1.0
             ups.use_unified_strength = True

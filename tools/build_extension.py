@@ -10,10 +10,13 @@ Usage (from the repository root, with the project's virtual environment)::
 
 What it does, in order:
 
-1. ``pip download --only-binary=:all: --no-deps --python-version 3.11 --platform <tag>``
+1. ``pip download --only-binary=:all: --no-deps --python-version <3.11|3.13> --platform <tag>``
    of SciPy, scikit-image and their dependencies (pinned once, in ``pyproject.toml``'s
    ``bundled`` extra, read into :data:`WHEELS`) into
-   ``wheels/`` (gitignored; a cache, never committed). NumPy is not downloaded:
+   ``wheels/`` (gitignored; a cache, never committed), for both Python versions Blender
+   uses (:data:`PYTHON_VERSIONS`: 3.11 in Blender 4.2–5.0, 3.13 from 5.1). One zip per
+   platform carries both sets: Blender's installer reads the Python versions a zip
+   supports from its wheels' tags and, on install, keeps only the wheels of its own. NumPy is not downloaded:
    Blender ships it. OpenImageIO is not either: Blender ships the module
    ``OpenImageIO``, the same name the ``openimageio`` wheel installs outside Blender.
 2. Copies the source tree into ``build/extension/`` and writes there a copy of
@@ -45,7 +48,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-PYTHON_VERSION = "3.11"
+PYTHON_VERSIONS: tuple[str, ...] = ("3.11", "3.13")
+"""The Python versions of the supported Blender releases (4.2–5.0: 3.11; 5.1 and newer: 3.13)."""
 
 # Blender platform name -> pip platform tags, most preferred first. pip picks the
 # best wheel among those compatible with any listed tag.
@@ -92,6 +96,8 @@ WHEELS: tuple[tuple[str, str], ...] = bundled_pins()
 class WheelName:
     distribution: str
     version: str
+    python_tags: tuple[str, ...]
+    abi_tags: tuple[str, ...]
     platform_tags: tuple[str, ...]
     filename: str
 
@@ -100,7 +106,17 @@ class WheelName:
         parts = filename[:-len(".whl")].split("-")
         if len(parts) not in (5, 6):
             raise BuildError(f"not a wheel file name: {filename}")
-        return cls(_normalise(parts[0]), parts[1], tuple(parts[-1].split(".")), filename)
+        return cls(_normalise(parts[0]), parts[1], tuple(parts[-3].split(".")), tuple(parts[-2].split(".")),
+                   tuple(parts[-1].split(".")), filename)
+
+    def runs_on(self, python: str) -> bool:
+        """The wheel can be imported by CPython ``python`` ("3.11"): pure, abi3 or built for it."""
+        cp = "cp" + python.replace(".", "")
+        if cp in self.abi_tags:
+            return True
+        if "abi3" in self.abi_tags:
+            return any(t.startswith("cp3") and int(t[3:]) <= int(cp[3:]) for t in self.python_tags)
+        return "none" in self.abi_tags and any(t in ("py3", "py2.py3", cp) for t in self.python_tags)
 
     def fits(self, platform: str) -> bool:
         if self.platform_tags == ("any",):
@@ -147,52 +163,54 @@ def find_blender_ext() -> Path:
     raise BuildError("blender_ext.py not found inside the bpy module; pass --blender-ext")
 
 
-def select_wheels(wheel_dir: Path, platforms: list[str]) -> list[WheelName]:
-    """The pinned wheels present in ``wheel_dir``, one per (distribution, platform)."""
+def _platform_rank(wheel: WheelName, platform: str) -> int:
+    """How preferred ``wheel`` is on ``platform``: the index of its best tag in :data:`PLATFORMS`."""
+    if wheel.platform_tags == ("any",):
+        return 0
+    return min(i for i, t in enumerate(PLATFORMS[platform])
+               if any(_tag_matches(h, t) for h in wheel.platform_tags))
+
+
+def select_wheels(wheel_dir: Path, platforms: list[str],
+                  pythons: tuple[str, ...] = PYTHON_VERSIONS) -> list[WheelName]:
+    """The pinned wheels present in ``wheel_dir``, one per (distribution, platform, Python version)."""
     present = [WheelName.parse(p.name) for p in sorted(wheel_dir.glob("*.whl"))]
     chosen: dict[str, WheelName] = {}
     missing = []
     for dist, version in WHEELS:
         for platform in platforms:
-            fits = [w for w in present if w.distribution == _normalise(dist)
-                    and w.version == version and w.fits(platform)]
-            if not fits:
-                missing.append(f"{dist}=={version} for {platform}")
-                continue
-            # Prefer the wheel matching the most preferred tag of this platform.
-            order = PLATFORMS[platform]
-
-            def rank(w: WheelName) -> int:
-                if w.platform_tags == ("any",):
-                    return 0
-                return min(i for i, t in enumerate(order)
-                           if any(_tag_matches(h, t) for h in w.platform_tags))
-            best = min(fits, key=rank)
-            chosen[best.filename] = best
+            for python in pythons:
+                fits = [w for w in present if w.distribution == _normalise(dist)
+                        and w.version == version and w.fits(platform) and w.runs_on(python)]
+                if not fits:
+                    missing.append(f"{dist}=={version} for {platform}, Python {python}")
+                    continue
+                best = min(fits, key=lambda w: _platform_rank(w, platform))
+                chosen[best.filename] = best
     if missing:
         raise BuildError("wheels missing from " + str(wheel_dir) + ": " + ", ".join(missing)
                          + " (run without --offline to download them)")
     return sorted(chosen.values(), key=lambda w: w.filename)
 
 
-def download_wheels(wheel_dir: Path, platforms: list[str], python: str = sys.executable) -> None:
-    """``pip download`` every pinned wheel for every platform into ``wheel_dir``."""
+def download_wheels(wheel_dir: Path, platforms: list[str], python: str = sys.executable,
+                    pythons: tuple[str, ...] = PYTHON_VERSIONS) -> None:
+    """``pip download`` every pinned wheel for every platform and Python version into ``wheel_dir``."""
     wheel_dir.mkdir(parents=True, exist_ok=True)
-    # Per platform, all pins: pure-Python wheels ("any") match every platform and are fetched once.
-    jobs: list[tuple[list[str], tuple[str, ...]]] = [([f"{d}=={v}" for d, v in WHEELS], PLATFORMS[p])
-                                                     for p in platforms]
-    for reqs, tags in jobs:
+    # Per platform and Python, all pins: pure-Python wheels ("any") are fetched once.
+    reqs = [f"{d}=={v}" for d, v in WHEELS]
+    for tags, py in ((PLATFORMS[p], py) for p in platforms for py in pythons):
         cmd = [python, "-m", "pip", "download", "--only-binary=:all:", "--no-deps",
-               "--python-version", PYTHON_VERSION, "--implementation", "cp",
-               "--abi", "cp" + PYTHON_VERSION.replace(".", ""), "--abi", "abi3", "--abi", "none",
+               "--python-version", py, "--implementation", "cp",
+               "--abi", "cp" + py.replace(".", ""), "--abi", "abi3", "--abi", "none",
                "--dest", str(wheel_dir), "--quiet"]
         for t in tags:
             cmd += ["--platform", t]
         cmd += reqs
         print("$", " ".join(cmd), flush=True)
         if subprocess.run(cmd).returncode != 0:
-            raise BuildError(f"pip download failed for {', '.join(reqs)} on {tags[0]}: check the "
-                             "network and that these versions have wheels for this platform")
+            raise BuildError(f"pip download failed for {', '.join(reqs)} on {tags[0]}, Python {py}: check "
+                             "the network and that these versions have wheels for this platform")
 
 
 def manifest_with_wheels(text: str, platforms: list[str], wheels: list[str]) -> str:

@@ -50,6 +50,7 @@ def parse_args(argv=None):
 
 def setup_render(scene, size: int, samples: int, engine: str = "cycles"):
     import bpy
+    from matmorpher.node_groups.blender_compat import eevee_engine
 
     cam = bpy.data.objects.new("README camera", bpy.data.cameras.new("README camera"))
     scene.collection.objects.link(cam)
@@ -70,7 +71,7 @@ def setup_render(scene, size: int, samples: int, engine: str = "cycles"):
         bg.inputs["Strength"].default_value = 1.0
     scene.world = world
     if engine == "eevee":
-        scene.render.engine = 'BLENDER_EEVEE'
+        scene.render.engine = eevee_engine()
         scene.eevee.taa_render_samples = samples
     else:
         scene.render.engine = 'CYCLES'
@@ -120,6 +121,7 @@ def shrink(src: Path, dst: Path, max_width: int) -> None:
 def contours_for_render(obj):
     """A renderable copy of the contour edges: a curve with a small bevel and an emission colour per side."""
     import bpy
+    from matmorpher.node_groups.blender_compat import new_node_material
 
     me = obj.data
     side = np.empty(len(me.vertices), np.int32)
@@ -138,7 +140,7 @@ def contours_for_render(obj):
             spl.points.add(1)
             spl.points[0].co = (*verts[a].co, 1.0)
             spl.points[1].co = (*verts[b].co, 1.0)
-        mat = bpy.data.materials.new(f"README contour colour {k}")
+        mat = new_node_material(f"README contour colour {k}")
         nt = mat.node_tree
         nt.nodes.clear()
         em = nt.nodes.new("ShaderNodeEmission")

@@ -80,6 +80,7 @@ def build_scene(pair_res: int, grid_n: int):
 
 def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str = "ycbcr"):
     import bpy
+    from matmorpher.node_groups.blender_compat import new_node_material
 
     from matmorpher.matmorpher_addon import morph
     from matmorpher.node_groups import morph_group
@@ -101,7 +102,7 @@ def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str =
         bl[k] = ensure_float_image(f"bench {k}", tab[None])
     group = morph_group.ensure_morph_group(f"bench {kind}", bl, cfg, path=path,
                                            material_size=(pair_res, pair_res), uv_map="UVMap")
-    mat = bpy.data.materials.new(f"bench {kind}")
+    mat = new_node_material(f"bench {kind}")
     node = morph_group.add_group_node(mat, group)
     node.inputs["Alpha"].default_value = 0.5
     morph_group.wire_principled(mat, node)
@@ -124,13 +125,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import bpy
+    from matmorpher.node_groups.blender_compat import eevee_engine
 
     from matmorpher.node_groups import morph_group
 
     ob, a, b, target, pre = build_scene(args.pair_res, args.grid)
     sc = bpy.context.scene
-    items = {e.identifier for e in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items}
-    sc.render.engine = "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in items else "BLENDER_EEVEE"
+    sc.render.engine = eevee_engine()
     sc.render.resolution_x = sc.render.resolution_y = args.res
     sc.render.resolution_percentage = 100
     k = max(1, args.extra_samples)

@@ -92,9 +92,9 @@ def test_split_platforms_with_cached_wheels(tmp_path):
         stem = f"{dist.replace('-', '_')}-{version}"
         plats = tags.values() if compiled else ["any"]
         for p in plats:
-            abi = "cp311-cp311" if compiled else "py3-none"
-            with zipfile.ZipFile(cache / f"{stem}-{abi}-{p}.whl", "w") as z:
-                z.writestr("fake.txt", "not a real wheel")
+            for abi in (("cp311-cp311", "cp313-cp313", "cp312-cp312") if compiled else ("py3-none",)):
+                with zipfile.ZipFile(cache / f"{stem}-{abi}-{p}.whl", "w") as z:
+                    z.writestr("fake.txt", "not a real wheel")
     # a macOS 14-only wheel must never be picked (Blender 4.2 supports macOS 11.2+)
     with zipfile.ZipFile(cache / "scipy-1.15.3-cp311-cp311-macosx_14_0_arm64.whl", "w") as z:
         z.writestr("fake.txt", "")
@@ -105,9 +105,13 @@ def test_split_platforms_with_cached_wheels(tmp_path):
     for platform, tag in tags.items():
         z = zipfile.ZipFile(zips[f"matmorpher-0.1.0-{platform.replace('-', '_')}.zip"])
         wheels = sorted(n for n in z.namelist() if n.endswith(".whl"))
-        assert len(wheels) == len(mod.WHEELS), wheels
-        compiled = [w for w in wheels if "cp311" in w]
-        assert compiled and all(w.endswith(f"{tag}.whl") for w in compiled), (platform, compiled)
+        # both Pythons' compiled wheels (Blender 4.2-5.0: 3.11, 5.1+: 3.13), one pure wheel each, no cp312
+        n_compiled = sum(d not in pure for d, _v in mod.WHEELS)
+        assert len(wheels) == len(mod.WHEELS) + n_compiled, wheels
+        for cp in ("cp311", "cp313"):
+            compiled = [w for w in wheels if f"-{cp}-" in w]
+            assert len(compiled) == n_compiled and all(w.endswith(f"{tag}.whl") for w in compiled), (platform, compiled)
+        assert not [w for w in wheels if "cp312" in w]
         manifest = tomllib.loads(z.read("blender_manifest.toml").decode())
         assert set(manifest["platforms"]) == set(tags)
         # Blender's build writes what this zip really holds into [build.generated]
@@ -203,7 +207,7 @@ def test_one_place_for_the_bundled_pins():
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     extras = project["optional-dependencies"]
     assert [f"{d}=={v}" for d, v in mod.WHEELS] == [r.replace(" ", "") for r in extras["bundled"]]
-    assert "matmorpher[bundled]" in extras["dev"]
+    assert "matmorpher[bundled]" in extras["test"] and "matmorpher[test]" in extras["dev"]
     assert {"scipy", "scikit-image", "numba"} <= {d for d, _ in mod.WHEELS}
     # every bundled library the engine needs is also a runtime dependency, in a range holding the pin
     names = {re.split(r"[<>=!~ ]", r)[0] for r in project["dependencies"]}
@@ -218,3 +222,17 @@ def test_the_tests_run_the_bundled_versions():
     mod = _load_build_module()
     wrong = {d: (v, version(d)) for d, v in mod.WHEELS if version(d) != v}
     assert not wrong, f"installed versions differ from the bundled pins: {wrong}"
+
+
+def test_the_oldest_blender_is_stated_once_and_refused_in_one_line():
+    """``blender_version_min`` (what Blender's installer checks) and the add-on's own guard agree; an older
+    Blender gets one line naming both versions, a supported one none."""
+    import matmorpher
+
+    manifest = tomllib.loads((REPO / "blender_manifest.toml").read_text())
+    assert tuple(int(x) for x in manifest["blender_version_min"].split(".")) == matmorpher.MIN_BLENDER
+    msg = matmorpher.too_old_message((4, 1, 1))
+    assert msg and "\n" not in msg and "4.2" in msg and "4.1.1" in msg
+    assert matmorpher.too_old_message((3, 6, 19)) is not None
+    for ok in ((4, 2, 0), (4, 5, 18), (5, 2, 6), (6, 0, 0)):
+        assert matmorpher.too_old_message(ok) is None

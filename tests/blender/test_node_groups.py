@@ -18,8 +18,9 @@ bpy = pytest.importorskip("bpy")
 
 from matmorpher.matmorpher_addon import morph, procedural  # noqa: E402
 from matmorpher.node_groups import GROUP_VERSION, geometry, morph_group  # noqa: E402
+from matmorpher.node_groups.blender_compat import eevee_engine, new_node_material  # noqa: E402
 from matmorpher.node_groups.builder import (STAMP_KEY, ensure_float_image, group_input_identifier,  # noqa: E402
-                                            image_pixels, set_modifier_input)
+                                            get_modifier_input, image_pixels, set_modifier_input)
 from matmorpher.shaders import morph_programs as programs  # noqa: E402
 
 pytestmark = pytest.mark.blender
@@ -80,7 +81,7 @@ def test_builder_idempotent_and_rebuilds_stale_in_place(empty_scene):
     g2 = geometry.add_displace_modifier(ob).node_group
     assert g2 == g1 and g2[STAMP_KEY] == GROUP_VERSION and len(g2.nodes) == n_nodes
     assert {i.name: i.identifier for i in g2.interface.items_tree} == ident
-    assert mod[group_input_identifier(g2, "Alpha")] == pytest.approx(0.25)
+    assert get_modifier_input(mod, "Alpha") == pytest.approx(0.25)
     assert len(ob.modifiers) == 1
     assert not any(g.name.endswith(".001") for g in bpy.data.node_groups)
     # nodes are laid out, not stacked at the origin
@@ -149,11 +150,6 @@ def test_float_images_and_stamps_survive_save_reload(empty_scene, tmp_path):
     assert len(bpy.data.node_groups) == 1
 
 
-def _eevee_engine() -> str:
-    items = {e.identifier for e in bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items}
-    return "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in items else "BLENDER_EEVEE"
-
-
 def morph_scene(mode: str, res: int = 64, pair_res: int = 64):
     """A lit plane under an orthographic camera with the traced morph material of ``mode``."""
     a, b = procedural.demo_pair(pair_res)
@@ -177,7 +173,7 @@ def morph_scene(mode: str, res: int = 64, pair_res: int = 64):
                                            uv_map="UVMap")
     bpy.ops.mesh.primitive_plane_add(size=1.0)
     ob = bpy.context.object
-    mat = bpy.data.materials.new(f"mm {mode}")
+    mat = new_node_material(f"mm {mode}")
     ob.data.materials.append(mat)
     node = morph_group.add_group_node(mat, group)
     node.inputs["Alpha"].default_value = 0.5
@@ -190,7 +186,7 @@ def morph_scene(mode: str, res: int = 64, pair_res: int = 64):
     cam.data.ortho_scale = 1.0
     sc = bpy.context.scene
     sc.camera = cam
-    sc.render.engine = _eevee_engine()
+    sc.render.engine = eevee_engine()
     sc.render.resolution_x = sc.render.resolution_y = res
     sc.render.resolution_percentage = 100
     sc.eevee.taa_render_samples = 1
@@ -239,7 +235,7 @@ def test_morph_group_reused_and_rebuilt_on_config_change(empty_scene):
 
     g1 = group_for("rgb")
     stamp, n1 = g1[STAMP_KEY], len(g1.nodes)
-    mat = bpy.data.materials.new("mm reuse")
+    mat = new_node_material("mm reuse")
     node = morph_group.add_group_node(mat, g1)
     morph_group.wire_principled(mat, node)
     linked = {l.from_socket.identifier for l in mat.node_tree.links if l.from_node == node}

@@ -25,6 +25,7 @@ bpy = pytest.importorskip("bpy")
 
 import matmorpher  # noqa: E402
 from matmorpher.matmorpher_addon.errors import MatMorpherError  # noqa: E402
+from matmorpher.node_groups.blender_compat import eevee_engine, new_node_material, unified_paint_settings  # noqa: E402
 from matmorpher.matmorpher_addon.image_io import read_image  # noqa: E402
 from matmorpher.matmorpher_addon.material_io import load_material  # noqa: E402
 
@@ -71,7 +72,7 @@ def render_setup(scene):
     cam.data.type = 'ORTHO'
     cam.data.ortho_scale = 1.6  # inside the plane: no background at the borders
     scene.camera = cam
-    scene.render.engine = 'BLENDER_EEVEE'
+    scene.render.engine = eevee_engine()
     scene.eevee.taa_render_samples = 1
     scene.render.resolution_x = scene.render.resolution_y = RENDER_PX
     scene.render.resolution_percentage = 100
@@ -97,7 +98,7 @@ def blender_material(name: str, folder: Path, size: int | None = None):
 
     ``size`` scales the loaded images (test speed); the reader must then match them, not the files.
     """
-    mat = bpy.data.materials.new(name)
+    mat = new_node_material(name)
     nt = mat.node_tree
     bsdf = nt.nodes["Principled BSDF"]
     out = nt.nodes["Material Output"]
@@ -281,7 +282,7 @@ def test_weight_painted_alpha_changes_only_where_painted(contract):
     assert bpy.ops.matmorpher.paint_alpha(target='VERTEX_WEIGHTS') == {'FINISHED'}
     assert bpy.context.mode == 'PAINT_WEIGHT'
     assert obj.vertex_groups.active.name == "matmorpher_alpha"
-    assert scene.tool_settings.weight_paint.unified_paint_settings.weight == 1.0
+    assert unified_paint_settings(scene.tool_settings, scene.tool_settings.weight_paint).weight == 1.0
     bpy.ops.object.mode_set(mode='OBJECT')
     try:
         s.alpha_source = 'VERTEX_WEIGHTS'
@@ -309,7 +310,7 @@ def test_image_painted_alpha_changes_only_where_painted(contract):
     ip = scene.tool_settings.image_paint
     assert ip.mode == 'IMAGE' and ip.canvas == img
     assert img.colorspace_settings.name == "Non-Color" and img.packed_file is not None
-    assert tuple(ip.unified_paint_settings.color) == (1.0, 1.0, 1.0)
+    assert tuple(unified_paint_settings(scene.tool_settings, ip).color) == (1.0, 1.0, 1.0)
     bpy.ops.object.mode_set(mode='OBJECT')
     try:
         base = contract["renders"][0.0]  # a black α image is α = 0 everywhere
@@ -361,6 +362,7 @@ def test_save_reload_in_a_fresh_process_renders_the_same(contract, tmp_path):
         "print('MMJSON', json.dumps({'alpha': s.matmorpher.alpha, 'grid': None if t is None else list(t.shape),"
         " 'preview': s.matmorpher.preview_object.name, 'bake': sorted(ok), 'unpacked_generated': sorted("
         "i.name for i in bpy.data.images if i.packed_file is None and i.source == 'GENERATED' and i.users)}))\n"
+        "matmorpher.unregister()\n"  # the 4.2 bpy module crashes, 4.5's hangs, on exit with an add-on registered
     )
     env = dict(os.environ)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=240, env=env)
@@ -448,7 +450,7 @@ def test_error_reports(shared_set, tmp_path):
     with pytest.raises(RuntimeError, match="does not exist"):
         bpy.ops.matmorpher.compute_transport()
     # a material without a Principled BSDF
-    plain = bpy.data.materials.new("Emission only")
+    plain = new_node_material("Emission only")
     nt = plain.node_tree
     nt.nodes.remove(nt.nodes["Principled BSDF"])
     emit = nt.nodes.new("ShaderNodeEmission")
@@ -590,7 +592,7 @@ def test_material_reader_follows_separate_color_and_bump_and_flips_rows():
         img.pixels.foreach_set(px[::-1].ravel())  # Blender stores the bottom row first
         return img
 
-    mat = bpy.data.materials.new("Packed")
+    mat = new_node_material("Packed")
     nt = mat.node_tree
     bsdf = nt.nodes["Principled BSDF"]
     bsdf.inputs["Base Color"].default_value = (0.2, 0.4, 0.6, 1.0)

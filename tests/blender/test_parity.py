@@ -8,8 +8,11 @@ through an Emission shader on a 1 × 1 plane (UV unit = world unit) into a float
 Non-Color image; the NumPy backend evaluates at the texel centres.
 
 Tolerances (issue 7): mean error ≤ 2/255 on albedo, roughness, metallic, height;
-mean normal angle ≤ 2°. The bake jitters its sample positions inside each texel
-(16 samples average that out). The coarse normal is a 3×3 Sobel on the NumPy side
+mean normal angle ≤ 2°. The maps are baked with one sample per texel, which Cycles takes
+at the texel centre in every supported release (more samples jitter inside the texel, and
+the jitter's footprint differs between releases: 16 samples gave a height error of
+1.0/255 in 5.0 and 1.9/255 in 5.2 from the bake's own averaging, against 0.02/255 at one
+sample), so the comparison holds the programs, not the bakers, to each other. The coarse normal is a 3×3 Sobel on the NumPy side
 and an analytic Bump derivative on the node side (shaders/ops.py): normals are
 held to ≤ 2° against both the NumPy backend as it is (Sobel, at the materials'
 resolution) and a NumPy backend whose ``height_normal`` is the exact derivative of
@@ -40,6 +43,7 @@ from matmorpher.matmorpher_addon.material_io import load_pair  # noqa: E402
 from matmorpher.matmorpher_addon.numpy_backend import NumpyOps  # noqa: E402
 from matmorpher.matmorpher_addon.numpy_evaluate import evaluate  # noqa: E402
 from matmorpher.node_groups import morph_group  # noqa: E402
+from matmorpher.node_groups.blender_compat import eevee_engine, new_node_material  # noqa: E402
 from matmorpher.node_groups.builder import ensure_float_image, image_pixels  # noqa: E402
 from matmorpher.shaders import morph_programs as programs  # noqa: E402
 
@@ -82,7 +86,7 @@ class Baker:
     def __init__(self, group):
         bpy.ops.mesh.primitive_plane_add(size=1.0)
         self.obj = bpy.context.object
-        mat = bpy.data.materials.new("mm parity bake")
+        mat = new_node_material("mm parity bake")
         self.obj.data.materials.append(mat)
         nt = mat.node_tree
         nt.nodes.clear()
@@ -189,8 +193,8 @@ def pair(materials_root):
 def run_both(a, b, target, config, alphas, alpha_map=None, derivative=True):
     """Bake every output at each α; NumPy references: Sobel backend and derivative backend.
 
-    Maps are compared at the materials' resolution (16 samples per texel average the
-    bake's sample jitter). Normals are baked at twice that resolution, where every
+    Maps are compared at the materials' resolution, baked with one sample at each texel
+    centre. Normals are baked at twice that resolution, where every
     output texel lies inside one bilinear cell of the height, against
     :class:`DerivativeOps` at the same texels; the Sobel backend's normal is
     compared at the materials' resolution and only reported (it differs by the
@@ -208,7 +212,7 @@ def run_both(a, b, target, config, alphas, alpha_map=None, derivative=True):
     results = {}
     for alpha in alphas:
         ref = evaluate(program, ops, {"q": q, "a": alpha}, (RES, RES))
-        baked = {k: baker.bake(out, alpha, RES, 16) for k, out in OUTPUTS.items()}
+        baked = {k: baker.bake(out, alpha, RES, 1) for k, out in OUTPUTS.items()}
         e = errors(baked, ref)
         e["normal_vs_sobel"] = e.pop("normal")
         if derivative:
@@ -294,7 +298,7 @@ def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair):
         at.data.foreach_set("vector", arr.astype(np.float32).ravel())
     mod = geometry.add_displace_modifier(ob)
     set_modifier_input(mod, "Alpha", alpha)
-    mat = bpy.data.materials.new("mm grid parity")
+    mat = new_node_material("mm grid parity")
     me.materials.append(mat)
     nt = mat.node_tree
     nt.nodes.clear()
