@@ -34,7 +34,8 @@ def _oiio():
         import OpenImageIO as oiio  # Blender bundles it; outside Blender: pip install openimageio
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise MatMorpherError(
-            "OpenImageIO is not installed: run `pip install openimageio` (Blender bundles it)") from exc
+            "OpenImageIO is missing: a Blender download carries it (reinstall Blender from blender.org); "
+            "outside Blender run `pip install openimageio`") from exc
     return oiio
 
 

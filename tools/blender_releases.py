@@ -116,9 +116,11 @@ def setup(release: Release) -> Path:
     return release.venv
 
 
-def build_zip(out_dir: Path) -> Path:
-    """The linux-x64 extension zip (both Pythons' wheels), built once for all releases."""
-    cmd = [sys.executable, str(REPO_ROOT / "tools" / "build_extension.py"), "--platforms", "linux-x64",
+def build_zip(out_dir: Path, release: Release) -> Path:
+    """The linux-x64 extension zip (both Pythons' wheels), built once for all releases with the
+    extension CLI of ``release``'s Blender."""
+    cmd = [str(release.venv / "bin" / "python"), str(REPO_ROOT / "tools" / "build_extension.py"),
+           "--platforms", "linux-x64",
            "--output-dir", str(out_dir), "--stage-dir", str(out_dir / "stage")]
     if subprocess.run(cmd, stdout=subprocess.DEVNULL).returncode != 0:
         raise SetupError("tools/build_extension.py failed (see above)")
@@ -164,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             setup(r)
         if a.command == "setup":
             return 0
-        zip_path = Path(a.zip) if a.zip else build_zip(REPO_ROOT / "build" / "release-zip")
+        zip_path = Path(a.zip) if a.zip else build_zip(REPO_ROOT / "build" / "release-zip", releases[0])
         failed = [r.name for r in releases if run_tests(r, zip_path, a.pytest_args.split()) != 0]
     except (SetupError, subprocess.CalledProcessError) as e:
         print(f"blender_releases: error: {e}", file=sys.stderr)

@@ -118,3 +118,13 @@ def test_saved_file_reopens_and_renders_the_same(session):
     here = _image(first["renders"]["cycles 0.75"])
     there = _image(reopened["renders"]["cycles 0.75"])
     assert np.abs(here - there).mean() < 1e-3, np.abs(here - there).mean()
+
+
+def test_zip_carries_wheels_for_both_pythons(linux_zip):
+    """One zip for every release: each compiled library as a cp311 (Blender 4.2-5.0) and a cp313 (5.1+) wheel."""
+    import zipfile
+
+    wheels = [Path(n).name for n in zipfile.ZipFile(linux_zip).namelist() if n.endswith(".whl")]
+    for lib in ("scipy", "scikit_image", "numba", "llvmlite", "pillow"):
+        for cp in ("cp311", "cp313"):
+            assert any(w.startswith(lib + "-") and f"-{cp}-{cp}-" in w for w in wheels), (lib, cp, wheels)

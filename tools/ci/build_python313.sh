@@ -19,7 +19,7 @@ WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"; $SUDO rm -f "$LIST"' EXIT
 cd "$WORK"
 apt-get source --download-only python3.13 >/dev/null
-tar xf python3.13_*.orig.tar.*
+tar xf "$(ls python3.13_*.orig.tar.* | grep -v "\.asc$" | head -n 1)"
 cd Python-3.13*/
 ./configure --quiet --prefix="$PREFIX" --enable-shared --with-ensurepip=install LDFLAGS="-Wl,-rpath,$PREFIX/lib"
 make -s -j"$(nproc)" >/dev/null
