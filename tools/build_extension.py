@@ -237,7 +237,8 @@ def stage_sources(source: Path, stage: Path) -> None:
     def ignore(directory: str, names: list[str]) -> set[str]:
         skip = {n for n in names if n == "__pycache__" or n.endswith(".egg-info")}
         if Path(directory).resolve() == source.resolve():
-            skip |= {n for n in names if n in STAGE_SKIP}
+            # hidden entries too (.git, .venv, .venv-blender-4.2, ...): the zip excludes them anyway
+            skip |= {n for n in names if n in STAGE_SKIP or n.startswith(".")}
         return skip
     shutil.copytree(source, stage, ignore=ignore)
 
