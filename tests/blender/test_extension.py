@@ -192,11 +192,21 @@ def test_install_enable_uninstall(plain_zip, tmp_path):
 
 
 def test_blender_bundles_openimageio_module():
-    """The engine imports ``OpenImageIO``; Blender ships that module, so no wheel is bundled for it."""
+    """The engine imports ``OpenImageIO``; Blender ships that module, so no wheel is bundled for it.
+
+    Every supported release's own UV-layout exporter imports it (a download carries it); the 5.x
+    PyPI modules carry the module itself, the 4.2 and 4.5 ones no Python packages at all (there the
+    test environment's ``openimageio`` wheel stands in, see conftest.py).
+    """
+    import bpy
+
     spec = importlib.util.find_spec("bpy")
-    hits = [p for loc in spec.submodule_search_locations
-            for p in Path(loc).glob("*/python/lib/python3.*/site-packages/OpenImageIO")]
-    assert hits, "no OpenImageIO module inside the bpy (Blender) distribution"
+    locs = [Path(loc) for loc in spec.submodule_search_locations]
+    exporters = [p for loc in locs for p in loc.glob("*/scripts/addons_core/io_mesh_uv_layout/export_uv_png.py")]
+    assert exporters and "import OpenImageIO" in exporters[0].read_text(), exporters
+    hits = [p for loc in locs for p in loc.glob("*/python/lib/python3.*/site-packages/OpenImageIO")]
+    if bpy.app.version >= (5, 0, 0):
+        assert hits, "no OpenImageIO module inside the bpy (Blender) distribution"
     mod = _load_build_module()
     assert not any(d.lower() in ("openimageio", "numpy") for d, _v in mod.WHEELS)
 
