@@ -20,7 +20,7 @@ import threading
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["atomic_output", "new_file_mode", "new_dir_mode"]
+__all__ = ["atomic_output", "new_file_mode", "new_dir_mode", "publish_folder"]
 
 _LOCK = threading.Lock()
 
@@ -91,3 +91,37 @@ def atomic_output(path: str | os.PathLike, *, keep_suffix: bool = True) -> Itera
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def publish_folder(staging: str | os.PathLike, final: str | os.PathLike) -> bool:
+    """Move a finished staging folder to its final name, replacing an older folder of that name.
+
+    The staging folder (made by ``tempfile.mkdtemp`` beside ``final``, so mode 0700) gets the
+    mode a new folder normally gets (:func:`new_dir_mode`) and is renamed; an existing
+    ``final`` is first renamed aside and removed after, so at every moment ``final`` is either
+    the old complete folder or the new complete one. Used by ``matmorpher batch`` (one folder
+    per pair) and ``matmorpher amplify`` (one per sample).
+
+    Parameters
+    ----------
+    staging : path
+        The complete folder, on the same file system as ``final``.
+    final : path
+
+    Returns
+    -------
+    bool
+        True when an older ``final`` was replaced.
+    """
+    import shutil
+
+    staging, final = Path(staging), Path(final)
+    os.chmod(staging, new_dir_mode())
+    if final.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
+        os.replace(final, old / final.name)
+        os.replace(staging, final)
+        shutil.rmtree(old, ignore_errors=True)
+        return True
+    os.replace(staging, final)
+    return False

@@ -213,7 +213,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
          preview: bool = True, preview_size: int = 160, writer_threads: int = 2,
          frame_workers: int | None = None, preview_max: int = 512,
-         progress: Progress | None = None) -> BakeResult:
+         precomputed: tuple | None = None, progress: Progress | None = None) -> BakeResult:
     """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
 
     Parameters
@@ -233,6 +233,9 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
     preview_max : the contact sheet's rows are morphed on the output grid up to this
         size, above it on the materials reduced to it (thumbnails are 160 px anyway).
+    precomputed : ``(pre_a, pre_b)``, the ``morph.precompute`` of ``a`` and ``b`` with
+        ``settings.wrap`` (``matmorpher amplify`` computes them once per material, not once
+        per bake); default: computed here.
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
     Returns
@@ -326,8 +329,15 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     try:
         _check(progress, 0.0, "precomputing materials")
         spaces = (settings.color_space,)
-        pre_a = morph_mod.precompute(a, color_spaces=spaces, wrap=settings.wrap)
-        pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
+        if precomputed is not None:
+            pre_a, pre_b = precomputed
+            for label, pre, m in (("A", pre_a, a), ("B", pre_b, b)):
+                if pre.shape != m.shape or pre.wrap != settings.wrap:
+                    raise MatMorpherError(f"the precomputation given for material {label} is of another grid "
+                                          f"({pre.shape} wrap={pre.wrap}, not {m.shape} wrap={settings.wrap})")
+        else:
+            pre_a = morph_mod.precompute(a, color_spaces=spaces, wrap=settings.wrap)
+            pre_b = morph_mod.precompute(b, color_spaces=spaces, wrap=settings.wrap)
         morph_mod.frame_bounds(pre_a, pre_b, settings)  # the sharp fetch's bounds, once, on all cores
         rows: list = []
         n = len(frames)

@@ -17,7 +17,7 @@ import warnings
 
 from .errors import MatMorpherError, render
 
-COMMANDS = ("info", "contours", "transport", "morph", "batch", "demo", "server")
+COMMANDS = ("info", "contours", "transport", "morph", "batch", "amplify", "demo", "server")
 
 
 def _version() -> str:

@@ -160,7 +160,7 @@ def is_complete(folder: Path, record: dict) -> bool:
 
 
 def _run_pair(pair: Pair, out: Path, args, plan: dict, progress, outcome: Outcome) -> None:
-    from ..atomic import new_dir_mode, new_file_mode
+    from ..atomic import new_file_mode, publish_folder
     from .morph import morph_pair
     from .transport import save_grid
 
@@ -181,15 +181,8 @@ def _run_pair(pair: Pair, out: Path, args, plan: dict, progress, outcome: Outcom
             save_grid(staging / "grid.npz", solve, settings)
         (staging / RECORD).write_text(json.dumps(record, indent=1, default=str))
         os.chmod(staging / RECORD, new_file_mode())
-        os.chmod(staging, new_dir_mode())  # mkdtemp's 0700 would make the pair's folder private
-        if final.exists():  # an earlier result made from other inputs or options: replaced
-            old = Path(tempfile.mkdtemp(prefix=f".{pair.name}.", suffix=".old", dir=out))
-            os.replace(final, old / pair.name)
-            os.replace(staging, final)
-            shutil.rmtree(old, ignore_errors=True)
+        if publish_folder(staging, final):  # an earlier result made from other inputs or options: replaced
             outcome.note = "replaced an earlier result made from other inputs or options"
-        else:
-            os.replace(staging, final)
         frames = len(result.files)
         outcome.status = "done"
         outcome.note = outcome.note or (f"{frames} frame{'s' * (frames > 1)}, {len(result.files[next(iter(result.files))])} "
