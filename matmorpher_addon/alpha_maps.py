@@ -20,8 +20,9 @@ the half-width of the transition. Why these choices:
   fold); the steepest slope is bounded by the noise's (resolution-independent, in UV) and
   the smoothstep's 1.5 / (2w);
 - *seeded*: a map is a pure function of (shape, seed, cells, softness), so a rerun or
-  another worker draws the very same map; the texel values are quantised to 16 bits so the
-  ``alpha.png`` written beside a sample is exactly what drove it.
+  another worker draws the very same map; the texel values are quantised to the levels of a
+  16-bit PNG, so the ``alpha.png`` written beside a sample loses nothing (``amplify`` bakes
+  with the map read back from that file).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def quantise16(alpha: np.ndarray) -> np.ndarray:
     return (np.round(np.clip(alpha, 0.0, 1.0) * 65535.0) / 65535.0).astype(np.float32)
 
 
-def random_alpha_map(shape: tuple[int, int], seed: int, *, cells: int = 3, softness: float = 0.12) -> np.ndarray:
+def random_alpha_map(shape: tuple[int, int], seed: int, *, cells: int = 3, softness: float = 0.2) -> np.ndarray:
     """One seeded, tileable, soft-edged random α map (see the module docstring).
 
     Parameters

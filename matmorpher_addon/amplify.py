@@ -272,6 +272,8 @@ def _on_one_grid(ia: dict, ib: dict, recipe: dict, work: dict, said: list) -> tu
 
 def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: dict) -> dict:
     """Bake one sample into ``staging``; returns the α columns of its row."""
+    import numpy as np
+
     from .bake import bake
     from .morph import MorphSettings
 
@@ -281,8 +283,11 @@ def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: 
         from .alpha_maps import random_alpha_map
         from .material_io import save_map
 
-        alpha = random_alpha_map(shape, spec["seed"])
-        save_map(staging / "alpha.png", alpha, "png16", map_name=None)
+        from .image_io import read_image
+
+        save_map(staging / "alpha.png", random_alpha_map(shape, spec["seed"]), "png16", map_name=None)
+        img, _info = read_image(staging / "alpha.png")  # the bake uses exactly what the file holds
+        alpha = np.asarray(img, np.float32).reshape(shape)
         cols.update(alpha_map=f"{spec['sample']}/alpha.png", alpha_seed=int(spec["seed"]))
     else:
         alpha = float(spec["alpha"])

@@ -197,7 +197,7 @@ class Progress:
         elapsed = time.perf_counter() - self.t0
         rate = done / elapsed * 60.0 if elapsed > 0 and done else 0.0
         left = self.total - done - skipped - failed
-        eta = left / rate * 60.0 if rate > 0 else None
+        eta = 0.0 if left <= 0 else left / rate * 60.0 if rate > 0 else None
         return {"done": done, "skipped": skipped, "failed": failed, "total": self.total,
                 "elapsed_s": round(elapsed, 1), "samples_per_min": round(rate, 3),
                 "eta_s": None if eta is None else round(eta, 1)}

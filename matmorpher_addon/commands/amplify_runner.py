@@ -51,7 +51,10 @@ def _init_worker(env: dict[str, str]) -> None:
     first task does not pay them."""
     os.environ.update(env)
     from .. import amplify, bake, contours, morph  # noqa: F401
+    from ..image_io import quiet_native_errors
     from ..transport_grid import solve_transport  # noqa: F401
+
+    quiet_native_errors()  # libpng's own lines: the failed material's row has the message
 
 
 class LocalRunner:
@@ -143,6 +146,9 @@ def _dask_task(fn, args, threads_env: dict):
         threads_env = thread_env(per)
     for k, v in threads_env.items():
         os.environ.setdefault(k, v)
+    from ..image_io import quiet_native_errors
+
+    quiet_native_errors()
     return fn(*args)
 
 
