@@ -6,7 +6,8 @@
 
 - :func:`find_materials`: every folder under LIBRARY holding at least one file the
   loader recognises as a map (``material_io.classify_map_file``), named by its path
-  relative to LIBRARY (``bricks/red_01``); hidden folders are not searched;
+  relative to LIBRARY (``bricks/red_01``); hidden folders are not searched, links to
+  folders are followed (a library may be a folder of links);
 - :func:`content_hash`: SHA-256 over the names and bytes of a folder's map files: the
   identity of a material for the manifest and the on-disk cache (renaming or touching
   the folder changes nothing, editing a map changes it). Hashing reads every byte, so a
@@ -39,11 +40,10 @@ def _has_map(folder: Path) -> bool:
 
 def material_name(folder: Path, library: Path) -> str:
     """The material's name in the data set: its path relative to the library, ``/``-separated."""
-    try:
-        rel = Path(folder).resolve().relative_to(Path(library).resolve())
-    except ValueError:
+    rel = Path(os.path.relpath(os.path.abspath(folder), os.path.abspath(library)))  # links kept as named
+    if rel.parts and rel.parts[0] == "..":
         return Path(folder).name
-    return rel.as_posix() if str(rel) != "." else Path(folder).resolve().name
+    return rel.as_posix() if str(rel) != "." else Path(os.path.abspath(folder)).name
 
 
 def find_materials(library: str | os.PathLike, *, skip: tuple[Path, ...] = ()) -> list[Path]:
@@ -61,9 +61,13 @@ def find_materials(library: str | os.PathLike, *, skip: tuple[Path, ...] = ()) -
     """
     library = Path(library)
     skipped = {Path(s).resolve() for s in skip}
-    found = []
-    for root, dirs, _files in os.walk(library):
+    found, seen = [], set()
+    for root, dirs, _files in os.walk(library, followlinks=True):  # a library of links to materials
         here = Path(root)
+        if here.resolve() in seen:  # a link back up the tree
+            dirs[:] = []
+            continue
+        seen.add(here.resolve())
         dirs[:] = sorted(d for d in dirs if not d.startswith(".") and (here / d).resolve() not in skipped)
         if _has_map(here):
             found.append(here)

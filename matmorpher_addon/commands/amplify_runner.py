@@ -135,15 +135,8 @@ class LocalRunner:
 
 
 def _dask_task(fn, args, threads_env: dict):
-    """A task on a Dask worker: thread counts for this worker first (its share of the machine's cores)."""
-    if threads_env is None:
-        try:
-            from distributed import get_worker
-
-            per = max(1, (os.cpu_count() or 1) // max(1, get_worker().state.nthreads))
-        except (ImportError, ValueError, AttributeError):
-            per = 1
-        threads_env = thread_env(per)
+    """A task on a Dask worker: thread counts first (its share of the host's cores, unless the worker's
+    environment sets them), then the task."""
     for k, v in threads_env.items():
         os.environ.setdefault(k, v)
     from ..image_io import quiet_native_errors
@@ -216,15 +209,24 @@ class DaskRunner:
             self.client.close()
             raise
         info = self.client.scheduler_info()
-        self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values()))
+        workers = info.get("workers", {})
+        self.workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+        # Cores per task slot on the most crowded host: every task's engine threads (set in the task,
+        # before the engine starts its pools) share the host's cores with the other slots there.
+        slots: dict[str, int] = {}
+        for w in workers.values():
+            slots[w.get("host", "")] = slots.get(w.get("host", ""), 0) + int(w.get("nthreads", 1))
+        cores = {workers[w].get("host", "") if w in workers else "": p["cores"] for w, p in probes.items()}
+        self.threads = max(1, min((cores.get(h, 1) // n) for h, n in slots.items()) if slots else 1)
         self.restarts = 0
         self._executor = self.client.get_executor(pure=False)
         self._pending: dict = {}
         self.description = f"Dask scheduler {address}: {len(probes)} worker{'s' * (len(probes) > 1)}, " \
-                           f"{self.workers} task slot{'s' * (self.workers > 1)}"
+                           f"{self.workers} task slot{'s' * (self.workers > 1)}, {self.threads} thread" \
+                           f"{'s' * (self.threads > 1)} each"
 
     def submit(self, tag, fn, *args) -> None:
-        fut = self._executor.submit(_dask_task, fn, args, None)
+        fut = self._executor.submit(_dask_task, fn, args, thread_env(self.threads))
         self._pending[fut] = tag
 
     @property
