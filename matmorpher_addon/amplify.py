@@ -43,7 +43,7 @@ from . import notices
 from .errors import MatMorpherError
 
 __all__ = ["engine_version", "prepare_material", "morph_pair", "sample_key", "is_complete", "RECORD",
-           "material_key", "MAP_FILES"]
+           "material_key", "manifest_row", "error_text", "MAP_FILES"]
 
 RECORD = "sample.json"
 """A sample folder's record (its manifest row), written last."""
@@ -86,7 +86,8 @@ def _peak_rss_mb() -> float:
         return 0.0
 
 
-def _message(exc: BaseException, names: dict | None) -> str:
+def error_text(exc: BaseException, names: dict | None) -> str:
+    """One line for a failure: a user mistake in the interface's words, anything else named as unexpected."""
     if isinstance(exc, MatMorpherError):
         text = exc.render(names or {})
     else:
@@ -160,7 +161,7 @@ def prepare_material(job: dict, recipe: dict) -> dict:
     """
     from .library import content_hash
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = {"name": job["name"], "folder": job["folder"], "ok": False, "error": None, "hash": None, "key": None,
            "computed": False, "warnings": [], "shape": None, "points": None}
     try:
@@ -186,8 +187,9 @@ def prepare_material(job: dict, recipe: dict) -> dict:
             out["points"] = int(len(item["points"]))
             out["ok"] = True
     except Exception as exc:  # one material's failure is its row; the run goes on
-        out["error"] = _message(exc, recipe.get("names"))
+        out["error"] = error_text(exc, recipe.get("names"))
     out["seconds"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0  # every thread of the worker: its task runs alone there
     out["worker"] = _worker()
     out["peak_rss_mb"] = _peak_rss_mb()
     return out
@@ -298,12 +300,12 @@ def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: 
     return cols
 
 
-def _row(a: dict, b: dict, spec: dict, recipe: dict) -> dict:
+def manifest_row(a: dict, b: dict, spec: dict, recipe: dict) -> dict:
     """A manifest row with the pair's and the settings' columns (flat: one type per column)."""
     return {"sample": spec["sample"], "status": "failed", "error": None, "pair": spec["pair"],
             "a": a["name"], "b": b["name"], "a_hash": a.get("hash"), "b_hash": b.get("hash"),
             "kind": spec["kind"], "frame": spec.get("frame"), "alpha": spec.get("alpha"), "alpha_map": None,
-            "alpha_seed": spec.get("seed"), "width": None, "height_px": None,
+            "alpha_seed": spec.get("seed"), "width_px": None, "height_px": None,
             **{m: None for m in MAP_FILES},
             "mode": recipe["mode"], "color_space": recipe["color_space"], "filter": recipe["filter"],
             "format": recipe["format"], "resolution": recipe.get("resolution"),
@@ -331,10 +333,11 @@ def morph_pair(job: dict, recipe: dict) -> dict:
         ``rows`` (one manifest row per sample: done, or failed with its error), ``work``
         (counts), ``worker``, ``peak_rss_mb``, ``seconds``.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = Path(recipe["out"])
     work = {"material_loaded": 0, "material_computed": 0, "material_adapted": 0,
-            "transport_computed": 0, "transport_cached": 0, "samples_baked": 0}
+            "transport_computed": 0, "transport_cached": 0, "samples_baked": 0,
+            "load_s": 0.0, "transport_s": 0.0, "bake_s": 0.0}
     a, b = job["a"], job["b"]
     rows: list[dict] = []
     said: list[str] = []
@@ -342,7 +345,7 @@ def morph_pair(job: dict, recipe: dict) -> dict:
         message = (f"this worker runs matmorpher engine {engine_version()}, the command {recipe['engine']}; "
                    "install the same version everywhere")
         for spec in job["samples"]:
-            rows.append({**_row(a, b, spec, recipe), "error": message, "worker": _worker()})
+            rows.append({**manifest_row(a, b, spec, recipe), "error": message, "worker": _worker()})
         return {"rows": rows, "work": work, "worker": _worker(), "peak_rss_mb": _peak_rss_mb(), "seconds": 0.0}
     todo = []
     for spec in job["samples"]:
@@ -359,12 +362,15 @@ def morph_pair(job: dict, recipe: dict) -> dict:
                 ia = _load_prepared(a, recipe, work)
                 ib = _load_prepared(b, recipe, work)
                 ia, ib, ta, tb = _on_one_grid(ia, ib, recipe, work, said)
+                work["load_s"] += time.perf_counter() - t0
+                t1 = time.perf_counter()
                 target, info = _transport(ia, ib, a["key"] + (ta or ""), b["key"] + (tb or ""), recipe, work, said)
+                work["transport_s"] += time.perf_counter() - t1
         except Exception as exc:
-            pair_error = _message(exc, recipe.get("names"))
+            pair_error = error_text(exc, recipe.get("names"))
     pair_s = time.perf_counter() - t0
     for spec in todo:
-        row = _row(a, b, spec, recipe)
+        row = manifest_row(a, b, spec, recipe)
         row["worker"] = _worker()
         if pair_error is not None:
             row["error"] = pair_error
@@ -382,20 +388,22 @@ def morph_pair(job: dict, recipe: dict) -> dict:
                 if not (staging / f"{m}{ext}").is_file():
                     raise MatMorpherError(f"{spec['sample']}: the bake wrote no {m}{ext}")
                 row[m] = f"{spec['sample']}/{m}{ext}"
-            row["height_px"], row["width"] = (int(s) for s in ia["material"].shape)
+            row["height_px"], row["width_px"] = (int(s) for s in ia["material"].shape)
             row.update(status="done", seconds=round(time.perf_counter() - started, 3),
                        pair_seconds=round(pair_s, 3), finished=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                        warnings=" | ".join(sample_said) or None)
             _publish(staging, out / spec["sample"], row)
             staging = None
             work["samples_baked"] += 1
+            work["bake_s"] += time.perf_counter() - started
         except Exception as exc:
-            row.update(status="failed", error=_message(exc, recipe.get("names")),
+            row.update(status="failed", error=error_text(exc, recipe.get("names")),
                        seconds=round(time.perf_counter() - started, 3))
         finally:
             if staging is not None:
                 shutil.rmtree(staging, ignore_errors=True)
         rows.append(row)
+    work["cpu_s"] = time.process_time() - c0
     return {"rows": rows, "work": work, "worker": _worker(), "peak_rss_mb": _peak_rss_mb(),
             "seconds": time.perf_counter() - t0, "transport": info}
 

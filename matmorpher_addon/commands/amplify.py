@@ -286,15 +286,25 @@ def run(args) -> int:
     waiting = {name: (a, b) for name, a, b in pairs}
     work = {"material_prepared": 0, "material_cached": 0, "material_failed": 0, "material_loaded": 0,
             "material_computed": 0, "material_adapted": 0, "transport_computed": 0, "transport_cached": 0,
-            "samples_baked": 0}
+            "samples_baked": 0, "material_s": 0.0, "load_s": 0.0, "transport_s": 0.0, "bake_s": 0.0,
+            "cpu_s": 0.0}
     peak: dict[str, float] = {}
     counts = {"done": 0, "skipped": 0, "failed": 0}
-    template = amplify._row({"name": ""}, {"name": ""}, {"sample": "", "pair": "", "kind": "", "key": ""}, recipe)
+    template = amplify.manifest_row({"name": ""}, {"name": ""}, {"sample": "", "pair": "", "kind": "", "key": ""}, recipe)
     progress = Progress(total)
     interrupted = False
     last_manifest = time.perf_counter()
 
     def write_manifest(final: bool = False) -> dict:
+        if final:  # samples finished by tasks whose results never came back (Ctrl-C, a lost worker)
+            for pair_specs in specs.values():
+                for spec in pair_specs:
+                    if "key" in spec and rows.get(spec["sample"], {}).get("status") != "done":
+                        row = amplify.is_complete(out / spec["sample"], spec["key"])
+                        if row is not None:
+                            if spec["sample"] in rows:
+                                counts["failed"] -= 1
+                            add_rows([row])
         ordered = list(material_rows.values()) + sorted(rows.values(), key=lambda r: order.get(r["sample"], 1 << 60))
         _write_json(out / MANIFEST, "".join(json.dumps(r, sort_keys=False) + "\n" for r in ordered))
         n = progress.numbers(counts["done"], counts["skipped"], counts["failed"])
@@ -303,7 +313,8 @@ def run(args) -> int:
                    "finished": final and not interrupted,
                    "materials": len(folders), "materials_failed": len(material_rows), "pairs": len(pairs),
                    "materials_per_min": round(work["material_prepared"] / elapsed * 60.0, 3) if elapsed else 0.0,
-                   "work": dict(work), "runner": runner.kind, "where": runner.description,
+                   "work": {k: round(v, 2) if isinstance(v, float) else v for k, v in work.items()},
+                   "runner": runner.kind, "where": runner.description,
                    "pool_restarts": runner.restarts, "peak_rss_mb": {w: round(v, 1) for w, v in sorted(peak.items())},
                    "engine": recipe["engine"], "command": sys.argv[1:] if sys.argv else [],
                    "manifest": MANIFEST}
@@ -350,10 +361,12 @@ def run(args) -> int:
                     if ok and value["ok"]:
                         prepared[name] = value
                         work["material_prepared" if value["computed"] else "material_cached"] += 1
+                        work["material_s"] += value["seconds"]
+                        work["cpu_s"] += value.get("cpu_s", 0.0)
                         for w in value["warnings"]:
                             show_warning(f"{name}: {w}")
                     else:
-                        error = value["error"] if ok else amplify._message(value, _NAMES)
+                        error = value["error"] if ok else amplify.error_text(value, _NAMES)
                         work["material_failed"] += 1
                         material_rows[name] = _material_row(template, name, error,
                                                             value.get("worker") if ok else None)
@@ -368,12 +381,12 @@ def run(args) -> int:
                             work[k] = work.get(k, 0) + v
                         peak[value["worker"]] = max(peak.get(value["worker"], 0.0), value["peak_rss_mb"])
                     else:
-                        message = amplify._message(value, _NAMES)
+                        message = amplify.error_text(value, _NAMES)
                         pair_specs = [s for s in specs[name] if s["sample"] not in rows]
                         failed = []
                         for spec in pair_specs:
                             a, b = next((x, y) for n, x, y in pairs if n == name)
-                            row = amplify._row(prepared[a], prepared[b], spec, recipe)
+                            row = amplify.manifest_row(prepared[a], prepared[b], spec, recipe)
                             row["error"] = f"the task failed: {message}"
                             failed.append(row)
                         add_rows(failed)

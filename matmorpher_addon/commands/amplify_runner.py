@@ -127,11 +127,16 @@ class LocalRunner:
         return out
 
     def close(self, cancel: bool = False) -> None:
+        """Wait for the workers to end, or (``cancel``, Ctrl-C) end them now: a sample in progress leaves
+        only its staging folder, which the command removes."""
+        procs = list((getattr(self._pool, "_processes", None) or {}).values())
         self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
         if cancel:
-            for proc in list(getattr(self._pool, "_processes", {}).values() or []):
+            for proc in procs:
                 if proc.is_alive():
-                    proc.terminate()  # a worker in the middle of a sample: its staging folder is left
+                    proc.terminate()
+            for proc in procs:
+                proc.join(timeout=10)
 
 
 def _dask_task(fn, args, threads_env: dict):

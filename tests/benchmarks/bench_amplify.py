@@ -2,16 +2,18 @@
 """Benchmark of ``matmorpher amplify`` (issue 24): local pool 1 vs 2 workers, a 2-worker Dask cluster, a kill.
 
     .venv/bin/python tests/benchmarks/bench_amplify.py [--resolution 512] [--frames 5] [--materials 6]
-        [--skip-dask] [--skip-kill] [--skip-1k]
+        [--repeats 1] [--skip-dask] [--skip-kill] [--skip-1k]
 
 On the six shared materials (``$MATMORPHER_MATERIALS``), ``--pairs all`` (30 ordered
 pairs) × ``--frames 5`` at 512 px, each configuration a fresh data set and a fresh cache
 (so every run does the per-material work and the transports itself), timed from the
 command's start to its end (the workers' start and imports included):
 
-1. ``--workers 1`` and ``--workers 2``: samples per minute and their ratio (goal ≥ 1.7);
+1. ``--workers 1`` and ``--workers 2``: samples per minute and their ratio (goal ≥ 1.7),
+   and the workers' CPU seconds per sample (equal for both: no cost from oversubscription);
 2. a ``distributed.LocalCluster`` of 2 single-thread worker processes on 127.0.0.1
    (``--scheduler``): its rate against the local pool's (goal within 15 %);
+   with ``--repeats R`` the three run R times, interleaved in rotating order, medians compared;
 3. the same cluster, one worker SIGKILLed when half the samples are done: every sample
    present and complete, none twice (its nanny restarts it);
 4. peak memory per worker at 1K (two pairs, ``--resolution 1024``; goal ≤ 1.5 GB).
@@ -82,11 +84,19 @@ def _run(label: str, lib: Path, work: Path, extra: list[str], kill_at: int | Non
               "work": summary["work"], "peak_rss_mb": max(summary["peak_rss_mb"].values() or [0.0]),
               "unique": len(names) == len(set(names)), "valid": valid, "rows": len(rows), "killed": killed,
               "restarts": summary["pool_restarts"], "load": f"{before} -> {_load()}",
-              "materials_per_min": summary["work"]["material_prepared"] / wall * 60.0}
+              "materials_per_min": summary["work"]["material_prepared"] / wall * 60.0,
+              "cpu_s": summary["work"].get("cpu_s", 0.0)}
+    result["cores_used"] = result["cpu_s"] / wall
     print(f"{label:>12}: {result['samples']} samples in {wall:6.1f} s = {result['per_min']:6.2f} samples/min; "
           f"materials prepared {summary['work']['material_prepared']}, transports {summary['work']['transport_computed']}; "
+          f"workers' CPU {result['cpu_s']:.0f} s ({result['cores_used']:.2f} cores busy, "
+          f"{result['cpu_s'] / max(1, result['samples']):.2f} CPU s/sample); "
           f"peak RSS/worker {result['peak_rss_mb']:.0f} MB; all valid and unique: {valid and result['unique']}"
           f"{'; killed worker ' + str(killed) if killed else ''}; load {result['load']}", flush=True)
+    w = summary["work"]
+    print(f"{'':>12}  wall per unit on a worker: material {w.get('material_s', 0) / max(1, w['material_prepared']):.1f} s, "
+          f"transport {w.get('transport_s', 0) / max(1, w['transport_computed']):.1f} s, "
+          f"sample {w.get('bake_s', 0) / max(1, w['samples_baked']):.2f} s", flush=True)
     return result
 
 
@@ -95,6 +105,8 @@ def main() -> int:
     ap.add_argument("--resolution", type=int, default=512)
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--materials", type=int, default=6, help="the first N of the six shared sets")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="rounds of the local-1, local-2 and dask-2 runs, interleaved (medians)")
     ap.add_argument("--skip-dask", action="store_true")
     ap.add_argument("--skip-kill", action="store_true")
     ap.add_argument("--skip-1k", action="store_true")
@@ -106,32 +118,49 @@ def main() -> int:
     n = args.materials
     print(f"amplify benchmark: {n} materials, {n * (n - 1)} pairs x {args.frames} frames at {args.resolution} px "
           f"on {os.cpu_count()} cores; load {_load()}", flush=True)
+    cluster = None
     try:
-        one = _run("local-1", lib, work, common + ["--workers", "1"])
-        two = _run("local-2", lib, work, common + ["--workers", "2"])
-        ratio = two["per_min"] / one["per_min"]
-        print(f"2 workers / 1 worker: {ratio:.2f}x (goal >= 1.7: {'met' if ratio >= 1.7 else 'NOT met'})")
-        expected = n
-        for r in (one, two):
-            print(f"{r['label']}: per-material work {r['work']['material_prepared']} times for {n} materials "
-                  f"(goal {expected}, not {n * (n - 1)} or {2 * n * (n - 1)}): "
-                  f"{'met' if r['work']['material_prepared'] == expected else 'NOT met'}")
         if not args.skip_dask:
             from distributed import LocalCluster
 
-            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                              dashboard_address=":0", silence_logs=50) as cluster:
-                dask = _run("dask-2", lib, work, common + ["--scheduler", cluster.scheduler_address])
-                r = dask["per_min"] / two["per_min"]
-                print(f"Dask 2 workers / local 2 workers: {r:.2f} (goal within 15%: "
-                      f"{'met' if abs(r - 1) <= 0.15 else 'NOT met'})")
-                if not args.skip_kill:
-                    total = n * (n - 1) * args.frames
-                    k = _run("dask-killed", lib, work, common + ["--scheduler", cluster.scheduler_address],
-                             kill_at=total // 2)
-                    ok = k["valid"] and k["unique"] and k["rows"] == total and k["killed"]
-                    print(f"Dask, one worker killed halfway: {k['rows']}/{total} samples, all valid and none twice: "
-                          f"{'met' if ok else 'NOT met'}")
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=":0", silence_logs=50)
+        configs = {"local-1": ["--workers", "1"], "local-2": ["--workers", "2"]}
+        if cluster is not None:
+            configs["dask-2"] = ["--scheduler", cluster.scheduler_address]
+        runs: dict[str, list] = {k: [] for k in configs}
+        names = list(configs)
+        for r in range(args.repeats):  # interleaved, the order rotated each round: the neighbours' load drifts
+            for label in names[r % len(names):] + names[:r % len(names)]:
+                runs[label].append(_run(f"{label}.{r + 1}", lib, work, common + configs[label]))
+
+        def median(label):
+            return sorted(runs[label], key=lambda x: x["per_min"])[len(runs[label]) // 2]
+
+        one, two = median("local-1"), median("local-2")
+        ratio = two["per_min"] / one["per_min"]
+        print(f"2 workers / 1 worker (medians of {args.repeats}): {ratio:.2f}x (goal >= 1.7: "
+              f"{'met' if ratio >= 1.7 else 'NOT met'}); CPU s per sample {one['cpu_s'] / one['samples']:.2f} vs "
+              f"{two['cpu_s'] / two['samples']:.2f} (equal: no oversubscription cost), cores busy "
+              f"{one['cores_used']:.2f} vs {two['cores_used']:.2f}")
+        for label in names:
+            for r in runs[label]:
+                print(f"{r['label']}: per-material work {r['work']['material_prepared']} times for {n} materials "
+                      f"(goal {n}, not {n * (n - 1)} or {2 * n * (n - 1)}): "
+                      f"{'met' if r['work']['material_prepared'] == n else 'NOT met'}")
+        if cluster is not None:
+            dask = median("dask-2")
+            r = dask["per_min"] / two["per_min"]
+            print(f"Dask 2 workers / local 2 workers (medians): {r:.2f} (goal within 15%: "
+                  f"{'met' if abs(r - 1) <= 0.15 else 'NOT met'}); CPU s per sample "
+                  f"{dask['cpu_s'] / dask['samples']:.2f} vs {two['cpu_s'] / two['samples']:.2f}")
+            if not args.skip_kill:
+                total = n * (n - 1) * args.frames
+                k = _run("dask-killed", lib, work, common + ["--scheduler", cluster.scheduler_address],
+                         kill_at=total // 2)
+                ok = k["valid"] and k["unique"] and k["rows"] == total and k["killed"]
+                print(f"Dask, one worker killed halfway: {k['rows']}/{total} samples, all valid and none twice: "
+                      f"{'met' if ok else 'NOT met'}")
         if not args.skip_1k:
             pairs = work / "pairs-1k.csv"
             pairs.write_text(f"a,b\n{lib / SETS[0]},{lib / SETS[1]}\n{lib / SETS[1]},{lib / SETS[0]}\n")
@@ -140,6 +169,8 @@ def main() -> int:
             print(f"peak memory per worker at 1K: {big['peak_rss_mb']:.0f} MB (goal <= 1536 MB: "
                   f"{'met' if big['peak_rss_mb'] <= 1536 else 'NOT met'})")
     finally:
+        if cluster is not None:
+            cluster.close()
         if args.keep:
             print(f"data sets kept in {work}")
         else:

@@ -121,6 +121,23 @@ def test_library_search_and_content_hash(library, tmp_path):
     assert content_hash(copy) != h
 
 
+def test_only_the_runner_imports_dask():
+    """The engine stays free of Dask: only ``commands/amplify_runner`` imports it, inside its functions."""
+    import ast
+
+    root = Path(__file__).resolve().parents[2] / "matmorpher_addon"
+    users = []
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n.split(".")[0] in ("dask", "distributed") for n in names):
+                users.append(path.relative_to(root).as_posix())
+                assert node not in tree.body, f"{path.name} imports Dask at module level"
+    assert set(users) == {"commands/amplify_runner.py"}
+
+
 # ----------------------------------------------------------------------------- local pool
 
 def test_local_pool_makes_every_sample_once_and_counts_work(local_run, library):
@@ -253,6 +270,28 @@ def test_a_killed_local_worker_costs_only_its_samples(library, tmp_path):
            "--workers", "2", *FAST]
     _run_and_kill(cmd, out, 6 * 6)
     assert _summary(out)["pool_restarts"] >= 1
+
+
+def test_ctrl_c_keeps_what_is_done_and_a_rerun_goes_on(library, tmp_path):
+    out = tmp_path / "interrupted"
+    cmd = [sys.executable, "-m", "matmorpher", "amplify", str(library), "--out", str(out), "--frames", "6",
+           "--workers", "2", *FAST]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not list(out.glob("*/sample.json")):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "finished samples are kept" in err
+    kept = _manifest(out)
+    assert 1 <= len(kept) < 36 and all(r["status"] == "done" for r in kept)
+    assert _summary(out)["interrupted"] is True
+    _check_complete(out, len(kept))  # what the manifest lists is there and whole; nothing half-written
+    assert cli.main(["amplify", str(library), "--out", str(out), "--frames", "6", "--workers", "2", *FAST]) == 0
+    _check_complete(out, 36)
+    summary = _summary(out)
+    assert summary["skipped"] == len(kept) and summary["done"] == 36 - len(kept)
 
 
 # ----------------------------------------------------------------------------- Dask cluster
