@@ -90,6 +90,9 @@ def error_text(exc: BaseException, names: dict | None) -> str:
     """One line for a failure: a user mistake in the interface's words, anything else named as unexpected."""
     if isinstance(exc, MatMorpherError):
         text = exc.render(names or {})
+    elif isinstance(exc, OSError) and exc.strerror:
+        text = (f"{exc.filename or 'the data set'}: writing failed ({exc.strerror}); check the folder and free "
+                "disk space, then rerun (complete samples are kept)")
     else:
         text = f"unexpected {type(exc).__name__}: {exc}"
     return " ".join(str(text).split())

@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
+KEEP = False
 SETS = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_bricks_075b", "wood_floor_040", "chainmail_004")
 
 
@@ -93,6 +94,8 @@ def _run(label: str, lib: Path, work: Path, extra: list[str], kill_at: int | Non
           f"{result['cpu_s'] / max(1, result['samples']):.2f} CPU s/sample); "
           f"peak RSS/worker {result['peak_rss_mb']:.0f} MB; all valid and unique: {valid and result['unique']}"
           f"{'; killed worker ' + str(killed) if killed else ''}; load {result['load']}", flush=True)
+    if not KEEP:
+        shutil.rmtree(out, ignore_errors=True)  # a data set and its cache: ~0.4 GB at 512 px
     w = summary["work"]
     print(f"{'':>12}  wall per unit on a worker: material {w.get('material_s', 0) / max(1, w['material_prepared']):.1f} s, "
           f"transport {w.get('transport_s', 0) / max(1, w['transport_computed']):.1f} s, "
@@ -112,6 +115,8 @@ def main() -> int:
     ap.add_argument("--skip-1k", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the data sets (printed path)")
     args = ap.parse_args()
+    global KEEP
+    KEEP = args.keep
     lib = _materials(args.materials)
     work = Path(tempfile.mkdtemp(prefix="bench-amplify-"))
     common = ["--frames", str(args.frames), "--resolution", str(args.resolution)]
