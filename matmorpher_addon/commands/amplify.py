@@ -239,8 +239,12 @@ def _duration(s: float) -> str:
 def _write_json(path: Path, text: str) -> None:
     from ..atomic import atomic_output
 
-    with atomic_output(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    try:
+        with atomic_output(path) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise MatMorpherError(f"{path}: cannot be written ({exc.strerror}); free disk space and rerun the same "
+                              "command: the complete samples are kept and skipped") from None
 
 
 def _material_row(template: dict, name: str, error: str, worker: str | None) -> dict:
@@ -391,13 +395,19 @@ def run(args) -> int:
                             failed.append(row)
                         add_rows(failed)
             if time.perf_counter() - last_manifest > 10.0:
-                write_manifest()
+                try:
+                    write_manifest()
+                except MatMorpherError as exc:  # the samples are safe; the final write tries again
+                    show_warning(str(exc))
                 last_manifest = time.perf_counter()
             progress.show(progress.numbers(counts["done"], counts["skipped"], counts["failed"]),
                           f"materials {len(prepared) + len(material_rows)}/{len(used)}")
     except KeyboardInterrupt:
         interrupted = True
         runner.close(cancel=True)
+    except BaseException:
+        runner.close(cancel=True)
+        raise
     else:
         runner.close()
     finally:
