@@ -2,7 +2,7 @@
 """Benchmark of ``matmorpher amplify`` (issue 24): local pool 1 vs 2 workers, a 2-worker Dask cluster, a kill.
 
     .venv/bin/python tests/benchmarks/bench_amplify.py [--resolution 512] [--frames 5] [--materials 6]
-        [--repeats 1] [--skip-dask] [--skip-kill] [--skip-1k]
+        [--repeats 1] [--skip-dask] [--skip-kill] [--skip-1k] [--reverse]
 
 On the six shared materials (``$MATMORPHER_MATERIALS``), ``--pairs all`` (30 ordered
 pairs) × ``--frames 5`` at 512 px, each configuration a fresh data set and a fresh cache
@@ -17,6 +17,10 @@ command's start to its end (the workers' start and imports included):
 3. the same cluster, one worker SIGKILLed when half the samples are done: every sample
    present and complete, none twice (its nanny restarts it);
 4. peak memory per worker at 1K (two pairs, ``--resolution 1024``; goal ≤ 1.5 GB).
+
+``--reverse`` measures instead whether a pair's transport could be the inverse of its reverse
+direction's (half the solves): on the 15 pairs at 512 px the inverted one scored 1.10–1.47×
+worse (median 1.28×, lower is better), so every direction is solved.
 
 Prints each figure with its goal, the per-material work counted (goal: 6, not 30 or 60),
 and the load average before and after each run (the machine may be shared).
@@ -103,6 +107,37 @@ def _run(label: str, lib: Path, work: Path, extra: list[str], kill_at: int | Non
     return result
 
 
+def reverse_reuse(lib: Path, n: int, resolution: int) -> None:
+    """Would B→A's solve, inverted, serve as A→B's transport (half the solves)? The quality score
+    ``direction="auto"`` minimises (registration / identity's × (1 + RMS log distortion); lower is
+    better) of A→B solved against A→B from the inverted B→A solve (``direction="b2a"``)."""
+    import numpy as np
+
+    from matmorpher.matmorpher_addon import amplify
+    from matmorpher.matmorpher_addon.transport_grid import TransportSettings, solve_transport
+
+    recipe = {"cache": tempfile.mkdtemp(prefix="bench-amplify-rev-"), "resolution": resolution, "channels": "auto",
+              "mode": "full", "color_space": "ycbcr", "filter": "bicubic_sharp", "format": "png8", "transport": {},
+              "names": {}, "engine": amplify.engine_version(), "out": tempfile.gettempdir()}
+    points = {}
+    for s in SETS[:n]:
+        r = amplify.prepare_material({"name": s, "folder": str(lib / s)}, recipe)
+        points[s] = amplify._cache(recipe).load_material(r["key"])["points"]
+    ratios = []
+    for i, a in enumerate(SETS[:n]):
+        for b in SETS[i + 1:n]:
+            q = {d: solve_transport(points[a], points[b], TransportSettings(direction=d)).quality
+                 for d in ("a2b", "b2a")}
+            ratios.append(q["b2a"] / q["a2b"] if q["a2b"] > 0 else float("nan"))  # 0: no contour points
+            print(f"{a:>18} -> {b:<18} quality solved {q['a2b']:.3f}, from B->A inverted {q['b2a']:.3f} "
+                  f"({ratios[-1]:.2f}x)", flush=True)
+    r = np.array(ratios)
+    r = r[np.isfinite(r)]
+    print(f"reverse reuse: inverted / solved quality median {np.median(r):.2f}, within 10% on {(abs(r - 1) <= 0.1).sum()} "
+          f"of {len(r)} pairs: {'reuse' if len(r) and np.median(r) <= 1.1 else 'solve every direction'}")
+    shutil.rmtree(recipe["cache"], ignore_errors=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--resolution", type=int, default=512)
@@ -114,10 +149,18 @@ def main() -> int:
     ap.add_argument("--skip-kill", action="store_true")
     ap.add_argument("--skip-1k", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the data sets (printed path)")
+    ap.add_argument("--reverse", action="store_true",
+                    help="only measure whether a pair's inverted reverse transport is as good as its own")
     args = ap.parse_args()
     global KEEP
     KEEP = args.keep
     lib = _materials(args.materials)
+    if args.reverse:
+        try:
+            reverse_reuse(lib, args.materials, args.resolution)
+        finally:
+            shutil.rmtree(lib, ignore_errors=True)
+        return 0
     work = Path(tempfile.mkdtemp(prefix="bench-amplify-"))
     common = ["--frames", str(args.frames), "--resolution", str(args.resolution)]
     n = args.materials
