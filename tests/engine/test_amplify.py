@@ -167,9 +167,14 @@ def test_manifest_is_one_flat_table(local_run):
         types = {type(r[k]) for r in rows if r[k] is not None}
         assert types <= {int, float} or len(types) <= 1, (k, types)
         assert not types & {dict, list}, k
-    pd = pytest.importorskip("pandas")
+
+
+def test_pandas_reads_the_manifest(local_run):
+    pd = pytest.importorskip("pandas")  # not a dependency: where it is installed, it reads the file as it is
+    rows = _manifest(local_run[1])
     table = pd.read_json(local_run[1] / "manifest.jsonl", lines=True)
-    assert table.shape == (12, len(keys)) and set(table["status"]) == {"done"}
+    assert table.shape == (12, len(rows[0])) and set(table["status"]) == {"done"}
+    assert sorted(table["sample"]) == sorted(r["sample"] for r in rows)
 
 
 def test_a_sample_equals_the_morph_command(local_run, library, tmp_path):
