@@ -40,7 +40,8 @@ from .progress import Progress, check, sub_range
 log = logging.getLogger(__name__)
 
 __all__ = ["MorphSettings", "MaterialPrecomputation", "precompute", "morph_frame", "program_inputs",
-           "pair_program_inputs", "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image"]
+           "pair_program_inputs", "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image",
+           "frame_points"]
 
 F32 = np.float32
 
@@ -555,6 +556,63 @@ class FrameReport:
 
 
 
+def frame_points(target: np.ndarray, alpha, shape: tuple[int, int], settings: MorphSettings,
+                 *, report: FrameReport | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Where each output texel q of a frame fetches A and B: p₁ = f_S⁻¹(q) and p₂ = f(p₁) (paper §5.3).
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The transport grid.
+    alpha : float or (H, W) ndarray
+        α or the α_S map (already :func:`prepare_alpha`-ed).
+    shape : (int, int)
+        (H, W) of the frame.
+    settings : MorphSettings
+        ``mode`` (``linear``: p₁ = p₂ = q), ``inverse``, ``wrap``, ``fixed_point_iterations``.
+    report : FrameReport, optional
+        Filled with the inverse's and the forward warp's timings.
+
+    Returns
+    -------
+    p1, p2 : (H, W, 2) float32 ndarrays
+        UV points (Blender's convention, v up).
+    """
+    H, W = shape
+    report = report if report is not None else FrameReport()
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    if settings.mode == "linear":
+        p1 = texel_centres_uv(H, W).astype(F32)
+        return p1, p1
+    p2 = None
+    if settings.inverse == "raster":
+        # p2 = f(p1) as a second rasterised attribute: the same triangles, exact at α = 1
+        # (~1e-5 texel), and cheaper than evaluating f at every p1 afterwards
+        res = iw.rasterize_inverse(target, alpha, shape, wrap=settings.wrap, forward=True)
+        p1, p2 = res.p1, res.p2
+    else:
+        p1 = iw.fixed_point_inverse(target, alpha, shape, iterations=settings.fixed_point_iterations,
+                                    wrap=settings.wrap)
+    report.inverse_s = time.perf_counter() - t0
+    report.inverse_cpu_s = time.process_time() - c0
+    t1 = time.perf_counter()
+    c1 = time.process_time()
+    p1 = np.asarray(p1, F32)
+    # p2 with the interpolant the inverse inverted: triangles for the rasteriser,
+    # bilinear for the fixed point (so α = 1 returns B exactly in both)
+    if p2 is not None:
+        p2 = np.asarray(p2, F32)
+    elif settings.inverse == "raster":
+        p2 = evaluate_grid_triangulated(target, p1)
+    else:
+        p2 = evaluate_grid(target, p1)
+    report.warp_s = time.perf_counter() - t1
+    report.warp_cpu_s = time.process_time() - c1
+    return p1, p2
+
+
+
 def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: MorphSettings | None = None,
                 pre_a: MaterialPrecomputation | None = None, pre_b: MaterialPrecomputation | None = None,
                 *, progress: Progress | None = None, report: FrameReport | None = None) -> Material:
@@ -606,37 +664,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     check(progress, 0.05, "inverse warp", job="morph")
 
     report = report if report is not None else FrameReport()
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    if settings.mode == "linear":
-        p1 = texel_centres_uv(H, W).astype(F32)
-        p2 = p1
-    else:
-        p2 = None
-        if settings.inverse == "raster":
-            # p2 = f(p1) as a second rasterised attribute: the same triangles, exact at α = 1
-            # (~1e-5 texel), and cheaper than evaluating f at every p1 afterwards
-            res = iw.rasterize_inverse(target, alpha, shape, wrap=settings.wrap, forward=True)
-            p1, p2 = res.p1, res.p2
-        else:
-            p1 = iw.fixed_point_inverse(target, alpha, shape, iterations=settings.fixed_point_iterations,
-                                        wrap=settings.wrap)
-        report.inverse_s = time.perf_counter() - t0
-        report.inverse_cpu_s = time.process_time() - c0
-        t1 = time.perf_counter()
-        c1 = time.process_time()
-        p1 = np.asarray(p1, F32)
-        # p2 with the interpolant the inverse inverted: triangles for the rasteriser,
-        # bilinear for the fixed point (so α = 1 returns B exactly in both)
-        if p2 is not None:
-            p2 = np.asarray(p2, F32)
-        elif settings.inverse == "raster":
-            p2 = evaluate_grid_triangulated(target, p1)
-        else:
-            p2 = evaluate_grid(target, p1)
-        report.warp_s = time.perf_counter() - t1
-        report.warp_cpu_s = time.process_time() - c1
-
+    p1, p2 = frame_points(target, alpha, shape, settings, report=report)
     config = programs.MorphConfig(mode=settings.mode, color_space=settings.color_space, wrap=settings.wrap,
                                   alpha_source="image" if is_map else "value",
                                   fixed_point_iterations=settings.fixed_point_iterations)
