@@ -47,6 +47,7 @@ F32 = np.float32
 
 MODES = programs.MODES
 COLOR_SPACES = programs.COLOR_SPACES
+TRANSITIONS = programs.TRANSITIONS
 INVERSES = ("raster", "fixed_point")
 
 
@@ -56,6 +57,10 @@ class MorphSettings:
 
     mode: str = "full"
     """"full" | "warp" | "linear"."""
+    transition: str = "height"
+    """How the full mode blends over the surface: "height" (the default: each texel changes from A to
+    B around its own time, B's raised structures emerging out of A — a front instead of a double
+    image, :mod:`.transition`) | "uniform" (the paper's blend: ratio α at every texel)."""
     color_space: str = "ycbcr"
     """"ycbcr" (the default: luma histogram-blended, chroma mixed linearly, so every chroma is a
     convex combination of the inputs' — no invented colours) | "rgb" (each channel on its own:
@@ -78,6 +83,8 @@ class MorphSettings:
     def __post_init__(self):
         if self.mode not in MODES:
             raise MatMorpherError(f"morph mode {self.mode!r} is not one of {', '.join(MODES)}; pick one of them")
+        if self.transition not in TRANSITIONS:
+            raise MatMorpherError(f"transition {self.transition!r} is not one of {', '.join(TRANSITIONS)}")
         if self.color_space not in COLOR_SPACES:
             raise MatMorpherError(f"colour space {self.color_space!r} is not one of {', '.join(COLOR_SPACES)}")
         if self.filter not in resample.FILTERS:
@@ -116,6 +123,21 @@ class MaterialPrecomputation:
     bounds: dict[tuple[str, str, bool], resample.FetchBounds] = field(default_factory=dict, repr=False)
     """(bank, filter, wrap) -> the sharp fetch's dering bounds of that packed bank (:meth:`fetch_bounds`)"""
     _material: Material | None = field(default=None, repr=False)
+    _structure: np.ndarray | None = field(default=None, repr=False)
+    _times: dict = field(default_factory=dict, repr=False)
+
+    def structure(self) -> np.ndarray:
+        """The smoothed, standardised structure signal of the "height" transition
+        (:func:`.transition.structure_signal`), computed on first use ("structure" in ``time_s``)."""
+        with _BOUNDS_LOCK:
+            if self._structure is None:
+                from . import transition
+
+                t0 = time.perf_counter()
+                albedo = self._material.albedo if self._material is not None else None
+                self._structure = transition.structure_signal(self.rmh[..., 2], albedo, wrap=self.wrap)
+                self.time_s["structure"] = time.perf_counter() - t0
+            return self._structure
 
     # views into the packed arrays --------------------------------------------------
     @property
@@ -439,8 +461,9 @@ def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray
     return out.reshape(uv.shape[:-1] + (2,))
 
 
-def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``.
+def displacement_image(target: np.ndarray, shape: tuple[int, int],
+                       structures: tuple[np.ndarray, np.ndarray] | None = None, *, wrap: bool = True) -> np.ndarray:
+    """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``, and τ(q).
 
     Textures store the displacement, not the absolute position (docs/design/formulas.md, "Grid target convention").
 
@@ -450,16 +473,50 @@ def displacement_image(target: np.ndarray, shape: tuple[int, int]) -> np.ndarray
         The transport grid (bilinear f).
     shape : (int, int)
         (H, W) of the image.
+    structures : (ndarray, ndarray), optional
+        A's and B's structure signals (:meth:`MaterialPrecomputation.structure`, on the ``shape``
+        grid): the third channel then holds the "height" transition's times τ
+        (:func:`.transition.transition_times`), else 0.
+    wrap : bool
+        The materials tile (B's signal is sampled with Repeat).
 
     Returns
     -------
     (H, W, 3) float32 ndarray
-        (du, dv, 0).
+        (du, dv, τ or 0).
     """
     uv = texel_centres_uv(*shape).astype(F32)
     out = np.zeros(tuple(shape) + (3,), F32)
-    out[..., :2] = evaluate_grid(target, uv) - uv
+    f = evaluate_grid(target, uv)
+    out[..., :2] = f - uv
+    if structures is not None:
+        from .transition import transition_times
+
+        sa, sb = structures
+        if sa.shape != tuple(shape) or sb.shape != tuple(shape):
+            raise MatMorpherError(f"structure signals {sa.shape}, {sb.shape} are not on the {shape} grid")
+        out[..., 2] = transition_times(sa, sb, f, wrap=wrap)
     return out
+
+
+def warp_image(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, target: np.ndarray,
+               config: programs.MorphConfig) -> np.ndarray:
+    """:func:`displacement_image` of ``target`` on A's grid, with τ when ``config`` is structured.
+
+    Kept with A's precomputation for the last few (B, transport) pairs, so the frames of a sequence
+    compute it once.
+    """
+    t = np.ascontiguousarray(target, np.float64)
+    key = (id(pre_b), t.shape, hash(t.tobytes()), bool(config.structured), bool(config.wrap))
+    hit = pre_a._times.get(key)
+    if hit is None:
+        structures = (pre_a.structure(), pre_b.structure()) if config.structured else None
+        hit = displacement_image(t, pre_a.shape, structures, wrap=config.wrap)
+        with _BOUNDS_LOCK:
+            if len(pre_a._times) >= 4:
+                pre_a._times.pop(next(iter(pre_a._times)))
+            pre_a._times[key] = hit
+    return hit
 
 
 def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, config: programs.MorphConfig,
@@ -477,7 +534,8 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     config : shaders.morph_programs.MorphConfig
         Mode, colour space, wrap.
     target : (N, N, 2) ndarray, optional
-        Adds the ``warp`` displacement image (modes other than ``linear``).
+        Adds the ``warp`` displacement image (modes other than ``linear``), with the "height"
+        transition's times τ in its third channel when ``config.structured``.
     alpha_map : (H, W) ndarray, optional
         Adds the ``alpha`` image (its value in all three channels).
 
@@ -497,7 +555,7 @@ def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
     if config.mode == "full":
         luts["T"] = histogram_blend.t_table(LUT_SIZE)
     if target is not None and config.mode != "linear":
-        images["warp"] = displacement_image(target, pre_a.shape)
+        images["warp"] = warp_image(pre_a, pre_b, target, config)
     if alpha_map is not None:
         images["alpha"] = np.repeat(np.asarray(alpha_map, F32)[..., None], 3, axis=2)
     return images, luts, config
@@ -667,8 +725,10 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     p1, p2 = frame_points(target, alpha, shape, settings, report=report)
     config = programs.MorphConfig(mode=settings.mode, color_space=settings.color_space, wrap=settings.wrap,
                                   alpha_source="image" if is_map else "value",
-                                  fixed_point_iterations=settings.fixed_point_iterations)
-    images, luts, config = program_inputs(pre_a, pre_b, config)
+                                  fixed_point_iterations=settings.fixed_point_iterations,
+                                  transition=settings.transition)
+    # the "height" transition reads τ(p₁) from the warp image (p₁, p₂ themselves come from the raster)
+    images, luts, config = program_inputs(pre_a, pre_b, config, target=target if config.structured else None)
     if is_map:
         images["alpha"] = alpha  # (H, W): the backend reads it as R (no 3-channel copy)
     # linear mode fetches at texel centres, where every filter returns the texel: bilinear is cheapest

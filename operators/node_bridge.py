@@ -93,7 +93,7 @@ def morph_config(s, *, alpha_image: bool = False):
     from ..shaders.morph_programs import MorphConfig
 
     return MorphConfig(mode=s.mode.lower(), color_space=s.color_space.lower(), wrap=True,
-                       alpha_source="image" if alpha_image else "value")
+                       alpha_source="image" if alpha_image else "value", transition=s.transition.lower())
 
 
 def image_name(key: str) -> str:

@@ -97,7 +97,8 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         return {"specs": sources.source_specs(s), "resolution": resolution,
                 "convention": sources.normal_convention(s), "target": target, "alphas": alphas,
                 "sequence": sequence, "directory": directory, "format": fmt,
-                "mode": s.mode.lower(), "color_space": s.color_space.lower(), "filter": s.bake_filter.lower()}
+                "mode": s.mode.lower(), "color_space": s.color_space.lower(), "filter": s.bake_filter.lower(),
+                "transition": s.transition.lower()}
 
     def work(self, p, progress):
         from ..matmorpher_addon import bake
@@ -109,7 +110,8 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         if target is None:  # linear mode needs no transport
             from ..matmorpher_addon.grid_geometry import identity_grid
             target = identity_grid(2)
-        settings = MorphSettings(mode=p["mode"], color_space=p["color_space"], filter=p["filter"])
+        settings = MorphSettings(mode=p["mode"], color_space=p["color_space"], filter=p["filter"],
+                                 transition=p["transition"])
         return bake.bake(a, b, target, p["alphas"], p["directory"], settings=settings, fmt=p["format"],
                          sequence=p["sequence"], progress=sub_range(progress, 0.05, 1.0))
 

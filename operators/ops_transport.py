@@ -150,8 +150,12 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
         # no contours on a side: the engine returns the identity with a warning (docs/design/product.md, bad input)
         result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_range(progress, 0.35, 1.0))
+        from ..matmorpher_addon.transition import structure_signal
+
+        # for a preview made with the "height" transition: its times τ follow the new grid
+        structures = tuple(structure_signal(m.height, m.albedo) for m in pair)
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
-                "signature": sources.sources_signature(*p["specs"])}
+                "signature": sources.sources_signature(*p["specs"]), "structures": structures}
 
     def apply(self, context, out):
         scene = context.scene
@@ -183,7 +187,7 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         for text in contour_warnings(s.report_contours):
             self.warn(text)
         # A preview made from an older grid follows the new one.
-        refresh_preview_target(context, target)
+        refresh_preview_target(context, target, out.get("structures"))
         self.report({'INFO'}, f"Transport computed in {out['time']:.1f} s: {s.report_points_a} + "
                               f"{s.report_points_b} contour points, {folds}")
         return {'FINISHED'}

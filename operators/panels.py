@@ -110,6 +110,8 @@ class VIEW3D_PT_matmorpher_morph(MatMorpherPanel, Panel):
             layout.prop(s, "alpha_image")
         layout.prop(s, "color_space")
         layout.prop(s, "mode")
+        if s.mode == 'FULL':
+            layout.prop(s, "transition")
         layout.prop(s, "preview_subdivisions")
         row = layout.row(align=True)
         row.operator("matmorpher.create_preview", icon='MESH_GRID')

@@ -136,8 +136,13 @@ def preview_object(s):
     return None
 
 
-def refresh_preview_target(context, target: np.ndarray) -> None:
-    """After a new solve: the existing preview (if any) and the offsets image follow the new grid."""
+def refresh_preview_target(context, target: np.ndarray, structures=None) -> None:
+    """After a new solve: the existing preview (if any) and the offsets image follow the new grid.
+
+    ``structures``: A's and B's structure signals (``transition.structure_signal``) of the solve's
+    sources; a morph material made with the "height" transition reads its times τ from the offsets
+    image's third channel, which is recomputed for the new grid (else it would go stale).
+    """
     s = context.scene.matmorpher
     obj = preview_object(s)
     if obj is not None and node_bridge.ATTR_REST in obj.data.attributes:
@@ -152,5 +157,12 @@ def refresh_preview_target(context, target: np.ndarray) -> None:
         from ..matmorpher_addon.morph import displacement_image
         from ..node_groups.builder import ensure_float_image
 
+        from ..node_groups.builder import image_pixels
+
         w, h = img.size
-        ensure_float_image(WARP_IMAGE, displacement_image(target, (h, w)))
+        sig = None
+        if structures is not None and np.any(image_pixels(img)[..., 2] != 0.0):  # a "height"-transition material
+            from ..matmorpher_addon.material_io import resample_image
+
+            sig = tuple(x if x.shape == (h, w) else resample_image(x, (h, w), wrap=True) for x in structures)
+        ensure_float_image(WARP_IMAGE, displacement_image(target, (h, w), sig))

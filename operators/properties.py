@@ -182,6 +182,14 @@ class MATMORPHER_PG_scene(PropertyGroup):
                ('WARP', "Warp", "Transport only, maps mixed linearly"),
                ('LINEAR', "Linear", "Plain per-texel mix, no transport (the usual mix, for comparison)")),
         description="How A and B are blended (press Create Preview again to update the preview)")
+    transition: EnumProperty(
+        name="Transition", default='HEIGHT',
+        items=(('HEIGHT', "Height", "Each texel changes from A to B at its own time: B's raised structures emerge "
+                                    "out of A's low ones, a front instead of a double image (the default)"),
+               ('UNIFORM', "Uniform", "The paper's blend: the same ratio α at every texel (where the transport "
+                                      "found no counterpart, both materials show at once)")),
+        description="How Full mode changes A into B over the surface (press Create Preview again to update "
+                    "the preview)")
     preview_subdivisions: IntProperty(
         name="Preview Density", default=256, min=2, soft_max=1024,
         description="Vertices per side of the preview grid (denser: more exact inverse warp)")

@@ -33,6 +33,7 @@ FIELDS: dict[str, tuple[str, str]] = {
     "alpha": ("alpha", "Morph"),
     "alpha_map": ("alpha_image", "Morph"),
     "mode": ("mode", "Morph"),
+    "transition": ("transition", "Morph"),
     "color_space": ("color_space", "Morph"),
     "frames": ("bake_frames", "Bake"),
     "resolution": ("bake_resolution", "Bake"),

@@ -31,6 +31,14 @@ from typing import Any
 from .ops import Ops, image_name
 
 MODES = ("full", "warp", "linear")
+#: How the full mode's blend ratio varies over the surface: "height" — each texel changes from A to
+#: B around its own time τ (B's raised structures emerge out of A: a front, not a fade; the
+#: product's default, matmorpher_addon/transition.py); "uniform" — the paper's blend, ratio α everywhere.
+TRANSITIONS = ("height", "uniform")
+#: Width w of a texel's change in α under the "height" transition: β goes from 0 to 1 while α
+#: crosses [τ(1 − w), τ(1 − w) + w]. ≥ 0.21 keeps a texel's change between two of 30 frames under
+#: a quarter of its map's range (smoothstep's slope is at most 1.5/w).
+TRANSITION_WIDTH = 0.25
 COLOR_SPACES = ("rgb", "ycbcr")
 ALPHA_SOURCES = ("value", "image")
 UV_INVERSES = ("newton", "fixed_point")
@@ -74,6 +82,11 @@ class MorphConfig:
     fixed_point_iterations: int = 16
     height_factor_a: float = 1.0
     height_factor_b: float = 1.0
+    transition: str = "uniform"
+    """full mode only: "uniform" (the paper's blend, ratio α at every texel; the default of the
+    programs) or "height" (:func:`transition_ratio`: each texel changes around its time τ, the third
+    channel of the ``warp`` image; the product's default, ``MorphSettings.transition``)."""
+    transition_width: float = TRANSITION_WIDTH
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -90,6 +103,15 @@ class MorphConfig:
             raise ValueError("newton_iterations must be >= 0")
         if not (self.height_factor_a > 0 and self.height_factor_b > 0):
             raise ValueError("height factors must be > 0")
+        if self.transition not in TRANSITIONS:
+            raise ValueError(f"transition must be one of {TRANSITIONS}, not {self.transition!r}")
+        if not 0.0 < self.transition_width <= 1.0:
+            raise ValueError("transition_width must be in (0, 1]")
+
+    @property
+    def structured(self) -> bool:
+        """The full mode with the "height" transition: the programs read τ from the ``warp`` image."""
+        return self.mode == "full" and self.transition == "height"
 
     def images(self) -> tuple[str, ...]:
         """The image names the programs of this configuration sample (grid or UV path)."""
@@ -142,8 +164,30 @@ def alpha_at(ops: Ops, p, alpha, config: MorphConfig):
 
 
 def warp_forward(ops: Ops, p1):
-    """p2 = f(p1) = p1 + D(p1), D = the ``warp`` displacement image (offsets, docs/design/formulas.md, warp)."""
+    """p2 = f(p1) = p1 + D(p1), D = the ``warp`` displacement image (offsets, docs/design/formulas.md, warp).
+
+    The image's third channel holds τ (:func:`transition_ratio`), not an offset; it lands in
+    p2's third component, which sampling ignores (images are read at (u, v))."""
     return ops.vadd(p1, ops.sample("warp", p1, False))
+
+
+def transition_ratio(ops: Ops, p1, alpha, config: MorphConfig):
+    """The blend ratio β at a texel: α itself (the paper's uniform blend), or under the "height"
+    transition β = smoothstep(clamp((α − τ·(1 − w))/w)) with τ = the ``warp`` image's third channel
+    at p1 (matmorpher_addon/transition.py) and w = ``config.transition_width``.
+
+    β is 0 at α = 0 and 1 at α = 1 whatever τ ∈ [0, 1] (endpoints exact; a constant α of 0 or 1
+    returns α itself), continuous in α, and rises from 0 to 1 while α crosses an interval of
+    length w starting at τ(1 − w). With an α map, α = α_S(p1): the painted value drives the front.
+    """
+    if not config.structured:
+        return alpha
+    if isinstance(alpha, (int, float)) and alpha in (0.0, 1.0):
+        return alpha
+    w = config.transition_width
+    tau = ops.separate(ops.sample("warp", p1, False))[2]
+    t = ops.clamp(ops.mul(ops.sub(alpha, ops.mul(tau, 1.0 - w)), 1.0 / w), 0.0, 1.0)
+    return ops.mul(ops.mul(t, t), ops.sub(3.0, ops.mul(2.0, t)))
 
 
 def warp_partial(ops: Ops, p, d, alpha):
@@ -364,7 +408,9 @@ def blend_normal_reoriented(ops: Ops, d1, d2, h1, h2, alpha, config: MorphConfig
 
 # ---------------------------------------------------------------- whole texel
 def morph_texel(ops: Ops, p1, p2, alpha, config: MorphConfig) -> MorphOutputs:
-    """Blend A at p1 with B at p2 with ratio α (already α_S(p1), clamped)."""
+    """Blend A at p1 with B at p2 with ratio α (already α_S(p1), clamped) — or, under the "height"
+    transition, with the per-texel ratio β of :func:`transition_ratio`."""
+    alpha = transition_ratio(ops, p1, alpha, config)
     f1 = fetch(ops, "A", p1, config)
     f2 = fetch(ops, "B", p2, config)
     metallic = ops.mix(f1.metallic, f2.metallic, alpha)

@@ -61,7 +61,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mode", choices=("full", "warp", "linear"), default="full", help="as for morph (default full)")
     from .morph import add_blend_arguments
 
-    add_blend_arguments(p)  # --color-space and --filter, as for morph
+    add_blend_arguments(p)  # --color-space, --filter and --transition, as for morph
     p.add_argument("--resolution", type=int, metavar="PX", help="long side of the outputs (default: the larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder; one sub-folder per pair")
@@ -137,7 +137,8 @@ def _fingerprint(folder: Path) -> list:
 
 
 def _options(args) -> dict:
-    keys = ("alpha", "frames", "alpha_map", "mode", "color_space", "filter", "resolution", "format", "channels")
+    keys = ("alpha", "frames", "alpha_map", "mode", "transition", "color_space", "filter", "resolution", "format",
+            "channels")
     opts = {k: getattr(args, k) for k in keys}
     if args.alpha_map:
         opts["alpha_map"] = _fingerprint(Path(args.alpha_map).parent) + [str(Path(args.alpha_map).resolve())]

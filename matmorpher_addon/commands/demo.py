@@ -75,7 +75,8 @@ def run(args) -> int:
         target = np.asarray(solve.target, np.float64)
         save_grid(out / "grid.npz", solve, settings)  # the same GRID.npz, report included, as `transport`
         result = bake(a, b, target, alphas, out / "morph",
-                      settings=MorphSettings(mode="full", color_space=args.color_space, filter=args.filter),
+                      settings=MorphSettings(mode="full", color_space=args.color_space, filter=args.filter,
+                                             transition=args.transition),
                       fmt=args.format,
                       progress=sub_range(bar, 0.4, 1.0))
     print(f"materials: {dir_a} (A) and {dir_b} (B)")

@@ -4,7 +4,8 @@
 ::
 
     matmorpher morph A B [--grid GRID.npz] (--alpha A | --frames N | --alpha-map MAP)
-            [--mode full|warp|linear] [--color-space ycbcr|rgb] [--filter FILTER] [--resolution PX]
+            [--mode full|warp|linear] [--transition height|uniform] [--color-space ycbcr|rgb]
+            [--filter FILTER] [--resolution PX]
             [--format png8|png16|exr] --out DIR
             [--channels C] [--lambda λ] [--grid-size N] [--direction D] ...   (without --grid)
 
@@ -64,12 +65,17 @@ def add_parser(subparsers) -> None:
 #: them against ``MorphSettings``, ``morph.COLOR_SPACES`` and ``resample.FILTERS``.
 COLOR_SPACE_CHOICES = ("ycbcr", "rgb")
 FILTER_CHOICES = ("bilinear", "catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
-BLEND_DEFAULTS = {"color_space": "ycbcr", "filter": "bicubic_sharp"}
+TRANSITION_CHOICES = ("height", "uniform")
+BLEND_DEFAULTS = {"color_space": "ycbcr", "filter": "bicubic_sharp", "transition": "height"}
 
 
 def add_blend_arguments(p) -> None:
-    """``--color-space`` and ``--filter`` (``morph``, ``batch`` and ``demo``)."""
-    cs, filt = BLEND_DEFAULTS["color_space"], BLEND_DEFAULTS["filter"]
+    """``--color-space``, ``--filter`` and ``--transition`` (``morph``, ``batch`` and ``demo``)."""
+    cs, filt, tr = BLEND_DEFAULTS["color_space"], BLEND_DEFAULTS["filter"], BLEND_DEFAULTS["transition"]
+    p.add_argument("--transition", choices=TRANSITION_CHOICES, default=tr,
+                   help=f"how the full mode changes A into B over the surface (default {tr}: each texel at its "
+                        f"own time, B's raised structures emerging out of A, a front instead of a double image; "
+                        f"uniform: the paper's blend, the same ratio everywhere)")
     p.add_argument("--color-space", choices=COLOR_SPACE_CHOICES, default=cs,
                    help=f"space of the histogram-aware albedo blend (default {cs}: luma histogram-"
                         f"blended, chroma mixed, no invented colours; rgb: each channel on its own)")
@@ -302,7 +308,8 @@ def morph_pair(path_a, path_b, out_dir, args, plan: dict, progress):
             a, b, progress=sub_range(progress, load_end, solve_end, "transport"),
             settings=plan["transport"], channels=plan["channels"])
         target = np.asarray(solve_result.target, np.float64)
-    settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter)
+    settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter,
+                             transition=args.transition)
     result = bake(a, b, target, alpha, out_dir, settings=settings, fmt=args.format,
                   progress=sub_range(progress, solve_end, 1.0))
     return result, solve_result, settings_used

@@ -213,11 +213,13 @@ def test_blend_flags_match_the_engine():
     """The parser's own table of the blend flags (it imports no engine) says what the engine does."""
     from matmorpher.matmorpher_addon import resample
     from matmorpher.matmorpher_addon.commands import morph as morph_command
-    from matmorpher.matmorpher_addon.morph import COLOR_SPACES, MorphSettings
+    from matmorpher.matmorpher_addon.morph import COLOR_SPACES, TRANSITIONS, MorphSettings
 
     d = MorphSettings()
-    assert morph_command.BLEND_DEFAULTS == {"color_space": d.color_space, "filter": d.filter}
+    assert morph_command.BLEND_DEFAULTS == {"color_space": d.color_space, "filter": d.filter,
+                                            "transition": d.transition}
     assert set(morph_command.COLOR_SPACE_CHOICES) == set(COLOR_SPACES)
+    assert tuple(morph_command.TRANSITION_CHOICES) == tuple(TRANSITIONS)
     assert tuple(morph_command.FILTER_CHOICES) == tuple(resample.FILTERS)
 
 

@@ -103,7 +103,7 @@ def test_pure_warp_of_one_pattern_is_single():
     t = np.linspace(0.0, 1.0, n)
     rest = np.stack(np.meshgrid(t, t), -1)
     target = rest + _disp(rest, amp)
-    settings = morph.MorphSettings()
+    settings = morph.MorphSettings(transition="uniform")   # the paper's blend: aligned, so single
     frame = morph.morph_frame(a, b, target, 0.5, settings)
     sa, sb = di.warped_sources(a, b, target, 0.5, settings)
     warped = di.pair_scores(frame, sa, sb)["all"]

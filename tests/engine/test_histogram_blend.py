@@ -194,7 +194,8 @@ def test_histogram_blend_keeps_contrast_on_real_materials(shared_set):
     # YCbCr (the default) histogram-blends the luma only and mixes the chroma linearly, which
     # costs ~1% of the per-channel std here (measured 0.954, 0.948, 0.977; RGB ≥ 0.95)
     for cs, floor in (("rgb", 0.95), ("ycbcr", 0.94)):
-        full = morph.morph_frame(a, b, grid, 0.5, morph.MorphSettings(mode="full", color_space=cs), pa, pb)
+        full = morph.morph_frame(a, b, grid, 0.5, morph.MorphSettings(mode="full", color_space=cs,
+                                                                      transition="uniform"), pa, pb)
         rf = _std_ratio(full, a, b)
         assert np.all(rf >= floor), (cs, rf)
     # with a real warp, full still keeps far more contrast than the plain warp
@@ -202,7 +203,7 @@ def test_histogram_blend_keeps_contrast_on_real_materials(shared_set):
     u, v = np.meshgrid(t, t)
     warped = np.stack([u + 0.03 * np.sin(2 * np.pi * v) * np.sin(np.pi * u) ** 2,
                        v + 0.03 * np.sin(2 * np.pi * u) * np.sin(np.pi * v) ** 2], -1)
-    fw = morph.morph_frame(a, b, warped, 0.5, morph.MorphSettings(mode="full"), pa, pb)
+    fw = morph.morph_frame(a, b, warped, 0.5, morph.MorphSettings(mode="full", transition="uniform"), pa, pb)
     ww = morph.morph_frame(a, b, warped, 0.5, morph.MorphSettings(mode="warp"), pa, pb)
     assert np.all(_std_ratio(fw, a, b) > _std_ratio(ww, a, b) + 0.1)
 

@@ -81,7 +81,9 @@ def test_endpoints_ycbcr_and_map_alpha(real_pair):
 
 def test_middle_is_a_real_blend_and_modes_differ(real_pair):
     a, b, pa, pb = real_pair
-    outs = {mode: morph.morph_frame(a, b, smooth_grid(), 0.5, morph.MorphSettings(mode=mode), pa, pb)
+    # the paper's blend (the uniform transition): the same ratio at every texel
+    outs = {mode: morph.morph_frame(a, b, smooth_grid(), 0.5, morph.MorphSettings(mode=mode, transition="uniform"),
+                                    pa, pb)
             for mode in ("full", "warp", "linear")}
     for m in outs.values():
         assert np.all(np.isfinite(m.albedo)) and np.all(np.isfinite(m.normal))
@@ -100,7 +102,7 @@ def test_middle_is_a_real_blend_and_modes_differ(real_pair):
 def test_roughness_squared_and_metallic_linear_identity_grid():
     a = synthetic_material(32, 32, 1, "a")
     b = synthetic_material(32, 32, 2, "b")
-    m = morph.morph_frame(a, b, identity_grid(9), 0.3, morph.MorphSettings(mode="full"))
+    m = morph.morph_frame(a, b, identity_grid(9), 0.3, morph.MorphSettings(mode="full", transition="uniform"))
     np.testing.assert_allclose(m.roughness, np.sqrt(0.7 * a.roughness ** 2 + 0.3 * b.roughness ** 2), atol=1e-5)
     np.testing.assert_allclose(m.metallic, 0.7 * a.metallic + 0.3 * b.metallic, atol=1e-6)
     np.testing.assert_allclose(m.height, 0.7 * a.height + 0.3 * b.height, atol=1e-6)
@@ -128,7 +130,8 @@ def test_fig6_reoriented_slope_follows_linear_geometry_slerp_does_not():
     assert pb.height_factor.factor == pytest.approx(factor, rel=0.01)
     col = 60  # middle of the rising ramp (40 … 80)
     for alpha in (0.25, 0.5, 0.75):
-        m = morph.morph_frame(a, b, identity_grid(5), alpha, morph.MorphSettings(mode="full"), pa, pb)
+        m = morph.morph_frame(a, b, identity_grid(5), alpha, morph.MorphSettings(mode="full", transition="uniform"),
+                              pa, pb)
         n = m.normal[8, col]
         theta = math.degrees(math.atan2(math.hypot(n[0], n[1]), n[2]))
         expected = math.degrees(math.atan(alpha * 10.0))
