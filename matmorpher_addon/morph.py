@@ -61,6 +61,8 @@ class MorphSettings:
     """How the full mode blends over the surface: "height" (the default: each texel changes from A to
     B around its own time, B's raised structures emerging out of A — a front instead of a double
     image, :mod:`.transition`) | "uniform" (the paper's blend: ratio α at every texel)."""
+    transition_width: float = programs.TRANSITION_WIDTH
+    """The "height" transition's width w in α: each texel changes while α crosses an interval of length w."""
     color_space: str = "ycbcr"
     """"ycbcr" (the default: luma histogram-blended, chroma mixed linearly, so every chroma is a
     convex combination of the inputs' — no invented colours) | "rgb" (each channel on its own:
@@ -85,6 +87,8 @@ class MorphSettings:
             raise MatMorpherError(f"morph mode {self.mode!r} is not one of {', '.join(MODES)}; pick one of them")
         if self.transition not in TRANSITIONS:
             raise MatMorpherError(f"transition {self.transition!r} is not one of {', '.join(TRANSITIONS)}")
+        if not 0.0 < float(self.transition_width) <= 1.0:
+            raise MatMorpherError(f"transition width {self.transition_width} must be in (0, 1]")
         if self.color_space not in COLOR_SPACES:
             raise MatMorpherError(f"colour space {self.color_space!r} is not one of {', '.join(COLOR_SPACES)}")
         if self.filter not in resample.FILTERS:
@@ -726,7 +730,8 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     config = programs.MorphConfig(mode=settings.mode, color_space=settings.color_space, wrap=settings.wrap,
                                   alpha_source="image" if is_map else "value",
                                   fixed_point_iterations=settings.fixed_point_iterations,
-                                  transition=settings.transition)
+                                  transition=settings.transition,
+                                  transition_width=float(settings.transition_width))
     # the "height" transition reads τ(p₁) from the warp image (p₁, p₂ themselves come from the raster)
     images, luts, config = program_inputs(pre_a, pre_b, config, target=target if config.structured else None)
     if is_map:

@@ -16,7 +16,10 @@ its shaders, then ``--repeats`` times:
   selected" gives other objects); ``morph uv fixed`` (with ``--kinds``): the same with the
   16-step fixed-point inverse it replaced;
 - ``warp grid`` (with ``--kinds``): the transport alone, plain blends of the warped
-  fetches, to see what the histogram blend and the coarse normal cost.
+  fetches, to see what the histogram blend and the coarse normal cost;
+- the full morphs use ``--transition`` (default ``height``, the sidebar's default: τ from the
+  warp image's third channel, a per-texel ratio); ``morph grid uniform`` / ``morph uv uniform``
+  (with ``--kinds``) the paper's uniform blend.
 
 Each timed round renders twice, with 1 and with 1 + ``--extra-samples`` samples:
 an Eevee render carries a large fixed cost (scene sync, shadow and light setup;
@@ -78,7 +81,8 @@ def build_scene(pair_res: int, grid_n: int):
     return ob, a, b, target, pre
 
 
-def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str = "ycbcr"):
+def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str = "ycbcr",
+                 transition: str = "height"):
     import bpy
 
     from matmorpher.matmorpher_addon import morph
@@ -87,10 +91,12 @@ def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str =
     from matmorpher.shaders import morph_programs as programs
 
     mode = {"linear": "linear", "warp grid": "warp"}.get(kind, "full")
-    path = "uv" if kind in ("linear", "morph uv", "morph uv fixed") else "grid"
-    # "morph uv": the UV path's default inverse (Newton); "morph uv fixed": the 16-step fixed point
+    path = "uv" if kind in ("linear", "morph uv", "morph uv fixed", "morph uv uniform") else "grid"
+    # "morph uv": the UV path's default inverse (Newton); "morph uv fixed": the 16-step fixed point;
+    # "... uniform": the paper's uniform blend whatever --transition says
     cfg = programs.MorphConfig(mode=mode, color_space=color_space, fixed_point_iterations=16,
-                               uv_inverse="fixed_point" if kind == "morph uv fixed" else "newton")
+                               uv_inverse="fixed_point" if kind == "morph uv fixed" else "newton",
+                               transition="uniform" if kind.endswith("uniform") else transition)
     images, luts, cfg = morph.program_inputs(*pre, cfg, target=target)
     for name, m in (("A", a), ("B", b)):
         images.setdefault(f"{name}.albedo", m.albedo)
@@ -118,7 +124,10 @@ def main(argv=None) -> int:
     ap.add_argument("--kinds", default="linear,morph grid,morph uv",
                     help="comma-separated: linear (first, the baseline), morph grid, morph uv (Newton inverse), "
                          "morph uv fixed (the 16-step fixed-point inverse), warp grid "
-                         "(transport only: plain blends of the warped fetches)")
+                         "(transport only: plain blends of the warped fetches), morph grid uniform, morph uv "
+                         "uniform (the paper's uniform blend)")
+    ap.add_argument("--transition", choices=("height", "uniform"), default="height",
+                    help="the full mode's transition (default height, the sidebar's default)")
     ap.add_argument("--color-space", choices=("ycbcr", "rgb"), default="ycbcr",
                     help="colour space of the histogram blend (default ycbcr, the sidebar's default)")
     args = ap.parse_args(argv)
@@ -147,7 +156,7 @@ def main(argv=None) -> int:
     results = {}
     kinds = ["linear"] + [k for k in args.kinds.split(",") if k and k != "linear"]
     for kind in kinds:
-        mat, group = material_for(kind, a, b, target, pre, args.pair_res, args.color_space)
+        mat, group = material_for(kind, a, b, target, pre, args.pair_res, args.color_space, args.transition)
         ob.data.materials.clear()
         ob.data.materials.append(mat)
         first, _ = render(1)

@@ -264,7 +264,41 @@ def test_fixed_point_node_path_vs_rasterised_numpy(empty_scene, pair):
     assert e["normal"] <= 2.0
 
 
-def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair):
+def test_parity_height_transition(empty_scene, pair):
+    """The structure-aware transition (the sidebar's default, issue 23): τ from the warp image's
+    third channel, β per texel, on the UV path at α values and with an α map."""
+    a, b = pair
+    target = smooth_grid()
+    cfg = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=8, transition="height")
+    res, images, *_ = run_both(a, b, target, cfg, (0.0, 0.4, 0.6, 1.0))
+    assert images["warp"][..., 2].std() > 0.1  # τ is there, spread over [0, 1]
+    report = {alpha: r[0] for alpha, r in res.items()}
+    uv = texel_centres_uv(RES, RES)
+    amap = (0.5 + 0.45 * np.sin(2 * np.pi * uv[..., 0]) * np.cos(2 * np.pi * uv[..., 1])).astype(np.float32)
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    cfg_map = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=8, transition="height",
+                                   alpha_source="image")
+    res_map, *_ = run_both(a, b, target, cfg_map, (0.5,), alpha_map=amap)
+    report["map"] = res_map[0.5][0]
+    print("\nheight-transition parity errors (maps: mean |err| x255; normals: mean degrees):")
+    for case, e in report.items():
+        print(f"  alpha={case}: " + ", ".join(f"{k} {v:.3f}" for k, v in e.items()))
+    for case, e in report.items():
+        for k in ("albedo", "roughness", "metallic", "height", "normal"):
+            assert e[k] <= 2.0, f"{k} at alpha={case}: {e[k]:.3f} > 2"
+        # mid-transition the height has fronts a few texels wide, where the discrete Sobel and the
+        # Bump node's analytic derivative part most (measured 2.3–3.0°; the program parity, "normal"
+        # against the exact derivative, 0.27–0.33°)
+        assert e["normal_vs_sobel"] <= 4.0, f"normal_vs_sobel at alpha={case}: {e['normal_vs_sobel']:.3f} > 4"
+    # the metric can fail: the transition differs from the paper's uniform blend at the same α
+    bpy.ops.wm.read_homefile(use_factory_startup=True, use_empty=True)
+    uni = programs.MorphConfig(mode="full", color_space="rgb", fixed_point_iterations=8)
+    res_uni, *_ = run_both(a, b, target, uni, (0.4,), derivative=False)
+    assert np.mean(np.abs(res_uni[0.4][1]["height"] - res[0.4][1]["height"])) * 255 > 5
+
+
+@pytest.mark.parametrize("transition", ["uniform", "height"])
+def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair, transition):
     """The preview pipeline end to end: mesh attributes → geometry-nodes displacement →
     rasterisation (Cycles render, orthographic, top view) → morph group on the grid path,
     against the NumPy program with the exact rasterised inverse. Maps only: the normal
@@ -275,7 +309,7 @@ def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair):
     a, b = pair
     res, n, alpha = RES, 17, 0.7
     target = smooth_grid(n)
-    cfg = programs.MorphConfig(mode="full", color_space="rgb")
+    cfg = programs.MorphConfig(mode="full", color_space="rgb", transition=transition)
     images, luts, cfg = program_images(a, b, target, cfg)
     group = morph_group.ensure_morph_group("MM grid parity", blender_images(images, luts), cfg, path="grid",
                                            material_size=(RES, RES), uv_map="UVMap")
@@ -335,7 +369,8 @@ def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair):
             r = ref[key] if ref[key].ndim == 3 else ref[key][..., None]
             # the grid border: half a texel of the sliding boundary
             errs[key] = float(np.mean(np.abs(got - r)[1:-1, 1:-1]) * 255)
-    print("\npreview grid path (Cycles render of the displaced grid) vs rasterised NumPy, alpha=0.7 (x255):",
+    print(f"\npreview grid path ({transition}; Cycles render of the displaced grid) vs rasterised NumPy, "
+          "alpha=0.7 (x255):",
           ", ".join(f"{k} {v:.3f}" for k, v in errs.items()))
     for key, e in errs.items():
         assert e <= 2.0, (key, e)
