@@ -66,6 +66,7 @@ SETTINGS: dict[str, str] = {
     "alpha_map": "α map",
     "frames": "frames",
     "mode": "mode",
+    "transition": "transition",
     "color_space": "colour space",
     "resolution": "output resolution",
     "format": "file format",

@@ -74,7 +74,7 @@ def pair_list(spec: str) -> list[tuple[str, str]]:
         return pairs
     if spec == "demo":
         return [("demo", "demo")]
-    return [tuple(p.split(":")) for p in spec.split(",")]
+    return [("demo", "demo") if p == "demo" else tuple(p.split(":")) for p in spec.split(",")]
 
 
 def scores(a, b, target, alpha, settings) -> dict[str, float]:
@@ -126,7 +126,7 @@ def temporal(a, b, target, frames: int, settings) -> tuple[dict[str, float], flo
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--size", type=int, default=1024)
-    p.add_argument("--pairs", default="all", help="all | demo | A:B,C:D (material folder names)")
+    p.add_argument("--pairs", default="all", help="all | demo | A:B,C:D,demo (material folder names)")
     p.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "matmorpher_bench_grids")
     p.add_argument("--temporal", action="store_true", help="also the 30-frame continuity figures")
     p.add_argument("--frames", type=int, default=30)

@@ -24,7 +24,8 @@ def test_placeholders_render_per_interface_and_leave_other_braces():
 def test_command_line_flags_cover_the_engine_keys_it_offers():
     names = cli.flag_names(cli.build_parser())
     assert names["lambda"] == "--lambda" and names["alpha_map"] == "--alpha-map" and names["out"] == "--out"
-    for key in ("frames", "format", "alpha", "grid_size", "direction", "resolution", "mode", "color_space"):
+    for key in ("frames", "format", "alpha", "grid_size", "direction", "resolution", "mode", "color_space",
+                "transition"):
         assert names[key] == "--" + key.replace("_", "-")
 
 
