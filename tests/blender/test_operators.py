@@ -798,3 +798,35 @@ def test_contour_warnings_name_their_material_once():
     texts = contour_warnings(report)
     assert [t.split(":", 1)[0] for t in texts] == ["Contours of A", "Contours of B"], texts
     assert all("warning" not in t.lower() and "only 0 contour points" in t for t in texts), texts
+
+
+def test_a_new_solve_recomputes_the_height_transition_times_of_the_preview():
+    """The warp image of a height-transition material carries τ in its third channel; after a new
+    solve refresh_preview_target writes the new grid's τ there (not zeros), and leaves a uniform
+    material's third channel at 0."""
+    from matmorpher.matmorpher_addon import transition
+    from matmorpher.matmorpher_addon.morph import displacement_image
+    from matmorpher.node_groups.builder import ensure_float_image, image_pixels
+    from matmorpher.operators import preview_grid
+
+    scene = empty_scene()
+    rng = np.random.default_rng(0)
+    sig = tuple(transition.structure_signal(rng.random((24, 24)).astype(np.float32)) for _ in range(2))
+    t = np.linspace(0.0, 1.0, 5)
+    u, v = np.meshgrid(t, t)
+    old = np.stack([u, v], -1)
+    new = np.stack([u + 0.03 * np.sin(2 * np.pi * v), v + 0.03 * np.sin(2 * np.pi * u)], -1)
+    ensure_float_image(preview_grid.WARP_IMAGE, displacement_image(old, (24, 24), sig))
+    preview_grid.refresh_preview_target(bpy.context, new, sig)
+    got = image_pixels(bpy.data.images[preview_grid.WARP_IMAGE])[..., :3]
+    np.testing.assert_allclose(got, displacement_image(new, (24, 24), sig), atol=1e-5)
+    assert got[..., 2].std() > 0.05
+    # structures of another size (the solve's working resolution) are resampled to the image's
+    big = tuple(transition.structure_signal(rng.random((48, 48)).astype(np.float32)) for _ in range(2))
+    preview_grid.refresh_preview_target(bpy.context, new, big)
+    assert image_pixels(bpy.data.images[preview_grid.WARP_IMAGE])[..., 2].std() > 0.05
+    # a uniform-transition material (τ = 0): stays 0
+    ensure_float_image(preview_grid.WARP_IMAGE, displacement_image(old, (24, 24)))
+    preview_grid.refresh_preview_target(bpy.context, new, sig)
+    assert not image_pixels(bpy.data.images[preview_grid.WARP_IMAGE])[..., 2].any()
+    assert scene is bpy.context.scene
