@@ -513,14 +513,14 @@ def warp_image(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, tar
     t = np.ascontiguousarray(target, np.float64)
     key = (id(pre_b), t.shape, hash(t.tobytes()), bool(config.structured), bool(config.wrap))
     hit = pre_a._times.get(key)
-    if hit is None:
+    if hit is None or hit[0] is not pre_b:  # (B kept with its image: an id is reused once B is freed)
         structures = (pre_a.structure(), pre_b.structure()) if config.structured else None
-        hit = displacement_image(t, pre_a.shape, structures, wrap=config.wrap)
+        hit = (pre_b, displacement_image(t, pre_a.shape, structures, wrap=config.wrap))
         with _BOUNDS_LOCK:
             if len(pre_a._times) >= 4:
                 pre_a._times.pop(next(iter(pre_a._times)))
             pre_a._times[key] = hit
-    return hit
+    return hit[1]
 
 
 def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, config: programs.MorphConfig,
