@@ -36,8 +36,8 @@ MODES = ("full", "warp", "linear")
 #: product's default, matmorpher_addon/transition.py); "uniform" — the paper's blend, ratio α everywhere.
 TRANSITIONS = ("height", "uniform")
 #: Width w of a texel's change in α under the "height" transition: β goes from 0 to 1 while α
-#: crosses [τ(1 − w), τ(1 − w) + w]. ≥ 0.21 keeps a texel's change between two of 30 frames under
-#: a quarter of its map's range (smoothstep's slope is at most 1.5/w).
+#: crosses [τ(1 − w), τ(1 − w) + w]. w ≥ 0.21 keeps a texel's ratio from moving by more than ¼
+#: between two of 30 frames (smoothstep's slope is at most 1.5/w): no popping.
 TRANSITION_WIDTH = 0.25
 COLOR_SPACES = ("rgb", "ycbcr")
 ALPHA_SOURCES = ("value", "image")
