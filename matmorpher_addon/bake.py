@@ -66,8 +66,9 @@ class BakeResult:
     morph_s: list[float] = field(default_factory=list)
     """seconds spent in morph_frame, per frame."""
     write_s: list[float] = field(default_factory=list)
-    """seconds the bake waited for the five maps of each frame to be written (they are
-    encoded on writer threads while the next frame is morphed)."""
+    """seconds the bake spent on each frame's files outside the frame workers: quantising its five
+    maps to the files' storage type, and waiting for them to be written (they are encoded on
+    writer threads while the next frame is morphed)."""
     preview_s: float = 0.0
     removed_stale: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -144,10 +145,10 @@ def output_names(fmt: str, frame: int | None) -> dict[str, str]:
     return {m: f"{m}_{int(frame):04d}{ext}" for m in MAP_NAMES}
 
 
-def _save(path: Path, array: np.ndarray, fmt: str, map_name: str) -> None:
-    from .material_io import save_map
+def _write(path: Path, data: np.ndarray, fmt: str, compression: int) -> None:
+    from .image_io import write_stored
 
-    save_map(path, array, fmt, map_name=map_name)
+    write_stored(path, data, fmt, compression=compression)
 
 
 def reduced_map(alpha: np.ndarray, factor: int, shape) -> np.ndarray:
@@ -211,8 +212,8 @@ def _source_folders(a: Material, b: Material) -> list[tuple[str, Path]]:
 
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
-         preview: bool = True, preview_size: int = 160, writer_threads: int = 2,
-         frame_workers: int | None = None, preview_max: int = 512,
+         preview: bool = True, preview_size: int = 160, writer_threads: int | None = None,
+         frame_workers: int | None = None, preview_max: int = 512, compression: int | None = None,
          progress: Progress | None = None) -> BakeResult:
     """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
 
@@ -229,10 +230,13 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     first_frame : number of the first frame's files.
     preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
     preview_size : thumbnail size in the contact sheet, px.
-    writer_threads : threads encoding files while the next frame is morphed (1 above 2K).
+    writer_threads : threads encoding files while the next frame is morphed (default: one
+        per core, ``parallel.default_threads``).
     frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
     preview_max : the contact sheet's rows are morphed on the output grid up to this
         size, above it on the materials reduced to it (thumbnails are 160 px anyway).
+    compression : PNG zlib level 0..9 (default ``image_io.PNG_COMPRESSION``); the same
+        pixels at every level, and at one level the same bytes.
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
     Returns
@@ -255,6 +259,11 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     settings = settings if settings is not None else morph_mod.MorphSettings()
     if fmt not in FORMATS:
         raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
+    from .image_io import check_png_compression
+    from .material_io import stored_map
+    from .parallel import default_threads
+
+    compression = check_png_compression(compression)
     check_not_a_source(out_dir, _source_folders(a, b))
     if a.shape != b.shape:
         raise MatMorpherError(
@@ -309,11 +318,13 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                          "empty {out} to keep the two apart")
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
     result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
-    # Files are encoded on writer threads (OpenImageIO releases the GIL) while the next
-    # frame is morphed (up to 2K; above, one frame at a time to bound memory).
+    # A finished frame is quantised to the files' storage type at once (a 4K frame: 604 MB of
+    # float maps become 151 MB of png8 pixels) and its float maps dropped; the files are then
+    # encoded on writer threads (OpenImageIO releases the GIL) while the next frame is morphed.
+    # At most two frames' stored pixels are held: one being written, one waiting for it.
     big = a.shape[0] * a.shape[1] > 2048 * 2048
-    # Above 2K one map at a time: each encoder holds copies of its map.
-    pool = worker_pool(1 if big else writer_threads, "matmorpher-write")
+    writers = default_threads() if writer_threads is None else max(1, int(writer_threads))
+    pool = worker_pool(writers, "matmorpher-write")
     pending: list = []
 
     def drain():
@@ -395,26 +406,24 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                 submit(j)
             for i, number in enumerate(numbers):
                 m, morph_s, thumbs, preview_s = futures.pop(i).result()
-                if not big and i + workers < n:
-                    submit(i + workers)  # morph the next frame while this one is encoded
                 result.morph_s.append(morph_s)
                 result.preview_s += preview_s
                 _check(progress, 0.05 + 0.85 * (i + 0.9) / n, f"{label(i)}: writing")
-                waited = drain()
+                t0 = time.perf_counter()
+                stored = {name: stored_map(m.map(name), name, fmt) for name in MAP_NAMES}
+                del m  # the float maps; above 2K the next frame starts only now, to bound memory
+                if i + workers < n:
+                    submit(i + workers)  # morph the next frame while this one is encoded
+                quantize_s = time.perf_counter() - t0
+                waited = drain()  # the previous frame's files
                 if result.write_s:
                     result.write_s[-1] += waited
-                t0 = time.perf_counter()
                 names = output_names(fmt, number)
-                for map_name, file_name in names.items():
-                    pending.append(pool.submit(_save, staging / file_name, m.map(map_name), fmt, map_name))
-                result.write_s.append(time.perf_counter() - t0)
+                for map_name, file_name in names.items():  # albedo, the largest, first
+                    pending.append(pool.submit(_write, staging / file_name, stored.pop(map_name), fmt, compression))
+                result.write_s.append(quantize_s)
                 result.files[number] = {k: out_dir / v for k, v in names.items()}
                 rows.extend(thumbs)
-                del m
-                if big:
-                    result.write_s[-1] += drain()  # above 2K: one frame in memory at a time
-                    if i + workers < n:
-                        submit(i + workers)
         finally:
             frame_pool.shutdown(wait=True, cancel_futures=True)
         waited = drain()
@@ -425,7 +434,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             from .preview import contact_sheet
 
             t0 = time.perf_counter()
-            contact_sheet(rows, staging / "preview.png")
+            contact_sheet(rows, staging / "preview.png", compression=compression)
             result.preview_s += time.perf_counter() - t0
             result.preview = out_dir / "preview.png"
         _check(progress, 0.99, "finishing")

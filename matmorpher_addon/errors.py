@@ -69,6 +69,7 @@ SETTINGS: dict[str, str] = {
     "color_space": "colour space",
     "resolution": "output resolution",
     "format": "file format",
+    "png_compression": "PNG compression level",
     "out": "output folder",
     "grid": "transport grid",
 }

@@ -172,7 +172,66 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
     return pixels, info
 
 
-def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") -> Path:
+#: zlib level of the PNG files written (0 = stored, 9 = smallest). Chosen by measurement on the
+#: frames of a 2K bake (paving_stones_130 -> metal_plates_006, 5 maps per frame, libpng's adaptive
+#: row filters at every level): level 1 encodes in 70% of level 3's CPU time for files 6% larger
+#: (15.9 against 15.0 MB a frame); level 6, zlib's default, takes 2.7x level 3 for 6% smaller files,
+#: level 0 half of level 1 for files 2.4x as large. The pixels are the same at every level.
+PNG_COMPRESSION = 1
+
+
+def check_png_compression(level) -> int:
+    """A PNG zlib level checked: an int in 0..9.
+
+    Parameters
+    ----------
+    level : int or None
+        None gives :data:`PNG_COMPRESSION`.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    MatMorpherError
+        Not a whole number in 0..9 (named as the interface's PNG compression setting).
+    """
+    if level is None:
+        return PNG_COMPRESSION
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= int(level) <= 9:
+        raise MatMorpherError(f"{{setting}} {level!r}: use a zlib level from 0 (fastest, largest) to 9 "
+                              f"(smallest, slowest); default {PNG_COMPRESSION}", setting="png_compression")
+    return int(level)
+
+
+def quantize(pixels: np.ndarray, fmt: str) -> np.ndarray:
+    """Float pixels as the file stores them: uint8 (png8), uint16 (png16) or float16 (exr).
+
+    PNG values are clipped to [0, 1], scaled and rounded half to even; EXR keeps the values.
+
+    Parameters
+    ----------
+    pixels : (H, W) or (H, W, C) ndarray
+    fmt : {"png8", "png16", "exr"}
+
+    Returns
+    -------
+    (H, W, C) ndarray
+        C = 1 for a 2-D input.
+    """
+    arr = np.asarray(pixels, dtype=np.float32)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if fmt == "png8":
+        return np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8)
+    if fmt == "png16":
+        return np.round(np.clip(arr, 0.0, 1.0) * 65535.0).astype(np.uint16)
+    return arr.astype(np.float16)
+
+
+def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8", *,
+                compression: int | None = None) -> Path:
     """Write float pixels atomically (a temporary name, then rename).
 
     Parameters
@@ -180,7 +239,9 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") 
     path : str or PathLike
     pixels : (H, W) or (H, W, C) ndarray
     fmt : {"png8", "png16", "exr"}
-        PNG: values clipped to [0, 1] and quantised; EXR: half float, values as given.
+        PNG: values clipped to [0, 1] and quantised (:func:`quantize`); EXR: half float, values as given.
+    compression : int, optional
+        PNG zlib level 0..9 (default :data:`PNG_COMPRESSION`); EXR files are always ZIP-compressed.
 
     Returns
     -------
@@ -192,27 +253,53 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, fmt: str = "png8") 
     MatMorpherError
         An unknown format, or a file that cannot be written (the message names it).
     """
+    if fmt not in SAVE_FORMATS:
+        raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
+    return write_stored(path, quantize(pixels, fmt), fmt, compression=compression)
+
+
+def write_stored(path: str | os.PathLike, data: np.ndarray, fmt: str = "png8", *,
+                 compression: int | None = None) -> Path:
+    """Write pixels already in the file's storage type (:func:`quantize`) atomically.
+
+    Splitting the quantisation from the encoding lets a caller quantise a whole frame at
+    once, drop its float maps, and encode the small arrays on other threads.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    data : (H, W, C) uint8 (png8), uint16 (png16) or float16 (exr) ndarray
+    fmt : {"png8", "png16", "exr"}
+    compression : int, optional
+        PNG zlib level 0..9 (default :data:`PNG_COMPRESSION`).
+
+    Returns
+    -------
+    Path
+        The final path.
+
+    Raises
+    ------
+    MatMorpherError
+        An unknown format, a storage type that is not the format's, or a file that cannot be written.
+    """
     oiio = _oiio()
     if fmt not in SAVE_FORMATS:
         raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
+    level = check_png_compression(compression)
     path = Path(path)
-    arr = np.asarray(pixels, dtype=np.float32)
-    if arr.ndim == 2:
-        arr = arr[:, :, None]
-    h, w, c = arr.shape
-    if fmt == "png8":
-        data, type_desc = np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8), oiio.UINT8
-    elif fmt == "png16":
-        data, type_desc = np.round(np.clip(arr, 0.0, 1.0) * 65535.0).astype(np.uint16), oiio.UINT16
-    else:
-        data, type_desc = arr.astype(np.float16), oiio.HALF
+    want = {"png8": np.uint8, "png16": np.uint16, "exr": np.float16}[fmt]
+    if data.dtype != want or data.ndim != 3:
+        raise MatMorpherError(f"{path}: {fmt} stores (H, W, C) {np.dtype(want).name} pixels, "
+                              f"not {data.ndim}-D {data.dtype}; quantize them first")
+    type_desc = {"png8": oiio.UINT8, "png16": oiio.UINT16, "exr": oiio.HALF}[fmt]
+    h, w, c = data.shape
     with atomic_output(path) as tmp:
         spec = oiio.ImageSpec(w, h, c, type_desc)
-        # zlib level 3 writes ~2.5x faster than the default 6 for ~20% larger files: baking
-        # sequences is write-bound otherwise.
-        spec.attribute("png:compressionLevel", 3)
         if fmt == "exr":
             spec.attribute("compression", "zip")
+        else:
+            spec.attribute("png:compressionLevel", level)
         # The temporary name ends with the real extension so OpenImageIO picks the right writer.
         out = oiio.ImageOutput.create(str(tmp))
         if out is None or not out.open(str(tmp), spec):

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import notices
 from .errors import MatMorpherError
-from .image_io import SAVE_FORMATS, SUPPORTED_EXTENSIONS, read_image, write_image
+from .image_io import SAVE_FORMATS, SUPPORTED_EXTENSIONS, quantize, read_image, write_stored
 from .material import MAP_NAMES, Material, MaterialInfo
 from .normal_maps import (decode_normals, detect_normal_convention, integrate_normals_frankot_chellappa,
                           normals_from_height)
@@ -587,7 +587,40 @@ def _map_name_of(path: Path) -> str | None:
     return None
 
 
-def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, map_name: str | None = None) -> Path:
+def stored_map(array: np.ndarray, map_name: str | None, fmt: str, *, rows: int = 64) -> np.ndarray:
+    """An engine map as the file stores it: :func:`encode_map`, then ``image_io.quantize``.
+
+    Both are per texel, so they run on bands of ``rows`` rows into the one output array:
+    the float temporaries of a 4K map (clip, scale, round: 200 MB each for a colour map)
+    shrink to a band's.
+
+    Parameters
+    ----------
+    array : ndarray
+        The engine map, (H, W) or (H, W, C).
+    map_name : str or None
+        As for :func:`encode_map`.
+    fmt : {"png8", "png16", "exr"}
+    rows : int
+        Band height.
+
+    Returns
+    -------
+    (H, W, C) ndarray
+        uint8 (png8), uint16 (png16) or float16 (exr), the same values as quantising the whole map.
+    """
+    arr = np.asarray(array)
+    out = None
+    for r0 in range(0, arr.shape[0], rows):
+        band = quantize(encode_map(arr[r0:r0 + rows], map_name, fmt), fmt)
+        if out is None:
+            out = np.empty((arr.shape[0],) + band.shape[1:], band.dtype)
+        out[r0:r0 + band.shape[0]] = band
+    return out
+
+
+def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, map_name: str | None = None,
+             compression: int | None = None) -> Path:
     """Save one engine map atomically (temporary name, then rename).
 
     Parameters
@@ -600,6 +633,8 @@ def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, m
     map_name : str, optional
         Selects the encoding (:func:`encode_map`); default: taken from the file name,
         e.g. ``normal_0003.png``.
+    compression : int, optional
+        PNG zlib level (``image_io.PNG_COMPRESSION`` by default).
 
     Returns
     -------
@@ -613,7 +648,7 @@ def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, m
     """
     path = Path(path)
     name = map_name or _map_name_of(path)
-    return write_image(path, encode_map(array, name, fmt), fmt)
+    return write_stored(path, stored_map(array, name, fmt), fmt, compression=compression)
 
 
 def save_material(folder: str | os.PathLike, m: Material, fmt: str = "png8", suffix: str = "") -> dict[str, Path]:

@@ -207,7 +207,7 @@ def _stamp(img: np.ndarray, text: str, r: int, c: int, colour=(1.0, 1.0, 1.0), s
 
 
 def contact_sheet(rows: list[tuple[str, np.ndarray]], path=None, *, labels: bool = True,
-                  gap: int = 4) -> np.ndarray:
+                  gap: int = 4, compression: int | None = None) -> np.ndarray:
     """Stack thumbnail rows into one sheet; write it to ``path`` if given.
 
     The first column is a label gutter (the row's mode and α) when ``labels``; a
@@ -222,6 +222,8 @@ def contact_sheet(rows: list[tuple[str, np.ndarray]], path=None, *, labels: bool
         Draw the label gutter.
     gap : int
         Pixels between pictures.
+    compression : int, optional
+        PNG zlib level (``image_io.PNG_COMPRESSION`` by default).
 
     Returns
     -------
@@ -250,5 +252,5 @@ def contact_sheet(rows: list[tuple[str, np.ndarray]], path=None, *, labels: bool
     if path is not None:
         from .image_io import write_image
 
-        write_image(path, sheet, "png8")
+        write_image(path, sheet, "png8", compression=compression)
     return sheet

@@ -64,6 +64,9 @@ def add_parser(subparsers) -> None:
     add_blend_arguments(p)  # --color-space and --filter, as for morph
     p.add_argument("--resolution", type=int, metavar="PX", help="long side of the outputs (default: the larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
+    from .morph import add_png_compression_argument
+
+    add_png_compression_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder; one sub-folder per pair")
     transport_options.add_arguments(p, "transport (the options of `matmorpher transport`, for every pair)")
     p.set_defaults(func=run, grid=None)

@@ -28,9 +28,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--frames", type=int, default=5, metavar="N", help="frames of the sequence (default 5)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
     p.add_argument("--seed", type=int, default=0, help="seed of the generated materials (default 0)")
-    from .morph import add_blend_arguments
+    from .morph import add_blend_arguments, add_png_compression_argument
 
     add_blend_arguments(p)
+    add_png_compression_argument(p)
     p.set_defaults(func=run)
 
 
@@ -76,7 +77,7 @@ def run(args) -> int:
         save_grid(out / "grid.npz", solve, settings)  # the same GRID.npz, report included, as `transport`
         result = bake(a, b, target, alphas, out / "morph",
                       settings=MorphSettings(mode="full", color_space=args.color_space, filter=args.filter),
-                      fmt=args.format,
+                      fmt=args.format, compression=args.png_compression,
                       progress=sub_range(bar, 0.4, 1.0))
     print(f"materials: {dir_a} (A) and {dir_b} (B)")
     print(f"transport grid: {out / 'grid.npz'}")

@@ -5,7 +5,7 @@
 
     matmorpher morph A B [--grid GRID.npz] (--alpha A | --frames N | --alpha-map MAP)
             [--mode full|warp|linear] [--color-space ycbcr|rgb] [--filter FILTER] [--resolution PX]
-            [--format png8|png16|exr] --out DIR
+            [--format png8|png16|exr] [--png-compression 0-9] --out DIR
             [--channels C] [--lambda λ] [--grid-size N] [--direction D] ...   (without --grid)
 
 Without ``--grid`` the contours of both materials and the transport grid are
@@ -52,6 +52,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--resolution", type=int, metavar="PX", help="long side of the output (default: the "
                                                                 "larger input)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
+    add_png_compression_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     transport_options.add_arguments(p, "transport (without --grid; the options of `matmorpher transport`)")
     p.set_defaults(func=run)
@@ -77,6 +78,19 @@ def add_blend_arguments(p) -> None:
                    help=f"reconstruction filter of the fetches of A and B between texels (default {filt}: "
                         f"sharp, clamped to the range of the texels it reads; bilinear: what the live Blender "
                         f"material does, softer in-between frames)")
+
+
+#: ``image_io.PNG_COMPRESSION``, written here for the same reason (a test checks they agree).
+PNG_COMPRESSION_DEFAULT = 1
+
+
+def add_png_compression_argument(p) -> None:
+    """``--png-compression`` (``morph``, ``batch`` and ``demo``)."""
+    p.add_argument("--png-compression", type=int, choices=range(10), default=PNG_COMPRESSION_DEFAULT,
+                   metavar="0-9",
+                   help=f"zlib level of PNG files: 0 fastest and largest, 9 smallest and slowest (default "
+                        f"{PNG_COMPRESSION_DEFAULT}: 30%% less encoding time than 3 for files 6%% larger; the "
+                        f"pixels are the same at every level)")
 
 
 class ProgressBar:
@@ -304,7 +318,7 @@ def morph_pair(path_a, path_b, out_dir, args, plan: dict, progress):
         target = np.asarray(solve_result.target, np.float64)
     settings = MorphSettings(mode=args.mode, color_space=args.color_space, filter=args.filter)
     result = bake(a, b, target, alpha, out_dir, settings=settings, fmt=args.format,
-                  progress=sub_range(progress, solve_end, 1.0))
+                  compression=getattr(args, "png_compression", None), progress=sub_range(progress, solve_end, 1.0))
     return result, solve_result, settings_used
 
 

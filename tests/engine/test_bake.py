@@ -162,3 +162,75 @@ def test_preview_of_a_large_grid_is_morphed_reduced(pair, grid, tmp_path):
     # The files themselves are full size.
     x, _ = read_image(r.files[None]["albedo"])
     assert x.shape[:2] == (RES, RES)
+
+
+def _reference_file(path, array, map_name, fmt, level):
+    """The writer the bake used before its files were quantised per band and the level became a
+    setting, written out again here: whole-map float arithmetic, then OpenImageIO."""
+    import OpenImageIO as oiio
+
+    from matmorpher.matmorpher_addon.material_io import srgb_to_linear
+
+    arr = np.asarray(array, np.float32)
+    if map_name == "normal":
+        arr = (arr * 0.5 + 0.5).astype(np.float32)
+    elif map_name == "albedo" and fmt == "exr":
+        arr = srgb_to_linear(np.clip(arr, 0, 1))
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if fmt == "png8":
+        data, td = np.round(np.clip(arr, 0.0, 1.0) * 255.0).astype(np.uint8), oiio.UINT8
+    elif fmt == "png16":
+        data, td = np.round(np.clip(arr, 0.0, 1.0) * 65535.0).astype(np.uint16), oiio.UINT16
+    else:
+        data, td = arr.astype(np.float16), oiio.HALF
+    spec = oiio.ImageSpec(arr.shape[1], arr.shape[0], arr.shape[2], td)
+    spec.attribute("png:compressionLevel", level)
+    if fmt == "exr":
+        spec.attribute("compression", "zip")
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec) and out.write_image(np.ascontiguousarray(data))
+    out.close()
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("fmt", ["png8", "png16", "exr"])
+def test_files_are_byte_identical_to_the_whole_map_writer(pair, grid, tmp_path, fmt):
+    """Per-band quantisation, the writer threads and the frames' overlap change no byte: each file
+    equals the earlier writer's at the same zlib level; the default level gives the same pixels."""
+    a, b = pair
+    alphas = [0.0, 0.35, 1.0]
+    r = bake_mod.bake(a, b, grid, alphas, tmp_path / "l3", fmt=fmt, compression=3, preview=False,
+                      frame_workers=2, writer_threads=2)
+    d = bake_mod.bake(a, b, grid, alphas, tmp_path / "default", fmt=fmt, preview=False, frame_workers=1)
+    ext = bake_mod.FORMATS[fmt]
+    for i, al in enumerate(alphas):
+        m = morph_frame(a, b, grid, al)
+        for name in MAPS:
+            want = _reference_file(tmp_path / f"ref_{name}_{i}{ext}", m.map(name), name, fmt, 3)
+            assert r.files[i + 1][name].read_bytes() == want, (fmt, al, name)
+            x, _ = read_image(r.files[i + 1][name])
+            y, _ = read_image(d.files[i + 1][name])
+            assert np.array_equal(x, y), (fmt, al, name)
+
+
+def test_stored_map_bands_equal_the_whole_map():
+    """Bands of 7 rows (not dividing the height) give the whole map's stored values, clipping included."""
+    from matmorpher.matmorpher_addon.image_io import quantize
+    from matmorpher.matmorpher_addon.material_io import encode_map, stored_map
+
+    rng = np.random.default_rng(3)
+    for shape, name in (((50, 31, 3), "albedo"), ((50, 31, 3), "normal"), ((50, 31), "height")):
+        arr = (rng.random(shape, dtype=np.float32) * 1.4 - 0.2).astype(np.float32)
+        for fmt in ("png8", "png16", "exr"):
+            whole = quantize(encode_map(arr, name, fmt), fmt)
+            banded = stored_map(arr, name, fmt, rows=7)
+            assert banded.dtype == whole.dtype and np.array_equal(banded, whole), (name, fmt)
+
+
+def test_png_compression_is_checked_before_any_work(pair, grid, tmp_path):
+    a, b = pair
+    for bad in (-1, 10, 2.5, True):
+        with pytest.raises(MatMorpherError, match="zlib level"):
+            bake_mod.bake(a, b, grid, 0.5, tmp_path / "c", compression=bad)
+    assert not (tmp_path / "c").exists()

@@ -221,6 +221,22 @@ def test_blend_flags_match_the_engine():
     assert tuple(morph_command.FILTER_CHOICES) == tuple(resample.FILTERS)
 
 
+def test_png_compression_flag_matches_the_engine(tmp_path, capsys):
+    """``--png-compression``'s default is the engine's, and a level outside 0..9 is one line naming the flag."""
+    from matmorpher.matmorpher_addon import image_io
+    from matmorpher.matmorpher_addon.cli import main
+    from matmorpher.matmorpher_addon.commands import morph as morph_command
+
+    assert morph_command.PNG_COMPRESSION_DEFAULT == image_io.PNG_COMPRESSION
+    a = tmp_path / "a"
+    a.mkdir()
+    with pytest.raises(SystemExit) as exc:
+        main(["morph", str(a), str(a), "--frames", "2", "--png-compression", "10", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--png-compression" in err and "10" in err
+
+
 def test_building_the_parser_imports_neither_numpy_nor_the_engine():
     """``--help``, ``--version`` and every command's argument parsing start without NumPy or Numba."""
     import subprocess
