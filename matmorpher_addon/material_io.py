@@ -251,15 +251,19 @@ def resample_material(m: Material, resolution: tuple[int, int]) -> Material:
     w, h = resolution
     if (w, h) == m.resolution:
         return m
+    from .parallel import map_bands
+
     shape = (h, w)
-    normal = resample_image(m.normal, shape)
+    # the five maps on the engine's threads (SciPy's interpolation releases the GIL)
+    albedo, normal, roughness, metallic, height = map_bands(
+        lambda i: resample_image(m.map(MAP_NAMES[i]), shape), range(len(MAP_NAMES)))
     normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-8)
     return m.with_maps(
-        albedo=np.clip(resample_image(m.albedo, shape), 0, 1),
+        albedo=np.clip(albedo, 0, 1),
         normal=normal.astype(np.float32),
-        roughness=np.clip(resample_image(m.roughness, shape), 0, 1),
-        metallic=np.clip(resample_image(m.metallic, shape), 0, 1),
-        height=np.clip(resample_image(m.height, shape), 0, 1),
+        roughness=np.clip(roughness, 0, 1),
+        metallic=np.clip(metallic, 0, 1),
+        height=np.clip(height, 0, 1),
     )
 
 
