@@ -66,14 +66,18 @@ factor-1 detection is never changed by the coarser ones.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import jit as _jit
 from .progress import Progress, check, sub_range
 from .smooth_contours import detect_smooth_contours_ex
+
+log = logging.getLogger(__name__)
 
 __all__ = ["SCALES", "MIN_SIDE", "ScaleReport", "MultiscaleResult", "multiscale_contours", "coarse_image",
            "scale_images", "to_fine_grid", "merge_coarse_curves", "refine_on_fine", "resample_many"]
@@ -876,6 +880,13 @@ def median3(img: np.ndarray, *, wrap: bool = True) -> np.ndarray:
     (H, W) float64 ndarray
     """
     p = np.pad(np.asarray(img, np.float64), 1, mode="wrap" if wrap else "symmetric")
+    if _jit.available() and min(p.shape) >= 3:
+        from .median_jit import median3_padded
+
+        try:  # the same network texel by texel, one pass (same values)
+            return _jit.call(median3_padded, p)
+        except _jit.KernelFailure as exc:
+            _jit.fall_back(log, "3 x 3 median", exc)
     a, b, c = p[:-2], p[1:-1], p[2:]
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     mid, hi = np.minimum(hi, c), np.maximum(hi, c)
