@@ -204,7 +204,8 @@ def sample_key(a_hash: str, b_hash: str, spec: dict, recipe: dict) -> str:
 
     return digest("sample", a_hash, b_hash, {k: spec.get(k) for k in ("kind", "alpha", "frame", "seed")},
                   recipe.get("resolution"), recipe["channels"], recipe["transport"], recipe["mode"],
-                  recipe["color_space"], recipe["filter"], recipe["format"])
+                  recipe["color_space"], recipe["filter"], recipe.get("transition"), recipe["format"],
+                  recipe.get("png_compression"))
 
 
 def is_complete(folder: Path, key: str) -> dict | None:
@@ -297,9 +298,10 @@ def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: 
     else:
         alpha = float(spec["alpha"])
         cols["alpha"] = alpha
-    settings = MorphSettings(mode=recipe["mode"], color_space=recipe["color_space"], filter=recipe["filter"])
+    settings = MorphSettings(mode=recipe["mode"], color_space=recipe["color_space"], filter=recipe["filter"],
+                             transition=recipe.get("transition", "height"))
     bake(ia["material"], ib["material"], target, alpha, staging, settings=settings, fmt=recipe["format"],
-         preview=False, precomputed=(ia["pre"], ib["pre"]))
+         preview=False, precomputed=(ia["pre"], ib["pre"]), compression=recipe.get("png_compression"))
     return cols
 
 
@@ -311,6 +313,7 @@ def manifest_row(a: dict, b: dict, spec: dict, recipe: dict) -> dict:
             "alpha_seed": spec.get("seed"), "width_px": None, "height_px": None,
             **{m: None for m in MAP_FILES},
             "mode": recipe["mode"], "color_space": recipe["color_space"], "filter": recipe["filter"],
+            "transition": recipe.get("transition"),
             "format": recipe["format"], "resolution": recipe.get("resolution"),
             "channels": json.dumps(recipe["channels"]), "transport": json.dumps(recipe["transport"], sort_keys=True),
             "seconds": None, "pair_seconds": None, "worker": None, "engine": engine_version(), "finished": None,

@@ -70,6 +70,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--resolution", type=int, metavar="PX",
                    help="long side of every material's working grid (default: each material's own)")
     p.add_argument("--format", choices=("png8", "png16", "exr"), default="png8", help="file format (default png8)")
+    from .morph import add_png_compression_argument
+
+    add_png_compression_argument(p)
     run_on = p.add_argument_group("where it runs")
     run_on.add_argument("--workers", type=int, metavar="N",
                         help=f"local worker processes (default: all cores, here {os.cpu_count() or 1})")
@@ -268,7 +271,8 @@ def run(args) -> int:
     recipe = {"out": str(out.resolve()), "cache": str(Path(args.cache or out / ".cache").resolve()),
               "resolution": args.resolution, "channels": transport_options.channels_from_args(args),
               "transport": transport_options.given(args), "mode": args.mode, "color_space": args.color_space,
-              "filter": args.filter, "format": args.format, "names": dict(_NAMES), "engine": amplify.engine_version()}
+              "filter": args.filter, "transition": args.transition, "format": args.format,
+              "png_compression": args.png_compression, "names": dict(_NAMES), "engine": amplify.engine_version()}
     if isinstance(recipe["channels"], tuple):
         recipe["channels"] = list(recipe["channels"])
     from .amplify_runner import DaskRunner, LocalRunner
