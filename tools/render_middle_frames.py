@@ -89,6 +89,22 @@ def render_pair(a_dir: Path, b_dir: Path, args, settings) -> tuple[np.ndarray, s
     return np.concatenate([rows[0], hgap, rows[1]], axis=0), line
 
 
+def save_sheet(sheets: list, out: Path, gap: int) -> None:
+    """Stack the (H, W, 3) float ``sheets`` top to bottom, ``gap`` white rows apart, into ``out``
+    (JPEG at quality 90 for .jpg/.jpeg, else 8-bit PNG)."""
+    from matmorpher.matmorpher_addon.image_io import write_image
+
+    space = np.ones((gap, sheets[0].shape[1], 3), np.float32)
+    sheet = np.clip(np.concatenate(sum(([s, space] for s in sheets), [])[:-1], axis=0), 0, 1)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() in (".jpg", ".jpeg"):
+        from PIL import Image
+
+        Image.fromarray((sheet * 255 + 0.5).astype(np.uint8)).save(out, quality=90)
+    else:
+        write_image(out, sheet, "png8")
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     from matmorpher.matmorpher_addon import transport_grid as tg
@@ -104,15 +120,7 @@ def main(argv=None) -> int:
         if args.per_pair:
             out = args.out.with_name(f"{args.out.stem}_{Path(a_name).name}_{Path(b_name).name}.png")
             write_image(out, np.clip(img, 0, 1), "png8")
-    gap = np.ones((12, sheets[0].shape[1], 3), np.float32)
-    sheet = np.concatenate(sum(([s, gap] for s in sheets), [])[:-1], axis=0)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    if args.out.suffix.lower() in (".jpg", ".jpeg"):
-        from PIL import Image
-
-        Image.fromarray((np.clip(sheet, 0, 1) * 255 + 0.5).astype(np.uint8)).save(args.out, quality=90)
-    else:
-        write_image(args.out, np.clip(sheet, 0, 1), "png8")
+    save_sheet(sheets, args.out, gap=12)
     print(f"wrote {args.out} (rows per pair: MatMorpher, linear; columns: A, α = "
           f"{', '.join(str(a) for a in ALPHAS)}, B)")
     return 0

@@ -99,18 +99,10 @@ def render_pair(a_name: str, b_name: str, args) -> np.ndarray:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from matmorpher.matmorpher_addon.image_io import write_image
+    from render_middle_frames import save_sheet  # tools/, the script's own folder
 
     sheets = [render_pair(*pair.split(":"), args) for pair in args.pairs.split(",")]
-    gap = np.ones((16, sheets[0].shape[1], 3), np.float32)
-    sheet = np.concatenate(sum(([s, gap] for s in sheets), [])[:-1], axis=0)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    if args.out.suffix.lower() in (".jpg", ".jpeg"):
-        from PIL import Image
-
-        Image.fromarray((np.clip(sheet, 0, 1) * 255 + 0.5).astype(np.uint8)).save(args.out, quality=90)
-    else:
-        write_image(args.out, np.clip(sheet, 0, 1), "png8")
+    save_sheet(sheets, args.out, gap=16)
     print(f"wrote {args.out} (per pair, rows: linear mix, paper's uniform blend, MatMorpher (height transition); "
           f"columns: A, α = {', '.join(str(x) for x in ALPHAS)}, B; crops {c_side(args)} texels, shaded)")
     return 0

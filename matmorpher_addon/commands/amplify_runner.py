@@ -57,7 +57,25 @@ def _init_worker(env: dict[str, str]) -> None:
     quiet_native_errors()  # libpng's own lines: the failed material's row has the message
 
 
-class LocalRunner:
+class _InFlight:
+    """What both runners share: the tasks in flight, keyed by their future."""
+
+    _pending: dict
+
+    @property
+    def busy(self) -> int:
+        return len(self._pending)
+
+    def _finished(self, timeout: float) -> list:
+        """The futures that finished within ``timeout`` seconds (none in flight: a short sleep)."""
+        if not self._pending:
+            time.sleep(min(timeout, 0.05))
+            return []
+        done, _ = wait(list(self._pending), timeout=timeout, return_when=FIRST_COMPLETED)
+        return list(done)
+
+
+class LocalRunner(_InFlight):
     """A pool of ``workers`` local processes (see the module docstring).
 
     Parameters
@@ -90,20 +108,12 @@ class LocalRunner:
         fut = self._pool.submit(fn, *args)
         self._pending[fut] = (tag, fn, args, attempts)
 
-    @property
-    def busy(self) -> int:
-        return len(self._pending)
-
     def poll(self, timeout: float) -> list[tuple]:
         """The tasks finished within ``timeout`` seconds: ``(tag, ok, result or exception)``."""
         from concurrent.futures.process import BrokenProcessPool
 
-        if not self._pending:
-            time.sleep(min(timeout, 0.05))
-            return []
-        done, _ = wait(list(self._pending), timeout=timeout, return_when=FIRST_COMPLETED)
         out, broken = [], []
-        for fut in done:
+        for fut in self._finished(timeout):
             tag, fn, args, attempts = self._pending.pop(fut)
             exc = fut.exception()
             if isinstance(exc, BrokenProcessPool):
@@ -156,7 +166,7 @@ def _probe() -> dict:
     return {"engine": amplify.engine_version(), "cores": os.cpu_count() or 1}
 
 
-class DaskRunner:
+class DaskRunner(_InFlight):
     """Tasks on an existing Dask scheduler (``--scheduler ADDRESS``), checked before any work.
 
     Parameters
@@ -234,17 +244,10 @@ class DaskRunner:
         fut = self._executor.submit(_dask_task, fn, args, thread_env(self.threads))
         self._pending[fut] = tag
 
-    @property
-    def busy(self) -> int:
-        return len(self._pending)
-
     def poll(self, timeout: float) -> list[tuple]:
-        if not self._pending:
-            time.sleep(min(timeout, 0.05))
-            return []
-        done, _ = wait(list(self._pending), timeout=timeout, return_when=FIRST_COMPLETED)
+        """The tasks finished within ``timeout`` seconds: ``(tag, ok, result or exception)``."""
         out = []
-        for fut in done:
+        for fut in self._finished(timeout):
             tag = self._pending.pop(fut)
             exc = fut.exception()
             out.append((tag, exc is None, exc if exc is not None else fut.result()))
