@@ -155,9 +155,7 @@ def refresh_preview_target(context, target: np.ndarray, structures=None) -> None
     img = bpy.data.images.get(WARP_IMAGE)
     if img is not None:
         from ..matmorpher_addon.morph import displacement_image
-        from ..node_groups.builder import ensure_float_image
-
-        from ..node_groups.builder import image_pixels
+        from ..node_groups.builder import ensure_float_image, image_pixels
 
         w, h = img.size
         sig = None

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -26,6 +28,24 @@ SHARED_SETS = (
     "paving_stones_130", "facade_005", "metal_plates_006",
     "mossy_bricks_075b", "wood_floor_040", "chainmail_004",
 )
+
+
+@pytest.fixture(scope="session")
+def load_script():
+    """``load_script("tools/build_extension.py")``: a script of the repository (a tool or a benchmark,
+    not a package module) imported as a module, once per session."""
+    loaded: dict[Path, object] = {}
+
+    def load(relative: str):
+        path = REPO_ROOT / relative
+        if path not in loaded:
+            spec = importlib.util.spec_from_file_location(path.stem, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules.setdefault(path.stem, module)  # dataclasses look their module up
+            spec.loader.exec_module(module)
+            loaded[path] = module
+        return loaded[path]
+    return load
 
 
 @pytest.fixture(scope="session")

@@ -33,14 +33,6 @@ REPO = Path(__file__).resolve().parents[2]
 BUILD = REPO / "tools" / "build_extension.py"
 
 
-def _load_build_module():
-    spec = importlib.util.spec_from_file_location("build_extension", BUILD)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("build_extension", mod)  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def _build(tmp: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(BUILD), "--output-dir", str(tmp / "dist"),
                            "--stage-dir", str(tmp / "stage"), *args],
@@ -79,9 +71,9 @@ def test_committed_manifest_lists_no_wheels():
     assert "wheels" not in manifest and "platforms" not in manifest
 
 
-def test_split_platforms_with_cached_wheels(tmp_path):
+def test_split_platforms_with_cached_wheels(tmp_path, load_script):
     """Offline build from a wheel cache: one zip per platform, each with its own wheels only."""
-    mod = _load_build_module()
+    mod = load_script("tools/build_extension.py")
     cache = tmp_path / "cache"
     cache.mkdir()
     tags = {"linux-x64": "manylinux_2_17_x86_64.manylinux2014_x86_64", "windows-x64": "win_amd64",
@@ -191,7 +183,7 @@ def test_install_enable_uninstall(plain_zip, tmp_path):
     assert not res["after_uninstall_scene_prop"] and not res["after_uninstall_ops"], res
 
 
-def test_blender_bundles_openimageio_module():
+def test_blender_bundles_openimageio_module(load_script):
     """The engine imports ``OpenImageIO``; Blender ships that module, so no wheel is bundled for it.
 
     Every supported release's own UV-layout exporter imports it (a download carries it); the 5.x
@@ -207,13 +199,13 @@ def test_blender_bundles_openimageio_module():
     hits = [p for loc in locs for p in loc.glob("*/python/lib/python3.*/site-packages/OpenImageIO")]
     if bpy.app.version >= (5, 0, 0):
         assert hits, "no OpenImageIO module inside the bpy (Blender) distribution"
-    mod = _load_build_module()
+    mod = load_script("tools/build_extension.py")
     assert not any(d.lower() in ("openimageio", "numpy") for d, _v in mod.WHEELS)
 
 
-def test_one_place_for_the_bundled_pins():
+def test_one_place_for_the_bundled_pins(load_script):
     """The build bundles pyproject's `bundled` pins, and the dev install (the tests) uses the same ones."""
-    mod = _load_build_module()
+    mod = load_script("tools/build_extension.py")
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     extras = project["optional-dependencies"]
     assert [f"{d}=={v}" for d, v in mod.WHEELS] == [r.replace(" ", "") for r in extras["bundled"]]
@@ -226,10 +218,10 @@ def test_one_place_for_the_bundled_pins():
 
 @pytest.mark.skipif(not os.environ.get("CI"), reason="a hand-made environment may hold other versions; "
                                                        "CI installs `.[dev]` fresh")
-def test_the_tests_run_the_bundled_versions():
+def test_the_tests_run_the_bundled_versions(load_script):
     from importlib.metadata import version
 
-    mod = _load_build_module()
+    mod = load_script("tools/build_extension.py")
     wrong = {d: (v, version(d)) for d, v in mod.WHEELS if version(d) != v}
     assert not wrong, f"installed versions differ from the bundled pins: {wrong}"
 

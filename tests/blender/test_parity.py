@@ -18,13 +18,13 @@ held to ≤ 2° against both the NumPy backend as it is (Sobel, at the materials
 resolution) and a NumPy backend whose ``height_normal`` is the exact derivative of
 the program's height (at twice the resolution, where the bake's jitter stays
 inside one bilinear cell). Measured (paving_stones_130 → metal_plates_006, 128 px):
-maps ≤ 1.5/255 mean, normals ≤ 0.6° (Sobel) and ≤ 0.11° (derivative). With
+maps ≤ 0.03/255 mean, normals ≤ 1.6° (Sobel) and ≤ 0.11° (derivative), bpy 5.0.1. With
 steeper coarse normals (a small height factor) the Sobel-vs-Bump part grows:
 with the factor clamped at 1 it was 4–7.5° while the derivative parity stayed ≤ 1.2°.
 
 The second test measures the fixed-point node path (what "apply to selected" gives
 UV-mapped objects) against the NumPy morph with the *exact* rasterised inverse
-(16 iterations, α = 1, smooth grid: maps ≤ 1.3/255 mean, normals ≤ 0.4°). The
+(16 iterations, α = 1, smooth grid: maps ≤ 0.22/255 mean, normals ≤ 1.2°). The
 third renders the preview grid itself (attributes → geometry-nodes displacement →
 Cycles rasterisation → grid-path group) against the NumPy program fed with
 ``inverse_warp.rasterized_inverse`` (α = 0.7: ≤ 1.0/255 mean).

@@ -4,7 +4,6 @@ the closed form of a target made of parallel lines."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -14,13 +13,9 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
-def bench():
+def bench(load_script):
     """The benchmark script, loaded once (it is a script, not a package module)."""
-    spec = importlib.util.spec_from_file_location("bench_transport", REPO_ROOT / "tests" / "benchmarks" /
-                                                  "bench_transport.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("tests/benchmarks/bench_transport.py")
 
 
 def _lines(spacing: float, n: int = 2000) -> np.ndarray:

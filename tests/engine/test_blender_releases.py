@@ -4,7 +4,6 @@ refuses what it cannot do in one line."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 import tomllib
@@ -14,16 +13,8 @@ REPO = Path(__file__).resolve().parents[2]
 TOOL = REPO / "tools" / "blender_releases.py"
 
 
-def _tool():
-    spec = importlib.util.spec_from_file_location("blender_releases", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("blender_releases", mod)  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_the_table_starts_at_the_manifests_minimum_and_holds_the_dev_pins():
-    tool = _tool()
+def test_the_table_starts_at_the_manifests_minimum_and_holds_the_dev_pins(load_script):
+    tool = load_script("tools/blender_releases.py")
     manifest = tomllib.loads((REPO / "blender_manifest.toml").read_text())
     oldest = min(tool.RELEASES.values(), key=lambda r: tuple(map(int, r.bpy.split("."))))
     assert manifest["blender_version_min"].startswith(oldest.name + ".")
@@ -32,17 +23,14 @@ def test_the_table_starts_at_the_manifests_minimum_and_holds_the_dev_pins():
     pins = {r.split(";")[0].strip() for r in dev if r.startswith("bpy")}
     assert pins <= {f"bpy=={r.bpy}" for r in tool.RELEASES.values()}, pins
     # each Python the releases embed is one the build bundles wheels for
-    build = importlib.util.spec_from_file_location("build_extension", REPO / "tools" / "build_extension.py")
-    bmod = importlib.util.module_from_spec(build)
-    sys.modules.setdefault("build_extension", bmod)
-    build.loader.exec_module(bmod)
+    bmod = load_script("tools/build_extension.py")
     assert {r.python for r in tool.RELEASES.values()} == set(bmod.PYTHON_VERSIONS)
 
 
-def test_unknown_release_and_missing_python_are_one_line(monkeypatch, tmp_path):
+def test_unknown_release_and_missing_python_are_one_line(monkeypatch, tmp_path, load_script):
     r = subprocess.run([sys.executable, str(TOOL), "setup", "3.6"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "unknown release 3.6" in r.stderr
-    tool = _tool()
+    tool = load_script("tools/blender_releases.py")
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.setenv("HOME", str(tmp_path))
     monkeypatch.delenv("MATMORPHER_PYTHON313", raising=False)
