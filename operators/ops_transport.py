@@ -14,7 +14,7 @@ from ..matmorpher_addon.errors import MatMorpherError
 from ..matmorpher_addon.progress import check, sub_range
 from . import sources
 from .jobs import JobOperator
-from .preview_grid import refresh_preview_target
+from .preview_grid import refresh_preview_target, warp_image_has_transition_times
 
 log = logging.getLogger(__name__)
 
@@ -139,6 +139,8 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
             "convention": sources.normal_convention(s),
             "contours": contour_options(s),
             "settings": transport_settings(s),
+            # a preview made with the "height" transition: its times τ follow the new grid
+            "structures": warp_image_has_transition_times(),
         }
 
     def work(self, p, progress):
@@ -150,10 +152,11 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         ca, cb = compute_contours(pair, p["contours"], progress, 0.05, 0.35)
         # no contours on a side: the engine returns the identity with a warning (docs/design/product.md, bad input)
         result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_range(progress, 0.35, 1.0))
-        from ..matmorpher_addon.transition import structure_signal
+        structures = None
+        if p["structures"]:
+            from ..matmorpher_addon.transition import structure_signal
 
-        # for a preview made with the "height" transition: its times τ follow the new grid
-        structures = tuple(structure_signal(m.height, m.albedo) for m in pair)
+            structures = tuple(structure_signal(m.height, m.albedo) for m in pair)
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,
                 "signature": sources.sources_signature(*p["specs"]), "structures": structures}
 

@@ -136,12 +136,23 @@ def preview_object(s):
     return None
 
 
+def warp_image_has_transition_times() -> bool:
+    """The offsets image holds the "height" transition's times τ (a morph material made with it):
+    a new solve must then recompute them, from both sources' structure signals."""
+    from ..node_groups.builder import image_pixels
+
+    img = bpy.data.images.get(WARP_IMAGE)
+    return img is not None and bool(np.any(image_pixels(img)[..., 2] != 0.0))
+
+
 def refresh_preview_target(context, target: np.ndarray, structures=None) -> None:
     """After a new solve: the existing preview (if any) and the offsets image follow the new grid.
 
     ``structures``: A's and B's structure signals (``transition.structure_signal``) of the solve's
-    sources; a morph material made with the "height" transition reads its times τ from the offsets
-    image's third channel, which is recomputed for the new grid (else it would go stale).
+    sources (the operator computes them only when :func:`warp_image_has_transition_times`): a
+    morph material made with the "height" transition reads its times τ from the offsets image's
+    third channel, which is recomputed for the new grid (else it would go stale); a uniform
+    material's stays 0.
     """
     s = context.scene.matmorpher
     obj = preview_object(s)
@@ -155,11 +166,11 @@ def refresh_preview_target(context, target: np.ndarray, structures=None) -> None
     img = bpy.data.images.get(WARP_IMAGE)
     if img is not None:
         from ..matmorpher_addon.morph import displacement_image
-        from ..node_groups.builder import ensure_float_image, image_pixels
+        from ..node_groups.builder import ensure_float_image
 
         w, h = img.size
         sig = None
-        if structures is not None and np.any(image_pixels(img)[..., 2] != 0.0):  # a "height"-transition material
+        if structures is not None and warp_image_has_transition_times():
             from ..matmorpher_addon.material_io import resample_image
 
             sig = tuple(x if x.shape == (h, w) else resample_image(x, (h, w), wrap=True) for x in structures)
