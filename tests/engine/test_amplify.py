@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from matmorpher.matmorpher_addon import cli
+from matmorpher.matmorpher_addon import amplify, cli
 from matmorpher.matmorpher_addon.alpha_maps import random_alpha_map
 from matmorpher.matmorpher_addon.library import all_pairs, content_hash, find_materials, partner_pairs
 
@@ -250,13 +250,20 @@ def test_bad_setup_fails_in_one_line_before_any_work(library, tmp_path, capsys):
     assert not (tmp_path / "o").exists() and not (library / "wood" / "out").exists()
 
 
+def _published_records(out: Path) -> list[Path]:
+    """The records of published samples: a sample being written lives in a hidden ``.NAME.*.partial`` folder."""
+    if not out.is_dir():
+        return []
+    return [p for p in out.glob("*/" + amplify.RECORD) if not p.parent.name.startswith(".")]
+
+
 def _run_and_kill(cmd: list[str], out: Path, expected: int) -> int:
     """Run amplify in a subprocess; when its first sample is complete, SIGKILL the worker that made it."""
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     killed = None
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None and killed is None:
-        records = list(out.glob("*/sample.json")) if out.is_dir() else []
+        records = _published_records(out)
         if records:
             pid = int(json.loads(records[0].read_text())["worker"].rsplit(":", 1)[1])
             os.kill(pid, signal.SIGKILL)
@@ -283,7 +290,7 @@ def test_ctrl_c_keeps_what_is_done_and_a_rerun_goes_on(library, tmp_path):
            "--workers", "2", *FAST]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None and not list(out.glob("*/sample.json")):
+    while time.time() < deadline and proc.poll() is None and not _published_records(out):
         time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
