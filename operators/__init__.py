@@ -56,7 +56,7 @@ def register():
         bpy.app.handlers.save_pre.append(_repack_painted_images)
     if not bpy.app.background:
         # An artist's first Compute would wait ~45 s on Numba: compile while they set up the sources.
-        from ..matmorpher_addon import kernels
+        from ..matmorpher_addon import jit_warmup as kernels
         kernels.warm_up_in_background()
 
 

@@ -88,7 +88,7 @@ class _Job:
         variable); nothing process-wide is touched, so two jobs, or a job and the
         interface, never lose or mix each other's warnings.
         """
-        from ..matmorpher_addon import kernels
+        from ..matmorpher_addon import jit_warmup as kernels
 
         if kernels.first_use():  # the first job after install waits ~45 s on Numba: say why
             self.note = kernels.FIRST_USE_MESSAGE

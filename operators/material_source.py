@@ -25,7 +25,8 @@ import logging
 
 import numpy as np
 
-from ..matmorpher_addon import material_io, normal_maps
+from ..matmorpher_addon.io import materials as material_io
+from ..matmorpher_addon.io import normal_maps
 from ..matmorpher_addon.errors import MatMorpherError
 from ..matmorpher_addon.material import Material, MaterialInfo
 
@@ -108,7 +109,7 @@ def find_principled(material):
 # ---------------------------------------------------------------------------
 
 def _srgb_encode(linear: np.ndarray) -> np.ndarray:
-    from ..matmorpher_addon.material_io import linear_to_srgb   # the one sRGB curve of the engine
+    from ..matmorpher_addon.io.materials import linear_to_srgb   # the one sRGB curve of the engine
 
     return linear_to_srgb(np.clip(linear, 0.0, 1.0))
 

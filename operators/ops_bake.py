@@ -4,7 +4,7 @@
 A sequence of ``frames`` steps writes ``<map>_<frame:04d>.<ext>`` (frames from
 1) with α going from 0 to 1; a single frame writes ``<map>.<ext>`` at the current
 α. With a painted α (image or vertex weights) the painted map is α and one frame
-is baked. The engine's bake (``matmorpher_addon.bake``) stages every file in a
+is baked. The engine's bake (``matmorpher_addon.bake.sequence``) stages every file in a
 hidden folder and renames at the end, so a cancelled bake leaves no partial files.
 """
 
@@ -79,7 +79,7 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
             from .material_source import image_pixels
             alpha_map = image_pixels(s.alpha_image)[..., 0].copy()
         elif s.alpha_source == 'VERTEX_WEIGHTS':
-            from ..matmorpher_addon.grid_geometry import vertex_values_image
+            from ..matmorpher_addon.transport.grid_geometry import vertex_values_image
             w = vertex_weights(preview_object(s))
             if w is None:
                 raise MatMorpherError("α Source is Vertex Weights but the preview grid has no α vertex group: "
@@ -92,7 +92,7 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
         elif frames == 1:
             alphas, sequence = float(s.alpha), False
         else:
-            from ..matmorpher_addon.bake import frame_alphas
+            from ..matmorpher_addon.bake.sequence import frame_alphas
             alphas, sequence = frame_alphas(frames), True
         return {"specs": sources.source_specs(s), "resolution": resolution,
                 "convention": sources.normal_convention(s), "target": target, "alphas": alphas,
@@ -101,14 +101,14 @@ class MATMORPHER_OT_bake_sequence(JobOperator, Operator):
                 "transition": s.transition.lower()}
 
     def work(self, p, progress):
-        from ..matmorpher_addon import bake
-        from ..matmorpher_addon.morph import MorphSettings
+        from ..matmorpher_addon.bake import sequence as bake
+        from ..matmorpher_addon.morph.frame import MorphSettings
 
         check(progress, 0.0, "loading sources", job="bake", outcome="nothing was written")
         a, b = sources.load_sources(*p["specs"], p["resolution"], p["convention"])
         target = p["target"]
         if target is None:  # linear mode needs no transport
-            from ..matmorpher_addon.grid_geometry import identity_grid
+            from ..matmorpher_addon.transport.grid_geometry import identity_grid
             target = identity_grid(2)
         settings = MorphSettings(mode=p["mode"], color_space=p["color_space"], filter=p["filter"],
                                  transition=p["transition"])

@@ -73,7 +73,7 @@ def _poll_transport(cls, context) -> bool:
 
 def _morph_arrays(pair, target, config, progress):
     """Engine side of a morph material: the programs' images, tables and config (no bpy)."""
-    from ..matmorpher_addon.morph import pair_program_inputs
+    from ..matmorpher_addon.morph.frame import pair_program_inputs
 
     check(progress, 0.3, "precomputing look-up tables and normal details", job="morph material")
     return pair_program_inputs(pair[0], pair[1], config, target=target, progress=sub_range(progress, 0.3, 0.9))

@@ -44,7 +44,7 @@ SIDEBAR_WORDS = {
 
 def contour_report(ca, cb, q: float) -> str:
     """The Contours panel's report of A and B, one line each (``contour_report.report_lines``)."""
-    from ..matmorpher_addon.contour_report import report_lines
+    from ..matmorpher_addon.contours.report import report_lines
 
     lines = []
     for label, res in (("A", ca), ("B", cb)):
@@ -74,7 +74,7 @@ def contour_warnings(report: str) -> list[str]:
 
 
 def transport_settings(s):
-    from ..matmorpher_addon.transport_grid import TransportSettings
+    from ..matmorpher_addon.transport import TransportSettings
 
     if s.grid_size < 2:
         raise MatMorpherError("Transport: grid size N must be at least 2")
@@ -92,8 +92,8 @@ sources and settings detect once."""
 def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
     """Contours of A and B with the sidebar's channels and Q (engine call), on ``lo..hi`` of ``progress``."""
     global _MEMO
-    from ..matmorpher_addon.contour_memo import ContourMemo
-    from ..matmorpher_addon.contours import pair_contours
+    from ..matmorpher_addon.contours.memo import ContourMemo
+    from ..matmorpher_addon.contours.extraction import pair_contours
 
     if _MEMO is None:
         _MEMO = ContourMemo()
@@ -144,7 +144,7 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         }
 
     def work(self, p, progress):
-        from ..matmorpher_addon.transport_grid import solve_transport
+        from ..matmorpher_addon.transport import solve_transport
 
         t0 = time.perf_counter()
         check(progress, 0.0, "loading sources", job="transport")
@@ -154,7 +154,7 @@ class MATMORPHER_OT_compute_transport(JobOperator, Operator):
         result = solve_transport(ca.points, cb.points, p["settings"], progress=sub_range(progress, 0.35, 1.0))
         structures = None
         if p["structures"]:
-            from ..matmorpher_addon.transition import structure_signal
+            from ..matmorpher_addon.morph.transition import structure_signal
 
             structures = tuple(structure_signal(m.height, m.albedo) for m in pair)
         return {"result": result, "contours": (ca, cb), "time": time.perf_counter() - t0,

@@ -17,7 +17,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..matmorpher_addon.grid_geometry import evaluate_grid, identity_grid
+from ..matmorpher_addon.transport.grid_geometry import evaluate_grid, identity_grid
 from . import node_bridge
 
 PREVIEW_NAME = "MatMorpher Preview"
@@ -165,13 +165,13 @@ def refresh_preview_target(context, target: np.ndarray, structures=None) -> None
         me.update()
     img = bpy.data.images.get(WARP_IMAGE)
     if img is not None:
-        from ..matmorpher_addon.morph import displacement_image
+        from ..matmorpher_addon.morph.frame import displacement_image
         from ..node_groups.builder import ensure_float_image
 
         w, h = img.size
         sig = None
         if structures is not None and warp_image_has_transition_times():
-            from ..matmorpher_addon.material_io import resample_image
+            from ..matmorpher_addon.io.materials import resample_image
 
             sig = tuple(x if x.shape == (h, w) else resample_image(x, (h, w), wrap=True) for x in structures)
         ensure_float_image(WARP_IMAGE, displacement_image(target, (h, w), sig))

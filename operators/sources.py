@@ -99,7 +99,7 @@ def load_sources(spec_a: SourceSpec, spec_b: SourceSpec, resolution: int, conven
         hit = _pair_cache.get(key)
     if hit is not None:
         return hit
-    from ..matmorpher_addon import material_io
+    from ..matmorpher_addon.io import materials as material_io
 
     kw = {"normal_convention": convention}
     pair = material_io.load_pair(spec_a.source, spec_b.source, resolution=int(resolution), **kw)
@@ -155,7 +155,7 @@ def stored_signature(scene) -> str | None:
 
 
 def require_transport(scene) -> np.ndarray:
-    from ..matmorpher_addon.grid_geometry import path_folds
+    from ..matmorpher_addon.transport.grid_geometry import path_folds
 
     t = stored_transport(scene)
     if t is None:

@@ -5,7 +5,7 @@
 ``morph_programs`` holds the programs (inverse warp, fetches, histogram-aware
 albedo, roughness/metallic/height blends, normal reorientation). This package
 imports nothing of the project and neither NumPy nor bpy: the NumPy backend
-(``matmorpher_addon.numpy_backend``) evaluates the programs over whole images,
+(``matmorpher_addon.morph.numpy_ops``) evaluates the programs over whole images,
 the node backend (``node_groups``) traces them into Blender shader nodes
 (docs/design/product.md, "one source of truth").
 """

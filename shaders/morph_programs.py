@@ -33,7 +33,7 @@ from .ops import Ops, image_name
 MODES = ("full", "warp", "linear")
 #: How the full mode's blend ratio varies over the surface: "height" — each texel changes from A to
 #: B around its own time τ (B's raised structures emerge out of A: a front, not a fade; the
-#: product's default, matmorpher_addon/transition.py); "uniform" — the paper's blend, ratio α everywhere.
+#: product's default, matmorpher_addon/morph/transition.py); "uniform" — the paper's blend, ratio α everywhere.
 TRANSITIONS = ("height", "uniform")
 #: Width w of a texel's change in α under the "height" transition: β goes from 0 to 1 while α
 #: crosses [τ(1 − w), τ(1 − w) + w]. w ≥ 0.21 keeps a texel's ratio from moving by more than ¼
@@ -174,7 +174,7 @@ def warp_forward(ops: Ops, p1):
 def transition_ratio(ops: Ops, p1, alpha, config: MorphConfig):
     """The blend ratio β at a texel: α itself (the paper's uniform blend), or under the "height"
     transition β = smoothstep(clamp((α − τ·(1 − w))/w)) with τ = the ``warp`` image's third channel
-    at p1 (matmorpher_addon/transition.py) and w = ``config.transition_width``.
+    at p1 (matmorpher_addon/morph/transition.py) and w = ``config.transition_width``.
 
     β is 0 at α = 0 and 1 at α = 1 whatever τ ∈ [0, 1] (endpoints exact; a constant α of 0 or 1
     returns α itself), continuous in α, and rises from 0 to 1 while α crosses an interval of
@@ -204,7 +204,7 @@ def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
 
     Unrolled ``config.fixed_point_iterations`` times (a static count). Converges where
     α_S·(f − id) is a contraction; its error against the rasterised inverse is
-    measured in tests/engine/test_morph.py.
+    measured in tests/engine/morph/test_morph.py.
     """
     p = q
     for _ in range(config.fixed_point_iterations):
@@ -259,7 +259,7 @@ def inverse_uv(ops: Ops, q, alpha, config: MorphConfig):
 def srgb_to_linear(ops: Ops, c):
     """The sRGB EOTF per channel (what Blender applies to an sRGB albedo texture): the programs' albedo
     is sRGB-encoded, the Principled BSDF's Base Color linear. The NumPy twin is
-    ``matmorpher_addon.material_io.srgb_to_linear``."""
+    ``matmorpher_addon.io.materials.srgb_to_linear``."""
     out = []
     for x in ops.separate(c):
         lin_lo = ops.mul(x, 1.0 / 12.92)
@@ -314,7 +314,7 @@ def histogram_channel(ops: Ops, g1, g2, alpha, w, lut1: str, lut2: str, channel:
     return ops.mix(ops.lut(lut1, c, channel), ops.lut(lut2, c, channel), alpha)
 
 
-# Full-range BT.601 (docs/design/formulas.md), the inverse of matmorpher_addon.histogram_blend.rgb_to_ycbcr.
+# Full-range BT.601 (docs/design/formulas.md), the inverse of matmorpher_addon.morph.histogram_blend.rgb_to_ycbcr.
 def ycbcr_to_rgb(ops: Ops, y, cb, cr):
     """(Y, Cb, Cr) full-range BT.601 (chroma offset ½) to RGB."""
     cb = ops.sub(cb, 0.5)

@@ -5,7 +5,7 @@ One source of truth (docs/design/product.md): the per-texel morph lives in
 :mod:`shaders.morph_programs` as plain Python functions ``program(ops, ...)`` that
 only call the methods of an :class:`Ops` backend. Two backends exist:
 
-- the NumPy backend (``matmorpher_addon.numpy_backend.NumpyOps``): a *value* is a
+- the NumPy backend (``matmorpher_addon.morph.numpy_ops.NumpyOps``): a *value* is a
   float32 array over a tile of output texels, shape ``(h, w)`` for a scalar and
   ``(3, h, w)`` (planar) for a vector; the program runs once per tile of the image;
 - the node backend (``node_groups``): a *value* is an output socket of a Blender

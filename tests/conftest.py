@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# test-only helpers (procedural test images with known answers) live outside the shipped tree
+sys.path.insert(0, str(REPO_ROOT / "tests" / "support"))
 
 
 def shared_materials_root() -> Path | None:
@@ -71,8 +73,8 @@ def shared_set(materials_root):
 def demo_folders(tmp_path_factory):
     """``demo_folders(name, resolution, seed)``: the demo's two generated materials saved as material folders
     ``<tmp>/<name>/tiles`` and ``.../planks`` (what the command line reads); returns that folder."""
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     def make(name: str, resolution: int, seed: int) -> Path:
         root = tmp_path_factory.mktemp(name)

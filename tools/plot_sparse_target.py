@@ -56,11 +56,11 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from matmorpher.matmorpher_addon import transport_grid as tg
-    from matmorpher.matmorpher_addon.contours import material_contours
-    from matmorpher.matmorpher_addon.grid_geometry import distortion_report, triangle_jacobians
-    from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
-    from matmorpher.matmorpher_addon.material_io import load_pair
+    from matmorpher.matmorpher_addon import transport as tg
+    from matmorpher.matmorpher_addon.contours.extraction import material_contours
+    from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report, triangle_jacobians
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
+    from matmorpher.matmorpher_addon.io.materials import load_pair
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")   # the notice that a 2:1 material is tiled to the square

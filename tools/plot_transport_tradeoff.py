@@ -45,10 +45,10 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from matmorpher.matmorpher_addon import transport_grid as tg
-    from matmorpher.matmorpher_addon.contours import material_contours
-    from matmorpher.matmorpher_addon.grid_geometry import distortion_report
-    from matmorpher.matmorpher_addon.material_io import load_pair
+    from matmorpher.matmorpher_addon import transport as tg
+    from matmorpher.matmorpher_addon.contours.extraction import material_contours
+    from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report
+    from matmorpher.matmorpher_addon.io.materials import load_pair
 
     def point(P, Q, **kw):
         with warnings.catch_warnings():

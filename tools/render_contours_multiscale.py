@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "support"))  # procedural_edges: test images with known edges
 
 
 def main(argv=None) -> int:
@@ -25,10 +26,10 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=512, help="side of each panel: the top-left part of the 512 px images")
     args = ap.parse_args(argv)
 
-    from matmorpher.matmorpher_addon.commands.contours import draw_curves
-    from matmorpher.matmorpher_addon.image_io import write_image
-    from matmorpher.matmorpher_addon.multiscale_contours import multiscale_contours
-    from matmorpher.matmorpher_addon.procedural_edges import edge_scores, painted_lines, terraces
+    from matmorpher.matmorpher_addon.cli.commands.contours import draw_curves
+    from matmorpher.matmorpher_addon.io.images import write_image
+    from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours
+    from procedural_edges import edge_scores, painted_lines, terraces
 
     rows = []
     n = int(args.size)

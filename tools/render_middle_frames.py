@@ -62,9 +62,10 @@ def _crop(img: np.ndarray, crop: int, at: tuple[float, float]) -> np.ndarray:
 
 
 def render_pair(a_dir: Path, b_dir: Path, args, settings) -> tuple[np.ndarray, str]:
-    from matmorpher.matmorpher_addon import morph, transport_grid as tg
-    from matmorpher.matmorpher_addon.grid_geometry import distortion_report
-    from matmorpher.matmorpher_addon.material_io import load_pair
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon import transport as tg
+    from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report
+    from matmorpher.matmorpher_addon.io.materials import load_pair
 
     a, b = load_pair(a_dir, b_dir, resolution=args.resolution)
     t0 = time.perf_counter()
@@ -92,7 +93,7 @@ def render_pair(a_dir: Path, b_dir: Path, args, settings) -> tuple[np.ndarray, s
 def save_sheet(sheets: list, out: Path, gap: int) -> None:
     """Stack the (H, W, 3) float ``sheets`` top to bottom, ``gap`` white rows apart, into ``out``
     (JPEG at quality 90 for .jpg/.jpeg, else 8-bit PNG)."""
-    from matmorpher.matmorpher_addon.image_io import write_image
+    from matmorpher.matmorpher_addon.io.images import write_image
 
     space = np.ones((gap, sheets[0].shape[1], 3), np.float32)
     sheet = np.clip(np.concatenate(sum(([s, space] for s in sheets), [])[:-1], axis=0), 0, 1)
@@ -107,8 +108,8 @@ def save_sheet(sheets: list, out: Path, gap: int) -> None:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from matmorpher.matmorpher_addon import transport_grid as tg
-    from matmorpher.matmorpher_addon.image_io import write_image
+    from matmorpher.matmorpher_addon import transport as tg
+    from matmorpher.matmorpher_addon.io.images import write_image
 
     settings = tg.TransportSettings(**json.loads(args.settings))
     sheets = []

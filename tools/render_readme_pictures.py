@@ -86,7 +86,7 @@ def setup_render(scene, size: int, samples: int, engine: str = "cycles"):
 def render(scene, path: Path) -> np.ndarray:
     import bpy
 
-    from matmorpher.matmorpher_addon.image_io import read_image
+    from matmorpher.matmorpher_addon.io.images import read_image
 
     scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)
@@ -95,7 +95,7 @@ def render(scene, path: Path) -> np.ndarray:
 
 
 def save_strip(tiles, path: Path, gap: int = 4) -> None:
-    from matmorpher.matmorpher_addon.image_io import write_image
+    from matmorpher.matmorpher_addon.io.images import write_image
 
     h = tiles[0].shape[0]
     parts = []
@@ -108,8 +108,8 @@ def save_strip(tiles, path: Path, gap: int = 4) -> None:
 
 def shrink(src: Path, dst: Path, max_width: int) -> None:
     """Copy an image, downsampled (area average) to at most ``max_width`` pixels wide."""
-    from matmorpher.matmorpher_addon.image_io import read_image, write_image
-    from matmorpher.matmorpher_addon.material_io import resample_image
+    from matmorpher.matmorpher_addon.io.images import read_image, write_image
+    from matmorpher.matmorpher_addon.io.materials import resample_image
 
     px, _ = read_image(src)
     h, w = px.shape[:2]

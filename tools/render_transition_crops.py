@@ -15,7 +15,7 @@ Usage (from the repository root)::
         [--out docs/images/transition_crops.jpg]
 
 Pairs name folders under ../shared/materials (or paths), or the procedural materials ``@hex_tiles``,
-``@wood_planks`` and ``@road_markings`` (``matmorpher_addon.procedural``; ``@hex_tiles:@wood_planks``
+``@wood_planks`` and ``@road_markings`` (``matmorpher_addon.io.procedural``; ``@hex_tiles:@wood_planks``
 is the demo pair). About a minute per pair at 1K on two cores.
 """
 
@@ -50,8 +50,8 @@ def parse_args(argv=None):
 
 
 def load(name: str, size: int):
-    from matmorpher.matmorpher_addon import procedural
-    from matmorpher.matmorpher_addon.material_io import load_material, resample_material
+    from matmorpher.matmorpher_addon.io import procedural
+    from matmorpher.matmorpher_addon.io.materials import load_material, resample_material
 
     if name.startswith("@"):
         return getattr(procedural, name[1:])(size)
@@ -67,8 +67,9 @@ def shaded(m) -> np.ndarray:
 
 
 def render_pair(a_name: str, b_name: str, args) -> np.ndarray:
-    from matmorpher.matmorpher_addon import double_images as di
-    from matmorpher.matmorpher_addon import morph, transport_grid as tg
+    from matmorpher.matmorpher_addon.morph import double_images as di
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon import transport as tg
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -113,8 +113,8 @@ def reverse_reuse(lib: Path, n: int, resolution: int) -> None:
     better) of A→B solved against A→B from the inverted B→A solve (``direction="b2a"``)."""
     import numpy as np
 
-    from matmorpher.matmorpher_addon import amplify
-    from matmorpher.matmorpher_addon.transport_grid import TransportSettings, solve_transport
+    from matmorpher.matmorpher_addon.amplify import samples as amplify
+    from matmorpher.matmorpher_addon.transport import TransportSettings, solve_transport
 
     recipe = {"cache": tempfile.mkdtemp(prefix="bench-amplify-rev-"), "resolution": resolution, "channels": "auto",
               "mode": "full", "color_space": "ycbcr", "filter": "bicubic_sharp", "format": "png8", "transport": {},

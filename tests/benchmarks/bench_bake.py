@@ -53,7 +53,7 @@ def smooth_grid(n=128, grad=0.4, seed=0):
 
 
 def materials(size):
-    from matmorpher.matmorpher_addon.material_io import load_pair, resample_material
+    from matmorpher.matmorpher_addon.io.materials import load_pair, resample_material
 
     shared = ROOT.parent / "shared" / "materials"
     a, b = shared / "wood_floor_040", shared / "paving_stones_130"
@@ -61,7 +61,7 @@ def materials(size):
         warnings.simplefilter("ignore")
         if a.is_dir() and b.is_dir():
             return load_pair(a, b, resolution=size), "wood_floor_040 -> paving_stones_130"
-        from matmorpher.matmorpher_addon.procedural import demo_pair
+        from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
         pa, pb = demo_pair(1024)
         return (resample_material(pa, (size, size)), resample_material(pb, (size, size))), "procedural pair"
@@ -87,9 +87,9 @@ def main(argv=None):
     p.add_argument("--sequence", type=int, default=4,
                    help="also bake an N-frame exr sequence (no preview) and report seconds per frame (0: skip)")
     args = p.parse_args(argv)
-    from matmorpher.matmorpher_addon import inverse_warp as iw
-    from matmorpher.matmorpher_addon import morph
-    from matmorpher.matmorpher_addon.material_io import save_map
+    from matmorpher.matmorpher_addon.morph import inverse_warp as iw
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon.io.materials import save_map
 
     target = smooth_grid()
     rows = []
@@ -126,7 +126,7 @@ def main(argv=None):
             peak = (tracemalloc.get_traced_memory()[1] - base) / 2 ** 20
             tracemalloc.stop()
         if args.sequence:
-            from matmorpher.matmorpher_addon.bake import bake
+            from matmorpher.matmorpher_addon.bake.sequence import bake
 
             with tempfile.TemporaryDirectory() as d, warnings.catch_warnings():
                 warnings.simplefilter("ignore")

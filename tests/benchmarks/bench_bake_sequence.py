@@ -62,9 +62,9 @@ def _in_process(size: int, grid: Path, frames: int, level: int, out: Path) -> tu
     """Per extra frame of ``bake.bake`` in this process: (wall s, CPU s)."""
     import numpy as np
 
-    from matmorpher.matmorpher_addon import bake as bake_mod
-    from matmorpher.matmorpher_addon.commands.morph import load_grid
-    from matmorpher.matmorpher_addon.material_io import load_pair
+    from matmorpher.matmorpher_addon.bake import sequence as bake_mod
+    from matmorpher.matmorpher_addon.cli.commands.morph import load_grid
+    from matmorpher.matmorpher_addon.io.materials import load_pair
 
     a, b = load_pair(SHARED / PAIR[0], SHARED / PAIR[1], resolution=size)
     target = np.asarray(load_grid(grid), np.float64)

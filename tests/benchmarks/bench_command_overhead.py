@@ -10,7 +10,7 @@ the loading of the compiled kernels count. For each command this times
   (imports done, kernels loaded): the command's own work;
 
 - *served*: the same command as a user runs it while a command server of this
-  installation runs (``matmorpher server start``, :mod:`matmorpher_addon.command_server`):
+  installation runs (``matmorpher server start``, :mod:`matmorpher_addon.cli.resident_server`):
   a new client process whose command runs in a warm fork of the server (wall clock);
 
 and prints *overhead* = whole − in-process for both ways of running, against the goal
@@ -113,7 +113,7 @@ def _median_pair(runs: list[tuple[float, float]]) -> tuple[float, float]:
 
 
 def _small_copy(src: Path, dst: Path, px: int = 512) -> Path:
-    from matmorpher.matmorpher_addon.material_io import load_pair, save_material
+    from matmorpher.matmorpher_addon.io.materials import load_pair, save_material
 
     if not dst.is_dir():
         m, _ = load_pair(src, src, resolution=px)

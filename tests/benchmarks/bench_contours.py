@@ -39,6 +39,7 @@ import warnings
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tests" / "support"))  # procedural_edges: test images with known edges
 GOAL_S = 1.0
 AUTHORS_S = (0.9, 1.4)
 REFERENCE_C_CPU_S = {
@@ -61,9 +62,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-multiscale", action="store_true", help="skip the multi-scale part (issue 13)")
     args = ap.parse_args(argv)
 
-    from matmorpher.matmorpher_addon.contours import channel_image, material_contours
-    from matmorpher.matmorpher_addon.material_io import load_material
-    from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex
+    from matmorpher.matmorpher_addon.contours.extraction import channel_image, material_contours
+    from matmorpher.matmorpher_addon.io.materials import load_material
+    from matmorpher.matmorpher_addon.contours.smooth import detect_smooth_contours_ex
 
     root = Path(args.materials)
     if not root.is_dir():
@@ -134,9 +135,9 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
     import numpy as np
     from scipy.spatial import cKDTree
 
-    from matmorpher.matmorpher_addon.contours import channel_image, resample_polyline
-    from matmorpher.matmorpher_addon.multiscale_contours import multiscale_contours
-    from matmorpher.matmorpher_addon.procedural_edges import edge_scores, painted_lines, terraces
+    from matmorpher.matmorpher_addon.contours.extraction import channel_image, resample_polyline
+    from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours
+    from procedural_edges import edge_scores, painted_lines, terraces
 
     print("\nmulti-scale (1, 1/2, 1/4) against single scale, Q = 2, not wrapping (as above):")
     ratios, cpu_ratios, growth, kept_all = [], [], [], []
@@ -218,9 +219,9 @@ def noise_part(seeds: int = 5) -> None:
     its image went through medians and its pixels are not exactly independent under the noise model."""
     import numpy as np
 
-    from matmorpher.matmorpher_addon.multiscale_contours import multiscale_contours, scale_images
-    from matmorpher.matmorpher_addon.procedural_edges import grain
-    from matmorpher.matmorpher_addon.smooth_contours import detect_smooth_contours_ex
+    from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours, scale_images
+    from procedural_edges import grain
+    from matmorpher.matmorpher_addon.contours.smooth import detect_smooth_contours_ex
 
     full, alone = [], {2: [], 4: []}
     for seed in range(seeds):

@@ -8,7 +8,7 @@ For the 15 pairs of the six shared sets and the demo pair (``procedural.demo_pai
 default transport grid (``transport_between`` with default settings, cached as in
 bench_sharpness.py), it prints the double-image measure of ``double_images.double_image_score``
 (albedo and height together: 0 a single image, 1 fully double; a cross-fade of two unrelated
-patterns scores about 0.93 at α = ½ and 0.7 at α = ¼, tests/engine/test_double_images.py) at
+patterns scores about 0.93 at α = ½ and 0.7 at α = ¼, tests/engine/morph/test_double_images.py) at
 α = 0.25, 0.5, 0.75 for
 
 - ``linear``: the per-texel mix (its sources are A and B);
@@ -54,14 +54,14 @@ GOAL_SHARE = 0.10
 
 
 def modes():
-    from matmorpher.matmorpher_addon.morph import MorphSettings
+    from matmorpher.matmorpher_addon.morph.frame import MorphSettings
 
     return {"linear": MorphSettings(mode="linear"), "paper": MorphSettings(transition="uniform"),
             "full": MorphSettings()}
 
 
 def load_pair(name_a: str, name_b: str, size: int):
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     if name_a == "demo":
         return demo_pair(size)
@@ -78,8 +78,8 @@ def pair_list(spec: str) -> list[tuple[str, str]]:
 
 
 def scores(a, b, target, alpha, settings) -> dict[str, float]:
-    from matmorpher.matmorpher_addon import double_images as di
-    from matmorpher.matmorpher_addon.morph import morph_frame
+    from matmorpher.matmorpher_addon.morph import double_images as di
+    from matmorpher.matmorpher_addon.morph.frame import morph_frame
 
     frame = morph_frame(a, b, target, alpha, settings)
     sa, sb = di.warped_sources(a, b, target, alpha, settings)
@@ -98,7 +98,7 @@ def temporal(a, b, target, frames: int, settings) -> tuple[dict[str, float], flo
     """Per map, the largest change of a texel between consecutive frames over the map's range (that
     channel's range over both inputs; the largest over a map's channels), and the largest share of
     texels whose biggest change falls in one and the same frame. Streams the frames."""
-    from matmorpher.matmorpher_addon.morph import morph_frame, precompute
+    from matmorpher.matmorpher_addon.morph.frame import morph_frame, precompute
 
     ends = [_stack(a), _stack(b)]
     rng = np.maximum(np.maximum(ends[0].max(axis=(0, 1)), ends[1].max(axis=(0, 1)))
@@ -156,7 +156,7 @@ def main(argv=None) -> int:
         else:
             print(label, flush=True)
         if args.temporal:
-            from matmorpher.matmorpher_addon.transport_grid import identity_grid
+            from matmorpher.matmorpher_addon.transport import identity_grid
 
             width = ms["full"].transition_width
             bound = 1.5 / ((args.frames - 1) * width)

@@ -48,7 +48,8 @@ import numpy as np
 def build_scene(pair_res: int, grid_n: int):
     import bpy
 
-    from matmorpher.matmorpher_addon import morph, procedural
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon.io import procedural
     from matmorpher.node_groups import geometry
     from matmorpher.node_groups.builder import set_modifier_input
 
@@ -64,7 +65,7 @@ def build_scene(pair_res: int, grid_n: int):
     co = np.empty(len(me.vertices) * 3, np.float32)
     me.vertices.foreach_get("co", co)
     rest = co.reshape(-1, 3)[:, :2] + 0.5
-    from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
     tgt = evaluate_grid(target, rest)
     for name, arr in ((geometry.REST_ATTRIBUTE, rest), (geometry.TARGET_ATTRIBUTE, tgt)):
         at = me.attributes.new(name, "FLOAT2", "POINT")
@@ -86,7 +87,7 @@ def material_for(kind: str, a, b, target, pre, pair_res: int, color_space: str =
     import bpy
     from matmorpher.node_groups.blender_compat import new_node_material
 
-    from matmorpher.matmorpher_addon import morph
+    from matmorpher.matmorpher_addon.morph import frame as morph
     from matmorpher.node_groups import morph_group
     from matmorpher.node_groups.builder import ensure_float_image
     from matmorpher.shaders import morph_programs as programs

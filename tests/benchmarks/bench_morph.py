@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from matmorpher.matmorpher_addon import morph
+from matmorpher.matmorpher_addon.morph import frame as morph
 from matmorpher.matmorpher_addon.material import Material, MaterialInfo
 
 REPO = Path(__file__).resolve().parents[2]
@@ -41,7 +41,7 @@ def pair(size: int):
     root = Path(os.environ.get("MATMORPHER_MATERIALS", REPO.parent / "shared" / "materials"))
     names = ("paving_stones_130", "metal_plates_006")
     if all((root / n).is_dir() for n in names):
-        from matmorpher.matmorpher_addon import material_io
+        from matmorpher.matmorpher_addon.io import materials as material_io
 
         out = []
         for n in names:
@@ -53,7 +53,7 @@ def pair(size: int):
                  for k in ("albedo", "normal", "roughness", "metallic", "height")}
             out.append(Material(**t, info=MaterialInfo(name=n)))
         return out, "+".join(names)
-    from matmorpher.matmorpher_addon import procedural
+    from matmorpher.matmorpher_addon.io import procedural
 
     return list(procedural.demo_pair(size)), "procedural demo pair"
 

@@ -23,7 +23,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 
-from matmorpher.matmorpher_addon import histogram_blend, normal_details  # noqa: E402
+from matmorpher.matmorpher_addon.morph import histogram_blend
+from matmorpher.matmorpher_addon.morph import normal_details  # noqa: E402
 
 GOALS_S = {"gaussianisation 4K RGB": 0.350, "height factor + details 4K": 0.400}
 
@@ -32,7 +33,7 @@ def inputs(size: int):
     root = Path(os.environ.get("MATMORPHER_MATERIALS", REPO.parent / "shared" / "materials"))
     src = root / "paving_stones_130"
     if src.is_dir():
-        from matmorpher.matmorpher_addon import material_io
+        from matmorpher.matmorpher_addon.io import materials as material_io
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -85,7 +86,7 @@ def main(argv=None) -> int:
               f"goal {goal * 1e3:4.0f} ms  ratio {ratio:4.2f}  {'ok' if ratio <= 1 else 'OVER'}  "
               f"[CPU / threads {cpu / threads * 1e3:4.0f} ms, ratio {cpu / threads / goal:4.2f}]")
     # what a bake does per material: the above plus packing the (H, W, 9) bank (no goal of its own)
-    from matmorpher.matmorpher_addon import morph
+    from matmorpher.matmorpher_addon.morph import frame as morph
     from matmorpher.matmorpher_addon.material import flat_material
 
     m = flat_material(args.size, args.size)

@@ -33,10 +33,10 @@ NAMES = ("paving_stones_130", "facade_005", "metal_plates_006", "mossy_bricks_07
 
 def procedural_sets(root: Path, size: int) -> list[tuple[str, str]]:
     """Material folders the tests never see: the demo pair, and cells against stripes."""
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
     from matmorpher.matmorpher_addon.material import Material, MaterialInfo
-    from matmorpher.matmorpher_addon.normal_maps import normals_from_height
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.io.normal_maps import normals_from_height
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     a, b = demo_pair(size)
     save_demo_material(root / "demo_tiles", a)

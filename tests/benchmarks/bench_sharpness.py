@@ -81,7 +81,7 @@ def grad_mean(x):
 
 def figures(m):
     """(luma std, albedo-luma gradient, height gradient, chroma std) of a material."""
-    from matmorpher.matmorpher_addon.histogram_blend import rgb_to_ycbcr
+    from matmorpher.matmorpher_addon.morph.histogram_blend import rgb_to_ycbcr
 
     y = luma(m.albedo)
     chroma = rgb_to_ycbcr(m.albedo)[..., 1:]
@@ -89,8 +89,8 @@ def figures(m):
 
 
 def load(name, size):
-    from matmorpher.matmorpher_addon.material_io import load_material, resample_material
-    from matmorpher.matmorpher_addon.procedural import road_markings
+    from matmorpher.matmorpher_addon.io.materials import load_material, resample_material
+    from matmorpher.matmorpher_addon.io.procedural import road_markings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -102,8 +102,9 @@ def load(name, size):
 def default_grid(a, b, key, cache: Path):
     """The default transport grid of (a, b) through the public API, cached under a key of the
     pair, the size, the default settings and the solver's source (a changed default recomputes)."""
-    from matmorpher.matmorpher_addon import contours, transport_grid
-    from matmorpher.matmorpher_addon.transport_grid import TransportSettings, transport_between
+    from matmorpher.matmorpher_addon.contours import extraction as contours
+    from matmorpher.matmorpher_addon import transport as transport_grid
+    from matmorpher.matmorpher_addon.transport import TransportSettings, transport_between
 
     src = inspect.getsource(transport_grid) + inspect.getsource(contours)
     h = hashlib.sha1(f"{key}|{a.shape}|{TransportSettings()!r}|{src}".encode()).hexdigest()[:16]
@@ -124,7 +125,7 @@ def chroma_outside(m, a, b, margins=(0.01, 0.02)):
     hull of the chromas of a and b (all texels of both)."""
     from scipy.spatial import ConvexHull
 
-    from matmorpher.matmorpher_addon.histogram_blend import rgb_to_ycbcr
+    from matmorpher.matmorpher_addon.morph.histogram_blend import rgb_to_ycbcr
 
     def chroma(x):
         return rgb_to_ycbcr(x.reshape(-1, 3))[:, 1:].astype(np.float64)
@@ -147,7 +148,7 @@ def ideal_shift(img, ox, oy):
 
 
 def filter_table(ridge_k=None):
-    from matmorpher.matmorpher_addon import resample
+    from matmorpher.matmorpher_addon.morph import resample
 
     img = luma(load("paving_stones_130", 1024).albedo).astype(np.float32)
     lines = np.asarray(load("facade_005", 1024).height, np.float32)  # a grid of 2-texel-wide lines
@@ -186,7 +187,7 @@ def filter_table(ridge_k=None):
             over = [max(float(o.max()) - 1.0, -float(o.min()))
                     for o in (at(edge, 0.37, 0.21, name, dering), at(line, 0.37, 0.21, name, dering))]
             if name == "bilinear":
-                from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
+                from matmorpher.matmorpher_addon.morph.numpy_ops import NumpyOps
 
                 ops = NumpyOps({"A.x": bank[:, 0:3].reshape(2048, 2048, 3), "A.y": bank[:, 3:6].reshape(2048, 2048, 3),
                                 "A.z": bank[:, 6:9].reshape(2048, 2048, 3)})
@@ -338,7 +339,7 @@ def _bspline(coef, X, Y):
 
 
 def _ideal_coefficients(data, shape):
-    from matmorpher.matmorpher_addon import resample
+    from matmorpher.matmorpher_addon.morph import resample
 
     key = (resample._address(data), data.shape, tuple(shape))
     with _IDEAL_LOCK:
@@ -358,7 +359,7 @@ _PLAIN: dict = {}
 
 def _plain_bounds(data, shape, filter):
     """(lo, hi) of the taps' footprint per floor texel, without the ridge allowance (cleared with _IDEAL)."""
-    from matmorpher.matmorpher_addon import resample
+    from matmorpher.matmorpher_addon.morph import resample
 
     key = (resample._address(data), data.shape, tuple(shape), filter)
     with _IDEAL_LOCK:
@@ -378,7 +379,7 @@ class IdealFetch:
         self.clamp = clamp
 
     def __call__(self, data, shape, u, v, *, wrap=True, filter="bicubic_sharp", dering=True, bounds=None):
-        from matmorpher.matmorpher_addon import resample
+        from matmorpher.matmorpher_addon.morph import resample
 
         if not wrap:
             raise ValueError("the band-limited reference fetch is for tileable (Repeat) maps only")
@@ -403,14 +404,14 @@ class RidgeFetch:
     the ideal fetch, +25% for Keys a = −1) is kept up to k. Bounds per floor texel, computed in NumPy here."""
 
     def __init__(self, k: float):
-        from matmorpher.matmorpher_addon import resample
+        from matmorpher.matmorpher_addon.morph import resample
 
         self.k = k
         self._bounds: dict = {}
         self._sample = resample.sample  # the real one: frame() puts this object in its place
 
     def bounds(self, data, shape, filter, bounds):
-        from matmorpher.matmorpher_addon import resample
+        from matmorpher.matmorpher_addon.morph import resample
 
         key = (resample._address(data), data.shape, tuple(shape))
         with _IDEAL_LOCK:
@@ -435,7 +436,7 @@ class RidgeFetch:
         return hit
 
     def __call__(self, data, shape, u, v, *, wrap=True, filter="bicubic_sharp", dering=True, bounds=None):
-        from matmorpher.matmorpher_addon import resample
+        from matmorpher.matmorpher_addon.morph import resample
 
         if not wrap:
             raise ValueError("the ridge-clamp experiment is for tileable (Repeat) maps only")
@@ -489,7 +490,7 @@ def phase_table(names, size, ridge_k, n_phase=12, seed=1):
     and bilinearly; and the ideal one's RMS gradient (the gradient *energy*). The identity-grid reference
     of the morph figures reads the texel centres, a morph reads every phase: this is the figure the
     phases alone leave, before any warp."""
-    from matmorpher.matmorpher_addon import resample
+    from matmorpher.matmorpher_addon.morph import resample
 
     phases = np.random.default_rng(seed).uniform(0.0, 1.0, (n_phase, 2))
     print(f"sub-texel translation by {n_phase} random phases at {size}²: mean gradient kept, mean (worst) over the "
@@ -536,7 +537,8 @@ def frame(a, b, target, alpha, pre, dering=True, fetch=None, **kw):
     sharp filters, so the frame's filter must be one). Where the raster inverse refuses a displaced grid
     that folds (f_S = id + α(f − id) can fold although f does not), the fixed-point inverse is used and
     the α is marked ``*``."""
-    from matmorpher.matmorpher_addon import morph, resample
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon.morph import resample
     from matmorpher.matmorpher_addon.errors import MatMorpherError
 
     original = resample.sample
@@ -561,8 +563,9 @@ def frame(a, b, target, alpha, pre, dering=True, fetch=None, **kw):
 
 def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_k=0.25):
     FOLDED.clear()
-    from matmorpher.matmorpher_addon import morph, resample
-    from matmorpher.matmorpher_addon.transport_grid import identity_grid
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon.morph import resample
+    from matmorpher.matmorpher_addon.transport import identity_grid
 
     a, b = load(name_a, size), load(name_b, size)
     target, solve_s = default_grid(a, b, f"{name_a}-{name_b}", cache)
@@ -669,7 +672,7 @@ def run_pair(name_a, name_b, size, cache, png_dir, failures, ideal=False, ridge_
 
 
 def colour_rows(a, b, target, pre, failures, label):
-    from matmorpher.matmorpher_addon import morph
+    from matmorpher.matmorpher_addon.morph import frame as morph
 
     fa, fb = figures(a), figures(b)
     for cs in ("ycbcr", "rgb"):
@@ -687,7 +690,7 @@ def colour_rows(a, b, target, pre, failures, label):
 
 
 def save_crops(png_dir: Path, stem: str, albedos: dict):
-    from matmorpher.matmorpher_addon.material_io import save_map
+    from matmorpher.matmorpher_addon.io.materials import save_map
 
     png_dir.mkdir(parents=True, exist_ok=True)
     crops = [albedos[k][:256, :256] for k in ("sharp", "bil", "lin")]
@@ -698,7 +701,7 @@ def save_crops(png_dir: Path, stem: str, albedos: dict):
 def save_heights(png_dir: Path, stem: str, maps: list):
     """256² crops of height maps side by side (stretched to the first one's 0.5–99.5% range), and a 4×
     enlargement (nearest texel) of their top-left 64² corner, where single texels can be seen."""
-    from matmorpher.matmorpher_addon.material_io import save_map
+    from matmorpher.matmorpher_addon.io.materials import save_map
 
     png_dir.mkdir(parents=True, exist_ok=True)
     lo, hi = np.percentile(maps[0][:256, :256], [0.5, 99.5])
@@ -735,7 +738,7 @@ def main(argv=None):
     for pa, pb in pairs:
         run_pair(pa, pb, args.size, args.cache, args.png, failures, ideal=args.ideal, ridge_k=args.ridge)
     if not args.no_road:
-        from matmorpher.matmorpher_addon import morph
+        from matmorpher.matmorpher_addon.morph import frame as morph
 
         a, b = load("road_markings", args.size), load("wood_floor_040", args.size)
         target, _ = default_grid(a, b, "road_markings-wood_floor_040", args.cache)

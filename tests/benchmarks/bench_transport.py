@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from matmorpher.matmorpher_addon import transport_grid as tg
+from matmorpher.matmorpher_addon import transport as tg
 
 AUTHORS_S = 12.6
 GOAL_S = 1.0
@@ -84,8 +84,8 @@ class PairPoints:
         return all((self.root / n).is_dir() for n in names)
 
     def pair(self, a: str, b: str) -> tuple[np.ndarray, np.ndarray]:
-        from matmorpher.matmorpher_addon.contours import material_contours
-        from matmorpher.matmorpher_addon.material_io import load_pair
+        from matmorpher.matmorpher_addon.contours.extraction import material_contours
+        from matmorpher.matmorpher_addon.io.materials import load_pair
 
         if (b, a) in self._pairs:
             Q, P = self._pairs[(b, a)]
@@ -188,9 +188,9 @@ def forward_floor(P: np.ndarray, Q: np.ndarray, area_bound: float = 4.0, crushed
 def projected_onto_bounds(target: np.ndarray) -> np.ndarray:
     """A grid made admissible: the step from the identity to ``target`` projected onto the defaults'
     α-path and distortion bounds, by the same per-vertex projection every solver step goes through."""
-    from matmorpher.matmorpher_addon.fold_free import path_safe_step
-    from matmorpher.matmorpher_addon.grid_geometry import identity_grid
-    from matmorpher.matmorpher_addon.transport_grid.settings import _distortion_bounds
+    from matmorpher.matmorpher_addon.transport.fold_free import path_safe_step
+    from matmorpher.matmorpher_addon.transport.grid_geometry import identity_grid
+    from matmorpher.matmorpher_addon.transport.settings import _distortion_bounds
 
     s = tg.TransportSettings()
     N = target.shape[0]
@@ -206,8 +206,8 @@ def all_pairs(both_directions: bool = True, channels=("height",), markdown: bool
     and the floor any map within the issue's area range allows (:func:`forward_floor`), over the authors'."""
     import itertools
 
-    from matmorpher.matmorpher_addon.grid_geometry import distortion_report
-    from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
+    from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
 
     source = PairPoints(channels)
     if not source.available(SHARED_NAMES):
@@ -280,15 +280,19 @@ def against(other_checkout: str, P: np.ndarray, Q: np.ndarray, rounds: int) -> N
     import tempfile
 
     root = Path(other_checkout).resolve()
-    if not (root / "matmorpher_addon" / "transport_grid").is_dir():
-        print(f"--against {other_checkout}: not a checkout of this project (no matmorpher_addon/transport_grid)")
+    # the transport package is matmorpher_addon/transport (matmorpher_addon/transport_grid before the
+    # pipeline layout)
+    package = next((name for name in ("transport", "transport_grid") if (root / "matmorpher_addon" / name).is_dir()),
+                   None)
+    if package is None:
+        print(f"--against {other_checkout}: not a checkout of this project (no matmorpher_addon/transport)")
         return
     link_dir = Path(tempfile.mkdtemp(prefix="matmorpher-against-"))
     link = link_dir / "matmorpher_against"
     link.symlink_to(root, target_is_directory=True)
     sys.path.insert(0, str(link_dir))
     try:   # the link stays until the last solve: Numba loads and saves its cached kernels through it
-        old = importlib.import_module("matmorpher_against.matmorpher_addon.transport_grid")
+        old = importlib.import_module(f"matmorpher_against.matmorpher_addon.{package}")
         old.solve_transport(P, Q)   # compile / load both versions' kernels first
         tg.solve_transport(P, Q)
         t_old, t_new, ratios = [], [], []

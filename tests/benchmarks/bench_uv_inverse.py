@@ -41,11 +41,13 @@ def main(argv=None) -> int:
     ap.add_argument("--resolution", type=int, default=1024)
     ap.add_argument("--pairs", default=PAIRS)
     args = ap.parse_args(argv)
-    from matmorpher.matmorpher_addon import inverse_warp, morph, transport_grid as tg
+    from matmorpher.matmorpher_addon.morph import inverse_warp
+    from matmorpher.matmorpher_addon.morph import frame as morph
+    from matmorpher.matmorpher_addon import transport as tg
     from matmorpher.matmorpher_addon.coords import texel_centres_uv
-    from matmorpher.matmorpher_addon.material_io import load_pair
-    from matmorpher.matmorpher_addon.numpy_backend import NumpyOps
-    from matmorpher.matmorpher_addon.numpy_evaluate import evaluate
+    from matmorpher.matmorpher_addon.io.materials import load_pair
+    from matmorpher.matmorpher_addon.morph.numpy_ops import NumpyOps
+    from matmorpher.matmorpher_addon.morph.evaluate_program import evaluate
     from matmorpher.shaders import morph_programs as mp
 
     if not SHARED.is_dir():

@@ -16,7 +16,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from matmorpher.matmorpher_addon import morph, procedural  # noqa: E402
+from matmorpher.matmorpher_addon.morph import frame as morph
+from matmorpher.matmorpher_addon.io import procedural  # noqa: E402
 from matmorpher.node_groups import GROUP_VERSION, geometry, morph_group  # noqa: E402
 from matmorpher.node_groups.blender_compat import eevee_engine, new_node_material  # noqa: E402
 from matmorpher.node_groups.builder import (STAMP_KEY, ensure_float_image, group_input_identifier,  # noqa: E402

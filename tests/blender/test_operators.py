@@ -26,8 +26,8 @@ bpy = pytest.importorskip("bpy")
 import matmorpher  # noqa: E402
 from matmorpher.matmorpher_addon.errors import MatMorpherError  # noqa: E402
 from matmorpher.node_groups.blender_compat import eevee_engine, new_node_material, unified_paint_settings  # noqa: E402
-from matmorpher.matmorpher_addon.image_io import read_image  # noqa: E402
-from matmorpher.matmorpher_addon.material_io import load_material  # noqa: E402
+from matmorpher.matmorpher_addon.io.images import read_image  # noqa: E402
+from matmorpher.matmorpher_addon.io.materials import load_material  # noqa: E402
 
 pytestmark = pytest.mark.blender
 
@@ -207,7 +207,7 @@ def test_contract_writes_the_morph_files(contract):
     mid, _ = read_image(out / "height_0003.png")
     assert first.shape[:2] == (64, 64) and mid.shape[:2] == (64, 64)
     # frame 1 is A, frame 5 is B: compare with the sources at the bake size (independent loader)
-    from matmorpher.matmorpher_addon.material_io import load_pair
+    from matmorpher.matmorpher_addon.io.materials import load_pair
     a, b = load_pair(contract["a"], contract["b"], resolution=64)
     assert np.abs(first[..., :3] - a.albedo).mean() < 3 / 255
     assert np.abs(last[..., :3] - b.albedo).mean() < 3 / 255
@@ -225,7 +225,7 @@ def test_contract_report_and_grid(contract):
 
 
 def sources_identity(n):
-    from matmorpher.matmorpher_addon.transport_grid import identity_grid
+    from matmorpher.matmorpher_addon.transport import identity_grid
     return identity_grid(n)
 
 
@@ -240,7 +240,7 @@ def test_preview_mesh_carries_rest_and_target(contract):
     me.attributes["mm_rest"].data.foreach_get("vector", rest)
     me.attributes["mm_target"].data.foreach_get("vector", tgt)
     assert me.attributes["mm_rest"].data_type == 'FLOAT2'
-    from matmorpher.matmorpher_addon.inverse_warp import evaluate_grid
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
     from matmorpher.operators import sources
     grid = sources.stored_transport(contract["scene"])
     np.testing.assert_allclose(tgt.reshape(-1, 2), evaluate_grid(grid, rest.reshape(-1, 2).astype(np.float64)),
@@ -329,7 +329,7 @@ def test_image_painted_alpha_changes_only_where_painted(contract):
         out = contract["tmp"] / "bake_painted"
         assert bpy.ops.matmorpher.bake_sequence(directory=str(out), frames=1, resolution=64) == {'FINISHED'}
         alb, _ = read_image(out / "albedo.png")
-        from matmorpher.matmorpher_addon.material_io import load_pair
+        from matmorpher.matmorpher_addon.io.materials import load_pair
         a, b = load_pair(contract["a"], contract["b"], resolution=64)
         right = np.abs(alb[:, 40:, :3] - a.albedo[:, 40:]).mean()
         left = np.abs(alb[:, :20, :3] - b.albedo[:, :20]).mean()
@@ -693,7 +693,8 @@ def test_two_jobs_keep_their_own_warnings_without_touching_global_state(monkeypa
 
 def test_sidebar_ranges_are_what_the_engine_accepts():
     """Every transport and contour field's hard limits pass the engine's own checks (λ = 0 is not offered)."""
-    from matmorpher.matmorpher_addon import contours, transport_grid
+    from matmorpher.matmorpher_addon.contours import extraction as contours
+    from matmorpher.matmorpher_addon import transport as transport_grid
     from matmorpher.operators.ops_transport import contour_options, transport_settings
 
     s = empty_scene().matmorpher
@@ -746,7 +747,7 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
     assert names["lambda"] == "λ Regularity (Transport panel)" and names["frames"] == "Frames (Bake panel)"
     err = MatMorpherError("raise {setting} and check {frames}", setting="lambda")
     assert setting_names.error_text(err) == "raise λ Regularity (Transport panel) and check Frames (Bake panel)"
-    from matmorpher.matmorpher_addon.transport_grid import TransportSettings, _check_settings
+    from matmorpher.matmorpher_addon.transport import TransportSettings, _check_settings
 
     with pytest.raises(MatMorpherError) as bad:   # a transport setting: its panel field, not the engine's name
         _check_settings(TransportSettings(lam=-1.0))
@@ -769,7 +770,7 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
 
 def test_first_use_says_the_kernels_are_compiling(monkeypatch):
     """A job that will compile the kernels says so in the status bar, for the whole job."""
-    from matmorpher.matmorpher_addon import kernels
+    from matmorpher.matmorpher_addon import jit_warmup as kernels
     from matmorpher.operators import jobs
 
     monkeypatch.setattr(kernels, "first_use", lambda: True)
@@ -788,7 +789,7 @@ def test_contour_warnings_name_their_material_once():
     """The status bar's contour warnings say which source gives too few points, with one "Warning:"."""
     import warnings
 
-    from matmorpher.matmorpher_addon.contours import material_contours
+    from matmorpher.matmorpher_addon.contours.extraction import material_contours
     from matmorpher.matmorpher_addon.material import flat_material
     from matmorpher.operators.ops_transport import contour_report, contour_warnings
 
@@ -806,8 +807,8 @@ def test_a_new_solve_recomputes_the_height_transition_times_of_the_preview():
     """The warp image of a height-transition material carries τ in its third channel; after a new
     solve refresh_preview_target writes the new grid's τ there (not zeros), and leaves a uniform
     material's third channel at 0."""
-    from matmorpher.matmorpher_addon import transition
-    from matmorpher.matmorpher_addon.morph import displacement_image
+    from matmorpher.matmorpher_addon.morph import transition
+    from matmorpher.matmorpher_addon.morph.frame import displacement_image
     from matmorpher.node_groups.builder import ensure_float_image, image_pixels
     from matmorpher.operators import preview_grid
 

@@ -37,11 +37,13 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from matmorpher.matmorpher_addon import inverse_warp, morph, normal_details  # noqa: E402
+from matmorpher.matmorpher_addon.morph import inverse_warp
+from matmorpher.matmorpher_addon.morph import frame as morph
+from matmorpher.matmorpher_addon.morph import normal_details  # noqa: E402
 from matmorpher.matmorpher_addon.coords import texel_centres_uv  # noqa: E402
-from matmorpher.matmorpher_addon.material_io import load_pair  # noqa: E402
-from matmorpher.matmorpher_addon.numpy_backend import NumpyOps  # noqa: E402
-from matmorpher.matmorpher_addon.numpy_evaluate import evaluate  # noqa: E402
+from matmorpher.matmorpher_addon.io.materials import load_pair  # noqa: E402
+from matmorpher.matmorpher_addon.morph.numpy_ops import NumpyOps  # noqa: E402
+from matmorpher.matmorpher_addon.morph.evaluate_program import evaluate  # noqa: E402
 from matmorpher.node_groups import morph_group  # noqa: E402
 from matmorpher.node_groups.blender_compat import eevee_engine, new_node_material  # noqa: E402
 from matmorpher.node_groups.builder import ensure_float_image, image_pixels  # noqa: E402

@@ -75,7 +75,7 @@ def session(linux_zip, demo_folders, download_like_pythonpath, tmp_path_factory)
 
 
 def _image(path: str) -> np.ndarray:
-    from matmorpher.matmorpher_addon.image_io import read_image
+    from matmorpher.matmorpher_addon.io.images import read_image
 
     px, _ = read_image(Path(path))
     return px[..., :3]

@@ -26,8 +26,8 @@ def _mode(p) -> int:
 
 
 def test_every_command_output_has_the_normal_mode(tmp_path, umask):
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     want = 0o666 & ~umask
     a, b = demo_pair(32, seed=0)

@@ -30,8 +30,8 @@ def test_command_line_flags_cover_the_engine_keys_it_offers():
 
 
 def test_an_engine_fold_error_speaks_each_interfaces_language(tmp_path):
-    from matmorpher.matmorpher_addon.bake import bake
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.bake.sequence import bake
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     a, b = demo_pair(32, seed=0)
     n = 4
@@ -48,8 +48,8 @@ def test_an_engine_fold_error_speaks_each_interfaces_language(tmp_path):
 
 
 def test_command_line_prints_the_flag(tmp_path, capsys):
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     a, b = demo_pair(32, seed=0)
     save_demo_material(tmp_path / "a", a)
@@ -92,8 +92,8 @@ def test_usage_errors_are_one_line_naming_the_flag(argv, needles, capsys):
 ])
 def test_contour_setting_errors_name_the_flag(tmp_path, capsys, extra, start):
     # they used to name the engine's parameter ("contour max_size: 0", "contour channels: ...")
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     save_demo_material(tmp_path / "a", demo_pair(32, seed=0)[0])
     assert cli.main(["contours", str(tmp_path / "a"), *extra]) == 2

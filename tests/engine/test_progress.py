@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from matmorpher.matmorpher_addon import cli
-from matmorpher.matmorpher_addon.commands import morph as morph_cmd
+from matmorpher.matmorpher_addon.cli.commands import morph as morph_cmd
 
 
 def test_bake_reports_progress_that_never_goes_back(tmp_path):
-    from matmorpher.matmorpher_addon.bake import bake
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.bake.sequence import bake
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     a, b = demo_pair(32, seed=1)
     u = np.linspace(0.0, 1.0, 4)
@@ -38,8 +38,8 @@ def test_the_bar_draws_the_furthest_point_reached():
 
 
 def test_morph_command_progress_is_monotone_from_loading_to_the_last_frame(tmp_path, monkeypatch):
-    from matmorpher.matmorpher_addon.commands.demo import save_demo_material
-    from matmorpher.matmorpher_addon.procedural import demo_pair
+    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
+    from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
     a, b = demo_pair(48, seed=0)
     save_demo_material(tmp_path / "a", a)

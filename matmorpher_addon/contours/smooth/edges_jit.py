@@ -1,0 +1,88 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Edge points (§2.2–2.3): the compiled twin of ``smooth_contours.edges``.
+
+Part of the :mod:`..smooth_contours_jit` package (its docstring says why and how they mirror the NumPy code).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...jit import kernel as _jit
+# the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
+# see the cache note in smooth_contours.constants)
+from .constants import (
+    TAU)
+
+# edge points (§2.2–2.3)
+
+
+@_jit
+def edge_points(G):
+    """Gradient of the blurred image ``G`` and the edge points of §2.3 in column-major order
+    (``smooth_contours.edges._edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
+    Yn, Xn = G.shape
+    gxa = np.zeros((Yn, Xn))
+    gya = np.zeros((Yn, Xn))
+    m = np.zeros((Yn, Xn))
+    for y in range(Yn):
+        for x in range(Xn):
+            gxv = G[y, x + 1] - G[y, x - 1] if 0 < x < Xn - 1 else 0.0
+            gyv = G[y + 1, x] - G[y - 1, x] if 0 < y < Yn - 1 else 0.0
+            gxa[y, x] = gxv
+            gya[y, x] = gyv
+            m[y, x] = math.sqrt(gxv * gxv + gyv * gyv)
+    # pass 1: the axis of each edge point (1: along x, 2: along y), column-major
+    kind = np.zeros((Xn, Yn), np.uint8)
+    count = 0
+    for x in range(2, Xn - 2):
+        for y in range(2, Yn - 2):
+            c = m[y, x]
+            left = m[y, x - 1]
+            right = m[y, x + 1]
+            up = m[y - 1, x]
+            down = m[y + 1, x]
+            H = (c - left >= TAU) and not (right - c >= TAU)
+            V = (c - up >= TAU) and not (down - c >= TAU)
+            agx = abs(gxa[y, x])
+            agy = abs(gya[y, x])
+            k = 0
+            if H and V:
+                k = 1 if min(left, right) < min(up, down) else 2
+            elif H and agx >= agy:
+                k = 1
+            elif V and agy >= agx:
+                k = 2
+            if k:
+                kind[x, y] = k
+                count += 1
+    px = np.empty(count)
+    py = np.empty(count)
+    ix = np.empty(count, np.int64)
+    iy = np.empty(count, np.int64)
+    gx = np.empty(count)
+    gy = np.empty(count)
+    i = 0
+    for x in range(2, Xn - 2):
+        for y in range(2, Yn - 2):
+            k = kind[x, y]
+            if k == 0:
+                continue
+            cc = m[y, x]
+            if k == 1:
+                a = m[y, x - 1]
+                b = m[y, x + 1]
+            else:
+                a = m[y - 1, x]
+                b = m[y + 1, x]
+            delta = (a - b) / (2.0 * (a - 2.0 * cc + b))
+            px[i] = x + delta if k == 1 else x + 0.0
+            py[i] = y + 0.0 if k == 1 else y + delta
+            ix[i] = x
+            iy[i] = y
+            gx[i] = gxa[y, x]
+            gy[i] = gya[y, x]
+            i += 1
+    return px, py, ix, iy, gx, gy

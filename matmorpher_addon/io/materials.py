@@ -1,0 +1,682 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Loading PBR material sets into :class:`Material` records, and saving maps. Uses no bpy.
+
+Conventions: docs/design/formulas.md. A material comes from a folder (maps found by name, any case, any
+supported extension: plain names such as ``albedo``/``normal``/``roughness``,
+ambientCG ``*_Color``/``*_NormalGL``/``*_NormalDX``/``*_Roughness``/``*_Metalness``/
+``*_Displacement``, Poly Haven ``*_diff_*``/``*_nor_gl_*``/``*_nor_dx_*``/``*_rough_*``/
+``*_metal_*``/``*_disp_*``) or from explicit per-map paths. What the loader does:
+
+- albedo kept as sRGB-encoded values (8/16-bit files as stored; float files, which
+  hold linear values, are encoded to sRGB); other maps are data;
+- normals decoded to unit vectors in the OpenGL (+Y) convention: DirectX maps are
+  detected by comparing the map with the height map's gradient (or, without a
+  height map, by which convention gives the more integrable gradient field) and
+  flipped; two-channel maps get z reconstructed; zero-length texels become +Z;
+- missing maps get defaults (metallic 0, roughness 0.5); a missing height map is
+  integrated from the normals (Frankot–Chellappa); a missing normal map is derived
+  from the height; gloss maps are inverted to roughness;
+- maps of one set with different sizes are resampled (anti-aliased) to the largest
+  one, with a warning; :func:`load_pair` brings two materials to one working grid.
+
+Source files are only ever read.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .. import notices
+from ..errors import MatMorpherError
+from .images import SAVE_FORMATS, SUPPORTED_EXTENSIONS, quantize, read_image, write_stored
+from ..material import MAP_NAMES, Material, MaterialInfo
+from .normal_maps import (decode_normals, detect_normal_convention, integrate_normals_frankot_chellappa,
+                          normals_from_height)
+
+log = logging.getLogger(__name__)
+
+# Token (lower case, whole word of the file stem) -> map it names. "gloss" is a
+# roughness map stored inverted.
+MAP_TOKENS: dict[str, str] = {
+    **dict.fromkeys(("albedo", "basecolor", "base_color", "color", "colour", "diffuse", "diff", "col"), "albedo"),
+    **dict.fromkeys(("normal", "normals", "nor", "nrm", "norm", "normalgl", "normaldx"), "normal"),
+    **dict.fromkeys(("roughness", "rough", "rgh"), "roughness"),
+    **dict.fromkeys(("gloss", "glossiness"), "gloss"),
+    **dict.fromkeys(("metallic", "metalness", "metal", "mtl"), "metallic"),
+    **dict.fromkeys(("height", "displacement", "disp", "bump", "heightmap"), "height"),
+}
+# Two-word names (Poly Haven "nor_gl", "base_color") joined before lookup.
+_JOINED = {("base", "color"): "basecolor", ("nor", "gl"): "normalgl", ("nor", "dx"): "normaldx",
+           ("normal", "gl"): "normalgl", ("normal", "dx"): "normaldx",
+           ("normal", "opengl"): "normalgl", ("normal", "directx"): "normaldx"}
+# Preferred file when several carry the same map: better precision first.
+_EXT_RANK = {".exr": 0, ".tif": 1, ".tiff": 1, ".png": 2, ".tga": 3, ".jpg": 4, ".jpeg": 4}
+
+NORMAL_CONVENTIONS = ("auto", "opengl", "directx")
+MIN_RESOLUTION = 8
+"""the smallest working resolution (long side, pixels) a pair can be brought to."""
+
+
+def _tokens(stem: str) -> list[str]:
+    # Split camelCase too ("NormalGL" stays one token when all caps follow).
+    words = [w for w in re.split(r"[^0-9A-Za-z]+", stem) if w]
+    tokens = [w.lower() for w in words]
+    joined: list[str] = []
+    i = 0
+    while i < len(tokens):
+        if i + 1 < len(tokens) and (tokens[i], tokens[i + 1]) in _JOINED:
+            joined.append(_JOINED[(tokens[i], tokens[i + 1])])
+            i += 2
+        else:
+            joined.append(tokens[i])
+            i += 1
+    return joined
+
+
+def classify_map_file(path: str | os.PathLike) -> tuple[str | None, str | None]:
+    """(map kind or None, normal convention hint or None) for one file name.
+
+    The last recognised token wins, because material sets name the asset first and
+    the map last ("metal_plate_diff_1k" is an albedo).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A file name (only the name is read, not the file).
+
+    Returns
+    -------
+    (str or None, str or None)
+        The map kind (``"albedo"``, ``"normal"``, ``"roughness"``, ``"metallic"``, ``"height"``,
+        ``"gloss"``) or None, and ``"opengl"``/``"directx"`` when the name says so (``_gl``, ``_dx``).
+    """
+    p = Path(path)
+    if p.suffix.lower() not in SUPPORTED_EXTENSIONS:
+        return None, None
+    kind, hint = None, None
+    for tok in _tokens(p.stem):
+        if tok in MAP_TOKENS:
+            kind = MAP_TOKENS[tok]
+            hint = {"normalgl": "opengl", "normaldx": "directx"}.get(tok)
+    return kind, hint
+
+
+def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
+    """Map kind -> (file, convention hint) for the recognisable files of ``folder``.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+        A material folder.
+
+    Returns
+    -------
+    dict
+        ``{kind: (path, hint)}`` with one file per kind: OpenGL normals before DirectX ones, then
+        the better file format; a gloss map only when there is no roughness map.
+
+    Raises
+    ------
+    MatMorpherError
+        The folder does not exist, is not a folder, or holds no recognisable map.
+    """
+    folder = Path(folder)
+    if not folder.exists():
+        raise MatMorpherError(f"{folder}: material folder not found; check the path")
+    if not folder.is_dir():
+        raise MatMorpherError(f"{folder}: not a folder; give a folder of maps or explicit map paths")
+    found: dict[str, list[tuple[tuple, Path, str | None]]] = {}
+    for f in sorted(folder.iterdir()):
+        if not f.is_file() or f.name.startswith("."):
+            continue
+        kind, hint = classify_map_file(f)
+        if kind is None:
+            continue
+        # OpenGL normals before DirectX ones, then better file formats.
+        rank = ({"opengl": 0, None: 1, "directx": 2}[hint], _EXT_RANK.get(f.suffix.lower(), 9), f.name)
+        found.setdefault(kind, []).append((rank, f, hint))
+    maps = {k: (min(v)[1], min(v)[2]) for k, v in found.items()}
+    if "roughness" in maps:
+        maps.pop("gloss", None)
+    if not maps:
+        files = sorted(f.name for f in folder.iterdir() if f.is_file())
+        names = ", ".join(files[:6]) + (f" and {len(files) - 6} more" if len(files) > 6 else "") if files else "no files"
+        raise MatMorpherError(
+            f"{folder}: no recognisable map (found: {names}); name files e.g. albedo.png, normal.png, "
+            f"roughness.png, metallic.png, height.png (ambientCG's *_Color, *_NormalGL, ... and Poly Haven's "
+            f"*_diff_*, *_nor_gl_*, ... names work as they are)")
+    return maps
+
+
+# ----------------------------------------------------------------------------- conversions
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """The sRGB EOTF per channel: sRGB-encoded values in [0, 1] to linear ones (float32).
+
+    The op-set twin is ``shaders.morph_programs.srgb_to_linear``.
+
+    Parameters
+    ----------
+    c : array_like
+        sRGB-encoded values.
+
+    Returns
+    -------
+    ndarray, float32
+        Linear values, same shape.
+    """
+    c = np.asarray(c, np.float32)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`srgb_to_linear`: linear values (negatives clamped to 0) to sRGB-encoded ones.
+
+    Parameters
+    ----------
+    c : array_like
+        Linear values.
+
+    Returns
+    -------
+    ndarray, float32
+        sRGB-encoded values, same shape.
+    """
+    c = np.clip(np.asarray(c, np.float32), 0.0, None)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+def _to_grey(pixels: np.ndarray) -> np.ndarray:
+    c = pixels.shape[2]
+    if c == 1:
+        return pixels[:, :, 0]
+    if c == 2:  # grey + alpha
+        return pixels[:, :, 0]
+    return pixels[:, :, :3].mean(axis=2)
+
+
+def _to_rgb(pixels: np.ndarray) -> np.ndarray:
+    c = pixels.shape[2]
+    if c == 1 or c == 2:
+        return np.repeat(pixels[:, :, :1], 3, axis=2)
+    return pixels[:, :, :3]
+
+
+def resample_image(img: np.ndarray, shape: tuple[int, int], *, wrap: bool = True) -> np.ndarray:
+    """Anti-aliased resampling of an image to another grid.
+
+    Parameters
+    ----------
+    img : (H, W) or (H, W, C) float32 ndarray
+    shape : (int, int)
+        The new (H', W').
+    wrap : bool
+        Tileable image: the filter wraps around the borders.
+
+    Returns
+    -------
+    (H', W'[, C]) float32 ndarray
+        ``img`` itself when the shape is already ``shape``.
+    """
+    if img.shape[:2] == tuple(shape):
+        return img
+    from skimage.transform import resize
+
+    down = shape[0] < img.shape[0] or shape[1] < img.shape[1]
+    out = resize(img, shape + img.shape[2:], order=1, mode="wrap" if wrap else "edge",
+                 anti_aliasing=down, preserve_range=True)
+    return out.astype(np.float32)
+
+
+def resample_material(m: Material, resolution: tuple[int, int]) -> Material:
+    """The material on another texel grid; normals renormalised. The input record is not changed.
+
+    Parameters
+    ----------
+    m : Material
+    resolution : (int, int)
+        The new (W, H).
+
+    Returns
+    -------
+    Material
+        ``m`` itself when it already has that resolution, else a new record.
+    """
+    w, h = resolution
+    if (w, h) == m.resolution:
+        return m
+    from ..parallel import map_bands
+
+    shape = (h, w)
+    # the five maps on the engine's threads (SciPy's interpolation releases the GIL)
+    albedo, normal, roughness, metallic, height = map_bands(
+        lambda i: resample_image(m.map(MAP_NAMES[i]), shape), range(len(MAP_NAMES)))
+    normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-8)
+    return m.with_maps(
+        albedo=np.clip(albedo, 0, 1),
+        normal=normal.astype(np.float32),
+        roughness=np.clip(roughness, 0, 1),
+        metallic=np.clip(metallic, 0, 1),
+        height=np.clip(height, 0, 1),
+    )
+
+
+# ----------------------------------------------------------------------------- loading
+
+def _map_sources(source) -> tuple[dict[str, tuple[Path, str | None]], str]:
+    if isinstance(source, Mapping):
+        maps: dict[str, tuple[Path, str | None]] = {}
+        for key, path in source.items():
+            if path is None:
+                continue
+            kind = MAP_TOKENS.get(str(key).lower(), str(key).lower())
+            if kind not in MAP_NAMES and kind != "gloss":
+                raise MatMorpherError(f"map name {key!r} is not known; use one of {', '.join(MAP_NAMES)} or gloss")
+            p = Path(path)
+            if not p.is_file():
+                raise MatMorpherError(f"{p}: {key} map file not found; check the path")
+            maps[kind] = (p, None)
+        if not maps:
+            raise MatMorpherError("no map paths given; pass at least one of albedo, normal, roughness, metallic, height")
+        name = Path(next(iter(maps.values()))[0]).parent.name
+        return maps, name
+    folder = Path(source)
+    if folder.is_file():
+        raise MatMorpherError(f"{folder}: a single image is not a material; give the folder that holds its maps")
+    return find_maps(folder), folder.name
+
+
+def load_material(source, *, normal_convention: str = "auto", name: str | None = None) -> Material:
+    """Load a material from a folder or a ``{map name: path}`` mapping (docs/design/formulas.md, conventions).
+
+    Parameters
+    ----------
+    source : path or mapping
+        A folder of maps found by name, or explicit per-map paths
+        (keys: albedo, normal, roughness, metallic, height, gloss).
+    normal_convention : {"auto", "opengl", "directx"}
+        Convention of the normal file; "auto" detects it (file name hint first,
+        then the comparison with the height gradient).
+    name : str, optional
+        The material's name in reports (default: the folder's name).
+
+    Returns
+    -------
+    Material
+        The five maps in engine conventions (sRGB-encoded albedo, OpenGL unit normals,
+        maps in [0, 1]); missing maps get defaults, and ``info`` says what was found,
+        assumed and converted.
+
+    Raises
+    ------
+    MatMorpherError
+        Missing folder or file, no recognisable map, unreadable image, a map that
+        cannot be what its name says (one-channel normal map), bad setting.
+    """
+    if normal_convention not in NORMAL_CONVENTIONS:
+        raise MatMorpherError(f"normal convention {normal_convention!r} is not known; use auto, opengl or directx")
+    maps, default_name = _map_sources(source)
+    info = MaterialInfo(name=name or default_name)
+    raw: dict[str, np.ndarray] = {}
+    file_info = {}
+    caught: list[str] = []
+    with notices.collect(caught.append):  # kept in the record, then passed on to the caller's sink
+        for kind, (path, _) in maps.items():
+            pixels, finfo = read_image(path)
+            raw[kind] = pixels
+            file_info[kind] = finfo
+    for text in caught:
+        info.warnings.append(text)
+        notices.warn(text, stacklevel=2)
+    for kind, (path, _) in maps.items():
+        info.maps["roughness" if kind == "gloss" else kind] = str(path)
+        info.bit_depth["roughness" if kind == "gloss" else kind] = file_info[kind].bit_depth
+        info.source_resolution["roughness" if kind == "gloss" else kind] = (file_info[kind].width,
+                                                                             file_info[kind].height)
+
+    # One grid for the whole set: the largest map's.
+    sizes = {k: v.shape[:2] for k, v in raw.items()}
+    target = max(sizes.values(), key=lambda s: (s[0] * s[1], s))
+    for kind, s in sizes.items():
+        if s != target:
+            msg = (f"{maps[kind][0]}: {s[1]}x{s[0]} differs from the other maps ({target[1]}x{target[0]}); "
+                   f"resampled to {target[1]}x{target[0]}")
+            info.warnings.append(msg)
+            notices.warn(msg, stacklevel=2)
+            raw[kind] = resample_image(raw[kind], target)
+    h, w = target
+
+    # Albedo: sRGB-encoded values. Float files hold linear light.
+    if "albedo" in raw:
+        albedo = np.clip(_to_rgb(raw["albedo"]), 0.0, None)
+        if file_info["albedo"].is_float:
+            albedo = linear_to_srgb(albedo)
+        albedo = np.clip(albedo, 0.0, 1.0).astype(np.float32)
+    else:
+        albedo = np.full((h, w, 3), 0.5, np.float32)
+        info.defaults_applied.append("albedo: missing, mid grey (0.5)")
+
+    if "roughness" in raw:
+        roughness = np.clip(_to_grey(raw["roughness"]), 0, 1)
+    elif "gloss" in raw:
+        roughness = np.clip(1.0 - _to_grey(raw["gloss"]), 0, 1)
+        info.defaults_applied.append("roughness: inverted from the gloss map")
+    else:
+        roughness = np.full((h, w), 0.5, np.float32)
+        info.defaults_applied.append("roughness: missing, 0.5")
+
+    if "metallic" in raw:
+        metallic = np.clip(_to_grey(raw["metallic"]), 0, 1)
+    else:
+        metallic = np.zeros((h, w), np.float32)
+        info.defaults_applied.append("metallic: missing, 0")
+
+    height = None
+    if "height" in raw:
+        height = _to_grey(raw["height"]).astype(np.float32)
+        lo, hi = float(height.min()), float(height.max())
+        if lo < 0.0 or hi > 1.0:  # float height in scene units: bring to [0, 1]
+            height = ((height - lo) / (hi - lo) if hi > lo else np.full_like(height, 0.5)).astype(np.float32)
+            info.defaults_applied.append(f"height: values {lo:.3g}..{hi:.3g} rescaled to [0, 1]")
+
+    if "normal" in raw:
+        normal, notes = decode_normals(raw["normal"], file_info["normal"].is_float, str(maps["normal"][0]))
+        info.defaults_applied.extend(notes)
+        hint = maps["normal"][1]
+        if normal_convention != "auto":
+            convention = normal_convention
+        else:
+            detected, confidence = detect_normal_convention(normal, height)
+            convention = detected
+            info.normal_convention_detected = True
+            if hint and hint != detected:
+                msg = (f"{maps['normal'][0]}: file name says {hint} but the pixels look {detected} "
+                       f"(confidence {confidence:.2f}); using {detected} (force it with normal_convention)")
+                info.warnings.append(msg)
+                notices.warn(msg, stacklevel=2)
+        info.normal_convention = convention
+        if convention == "directx":
+            normal[:, :, 1] *= -1.0
+    else:
+        normal = normals_from_height(height) if height is not None else None
+        if normal is None:
+            normal = np.zeros((h, w, 3), np.float32)
+            normal[:, :, 2] = 1.0
+            info.defaults_applied.append("normal: missing, flat")
+        else:
+            info.defaults_applied.append("normal: missing, derived from the height map")
+
+    if height is None and "normal" in raw:
+        height = integrate_normals_frankot_chellappa(normal)
+        info.defaults_applied.append("height: missing, integrated from the normal map (Frankot-Chellappa)")
+    elif height is None:  # neither map: a flat surface (integrating the flat normals gives the same)
+        height = np.full((h, w), 0.5, np.float32)
+        info.defaults_applied.append("height: missing, flat (0.5; there is no normal map to integrate)")
+
+    m = Material(albedo=albedo.astype(np.float32), normal=normal.astype(np.float32),
+                 roughness=roughness.astype(np.float32), metallic=metallic.astype(np.float32),
+                 height=height.astype(np.float32), info=info)
+    m.validate()
+    log.info("loaded %s: %dx%d, maps %s", info.name, w, h, ", ".join(info.maps))
+    return m
+
+
+def working_resolution(a: Material, b: Material, resolution: int | None = None) -> tuple[int, int]:
+    """(W, H) of the common grid of two materials.
+
+    Parameters
+    ----------
+    a, b : Material
+    resolution : int, optional
+        Without it: the larger of the two on each axis. With it: the long side becomes
+        ``resolution`` and the aspect of that common grid is kept.
+
+    Returns
+    -------
+    (int, int)
+        (W, H).
+
+    Raises
+    ------
+    MatMorpherError
+        ``resolution`` below 8.
+    """
+    w = max(a.resolution[0], b.resolution[0])
+    h = max(a.resolution[1], b.resolution[1])
+    if resolution is not None:
+        if int(resolution) < MIN_RESOLUTION:
+            raise MatMorpherError(f"resolution {resolution} is too small; use {MIN_RESOLUTION} pixels or more")
+        scale = int(resolution) / max(w, h)
+        w, h = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+    return w, h
+
+
+def tile_material(m: Material, rows: int = 1, cols: int = 1) -> Material:
+    """``m`` repeated ``rows`` times down and ``cols`` times across (a tileable material's larger tile).
+
+    Parameters
+    ----------
+    m : Material
+    rows, cols : int
+        Repeats along the height and the width.
+
+    Returns
+    -------
+    Material
+        A new record of (cols·W, rows·H) texels.
+    """
+    def rep(x):
+        return np.ascontiguousarray(np.tile(x, (rows, cols) + (1,) * (x.ndim - 2)))
+    return m.with_maps(**{n: rep(m.map(n)) for n in MAP_NAMES})
+
+
+def match_aspect(a: Material, b: Material, *, tileable: bool = True) -> tuple[Material, Material, str | None]:
+    """Bring two materials to one aspect ratio without stretching texels, when tiling can.
+
+    If one material's aspect (width / height) is n times the other's (n a whole number,
+    within 1 %), the wider one is tiled n times vertically: both then have the
+    narrower one's aspect and every texel keeps its shape.
+
+    Parameters
+    ----------
+    a, b : Material
+    tileable : bool
+        Only tileable materials may be tiled; False leaves both as they are.
+
+    Returns
+    -------
+    (Material, Material, str or None)
+        The pair, and the sentence that says what was done (None when nothing was).
+    """
+    ra, rb = a.resolution[0] / a.resolution[1], b.resolution[0] / b.resolution[1]
+    if abs(np.log(ra / rb)) < 0.01 or not tileable:
+        return a, b, None
+    wide, narrow = ("A", "B") if ra > rb else ("B", "A")
+    ratio = max(ra, rb) / min(ra, rb)
+    n = int(round(ratio))
+    if n < 2 or abs(ratio - n) > 0.01 * n:
+        return a, b, None
+    m = a if wide == "A" else b
+    tiled = tile_material(m, rows=n)
+    what = (f"material {wide} ({m.resolution[0]}x{m.resolution[1]}) is {n}x as wide for its height as "
+            f"{narrow}; tiled {n}x vertically to {tiled.resolution[0]}x{tiled.resolution[1]} so that its texels "
+            f"keep their shape (materials are taken as tileable)")
+    return (tiled, b, what) if wide == "A" else (a, tiled, what)
+
+
+def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **kw) -> tuple[Material, Material]:
+    """Load two materials on one working grid (docs/design/formulas.md).
+
+    Materials of different aspects: tiled to one aspect when the ratio is a whole number
+    (:func:`match_aspect`), else resampled with a notice naming the stretch.
+
+    Parameters
+    ----------
+    a, b : path, mapping or Material
+        What :func:`load_material` takes, or a loaded material.
+    resolution : int, optional
+        Long side of the working grid (see :func:`working_resolution`).
+    tileable : bool
+        The materials tile (allows :func:`match_aspect` to tile them).
+    **kw
+        Passed to :func:`load_material` (``normal_convention``).
+
+    Returns
+    -------
+    (Material, Material)
+        A and B with the same resolution.
+
+    Raises
+    ------
+    MatMorpherError
+        As :func:`load_material`.
+    """
+    ma = a if isinstance(a, Material) else load_material(a, **kw)
+    mb = b if isinstance(b, Material) else load_material(b, **kw)
+    sizes = f"{ma.resolution[0]}x{ma.resolution[1]} vs {mb.resolution[0]}x{mb.resolution[1]}"
+    ma, mb, tiled = match_aspect(ma, mb, tileable=tileable)
+    if tiled:
+        notices.warn(tiled, stacklevel=2)
+    res = working_resolution(ma, mb, resolution)
+    stretch = [(name, res[0] / m.resolution[0] / (res[1] / m.resolution[1])) for name, m in (("A", ma), ("B", mb))]
+    stretch = [(name, s) for name, s in stretch if abs(np.log(s)) >= 0.02]  # not the rounding of a size
+    if stretch:
+        parts = ", ".join(f"{name}'s {max(s, 1 / s):.2f}x {'horizontally' if s > 1 else 'vertically'}"
+                          for name, s in stretch)
+        notices.warn(f"materials have different aspects ({sizes}); both resampled to {res[0]}x{res[1]}, "
+                     f"which stretches {parts}; crop them to one aspect for an undistorted morph", stacklevel=2)
+    elif resolution is None and ma.resolution != mb.resolution:
+        notices.warn(f"materials differ in size ({sizes}); both resampled to {res[0]}x{res[1]}", stacklevel=2)
+    return resample_material(ma, res), resample_material(mb, res)
+
+
+# ----------------------------------------------------------------------------- saving
+
+def encode_map(array: np.ndarray, map_name: str | None, fmt: str) -> np.ndarray:
+    """Engine values to stored values.
+
+    Parameters
+    ----------
+    array : ndarray
+        An engine map.
+    map_name : str or None
+        Which map: normals are stored as (n + 1) / 2, albedo as linear values in EXR
+        files (sRGB-encoded otherwise), other maps (and None) as they are.
+    fmt : str
+        The file format (``"png8"``, ``"png16"``, ``"exr"``).
+
+    Returns
+    -------
+    float32 ndarray
+        The values to write.
+    """
+    if map_name == "normal":
+        return (np.asarray(array, np.float32) * 0.5 + 0.5).astype(np.float32)
+    if map_name == "albedo" and fmt == "exr":
+        return srgb_to_linear(np.clip(array, 0, 1))
+    return np.asarray(array, np.float32)
+
+
+def _map_name_of(path: Path) -> str | None:
+    stem = path.stem.lower()
+    for name in MAP_NAMES:
+        if stem == name or stem.startswith(name + "_"):
+            return name
+    return None
+
+
+def stored_map(array: np.ndarray, map_name: str | None, fmt: str, *, rows: int = 64) -> np.ndarray:
+    """An engine map as the file stores it: :func:`encode_map`, then ``image_io.quantize``.
+
+    Both are per texel, so they run on bands of ``rows`` rows into the one output array:
+    the float temporaries of a 4K map (clip, scale, round: 200 MB each for a colour map)
+    shrink to a band's.
+
+    Parameters
+    ----------
+    array : ndarray
+        The engine map, (H, W) or (H, W, C).
+    map_name : str or None
+        As for :func:`encode_map`.
+    fmt : {"png8", "png16", "exr"}
+    rows : int
+        Band height.
+
+    Returns
+    -------
+    (H, W, C) ndarray
+        uint8 (png8), uint16 (png16) or float16 (exr), the same values as quantising the whole map.
+    """
+    arr = np.asarray(array)
+    out = None
+    for r0 in range(0, arr.shape[0], rows):
+        band = quantize(encode_map(arr[r0:r0 + rows], map_name, fmt), fmt)
+        if out is None:
+            out = np.empty((arr.shape[0],) + band.shape[1:], band.dtype)
+        out[r0:r0 + band.shape[0]] = band
+    return out
+
+
+def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, map_name: str | None = None,
+             compression: int | None = None) -> Path:
+    """Save one engine map atomically (temporary name, then rename).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+    array : ndarray
+        The engine map.
+    fmt : {"png8", "png16", "exr"}
+    map_name : str, optional
+        Selects the encoding (:func:`encode_map`); default: taken from the file name,
+        e.g. ``normal_0003.png``.
+    compression : int, optional
+        PNG zlib level (``image_io.PNG_COMPRESSION`` by default).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    MatMorpherError
+        The file cannot be written (the message names it).
+    """
+    path = Path(path)
+    name = map_name or _map_name_of(path)
+    return write_stored(path, stored_map(array, name, fmt), fmt, compression=compression)
+
+
+def save_material(folder: str | os.PathLike, m: Material, fmt: str = "png8", suffix: str = "") -> dict[str, Path]:
+    """Save the five maps of ``m`` as ``folder/<map><suffix>.<ext>``.
+
+    Parameters
+    ----------
+    folder : str or PathLike
+    m : Material
+    fmt : {"png8", "png16", "exr"}
+    suffix : str
+        Appended to each map's name (``"_0003"`` for a sequence frame).
+
+    Returns
+    -------
+    dict
+        Map name -> the file written.
+
+    Raises
+    ------
+    MatMorpherError
+        Unknown format, or a file that cannot be written.
+    """
+    if fmt not in SAVE_FORMATS:
+        raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
+    ext = SAVE_FORMATS[fmt]
+    return {n: save_map(Path(folder) / f"{n}{suffix}{ext}", m.map(n), fmt, map_name=n) for n in MAP_NAMES}

@@ -1,0 +1,150 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The command server (issue 14, item 17): a served command behaves as a plain one.
+
+The server runs in its own process (``matmorpher server start``) with a private runtime
+folder per test module; every check compares a command run through it with the same
+command run on its own (``MATMORPHER_SERVER=off``), and reads the server's own count of
+the commands it ran, so a test cannot pass by a client quietly running the command itself.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from matmorpher.matmorpher_addon.cli import resident_server as command_server
+
+pytestmark = pytest.mark.skipif(not command_server.supported(), reason="the command server needs POSIX fork")
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def _env(runtime: Path, **extra) -> dict:
+    env = dict(os.environ, MATMORPHER_RUNTIME_DIR=str(runtime), PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    env.pop("MATMORPHER_SERVER", None)
+    env.update(extra)
+    return env
+
+
+def _matmorpher(args, env, cwd=None, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "matmorpher", *args], env=env, cwd=cwd, capture_output=True,
+                          text=True, timeout=300, **kw)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """A running server (no warm-up: each served command loads its kernels, as a plain one does)."""
+    runtime = tmp_path_factory.mktemp("runtime")
+    env = _env(runtime)
+    started = _matmorpher(["server", "start", "--no-warm-up", "--idle-minutes", "10"], env)
+    assert started.returncode == 0, started.stderr
+    path = command_server.socket_path(environ=env)
+    try:
+        yield env, path
+    finally:
+        status = command_server.ping(path)
+        _matmorpher(["server", "stop"], env)
+        if status and command_server.ping(path):  # pragma: no cover - a stop that did not work
+            os.kill(status.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="module")
+def material(demo_folders):
+    return demo_folders("materials", 96, seed=3)
+
+
+def _served(path: Path) -> int:
+    status = command_server.ping(path)
+    assert status is not None, "the server is not running"
+    return status.commands
+
+
+def test_server_key_follows_the_engine_files_and_the_import_settings(tmp_path):
+    engine = tmp_path / "engine"
+    (engine / "sub").mkdir(parents=True)
+    (engine / "a.py").write_text("x = 1\n")
+    (engine / "sub" / "b.py").write_text("y = 2\n")
+    env = {"HOME": "/h"}
+    key = command_server.server_key(engine, env)
+    assert command_server.server_key(engine, dict(env, MATMORPHER_THREADS="1")) == key  # read per command
+    assert command_server.server_key(engine, dict(env, MATMORPHER_NO_JIT="1")) != key
+    assert command_server.server_key(engine, dict(env, NUMBA_OPT="0")) != key
+    (engine / "sub" / "b.py").write_text("y = 22\n")  # an edited installation never meets the old server
+    assert command_server.server_key(engine, env) != key
+
+
+def test_a_served_command_prints_writes_and_exits_as_a_plain_one(server, material, tmp_path):
+    env, path = server
+    plain = dict(env, MATMORPHER_SERVER="off")
+    before = _served(path)
+    # relative paths from the client's folder; an info report on stdout
+    a, b = (_matmorpher(["info", "tiles"], e, cwd=material) for e in (env, plain))
+    assert (a.returncode, a.stdout, a.stderr) == (b.returncode, b.stdout, b.stderr) and a.returncode == 0
+    # a user mistake: the same one line and exit status 2
+    a, b = (_matmorpher(["info", "no_such_folder"], e, cwd=material) for e in (env, plain))
+    assert (a.returncode, a.stdout, a.stderr) == (b.returncode, b.stdout, b.stderr) and a.returncode == 2
+    assert a.stderr.count("\n") == 1 and "no_such_folder" in a.stderr
+    # argparse's own usage error, exit 2
+    a, b = (_matmorpher(["info", "tiles", "--no-such-flag"], e, cwd=material) for e in (env, plain))
+    assert (a.returncode, a.stderr) == (b.returncode, b.stderr) == (2, b.stderr)
+    assert "unrecognized arguments" in a.stderr
+    # files written with the client's umask, not the server's
+    out = tmp_path / "c.json"
+    a = _matmorpher(["contours", str(material / "tiles"), "--json", str(out)], env,
+                    preexec_fn=lambda: os.umask(0o027))
+    assert a.returncode == 0, a.stderr
+    assert (out.stat().st_mode & 0o777) == 0o640
+    b = _matmorpher(["contours", str(material / "tiles"), "--json", str(tmp_path / "d.json")], plain)
+    assert a.stdout.split("\n")[0].split(",")[:2] == b.stdout.split("\n")[0].split(",")[:2]  # curves, points
+    assert _served(path) == before + 4
+
+
+def test_commands_bypass_a_server_of_other_settings_or_when_told(server, material):
+    env, path = server
+    before = _served(path)
+    for e in (dict(env, MATMORPHER_SERVER="off"), dict(env, MATMORPHER_NO_JIT="1")):
+        r = _matmorpher(["info", str(material / "tiles")], e)
+        assert r.returncode == 0 and "tiles" in r.stdout
+    assert _served(path) == before  # both ran on their own
+    assert command_server.socket_path(environ=dict(env, MATMORPHER_NO_JIT="1")) != path
+
+
+def test_ctrl_c_reaches_the_served_command_and_leaves_no_output(server, material, tmp_path):
+    env, path = server
+    before = _served(path)
+    out = tmp_path / "g.npz"
+    # 300 outer iterations: ~10 s of work whatever the machine, so the Ctrl-C always lands inside it
+    proc = subprocess.Popen([sys.executable, "-m", "matmorpher", "transport", str(material / "tiles"),
+                             str(material / "planks"), "--iterations", "300", "--out", str(out)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while _served(path) == before and time.monotonic() < deadline:  # the server has forked its child
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name != out.name and "g" in p.name]  # no temporary left
+
+
+def test_server_status_and_a_second_start(server):
+    env, path = server
+    r = _matmorpher(["server", "status"], env)
+    assert r.returncode == 0 and f"socket {path}" in r.stdout
+    r = _matmorpher(["server", "start"], env)
+    assert r.returncode == 0 and r.stdout.startswith("already running")
+
+
+def test_a_socket_path_too_long_is_one_line_naming_the_setting(tmp_path):
+    env = _env(tmp_path / ("d" * 120))
+    r = _matmorpher(["server", "start"], env)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "too long" in r.stderr and "MATMORPHER_RUNTIME_DIR" in r.stderr
+    assert not (tmp_path / ("d" * 120)).exists()
