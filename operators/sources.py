@@ -5,7 +5,7 @@
   engine loads: a folder path, or an engine :class:`Material` read from a Blender
   material (pixels need bpy, so that happens here, not on the worker thread).
 - :func:`load_sources` (any thread) brings both onto one working grid with
-  ``material_io.load_pair``; the last pair is cached, keyed by what it was made
+  ``io.materials.load_pair``; the last pair is cached, keyed by what it was made
   from, so Compute, Preview and Contours do not reload the files.
 - :func:`store_transport` / :func:`stored_transport` keep the grid in the scene's
   ID properties (float32 array), so it is saved with the .blend and a reopened

@@ -5,7 +5,7 @@
 (paper §6, material database amplification). Here:
 
 - :func:`find_materials`: every folder under LIBRARY holding at least one file the
-  loader recognises as a map (``material_io.classify_map_file``), named by its path
+  loader recognises as a map (``io.map_names.classify_map_file``), named by its path
   relative to LIBRARY (``bricks/red_01``); hidden folders are not searched, links to
   folders are followed (a library may be a folder of links);
 - :func:`content_hash`: SHA-256 over the names and bytes of a folder's map files: the
@@ -29,7 +29,7 @@ __all__ = ["find_materials", "content_hash", "all_pairs", "partner_pairs", "mate
 
 
 def _has_map(folder: Path) -> bool:
-    from ..io.materials import classify_map_file
+    from ..io.map_names import classify_map_file
 
     try:
         return any(f.is_file() and not f.name.startswith(".") and classify_map_file(f)[0] is not None
@@ -75,7 +75,7 @@ def find_materials(library: str | os.PathLike, *, skip: tuple[Path, ...] = ()) -
 
 
 def _map_files(folder: Path) -> list[Path]:
-    from ..io.materials import classify_map_file
+    from ..io.map_names import classify_map_file
 
     return sorted(f for f in folder.iterdir()
                   if f.is_file() and not f.name.startswith(".") and classify_map_file(f)[0] is not None)

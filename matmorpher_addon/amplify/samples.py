@@ -261,7 +261,7 @@ def _load_prepared(side: dict, recipe: dict, work: dict) -> dict:
 
 def _on_one_grid(ia: dict, ib: dict, recipe: dict, work: dict, said: list) -> tuple[dict, dict, str, str]:
     """Both prepared materials on one grid: as they are when their shapes agree; otherwise both
-    brought to a common grid (``material_io.load_pair``: tiling or resampling) and prepared again
+    brought to a common grid (``io.materials.load_pair``: tiling or resampling) and prepared again
     for this pair (counted as ``material_adapted``)."""
     from ..io.materials import load_pair
     from .work_cache import digest
@@ -287,7 +287,7 @@ def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: 
     cols = {"alpha": None, "alpha_map": None, "alpha_seed": None}
     if spec["kind"] == "alpha_map":
         from .alpha_maps import random_alpha_map
-        from ..io.materials import save_map
+        from ..io.saving import save_map
 
         from ..io.images import read_image
 
@@ -301,7 +301,7 @@ def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: 
     settings = MorphSettings(mode=recipe["mode"], color_space=recipe["color_space"], filter=recipe["filter"],
                              transition=recipe.get("transition", "height"))
     bake(ia["material"], ib["material"], target, alpha, staging, settings=settings, fmt=recipe["format"],
-         preview=False, precomputed=(ia["pre"], ib["pre"]), compression=recipe.get("png_compression"))
+         contact_sheet=False, precomputed=(ia["pre"], ib["pre"]), compression=recipe.get("png_compression"))
     return cols
 
 

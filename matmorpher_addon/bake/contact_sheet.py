@@ -223,7 +223,7 @@ def contact_sheet(rows: list[tuple[str, np.ndarray]], path=None, *, labels: bool
     gap : int
         Pixels between pictures.
     compression : int, optional
-        PNG zlib level (``image_io.PNG_COMPRESSION`` by default).
+        PNG zlib level (``io.images.PNG_COMPRESSION`` by default).
 
     Returns
     -------

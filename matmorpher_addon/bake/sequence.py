@@ -7,15 +7,15 @@ sets); the command line's interface (docs/design/product.md) gives the file name
 - one α (a number or an α map): ``DIR/<map>.<ext>``;
 - a sequence: ``DIR/<map>_<frame:04d>.<ext>`` (Blender's image-sequence naming,
   frames numbered from ``first_frame`` = 1);
-- ``DIR/preview.png``: the contact sheet of :mod:`.preview`;
+- ``DIR/preview.png``: the contact sheet of :mod:`.contact_sheet`;
 
 with maps albedo, normal, roughness, metallic, height and formats png8, png16,
 exr (albedo sRGB-encoded in PNG, linear in EXR, normals as (n + 1)/2; see
-``material_io.save_map``).
+``io.saving.save_map``).
 
 Nothing half-done is left looking complete (docs/design/product.md, bad input): every file is first written
 into a hidden temporary folder beside the outputs, and only once every frame and
-the preview are written are they renamed into ``DIR``; a cancel (the progress
+the contact sheet are written are they renamed into ``DIR``; a cancel (the progress
 callback returns False: :class:`Cancelled`) or an error removes the temporary
 folder and leaves ``DIR`` as it was. Sequence files of an earlier bake in ``DIR``
 that the new sequence does not overwrite (e.g. frames 6-10 of a longer run) are
@@ -58,7 +58,8 @@ class BakeResult:
 
     files: dict[int | None, dict[str, Path]]
     """frame number (None for a single α) -> map name -> final path."""
-    preview: Path | None
+    contact_sheet: Path | None
+    """the contact sheet written (``DIR/preview.png``), or None."""
     alphas: list[float | None]
     """α of each frame (None where an α map drove it)."""
     out_dir: Path
@@ -69,7 +70,8 @@ class BakeResult:
     """seconds the bake spent on each frame's files outside the frame workers: quantising its five
     maps to the files' storage type, and waiting for them to be written (they are encoded on
     writer threads while the next frame is morphed)."""
-    preview_s: float = 0.0
+    contact_sheet_s: float = 0.0
+    """seconds spent on the contact sheet: its thumbnails' morphs and the sheet itself."""
     removed_stale: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     files_moved: bool = False
@@ -103,7 +105,7 @@ def frame_alphas(frames: int) -> list[float]:
 
 
 def compare_modes(mode: str) -> list[str]:
-    """Modes the preview shows beside the baked one: ``linear`` and ``full`` always appear.
+    """Modes the contact sheet shows beside the baked one: ``linear`` and ``full`` always appear.
 
     Parameters
     ----------
@@ -152,7 +154,7 @@ def _write(path: Path, data: np.ndarray, fmt: str, compression: int) -> None:
 
 
 def reduced_map(alpha: np.ndarray, factor: int, shape) -> np.ndarray:
-    """An α map reduced like ``preview.reduced`` reduces the materials (block mean).
+    """An α map reduced like ``contact_sheet.reduced`` reduces the materials (block mean).
 
     Parameters
     ----------
@@ -212,14 +214,14 @@ def _source_folders(a: Material, b: Material) -> list[tuple[str, Path]]:
 
 def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[float], out_dir, *,
          settings=None, fmt: str = "png8", sequence: bool | None = None, first_frame: int = 1,
-         preview: bool = True, preview_size: int = 160, writer_threads: int | None = None,
-         frame_workers: int | None = None, preview_max: int = 512, compression: int | None = None,
+         contact_sheet: bool = True, thumbnail_size: int = 160, writer_threads: int | None = None,
+         frame_workers: int | None = None, contact_sheet_max: int = 512, compression: int | None = None,
          precomputed: tuple | None = None, progress: Progress | None = None) -> BakeResult:
     """Bake the morph of ``a`` into ``b`` along the transport grid ``target``.
 
     Parameters
     ----------
-    a, b : materials on one working grid (``material_io.load_pair``).
+    a, b : materials on one working grid (``io.materials.load_pair``).
     target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N-1), l/(N-1))``.
     alpha : a number (one frame), an (H, W) α map (one frame, spatially varying
         morph) or a sequence of numbers (one frame each).
@@ -228,24 +230,24 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     fmt : ``png8`` | ``png16`` | ``exr``.
     sequence : force sequence naming even for one α (default: a list is a sequence).
     first_frame : number of the first frame's files.
-    preview : also write ``preview.png`` (maps + shaded render, mode vs. linear rows).
-    preview_size : thumbnail size in the contact sheet, px.
+    contact_sheet : also write the contact sheet ``preview.png`` (maps + shaded render, mode vs. linear rows).
+    thumbnail_size : thumbnail size in the contact sheet, px.
     writer_threads : threads encoding files while the next frame is morphed (default: one
         per core, ``parallel.default_threads``).
     frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
-    preview_max : the contact sheet's rows are morphed on the output grid up to this
+    contact_sheet_max : the contact sheet's rows are morphed on the output grid up to this
         size, above it on the materials reduced to it (thumbnails are 160 px anyway).
     precomputed : ``(pre_a, pre_b)``, the ``morph.precompute`` of ``a`` and ``b`` with
         ``settings.wrap`` (``matmorpher amplify`` computes them once per material, not once
         per bake); default: computed here.
-    compression : PNG zlib level 0..9 (default ``image_io.PNG_COMPRESSION``); the same
+    compression : PNG zlib level 0..9 (default ``io.images.PNG_COMPRESSION``); the same
         pixels at every level, and at one level the same bytes.
     progress : ``progress(fraction, message) -> bool | None``; False cancels.
 
     Returns
     -------
     BakeResult
-        The files written per frame, the preview, the α of each frame, the stale files of
+        The files written per frame, the contact sheet, the α of each frame, the stale files of
         an earlier sequence that were removed, the warnings and the time of each stage.
 
     Raises
@@ -263,7 +265,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     if fmt not in FORMATS:
         raise MatMorpherError(f"{{setting}} {fmt!r} is not supported; use one of {', '.join(FORMATS)}", setting="format")
     from ..io.images import check_png_compression
-    from ..io.materials import stored_map
+    from ..io.saving import stored_map
     from ..parallel import default_threads
 
     compression = check_png_compression(compression)
@@ -320,7 +322,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                          f"{earlier[-1]}), left as they are beside the new single-α maps; bake into an "
                          "empty {out} to keep the two apart")
     staging = Path(tempfile.mkdtemp(prefix=".matmorpher-bake-", dir=out_dir))
-    result = BakeResult(files={}, preview=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
+    result = BakeResult(files={}, contact_sheet=None, alphas=[None if is_map else f for f in frames], out_dir=out_dir)
     # A finished frame is quantised to the files' storage type at once (a 4K frame: 604 MB of
     # float maps become 151 MB of png8 pixels) and its float maps dropped; the files are then
     # encoded on writer threads (OpenImageIO releases the GIL) while the next frame is morphed.
@@ -361,25 +363,25 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             # Frames in parallel instead of tiles in parallel: the whole frame (inverse warp,
             # p2, thumbnails) overlaps, not only the programs.
             settings = replace(settings, threads=1)
-        if preview:
+        if contact_sheet:
             from .contact_sheet import thumbnail
 
         def label(j):
             return f"frame {j + 1}/{n}" if seq else "morph"
 
         # The contact sheet compares modes on the same grid: the output's own grid up to
-        # ``preview_max`` px, above that the materials reduced to it (a 4K linear/full
+        # ``contact_sheet_max`` px, above that the materials reduced to it (a 4K linear/full
         # comparison at full size would double the bake's time and memory for thumbnails).
         small = None
-        if preview and max(a.shape) > preview_max:
+        if contact_sheet and max(a.shape) > contact_sheet_max:
             from .contact_sheet import reduced
 
-            factor = -(-max(a.shape) // preview_max)
+            factor = -(-max(a.shape) // contact_sheet_max)
             sa, sb = reduced(a, factor), reduced(b, factor)
             small = (sa, sb, factor, morph_mod.precompute(sa, color_spaces=spaces, wrap=settings.wrap),
                      morph_mod.precompute(sb, color_spaces=spaces, wrap=settings.wrap))
 
-        def preview_rows(al, m):
+        def sheet_rows(al, m):
             what = "alpha map" if is_map else f"a={al:.3g}"
             modes = [settings.mode] + compare_modes(settings.mode)
             out = []
@@ -391,7 +393,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
                     sa, sb, factor, psa, psb = small
                     als = al if not is_map else reduced_map(al, factor, sa.shape)
                     mo = morph_mod.morph_frame(sa, sb, target, als, st, psa, psb)
-                out.append((f"{mode}\n{what}", thumbnail(mo, preview_size)))
+                out.append((f"{mode}\n{what}", thumbnail(mo, thumbnail_size)))
                 del mo
             return out
 
@@ -399,7 +401,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             t0 = time.perf_counter()
             m = morph_mod.morph_frame(a, b, target, al, settings, pre_a, pre_b)
             morph_s = time.perf_counter() - t0
-            thumbs = preview_rows(al, m) if preview else []
+            thumbs = sheet_rows(al, m) if contact_sheet else []
             return m, morph_s, thumbs, time.perf_counter() - t0 - morph_s
 
         frame_pool = worker_pool(workers, "matmorpher-frame")
@@ -415,9 +417,9 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
             for j in range(workers):
                 submit(j)
             for i, number in enumerate(numbers):
-                m, morph_s, thumbs, preview_s = futures.pop(i).result()
+                m, morph_s, thumbs, sheet_s = futures.pop(i).result()
                 result.morph_s.append(morph_s)
-                result.preview_s += preview_s
+                result.contact_sheet_s += sheet_s
                 _check(progress, 0.05 + 0.85 * (i + 0.9) / n, f"{label(i)}: writing")
                 t0 = time.perf_counter()
                 stored = {name: stored_map(m.map(name), name, fmt) for name in MAP_NAMES}
@@ -439,14 +441,14 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
         waited = drain()
         if result.write_s:
             result.write_s[-1] += waited
-        if preview:
+        if contact_sheet:
             _check(progress, 0.95, "preview")
-            from .contact_sheet import contact_sheet
+            from .contact_sheet import contact_sheet as draw_contact_sheet
 
             t0 = time.perf_counter()
-            contact_sheet(rows, staging / "preview.png", compression=compression)
-            result.preview_s += time.perf_counter() - t0
-            result.preview = out_dir / "preview.png"
+            draw_contact_sheet(rows, staging / "preview.png", compression=compression)
+            result.contact_sheet_s += time.perf_counter() - t0
+            result.contact_sheet = out_dir / "preview.png"
         _check(progress, 0.99, "finishing")
         # Everything is written: move it in, then drop an older run's extra sequence frames.
         moved = set()

@@ -8,7 +8,7 @@ To offer a new transport setting on the command line, add one row.
 
 The defaults shown in the help are written here (building the parser must not
 import the solver: every command would pay for it); a test checks them, and the
-choices, against ``transport_grid``.
+choices, against ``transport``.
 """
 
 from __future__ import annotations

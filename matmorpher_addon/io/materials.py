@@ -1,11 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Loading PBR material sets into :class:`Material` records, and saving maps. Uses no bpy.
+"""Loading PBR material sets into :class:`Material` records in the engine's conventions. Uses no bpy.
 
-Conventions: docs/design/formulas.md. A material comes from a folder (maps found by name, any case, any
-supported extension: plain names such as ``albedo``/``normal``/``roughness``,
-ambientCG ``*_Color``/``*_NormalGL``/``*_NormalDX``/``*_Roughness``/``*_Metalness``/
-``*_Displacement``, Poly Haven ``*_diff_*``/``*_nor_gl_*``/``*_nor_dx_*``/``*_rough_*``/
-``*_metal_*``/``*_disp_*``) or from explicit per-map paths. What the loader does:
+A material comes from a folder (its maps found by name, :mod:`.map_names`) or from
+explicit per-map paths; the conventions are those of docs/design/formulas.md. What the
+loader does:
 
 - albedo kept as sRGB-encoded values (8/16-bit files as stored; float files, which
   hold linear values, are encoded to sRGB); other maps are data;
@@ -19,14 +17,12 @@ ambientCG ``*_Color``/``*_NormalGL``/``*_NormalDX``/``*_Roughness``/``*_Metalnes
 - maps of one set with different sizes are resampled (anti-aliased) to the largest
   one, with a warning; :func:`load_pair` brings two materials to one working grid.
 
-Source files are only ever read.
+Source files are only ever read; :mod:`.saving` writes maps.
 """
 
 from __future__ import annotations
 
 import logging
-import os
-import re
 from pathlib import Path
 from typing import Mapping
 
@@ -34,124 +30,17 @@ import numpy as np
 
 from .. import notices
 from ..errors import MatMorpherError
-from .images import SAVE_FORMATS, SUPPORTED_EXTENSIONS, quantize, read_image, write_stored
 from ..material import MAP_NAMES, Material, MaterialInfo
+from .images import read_image
+from .map_names import MAP_TOKENS, find_maps
 from .normal_maps import (decode_normals, detect_normal_convention, integrate_normals_frankot_chellappa,
                           normals_from_height)
 
 log = logging.getLogger(__name__)
 
-# Token (lower case, whole word of the file stem) -> map it names. "gloss" is a
-# roughness map stored inverted.
-MAP_TOKENS: dict[str, str] = {
-    **dict.fromkeys(("albedo", "basecolor", "base_color", "color", "colour", "diffuse", "diff", "col"), "albedo"),
-    **dict.fromkeys(("normal", "normals", "nor", "nrm", "norm", "normalgl", "normaldx"), "normal"),
-    **dict.fromkeys(("roughness", "rough", "rgh"), "roughness"),
-    **dict.fromkeys(("gloss", "glossiness"), "gloss"),
-    **dict.fromkeys(("metallic", "metalness", "metal", "mtl"), "metallic"),
-    **dict.fromkeys(("height", "displacement", "disp", "bump", "heightmap"), "height"),
-}
-# Two-word names (Poly Haven "nor_gl", "base_color") joined before lookup.
-_JOINED = {("base", "color"): "basecolor", ("nor", "gl"): "normalgl", ("nor", "dx"): "normaldx",
-           ("normal", "gl"): "normalgl", ("normal", "dx"): "normaldx",
-           ("normal", "opengl"): "normalgl", ("normal", "directx"): "normaldx"}
-# Preferred file when several carry the same map: better precision first.
-_EXT_RANK = {".exr": 0, ".tif": 1, ".tiff": 1, ".png": 2, ".tga": 3, ".jpg": 4, ".jpeg": 4}
-
 NORMAL_CONVENTIONS = ("auto", "opengl", "directx")
 MIN_RESOLUTION = 8
 """the smallest working resolution (long side, pixels) a pair can be brought to."""
-
-
-def _tokens(stem: str) -> list[str]:
-    # Split camelCase too ("NormalGL" stays one token when all caps follow).
-    words = [w for w in re.split(r"[^0-9A-Za-z]+", stem) if w]
-    tokens = [w.lower() for w in words]
-    joined: list[str] = []
-    i = 0
-    while i < len(tokens):
-        if i + 1 < len(tokens) and (tokens[i], tokens[i + 1]) in _JOINED:
-            joined.append(_JOINED[(tokens[i], tokens[i + 1])])
-            i += 2
-        else:
-            joined.append(tokens[i])
-            i += 1
-    return joined
-
-
-def classify_map_file(path: str | os.PathLike) -> tuple[str | None, str | None]:
-    """(map kind or None, normal convention hint or None) for one file name.
-
-    The last recognised token wins, because material sets name the asset first and
-    the map last ("metal_plate_diff_1k" is an albedo).
-
-    Parameters
-    ----------
-    path : str or PathLike
-        A file name (only the name is read, not the file).
-
-    Returns
-    -------
-    (str or None, str or None)
-        The map kind (``"albedo"``, ``"normal"``, ``"roughness"``, ``"metallic"``, ``"height"``,
-        ``"gloss"``) or None, and ``"opengl"``/``"directx"`` when the name says so (``_gl``, ``_dx``).
-    """
-    p = Path(path)
-    if p.suffix.lower() not in SUPPORTED_EXTENSIONS:
-        return None, None
-    kind, hint = None, None
-    for tok in _tokens(p.stem):
-        if tok in MAP_TOKENS:
-            kind = MAP_TOKENS[tok]
-            hint = {"normalgl": "opengl", "normaldx": "directx"}.get(tok)
-    return kind, hint
-
-
-def find_maps(folder: str | os.PathLike) -> dict[str, tuple[Path, str | None]]:
-    """Map kind -> (file, convention hint) for the recognisable files of ``folder``.
-
-    Parameters
-    ----------
-    folder : str or PathLike
-        A material folder.
-
-    Returns
-    -------
-    dict
-        ``{kind: (path, hint)}`` with one file per kind: OpenGL normals before DirectX ones, then
-        the better file format; a gloss map only when there is no roughness map.
-
-    Raises
-    ------
-    MatMorpherError
-        The folder does not exist, is not a folder, or holds no recognisable map.
-    """
-    folder = Path(folder)
-    if not folder.exists():
-        raise MatMorpherError(f"{folder}: material folder not found; check the path")
-    if not folder.is_dir():
-        raise MatMorpherError(f"{folder}: not a folder; give a folder of maps or explicit map paths")
-    found: dict[str, list[tuple[tuple, Path, str | None]]] = {}
-    for f in sorted(folder.iterdir()):
-        if not f.is_file() or f.name.startswith("."):
-            continue
-        kind, hint = classify_map_file(f)
-        if kind is None:
-            continue
-        # OpenGL normals before DirectX ones, then better file formats.
-        rank = ({"opengl": 0, None: 1, "directx": 2}[hint], _EXT_RANK.get(f.suffix.lower(), 9), f.name)
-        found.setdefault(kind, []).append((rank, f, hint))
-    maps = {k: (min(v)[1], min(v)[2]) for k, v in found.items()}
-    if "roughness" in maps:
-        maps.pop("gloss", None)
-    if not maps:
-        files = sorted(f.name for f in folder.iterdir() if f.is_file())
-        names = ", ".join(files[:6]) + (f" and {len(files) - 6} more" if len(files) > 6 else "") if files else "no files"
-        raise MatMorpherError(
-            f"{folder}: no recognisable map (found: {names}); name files e.g. albedo.png, normal.png, "
-            f"roughness.png, metallic.png, height.png (ambientCG's *_Color, *_NormalGL, ... and Poly Haven's "
-            f"*_diff_*, *_nor_gl_*, ... names work as they are)")
-    return maps
 
 
 # ----------------------------------------------------------------------------- conversions
@@ -554,129 +443,3 @@ def load_pair(a, b, *, resolution: int | None = None, tileable: bool = True, **k
     elif resolution is None and ma.resolution != mb.resolution:
         notices.warn(f"materials differ in size ({sizes}); both resampled to {res[0]}x{res[1]}", stacklevel=2)
     return resample_material(ma, res), resample_material(mb, res)
-
-
-# ----------------------------------------------------------------------------- saving
-
-def encode_map(array: np.ndarray, map_name: str | None, fmt: str) -> np.ndarray:
-    """Engine values to stored values.
-
-    Parameters
-    ----------
-    array : ndarray
-        An engine map.
-    map_name : str or None
-        Which map: normals are stored as (n + 1) / 2, albedo as linear values in EXR
-        files (sRGB-encoded otherwise), other maps (and None) as they are.
-    fmt : str
-        The file format (``"png8"``, ``"png16"``, ``"exr"``).
-
-    Returns
-    -------
-    float32 ndarray
-        The values to write.
-    """
-    if map_name == "normal":
-        return (np.asarray(array, np.float32) * 0.5 + 0.5).astype(np.float32)
-    if map_name == "albedo" and fmt == "exr":
-        return srgb_to_linear(np.clip(array, 0, 1))
-    return np.asarray(array, np.float32)
-
-
-def _map_name_of(path: Path) -> str | None:
-    stem = path.stem.lower()
-    for name in MAP_NAMES:
-        if stem == name or stem.startswith(name + "_"):
-            return name
-    return None
-
-
-def stored_map(array: np.ndarray, map_name: str | None, fmt: str, *, rows: int = 64) -> np.ndarray:
-    """An engine map as the file stores it: :func:`encode_map`, then ``image_io.quantize``.
-
-    Both are per texel, so they run on bands of ``rows`` rows into the one output array:
-    the float temporaries of a 4K map (clip, scale, round: 200 MB each for a colour map)
-    shrink to a band's.
-
-    Parameters
-    ----------
-    array : ndarray
-        The engine map, (H, W) or (H, W, C).
-    map_name : str or None
-        As for :func:`encode_map`.
-    fmt : {"png8", "png16", "exr"}
-    rows : int
-        Band height.
-
-    Returns
-    -------
-    (H, W, C) ndarray
-        uint8 (png8), uint16 (png16) or float16 (exr), the same values as quantising the whole map.
-    """
-    arr = np.asarray(array)
-    out = None
-    for r0 in range(0, arr.shape[0], rows):
-        band = quantize(encode_map(arr[r0:r0 + rows], map_name, fmt), fmt)
-        if out is None:
-            out = np.empty((arr.shape[0],) + band.shape[1:], band.dtype)
-        out[r0:r0 + band.shape[0]] = band
-    return out
-
-
-def save_map(path: str | os.PathLike, array: np.ndarray, fmt: str = "png8", *, map_name: str | None = None,
-             compression: int | None = None) -> Path:
-    """Save one engine map atomically (temporary name, then rename).
-
-    Parameters
-    ----------
-    path : str or PathLike
-        The file to write.
-    array : ndarray
-        The engine map.
-    fmt : {"png8", "png16", "exr"}
-    map_name : str, optional
-        Selects the encoding (:func:`encode_map`); default: taken from the file name,
-        e.g. ``normal_0003.png``.
-    compression : int, optional
-        PNG zlib level (``image_io.PNG_COMPRESSION`` by default).
-
-    Returns
-    -------
-    Path
-        The file written.
-
-    Raises
-    ------
-    MatMorpherError
-        The file cannot be written (the message names it).
-    """
-    path = Path(path)
-    name = map_name or _map_name_of(path)
-    return write_stored(path, stored_map(array, name, fmt), fmt, compression=compression)
-
-
-def save_material(folder: str | os.PathLike, m: Material, fmt: str = "png8", suffix: str = "") -> dict[str, Path]:
-    """Save the five maps of ``m`` as ``folder/<map><suffix>.<ext>``.
-
-    Parameters
-    ----------
-    folder : str or PathLike
-    m : Material
-    fmt : {"png8", "png16", "exr"}
-    suffix : str
-        Appended to each map's name (``"_0003"`` for a sequence frame).
-
-    Returns
-    -------
-    dict
-        Map name -> the file written.
-
-    Raises
-    ------
-    MatMorpherError
-        Unknown format, or a file that cannot be written.
-    """
-    if fmt not in SAVE_FORMATS:
-        raise MatMorpherError(f"format {fmt!r} is not supported; use one of {', '.join(SAVE_FORMATS)}")
-    ext = SAVE_FORMATS[fmt]
-    return {n: save_map(Path(folder) / f"{n}{suffix}{ext}", m.map(n), fmt, map_name=n) for n in MAP_NAMES}

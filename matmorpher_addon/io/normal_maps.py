@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Normal maps: decoding stored pixels, telling OpenGL from DirectX, height from normals and back. Uses no bpy.
 
-What the loader (``material_io``) and the Blender material reader do with a normal map
+What the loader (``io.materials``) and the Blender material reader do with a normal map
 (docs/design/formulas.md, conventions): memory always holds unit OpenGL (+Y up) normals.
 """
 

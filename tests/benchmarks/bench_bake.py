@@ -7,7 +7,7 @@ For each size it prints the median seconds of
 - ``inverse``: the rasterised inverse warp alone (N = 128 grid);
 - ``frame``: ``morph.morph_frame`` in ``full`` mode at α = 0.5 (inverse warp,
   fetches, histogram blend, normal reorientation) — the figure the goal is about;
-- ``write``: saving the five maps (png8 and exr) through ``material_io.save_map``;
+- ``write``: saving the five maps (png8 and exr) through ``io.saving.save_map``;
 plus the precomputation of one material and the sharp fetch's bounds of both (done once
 per bake, not per frame) and
 the peak memory of one frame (tracemalloc, NumPy allocations) and the process's
@@ -89,7 +89,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     from matmorpher.matmorpher_addon.morph import inverse_warp as iw
     from matmorpher.matmorpher_addon.morph import frame as morph
-    from matmorpher.matmorpher_addon.io.materials import save_map
+    from matmorpher.matmorpher_addon.io.saving import save_map
 
     target = smooth_grid()
     rows = []
@@ -133,7 +133,7 @@ def main(argv=None):
                 gc.collect()
                 t0, c0 = time.perf_counter(), time.process_time()
                 bake(a, b, target, list(np.linspace(0, 1, args.sequence)), d, settings=settings, fmt="exr",
-                     preview=False)
+                     contact_sheet=False)
                 seq_wall = (time.perf_counter() - t0) / args.sequence
                 seq_cpu = (time.process_time() - c0) / args.sequence
         maxrss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -113,7 +113,8 @@ def _median_pair(runs: list[tuple[float, float]]) -> tuple[float, float]:
 
 
 def _small_copy(src: Path, dst: Path, px: int = 512) -> Path:
-    from matmorpher.matmorpher_addon.io.materials import load_pair, save_material
+    from matmorpher.matmorpher_addon.io.materials import load_pair
+    from matmorpher.matmorpher_addon.io.saving import save_material
 
     if not dst.is_dir():
         m, _ = load_pair(src, src, resolution=px)

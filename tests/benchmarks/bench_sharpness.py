@@ -690,7 +690,7 @@ def colour_rows(a, b, target, pre, failures, label):
 
 
 def save_crops(png_dir: Path, stem: str, albedos: dict):
-    from matmorpher.matmorpher_addon.io.materials import save_map
+    from matmorpher.matmorpher_addon.io.saving import save_map
 
     png_dir.mkdir(parents=True, exist_ok=True)
     crops = [albedos[k][:256, :256] for k in ("sharp", "bil", "lin")]
@@ -701,7 +701,7 @@ def save_crops(png_dir: Path, stem: str, albedos: dict):
 def save_heights(png_dir: Path, stem: str, maps: list):
     """256² crops of height maps side by side (stretched to the first one's 0.5–99.5% range), and a 4×
     enlargement (nearest texel) of their top-left 64² corner, where single texels can be seen."""
-    from matmorpher.matmorpher_addon.io.materials import save_map
+    from matmorpher.matmorpher_addon.io.saving import save_map
 
     png_dir.mkdir(parents=True, exist_ok=True)
     lo, hi = np.percentile(maps[0][:256, :256], [0.5, 99.5])

@@ -85,7 +85,7 @@ def parse_scales(text: str) -> tuple[int, ...]:
     return tuple(sorted(set(scales)))
 
 
-#: the CLI's words for the settings ``contour_report.low_points_advice`` suggests
+#: the CLI's words for the settings ``contours.report.low_points_advice`` suggests
 CLI_WORDS = {
     "channels": lambda v: "--channels " + ",".join(v),
     "q": lambda v: f"--q {v:g}",

@@ -37,7 +37,7 @@ def add_parser(subparsers) -> None:
 
 def save_demo_material(folder: Path, m) -> None:
     """Save a generated material as a folder of maps (16-bit height, so normals stay smooth)."""
-    from ...io.materials import save_map
+    from ...io.saving import save_map
 
     folder.mkdir(parents=True, exist_ok=True)
     for name in ("albedo", "normal", "roughness", "metallic"):

@@ -10,7 +10,7 @@
             [--channels C] [--lambda λ] [--grid-size N] [--direction D] ...   (without --grid)
 
 Without ``--grid`` the contours of both materials and the transport grid are
-computed (``transport_grid.transport_between``), with the options of
+computed (``transport.transport_between``), with the options of
 ``matmorpher transport`` (``transport_options``: the same flags, defined once).
 Writes ``DIR/<map>.<ext>`` for one α (``--alpha`` or ``--alpha-map``),
 ``DIR/<map>_<frame:04d>.<ext>`` for ``--frames N`` (α from 0 to 1), and
@@ -86,7 +86,7 @@ def add_blend_arguments(p) -> None:
                         f"material does, softer in-between frames)")
 
 
-#: ``image_io.PNG_COMPRESSION``, written here for the same reason (a test checks they agree).
+#: ``io.images.PNG_COMPRESSION``, written here for the same reason (a test checks they agree).
 PNG_COMPRESSION_DEFAULT = 1
 
 
@@ -258,8 +258,8 @@ def describe(result) -> str:
         last = result.files[frames[-1]]
         text = (f"wrote {len(frames)} frames x 5 maps to {result.out_dir} "
                 f"({first['albedo'].name} ... {last['height'].name})")
-    if result.preview is not None:
-        text += f"\npreview: {result.preview}"
+    if result.contact_sheet is not None:
+        text += f"\npreview: {result.contact_sheet}"
     return text
 
 

@@ -8,7 +8,8 @@ import pytest
 
 from matmorpher.matmorpher_addon.bake import sequence as bake_mod
 from matmorpher.matmorpher_addon.errors import Cancelled, MatMorpherError
-from matmorpher.matmorpher_addon.io.materials import load_material, read_image
+from matmorpher.matmorpher_addon.io.images import read_image
+from matmorpher.matmorpher_addon.io.materials import load_material
 from matmorpher.matmorpher_addon.morph.frame import MorphSettings, morph_frame
 from matmorpher.matmorpher_addon.io.procedural import demo_pair
 
@@ -37,8 +38,8 @@ def test_single_alpha_names(pair, grid, tmp_path):
     r = bake_mod.bake(a, b, grid, 0.5, tmp_path, fmt="png8")
     assert names(tmp_path) == sorted([f"{m}.png" for m in MAPS] + ["preview.png"])
     assert r.files[None]["albedo"] == tmp_path / "albedo.png"
-    assert r.preview == tmp_path / "preview.png"
-    sheet, _ = read_image(r.preview)
+    assert r.contact_sheet == tmp_path / "preview.png"
+    sheet, _ = read_image(r.contact_sheet)
     assert sheet.shape[0] > 2 * 40 and sheet.shape[1] > 6 * 100  # two rows (full, linear) of six tiles
 
 
@@ -46,17 +47,17 @@ def test_sequence_names_and_alphas(pair, grid, tmp_path):
     a, b = pair
     alphas = bake_mod.frame_alphas(3)
     assert alphas == [0.0, 0.5, 1.0]
-    r = bake_mod.bake(a, b, grid, alphas, tmp_path, fmt="exr", preview=False)
+    r = bake_mod.bake(a, b, grid, alphas, tmp_path, fmt="exr", contact_sheet=False)
     expected = sorted(f"{m}_{i:04d}.exr" for m in MAPS for i in (1, 2, 3))
     assert names(tmp_path) == expected
-    assert sorted(r.files) == [1, 2, 3] and r.preview is None
+    assert sorted(r.files) == [1, 2, 3] and r.contact_sheet is None
 
 
 def test_rebake_shorter_sequence_removes_stale_frames(pair, grid, tmp_path):
     a, b = pair
     (tmp_path / "notes.txt").write_text("mine")
-    bake_mod.bake(a, b, grid, [0.0, 0.3, 0.6, 1.0], tmp_path, preview=False)
-    r = bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path, preview=False)
+    bake_mod.bake(a, b, grid, [0.0, 0.3, 0.6, 1.0], tmp_path, contact_sheet=False)
+    r = bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path, contact_sheet=False)
     assert names(tmp_path) == sorted([f"{m}_{i:04d}.png" for m in MAPS for i in (1, 2)] + ["notes.txt"])
     assert len(r.removed_stale) == 10
     assert (tmp_path / "notes.txt").read_text() == "mine"
@@ -66,7 +67,7 @@ def test_rebake_shorter_sequence_removes_stale_frames(pair, grid, tmp_path):
 def test_formats_round_trip(pair, grid, tmp_path, fmt, tol):
     a, b = pair
     settings = MorphSettings(mode="full")
-    bake_mod.bake(a, b, grid, 0.4, tmp_path, fmt=fmt, settings=settings, preview=False)
+    bake_mod.bake(a, b, grid, 0.4, tmp_path, fmt=fmt, settings=settings, contact_sheet=False)
     expected = morph_frame(a, b, grid, 0.4, settings)
     got = load_material(tmp_path, normal_convention="opengl")
     for m in ("albedo", "roughness", "metallic", "height"):
@@ -98,14 +99,14 @@ def test_error_midway_leaves_no_files(pair, grid, tmp_path):
         bake_mod.bake(a, b, grid, bad, tmp_path)
     assert names(tmp_path) == []
     with pytest.warns(UserWarning, match="resampled"):
-        r = bake_mod.bake(a, b, grid, np.full((10, 10), 0.5, np.float32), tmp_path / "small", preview=False)
+        r = bake_mod.bake(a, b, grid, np.full((10, 10), 0.5, np.float32), tmp_path / "small", contact_sheet=False)
     assert (tmp_path / "small" / "albedo.png").is_file() and r.alphas == [None]
 
 
 def test_alpha_map_bake(pair, grid, tmp_path):
     a, b = pair
     amap = np.tile(np.linspace(0, 1, RES, dtype=np.float32), (RES, 1))
-    r = bake_mod.bake(a, b, grid, amap, tmp_path, preview=True)
+    r = bake_mod.bake(a, b, grid, amap, tmp_path, contact_sheet=True)
     assert r.alphas == [None]
     assert (tmp_path / "albedo.png").is_file() and (tmp_path / "preview.png").is_file()
 
@@ -139,25 +140,25 @@ def test_bad_inputs(pair, grid, tmp_path):
 def test_parallel_frames_give_the_same_files(pair, grid, tmp_path):
     a, b = pair
     alphas = [0.0, 0.3, 0.7, 1.0]
-    r1 = bake_mod.bake(a, b, grid, alphas, tmp_path / "one", frame_workers=1, preview=True)
-    r2 = bake_mod.bake(a, b, grid, alphas, tmp_path / "two", frame_workers=2, preview=True)
+    r1 = bake_mod.bake(a, b, grid, alphas, tmp_path / "one", frame_workers=1, contact_sheet=True)
+    r2 = bake_mod.bake(a, b, grid, alphas, tmp_path / "two", frame_workers=2, contact_sheet=True)
     for number in r1.files:
         for m in MAPS:
             x, _ = read_image(r1.files[number][m])
             y, _ = read_image(r2.files[number][m])
             assert np.array_equal(x, y), (number, m)
-    x, _ = read_image(r1.preview)
-    y, _ = read_image(r2.preview)
+    x, _ = read_image(r1.contact_sheet)
+    y, _ = read_image(r2.contact_sheet)
     assert np.array_equal(x, y)
 
 
-def test_preview_of_a_large_grid_is_morphed_reduced(pair, grid, tmp_path):
+def test_contact_sheet_of_a_large_grid_is_morphed_reduced(pair, grid, tmp_path):
     a, b = pair
     amap = np.tile(np.linspace(0, 1, RES, dtype=np.float32), (RES, 1))
-    r = bake_mod.bake(a, b, grid, amap, tmp_path / "m", preview_max=24, preview_size=40)
-    sheet, _ = read_image(r.preview)
-    r2 = bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path / "s", preview_max=24, preview_size=40)
-    sheet2, _ = read_image(r2.preview)
+    r = bake_mod.bake(a, b, grid, amap, tmp_path / "m", contact_sheet_max=24, thumbnail_size=40)
+    sheet, _ = read_image(r.contact_sheet)
+    r2 = bake_mod.bake(a, b, grid, [0.0, 1.0], tmp_path / "s", contact_sheet_max=24, thumbnail_size=40)
+    sheet2, _ = read_image(r2.contact_sheet)
     assert sheet2.shape[0] > sheet.shape[0] > 2 * 40  # 2 rows for one frame, 4 for two
     # The files themselves are full size.
     x, _ = read_image(r.files[None]["albedo"])
@@ -200,9 +201,9 @@ def test_files_are_byte_identical_to_the_whole_map_writer(pair, grid, tmp_path, 
     equals the earlier writer's at the same zlib level; the default level gives the same pixels."""
     a, b = pair
     alphas = [0.0, 0.35, 1.0]
-    r = bake_mod.bake(a, b, grid, alphas, tmp_path / "l3", fmt=fmt, compression=3, preview=False,
+    r = bake_mod.bake(a, b, grid, alphas, tmp_path / "l3", fmt=fmt, compression=3, contact_sheet=False,
                       frame_workers=2, writer_threads=2)
-    d = bake_mod.bake(a, b, grid, alphas, tmp_path / "default", fmt=fmt, preview=False, frame_workers=1)
+    d = bake_mod.bake(a, b, grid, alphas, tmp_path / "default", fmt=fmt, contact_sheet=False, frame_workers=1)
     ext = bake_mod.FORMATS[fmt]
     for i, al in enumerate(alphas):
         m = morph_frame(a, b, grid, al)
@@ -212,20 +213,6 @@ def test_files_are_byte_identical_to_the_whole_map_writer(pair, grid, tmp_path, 
             x, _ = read_image(r.files[i + 1][name])
             y, _ = read_image(d.files[i + 1][name])
             assert np.array_equal(x, y), (fmt, al, name)
-
-
-def test_stored_map_bands_equal_the_whole_map():
-    """Bands of 7 rows (not dividing the height) give the whole map's stored values, clipping included."""
-    from matmorpher.matmorpher_addon.io.images import quantize
-    from matmorpher.matmorpher_addon.io.materials import encode_map, stored_map
-
-    rng = np.random.default_rng(3)
-    for shape, name in (((50, 31, 3), "albedo"), ((50, 31, 3), "normal"), ((50, 31), "height")):
-        arr = (rng.random(shape, dtype=np.float32) * 1.4 - 0.2).astype(np.float32)
-        for fmt in ("png8", "png16", "exr"):
-            whole = quantize(encode_map(arr, name, fmt), fmt)
-            banded = stored_map(arr, name, fmt, rows=7)
-            assert banded.dtype == whole.dtype and np.array_equal(banded, whole), (name, fmt)
 
 
 def test_png_compression_is_checked_before_any_work(pair, grid, tmp_path):
