@@ -5,10 +5,10 @@ Modules, each with one ``classes`` tuple registered in order here:
 
 - :mod:`.properties`: ``Scene.matmorpher`` (sources, θ, transport settings and report,
   α, baking), ``Material.matmorpher`` / ``Object.matmorpher`` (what MatMorpher made);
-- :mod:`.ops_transport`: ``matmorpher.compute_transport``, ``matmorpher.show_contours``;
-- :mod:`.ops_preview`: ``matmorpher.create_preview``, ``matmorpher.paint_alpha``,
+- :mod:`.compute_transport`: ``matmorpher.compute_transport``, ``matmorpher.show_contours``;
+- :mod:`.create_preview`: ``matmorpher.create_preview``, ``matmorpher.paint_alpha``,
   ``matmorpher.apply_to_selected``;
-- :mod:`.ops_bake`: ``matmorpher.bake_sequence``;
+- :mod:`.bake_sequence`: ``matmorpher.bake_sequence``;
 - :mod:`.panels`: the "MatMorpher" tab of the 3D Viewport sidebar.
 
 Helpers without classes: :mod:`.material_source` (Blender material -> engine
@@ -32,9 +32,9 @@ from __future__ import annotations
 import bpy
 from bpy.app.handlers import persistent
 
-from . import ops_bake, ops_preview, ops_transport, panels, properties
+from . import bake_sequence, compute_transport, create_preview, panels, properties
 
-_modules = (properties, ops_transport, ops_preview, ops_bake, panels)
+_modules = (properties, compute_transport, create_preview, bake_sequence, panels)
 
 
 @persistent

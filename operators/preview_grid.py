@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The preview grid in the scene: its object, mesh, α vertex group and α image (the Blender layer).
 
-Shared by the operators (``ops_preview``, ``ops_transport``, ``ops_bake``) and the
+Shared by the operators (``create_preview``, ``compute_transport``, ``bake_sequence``) and the
 properties' update callbacks; it holds no operator, and imports none of those
 modules, so they all import it and not each other. The grid's geometry itself
 (rest vertices, bilinear f, f(q) − q) is the engine's (``grid_geometry``,

@@ -695,7 +695,7 @@ def test_sidebar_ranges_are_what_the_engine_accepts():
     """Every transport and contour field's hard limits pass the engine's own checks (λ = 0 is not offered)."""
     from matmorpher.matmorpher_addon.contours import extraction as contours
     from matmorpher.matmorpher_addon import transport as transport_grid
-    from matmorpher.operators.ops_transport import contour_options, transport_settings
+    from matmorpher.operators.compute_transport import contour_options, transport_settings
 
     s = empty_scene().matmorpher
     rna = type(s).bl_rna.properties
@@ -791,7 +791,7 @@ def test_contour_warnings_name_their_material_once():
 
     from matmorpher.matmorpher_addon.contours.extraction import material_contours
     from matmorpher.matmorpher_addon.material import flat_material
-    from matmorpher.operators.ops_transport import contour_report, contour_warnings
+    from matmorpher.operators.compute_transport import contour_report, contour_warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -2,8 +2,7 @@
 """The import graph of the project's modules: no cycle, and the engine imports nothing of Blender.
 
 Read from the source (``ast``), so imports inside functions count too: a cycle hidden
-behind a function-level import still ties the modules together (issue 15.2 ended
-``ops_preview`` ↔ ``ops_transport`` ↔ ``properties``).
+behind a function-level import still ties the modules together.
 """
 
 from __future__ import annotations
@@ -109,7 +108,7 @@ def test_relative_imports_resolve(tmp_path):
 
 def test_no_import_cycle_among_the_project_modules():
     graph = import_graph(ROOT)
-    assert len(graph) > 50 and graph["operators.ops_preview"], "the graph missed the modules"
+    assert len(graph) > 50 and graph["operators.create_preview"], "the graph missed the modules"
     assert cycles(graph) == []
 
 

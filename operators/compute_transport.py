@@ -34,7 +34,7 @@ def contour_options(s) -> dict:
             "max_points": int(s.contour_max_points) or None}
 
 
-#: the sidebar's words for the settings ``contour_report.low_points_advice`` suggests
+#: the sidebar's words for the settings ``contours.report.low_points_advice`` suggests
 SIDEBAR_WORDS = {
     "channels": lambda v: "Channels: " + " + ".join(c.capitalize() for c in v),
     "q": lambda v: f"Q: {v:g}",
@@ -43,7 +43,7 @@ SIDEBAR_WORDS = {
 
 
 def contour_report(ca, cb, q: float) -> str:
-    """The Contours panel's report of A and B, one line each (``contour_report.report_lines``)."""
+    """The Contours panel's report of A and B, one line each (``contours.report.report_lines``)."""
     from ..matmorpher_addon.contours.report import report_lines
 
     lines = []
