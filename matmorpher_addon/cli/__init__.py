@@ -17,6 +17,9 @@ import warnings
 
 from ..errors import MatMorpherError, render
 
+__all__ = ["COMMANDS", "FLAG_NAMES", "build_parser", "entry", "flag_names", "main", "one_line", "program",
+           "show_warning"]
+
 COMMANDS = ("info", "contours", "transport", "morph", "batch", "amplify", "demo", "server")
 
 
@@ -141,12 +144,12 @@ def one_line(text: str) -> str:
     return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
-_NAMES: dict[str, str] = {}
+FLAG_NAMES: dict[str, str] = {}
 """The running command line's :func:`flag_names` (set by :func:`main`)."""
 
 
 def _format_warning(message, category, filename, lineno, line=None):
-    return f"matmorpher: warning: {one_line(render(str(message), _NAMES))}\n"
+    return f"matmorpher: warning: {one_line(render(str(message), FLAG_NAMES))}\n"
 
 
 def show_warning(text: str) -> None:
@@ -184,13 +187,13 @@ def main(argv: list[str] | None = None) -> int:
     from ..io.images import quiet_native_errors
 
     quiet_native_errors()  # libpng's own "libpng error: ..." lines; the error line says it all
-    _NAMES.clear()
-    _NAMES.update(flag_names(parser))
+    FLAG_NAMES.clear()
+    FLAG_NAMES.update(flag_names(parser))
     warnings.formatwarning = _format_warning
     try:
         return int(args.func(args) or 0)
     except MatMorpherError as exc:
-        print(f"matmorpher: error: {one_line(exc.render(_NAMES))}", file=sys.stderr)
+        print(f"matmorpher: error: {one_line(exc.render(FLAG_NAMES))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("matmorpher: interrupted; no partial output was kept", file=sys.stderr)

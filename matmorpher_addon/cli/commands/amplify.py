@@ -260,7 +260,7 @@ def _material_row(template: dict, name: str, error: str, worker: str | None) -> 
 
 def run(args) -> int:
     from ...amplify import samples as amplify
-    from .. import _NAMES, show_warning
+    from .. import FLAG_NAMES, show_warning
 
     t_start = time.perf_counter()
     library, out = Path(args.library), check_output_folder(args.out)
@@ -272,7 +272,7 @@ def run(args) -> int:
               "resolution": args.resolution, "channels": transport_options.channels_from_args(args),
               "transport": transport_options.given(args), "mode": args.mode, "color_space": args.color_space,
               "filter": args.filter, "transition": args.transition, "format": args.format,
-              "png_compression": args.png_compression, "names": dict(_NAMES), "engine": amplify.engine_version()}
+              "png_compression": args.png_compression, "names": dict(FLAG_NAMES), "engine": amplify.engine_version()}
     if isinstance(recipe["channels"], tuple):
         recipe["channels"] = list(recipe["channels"])
     from ...amplify.runners import DaskRunner, LocalRunner
@@ -374,7 +374,7 @@ def run(args) -> int:
                         for w in value["warnings"]:
                             show_warning(f"{name}: {w}")
                     else:
-                        error = value["error"] if ok else amplify.error_text(value, _NAMES)
+                        error = value["error"] if ok else amplify.error_text(value, FLAG_NAMES)
                         work["material_failed"] += 1
                         material_rows[name] = _material_row(template, name, error,
                                                             value.get("worker") if ok else None)
@@ -389,7 +389,7 @@ def run(args) -> int:
                             work[k] = work.get(k, 0) + v
                         peak[value["worker"]] = max(peak.get(value["worker"], 0.0), value["peak_rss_mb"])
                     else:
-                        message = amplify.error_text(value, _NAMES)
+                        message = amplify.error_text(value, FLAG_NAMES)
                         pair_specs = [s for s in specs[name] if s["sample"] not in rows]
                         failed = []
                         for spec in pair_specs:

@@ -265,6 +265,6 @@ def run(args) -> int:
 
 
 def _names() -> dict:
-    from .. import _NAMES
+    from .. import FLAG_NAMES
 
-    return _NAMES
+    return FLAG_NAMES
