@@ -1,15 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Optional Numba compilation for the engine's few sequential hot loops. Uses no bpy.
+"""The kernel policy: optional Numba compilation of the engine's few sequential loops. Uses no bpy.
 
-Kernel modules (``smooth_contours_jit``, ``transport_jit``, ``inverse_warp_jit``,
-``fold_free_jit``) decorate their functions with :func:`kernel`; without Numba (not
-installed, ``MATMORPHER_NO_JIT=1``, or a kernel that failed once in this process)
-:func:`available` is False and the callers run their NumPy code instead. This is the
-one switch: callers ask :func:`available`, run a kernel through :func:`call` and, on a
-:class:`KernelFailure`, call :func:`fall_back` and run their NumPy code (tests compare
-both paths by switching ``_DISABLED``). Compiled code is cached on disk beside the modules
-(or in Numba's user cache when that is not writable), so the compilation (~20 s for
-all kernels) is paid once per installation; later processes load it in ~0.3 s.
+The compiled twins (``pkg/name_jit.py``) decorate their functions with :func:`kernel`.
+Without Numba (not installed, ``MATMORPHER_NO_JIT=1``, or a kernel that failed once in
+this process) :func:`available` is False and the callers run their NumPy code. Callers
+ask :func:`available`, run a kernel through :func:`call` and, on a :class:`KernelFailure`,
+call :func:`fall_back` and run their NumPy code. Compiled code is cached on disk beside
+the modules (or in Numba's user cache when that is not writable), so it is compiled once
+per installation. The rule and the calling pattern: docs/design/compiled.md.
 """
 
 from __future__ import annotations
@@ -84,7 +82,8 @@ def call(fn, *args):
 
     Returns
     -------
-    What ``fn`` returns.
+    object
+        What ``fn`` returns.
 
     Raises
     ------
@@ -108,7 +107,8 @@ def kernel(fn):
 
     Returns
     -------
-    The compiled dispatcher, or ``fn``.
+    callable
+        The compiled dispatcher, or ``fn``.
     """
     if _nb is None:
         return fn

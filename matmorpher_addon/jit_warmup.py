@@ -1,12 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The compiled kernels as a whole: is this their first use, and compiling them ahead. Uses no bpy.
+"""First use of the compiled kernels, and the warm-up that compiles them ahead. Uses no bpy.
 
-Numba compiles the contour, transport and inverse-warp kernels the first time a
-process of a new installation calls them (measured ~45 s in a fresh Blender), then
-caches them on disk (``jit``: later processes load them in ~0.3 s). The sidebar
-says so while a job waits on it (:data:`FIRST_USE_MESSAGE`) and, when the extension
-is enabled in an interactive Blender, compiles them on a background thread
-(:func:`warm_up`), so that the artist's first *Compute* usually finds them ready.
+Numba compiles the contour, transport and inverse-warp kernels the first time a process
+of a new installation calls them, then loads them from its on-disk cache
+(docs/design/compiled.md). :func:`first_use` tells whether a job will have to compile
+first (the sidebar then shows :data:`FIRST_USE_MESSAGE`); :func:`warm_up` compiles them
+by running a tiny job, and :func:`warm_up_in_background` does so on a thread when the
+extension is enabled in an interactive Blender.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ _warm_thread: threading.Thread | None = None
 
 
 def _cached(dispatcher) -> bool:
+    """Whether a kernel is compiled in this process or has an index in Numba's on-disk cache."""
     if getattr(dispatcher, "signatures", ()):  # already compiled or loaded in this process
         return True
     try:  # Numba's on-disk cache: an index file per kernel (numba.core.caching.FunctionCache)
@@ -64,8 +65,14 @@ def first_use() -> bool:
 
 
 def warm_up() -> float:
-    """Compile (or load) the kernels by running a tiny contour detection, transport and inverse warp
-    (~45 s the first time in an installation, well under a second afterwards). Returns seconds."""
+    """Compile (or load from the cache) the kernels by running a tiny contour detection, transport
+    and inverse warp.
+
+    Returns
+    -------
+    float
+        The seconds it took.
+    """
     import time
 
     import numpy as np
@@ -86,9 +93,9 @@ def warm_up() -> float:
 
 
 def warm_up_in_background() -> threading.Thread | None:
-    """Start a daemon thread that runs :func:`warm_up` if this is the kernels' first use (the check,
-    which imports Numba, runs on the thread too: enabling the extension stays instant). Once per
-    process.
+    """Start a daemon thread that runs :func:`warm_up` if this is the kernels' first use, once per
+    process. The check, which imports Numba, runs on the thread too, so enabling the extension
+    does not wait for it.
 
     Returns
     -------

@@ -55,9 +55,9 @@ def register():
     if _repack_painted_images not in bpy.app.handlers.save_pre:
         bpy.app.handlers.save_pre.append(_repack_painted_images)
     if not bpy.app.background:
-        # An artist's first Compute would wait ~45 s on Numba: compile while they set up the sources.
-        from ..matmorpher_addon import jit_warmup as kernels
-        kernels.warm_up_in_background()
+        # An artist's first Compute would wait on Numba's compilation: compile while they set up the sources.
+        from ..matmorpher_addon import jit_warmup
+        jit_warmup.warm_up_in_background()
 
 
 def unregister():

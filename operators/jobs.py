@@ -88,11 +88,11 @@ class _Job:
         variable); nothing process-wide is touched, so two jobs, or a job and the
         interface, never lose or mix each other's warnings.
         """
-        from ..matmorpher_addon import jit_warmup as kernels
+        from ..matmorpher_addon import jit_warmup
 
-        if kernels.first_use():  # the first job after install waits ~45 s on Numba: say why
-            self.note = kernels.FIRST_USE_MESSAGE
-            self.progress(0.0, kernels.FIRST_USE_MESSAGE)
+        if jit_warmup.first_use():  # the first job after install waits on Numba's compilation: say why
+            self.note = jit_warmup.FIRST_USE_MESSAGE
+            self.progress(0.0, jit_warmup.FIRST_USE_MESSAGE)
         with notices.collect(self._notice):
             return work(payload, self.progress)
 

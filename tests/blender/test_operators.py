@@ -770,19 +770,19 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
 
 def test_first_use_says_the_kernels_are_compiling(monkeypatch):
     """A job that will compile the kernels says so in the status bar, for the whole job."""
-    from matmorpher.matmorpher_addon import jit_warmup as kernels
+    from matmorpher.matmorpher_addon import jit_warmup
     from matmorpher.operators import jobs
 
-    monkeypatch.setattr(kernels, "first_use", lambda: True)
+    monkeypatch.setattr(jit_warmup, "first_use", lambda: True)
     job = jobs._Job("matmorpher.compute_transport")
     assert job.call(lambda p, progress: progress(0.4, "contours of A") and "ok", None) == "ok"
     line = jobs.status_text("MatMorpher transport", job, 12.0)
-    assert line == (f"MatMorpher transport: contours of A (40%, 12 s) · {kernels.FIRST_USE_MESSAGE} · "
+    assert line == (f"MatMorpher transport: contours of A (40%, 12 s) · {jit_warmup.FIRST_USE_MESSAGE} · "
                     "Esc to cancel")
-    monkeypatch.setattr(kernels, "first_use", lambda: False)
+    monkeypatch.setattr(jit_warmup, "first_use", lambda: False)
     job = jobs._Job("matmorpher.compute_transport")
     job.call(lambda p, progress: progress(0.4, "contours of A"), None)
-    assert kernels.FIRST_USE_MESSAGE not in jobs.status_text("MatMorpher transport", job, 1.0)
+    assert jit_warmup.FIRST_USE_MESSAGE not in jobs.status_text("MatMorpher transport", job, 1.0)
 
 
 def test_contour_warnings_name_their_material_once():

@@ -1,18 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""First use of the compiled kernels: detected, and compiled ahead by warm_up (issue 14.3)."""
+"""First use of the compiled kernels: detected, and compiled ahead by warm_up."""
 
 from __future__ import annotations
 
 import pytest
 
 from matmorpher.matmorpher_addon import jit
-from matmorpher.matmorpher_addon import jit_warmup as kernels
+from matmorpher.matmorpher_addon import jit_warmup
 
 
 def test_warm_up_leaves_no_first_use_behind():
-    seconds = kernels.warm_up()
+    seconds = jit_warmup.warm_up()
     assert seconds >= 0.0
-    assert kernels.first_use() is False  # compiled (or loaded) now, or Numba is off
+    assert jit_warmup.first_use() is False  # compiled (or loaded) now, or Numba is off
 
 
 @pytest.mark.skipif(not jit.available(), reason="Numba not available")
@@ -27,6 +27,6 @@ def test_first_use_is_seen_from_the_cache(monkeypatch):
                 _index_path = "/nonexistent/edge_points.nbi"
 
     monkeypatch.setattr(edges_jit, "edge_points", Uncached)
-    assert kernels.first_use() is True
+    assert jit_warmup.first_use() is True
     monkeypatch.setattr(jit, "available", lambda: False)
-    assert kernels.first_use() is False  # NumPy path: nothing to compile
+    assert jit_warmup.first_use() is False  # NumPy path: nothing to compile
