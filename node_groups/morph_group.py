@@ -40,9 +40,9 @@ coarse normals (factor ≈ 1).
 Size and cost: the full morph is ~170 nodes on the grid path and ~220 on the UV
 path (16 fixed-point iterations), 10 distinct images (≤ 16 for Eevee), 2 geometry
 attributes on the grid path (``mm_rest``, ``mm_alpha_s``) plus the UV map. The
-node backend precomposes T with both inverse CDFs (``NodeOps.fuse_luts``), which
-took the grid path from 2.07× to 1.38× a linear mix in Eevee CPU time per sample
-(llvmpipe, 512², tests/benchmarks/bench_eevee.py).
+node backend precomposes T with both inverse CDFs (``NodeOps.fuse_luts``), one
+lookup instead of two (tests/benchmarks/bench_eevee.py prints the render cost
+against a linear mix).
 """
 
 from __future__ import annotations

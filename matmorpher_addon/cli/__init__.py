@@ -202,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def entry() -> int:
     """The ``matmorpher`` program: the command line run by this installation's command server when
-    one is running (``matmorpher server start``; it skips the ~2 s of imports and kernel loading),
+    one is running (``matmorpher server start``; it skips the imports and the kernel loading),
     else by :func:`main` in this process.
 
     Returns

@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """A resident process that runs ``matmorpher`` commands with everything already loaded. Uses no bpy.
 
-Why (issue 14, item 17): a command's own work can be a fraction of a second, but a new
-interpreter pays about 2 s before it starts: NumPy and SciPy, Numba (0.35 s to import, then
-0.5 s to set up its compiler's tables at the first kernel, whatever the kernel) and the load
-of each cached kernel. Lazy imports cannot remove Numba's fixed part, so a user who runs
-thousands of commands starts one *command server* instead (``matmorpher server start``):
+Why: a command's own work can be a fraction of a second, but a new interpreter first
+imports NumPy, SciPy and Numba, sets up Numba's compiler and loads each cached kernel
+(``tests/benchmarks/bench_command_overhead.py`` prints what that costs). Lazy imports
+cannot remove Numba's fixed part, so a user who runs thousands of commands starts one
+*command server* instead (``matmorpher server start``):
 
 - The server imports the engine and runs a warm-up (the demo pipeline on 128 px materials)
   so that the compiled kernels are loaded, then waits on a Unix socket.

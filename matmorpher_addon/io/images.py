@@ -173,11 +173,9 @@ def read_image(path: str | os.PathLike) -> tuple[np.ndarray, ImageFileInfo]:
     return pixels, info
 
 
-#: zlib level of the PNG files written (0 = stored, 9 = smallest). Chosen by measurement on the
-#: frames of a 2K bake (paving_stones_130 -> metal_plates_006, 5 maps per frame, libpng's adaptive
-#: row filters at every level): level 1 encodes in 70% of level 3's CPU time for files 6% larger
-#: (15.9 against 15.0 MB a frame); level 6, zlib's default, takes 2.7x level 3 for 6% smaller files,
-#: level 0 half of level 1 for files 2.4x as large. The pixels are the same at every level.
+#: zlib level of the PNG files written (0 = stored, 9 = smallest): a fast level, for files a few
+#: percent larger than zlib's default (``tests/benchmarks/bench_bake_sequence.py --levels 1,3,6``
+#: compares levels). The pixels are the same at every level.
 PNG_COMPRESSION = 1
 
 

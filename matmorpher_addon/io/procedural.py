@@ -336,8 +336,7 @@ def road_markings(resolution: int | tuple[int, int] = 512, *, seed: int = 3) -> 
 
     Every albedo texel is grey (R = G = B): a morph of it into a saturated material
     must not invent hues, so the painted lines show at once when the colour blend
-    does (issue 12: the per-channel RGB blend turned such lines yellow with blue
-    speckles). Aggregate speckle and fbm tone the asphalt; two edge lines and a
+    does (a per-channel RGB blend turns such lines yellow with blue speckles). Aggregate speckle and fbm tone the asphalt; two edge lines and a
     dashed centre line, slightly raised and smoother, run along v.
 
     Parameters

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark of ``matmorpher amplify`` (issue 24): local pool 1 vs 2 workers, a 2-worker Dask cluster, a kill.
+"""Benchmark of ``matmorpher amplify``: local pool 1 vs 2 workers, a 2-worker Dask cluster, a kill.
 
     .venv/bin/python tests/benchmarks/bench_amplify.py [--resolution 512] [--frames 5] [--materials 6]
         [--repeats 1] [--skip-dask] [--skip-kill] [--skip-1k] [--reverse]

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: baking a sequence, per extra frame, as a whole command and in-process (issue 25).
+"""Benchmark: baking a sequence, per extra frame, as a whole command and in-process.
 
 A user who bakes a 60-frame sequence waits for the frames, not for the start-up, so the
 figure is the cost of one more frame: for each size this times
@@ -7,8 +7,8 @@ figure is the cost of one more frame: for each size this times
 - *command*: ``python -m matmorpher morph A B --grid G --resolution S --format png8 --frames 1``
   and ``--frames N`` in new processes (wall clock; CPU seconds and peak RSS of the child from
   ``wait4``); per extra frame = (T_N − T_1) / (N − 1), which leaves out the start-up, the
-  loading, the precomputation and the preview's header, paid once;
-- *in-process*: ``bake.bake`` of 1 and of N frames called in this process on materials already
+  loading, the precomputation and the contact sheet's header, paid once;
+- *in-process*: ``bake.sequence.bake`` of 1 and of N frames called in this process on materials already
   loaded (the work of the frames, nothing else), the same difference;
 
 and prints both beside the goal (2K ≤ 1.5 s, 4K ≤ 6 s per extra frame, 5 maps in PNG 8-bit),

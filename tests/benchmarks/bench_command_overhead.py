@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: what a whole ``matmorpher`` command costs beyond its work (issue 14, item 17).
+"""Benchmark: what a whole ``matmorpher`` command costs beyond its work.
 
 Batch users run thousands of commands, so the interpreter start, the imports and
 the loading of the compiled kernels count. For each command this times

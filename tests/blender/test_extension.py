@@ -172,7 +172,7 @@ def test_install_enable_uninstall(plain_zip, tmp_path):
     assert res["installed"], res
     assert "tests" not in res["files"] and "tools" not in res["files"]
     assert res["enabled"], res
-    # what it registers (docs/design/product.md, the Blender layer, issue 6): the operators and the scene settings
+    # what it registers (docs/design/product.md, the Blender layer): the operators and the scene settings
     for op in ("compute_transport", "create_preview", "bake_sequence", "apply_to_selected"):
         assert op in res["ops"], (op, res["ops"])
     assert res["scene_prop"]

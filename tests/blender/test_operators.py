@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The artist's workflow through the bpy module in background mode (issue 6).
+"""The artist's workflow through the bpy module in background mode.
 
 One module-scoped run of the scripting contract on two shared material folders
 (working grid 128 px, transport N = 32, preview grid 64², bakes at 64 px) feeds
@@ -156,7 +156,7 @@ def contract(shared_set, tmp_path_factory):
     s.working_resolution = 256
     s.grid_size = 32
     s.preview_subdivisions = 64
-    # --- the contract (issue 6, item 5) ---
+    # --- the contract ---
     s = bpy.context.scene.matmorpher
     s.source_a_dir = str(a); s.source_b_dir = str(b)  # noqa: E702
     assert bpy.ops.matmorpher.compute_transport() == {'FINISHED'}

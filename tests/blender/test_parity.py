@@ -7,7 +7,7 @@ inverse on the UV map) on the same images of a real shared pair, downsampled to
 through an Emission shader on a 1 × 1 plane (UV unit = world unit) into a float
 Non-Color image; the NumPy backend evaluates at the texel centres.
 
-Tolerances (issue 7): mean error ≤ 2/255 on albedo, roughness, metallic, height;
+Tolerances: mean error ≤ 2/255 on albedo, roughness, metallic, height;
 mean normal angle ≤ 2°. The maps are baked with one sample per texel, which Cycles takes
 at the texel centre in every supported release (more samples jitter inside the texel, and
 the jitter's footprint differs between releases: 16 samples gave a height error of
@@ -271,7 +271,7 @@ def test_fixed_point_node_path_vs_rasterised_numpy(empty_scene, pair):
 
 
 def test_parity_height_transition(empty_scene, pair):
-    """The structure-aware transition (the sidebar's default, issue 23): τ from the warp image's
+    """The structure-aware transition (the sidebar's default): τ from the warp image's
     third channel, β per texel, on the UV path at α values and with an α map."""
     a, b = pair
     target = smooth_grid()

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Outputs get the mode a new file normally gets (0666 minus the umask), not mkstemp's 0600 (issue 14.6)."""
+"""Outputs get the mode a new file normally gets (0666 minus the umask), not mkstemp's 0600."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Messages name settings by key; each interface renders the key in its own words (issue 14.5)."""
+"""Messages name settings by key; each interface renders the key in its own words."""
 
 from __future__ import annotations
 

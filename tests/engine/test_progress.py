@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""One monotone progress bar for a whole command (issue 14.8)."""
+"""One monotone progress bar for a whole command."""
 
 from __future__ import annotations
 

@@ -2,7 +2,8 @@
 """``matmorpher batch PAIRS.csv --out DIR``: morph many pairs of a material library in one process. Uses no bpy.
 
 One process pays the imports and the loading of the compiled kernels once for the
-whole list (a separate ``matmorpher morph`` per pair pays ~1.5–2.5 s each). PAIRS.csv
+whole list, not once per pair (``tests/benchmarks/bench_command_overhead.py`` prints
+both). PAIRS.csv
 has a header naming at least the columns ``a`` and ``b`` (material folders; relative
 paths are relative to the CSV file) and optionally ``name`` (the pair's output folder
 under DIR; default ``<a>__<b>``); blank lines and lines starting with ``#`` are

@@ -1,11 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """``matmorpher demo [--out DIR]``: the whole pipeline on two procedural materials (docs/design/product.md, "Command line"). Uses no bpy.
 
-Generates hexagonal tiles (A) and wood planks (B) with :mod:`..procedural`, saves
+Generates hexagonal tiles (A) and wood planks (B) with :mod:`...io.procedural`, saves
 them as material folders (so ``matmorpher morph`` can be rerun on them), computes
 contours and the transport grid, bakes a 5-frame sequence and ``preview.png``, and
-prints where everything is. Works offline; about 12 s at the default 512 px on two
-cores (55 s the first time after an install, compiling the kernels).
+prints where everything is. Works offline.
 """
 
 from __future__ import annotations

@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """``matmorpher server start|stop|status|run``: a resident process so that commands start at once. Uses no bpy.
 
-A new ``matmorpher`` process spends about 2 s on imports and on loading the compiled
-kernels before its work starts. With a server running (``matmorpher server start``),
-every ``matmorpher`` command of this installation is run by a warm child of the server
-instead and starts in about 0.1 s; its output, exit status, files and Ctrl-C behave as
-without a server. How it works and why it is safe: :mod:`..command_server`.
+A new ``matmorpher`` process spends its first seconds on imports and on loading the
+compiled kernels. With a server running (``matmorpher server start``), every
+``matmorpher`` command of this installation is run by a warm child of the server
+instead and starts at once (``tests/benchmarks/bench_command_overhead.py`` prints both
+start-ups); its output, exit status, files and Ctrl-C behave as without a server. How
+it works and why it is safe: :mod:`..resident_server`.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import time
 from ...errors import MatMorpherError
 
 START_TIMEOUT_S = 600.0
-"""How long ``start`` waits for the warm-up: a first run after installing compiles the kernels (~1 min)."""
+"""How long ``start`` waits for the warm-up, seconds (a first run after installing compiles the kernels)."""
 
 
 def add_parser(subparsers) -> None:

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher amplify``: a library grown into a data set on a local pool and on a real Dask cluster (issue 24).
+"""``matmorpher amplify``: a library grown into a data set on a local pool and on a real Dask cluster.
 
 Three small generated materials (``procedural``: tiles, planks, road markings, 64 px), a
 coarse transport (8×8 grid, 2 iterations) so each run takes seconds. The cluster is a

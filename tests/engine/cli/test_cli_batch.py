@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher batch``: many pairs in one process, atomic, failures skipped, resumable (issue 14.17)."""
+"""``matmorpher batch``: many pairs in one process, atomic, failures skipped, resumable."""
 
 from __future__ import annotations
 

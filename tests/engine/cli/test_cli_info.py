@@ -38,7 +38,7 @@ def test_info_bad_folder_is_one_line_exit_2(tmp_path):
 
 
 def test_info_on_an_albedo_only_folder_says_what_was_done(tmp_path, capsys):
-    """No normal map: the height is flat, not "integrated from the normal map" (issue 14.13)."""
+    """No normal map: the height is flat, not "integrated from the normal map"."""
     from matmorpher.matmorpher_addon.cli import main
     from matmorpher.matmorpher_addon.io.images import write_image
 

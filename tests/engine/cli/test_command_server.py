@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The command server (issue 14, item 17): a served command behaves as a plain one.
+"""The command server: a served command behaves as a plain one.
 
 The server runs in its own process (``matmorpher server start``) with a private runtime
 folder per test module; every check compares a command run through it with the same

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``morph`` takes the transport's options, defined once with ``transport`` (issue 14.12)."""
+"""``morph`` takes the transport's options, defined once with ``transport``."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""A library's error is one line naming the file and what to do (issue 14.9)."""
+"""A library's error is one line naming the file and what to do."""
 
 from __future__ import annotations
 

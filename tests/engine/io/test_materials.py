@@ -218,7 +218,7 @@ def _random_material(w, h, seed):
 
 
 def test_a_wide_tileable_material_is_tiled_not_stretched():
-    """2:1 beside 1:1: the wide one is tiled 2x vertically, texels keep their shape (issue 14.10)."""
+    """2:1 beside 1:1: the wide one is tiled 2x vertically, texels keep their shape."""
     from matmorpher.matmorpher_addon import notices
 
     wide, square = _random_material(64, 32, 1), _random_material(32, 32, 2)
