@@ -101,7 +101,7 @@ def pool() -> ThreadPoolExecutor:
 
 
 def _forget_pool_after_fork() -> None:
-    # A forked child (the command server's, matmorpher.command_server) has none of the parent's
+    # A forked child (the command server's, cli.resident_server) has none of the parent's
     # threads: the parent's pool object would queue bands that nobody runs.
     global _POOL, _LOCK
     _POOL = None

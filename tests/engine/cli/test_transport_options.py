@@ -9,7 +9,7 @@ import dataclasses
 import pytest
 
 from matmorpher.matmorpher_addon import cli
-from matmorpher.matmorpher_addon import transport as transport_grid
+from matmorpher.matmorpher_addon import transport
 from matmorpher.matmorpher_addon.cli import transport_options
 from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
 from matmorpher.matmorpher_addon.io.procedural import demo_pair
@@ -22,12 +22,12 @@ def _sub(name: str) -> argparse.ArgumentParser:
 
 
 def test_the_table_matches_the_solver_settings():
-    fields = {f.name: f.default for f in dataclasses.fields(transport_grid.TransportSettings)}
+    fields = {f.name: f.default for f in dataclasses.fields(transport.TransportSettings)}
     for o in transport_options.OPTIONS:
         assert o.field in fields, o.flag
         assert o.default == fields[o.field], o.flag
-    choices = {"boundary": transport_grid.BOUNDARIES, "direction": transport_grid.DIRECTIONS,
-               "weighting": transport_grid.WEIGHTINGS}
+    choices = {"boundary": transport.BOUNDARIES, "direction": transport.DIRECTIONS,
+               "weighting": transport.WEIGHTINGS}
     for o in transport_options.OPTIONS:
         if o.field in choices:
             assert set(o.choices) == set(choices[o.field]), o.flag
@@ -53,19 +53,19 @@ def folders(tmp_path):
 
 def test_morph_solves_with_the_given_options(folders, monkeypatch):
     seen = {}
-    original = transport_grid.transport_between
+    original = transport.transport_between
 
     def spy(a, b, settings=None, channels=("height",), progress=None):
         seen.update(settings=settings, channels=channels)
         return original(a, b, settings, channels=channels, progress=progress)
 
-    monkeypatch.setattr(transport_grid, "transport_between", spy)
+    monkeypatch.setattr(transport, "transport_between", spy)
     assert cli.main(["morph", str(folders / "A"), str(folders / "B"), "--alpha", "0.5", "--out",
                      str(folders / "o"), "--lambda", "75", "--grid-size", "9", "--iterations", "2",
                      "--direction", "b2a", "--channels", "albedo,height"]) == 0
     s = seen["settings"]
     assert (s.lam, s.grid_size, s.iterations, s.direction) == (75.0, 9, 2, "b2a")
-    assert s.k == transport_grid.TransportSettings().k  # not given: the solver's default
+    assert s.k == transport.TransportSettings().k  # not given: the solver's default
     assert seen["channels"] == ("albedo", "height")
 
 

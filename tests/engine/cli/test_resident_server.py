@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from matmorpher.matmorpher_addon.cli import resident_server as command_server
+from matmorpher.matmorpher_addon.cli import resident_server
 
-pytestmark = pytest.mark.skipif(not command_server.supported(), reason="the command server needs POSIX fork")
+pytestmark = pytest.mark.skipif(not resident_server.supported(), reason="the command server needs POSIX fork")
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -44,13 +44,13 @@ def server(tmp_path_factory):
     env = _env(runtime)
     started = _matmorpher(["server", "start", "--no-warm-up", "--idle-minutes", "10"], env)
     assert started.returncode == 0, started.stderr
-    path = command_server.socket_path(environ=env)
+    path = resident_server.socket_path(environ=env)
     try:
         yield env, path
     finally:
-        status = command_server.ping(path)
+        status = resident_server.ping(path)
         _matmorpher(["server", "stop"], env)
-        if status and command_server.ping(path):  # pragma: no cover - a stop that did not work
+        if status and resident_server.ping(path):  # pragma: no cover - a stop that did not work
             os.kill(status.pid, signal.SIGKILL)
 
 
@@ -60,7 +60,7 @@ def material(demo_folders):
 
 
 def _served(path: Path) -> int:
-    status = command_server.ping(path)
+    status = resident_server.ping(path)
     assert status is not None, "the server is not running"
     return status.commands
 
@@ -71,12 +71,12 @@ def test_server_key_follows_the_engine_files_and_the_import_settings(tmp_path):
     (engine / "a.py").write_text("x = 1\n")
     (engine / "sub" / "b.py").write_text("y = 2\n")
     env = {"HOME": "/h"}
-    key = command_server.server_key(engine, env)
-    assert command_server.server_key(engine, dict(env, MATMORPHER_THREADS="1")) == key  # read per command
-    assert command_server.server_key(engine, dict(env, MATMORPHER_NO_JIT="1")) != key
-    assert command_server.server_key(engine, dict(env, NUMBA_OPT="0")) != key
+    key = resident_server.server_key(engine, env)
+    assert resident_server.server_key(engine, dict(env, MATMORPHER_THREADS="1")) == key  # read per command
+    assert resident_server.server_key(engine, dict(env, MATMORPHER_NO_JIT="1")) != key
+    assert resident_server.server_key(engine, dict(env, NUMBA_OPT="0")) != key
     (engine / "sub" / "b.py").write_text("y = 22\n")  # an edited installation never meets the old server
-    assert command_server.server_key(engine, env) != key
+    assert resident_server.server_key(engine, env) != key
 
 
 def test_a_served_command_prints_writes_and_exits_as_a_plain_one(server, material, tmp_path):
@@ -112,7 +112,7 @@ def test_commands_bypass_a_server_of_other_settings_or_when_told(server, materia
         r = _matmorpher(["info", str(material / "tiles")], e)
         assert r.returncode == 0 and "tiles" in r.stdout
     assert _served(path) == before  # both ran on their own
-    assert command_server.socket_path(environ=dict(env, MATMORPHER_NO_JIT="1")) != path
+    assert resident_server.socket_path(environ=dict(env, MATMORPHER_NO_JIT="1")) != path
 
 
 def test_ctrl_c_reaches_the_served_command_and_leaves_no_output(server, material, tmp_path):
