@@ -22,25 +22,10 @@ import pytest
 from matmorpher.matmorpher_addon.amplify import samples as amplify
 from matmorpher.matmorpher_addon import cli
 from matmorpher.matmorpher_addon.amplify.alpha_maps import random_alpha_map
-from matmorpher.matmorpher_addon.amplify.library import all_pairs, content_hash, find_materials, partner_pairs
+from matmorpher.matmorpher_addon.amplify.library import all_pairs, content_hash, partner_pairs
 
 MAPS = ("albedo", "normal", "roughness", "metallic", "height")
 FAST = ["--grid-size", "8", "--iterations", "2"]
-
-
-def _save_library(root: Path, resolution: int = 64) -> Path:
-    from matmorpher.matmorpher_addon.io import procedural
-    from matmorpher.matmorpher_addon.cli.commands.demo import save_demo_material
-
-    save_demo_material(root / "tiles", procedural.hex_tiles(resolution, seed=1))
-    save_demo_material(root / "wood" / "planks", procedural.wood_planks(resolution, seed=2))
-    save_demo_material(root / "road", procedural.road_markings(resolution, seed=3))
-    return root
-
-
-@pytest.fixture(scope="module")
-def library(tmp_path_factory):
-    return _save_library(tmp_path_factory.mktemp("amplify_library"))
 
 
 def _manifest(out: Path) -> list[dict]:
@@ -73,70 +58,6 @@ def local_run(library, tmp_path_factory):
     out = tmp_path_factory.mktemp("amplify_local") / "dataset"
     status = cli.main(["amplify", str(library), "--out", str(out), "--frames", "2", "--workers", "2", *FAST])
     return status, out
-
-
-# ----------------------------------------------------------------------------- pieces
-
-def test_random_alpha_maps_are_seeded_tileable_soft_and_show_both_materials():
-    a = random_alpha_map((128, 96), 7)
-    assert a.shape == (128, 96) and a.dtype == np.float32
-    assert np.array_equal(a, random_alpha_map((128, 96), 7))          # seeded
-    assert not np.array_equal(a, random_alpha_map((128, 96), 8))
-    assert a.min() <= 0.02 and a.max() >= 0.98                        # both materials show
-    assert np.array_equal(a, np.round(a * 65535) / 65535)              # exactly what alpha.png stores
-    for axis in (0, 1):
-        steps = np.abs(np.diff(a, axis=axis))
-        seam = np.abs(np.take(a, 0, axis=axis) - np.take(a, -1, axis=axis))
-        # tileable: the wrap-around step is like any other step; soft: α changes by at most 30 per unit
-        # of UV (a transition spans ≥ 1/30 of the tile, ~34 texels at 1K), whatever the resolution
-        assert seam.max() <= steps.max() + 1e-6
-        assert steps.max() * a.shape[axis] < 30
-    # the same map at another resolution: sampled from the same function of UV
-    big = random_alpha_map((256, 192), 7)
-    assert np.abs(big[::2, ::2] - a).mean() < 0.05
-
-
-def test_pair_choices():
-    names = ["a", "b", "c", "d", "e"]
-    assert len(all_pairs(names)) == 20 and len(set(all_pairs(names))) == 20
-    p = partner_pairs(names, 2, seed=3)
-    assert p == partner_pairs(list(reversed(names)), 2, seed=3)      # seeded, order-independent
-    assert p != partner_pairs(names, 2, seed=4)
-    assert len(p) == 10 and len(set(p)) == 10 and all(a != b for a, b in p)
-    assert all(sum(a == n for a, _ in p) == 2 for n in names)
-    assert len(partner_pairs(names, 99, seed=0)) == 20                # capped at every other material
-
-
-def test_library_search_and_content_hash(library, tmp_path):
-    found = [p.relative_to(library).as_posix() for p in find_materials(library)]
-    assert found == ["road", "tiles", "wood/planks"]
-    h = content_hash(library / "tiles")
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    for f in (library / "tiles").iterdir():
-        (copy / f.name).write_bytes(f.read_bytes())
-    assert content_hash(copy) == h                                    # content, not place or time
-    data = bytearray((copy / "albedo.png").read_bytes())
-    data[-20] ^= 1
-    (copy / "albedo.png").write_bytes(bytes(data))
-    assert content_hash(copy) != h
-
-
-def test_only_the_runner_imports_dask():
-    """The engine stays free of Dask: only ``commands/amplify_runner`` imports it, inside its functions."""
-    import ast
-
-    root = Path(__file__).resolve().parents[3] / "matmorpher_addon"
-    users = []
-    for path in sorted(root.rglob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        for node in ast.walk(tree):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            if any(n.split(".")[0] in ("dask", "distributed") for n in names):
-                users.append(path.relative_to(root).as_posix())
-                assert node not in tree.body, f"{path.name} imports Dask at module level"
-    assert set(users) == {"amplify/runners.py"}
 
 
 # ----------------------------------------------------------------------------- local pool
@@ -199,8 +120,8 @@ def test_rerun_skips_complete_samples_and_reuses_the_cache(local_run, library, c
     assert "12 already there" in capsys.readouterr().err
 
 
-def test_alpha_maps_and_values_and_a_failing_material(library, tmp_path):
-    lib = _save_library(tmp_path / "lib", 48)
+def test_alpha_maps_and_values_and_a_failing_material(library, tmp_path, save_library):
+    lib = save_library(tmp_path / "lib", 48)
     (lib / "broken").mkdir()
     (lib / "broken" / "albedo.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"x" * 40)  # not an image
     out = tmp_path / "maps"

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``matmorpher morph`` and ``matmorpher demo`` end to end (docs/design/product.md, "Command line"), small sizes."""
+"""``matmorpher morph`` end to end (docs/design/product.md, "Command line"), small sizes."""
 
 from __future__ import annotations
 
@@ -121,19 +121,6 @@ def test_alpha_outside_range_warns(folders, tmp_path, capsys):
     assert "matmorpher: warning: --alpha 1.5 is outside [0, 1]; clamped" in capsys.readouterr().err
 
 
-def test_demo_small(tmp_path, capsys):
-    out = tmp_path / "demo"
-    rc = main(["demo", "--out", str(out), "--resolution", "48", "--frames", "3"])
-    assert rc == 0
-    for name in ("hex_tiles", "wood_planks"):
-        assert sorted(p.name for p in (out / "materials" / name).iterdir()) == sorted(f"{m}.png" for m in MAPS)
-    assert (out / "grid.npz").is_file()
-    assert (out / "morph" / "preview.png").is_file()
-    assert (out / "morph" / "albedo_0003.png").is_file()
-    text = capsys.readouterr().out
-    assert str(out / "morph") in text and "matmorpher morph" in text
-
-
 def test_morph_filter_and_colour_space_reach_the_bake(folders, tmp_path, monkeypatch):
     # --filter and --color-space end up in the MorphSettings of the bake; the defaults are the
     # sharp filter and YCbCr
@@ -178,37 +165,6 @@ def test_single_alpha_beside_an_earlier_sequence_says_so(folders, tmp_path, caps
     assert (tmp_path / "o" / "albedo.png").is_file() and (tmp_path / "o" / "albedo_0002.png").is_file()
 
 
-def test_version_and_one_frame_alpha(capsys):
-    from matmorpher import __version__
-    from matmorpher.matmorpher_addon.bake.sequence import frame_alphas
-
-    with pytest.raises(SystemExit) as info:
-        main(["--version"])
-    assert info.value.code == 0 and capsys.readouterr().out.strip() == f"matmorpher {__version__}"
-    assert frame_alphas(1) == [0.5]  # documented in --frames' help and the README
-
-
-def test_rerun_hint_names_the_program_as_it_was_run(tmp_path, monkeypatch):
-    """The demo's "rerun with" hint works when pasted: the venv's script path, or `python -m`."""
-    import os
-    import sys
-
-    from matmorpher.matmorpher_addon.cli import program
-
-    script = tmp_path / ".venv" / "bin" / "matmorpher"
-    script.parent.mkdir(parents=True)
-    script.write_text("#!/bin/sh\n")
-    script.chmod(0o755)
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("PATH", "/nonexistent")
-    monkeypatch.setattr(sys, "argv", [str(script), "demo"])
-    assert program() == os.path.join(".venv", "bin", "matmorpher")
-    monkeypatch.setenv("PATH", str(script.parent))  # an activated virtual environment
-    assert program() == "matmorpher"
-    monkeypatch.setattr(sys, "argv", ["/somewhere/matmorpher_addon/cli/__init__.py", "demo"])
-    assert program().endswith(" -m matmorpher") and "python" in os.path.basename(program().split(" -m")[0])
-
-
 def test_blend_flags_match_the_engine():
     """The parser's own table of the blend flags (it imports no engine) says what the engine does."""
     from matmorpher.matmorpher_addon.morph import resample
@@ -237,28 +193,6 @@ def test_png_compression_flag_matches_the_engine(tmp_path, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "--png-compression" in err and "10" in err
-
-
-def test_building_the_parser_imports_neither_numpy_nor_the_engine():
-    """``--help``, ``--version`` and every command's argument parsing start without NumPy or Numba."""
-    import subprocess
-    import sys
-
-    code = ("import sys; from matmorpher.matmorpher_addon import cli; cli.build_parser(); "
-            "print(sorted(m for m in ('numpy', 'numba', 'scipy', 'matmorpher.matmorpher_addon.morph.frame') "
-            "if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[]", out
-
-
-def test_demo_bad_frames_fails_before_any_work(tmp_path, capsys):
-    # --frames 0 used to be found by the bake, after the materials were written and the transport
-    # solved (~10 s at the default size), leaving DIR/materials/ behind.
-    out = tmp_path / "demo"
-    rc = main(["demo", "--out", str(out), "--resolution", "32", "--frames", "0"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "--frames 0" in err[0], err
-    assert not out.exists()
 
 
 def test_out_into_a_source_folder_is_refused_before_any_work(tmp_path, capsys):

@@ -165,6 +165,18 @@ def test_contact_sheet_of_a_large_grid_is_morphed_reduced(pair, grid, tmp_path):
     assert x.shape[:2] == (RES, RES)
 
 
+def _without_capture_date(data: bytes) -> bytes:
+    """The file's bytes with an EXR header's ``capDate`` value (the time of writing, to the second)
+    blanked: two writes of the same pixels a second apart differ only there."""
+    key = b"capDate\x00string\x00"
+    at = data.find(key)
+    if at < 0:
+        return data
+    start = at + len(key) + 4
+    size = int.from_bytes(data[at + len(key):start], "little")
+    return data[:start] + b"\x00" * size + data[start + size:]
+
+
 def _reference_file(path, array, map_name, fmt, level):
     """The writer the bake used before its files were quantised per band and the level became a
     setting, written out again here: whole-map float arithmetic, then OpenImageIO."""
@@ -209,7 +221,8 @@ def test_files_are_byte_identical_to_the_whole_map_writer(pair, grid, tmp_path, 
         m = morph_frame(a, b, grid, al)
         for name in MAPS:
             want = _reference_file(tmp_path / f"ref_{name}_{i}{ext}", m.map(name), name, fmt, 3)
-            assert r.files[i + 1][name].read_bytes() == want, (fmt, al, name)
+            got = r.files[i + 1][name].read_bytes()
+            assert _without_capture_date(got) == _without_capture_date(want), (fmt, al, name)
             x, _ = read_image(r.files[i + 1][name])
             y, _ = read_image(d.files[i + 1][name])
             assert np.array_equal(x, y), (fmt, al, name)
