@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Output paths are checked before any work: one line naming the flag, nothing loaded."""
+"""Output paths (``cli.output_paths``) are checked before any work: one line naming the flag, nothing loaded."""
 
 from __future__ import annotations
 
