@@ -125,7 +125,17 @@ class MatMorpherError(Exception):
         self.setting = setting
 
     def render(self, names: Mapping[str, str] | None = None) -> str:
-        """The message in an interface's words (``names``: setting key -> its name there)."""
+        """The message in an interface's words.
+
+        Parameters
+        ----------
+        names : mapping, optional
+            Setting key -> its name in the interface (see :func:`render`).
+
+        Returns
+        -------
+        str
+        """
         return render(self.message, names, self.setting)
 
     def __str__(self) -> str:

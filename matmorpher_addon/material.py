@@ -55,20 +55,53 @@ class Material:
 
     @property
     def resolution(self) -> tuple[int, int]:
-        """(W, H) of the working grid."""
+        """(W, H) of the working grid, texels.
+
+        Returns
+        -------
+        (int, int)
+        """
         h, w = self.height.shape
         return (w, h)
 
     @property
     def shape(self) -> tuple[int, int]:
-        """(H, W) of the working grid, NumPy order."""
+        """(H, W) of the working grid, NumPy order.
+
+        Returns
+        -------
+        (int, int)
+        """
         return self.height.shape
 
     def map(self, name: str) -> np.ndarray:
+        """One map by name.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`MAP_NAMES`.
+
+        Returns
+        -------
+        ndarray
+            The map itself (not a copy).
+        """
         return getattr(self, name)
 
     def with_maps(self, **maps: np.ndarray) -> "Material":
-        """A copy with some maps replaced (the source record is never edited)."""
+        """A copy with some maps replaced (the source record is never edited).
+
+        Parameters
+        ----------
+        **maps : ndarray
+            Map name -> its new array.
+
+        Returns
+        -------
+        Material
+            The new record; the info is shared.
+        """
         return replace(self, **maps)
 
     def validate(self) -> None:

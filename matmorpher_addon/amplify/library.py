@@ -39,7 +39,20 @@ def _has_map(folder: Path) -> bool:
 
 
 def material_name(folder: Path, library: Path) -> str:
-    """The material's name in the data set: its path relative to the library, ``/``-separated."""
+    """The material's name in the data set: its path relative to the library, ``/``-separated.
+
+    Parameters
+    ----------
+    folder : Path
+        The material folder.
+    library : Path
+        The library it is in.
+
+    Returns
+    -------
+    str
+        E.g. ``bricks/red_01``.
+    """
     rel = Path(os.path.relpath(os.path.abspath(folder), os.path.abspath(library)))  # links kept as named
     if rel.parts and rel.parts[0] == "..":
         return Path(folder).name
@@ -128,7 +141,18 @@ def content_hash(folder: str | os.PathLike, memo_dir: str | os.PathLike | None =
 
 
 def all_pairs(names: list[str]) -> list[tuple[str, str]]:
-    """Every ordered pair of distinct materials: n(n − 1) pairs, both directions."""
+    """Every ordered pair of distinct materials: n(n − 1) pairs, both directions.
+
+    Parameters
+    ----------
+    names : list of str
+        The materials.
+
+    Returns
+    -------
+    list of (str, str)
+        (A, B) pairs.
+    """
     return [(a, b) for a in names for b in names if a != b]
 
 

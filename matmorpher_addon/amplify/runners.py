@@ -42,7 +42,19 @@ _THREAD_VARS = ("MATMORPHER_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
 
 
 def thread_env(threads: int) -> dict[str, str]:
-    """The thread-count variables for a worker that may use ``threads`` cores (those not set by the user)."""
+    """The thread-count variables for a worker that may use ``threads`` cores.
+
+    Parameters
+    ----------
+    threads : int
+        The worker's share of the cores (at least 1 is used).
+
+    Returns
+    -------
+    dict
+        Variable -> value, for each of ``MATMORPHER_THREADS``, ``OMP_NUM_THREADS``, ... that
+        the user has not set.
+    """
     return {k: str(max(1, int(threads))) for k in _THREAD_VARS if not os.environ.get(k)}
 
 
@@ -108,11 +120,26 @@ class LocalRunner(_InFlight):
                                    initializer=_init_worker, initargs=(thread_env(self.threads),))
 
     def submit(self, tag, fn, *args, attempts: int = 0) -> None:
+        """Run ``fn(*args)`` on a worker; ``tag`` comes back with its result from :meth:`poll`
+        (``attempts``: how many pools the task has broken already)."""
         fut = self._pool.submit(fn, *args)
         self._pending[fut] = (tag, fn, args, attempts)
 
     def poll(self, timeout: float) -> list[tuple]:
-        """The tasks finished within ``timeout`` seconds: ``(tag, ok, result or exception)``."""
+        """The tasks finished within ``timeout`` seconds.
+
+        A task whose worker died is submitted again to a new pool, up to :data:`MAX_ATTEMPTS` times.
+
+        Parameters
+        ----------
+        timeout : float
+            Seconds to wait for the first one.
+
+        Returns
+        -------
+        list of (tag, bool, object)
+            ``(tag, ok, result or exception)`` per finished task.
+        """
         from concurrent.futures.process import BrokenProcessPool
 
         out, broken = [], []
@@ -140,8 +167,14 @@ class LocalRunner(_InFlight):
         return out
 
     def close(self, cancel: bool = False) -> None:
-        """Wait for the workers to end, or (``cancel``, Ctrl-C) end them now: a sample in progress leaves
-        only its staging folder, which the command removes."""
+        """Wait for the workers to end, or end them now.
+
+        Parameters
+        ----------
+        cancel : bool
+            End them now (Ctrl-C): a sample in progress leaves only its staging folder, which the
+            command removes.
+        """
         procs = list((getattr(self._pool, "_processes", None) or {}).values())
         self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
         if cancel:
@@ -244,11 +277,23 @@ class DaskRunner(_InFlight):
                            f"{'s' * (self.threads > 1)} each"
 
     def submit(self, tag, fn, *args) -> None:
+        """Run ``fn(*args)`` on a Dask worker; ``tag`` comes back with its result from :meth:`poll`."""
         fut = self._executor.submit(_dask_task, fn, args, thread_env(self.threads))
         self._pending[fut] = tag
 
     def poll(self, timeout: float) -> list[tuple]:
-        """The tasks finished within ``timeout`` seconds: ``(tag, ok, result or exception)``."""
+        """The tasks finished within ``timeout`` seconds.
+
+        Parameters
+        ----------
+        timeout : float
+            Seconds to wait for the first one.
+
+        Returns
+        -------
+        list of (tag, bool, object)
+            ``(tag, ok, result or exception)`` per finished task.
+        """
         out = []
         for fut in self._finished(timeout):
             tag = self._pending.pop(fut)
@@ -257,6 +302,7 @@ class DaskRunner(_InFlight):
         return out
 
     def close(self, cancel: bool = False) -> None:
+        """Close the client; with ``cancel`` (Ctrl-C), cancel the tasks not finished first."""
         try:
             if cancel:
                 for fut in list(self._pending):

@@ -60,6 +60,11 @@ def engine_version() -> str:
     (their samples would not match the others'); the command compares this string with
     each worker's before any work. It also keys the on-disk cache, so a changed engine
     never reuses an older engine's results.
+
+    Returns
+    -------
+    str
+        ``<version>+<16 hex digits>``, computed once per process.
     """
     global _VERSION
     if _VERSION is None:
@@ -87,7 +92,20 @@ def _peak_rss_mb() -> float:
 
 
 def error_text(exc: BaseException, names: dict | None) -> str:
-    """One line for a failure: a user mistake in the interface's words, anything else named as unexpected."""
+    """One line for a failure: a user mistake in the interface's words, anything else named as unexpected.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The failure.
+    names : dict or None
+        Setting key -> the interface's name for it (``MatMorpherError.render``).
+
+    Returns
+    -------
+    str
+        The message on one line (runs of white space joined).
+    """
     if isinstance(exc, MatMorpherError):
         text = exc.render(names or {})
     elif isinstance(exc, OSError) and exc.strerror:
@@ -125,7 +143,20 @@ _CACHE = None
 
 
 def material_key(content: str, recipe: dict) -> str:
-    """Cache key of a prepared material: its content hash, the settings its preparation reads, the engine."""
+    """Cache key of a prepared material: its content hash, the settings its preparation reads, the engine.
+
+    Parameters
+    ----------
+    content : str
+        The material's ``library.content_hash``.
+    recipe : dict
+        The run's settings (``resolution``, ``channels``, ``mode``, ``color_space``, ``filter``).
+
+    Returns
+    -------
+    str
+        The key (``work_cache.digest``).
+    """
     from .work_cache import digest
 
     return digest("material", content, recipe.get("resolution"), recipe["channels"], recipe["mode"],
@@ -199,7 +230,22 @@ def prepare_material(job: dict, recipe: dict) -> dict:
 
 
 def sample_key(a_hash: str, b_hash: str, spec: dict, recipe: dict) -> str:
-    """The identity of a sample: both inputs' content hashes, the settings that shape it, its α."""
+    """The identity of a sample: both inputs' content hashes, the settings that shape it, its α.
+
+    Parameters
+    ----------
+    a_hash, b_hash : str
+        The content hashes of A and B.
+    spec : dict
+        The sample (its ``kind``, ``alpha``, ``frame``, ``seed``).
+    recipe : dict
+        The run's settings.
+
+    Returns
+    -------
+    str
+        The key (``work_cache.digest``), recorded in the sample's ``sample.json``.
+    """
     from .work_cache import digest
 
     return digest("sample", a_hash, b_hash, {k: spec.get(k) for k in ("kind", "alpha", "frame", "seed")},
@@ -209,7 +255,20 @@ def sample_key(a_hash: str, b_hash: str, spec: dict, recipe: dict) -> str:
 
 
 def is_complete(folder: Path, key: str) -> dict | None:
-    """The record of a finished sample in ``folder`` made with ``key``, or None."""
+    """The record of a finished sample in ``folder`` made with ``key``, or None.
+
+    Parameters
+    ----------
+    folder : Path
+        The sample's folder.
+    key : str
+        Its :func:`sample_key`.
+
+    Returns
+    -------
+    dict or None
+        The ``sample.json`` record when it is there, has that key and says ``done``; else None.
+    """
     try:
         row = json.loads((Path(folder) / RECORD).read_text())
     except (OSError, ValueError):
@@ -306,7 +365,22 @@ def _bake_sample(ia: dict, ib: dict, target, spec: dict, staging: Path, recipe: 
 
 
 def manifest_row(a: dict, b: dict, spec: dict, recipe: dict) -> dict:
-    """A manifest row with the pair's and the settings' columns (flat: one type per column)."""
+    """A manifest row with the pair's and the settings' columns (flat: one type per column).
+
+    Parameters
+    ----------
+    a, b : dict
+        The prepared materials (``name``, ``hash``).
+    spec : dict
+        The sample (``sample``, ``pair``, ``kind``, ``frame``, ``alpha``, ``seed``, ``key``).
+    recipe : dict
+        The run's settings.
+
+    Returns
+    -------
+    dict
+        The row, status ``failed`` and the sample's own columns None until it is made.
+    """
     return {"sample": spec["sample"], "status": "failed", "error": None, "pair": spec["pair"],
             "a": a["name"], "b": b["name"], "a_hash": a.get("hash"), "b_hash": b.get("hash"),
             "kind": spec["kind"], "frame": spec.get("frame"), "alpha": spec.get("alpha"), "alpha_map": None,

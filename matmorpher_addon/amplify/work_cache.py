@@ -35,7 +35,18 @@ __all__ = ["WorkCache", "digest"]
 
 
 def digest(*parts) -> str:
-    """A 32-hex-digit key of JSON-able parts (sorted keys: dict order does not matter)."""
+    """A 32-hex-digit key of JSON-able parts (sorted keys: dict order does not matter).
+
+    Parameters
+    ----------
+    *parts
+        Strings, numbers, lists and dicts (anything else by its ``str``).
+
+    Returns
+    -------
+    str
+        BLAKE2b digest of their JSON text, 32 hex digits.
+    """
     text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
 
@@ -49,7 +60,7 @@ class WorkCache:
         The cache folder (created on first write).
     memo_size : int
         Prepared materials kept in memory by this process (a worker that morphs A→B then
-        A→C loads A once). Each is a few times the material's maps (~100 MB at 1K).
+        A→C loads A once). Each is a few times the size of the material's maps.
     """
 
     def __init__(self, root, memo_size: int = 3):
@@ -59,6 +70,7 @@ class WorkCache:
 
     @property
     def hashes(self) -> Path:
+        """The folder of ``library.content_hash``'s memo."""
         return self.root / "hashes"
 
     def _material_path(self, key: str) -> Path:
@@ -68,10 +80,22 @@ class WorkCache:
         return self.root / "transport" / f"{key}.npz"
 
     def has_material(self, key: str) -> bool:
+        """Whether a prepared material is stored (or remembered) under ``key``."""
         return key in self._memo or self._material_path(key).is_file()
 
     def load_material(self, key: str):
-        """The prepared material stored under ``key``, or None (missing or unreadable)."""
+        """The prepared material stored under ``key``.
+
+        Parameters
+        ----------
+        key : str
+            Its ``samples.material_key``.
+
+        Returns
+        -------
+        object or None
+            What :meth:`save_material` stored, or None when it is missing or unreadable.
+        """
         if key in self._memo:
             self._memo.move_to_end(key)
             return self._memo[key]
@@ -84,6 +108,8 @@ class WorkCache:
         return item
 
     def save_material(self, key: str, item) -> None:
+        """Store a prepared material under ``key`` (atomically; a concurrent writer of the same key
+        writes a whole file too, and one wins)."""
         with atomic_output(self._material_path(key)) as tmp:
             with open(tmp, "wb") as f:
                 pickle.dump(item, f, protocol=pickle.HIGHEST_PROTOCOL)
@@ -98,7 +124,18 @@ class WorkCache:
             self._memo.popitem(last=False)
 
     def load_transport(self, key: str) -> tuple[np.ndarray, dict] | None:
-        """``(target, info)`` of a stored transport grid, or None."""
+        """A stored transport grid.
+
+        Parameters
+        ----------
+        key : str
+            The pair's key.
+
+        Returns
+        -------
+        ((N, N, 2) float64 ndarray, dict) or None
+            ``(target, info)``, or None when it is missing or unreadable.
+        """
         try:
             with np.load(self._transport_path(key), allow_pickle=False) as z:
                 return np.array(z["target"]), json.loads(str(z["info"]))
@@ -106,6 +143,7 @@ class WorkCache:
             return None
 
     def save_transport(self, key: str, target: np.ndarray, info: dict) -> None:
+        """Store a transport grid ``target`` (N, N, 2) and its JSON-able ``info`` under ``key``, atomically."""
         with atomic_output(self._transport_path(key)) as tmp:
             with open(tmp, "wb") as f:
                 np.savez(f, target=np.asarray(target, np.float64), info=np.array(json.dumps(info, default=str)))

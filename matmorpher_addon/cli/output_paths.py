@@ -29,7 +29,24 @@ def _creatable(folder: Path, flag: str, shown: Path) -> None:
 
 
 def check_output_folder(path: str | os.PathLike, flag: str = "--out") -> Path:
-    """``path`` is (or can become) a writable output folder."""
+    """Check that ``path`` is (or can become) a writable output folder; nothing is created.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    flag : str
+        The option that gave it, for the message.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    MatMorpherError
+        A file of that name exists, or no writable folder can hold it.
+    """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise MatMorpherError(f"{flag} {path}: a file of that name exists; give a folder for the outputs "
@@ -39,7 +56,27 @@ def check_output_folder(path: str | os.PathLike, flag: str = "--out") -> Path:
 
 
 def check_output_file(path: str | os.PathLike, flag: str, suffixes: tuple[str, ...] = ()) -> Path:
-    """``path`` can be written as a file: right extension, not a folder, its folder usable."""
+    """Check that ``path`` can be written as a file: right extension, not a folder, its folder usable.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    flag : str
+        The option that gave it, for the message.
+    suffixes : tuple of str
+        The accepted extensions (lower case, with the dot); empty: any.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    MatMorpherError
+        A wrong extension, a folder of that name, a file that is not writable, or no writable
+        folder to hold it.
+    """
     path = Path(path)
     if suffixes and path.suffix.lower() not in suffixes:
         raise MatMorpherError(f"{flag} {path}: the file name must end in {' or '.join(suffixes)}")

@@ -37,6 +37,7 @@ class Option:
 
     @property
     def dest(self) -> str:
+        """The option's attribute on the parsed arguments (``transport_<field>``)."""
         return "transport_" + self.field
 
 
@@ -68,7 +69,15 @@ DEFAULT_CHANNELS = "auto"
 
 
 def add_arguments(parser: argparse.ArgumentParser, title: str | None = None) -> None:
-    """Add ``--channels`` and every row of :data:`OPTIONS` to ``parser`` (in a group if ``title``)."""
+    """Add ``--channels`` and every row of :data:`OPTIONS` to ``parser``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        A sub-command's parser.
+    title : str, optional
+        Put the options in an argument group of that title.
+    """
     target = parser.add_argument_group(title) if title else parser
     target.add_argument("--channels", default=DEFAULT_CHANNELS,
                         help="contour channels of the materials: auto (the channels whose contours carry the "
@@ -84,7 +93,18 @@ def add_arguments(parser: argparse.ArgumentParser, title: str | None = None) -> 
 
 
 def given(args: argparse.Namespace) -> dict[str, Any]:
-    """``TransportSettings`` field -> value, for the options given on the command line."""
+    """The transport options given on the command line.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    dict
+        ``TransportSettings`` field -> value, for the options given (the others left out).
+    """
     return {o.field: getattr(args, o.dest) for o in OPTIONS if getattr(args, o.dest, None) is not None}
 
 
@@ -99,7 +119,23 @@ def settings_from_args(args: argparse.Namespace, **overrides):
 
 
 def channels_from_args(args: argparse.Namespace) -> str | tuple[str, ...]:
-    """"auto" or the explicit channels (``contours.parse_channel_choice``)."""
+    """The ``--channels`` choice.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    str or tuple of str
+        ``"auto"`` or the explicit channels (``contours.extraction.parse_channel_choice``).
+
+    Raises
+    ------
+    MatMorpherError
+        An unknown channel.
+    """
     from ..contours.extraction import parse_channel_choice
 
     return parse_channel_choice(getattr(args, "channels", DEFAULT_CHANNELS) or DEFAULT_CHANNELS)

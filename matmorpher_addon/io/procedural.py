@@ -113,8 +113,20 @@ NORMAL_STRENGTH = 10.0
 
 
 def procedural_normals(height: np.ndarray, detail: np.ndarray | None = None) -> np.ndarray:
-    """Unit OpenGL normals of a height field (periodic), plus a fine-detail slope
-    ``detail`` (H, W, 2) = (∂/∂u, ∂/∂v) that the height does not have."""
+    """Unit OpenGL normals of a height field (periodic), plus a fine-detail slope that the height does not have.
+
+    Parameters
+    ----------
+    height : (H, W) float ndarray
+        The height field, tileable.
+    detail : (H, W, 2) float ndarray, optional
+        Extra slope (∂/∂u, ∂/∂v) added to the height's.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        Unit normals, OpenGL (+Y) convention.
+    """
     k = 0.5 * NORMAL_STRENGTH
     # x along columns; y is up, rows go down.
     dhdx = (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1)) * k

@@ -45,6 +45,7 @@ SUMMARY = "summary.json"
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher amplify`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "amplify", help="grow a data set: morph the materials of a library into each other (all cores or a Dask "
                         "cluster; atomic, resumable)",
@@ -180,7 +181,7 @@ def _check(args, library: Path, out: Path) -> None:
 
 # ----------------------------------------------------------------------------- progress and manifest
 
-class Progress:
+class ProgressLine:
     """The command line's progress line: done / total samples, rate, time left (stderr).
 
     On a terminal one line redrawn in place; elsewhere (a log file, CI) a line every
@@ -197,6 +198,7 @@ class Progress:
         self._width = 0
 
     def numbers(self, done: int, skipped: int, failed: int) -> dict:
+        """The counts with the elapsed time, the rate (samples per minute) and the time left (None: unknown)."""
         elapsed = time.perf_counter() - self.t0
         rate = done / elapsed * 60.0 if elapsed > 0 and done else 0.0
         left = self.total - done - skipped - failed
@@ -206,6 +208,7 @@ class Progress:
                 "eta_s": None if eta is None else round(eta, 1)}
 
     def line(self, n: dict, extra: str = "") -> str:
+        """The progress line of :meth:`numbers`' ``n``, with ``extra`` appended."""
         finished = n["done"] + n["skipped"] + n["failed"]
         pct = 100.0 * finished / max(1, self.total)
         eta = "?" if n["eta_s"] is None else _duration(n["eta_s"])
@@ -214,6 +217,7 @@ class Progress:
         return text + (f"; {extra}" if extra else "")
 
     def show(self, n: dict, extra: str = "", force: bool = False) -> None:
+        """Draw the line: in place on a terminal; elsewhere every ``every`` seconds, or now with ``force``."""
         now = time.perf_counter()
         if self.tty:
             text = self.line(n, extra)
@@ -225,6 +229,7 @@ class Progress:
             print(self.line(n, extra), file=self.stream, flush=True)
 
     def close(self) -> None:
+        """End the line on a terminal."""
         if self.tty and self._width:
             self.stream.write("\n")
             self.stream.flush()
@@ -259,6 +264,7 @@ def _material_row(template: dict, name: str, error: str, worker: str | None) -> 
 # ----------------------------------------------------------------------------- the run
 
 def run(args) -> int:
+    """Run ``matmorpher amplify`` with the parsed ``args``; returns the exit status."""
     from ...amplify import samples as amplify
     from .. import FLAG_NAMES, show_warning
 
@@ -299,7 +305,7 @@ def run(args) -> int:
     peak: dict[str, float] = {}
     counts = {"done": 0, "skipped": 0, "failed": 0}
     template = amplify.manifest_row({"name": ""}, {"name": ""}, {"sample": "", "pair": "", "kind": "", "key": ""}, recipe)
-    progress = Progress(total)
+    progress = ProgressLine(total)
     interrupted = False
     last_manifest = time.perf_counter()
 

@@ -48,6 +48,7 @@ RECORD = "batch.json"
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher batch`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "batch", help="morph many pairs listed in a CSV file in one process (atomic, resumable)",
         description="Morph every pair of PAIRS.csv (columns a, b and optionally name) into DIR/<name>/, in one "
@@ -97,7 +98,23 @@ def _safe_name(text: str) -> str:
 
 
 def read_pairs(path: str | os.PathLike) -> list[Pair]:
-    """The pairs of a CSV file (header with ``a``, ``b`` and optionally ``name``), checked."""
+    """The pairs of a CSV file (header with ``a``, ``b`` and optionally ``name``), checked.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        PAIRS.csv; relative material paths are relative to its folder.
+
+    Returns
+    -------
+    list of Pair
+
+    Raises
+    ------
+    MatMorpherError
+        A missing or unreadable file, no pairs, a header without ``a`` and ``b``, a line
+        without both, or two pairs with one output name.
+    """
     path = Path(path)
     if not path.is_file():
         raise MatMorpherError(f"{path}: pairs file not found; give a CSV file with columns a,b[,name]")
@@ -157,7 +174,19 @@ def _record(pair: Pair, args) -> dict:
 
 
 def is_complete(folder: Path, record: dict) -> bool:
-    """``folder`` holds a finished pair made from the same inputs and options."""
+    """Whether ``folder`` holds a finished pair made from the same inputs and options.
+
+    Parameters
+    ----------
+    folder : Path
+        The pair's output folder.
+    record : dict
+        The pair's record as this run would write it (its ``key``).
+
+    Returns
+    -------
+    bool
+    """
     try:
         return json.loads((folder / RECORD).read_text())["key"] == record["key"]
     except (OSError, ValueError, KeyError, TypeError):
@@ -197,7 +226,16 @@ def _run_pair(pair: Pair, out: Path, args, plan: dict, progress, outcome: Outcom
 
 
 def summary(outcomes: list[Outcome]) -> str:
-    """The table printed at the end: one line per pair."""
+    """The table printed at the end: one line per pair, then the counts.
+
+    Parameters
+    ----------
+    outcomes : list of Outcome
+
+    Returns
+    -------
+    str
+    """
     width = max([len("pair")] + [len(o.pair.name) for o in outcomes])
     lines = [f"{'pair':<{width}}  {'status':<8} {'time s':>7}  note"]
     for o in outcomes:
@@ -209,6 +247,7 @@ def summary(outcomes: list[Outcome]) -> str:
 
 
 def run(args) -> int:
+    """Run ``matmorpher batch`` with the parsed ``args``; returns the exit status."""
     import warnings
 
     from .. import one_line, show_warning

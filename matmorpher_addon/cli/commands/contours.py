@@ -23,6 +23,7 @@ from ..output_paths import check_output_file
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher contours`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "contours", help="detect the smooth contours D(M, θ) of a material or of one image",
         description="Detect the smooth contours (Grompone von Gioi & Randall, IPOL 2016) that guide the "
@@ -55,7 +56,20 @@ def _atomic_write_text(path: Path, text: str) -> None:
 
 
 def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
-    """RGB (H, W, 3) in [0, 1]: the greyscale image, dimmed, with the curves in red (anti-aliased)."""
+    """The greyscale image, dimmed, with the curves drawn in red (anti-aliased).
+
+    Parameters
+    ----------
+    grey01 : (H, W) ndarray
+        Values in [0, 1].
+    curves : list of (n, 2) ndarray
+        Polylines in pixels (x, y); a jump of more than 4 px (a wrap-around) is not drawn.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        RGB in [0, 1].
+    """
     import numpy as np
 
     from skimage.draw import line_aa
@@ -76,6 +90,22 @@ def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
 
 
 def parse_scales(text: str) -> tuple[int, ...]:
+    """The ``--scales`` value: comma-separated whole downsampling factors, 1 among them.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    tuple of int
+        The factors, sorted, each once.
+
+    Raises
+    ------
+    MatMorpherError
+        Not whole numbers, a factor below 1, or no factor 1.
+    """
     try:
         scales = tuple(int(t) for t in str(text).split(",") if t.strip())
     except ValueError:
@@ -94,6 +124,7 @@ CLI_WORDS = {
 
 
 def run(args) -> int:
+    """Run ``matmorpher contours`` with the parsed ``args``; returns the exit status."""
     import numpy as np
 
     from ...contours.report import report_lines

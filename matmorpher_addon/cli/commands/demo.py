@@ -15,6 +15,7 @@ from pathlib import Path
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher demo`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "demo", help="run the whole pipeline on two generated materials (tiles -> planks)",
         description="Generate two structured materials (hexagonal tiles and wood planks), compute their "
@@ -35,7 +36,14 @@ def add_parser(subparsers) -> None:
 
 
 def save_demo_material(folder: Path, m) -> None:
-    """Save a generated material as a folder of maps (16-bit height, so normals stay smooth)."""
+    """Save a generated material as a folder of maps (16-bit height, so normals stay smooth).
+
+    Parameters
+    ----------
+    folder : Path
+        Created if needed; ``albedo.png`` ... ``height.png`` are written there.
+    m : Material
+    """
     from ...io.saving import save_map
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -45,6 +53,7 @@ def save_demo_material(folder: Path, m) -> None:
 
 
 def run(args) -> int:
+    """Run ``matmorpher demo`` with the parsed ``args``; returns the exit status."""
     import numpy as np
 
     from ...bake.sequence import bake, frame_alphas

@@ -9,6 +9,7 @@ from ... import notices
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher info`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "info", help="show the maps found in a material folder, resolution, bit depth, normal convention",
         description="Show the maps found in a material folder, their resolution and bit depth, the normal "
@@ -21,7 +22,25 @@ def add_parser(subparsers) -> None:
 
 
 def material_report(material, normal_convention: str = "auto") -> dict:
-    """The ``info`` record of a material folder, as a JSON-ready dict."""
+    """The ``info`` record of a material, as a JSON-ready dict.
+
+    Parameters
+    ----------
+    material : path or mapping
+        What ``io.materials.load_material`` takes.
+    normal_convention : {"auto", "opengl", "directx"}
+
+    Returns
+    -------
+    dict
+        Name, maps, resolution, source resolutions, bit depths, normal convention and where it
+        came from, defaults applied, warnings.
+
+    Raises
+    ------
+    MatMorpherError
+        As ``load_material``.
+    """
     from ...material import MAP_NAMES
     from ...io.materials import load_material
 
@@ -43,6 +62,7 @@ def material_report(material, normal_convention: str = "auto") -> dict:
 
 
 def run(args) -> int:
+    """Run ``matmorpher info`` with the parsed ``args``; returns the exit status."""
     from ...material import MAP_NAMES
 
     report = material_report(args.material, args.normal_convention)

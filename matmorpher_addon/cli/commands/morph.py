@@ -33,6 +33,7 @@ from ..output_paths import check_output_folder
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher morph`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "morph", help="bake the morph of material A into material B (one α, an α map or a sequence)",
         description="Bake the morph of material A into material B to texture files: DIR/<map>.<ext> for one "
@@ -71,7 +72,7 @@ BLEND_DEFAULTS = {"color_space": "ycbcr", "filter": "bicubic_sharp", "transition
 
 
 def add_blend_arguments(p) -> None:
-    """``--color-space``, ``--filter`` and ``--transition`` (``morph``, ``batch`` and ``demo``)."""
+    """Add ``--color-space``, ``--filter`` and ``--transition`` to the parser ``p`` (``morph``, ``batch``, ``demo``)."""
     cs, filt, tr = BLEND_DEFAULTS["color_space"], BLEND_DEFAULTS["filter"], BLEND_DEFAULTS["transition"]
     p.add_argument("--transition", choices=TRANSITION_CHOICES, default=tr,
                    help=f"how the full mode changes A into B over the surface (default {tr}: each texel at its "
@@ -91,7 +92,7 @@ PNG_COMPRESSION_DEFAULT = 1
 
 
 def add_png_compression_argument(p) -> None:
-    """``--png-compression`` (``morph``, ``batch`` and ``demo``)."""
+    """Add ``--png-compression`` to the parser ``p`` (``morph``, ``batch`` and ``demo``)."""
     p.add_argument("--png-compression", type=int, choices=range(10), default=PNG_COMPRESSION_DEFAULT,
                    metavar="0-9",
                    help=f"zlib level of PNG files: 0 fastest and largest, 9 smallest and slowest (default "
@@ -133,6 +134,7 @@ class ProgressBar:
         return True
 
     def close(self) -> None:
+        """End the bar's line (if one was drawn)."""
         if self._drawn:
             self.stream.write("\n")
             self.stream.flush()
@@ -141,12 +143,21 @@ class ProgressBar:
 
 @contextlib.contextmanager
 def progress_bar(enabled: bool = True):
-    """A :class:`ProgressBar` (on a terminal, if ``enabled``) whose line is not broken by warnings:
-    they are shown after it closes.
+    """A :class:`ProgressBar` whose line is not broken by warnings: they are shown after it closes.
 
-    The engine's notices (:mod:`..notices`) are collected for the command; Python warnings
+    The engine's notices (:mod:`...notices`) are collected for the command; Python warnings
     from code that does not use them yet are caught too (the command line runs one job
     per process, on the main thread).
+
+    Parameters
+    ----------
+    enabled : bool
+        Draw the bar (on a terminal only); False: no bar, the warnings still collected.
+
+    Yields
+    ------
+    ProgressBar
+        A :data:`...progress.Progress` callback.
     """
     bar = ProgressBar(enabled=None if enabled else False)
     collected = notices.Collector()
@@ -171,7 +182,23 @@ def progress_bar(enabled: bool = True):
 
 
 def load_grid(path) -> np.ndarray:
-    """The ``target`` array of a GRID.npz, checked: (N, N, 2), finite, roughly in [0, 1]."""
+    """The ``target`` array of a GRID.npz, checked.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The ``--grid`` file.
+
+    Returns
+    -------
+    (N, N, 2) float64 ndarray
+        Finite, roughly in [0, 1], fold-free for every α.
+
+    Raises
+    ------
+    MatMorpherError
+        A missing or unreadable file, no ``target`` array, a malformed or folding grid (``--grid``).
+    """
     import numpy as np
 
     from ...transport.grid_geometry import path_folds
@@ -202,7 +229,22 @@ def load_grid(path) -> np.ndarray:
 
 
 def compute_grid(a, b, progress=None, settings=None, channels=transport_options.DEFAULT_CHANNELS):
-    """Contours and transport between two materials: ``(TransportResult, TransportSettings)``."""
+    """Contours and transport between two materials; the solve's warnings become notices.
+
+    Parameters
+    ----------
+    a, b : Material
+        On one working grid.
+    progress : Progress, optional
+    settings : TransportSettings, optional
+        Default: the solver's defaults.
+    channels : str or tuple of str
+        The contour channels (``"auto"`` or a list).
+
+    Returns
+    -------
+    (TransportResult, TransportSettings)
+    """
     from ...transport import TransportSettings, transport_between
 
     settings = settings if settings is not None else TransportSettings()
@@ -213,7 +255,28 @@ def compute_grid(a, b, progress=None, settings=None, channels=transport_options.
 
 
 def load_alpha_map(path, shape) -> np.ndarray:
-    """A greyscale α map from an image file, resampled to ``shape`` (H, W) with a warning if needed."""
+    """A greyscale α map from an image file.
+
+    A colour image gives the mean of its red, green and blue (with a warning), values outside
+    [0, 1] are clamped and another size is resampled, each with a warning.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The ``--alpha-map`` image.
+    shape : (int, int)
+        (H, W) of the working grid.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        α in [0, 1].
+
+    Raises
+    ------
+    MatMorpherError
+        A missing file, or NaN / infinite values.
+    """
     import numpy as np
 
     from ...io.images import read_image
@@ -248,7 +311,17 @@ def load_alpha_map(path, shape) -> np.ndarray:
 
 
 def describe(result) -> str:
-    """Where a bake put its files, for the terminal."""
+    """Where a bake put its files, for the terminal.
+
+    Parameters
+    ----------
+    result : BakeResult
+
+    Returns
+    -------
+    str
+        One line (two with the contact sheet).
+    """
     frames = [k for k in result.files]
     first = result.files[frames[0]]
     if frames == [None]:
@@ -266,8 +339,25 @@ def describe(result) -> str:
 # ----------------------------------------------------------------------------- command
 
 def check_options(args) -> dict:
-    """The morph options of ``args`` checked before any work (``morph`` and ``batch``): the α
-    choice, the grid (loaded) or the transport settings, and the contour channels."""
+    """The morph options of ``args`` checked before any work (``morph`` and ``batch``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Returns
+    -------
+    dict
+        ``target`` (the ``--grid`` loaded, or None), ``transport`` (TransportSettings, or None
+        with a grid) and ``channels`` (None with a grid).
+
+    Raises
+    ------
+    MatMorpherError
+        A bad α, frame count, resolution or α map, a bad grid, a grid given with transport
+        options, bad transport options.
+    """
     import numpy as np
 
     from ...io.materials import MIN_RESOLUTION
@@ -291,16 +381,40 @@ def check_options(args) -> dict:
 
 
 def morph_pair(path_a, path_b, out_dir, args, plan: dict, progress):
-    """Load A and B, solve the transport unless ``plan`` has a grid, bake into ``out_dir``; ``progress``
-    (a :data:`..progress.Progress`) goes from 0 to 1. Returns ``(BakeResult, TransportResult or None,
-    TransportSettings or None)``."""
+    """Load A and B, solve the transport unless ``plan`` has a grid, and bake into ``out_dir``.
+
+    Parameters
+    ----------
+    path_a, path_b : path
+        The material folders.
+    out_dir : path
+        The ``--out`` folder.
+    args : argparse.Namespace
+        The parsed arguments (α, frames or α map; mode, blend, format, resolution).
+    plan : dict
+        What :func:`check_options` returned.
+    progress : Progress
+        Goes from 0 to 1 over loading, solving and baking.
+
+    Returns
+    -------
+    (BakeResult, TransportResult or None, TransportSettings or None)
+        The bake, and the solve when one was made.
+
+    Raises
+    ------
+    MatMorpherError
+        From loading, solving or baking.
+    Cancelled
+        When ``progress`` returns False.
+    """
     import numpy as np
 
     from ...bake.sequence import bake, frame_alphas
     from ...io.materials import load_pair
     from ...morph.frame import MorphSettings
 
-    # Even `--mode linear` computes the grid: the preview shows the `full` morph beside it.
+    # Even `--mode linear` computes the grid: the contact sheet shows the `full` morph beside it.
     target = plan["target"]
     solve = target is None
     load_end = 0.05
@@ -330,6 +444,7 @@ def morph_pair(path_a, path_b, out_dir, args, plan: dict, progress):
 
 
 def run(args) -> int:
+    """Run ``matmorpher morph`` with the parsed ``args``; returns the exit status."""
     t0 = time.perf_counter()
     for name, path in (("A", args.a), ("B", args.b)):
         if not Path(path).exists():

@@ -23,6 +23,7 @@ START_TIMEOUT_S = 600.0
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher server`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "server", help="keep a warm process so that commands start in ~0.1 s instead of ~2 s",
         description="Start, stop or query a command server: a resident process with the engine and its "
@@ -45,6 +46,7 @@ def _describe(status) -> str:
 
 
 def run(args) -> int:
+    """Run ``matmorpher server`` with the parsed ``args``; returns the exit status."""
     from .. import resident_server as cs
 
     if not cs.supported():

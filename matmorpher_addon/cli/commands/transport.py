@@ -13,7 +13,6 @@ written to a temporary name in the same folder and then renamed.
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 
 from ...errors import MatMorpherError
@@ -22,6 +21,7 @@ from ..output_paths import check_output_file
 
 
 def add_parser(subparsers) -> None:
+    """Add ``matmorpher transport`` to the sub-command parsers ``subparsers`` (its ``func`` is :func:`run`)."""
     p = subparsers.add_parser(
         "transport", help="compute the transport grid from material A to material B (paper §4.2)",
         description="Compute the transport grid f: A -> B from the contours of two materials, or from two "
@@ -35,7 +35,21 @@ def add_parser(subparsers) -> None:
 
 
 def read_points(path: str | os.PathLike) -> np.ndarray:
-    """Points of a text file, one ``x y`` per line in [0, 1]², as an (n, 2) float64 array."""
+    """Points of a text file: one ``x y`` (or ``x,y``) per line in [0, 1]²; blank and ``#`` lines skipped.
+
+    Parameters
+    ----------
+    path : str or PathLike
+
+    Returns
+    -------
+    (n, 2) float64 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        A missing or unreadable file, or a line that is not a point of [0, 1]² (named by its number).
+    """
     import numpy as np
 
     path = Path(path)
@@ -66,7 +80,27 @@ def read_points(path: str | os.PathLike) -> np.ndarray:
 
 
 def save_grid(path: str | os.PathLike, result, settings) -> Path:
-    """Write GRID.npz atomically: a temporary file in the same folder, then os.replace."""
+    """Write GRID.npz atomically (a temporary file in the same folder, then ``os.replace``).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The ``.npz`` file.
+    result : TransportResult
+        The solve: ``target`` and its report.
+    settings : TransportSettings
+        The settings it was solved with, stored beside it.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    MatMorpherError
+        A path that cannot be written (``--out``).
+    """
     import numpy as np
 
     path = check_output_file(path, "--out", (".npz",))
@@ -96,6 +130,7 @@ def save_grid(path: str | os.PathLike, result, settings) -> Path:
 
 
 def run(args) -> int:
+    """Run ``matmorpher transport`` with the parsed ``args``; returns the exit status."""
     from ...transport import solve_transport
 
     have_files = args.points_a is not None or args.points_b is not None
