@@ -221,28 +221,43 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
 
     Parameters
     ----------
-    a, b : materials on one working grid (``io.materials.load_pair``).
-    target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N-1), l/(N-1))``.
-    alpha : a number (one frame), an (H, W) α map (one frame, spatially varying
-        morph) or a sequence of numbers (one frame each).
-    out_dir : destination folder (created if needed).
-    settings : ``morph.MorphSettings`` (mode, colour space, inverse, wrap).
-    fmt : ``png8`` | ``png16`` | ``exr``.
-    sequence : force sequence naming even for one α (default: a list is a sequence).
-    first_frame : number of the first frame's files.
-    contact_sheet : also write the contact sheet ``preview.png`` (maps + shaded render, mode vs. linear rows).
-    thumbnail_size : thumbnail size in the contact sheet, px.
-    writer_threads : threads encoding files while the next frame is morphed (default: one
-        per core, ``parallel.default_threads``).
-    frame_workers : frames morphed at once (default 2 for sequences up to 2K, else 1).
-    contact_sheet_max : the contact sheet's rows are morphed on the output grid up to this
-        size, above it on the materials reduced to it (thumbnails are 160 px anyway).
-    precomputed : ``(pre_a, pre_b)``, the ``morph.precompute`` of ``a`` and ``b`` with
-        ``settings.wrap`` (``matmorpher amplify`` computes them once per material, not once
-        per bake); default: computed here.
-    compression : PNG zlib level 0..9 (default ``io.images.PNG_COMPRESSION``); the same
-        pixels at every level, and at one level the same bytes.
-    progress : ``progress(fraction, message) -> bool | None``; False cancels.
+    a, b : Material
+        On one working grid (``io.materials.load_pair``).
+    target : (N, N, 2) float ndarray
+        The transport grid, ``target[l, k] = f(k/(N-1), l/(N-1))`` (docs/design/formulas.md).
+    alpha : float, (H, W) ndarray or sequence of float
+        A number (one frame), an α map on the working grid (one frame, a spatially varying
+        morph) or a sequence of numbers (one frame each); α in [0, 1].
+    out_dir : path
+        The destination folder (created if needed).
+    settings : MorphSettings, optional
+        Mode, colour space, filter, transition, wrap (``morph.frame.MorphSettings``; default: its defaults).
+    fmt : {"png8", "png16", "exr"}
+    sequence : bool, optional
+        Force sequence naming even for one α (default: a list is a sequence).
+    first_frame : int
+        Number of the first frame's files.
+    contact_sheet : bool
+        Also write the contact sheet ``preview.png`` (maps and a shaded render; the baked mode's
+        rows beside ``linear`` and ``full``).
+    thumbnail_size : int
+        Thumbnail size in the contact sheet, pixels.
+    writer_threads : int, optional
+        Threads encoding files while the next frame is morphed (default: one per core,
+        ``parallel.default_threads``).
+    frame_workers : int, optional
+        Frames morphed at once (default 2 up to 2K, else 1).
+    contact_sheet_max : int
+        The contact sheet's rows are morphed on the output grid up to this size, pixels; above
+        it on the materials reduced to it.
+    compression : int, optional
+        PNG zlib level 0..9 (default ``io.images.PNG_COMPRESSION``); the same pixels at every
+        level, and at one level the same bytes.
+    precomputed : (MaterialPrecomputation, MaterialPrecomputation), optional
+        ``morph.frame.precompute`` of ``a`` and ``b`` with ``settings.wrap`` (``matmorpher amplify``
+        computes them once per material, not once per bake); default: computed here.
+    progress : Progress, optional
+        ``progress(fraction, message) -> bool | None``; False cancels.
 
     Returns
     -------
