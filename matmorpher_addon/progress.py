@@ -10,7 +10,7 @@ False asks the job to stop: at its next :func:`check` it raises
 
 A job made of stages hands each stage a :func:`sub_range` of its own callback:
 the stage reports its own 0..1 and the parent sees ``lo..hi``. The Blender jobs
-(``operators.jobs``), the command line's bar (``commands.morph.ProgressBar``) and
+(``operators.jobs``), the command line's bar (``cli.commands.morph.ProgressBar``) and
 the tests are all such callbacks; none of them needs to know how a job is split.
 """
 
