@@ -112,7 +112,20 @@ class _Job:
 
 
 def status_text(label: str, job: _Job, elapsed: float) -> str:
-    """The status bar's line while ``job`` runs."""
+    """The status bar's line while ``job`` runs.
+
+    Parameters
+    ----------
+    label : str
+        The operator's ``job_label``.
+    job : _Job
+    elapsed : float
+        Seconds since the job started.
+
+    Returns
+    -------
+    str
+    """
     with job.lock:
         fraction, message, note = job.fraction, job.message, job.note
     extra = f" · {note}" if note and note != message else ""
@@ -148,12 +161,17 @@ class JobOperator:
 
     # -- to override -----------------------------------------------------------
     def prepare(self, context):
+        """Main thread, before the job: read the scene and return the payload of :meth:`work`
+        (raise MatMorpherError to refuse)."""
         return None
 
     def work(self, payload, progress):
+        """Worker thread: the engine work on ``payload`` (no Blender data), reporting to ``progress``;
+        returns the result :meth:`apply` gets."""
         return None
 
     def apply(self, context, result):
+        """Main thread, after the job: write ``result`` into the scene; returns the operator's status."""
         return {'FINISHED'}
 
     # -- shared machinery -------------------------------------------------------

@@ -37,7 +37,23 @@ def link_to_scene(context, obj) -> None:
 
 
 def grid_mesh(obj, name: str, r: int, target: np.ndarray):
-    """(Re)build the preview mesh in place: r x r vertices, rest/target attributes, UVs."""
+    """(Re)build the preview mesh in place: r × r vertices, rest/target attributes, UVs.
+
+    Parameters
+    ----------
+    obj : bpy.types.Object or None
+        The preview object whose mesh is rebuilt (None: a mesh named ``name``, new if needed).
+    name : str
+        The mesh's name.
+    r : int
+        Vertices per side.
+    target : (N, N, 2) ndarray
+        The transport grid; vertex p gets the attribute f(p).
+
+    Returns
+    -------
+    bpy.types.Mesh
+    """
     uv = identity_grid(r).reshape(-1, 2)   # vertex l*r + k at (k/(r-1), l/(r-1))
     me = obj.data if obj is not None and obj.type == 'MESH' else None
     if me is None:
@@ -74,7 +90,14 @@ def grid_mesh(obj, name: str, r: int, target: np.ndarray):
 
 
 def ensure_alpha_group(obj, old_weights: np.ndarray | None) -> None:
-    """The α vertex group on ``obj``, every vertex in it; ``old_weights`` (one per vertex) restored."""
+    """Make the α vertex group on ``obj``, every vertex in it.
+
+    Parameters
+    ----------
+    obj : bpy.types.Object
+    old_weights : (n,) ndarray or None
+        Weights to restore, one per vertex (ignored when the count differs).
+    """
     vg = obj.vertex_groups.get(ALPHA_VERTEX_GROUP)
     if vg is None:
         vg = obj.vertex_groups.new(name=ALPHA_VERTEX_GROUP)
@@ -92,7 +115,17 @@ def ensure_alpha_group(obj, old_weights: np.ndarray | None) -> None:
 
 
 def vertex_weights(obj) -> np.ndarray | None:
-    """Weights of the α vertex group, one per vertex (0 where unassigned), or None."""
+    """Weights of the α vertex group of ``obj``.
+
+    Parameters
+    ----------
+    obj : bpy.types.Object or None
+
+    Returns
+    -------
+    (n,) float32 ndarray or None
+        One per vertex (0 where unassigned); None without an object or a group.
+    """
     vg = obj.vertex_groups.get(ALPHA_VERTEX_GROUP) if obj is not None else None
     if vg is None:
         return None
@@ -107,7 +140,19 @@ def vertex_weights(obj) -> np.ndarray | None:
 
 
 def ensure_alpha_image(s, size: int | None = None):
-    """The α image (Non-Color, packed, black = A), created when the scene has none."""
+    """The α image (Non-Color, packed, black = A), created when the scene has none.
+
+    Parameters
+    ----------
+    s : MatMorpherSettings
+        ``Scene.matmorpher``; its ``alpha_image`` is set.
+    size : int, optional
+        Side of a new image (default ``s.alpha_image_size``).
+
+    Returns
+    -------
+    bpy.types.Image
+    """
     img = s.alpha_image
     if img is None:
         img = bpy.data.images.get(ALPHA_IMAGE)
@@ -126,7 +171,17 @@ def ensure_alpha_image(s, size: int | None = None):
 
 
 def preview_object(s):
-    """The scene's preview grid (``s`` is ``Scene.matmorpher``), or None."""
+    """The scene's preview grid.
+
+    Parameters
+    ----------
+    s : MatMorpherSettings
+        ``Scene.matmorpher``.
+
+    Returns
+    -------
+    bpy.types.Object or None
+    """
     obj = s.preview_object
     if obj is not None and obj.matmorpher.role == 'PREVIEW' and obj.name in bpy.data.objects:
         return obj
@@ -137,8 +192,14 @@ def preview_object(s):
 
 
 def warp_image_has_transition_times() -> bool:
-    """The offsets image holds the "height" transition's times τ (a morph material made with it):
-    a new solve must then recompute them, from both sources' structure signals."""
+    """Whether the offsets image holds the "height" transition's times τ (a morph material made with it).
+
+    A new solve must then recompute them, from both sources' structure signals.
+
+    Returns
+    -------
+    bool
+    """
     from ..node_groups.builder import image_pixels
 
     img = bpy.data.images.get(WARP_IMAGE)
@@ -148,11 +209,17 @@ def warp_image_has_transition_times() -> bool:
 def refresh_preview_target(context, target: np.ndarray, structures=None) -> None:
     """After a new solve: the existing preview (if any) and the offsets image follow the new grid.
 
-    ``structures``: A's and B's structure signals (``transition.structure_signal``) of the solve's
-    sources (the operator computes them only when :func:`warp_image_has_transition_times`): a
-    morph material made with the "height" transition reads its times τ from the offsets image's
-    third channel, which is recomputed for the new grid (else it would go stale); a uniform
-    material's stays 0.
+    Parameters
+    ----------
+    context : bpy.types.Context
+    target : (N, N, 2) ndarray
+        The new transport grid.
+    structures : (ndarray, ndarray), optional
+        A's and B's structure signals (``morph.transition.structure_signal``) of the solve's
+        sources, computed by the operator only when :func:`warp_image_has_transition_times`: a
+        morph material made with the "height" transition reads its times τ from the offsets
+        image's third channel, which is recomputed for the new grid (else it would go stale); a
+        uniform material's stays 0.
     """
     s = context.scene.matmorpher
     obj = preview_object(s)

@@ -62,12 +62,33 @@ def panel_names() -> dict[str, str]:
 
 
 def render_for_panel(text: str, setting: str | None = None) -> str:
-    """A message or warning with its ``{key}`` placeholders named as sidebar fields."""
+    """A message or warning with its ``{key}`` placeholders named as sidebar fields.
+
+    Parameters
+    ----------
+    text : str
+        The engine's text (``errors.render``).
+    setting : str, optional
+        The key ``{setting}`` stands for.
+
+    Returns
+    -------
+    str
+    """
     return render(text, panel_names(), setting)
 
 
 def error_text(exc: BaseException) -> str:
-    """The sidebar's text of an exception: a :class:`MatMorpherError` in the panel's words."""
+    """The sidebar's text of an exception: a :class:`MatMorpherError` in the panel's words.
+
+    Parameters
+    ----------
+    exc : BaseException
+
+    Returns
+    -------
+    str
+    """
     if isinstance(exc, MatMorpherError):
         return exc.render(panel_names())
     return str(exc)

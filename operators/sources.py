@@ -58,7 +58,24 @@ def _material_key(m) -> tuple:
 
 
 def source_spec(settings, side: str) -> SourceSpec:
-    """Main thread: the engine-side source of ``side`` ('a' or 'b'); MatMorpherError if unusable."""
+    """The engine-side source of one side (main thread: it reads Blender data).
+
+    Parameters
+    ----------
+    settings : MatMorpherSettings
+        ``Scene.matmorpher``.
+    side : {"a", "b"}
+
+    Returns
+    -------
+    SourceSpec
+        A folder path, or the material read from a Blender material, with its cache key.
+
+    Raises
+    ------
+    MatMorpherError
+        No folder or material set, a missing folder, a material that cannot be read.
+    """
     kind = getattr(settings, f"source_{side}_type")
     label = side.upper()
     if kind == 'FOLDER':
@@ -85,15 +102,35 @@ def source_spec(settings, side: str) -> SourceSpec:
 
 
 def source_specs(settings) -> tuple[SourceSpec, SourceSpec]:
+    """:func:`source_spec` of A and B."""
     return source_spec(settings, "a"), source_spec(settings, "b")
 
 
 def normal_convention(settings) -> str:
+    """The engine's name of the sidebar's normal convention ("auto", "opengl", "directx")."""
     return settings.normal_convention.lower()
 
 
 def load_sources(spec_a: SourceSpec, spec_b: SourceSpec, resolution: int, convention: str = "auto"):
-    """(A, B) on one working grid whose long side is ``resolution``; cached by source identity."""
+    """A and B on one working grid; the last two pairs are cached by the sources' identity.
+
+    Parameters
+    ----------
+    spec_a, spec_b : SourceSpec
+    resolution : int
+        Long side of the working grid, pixels.
+    convention : {"auto", "opengl", "directx"}
+        Normal convention of folder sources.
+
+    Returns
+    -------
+    (Material, Material)
+
+    Raises
+    ------
+    MatMorpherError
+        As ``io.materials.load_pair``.
+    """
     key = (spec_a.key, spec_b.key, int(resolution), convention)
     with _cache_lock:
         hit = _pair_cache.get(key)
@@ -111,12 +148,23 @@ def load_sources(spec_a: SourceSpec, spec_b: SourceSpec, resolution: int, conven
 
 
 def clear_cache() -> None:
+    """Forget the cached pairs (on unregister)."""
     with _cache_lock:
         _pair_cache.clear()
 
 
 def sources_signature(spec_a: SourceSpec, spec_b: SourceSpec) -> str:
-    """Short text identifying the pair a grid was solved for (kept with the grid)."""
+    """Short text identifying the pair a grid was solved for (kept with the grid).
+
+    Parameters
+    ----------
+    spec_a, spec_b : SourceSpec
+
+    Returns
+    -------
+    str
+        16 hex digits.
+    """
     h = hashlib.blake2b(repr((spec_a.key, spec_b.key)).encode(), digest_size=8)
     return h.hexdigest()
 
@@ -126,6 +174,8 @@ def sources_signature(spec_a: SourceSpec, spec_b: SourceSpec) -> str:
 # ---------------------------------------------------------------------------
 
 def store_transport(scene, target: np.ndarray, *, direction: str, signature: str) -> None:
+    """Save the (N, N, 2) grid ``target`` in ``scene`` (saved with the .blend), with its solve
+    ``direction`` and the sources' ``signature``."""
     t = np.ascontiguousarray(target, np.float32)
     n = t.shape[0]
     assert t.shape == (n, n, 2), t.shape
@@ -138,7 +188,17 @@ def store_transport(scene, target: np.ndarray, *, direction: str, signature: str
 
 
 def stored_transport(scene) -> np.ndarray | None:
-    """The (N, N, 2) grid saved in ``scene``, or None."""
+    """The grid saved in ``scene``.
+
+    Parameters
+    ----------
+    scene : bpy.types.Scene
+
+    Returns
+    -------
+    (N, N, 2) float32 ndarray or None
+        A copy, or None when there is none (or it is malformed).
+    """
     data = scene.get(TRANSPORT_KEY)
     if data is None:
         return None
@@ -150,11 +210,27 @@ def stored_transport(scene) -> np.ndarray | None:
 
 
 def stored_signature(scene) -> str | None:
+    """The :func:`sources_signature` stored with the grid of ``scene``, or None."""
     data = scene.get(TRANSPORT_KEY)
     return None if data is None else str(data.get("sources", ""))
 
 
 def require_transport(scene) -> np.ndarray:
+    """The grid saved in ``scene``, which must exist and be fold-free for every α.
+
+    Parameters
+    ----------
+    scene : bpy.types.Scene
+
+    Returns
+    -------
+    (N, N, 2) float32 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        No grid yet, or one that folds (saved by an older solver).
+    """
     from ..matmorpher_addon.transport.grid_geometry import path_folds
 
     t = stored_transport(scene)
@@ -170,6 +246,23 @@ def require_transport(scene) -> np.ndarray:
 
 
 def output_directory(raw: str) -> Path:
+    """The Bake panel's folder as a path that is (or can be made) a writable folder.
+
+    Parameters
+    ----------
+    raw : str
+        The folder as typed (may be blend-relative, ``//...``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    MatMorpherError
+        No folder, a blend-relative folder of an unsaved file, a file of that name, or no write
+        permission.
+    """
     if not raw:
         raise MatMorpherError("Bake: no folder set; pick the folder the maps are written to")
     if raw.startswith("//") and not bpy.data.filepath:
