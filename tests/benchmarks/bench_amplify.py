@@ -114,6 +114,7 @@ def reverse_reuse(lib: Path, n: int, resolution: int) -> None:
     import numpy as np
 
     from matmorpher.matmorpher_addon.amplify import samples as amplify
+    from matmorpher.matmorpher_addon.amplify.work_cache import WorkCache
     from matmorpher.matmorpher_addon.transport import TransportSettings, solve_transport
 
     recipe = {"cache": tempfile.mkdtemp(prefix="bench-amplify-rev-"), "resolution": resolution, "channels": "auto",
@@ -122,7 +123,7 @@ def reverse_reuse(lib: Path, n: int, resolution: int) -> None:
     points = {}
     for s in SETS[:n]:
         r = amplify.prepare_material({"name": s, "folder": str(lib / s)}, recipe)
-        points[s] = amplify._cache(recipe).load_material(r["key"])["points"]
+        points[s] = WorkCache(recipe["cache"]).load_material(r["key"])["points"]
     ratios = []
     for i, a in enumerate(SETS[:n]):
         for b in SETS[i + 1:n]:
