@@ -4,7 +4,7 @@
 The node groups themselves (the traced ``shaders/`` programs and the geometry-nodes
 displacement) belong to ``node_groups``. This module only
 
-- turns the arrays the programs sample (``morph.pair_program_inputs``, computed by the
+- turns the arrays the programs sample (``morph.frame.pair_program_inputs``, computed by the
   engine on a worker thread) into packed Non-Color float images;
 - wires the displacement group onto the preview grid and the morph group into a
   material, with α driven by ``Scene.matmorpher.alpha`` (a simple driver: no Python

@@ -5,7 +5,7 @@ Shared by the operators (``create_preview``, ``compute_transport``, ``bake_seque
 properties' update callbacks; it holds no operator, and imports none of those
 modules, so they all import it and not each other. The grid's geometry itself
 (rest vertices, bilinear f, f(q) − q) is the engine's (``grid_geometry``,
-``grid_geometry.evaluate_grid``, ``morph.displacement_image``).
+``transport.grid_geometry.evaluate_grid``, ``morph.frame.displacement_image``).
 
 The preview grid is a dense plane whose mesh carries, per vertex, the rest
 position p (``mm_rest``) and the transport target f(p) (``mm_target``) as float

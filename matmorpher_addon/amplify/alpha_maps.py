@@ -7,7 +7,7 @@ pair gives many samples by drawing many α maps. Each map here is
 
     α(u, v) = smoothstep(t − w, t + w, n(u, v)),
 
-with ``n`` a two-octave periodic value noise on the unit torus (``procedural.PeriodicNoise``:
+with ``n`` a two-octave periodic value noise on the unit torus (``io.procedural.PeriodicNoise``:
 a lattice of ``cells`` × ``cells`` random values with C1 interpolation, plus an octave of
 twice the frequency at half the amplitude), normalised to [0, 1] over the map, ``t`` a
 threshold drawn between the 30th and 70th percentiles of ``n`` (so both materials show,
@@ -21,7 +21,7 @@ the half-width of the transition. Why these choices:
   the smoothstep's 1.5 / (2w);
 - *seeded*: a map is a pure function of (shape, seed, cells, softness), so a rerun or
   another worker draws the very same map; the texel values are quantised to the levels of a
-  16-bit PNG, so the ``alpha.png`` written beside a sample loses nothing (``amplify`` bakes
+  16-bit PNG, so the ``alpha.png`` written beside a sample loses nothing (``matmorpher amplify`` bakes
   with the map read back from that file).
 """
 

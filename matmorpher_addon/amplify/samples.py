@@ -3,7 +3,7 @@
 
 Material-database amplification (paper §6): the materials of a library are morphed
 into each other, each pair giving several *samples* (one frame of a sequence, one
-fixed α, or one random soft α map, ``alpha_maps``), each sample one folder of maps.
+fixed α, or one random soft α map, :mod:`.alpha_maps`), each sample one folder of maps.
 This module holds the two tasks a worker runs, as plain functions of plain data
 (dicts, strings, numbers): the command (``commands/amplify``) sends them to a local
 pool of processes or to a Dask cluster, and this module knows of neither.
@@ -11,7 +11,7 @@ pool of processes or to a Dask cluster, and this module knows of neither.
 - :func:`prepare_material`: hash the material's files (``library.content_hash``),
   and unless the on-disk cache (``work_cache``) already has it, load it on its working
   grid, detect its contours, precompute its gaussianisation tables, height factor,
-  details and fetch bounds (``morph.precompute``), and store it. Once per material and
+  details and fetch bounds (``morph.frame.precompute``), and store it. Once per material and
   run; a rerun, or a second run over the same library, finds it cached.
 - :func:`morph_pair`: load both prepared materials from the cache, solve (or load) the
   pair's transport once, and bake each sample that is not already complete.

@@ -4,7 +4,7 @@
 Amplifying a library of n materials with K partners each makes n·K pairs, but the
 work that depends on one material only (loading and resampling its maps, detecting
 its contours, its gaussianisation tables, height factor, detail map and the sharp
-fetch's bounds: ``morph.precompute``) is the same in every pair it is part of. It is
+fetch's bounds: ``morph.frame.precompute``) is the same in every pair it is part of. It is
 done once and kept here, under a key that hashes the material's *content* (the bytes
 of its map files, ``library.content_hash``), the settings it depends on and the
 engine's version, so a rerun, a second run over the same library, and every worker

@@ -5,7 +5,7 @@ Run: ``python tests/benchmarks/bench_bake.py [--sizes 2048,4096] [--repeats 3]``
 
 For each size it prints the median seconds of
 - ``inverse``: the rasterised inverse warp alone (N = 128 grid);
-- ``frame``: ``morph.morph_frame`` in ``full`` mode at α = 0.5 (inverse warp,
+- ``frame``: ``morph.frame.morph_frame`` in ``full`` mode at α = 0.5 (inverse warp,
   fetches, histogram blend, normal reorientation) — the figure the goal is about;
 - ``write``: saving the five maps (png8 and exr) through ``io.saving.save_map``;
 plus the precomputation of one material and the sharp fetch's bounds of both (done once

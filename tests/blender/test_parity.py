@@ -68,7 +68,7 @@ def smooth_grid(n: int = 17, amp: float = 0.04) -> np.ndarray:
 
 def program_images(a, b, target, config: programs.MorphConfig, alpha_map=None):
     """The op protocol's images, tables and config (height factors set): the engine's own
-    ``morph.program_inputs``, the one source both backends use."""
+    ``morph.frame.program_inputs``, the one source both backends use."""
     pre_a = morph.precompute(a, color_spaces=(config.color_space,), wrap=config.wrap)
     pre_b = morph.precompute(b, color_spaces=(config.color_space,), wrap=config.wrap)
     return morph.program_inputs(pre_a, pre_b, config, target=target, alpha_map=alpha_map)

@@ -2,11 +2,11 @@
 """``matmorpher amplify LIBRARY --out DATASET``: grow a data set by morphing a library's materials into each other. Uses no bpy.
 
 Paper §6 (material database amplification). Every material folder under LIBRARY
-(``library.find_materials``); ordered pairs chosen by ``--pairs all`` (both directions),
+(``amplify.library.find_materials``); ordered pairs chosen by ``--pairs all`` (both directions),
 ``--partners K --seed S`` (K partners per material) or ``--pairs PAIRS.csv`` (the
 CSV of ``matmorpher batch``); per pair a sequence (``--frames N``: one sample per frame),
 fixed values (``--alpha 0.25 0.5``) or ``--alpha-maps M`` seeded random soft α maps
-(``alpha_maps``); the morph and transport options of ``matmorpher morph``.
+(``amplify.alpha_maps``); the morph and transport options of ``matmorpher morph``.
 
 Output: ``DATASET/<a>__<b>__<f0001|a0.5000|m001>/`` per sample (the five maps; ``alpha.png``
 for an α map; ``sample.json``, its record), ``DATASET/manifest.jsonl`` (one JSON row per
@@ -14,12 +14,12 @@ sample, flat columns: ``pandas.read_json(path, lines=True)`` and Hugging Face
 ``datasets.load_dataset("json", data_files=path)`` read it as it is) and
 ``DATASET/summary.json`` (done / total, rates, the work done and reused, peak memory per
 worker). Per-material work runs once per run and is kept in a content-hashed cache
-(``work_cache``; ``--cache``, default ``DATASET/.cache``); per pair the transport is
+(``amplify.work_cache``; ``--cache``, default ``DATASET/.cache``); per pair the transport is
 solved once. Tasks run on ``--workers N`` local processes (default: all cores) or on a
 Dask cluster (``--scheduler ADDRESS``; ``pip install "matmorpher[cluster]"``), see
-``amplify_runner``.
+``amplify.runners``.
 
-Nothing lost, nothing twice: samples are atomic (``amplify``), a rerun skips the complete
+Nothing lost, nothing twice: samples are atomic (``amplify.samples``), a rerun skips the complete
 ones, a killed worker's task is run again (its finished samples skipped), Ctrl-C keeps
 what is done and writes the manifest, a material that fails is one row and the others go
 on. Bad setup (options, an output inside the library, no scheduler, workers of another

@@ -2,7 +2,7 @@
 """``matmorpher contours MATERIAL_OR_IMAGE [--channels ...] [--json OUT] [--png OUT]`` (docs/design/product.md). Uses no bpy.
 
 A folder is a material (its selected channels θ; default ``auto``: the channels
-whose contours carry the material's structure, see ``contours.choose_channels``);
+whose contours carry the material's structure, see ``contours.extraction.choose_channels``);
 a single image file is one greyscale channel (its luma if it has colour). Each
 channel is detected at three scales (1, 1/2, 1/4; ``--scales 1`` for the single
 scale). The report gives the channels used, curves and points per channel and

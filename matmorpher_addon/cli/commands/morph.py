@@ -64,7 +64,7 @@ def add_parser(subparsers) -> None:
 
 #: The blend flags' choices and defaults, written here: building the parser must not import
 #: the engine (every command, ``--help`` included, would pay for NumPy and Numba). A test checks
-#: them against ``MorphSettings``, ``morph.COLOR_SPACES`` and ``resample.FILTERS``.
+#: them against ``MorphSettings``, ``morph.frame.COLOR_SPACES`` and ``morph.resample.FILTERS``.
 COLOR_SPACE_CHOICES = ("ycbcr", "rgb")
 FILTER_CHOICES = ("bilinear", "catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
 TRANSITION_CHOICES = ("height", "uniform")
