@@ -91,7 +91,7 @@ def given(args: argparse.Namespace) -> dict[str, Any]:
 def settings_from_args(args: argparse.Namespace, **overrides):
     """``TransportSettings`` with the given options (the rest at their defaults), checked now, before
     any work (a bad ``--lambda`` fails in milliseconds, not after the contours)."""
-    from ..transport import TransportSettings, _check_settings
+    from ..transport import TransportSettings, check_settings as _check_settings
 
     settings = TransportSettings(**{**given(args), **overrides})
     _check_settings(settings)

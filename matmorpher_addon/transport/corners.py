@@ -6,12 +6,17 @@ bounded along the whole α path by ``matmorpher_addon.transport.fold_free``. Use
 from __future__ import annotations
 
 import functools
+import logging
 
 import numpy as np
 import scipy.sparse as sp
 
-from . import kernels_jit as _tkernels
-from .compiled import _try_kernel, _use_kernels
+from .. import jit
+from . import corners_jit
+
+log = logging.getLogger(__name__)
+
+__all__ = ["grid_jacobians", "cell_min_jacobian", "fold_report", "vertex_mask_from_cells", "constrained_relax"]
 
 
 def grid_jacobians(target: np.ndarray) -> np.ndarray:
@@ -46,7 +51,7 @@ def grid_jacobians(target: np.ndarray) -> np.ndarray:
     return d / h2
 
 
-def _cell_min_jacobian(target: np.ndarray) -> np.ndarray:
+def cell_min_jacobian(target: np.ndarray) -> np.ndarray:
     """``grid_jacobians(target).min(axis=-1)`` (N-1, N-1) from shared edge vectors, without the stack."""
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]
@@ -62,7 +67,7 @@ def _cell_min_jacobian(target: np.ndarray) -> np.ndarray:
     return m * (N - 1) ** 2
 
 
-def _fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
+def fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
     jac = grid_jacobians(target)
     cell_min = jac.min(axis=-1)
     return float(cell_min.min()), int((cell_min <= 0).sum()), cell_min <= 0
@@ -80,7 +85,7 @@ def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
     return out
 
 
-def _vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarray:
+def vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarray:
     v = np.zeros((N, N), bool)
     v[:-1, :-1] |= cells
     v[1:, :-1] |= cells
@@ -134,7 +139,7 @@ def _relax_colours(N: int) -> tuple:
     return order, tuple(bounds), tuple(stencils)
 
 
-def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
+def constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
                        margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
     """Fold-free Gauss–Seidel on ‖v − target‖²_H (H = (S + B_x, S + B_y)), from a fold-free v.
 
@@ -168,7 +173,7 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
         vid = order[lo:hi]
         step = omega * (~frozen[vid]) / diag[vid]
         colours.append((nbr, dead, rows(Hxo, lo, hi), rows(Hyo, lo, hi), g0[vid], step, ~frozen[vid]))
-    if _use_kernels():
+    if jit.available():
         # the same steps, one compiled loop per colour (the 12 constraints per vertex in registers)
         dxy = np.empty((max(hi - lo for lo, hi in bounds), 2))
         ic, in_, ip = (np.ascontiguousarray(a, np.int64) for a in (i_c, i_n, i_p))
@@ -176,17 +181,14 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
         pad_of = (ll + 1) * (N + 2) + kk + 1
         args = [(nbr, dead, hx.indptr, hx.indices, hx.data, hy.indptr, hy.indices, hy.data, g0c,
                  step, free.astype(np.float64)) for nbr, dead, hx, hy, g0c, step, free in colours]
-        done = True
-        for _ in range(sweeps):
-            for a in args:
-                if not _try_kernel(_tkernels.relax_colour, Xf, Yf, pad_of, *a, ic, in_, ip, floor, tiny, dxy):
-                    done = False
-                    break
-            if not done:
-                break
-        if done:
+        try:
+            for _ in range(sweeps):
+                for a in args:
+                    jit.call(corners_jit.relax_colour, Xf, Yf, pad_of, *a, ic, in_, ip, floor, tiny, dxy)
             return np.stack([X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()], axis=1)
-        # a kernel failure: start again from v in NumPy
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "transport", exc)
+        # start again from v in NumPy
         X[1:-1, 1:-1] = v[:, 0].reshape(N, N)
         Y[1:-1, 1:-1] = v[:, 1].reshape(N, N)
     for _ in range(sweeps):

@@ -22,8 +22,8 @@ import logging
 
 import numpy as np
 
-from . import fold_free_jit as _kernels
-from .. import jit as _jit
+from .. import jit
+from . import fold_free_jit
 from .grid_geometry import cell_triangulation, jacobians_of, path_min_determinant
 
 log = logging.getLogger(__name__)
@@ -102,7 +102,7 @@ def within_bounds(J: np.ndarray, bounds: tuple[float, float, float] | None) -> n
     J : (T, 2, 2) ndarray
         The triangles' Jacobians.
     bounds : (area₀, area₁, K) or None
-        ``TransportSettings``' area and anisotropy bounds (``solve._distortion_bounds``).
+        ``TransportSettings``' area and anisotropy bounds (``solve.distortion_bounds``).
 
     Returns
     -------
@@ -152,16 +152,16 @@ def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
     (area₀, area₁, K) when given: det J ∈ [area₀, area₁], σ₁/σ₂ ≤ K at α = 1). Returns
     ``(v, converged)``; when the rounds run out, ``v_old`` itself (safe) with ``converged=False``."""
     tri_all, inv_all = cell_triangulation(N)
-    if _jit.available():
+    if jit.available():
         out = np.empty_like(v_new)
         lo, hi, K = bounds if bounds is not None else (0.0, np.inf, np.inf)
         try:
-            rounds = _jit.call(_kernels.path_safe_step, np.ascontiguousarray(v_old, np.float64),
-                               np.ascontiguousarray(v_new, np.float64), tri_all, inv_all, PATH_ALPHAS,
-                               float(margin), bounds is not None, float(lo), float(hi), float(K),
-                               int(max_rounds), out)
-        except _jit.KernelFailure as exc:
-            _jit.fall_back(log, "fold-free projection", exc)
+            rounds = jit.call(fold_free_jit.path_safe_step, np.ascontiguousarray(v_old, np.float64),
+                              np.ascontiguousarray(v_new, np.float64), tri_all, inv_all, PATH_ALPHAS,
+                              float(margin), bounds is not None, float(lo), float(hi), float(K),
+                              int(max_rounds), out)
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "fold-free projection", exc)
         else:
             if rounds == 0:
                 return v_new, True

@@ -19,12 +19,12 @@ import math
 
 import numpy as np
 
-from ..jit import available, kernel as _jit
+from .. import jit
 
-__all__ = ["available", "path_safe_step"]
+__all__ = ["path_safe_step"]
 
 
-@_jit
+@jit.kernel
 def _root(c0, c1, c2):
     """Largest τ ∈ [0, 1] with c0 + c1 τ + c2 τ² ≥ 0 on [0, τ] (``fold_free._smallest_root``)."""
     if c0 <= 0.0:
@@ -47,7 +47,7 @@ def _root(c0, c1, c2):
     return min(max(r, 0.0), 1.0)
 
 
-@_jit
+@jit.kernel
 def _jac(v, tri, inv, t, J):
     a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
     e1x, e1y = v[b, 0] - v[a, 0], v[b, 1] - v[a, 1]
@@ -58,7 +58,7 @@ def _jac(v, tri, inv, t, J):
     J[3] = e1y * inv[t, 0, 1] + e2y * inv[t, 1, 1]
 
 
-@_jit
+@jit.kernel
 def _violates(J, margin, has_bounds, lo, hi, K):
     d00, d01, d10, d11 = J[0] - 1.0, J[1], J[2], J[3] - 1.0
     tr = d00 + d11
@@ -84,7 +84,7 @@ def _violates(J, margin, has_bounds, lo, hi, K):
     return False
 
 
-@_jit
+@jit.kernel
 def _fraction(J0, J1, alphas, margin, has_bounds, lo, hi, K):
     dJ0, dJ1, dJ2, dJ3 = J1[0] - J0[0], J1[1] - J0[1], J1[2] - J0[2], J1[3] - J0[3]
     D00, D01, D10, D11 = J0[0] - 1.0, J0[1], J0[2], J0[3] - 1.0
@@ -116,7 +116,7 @@ def _fraction(J0, J1, alphas, margin, has_bounds, lo, hi, K):
     return frac
 
 
-@_jit
+@jit.kernel
 def path_safe_step(v_old, v_new, tri, inv, alphas, margin, has_bounds, lo, hi, K, max_rounds, out):
     """``fold_free.path_safe_step`` into ``out``: the rounds used (0: the whole step is safe, ``out`` =
     v_old + (v_new − v_old)), −1 when they ran out."""

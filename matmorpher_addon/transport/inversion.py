@@ -10,6 +10,8 @@ from .fold_free import path_safe_step
 from .grid_geometry import identity_grid
 from .grid_geometry import evaluate_grid
 
+__all__ = ["invert_grid"]
+
 
 def _newton_bilinear(g: np.ndarray, u: np.ndarray, y: np.ndarray, iterations: int = 6) -> np.ndarray:
     """Refine preimages u of y under the bilinear grid map g (Newton, steps of at most a cell);

@@ -4,7 +4,7 @@
 Each outer iteration of the transport (:mod:`.solve`) solves
 (S + B_x) x = b_x and (S + B_y) y = b_y, where S (data, Laplacian and distortion terms)
 is shared by the two axes and B_x, B_y are the boundary penalties, constant over a
-solve. :class:`_LinearSolver` runs conjugate gradients on both columns at once
+solve. :class:`LinearSolver` runs conjugate gradients on both columns at once
 (:func:`_block_pcg`, each column its own α and β), preconditioned by a Galerkin
 V-cycle on the grid (:class:`_BlockMultigrid`: bilinear prolongation, Chebyshev–Jacobi
 smoothing with a Gershgorin bound of the spectrum, SuperLU on the coarsest grid),
@@ -21,9 +21,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .. import notices
-from .system import _grid_operators
+from .system import grid_operators
 
-__all__ = ["_LinearSolver"]
+__all__ = ["LinearSolver"]
 
 
 def _interp_1d(nf: int, nc: int) -> sp.csr_matrix:
@@ -188,18 +188,18 @@ def _block_pcg(matvec, precond, B, X0, tol, maxiter=300, reduction=0.0) -> tuple
 
 @functools.lru_cache(maxsize=4)
 def _multigrid_static(N: int, boundary: str, mu: float) -> tuple:
-    ops = _grid_operators(N, boundary, mu)
+    ops = grid_operators(N, boundary, mu)
     return _BlockMultigrid.static_parts(_prolongations(N), ops["Bx"], ops["By"])
 
 
-class _LinearSolver:
+class LinearSolver:
     """Solves (S + B_x) x = b_x and (S + B_y) y = b_y, warm-started; keeps iteration counts.
 
     ``settings``: the ``TransportSettings`` (solver, tol, boundary, μ)."""
 
     def __init__(self, N: int, settings, Bx: sp.csr_matrix, By: sp.csr_matrix,
                  cached_grid: bool = False):
-        """``cached_grid``: Bx, By are those of ``_grid_operators(N, boundary, μ)``, so the
+        """``cached_grid``: Bx, By are those of ``grid_operators(N, boundary, μ)``, so the
         multigrid's fixed parts may come from the per-grid cache too."""
         self.N = N
         self.kind = settings.solver if N > _BlockMultigrid.COARSEST else "direct"

@@ -3,15 +3,21 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import kernels_jit as _tkernels
+from .. import jit
+from . import neighbours_jit
 from ..parallel import default_threads, map_bands
-from .compiled import _try_kernel, _use_kernels
+
+log = logging.getLogger(__name__)
+
+__all__ = ["NeighbourCache", "CACHE_EXTRA", "nearest_points"]
 
 
-class _NeighbourCache:
+class NeighbourCache:
     """Exact k nearest neighbours of moving query points, reusing earlier kd-tree answers.
 
     Each query point keeps the ``kc > k`` nearest targets of the position it was
@@ -84,13 +90,19 @@ class _NeighbourCache:
         """The cached candidates of ``rows`` at the points X32, sorted by (distance², index), their
         float32 distances², and the rows whose k nearest may lie outside the candidates."""
         cand = self.cand[rows]
-        if _use_kernels():
+        if jit.available():
             # the same arithmetic and order as the NumPy code below, in one compiled loop per point
             d2 = np.empty(cand.shape, np.float32)
             badm = np.empty(len(rows), np.bool_)
-            if _try_kernel(_tkernels.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows], radius, k,
-                           n_targets, d2, badm):
+            try:
+                nbad = jit.call(neighbours_jit.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows],
+                                radius, k, n_targets, d2, badm)
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
+                nbad = 0
+            if nbad:
                 return cand, d2, np.nonzero(badm)[0]
+            # (also when no row is bad: the NumPy code below then gives the same answer again)
             cand = self.cand[rows]
         kc = cand.shape[1]
         shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
@@ -131,7 +143,7 @@ class _NeighbourCache:
         return d
 
 
-_CACHE_EXTRA = 6
+CACHE_EXTRA = 6
 
 
 _THREADED_QUERY = 4000
@@ -184,11 +196,15 @@ class _CellGrid:
     @classmethod
     def build(cls, points: np.ndarray) -> "_CellGrid | None":
         """The grid of ``points`` ((n, 2), n ≥ 1), or None without the compiled kernels (or after one failed)."""
-        if not _use_kernels():
+        if not jit.available():
             return None
         grid = cls(points)
-        ok = _try_kernel(_tkernels.bucket_points, grid.px, grid.py, grid.g, grid.start, grid.order) is not False
-        return grid if ok else None
+        try:
+            jit.call(neighbours_jit.bucket_points, grid.px, grid.py, grid.g, grid.start, grid.order)
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "transport", exc)
+            return None
+        return grid
 
     def knn(self, queries: np.ndarray, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The k nearest points of the grid (nearest first) of the queries ``rows`` of ``queries`` (m, 2):
@@ -203,7 +219,12 @@ class _CellGrid:
 
         def band(b):
             lo, hi = edges[b], edges[b + 1]
-            return _try_kernel(_tkernels.knn_in_cells, self.px, self.py, self.g, self.start, self.order, qx, qy, k,
-                               rows[lo:hi], d[lo:hi], j[lo:hi]) is not False
+            try:
+                jit.call(neighbours_jit.knn_in_cells, self.px, self.py, self.g, self.start, self.order, qx, qy, k,
+                         rows[lo:hi], d[lo:hi], j[lo:hi])
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
+                return False
+            return True
 
         return (d, j) if all(map_bands(band, range(bands))) else None

@@ -12,6 +12,9 @@ from ..errors import MatMorpherError
 from .grid_geometry import DistortionReport
 from ..progress import Progress as _Callback
 
+__all__ = ["TransportSettings", "TransportResult", "Progress", "check_settings", "distortion_bounds",
+           "BOUNDARIES", "DIRECTIONS", "WEIGHTINGS", "SOLVERS", "ENERGIES"]
+
 Progress = Optional[_Callback]
 """The solve's ``progress`` argument: a :data:`..progress.Progress` callback or None."""
 
@@ -167,7 +170,7 @@ class TransportResult:
     area ratio and log anisotropy over the triangles); lower is better."""
 
 
-def _check_settings(settings: TransportSettings) -> None:
+def check_settings(settings: TransportSettings) -> None:
     """Refuse an unusable setting in one line. The settings a user can reach (a flag of ``matmorpher
     transport`` / ``morph``, a field of the Transport panel) are named by their ``errors`` key, so each
     interface words them (``--lambda``, *λ Regularity*); the others are the Python API's field names."""
@@ -242,7 +245,7 @@ def _check_settings(settings: TransportSettings) -> None:
             raise MatMorpherError(message)
 
 
-def _distortion_bounds(s: TransportSettings) -> tuple[float, float, float] | None:
+def distortion_bounds(s: TransportSettings) -> tuple[float, float, float] | None:
     """(area₀, area₁, K) for :func:`.fold_free.path_safe_step`, or None without bounds."""
     if not s.area_bound and not s.anisotropy_bound:
         return None

@@ -18,16 +18,18 @@ from .grid_geometry import (distortion_report, identity_grid, log_distortion_rms
                             triangle_jacobians)
 from .grid_geometry import evaluate_grid
 from ..progress import check, sub_range
-from .corners import _cell_min_jacobian, _constrained_relax, _fold_report, _vertex_mask_from_cells
+from .corners import cell_min_jacobian, constrained_relax, fold_report, vertex_mask_from_cells
 from .distortion import DistortionTerm
 from .inversion import invert_grid
-from .linear_solver import _LinearSolver
-from .neighbours import _CACHE_EXTRA, _NeighbourCache, nearest_points
-from .settings import Progress, TransportResult, TransportSettings, _check_settings, _distortion_bounds
-from .system import _grid_operators, _Problem
+from .linear_solver import LinearSolver
+from .neighbours import CACHE_EXTRA, NeighbourCache, nearest_points
+from .settings import Progress, TransportResult, TransportSettings, check_settings, distortion_bounds
+from .system import grid_operators, Problem
 from .weighting import weighting
 
 log = logging.getLogger(__name__)
+
+__all__ = ["solve_transport", "transport_between", "symmetric_registration", "morph_quality"]
 
 
 def morph_quality(registration_ratio: float, target: np.ndarray) -> float:
@@ -130,8 +132,8 @@ class _GridStage:
             # with λ (h_fine / h)²; the distortion and data terms do not depend on the grid.
             s = replace(s, grid_size=N, lam=s.lam * ((N - 1) / (int(s.grid_size) - 1)) ** 2)
         self.N = N
-        self.prob = _Problem(P, s)
-        self.solver = _LinearSolver(N, s, self.prob.Bx, self.prob.By, cached_grid=True)
+        self.prob = Problem(P, s)
+        self.solver = LinearSolver(N, s, self.prob.Bx, self.prob.By, cached_grid=True)
         self.a = np.ones(self.prob.L.shape[0])
         # Laplacian rows are per vertex (periodic) or per interior vertex (fixed): vertex mask -> rows
         if s.boundary == "fixed":
@@ -153,7 +155,7 @@ class _GridStage:
 @functools.lru_cache(maxsize=4)
 def _distortion_term(N: int, boundary: str, mu: float, max_rotation: float) -> DistortionTerm:
     """The distortion term's operators depend on the grid alone: built once per process."""
-    ops = _grid_operators(N, boundary, mu)
+    ops = grid_operators(N, boundary, mu)
     return DistortionTerm(N, ops["_cell_slots"], len(ops["pattern"].data), max_rotation)
 
 
@@ -181,13 +183,13 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
     reg_fwd0 = reg_rev0 = None
     ir = None
     clock = _tick(timings, "setup", clock)
-    cache = _NeighbourCache(k, len(P), extra=_CACHE_EXTRA)
+    cache = NeighbourCache(k, len(P), extra=CACHE_EXTRA)
     v_cur = identity_grid(stage.N).reshape(-1, 2)
     v_sol = v_cur.copy()
     energies: list[float] = []
     repairs = 0
     dist_coef = dist_rot = None
-    bnd = _distortion_bounds(s)
+    bnd = distortion_bounds(s)
     # Coarse-to-fine in points: only the last solve (δ = 1) sets the result, the earlier ones
     # bring the points near their targets; they run on every coarse_stride-th point of P and Q
     # (contour points are ordered along curves: an even subsample), weights scaled to match.
@@ -290,11 +292,11 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
             clock = _tick(timings, "solve", clock)
             if rnd == rounds:
                 break
-            cell_min = _cell_min_jacobian(new_cur.reshape(n_grid, n_grid, 2))
+            cell_min = cell_min_jacobian(new_cur.reshape(n_grid, n_grid, 2))
             bad = cell_min <= s.fold_margin
             if not bad.any() or rnd == rounds:
                 break
-            vm = _vertex_mask_from_cells(bad, n_grid, s.repair_radius).ravel()
+            vm = vertex_mask_from_cells(bad, n_grid, s.repair_radius).ravel()
             a[vm[stage.row_vertex]] *= s.fold_repair_factor
             lapvec = stage.lapvec = prob.lap_vector(a)
             repairs += 1
@@ -314,7 +316,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                 # The projection stopped vertices short of the advected solution: let them get
                 # closer to it, in the system's own metric, around the conflicts (the relaxation
                 # keeps the α = 1 corners; the path projection then keeps the whole path).
-                relaxed = _constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), stage.frozen, n_grid,
+                relaxed = constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), stage.frozen, n_grid,
                                              s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
                 new_cur, _ = path_safe_step(new_cur, relaxed, n_grid, s.fold_margin, bnd)
                 clock = _tick(timings, "relax", clock)
@@ -322,7 +324,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
         v_cur = new_cur
     clock = time.perf_counter()
     target = v_cur.reshape(N, N, 2)
-    min_jac, folds, _ = _fold_report(target)
+    min_jac, folds, _ = fold_report(target)
     lx = prob.L @ v_cur[:, 0] + prob.ox
     ly = prob.L @ v_cur[:, 1] + prob.oy
     result = TransportResult(
@@ -376,7 +378,7 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
     """
     t0 = time.perf_counter()
     s = settings if settings is not None else TransportSettings()
-    _check_settings(s)
+    check_settings(s)
     P = _as_points(P, "P (source, material A)")
     Q = _as_points(Q, "Q (target, material B)")
     N = int(s.grid_size)
@@ -403,8 +405,8 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
         ab = _solve_one(P, Q, s, progress, 0.0, 0.5) if half else None
         ba = _solve_one(Q, P, s, progress, 0.5 if half else 0.0, 1.0)
         inv, resid = invert_grid(ba.target, s.fold_margin if s.weighting == "normalized" else 0.0,
-                                 _distortion_bounds(s) if s.weighting == "normalized" else None)
-        jmin, nf, _ = _fold_report(inv)
+                                 distortion_bounds(s) if s.weighting == "normalized" else None)
+        jmin, nf, _ = fold_report(inv)
         ba_as_ab = TransportResult(
             target=inv, energy=ba.energy, points_used=(len(P), len(Q)), min_jacobian=jmin, folds=nf,
             direction="b2a", deformation_energy=ba.deformation_energy, repairs=ba.repairs,

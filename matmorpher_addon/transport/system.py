@@ -7,12 +7,18 @@ from __future__ import annotations
 import functools
 import types
 
+import logging
+
 import numpy as np
 import scipy.sparse as sp
 
-from . import kernels_jit as _tkernels
-from .compiled import _try_kernel, _use_kernels
+from .. import jit
+from . import system_jit
 from .settings import TransportSettings
+
+log = logging.getLogger(__name__)
+
+__all__ = ["grid_operators", "Problem"]
 
 
 def _bilinear(points: np.ndarray, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,7 +123,7 @@ def _boundary_constraints(N: int, boundary: str):
 
 
 @functools.lru_cache(maxsize=4)
-def _grid_operators(N: int, boundary: str, mu: float) -> dict:
+def grid_operators(N: int, boundary: str, mu: float) -> dict:
     """The fixed operators of an (N, boundary, μ) grid: Laplacian stencil, boundary penalties and
     the sparsity pattern of the normal matrix with its scatter slots (read-only, shared by solves)."""
     self = types.SimpleNamespace()
@@ -165,7 +171,7 @@ def _grid_operators(N: int, boundary: str, mu: float) -> dict:
     return out
 
 
-class _Problem:
+class Problem:
     """Everything about one (N, boundary, λ, μ, points P) that stays fixed over the iterations."""
 
     def __init__(self, P: np.ndarray, settings: TransportSettings):
@@ -173,7 +179,7 @@ class _Problem:
         self.N, self.n = N, N * N
         self.settings = settings
         # Everything that depends on the grid alone (N, boundary, μ) is built once per process.
-        self.__dict__.update(_grid_operators(N, settings.boundary, float(settings.mu)))
+        self.__dict__.update(grid_operators(N, settings.boundary, float(settings.mu)))
         self.idx, self.w = _bilinear(P, N)
         self.P = P
         self._levels: dict = {}
@@ -207,12 +213,15 @@ class _Problem:
         """S = Σ_i W_i A_iᵀA_i + λ Σ_r a_r L_rᵀL_r, the part of the normal matrix shared by x and y."""
         lev = lev if lev is not None else self.level(None)
         S = self.pattern.copy()
-        if _use_kernels():
+        if jit.available():
             data = lapvec.copy()
-            if _try_kernel(_tkernels.scatter_point_products, lev.cell, lev.ww, np.ascontiguousarray(W, np.float64),
-                           self._cell_slots, data):
+            try:
+                jit.call(system_jit.scatter_point_products, lev.cell, lev.ww, np.ascontiguousarray(W, np.float64),
+                         self._cell_slots, data)
                 S.data = data
                 return S
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
         # Σ_i W_i A_iᵀA_i as one sparse product: cells × 16 local pairs, then a fixed scatter.
         cellw = lev.cellsum @ W
         S.data = lev.scatter_data(cellw) + lapvec
@@ -247,7 +256,7 @@ class _Level:
     Σ_i W_i A_iᵀA_i is one compiled scatter per iteration; without the kernels, the per-cell sums
     of those products (cells·16 × points, built on first use) make it two sparse products and a scatter."""
 
-    def __init__(self, prob: "_Problem", rows: np.ndarray | None):
+    def __init__(self, prob: "Problem", rows: np.ndarray | None):
         N, n = prob.N, prob.n
         idx, w = (prob.idx, prob.w) if rows is None else (prob.idx[rows], prob.w[rows])
         m = len(idx)

@@ -19,10 +19,14 @@ of branching on the name.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-from . import kernels_jit as _tkernels
-from .compiled import _try_kernel, _use_kernels
+from .. import jit
+from . import weighting_jit
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Weighting", "Normalized", "Authors", "weighting", "pair_weights"]
 
@@ -111,12 +115,14 @@ class Normalized(Weighting):
 
     def data_term(self, d, j, Qx, Qy, Q2, scale: float):
         s = self.settings
-        if _use_kernels():
-            term = _try_kernel(_tkernels.data_term, d, j, Qx, Qy, Q2, float(s.kernel), float(s.s), float(s.eps),
-                               float(s.confidence_scale), float(s.data_weight * scale))
-            if term:
-                W, Cx, Cy, const_raw = term
+        if jit.available():
+            try:
+                W, Cx, Cy, const_raw = jit.call(weighting_jit.data_term, d, j, Qx, Qy, Q2, float(s.kernel),
+                                                float(s.s), float(s.eps), float(s.confidence_scale),
+                                                float(s.data_weight * scale))
                 return W, np.stack([Cx, Cy], axis=1), const_raw
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
         return super().data_term(d, j, Qx, Qy, Q2, scale)
 
 

@@ -190,12 +190,12 @@ def projected_onto_bounds(target: np.ndarray) -> np.ndarray:
     α-path and distortion bounds, by the same per-vertex projection every solver step goes through."""
     from matmorpher.matmorpher_addon.transport.fold_free import path_safe_step
     from matmorpher.matmorpher_addon.transport.grid_geometry import identity_grid
-    from matmorpher.matmorpher_addon.transport.settings import _distortion_bounds
+    from matmorpher.matmorpher_addon.transport.settings import distortion_bounds
 
     s = tg.TransportSettings()
     N = target.shape[0]
     v, _ = path_safe_step(identity_grid(N).reshape(-1, 2), target.reshape(-1, 2), N, s.fold_margin,
-                          _distortion_bounds(s))
+                          distortion_bounds(s))
     return v.reshape(N, N, 2)
 
 

@@ -710,14 +710,14 @@ def test_sidebar_ranges_are_what_the_engine_accepts():
             default = getattr(s, name)
             setattr(s, name, value)
             assert getattr(s, name) == pytest.approx(value)
-            transport_grid._check_settings(transport_settings(s))  # raises MatMorpherError if rejected
+            transport_grid.check_settings(transport_settings(s))  # raises MatMorpherError if rejected
             opts = contour_options(s)
             contours._check_settings(1024, 0.0, opts["Q"], opts["max_points"])
             setattr(s, name, default)
     # below the hard minimum the field clamps: the artist cannot type a value the engine rejects
     s.lam = 0.0
     assert s.lam == pytest.approx(rna["lam"].hard_min)
-    transport_grid._check_settings(transport_settings(s))
+    transport_grid.check_settings(transport_settings(s))
 
 
 def test_apply_to_selected_waits_for_running_jobs():
@@ -747,7 +747,7 @@ def test_messages_name_panel_fields_not_flags(shared_set, tmp_path):
     assert names["lambda"] == "λ Regularity (Transport panel)" and names["frames"] == "Frames (Bake panel)"
     err = MatMorpherError("raise {setting} and check {frames}", setting="lambda")
     assert setting_names.error_text(err) == "raise λ Regularity (Transport panel) and check Frames (Bake panel)"
-    from matmorpher.matmorpher_addon.transport import TransportSettings, _check_settings
+    from matmorpher.matmorpher_addon.transport import TransportSettings, check_settings as _check_settings
 
     with pytest.raises(MatMorpherError) as bad:   # a transport setting: its panel field, not the engine's name
         _check_settings(TransportSettings(lam=-1.0))

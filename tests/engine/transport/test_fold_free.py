@@ -17,6 +17,7 @@ from matmorpher.matmorpher_addon.transport.grid_geometry import (
     distortion_report, grid_triangles, identity_grid, path_folds, path_min_determinant, singular_values,
     triangle_jacobians)
 from matmorpher.matmorpher_addon.transport.distortion import DistortionTerm, symmetric_weight
+from matmorpher.matmorpher_addon.transport.system import grid_operators
 
 
 def rotation(theta: float) -> np.ndarray:
@@ -127,7 +128,7 @@ def test_symmetric_weight_is_one_at_rest_and_a_symmetric_barrier():
 def test_distortion_term_is_the_quadratic_of_its_energy():
     """xᵀ S x − 2 bᵀ x + c from matrix_data and rhs equals Σ coef h² ‖J − R‖² at random grids."""
     N = 6
-    ops = tg._grid_operators(N, "periodic", 4000.0)
+    ops = grid_operators(N, "periodic", 4000.0)
     term = DistortionTerm(N, ops["_cell_slots"], len(ops["pattern"].data))
     rng = np.random.default_rng(0)
     for _ in range(3):
@@ -144,7 +145,7 @@ def test_distortion_term_is_the_quadratic_of_its_energy():
 
 def test_local_step_clamps_the_rotation():
     N = 5
-    ops = tg._grid_operators(N, "periodic", 4000.0)
+    ops = grid_operators(N, "periodic", 4000.0)
     term = DistortionTerm(N, ops["_cell_slots"], len(ops["pattern"].data), max_rotation_deg=30.0)
     g = (identity_grid(N) - 0.5) @ rotation(np.deg2rad(60)).T + 0.5
     w, R = term.local_step(g.reshape(-1, 2))

@@ -16,7 +16,11 @@ from scipy.spatial import cKDTree
 
 from matmorpher.matmorpher_addon import transport as tg
 from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report
-from matmorpher.matmorpher_addon.transport import kernels_jit as tj
+from matmorpher.matmorpher_addon.transport import neighbours_jit, weighting_jit
+from matmorpher.matmorpher_addon.transport.corners import cell_min_jacobian, constrained_relax
+from matmorpher.matmorpher_addon.transport.neighbours import NeighbourCache
+from matmorpher.matmorpher_addon.transport.system import grid_operators
+from matmorpher.matmorpher_addon.transport.weighting import pair_weights
 from matmorpher.matmorpher_addon.errors import Cancelled, MatMorpherError
 
 
@@ -386,7 +390,7 @@ def _relax_case(N=17, seed=2):
     ident = tg.identity_grid(N).reshape(-1, 2)
     target = ident + rng.normal(0, 0.6 / (N - 1), ident.shape)       # folds on many cells
     target = np.clip(target, 0, 1)
-    ops = tg._grid_operators(N, "periodic", 4000.0)
+    ops = grid_operators(N, "periodic", 4000.0)
     S = (ops["L"].T @ ops["L"]).tocsr() * 200.0 + sp.identity(N * N, format="csr") * 50.0
     H = (S + ops["Bx"], S + ops["By"])
     frozen = np.zeros((N * N, 2), bool)
@@ -398,7 +402,7 @@ def _relax_case(N=17, seed=2):
 
 @pytest.mark.parametrize("omega", [1.0, 1.8])
 def test_compiled_relaxation_equals_numpy(monkeypatch, omega):
-    if not tj.available():
+    if not jit.available():
         pytest.skip("numba not installed: only the NumPy path exists")
     N = 17
     ident, target, H, frozen = _relax_case(N)
@@ -407,7 +411,7 @@ def test_compiled_relaxation_equals_numpy(monkeypatch, omega):
         monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
         v = ident.copy()
         for _ in range(3):
-            v = tg._constrained_relax(v, target, H, frozen, N, 0.002, sweeps=3, omega=omega)
+            v = constrained_relax(v, target, H, frozen, N, 0.002, sweeps=3, omega=omega)
         out[use] = v
     np.testing.assert_allclose(out[True], out[False], rtol=0, atol=1e-12)
 
@@ -420,7 +424,7 @@ def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, om
     monkeypatch.setattr(jit, "_DISABLED", None if compiled else "switched off by the test")
     N = 17
     ident, target, H, frozen = _relax_case(N)
-    assert (tg._cell_min_jacobian(target.reshape(N, N, 2)) <= 0).any()
+    assert (cell_min_jacobian(target.reshape(N, N, 2)) <= 0).any()
 
     def energy(v):
         d = v - target
@@ -428,8 +432,8 @@ def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, om
 
     v, margin = ident.copy(), 0.002
     for _ in range(4):
-        out = tg._constrained_relax(v, target, H, frozen, N, margin, sweeps=3, omega=omega)
-        assert tg._cell_min_jacobian(out.reshape(N, N, 2)).min() >= margin
+        out = constrained_relax(v, target, H, frozen, N, margin, sweeps=3, omega=omega)
+        assert cell_min_jacobian(out.reshape(N, N, 2)).min() >= margin
         assert energy(out) < energy(v)
         np.testing.assert_array_equal(out[frozen], ident[frozen])
         v = out
@@ -575,7 +579,7 @@ def test_neighbour_cache_is_exact_on_subsets_and_seeded_points():
     Q = rng.random((3000, 2))
     P = rng.random((900, 2))
     tree = cKDTree(Q)
-    cache = tg._NeighbourCache(5, len(P))
+    cache = NeighbourCache(5, len(P))
     sub = np.arange(0, len(P), 3)
     X = P.copy()
     for it in range(6):
@@ -626,13 +630,13 @@ def test_cell_min_jacobian_matches_the_corner_jacobians():
     g = tg.identity_grid(33) + rng.normal(0, 0.02, (33, 33, 2))
     ref = tg.grid_jacobians(g).min(axis=-1)
     assert (ref <= 0).any() and (ref > 0).any()
-    np.testing.assert_allclose(tg._cell_min_jacobian(g), ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cell_min_jacobian(g), ref, rtol=1e-12, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------- compiled kernels
 
 
-needs_jit = pytest.mark.skipif(not tj.available(), reason="numba not installed: only the NumPy path exists")
+needs_jit = pytest.mark.skipif(not jit.available(), reason="numba not installed: only the NumPy path exists")
 
 
 @needs_jit
@@ -645,7 +649,7 @@ def test_compiled_candidate_refresh_equals_numpy(monkeypatch):
     runs = {}
     for use in (True, False):
         monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        cache = tg._NeighbourCache(7, len(P))
+        cache = NeighbourCache(7, len(P))
         X = P.copy()
         out = []
         for it in range(5):
@@ -667,9 +671,9 @@ def test_compiled_data_term_matches_the_numpy_weights():
     j = rng.integers(0, len(Q), d.shape).astype(np.int32)
     s = tg.TransportSettings()
     Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
-    W, Cx, Cy, const = tj.data_term(d, j, Qx, Qy, Qx * Qx + Qy * Qy, s.kernel, s.s, s.eps, s.confidence_scale,
+    W, Cx, Cy, const = weighting_jit.data_term(d, j, Qx, Qy, Qx * Qx + Qy * Qy, s.kernel, s.s, s.eps, s.confidence_scale,
                                     2.0 * s.data_weight)
-    w = tg._weights(d, s, 2.0)
+    w = pair_weights(d, s, 2.0)
     np.testing.assert_allclose(W, w.sum(1), rtol=2e-6)
     np.testing.assert_allclose(Cx, (w * Qx[j]).sum(1) / w.sum(1), rtol=2e-6)
     np.testing.assert_allclose(Cy, (w * Qy[j]).sum(1) / w.sum(1), rtol=2e-6)
@@ -702,8 +706,8 @@ def test_a_failing_transport_kernel_falls_back_to_numpy(monkeypatch, caplog, war
     def broken(*args):
         raise RuntimeError("simulated LLVM failure")
 
-    monkeypatch.setattr(tj, "data_term", broken)
-    monkeypatch.setattr(tj, "refresh_candidates", broken)
+    monkeypatch.setattr(weighting_jit, "data_term", broken)
+    monkeypatch.setattr(neighbours_jit, "refresh_candidates", broken)
     monkeypatch.setattr(mjit, "_DISABLED", None)
     with caplog.at_level("WARNING"):
         got = tg.solve_transport(P, Q, s)
@@ -763,11 +767,11 @@ def test_nearest_points_equal_the_kd_tree(monkeypatch):
 def test_compiled_normal_matrix_equals_the_sparse_products(monkeypatch):
     """Σ_i W_i A_iᵀA_i + the Laplacian part, scattered point by point into the pattern, equals the
     NumPy path's (cells·16 × points) product and scatter, on every point and on a subset."""
-    from matmorpher.matmorpher_addon.transport.system import _Problem
+    from matmorpher.matmorpher_addon.transport.system import Problem
 
     rng = np.random.default_rng(5)
     P = np.concatenate([rng.random((3000, 2)), [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]]])   # corners: last cells
-    prob = _Problem(P, tg.TransportSettings(grid_size=24))
+    prob = Problem(P, tg.TransportSettings(grid_size=24))
     lap = prob.lap_vector(rng.random(prob.L.shape[0]))
     for rows in (None, np.arange(0, len(P), 3)):
         lev = prob.level(rows)
@@ -817,7 +821,7 @@ def test_neighbour_cache_queries_equal_with_and_without_kernels(monkeypatch):
     runs = {}
     for use in (True, False):
         monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        cache = tg._NeighbourCache(7, len(positions[0]))
+        cache = NeighbourCache(7, len(positions[0]))
         runs[use] = ([cache.forward(tree, X, Q) for X in positions], list(cache.requeried))
     for (d1, j1), (d0, j0) in zip(runs[True][0], runs[False][0]):
         np.testing.assert_array_equal(j1, j0)
