@@ -1,7 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Constraints at α = 1 on the bilinear cells' corner Jacobians: the fold-free relaxation of the Laplacian
-energy (``energy="laplacian"``), the corner-Jacobian report and the repair mask. Every step itself is
-bounded along the whole α path by ``matmorpher_addon.transport.fold_free``. Uses no bpy."""
+"""The bilinear cells' corner Jacobians at α = 1: the fold report, the repair mask and the fold-free
+relaxation of the Laplacian energy (``energy="laplacian"``). Uses no bpy.
+
+Every step itself is bounded along the whole α path by :mod:`.fold_free`; the method is in
+``docs/design/formulas.md`` ("Transport grid", the normalised weighting's step 5).
+"""
 
 from __future__ import annotations
 
@@ -28,10 +31,13 @@ def grid_jacobians(target: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     target : (N, N, 2) ndarray
+        The grid, ``target[l, k] = f(v_kl)`` in UV.
 
     Returns
     -------
     (N-1, N-1, 4) ndarray
+        Per cell (l, k), the determinants at its corners (l, k), (l, k+1), (l+1, k+1), (l+1, k),
+        in units of the rest cell's area (identity = 1; ≤ 0: the cell folds).
     """
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]
@@ -52,7 +58,19 @@ def grid_jacobians(target: np.ndarray) -> np.ndarray:
 
 
 def cell_min_jacobian(target: np.ndarray) -> np.ndarray:
-    """``grid_jacobians(target).min(axis=-1)`` (N-1, N-1) from shared edge vectors, without the stack."""
+    """The smallest corner Jacobian of every cell: ``grid_jacobians(target).min(axis=-1)``, from shared
+    edge vectors without the (N−1, N−1, 4) stack.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The grid, in UV.
+
+    Returns
+    -------
+    (N-1, N-1) ndarray
+        Per cell, the smallest corner determinant (identity = 1; ≤ 0: the cell folds).
+    """
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]
     x, y = v[..., 0], v[..., 1]
@@ -68,6 +86,22 @@ def cell_min_jacobian(target: np.ndarray) -> np.ndarray:
 
 
 def fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
+    """The grid's folds at α = 1, from its corner Jacobians.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The grid, in UV.
+
+    Returns
+    -------
+    min_jacobian : float
+        The smallest corner determinant of any cell (identity = 1).
+    folds : int
+        The number of cells with a corner determinant ≤ 0.
+    folded : (N-1, N-1) bool ndarray
+        Those cells.
+    """
     jac = grid_jacobians(target)
     cell_min = jac.min(axis=-1)
     return float(cell_min.min()), int((cell_min <= 0).sum()), cell_min <= 0
@@ -86,6 +120,22 @@ def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
 
 
 def vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarray:
+    """The vertices of the marked cells, dilated by ``radius`` vertices (4-neighbourhood): where the fold
+    repair raises the Laplacian weight.
+
+    Parameters
+    ----------
+    cells : (N-1, N-1) bool ndarray
+        The marked cells.
+    N : int
+        Vertices per side.
+    radius : int
+        Dilation, in grid steps.
+
+    Returns
+    -------
+    (N, N) bool ndarray
+    """
     v = np.zeros((N, N), bool)
     v[:-1, :-1] |= cells
     v[1:, :-1] |= cells
@@ -140,7 +190,7 @@ def _relax_colours(N: int) -> tuple:
 
 
 def constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
-                       margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
+                      margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
     """Fold-free Gauss–Seidel on ‖v − target‖²_H (H = (S + B_x, S + B_y)), from a fold-free v.
 
     One vertex colour (l mod 2, k mod 2) at a time: vertices of one colour share no cell,
@@ -148,7 +198,32 @@ def constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.nd
     cell. Each vertex of the colour moves towards the minimiser of the energy in it, as far
     as its (up to 12) dependent corner Jacobians stay ≥ 1.1·margin — an exact bound, so
     every iterate stays fold-free — then slides along the constraint that stopped it for the
-    rest of its step. ``frozen`` (n, 2) marks the coordinates held by the boundary."""
+    rest of its step.
+
+    Parameters
+    ----------
+    v : (N², 2) ndarray
+        The fold-free start, flat (row-major), in UV.
+    target : (N², 2) ndarray
+        The grid to get near (the advected solution), in UV.
+    H : (sparse matrix, sparse matrix)
+        The metric per axis, (N², N²) each: the system's own matrices S + B_x, S + B_y.
+    frozen : (N², 2) bool ndarray
+        The coordinates held by the boundary.
+    N : int
+        Vertices per side.
+    margin : float
+        The smallest corner determinant allowed, in units of the rest cell's area.
+    sweeps : int
+        Gauss–Seidel sweeps (each over the four colours).
+    omega : float
+        Over-relaxation factor, in (0, 2) (1: plain Gauss–Seidel).
+
+    Returns
+    -------
+    (N², 2) ndarray
+        The relaxed grid, flat; every corner determinant ≥ ``margin``.
+    """
     Hx, Hy = H
     g0 = np.stack([Hx @ target[:, 0], Hy @ target[:, 1]], axis=1)
     diag = np.stack([Hx.diagonal(), Hy.diagonal()], axis=1)

@@ -19,7 +19,7 @@ __all__ = ["relax_colour"]
 @jit.kernel
 def relax_colour(Xf, Yf, pad_of, nbr, dead, hx_ptr, hx_ind, hx_val, hy_ptr, hy_ind, hy_val, g0c, step, free,
                  i_c, i_n, i_p, floor, tiny, dxy):
-    """One vertex colour of ``transport_grid.constrained_relax``, in place on the padded grids
+    """One vertex colour of ``corners.constrained_relax``, in place on the padded grids
     Xf, Yf ((N+2)² flat): the Gauss–Seidel step of every vertex of the colour from the same state
     (vertices of one colour are coupled through H, so all steps are computed first), then per
     vertex the fold-free fraction of its step and the slide along the constraint it met.

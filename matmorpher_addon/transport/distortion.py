@@ -1,38 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-r"""The distortion energy of the transport solve: what a viewer sees squash and shear. Uses no bpy.
+"""The distortion energy of the transport solve: what a viewer sees squash and shear. Uses no bpy.
 
-The paper regularises the grid with the Laplacian :math:`\lambda\sum\lVert\Delta v\rVert^2`,
-which penalises *bending* of the displacement but not the squashing or shearing of
-the texture carried by it: on real pairs the solve then registers by crushing cells
-(15–61% of the triangles below ¼ of their area, anisotropy σ₁/σ₂ in the thousands).
-This module adds, on every triangle t of the bake's triangulation (area :math:`a_t`,
-Jacobian :math:`J_t`), a distortion term in the form of a local–global
-(as-rigid-as-possible / SLIM) proxy of the *symmetric* Dirichlet energy
-
-.. math::
-
-    E_D = \beta \sum_t a_t\, w_t\, \lVert J_t - R_t \rVert_F^2,
-
-with, from the previous solution (the *local step*), :math:`R_t` the rotation closest
-to :math:`J_t` (its angle clamped to ``max_rotation``: a morph should carry structures,
-not spin them) and the weight
-
-.. math::
-
-    w_t = \tfrac14 \max\big(g(\sigma_2),\, g(1/\sigma_1)\big), \qquad
-    g(\sigma) = \frac{(\sigma + 1)(\sigma^2 + 1)}{\sigma^3},
-
-where σ₁ ≥ σ₂ are J's singular values. :math:`g(\sigma)\,(\sigma - 1)^2` has the
-gradient of the Dirichlet barrier :math:`\sigma^2 + \sigma^{-2}` (the SLIM reweighting,
-Rabinovich et al. 2017), :math:`g(1) = 4` (so :math:`w = 1` at rest), g grows like
-σ⁻³ as a triangle collapses; taking the larger of f's and f⁻¹'s (1/σ₁) weight makes
-the barrier symmetric: compressing A's texture and compressing B's (stretching A's)
-cost alike, as the morph shows both. The weight is isotropic (one scalar per
-triangle), so x and y still decouple and share one system matrix: the term adds
-:math:`\beta w_t a_t G_t^\top G_t` (G_t the triangle's gradient operator) to the
-matrix and :math:`\beta w_t a_t G_t^\top r_t` to each axis' right-hand side, into
-the sparsity pattern the data term already uses (a triangle's vertices lie in
-one cell). The global step is the transport's own linear solve.
+:class:`DistortionTerm` holds, on every triangle of the bake's triangulation, a local–global
+(SLIM) proxy of the symmetric Dirichlet energy, β Σ_t a_t w_t ‖J_t − R_t‖²_F: its local step
+(the weights w_t and rotations R_t of the current grid) and its part of the shared matrix and of
+each axis' right-hand side. The formulas and why: ``docs/design/formulas.md`` ("Transport grid",
+"The distortion energy").
 """
 
 from __future__ import annotations

@@ -2,18 +2,12 @@
 r"""Fold-free along the whole morph path: a projection of grid steps onto safe grids. Uses no bpy.
 
 The morph at α uses :math:`f_\alpha = \mathrm{id} + \alpha (f - \mathrm{id})`, so a grid is safe only
-when every triangle of the bake's triangulation (:func:`.grid_geometry.grid_triangles`)
-keeps :math:`\det((1-\alpha) I + \alpha J) \ge m` for every α ∈ [0, 1], with a real margin
-m (a fraction of the rest area, not a numerical epsilon): see :mod:`.grid_geometry`.
-
-:func:`path_safe_step` moves a safe grid ``v_old`` towards ``v_new`` as far as that stays
-true, vertex by vertex: every triangle that would break the bound gets the largest
-fraction τ of its step that keeps it (J is affine in τ; for a fixed α the determinant
-is a quadratic in τ, whose smallest positive root bounds τ; the bound is taken over a
-fine set of α and checked exactly afterwards), each vertex takes the smallest
-fraction of its triangles, and this repeats until no triangle breaks the bound.
-Starting from the identity (safe for any m < 1) every iterate, and so the result, is safe;
-triangles far from a conflict keep their whole step.
+when every triangle of both diagonals of every cell keeps :math:`\det((1-\alpha) I + \alpha J) \ge m`
+for every α ∈ [0, 1] (and, with bounds, its area ratio and anisotropy within them).
+:func:`path_safe_step` moves a safe grid towards a new one as far as that stays true, vertex by
+vertex; starting from the identity, every iterate and so the result is safe. The method:
+``docs/design/formulas.md`` ("Transport grid", "Fold-free along the morph path"); the geometry:
+:mod:`.grid_geometry`.
 """
 
 from __future__ import annotations
@@ -102,7 +96,7 @@ def within_bounds(J: np.ndarray, bounds: tuple[float, float, float] | None) -> n
     J : (T, 2, 2) ndarray
         The triangles' Jacobians.
     bounds : (area₀, area₁, K) or None
-        ``TransportSettings``' area and anisotropy bounds (``solve.distortion_bounds``).
+        ``TransportSettings``' area and anisotropy bounds (``settings.distortion_bounds``).
 
     Returns
     -------
@@ -146,11 +140,32 @@ def _violations(v: np.ndarray, tri: np.ndarray, inv: np.ndarray, margin: float,
 def path_safe_step(v_old: np.ndarray, v_new: np.ndarray, N: int, margin: float,
                    bounds: tuple[float, float, float] | None = None,
                    max_rounds: int = 80) -> tuple[np.ndarray, bool]:
-    """Project the step v_old → v_new (flat (N², 2) grids) onto grids safe along the α path.
+    """Project the step v_old → v_new onto grids safe along the α path.
 
-    ``v_old`` must be safe (every triangle's path minimum ≥ ``margin``, and within ``bounds`` =
-    (area₀, area₁, K) when given: det J ∈ [area₀, area₁], σ₁/σ₂ ≤ K at α = 1). Returns
-    ``(v, converged)``; when the rounds run out, ``v_old`` itself (safe) with ``converged=False``."""
+    Parameters
+    ----------
+    v_old : (N², 2) ndarray
+        A safe grid, flat (row-major), in UV: every triangle's path minimum ≥ ``margin``, and within
+        ``bounds`` when given.
+    v_new : (N², 2) ndarray
+        Where the step goes.
+    N : int
+        Vertices per side.
+    margin : float
+        The smallest det((1−α) I + α J) allowed for any α ∈ [0, 1] (identity = 1).
+    bounds : (area₀, area₁, K), optional
+        det J ∈ [area₀, area₁] and σ₁/σ₂ ≤ K at α = 1 (``settings.distortion_bounds``).
+    max_rounds : int
+        Rounds of shortening before giving up.
+
+    Returns
+    -------
+    v : (N², 2) ndarray
+        Each vertex as far along its step as keeps every triangle safe; ``v_old`` itself (safe) when
+        the rounds run out.
+    converged : bool
+        False when the rounds ran out.
+    """
     tri_all, inv_all = cell_triangulation(N)
     if jit.available():
         out = np.empty_like(v_new)

@@ -215,7 +215,7 @@ def rest_edge_inverses(N: int, tri: np.ndarray) -> np.ndarray:
     r = np.stack([k, l], axis=-1).astype(np.float64) / (N - 1)       # (T, 3, 2) rest UV
     e1, e2 = r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]                      # the columns of E
     det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
-    inv = np.empty((len(tri), 2, 2))                                    # closed form (np.linalg.inv: 0.3 s)
+    inv = np.empty((len(tri), 2, 2))                                    # closed form (faster than np.linalg.inv)
     inv[:, 0, 0], inv[:, 0, 1] = e2[:, 1] / det, -e2[:, 0] / det
     inv[:, 1, 0], inv[:, 1, 1] = -e1[:, 1] / det, e1[:, 0] / det
     return inv

@@ -47,8 +47,7 @@ class _BlockMultigrid:
 
     COARSEST = 10
     """grids with more vertices per side than this get a coarser level: 128 → 64 → 32 → 16 → 8, whose
-    SuperLU factorisations (64 unknowns) cost next to nothing; at 16² (256 unknowns) they were ~10% of
-    each hierarchy refresh (the solve 0.506 → 0.465 s, same iteration counts, registration within 0.02%)."""
+    SuperLU factorisation (64 unknowns) costs next to nothing."""
 
     def __init__(self, prolongations: list[sp.csr_matrix], Bx: sp.csr_matrix, By: sp.csr_matrix,
                  degree: int = 3, static: tuple | None = None):
@@ -195,12 +194,21 @@ def _multigrid_static(N: int, boundary: str, mu: float) -> tuple:
 class LinearSolver:
     """Solves (S + B_x) x = b_x and (S + B_y) y = b_y, warm-started; keeps iteration counts.
 
-    ``settings``: the ``TransportSettings`` (solver, tol, boundary, μ)."""
+    Parameters
+    ----------
+    N : int
+        Vertices per side of the grid (N² unknowns per axis).
+    settings : TransportSettings
+        Its ``solver``, ``tol``, ``boundary`` and ``mu``.
+    Bx, By : (N², N²) sparse matrices
+        The boundary penalties of each axis, constant over the solve.
+    cached_grid : bool
+        Bx, By are those of ``grid_operators(N, boundary, μ)``, so the multigrid's fixed parts
+        may come from the per-grid cache too.
+    """
 
     def __init__(self, N: int, settings, Bx: sp.csr_matrix, By: sp.csr_matrix,
                  cached_grid: bool = False):
-        """``cached_grid``: Bx, By are those of ``grid_operators(N, boundary, μ)``, so the
-        multigrid's fixed parts may come from the per-grid cache too."""
         self.N = N
         self.kind = settings.solver if N > _BlockMultigrid.COARSEST else "direct"
         self.tol = settings.tol
@@ -211,7 +219,24 @@ class LinearSolver:
         self.iterations: list[int] = []
 
     def solve(self, S, bx, by, x0, y0, reduction=0.0, refresh=True) -> tuple[np.ndarray, np.ndarray]:
-        """``refresh=False`` keeps the previous multigrid hierarchy as preconditioner (still SPD)."""
+        """Both systems with the shared matrix ``S``, from the warm start (x0, y0).
+
+        Parameters
+        ----------
+        S : (N², N²) sparse matrix
+            The data, Laplacian and distortion part shared by the axes.
+        bx, by, x0, y0 : (N²,) ndarrays
+            Right-hand sides and warm starts, UV.
+        reduction : float
+            Stop once the warm start's residual is reduced by this factor (0: go to ``tol``).
+        refresh : bool
+            False keeps the previous multigrid hierarchy as preconditioner (still SPD).
+
+        Returns
+        -------
+        ((N²,) ndarray, (N²,) ndarray)
+            x and y of the vertices.
+        """
         tol = self.tol
         if self.kind == "direct":
             out = [spla.splu((S + B).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,

@@ -1,5 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Exact k nearest neighbours of moving points, reusing earlier kd-tree answers. Uses no bpy."""
+"""Exact k nearest neighbours of moving points, reusing earlier answers; the nearest point of a moving
+set. Uses no bpy.
+
+The exactness test and the ring search: ``docs/design/formulas.md`` ("Transport grid", "Solving").
+"""
 
 from __future__ import annotations
 
@@ -25,9 +29,18 @@ class NeighbourCache:
     position x, with shift σ = ‖x - x0‖ and d_k the k-th smallest distance among
     the kept candidates, every target within d_k of x lies within d_k + σ ≤ r of
     x0, i.e. among the candidates: the answer is exact. Points failing the test
-    (or never queried) are queried again (compiled grid search, else the kd-tree). Queries may be for any subset ``rows``
-    of the n points (coarse-to-fine iterations); distances are computed in float32
-    (returned as float64).
+    (or never queried) are queried again (the compiled ring search, else the kd-tree). Queries may
+    be for any subset ``rows`` of the n points (coarse-to-fine iterations); distances are computed
+    in float32 (returned as float64).
+
+    Parameters
+    ----------
+    k : int
+        Neighbours per point.
+    n : int
+        Number of query points (all of P).
+    extra : int
+        Candidates kept beyond the k (:data:`CACHE_EXTRA` in the solve).
     """
 
     def __init__(self, k: int, n: int, extra: int = 6):
@@ -40,6 +53,26 @@ class NeighbourCache:
 
     def forward(self, tree: cKDTree, X: np.ndarray, targets: np.ndarray,
                 rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The k nearest targets of the points X, nearest first.
+
+        Parameters
+        ----------
+        tree : cKDTree
+            A kd-tree of ``targets`` (the same targets at every call).
+        X : (len(rows), 2) ndarray
+            The query points' current positions, UV.
+        targets : (m, 2) ndarray
+            The targets Q, UV.
+        rows : (len(X),) int ndarray, optional
+            Which of the n points X holds (all when None).
+
+        Returns
+        -------
+        d : (len(X), k) float64 ndarray
+            Distances (computed in float32), UV.
+        j : (len(X), k) int32 ndarray
+            Indices into ``targets``.
+        """
         k = self.k
         kc = min(k + self.extra, tree.n)
         if self.cand is None:
@@ -75,7 +108,7 @@ class NeighbourCache:
 
     def _query(self, tree: cKDTree, targets: np.ndarray, X: np.ndarray, bad: np.ndarray, kc: int):
         """The kc nearest targets of the points X[bad], nearest first: the compiled ring search over
-        the targets (bucketed once; exact, the kd-tree's very answers, 2–3× faster), else the kd-tree."""
+        the targets (bucketed once; exact, the kd-tree's very answers), else the kd-tree."""
         if self._grid is None:
             self._grid = _CellGrid.build(targets) or False
         found = self._grid.knn(X, bad, kc) if self._grid else None
@@ -157,9 +190,8 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
     X each time (the moved points), so a kd-tree would be built for one query pass. With the
     compiled kernels the points are bucketed into a grid of about two per cell and each
     query scans rings of cells outwards until no unscanned cell can hold a nearer point
-    (``transport_jit.knn_in_cells`` with k = 1: exact, the same answers as ``cKDTree.query(k=1)``
-    up to the order of exact ties; 2–3× faster on the benchmark's 46k + 49k points). Without
-    them: ``cKDTree``.
+    (``neighbours_jit.knn_in_cells`` with k = 1: exact, the same answers as ``cKDTree.query(k=1)``
+    up to the order of exact ties). Without them: ``cKDTree``.
 
     Parameters
     ----------
@@ -184,7 +216,7 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
 
 class _CellGrid:
     """Points bucketed into a g × g grid of cells (about two per cell) for the compiled ring search
-    (``transport_jit.bucket_points`` / ``knn_in_cells``)."""
+    (``neighbours_jit.bucket_points`` / ``knn_in_cells``)."""
 
     def __init__(self, points: np.ndarray):
         self.g = max(1, int(np.sqrt(len(points) / 2.0)))

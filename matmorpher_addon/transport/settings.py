@@ -36,7 +36,8 @@ ENERGIES = ("distortion", "laplacian")
 
 @dataclass
 class TransportSettings:
-    """Settings of the transport solve (defaults: the authors' published ones, docs/design/formulas.md)."""
+    """Settings of the transport solve (Gauthier et al. 2021, §4.2): the authors' published values where
+    the paper gives them. ``docs/design/formulas.md`` ("Transport grid") gives each field's part."""
 
     grid_size: int = 128
     """N, vertices per side of the grid."""
@@ -57,7 +58,8 @@ class TransportSettings:
     kernel: float = 0.001
     """κ of the Gaussian localisation kernel exp(-d²/κ) (UV units squared)."""
     direction: str = "a2b"
-    """"a2b", "b2a" (solved B→A, returned inverted as A→B) or "auto" (lower deformation energy)."""
+    """"a2b", "b2a" (solved B→A, returned inverted as A→B) or "auto" (both; the lower
+    :attr:`TransportResult.quality` wins)."""
     weighting: str = "normalized"
     """"normalized" (fold-free, the default) or "authors" (faithful reproduction, folds)."""
     data_weight: float = 3000.0
@@ -91,7 +93,7 @@ class TransportSettings:
     grid is fold-free along the whole morph path with this margin; "normalized" only."""
     relax_sweeps: int = 3
     """fold-free Gauss–Seidel sweeps on the energy after the projection (0: off); energy="laplacian"
-    only (with the distortion energy it changed registration by < 1% on five pairs)."""
+    only (the distortion energy does without)."""
     relax_iterations: int = 3
     """the last this-many outer iterations get the fold-free relaxation."""
     relax_omega: float = 1.8
@@ -107,9 +109,7 @@ class TransportSettings:
     solver: str = "multigrid"
     """"multigrid" (PCG with a multigrid preconditioner) or "direct" (SuperLU)."""
     tol: float = 3e-6
-    """relative residual at which the iterative solver stops (last iteration and repairs). 3e-6 saves
-    one of the last solve's four V-cycles against 1e-6 on the benchmark; the grids differ by ≤ 0.1 texel
-    at 1K on three pairs, the registration by < 1e-5 of itself."""
+    """relative residual at which the iterative solver stops (last iteration and repairs)."""
     intermediate_reduction: float = 0.1
     """intermediate outer iterations stop once the warm start's residual is reduced by this factor."""
     coarse_stride: int = 3
@@ -124,8 +124,7 @@ class TransportSettings:
     """coarse-to-fine in the grid: the first T − fine_grid_iterations iterations run on a grid with this
     many vertices per side, the last ones on the full grid from the coarse map (0, or ≥ grid_size: off)."""
     fine_grid_iterations: int = 3
-    """the last this-many outer iterations run on the full grid (with coarse_grid_size; with 2, the
-    registration of four of six pairs was 1–3% worse than on the full grid throughout, with 3 within 1%)."""
+    """the last this-many outer iterations run on the full grid (with coarse_grid_size)."""
 
 
 @dataclass
@@ -146,7 +145,7 @@ class TransportResult:
     direction: str = "a2b"
     """direction actually solved and kept ("a2b" or "b2a")."""
     deformation_energy: float = 0.0
-    """Σ‖Δv‖² of the solved grid (periodic Laplacian), the criterion of direction="auto"."""
+    """Σ‖Δv‖² of the solved grid (its Laplacian, in grid steps)."""
     registration: float = 0.0
     """symmetric mean distance between f(P) and Q (UV units): mean of f(P)→Q and Q→f(P)."""
     registration_identity: float = 0.0
@@ -171,9 +170,21 @@ class TransportResult:
 
 
 def check_settings(settings: TransportSettings) -> None:
-    """Refuse an unusable setting in one line. The settings a user can reach (a flag of ``matmorpher
-    transport`` / ``morph``, a field of the Transport panel) are named by their ``errors`` key, so each
-    interface words them (``--lambda``, *λ Regularity*); the others are the Python API's field names."""
+    """Refuse an unusable setting in one line.
+
+    The settings a user can reach (a flag of ``matmorpher transport`` / ``morph``, a field of the
+    Transport panel) are named by their ``errors`` key, so each interface words them (``--lambda``,
+    *λ Regularity*); the others are the Python API's field names.
+
+    Parameters
+    ----------
+    settings : TransportSettings
+
+    Raises
+    ------
+    MatMorpherError
+        The first unusable setting, named, with its range and default.
+    """
     s = settings
     try:
         N = int(s.grid_size)
@@ -246,7 +257,18 @@ def check_settings(settings: TransportSettings) -> None:
 
 
 def distortion_bounds(s: TransportSettings) -> tuple[float, float, float] | None:
-    """(area₀, area₁, K) for :func:`.fold_free.path_safe_step`, or None without bounds."""
+    """The distortion bounds of the settings, for :func:`.fold_free.path_safe_step`.
+
+    Parameters
+    ----------
+    s : TransportSettings
+
+    Returns
+    -------
+    (area₀, area₁, K) or None
+        det J ∈ [area₀, area₁] = [1/area_bound, area_bound] and σ₁/σ₂ ≤ K = anisotropy_bound (inf for
+        a bound set to 0); None when both are 0.
+    """
     if not s.area_bound and not s.anisotropy_bound:
         return None
     area = float(s.area_bound) if s.area_bound else np.inf

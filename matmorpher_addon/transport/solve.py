@@ -1,5 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The transport solve (paper §4.2): the outer iterations, the two directions, the report. Uses no bpy."""
+"""The transport solve (paper §4.2): the outer iterations, the two directions, the report. Uses no bpy.
+
+The iterations, the weightings' rules and the coarse-to-fine schedule: ``docs/design/formulas.md``
+("Transport grid").
+"""
 
 from __future__ import annotations
 
@@ -317,7 +321,7 @@ def _solve_one(P: np.ndarray, Q: np.ndarray, settings: TransportSettings, progre
                 # closer to it, in the system's own metric, around the conflicts (the relaxation
                 # keeps the α = 1 corners; the path projection then keeps the whole path).
                 relaxed = constrained_relax(new_cur, advected, (S + prob.Bx, S + prob.By), stage.frozen, n_grid,
-                                             s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
+                                            s.fold_margin, int(s.relax_sweeps), float(s.relax_omega))
                 new_cur, _ = path_safe_step(new_cur, relaxed, n_grid, s.fold_margin, bnd)
                 clock = _tick(timings, "relax", clock)
         clock = _tick(timings, "folds", clock)
@@ -351,9 +355,11 @@ def solve_transport(P, Q, settings: TransportSettings | None = None, progress: P
     Parameters
     ----------
     P, Q : (n, 2), (m, 2) array_like
-        Contour points in UV, [0, 1]².
-    settings : TransportSettings
-    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
+        Contour points of A and of B in UV, [0, 1]².
+    settings : TransportSettings, optional
+        Defaults when None.
+    progress : ``progress(fraction, message) -> bool | None``, optional
+        Called with fractions in [0, 1]; returning False cancels.
 
     Returns
     -------

@@ -1,6 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The fixed parts of the transport's linear systems: bilinear rows, Laplacian, boundary terms, the
-normal matrix's sparsity pattern, and the data term's weights. Uses no bpy."""
+"""The transport's linear systems (paper §4.2 eqs. (1)–(4)): bilinear rows, Laplacian, boundary terms,
+the normal matrix's fixed sparsity pattern and the data term's part of it. Uses no bpy.
+
+:func:`grid_operators` holds what depends on the grid alone; :class:`Problem` adds the points P.
+The energy: ``docs/design/formulas.md`` ("Transport grid").
+"""
 
 from __future__ import annotations
 
@@ -125,7 +129,24 @@ def _boundary_constraints(N: int, boundary: str):
 @functools.lru_cache(maxsize=4)
 def grid_operators(N: int, boundary: str, mu: float) -> dict:
     """The fixed operators of an (N, boundary, μ) grid: Laplacian stencil, boundary penalties and
-    the sparsity pattern of the normal matrix with its scatter slots (read-only, shared by solves)."""
+    the sparsity pattern of the normal matrix with its scatter slots (read-only, shared by solves).
+
+    Parameters
+    ----------
+    N : int
+        Vertices per side.
+    boundary : {"periodic", "tileable", "fixed"}
+    mu : float
+        μ, the boundary penalty's weight.
+
+    Returns
+    -------
+    dict
+        ``L`` (rows × N² sparse Laplacian, in grid steps) with its offsets ``ox``, ``oy``; ``Bx``, ``By``
+        (N², N²) and ``bx``, ``by`` (N²,) the boundary penalties; ``pins`` and ``couples`` the boundary
+        as exact constraints; ``pattern`` (N², N²) the normal matrix's sparsity; and the scatter
+        slots. Arrays are read-only.
+    """
     self = types.SimpleNamespace()
     self.n = n = N * N
     self.L, self.ox, self.oy, self.L_cols, self.L_vals = _laplacian(N, boundary, stencil=True)

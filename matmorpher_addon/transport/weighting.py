@@ -2,8 +2,8 @@
 """The two weightings of the transport's data term, as strategies of the outer iterations. Uses no bpy.
 
 ``TransportSettings.weighting`` chooses how the fit term weighs each point's k
-neighbours and, with it, the rules around every solve (the objective is written out in
-the package docstring):
+neighbours and, with it, the rules around every solve (the objective and both weightings are
+written out in ``docs/design/formulas.md``, "Transport grid"):
 
 - :class:`Normalized` (the default): normalised per-point weights with a confidence,
   reverse correspondences, coarse-to-fine iterations, the boundary constraints made

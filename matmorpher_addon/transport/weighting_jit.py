@@ -23,7 +23,7 @@ def data_term(d, j, Qx, Qy, Q2, kernel, s_exp, eps, confidence_scale, weight):
     per point the weight sum W, the weighted mean target (Cx, Cy), and Σ w·|q|² (the constant).
 
     w_ij = weight · conf_i · g_ij / Σ_j g_ij with g = exp(−d²/κ)·max(ε, d)^(s−2) and
-    conf_i = min(1, (max(ε, d_i1)/σ)^(s−2))·exp(−d_i1²/κ) (``transport_grid._weights``)."""
+    conf_i = min(1, (max(ε, d_i1)/σ)^(s−2))·exp(−d_i1²/κ) (``weighting.pair_weights``)."""
     n, k = d.shape
     W = np.empty(n)
     Cx = np.empty(n)
