@@ -1,49 +1,22 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Transport grid (paper §4.2): dense reference, known deformations, outliers, boundary, folds, bad input."""
+"""The transport solve (paper §4.2, ``transport/solve.py``): the dense reference, known deformations,
+outliers, boundaries, directions, folds on real and unrelated point sets, bad input, cancelling, the
+compiled and NumPy paths."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import warnings
 
 import numpy as np
 import pytest
-
-from matmorpher.matmorpher_addon import jit
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from matmorpher.matmorpher_addon import jit
 from matmorpher.matmorpher_addon import transport as tg
-from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report
-from matmorpher.matmorpher_addon.transport import neighbours_jit, weighting_jit
-from matmorpher.matmorpher_addon.transport.corners import cell_min_jacobian, constrained_relax
-from matmorpher.matmorpher_addon.transport.neighbours import NeighbourCache
-from matmorpher.matmorpher_addon.transport.system import grid_operators
-from matmorpher.matmorpher_addon.transport.weighting import pair_weights
 from matmorpher.matmorpher_addon.errors import Cancelled, MatMorpherError
-
-
-# ----------------------------------------------------------------------------- helpers
-
-
-def line_network(spacing=1 / 8, step=1 / 512):
-    """Points on horizontal and vertical lines: a synthetic contour set in UV."""
-    t = np.arange(0, 1, step) + step / 2
-    c = np.arange(spacing / 2, 1, spacing)
-    a = np.stack(np.meshgrid(c, t), -1).reshape(-1, 2)
-    return np.concatenate([a, a[:, ::-1]])
-
-
-def smooth_warp(p, amp):
-    """A smooth periodic deformation that keeps the square's edges sliding."""
-    x, y = p[:, 0], p[:, 1]
-    return np.stack([x + amp * np.sin(2 * np.pi * x) * np.cos(2 * np.pi * y),
-                     y + amp * np.sin(2 * np.pi * y) * np.cos(2 * np.pi * x)], 1)
-
-
-def mean_nearest(X, Y):
-    return float(cKDTree(Y).query(X)[0].mean())
+from matmorpher.matmorpher_addon.transport import neighbours_jit, weighting_jit
+from matmorpher.matmorpher_addon.transport.grid_geometry import distortion_report
+from transport_cases import line_network, mean_nearest, smooth_warp
 
 
 def dense_bilinear(P, N):
@@ -79,9 +52,6 @@ def dense_periodic_laplacian(N):
                     ll, oy[r] = N - 2, oy[r] - 1
                 L[r, ll * N + kk] += 1
     return L, ox, oy
-
-
-# ----------------------------------------------------------------------------- dense reference
 
 
 def dense_distortion_rows(N: int, beta: float, axis: int):
@@ -167,19 +137,6 @@ def test_small_grid_matches_dense_least_squares(weighting, energy):
     np.testing.assert_allclose(res.energy[0], energy, rtol=1e-6)
 
 
-def test_multigrid_matches_direct_solver():
-    P = line_network(1 / 4, 1 / 256)
-    Q = smooth_warp(P, 0.01)
-    # every solve to a tight tol: the two solvers then agree to 1e-5 whatever the data weight
-    kw = dict(grid_size=40, iterations=2, intermediate_reduction=0.0, tol=1e-8)
-    a = tg.solve_transport(P, Q, tg.TransportSettings(solver="direct", **kw))
-    b = tg.solve_transport(P, Q, tg.TransportSettings(solver="multigrid", **kw))
-    assert np.abs(a.target - b.target).max() < 1e-5
-
-
-# ----------------------------------------------------------------------------- known deformation
-
-
 @pytest.fixture(scope="module")
 def warped():
     P = line_network()
@@ -248,37 +205,6 @@ def test_directions_b2a_and_auto():
     assert b2a.registration < 0.5 * b2a.registration_identity
     assert auto.direction in ("a2b", "b2a") and auto.folds == 0
     assert auto.deformation_energy <= max(a2b.deformation_energy, b2a.deformation_energy) + 1e-12
-
-
-def test_invert_grid_round_trip():
-    N = 20
-    u = tg.identity_grid(N).reshape(-1, 2)
-    g = smooth_warp(u, 0.02).reshape(N, N, 2)
-    inv, resid = tg.invert_grid(g)
-    assert resid < 1e-9
-    back = tg.evaluate_grid(g, inv.reshape(-1, 2))
-    np.testing.assert_allclose(back, u, atol=1e-9)
-
-
-def test_invert_grid_strong_compression_stays_fold_free():
-    N = 33
-    u = tg.identity_grid(N)
-    c = 0.95   # derivative 1 - c cos(2πx): compresses 20x around x = 0 and 1, stretches around 0.5
-
-    def warp(t):
-        return t - c * np.sin(2 * np.pi * t) / (2 * np.pi)
-    g = np.stack([warp(u[..., 0]), warp(u[..., 1])], axis=-1)
-    assert tg.grid_jacobians(g).min() > 0
-    inv, resid = tg.invert_grid(g)
-    assert resid < 1e-3
-    assert (tg.grid_jacobians(inv) > 0).all()
-    # compare with the exact 1-D inverse at the vertices
-    t = np.linspace(0, 1, 20001)
-    exact = np.interp(u[..., 0], warp(t), t)
-    assert np.abs(inv[..., 0] - exact).max() < 0.02
-
-
-# ----------------------------------------------------------------------------- folds on real and unrelated textures
 
 
 def _contour_modules():
@@ -385,78 +311,6 @@ def test_dense_to_sparse_known_warp_the_bounded_grid_is_nearer_the_truth_than_th
     assert res.registration < 0.7 * truth                      # it too pulls unmatched lines, within the bounds
 
 
-def _relax_case(N=17, seed=2):
-    rng = np.random.default_rng(seed)
-    ident = tg.identity_grid(N).reshape(-1, 2)
-    target = ident + rng.normal(0, 0.6 / (N - 1), ident.shape)       # folds on many cells
-    target = np.clip(target, 0, 1)
-    ops = grid_operators(N, "periodic", 4000.0)
-    S = (ops["L"].T @ ops["L"]).tocsr() * 200.0 + sp.identity(N * N, format="csr") * 50.0
-    H = (S + ops["Bx"], S + ops["By"])
-    frozen = np.zeros((N * N, 2), bool)
-    for axis in (0, 1):
-        frozen[ops["pins"][axis][0], axis] = True
-    target[frozen] = ident[frozen]
-    return ident, target, H, frozen
-
-
-@pytest.mark.parametrize("omega", [1.0, 1.8])
-def test_compiled_relaxation_equals_numpy(monkeypatch, omega):
-    if not jit.available():
-        pytest.skip("numba not installed: only the NumPy path exists")
-    N = 17
-    ident, target, H, frozen = _relax_case(N)
-    out = {}
-    for use in (True, False):
-        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        v = ident.copy()
-        for _ in range(3):
-            v = constrained_relax(v, target, H, frozen, N, 0.002, sweeps=3, omega=omega)
-        out[use] = v
-    np.testing.assert_allclose(out[True], out[False], rtol=0, atol=1e-12)
-
-
-@pytest.mark.parametrize("compiled", [True, False])
-@pytest.mark.parametrize("omega", [1.0, 1.8])
-def test_constrained_relax_stays_fold_free_and_lowers_the_energy(monkeypatch, omega, compiled):
-    """From a fold-free grid towards a folding target: every sweep keeps the corner Jacobians
-    above the margin, the held boundary coordinates stay put, and ‖v − target‖²_H falls."""
-    monkeypatch.setattr(jit, "_DISABLED", None if compiled else "switched off by the test")
-    N = 17
-    ident, target, H, frozen = _relax_case(N)
-    assert (cell_min_jacobian(target.reshape(N, N, 2)) <= 0).any()
-
-    def energy(v):
-        d = v - target
-        return float(d[:, 0] @ (H[0] @ d[:, 0]) + d[:, 1] @ (H[1] @ d[:, 1]))
-
-    v, margin = ident.copy(), 0.002
-    for _ in range(4):
-        out = constrained_relax(v, target, H, frozen, N, margin, sweeps=3, omega=omega)
-        assert cell_min_jacobian(out.reshape(N, N, 2)).min() >= margin
-        assert energy(out) < energy(v)
-        np.testing.assert_array_equal(out[frozen], ident[frozen])
-        v = out
-
-
-# ----------------------------------------------------------------------------- bad input
-
-
-@pytest.mark.parametrize("kw, word", [
-    (dict(grid_size=1), "grid size"), (dict(grid_size=0), "grid size"),
-    (dict(lam=0.0), "λ"), (dict(lam=-1.0), "λ"),
-    (dict(k=0), "k nearest neighbours ="), (dict(s=0.0), "s ="), (dict(s=2.5), "s ="),
-    (dict(iterations=0), "iterations"), (dict(boundary="open"), "boundary"),
-    (dict(direction="up"), "direction"), (dict(weighting="x"), "weighting"),
-    (dict(relax_sweeps=-1), "relax_sweeps"), (dict(relax_iterations=0), "relax_iterations"),
-    (dict(relax_omega=2.0), "relax_omega"),
-])
-def test_bad_settings_name_the_setting(kw, word):
-    P = line_network(1 / 4, 1 / 64)
-    with pytest.raises(MatMorpherError, match=word):
-        tg.solve_transport(P, P, tg.TransportSettings(**kw))
-
-
 def test_bad_point_sets():
     P = line_network(1 / 4, 1 / 64)
     with pytest.raises(MatMorpherError, match="both point sets are empty"):
@@ -493,62 +347,6 @@ def test_progress_can_cancel():
     assert all(0.0 <= f <= 1.0 for f in seen)
 
 
-def test_identity_grid_convention():
-    g = tg.identity_grid(5)
-    assert g.shape == (5, 5, 2)
-    assert tuple(g[0, 4]) == (1.0, 0.0) and tuple(g[4, 0]) == (0.0, 1.0)   # target[l, k] = (k, l)/(N-1)
-    assert (tg.grid_jacobians(g) == pytest.approx(1.0))
-
-
-# ----------------------------------------------------------------------------- command line
-
-
-def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "matmorpher.matmorpher_addon.cli", *args],
-                          capture_output=True, text=True, cwd=cwd)
-
-
-def test_cli_point_files(tmp_path):
-    P = line_network(1 / 4, 1 / 128)
-    Q = smooth_warp(P, 0.01)
-    np.savetxt(tmp_path / "p.txt", P)
-    np.savetxt(tmp_path / "q.txt", Q)
-    out = tmp_path / "grid.npz"
-    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
-             "--grid-size", "24", "--iterations", "4", "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    assert "on the α path" in r.stdout and len(r.stdout.strip().splitlines()) == 1
-    with np.load(out) as z:
-        assert z["target"].shape == (24, 24, 2)
-        assert int(z["folds"]) == 0 and float(z["min_jacobian"]) > 0
-        assert float(z["path_min_jacobian"]) >= tg.TransportSettings().fold_margin
-        assert str(z["regularity_energy"]) == "distortion" and float(z["stiffness"]) == 1000.0
-        assert str(z["direction"]) == "a2b" and tuple(z["points_used"]) == (len(P), len(Q))
-        assert z["energy"].shape == (4,) and float(z["registration"]) < float(z["registration_identity"])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.npz", "p.txt", "q.txt"]
-
-
-def test_cli_bad_point_file_names_file_and_line(tmp_path):
-    (tmp_path / "p.txt").write_text("0.1 0.2\n# comment\n0.3 zz\n")
-    (tmp_path / "q.txt").write_text("0.1 0.2\n0.5 0.5\n")
-    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
-             "--out", str(tmp_path / "g.npz"))
-    assert r.returncode == 2
-    assert "p.txt" in r.stderr and "line 3" in r.stderr and "Traceback" not in r.stderr
-    assert not (tmp_path / "g.npz").exists()
-    (tmp_path / "p.txt").write_text("0.1 1.2\n")
-    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "q.txt"),
-             "--out", str(tmp_path / "g.npz"))
-    assert r.returncode == 2 and "line 1" in r.stderr and "[0,1]" in r.stderr
-
-
-def test_cli_bad_setting(tmp_path):
-    np.savetxt(tmp_path / "p.txt", line_network(1 / 4, 1 / 64))
-    r = _cli("transport", "--points-a", str(tmp_path / "p.txt"), "--points-b", str(tmp_path / "p.txt"),
-             "--lambda", "0", "--out", str(tmp_path / "g.npz"))
-    assert r.returncode == 2 and "lambda" in r.stderr and not (tmp_path / "g.npz").exists()
-
-
 def test_transport_between_materials():
     contours, _ = _contour_modules()
     from matmorpher.matmorpher_addon.material import flat_material
@@ -571,29 +369,6 @@ def test_transport_between_materials():
     # the disks moved right by 4 texels: f moves their centres right
     fc = tg.evaluate_grid(res.target, np.array([[32.5 / 128, 1 - 32.5 / 128]]))
     assert 1.5 / 128 < fc[0, 0] - 32.5 / 128 < 6 / 128
-
-
-def test_neighbour_cache_is_exact_on_subsets_and_seeded_points():
-    """The kNN cache (point subsets, seeding from a neighbour, moving points) equals a fresh kd-tree query."""
-    rng = np.random.default_rng(11)
-    Q = rng.random((3000, 2))
-    P = rng.random((900, 2))
-    tree = cKDTree(Q)
-    cache = NeighbourCache(5, len(P))
-    sub = np.arange(0, len(P), 3)
-    X = P.copy()
-    for it in range(6):
-        X = np.clip(X + rng.normal(0, 0.004, X.shape), 0, 1)
-        rows = sub if it < 3 else None
-        if it == 3:
-            cache.seed((np.arange(len(P)) // 3) * 3)
-        Xr = X if rows is None else X[rows]
-        d, j = cache.forward(tree, Xr, Q, rows)
-        d_ref, j_ref = tree.query(Xr, k=5)
-        # the neighbours are exact; their distances are the float32 ones that chose them
-        np.testing.assert_array_equal(np.sort(j, axis=1), np.sort(j_ref, axis=1))
-        np.testing.assert_allclose(np.sort(d, axis=1), d_ref, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(cache.nearest(tree, X), tree.query(X, k=1)[0], rtol=0, atol=1e-6)
 
 
 def test_coarse_to_fine_keeps_the_registration(warped):
@@ -624,60 +399,7 @@ def test_coarse_grid_iterations_recover_the_known_deformation(warped):
     assert two.registration < 0.3 * two.registration_identity
 
 
-def test_cell_min_jacobian_matches_the_corner_jacobians():
-    """The fast per-cell minimum equals the minimum of grid_jacobians' four corners (folded cells included)."""
-    rng = np.random.default_rng(5)
-    g = tg.identity_grid(33) + rng.normal(0, 0.02, (33, 33, 2))
-    ref = tg.grid_jacobians(g).min(axis=-1)
-    assert (ref <= 0).any() and (ref > 0).any()
-    np.testing.assert_allclose(cell_min_jacobian(g), ref, rtol=1e-12, atol=1e-12)
-
-
-# ----------------------------------------------------------------------------- compiled kernels
-
-
 needs_jit = pytest.mark.skipif(not jit.available(), reason="numba not installed: only the NumPy path exists")
-
-
-@needs_jit
-def test_compiled_candidate_refresh_equals_numpy(monkeypatch):
-    """The compiled kNN cache refresh gives the very same neighbours and distances as the NumPy code."""
-    rng = np.random.default_rng(12)
-    Q = rng.random((4000, 2))
-    P = rng.random((1500, 2))
-    tree = cKDTree(Q)
-    runs = {}
-    for use in (True, False):
-        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        cache = NeighbourCache(7, len(P))
-        X = P.copy()
-        out = []
-        for it in range(5):
-            X = np.clip(X + np.random.default_rng(it).normal(0, 0.003, X.shape), 0, 1)
-            out.append(cache.forward(tree, X, Q))
-        runs[use] = (out, cache.requeried)
-    for (d1, j1), (d2, j2) in zip(runs[True][0], runs[False][0]):
-        np.testing.assert_array_equal(j1, j2)
-        np.testing.assert_array_equal(d1, d2)
-    assert runs[True][1] == runs[False][1]
-
-
-@needs_jit
-def test_compiled_data_term_matches_the_numpy_weights():
-    rng = np.random.default_rng(13)
-    Q = rng.random((2000, 2))
-    d = np.sort(rng.uniform(0, 0.03, (800, 10)), axis=1)
-    d[:5] = 0.0  # points exactly on a target
-    j = rng.integers(0, len(Q), d.shape).astype(np.int32)
-    s = tg.TransportSettings()
-    Qx, Qy = np.ascontiguousarray(Q[:, 0]), np.ascontiguousarray(Q[:, 1])
-    W, Cx, Cy, const = weighting_jit.data_term(d, j, Qx, Qy, Qx * Qx + Qy * Qy, s.kernel, s.s, s.eps, s.confidence_scale,
-                                    2.0 * s.data_weight)
-    w = pair_weights(d, s, 2.0)
-    np.testing.assert_allclose(W, w.sum(1), rtol=2e-6)
-    np.testing.assert_allclose(Cx, (w * Qx[j]).sum(1) / w.sum(1), rtol=2e-6)
-    np.testing.assert_allclose(Cy, (w * Qy[j]).sum(1) / w.sum(1), rtol=2e-6)
-    assert const == pytest.approx(float((w * (Qx * Qx + Qy * Qy)[j]).sum()), rel=2e-6)
 
 
 @needs_jit
@@ -714,116 +436,3 @@ def test_a_failing_transport_kernel_falls_back_to_numpy(monkeypatch, caplog, war
     assert "simulated LLVM failure" in caplog.text and not mjit.available()
     np.testing.assert_array_equal(got.target, want.target)
     monkeypatch.setattr(mjit, "_DISABLED", None)
-
-
-def test_weighting_strategies_say_what_differs():
-    """The solve asks the weighting's strategy: the authors' integer step, unchanged-system reuse and no
-    projection; the normalised weighting's fractional steps, reverse pairs and projection."""
-    from matmorpher.matmorpher_addon.transport.weighting import Authors, Normalized, weighting
-
-    auth = weighting(tg.TransportSettings(weighting="authors"))
-    norm = weighting(tg.TransportSettings())
-    assert isinstance(auth, Authors) and isinstance(norm, Normalized)
-    assert [auth.delta(t, 10) for t in (1, 9, 10)] == [0, 0, 1]
-    assert [norm.delta(t, 10) for t in (1, 10)] == [0.1, 1.0]
-    fp = np.random.default_rng(0).random((50, 2))
-    assert not auth.unchanged(fp) and auth.unchanged(fp.copy()) and not auth.unchanged(fp + 1e-9)
-    assert not norm.unchanged(fp) and not norm.unchanged(fp)
-    assert (auth.projects, auth.reverse_pairs, auth.coarse_to_fine) == (False, False, False)
-    assert (norm.projects, norm.reverse_pairs, norm.coarse_to_fine) == (True, True, True)
-    assert auth.solve_options(3, 10, True, 0, 8) == (0.0, True)
-    assert norm.solve_options(10, 10, False, 0, 8) == (0.0, True)
-    d = np.sort(np.random.default_rng(1).random((40, 5)) * 0.02, axis=1)
-    j = np.random.default_rng(2).integers(0, 30, (40, 5))
-    Qx, Qy = np.random.default_rng(3).random((2, 30))
-    W, C, const = Normalized.data_term(norm, d, j, Qx, Qy, Qx ** 2 + Qy ** 2, 1.0)   # compiled when available
-    W0, C0, const0 = super(Normalized, norm).data_term(d, j, Qx, Qy, Qx ** 2 + Qy ** 2, 1.0)  # NumPy
-    np.testing.assert_allclose(W, W0, rtol=1e-5)
-    np.testing.assert_allclose(C, C0, rtol=1e-5, atol=1e-12)
-
-
-def test_nearest_points_equal_the_kd_tree(monkeypatch):
-    """The compiled grid search gives the kd-tree's exact nearest points: clustered, outside the square,
-    duplicated, a single point, more queries than points; and the NumPy path (the kd-tree) the same."""
-    from matmorpher.matmorpher_addon.transport.neighbours import nearest_points
-
-    rng = np.random.default_rng(4)
-    P = line_network()
-    cases = [(P + rng.normal(0, 0.003, P.shape), rng.random((5000, 2))),
-             (np.clip(P * 1.2 - 0.1, -0.15, 1.15), rng.random((3000, 2))),   # some points outside [0, 1]²
-             (np.repeat(P[:50], 3, axis=0), P[::7]),
-             (P[:1], rng.random((100, 2))),
-             (rng.random((20, 2)) * 0.05 + 0.9, rng.random((9000, 2)))]      # one corner holds all points
-    for use in (True, False):
-        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        for X, q in cases:
-            d, i = nearest_points(X, q)
-            d0, i0 = cKDTree(X).query(q, k=1)
-            np.testing.assert_allclose(d, d0, rtol=0, atol=1e-15)
-            assert np.allclose(np.hypot(*(X[i] - q).T), d0, rtol=0, atol=1e-15)
-
-
-@needs_jit
-def test_compiled_normal_matrix_equals_the_sparse_products(monkeypatch):
-    """Σ_i W_i A_iᵀA_i + the Laplacian part, scattered point by point into the pattern, equals the
-    NumPy path's (cells·16 × points) product and scatter, on every point and on a subset."""
-    from matmorpher.matmorpher_addon.transport.system import Problem
-
-    rng = np.random.default_rng(5)
-    P = np.concatenate([rng.random((3000, 2)), [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]]])   # corners: last cells
-    prob = Problem(P, tg.TransportSettings(grid_size=24))
-    lap = prob.lap_vector(rng.random(prob.L.shape[0]))
-    for rows in (None, np.arange(0, len(P), 3)):
-        lev = prob.level(rows)
-        W = rng.random(len(P) if rows is None else len(rows))
-        monkeypatch.setattr(jit, "_DISABLED", None)
-        got = prob.matrix(W, lap, lev)
-        monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
-        want = prob.matrix(W, lap, lev)
-        np.testing.assert_array_equal(got.indices, want.indices)
-        np.testing.assert_allclose(got.data, want.data, rtol=1e-13, atol=1e-13 * np.abs(want.data).max())
-        dense = (lev.A.T @ sp.diags(W) @ lev.A).toarray()
-        np.testing.assert_allclose(got.toarray() - sp.csr_matrix((lap, want.indices, want.indptr)).toarray(),
-                                   dense, atol=1e-12)
-
-
-@needs_jit
-def test_ring_search_stops_at_the_nearest_unscanned_cell():
-    """``knn_in_cells`` stops once no unscanned cell can hold a nearer point (the nearest side of the
-    scanned square of cells, not r cell widths): the kd-tree's k nearest on points and queries that
-    sit on and just beside the cell boundaries, far outside the square, and in a sparse corner."""
-    from matmorpher.matmorpher_addon.transport.neighbours import _CellGrid
-
-    rng = np.random.default_rng(9)
-    g = 40
-    lattice = np.stack(np.meshgrid(np.arange(g + 1) / g, np.arange(g + 1) / g), -1).reshape(-1, 2)
-    points = np.concatenate([lattice[rng.random(len(lattice)) < 0.35], rng.random((600, 2)) * 0.3 + 0.7,
-                             [[1.3, 0.5], [-0.2, 0.1]]])
-    near_edges = np.concatenate([lattice + rng.choice([-1e-9, 1e-9, 0.0], lattice.shape),
-                                 rng.random((3000, 2)), rng.random((200, 2)) * 1.6 - 0.3])
-    tree = cKDTree(points)
-    for k in (1, 8):
-        grid = _CellGrid.build(points)
-        d, j = grid.knn(np.clip(near_edges, -0.3, 1.3), np.arange(len(near_edges)), k)
-        d0, _ = tree.query(np.clip(near_edges, -0.3, 1.3), k=k)
-        np.testing.assert_allclose(d, d0.reshape(d.shape), rtol=0, atol=1e-15)
-
-
-def test_neighbour_cache_queries_equal_with_and_without_kernels(monkeypatch):
-    """The cache's fresh queries (the compiled grid search, or the kd-tree) give the very same neighbours
-    and distances, on a moving point set that needs requeries every step."""
-    rng = np.random.default_rng(21)
-    Q = rng.random((6000, 2))
-    positions = [rng.random((2500, 2))]
-    for _ in range(3):
-        positions.append(np.clip(positions[-1] + rng.normal(0, 0.01, positions[-1].shape), 0, 1))
-    tree = cKDTree(Q)
-    runs = {}
-    for use in (True, False):
-        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        cache = NeighbourCache(7, len(positions[0]))
-        runs[use] = ([cache.forward(tree, X, Q) for X in positions], list(cache.requeried))
-    for (d1, j1), (d0, j0) in zip(runs[True][0], runs[False][0]):
-        np.testing.assert_array_equal(j1, j0)
-        np.testing.assert_array_equal(d1, d0)
-    assert runs[True][1] == runs[False][1] and sum(runs[True][1][1:]) > 0
