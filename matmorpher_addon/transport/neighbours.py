@@ -135,7 +135,8 @@ class NeighbourCache:
                 nbad = 0
             if nbad:
                 return cand, d2, np.nonzero(badm)[0]
-            # (also when no row is bad: the NumPy code below then gives the same answer again)
+            # a failure, or no bad row (nbad = 0): the NumPy code below, which recomputes the same answer
+            # (returning here when nbad = 0 would save that time)
             cand = self.cand[rows]
         kc = cand.shape[1]
         shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))

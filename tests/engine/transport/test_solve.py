@@ -282,8 +282,8 @@ def test_sparse_target_registers_at_least_as_well_as_the_authors_with_the_laplac
 
 
 def test_dense_to_sparse_known_warp_the_bounded_grid_is_nearer_the_truth_than_the_authors():
-    """A dense source and a sparse target that is a third of its lines under a known smooth warp (issue
-    11's dense -> sparse pairs, with a known answer). The true warp maps the matched lines exactly and
+    """A dense source and a sparse target that is a third of its lines under a known smooth warp (a dense
+    -> sparse pair with a known answer). The true warp maps the matched lines exactly and
     leaves the other two thirds between the target's lines: its symmetric registration is over 3x the
     authors' (folding) grid's, which reaches its figure by crushing the unmatched lines onto the target.
     The bounded default stays fold-free within the bounds and puts the matched lines nearer their true
