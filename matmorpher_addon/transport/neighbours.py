@@ -1,17 +1,27 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Exact k nearest neighbours of moving points, reusing earlier kd-tree answers. Uses no bpy."""
+"""Exact k nearest neighbours of moving points, reusing earlier answers; the nearest point of a moving
+set. Uses no bpy.
+
+The exactness test and the ring search: ``docs/design/formulas.md`` ("Transport grid", "Solving").
+"""
 
 from __future__ import annotations
+
+import logging
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import kernels_jit as _tkernels
+from .. import jit
+from . import neighbours_jit
 from ..parallel import default_threads, map_bands
-from .compiled import _try_kernel, _use_kernels
+
+log = logging.getLogger(__name__)
+
+__all__ = ["NeighbourCache", "CACHE_EXTRA", "nearest_points"]
 
 
-class _NeighbourCache:
+class NeighbourCache:
     """Exact k nearest neighbours of moving query points, reusing earlier kd-tree answers.
 
     Each query point keeps the ``kc > k`` nearest targets of the position it was
@@ -19,9 +29,18 @@ class _NeighbourCache:
     position x, with shift σ = ‖x - x0‖ and d_k the k-th smallest distance among
     the kept candidates, every target within d_k of x lies within d_k + σ ≤ r of
     x0, i.e. among the candidates: the answer is exact. Points failing the test
-    (or never queried) are queried again (compiled grid search, else the kd-tree). Queries may be for any subset ``rows``
-    of the n points (coarse-to-fine iterations); distances are computed in float32
-    (returned as float64).
+    (or never queried) are queried again (the compiled ring search, else the kd-tree). Queries may
+    be for any subset ``rows`` of the n points (coarse-to-fine iterations); distances are computed
+    in float32 (returned as float64).
+
+    Parameters
+    ----------
+    k : int
+        Neighbours per point.
+    n : int
+        Number of query points (all of P).
+    extra : int
+        Candidates kept beyond the k (:data:`CACHE_EXTRA` in the solve).
     """
 
     def __init__(self, k: int, n: int, extra: int = 6):
@@ -34,6 +53,26 @@ class _NeighbourCache:
 
     def forward(self, tree: cKDTree, X: np.ndarray, targets: np.ndarray,
                 rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The k nearest targets of the points X, nearest first.
+
+        Parameters
+        ----------
+        tree : cKDTree
+            A kd-tree of ``targets`` (the same targets at every call).
+        X : (len(rows), 2) ndarray
+            The query points' current positions, UV.
+        targets : (m, 2) ndarray
+            The targets Q, UV.
+        rows : (len(X),) int ndarray, optional
+            Which of the n points X holds (all when None).
+
+        Returns
+        -------
+        d : (len(X), k) float64 ndarray
+            Distances (computed in float32), UV.
+        j : (len(X), k) int32 ndarray
+            Indices into ``targets``.
+        """
         k = self.k
         kc = min(k + self.extra, tree.n)
         if self.cand is None:
@@ -69,7 +108,7 @@ class _NeighbourCache:
 
     def _query(self, tree: cKDTree, targets: np.ndarray, X: np.ndarray, bad: np.ndarray, kc: int):
         """The kc nearest targets of the points X[bad], nearest first: the compiled ring search over
-        the targets (bucketed once; exact, the kd-tree's very answers, 2–3× faster), else the kd-tree."""
+        the targets (bucketed once; exact, the kd-tree's very answers), else the kd-tree."""
         if self._grid is None:
             self._grid = _CellGrid.build(targets) or False
         found = self._grid.knn(X, bad, kc) if self._grid else None
@@ -84,13 +123,20 @@ class _NeighbourCache:
         """The cached candidates of ``rows`` at the points X32, sorted by (distance², index), their
         float32 distances², and the rows whose k nearest may lie outside the candidates."""
         cand = self.cand[rows]
-        if _use_kernels():
+        if jit.available():
             # the same arithmetic and order as the NumPy code below, in one compiled loop per point
             d2 = np.empty(cand.shape, np.float32)
             badm = np.empty(len(rows), np.bool_)
-            if _try_kernel(_tkernels.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows], radius, k,
-                           n_targets, d2, badm):
+            try:
+                nbad = jit.call(neighbours_jit.refresh_candidates, self.tx, self.ty, cand, X32, self.x0[rows],
+                                radius, k, n_targets, d2, badm)
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
+                nbad = 0
+            if nbad:
                 return cand, d2, np.nonzero(badm)[0]
+            # a failure, or no bad row (nbad = 0): the NumPy code below, which recomputes the same answer
+            # (returning here when nbad = 0 would save that time)
             cand = self.cand[rows]
         kc = cand.shape[1]
         shift = np.sqrt(((X32 - self.x0[rows]) ** 2).sum(1))
@@ -131,7 +177,7 @@ class _NeighbourCache:
         return d
 
 
-_CACHE_EXTRA = 6
+CACHE_EXTRA = 6
 
 
 _THREADED_QUERY = 4000
@@ -145,9 +191,8 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
     X each time (the moved points), so a kd-tree would be built for one query pass. With the
     compiled kernels the points are bucketed into a grid of about two per cell and each
     query scans rings of cells outwards until no unscanned cell can hold a nearer point
-    (``transport_jit.knn_in_cells`` with k = 1: exact, the same answers as ``cKDTree.query(k=1)``
-    up to the order of exact ties; 2–3× faster on the benchmark's 46k + 49k points). Without
-    them: ``cKDTree``.
+    (``neighbours_jit.knn_in_cells`` with k = 1: exact, the same answers as ``cKDTree.query(k=1)``
+    up to the order of exact ties). Without them: ``cKDTree``.
 
     Parameters
     ----------
@@ -172,7 +217,7 @@ def nearest_points(X: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.n
 
 class _CellGrid:
     """Points bucketed into a g × g grid of cells (about two per cell) for the compiled ring search
-    (``transport_jit.bucket_points`` / ``knn_in_cells``)."""
+    (``neighbours_jit.bucket_points`` / ``knn_in_cells``)."""
 
     def __init__(self, points: np.ndarray):
         self.g = max(1, int(np.sqrt(len(points) / 2.0)))
@@ -184,11 +229,15 @@ class _CellGrid:
     @classmethod
     def build(cls, points: np.ndarray) -> "_CellGrid | None":
         """The grid of ``points`` ((n, 2), n ≥ 1), or None without the compiled kernels (or after one failed)."""
-        if not _use_kernels():
+        if not jit.available():
             return None
         grid = cls(points)
-        ok = _try_kernel(_tkernels.bucket_points, grid.px, grid.py, grid.g, grid.start, grid.order) is not False
-        return grid if ok else None
+        try:
+            jit.call(neighbours_jit.bucket_points, grid.px, grid.py, grid.g, grid.start, grid.order)
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "transport", exc)
+            return None
+        return grid
 
     def knn(self, queries: np.ndarray, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The k nearest points of the grid (nearest first) of the queries ``rows`` of ``queries`` (m, 2):
@@ -203,7 +252,12 @@ class _CellGrid:
 
         def band(b):
             lo, hi = edges[b], edges[b + 1]
-            return _try_kernel(_tkernels.knn_in_cells, self.px, self.py, self.g, self.start, self.order, qx, qy, k,
-                               rows[lo:hi], d[lo:hi], j[lo:hi]) is not False
+            try:
+                jit.call(neighbours_jit.knn_in_cells, self.px, self.py, self.g, self.start, self.order, qx, qy, k,
+                         rows[lo:hi], d[lo:hi], j[lo:hi])
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
+                return False
+            return True
 
         return (d, j) if all(map_bands(band, range(bands))) else None
