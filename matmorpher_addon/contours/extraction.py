@@ -483,7 +483,7 @@ def choose_channels(detections: list[_Detection], *, tileable: bool = True) -> C
     ChannelChoice
         The chosen channels in order, and every channel's score, points and reason.
     """
-    from .multiscale import _Cover
+    from .coverage import Cover
 
     scores = {d.name: explained_energy(d.image, d.curves, tileable=tileable) for d in detections}
     points = {d.name: d.points for d in detections}
@@ -501,7 +501,7 @@ def choose_channels(detections: list[_Detection], *, tileable: bool = True) -> C
     chosen: list[str] = []
     if order:
         h, w = order[0].image.shape
-        cover = _Cover((h, w), tileable, 1.0)
+        cover = Cover((h, w), tileable, 1.0)
         best = scores[order[0].name]
         for d in order:
             sc = scores[d.name]

@@ -219,7 +219,8 @@ def noise_part(seeds: int = 5) -> None:
     its image went through medians and its pixels are not exactly independent under the noise model."""
     import numpy as np
 
-    from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours, scale_images
+    from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours
+    from matmorpher.matmorpher_addon.contours.scale_pyramid import scale_images
     from procedural_edges import grain
     from matmorpher.matmorpher_addon.contours.smooth import detect_smooth_contours_ex
 

@@ -15,9 +15,11 @@ from scipy.special import ndtr
 from matmorpher.matmorpher_addon.contours.report import report_lines
 from matmorpher.matmorpher_addon.contours.extraction import material_contours, parse_channel_choice, resample_polyline
 from matmorpher.matmorpher_addon.errors import MatMorpherError
-from matmorpher.matmorpher_addon.contours.multiscale import (
-    _FineGradient, _segment_mean, _segment_quadratic, coarse_image, extend_ends, median3, multiscale_contours,
-    refine_on_fine, scale_images, split_at_bends, to_fine_grid)
+from matmorpher.matmorpher_addon.contours.curve_arrays import segment_mean, segment_quadratic
+from matmorpher.matmorpher_addon.contours.extension import extend_ends, split_at_bends
+from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours
+from matmorpher.matmorpher_addon.contours.relocation import FineGradient, refine_on_fine
+from matmorpher.matmorpher_addon.contours.scale_pyramid import coarse_image, median3, scale_images, to_fine_grid
 from procedural_edges import (
     edge_scores, grain, painted_lines, road_material, terrace_material, terraces)
 from matmorpher.matmorpher_addon.contours.smooth import detect_smooth_contours_ex
@@ -100,14 +102,14 @@ def test_quadratic_smoothing_keeps_arcs_in_place_and_curves_apart():
     sizes = np.array([40, 40])
     starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
     ends = starts + np.repeat(sizes, sizes)
-    out = _segment_quadratic(v, starts, ends, 8)
+    out = segment_quadratic(v, starts, ends, 8)
     assert np.allclose(out, v, atol=1e-8)
-    box = _segment_mean(v, starts, ends, 8)
+    box = segment_mean(v, starts, ends, 8)
     assert np.abs(box[10:30, 1] - v[10:30, 1]).max() > 0.3  # the box filter lifts the parabola's bottom
     arc = np.stack([60 * np.cos(t / 60), 60 * np.sin(t / 60)], 1)  # radius 60 px, 1 px apart
     st = np.zeros(40, np.int64)
     en = np.full(40, 40)
-    r = np.hypot(*_segment_quadratic(arc, st, en, 8).T)
+    r = np.hypot(*segment_quadratic(arc, st, en, 8).T)
     assert np.abs(r - 60).max() < 0.01
 
 
@@ -286,7 +288,7 @@ def test_prolongation_follows_the_edge_to_its_corner():
     f = 4
     img = _step_corner(10.0, 0)
     med = median3(img, wrap=False)
-    grad = _FineGradient(img, False, median=med)
+    grad = FineGradient(img, False, median=med)
     y = np.arange(25.0, 56.0)
     curve = np.stack([40.3 + 0 * y, y], 1)
     flat = np.stack([100.0 + 0 * y, y], 1)  # x = 100: grain only
@@ -314,7 +316,7 @@ def test_prolongation_passes_a_grain_blob_on_the_border():
     curve = np.stack([40.3 + 0 * yy, yy], 1)
     for seed in range(3):
         img = 60.0 + 100.0 * bright + grain((n, n), 10.0, seed)
-        grad = _FineGradient(img, False, median=median3(img, wrap=False))
+        grad = FineGradient(img, False, median=median3(img, wrap=False))
         P, s = extend_ends(curve, np.array([len(yy)]), grad, f, eps=0.05, spacing=1.0)
         assert P[-1, 1] >= 130, (seed, P[-1])
         assert np.abs(P[:, 0] - 40.3).max() < 0.6, seed
@@ -327,7 +329,7 @@ def test_prolongations_on_pure_noise_stay_within_their_budget():
     counts = []
     for seed in range(4):
         img = 128.0 + grain((256, 256), 30.0, seed)
-        grad = _FineGradient(img, True, median=median3(img))
+        grad = FineGradient(img, True, median=median3(img))
         rng = np.random.default_rng(seed)
         curves = []
         for _ in range(60):
@@ -372,7 +374,7 @@ def test_relocation_fit_leans_on_the_strong_stretch_where_the_edge_fades():
     rms, worst = [], []
     for seed in range(8):
         img = 80 + contrast * ndtr(x - x0) + grain((H, W), 20.0, seed=seed)
-        grad = _FineGradient(img, False, median=median3(img, wrap=False))
+        grad = FineGradient(img, False, median=median3(img, wrap=False))
         Q = refine_on_fine(P, np.array([P.shape[0]]), grad, 4, reach=3.0, spacing=1.0, sigma=1.0, step=0.25,
                            long_half=16.0)
         err = (Q[:, 0] - x0)[np.abs(Q[:, 1] - 96) < 16]

@@ -1,28 +1,36 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The 3 × 3 median of ``multiscale_contours.median3`` as a compiled kernel. Uses no bpy.
+"""Compiled twin of :mod:`.scale_pyramid`: the 3 × 3 median of ``median3``. Uses no bpy.
 
-The NumPy code runs a sorting network over whole-image arrays (some twenty passes of
-float64 temporaries); this kernel runs the same network texel by texel in one pass over
-the padded image. A median is a selection, not arithmetic, so both give the same values.
-Without Numba (``jit.available()`` False) the NumPy code runs.
+The same sorting network as the NumPy code, texel by texel in one pass over the padded image;
+a median is a selection, not arithmetic, so both give the same values.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..jit import kernel as _jit
+from .. import jit
 
 __all__ = ["median3_padded"]
 
 
-@_jit
+@jit.kernel
 def median3_padded(p):
-    """3 × 3 median of the (H + 2, W + 2) padded image ``p``: (H, W) float64.
+    """3 × 3 median of a padded image.
 
     Per row: each column's vertical triple sorted into (lo, mid, hi); per texel the median is
-    med(max of the three lows, med of the three mids, min of the three highs), the network of the
-    NumPy code."""
+    med(max of the three lows, med of the three mids, min of the three highs), the network of
+    ``scale_pyramid.median3``.
+
+    Parameters
+    ----------
+    p : (H + 2, W + 2) float64 ndarray
+        The image padded by one texel on every side.
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+    """
     hp, wp = p.shape
     h, w = hp - 2, wp - 2
     out = np.empty((h, w))

@@ -1,0 +1,111 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Coverage of the multi-scale merge: which points of a coarse curve lie within a distance of what a
+finer scale kept (periodic distances on tileable maps), and the runs of a coarse curve that remain.
+Uses no bpy. The rule: ``docs/design/smooth_contours.md`` §6.5."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .curve_arrays import curve_spans, run_bounds, runs_of, segment_mean
+
+__all__ = ["COVER_SPACING", "MIN_RUN_PX", "RUN_PER_FACTOR", "COVER_PER_FACTOR", "PRE_COVER", "PRE_MARGIN",
+           "Cover", "uncovered_runs", "merge_coarse_curves"]
+
+COVER_SPACING = 0.5
+"""Spacing (fine px) at which coarse curves are resampled for the coverage test."""
+MIN_RUN_PX = 6.0
+"""Shortest piece (fine px) of a partly covered coarse curve that is kept."""
+RUN_PER_FACTOR = 4.0
+"""...and at scale f at least ``RUN_PER_FACTOR · f`` px: the short remnants of coarse curves that finer ones
+cover are where a coarse curve rounds a junction (painted lines crossing: at grain σ 20 the 1/4 remnants
+were 0.04 precise within 1 px); dropping them raises that test's precision from 0.95 to 0.98."""
+COVER_PER_FACTOR = 0.5
+PRE_COVER = {2: 2.0}
+"""Before relocating the curves of scale f, their points within ``PRE_COVER[f]`` px of finer ones are taken as
+duplicates, and only the other runs (with ``PRE_MARGIN``·f px of context on each side, for the filters along
+the curve) are relocated. At 1/2 a curve maps within 2 px of the edge it retraces (a 2-px groove's wall) and a
+coarse scale cannot separate edges closer than that: on metal_plates_006/height every 1/2 curve was such a
+duplicate, and skipping their relocation saves 0.13 s of 0.9 (a sixth of the whole). Not at 1/4: there it cost
+precision under heavy grain (painted lines σ 50: 0.91 → 0.90) for little time."""
+PRE_MARGIN = 2.0
+
+
+class Cover:
+    """Points kept so far, for the ``within cover_px`` test (periodic distances when wrapping)."""
+
+    def __init__(self, shape, wrap: bool, cover_px: float):
+        self.h, self.w = shape
+        self.wrap = wrap
+        self.cover = cover_px
+        self.parts: list[np.ndarray] = []
+        self.tree = None
+
+    def _q(self, p):
+        if not self.wrap:
+            return p
+        q = np.mod(p + 0.5, [self.w, self.h])
+        return np.minimum(q, np.nextafter(np.array([self.w, self.h], np.float64), 0))
+
+    def add(self, pts: np.ndarray) -> None:
+        if len(pts):
+            self.parts.append(np.asarray(pts, np.float64))
+            self.tree = None
+
+    def covered(self, pts: np.ndarray, within: float | None = None) -> np.ndarray:
+        if not self.parts or len(pts) == 0:
+            return np.zeros(len(pts), bool)
+        if self.tree is None:
+            from scipy.spatial import cKDTree
+
+            allp = self._q(np.concatenate(self.parts))
+            self.tree = cKDTree(allp, boxsize=[self.w, self.h] if self.wrap else None)
+        tol = self.cover if within is None else float(within)
+        d, _ = self.tree.query(self._q(pts), distance_upper_bound=tol * (1 + 1e-9), workers=-1)
+        return d <= tol
+
+
+def uncovered_runs(P, sizes, cover, within, min_len, spacing, margin=0):
+    """The runs of (concatenated, ``spacing`` px apart) curve points farther than ``within`` px from the kept
+    points, widened by ``margin`` samples on each side within their curve, at least ``min_len`` px long."""
+    if P.shape[0] == 0:
+        return P, sizes
+    free = ~cover.covered(P, within)
+    if margin:
+        free = segment_mean(free.astype(np.float64), *curve_spans(sizes), margin) > 0
+    return runs_of(P, sizes, free, min_len, spacing)
+
+
+def merge_coarse_curves(P: np.ndarray, sizes: np.ndarray, cover: "Cover", *, spacing: float = COVER_SPACING,
+                        within: float | None = None,
+                        min_run_px: float = MIN_RUN_PX) -> list[np.ndarray]:
+    """The parts of coarse curves not within ``cover`` of what is kept, as runs of at least ``min_run_px`` px.
+
+    Parameters
+    ----------
+    P, sizes
+        The coarse curves on the fine grid, resampled every ``spacing`` px and concatenated
+        (as :func:`resample_many` returns them).
+    cover
+        What the finer scales kept; the runs returned are added to it.
+    spacing : float
+        The resampling of ``P``, in fine pixels.
+    min_run_px : float
+        Shortest run kept, in fine pixels.
+
+    Returns
+    -------
+    list of (n, 2) ndarray
+        The new runs.
+    """
+    if P.shape[0] == 0:
+        return []
+    min_pts = max(2, int(math.ceil(min_run_px / spacing)) + 1)
+    run_a, run_b = run_bounds(~cover.covered(P, within), sizes)
+    kept = [P[a:b].copy() for a, b in zip(run_a.tolist(), run_b.tolist()) if b - a >= min_pts]
+    # added once per scale (one tree per scale): the detector's curves of one scale do not retrace each other
+    for p in kept:
+        cover.add(p)
+    return kept

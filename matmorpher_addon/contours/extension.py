@@ -1,0 +1,309 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The ends of relocated coarse curves: cut where a curve bends tighter than its scale resolves
+(:func:`split_at_bends`), and prolonged along the full-size image's edge as far as an a-contrario
+test validates (:func:`extend_ends`). Uses no bpy. The method and its measured settings:
+``docs/design/smooth_contours.md`` §6.4."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .coverage import Cover
+from .curve_arrays import chord_tangents, curve_spans, runs_of
+from .relocation import FINAL_SIGMA, REFINE_SPACING, FineGradient, relocate
+
+__all__ = ["EXTEND_PER_FACTOR", "EXTEND_BACK_PER_FACTOR", "TANGENT_PER_FACTOR", "EXTEND_LENGTH_STEP",
+           "SIGN_STOP_PER_FACTOR", "EXTEND_SHARE", "EXTEND_NULL_PATHS", "TRACK_TURNS", "TRACK_SHIFT_PX",
+           "BEND_RADIUS_PER_FACTOR", "split_at_bends", "extend_ends"]
+
+EXTEND_PER_FACTOR = 24.0
+"""Longest prolongation (fine px, in units of f) tried beyond each end of a relocated curve of scale f (see
+:func:`extend_ends`), counted from the curve's end. A coarse scale stops or rounds its curves 2–3f px before a
+corner or a junction, but under heavy grain it also misses 30–60 px of a border leading into a crossing (no
+chain of its own validates there), and a longer prolongation is also easier to validate (the evidence grows
+with its length faster than the grain's). Painted lines σ 50 (recall / precision within 1 px; measured with
+4,096 null paths and two turns each way): 4f 0.870 /
+0.917, 8f 0.876 / 0.913, 16f 0.888 / 0.917, 24f 0.893 / 0.916, 32f 0.890 / 0.917; σ 35's precision falls
+from 0.961 (4f) to 0.950 (24f), the terraces σ 20 gain recall (0.949 → 0.960). Straight prolongations (no
+tracking) had gained nothing past 4f: they leave the border after ~30 px of a chord's direction error."""
+EXTEND_BACK_PER_FACTOR = 2.0
+"""The prolongation starts this far (fine px, in units of f) inside the curve's end and replaces that end."""
+TANGENT_PER_FACTOR = 4.0
+"""Length (fine px, in units of f) of the chord before that point which gives the prolongation's direction."""
+EXTEND_LENGTH_STEP = 0.5
+"""Lengths tried: every this many f px (the scale's own resolution; every 1 px tested 8f times more lengths
+and raised N_T accordingly)."""
+SIGN_STOP_PER_FACTOR = 2.0
+"""A prolongation stops where the derivative across it sums to ≤ 0 over its last this many f px: the footprint
+of the scale's own derivative (two coarse pixels). Why not each length step (f/2 px, as before issue 13's fifth
+session): under heavy grain a true border has such a step often — on the painted lines under grain σ 50 the
+derivative along the exact border sums to ≤ 0 over 3–4 % of its 2-px steps, so half of the 40-px prolongations
+into the crossings stopped at a grain blob; over 8 px, 1–2 % (measured on the true borders). The window stays
+shorter than what it must stop at (a crossing band's flat paint, 17 px, or past a corner). Painted lines σ 50
+(recall / precision, bench seeds): step 0.893 / 0.917, 1f 0.897 / 0.914, 2f 0.904 / 0.910, 3f 0.904 / 0.905."""
+EXTEND_SHARE = 0.5
+"""Share of each coarse scale's ε that its curves' prolongations use (its detection keeps the rest)."""
+EXTEND_NULL_PATHS = 1024
+"""Random paths of the fine image, tracked like the prolongations, that give the null law of their statistic
+(its median and MAD per length: with 1,024 paths their relative error is ~4 %, a few hundredths of z)."""
+TRACK_TURNS = 1
+"""At each step of f px a prolongation turns by one of −1, 0, +1 × ``TRACK_SHIFT_PX`` (a lateral move of that
+many px over the step), the one whose derivative across sums highest: it follows a border that curves
+(radius ≥ ~8f px) or whose first direction was a little off. Two turns each way (±0.5 and ±0.25 px) gave the
+same recall (painted lines σ 50: 0.893 against 0.892) for less precision (0.910 against 0.918) at 1.2×
+the cost; ±0.25 px alone lost 0.01 recall."""
+TRACK_SHIFT_PX = 0.5
+"""Random straight paths of the fine image that give the null law of the prolongation statistic."""
+BEND_RADIUS_PER_FACTOR = 3.0
+"""A relocated curve of scale f is cut where its radius of curvature (between the tangents ±f px away) is
+below this many f px: a corner seen through scale f comes out as a bend of radius 2–2.5f (8–10 px measured
+at f = 4 on the painted bands' 45° crossings); the grain's wobble of a straight relocated border has radii
+of ~90 px, the terraces' level lines mostly over 30 px."""
+
+
+def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float = REFINE_SPACING
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Cut relocated coarse curves where they bend tighter than their scale can resolve.
+
+    Why. Scale f sees the image through a blur of about f fine px: a corner of the image (two painted bands
+    crossing at 45°, a paving stone's corner) comes out as a round bend of radius ~f, which the
+    relocation cannot place (the profiles across a tight bend point in all directions) and which is
+    off the corner's two sides by up to a few f px (under grain σ 50, 0.5 recall within 20 px of the
+    crossings against 0.92 elsewhere). The stretch where the radius of curvature, measured between the
+    tangents f px before and after, is below ``BEND_RADIUS_PER_FACTOR`` · f is removed, and the two sides
+    become curves of their own whose ends :func:`extend_ends` may prolong into the corner (if the fine
+    image carries them there; else they stay as they are). Curves that bend more gently are untouched.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        Relocated curves, concatenated, ``spacing`` px apart.
+    sizes : int ndarray
+    f : int
+    spacing : float
+
+    Returns
+    -------
+    (P, sizes)
+        The pieces (runs of at least 2 points), same layout.
+    """
+    sizes = np.asarray(sizes, np.int64)
+    if P.shape[0] == 0:
+        return P, sizes
+    h = max(1, int(round(f / spacing)))
+    starts, ends = curve_spans(sizes)
+    T = chord_tangents(P, starts, ends)
+    i = np.arange(P.shape[0])
+    ang = np.arctan2(T[:, 1], T[:, 0])
+    a, b = np.maximum(i - h, starts), np.minimum(i + h, ends - 1)
+    turn = np.abs(np.angle(np.exp(1j * (ang[b] - ang[a]))))
+    arc = np.maximum((b - a) * spacing, 1e-9)
+    bend = turn * BEND_RADIUS_PER_FACTOR * f > arc  # radius arc / turn below the limit
+    if not bend.any():
+        return P, sizes
+    return runs_of(P, sizes, ~bend, 2)
+
+
+def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, eps: float, *,
+                spacing: float = REFINE_SPACING, seed: int = 0, cover: "Cover | None" = None,
+                within: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Prolong relocated coarse curves at their ends as far as the fine image carries the edge, each
+    prolongation tracked along the edge and validated a contrario.
+
+    Why. A coarse scale sees an edge through a blur of a few f px and a chaining of its own: where two
+    painted bands cross, its curves stop or round the corner up to ~2f–3f px before it (under grain σ 50,
+    half of the true edges within 20 px of a crossing were missed, 0.47 recall against 0.93 elsewhere).
+    The fine image still holds the edge there, and where it ends: each end is prolonged from 2f px inside
+    it, first along the chord of the 4f px before, then step by step (f px each), each step turning by
+    at most ``TRACK_SHIFT_PX`` towards where the derivative across is highest, up to
+    ``EXTEND_PER_FACTOR``·f px past the end; the prolongation is kept up to the length where it is the
+    most meaningful, if it is meaningful at all, and placed on the edge in the relocation passes of the curves
+    themselves.
+
+    The test. Along a candidate of k samples (``spacing`` px apart) the statistic is the sum S_k of the
+    fine image's derivative across the path, towards the side the curve has bright (the 3 × 3 median
+    smoothed at σ = ``FINAL_SIGMA``). Its law under the background model "no edge along this path" is
+    measured on the image itself: S_k of ``EXTEND_NULL_PATHS`` paths from random places and directions,
+    tracked the same way (so the law includes what the tracking's choices add; grain is what they mostly
+    see, and an edge they meet only widens the law: conservative). A prolongation of k samples has
+    p = P(S ≥ S_k) (a Gaussian tail with the null's median and MAD-based spread for that k) and
+    NFA = N_T · p with N_T = (number of ends tried) × (lengths tried),
+    and is kept when NFA ≤ ``eps``: so the prolongations of all curves of one scale add at most ``eps``
+    false pieces on average, and no threshold is added.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        The relocated curves, concatenated, points ``spacing`` px apart.
+    sizes : int ndarray
+        Points per curve.
+    grad : FineGradient
+    f : int
+        The scale's factor.
+    eps : float
+        The prolongations' share of the NFA budget.
+    spacing : float
+    seed : int
+        Of the null paths (the result is deterministic).
+    cover, within
+        What the finer scales kept, and the duplicate distance: a prolongation stops before its first
+        point within ``within`` of it (it is for the edges that nothing found; the same edge found finer
+        needs none, and a tangent run beside a curved edge found finer must not be taken for a new one).
+
+    Returns
+    -------
+    (P, sizes)
+        The curves with their validated prolongations, same layout.
+    """
+    from scipy import ndimage
+    from scipy.special import log_ndtr
+
+    sizes = np.asarray(sizes, np.int64)
+    m = max(3, int(round(TANGENT_PER_FACTOR * f / spacing)))  # samples of the chord giving the tangent
+    back = int(round(EXTEND_BACK_PER_FACTOR * f / spacing))  # samples of the end that the test may replace
+    K = back + int(math.ceil(EXTEND_PER_FACTOR * f / spacing))
+    first, last = np.cumsum(sizes) - sizes, np.cumsum(sizes) - 1
+    closed = np.hypot(*(P[first] - P[last]).T) <= 2 * spacing if P.shape[0] else np.zeros(0, bool)
+    # a closed curve has no end to prolong
+    ok = np.nonzero((sizes >= max(2 * back + 2, back + m + 1)) & ~closed)[0]
+    if ok.size == 0 or K < 1:
+        return P, sizes
+    starts = np.cumsum(sizes) - sizes
+    G = grad.smoothed(FINAL_SIGMA)
+    H, W = G.shape
+    mode = "grid-wrap" if grad.wrap else "nearest"
+    # ends: (point, outward direction, bright-side normal); the right-hand normal of the curve's direction
+    # is its bright side (the detector's convention, as in refine_on_fine). The prolongation starts ``back``
+    # samples inside the curve, along the chord of the ``m`` samples before: the last ~2f px of a coarse
+    # curve are where its scale's blur bends it (into a corner's rounding, or off towards a crossing band)
+    a, b = starts[ok] + back, starts[ok] + sizes[ok] - 1 - back
+    p_end = np.concatenate([P[b], P[a]])
+    t = np.concatenate([P[b] - P[b - m], P[a] - P[a + m]])
+    t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+    sgn = np.concatenate([np.ones(ok.size), -np.ones(ok.size)])  # a head's outward direction is backwards
+    nrm = sgn[:, None] * np.stack([-t[:, 1], t[:, 0]], 1)
+    k = np.arange(1, K + 1) * spacing
+
+    c = max(1, int(round(f / spacing)))  # samples per step of the tracker
+    steps = int(math.ceil(K / c))
+    turns = np.arange(-TRACK_TURNS, TRACK_TURNS + 1) * (TRACK_SHIFT_PX / (c * spacing))
+
+    def track(p0, d, side):
+        """Follow the edge from p0 along d, one step of c samples at a time, each step turning by the one of
+        ``turns`` whose derivative across (towards the ``side`` · right-hand normal) sums highest. Returns the
+        cumulative sums S_1..S_K and the path's points."""
+        n = p0.shape[0]
+        ang = np.arctan2(d[:, 1], d[:, 0])
+        cur = p0.copy()
+        jj = np.arange(1, c + 1) * spacing
+        vals, pts = [], []
+        for _ in range(steps):
+            th = ang[:, None] + turns[None, :]  # (n, T)
+            ux, uy = np.cos(th), np.sin(th)
+            X = cur[:, None, None, 0] + jj[None, None, :] * ux[..., None]
+            Y = cur[:, None, None, 1] + jj[None, None, :] * uy[..., None]
+            hx = (-0.5 * uy * side[:, None])[..., None]
+            hy = (0.5 * ux * side[:, None])[..., None]
+            coords = np.stack([np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
+                               np.concatenate([(X + hx).ravel(), (X - hx).ravel()])])
+            v = ndimage.map_coordinates(G, coords, order=1, mode=mode)
+            half = X.size
+            dv = (v[:half] - v[half:]).reshape(X.shape)  # (n, T, c)
+            best_t = np.argmax(dv.sum(axis=2), axis=1)
+            r = np.arange(n)
+            vals.append(dv[r, best_t])
+            pts.append(np.stack([X[r, best_t], Y[r, best_t]], axis=2))
+            cur = pts[-1][:, -1]
+            ang = th[r, best_t]
+        S_ = np.cumsum(np.concatenate(vals, axis=1)[:, :K], axis=1)
+        return S_, np.concatenate(pts, axis=1)[:, :K]
+
+    # an end that lies on what a finer scale kept is not tried (its prolongation could only duplicate it,
+    # and the tracking is the costly part: on metal_plates_006/height every coarse curve is such a duplicate)
+    rows = np.arange(2 * ok.size)
+    if cover is not None and cover.parts:
+        rows = np.nonzero(~cover.covered(np.concatenate([P[last[ok]], P[first[ok]]]), within))[0]
+    if rows.size == 0:
+        return P, sizes
+    S = np.zeros((2 * ok.size, K))
+    C = np.zeros((2 * ok.size, K, 2))
+    S[rows], C[rows] = track(p_end[rows], t[rows], sgn[rows])
+    tried_row = np.zeros(2 * ok.size, bool)
+    tried_row[rows] = True
+    key = ("null", f, K, seed)
+    if key not in grad.cache:  # the same tracker from random places and directions of the same image
+        rng = np.random.default_rng(seed)
+        R = EXTEND_NULL_PATHS
+        ang = rng.uniform(0, 2 * math.pi, R)
+        d0 = np.stack([np.cos(ang), np.sin(ang)], 1)
+        lo = 0.0 if grad.wrap else K * spacing + 1
+        p0 = np.stack([rng.uniform(lo, max(lo + 1, W - 1 - lo), R), rng.uniform(lo, max(lo + 1, H - 1 - lo), R)],
+                      1)
+        S0, _ = track(p0, d0, np.ones(R))
+        mu = np.median(S0, axis=0)
+        grad.cache[key] = (mu, np.maximum(1.4826 * np.median(np.abs(S0 - mu[None, :]), axis=0), 1e-12))
+    mu, sd = grad.cache[key]
+    log_p = log_ndtr(-(S - mu[None, :]) / sd[None, :]) / math.log(10)
+    # lengths tried: every ``EXTEND_LENGTH_STEP``·f px (the scale's own resolution); fewer tests, lower N_T
+    tried = np.arange(K) % max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) == \
+        max(1, int(round(EXTEND_LENGTH_STEP * f / spacing))) - 1
+    # an edge's contrast keeps its sign along it: a prolongation ends before the first length whose last
+    # ``SIGN_STOP_PER_FACTOR``·f px sum the derivative to ≤ 0 (past a corner, or across a crossing band's flat
+    # paint to the same border beyond it, which S alone would reach again)
+    idx = np.nonzero(tried)[0]
+    wn = max(1, int(round(SIGN_STOP_PER_FACTOR * f / spacing)))
+    Sp = np.concatenate([np.zeros((S.shape[0], 1)), S], axis=1)
+    inc = Sp[:, idx + 1] - Sp[:, np.maximum(idx + 1 - wn, 0)]
+    stop = np.where((inc <= 0).any(axis=1), np.argmax(inc <= 0, axis=1), idx.size)
+    allowed = np.zeros_like(S, bool)
+    allowed[:, idx] = np.arange(idx.size)[None, :] < stop[:, None]
+    if cover is not None and cover.parts:
+        # past the curve's own end, no point may duplicate what a finer scale kept
+        dup = cover.covered(C.reshape(-1, 2), within).reshape(C.shape[:2])
+        dup[:, :back] = False
+        allowed &= ~np.logical_or.accumulate(dup, axis=1)
+    allowed &= tried_row[:, None]
+    if not grad.wrap:  # a map that does not tile ends at its border: so do the prolongations
+        inside = (C[..., 0] >= -0.5) & (C[..., 0] <= W - 0.5) & (C[..., 1] >= -0.5) & (C[..., 1] <= H - 0.5)
+        allowed &= np.logical_and.accumulate(inside, axis=1)
+    log_p = np.where(allowed, log_p, 0.0)
+    log_nt = math.log10(rows.size * int(tried.sum()))
+    best = np.argmin(log_p, axis=1)
+    # kept when meaningful and reaching past the curve's own end (a shorter one would only swap the end's
+    # relocated points for a straight stretch: on the curved terraces that lost 0.006 recall)
+    take = np.where((log_nt + log_p[np.arange(best.size), best] <= math.log10(eps)) & (best + 1 > back), best + 1, 0)
+    if not take.any():
+        return P, sizes
+    tail_n, head_n = np.zeros(sizes.size, np.int64), np.zeros(sizes.size, np.int64)
+    tail_n[ok], head_n[ok] = take[:ok.size], take[ok.size:]
+    where = np.full(sizes.size, -1)
+    where[ok] = np.arange(ok.size)
+    parts, flags, new_sizes = [], [], sizes.copy()
+    for ci in range(sizes.size):
+        s0, n = int(starts[ci]), int(sizes[ci])
+        lo, hi = s0, s0 + n
+        j = int(where[ci])
+        head = tail = np.zeros((0, 2))
+        if head_n[ci]:  # the prolongation replaces the curve's first ``back`` samples
+            head = C[ok.size + j, :head_n[ci]][::-1]
+            lo = s0 + back
+        if tail_n[ci]:
+            tail = C[j, :tail_n[ci]]
+            hi = s0 + n - back
+        parts.append(np.concatenate([head, P[lo:hi], tail]))
+        flags.append(np.concatenate([np.ones(len(head), bool), np.zeros(hi - lo, bool), np.ones(len(tail), bool)]))
+        new_sizes[ci] = parts[-1].shape[0]
+    P, new = np.concatenate(parts), np.concatenate(flags)
+    # the tracked prolongations are then placed on the fine image like the curves themselves (matched
+    # filter, local fits): a curved border leaves its end's tangent (terraces: off by ~1 px after 10 px)
+    grown = (head_n > 0) | (tail_n > 0)
+    st = np.cumsum(new_sizes) - new_sizes
+    idx = np.concatenate([np.arange(a, a + m_) for a, m_ in zip(st[grown].tolist(), new_sizes[grown].tolist())])
+    # ...in the same passes as the curves of this scale (``relocate``): the tracked path wanders up to a few px
+    # off the edge (each step turns towards a noisy maximum), which the last pass alone is too local to catch
+    # (painted lines σ 50, 9 seeds: precision 0.910 → 0.916 with the 2f sign stop)
+    moved = relocate(P[idx], new_sizes[grown], grad, f, spacing=spacing, movable=new[idx])
+    P[idx] = moved  # only the new stretches moved: the rest was placed already
+    return P, new_sizes

@@ -1,0 +1,186 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Relocating coarse-scale curves on the full-size image: each point moved along the curve's normal
+to the maximum of the fine image's derivative across it (matched filter along the curve, weighted
+local quadratic fits). Uses no bpy. The method and its measured settings:
+``docs/design/smooth_contours.md`` §6.3."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .coverage import COVER_SPACING
+from .curve_arrays import chord_tangents, curve_spans, segment_mean, segment_quadratic
+
+__all__ = ["REACH_PER_FACTOR", "REFINE_SPACING", "REFINE_PASSES", "MATCH_HALF", "FIT_HALF", "LONG_FIT_HALF",
+           "LONG_FIT_AGREE_PX", "FINAL_SIGMA", "FineGradient", "refine_on_fine", "relocate"]
+
+REACH_PER_FACTOR = 1.5
+REFINE_SPACING = 1.0
+"""Spacing (fine px) of the points relocated on the fine image."""
+REFINE_PASSES = 2
+"""Relocations of a 1/4 (and coarser) curve on the fine image: the first catches the edge (σ = f/2, 1/2 px
+steps), the second places it (σ = ``FINAL_SIGMA``, 1/4 px steps, half the reach). A 1/2 curve is relocated
+once, at σ = 1 px: its second pass changed no figure."""
+MATCH_HALF = 4.0
+"""Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
+FIT_HALF = 8.0
+"""Half-length, in units of f px, of the local quadratic fit that smooths the relocated positions."""
+LONG_FIT_HALF = 16.0
+"""...and of the longer fit the last pass uses wherever the curve is that smooth: where the two fits agree
+within ``LONG_FIT_AGREE_PX`` (on straight or gently curved stretches; not at ends, junctions, tight bends)."""
+LONG_FIT_AGREE_PX = 0.75
+"""About the relocation's own error on heavy grain (0.7 px RMS under σ 50): where the fits differ by more, the
+long window is bending the curve, not averaging noise. Painted lines under σ 50: precision within 1 px
+0.89 → 0.91, σ 35 0.94 → 0.95; nothing lost elsewhere."""
+FINAL_SIGMA = 1.0
+"""σ (fine px) of the smoothing of the last relocation pass (the first uses f/2 to catch the edge)."""
+
+class FineGradient:
+    """The fine image after its 3 × 3 median and a Gaussian of σ px, for relocating coarse curves.
+
+    The median (the one scale 1/2 is made from, computed once) removes the grain's heavy tail
+    without moving a straight edge; on the painted lines under grain σ 50 it raises the
+    relocation's precision within 1 px from 0.87 to 0.88, and it costs nothing more."""
+
+    def __init__(self, img: np.ndarray, wrap: bool, median: np.ndarray | None = None):
+        self.img = img if median is None else median
+        self.wrap = wrap
+        self.cache: dict[float, np.ndarray] = {}
+
+    def smoothed(self, sigma: float) -> np.ndarray:
+        if sigma not in self.cache:
+            from scipy import ndimage
+
+            # truncated at 3σ: the relocation only needs the maximum's place
+            self.cache[sigma] = ndimage.gaussian_filter(self.img, sigma, mode="wrap" if self.wrap else "mirror",
+                                                        truncate=3.0)
+        return self.cache[sigma]
+
+
+def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, *, step: float = 0.25,
+                   reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
+                   match_half: float = MATCH_HALF, fit_half: float = FIT_HALF,
+                   long_half: float | None = None, weighted: bool = True) -> np.ndarray:
+    """Move the points of mapped coarse curves across them to the fine image's edge.
+
+    ``P`` holds the curves one after the other (``sizes`` points each), resampled every
+    ``spacing`` px; the result has the same layout.
+
+    Why: a coarse scale's sub-pixel position is good to a fraction of a *coarse* pixel,
+    that is f times worse on the fine grid (≈1–2 px at f = 4 on grain), and a coarse
+    curve that retraces a fine one would not be recognised as covered. Each point is
+    moved along the curve's normal, within ±``reach`` px (f by default), to the maximum
+    of the derivative across the curve of the fine image smoothed at ``sigma`` (f/2 by
+    default; the derivative towards the brighter side, the side the detector puts on
+    the right), the derivative profiles first averaged along the curve over
+    ±``match_half``·f px (a matched filter: grain moves single profiles, not their mean),
+    and the positions then smoothed by a local quadratic fit over ±``fit_half``·f px
+    (the coarse curve itself wanders by a fraction of a coarse pixel between its
+    points, and the located maxima by the grain; a quadratic fit, unlike a moving
+    average, keeps arcs in place). Measured on the painted lines under grain σ 50
+    (precision within 1 px): ±2f matched filter and ±f box smoothing 0.81; ±4f and a
+    ±2f box 0.90 but curved terraces lose; ±4f and the ±8f quadratic fit, with the
+    second pass at σ = 1 px, 0.89 with the terraces at 0.97; with ``long_half`` (the
+    ±16f fit where it agrees with the ±8f one) 0.91. The fits are weighted (``weighted``)
+    by each maximum's height squared, the inverse of its localisation variance; a maximum
+    at the end of the search has no weight (the point takes its neighbours' fit; with
+    none in its window, it keeps its place). The search steps by
+    ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
+    16-bit height maps (facade_005) are missed and no point moves.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        The curves' points in fine pixels, concatenated.
+    sizes : int ndarray
+        Points per curve.
+    grad : FineGradient
+        The fine image and its smoothed derivatives.
+    f : int
+        The coarse scale's factor.
+    step, reach, spacing : float
+        Search step, search half-width (default f) and the curves' resampling, in fine pixels.
+    weighted : bool
+        Weight the local fits by the located maxima's squared heights (False: all points alike, as before
+        issue 13's fourth session).
+
+    Returns
+    -------
+    (M, 2) float64 ndarray
+        The moved points, same layout.
+    """
+    from scipy import ndimage
+
+    P = np.asarray(P, np.float64)
+    if P.shape[0] == 0:
+        return P.copy()
+    starts, ends = curve_spans(sizes)
+    T = chord_tangents(P, starts, ends)
+    T /= np.maximum(np.hypot(T[:, 0], T[:, 1]), 1e-12)[:, None]
+    nx, ny = -T[:, 1], T[:, 0]  # right-hand normal (y down): towards the brighter side
+    reach = float(f) if reach is None else float(reach)
+    G = grad.smoothed(0.5 * f if sigma is None else float(sigma))
+    offs = np.arange(-reach - step, reach + step + 1e-9, step)
+    X = P[:, 0, None] + offs[None, :] * nx[:, None]
+    Y = P[:, 1, None] + offs[None, :] * ny[:, None]
+    mode = "grid-wrap" if grad.wrap else "nearest"
+    v = ndimage.map_coordinates(G, np.stack([Y.ravel(), X.ravel()]), order=1, mode=mode).reshape(X.shape)
+    d = 0.5 * (v[:, 2:] - v[:, :-2]) / step  # derivative along the normal (one field sampled, not two)
+    offs = offs[1:-1]
+    # matched filter along the edge: the derivative profiles of the neighbours within ±2f px are averaged
+    # before the maximum is taken (grain blobs a few px across move single profiles, not their mean)
+    d = segment_mean(d, starts, ends, int(round(match_half * f / spacing)))
+    k = np.argmax(d, axis=1)
+    inner = (k > 0) & (k < offs.size - 1)
+    kk = np.clip(k, 1, offs.size - 2)
+    i = np.arange(P.shape[0])
+    a, b, c = d[i, kk - 1], d[i, kk], d[i, kk + 1]
+    den = a - 2 * b + c
+    delta = np.where(inner & (den < 0), 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
+    shift = np.where(inner, offs[kk] + np.clip(delta, -0.5, 0.5) * step, 0.0)
+    Q = P + shift[:, None] * np.stack([nx, ny], 1)
+    # the fits weight each located maximum by its height squared: a step edge of contrast C under noise is
+    # located with a variance ∝ 1/C² (the peak's curvature scales with C), so this is the inverse-variance
+    # weighting; where a grain blob eats into the border, the (matched-filtered) peak drops and that stretch
+    # leans on its neighbours. A maximum at the end of the search (no edge within reach) gets no weight.
+    wts = np.where(inner, np.maximum(d[i, kk], 0.0), 0.0) ** 2 if weighted else None
+    if wts is not None:
+        wts /= max(float(wts.mean()), 1e-300)  # scale-free (the sums of powers of j stay of order 1·n)
+    short = segment_quadratic(Q, starts, ends, int(round(fit_half * f / spacing)), wts)
+    if not long_half:
+        return short
+    long = segment_quadratic(Q, starts, ends, int(round(long_half * f / spacing)), wts)
+    agree = np.hypot(long[:, 0] - short[:, 0], long[:, 1] - short[:, 1]) <= LONG_FIT_AGREE_PX
+    return np.where(agree[:, None], long, short)
+
+
+def relocate(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, *, spacing: float = REFINE_SPACING,
+             movable: np.ndarray | None = None) -> np.ndarray:
+    """Place mapped coarse curves of scale f on the fine image's edge: ``REFINE_PASSES`` passes of
+    :func:`refine_on_fine` at f ≥ 4 (one at f = 2). Later passes start near the edge, so they reach less and
+    smooth finer: the first only has to catch the edge (σ f/2, 1/2 px steps); the last places it (σ
+    ``FINAL_SIGMA``, 1/4 px steps, the long fit where it agrees).
+
+    Parameters
+    ----------
+    P, sizes
+        The curves, concatenated, ``spacing`` px apart.
+    grad : FineGradient
+    f : int
+    spacing : float
+    movable : bool ndarray, optional
+        Only these points move (the others, placed already, stay as they are in every pass).
+
+    Returns
+    -------
+    (M, 2) float64 ndarray
+    """
+    passes = REFINE_PASSES if f > 2 else 1
+    out = np.asarray(P, np.float64)
+    for p in range(passes):
+        moved = refine_on_fine(out, sizes, grad, f, reach=REACH_PER_FACTOR * f / (1 + p), spacing=spacing,
+                               sigma=None if p == 0 else min(FINAL_SIGMA, 0.5 * f),
+                               step=0.5 if p < passes - 1 else 0.25,
+                               long_half=LONG_FIT_HALF if p == passes - 1 else None)
+        out = moved if movable is None else np.where(movable[:, None], moved, out)
+    return out
