@@ -11,27 +11,20 @@ Each selected channel θ of a material becomes one greyscale image on a 0–255 
 
 The image is downsampled (area averaging for integer factors, anti-aliased
 resizing otherwise) to at most ``max_size`` pixels on its long side, the smooth
-contour detector (:mod:`.smooth_contours`) runs on it, with wrap-around borders
+contour detector (:mod:`.smooth`) runs on it, with wrap-around borders
 for tileable textures, and the curves of all channels are pooled, resampled at an
 even arc-length spacing (in detection-image pixels) and converted to UV through
-:mod:`.coords`. ``points`` is the pooled set, evenly subsampled to ``max_points``
+:mod:`..coords`. ``points`` is the pooled set, evenly subsampled to ``max_points``
 when a cap is given; ``curves_uv``/``curves_px`` keep every resampled point.
 
-Scales. Each channel is detected at several scales (:mod:`.multiscale_contours`):
+Scales. Each channel is detected at several scales (:mod:`.multiscale`):
 the detection image and its averages by 2 and 4, merged without duplicates, the
 NFA budget shared among the scales. ``scales=(1,)`` is the single-scale detector.
 
-Channels. ``channels="auto"`` (the default) surveys every channel at half the
-detection size (scales 1 and 1/2 there: the full size's 1/2 and 1/4, a quarter of
-the work of a full detection) and keeps the ones whose curves carry the
-material's structure (:func:`choose_channels`): the channel whose curves explain
-the largest fraction of its own gradient energy (the energy of the channel
-smoothed at σ = 1 px within 2 px of a curve point; among channels within 5 % of
-the best, the one with most points, since clean maps all explain nearly 100 %),
-plus any other that explains at least half as much and whose curves are not
-mostly (≥ 50 %) within 1 px of those already kept (height and the normal's z often
-trace the same edges). Only the chosen channels are then detected at full size. ``ContourResult.choice`` records the
-scores; ``contour_report.report_lines`` words the report for the CLI and the sidebar.
+Channels. ``channels="auto"`` (the default) surveys every channel at half the detection size
+and keeps the ones whose curves carry the material's structure (:mod:`.channel_choice`); only
+the chosen channels are then detected at full size. ``ContourResult.choice`` records the
+scores; :func:`.report.report_lines` words the report for the CLI and the sidebar.
 
 Quantisation. ``Q`` is given in 8-bit levels of the 0–255 scale, the detector's
 own convention (Q = 2 for photographs). When stretching a channel to 0–255 makes
@@ -55,15 +48,16 @@ from typing import Iterable
 
 import numpy as np
 
-from ..coords import pixel_xy_to_uv
 from .. import notices
+from ..coords import pixel_xy_to_uv
 from ..errors import MatMorpherError
-from .multiscale import SCALES, ScaleReport, multiscale_contours
 from ..progress import Progress, check, report, sub_range
+from .channel_choice import ChannelChoice, ChannelDetection, choose_channels
+from .multiscale import SCALES, ScaleReport, multiscale_contours
 
-__all__ = ["CONTOUR_CHANNELS", "AUTO", "LOW_POINTS", "ContourResult", "ChannelChoice", "material_contours",
+__all__ = ["CONTOUR_CHANNELS", "AUTO", "LOW_POINTS", "AUTO_SURVEY_MIN", "ContourResult", "material_contours",
            "pair_contours", "channel_image", "downsample", "resample_polyline", "parse_channels", "parse_channel_choice",
-           "image_contours", "choose_channels", "explained_energy"]
+           "image_contours"]
 
 log = logging.getLogger(__name__)
 
@@ -72,16 +66,8 @@ CONTOUR_CHANNELS = ("albedo", "roughness", "metallic", "normal", "height")
 AUTO = "auto"
 LOW_POINTS = 3000
 """Fewer pooled points than this: the report warns and says what to try (a transport needs a few thousand)."""
-AUTO_SHARE = 0.5
-"""A further channel is kept by ``auto`` if it explains at least this share of the best channel's fraction."""
-AUTO_OVERLAP = 0.5
-"""... and if less than this fraction of its points lie within 1 px of the channels already kept."""
-AUTO_TIE = 0.05
-"""Channels whose explained fractions are this close to the best one's count as tied (most points first)."""
 AUTO_SURVEY_MIN = 128
 """``auto`` surveys the channels at half the detection size, unless that would be under this many pixels."""
-AUTO_MIN_SCORE = 0.02
-"""A channel whose curves explain less of its gradient energy than this is never kept by ``auto`` (noise)."""
 
 _STEP_OF_DEPTH = {"uint8": 1.0 / 255.0, "uint16": 1.0 / 65535.0, "half": 1.0 / 2048.0}
 _LUMA = np.array([0.2126, 0.7152, 0.0722], np.float64)
@@ -114,19 +100,6 @@ class ContourResult:
     """the channels whose curves are in the result (the ones ``auto`` chose, or the explicit ones)."""
     choice: "ChannelChoice | None" = None
     """how ``auto`` chose (None for an explicit choice)."""
-
-
-@dataclass
-class ChannelChoice:
-    """The automatic choice of channels (``channels="auto"``)."""
-
-    chosen: tuple[str, ...]
-    scores: dict[str, float]
-    """channel -> fraction of its gradient energy its curves explain (0: constant or no curves)."""
-    points: dict[str, int]
-    """channel -> points its curves hold (resampled), chosen or not."""
-    reasons: dict[str, str] = field(default_factory=dict)
-    """channel -> why it was left out."""
 
 
 def parse_channels(channels) -> tuple[str, ...]:
@@ -400,129 +373,8 @@ def _check_settings(max_size, spacing_px, Q, max_points):
         raise MatMorpherError(f"{{max_points}} {max_points} must be >= 0 (0 or None: no cap)")
 
 
-@dataclass
-class _Detection:
-    """One channel's multi-scale detection (before the channels are pooled)."""
-
-    name: str
-    curves: list[np.ndarray]
-    q: float | None
-    raw: int
-    scales: list[ScaleReport]
-    image: np.ndarray
-    """the 0–255 image the detector saw at factor 1 (normalised for the height)."""
-
-    @property
-    def points(self) -> int:
-        return int(sum(c.shape[0] for c in self.curves))
-
-
-def explained_energy(g: np.ndarray, curves: list[np.ndarray], *, tileable: bool = True,
-                     radius: float = 2.0) -> float:
-    """Fraction of the gradient energy of ``g`` (smoothed at σ = 1 px) within ``radius`` px of a curve point.
-
-    Why this measure: grain spreads its gradient energy everywhere, a structure
-    concentrates it on its edges; a channel whose validated curves sit where its
-    energy is explains a large share of it, a channel of grain with a few curves a
-    small one. Dense points (≤ 1 px apart) are assumed, as the resampled curves are.
-
-    Parameters
-    ----------
-    g : (H, W) ndarray
-        The image the detector saw.
-    curves : list of (n, 2) ndarray
-        Curves in its pixel units.
-    tileable : bool
-        Periodic smoothing and distances.
-    radius : float
-        In pixels.
-
-    Returns
-    -------
-    float
-        In [0, 1]; 0 for a flat image or no curve.
-    """
-    from scipy import ndimage
-
-    if not curves:
-        return 0.0
-    mode = "wrap" if tileable else "nearest"
-    G = ndimage.gaussian_filter(np.asarray(g, np.float64), 1.0, mode=mode)
-    gx = ndimage.correlate1d(G, [-0.5, 0.0, 0.5], axis=1, mode=mode)
-    gy = ndimage.correlate1d(G, [-0.5, 0.0, 0.5], axis=0, mode=mode)
-    E = gx * gx + gy * gy
-    total = float(E.sum())
-    if not total > 0:
-        return 0.0
-    h, w = g.shape
-    pts = np.concatenate(curves)
-    ix = np.mod(np.rint(pts[:, 0]).astype(np.int64), w) if tileable else np.clip(np.rint(pts[:, 0]), 0, w - 1).astype(np.int64)
-    iy = np.mod(np.rint(pts[:, 1]).astype(np.int64), h) if tileable else np.clip(np.rint(pts[:, 1]), 0, h - 1).astype(np.int64)
-    hit = np.zeros((h, w), bool)
-    hit[iy, ix] = True
-    r = int(math.ceil(radius))
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    near = ndimage.binary_dilation(hit, structure=(xx * xx + yy * yy) <= radius * radius + 1e-9,
-                                   border_value=0) if not tileable else \
-        ndimage.maximum_filter(hit, footprint=(xx * xx + yy * yy) <= radius * radius + 1e-9, mode="wrap")
-    return float(E[near].sum() / total)
-
-
-def choose_channels(detections: list[_Detection], *, tileable: bool = True) -> ChannelChoice:
-    """The channels ``auto`` keeps (see the module docstring): best explained energy first, then others.
-
-    Parameters
-    ----------
-    detections : list
-        One survey detection per channel (what :func:`material_contours` made of each).
-    tileable : bool
-        As for :func:`explained_energy`.
-
-    Returns
-    -------
-    ChannelChoice
-        The chosen channels in order, and every channel's score, points and reason.
-    """
-    from .coverage import Cover
-
-    scores = {d.name: explained_energy(d.image, d.curves, tileable=tileable) for d in detections}
-    points = {d.name: d.points for d in detections}
-    order = sorted((d for d in detections if d.curves), key=lambda d: -scores[d.name])
-    if order:
-        # clean maps explain nearly all their energy (a binary metallic mask: 100 %): among the channels
-        # within AUTO_TIE of the best, the one with the most structure (points) comes first
-        top = scores[order[0].name]
-        tied = [d for d in order if scores[d.name] >= top - AUTO_TIE]
-        lead = max(tied, key=lambda d: d.points)
-        order.remove(lead)
-        order.insert(0, lead)
-    reasons: dict[str, str] = {d.name: ("constant" if d.q is None else "no contours")
-                               for d in detections if not d.curves}
-    chosen: list[str] = []
-    if order:
-        h, w = order[0].image.shape
-        cover = Cover((h, w), tileable, 1.0)
-        best = scores[order[0].name]
-        for d in order:
-            sc = scores[d.name]
-            if chosen and sc < AUTO_SHARE * best:
-                reasons[d.name] = f"explains {sc:.0%} of its gradient energy (< {AUTO_SHARE:.0%} of {chosen[0]}'s)"
-                continue
-            if chosen and sc < AUTO_MIN_SCORE:
-                reasons[d.name] = f"explains only {sc:.1%} of its gradient energy"
-                continue
-            pts = np.concatenate(d.curves)
-            overlap = float(cover.covered(pts).mean()) if chosen else 0.0
-            if overlap >= AUTO_OVERLAP:
-                reasons[d.name] = f"{overlap:.0%} of its points repeat {', '.join(chosen)}"
-                continue
-            chosen.append(d.name)
-            cover.add(pts)
-    return ChannelChoice(chosen=tuple(chosen), scores=scores, points=points, reasons=reasons)
-
-
 def _detect_channel(m, name, *, max_size, tileable, spacing_px, Q, scales, label, warn_list, progress,
-                    quiet) -> tuple[_Detection, tuple[int, int]]:
+                    quiet) -> tuple[ChannelDetection, tuple[int, int]]:
     g, step = channel_image(m, name)
     full = max(g.shape)
     g = downsample(g, int(max_size), wrap=tileable).astype(np.float64)
@@ -530,7 +382,7 @@ def _detect_channel(m, name, *, max_size, tileable, spacing_px, Q, scales, label
     curves, q_eff, n_raw, reports, seen = _grey_curves(
         g, step, f"contour channel {name!r} of {label}", warn_list, normalise=(name == "height"), Q=Q,
         tileable=tileable, spacing_px=spacing_px, scales=scales, progress=progress, quiet=quiet)
-    return _Detection(name, curves, q_eff, n_raw, reports, seen), (g.shape[1], g.shape[0])
+    return ChannelDetection(name, curves, q_eff, n_raw, reports, seen), (g.shape[1], g.shape[0])
 
 
 def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int = 1024,
