@@ -32,12 +32,13 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 from scipy.special import ndtr
 
 from matmorpher.matmorpher_addon.material import Material, MaterialInfo
 
 __all__ = ["EdgeImage", "EdgeScores", "grain", "painted_lines", "terraces", "edge_scores", "road_material",
-           "terrace_material"]
+           "terrace_material", "supersampled", "disk_image", "square_inside", "square_distance", "tileable_texture"]
 
 
 @dataclass
@@ -344,3 +345,58 @@ def terrace_material(size: int = 512, *, noise: float = 20.0, seed: int = 0) -> 
     albedo = 0.35 + grain((n, n), 30.0, seed + 21) / 255.0
     rough = 0.8 + grain((n, n), 20.0, seed + 22) / 255.0
     return _material(ter.image / 255.0, albedo, rough, "procedural terraces"), ter
+
+
+# ------------------------------------------------------------------ noise-free shapes for the single-scale detector
+
+def supersampled(inside, n: int, ss: int = 8) -> np.ndarray:
+    """Coverage of the set ``inside(x, y)`` per pixel (x = column, y = row, centres at integers)."""
+    t = (np.arange(n * ss) + 0.5) / ss - 0.5
+    xx, yy = np.meshgrid(t, t)
+    return inside(xx, yy).astype(np.float64).reshape(n, ss, n, ss).mean(axis=(1, 3))
+
+
+def disk_image(n, cx, cy, r, lo=50.0, hi=150.0, blur=1.0, ss=8, round_=True):
+    """An n × n disk of radius r at (cx, cy), level ``hi`` on ``lo``, blurred by σ = ``blur`` px, rounded."""
+    img = lo + (hi - lo) * supersampled(lambda x, y: (x - cx) ** 2 + (y - cy) ** 2 < r * r, n, ss)
+    img = ndimage.gaussian_filter(img, blur) if blur else img
+    return np.round(img) if round_ else img
+
+
+def square_inside(cx, cy, half, angle):
+    """The predicate ``inside(x, y)`` of a square of half-side ``half`` at (cx, cy) turned by ``angle`` rad."""
+    c, s = math.cos(angle), math.sin(angle)
+
+    def inside(x, y):
+        u = (x - cx) * c + (y - cy) * s
+        v = -(x - cx) * s + (y - cy) * c
+        return (np.abs(u) < half) & (np.abs(v) < half)
+    return inside
+
+
+def square_distance(pts, cx, cy, half, angle):
+    """Signed distance of (n, 2) points to that square's boundary (positive outside)."""
+    c, s = math.cos(angle), math.sin(angle)
+    u = (pts[:, 0] - cx) * c + (pts[:, 1] - cy) * s
+    v = -(pts[:, 0] - cx) * s + (pts[:, 1] - cy) * c
+    # distance to the boundary of the square |u|,|v| <= half
+    du, dv = np.abs(u) - half, np.abs(v) - half
+    outside = np.hypot(np.maximum(du, 0), np.maximum(dv, 0))
+    inside = np.minimum(-du, -dv)
+    return np.where((du > 0) | (dv > 0), outside, inside)
+
+
+def tileable_texture(n=128, seed=3):
+    """A periodic image with blobs crossing the borders (sum of periodic Gaussians, thresholded, blurred)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:n, 0:n].astype(np.float64)
+    f = np.zeros((n, n))
+    for _ in range(12):
+        cx, cy = rng.uniform(0, n, 2)
+        r = rng.uniform(6, 16)
+        dx = (xx - cx + n / 2) % n - n / 2
+        dy = (yy - cy + n / 2) % n - n / 2
+        f += np.exp(-(dx * dx + dy * dy) / (2 * r * r))
+    img = np.where(f > 0.5, 170.0, 70.0)
+    img = ndimage.gaussian_filter(img, 1.2, mode="wrap")
+    return np.round(img + rng.normal(0, 2.0, img.shape))

@@ -81,18 +81,10 @@ Image Processing On Line 6 (2016) 233–267, doi:10.5201/ipol.2016.175.
 
 from __future__ import annotations
 
-from . import constants
-from .base import SmoothContourResult, SmoothContourStats, _clock, _ragged, _report
-from .chaining import _OFFSETS, _angle, _chain, _greedy_contested, _ordered_chains, _simplify_corners
-from .constants import (
-    BINS, CLASS_EDGES, KAPPA, LOG10_NFA_UNDERFLOW, NT_CURV, OPERATOR_MASK, OPERATOR_PAIRS, SCAN_MIN_SLOPE,
-    SEARCH_SAMPLES, SEED_ROUNDS, SIGMA, SQRT2, TAU, W_MAX, WINITZKI_A, WRAP_MARGIN)
-from .detect import _detect, detect_smooth_contours, detect_smooth_contours_ex
-from .edges import _edge_points, _gaussian_kernel
-from .fits import _fits, _galloping_ends, _longest_fits, _models, _search_ends, _seeded_ends
-from .nfa import _log10_nt, _log10_p_upper, _mod2pi, minimal_length
-from .regions import _RegionTester
-from .walk import _compiled_fits, _compiled_validation, _thread_split, _validate_numpy, _walk
+from .base import SmoothContourResult, SmoothContourStats
+from .constants import KAPPA, SIGMA
+from .detect import detect_smooth_contours, detect_smooth_contours_ex
+from .nfa import minimal_length
 
 __all__ = [
     "SIGMA", "KAPPA", "detect_smooth_contours", "detect_smooth_contours_ex",

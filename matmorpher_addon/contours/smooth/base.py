@@ -11,7 +11,9 @@ import numpy as np
 
 from ...progress import check
 
-_clock = time.process_time
+__all__ = ["SmoothContourStats", "SmoothContourResult", "stage_clock", "ragged", "check_progress"]
+
+stage_clock = time.process_time
 """Clock of the per-stage diagnostics (CPU time, meaningful on a shared machine); ``time_s`` is wall-clock."""
 
 
@@ -43,7 +45,7 @@ class SmoothContourStats:
     region_samples: int = 0
     batches: int = 0
     compiled: bool = False
-    """whether the detection ran in the compiled kernels (``smooth_contours_jit``) or in NumPy."""
+    """whether the detection ran in the compiled kernels (the ``*_jit`` twins) or in NumPy."""
     curves: int = 0
     points: int = 0
     time_s: float = 0.0
@@ -54,13 +56,29 @@ class SmoothContourStats:
 
 @dataclass
 class SmoothContourResult:
+    """The curves of one detection and its diagnostics."""
+
     curves: list[np.ndarray]
     """(n, 2) float64 arrays of (x = column, y = row), pixel centres at integers."""
     stats: SmoothContourStats
 
 
-def _ragged(starts: np.ndarray, lengths: np.ndarray):
-    """Flattened indices start..start+len-1 per row, the row of each element, and row offsets."""
+def ragged(starts: np.ndarray, lengths: np.ndarray):
+    """Flattened index ranges: ``starts[r] … starts[r] + lengths[r] − 1`` for every row r, concatenated.
+
+    Parameters
+    ----------
+    starts, lengths : (R,) int64 ndarray
+
+    Returns
+    -------
+    pos : (N,) int64 ndarray
+        The indices, N = ``lengths.sum()``.
+    row : (N,) int64 ndarray
+        The row of each.
+    off : (R,) int64 ndarray
+        Where each row's indices begin in ``pos``.
+    """
     lengths = np.asarray(lengths, np.int64)
     total = int(lengths.sum())
     off = np.cumsum(lengths) - lengths
@@ -70,6 +88,6 @@ def _ragged(starts: np.ndarray, lengths: np.ndarray):
     return pos, row, off
 
 
-def _report(progress, fraction: float, message: str) -> None:
+def check_progress(progress, fraction: float, message: str) -> None:
     """The detector's cancel check (:func:`..progress.check`, job "contour detection")."""
     check(progress, fraction, message, job="contour detection")

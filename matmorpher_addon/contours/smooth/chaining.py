@@ -9,11 +9,54 @@ import math
 
 import numpy as np
 
-from .base import SmoothContourStats, _clock, _ragged
+from ... import jit
+from . import chaining_jit
+from .base import SmoothContourStats, ragged, stage_clock
 from .constants import TAU
 
+__all__ = ["chain_edge_points"]
 
 _OFFSETS = [(dx, dy) for dx in range(-2, 3) for dy in range(-2, 3) if (dx, dy) != (0, 0)]
+
+
+def chain_edge_points(shape, px, py, ix, iy, gx, gy, min_points: int, stats: SmoothContourStats,
+                      compiled: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The ordered chains of §2.4–2.6 of the edge points of :func:`.edges.edge_points`.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (Y, X) of the image.
+    px, py, ix, iy, gx, gy : (E,) ndarray
+        The edge points in column-major order, as :func:`.edges.edge_points` returns them.
+    min_points : int
+        Chains with fewer points are dropped (L_min + 1; a cycle counts its repeated start).
+    stats : SmoothContourStats
+        Receives the links, corner removals, chains and chained points.
+    compiled : bool
+        Run the kernels of :mod:`.chaining_jit` (the same chains); a failure raises
+        :class:`..jit.KernelFailure` (the detection falls back as a whole).
+
+    Returns
+    -------
+    seq : (M,) int64 ndarray
+        Edge-point indices of the kept chains, concatenated in chain order (a cycle repeats its start).
+    sizes : (C,) int64 ndarray
+        Points per kept chain.
+    """
+    Yn, Xn = shape
+    raster = iy * Xn + ix
+    if compiled:
+        nxt, prv = jit.call(chaining_jit.chain_links, px, py, ix, iy, gx, gy, Xn, Yn)
+        stats.links = int((nxt >= 0).sum())
+        order = np.argsort(raster, kind="stable")
+        stats.corner_removals = int(jit.call(chaining_jit.simplify_corners, nxt, prv, px, py, order))
+        seq, sizes, n_chains, n_points = jit.call(chaining_jit.ordered_chains, nxt, prv, order, min_points)
+        stats.chains, stats.chained_points = int(n_chains), int(n_points)
+    else:
+        nxt, prv = _chain(shape, px, py, ix, iy, gx, gy, stats)
+        seq, sizes, stats.chains, stats.chained_points = _ordered_chains(nxt, prv, raster, min_points)
+    return seq, sizes
 
 
 def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
@@ -24,7 +67,7 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     prv = np.full(E, -1, np.int64)
     if E == 0:
         return nxt, prv
-    _t0 = _clock()
+    _t0 = stage_clock()
     idx = np.full((Y + 4, X + 4), -1, np.int64)
     idx[iy + 2, ix + 2] = np.arange(E)
     tx, ty = gy, -gx
@@ -44,7 +87,7 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     e_, f_ = e_[good], f_[good]
     sgood = np.where(te[good] > 0.0, 1.0, -1.0) / np.sqrt(dxx[good] ** 2 + dyy[good] ** 2)
     del dxx, dyy, te, tf, flat, good
-    stats.stage_s["ch_scores"] = _clock() - _t0
+    stats.stage_s["ch_scores"] = stage_clock() - _t0
     # best forward (largest positive score) and backward (most negative) neighbour per point,
     # the first one in window order on exact ties, as an argmax over the 24 offsets would give
     fwd = np.full(E, -1, np.int64)
@@ -92,9 +135,9 @@ def _chain(shape, px, py, ix, iy, gx, gy, stats: SmoothContourStats):
     if ev.size:
         _greedy_contested(nxt, prv, px, py, src[ev], dst[ev], kind[ev], sc[ev], when[ev], stats)
     stats.links = int((nxt >= 0).sum())
-    stats.stage_s["ch_greedy"] = _clock() - _t0
+    stats.stage_s["ch_greedy"] = stage_clock() - _t0
     _simplify_corners(nxt, prv, px, py, iy * X + ix, stats)
-    stats.stage_s["ch_corners"] = _clock() - _t0
+    stats.stage_s["ch_corners"] = stage_clock() - _t0
     return nxt, prv
 
 
@@ -347,6 +390,6 @@ def _ordered_chains(nxt, prv, raster, min_points: int):
         return empty, empty, n_chains, n_points
     cstart = np.cumsum(counts) - counts
     ks, kc, kn = cstart[keep], counts[keep], sizes[keep]
-    local_pos, row, _ = _ragged(np.zeros(kn.size, np.int64), kn)
+    local_pos, row, _ = ragged(np.zeros(kn.size, np.int64), kn)
     out = seq[ks[row] + local_pos % kc[row]]
     return out, kn, n_chains, n_points

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ...jit import kernel as _jit
+from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
 # see the cache note in smooth_contours.constants)
 from .constants import (
@@ -20,7 +20,7 @@ from .constants import (
 
 
 
-@_jit
+@jit.kernel
 def _relink(nxt, prv, src, dst):
     """Link src → dst, cutting src's old successor link and dst's old predecessor link."""
     old = nxt[src]
@@ -33,9 +33,9 @@ def _relink(nxt, prv, src, dst):
     prv[dst] = src
 
 
-@_jit
+@jit.kernel
 def chain_links(px, py, ix, iy, gx, gy, X, Y):
-    """Successor/predecessor arrays after the greedy pass of §2.4 (``smooth_contours.chaining._chain``
+    """Successor/predecessor arrays after the greedy pass of §2.4 (``chaining._chain``
     without the corner step): best forward/backward neighbour in the 5×5 window (first one in
     window order on exact ties), then the conflicts resolved in column-major point order,
     which is the order of the edge points."""
@@ -96,12 +96,12 @@ def chain_links(px, py, ix, iy, gx, gy, X, Y):
     return nxt, prv
 
 
-@_jit
+@jit.kernel
 def _ang(ax, ay, bx, by):
     return math.atan2(abs(ax * by - ay * bx), ax * bx + ay * by)
 
 
-@_jit
+@jit.kernel
 def simplify_corners(nxt, prv, px, py, raster_order):
     """§2.5 in place: points visited in raster order; i→j→k→l→m with |p(l) − p(j)| < 2 and
     A < min(B, C) becomes i→j→l→m. Returns the number of removed points."""
@@ -136,12 +136,12 @@ def simplify_corners(nxt, prv, px, py, raster_order):
     return removed
 
 
-@_jit
+@jit.kernel
 def ordered_chains(nxt, prv, raster_order, min_points):
     """§2.6: the chains in the order their first raster point is met, each from its head (a cycle
     from that first point, repeated at its end); only those with ``min_points`` or more points.
 
-    Returns (seq, sizes, n_chains, n_points) like ``smooth_contours.chaining._ordered_chains``.
+    Returns (seq, sizes, n_chains, n_points) like ``chaining._ordered_chains``.
     """
     E = nxt.size
     seen = np.zeros(E, np.uint8)

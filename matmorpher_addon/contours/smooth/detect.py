@@ -1,6 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Entry points of the smooth contour detector: the stages in order (edges, chains, fits, validation,
-§2.12's maximal runs), the compiled/NumPy choice with its fallback, and the wrap-around padding."""
+"""Entry points of the smooth contour detector: the stages in order (edges §2.1–2.3, chains §2.4–2.6,
+fits §2.8, validation §2.8–2.11, §2.12's maximal runs), the compiled/NumPy choice with its fallback,
+and the wrap-around padding.
+
+The compiled kernels are used for a whole detection or not at all: each stage runs its twin through
+``jit.call``, and a :class:`..jit.KernelFailure` in any of them makes :func:`detect_smooth_contours_ex`
+call ``jit.fall_back`` and run the detection again on the NumPy path (the stats are reset, so they
+describe one run).
+"""
 
 from __future__ import annotations
 
@@ -9,46 +16,40 @@ import time
 
 import numpy as np
 
-from ... import jit as _jit
-from . import kernels_jit as _kernels
-from .base import SmoothContourResult, SmoothContourStats, _clock, _report
-from .chaining import _chain, _ordered_chains
+from ... import jit
+from .base import SmoothContourResult, SmoothContourStats, check_progress, stage_clock
+from .chaining import chain_edge_points
 from .constants import WRAP_MARGIN
-from .edges import _edge_points
-from .fits import _longest_fits
+from .edges import edge_points, kernels_loaded
+from .fits import longest_fits
 from .nfa import minimal_length
-from .regions import _RegionTester
-from .walk import _compiled_fits, _compiled_validation, _validate_numpy
+from .regions import RegionTester
+from .walk import validate_chains
 
-log = logging.getLogger(__package__)  # the logger the module had before it became a package
+__all__ = ["detect_smooth_contours", "detect_smooth_contours_ex"]
+
+log = logging.getLogger(__package__)  # the package's logger: matmorpher...contours.smooth
 
 
 def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: SmoothContourStats, progress=None,
             use_jit: bool = True):
-    t0 = _clock()
+    """The stages on one (padded) image; returns the curves (list of (n, 2) float64, x = column, y = row).
+
+    ``xy_size`` is the X·Y of the number of tests (already scaled for ε); ``use_jit`` False forces NumPy.
+    """
+    t0 = stage_clock()
     Yn, Xn = image.shape
     stats.image_size = (Xn, Yn)
-    jit = use_jit and _jit.available()
-    stats.compiled = jit
-    if jit and not _kernels.loaded():
-        _report(progress, 0.02, "contours: loading the compiled kernels (the first run compiles them, ~20 s)")
-    D, px, py, ix, iy, gx, gy = _edge_points(image, jit)
+    compiled = use_jit and jit.available()
+    stats.compiled = compiled
+    if compiled and not kernels_loaded():
+        check_progress(progress, 0.02, "contours: loading the compiled kernels (the first run compiles them, ~20 s)")
+    D, px, py, ix, iy, gx, gy = edge_points(image, compiled)
     stats.edge_points = int(px.size)
-    t1 = _clock()
-    _report(progress, 0.1, "contours: chaining edge points")
-    raster = iy * Xn + ix
-    if jit:
-        call = _jit.call
-        nxt, prv = call(_kernels.chain_links, px, py, ix, iy, gx, gy, Xn, Yn)
-        stats.links = int((nxt >= 0).sum())
-        order = np.argsort(raster, kind="stable")
-        stats.corner_removals = int(call(_kernels.simplify_corners, nxt, prv, px, py, order))
-        seq, sizes, n_chains, n_points = call(_kernels.ordered_chains, nxt, prv, order, l_min + 1)
-        stats.chains, stats.chained_points = int(n_chains), int(n_points)
-    else:
-        nxt, prv = _chain(image.shape, px, py, ix, iy, gx, gy, stats)
-        seq, sizes, stats.chains, stats.chained_points = _ordered_chains(nxt, prv, raster, l_min + 1)
-    t2 = _clock()
+    t1 = stage_clock()
+    check_progress(progress, 0.1, "contours: chaining edge points")
+    seq, sizes = chain_edge_points(image.shape, px, py, ix, iy, gx, gy, l_min + 1, stats, compiled)
+    t2 = stage_clock()
     stats.chains_long = int(sizes.size)
     if sizes.size == 0:
         stats.stage_s.update({"edges": t1 - t0, "chains": t2 - t1, "validation": 0.0})
@@ -57,21 +58,13 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     Y = py[seq]
     starts = np.cumsum(sizes) - sizes
     ends = np.repeat(starts + sizes - 1, sizes)
-    _report(progress, 0.25, "contours: fitting smooth pieces")
-    K = _compiled_fits(X, Y, starts, sizes, ends, l_min) if jit else _longest_fits(X, Y, starts, ends, l_min)
-    t3 = _clock()
-    _report(progress, 0.35, "contours: validating pieces")
-    tester = _RegionTester(D, X, Y, q, xy_size, stats)
-    if jit:
-        val, counters = _compiled_validation(tester, X, Y, K, starts, sizes, l_min, D.shape, xy_size)
-        stats.region_samples += int(counters[0])
-        stats.pieces_pretest_rejected += int(counters[1])
-        stats.pieces_evaluated += int(counters[2])
-        stats.pieces_tested += int(counters[2])
-        stats.pieces_accepted += int(counters[3])
-    else:
-        val = _validate_numpy(tester, X, Y, K, starts, sizes, l_min, stats, progress)
-    t4 = _clock()
+    check_progress(progress, 0.25, "contours: fitting smooth pieces")
+    K = longest_fits(X, Y, starts, sizes, ends, l_min, compiled)
+    t3 = stage_clock()
+    check_progress(progress, 0.35, "contours: validating pieces")
+    tester = RegionTester(D, X, Y, q, xy_size, stats)
+    val = validate_chains(tester, X, Y, K, starts, sizes, l_min, stats, progress, compiled)
+    t4 = stage_clock()
 
     # §2.12: maximal runs of validated points, never across chains
     first = np.zeros(X.size, bool)
@@ -161,9 +154,9 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
     def run(source):
         try:
             return _detect(source, Q, xy_tests, l_min, stats, progress, compiled)
-        except _jit.KernelFailure as exc:
+        except jit.KernelFailure as exc:
             # a broken Numba install (or a compiler bug) must not stop the detection: same curves, slower
-            _jit.fall_back(log, "smooth contours", exc)
+            jit.fall_back(log, "smooth contours", exc)
             fresh = SmoothContourStats(l_min=stats.l_min)
             stats.__dict__.update(fresh.__dict__)
             return _detect(source, Q, xy_tests, l_min, stats, progress, False)

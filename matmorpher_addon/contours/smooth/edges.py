@@ -9,28 +9,62 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from ... import jit as _jit
-from . import kernels_jit as _kernels
+from ... import jit
+from . import edges_jit
 from .constants import SIGMA, TAU
+
+__all__ = ["edge_points", "kernels_loaded"]
+
+
+def kernels_loaded() -> bool:
+    """Whether the detector's compiled kernels are already compiled or loaded in this process (else the
+    first compiled detection loads them from the on-disk cache, or compiles them once per installation).
+
+    Returns
+    -------
+    bool
+        False without Numba (:func:`..jit.available`).
+    """
+    return jit.available() and bool(getattr(edges_jit.edge_points, "signatures", ()))
 
 
 def _gaussian_kernel() -> np.ndarray:
+    """The 9 taps of the pre-filter g_σ (§2.1): sampled, radius ⌈σ√(6 ln 10)⌉, normalised."""
     r = math.ceil(SIGMA * math.sqrt(2.0 * 3.0 * math.log(10.0)))
     t = np.arange(-r, r + 1, dtype=np.float64)
     k = np.exp(-t * t / (2.0 * SIGMA * SIGMA))
     return k / k.sum()
 
 
-def _edge_points(image: np.ndarray, compiled: bool = False):
-    """The difference image D and the edge points of §2.3 in column-major order:
-    (D, px, py, ix, iy, gx, gy); ``compiled``: gradient and selection by the kernel (same values)."""
+def edge_points(image: np.ndarray, compiled: bool = False):
+    """The difference image D (§2.1) and the edge points of §2.3 in column-major order (x outer, y inner).
+
+    Parameters
+    ----------
+    image : (Y, X) float64 ndarray
+        Grey levels.
+    compiled : bool
+        Gradient and selection by :func:`.edges_jit.edge_points` (the same values); a failure raises
+        :class:`..jit.KernelFailure` (the detection falls back as a whole).
+
+    Returns
+    -------
+    D : (Y, X) float64 ndarray
+        ``image − g_σ ∗ image``.
+    px, py : (E,) float64 ndarray
+        Sub-pixel positions (x = column, y = row).
+    ix, iy : (E,) int64 ndarray
+        Their pixels.
+    gx, gy : (E,) float64 ndarray
+        The gradient of §2.2 there (central differences of the blurred image, without the ½).
+    """
     Y, X = image.shape
     k = _gaussian_kernel()
     G = ndimage.correlate1d(image, k, axis=1, mode="reflect")
     G = ndimage.correlate1d(G, k, axis=0, mode="reflect")
     D = image - G
     if compiled and X >= 5 and Y >= 5:
-        return (D,) + tuple(_jit.call(_kernels.edge_points, G))
+        return (D,) + tuple(jit.call(edges_jit.edge_points, G))
     gx = np.zeros_like(G)
     gy = np.zeros_like(G)
     gx[:, 1:-1] = G[:, 2:] - G[:, :-2]

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ...jit import kernel as _jit
+from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
 # see the cache note in smooth_contours.constants)
 from .constants import (
@@ -19,10 +19,10 @@ from .constants import (
 # edge points (§2.2–2.3)
 
 
-@_jit
+@jit.kernel
 def edge_points(G):
     """Gradient of the blurred image ``G`` and the edge points of §2.3 in column-major order
-    (``smooth_contours.edges._edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
+    (``edges.edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
     Yn, Xn = G.shape
     gxa = np.zeros((Yn, Xn))
     gya = np.zeros((Yn, Xn))

@@ -7,12 +7,35 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import _ragged
+from ... import jit
+from ...parallel import default_threads, map_bands
+from . import fits_jit
+from .base import ragged
 from .constants import SEARCH_SAMPLES, SEED_ROUNDS, SIGMA
 
+__all__ = ["piece_models", "longest_fits"]
 
-def _models(X, Y, gi, gk):
-    """Line or arc model of pieces (gi, gk) on the global point arrays X, Y (§2.8 steps 2–3)."""
+
+def piece_models(X, Y, gi, gk):
+    """Line or arc model of pieces (gi, gk) on the global point arrays X, Y (§2.8).
+
+    The middle point j = gi + (gk − gi) // 2 decides: a line when it lies within σ of the chord,
+    else the circle through the three points.
+
+    Parameters
+    ----------
+    X, Y : (M,) float64 ndarray
+        The chains' points, concatenated.
+    gi, gk : (P,) int64 ndarray
+        First and last point of each piece.
+
+    Returns
+    -------
+    dict of (P,) ndarray
+        ``line`` (bool); the first point ``xi, yi``; the chord's unit direction ``ux, uy``, its left
+        normal ``nx, ny`` and length ``chord``; the circle's centre ``cx, cy`` and radius ``R`` (meaningless
+        for lines); the middle and last points ``xj, yj, xk, yk``. Pixels.
+    """
     gj = gi + (gk - gi) // 2
     xi, yi, xj, yj, xk, yk = X[gi], Y[gi], X[gj], Y[gj], X[gk], Y[gk]
     dx, dy = xk - xi, yk - yi
@@ -44,7 +67,7 @@ def _fits(X, Y, gi, gk, samples: int = 0):
     out = np.zeros(gi.size, bool)
     if gi.size == 0:
         return out
-    md = _models(X, Y, gi, gk)
+    md = piece_models(X, Y, gi, gk)
     ok_chord = md["chord"] > 0
     for is_line in (True, False):
         sel = np.nonzero((md["line"] == is_line) & ok_chord)[0]
@@ -67,7 +90,7 @@ def _fits(X, Y, gi, gk, samples: int = 0):
             out[sel] = dev.max(axis=1) <= SIGMA
             continue
         lengths = k - a + 1
-        pos, row, off = _ragged(a, lengths)
+        pos, row, off = ragged(a, lengths)
         xl, yl = X[pos], Y[pos]
         if is_line:
             dev = np.abs(p1[row] * (xl - o1[row]) + p2[row] * (yl - o2[row]))
@@ -102,6 +125,46 @@ def _search_ends(X, Y, lo_i, lo, hi, e, samples):
         hi[act[~f]] = mid[~f]
         act = act[hi[act] > lo[act] + 1]
     return lo
+
+
+def longest_fits(X, Y, starts, sizes, ends, l_min: int, compiled: bool = False) -> np.ndarray:
+    """For every point taken as a piece's start, the largest end (same chain) whose piece fits (§2.8).
+
+    Parameters
+    ----------
+    X, Y : (M,) float64 ndarray
+        The chains' points, concatenated.
+    starts, sizes : (C,) int64 ndarray
+        First index and point count of each chain.
+    ends : (M,) int64 ndarray
+        For each point, the last index of its chain.
+    l_min : int
+        L_min of §2.7: the shortest index span tried.
+    compiled : bool
+        Run :func:`.fits_jit.longest_fits_range` on the shared threads (the same ends); a failure raises
+        :class:`..jit.KernelFailure` (the detection falls back as a whole).
+
+    Returns
+    -------
+    (M,) int64 ndarray
+        The end, or −1 where no piece of at least ``l_min`` fits.
+    """
+    if compiled:
+        return _compiled_longest_fits(X, Y, starts, sizes, ends, l_min)
+    return _longest_fits(X, Y, starts, ends, l_min)
+
+
+def _compiled_longest_fits(X, Y, starts, sizes, ends, l_min: int) -> np.ndarray:
+    """:func:`_longest_fits` by the compiled kernel, in ranges of whole chains on the shared threads."""
+    best = np.full(X.size, -1, np.int64)
+    parts = min(default_threads(), max(1, sizes.size))
+    # range boundaries at chain starts, about equal point counts
+    cuts = np.searchsorted(np.cumsum(sizes), np.linspace(0, X.size, parts + 1)[1:-1])
+    bounds = [0] + [int(starts[c]) for c in cuts if 0 < c < sizes.size] + [X.size]
+    bounds = sorted(set(bounds))
+    map_bands(lambda i: jit.call(fits_jit.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1], best),
+              range(len(bounds) - 1))
+    return best
 
 
 def _longest_fits(X, Y, starts, ends, l_min):

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ...jit import kernel as _jit
+from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
 # see the cache note in smooth_contours.constants)
 from .constants import (
@@ -19,9 +19,9 @@ from .constants import (
 # models and fits (§2.8)
 
 
-@_jit
-def _model(X, Y, gi, gk, out):
-    """Line/arc model of piece (gi, gk) into ``out`` (see ``smooth_contours.fits._models``):
+@jit.kernel
+def piece_model(X, Y, gi, gk, out):
+    """Line/arc model of piece (gi, gk) into ``out`` (see ``fits.piece_models``):
     [line, xi, yi, ux, uy, nx, ny, chord, cx, cy, R, xj, yj, xk, yk]."""
     gj = gi + (gk - gi) // 2
     xi = X[gi]
@@ -67,7 +67,7 @@ def _model(X, Y, gi, gk, out):
     out[14] = yk
 
 
-@_jit
+@jit.kernel
 def _rint(x):
     """Round half to even (np.rint)."""
     r = math.floor(x)
@@ -77,7 +77,7 @@ def _rint(x):
     return r
 
 
-@_jit
+@jit.kernel
 def _deviation(X, Y, p, line, md):
     """Distance of point p to the piece's model: |ν·(p − p_i)| for a line, ||p − c| − R| for an arc."""
     if line:
@@ -87,11 +87,11 @@ def _deviation(X, Y, p, line, md):
     return abs(math.sqrt(ex * ex + ey * ey) - md[10])
 
 
-@_jit
+@jit.kernel
 def _fits(X, Y, a, k, samples, md):
     """Whether every point of piece (a, k) lies within σ of its model; ``samples`` > 0 checks
     pieces spanning at least that many on ``samples`` evenly spread points only."""
-    _model(X, Y, a, k, md)
+    piece_model(X, Y, a, k, md)
     if not md[7] > 0:
         return False
     line = md[0] != 0.0
@@ -108,9 +108,9 @@ def _fits(X, Y, a, k, samples, md):
     return True
 
 
-@_jit
+@jit.kernel
 def _search_end(X, Y, g, lo, hi, e, samples, md):
-    """``smooth_contours.fits._search_ends`` for one start: gallop from ``lo`` (fits), then bisect."""
+    """``fits._search_ends`` for one start: gallop from ``lo`` (fits), then bisect."""
     if hi < 0:
         span = lo - g
         while True:
@@ -132,7 +132,7 @@ def _search_end(X, Y, g, lo, hi, e, samples, md):
     return lo
 
 
-@_jit
+@jit.kernel
 def _galloping_end(X, Y, g, e, l_min, md):
     lo = _search_end(X, Y, g, g + l_min, -1, e, SEARCH_SAMPLES, md)
     if lo - g >= SEARCH_SAMPLES:
@@ -141,7 +141,7 @@ def _galloping_end(X, Y, g, e, l_min, md):
     return lo
 
 
-@_jit
+@jit.kernel
 def _seeded_end(X, Y, g, seed, e, l_min, md):
     f = _fits(X, Y, g, seed, 0, md)
     lo = seed if f else g + l_min
@@ -181,7 +181,7 @@ def _seeded_end(X, Y, g, seed, e, l_min, md):
     return lo
 
 
-@_jit
+@jit.kernel
 def longest_fits_range(X, Y, ends, l_min, lo, hi, best):
     """``longest_fits`` for the starts lo <= g < hi into ``best`` (−1 elsewhere untouched); ranges that
     begin at a chain start are independent (a start's seed is the end found for the start before it
@@ -201,10 +201,10 @@ def longest_fits_range(X, Y, ends, l_min, lo, hi, best):
         best[g] = _galloping_end(X, Y, g, e, l_min, md)
 
 
-@_jit
+@jit.kernel
 def longest_fits(X, Y, ends, l_min):
     """For every global start index, the largest end (same chain) whose piece fits, or −1
-    (``smooth_contours.fits._longest_fits``, the starts in ascending order)."""
+    (``fits._longest_fits``, the starts in ascending order)."""
     best = np.full(X.size, -1, np.int64)
     longest_fits_range(X, Y, ends, l_min, 0, X.size, best)
     return best

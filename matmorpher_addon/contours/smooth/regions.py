@@ -9,13 +9,14 @@ import math
 
 import numpy as np
 
-from .base import SmoothContourStats, _clock, _ragged
+from .base import SmoothContourStats, ragged, stage_clock
 from .constants import BINS, CLASS_EDGES, KAPPA, OPERATOR_MASK, OPERATOR_PAIRS, SCAN_MIN_SLOPE, SQRT2, W_MAX
-from .fits import _models
-from .nfa import _log10_nt, _log10_p_upper, _mod2pi
+from .fits import piece_models
+from .nfa import log10_nt, log10_p_upper, mod2pi
 
+__all__ = ["RegionTester"]
 
-class _RegionTester:
+class RegionTester:
     """Lateral regions and Mann–Whitney tests (§2.9–2.11) of pieces (gi, gk) of the point arrays X, Y, in batches."""
 
     _VAL_BITS = 31
@@ -53,7 +54,7 @@ class _RegionTester:
             b1 += shifted >= e
 
     def _tick(self, name: str) -> None:
-        t = _clock()
+        t = stage_clock()
         self.stats.stage_s[name] = self.stats.stage_s.get(name, 0.0) + t - self._t0
         self._t0 = t
 
@@ -64,12 +65,12 @@ class _RegionTester:
             return np.zeros(0, bool)
         self.stats.batches += 1
         self.stats.pieces_evaluated += P
-        self._t0 = _clock()
+        self._t0 = stage_clock()
         X, Y = self.X, self.Y
-        md = _models(X, Y, gi, gk)
+        md = piece_models(X, Y, gi, gk)
         lengths = gk - gi + 1
         # bounding box of the piece's points, truncated as the reference does
-        pos, _, off = _ragged(gi, gk - gi + 1)
+        pos, _, off = ragged(gi, gk - gi + 1)
         xs, ys = X[pos], Y[pos]
         x0 = np.floor(np.minimum.reduceat(xs, off)).astype(np.int64) - 3
         x1 = np.floor(np.maximum.reduceat(xs, off)).astype(np.int64) + 2
@@ -103,7 +104,7 @@ class _RegionTester:
             if sel_p.size == 0:
                 continue
             bh = y1[sel_p] - y0[sel_p] + 1
-            pos, rr, _ = _ragged(y0[sel_p], bh)
+            pos, rr, _ = ragged(y0[sel_p], bh)
             p_ = sel_p[rr]
             yv = pos.astype(np.float64)
             bx0 = x0[p_].astype(np.float64)
@@ -147,7 +148,7 @@ class _RegionTester:
                 cnt = np.maximum(xe - xs + 1, 0)
                 nz = np.nonzero(cnt)[0]  # rows with pixels
                 cnt, xs, pr, yr = cnt[nz], xs[nz], p_[nz], pos[nz]
-                qx, rid, _ = _ragged(xs, cnt)  # rid: the row of each pixel (gathers beat repeats)
+                qx, rid, _ = ragged(xs, cnt)  # rid: the row of each pixel (gathers beat repeats)
                 qxf = qx.astype(np.float64)
                 if is_line:
                     nxr, uxr = md["nx"][pr], md["ux"][pr]
@@ -163,7 +164,7 @@ class _RegionTester:
                     fx = qxf - md["cx"][pr][rid]
                     fy = (yr - md["cy"][pr])[rid]
                     rho = np.sqrt(fx * fx + fy * fy) - md["R"][pr][rid]
-                    ang = _mod2pi(np.arctan2(fy, fx) - alpha0[pr][rid])
+                    ang = mod2pi(np.arctan2(fy, fx) - alpha0[pr][rid])
                     dd = np.abs(rho)
                     keep = (ang <= delta_ang[pr][rid]) & (dd <= W_MAX)
                     side1 = s[pr][rid] * rho > 0.0
@@ -244,7 +245,7 @@ class _RegionTester:
                 l0, l1, t0, t1 = y0[ps], y1[ps], x0[ps], x1[ps]
             else:
                 l0, l1, t0, t1 = x0[ps], x1[ps], y0[ps], y1[ps]
-            pos, rr, _ = _ragged(l0, l1 - l0 + 1)  # scan lines
+            pos, rr, _ = ragged(l0, l1 - l0 + 1)  # scan lines
             p_ = ps[rr]
             lv = pos.astype(np.float64)
             xi, yi = md["xi"][p_], md["yi"][p_]
@@ -418,7 +419,7 @@ class _RegionTester:
         valid = (N1 > 0) & (N2 > 0)
         sd = np.sqrt(np.where(valid, N1 * N2 * (N1 + N2 + 1.0) / 12.0, 1.0))
         z = (u - 0.5 * N1 * N2) / sd
-        lnfa = np.where(valid, _log10_nt(self.xy_size, L)[:, None] + _log10_p_upper(z), np.inf)
+        lnfa = np.where(valid, log10_nt(self.xy_size, L)[:, None] + log10_p_upper(z), np.inf)
         accepted = (lnfa < 0.0).any(axis=1)
         detail = {"U": u, "n1": N1, "n2": N2, "log_nfa": lnfa} if details else {}
         return accepted, detail

@@ -11,13 +11,13 @@ import math
 
 import numpy as np
 
-from ...jit import kernel as _jit
+from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
 # see the cache note in smooth_contours.constants)
 from .constants import (
     BINS, CLASS_E0, CLASS_E1, CLASS_E2, LOG10_NFA_UNDERFLOW, NT_CURV, OPERATOR_MASK, SCAN_MIN_SLOPE, SQRT2,
     TWO_PI, W_MAX, WINITZKI_A)
-from .fits_jit import _model
+from .fits_jit import piece_model
 
 ANGLE_MARGIN = 1e-9
 """sine of the angle within which the arc sector test falls back to atan2 (rounding is ~1e-15)."""
@@ -26,7 +26,7 @@ ANGLE_MARGIN = 1e-9
 # lateral regions, pre-test and Mann–Whitney test (§2.9–2.11)
 
 
-@_jit
+@jit.kernel
 def _npmod(a, b):
     """np.mod for floats (numpy's divmod remainder)."""
     m = np.fmod(a, b)
@@ -38,7 +38,7 @@ def _npmod(a, b):
     return m
 
 
-@_jit
+@jit.kernel
 def _mod2pi(x):
     if x < 0.0:
         return x + TWO_PI
@@ -47,7 +47,7 @@ def _mod2pi(x):
     return x
 
 
-@_jit
+@jit.kernel
 def _log10_p_upper(z):
     x = z / SQRT2
     x2 = x * x
@@ -62,10 +62,10 @@ def _log10_p_upper(z):
 
 
 # operators (w, g) in the reference's order: the lateral classes each uses
-_OP_CLASSES = OPERATOR_MASK.astype(np.int64)
+OP_CLASSES = OPERATOR_MASK.astype(np.int64)
 
 
-@_jit
+@jit.kernel
 def _decide(U, n1, n2, log_nt, opc):
     """Whether any operator's NFA is < 1, from U[c2, c1] and the class counts (``_decide``)."""
     for o in range(6):
@@ -90,7 +90,7 @@ def _decide(U, n1, n2, log_nt, opc):
     return False
 
 
-@_jit
+@jit.kernel
 def _add_sample(q, reg1, cls, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
     """Record one region sample: with ``collect``, into the sample buffers of the exact test, else into
     the pre-test histogram hist[(region-2 flag · 4 + class) · BINS + bin] (branch-free on the side)."""
@@ -105,13 +105,13 @@ def _add_sample(q, reg1, cls, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
     return nbuf + 1
 
 
-@_jit
+@jit.kernel
 def _classify(d):
     return int(d > CLASS_E0) + int(d > CLASS_E1) + int(d > CLASS_E2)
 
 
 
-@_jit
+@jit.kernel
 def _line_sample(lam, q, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
     """Pixel q at lateral offset λ from a line piece: a sample of its side's class when 0 < |λ| ≤ w_max
     (a pixel on the line belongs to neither region); returns the new sample count."""
@@ -121,7 +121,7 @@ def _line_sample(lam, q, N, bins, hist, buf_pix, buf_cls, nbuf, collect):
     return _add_sample(q, lam < 0.0, _classify(d), N, bins, hist, buf_pix, buf_cls, nbuf, collect)
 
 
-@_jit
+@jit.kernel
 def _candidates(a, inv_a, c, bound, lo, hi):
     """Narrow the scan range [lo, hi] to where |a·t + c| ≤ bound may hold (``inv_a`` = 1/a), with a
     pixel of slack on each side: the exact per-pixel tests decide, this only skips pixels that cannot pass."""
@@ -136,7 +136,7 @@ def _candidates(a, inv_a, c, bound, lo, hi):
     return max(lo, int(math.floor(r1)) - 1), min(hi, int(math.ceil(r2)) + 1)
 
 
-@_jit
+@jit.kernel
 def _line_regions(md, x0, x1, y0, y1, W, N, bins, hist, buf_pix, buf_cls, collect):
     """Samples of a line piece: per scan line, the per-pixel λ and μ of the NumPy code."""
     xi, yi, ux, uy, nx, ny, chord = md[1], md[2], md[3], md[4], md[5], md[6], md[7]
@@ -210,7 +210,7 @@ def _line_regions(md, x0, x1, y0, y1, W, N, bins, hist, buf_pix, buf_cls, collec
     return nbuf
 
 
-@_jit
+@jit.kernel
 def _arc_regions(md, s, alpha0, delta_ang, x0, x1, y0, y1, W, N, bins, hist, buf_pix, buf_cls, collect):
     """Samples of an arc piece: per row, the annulus intervals of the NumPy code, then the exact tests."""
     R, cx, cy = md[10], md[8], md[9]
@@ -269,7 +269,7 @@ def _arc_regions(md, s, alpha0, delta_ang, x0, x1, y0, y1, W, N, bins, hist, buf
     return nbuf
 
 
-@_jit
+@jit.kernel
 def _exact_u(Dext, vmin, scale, buf_pix, buf_cls, nbuf, U, n1, n2, work):
     """Mann–Whitney U[c2, c1] of the samples (values quantised as the NumPy path's sort keys),
     ties counted ½, and the per-class counts."""
@@ -304,8 +304,8 @@ def _exact_u(Dext, vmin, scale, buf_pix, buf_cls, nbuf, U, n1, n2, work):
         i = j
 
 
-@_jit
-def _box(X, Y, gi, gk, Hh, Ww, box):
+@jit.kernel
+def piece_box(X, Y, gi, gk, Hh, Ww, box):
     """Bounding box of the piece's points, truncated as the reference does: [x0, x1, y0, y1]."""
     mnx = X[gi]
     mxx = X[gi]
@@ -322,12 +322,12 @@ def _box(X, Y, gi, gk, Hh, Ww, box):
     box[3] = min(max(int(math.floor(mxy)) + 2, 0), Hh - 1)
 
 
-@_jit
-def _test_piece(X, Y, gi, gk, box, Dext, bins, vmin, scale, Hh, Ww, log_nt_base, opc, md, hist, buf_pix,
+@jit.kernel
+def piece_verdict(X, Y, gi, gk, box, Dext, bins, vmin, scale, Hh, Ww, log_nt_base, opc, md, hist, buf_pix,
                 buf_cls, work, U, n1, n2, counters):
     """The verdict of piece (gi, gk) (``_RegionTester.evaluate`` without details); the sample buffers
     hold at least the box's pixel count."""
-    _model(X, Y, gi, gk, md)
+    piece_model(X, Y, gi, gk, md)
     x0, x1, y0, y1 = box[0], box[1], box[2], box[3]
     line = md[0] != 0.0
     N = Hh * Ww
@@ -381,70 +381,7 @@ def _test_piece(X, Y, gi, gk, box, Dext, bins, vmin, scale, Hh, Ww, log_nt_base,
     return _decide(U, n1, n2, log_nt, opc)
 
 
-@_jit
-def validate(X, Y, starts, sizes, K, Dext, bins, vmin, scale, Hh, Ww, xy_size, l_min, counters):
-    """The walk of §2.8 over every chain with the tests of §2.9–2.11; returns the validated flags.
-
-    ``counters`` (int64[4]) receives: region samples, pre-test rejections, pieces tested, accepted.
-    """
-    n = X.size
-    covered = np.zeros(n, np.uint8)
-    validated = np.zeros(n, np.uint8)
-    md = np.empty(15)
-    box = np.empty(4, np.int64)
-    hist = np.zeros(8 * BINS, np.int64)
-    cap = 1 << 16
-    buf_pix = np.empty(cap, np.int64)
-    buf_cls = np.empty(cap, np.int64)
-    work = np.empty(cap, np.int64)
-    U = np.zeros((4, 4))
-    n1 = np.zeros(4)
-    n2 = np.zeros(4)
-    opc = _OP_CLASSES
-    log_nt_base = 1.5 * math.log10(xy_size) + math.log10(NT_CURV * 6.0)
-    for ch in range(starts.size):
-        start = starts[ch]
-        size = sizes[ch]
-        end = start + size - 1
-        same_end = X[start] == X[end] and Y[start] == Y[end]
-        for g in range(start, end + 1 - l_min):
-            kg = K[g]
-            if kg < 0:
-                continue
-            cov_i = covered[g] != 0
-            k = kg
-            lo = g + l_min
-            while k >= lo:
-                if cov_i:  # skip rule: both ends covered; jump to the largest uncovered end
-                    while k >= lo and covered[k] != 0:
-                        k -= 1
-                    if k < lo:
-                        break
-                if same_end and g == start and k == end:  # a complete cycle is never one piece
-                    k -= 1
-                    continue
-                for p in range(g + 3, k - 2):
-                    covered[p] = 1
-                _box(X, Y, g, k, Hh, Ww, box)
-                need = (box[1] - box[0] + 1) * (box[3] - box[2] + 1)  # no region holds more samples
-                if need > buf_pix.size:
-                    buf_pix = np.empty(2 * need, np.int64)
-                    buf_cls = np.empty(2 * need, np.int64)
-                    work = np.empty(2 * need, np.int64)
-                ok = _test_piece(X, Y, g, k, box, Dext, bins, vmin, scale, Hh, Ww, log_nt_base, opc, md, hist,
-                                 buf_pix, buf_cls, work, U, n1, n2, counters)
-                counters[2] += 1
-                if ok:
-                    counters[3] += 1
-                    for p in range(g, k + 1):
-                        covered[p] = 1
-                        validated[p] = 1
-                    break
-                k -= 1
-    return validated
-
-
-@_jit
+@jit.kernel
 def test_pieces(X, Y, gi, gk, Dext, bins, vmin, scale, Hh, Ww, xy_size, counters):
     """Verdicts of the given pieces, independently of any walk (for cross-checks with the NumPy path)."""
     out = np.zeros(gi.size, np.bool_)
@@ -456,11 +393,11 @@ def test_pieces(X, Y, gi, gk, Dext, bins, vmin, scale, Hh, Ww, xy_size, counters
     n2 = np.zeros(4)
     log_nt_base = 1.5 * math.log10(xy_size) + math.log10(NT_CURV * 6.0)
     for i in range(gi.size):
-        _box(X, Y, gi[i], gk[i], Hh, Ww, box)
+        piece_box(X, Y, gi[i], gk[i], Hh, Ww, box)
         need = (box[1] - box[0] + 1) * (box[3] - box[2] + 1)
         buf_pix = np.empty(need, np.int64)
         buf_cls = np.empty(need, np.int64)
         work = np.empty(need, np.int64)
-        out[i] = _test_piece(X, Y, gi[i], gk[i], box, Dext, bins, vmin, scale, Hh, Ww, log_nt_base, _OP_CLASSES,
+        out[i] = piece_verdict(X, Y, gi[i], gk[i], box, Dext, bins, vmin, scale, Hh, Ww, log_nt_base, OP_CLASSES,
                              md, hist, buf_pix, buf_cls, work, U, n1, n2, counters)
     return out

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ... import jit as _jit
-from . import kernels_jit as _kernels
+from ... import jit
 from ...parallel import default_threads, map_bands
-from .base import SmoothContourStats, _report
+from . import walk_jit
+from .base import SmoothContourStats, check_progress
+
+__all__ = ["validate_chains"]
 
 _FEW_CHAINS = 16
 """With this many blocked chains or fewer, a batch's fixed cost dominates: their next pieces are guessed.
@@ -19,8 +21,8 @@ _GUESSED_PIECES = 16
 """Pieces guessed per blocked chain and batch (on the reject path and on the accept path) when few are left."""
 
 
-def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, validated: bytearray, l_min: int,
-          ones: bytes):
+def _walk_chain(start: int, n: int, K: list, same_end: bool, covered: bytearray, validated: bytearray, l_min: int,
+                ones: bytes):
     """Generator over the pieces (global indices) one chain tests, in the order of §2.8; receives verdicts.
 
     ``K[g]`` is the largest end whose piece from ``g`` fits (−1: none); every end from
@@ -52,8 +54,44 @@ def _walk(start: int, n: int, K: list, same_end: bool, covered: bytearray, valid
             k -= 1
 
 
-# --------------------------------------------------------------------------------------
-# public entry points
+def validate_chains(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothContourStats, progress=None,
+                    compiled: bool = False) -> np.ndarray:
+    """The walks of §2.8 over all chains, each piece they ask for tested by ``tester`` (§2.9–2.11).
+
+    Parameters
+    ----------
+    tester : regions.RegionTester
+        The region test on the difference image, with the chains' points.
+    X, Y : (M,) float64 ndarray
+        The chains' points, concatenated.
+    K : (M,) int64 ndarray
+        For each start, the largest fitting end (:func:`.fits.longest_fits`; −1: none).
+    starts, sizes : (C,) int64 ndarray
+        First index and point count of each chain.
+    l_min : int
+        L_min of §2.7.
+    stats : SmoothContourStats
+        Receives the counts of pieces tested, accepted, pre-test rejections and region samples.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None`` (NumPy path); returning False cancels.
+    compiled : bool
+        Run :func:`.walk_jit.validate` on the shared threads (the same flags); a failure raises
+        :class:`..jit.KernelFailure` (the detection falls back as a whole).
+
+    Returns
+    -------
+    (M,) bool ndarray
+        Whether each point lies on an accepted piece.
+    """
+    if not compiled:
+        return _validate_numpy(tester, X, Y, K, starts, sizes, l_min, stats, progress)
+    val, counters = _compiled_validation(tester, X, Y, K, starts, sizes, l_min, tester.D.shape, tester.xy_size)
+    stats.region_samples += int(counters[0])
+    stats.pieces_pretest_rejected += int(counters[1])
+    stats.pieces_evaluated += int(counters[2])
+    stats.pieces_tested += int(counters[2])
+    stats.pieces_accepted += int(counters[3])
+    return val
 
 
 def _validate_numpy(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothContourStats, progress=None):
@@ -73,7 +111,7 @@ def _validate_numpy(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothCon
     for c in np.nonzero(has_piece)[0].tolist():
         st, n = int(starts[c]), int(sizes[c])
         same = bool(X[st] == X[st + n - 1] and Y[st] == Y[st + n - 1])
-        g = _walk(st, n, Kl, same, covered, validated, l_min, ones)
+        g = _walk_chain(st, n, Kl, same, covered, validated, l_min, ones)
         try:
             blocked[c] = next(g)
             gens[c] = g
@@ -82,7 +120,7 @@ def _validate_numpy(tester, X, Y, K, starts, sizes, l_min: int, stats: SmoothCon
     n_walks = max(len(blocked), 1)
     n_tested = n_accepted = 0
     while blocked:
-        _report(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
+        check_progress(progress, 0.35 + 0.6 * (1.0 - len(blocked) / n_walks), "contours: validating pieces")
         # with few chains left, the fixed cost of a batch dominates: guess their next pieces
         spec_depth = _GUESSED_PIECES if len(blocked) <= _FEW_CHAINS else 0
         if not spec_depth:
@@ -154,19 +192,6 @@ def _thread_split(costs: np.ndarray, parts: int) -> list[np.ndarray]:
     return [np.sort(np.asarray(g, np.int64)) for g in groups if g]
 
 
-def _compiled_fits(X, Y, starts, sizes, ends, l_min: int) -> np.ndarray:
-    """``_longest_fits`` by the compiled kernel, in ranges of whole chains on the shared threads."""
-    best = np.full(X.size, -1, np.int64)
-    parts = min(default_threads(), max(1, sizes.size))
-    # range boundaries at chain starts, about equal point counts
-    cuts = np.searchsorted(np.cumsum(sizes), np.linspace(0, X.size, parts + 1)[1:-1])
-    bounds = [0] + [int(starts[c]) for c in cuts if 0 < c < sizes.size] + [X.size]
-    bounds = sorted(set(bounds))
-    map_bands(lambda i: _jit.call(_kernels.longest_fits_range, X, Y, ends, l_min, bounds[i], bounds[i + 1], best),
-              range(len(bounds) - 1))
-    return best
-
-
 def _compiled_validation(tester, X, Y, K, starts, sizes, l_min: int, shape, xy_size: float):
     """The walks of §2.8 with the tests of §2.9–2.11 by the compiled kernel; chains are independent, so
     they are shared out among the threads (the kernels release the GIL). Returns (validated, counters)."""
@@ -177,8 +202,8 @@ def _compiled_validation(tester, X, Y, K, starts, sizes, l_min: int, shape, xy_s
     def run(i):
         counters = np.zeros(4, np.int64)
         sel = groups[i]
-        val = _jit.call(_kernels.validate, X, Y, starts[sel], sizes[sel], K, tester.Dext, tester.bins,
-                        tester.vmin, tester.scale, shape[0], shape[1], xy_size, l_min, counters)
+        val = jit.call(walk_jit.validate, X, Y, starts[sel], sizes[sel], K, tester.Dext, tester.bins,
+                       tester.vmin, tester.scale, shape[0], shape[1], xy_size, l_min, counters)
         return val, counters
 
     out = map_bands(run, range(len(groups)))
