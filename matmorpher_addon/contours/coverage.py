@@ -19,22 +19,30 @@ COVER_SPACING = 0.5
 MIN_RUN_PX = 6.0
 """Shortest piece (fine px) of a partly covered coarse curve that is kept."""
 RUN_PER_FACTOR = 4.0
-"""...and at scale f at least ``RUN_PER_FACTOR · f`` px: the short remnants of coarse curves that finer ones
-cover are where a coarse curve rounds a junction (painted lines crossing: at grain σ 20 the 1/4 remnants
-were 0.04 precise within 1 px); dropping them raises that test's precision from 0.95 to 0.98."""
+"""...and at scale f at least ``RUN_PER_FACTOR · f`` px (the short remnants a finer curve leaves of a coarse
+one are where the coarse curve rounds a junction)."""
 COVER_PER_FACTOR = 0.5
+"""At scale f a coarse point is a duplicate within at least ``COVER_PER_FACTOR · f`` px of a kept point."""
 PRE_COVER = {2: 2.0}
 """Before relocating the curves of scale f, their points within ``PRE_COVER[f]`` px of finer ones are taken as
 duplicates, and only the other runs (with ``PRE_MARGIN``·f px of context on each side, for the filters along
-the curve) are relocated. At 1/2 a curve maps within 2 px of the edge it retraces (a 2-px groove's wall) and a
-coarse scale cannot separate edges closer than that: on metal_plates_006/height every 1/2 curve was such a
-duplicate, and skipping their relocation saves 0.13 s of 0.9 (a sixth of the whole). Not at 1/4: there it cost
-precision under heavy grain (painted lines σ 50: 0.91 → 0.90) for little time."""
+the curve) are relocated (scale 1/2 only: a coarse scale cannot separate edges closer than that)."""
 PRE_MARGIN = 2.0
+"""Context (in units of f px) kept on each side of the runs relocated after ``PRE_COVER``."""
 
 
 class Cover:
-    """Points kept so far, for the ``within cover_px`` test (periodic distances when wrapping)."""
+    """Points kept so far, for the ``within cover_px`` test (periodic distances when wrapping).
+
+    Parameters
+    ----------
+    shape : (int, int)
+        (H, W) of the fine image.
+    wrap : bool
+        Tileable: distances wrap around the tile.
+    cover_px : float
+        Default distance (fine px) of :meth:`covered`.
+    """
 
     def __init__(self, shape, wrap: bool, cover_px: float):
         self.h, self.w = shape
@@ -50,11 +58,14 @@ class Cover:
         return np.minimum(q, np.nextafter(np.array([self.w, self.h], np.float64), 0))
 
     def add(self, pts: np.ndarray) -> None:
+        """Keep the (n, 2) points ``pts`` (x, y in fine pixels)."""
         if len(pts):
             self.parts.append(np.asarray(pts, np.float64))
             self.tree = None
 
     def covered(self, pts: np.ndarray, within: float | None = None) -> np.ndarray:
+        """Whether each of the (n, 2) points lies within ``within`` px (default ``cover_px``) of a kept point:
+        (n,) bool ndarray."""
         if not self.parts or len(pts) == 0:
             return np.zeros(len(pts), bool)
         if self.tree is None:
@@ -68,8 +79,28 @@ class Cover:
 
 
 def uncovered_runs(P, sizes, cover, within, min_len, spacing, margin=0):
-    """The runs of (concatenated, ``spacing`` px apart) curve points farther than ``within`` px from the kept
-    points, widened by ``margin`` samples on each side within their curve, at least ``min_len`` px long."""
+    """The runs of curve points farther than ``within`` px from the kept points, widened by ``margin`` samples
+    on each side within their curve, at least ``min_len`` px long.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        Curves in fine pixels, concatenated, ``spacing`` px apart.
+    sizes : (C,) int ndarray
+        Points per curve.
+    cover : Cover
+        What the finer scales kept.
+    within, min_len, spacing : float
+        Fine pixels.
+    margin : int
+        Samples.
+
+    Returns
+    -------
+    P : (M', 2) ndarray
+    sizes : (C',) int64 ndarray
+        The runs, same layout.
+    """
     if P.shape[0] == 0:
         return P, sizes
     free = ~cover.covered(P, within)

@@ -13,19 +13,55 @@ __all__ = ["curve_spans", "chord_tangents", "run_bounds", "runs_of", "resample_m
 
 
 def curve_spans(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For concatenated curves of ``sizes`` points: each point's curve's first index and one past its last."""
+    """Each point's curve span, for concatenated curves.
+
+    Parameters
+    ----------
+    sizes : (C,) int ndarray
+        Points per curve.
+
+    Returns
+    -------
+    starts, ends : (M,) int ndarray
+        For each point, its curve's first index and one past its last.
+    """
     starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
     return starts, starts + np.repeat(sizes, sizes)
 
 
 def chord_tangents(P: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Tangents (not normalised) by central differences inside each curve, one-sided at its ends."""
+    """Tangents (not normalised) by central differences inside each curve, one-sided at its ends.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        Concatenated curves.
+    starts, ends : (M,) int ndarray
+        As :func:`curve_spans` returns them.
+
+    Returns
+    -------
+    (M, 2) ndarray
+    """
     i = np.arange(P.shape[0])
     return P[np.minimum(i + 1, ends - 1)] - P[np.maximum(i - 1, starts)]
 
 
 def run_bounds(mask: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First index and one past the last of each run of ``mask``-ed points, runs cut at the curves' ends."""
+    """The runs of ``mask``-ed points, cut at the curves' ends.
+
+    Parameters
+    ----------
+    mask : (M,) bool ndarray
+        Per point of the concatenated curves.
+    sizes : (C,) int ndarray
+        Points per curve.
+
+    Returns
+    -------
+    first, stop : (R,) int ndarray
+        First index and one past the last of each run.
+    """
     first = np.zeros(mask.shape[0], bool)
     first[np.cumsum(sizes) - sizes] = True
     last = np.zeros(mask.shape[0], bool)
@@ -35,9 +71,27 @@ def run_bounds(mask: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def runs_of(P: np.ndarray, sizes: np.ndarray, mask: np.ndarray, min_len: float,
-             spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+            spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The runs of ``mask``-ed points within each curve (a run never spans two curves) whose
-    ``points × spacing`` is at least ``min_len``, as concatenated curves ``(P, sizes)``."""
+    ``points × spacing`` is at least ``min_len``.
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        Concatenated curves.
+    sizes : (C,) int ndarray
+        Points per curve.
+    mask : (M,) bool ndarray
+        The points to keep.
+    min_len, spacing : float
+        Shortest run and the points' spacing, in the curves' units.
+
+    Returns
+    -------
+    P : (M', 2) ndarray
+    sizes : (R,) int64 ndarray
+        The runs as concatenated curves.
+    """
     a, b = run_bounds(mask, sizes)
     keep = (b - a) * spacing >= min_len
     a, b = a[keep], b[keep]
@@ -91,12 +145,29 @@ def resample_many(curves: list[np.ndarray], spacing: float) -> tuple[np.ndarray,
 
 
 def segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int,
-                       weights: np.ndarray | None = None) -> np.ndarray:
+                      weights: np.ndarray | None = None) -> np.ndarray:
     """Local quadratic fit in the sample index over ±half samples, never across a curve's ends, evaluated at
     each sample (curves concatenated; ``starts``/``ends`` per sample), each sample weighted by ``weights``
     (default: all 1; a window whose weights are all 0 keeps its sample in place). Sums of w·t^k and w·t^k·v
     over each window (t = j − i, the offset from the sample) come from cumulative sums, so all curves go in
-    one pass."""
+    one pass. A window of fewer than 5 samples (or 5 samples' worth of weight) keeps its sample.
+
+    Parameters
+    ----------
+    v : (M,) or (M, D) ndarray
+        The values along the concatenated curves.
+    starts, ends : (M,) int ndarray
+        As :func:`curve_spans` returns them.
+    half : int
+        Half-width of the window, samples.
+    weights : (M,) ndarray, optional
+        Non-negative weights.
+
+    Returns
+    -------
+    ndarray
+        The fitted values, the shape of ``v``.
+    """
     n = v.shape[0]
     i = np.arange(n)
     lo = np.maximum(starts, i - half)
@@ -117,7 +188,7 @@ def segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half:
     T = [sum(binom[k][m] * s[m] * (-c) ** (k - m) for m in range(k + 1)) for k in range(5)]
     TV = [sum(binom[k][m] * w[m] * ((-c) ** (k - m))[:, None] for m in range(k + 1)) for k in range(3)]
     # the fit's value at t = 0 is the first unknown of the 3 × 3 normal equations [T0 T1 T2; T1 T2 T3; T2 T3 T4]:
-    # Cramer's rule on all samples at once (a batched LAPACK solve took 10 times longer)
+    # Cramer's rule on all samples at once
     c0 = T[2] * T[4] - T[3] * T[3]
     c1 = T[2] * T[3] - T[1] * T[4]
     c2 = T[1] * T[3] - T[2] * T[2]
@@ -133,8 +204,22 @@ def segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half:
 
 
 def segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
-    """Moving average over ±half samples that never crosses a curve's ends (curves concatenated;
-    ``starts``/``ends`` per sample)."""
+    """Moving average over ±half samples that never crosses a curve's ends.
+
+    Parameters
+    ----------
+    v : (M,) or (M, D) ndarray
+        The values along the concatenated curves.
+    starts, ends : (M,) int ndarray
+        As :func:`curve_spans` returns them.
+    half : int
+        Half-width of the window, samples.
+
+    Returns
+    -------
+    float64 ndarray
+        The averages, the shape of ``v``.
+    """
     n = v.shape[0]
     cs = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(v, axis=0)])
     i = np.arange(n)

@@ -19,74 +19,57 @@ __all__ = ["EXTEND_PER_FACTOR", "EXTEND_BACK_PER_FACTOR", "TANGENT_PER_FACTOR", 
            "BEND_RADIUS_PER_FACTOR", "split_at_bends", "extend_ends"]
 
 EXTEND_PER_FACTOR = 24.0
-"""Longest prolongation (fine px, in units of f) tried beyond each end of a relocated curve of scale f (see
-:func:`extend_ends`), counted from the curve's end. A coarse scale stops or rounds its curves 2–3f px before a
-corner or a junction, but under heavy grain it also misses 30–60 px of a border leading into a crossing (no
-chain of its own validates there), and a longer prolongation is also easier to validate (the evidence grows
-with its length faster than the grain's). Painted lines σ 50 (recall / precision within 1 px; measured with
-4,096 null paths and two turns each way): 4f 0.870 /
-0.917, 8f 0.876 / 0.913, 16f 0.888 / 0.917, 24f 0.893 / 0.916, 32f 0.890 / 0.917; σ 35's precision falls
-from 0.961 (4f) to 0.950 (24f), the terraces σ 20 gain recall (0.949 → 0.960). Straight prolongations (no
-tracking) had gained nothing past 4f: they leave the border after ~30 px of a chord's direction error."""
+"""Longest prolongation tried beyond each end of a relocated curve of scale f, in units of f px, counted
+from the curve's end."""
 EXTEND_BACK_PER_FACTOR = 2.0
 """The prolongation starts this far (fine px, in units of f) inside the curve's end and replaces that end."""
 TANGENT_PER_FACTOR = 4.0
 """Length (fine px, in units of f) of the chord before that point which gives the prolongation's direction."""
 EXTEND_LENGTH_STEP = 0.5
-"""Lengths tried: every this many f px (the scale's own resolution; every 1 px tested 8f times more lengths
-and raised N_T accordingly)."""
+"""Lengths tried: every this many f px (the scale's own resolution)."""
 SIGN_STOP_PER_FACTOR = 2.0
-"""A prolongation stops where the derivative across it sums to ≤ 0 over its last this many f px: the footprint
-of the scale's own derivative (two coarse pixels). Why not each length step (f/2 px, as before issue 13's fifth
-session): under heavy grain a true border has such a step often — on the painted lines under grain σ 50 the
-derivative along the exact border sums to ≤ 0 over 3–4 % of its 2-px steps, so half of the 40-px prolongations
-into the crossings stopped at a grain blob; over 8 px, 1–2 % (measured on the true borders). The window stays
-shorter than what it must stop at (a crossing band's flat paint, 17 px, or past a corner). Painted lines σ 50
-(recall / precision, bench seeds): step 0.893 / 0.917, 1f 0.897 / 0.914, 2f 0.904 / 0.910, 3f 0.904 / 0.905."""
+"""A prolongation stops where the derivative across it sums to ≤ 0 over its last this many f px (the
+footprint of the scale's own derivative, two coarse pixels)."""
 EXTEND_SHARE = 0.5
 """Share of each coarse scale's ε that its curves' prolongations use (its detection keeps the rest)."""
 EXTEND_NULL_PATHS = 1024
 """Random paths of the fine image, tracked like the prolongations, that give the null law of their statistic
-(its median and MAD per length: with 1,024 paths their relative error is ~4 %, a few hundredths of z)."""
+(its median and MAD per length)."""
 TRACK_TURNS = 1
-"""At each step of f px a prolongation turns by one of −1, 0, +1 × ``TRACK_SHIFT_PX`` (a lateral move of that
-many px over the step), the one whose derivative across sums highest: it follows a border that curves
-(radius ≥ ~8f px) or whose first direction was a little off. Two turns each way (±0.5 and ±0.25 px) gave the
-same recall (painted lines σ 50: 0.893 against 0.892) for less precision (0.910 against 0.918) at 1.2×
-the cost; ±0.25 px alone lost 0.01 recall."""
+"""At each step of f px a prolongation turns by one of −``TRACK_TURNS`` … +``TRACK_TURNS`` × the turn of
+``TRACK_SHIFT_PX``, the one whose derivative across sums highest."""
 TRACK_SHIFT_PX = 0.5
-"""Random straight paths of the fine image that give the null law of the prolongation statistic."""
+"""Lateral move (fine px) over one tracking step of f px that one turn makes."""
 BEND_RADIUS_PER_FACTOR = 3.0
 """A relocated curve of scale f is cut where its radius of curvature (between the tangents ±f px away) is
-below this many f px: a corner seen through scale f comes out as a bend of radius 2–2.5f (8–10 px measured
-at f = 4 on the painted bands' 45° crossings); the grain's wobble of a straight relocated border has radii
-of ~90 px, the terraces' level lines mostly over 30 px."""
+below this many f px."""
 
 
 def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float = REFINE_SPACING
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Cut relocated coarse curves where they bend tighter than their scale can resolve.
 
-    Why. Scale f sees the image through a blur of about f fine px: a corner of the image (two painted bands
-    crossing at 45°, a paving stone's corner) comes out as a round bend of radius ~f, which the
-    relocation cannot place (the profiles across a tight bend point in all directions) and which is
-    off the corner's two sides by up to a few f px (under grain σ 50, 0.5 recall within 20 px of the
-    crossings against 0.92 elsewhere). The stretch where the radius of curvature, measured between the
-    tangents f px before and after, is below ``BEND_RADIUS_PER_FACTOR`` · f is removed, and the two sides
-    become curves of their own whose ends :func:`extend_ends` may prolong into the corner (if the fine
-    image carries them there; else they stay as they are). Curves that bend more gently are untouched.
+    Scale f sees a corner as a round bend of radius 2–2.5f, which the relocation cannot place: the
+    stretch where the radius of curvature, measured between the tangents f px before and after, is
+    below ``BEND_RADIUS_PER_FACTOR`` · f is removed, and the two sides become curves of their own whose
+    ends :func:`extend_ends` may prolong into the corner. Curves that bend more gently are untouched
+    (``docs/design/smooth_contours.md`` §6.4).
 
     Parameters
     ----------
     P : (M, 2) ndarray
-        Relocated curves, concatenated, ``spacing`` px apart.
-    sizes : int ndarray
+        Relocated curves in fine pixels, concatenated, ``spacing`` px apart.
+    sizes : (C,) int ndarray
+        Points per curve.
     f : int
+        The scale's factor.
     spacing : float
+        The curves' resampling, fine px.
 
     Returns
     -------
-    (P, sizes)
+    P : (M', 2) ndarray
+    sizes : (C',) int64 ndarray
         The pieces (runs of at least 2 points), same layout.
     """
     sizes = np.asarray(sizes, np.int64)
@@ -112,39 +95,38 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     """Prolong relocated coarse curves at their ends as far as the fine image carries the edge, each
     prolongation tracked along the edge and validated a contrario.
 
-    Why. A coarse scale sees an edge through a blur of a few f px and a chaining of its own: where two
-    painted bands cross, its curves stop or round the corner up to ~2f–3f px before it (under grain σ 50,
-    half of the true edges within 20 px of a crossing were missed, 0.47 recall against 0.93 elsewhere).
-    The fine image still holds the edge there, and where it ends: each end is prolonged from 2f px inside
-    it, first along the chord of the 4f px before, then step by step (f px each), each step turning by
-    at most ``TRACK_SHIFT_PX`` towards where the derivative across is highest, up to
+    Each end is prolonged from ``EXTEND_BACK_PER_FACTOR``·f px inside it, first along the chord of the
+    ``TANGENT_PER_FACTOR``·f px before, then step by step (f px each), each step turning by at most
+    ``TRACK_TURNS`` × ``TRACK_SHIFT_PX`` towards where the derivative across is highest, up to
     ``EXTEND_PER_FACTOR``·f px past the end; the prolongation is kept up to the length where it is the
-    most meaningful, if it is meaningful at all, and placed on the edge in the relocation passes of the curves
-    themselves.
+    most meaningful, if it is meaningful at all and reaches past the curve's end, and placed on the edge
+    in the relocation passes of the curves themselves (:func:`.relocation.relocate`).
 
     The test. Along a candidate of k samples (``spacing`` px apart) the statistic is the sum S_k of the
     fine image's derivative across the path, towards the side the curve has bright (the 3 × 3 median
     smoothed at σ = ``FINAL_SIGMA``). Its law under the background model "no edge along this path" is
     measured on the image itself: S_k of ``EXTEND_NULL_PATHS`` paths from random places and directions,
-    tracked the same way (so the law includes what the tracking's choices add; grain is what they mostly
-    see, and an edge they meet only widens the law: conservative). A prolongation of k samples has
+    tracked the same way. A prolongation of k samples has
     p = P(S ≥ S_k) (a Gaussian tail with the null's median and MAD-based spread for that k) and
     NFA = N_T · p with N_T = (number of ends tried) × (lengths tried),
     and is kept when NFA ≤ ``eps``: so the prolongations of all curves of one scale add at most ``eps``
-    false pieces on average, and no threshold is added.
+    false pieces on average, and no threshold is added. Why and how the settings were chosen:
+    ``docs/design/smooth_contours.md`` §6.4.
 
     Parameters
     ----------
     P : (M, 2) ndarray
-        The relocated curves, concatenated, points ``spacing`` px apart.
-    sizes : int ndarray
+        The relocated curves in fine pixels, concatenated, points ``spacing`` px apart.
+    sizes : (C,) int ndarray
         Points per curve.
     grad : FineGradient
+        The fine image and its smoothed versions (its cache also keeps the null laws).
     f : int
         The scale's factor.
     eps : float
-        The prolongations' share of the NFA budget.
+        The prolongations' share of the NFA budget, in (0, 1].
     spacing : float
+        The curves' resampling, fine px.
     seed : int
         Of the null paths (the result is deterministic).
     cover, within
@@ -154,7 +136,8 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
 
     Returns
     -------
-    (P, sizes)
+    P : (M', 2) float64 ndarray
+    sizes : (C,) int64 ndarray
         The curves with their validated prolongations, same layout.
     """
     from scipy import ndimage

@@ -503,7 +503,7 @@ def pair_contours(a, b, channels: Iterable[str] | str = AUTO, *, progress: Progr
         As for :func:`material_contours` (``"auto"`` chooses per material).
     progress : Progress, optional
         A takes the first half, B the second; returning False cancels.
-    memo : ``contour_memo.ContourMemo``, optional
+    memo : ``memo.ContourMemo``, optional
         Results of earlier detections to reuse for unchanged maps and settings (the sidebar's).
     **options
         Passed to :func:`material_contours` (``max_size``, ``Q``, ``max_points``, ``tileable``, ...).

@@ -45,9 +45,15 @@ class ContourMemo:
 
     Why: the sidebar's *Show Contours* and *Compute Transport* each load the sources and
     detect their contours; with ``auto`` that is a survey of five channels plus the full
-    detection (about 2–2.5× one channel). Asked again for the same maps and settings,
-    the memo hands back the same result (the digest costs ~0.05 s on a 1K material,
-    the detection seconds). Thread-safe: jobs run off Blender's main thread."""
+    detection. Asked again for the same maps and settings, the memo hands back the same
+    result (a digest of the maps is far cheaper than a detection). Thread-safe: jobs run
+    off Blender's main thread.
+
+    Parameters
+    ----------
+    size : int
+        Results kept (least recently used dropped first).
+    """
 
     def __init__(self, size: int = 4):
         import threading

@@ -54,17 +54,22 @@ class ScaleReport:
     points: int = 0
     """points kept (for coarse scales: of the kept pieces, on the fine grid, resampled 1 px apart)."""
     time_s: float = 0.0
+    """wall-clock seconds of this scale."""
 
 
 @dataclass
 class MultiscaleResult:
+    """The merged curves of all scales and what each scale found."""
+
     curves: list[np.ndarray]
     """(n, 2) polylines (x = column, y = row) on the pixel grid of the input image, finest scale first
     (coarse curves resampled 1 px apart, like the detector's points)."""
     scale_of_curve: list[int]
     """downsampling factor that found each curve."""
     scales: list[ScaleReport] = field(default_factory=list)
+    """what each scale found, finest first."""
     time_s: float = 0.0
+    """wall-clock seconds of the whole detection."""
     raw_points: int = 0
     """points output by the detector at all scales, before the merge."""
 
@@ -76,13 +81,22 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
 
     Parameters
     ----------
-    img : (H, W) float array, 0–255
-    Q : quantisation parameter (8-bit levels)
-    step : the image's real quantisation step in 0–255 units (0: continuous); see ``contours``
-    wrap : tileable image (periodic filtering, periodic distances in the merge)
-    scales : downsampling factors, 1 first; ``(1,)`` is the single-scale detector
-    cover_px : a coarse point within this distance (fine px) of a kept point is a duplicate
-    progress : ``progress(fraction, message) -> bool | None``; returning False cancels
+    img : (H, W) float ndarray
+        Grey levels, 0–255.
+    Q : float
+        Quantisation parameter of the detector, 8-bit levels.
+    step : float
+        The image's real quantisation step in 0–255 units (0: continuous); scale f runs with
+        ``Q · max(1, step / f)`` (see :mod:`.extraction`).
+    wrap : bool
+        Tileable image (periodic filtering, periodic distances in the merge).
+    scales : tuple of int
+        Downsampling factors, 1 first; ``(1,)`` is the single-scale detector. A scale whose short side
+        would be under ``MIN_SIDE`` px is skipped.
+    cover_px : float
+        A coarse point within this distance (fine px) of a kept point is a duplicate.
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
 
     Returns
     -------

@@ -15,32 +15,42 @@ __all__ = ["REACH_PER_FACTOR", "REFINE_SPACING", "REFINE_PASSES", "MATCH_HALF", 
            "LONG_FIT_AGREE_PX", "FINAL_SIGMA", "FineGradient", "refine_on_fine", "relocate"]
 
 REACH_PER_FACTOR = 1.5
+"""Search half-width of the first relocation pass, in units of f px (pass p: divided by 1 + p)."""
 REFINE_SPACING = 1.0
 """Spacing (fine px) of the points relocated on the fine image."""
 REFINE_PASSES = 2
-"""Relocations of a 1/4 (and coarser) curve on the fine image: the first catches the edge (σ = f/2, 1/2 px
-steps), the second places it (σ = ``FINAL_SIGMA``, 1/4 px steps, half the reach). A 1/2 curve is relocated
-once, at σ = 1 px: its second pass changed no figure."""
+"""Relocation passes of a 1/4 (and coarser) curve: the first catches the edge (σ = f/2, 1/2 px steps), the
+second places it (σ = ``FINAL_SIGMA``, 1/4 px steps, half the reach). A 1/2 curve gets one pass."""
 MATCH_HALF = 4.0
 """Half-length, in units of f px, of the matched filter along the curve (profiles averaged over ±4f px)."""
 FIT_HALF = 8.0
 """Half-length, in units of f px, of the local quadratic fit that smooths the relocated positions."""
 LONG_FIT_HALF = 16.0
-"""...and of the longer fit the last pass uses wherever the curve is that smooth: where the two fits agree
-within ``LONG_FIT_AGREE_PX`` (on straight or gently curved stretches; not at ends, junctions, tight bends)."""
+"""Half-length, in units of f px, of the longer fit the last pass uses where it agrees with the
+``FIT_HALF`` one within ``LONG_FIT_AGREE_PX``."""
 LONG_FIT_AGREE_PX = 0.75
-"""About the relocation's own error on heavy grain (0.7 px RMS under σ 50): where the fits differ by more, the
-long window is bending the curve, not averaging noise. Painted lines under σ 50: precision within 1 px
-0.89 → 0.91, σ 35 0.94 → 0.95; nothing lost elsewhere."""
+"""Largest distance (fine px) between the two fits at which the longer one is used."""
 FINAL_SIGMA = 1.0
-"""σ (fine px) of the smoothing of the last relocation pass (the first uses f/2 to catch the edge)."""
+"""σ (fine px) of the smoothing of the last relocation pass (the first uses f/2)."""
+
 
 class FineGradient:
-    """The fine image after its 3 × 3 median and a Gaussian of σ px, for relocating coarse curves.
+    """The fine image (its 3 × 3 median) smoothed by Gaussians, each σ computed once, for relocating coarse curves.
 
-    The median (the one scale 1/2 is made from, computed once) removes the grain's heavy tail
-    without moving a straight edge; on the painted lines under grain σ 50 it raises the
-    relocation's precision within 1 px from 0.87 to 0.88, and it costs nothing more."""
+    Parameters
+    ----------
+    img : (H, W) float64 ndarray
+        The detection image (factor 1), 0–255.
+    wrap : bool
+        Periodic borders (tileable maps); else mirrored.
+    median : (H, W) float64 ndarray, optional
+        Its 3 × 3 median (``scale_pyramid.scale_images`` returns it), used instead of ``img``.
+
+    Attributes
+    ----------
+    cache : dict
+        σ → the smoothed image; :func:`.extension.extend_ends` also keeps its null laws here.
+    """
 
     def __init__(self, img: np.ndarray, wrap: bool, median: np.ndarray | None = None):
         self.img = img if median is None else median
@@ -48,6 +58,7 @@ class FineGradient:
         self.cache: dict[float, np.ndarray] = {}
 
     def smoothed(self, sigma: float) -> np.ndarray:
+        """The image smoothed at ``sigma`` px (Gaussian truncated at 3σ): (H, W) float64."""
         if sigma not in self.cache:
             from scipy import ndimage
 
@@ -61,48 +72,40 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: in
                    reach: float | None = None, spacing: float = COVER_SPACING, sigma: float | None = None,
                    match_half: float = MATCH_HALF, fit_half: float = FIT_HALF,
                    long_half: float | None = None, weighted: bool = True) -> np.ndarray:
-    """Move the points of mapped coarse curves across them to the fine image's edge.
+    """Move the points of mapped coarse curves across them to the fine image's edge (one pass).
 
-    ``P`` holds the curves one after the other (``sizes`` points each), resampled every
-    ``spacing`` px; the result has the same layout.
-
-    Why: a coarse scale's sub-pixel position is good to a fraction of a *coarse* pixel,
-    that is f times worse on the fine grid (≈1–2 px at f = 4 on grain), and a coarse
-    curve that retraces a fine one would not be recognised as covered. Each point is
-    moved along the curve's normal, within ±``reach`` px (f by default), to the maximum
-    of the derivative across the curve of the fine image smoothed at ``sigma`` (f/2 by
-    default; the derivative towards the brighter side, the side the detector puts on
-    the right), the derivative profiles first averaged along the curve over
-    ±``match_half``·f px (a matched filter: grain moves single profiles, not their mean),
-    and the positions then smoothed by a local quadratic fit over ±``fit_half``·f px
-    (the coarse curve itself wanders by a fraction of a coarse pixel between its
-    points, and the located maxima by the grain; a quadratic fit, unlike a moving
-    average, keeps arcs in place). Measured on the painted lines under grain σ 50
-    (precision within 1 px): ±2f matched filter and ±f box smoothing 0.81; ±4f and a
-    ±2f box 0.90 but curved terraces lose; ±4f and the ±8f quadratic fit, with the
-    second pass at σ = 1 px, 0.89 with the terraces at 0.97; with ``long_half`` (the
-    ±16f fit where it agrees with the ±8f one) 0.91. The fits are weighted (``weighted``)
-    by each maximum's height squared, the inverse of its localisation variance; a maximum
-    at the end of the search has no weight (the point takes its neighbours' fit; with
-    none in its window, it keeps its place). The search steps by
-    ``step`` = 1/4 px: with 1/2 px, the flat gradient maxima of the smooth ramps of
-    16-bit height maps (facade_005) are missed and no point moves.
+    Each point is moved along the curve's right-hand normal (towards its bright side), within
+    ±``reach`` px, to the maximum of the derivative across the curve of the fine image smoothed
+    at ``sigma``; the derivative profiles are first averaged along the curve over ±``match_half``·f px
+    (a matched filter), and the positions then smoothed by a local quadratic fit over
+    ±``fit_half``·f px, weighted by each maximum's height squared (a maximum at the end of the
+    search has no weight). Why and how these were chosen: ``docs/design/smooth_contours.md`` §6.3.
 
     Parameters
     ----------
     P : (M, 2) ndarray
-        The curves' points in fine pixels, concatenated.
-    sizes : int ndarray
+        The curves' points in fine pixels, concatenated, ``spacing`` px apart.
+    sizes : (C,) int ndarray
         Points per curve.
     grad : FineGradient
-        The fine image and its smoothed derivatives.
+        The fine image and its smoothed versions.
     f : int
         The coarse scale's factor.
-    step, reach, spacing : float
-        Search step, search half-width (default f) and the curves' resampling, in fine pixels.
+    step : float
+        Search step, fine px.
+    reach : float, optional
+        Search half-width, fine px (default f).
+    spacing : float
+        The curves' resampling, fine px.
+    sigma : float, optional
+        Smoothing of the fine image, fine px (default f/2).
+    match_half, fit_half : float
+        Half-lengths of the matched filter and of the fit, in units of f px.
+    long_half : float, optional
+        Also fit over ±``long_half``·f px and keep that fit where it agrees with the short one within
+        ``LONG_FIT_AGREE_PX``.
     weighted : bool
-        Weight the local fits by the located maxima's squared heights (False: all points alike, as before
-        issue 13's fourth session).
+        Weight the local fits by the located maxima's squared heights (False: all points alike).
 
     Returns
     -------
@@ -163,17 +166,23 @@ def relocate(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, *, 
 
     Parameters
     ----------
-    P, sizes
-        The curves, concatenated, ``spacing`` px apart.
+    P : (M, 2) ndarray
+        The curves' points in fine pixels, concatenated, ``spacing`` px apart.
+    sizes : (C,) int ndarray
+        Points per curve.
     grad : FineGradient
+        The fine image and its smoothed versions.
     f : int
+        The coarse scale's factor.
     spacing : float
-    movable : bool ndarray, optional
+        The curves' resampling, fine px.
+    movable : (M,) bool ndarray, optional
         Only these points move (the others, placed already, stay as they are in every pass).
 
     Returns
     -------
     (M, 2) float64 ndarray
+        The placed points, same layout.
     """
     passes = REFINE_PASSES if f > 2 else 1
     out = np.asarray(P, np.float64)

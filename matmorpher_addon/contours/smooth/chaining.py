@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Chaining of the smooth contour detector's edge points (§2.4–2.6): links in a 5×5 window with the
-greedy conflict pass, five-point corner simplification, ordered chains (see the package notes for
-how the greedy pass is vectorised)."""
+greedy conflict pass, five-point corner simplification, ordered chains. Uses no bpy. How the greedy
+pass is vectorised: ``docs/design/smooth_contours.md`` §3."""
 
 from __future__ import annotations
 

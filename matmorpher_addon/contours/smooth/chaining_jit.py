@@ -1,8 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Chaining edge points into curves (§2.4–2.7): the compiled twins of ``smooth_contours.chains``.
-
-Part of the :mod:`..smooth_contours_jit` package (its docstring says why and how they mirror the NumPy code).
-"""
+"""Compiled twin of :mod:`.chaining`: links (§2.4), corner simplification (§2.5) and ordered chains
+(§2.6), sequential as the reference describes them. Uses no bpy."""
 
 from __future__ import annotations
 
@@ -12,7 +10,7 @@ import numpy as np
 
 from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
-# see the cache note in smooth_contours.constants)
+# see the cache note in constants)
 from .constants import (
     TAU)
 

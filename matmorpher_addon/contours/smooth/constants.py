@@ -1,15 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The smooth contour detector's constants, in one place for the NumPy code and the compiled kernels.
+"""The smooth contour detector's constants, in one place for the NumPy code and the compiled twins.
 
-Both paths (this package's NumPy modules and the ``smooth_contours_jit`` package) import
-these names from here, so they cannot drift apart. This module imports nothing from the
-package or the kernels, which is what lets the kernel modules import it without a cycle.
-
-Numba freezes a kernel's global constants into the compiled code, and its on-disk cache
-is keyed to the stamp of the kernel's own module only: after changing a value here,
-touch the modules of ``smooth_contours_jit/`` (or delete their cached ``*.nbi``/``*.nbc``
-files) so the kernels recompile. A stale cache shows as the compiled path disagreeing with the NumPy
-path in ``tests/engine/contours/test_smooth_contours.py``.
+Both paths import these names from here, so they cannot drift apart; this module imports nothing
+from the package, so the twins import it without a cycle. After changing a value, touch the
+``*_jit.py`` modules so the kernels recompile (``docs/design/smooth_contours.md`` §7).
 """
 
 from __future__ import annotations

@@ -113,14 +113,14 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
     eps : float
         The NFA threshold ε (accept a piece if NFA < ε; the method's ε = 1). The
         expected number of false pieces on noise is ≤ ε, so several detections that
-        share a budget of 1 (the scales of :mod:`.multiscale_contours`) each run with a
+        share a budget of 1 (the scales of :mod:`..multiscale`) each run with a
         part of it.
     seam_points : bool
         With ``wrap``: a curve cut at the tile's border also gets the point where it
         crosses the border (interpolated between its last point inside and its first
         outside). Without it the two pieces of a curve through the seam stop up to one
         point spacing short of it on each side: on a coarse scale's image that is up to
-        f fine pixels of edge lost at each seam (:mod:`.multiscale_contours` asks for it
+        f fine pixels of edge lost at each seam (:mod:`..multiscale` asks for it
         on its coarse scales).
 
     Returns

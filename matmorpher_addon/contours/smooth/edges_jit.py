@@ -1,8 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Edge points (§2.2–2.3): the compiled twin of ``smooth_contours.edges``.
-
-Part of the :mod:`..smooth_contours_jit` package (its docstring says why and how they mirror the NumPy code).
-"""
+"""Compiled twin of :mod:`.edges`: gradient and edge points (§2.2–2.3). Uses no bpy."""
 
 from __future__ import annotations
 
@@ -12,7 +9,7 @@ import numpy as np
 
 from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
-# see the cache note in smooth_contours.constants)
+# see the cache note in constants)
 from .constants import (
     TAU)
 

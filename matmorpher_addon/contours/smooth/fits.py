@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Smooth pieces of the contour detector (§2.8): line or circular-arc models of pieces (i, k) of a
 chain, whether a piece fits, and the largest fitting end per start by galloping, bisection and the
-seeded rounds described in the package notes."""
+seeded rounds of ``docs/design/smooth_contours.md`` §3."""
 
 from __future__ import annotations
 
@@ -171,7 +171,7 @@ def _longest_fits(X, Y, starts, ends, l_min):
     """For every global start index, the largest end k (same chain) whose piece fits, or −1.
 
     ``ends[g]`` is the last index of the chain of point g. Galloping then bisection,
-    assuming fitting is monotone in k (see the package notes); the search checks long
+    assuming fitting is monotone in k (``docs/design/smooth_contours.md`` §3); the search checks long
     pieces on a few points, and the result is verified on all of them.
     """
     n = X.size

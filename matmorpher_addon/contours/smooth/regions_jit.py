@@ -1,9 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The a-contrario test of a piece's lateral regions (§2.9–2.11) and the chain walk that calls it:
-the compiled twins of ``smooth_contours.regions`` and ``walk``.
-
-Part of the :mod:`..smooth_contours_jit` package (its docstring says why and how they mirror the NumPy code).
-"""
+"""Compiled twin of :mod:`.regions`: the lateral regions of one piece, the pre-test and the exact
+Mann–Whitney test (§2.9–2.11), per pixel with the NumPy code's expressions. Uses no bpy."""
 
 from __future__ import annotations
 
@@ -13,7 +10,7 @@ import numpy as np
 
 from ... import jit
 # the detector's constants, the same objects the NumPy code uses (Numba freezes them at compilation;
-# see the cache note in smooth_contours.constants)
+# see the cache note in constants)
 from .constants import (
     BINS, CLASS_E0, CLASS_E1, CLASS_E2, LOG10_NFA_UNDERFLOW, NT_CURV, OPERATOR_MASK, SCAN_MIN_SLOPE, SQRT2,
     TWO_PI, W_MAX, WINITZKI_A)

@@ -15,8 +15,8 @@ from .base import SmoothContourStats, check_progress
 __all__ = ["validate_chains"]
 
 _FEW_CHAINS = 16
-"""With this many blocked chains or fewer, a batch's fixed cost dominates: their next pieces are guessed.
-With more, guessing cost more than it saved (measured), so every batch holds only the asked pieces."""
+"""With this many blocked chains or fewer, a batch's fixed cost dominates: their next pieces are guessed
+(with more, every batch holds only the asked pieces)."""
 _GUESSED_PIECES = 16
 """Pieces guessed per blocked chain and batch (on the reject path and on the accept path) when few are left."""
 
@@ -26,7 +26,7 @@ def _walk_chain(start: int, n: int, K: list, same_end: bool, covered: bytearray,
     """Generator over the pieces (global indices) one chain tests, in the order of §2.8; receives verdicts.
 
     ``K[g]`` is the largest end whose piece from ``g`` fits (−1: none); every end from
-    ``g + l_min`` to ``K[g]`` is taken to fit (see the package notes).
+    ``g + l_min`` to ``K[g]`` is taken to fit (``docs/design/smooth_contours.md`` §3).
     """
     end = start + n - 1
     for g in range(start, end + 1 - l_min):
