@@ -204,7 +204,7 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
         return S_, np.concatenate(pts, axis=1)[:, :K]
 
     # an end that lies on what a finer scale kept is not tried (its prolongation could only duplicate it,
-    # and the tracking is the costly part: on metal_plates_006/height every coarse curve is such a duplicate)
+    # and the tracking is the costly part)
     rows = np.arange(2 * ok.size)
     if cover is not None and cover.parts:
         rows = np.nonzero(~cover.covered(np.concatenate([P[last[ok]], P[first[ok]]]), within))[0]
@@ -255,7 +255,7 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     log_nt = math.log10(rows.size * int(tried.sum()))
     best = np.argmin(log_p, axis=1)
     # kept when meaningful and reaching past the curve's own end (a shorter one would only swap the end's
-    # relocated points for a straight stretch: on the curved terraces that lost 0.006 recall)
+    # relocated points for a straight stretch)
     take = np.where((log_nt + log_p[np.arange(best.size), best] <= math.log10(eps)) & (best + 1 > back), best + 1, 0)
     if not take.any():
         return P, sizes
@@ -286,7 +286,6 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     idx = np.concatenate([np.arange(a, a + m_) for a, m_ in zip(st[grown].tolist(), new_sizes[grown].tolist())])
     # ...in the same passes as the curves of this scale (``relocate``): the tracked path wanders up to a few px
     # off the edge (each step turns towards a noisy maximum), which the last pass alone is too local to catch
-    # (painted lines σ 50, 9 seeds: precision 0.910 → 0.916 with the 2f sign stop)
     moved = relocate(P[idx], new_sizes[grown], grad, f, spacing=spacing, movable=new[idx])
     P[idx] = moved  # only the new stretches moved: the rest was placed already
     return P, new_sizes

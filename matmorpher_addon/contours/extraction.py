@@ -394,15 +394,24 @@ def material_contours(m, channels: Iterable[str] | str = AUTO, *, max_size: int 
     Parameters
     ----------
     m : Material
-    channels : ``"auto"`` (choose, see :func:`choose_channels`), or names from ``CONTOUR_CHANNELS``
-        (or "height,albedo")
-    max_size : long side of the detection image (inputs are downsampled, never upsampled)
-    tileable : filter with wrap-around borders (no false contours along the image border)
-    spacing_px : even spacing of the resampled points, in detection-image pixels (0: the detector's points)
-    max_points : optional cap on the pooled points (evenly subsampled); None or 0: no cap
-    Q : quantisation parameter of the detector, in 8-bit levels (see the module docstring)
-    scales : downsampling factors of the multi-scale detection (``(1,)``: the single-scale detector)
-    progress : ``progress(fraction, message) -> bool | None``; returning False cancels
+        The material (maps in [0, 1], normals unit vectors).
+    channels : str or iterable of str
+        ``"auto"`` (choose, see :func:`.channel_choice.choose_channels`), or names from
+        ``CONTOUR_CHANNELS`` (or ``"height,albedo"``).
+    max_size : int
+        Long side of the detection image, pixels (inputs are downsampled, never upsampled).
+    tileable : bool
+        Filter with wrap-around borders (no false contours along the image border).
+    spacing_px : float
+        Even spacing of the resampled points, detection-image pixels (0: the detector's points).
+    max_points : int, optional
+        Cap on the pooled points (evenly subsampled); None or 0: no cap.
+    Q : float
+        Quantisation parameter of the detector, 8-bit levels (see the module docstring).
+    scales : tuple of int
+        Downsampling factors of the multi-scale detection (``(1,)``: the single-scale detector).
+    progress : callable, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
 
     Returns
     -------

@@ -2,10 +2,10 @@
 """Tileable test images with known edges under grain noise, and the recall/precision of curves against them.
 Uses no bpy.
 
-The contour detector must find what an artist sees on noisy scanned materials
-(issue 13): painted road lines on asphalt, terrace edges in rock. These
-generators make such images with the true edge positions known exactly, so
-:mod:`.multiscale_contours` is checked against a known answer rather than
+The contour detector must find what an artist sees on noisy scanned materials:
+painted road lines on asphalt, terrace edges in rock. These generators make such
+images with the true edge positions known exactly, so the multi-scale detector
+(``contours/multiscale.py``) is checked against a known answer rather than
 against itself:
 
 - :func:`painted_lines`: bands of paint (luma 0.30 → 0.70 by default, 12 px wide)
@@ -19,6 +19,9 @@ against itself:
   and pores are a few pixels across, so it is a sum of white noise filtered at
   three widths (0.7, 1.5 and 3 px), with a heavy tail (a few bright and dark
   stones), normalised to the requested standard deviation in 0–255 levels.
+- :func:`disk_image`, :func:`square_inside` / :func:`square_distance`, :func:`tileable_texture`:
+  shapes for the single-scale detector's tests (a supersampled disk, a turned square and
+  its exact boundary distance, periodic blobs).
 
 Images are float64 on the 0–255 scale, pixel centres at integers, x = column,
 y = row (the detector's convention). :func:`edge_scores` gives the fraction of

@@ -128,6 +128,13 @@ def detect_smooth_contours_ex(image, *, Q: float = 2.0, wrap: bool = False, prog
     SmoothContourResult
         ``curves`` as :func:`detect_smooth_contours` returns them, and ``stats``
         (:class:`SmoothContourStats`: counts per stage, CPU time per stage, wall time).
+
+    Raises
+    ------
+    ValueError
+        ``image`` not 2-D or not finite, ``Q`` < 0, ``eps`` outside (0, 1].
+    Cancelled
+        When ``progress`` returns False.
     """
     t0 = time.perf_counter()
     img = np.asarray(image, dtype=np.float64)

@@ -17,7 +17,30 @@ from .nfa import log10_nt, log10_p_upper, mod2pi
 __all__ = ["RegionTester"]
 
 class RegionTester:
-    """Lateral regions and Mann–Whitney tests (§2.9–2.11) of pieces (gi, gk) of the point arrays X, Y, in batches."""
+    """Lateral regions and Mann–Whitney tests (§2.9–2.11) of pieces (gi, gk) of the point arrays X, Y, in batches.
+
+    Parameters
+    ----------
+    D : (Y, X) float64 ndarray
+        The difference image of §2.1.
+    X, Y : (M,) float64 ndarray
+        The chains' points, concatenated (pixels).
+    q : float
+        The quantisation step Q; region 1 is shifted by κ·Q (§2.10).
+    xy_size : float
+        X·Y of the number of tests (scaled by ε^(−2/3) to test against ε).
+    stats : SmoothContourStats
+        Receives the batch, piece and sample counts and the ``ev_*`` CPU times.
+
+    Attributes
+    ----------
+    Dext : (2·X·Y,) float64 ndarray
+        D, then D + κQ: a sample of pixel q in region 1 reads ``Dext[q + X·Y]``.
+    bins : (2·X·Y,) uint8 ndarray
+        The pre-test's value bin of each entry of ``Dext``.
+    vmin, scale : float
+        The integer quantisation of the values in the exact test's sort keys.
+    """
 
     _VAL_BITS = 31
     _VAL_SCALE = float(2 ** 20)
@@ -59,7 +82,21 @@ class RegionTester:
         self._t0 = t
 
     def evaluate(self, gi: np.ndarray, gk: np.ndarray, details: bool = False):
-        """Accept flags of pieces (gi, gk); with ``details``, also U, n1, n2, log10 NFA per operator."""
+        """Whether each piece (gi, gk) is accepted (NFA < 1 for one of the six operators, §2.11).
+
+        Parameters
+        ----------
+        gi, gk : (P,) int64 ndarray
+            First and last point of each piece.
+        details : bool
+            Also return the statistics (and skip the pre-test).
+
+        Returns
+        -------
+        (P,) bool ndarray
+            The verdicts; with ``details`` a pair (verdicts, dict of ``U``, ``n1``, ``n2``, ``log_nfa``:
+            (P, 6) per operator, ``L``: (P,) lengths in px, ``line``: (P,) bool).
+        """
         P = gi.size
         if P == 0:
             return np.zeros(0, bool)

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Tests of D(M, θ) (matmorpher_addon/contours/extraction.py) and ``matmorpher contours`` (issue 4)."""
+"""Tests of D(M, θ) (matmorpher_addon/contours/extraction.py) and ``matmorpher contours``."""
 
 from __future__ import annotations
 
