@@ -2,8 +2,8 @@
 """The two weightings of the transport's data term, as strategies of the outer iterations. Uses no bpy.
 
 ``TransportSettings.weighting`` chooses how the fit term weighs each point's k
-neighbours and, with it, the rules around every solve (the objective is written out in
-the package docstring):
+neighbours and, with it, the rules around every solve (the objective and both weightings are
+written out in ``docs/design/formulas.md``, "Transport grid"):
 
 - :class:`Normalized` (the default): normalised per-point weights with a confidence,
   reverse correspondences, coarse-to-fine iterations, the boundary constraints made
@@ -19,10 +19,14 @@ of branching on the name.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-from . import kernels_jit as _tkernels
-from .compiled import _try_kernel, _use_kernels
+from .. import jit
+from . import weighting_jit
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Weighting", "Normalized", "Authors", "weighting", "pair_weights"]
 
@@ -111,12 +115,14 @@ class Normalized(Weighting):
 
     def data_term(self, d, j, Qx, Qy, Q2, scale: float):
         s = self.settings
-        if _use_kernels():
-            term = _try_kernel(_tkernels.data_term, d, j, Qx, Qy, Q2, float(s.kernel), float(s.s), float(s.eps),
-                               float(s.confidence_scale), float(s.data_weight * scale))
-            if term:
-                W, Cx, Cy, const_raw = term
+        if jit.available():
+            try:
+                W, Cx, Cy, const_raw = jit.call(weighting_jit.data_term, d, j, Qx, Qy, Q2, float(s.kernel),
+                                                float(s.s), float(s.eps), float(s.confidence_scale),
+                                                float(s.data_weight * scale))
                 return W, np.stack([Cx, Cy], axis=1), const_raw
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "transport", exc)
         return super().data_term(d, j, Qx, Qy, Q2, scale)
 
 
