@@ -22,6 +22,23 @@ CONTOURS_NAME = "MatMorpher Contours"
 
 
 def contour_options(s) -> dict:
+    """The contour settings of the Contours panel, in the engine's terms.
+
+    Parameters
+    ----------
+    s : MatMorpherSettings
+        ``Scene.matmorpher``.
+
+    Returns
+    -------
+    dict
+        ``channels`` ("auto" or a tuple of map names), ``Q``, ``max_points`` (None: no cap).
+
+    Raises
+    ------
+    MatMorpherError
+        No channel ticked.
+    """
     if 'AUTO' in s.contour_channels:
         channels = "auto"  # Auto wins over channels ticked beside it: it chooses among all of them
     else:
@@ -43,7 +60,20 @@ SIDEBAR_WORDS = {
 
 
 def contour_report(ca, cb, q: float) -> str:
-    """The Contours panel's report of A and B, one line each (``contours.report.report_lines``)."""
+    """The Contours panel's report of A and B (``contours.report.report_lines``).
+
+    Parameters
+    ----------
+    ca, cb : ContourResult
+        The contours of A and B.
+    q : float
+        The Q setting, for the advice.
+
+    Returns
+    -------
+    str
+        A "A: ..." and a "B: ..." line, each followed by its indented details.
+    """
     from ..matmorpher_addon.contours.report import report_lines
 
     lines = []
@@ -60,7 +90,17 @@ def contour_warnings(report: str) -> list[str]:
 
     The report's lines read "warning: only 0 contour points ..." under their material's "A: ..."
     line; the status bar adds its own "Warning:", and without the material the artist cannot
-    tell which source to fix ("Warning: warning: only 0 ..." before).
+    tell which source to fix.
+
+    Parameters
+    ----------
+    report : str
+        What :func:`contour_report` returned.
+
+    Returns
+    -------
+    list of str
+        "Contours of A: ..." per warning.
     """
     out, side = [], ""
     for line in report.splitlines():
@@ -74,6 +114,22 @@ def contour_warnings(report: str) -> list[str]:
 
 
 def transport_settings(s):
+    """The Transport panel's settings as a ``TransportSettings``.
+
+    Parameters
+    ----------
+    s : MatMorpherSettings
+        ``Scene.matmorpher``.
+
+    Returns
+    -------
+    TransportSettings
+
+    Raises
+    ------
+    MatMorpherError
+        A grid size below 2.
+    """
     from ..matmorpher_addon.transport import TransportSettings
 
     if s.grid_size < 2:
@@ -90,7 +146,22 @@ sources and settings detect once."""
 
 
 def compute_contours(pair, opts, progress, lo=0.0, hi=1.0):
-    """Contours of A and B with the sidebar's channels and Q (engine call), on ``lo..hi`` of ``progress``."""
+    """Contours of A and B with the sidebar's channels and Q, memoised across operators.
+
+    Parameters
+    ----------
+    pair : (Material, Material)
+    opts : dict
+        What :func:`contour_options` returned.
+    progress : Progress
+    lo, hi : float
+        The part of ``progress`` the detection reports on.
+
+    Returns
+    -------
+    (ContourResult, ContourResult)
+        ``contours.extraction.pair_contours``' result.
+    """
     global _MEMO
     from ..matmorpher_addon.contours.memo import ContourMemo
     from ..matmorpher_addon.contours.extraction import pair_contours
