@@ -8,7 +8,7 @@
 - :mod:`.morph`: the frame at α: warp and inverse, histogram-aware blend (§5.1), normal
   details (§5.2), the NumPy evaluator of the ``shaders`` programs (§5.3);
 - :mod:`.bake`: frames and sequences written to files, with a contact sheet;
-- :mod:`.amplify`: a data set grown from a material library (§6);
+- :mod:`.amplify`: a data set grown from a material library (the application of §2 and §8);
 - :mod:`.cli`: the ``matmorpher`` command line;
 
 and the shared modules: :mod:`.errors`, :mod:`.notices`, :mod:`.progress`,

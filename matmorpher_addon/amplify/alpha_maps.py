@@ -2,7 +2,7 @@
 """Random soft α maps that tile, for growing a data set from one pair (``matmorpher amplify``). Uses no bpy.
 
 An α map drives a spatially varying morph (paper §5.3): where α is 0 the texel is
-A's, where it is 1 it is B's. For material-database amplification (paper §6) one
+A's, where it is 1 it is B's. For material-database amplification (paper §2, §8) one
 pair gives many samples by drawing many α maps. Each map here is
 
     α(u, v) = smoothstep(t − w, t + w, n(u, v)),

@@ -2,7 +2,7 @@
 """A material library on disk: its material folders, their content hashes, and pairs drawn from them. Uses no bpy.
 
 ``matmorpher amplify LIBRARY`` morphs the materials of a library into each other
-(paper §6, material database amplification). Here:
+(material database amplification, paper §2 and §8). Here:
 
 - :func:`find_materials`: every folder under LIBRARY holding at least one file the
   loader recognises as a map (``io.map_names.classify_map_file``), named by its path

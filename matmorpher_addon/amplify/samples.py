@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The work of ``matmorpher amplify``: prepare a material once, morph a pair into its samples. Uses no bpy.
 
-Material-database amplification (paper §6): the materials of a library are morphed
+Material-database amplification (the application the paper names in §2 and §8): the materials of a library are morphed
 into each other, each pair giving several *samples* (one frame of a sequence, one
 fixed α, or one random soft α map, :mod:`.alpha_maps`), each sample one folder of maps.
 This module holds the two tasks a worker runs, as plain functions of plain data

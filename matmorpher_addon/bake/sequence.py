@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Baking morphs to texture files: one α or a sequence, with a contact sheet. Uses no bpy.
 
-Paper §5.3 and §6 (the morph of A into B at α, and its use to grow material data
+Paper §5.3 and §8 (the morph of A into B at α, and its use to grow material data
 sets); the command line's interface (docs/design/product.md) gives the file names, which other tools script against:
 
 - one α (a number or an α map): ``DIR/<map>.<ext>``;

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """``matmorpher amplify LIBRARY --out DATASET``: grow a data set by morphing a library's materials into each other. Uses no bpy.
 
-Paper §6 (material database amplification). Every material folder under LIBRARY
+Material database amplification (paper §2 and §8). Every material folder under LIBRARY
 (``amplify.library.find_materials``); ordered pairs chosen by ``--pairs all`` (both directions),
 ``--partners K --seed S`` (K partners per material) or ``--pairs PAIRS.csv`` (the
 CSV of ``matmorpher batch``); per pair a sequence (``--frames N``: one sample per frame),
