@@ -86,7 +86,22 @@ def _trace_image(socket):
 
 
 def find_principled(material):
-    """The Principled BSDF that reaches the active Material Output (or the only one in the tree)."""
+    """The Principled BSDF that reaches the active Material Output (or the only one in the tree).
+
+    Parameters
+    ----------
+    material : bpy.types.Material
+
+    Returns
+    -------
+    (bpy.types.Node, bpy.types.Node or None)
+        The Principled BSDF and the Material Output (None when the tree has none).
+
+    Raises
+    ------
+    MatMorpherError
+        No node tree, or no single Principled BSDF to read.
+    """
     tree = material.node_tree
     if tree is None:
         raise MatMorpherError(f"material '{material.name}' has no node tree: give it a Principled BSDF")
@@ -115,7 +130,21 @@ def _srgb_encode(linear: np.ndarray) -> np.ndarray:
 
 
 def image_pixels(image) -> np.ndarray:
-    """Pixels of a Blender image as float32 (H, W, C), row 0 at the top (Blender stores bottom-up)."""
+    """Pixels of a Blender image, row 0 at the top (Blender stores them bottom-up).
+
+    Parameters
+    ----------
+    image : bpy.types.Image
+
+    Returns
+    -------
+    (H, W, C) float32 ndarray
+
+    Raises
+    ------
+    MatMorpherError
+        An image without pixels (missing or unreadable file).
+    """
     w, h = image.size
     c = image.channels
     if w == 0 or h == 0:
@@ -155,6 +184,16 @@ def _read(entry, want: str):
 
 def read_material(material) -> Material:
     """An engine :class:`Material` from a Blender material, on the grid of its largest map.
+
+    Parameters
+    ----------
+    material : bpy.types.Material
+        A material whose Principled BSDF is fed by image textures.
+
+    Returns
+    -------
+    Material
+        In the engine's conventions; ``info`` says which image fed each map and what was assumed.
 
     Raises
     ------

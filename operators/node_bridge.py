@@ -131,6 +131,32 @@ def build_morph_material(name: str, role: str, arrays, config, *, path: str, mat
     On the grid path α comes from the ``mm_alpha_s`` attribute the displacement writes;
     on the UV path from the group's Alpha input, driven by ``scene.matmorpher.alpha``
     (or from the α image when ``config.alpha_source`` is "image").
+
+    Parameters
+    ----------
+    name : str
+        The material's name.
+    role : str
+        What MatMorpher made it for (``Material.matmorpher.role``).
+    arrays : (dict, dict)
+        The programs' images and lookup tables (``morph.frame.pair_program_inputs``).
+    config : MorphConfig
+        The programs' static configuration (:func:`morph_config`).
+    path : {"grid", "uv"}
+    material_size : (int, int)
+        (W, H) of the materials' grid (the height normals' texel size).
+    scene : bpy.types.Scene
+        Drives the α input.
+    uv_scale : float
+        World units per UV unit of the surface.
+    uv_map : str
+        The UV map the UV path reads.
+    alpha_image : bpy.types.Image, optional
+        The painted α image, when ``config`` reads one.
+
+    Returns
+    -------
+    bpy.types.Material
     """
     from ..node_groups import morph_group
 
