@@ -165,8 +165,23 @@ def ensure_node_group(name: str, tree_type: str, version: str,
                       build: Callable[[TreeBuilder], None], *, force: bool = False) -> bpy.types.NodeTree:
     """The node group ``name`` at ``version``: reused, rebuilt in place, or created.
 
-    ``build`` receives a :class:`TreeBuilder` on an empty tree and declares the
-    interface and nodes. The tree is stamped with ``version`` afterwards.
+    Parameters
+    ----------
+    name : str
+        The group's name (never a ``.001`` copy).
+    tree_type : str
+        ``"ShaderNodeTree"`` or ``"GeometryNodeTree"``.
+    version : str
+        The stamp; a group with another stamp is rebuilt in place.
+    build : callable
+        ``build(TreeBuilder)`` on an empty tree declares the interface and the nodes.
+    force : bool
+        Rebuild even when the stamp matches.
+
+    Returns
+    -------
+    bpy.types.NodeTree
+        Stamped with ``version``.
     """
     tree = bpy.data.node_groups.get(name)
     if tree is not None and tree.bl_idname != tree_type:
@@ -219,11 +234,21 @@ def auto_layout(tree: bpy.types.NodeTree, dx: float = 220.0, dy: float = 40.0) -
 
 
 def ensure_float_image(name: str, array: np.ndarray) -> bpy.types.Image:
-    """A packed, Non-Color float image holding ``array`` (H, W[, C]) with row 0 at the top.
+    """A packed, Non-Color float image holding ``array``.
 
     Reused by name when its size matches (pixels rewritten), otherwise replaced
     under the same name. Packed with a fake user so it survives save and reload
     bit-exact (docs/design/blender.md); never a ``.001`` copy.
+
+    Parameters
+    ----------
+    name : str
+    array : (H, W) or (H, W, C) float ndarray
+        Row 0 at the top (engine order).
+
+    Returns
+    -------
+    bpy.types.Image
     """
     a = np.asarray(array, dtype=np.float32)
     if a.ndim == 2:

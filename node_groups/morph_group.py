@@ -71,12 +71,27 @@ def ensure_morph_group(name: str, images: Mapping[str, bpy.types.Image], config:
                        alpha_from_attribute: bool | None = None) -> bpy.types.NodeTree:
     """The morph shader group ``name`` for ``config`` (reused, rebuilt or created).
 
-    ``images`` maps the op protocol's image and table names (``config.images()``
-    and ``config.luts()``) to Blender images (see
-    :func:`~.builder.ensure_float_image`). ``material_size`` is (W_m, H_m) of the
-    ``A.*``/``B.*`` images. ``alpha_from_attribute`` (default: True on the grid
-    path) reads α from the ``mm_alpha_s`` attribute the geometry-nodes group
-    writes, so shading uses exactly the α that displaced the grid.
+    Parameters
+    ----------
+    name : str
+    images : mapping
+        The op protocol's image and table names (``config.images()`` and ``config.luts()``)
+        -> Blender images (:func:`~.builder.ensure_float_image`).
+    config : MorphConfig
+        The programs' static configuration.
+    path : {"grid", "uv"}
+        The preview grid's exact inverse, or the UV path's fixed-point inverse.
+    material_size : (int, int)
+        (W_m, H_m) of the ``A.*`` / ``B.*`` images.
+    uv_map : str
+        The UV map the UV path reads ("" the active one).
+    alpha_from_attribute : bool, optional
+        Read α from the ``mm_alpha_s`` attribute the geometry-nodes group writes, so shading
+        uses exactly the α that displaced the grid (default: True on the grid path).
+
+    Returns
+    -------
+    bpy.types.NodeTree
     """
     if path not in PATHS:
         raise ValueError(f"path must be one of {PATHS}, not {path!r}")
