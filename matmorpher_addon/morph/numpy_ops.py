@@ -480,7 +480,7 @@ class NumpyOps:
         from . import resample
 
         given = self._given_bounds.get(bank.prefix)
-        if (given is not None and given.source == resample._address(bank.data)
+        if (given is not None and given.source == resample.data_address(bank.data)
                 and given.fits(bank.shape, bank.channels, self.filter, wrap)):
             return given
         key = (self.filter, wrap)

@@ -1,58 +1,17 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Reconstruction filters for fetching a material's maps between texels. Uses no bpy.
+"""The fetch of a material's maps between texels: reconstruction filters and their dering clamp. Uses no bpy.
 
-Every morph frame samples A at p₁ = f_S⁻¹(q) and B at p₂ = f(p₁), almost never at
-texel centres. A bilinear fetch there is a low-pass filter: at a ½-texel offset it
-keeps 0.80 of the albedo luma's standard deviation and 0.71 of its mean gradient
-(paving_stones_130), so a morph sequence goes soft between its crisp endpoints.
-The filters (``FILTERS``), all interpolating (the texel centres return the texels,
-so the endpoints of a morph are unchanged):
+Every morph frame samples A at p₁ = f_S⁻¹(q) and B at p₂ = f(p₁) (Gauthier et al. 2021, §5.3),
+almost never at texel centres. :func:`sample` reads an image there with one of :data:`FILTERS`
+(all interpolating: a texel centre returns its texel), clamping the sharp filters' overshoot to
+the range of the texels their taps read (:class:`FetchBounds`, computed once per image by
+:func:`fetch_bounds`, widened on 2-texel ridges by :data:`RIDGE_OVERSHOOT`). The filters, the
+clamp and the ridge allowance are described in docs/design/formulas.md, "Fetching between
+texels"; ``tests/benchmarks/bench_sharpness.py --filters [--ideal]`` prints their figures.
 
-- ``bilinear`` — 2×2 taps, the Blender Image Texture node's *Linear*, what the live
-  node group does. (:mod:`.numpy_backend` runs it in its own sparse gather.)
-- ``catmull_rom`` — Keys' cubic convolution with a = −½, 4×4 taps: exact on quadratics,
-  but the softest of the sharp ones.
-- ``bicubic`` — Keys with a = −0.75 (the "bicubic" of most image editors), 4×4 taps.
-- ``bicubic_sharp`` — Keys with a = −1 (Rifman's original cubic convolution), 4×4 taps:
-  **the default of the bakes**. Against the band-limited (Fourier) shift of six CC0 maps
-  (albedo luma and height, three sub-texel shifts) its error is that of the best Keys
-  kernel (rms 0.107 of the std; a = −0.75: 0.108, −0.9: 0.106, −½: 0.105 unclamped but
-  softest) and it keeps the most of the gradient (0.978 on average, a = −0.75 0.948; the
-  band-limited shift keeps 0.91–1.02 per map): not sharper than the signal on average.
-- ``lanczos3`` — the windowed sinc sinc(x)·sinc(x/3), |x| < 3, 6×6 taps normalised per
-  axis: the truest (rms 0.093) but softer than ``bicubic_sharp`` after the clamp, at 2.6× its
-  cost, which the 2K bake budget does not leave room for.
-
-Sharp filters ring at hard edges (overshoot beyond the step: 12–30%). ``dering`` (on in the
-bakes) clamps each channel to the range of the texels the taps read — the 4×4 (6×6)
-footprint, not only the 2×2 texels around the sample: a step edge's overshoot lies beyond
-both its levels, so it is removed either way, but fine texture keeps more of its contrast
-(paving → metal with the a = −0.75 kernel: worst mean gradient 0.932 against 0.924 with the
-2×2 clamp). The range is precomputed once per image (:func:`fetch_bounds`, 2 bytes per
-channel, kept with the material's packed bank by
-``morph.MaterialPrecomputation.fetch_bounds``), so the kernel reads two codes per channel
-instead of comparing 16 taps (which cost 1.5× the 2×2 clamp).
-
-The range is widened on 2-texel ridges and valleys (``RIDGE_OVERSHOOT``): a line two texels
-wide (facade_005's mortar grid in its height, wood grain near the Nyquist frequency, a metal
-plate's seam) has its band-limited peak *between* its texels, 27% of its height above them, and
-a plain clamp cuts it off — the line goes dim and wide at a ½-texel phase. Where the sample's
-two core texels of both core rows (columns) lie above the two outer ones, the clamp lets the
-filter overshoot by a quarter of that excess (Keys a = −1 gives 25%). A step edge is no ridge,
-so its overshoot is still removed: no halos. Measured through the morph against an ideal
-(band-limited) fetch, ``bench_sharpness.py --ideal``: the plain clamp lost 5–7% of the height
-gradient on those maps, 80–95% of it beside 2-texel ridges. Normals are renormalised by the
-programs after the fetch (``shaders.morph_programs.fetch``). Figures:
-``tests/benchmarks/bench_sharpness.py --filters [--ideal]``.
-
-Positions are Blender UVs (:mod:`.coords`): texel (r, c) of an H × W image has its
-centre at u = (c + ½)/W, v = 1 − (r + ½)/H. ``wrap``: Repeat (tileable materials),
-else Extend (the edge texel repeated).
-
-The compiled kernel (:mod:`.jit`, one pass per sample over its taps, the nine channels
-of a packed bank in registers) and the NumPy code compute the same sums (float32 vs
-float64: within 5e-7); the NumPy code runs without Numba and is the reference the
-tests compare against.
+Positions are Blender UVs (:mod:`..coords`); ``wrap``: Repeat (tileable materials), else Extend.
+The compiled twin (:mod:`.resample_jit`, docs/design/compiled.md) and the NumPy code, the
+reference, compute the same sums (float32 against float64: within 5e-7).
 """
 
 from __future__ import annotations
@@ -64,11 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import jit
+from . import resample_jit
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FILTERS", "SHARP_FILTERS", "DEFAULT_FILTER", "RIDGE_OVERSHOOT", "FetchBounds", "fetch_bounds", "taps",
-           "weights", "sample"]
+__all__ = ["FILTERS", "SHARP_FILTERS", "DEFAULT_FILTER", "KEYS_A", "RIDGE_OVERSHOOT", "CHANNELS", "FetchBounds",
+           "fetch_bounds", "data_address", "taps", "weights", "sample"]
 
 F32 = np.float32
 FILTERS = ("bilinear", "catmull_rom", "bicubic", "bicubic_sharp", "lanczos3")
@@ -81,6 +41,9 @@ KEYS_A = {"catmull_rom": -0.5, "bicubic": -0.75, "bicubic_sharp": -1.0}
 #: their sides (:func:`fetch_bounds`): the band-limited peak of a 2-texel line between its texels is
 #: +27% of its height, Keys a = −1 gives +25%
 RIDGE_OVERSHOOT = 0.25
+#: the channels of a packed bank (``precomputation.MaterialPrecomputation``), the only count the
+#: kernels of :mod:`.resample_jit` read (other counts are padded or split into nine-channel parts)
+CHANNELS = 9
 
 
 def taps(name: str) -> int:
@@ -348,7 +311,7 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
             rows = max(16, -(-H // 8))
 
             def band(r0: int) -> None:
-                jit.call(_bounds9, flat, H, W, k, bool(wrap), offset, inv, _CODE_GUARD, ridge, m, r0,
+                jit.call(resample_jit.bounds9, flat, H, W, k, bool(wrap), offset, inv, _CODE_GUARD, ridge, m, r0,
                          min(H, r0 + rows), out)
 
             map_bands(band, range(0, H, rows))
@@ -357,12 +320,12 @@ def fetch_bounds(data: np.ndarray, shape: tuple[int, int], *, filter: str = DEFA
             codes = None
     if codes is None:
         codes = _bounds_numpy(data, (H, W), k, bool(wrap), offset, inv, ridge)
-    return FetchBounds(codes, offset.astype(F32), scale, (H, W), k, bool(wrap), _address(data), ridge)
+    return FetchBounds(codes, offset.astype(F32), scale, (H, W), k, bool(wrap), data_address(data), ridge)
 
 
 def _channel_range(data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-channel (min, max) of (n, C) rows. NumPy reduces over the long axis of an (n, C) array
-    one element at a time (0.34 s at 2K × 9); as rows of 256 texels it vectorises (~10× faster)."""
+    """Per-channel (min, max) of (n, C) rows, reduced as rows of 256 texels (NumPy reduces over the
+    long axis of an (n, C) array one element at a time; over rows of 256·C values it vectorises)."""
     n, C = data.shape
     m = n - n % 256
     parts = [data[m:]] if m < n else []
@@ -373,226 +336,10 @@ def _channel_range(data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return both.min(axis=0), both.max(axis=0)
 
 
-def _address(data: np.ndarray) -> int:
+def data_address(data: np.ndarray) -> int:
+    """The address of ``data``'s first element: ``FetchBounds.source``, which tells a caller whether
+    given bounds were computed from this very array."""
     return int(data.__array_interface__["data"][0])
-
-
-# ------------------------------------------------------------------ compiled kernels
-# Literal loop bounds everywhere (taps per axis, and CHANNELS = 9: the packed banks of
-# morph.MaterialPrecomputation): LLVM then keeps the nine sums and ranges in registers and
-# vectorises over the channels — ~3× faster than with the channel count as an argument.
-CHANNELS = 9
-
-
-@jit.kernel
-def _sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, out):  # pragma: no cover - compiled
-    # one function with the taps' loop and the nine channels written out: LLVM keeps the nine
-    # sums in registers (an accumulator array, or the taps in a called kernel, went through
-    # memory: 1.5× slower)
-    n = u.shape[0]
-    k = 6 if lanczos else 4
-    wx = np.empty(6, np.float32)
-    wy = np.empty(6, np.float32)
-    cols = np.empty(6, np.int64)
-    rows = np.empty(6, np.int64)
-    centre = k // 2 - 1
-    for s in range(n):
-        x = u[s] * W - 0.5
-        y = (1.0 - v[s]) * H - 0.5
-        x0 = math.floor(x)
-        y0 = math.floor(y)
-        if lanczos:
-            _lanczos3_weights(x - x0, wx)
-            _lanczos3_weights(y - y0, wy)
-        else:
-            _keys_weights(x - x0, a, wx)
-            _keys_weights(y - y0, a, wy)
-        _indices(int(x0) - centre, int(y0) - centre, W, H, wrap, cols, rows, k)
-        a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = np.float32(0.0)
-        for j in range(k):
-            for i in range(k):
-                wt = wy[j] * wx[i]
-                b = (rows[j] + cols[i]) * 9
-                a0 += wt * data[b]
-                a1 += wt * data[b + 1]
-                a2 += wt * data[b + 2]
-                a3 += wt * data[b + 3]
-                a4 += wt * data[b + 4]
-                a5 += wt * data[b + 5]
-                a6 += wt * data[b + 6]
-                a7 += wt * data[b + 7]
-                a8 += wt * data[b + 8]
-        out[0, s] = a0
-        out[1, s] = a1
-        out[2, s] = a2
-        out[3, s] = a3
-        out[4, s] = a4
-        out[5, s] = a5
-        out[6, s] = a6
-        out[7, s] = a7
-        out[8, s] = a8
-        if dering:
-            # clamp to the range of the taps: FetchBounds at the floor texel (x₀, y₀) (rows[centre],
-            # cols[centre]), 2 bytes per channel (finding the min and max of the taps here cost 1.5× the
-            # 2×2 clamp of the first version)
-            t = (rows[centre] + cols[centre]) * 18
-            for c in range(9):
-                lo = offset[c] + scale[c] * np.float32(codes[t + c])
-                hi = offset[c] + scale[c] * np.float32(codes[t + 9 + c])
-                out[c, s] = min(max(out[c, s], lo), hi)
-
-
-@jit.kernel
-def _bounds9(data, H, W, k, wrap, offset, inv, guard, ridge, margin, r0, r1, codes):  # pragma: no cover - compiled
-    # separable: the min and max over the k columns of each input row (a ring of the k rows a
-    # window needs, each row computed once), then over the k rows; then outward-rounded codes.
-    # Scalar accumulators and one store per value (min/max into the ring arrays tap by tap was
-    # 10× slower). Rows r0 … r1 − 1 of the output (bands on the engine's threads).
-    off = k // 2 - 1
-    hlo = np.empty((k, W * 9), np.float32)
-    hhi = np.empty((k, W * 9), np.float32)
-    held = np.full(k, -(2 ** 62), np.int64)  # the (unwrapped) input row each ring slot holds
-    order = np.empty(k, np.int64)
-    cols = np.empty((W, k), np.int64)  # the k columns of each window, wrapped or clamped, × 9
-    for x in range(W):
-        for i in range(k):
-            xc = x - off + i
-            cols[x, i] = (xc % W if wrap else min(max(xc, 0), W - 1)) * 9
-    near = np.empty((W, 4), np.int64)  # columns x − 1 … x + 2 × 9 (the ridge test's, for any k)
-    for x in range(W):
-        for i in range(4):
-            xc = x - 1 + i
-            near[x, i] = (xc % W if wrap else min(max(xc, 0), W - 1)) * 9
-    rb = np.empty(4, np.int64)  # rows r − 1 … r + 2 × W × 9
-    for r in range(r0, r1):
-        for j in range(k):
-            ur = r - off + j
-            slot = ur % k
-            if held[slot] == ur:
-                continue
-            held[slot] = ur
-            yr = ur % H if wrap else min(max(ur, 0), H - 1)
-            base = yr * W * 9
-            for x in range(W):
-                for c in range(9):
-                    q = data[base + cols[x, 0] + c]
-                    lo = q
-                    hi = q
-                    for i in range(1, k):
-                        q = data[base + cols[x, i] + c]
-                        lo = min(lo, q)
-                        hi = max(hi, q)
-                    hlo[slot, x * 9 + c] = lo
-                    hhi[slot, x * 9 + c] = hi
-        for j in range(k):  # the ring's slots in window order (no modulo in the loops below)
-            order[j] = (r - off + j) % k
-        t0 = r * W * 18
-        for j in range(4):
-            yr = r - 1 + j
-            rb[j] = (yr % H if wrap else min(max(yr, 0), H - 1)) * W * 9
-        for x in range(W):
-            for c in range(9):
-                lo = hlo[order[0], x * 9 + c]
-                hi = hhi[order[0], x * 9 + c]
-                for j in range(1, k):
-                    lo = min(lo, hlo[order[j], x * 9 + c])
-                    hi = max(hi, hhi[order[j], x * 9 + c])
-                if ridge > 0.0:  # the NumPy twin is _ridge_excess
-                    up = 0.0
-                    dn = 0.0
-                    for axis in range(2):
-                        rise = np.inf
-                        sink = np.inf
-                        for m in range(1, 3):  # the two core rows (axis 0) or columns (axis 1)
-                            if axis == 0:
-                                b = rb[m] + c
-                                p0 = data[b + near[x, 0]]
-                                p1 = data[b + near[x, 1]]
-                                p2 = data[b + near[x, 2]]
-                                p3 = data[b + near[x, 3]]
-                            else:
-                                b = near[x, m] + c
-                                p0 = data[rb[0] + b]
-                                p1 = data[rb[1] + b]
-                                p2 = data[rb[2] + b]
-                                p3 = data[rb[3] + b]
-                            rise = min(rise, min(p1, p2) - max(p0, p3))
-                            sink = min(sink, min(p0, p3) - max(p1, p2))
-                        up = max(up, rise)
-                        dn = max(dn, sink)
-                    lo = lo - ridge * dn
-                    hi = hi + ridge * up
-                xl = (lo - offset[c]) * inv[c]
-                xh = (hi - offset[c]) * inv[c]
-                qlo = math.floor(xl - guard)
-                qhi = math.ceil(xh + guard)
-                if xl > margin - 0.5:  # at the channel's extreme: its code (see _quantise)
-                    qlo = max(qlo, margin)
-                if xh < 255 - margin + 0.5:
-                    qhi = min(qhi, 255 - margin)
-                codes[t0 + x * 18 + c] = min(max(qlo, 0.0), 255.0)
-                codes[t0 + x * 18 + 9 + c] = min(max(qhi, 0.0), 255.0)
-
-
-@jit.kernel
-def _keys_weights(t, a, w):  # pragma: no cover - compiled (the NumPy twin is weights())
-    # Keys' cubic convolution kernel at the distances 1 + t, t, 1 − t, 2 − t
-    d = 1.0 + t
-    w[0] = a * (((d - 5.0) * d + 8.0) * d - 4.0)
-    w[1] = ((a + 2.0) * t - (a + 3.0)) * t * t + 1.0
-    d = 1.0 - t
-    w[2] = ((a + 2.0) * d - (a + 3.0)) * d * d + 1.0
-    d = 2.0 - t
-    w[3] = a * (((d - 5.0) * d + 8.0) * d - 4.0)
-
-
-@jit.kernel
-def _lanczos3_weights(t, w):  # pragma: no cover - compiled (the NumPy twin is weights())
-    # sinc(d)·sinc(d/3) at d_j = t + 2 − j: with θ = π t / 3 the six angles π d_j / 3 are
-    # θ + (2 − j) π/3, so one sin and one cos give all of them (sin π d_j = ±sin 3θ);
-    # twelve sin calls per sample would cost about as much as the 36 taps
-    if t < 1e-6:
-        for j in range(6):
-            w[j] = 0.0
-        w[2] = 1.0
-        return
-    th = math.pi * t / 3.0
-    sn, cs = math.sin(th), math.cos(th)
-    s3 = sn * (3.0 - 4.0 * sn * sn)  # sin 3θ = sin π t
-    total = 0.0
-    for j in range(6):
-        k = 2 - j
-        ang = k * (math.pi / 3.0)
-        sk = sn * math.cos(ang) + cs * math.sin(ang)  # sin(θ + kπ/3) = sin(π d_j / 3)
-        sin_pd = s3 if (abs(k) % 2 == 0) else -s3  # sin(π t + kπ)
-        d = t + k
-        wj = 3.0 * sin_pd * sk / (math.pi * math.pi * d * d)
-        w[j] = wj
-        total += wj
-    for j in range(6):
-        w[j] /= total
-
-
-@jit.kernel
-def _indices(cx0, cy0, W, H, wrap, cols, rows, k):  # pragma: no cover - compiled
-    # one integer modulo per axis, then steps with a compare: a modulo per tap (eight or
-    # twelve 64-bit divisions per sample) cost as much as the filter's arithmetic
-    if wrap:
-        cx = cx0 % W
-        cy = cy0 % H
-        for j in range(k):
-            cols[j] = cx
-            rows[j] = cy * W
-            cx += 1
-            if cx == W:
-                cx = 0
-            cy += 1
-            if cy == H:
-                cy = 0
-    else:
-        for j in range(k):
-            cols[j] = min(max(cx0 + j, 0), W - 1)
-            rows[j] = min(max(cy0 + j, 0), H - 1) * W
 
 
 def _compiled(data: np.ndarray, shape, u, v, wrap: bool, name: str, bounds: "FetchBounds | None") -> np.ndarray:
@@ -612,8 +359,8 @@ def _compiled(data: np.ndarray, shape, u, v, wrap: bool, name: str, bounds: "Fet
         codes, offset, scale = np.zeros(1, np.uint8), np.zeros(CHANNELS, F32), np.zeros(CHANNELS, F32)
     else:
         codes, offset, scale = bounds.codes.reshape(-1), bounds.offset, bounds.scale
-    jit.call(_sample9, flat, H, W, u, v, wrap, name == "lanczos3", KEYS_A.get(name, 0.0), bounds is not None,
-             codes, offset, scale, out)
+    jit.call(resample_jit.sample9, flat, H, W, u, v, wrap, name == "lanczos3", KEYS_A.get(name, 0.0),
+             bounds is not None, codes, offset, scale, out)
     return out
 
 

@@ -341,7 +341,7 @@ def _bspline(coef, X, Y):
 def _ideal_coefficients(data, shape):
     from matmorpher.matmorpher_addon.morph import resample
 
-    key = (resample._address(data), data.shape, tuple(shape))
+    key = (resample.data_address(data), data.shape, tuple(shape))
     with _IDEAL_LOCK:
         hit = _IDEAL.get(key)
         if hit is None:
@@ -361,7 +361,7 @@ def _plain_bounds(data, shape, filter):
     """(lo, hi) of the taps' footprint per floor texel, without the ridge allowance (cleared with _IDEAL)."""
     from matmorpher.matmorpher_addon.morph import resample
 
-    key = (resample._address(data), data.shape, tuple(shape), filter)
+    key = (resample.data_address(data), data.shape, tuple(shape), filter)
     with _IDEAL_LOCK:
         hit = _PLAIN.get(key)
         if hit is None:
@@ -413,7 +413,7 @@ class RidgeFetch:
     def bounds(self, data, shape, filter, bounds):
         from matmorpher.matmorpher_addon.morph import resample
 
-        key = (resample._address(data), data.shape, tuple(shape))
+        key = (resample.data_address(data), data.shape, tuple(shape))
         with _IDEAL_LOCK:
             hit = self._bounds.get(key)
             if hit is None:

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The reconstruction filters of matmorpher_addon.morph.resample and the sharp fetch of the bakes (issue 12)."""
+"""The reconstruction filters of matmorpher_addon.morph.resample and the sharp fetch of the bakes."""
 
 import numpy as np
 import pytest
@@ -187,7 +187,7 @@ def test_the_precomputation_keeps_the_bounds_of_its_bank():
     assert morph.frame_bounds(pre, pre, morph.MorphSettings(filter="bilinear")) is None
     assert morph.frame_bounds(pre, pre, morph.MorphSettings(filter="bicubic"))["A"] is first
     bank = pre.banks[f"full_{cs}"]
-    assert first.source == resample._address(bank.reshape(-1, 9)) and first.shape == (16, 16)
+    assert first.source == resample.data_address(bank.reshape(-1, 9)) and first.shape == (16, 16)
 
 
 def test_catmull_rom_reproduces_quadratics_the_others_constants():
