@@ -25,7 +25,7 @@ FIRST_USE_MESSAGE = "compiling the contour and transport kernels, once (about a 
 # One kernel that every default run of each module calls: its cache index tells whether the
 # module was compiled in this installation (rarely used kernels may stay uncompiled).
 _REPRESENTATIVES = (("contours.smooth.edges_jit", "edge_points"), ("transport.kernels_jit", "data_term"),
-                    ("morph.inverse_warp_jit", "draw"))
+                    ("morph.rasterizer_jit", "draw"))
 
 _warm_thread: threading.Thread | None = None
 

@@ -385,7 +385,7 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     MatMorpherError
         NaN/Inf, or a map that is not a greyscale image.
     """
-    checked = iw._check_alpha(alpha)          # the one validation: numbers, NaN, shape, range
+    checked = iw.check_alpha(alpha)  # the one validation: numbers, NaN, shape, range
     if np.ndim(checked) == 0:
         return checked
     m = checked

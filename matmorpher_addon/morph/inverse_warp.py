@@ -1,71 +1,20 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The inverse of the morph's warp f_S, by rasterising the displaced grid. Uses no bpy.
+"""The inverse of the morph's warp f_S at the texel centres. Uses no bpy.
 
-Paper §5.3 (docs/design/formulas.md, "Warp and its inverse"). The transport grid gives the forward
-map f at the vertices v_kl = (k/(N-1), l/(N-1)) of an N x N grid
-(``target[l, k] = f(v_kl)``). With a blend field α_S (a scalar or a map over A's
-domain) the warp is
+Gauthier et al. 2021, §5.3: with the transport grid f (``target[l, k] = f(k/(N−1), l/(N−1))``)
+and a blend field α_S (a scalar or a map over A's domain) the warp is
+f_S(p) = (1 − α_S(p))·p + α_S(p)·f(p), and the morph reads A at p₁ = f_S⁻¹(q).
 
-.. math::  f_S(p) = (1 - α_S(p))\\,p + α_S(p)\\,f(p),
+- :func:`rasterize_inverse` (:func:`rasterized_inverse` for p₁ alone): the exact inverse of the
+  piecewise-linear f_S, by scan-converting the displaced grid (:class:`.rasterizer.Raster`) with
+  the rest positions as attributes, and optionally f(v) for p₂ = f(p₁).
+- :func:`fixed_point_inverse`: the iteration p ← q − α_S(p)·(f(p) − p), for the Blender
+  material's UV path; it converges only where α_S·(f − id) is a contraction.
+- :func:`check_alpha`, :func:`sample_alpha`, :func:`displaced_grid`, :func:`folded_triangles`:
+  α validation and sampling, f_S at the vertices, the fold test.
 
-and the morph needs p_1 = f_S^{-1}(q) at every output texel centre q.
-
-:func:`rasterized_inverse` is the paper's GPU pipeline done on the CPU: every
-vertex moves to f_S(v) (α_S sampled at the vertex's *rest* position), each of the
-2 (N-1)^2 triangles of the displaced grid is scan-converted and the rest
-positions, interpolated barycentrically, are written into the texels it covers.
-This is the exact inverse of the piecewise-linear f_S. Scan conversion uses one
-rule for every edge (a texel centre belongs to a span ``ceil(left) <= x <
-ceil(right)`` of rows ``ceil(y_low) <= y < ceil(y_high)``, edge intercepts computed
-bit-identically from both sides), so a watertight, unfolded grid covers every
-texel exactly once, shared edges and vertices included. For tileable materials
-(``wrap=True``) texels outside the displaced image of the unit square are covered
-by the copies of the grid shifted by ±1 in u and v (rest positions stay in
-[0, 1]); a grid whose opposite borders match to 0.01 texel is welded so the seams
-also tile exactly. Texels still uncovered (the slivers a grid with sliding edges
-leaves at the border, or a band when the border moved inwards with ``wrap=False``)
-take the value of the nearest covered texel (clamping to the grid's border). A
-folded displaced grid (a triangle of negative area) has no inverse:
-:class:`MatMorpherError`. ``forward=True`` also interpolates f(v) on the same
-triangles, giving p_2 = f(p_1) for the cost of two more attributes.
-
-Cost: O(triangles + texels). Where Numba is available (``jit``) the scan conversion
-runs in the compiled kernel of ``inverse_warp_jit``: one scanline at a time, written
-straight into the outputs, in bands of rows on the shared threads, with the same
-arithmetic and write order as the NumPy code (bit-identical arrays and counts,
-``tests/engine/morph/test_inverse_warp.py``). A 128^2 grid to 4096^2 texels with
-``forward=True`` takes ~0.17 s (CPU ~0.3 s, of which ~0.13 s are the first touches of
-the 0.27 GB of outputs) against ~1.1 s for the NumPy code, whose per-span arrays add
-~0.3 GB above the outputs; 2048^2: ~0.06 s against ~0.45 s. On a kernel failure it
-logs a warning and draws with the NumPy code (vectorised over spans) from then on.
-
-:func:`fixed_point_inverse` iterates p <- q - α_S(p)(f(p) - p) from p = q; it was
-the inverse of the Blender material on arbitrary UV-mapped objects (where no grid is
-rasterised), which now takes damped Newton steps instead
-(``shaders.morph_programs.inverse_newton``, measured by
-``tests/benchmarks/bench_uv_inverse.py``); the fixed point stays selectable there. It converges where α_S (f - id) is a contraction (|∇d| < 1 for the
-displacement d = f - id). Measured against the rasterised inverse by
-``tests/engine/morph/test_inverse_warp.py::test_fixed_point_error_measured``: N = 128
-random smooth periodic grids scaled to a maximum displacement gradient |∇d|, α = 1
-(the largest displacement), 16 iterations on 256² texel centres, errors in texels of a 4096² texture
-(the figure includes the difference between the bilinear f the iteration inverts
-and the triangulated f the rasteriser inverts, about 0.02 texel at 4K):
-
-======  ================  ==========  =========  ===========
-|∇d|    max displacement  mean error  p99 error  max error
-======  ================  ==========  =========  ===========
-0.25    0.015             0.032       0.13       0.19
-0.50    0.031             0.065       0.27       0.47
-0.90    0.055             0.31        4.8        106 (no convergence in places)
-======  ================  ==========  =========  ===========
-
-Grids the transport solver returns on real pairs are rougher: on the shared sets
-at 512 px (``transport_between`` defaults, N = 128) |∇d| has a median of 0.6 but a
-99th percentile of 1.7 (wood_floor_040 -> paving_stones_130) to 2.5
-(facade_005 -> mossy_bricks_075b), and the demo pair 1.3 (max 3.8). There, at α = 1,
-the fixed point is off by 9 / 32 / 60 texels on average at 4K (p99 77 / 200 / 258):
-the iteration does not converge where the grid compresses. Bake with the
-rasterised inverse.
+The method (coverage rule, tiled copies, welding, filling, the fixed point's measured error)
+is in docs/design/formulas.md, "Warp and its inverse".
 """
 
 from __future__ import annotations
@@ -76,37 +25,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import inverse_warp_jit as _kernels
-from .. import jit as _jit
+from .. import jit
 from .. import notices
 from ..errors import MatMorpherError
-from ..transport.grid_geometry import evaluate_grid, grid_triangles, identity_grid, validate_grid
-from ..parallel import default_threads, map_bands
 from ..progress import check
+from ..transport.grid_geometry import evaluate_grid, grid_triangles, identity_grid, validate_grid
+from .rasterizer import Raster
 
 log = logging.getLogger(__name__)
 
-# evaluate_grid and validate_grid live in grid_geometry; still importable from here for older callers
-__all__ = [
-    "InverseWarpResult", "evaluate_grid", "displaced_grid", "rasterize_inverse",
-    "rasterized_inverse", "fixed_point_inverse", "validate_grid", "sample_alpha", "folded_triangles",
-]
+__all__ = ["InverseWarpResult", "rasterize_inverse", "rasterized_inverse", "fixed_point_inverse", "check_alpha",
+           "sample_alpha", "displaced_grid", "folded_triangles"]
 
 _WELD_TOL_PX = 0.01
-_CHUNK_TEXELS = 1 << 21
 _SUBPIXEL = float(1 << 16)
-_BAND_TEXELS = 1 << 19
-"""the compiled scan conversion splits images of at least twice this many texels into bands of rows."""
-
-
-def _band_count(h: int, w: int) -> int:
-    """Bands of rows (one per thread) for the compiled scan conversion of an (h, w) image."""
-    return max(1, min(default_threads(), h * w // _BAND_TEXELS, h))
-
-
-def _use_kernels() -> bool:
-    """The one kernel policy (``jit.available``): compiled where Numba works, else the NumPy code."""
-    return _jit.available()
 
 
 @dataclass
@@ -132,7 +64,7 @@ class InverseWarpResult:
     min_area_px: float = 0.0
     """smallest signed triangle area of the displaced grid, in texels²."""
     compiled: bool = False
-    """the scan conversion ran in the compiled kernel (``inverse_warp_jit``)."""
+    """the scan conversion ran in the compiled kernel (``rasterizer_jit``)."""
     time_s: float = 0.0
     warnings: list[str] = field(default_factory=list)
 
@@ -178,7 +110,7 @@ def _bilinear_map(img: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
     return top * (1 - fy) + bot * fy
 
 
-def _check_alpha(alpha):
+def check_alpha(alpha):
     """A float in [0, 1] or a (h, w) float map, clamped with a warning; NaN is an error.
 
     The one validation of α in the engine (``morph.prepare_alpha`` adds the resampling to the
@@ -250,176 +182,19 @@ def displaced_grid(target, alpha, *, wrap: bool = True) -> np.ndarray:
         A bad grid or α (as :func:`validate_grid`).
     """
     t = validate_grid(target)
-    alpha = _check_alpha(alpha)
+    alpha = check_alpha(alpha)
     rest = identity_grid(t.shape[0])
     a = sample_alpha(alpha, rest, wrap=wrap)
     a = np.asarray(a, np.float64)[..., None] if np.ndim(a) else a
     return rest + a * (t - rest)
 
 
-# ----------------------------------------------------------------------------- scan conversion
+# ----------------------------------------------------------------------------- the rasterised inverse
 
 def _signed_area_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Signed area of each triangle (T, 3) in a frame with y up (CCW positive)."""
     return 0.5 * ((x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0]))
 
-
-class _Raster:
-    """Scan converter writing affine attributes (D components) per triangle into (H*W, D)."""
-
-    def __init__(self, h: int, w: int, components: int = 2, compiled: bool = False):
-        self.h, self.w = h, w
-        self.d = int(components)
-        self.compiled = bool(compiled)
-        """draw with ``inverse_warp_jit.draw`` (raises :class:`~.jit.KernelFailure` if it fails)."""
-        # One (H*W, 2) array per UV pair of attributes (p1, then p2 with ``forward``).
-        self.outs = [np.zeros((h * w, 2), np.float32) for _ in range(self.d // 2)]
-        self.covered = np.zeros(h * w, bool)
-        self.emitted = 0
-
-    def draw(self, xs, ys, attr, *, only_uncovered: bool = False, group=None):
-        """xs, ys: (T, 3) pixel coordinates (x = col, y = row, centres at integers);
-        attr: (T, 3, D). Returns the number of texels written (per ``group`` label
-        (T,) ints when given: an array of counts)."""
-        if self.compiled:
-            return self._draw_compiled(xs, ys, attr, only_uncovered, group)
-        h, w = self.h, self.w
-        ngroups = 0 if group is None else int(group.max()) + 1
-        if len(xs) == 0:
-            return 0 if group is None else np.zeros(ngroups, np.int64)
-        order = np.argsort(ys, axis=1, kind="stable")
-        xs = np.take_along_axis(xs, order, 1)
-        ys = np.take_along_axis(ys, order, 1)
-        attr = np.take_along_axis(attr, order[..., None], 1)
-        x0, x1, x2 = xs[:, 0], xs[:, 1], xs[:, 2]
-        y0, y1, y2 = ys[:, 0], ys[:, 1], ys[:, 2]
-        det = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-        r0 = np.maximum(np.ceil(y0), 0).astype(np.int64)
-        r2 = np.minimum(np.ceil(y2), h).astype(np.int64)
-        nrows = np.where(det != 0, np.maximum(r2 - r0, 0), 0)
-        # Also drop triangles entirely left or right of the image.
-        xmin, xmax = xs.min(1), xs.max(1)
-        nrows[(np.ceil(xmax) <= 0) | (np.ceil(xmin) >= w)] = 0
-        keep = np.nonzero(nrows)[0]
-        if len(keep) == 0:
-            return 0 if group is None else np.zeros(ngroups, np.int64)
-        x0, x1, x2, y0, y1, y2, det, r0, nrows = (v[keep] for v in (x0, x1, x2, y0, y1, y2, det, r0, nrows))
-        attr = attr[keep]
-        a0 = attr[:, 0]
-        da1 = attr[:, 1] - a0
-        da2 = attr[:, 2] - a0
-        # Attribute gradient (d/dx, d/dy) of the affine interpolant, per triangle and component.
-        dadx = (da1 * (y2 - y0)[:, None] - da2 * (y1 - y0)[:, None]) / det[:, None]
-        dady = (da2 * (x1 - x0)[:, None] - da1 * (x2 - x0)[:, None]) / det[:, None]
-
-        # One span per (triangle, row).
-        tri = np.repeat(np.arange(len(keep)), nrows)
-        first = np.cumsum(nrows) - nrows
-        row = r0[tri] + (np.arange(len(tri)) - first[tri])
-        rowf = row.astype(np.float64)
-        xa0, ya0, xa2, ya2 = x0[tri], y0[tri], x2[tri], y2[tri]
-        # Edge intercepts with the row, each edge oriented from its lower to its upper end,
-        # so both triangles sharing an edge compute the same bits.
-        x_long = xa0 + (rowf - ya0) * ((xa2 - xa0) / (ya2 - ya0))
-        lower = rowf < y1[tri]
-        sxa = np.where(lower, xa0, x1[tri])
-        sya = np.where(lower, ya0, y1[tri])
-        sxb = np.where(lower, x1[tri], xa2)
-        syb = np.where(lower, y1[tri], ya2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x_short = sxa + (rowf - sya) * ((sxb - sxa) / (syb - sya))
-        x_short = np.where(syb > sya, x_short, x_long)
-        left = np.minimum(x_long, x_short)
-        right = np.maximum(x_long, x_short)
-        c0 = np.maximum(np.ceil(left), 0).astype(np.int64)
-        c1 = np.minimum(np.ceil(right), w).astype(np.int64)
-        ncols = np.maximum(c1 - c0, 0)
-        good = ncols > 0
-        if not good.any():
-            return 0 if group is None else np.zeros(ngroups, np.int64)
-        tri, row, c0, ncols = tri[good], row[good], c0[good], ncols[good]
-        # Spans in raster order: an exactly-once cover then writes whole chunks as slices.
-        order = np.argsort(row * w + c0, kind="stable")
-        tri, row, c0, ncols = tri[order], row[order], c0[order], ncols[order]
-        counts = None
-        if group is not None:
-            counts = np.bincount(np.asarray(group)[keep][tri], weights=ncols, minlength=ngroups).astype(np.int64)
-        # Attribute at the span's first texel, and its step along the row.
-        start = (a0[tri] + dadx[tri] * (c0 - x0[tri])[:, None]
-                 + dady[tri] * (row - y0[tri])[:, None]).astype(np.float32)
-        step = dadx[tri].astype(np.float32)
-        starts = [np.ascontiguousarray(start[:, j]) for j in range(self.d)]
-        steps = [np.ascontiguousarray(step[:, j]) for j in range(self.d)]
-        fstart = row * w + c0
-        outv = [o.view(np.uint64).reshape(-1) for o in self.outs]  # one 8-byte store per texel and pair
-
-        written = 0
-        total = np.cumsum(ncols)
-        bounds = np.searchsorted(total, np.arange(_CHUNK_TEXELS, total[-1], _CHUNK_TEXELS))
-        for s0, s1 in zip(np.r_[0, bounds], np.r_[bounds, len(ncols)]):
-            if s1 <= s0:
-                continue
-            n = ncols[s0:s1]
-            count = int(n.sum())
-            f0 = int(fstart[s0])
-            contiguous = (not only_uncovered and f0 + count <= h * w
-                          and bool(np.all(fstart[s0 + 1:s1] == fstart[s0:s1 - 1] + n[:-1])))
-            # np.repeat is sequential, much cheaper than gathering by span index.
-            offs = np.arange(count, dtype=np.int64) - np.repeat(np.cumsum(n) - n, n)
-            flat = None if contiguous else np.repeat(fstart[s0:s1], n) + offs
-            offf = offs.astype(np.float32)
-            new = ~self.covered[flat] if (only_uncovered and not contiguous) else None
-            for k, o in enumerate(self.outs):
-                # Contiguous: compute straight into the output rows.
-                val = o[f0:f0 + count] if contiguous else np.empty((count, 2), np.float32)
-                for j in (0, 1):
-                    np.multiply(np.repeat(steps[2 * k + j][s0:s1], n), offf, out=val[:, j])
-                    val[:, j] += np.repeat(starts[2 * k + j][s0:s1], n)
-                if not contiguous:
-                    valv = val.view(np.uint64).reshape(-1)
-                    if new is not None:
-                        outv[k][flat[new]] = valv[new]
-                    else:
-                        outv[k][flat] = valv
-            if contiguous:
-                self.covered[f0:f0 + count] = True
-                written += count
-                continue
-            if new is not None:
-                flat = flat[new]
-            self.covered[flat] = True
-            written += len(flat)
-        if only_uncovered or counts is None:
-            return written
-        return counts
-
-    def _draw_compiled(self, xs, ys, attr, only_uncovered: bool, group):
-        """:meth:`draw` by the compiled kernel: the same texels, values and counts, no per-span arrays.
-        Plain draws of large images run as bands of rows on the shared threads."""
-        h, w = self.h, self.w
-        ngroups = 0 if group is None else int(group.max()) + 1
-        xs = np.ascontiguousarray(xs, np.float64)
-        ys = np.ascontiguousarray(ys, np.float64)
-        attr = np.ascontiguousarray(attr, np.float64)
-        g = np.zeros(len(xs), np.int64) if group is None else np.ascontiguousarray(group, np.int64)
-        out1 = self.outs[0].reshape(-1)
-        out2 = self.outs[1].reshape(-1) if self.d == 4 else np.empty(0, np.float32)
-        cov = self.covered.view(np.uint8)
-
-        def run(mode, total, lo, hi):
-            counts = np.zeros(max(ngroups, 1), np.int64)
-            n = _jit.call(_kernels.draw, xs, ys, attr, h, w, out1, out2, cov, g, counts, mode, _CHUNK_TEXELS,
-                          total, lo, hi)
-            return int(n), counts
-
-        if only_uncovered:
-            total = run(_kernels.COUNT, 0, 0, h)[0]
-            return run(_kernels.WRITE_UNCOVERED, total, 0, h)[0]
-        bands = _band_count(h, w)
-        edges = [h * i // bands for i in range(bands + 1)]
-        parts = map_bands(lambda i: run(_kernels.WRITE, 0, edges[i], edges[i + 1]), range(bands))
-        written = sum(p[0] for p in parts)
-        return written if group is None else sum(p[1] for p in parts)[:ngroups]
 
 
 def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool = False,
@@ -457,7 +232,7 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     if h < 1 or w < 1:
         raise MatMorpherError(f"output size {w}x{h} is empty; use a resolution of 1 pixel or more")
     t = validate_grid(target)
-    alpha_c = _check_alpha(alpha)
+    alpha_c = check_alpha(alpha)
     n = t.shape[0]
     rest = identity_grid(n)
     disp = displaced_grid(t, alpha_c, wrap=wrap)
@@ -515,17 +290,18 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
         near = np.nonzero((xmax + dx > -1) & (xmin + dx < w) & (ymax + dy > -1) & (ymin + dy < h))[0]
         if len(near):
             copy_sets.append((near, dx, dy))
-    compiled = _use_kernels()
-    while True:
-        raster = _Raster(h, w, attr.shape[2], compiled=compiled)
+    raster = None
+    if jit.available():
         try:
+            raster = Raster(h, w, attr.shape[2], compiled=True)
             ncov = _draw_grid(raster, result, xs, ys, attr, copy_sets, welded)
-            break
-        except _jit.KernelFailure as exc:
-            if not compiled:  # pragma: no cover - the NumPy path raises no KernelFailure
-                raise
-            _jit.fall_back(log, "inverse warp", exc)
-            compiled = False
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "inverse warp", exc)
+            raster = None
+    compiled = raster is not None
+    if raster is None:
+        raster = Raster(h, w, attr.shape[2])
+        ncov = _draw_grid(raster, result, xs, ys, attr, copy_sets, welded)
     result.compiled = compiled
     check(progress, 0.9, "inverse warp: grid rasterised", job="inverse warp")
 
@@ -556,7 +332,7 @@ def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool 
     return result
 
 
-def _draw_grid(raster: _Raster, result: InverseWarpResult, xs, ys, attr, copy_sets, welded: bool) -> int:
+def _draw_grid(raster: Raster, result: InverseWarpResult, xs, ys, attr, copy_sets, welded: bool) -> int:
     """Draw the displaced grid and its tiled copies into ``raster``, filling ``result``'s counts;
     returns the number of covered texels."""
     h, w = raster.h, raster.w
@@ -686,6 +462,6 @@ def fixed_point_inverse(target, alpha, shape, *, iterations: int = 16, wrap: boo
     if iterations < 0:
         raise MatMorpherError(f"iterations = {iterations}: use 0 or more")
     t = validate_grid(target)
-    alpha_c = _check_alpha(alpha)
+    alpha_c = check_alpha(alpha)
     q = texel_centres_uv(h, w).astype(np.float32)
     return _fixed_point(t, alpha_c, q, int(iterations), wrap).astype(np.float32)

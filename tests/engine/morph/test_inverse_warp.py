@@ -8,39 +8,11 @@ import pytest
 
 from matmorpher.matmorpher_addon import jit
 
-from matmorpher.matmorpher_addon.morph import inverse_warp as iw
 from matmorpher.matmorpher_addon.coords import texel_centres_uv
 from matmorpher.matmorpher_addon.errors import MatMorpherError
-
-
-def rest_grid(n):
-    s = np.linspace(0.0, 1.0, n)
-    u, v = np.meshgrid(s, s)
-    return np.stack([u, v], -1)
-
-
-def smooth_grid(n, amp=0.03):
-    """A periodic smooth deformation of the unit square (tiles exactly)."""
-    r = rest_grid(n)
-    u, v = r[..., 0], r[..., 1]
-    du = amp * np.sin(2 * np.pi * u) * np.cos(2 * np.pi * v) + 0.5 * amp * np.sin(2 * np.pi * (u + 2 * v))
-    dv = amp * np.cos(2 * np.pi * u + 1.0) * np.sin(2 * np.pi * v) + 0.02
-    return r + np.stack([du, dv], -1)
-
-
-def random_periodic_grid(n, grad, seed=0, kmax=3):
-    """Sum of random low-frequency periodic waves, scaled so that max |∂d/∂u|, |∂d/∂v| = ``grad``."""
-    rng = np.random.default_rng(seed)
-    r = rest_grid(n)
-    d = np.zeros((n, n, 2))
-    for c in range(2):
-        for _ in range(6):
-            kx, ky = rng.integers(-kmax, kmax + 1, 2)
-            if kx == 0 and ky == 0:
-                continue
-            d[..., c] += rng.normal() * np.sin(2 * np.pi * (kx * r[..., 0] + ky * r[..., 1]) + rng.uniform(0, 6.3))
-    g = max(np.abs(np.diff(d, axis=0)).max(), np.abs(np.diff(d, axis=1)).max()) * (n - 1)
-    return r + d * (grad / g)
+from matmorpher.matmorpher_addon.morph import inverse_warp as iw
+from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
+from warp_grids import random_periodic_grid, rest_grid, smooth_grid
 
 
 def piecewise_linear_forward(target_disp, p):
@@ -77,10 +49,10 @@ def test_evaluate_grid_is_bilinear_and_clamped():
     rng = np.random.default_rng(1)
     t = rest_grid(4) + rng.normal(0, 0.01, (4, 4, 2))
     # At vertices it returns the vertex value (target[l, k] = f(k/(N-1), l/(N-1))).
-    assert np.allclose(iw.evaluate_grid(t, np.array([1 / 3, 2 / 3])), t[2, 1])
+    assert np.allclose(evaluate_grid(t, np.array([1 / 3, 2 / 3])), t[2, 1])
     # Halfway between two vertices along u: their mean.
-    assert np.allclose(iw.evaluate_grid(t, np.array([0.5, 0.0])), (t[0, 1] + t[0, 2]) / 2)
-    assert np.allclose(iw.evaluate_grid(t, np.array([1.7, -3.0])), t[0, 3])
+    assert np.allclose(evaluate_grid(t, np.array([0.5, 0.0])), (t[0, 1] + t[0, 2]) / 2)
+    assert np.allclose(evaluate_grid(t, np.array([1.7, -3.0])), t[0, 3])
 
 
 @pytest.mark.parametrize("alpha", [1.0, 0.6])
@@ -95,7 +67,7 @@ def test_forward_of_inverse_is_identity(alpha):
     exact = wrapped_texel_error(piecewise_linear_forward(fs, p1), q, h, w)
     assert exact.max() < 1e-3, exact.max()
     rest = p1
-    bilinear = rest + alpha * (iw.evaluate_grid(t, rest) - rest)
+    bilinear = rest + alpha * (evaluate_grid(t, rest) - rest)
     e = wrapped_texel_error(bilinear, q, h, w)
     assert e.max() < 0.05, e.max()
 
@@ -148,7 +120,7 @@ def test_alpha_map_moves_only_where_it_is_one():
     fs = iw.displaced_grid(t, amap, wrap=False)
     assert wrapped_texel_error(piecewise_linear_forward(fs, p1), q, h, w)[10:-10, 10:-10].max() < 1e-3
     # And close to the continuous f_S(p) = p + α(p)(f(p) - p) since this α varies slowly.
-    fwd = p1 + iw.sample_alpha(amap, p1, wrap=False)[..., None] * (iw.evaluate_grid(t, p1) - p1)
+    fwd = p1 + iw.sample_alpha(amap, p1, wrap=False)[..., None] * (evaluate_grid(t, p1) - p1)
     assert wrapped_texel_error(fwd, q, h, w)[10:-10, 10:-10].max() < 0.1
 
 
@@ -233,178 +205,3 @@ def test_forward_attribute_is_triangulated_f_of_p1():
     # At α = 1, p2 = f(f^{-1}(q)) = q up to float32 rounding.
     r1 = iw.rasterize_inverse(t, 1.0, (h, w), forward=True)
     assert wrapped_texel_error(r1.p2.astype(np.float64), texel_centres_uv(h, w), h, w).max() < 1e-3
-
-
-# ----------------------------------------------------------------------------- compiled kernel
-
-from matmorpher.matmorpher_addon.morph import inverse_warp_jit as ij  # noqa: E402
-
-needs_jit = pytest.mark.skipif(not ij.available(), reason="numba not installed: only the NumPy path exists")
-
-
-def overlapping_grid(n=33, cu=0.5):
-    """Locally injective (no triangle of negative area) but globally overlapping: the unit square
-    bent into an annulus sector of 1.4 turns around (cu, 0.5), the part covered twice on the
-    left of the centre (with cu = 0.1 that part lies outside the texture and its copy shifted by +1
-    falls on texels the grid leaves uncovered)."""
-    r = rest_grid(n)
-    theta = 1.4 * np.pi - 2.8 * np.pi * r[..., 0]
-    rad = 0.18 + 0.2 * r[..., 1]
-    return np.stack([cu + rad * np.cos(theta), 0.5 + rad * np.sin(theta)], -1)
-
-
-def both_paths(monkeypatch, target, alpha, shape, **kw):
-    """(compiled, NumPy) results; the compiled one also drawn in 3 bands of rows on the threads
-    (large images are), which must give the same result."""
-    out = {}
-    for use in (False, True):
-        monkeypatch.setattr(jit, "_DISABLED", None if use else "switched off by the test")
-        out[use] = iw.rasterize_inverse(target, alpha, shape, **kw)
-    assert out[True].compiled and not out[False].compiled
-    bands = []
-    kernel = ij.draw
-
-    def spy(*args):
-        bands.append(args[-2:])
-        return kernel(*args)
-
-    with monkeypatch.context() as m:
-        m.setattr(iw, "_band_count", lambda h, w: 3)
-        m.setattr(ij, "draw", spy)
-        banded = iw.rasterize_inverse(target, alpha, shape, **kw)
-    h = shape[0]
-    assert {(0, h // 3), (h // 3, 2 * h // 3), (2 * h // 3, h)} <= set(bands)
-    assert_same(banded, out[True])
-    return out[True], out[False]
-
-
-def assert_same(a, b):
-    """Bit-identical arrays and the same diagnostics."""
-    np.testing.assert_array_equal(a.p1.view(np.uint32), b.p1.view(np.uint32))
-    if b.p2 is None:
-        assert a.p2 is None
-    else:
-        np.testing.assert_array_equal(a.p2.view(np.uint32), b.p2.view(np.uint32))
-    for k in ("triangles", "emitted", "overlaps", "from_copies", "filled", "welded", "min_area_px"):
-        assert getattr(a, k) == getattr(b, k), k
-
-
-def ramp_map(h, w):
-    x = (np.arange(w) + 0.5) / w
-    y = (np.arange(h) + 0.5) / h
-    return np.clip(0.5 + 0.6 * np.sin(2 * np.pi * x)[None, :] * np.cos(2 * np.pi * y)[:, None],
-                   0.0, 1.0).astype(np.float32)
-
-
-SHAPES = [(64, 64), (97, 203), (300, 61)]
-
-
-@needs_jit
-@pytest.mark.parametrize("shape", SHAPES)
-@pytest.mark.parametrize("wrap", [True, False])
-@pytest.mark.parametrize("forward", [False, True])
-@pytest.mark.parametrize("case", ["identity", "smooth", "compressed", "alpha_map", "shrunk", "sliding"])
-def test_compiled_raster_equals_numpy(monkeypatch, case, forward, wrap, shape):
-    """The compiled scan conversion gives the NumPy code's arrays bit for bit, with the same counts."""
-    h, w = shape
-    alpha = 1.0
-    if case == "identity":
-        t = rest_grid(9)
-        alpha = 0.8
-    elif case == "smooth":
-        t = smooth_grid(33, 0.04)
-        alpha = 0.6
-    elif case == "compressed":
-        t = random_periodic_grid(48, 0.95, seed=3)  # near folds: slivers a fraction of a texel wide
-        assert iw.folded_triangles(t) == 0
-    elif case == "alpha_map":
-        t = smooth_grid(33, 0.05)
-        alpha = ramp_map(50, 70)
-    elif case == "shrunk":
-        t = rest_grid(17)
-        t[..., 0] = 0.1 + 0.8 * t[..., 0]  # not welded: copies (wrap) or nearest fill (no wrap)
-    else:  # sliding borders that do not tile: copies overlap each other at the corners
-        t = smooth_grid(25, 0.03)
-        rng = np.random.default_rng(5)
-        t[0, :, 1] += rng.uniform(-0.01, 0.01, 25)
-        t[:, -1, 0] += rng.uniform(-0.01, 0.01, 25)
-    a, b = both_paths(monkeypatch, t, alpha, shape, wrap=wrap, forward=forward)
-    assert_same(a, b)
-
-
-@needs_jit
-@pytest.mark.parametrize("wrap", [True, False])
-@pytest.mark.parametrize("chunk", [97, 1 << 21])
-def test_compiled_raster_equals_numpy_where_spans_overlap(monkeypatch, wrap, chunk):
-    """A grid covering texels twice: the same span wins in both paths (raster order), also across
-    the NumPy code's write chunks (a small chunk makes many boundaries fall inside rows)."""
-    t = overlapping_grid()
-    assert iw.folded_triangles(t) == 0
-    monkeypatch.setattr(iw, "_CHUNK_TEXELS", chunk)
-    a, b = both_paths(monkeypatch, t, 1.0, (120, 136), wrap=wrap, forward=True)
-    assert b.overlaps > 500
-    assert_same(a, b)
-
-
-@needs_jit
-@pytest.mark.parametrize("chunk", [13, 64, 1000, 1 << 21])
-def test_compiled_raster_equals_numpy_for_uncovered_copies_across_chunks(monkeypatch, chunk):
-    """Copies drawn only where uncovered (grid not welded), with chunk boundaries among their spans:
-    a copy overlapping the grid, and (the bent grid) a copy overlapping itself on uncovered texels,
-    where the NumPy code keeps a chunk's last write but never overwrites an earlier chunk's."""
-    monkeypatch.setattr(iw, "_CHUNK_TEXELS", chunk)
-    t = 0.03 + 1.01 * smooth_grid(25, 0.04)  # shifted and stretched
-    a, b = both_paths(monkeypatch, t, 1.0, (90, 110), wrap=True, forward=True)
-    assert b.from_copies > 0 and not b.welded
-    assert_same(a, b)
-    t = overlapping_grid(cu=0.1)
-    assert iw.folded_triangles(t) == 0
-    a, b = both_paths(monkeypatch, t, 1.0, (120, 136), wrap=True, forward=True)
-    assert b.from_copies > 1000 and b.overlaps > 0
-    assert_same(a, b)
-
-
-@needs_jit
-def test_compiled_raster_equals_numpy_on_the_benchmark_grid(monkeypatch):
-    """The morph benchmark's 128² grid at α = 0.5 (welded, copies in the same pass)."""
-    n = 128
-    s = np.linspace(0.0, 1.0, n)
-    u, v = np.meshgrid(s, s)
-    t = np.stack([u + 0.02 * np.sin(2 * np.pi * v) * np.sin(np.pi * u) ** 2,
-                  v + 0.02 * np.sin(2 * np.pi * u) * np.sin(np.pi * v) ** 2], -1)
-    a, b = both_paths(monkeypatch, t, 0.5, (512, 384), forward=True)
-    assert b.welded and b.emitted + b.from_copies == 512 * 384
-    assert_same(a, b)
-
-
-@needs_jit
-def test_a_failing_raster_kernel_falls_back_to_numpy(monkeypatch, caplog):
-    from matmorpher.matmorpher_addon import jit as mjit
-
-    t = smooth_grid(33, 0.04)
-    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
-    want = iw.rasterize_inverse(t, 0.7, (80, 96), forward=True)
-    monkeypatch.setattr(jit, "_DISABLED", None)
-    calls = []
-
-    def broken(*args):
-        calls.append(1)
-        args[5][:] = 7.0  # a kernel that fails half-way: the NumPy redraw starts from scratch
-        raise RuntimeError("simulated LLVM failure")
-
-    monkeypatch.setattr(ij, "draw", broken)
-    monkeypatch.setattr(mjit, "_DISABLED", None)
-    with caplog.at_level("WARNING"):
-        got = iw.rasterize_inverse(t, 0.7, (80, 96), forward=True)
-    assert calls and "simulated LLVM failure" in caplog.text and not mjit.available()
-    assert not got.compiled
-    assert_same(got, want)
-    monkeypatch.setattr(mjit, "_DISABLED", None)
-
-
-@needs_jit
-@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (5, 1), (2, 3)])
-@pytest.mark.parametrize("wrap", [True, False])
-def test_compiled_raster_equals_numpy_on_tiny_images(monkeypatch, shape, wrap):
-    a, b = both_paths(monkeypatch, smooth_grid(17, 0.04), 0.9, shape, wrap=wrap, forward=True)
-    assert_same(a, b)

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Compiled scan conversion of the inverse warp (``inverse_warp._Raster.draw``). Uses no bpy.
+"""Compiled twin of :mod:`.rasterizer` (docs/design/compiled.md): ``Raster.draw`` as one kernel. Uses no bpy.
 
 The NumPy rasteriser builds arrays over every (triangle, row) span and every texel
 write (about 0.7 GB at 4096²); :func:`draw` walks the same spans one scanline at a
@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import available, kernel as _jit
+from .. import jit
 
-__all__ = ["available", "draw", "COUNT", "WRITE", "WRITE_UNCOVERED"]
+__all__ = ["draw", "COUNT", "WRITE", "WRITE_UNCOVERED"]
 
 COUNT = 0
 """mode: only count the texel writes (returns them; writes nothing)."""
@@ -41,7 +41,7 @@ WRITE_UNCOVERED = 2
 """mode: write only texels uncovered at the start of their chunk (``only_uncovered``)."""
 
 
-@_jit
+@jit.kernel
 def draw(xs, ys, attr, h, w, out1, out2, covered, group, counts, mode, chunk, total, row_lo, row_hi):
     """Scan-convert triangles ``xs``, ``ys`` (T, 3) pixel coordinates with attributes ``attr``
     (T, 3, D), D = 2 (into ``out1``) or 4 (also ``out2``), both (h*w*2,) float32 (the (h*w, 2)
