@@ -1,364 +1,47 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""One morph frame M_α of two materials along a transport grid (paper §5.3, docs/design/formulas.md "Warp and its inverse"). Uses no bpy.
+"""One morph frame M_α of two materials along a transport grid (Gauthier et al. 2021, §5.3). Uses no bpy.
 
-:func:`precompute` prepares what each material needs once (docs/design/formulas.md, paper §5.1–5.2): the
-gaussianised albedo and its inverse-CDF table (:mod:`.histogram_blend`), the
-height factor and the RNM detail map (:mod:`.normal_details`), packed into the
-images the ``shaders`` programs sample (``X.rmh``, ``X.detail``, ``X.gauss_*``).
-:func:`morph_frame` then evaluates :func:`shaders.morph_programs.morph_texel` over
-every output texel q with the NumPy backend: p₁ = f_S⁻¹(q) from
-:mod:`.inverse_warp` (rasterised, or the fixed-point iteration), α = α_S(p₁),
-p₂ = f(p₁) — the same programs the Blender node groups are traced from.
-
-Modes: ``linear`` (per-texel lerp, no warp), ``warp`` (transport, plain blends),
-``full`` (transport + histogram-aware albedo + squared roughness + normal
-reorientation).
+:func:`morph_frame` evaluates :func:`shaders.morph_programs.morph_texel` over every output
+texel q with the NumPy op set (:mod:`.numpy_ops`, :mod:`.evaluate_program`): p₁ = f_S⁻¹(q)
+from :mod:`.inverse_warp`, α = α_S(p₁), p₂ = f(p₁) (:func:`frame_points`), reading the images
+of :func:`.precomputation.precompute` — the same programs the Blender node groups are traced
+from. :func:`program_inputs` assembles those images and tables for either backend.
+Settings: :class:`.settings.MorphSettings`. Method: docs/design/formulas.md, "Warp and its inverse".
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ...shaders import morph_programs as programs
 from ...shaders.ops import LUT_SIZE
-from . import histogram_blend
-from . import normal_details
 from .. import notices
-from . import resample
-from . import inverse_warp as iw
 from ..coords import texel_centres_uv
 from ..errors import MatMorpherError
-from ..transport.grid_geometry import evaluate_grid
 from ..material import Material, MaterialInfo
-from .numpy_ops import NumpyOps
-from .evaluate_program import evaluate
 from ..progress import Progress, check, sub_range
+from ..transport.grid_geometry import evaluate_grid, evaluate_grid_triangulated
+from . import histogram_blend
+from . import inverse_warp as iw
+from .evaluate_program import evaluate
+from .numpy_ops import NumpyOps
+from .precomputation import MaterialPrecomputation, frame_bounds, precompute
+from .settings import COLOR_SPACES, INVERSES, MODES, TRANSITIONS, MorphSettings
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MorphSettings", "MaterialPrecomputation", "precompute", "morph_frame", "program_inputs",
-           "pair_program_inputs", "prepare_alpha", "FrameReport", "evaluate_grid_triangulated", "displacement_image",
-           "frame_points"]
+# MorphSettings, MaterialPrecomputation, precompute and frame_bounds are defined in .settings and
+# .precomputation; they are the arguments of a frame, so a caller of morph_frame finds them here too.
+__all__ = ["morph_frame", "frame_points", "FrameReport", "program_inputs", "pair_program_inputs", "prepare_alpha",
+           "displacement_image", "warp_image", "MorphSettings", "MaterialPrecomputation", "precompute",
+           "frame_bounds", "MODES", "COLOR_SPACES", "TRANSITIONS", "INVERSES"]
 
 F32 = np.float32
-
-MODES = programs.MODES
-COLOR_SPACES = programs.COLOR_SPACES
-TRANSITIONS = programs.TRANSITIONS
-INVERSES = ("raster", "fixed_point")
-
-
-@dataclass
-class MorphSettings:
-    """How a frame is morphed (docs/design/formulas.md; ``matmorpher morph``)."""
-
-    mode: str = "full"
-    """"full" | "warp" | "linear"."""
-    transition: str = "height"
-    """How the full mode blends over the surface: "height" (the default: each texel changes from A to
-    B around its own time, B's raised structures emerging out of A — a front instead of a double
-    image, :mod:`.transition`) | "uniform" (the paper's blend: ratio α at every texel)."""
-    transition_width: float = programs.TRANSITION_WIDTH
-    """The "height" transition's width w in α: each texel changes while α crosses an interval of length w."""
-    color_space: str = "ycbcr"
-    """"ycbcr" (the default: luma histogram-blended, chroma mixed linearly, so every chroma is a
-    convex combination of the inputs' — no invented colours) | "rgb" (each channel on its own:
-    2.6% of texels outside the inputs' chroma hull on a grey road with white lines → wood, README)."""
-    filter: str = resample.DEFAULT_FILTER
-    """Reconstruction filter of the fetches of A and B (``resample.FILTERS``): "bicubic_sharp" (Keys
-    a = −1, deringed; the default), "bicubic" (a = −0.75), "catmull_rom", "lanczos3", or "bilinear"
-    (what the live node group does)."""
-    inverse: str = "raster"
-    """"raster" (exact f_S⁻¹, the bake default) | "fixed_point" (what the Blender UV path uses)."""
-    wrap: bool = True
-    """The materials tile: Repeat sampling, wrap-around Sobel, the grid's shifted copies."""
-    fixed_point_iterations: int = 16
-    tile_rows: int | None = None
-    """Rows per tile of the NumPy evaluation (None: max(32, 65536 // W)); no effect on results."""
-    threads: int | None = None
-    """Worker threads of the NumPy evaluation (None: min(2, CPUs) or $MATMORPHER_THREADS);
-    no effect on results."""
-
-    def __post_init__(self):
-        if self.mode not in MODES:
-            raise MatMorpherError(f"morph mode {self.mode!r} is not one of {', '.join(MODES)}; pick one of them")
-        if self.transition not in TRANSITIONS:
-            raise MatMorpherError(f"transition {self.transition!r} is not one of {', '.join(TRANSITIONS)}")
-        if not 0.0 < float(self.transition_width) <= 1.0:
-            raise MatMorpherError(f"transition width {self.transition_width} must be in (0, 1]")
-        if self.color_space not in COLOR_SPACES:
-            raise MatMorpherError(f"colour space {self.color_space!r} is not one of {', '.join(COLOR_SPACES)}")
-        if self.filter not in resample.FILTERS:
-            raise MatMorpherError(f"filter {self.filter!r} is not one of {', '.join(resample.FILTERS)}")
-        if self.inverse not in INVERSES:
-            raise MatMorpherError(f"inverse warp {self.inverse!r} is not one of {', '.join(INVERSES)}")
-        if int(self.fixed_point_iterations) < 0:
-            raise MatMorpherError("fixed_point_iterations must be 0 or more")
-        if self.tile_rows is not None and int(self.tile_rows) < 1:
-            raise MatMorpherError("tile_rows must be 1 or more (or None for automatic)")
-
-
-@dataclass
-class MaterialPrecomputation:
-    """Everything the programs read of one material (cache it per material).
-
-    The ``full``-mode images live in one (H, W, 9) array per colour space —
-    channels 0–2 ``rmh`` (roughness, metallic, height), 3–5 ``detail``, 6–8
-    ``gauss_<cs>`` — so the NumPy backend gathers all three with one fetch; the
-    ``linear``/``warp`` images (rmh, albedo, normal) are packed on first use.
-    """
-
-    name: str
-    shape: tuple[int, int]
-    wrap: bool
-    height_factor: normal_details.HeightFactorResult
-    gaussianisation: dict[str, histogram_blend.Gaussianisation]
-    """colour space -> gaussianised albedo and inverse-CDF tables."""
-    banks: dict[str, np.ndarray]
-    """"full_rgb" / "full_ycbcr" / "plain" -> packed (H, W, 9) float32 images."""
-    time_s: dict[str, float] = field(default_factory=dict)
-    """seconds per stage: "height_factor", then for an RGB first colour space "histograms"
-    and "pack" (details, gaussianised lookup and packing in one banded pass), otherwise
-    "details" and "gaussianise_<cs>"; "gaussianise_<cs>" for colour spaces added later."""
-    warnings: list[str] = field(default_factory=list)
-    bounds: dict[tuple[str, str, bool], resample.FetchBounds] = field(default_factory=dict, repr=False)
-    """(bank, filter, wrap) -> the sharp fetch's dering bounds of that packed bank (:meth:`fetch_bounds`)"""
-    _material: Material | None = field(default=None, repr=False)
-    _structure: np.ndarray | None = field(default=None, repr=False)
-    _times: dict = field(default_factory=dict, repr=False)
-
-    def structure(self) -> np.ndarray:
-        """The smoothed, standardised structure signal of the "height" transition
-        (:func:`.transition.structure_signal`), computed on first use ("structure" in ``time_s``)."""
-        with _BOUNDS_LOCK:
-            if self._structure is None:
-                from . import transition
-
-                t0 = time.perf_counter()
-                albedo = self._material.albedo if self._material is not None else None
-                self._structure = transition.structure_signal(self.rmh[..., 2], albedo, wrap=self.wrap)
-                self.time_s["structure"] = time.perf_counter() - t0
-            return self._structure
-
-    # views into the packed arrays --------------------------------------------------
-    @property
-    def rmh(self) -> np.ndarray:
-        return next(iter(self.banks.values()))[..., 0:3]
-
-    @property
-    def detail(self) -> np.ndarray:
-        return self._full_any()[..., 3:6]
-
-    def _full_any(self) -> np.ndarray:
-        for cs in COLOR_SPACES:
-            if f"full_{cs}" in self.banks:
-                return self.banks[f"full_{cs}"]
-        raise KeyError("no full-mode images")
-
-    def gauss(self, color_space: str = "rgb") -> histogram_blend.Gaussianisation:
-        """The gaussianisation in ``color_space``, computed and packed on first use."""
-        self._ensure_full(color_space)
-        return self.gaussianisation[color_space]
-
-    def _ensure_full(self, color_space: str) -> np.ndarray:
-        key = f"full_{color_space}"
-        if key not in self.banks:
-            if self._material is None:
-                raise MatMorpherError(f"precomputation of {self.name!r} has no {color_space} albedo; "
-                                      f"recompute it with color_spaces including {color_space!r}")
-            t0 = time.perf_counter()
-            src = self._full_any()
-            bank = np.empty(src.shape, F32)
-            bank[..., :6] = src[..., :6]
-            g = histogram_blend.gaussianise(self._material.albedo, color_space, out=bank[..., 6:9])
-            self.gaussianisation[color_space] = g
-            self.time_s[f"gaussianise_{color_space}"] = g.time_s
-            self.banks[key] = bank
-            self.time_s["pack"] = self.time_s.get("pack", 0.0) + time.perf_counter() - t0 - g.time_s
-        return self.banks[key]
-
-    def _ensure_plain(self) -> np.ndarray:
-        if "plain" not in self.banks:
-            if self._material is None:
-                raise MatMorpherError(f"precomputation of {self.name!r} lacks its material's albedo and normal")
-            m = self._material
-            bank = np.empty(self.shape + (9,), F32)
-            bank[..., 0:3] = self.rmh
-            bank[..., 3:6] = m.albedo
-            bank[..., 6:9] = m.normal
-            self.banks["plain"] = bank
-        return self.banks["plain"]
-
-    def images(self, prefix: str, config: programs.MorphConfig) -> dict[str, np.ndarray]:
-        """The ``prefix.*`` images (views into the packed arrays) the programs of ``config`` sample."""
-        if config.mode == "full":
-            bank = self._ensure_full(config.color_space)
-            return {f"{prefix}.rmh": bank[..., 0:3], f"{prefix}.detail": bank[..., 3:6],
-                    f"{prefix}.gauss_{config.color_space}": bank[..., 6:9]}
-        bank = self._ensure_plain()
-        return {f"{prefix}.rmh": bank[..., 0:3], f"{prefix}.albedo": bank[..., 3:6],
-                f"{prefix}.normal": bank[..., 6:9]}
-
-    def fetch_bounds(self, mode: str, color_space: str, filter: str, wrap: bool) -> resample.FetchBounds:
-        """The dering bounds (``resample.FetchBounds``) of the bank the programs of ``mode`` and
-        ``color_space`` sample, for ``filter``: computed on first use (half the bank's memory;
-        "fetch_bounds" in ``time_s``) and kept here, so every frame of a bake reads them instead of
-        searching its taps' range. Thread-safe: a bake's parallel frames compute them once."""
-        name = f"full_{color_space}" if mode == "full" else "plain"
-        key = (name, filter, bool(wrap))
-        with _BOUNDS_LOCK:
-            hit = self.bounds.get(key)
-            if hit is None:
-                bank = self._ensure_full(color_space) if mode == "full" else self._ensure_plain()
-                t0 = time.perf_counter()
-                hit = self.bounds[key] = resample.fetch_bounds(bank.reshape(-1, bank.shape[2]), self.shape,
-                                                               filter=filter, wrap=wrap)
-                self.time_s["fetch_bounds"] = self.time_s.get("fetch_bounds", 0.0) + time.perf_counter() - t0
-        return hit
-
-    def luts(self, prefix: str, config: programs.MorphConfig) -> dict[str, np.ndarray]:
-        """The ``prefix.lut_*`` table (4096, 3) of ``config`` (none outside ``full``)."""
-        if config.mode != "full":
-            return {}
-        return {f"{prefix}.lut_{config.color_space}": self.gauss(config.color_space).lut}
-
-
-#: One computation of a material's fetch bounds at a time (a bake's frames run in parallel).
-_BOUNDS_LOCK = threading.Lock()
-
-
-def frame_bounds(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation,
-                 settings: MorphSettings) -> dict[str, resample.FetchBounds] | None:
-    """The ``A`` and ``B`` dering bounds a frame with ``settings`` fetches with (None for the
-    bilinear fetch, and in ``linear`` mode, which fetches at texel centres). A bake calls it once
-    before its frames, so the bounds are computed on all cores before the frames run.
-
-    Parameters
-    ----------
-    pre_a, pre_b : MaterialPrecomputation
-        The two materials' precomputations (the bounds are kept there, per filter and wrap).
-    settings : MorphSettings
-
-    Returns
-    -------
-    dict or None
-        ``{"A": FetchBounds, "B": FetchBounds}``, or None when the frames need none.
-    """
-    fetch = "bilinear" if settings.mode == "linear" else settings.filter
-    if fetch not in resample.SHARP_FILTERS:
-        return None
-    return {p: pre.fetch_bounds(settings.mode, settings.color_space, fetch, settings.wrap)
-            for p, pre in (("A", pre_a), ("B", pre_b))}
-
-
-#: Rows per band of the packing pass of :func:`precompute` (a (rows, W, 9) band stays in cache).
-_PACK_ROWS = 8
-
-
-def precompute(m: Material, *, color_spaces: tuple[str, ...] = (MorphSettings.color_space,), wrap: bool = True,
-               progress: Progress | None = None) -> MaterialPrecomputation:
-    """Gaussianisation, inverse-CDF tables, height factor and detail map of ``m`` (docs/design/formulas.md, paper §5.1–5.2).
-
-    Parameters
-    ----------
-    m : Material
-    color_spaces : tuple of {"rgb", "ycbcr"}
-        The albedo's Gaussianisations computed now; others are computed on first use
-        (:meth:`MaterialPrecomputation.gauss`).
-    wrap : bool
-        The material tiles (periodic filters for the height factor and the details).
-    progress : Progress, optional
-        ``progress(fraction, message)``; returning False cancels.
-
-    Returns
-    -------
-    MaterialPrecomputation
-        What every frame of a morph reuses: the packed images, the tables, the height
-        factor, and the time of each stage.
-
-    Raises
-    ------
-    MatMorpherError
-        An invalid material, no or an unknown colour space.
-    Cancelled
-        When ``progress`` returns False.
-    """
-    m.validate()
-    if not color_spaces:
-        raise MatMorpherError("precompute needs at least one colour space ('rgb' or 'ycbcr')")
-    for cs in color_spaces:
-        if cs not in COLOR_SPACES:
-            raise MatMorpherError(f"colour space {cs!r} is not one of {', '.join(COLOR_SPACES)}")
-
-    job = f"precomputation of {m.info.name or 'material'}"
-
-    def step(f, msg):
-        check(progress, f, msg, job=job)
-
-    H, W = m.shape
-    times: dict[str, float] = {}
-    step(0.0, "height factor and normal details")
-    first = color_spaces[0]
-    t0 = time.perf_counter()
-    height = np.asarray(m.height, F32)
-    normal = np.asarray(m.normal, F32)
-    factor = normal_details.height_factor(height, normal, wrap=wrap)
-    times["height_factor"] = time.perf_counter() - t0
-    step(0.3, "gaussianising the albedo")
-    bank = np.empty((H, W, 9), F32)
-    if first == "rgb":
-        # one banded pass assembles all nine channels of a band in cache and writes the
-        # bank once, contiguously: packing channel groups one after another into the
-        # interleaved (H, W, 9) array moves every cache line of it three times (~3× slower)
-        t1 = time.perf_counter()
-        plan = histogram_blend._plan(m.albedo)
-        times["histograms"] = time.perf_counter() - t1
-        t2 = time.perf_counter()
-        rows = _PACK_ROWS
-        src = (np.asarray(m.roughness, F32), np.asarray(m.metallic, F32), height)
-
-        def band(r0: int) -> None:
-            r1 = min(H, r0 + rows)
-            tmp = np.empty((r1 - r0, W, 9), F32)
-            for c, a in enumerate(src):
-                tmp[..., c] = a[r0:r1]
-            normal_details.detail_rows(height, normal, factor.factor, wrap, r0, r1, out=tmp[..., 3:6])
-            tmp[..., 6:9] = plan.rows(r0, r1)
-            bank[r0:r1] = tmp
-
-        from ..parallel import map_bands
-
-        map_bands(band, range(0, H, rows))
-        times["pack"] = time.perf_counter() - t2
-        g = histogram_blend.Gaussianisation(color_space="rgb", gauss=bank[..., 6:9], lut=plan.luts,
-                                            time_s=times["histograms"])
-        del plan
-    else:
-        bank[..., 0] = m.roughness
-        bank[..., 1] = m.metallic
-        bank[..., 2] = height
-        det = normal_details.compute_details(height, normal, wrap=wrap, factor=factor.factor, out=bank[..., 3:6])
-        times["details"] = det.time_s
-        g = histogram_blend.gaussianise(m.albedo, first, out=bank[..., 6:9])
-        times[f"gaussianise_{first}"] = g.time_s
-    det = normal_details.DetailResult(factor=factor, detail=bank[..., 3:6], time_s=0.0)
-    pre = MaterialPrecomputation(name=m.info.name, shape=(H, W), wrap=wrap, height_factor=det.factor,
-                                 gaussianisation={first: g}, banks={f"full_{first}": bank}, time_s=times,
-                                 warnings=list(det.factor.warnings), _material=m)
-    for w in det.factor.warnings:
-        notices.warn(f"{m.info.name or 'material'}: {w}", stacklevel=2)
-    for cs in color_spaces[1:]:
-        pre.gauss(cs)
-    step(1.0, "precomputed")
-    log.info("precompute %s %dx%d: height factor %.4g (%.2f° mean), %s", m.info.name, W, H,
-             det.factor.factor, det.factor.mean_angle_deg, {k: round(v, 3) for k, v in times.items()})
-    return pre
 
 
 def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float | np.ndarray:
@@ -396,76 +79,6 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
                      f"resampled to the materials' size", stacklevel=3)
         m = np.clip(resample_image(m, tuple(shape), wrap=wrap), F32(0), F32(1))
     return np.ascontiguousarray(m, F32)
-
-
-
-def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """f(uv) interpolated linearly on the triangles the rasteriser draws.
-
-    ``inverse_warp`` splits grid cell (l, k) along its v00–v11 diagonal; p₂ = f(p₁)
-    must use the same interpolant as the rasterised p₁ = f_S⁻¹(q), or α = 1 would not
-    return B exactly (bilinear and triangulated f differ by up to ~0.1 texel on a
-    coarse grid).
-
-    Parameters
-    ----------
-    target : (N, N, 2) ndarray
-        The transport grid.
-    uv : (..., 2) ndarray
-        Points in UV, clamped to [0, 1].
-
-    Returns
-    -------
-    (..., 2) float32 ndarray
-    """
-    t = np.asarray(target, F32)
-    n = t.shape[0]
-    uv = np.asarray(uv, F32)
-    tx = np.ascontiguousarray(t[..., 0]).ravel()
-    ty = np.ascontiguousarray(t[..., 1]).ravel()
-    flat_uv = uv.reshape(-1, uv.shape[-1])
-    out = np.empty((flat_uv.shape[0], 2), F32)
-    step = 1 << 16
-
-    def band(s0: int) -> None:
-        q = flat_uv[s0:s0 + step]
-        # float32 and intp throughout: an int32 operand promotes float32 arithmetic to float64
-        s = np.clip(q[:, 0], F32(0), F32(1))
-        s *= F32(n - 1)
-        r = np.clip(q[:, 1], F32(0), F32(1))
-        r *= F32(n - 1)
-        k0f = np.floor(s)
-        np.minimum(k0f, F32(n - 2), out=k0f)
-        l0f = np.floor(r)
-        np.minimum(l0f, F32(n - 2), out=l0f)
-        fs = s
-        fs -= k0f
-        fr = r
-        fr -= l0f
-        i00 = l0f.astype(np.intp)
-        i00 *= n
-        i00 += k0f.astype(np.intp)
-        i11 = i00 + (n + 1)
-        lower = fs >= fr  # triangle (v00, v10, v11) below the diagonal, else (v00, v01, v11)
-        iside = np.where(lower, i00 + 1, i00 + n)
-        a1 = np.where(lower, fs, fr)
-        a2 = np.where(lower, fr, fs)
-        for c, tab in enumerate((tx, ty)):
-            v00 = np.take(tab, i00)
-            side = np.take(tab, iside)
-            v11 = np.take(tab, i11)
-            v11 -= side
-            v11 *= a2
-            side -= v00
-            side *= a1
-            v00 += side
-            v00 += v11
-            out[s0:s0 + step, c] = v00
-
-    from ..parallel import map_bands
-
-    map_bands(band, range(0, flat_uv.shape[0], step))
-    return out.reshape(uv.shape[:-1] + (2,))
 
 
 def displacement_image(target: np.ndarray, shape: tuple[int, int],
@@ -515,15 +128,12 @@ def warp_image(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, tar
     """
     t = np.ascontiguousarray(target, np.float64)
     key = (id(pre_b), t.shape, hash(t.tobytes()), bool(config.structured), bool(config.wrap))
-    hit = pre_a._times.get(key)
-    if hit is None or hit[0] is not pre_b:  # (B kept with its image: an id is reused once B is freed)
+
+    def compute() -> np.ndarray:
         structures = (pre_a.structure(), pre_b.structure()) if config.structured else None
-        hit = (pre_b, displacement_image(t, pre_a.shape, structures, wrap=config.wrap))
-        with _BOUNDS_LOCK:
-            if len(pre_a._times) >= 4:
-                pre_a._times.pop(next(iter(pre_a._times)))
-            pre_a._times[key] = hit
-    return hit[1]
+        return displacement_image(t, pre_a.shape, structures, wrap=config.wrap)
+
+    return pre_a.cached_warp_image(key, pre_b, compute)
 
 
 def program_inputs(pre_a: MaterialPrecomputation, pre_b: MaterialPrecomputation, config: programs.MorphConfig,

@@ -31,7 +31,8 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "BINS", "truncated_gaussian_cdf", "truncated_gaussian_inv", "t_table", "rgb_to_ycbcr", "ycbcr_to_rgb",
-    "ChannelGaussianisation", "gaussianise_channel", "Gaussianisation", "gaussianise",
+    "ChannelGaussianisation", "gaussianise_channel", "Gaussianisation", "gaussianise", "HistogramPlan",
+    "histogram_plan",
 ]
 
 F32 = np.float32
@@ -209,8 +210,9 @@ def _tables(counts: np.ndarray, lut_size: int) -> tuple[np.ndarray, np.ndarray, 
 
 
 @dataclass
-class _Plan:
-    """Histograms done, lookup pending: per-texel bin indices and G of every bin (one channel set)."""
+class HistogramPlan:
+    """A gaussianisation with its histograms done and its lookup pending (:func:`histogram_plan`):
+    per-texel bin indices and G of every bin, so a caller can look up rows band by band."""
 
     idx: np.ndarray
     """(pixels·channels,) uint16 interleaved bin indices ``c·BINS + bin``."""
@@ -219,8 +221,10 @@ class _Plan:
     luts: np.ndarray
     """(lut_size, channels) float32 inverse CDFs."""
     occupied: list[int]
+    """occupied bins per channel."""
     channels: int
     width: int
+    """W of the image."""
 
     def rows(self, r0: int, r1: int) -> np.ndarray:
         """The gaussianised rows r0 … r1 − 1, (r1 − r0, W, channels) float32 (contiguous)."""
@@ -228,8 +232,20 @@ class _Plan:
         return np.take(self.g_all, self.idx[r0 * w * c:r1 * w * c].astype(np.intp)).reshape(r1 - r0, w, c)
 
 
-def _plan(data: np.ndarray, lut_size: int = LUT_SIZE) -> _Plan:
-    """Histograms and tables of an (H, W, C) or (H, W) float32 image (the lookup is left to the caller)."""
+def histogram_plan(data: np.ndarray, lut_size: int = LUT_SIZE) -> HistogramPlan:
+    """Histograms and tables of an image, the lookup left to the caller (:meth:`HistogramPlan.rows`).
+
+    Parameters
+    ----------
+    data : (H, W, C) or (H, W) ndarray
+        Values in [0, 1] (float32; others are converted).
+    lut_size : int
+        Entries of each inverse-CDF table.
+
+    Returns
+    -------
+    HistogramPlan
+    """
     data = np.ascontiguousarray(data, F32)
     channels = 1 if data.ndim == 2 else data.shape[2]
     idx, hists = _histograms(data.ravel(), channels)
@@ -239,7 +255,7 @@ def _plan(data: np.ndarray, lut_size: int = LUT_SIZE) -> _Plan:
     for c in range(channels):
         g_all[c * BINS:(c + 1) * BINS], luts[:, c], o = _tables(hists[c], lut_size)
         occupied.append(o)
-    return _Plan(idx=idx, g_all=g_all, luts=luts, occupied=occupied, channels=channels, width=data.shape[1])
+    return HistogramPlan(idx=idx, g_all=g_all, luts=luts, occupied=occupied, channels=channels, width=data.shape[1])
 
 
 def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np.ndarray | None = None):
@@ -249,7 +265,7 @@ def _gaussianise_interleaved(data: np.ndarray, lut_size: int = LUT_SIZE, out: np
     array) receives the result in place.
     """
     data = np.asarray(data, F32)
-    plan = _plan(data, lut_size)
+    plan = histogram_plan(data, lut_size)
     channels = plan.channels
     if out is None:
         out = np.empty(data.shape, F32)

@@ -459,3 +459,78 @@ def path_folds(target) -> tuple[int, float]:
                           np.where(quad, (-tr + disc) / (2 * dt), np.inf)], axis=1)
     roots = np.where((roots > 0) & (roots <= 1.0 + 1e-12), roots, np.inf)
     return int(bad.sum()), float(np.clip(roots.min(), 0.0, 1.0))
+
+
+def evaluate_grid_triangulated(target: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """f(uv) interpolated linearly on the grid's triangles (:func:`grid_triangles`' split of each cell
+    along its v00–v11 diagonal), the interpolant the inverse warp's rasteriser inverts.
+
+    The grid has two interpolants, and each caller uses the one its inverse matches, so that
+    α = 1 returns B exactly: :func:`evaluate_grid` (bilinear) for the transport, the fixed-point
+    inverse and the displacement image f(q) − q; this one for p₂ = f(p₁) after the rasterised
+    inverse p₁ = f_S⁻¹(q) (``morph.frame.frame_points``, when the rasteriser did not interpolate
+    p₂ itself). The two differ by up to ~0.1 texel on a coarse grid.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The transport grid.
+    uv : (..., 2) ndarray
+        Points in UV, clamped to [0, 1].
+
+    Returns
+    -------
+    (..., 2) float32 ndarray
+    """
+    F32 = np.float32
+    t = np.asarray(target, F32)
+    n = t.shape[0]
+    uv = np.asarray(uv, F32)
+    tx = np.ascontiguousarray(t[..., 0]).ravel()
+    ty = np.ascontiguousarray(t[..., 1]).ravel()
+    flat_uv = uv.reshape(-1, uv.shape[-1])
+    out = np.empty((flat_uv.shape[0], 2), F32)
+    step = 1 << 16
+
+    def band(s0: int) -> None:
+        q = flat_uv[s0:s0 + step]
+        # float32 and intp throughout: an int32 operand promotes float32 arithmetic to float64
+        s = np.clip(q[:, 0], F32(0), F32(1))
+        s *= F32(n - 1)
+        r = np.clip(q[:, 1], F32(0), F32(1))
+        r *= F32(n - 1)
+        k0f = np.floor(s)
+        np.minimum(k0f, F32(n - 2), out=k0f)
+        l0f = np.floor(r)
+        np.minimum(l0f, F32(n - 2), out=l0f)
+        fs = s
+        fs -= k0f
+        fr = r
+        fr -= l0f
+        i00 = l0f.astype(np.intp)
+        i00 *= n
+        i00 += k0f.astype(np.intp)
+        i11 = i00 + (n + 1)
+        lower = fs >= fr  # triangle (v00, v10, v11) below the diagonal, else (v00, v01, v11)
+        iside = np.where(lower, i00 + 1, i00 + n)
+        a1 = np.where(lower, fs, fr)
+        a2 = np.where(lower, fr, fs)
+        for c, tab in enumerate((tx, ty)):
+            v00 = np.take(tab, i00)
+            side = np.take(tab, iside)
+            v11 = np.take(tab, i11)
+            v11 -= side
+            v11 *= a2
+            side -= v00
+            side *= a1
+            v00 += side
+            v00 += v11
+            out[s0:s0 + step, c] = v00
+
+    from ..parallel import map_bands
+
+    map_bands(band, range(0, flat_uv.shape[0], step))
+    return out.reshape(uv.shape[:-1] + (2,))
+
+
+__all__ += ["evaluate_grid_triangulated"]

@@ -6,8 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from matmorpher.matmorpher_addon import jit
-
 from matmorpher.matmorpher_addon.coords import texel_centres_uv
 from matmorpher.matmorpher_addon.errors import MatMorpherError
 from matmorpher.matmorpher_addon.morph import inverse_warp as iw
