@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Running a ``shaders`` program over a whole output image with :class:`.numpy_backend.NumpyOps`. Uses no bpy.
+"""Running a ``shaders`` program over a whole output image: tiles of rows on worker threads. Uses no bpy.
 
-:func:`evaluate` cuts the output into tiles of rows, gives each worker thread its own fork of
-the ops (their caches are not shared), reports progress from the calling thread and gathers
-the programs' outputs into full images. The op set itself is :mod:`.numpy_backend`.
+:func:`evaluate` cuts the (H, W) output into tiles of rows (each with a halo row above and below),
+gives each worker thread its own fork of the :class:`.numpy_ops.NumpyOps` (their caches are not
+shared), reports progress from the calling thread and gathers the program's per-tile outputs
+into full (H, W) or (H, W, 3) float32 images. What each op computes is :mod:`.numpy_ops`.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .numpy_ops import F32, NumpyOps, _is_arr, as_vector
 from ..progress import Progress, check
+from .numpy_ops import F32, NumpyOps, as_vector, is_array
 
 __all__ = ["evaluate"]
 
@@ -74,13 +75,13 @@ def evaluate(program: Callable[..., Any], ops: NumpyOps, inputs: Mapping[str, An
     results: dict[str, np.ndarray] = {}
     prepared = {}
     for k, v in inputs.items():
-        if _is_arr(v):
+        if is_array(v):
             if v.shape[:2] != (H, W):
                 raise ValueError(f"input {k} has shape {v.shape}, expected {(H, W)}[+channels]")
         prepared[k] = v
 
     def rows_of(v, rows):
-        if not _is_arr(v):
+        if not is_array(v):
             return v
         r0, r1 = int(rows[0]), int(rows[-1]) + 1
         if r1 - r0 == rows.size and r0 >= 0:  # consecutive rows (interior tiles): a view, no copy

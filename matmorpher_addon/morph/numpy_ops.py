@@ -1,18 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""NumPy backend of the ``shaders`` op protocol: evaluates morph programs over whole images. Uses no bpy.
+"""The NumPy op set of the ``shaders`` Ops protocol (:class:`NumpyOps`): what each op computes on one tile. Uses no bpy.
 
-docs/design/product.md ("One source of truth for the shading"): the programs of :mod:`shaders.morph_programs` are
-evaluated here over every output texel at once, tile by tile (bands of rows), in
-float32. A *value* is a float32 array over the (2-D) tile: ``(h, w)`` for a
-scalar, ``(3, h, w)`` for a vector — *planar*, so that scalar × vector broadcasts
-along the leading axis (NumPy is ~5× slower broadcasting over a trailing axis of
-length 3). Python floats stay floats; a constant vector is a ``(3, 1, 1)`` array.
-:func:`evaluate` converts (H, W, C) inputs and outputs to and from this layout.
+The programs of :mod:`shaders.morph_programs` (Gauthier et al. 2021, §5.3) call these ops; running
+a program over a whole image, tile by tile on threads, is :func:`.evaluate_program.evaluate`
+(docs/design/product.md, "One source of truth for the shading"). A *value* is a float32 array
+over the (2-D) tile: ``(h, w)`` for a scalar, ``(3, h, w)`` for a vector — *planar*, so that
+scalar × vector broadcasts along the leading axis. Python floats stay floats; a constant vector
+is a ``(3, 1, 1)`` array. :func:`as_vector` and :func:`from_vector` convert (H, W, 3) arrays to
+and from this layout.
 
 - ``sample`` is bilinear between texel centres in Blender's UV convention
-  (:mod:`.coords`), Repeat (``wrap=True``) or Extend borders. Images whose names
+  (:mod:`..coords`), Repeat (``wrap=True``) or Extend borders. Images whose names
   share a prefix (``"A.rmh"``, ``"A.detail"`` …) and a size are stored together in
-  one *bank* and gathered together: sampling three images of A at p1 costs one
+  one *bank* and gathered together: sampling three images of A at p1 is one
   gather of 9 channels, not three. The corner indices (int32) and weights are
   computed once per (uv, image size) and shared by every bank sampled there; the
   weighted gather itself runs in SciPy's compiled CSR kernel (``csr_matvecs``,
@@ -20,17 +20,17 @@ length 3). Python floats stay floats; a constant vector is a ``(3, 1, 1)`` array
   ``einsum`` — the same sums in the same order.
 - ``filter`` (constructor): the reconstruction filter of the *material* images
   (prefixes ``A`` and ``B``): ``"bilinear"`` as above, or a sharp filter of
-  :mod:`.resample` (``"bicubic"`` …), compiled, each channel clamped to the range of the
+  :mod:`.resample` (``"bicubic"`` …), each channel clamped to the range of the
   texels its taps read (``resample.FetchBounds``: given per prefix by the caller, which
   keeps them with the material — ``bounds`` — else computed once per bank here).
   The ``warp`` and ``alpha`` images stay bilinear: they are smooth fields, and the
   inverse warp interpolates α bilinearly too.
 - ``lut`` is a linear-interpolated 1-D table lookup (``shaders.ops.Ops.lut``).
 - ``height_normal`` is the wrap-around Sobel of :mod:`.normal_details` on the
-  tile, which carries one row of halo above and below (``numpy_evaluate.evaluate`` adds it),
-  so tiling changes nothing.
+  tile, which carries one row of halo above and below (:func:`.evaluate_program.evaluate`
+  adds it), so tiling changes nothing.
 
-Example (``evaluate`` from :mod:`.numpy_evaluate`)::
+Example::
 
     ops = NumpyOps(images, luts, material_shape=(H, W))
     out = evaluate(lambda o, p1, p2, a: morph_texel(o, p1, p2, a, cfg), ops,
@@ -49,7 +49,7 @@ from . import normal_details
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NumpyOps", "as_uv3", "as_vector", "from_vector"]
+__all__ = ["NumpyOps", "as_uv3", "as_vector", "from_vector", "is_array", "F32"]
 
 F32 = np.float32
 #: Texel indices of the bilinear samples (int32: half the memory traffic of intp; banks stay < 2³¹ floats).
@@ -61,14 +61,15 @@ except ImportError:  # pragma: no cover - a SciPy without the private module: np
     _csr_matvecs = None
 
 
-def _is_arr(x) -> bool:
+def is_array(x) -> bool:
+    """Whether an op value is an array over the tile (else a Python float)."""
     return isinstance(x, np.ndarray)
 
 
 def _lerp(a, b, t):
     """a + t·(b − a), in place on the one fresh temporary when the shapes allow."""
     r = b - a
-    if _is_arr(r) and r.shape == np.broadcast_shapes(r.shape, np.shape(t), np.shape(a)) and r.dtype == F32:
+    if is_array(r) and r.shape == np.broadcast_shapes(r.shape, np.shape(t), np.shape(a)) and r.dtype == F32:
         r *= t
         r += a
         return r
@@ -239,7 +240,7 @@ class NumpyOps:
         return a * b
 
     def div(self, a, b):
-        if not _is_arr(b):
+        if not is_array(b):
             return a * (1.0 / b) if b != 0 else (a * 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.true_divide(a, b)
@@ -250,27 +251,27 @@ class NumpyOps:
         return r
 
     def min(self, a, b):
-        return np.minimum(a, b) if (_is_arr(a) or _is_arr(b)) else min(a, b)
+        return np.minimum(a, b) if (is_array(a) or is_array(b)) else min(a, b)
 
     def max(self, a, b):
-        return np.maximum(a, b) if (_is_arr(a) or _is_arr(b)) else max(a, b)
+        return np.maximum(a, b) if (is_array(a) or is_array(b)) else max(a, b)
 
     def clamp(self, x, lo=0.0, hi=1.0):
-        if _is_arr(x):  # maximum/minimum: np.clip costs more per element in NumPy 1.x
+        if is_array(x):  # maximum/minimum: np.clip costs more per element in NumPy 1.x
             r = np.maximum(x, F32(lo))
             return np.minimum(r, F32(hi), out=r)
         return min(max(x, lo), hi)
 
     def mix(self, a, b, t):
-        if not _is_arr(t):
+        if not is_array(t):
             if t == 0.0:
-                return a if _is_arr(a) else a + 0.0 * b
+                return a if is_array(a) else a + 0.0 * b
             if t == 1.0:
-                return b if _is_arr(b) else b + 0.0 * a
+                return b if is_array(b) else b + 0.0 * a
         return _lerp(a, b, t)
 
     def less_than(self, a, b):
-        if _is_arr(a) or _is_arr(b):
+        if is_array(a) or is_array(b):
             mask = np.less(a, b)
             f = mask.astype(F32)
             self._cache[("mask", id(f))] = (f, mask)  # select() reuses the boolean mask
@@ -284,44 +285,44 @@ class NumpyOps:
         return cond >= 0.5
 
     def select(self, cond, a, b):
-        if not _is_arr(cond):
+        if not is_array(cond):
             return a if cond >= 0.5 else b
         return np.where(self._mask(cond), a, b).astype(F32, copy=False)
 
     def sqrt(self, x):
-        if _is_arr(x):
+        if is_array(x):
             r = np.maximum(x, F32(0))
             return np.sqrt(r, out=r)
         return float(np.sqrt(max(x, 0.0)))
 
     def exp(self, x):
-        return np.exp(x) if _is_arr(x) else float(np.exp(x))
+        return np.exp(x) if is_array(x) else float(np.exp(x))
 
     def abs(self, x):
-        return np.abs(x) if _is_arr(x) else abs(x)
+        return np.abs(x) if is_array(x) else abs(x)
 
     def acos(self, x):
-        if _is_arr(x):
+        if is_array(x):
             r = np.maximum(x, F32(-1))
             np.minimum(r, F32(1), out=r)
             return np.arccos(r, out=r)
         return float(np.arccos(min(max(x, -1.0), 1.0)))
 
     def sin(self, x):
-        return np.sin(x) if _is_arr(x) else float(np.sin(x))
+        return np.sin(x) if is_array(x) else float(np.sin(x))
 
     def atan2(self, y, x):
         r = np.arctan2(y, x)
-        return r if _is_arr(r) and r.ndim else float(r)
+        return r if is_array(r) and r.ndim else float(r)
 
     def power(self, x, p):
         r = np.power(np.maximum(x, 0.0), p)
-        return r.astype(F32, copy=False) if _is_arr(r) and r.ndim else float(r)
+        return r.astype(F32, copy=False) if is_array(r) and r.ndim else float(r)
 
     # ------------------------------------------------------------ vectors (planar (3, h, w))
     def vec3(self, x, y, z):
         comps = (x, y, z)
-        arrs = [c for c in comps if _is_arr(c)]
+        arrs = [c for c in comps if is_array(c)]
         if not arrs:
             return np.array(comps, dtype=F32).reshape(3, 1, 1)
         shape = np.broadcast_shapes(*(c.shape for c in arrs))
@@ -348,7 +349,7 @@ class NumpyOps:
         return v * s
 
     def vmix(self, a, b, t):
-        if not _is_arr(t):
+        if not is_array(t):
             if t == 0.0:
                 return a
             if t == 1.0:
@@ -356,7 +357,7 @@ class NumpyOps:
         return _lerp(a, b, t)
 
     def vselect(self, cond, a, b):
-        if not _is_arr(cond):
+        if not is_array(cond):
             return a if cond >= 0.5 else b
         return np.where(self._mask(cond), a, b).astype(F32, copy=False)
 
@@ -509,7 +510,7 @@ class NumpyOps:
             raise KeyError(f"lookup table {table!r} was not given to the NumPy backend (has: {sorted(self._luts)})")
         row = t[channel]
         n = row.shape[0]
-        if not _is_arr(x):
+        if not is_array(x):
             return float(np.interp(min(max(x, 0.0), 1.0) * (n - 1), np.arange(n), row))
         key = ("lut", id(x), n)
         hit = self._cache.get(key)
@@ -531,7 +532,7 @@ class NumpyOps:
     # ------------------------------------------------------------ neighbourhood
     def height_normal(self, height, factor, wrap: bool = True):
         """Sobel coarse normal over the tile; the tile's first and last rows are halo."""
-        if not _is_arr(height):
+        if not is_array(height):
             return np.array([0.0, 0.0, 1.0], F32).reshape(3, 1, 1)
         hm, wm = self.material_shape
         ho, wo = height.shape[0] - 2, height.shape[1]
