@@ -204,7 +204,7 @@ def inverse_fixed_point(ops: Ops, q, alpha, config: MorphConfig):
 
     Unrolled ``config.fixed_point_iterations`` times (a static count). Converges where
     α_S·(f − id) is a contraction; its error against the rasterised inverse is
-    measured in tests/engine/morph/test_morph.py.
+    measured in tests/engine/morph/test_frame.py.
     """
     p = q
     for _ in range(config.fixed_point_iterations):

@@ -291,29 +291,40 @@ def frame_points(target: np.ndarray, alpha, shape: tuple[int, int], settings: Mo
 def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: MorphSettings | None = None,
                 pre_a: MaterialPrecomputation | None = None, pre_b: MaterialPrecomputation | None = None,
                 *, progress: Progress | None = None, report: FrameReport | None = None) -> Material:
-    """The morph M_α of ``a`` into ``b`` along ``target`` (paper §5.3).
+    """The morph M_α of ``a`` into ``b`` along ``target`` (Gauthier et al. 2021, §5.3).
 
     Parameters
     ----------
-    a, b : materials on the same texel grid (``material_io.load_pair``).
-    target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N−1), l/(N−1))``.
-    alpha : float or (H, W) α_S map over A's domain. Outside [0, 1]: clamped with a
-        warning; a map of another size: resampled with a warning.
-    settings : :class:`MorphSettings`.
-    pre_a, pre_b : :func:`precompute` results (computed here when None or stale).
-    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
-    report : a :class:`FrameReport` to fill with this call's timings (a returned record, not
-        module state: two frames computed at once each get their own).
+    a, b : Material
+        The two materials, on the same texel grid (``io.materials.load_pair``).
+    target : (N, N, 2) ndarray
+        The transport grid, ``target[l, k] = f(k/(N−1), l/(N−1))``.
+    alpha : float or (H, W) ndarray
+        α, or an α_S map over A's domain. Outside [0, 1]: clamped with a warning; a map of
+        another size: resampled with a warning.
+    settings : MorphSettings, optional
+        Mode, transition, colour space, filter, inverse, wrap (the defaults when None).
+    pre_a, pre_b : MaterialPrecomputation, optional
+        :func:`.precomputation.precompute` of ``a`` and ``b`` (computed here when None or
+        when their grid or wrap does not match).
+    progress : Progress, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
+    report : FrameReport, optional
+        Filled with this call's timings (a returned record, not module state: two frames
+        computed at once each get their own).
 
     Returns
     -------
-    Material on the same grid: albedo sRGB-encoded in [0, 1], unit OpenGL normals,
-    roughness/metallic/height, float32.
+    Material
+        On the same grid, float32: albedo (H, W, 3) sRGB-encoded in [0, 1], unit OpenGL
+        normals (H, W, 3), roughness, metallic and height (H, W).
 
     Raises
     ------
     MatMorpherError
         Different grids, a bad α, a folded grid, a bad setting.
+    Cancelled
+        When ``progress`` returns False.
     """
     t_start = time.perf_counter()
     c_start = time.process_time()

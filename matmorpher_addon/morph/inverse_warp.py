@@ -113,8 +113,24 @@ def _bilinear_map(img: np.ndarray, uv: np.ndarray, wrap: bool) -> np.ndarray:
 def check_alpha(alpha):
     """A float in [0, 1] or a (h, w) float map, clamped with a warning; NaN is an error.
 
-    The one validation of α in the engine (``morph.prepare_alpha`` adds the resampling to the
-    working grid)."""
+    The one validation of α in the engine (``frame.prepare_alpha`` adds the resampling to the
+    working grid).
+
+    Parameters
+    ----------
+    alpha : float or array_like
+        A number, or a greyscale map (h, w) (or (h, w, C), C ≤ 4: its first channel).
+
+    Returns
+    -------
+    float or (h, w) float32 ndarray
+        In [0, 1].
+
+    Raises
+    ------
+    MatMorpherError
+        Not a number, NaN or infinite values, or a map that is not a greyscale image.
+    """
     if np.ndim(alpha) == 0:
         try:
             a = float(alpha)
@@ -199,20 +215,28 @@ def _signed_area_uv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def rasterize_inverse(target, alpha, shape, *, wrap: bool = True, forward: bool = False,
                       progress=None) -> InverseWarpResult:
-    """f_S^{-1} at the texel centres of an image ``shape`` = (H, W), with diagnostics.
+    """f_S⁻¹ at the texel centres of an (H, W) image, with diagnostics (Gauthier et al. 2021, §5.3).
+
+    The exact inverse of the piecewise-linear f_S: the displaced grid's triangles are scan-converted
+    with the rest positions as attributes (docs/design/formulas.md, "The rasterised inverse").
 
     Parameters
     ----------
-    target : (N, N, 2) transport grid, ``target[l, k] = f(k/(N-1), l/(N-1))``.
-    alpha : float or (h, w) α_S map over A's domain (any size; sampled bilinearly at
-        the vertices' rest positions), values in [0, 1] (clamped with a warning).
-    shape : (H, W) of the output.
-    wrap : the material tiles: cover the border with the ±1-shifted grid copies and
-        sample the α map with wrap-around.
-    forward : also interpolate f(v) as a second attribute: ``result.p2`` = f(p1) on
-        the same triangles (the interpolant whose f_S the rasteriser inverts, so
-        α = 1 gives p2 = q), far cheaper than evaluating f at every p1 afterwards.
-    progress : ``progress(fraction, message) -> bool | None``; returning False cancels.
+    target : (N, N, 2) array_like
+        The transport grid, ``target[l, k] = f(k/(N−1), l/(N−1))``, in UV.
+    alpha : float or (h, w) ndarray
+        α or an α_S map over A's domain (any size; sampled bilinearly at the vertices' rest
+        positions), values in [0, 1] (clamped with a warning).
+    shape : (int, int)
+        (H, W) of the output.
+    wrap : bool
+        The material tiles: cover the border with the ±1-shifted grid copies and sample the
+        α map with wrap-around.
+    forward : bool
+        Also interpolate f(v) as a second attribute: ``result.p2`` = f(p₁) on the same
+        triangles (the interpolant whose f_S the rasteriser inverts, so α = 1 gives p₂ = q).
+    progress : Progress, optional
+        ``progress(fraction, message) -> bool | None``; returning False cancels.
 
     Returns
     -------
@@ -429,8 +453,8 @@ def _fixed_point(t: np.ndarray, alpha, q: np.ndarray, iterations: int, wrap: boo
 def fixed_point_inverse(target, alpha, shape, *, iterations: int = 16, wrap: bool = True) -> np.ndarray:
     """f_S^{-1} by the fixed-point iteration p <- q - α_S(p)(f(p) - p), from p = q.
 
-    It converges where α_S (f - id) is a contraction; its measured error against
-    :func:`rasterized_inverse` is in the module docstring.
+    It converges where α_S·(f − id) is a contraction; its error against :func:`rasterized_inverse`
+    is measured in docs/design/formulas.md, "The fixed-point inverse".
 
     Parameters
     ----------

@@ -263,7 +263,7 @@ def _block_mean(a: np.ndarray, k: int) -> np.ndarray:
     """Mean over k × k blocks (the image cropped to a multiple of k), float32.
 
     Summed as k strided row slices then k strided column slices: two passes over the
-    data, where ``reshape(...).mean(axis=(1, 3))`` reduces over strided axes ~10× slower.
+    data (``reshape(...).mean(axis=(1, 3))`` would reduce over strided axes).
     """
     a = np.asarray(a, F32)
     if k == 1:

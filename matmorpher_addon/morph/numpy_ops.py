@@ -385,8 +385,8 @@ class NumpyOps:
         """Flat corner indices (4·n,) corner-major and bilinear weights (4, n) of the samples at ``uv``.
 
         Corner-major (all top-left corners, then top-right …) so that every write is
-        contiguous: the texel-major (n, 4) layout of the first version wrote four
-        strided columns and cost ~4× as much. Cached per (uv, shape, wrap): every image
+        contiguous (a texel-major (n, 4) layout would write four strided columns).
+        Cached per (uv, shape, wrap): every image
         of a bank and every bank of the same size sampled at uv reuse it.
         """
         key = ("w", id(uv), shape, wrap)

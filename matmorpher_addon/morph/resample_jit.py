@@ -21,9 +21,12 @@ __all__ = ["sample9", "bounds9"]
 
 @jit.kernel
 def sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, out):  # pragma: no cover - compiled
+    """Sample a nine-channel bank ``data`` ((H·W·9,) float32) at the UVs ``u``, ``v`` ((n,) float32) with
+    Lanczos-3 (``lanczos``) or Keys' cubic of parameter ``a``, into ``out`` (9, n) float32; with
+    ``dering``, clamped to the ``FetchBounds`` ``codes``, ``offset``, ``scale`` (``resample._sample_numpy``)."""
     # one function with the taps' loop and the nine channels written out: LLVM keeps the nine
-    # sums in registers (an accumulator array, or the taps in a called kernel, went through
-    # memory: 1.5× slower)
+    # sums in registers (an accumulator array, or the taps in a called kernel, would go through
+    # memory)
     n = u.shape[0]
     k = 6 if lanczos else 4
     wx = np.empty(6, np.float32)
@@ -68,8 +71,7 @@ def sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, ou
         out[8, s] = a8
         if dering:
             # clamp to the range of the taps: FetchBounds at the floor texel (x₀, y₀) (rows[centre],
-            # cols[centre]), 2 bytes per channel (finding the min and max of the taps here cost 1.5× the
-            # 2×2 clamp of the first version)
+            # cols[centre]), 2 bytes per channel, instead of the min and max of the taps
             t = (rows[centre] + cols[centre]) * 18
             for c in range(9):
                 lo = offset[c] + scale[c] * np.float32(codes[t + c])
@@ -79,10 +81,12 @@ def sample9(data, H, W, u, v, wrap, lanczos, a, dering, codes, offset, scale, ou
 
 @jit.kernel
 def bounds9(data, H, W, k, wrap, offset, inv, guard, ridge, margin, r0, r1, codes):  # pragma: no cover - compiled
+    """The ``FetchBounds`` codes ((H·W·18,) uint8, written for rows r0 … r1 − 1) of a nine-channel bank
+    ``data`` ((H·W·9,) float32) for k taps per axis (``resample._bounds_numpy``, same codes)."""
     # separable: the min and max over the k columns of each input row (a ring of the k rows a
     # window needs, each row computed once), then over the k rows; then outward-rounded codes.
-    # Scalar accumulators and one store per value (min/max into the ring arrays tap by tap was
-    # 10× slower). Rows r0 … r1 − 1 of the output (bands on the engine's threads).
+    # Scalar accumulators and one store per value (not min/max into the ring arrays tap by tap).
+    # Rows r0 … r1 − 1 of the output (bands on the engine's threads).
     off = k // 2 - 1
     hlo = np.empty((k, W * 9), np.float32)
     hhi = np.empty((k, W * 9), np.float32)
@@ -132,7 +136,7 @@ def bounds9(data, H, W, k, wrap, offset, inv, guard, ridge, margin, r0, r1, code
                 for j in range(1, k):
                     lo = min(lo, hlo[order[j], x * 9 + c])
                     hi = max(hi, hhi[order[j], x * 9 + c])
-                if ridge > 0.0:  # the NumPy twin is _ridge_excess
+                if ridge > 0.0:  # the NumPy twin is resample._ridge_excess
                     up = 0.0
                     dn = 0.0
                     for axis in range(2):
@@ -161,7 +165,7 @@ def bounds9(data, H, W, k, wrap, offset, inv, guard, ridge, margin, r0, r1, code
                 xh = (hi - offset[c]) * inv[c]
                 qlo = math.floor(xl - guard)
                 qhi = math.ceil(xh + guard)
-                if xl > margin - 0.5:  # at the channel's extreme: its code (see _quantise)
+                if xl > margin - 0.5:  # at the channel's extreme: its code (see resample._quantise)
                     qlo = max(qlo, margin)
                 if xh < 255 - margin + 0.5:
                     qhi = min(qhi, 255 - margin)
@@ -170,7 +174,7 @@ def bounds9(data, H, W, k, wrap, offset, inv, guard, ridge, margin, r0, r1, code
 
 
 @jit.kernel
-def _keys_weights(t, a, w):  # pragma: no cover - compiled (the NumPy twin is weights())
+def _keys_weights(t, a, w):  # pragma: no cover - compiled (the NumPy twin is resample.weights)
     # Keys' cubic convolution kernel at the distances 1 + t, t, 1 − t, 2 − t
     d = 1.0 + t
     w[0] = a * (((d - 5.0) * d + 8.0) * d - 4.0)
@@ -182,7 +186,7 @@ def _keys_weights(t, a, w):  # pragma: no cover - compiled (the NumPy twin is we
 
 
 @jit.kernel
-def _lanczos3_weights(t, w):  # pragma: no cover - compiled (the NumPy twin is weights())
+def _lanczos3_weights(t, w):  # pragma: no cover - compiled (the NumPy twin is resample.weights)
     # sinc(d)·sinc(d/3) at d_j = t + 2 − j: with θ = π t / 3 the six angles π d_j / 3 are
     # θ + (2 − j) π/3, so one sin and one cos give all of them (sin π d_j = ±sin 3θ);
     # twelve sin calls per sample would cost about as much as the 36 taps

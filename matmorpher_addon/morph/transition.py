@@ -1,30 +1,20 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Per-texel transition times for the structure-aware morph (issue 23). Uses no bpy.
+"""Per-texel transition times of the structure-aware ("height") morph. Uses no bpy.
 
-The paper's blend mixes A and B with the same ratio α at every texel (§5.3): where the transport
-found no counterpart for a structure, both materials' structures show at once, half-visible — a
-double image (the paper's own limitation, §7). The ``height`` transition instead gives every
-texel p of A's domain a *time* τ(p) ∈ [0, 1] at which it changes from A to B, and blends it with
-β = smoothstep((α − τ·(1 − w))/w) (``shaders.morph_programs.transition_ratio``, w the width):
-B's raised structures emerge out of A's low ones, as height blending does, and the change is a
-front that sweeps the surface instead of a fade. Per texel, β is continuous in α (a finite
-width w: no popping), 0 at α = 0 and 1 at α = 1 (endpoints exact); with an α map the painted
-α drives the same front.
+Not in the paper: its blend mixes A and B with the same α at every texel (Gauthier et al. 2021,
+§5.3), so a structure the transport found no counterpart for shows twice, half-visible (§7).
+The ``height`` transition gives every texel p of A's domain a time τ(p) ∈ [0, 1] at which it
+changes from A to B (``shaders.morph_programs.transition_ratio`` blends with
+β = smoothstep((α − τ·(1 − w))/w)): B's raised structures emerge out of A's low ones, a front
+instead of a fade, exact at α = 0 and 1. From the standardised, smoothed structure signals z_A,
+z_B (:func:`structure_signal`, σ = :data:`SMOOTHING` × width),
 
-τ comes from the structure signals of both materials (the height, or the albedo's luma for a
-material whose height is flat), each smoothed by a Gaussian of σ = :data:`SMOOTHING` × width
-(periodic when the materials tile: the front follows the mesostructures, not texel noise) and
-standardised (zero mean, unit variance):
+    τ(p) = Φ((z_A(p) − z_B(f(p))) / √2)        (:func:`transition_times`),
 
-    τ(p) = Φ((z_A(p) − z_B(f(p))) / √2),
-
-Φ the standard normal CDF: a texel where B stands higher than A changes early, one where A stands
-higher late, and since the difference of two independent unit variables has variance 2, τ is
-spread evenly over [0, 1] (about as much of the surface changes at every α). τ is a function of p
-alone — p₂ = f(p₁) does not depend on α — so it is baked once per transport, into the third
-channel of the ``warp`` image the programs already sample at p₁ (no extra texture fetch in the
-node group). The width and the smoothing were chosen with tests/benchmarks/bench_double_images.py
-and the crops of tools/render_transition_crops.py.
+Φ the standard normal CDF, so τ is spread evenly over [0, 1]. τ depends on p alone, so it is
+baked once per transport into the third channel of the ``warp`` image. Formulas:
+docs/design/formulas.md, "Structure-aware transition"; the width and the smoothing are compared
+by tests/benchmarks/bench_double_images.py and tools/render_transition_crops.py.
 """
 
 from __future__ import annotations
