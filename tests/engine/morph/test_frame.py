@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""morph_frame: endpoints, modes, paper Fig. 6, α maps and bad inputs (paper §5.3, docs/design/formulas.md, warp)."""
+"""morph_frame (morph/frame.py): endpoints, modes, paper Fig. 6, α maps and bad inputs (paper §5.3)."""
 
 from __future__ import annotations
 

@@ -203,3 +203,17 @@ def test_forward_attribute_is_triangulated_f_of_p1():
     # At α = 1, p2 = f(f^{-1}(q)) = q up to float32 rounding.
     r1 = iw.rasterize_inverse(t, 1.0, (h, w), forward=True)
     assert wrapped_texel_error(r1.p2.astype(np.float64), texel_centres_uv(h, w), h, w).max() < 1e-3
+
+
+def test_the_triangulated_interpolant_is_the_one_the_rasteriser_inverts():
+    """grid_geometry.evaluate_grid_triangulated at p₁ gives the rasteriser's own p₂ = f(p₁) (so
+    α = 1 returns B exactly on either path of frame_points), and differs from the bilinear f."""
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid_triangulated
+
+    t = smooth_grid(9, 0.05)
+    res = iw.rasterize_inverse(t, 0.6, (40, 56), forward=True)
+    tri = evaluate_grid_triangulated(t, res.p1)
+    assert tri.dtype == np.float32 and tri.shape == (40, 56, 2)
+    assert np.abs(tri - res.p2).max() < 1e-5
+    assert np.abs(tri - piecewise_linear_forward(t, res.p1.astype(np.float64))).max() < 1e-5
+    assert np.abs(evaluate_grid(t, res.p1) - tri).max() > 1e-4

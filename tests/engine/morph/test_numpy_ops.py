@@ -186,7 +186,7 @@ def _smooth_grid(n=17, amp=0.04):
 
 
 def test_warp_program_matches_evaluate_grid():
-    from matmorpher.matmorpher_addon.morph import inverse_warp
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
     from matmorpher.matmorpher_addon.morph.frame import displacement_image
 
     target = _smooth_grid()
@@ -195,7 +195,7 @@ def test_warp_program_matches_evaluate_grid():
     rng = np.random.default_rng(5)
     p = rng.uniform(0.01, 0.99, size=(64, 64, 2)).astype(np.float32)
     out = evaluate(lambda ops, p: {"p2": mp.warp_forward(ops, p)}, o, {"p": p}, (64, 64))
-    ref = inverse_warp.evaluate_grid(target, p.astype(np.float64))
+    ref = evaluate_grid(target, p.astype(np.float64))
     err_texels = np.abs(out["p2"][..., :2] - ref).max() * W
     assert err_texels < 0.05
 
@@ -230,6 +230,7 @@ def test_grid_vertex_program_matches_the_engines_displaced_grid():
 
 def test_fixed_point_program_matches_engine_and_inverts():
     from matmorpher.matmorpher_addon.morph import inverse_warp
+    from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
     from matmorpher.matmorpher_addon.morph.frame import displacement_image
 
     target = _smooth_grid()
@@ -242,5 +243,5 @@ def test_fixed_point_program_matches_engine_and_inverts():
     ref = inverse_warp.fixed_point_inverse(target, 0.7, (H, W), iterations=16, wrap=False)
     assert np.abs(p - ref).max() * W < 0.1
     # f_S(p) = q: p + 0.7 (f(p) - p) = q
-    fp = inverse_warp.evaluate_grid(target, p.astype(np.float64))
+    fp = evaluate_grid(target, p.astype(np.float64))
     assert np.abs(p + 0.7 * (fp - p) - q).max() * W < 0.1

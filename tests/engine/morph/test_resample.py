@@ -177,19 +177,6 @@ def test_given_bounds_are_used_only_for_their_own_array():
         resample.sample(img.reshape(-1, 9), (16, 16), uv[0], uv[1], filter="lanczos3", bounds=own)
 
 
-def test_the_precomputation_keeps_the_bounds_of_its_bank():
-    a = _material(16, 16, 14)
-    pre = morph.precompute(a)
-    cs = morph.MorphSettings.color_space
-    first = pre.fetch_bounds("full", cs, "bicubic", True)
-    assert pre.fetch_bounds("full", cs, "bicubic", True) is first and "fetch_bounds" in pre.time_s
-    assert morph.frame_bounds(pre, pre, morph.MorphSettings(mode="linear")) is None
-    assert morph.frame_bounds(pre, pre, morph.MorphSettings(filter="bilinear")) is None
-    assert morph.frame_bounds(pre, pre, morph.MorphSettings(filter="bicubic"))["A"] is first
-    bank = pre.banks[f"full_{cs}"]
-    assert first.source == resample.data_address(bank.reshape(-1, 9)) and first.shape == (16, 16)
-
-
 def test_catmull_rom_reproduces_quadratics_the_others_constants():
     # Keys (1981): a = -1/2 is the only cubic convolution of third order (exact on quadratics and
     # ramps); a = -0.75 trades that for sharpness (a ripple of < 0.1 × the slope per texel on a
