@@ -165,7 +165,8 @@ def warped_sources(a, b, target, alpha, settings=None):
     target : (N, N, 2) ndarray
         The transport grid.
     alpha : float or (H, W) ndarray
-    settings : morph.MorphSettings, optional
+    settings : MorphSettings, optional
+        The frame's settings (:mod:`.settings`; the defaults when None).
 
     Returns
     -------
@@ -173,7 +174,8 @@ def warped_sources(a, b, target, alpha, settings=None):
         :func:`frame_channels` of A_w and of B_w.
     """
     from . import resample
-    from .frame import MorphSettings, frame_points, prepare_alpha
+    from .frame import frame_points, prepare_alpha
+    from .settings import MorphSettings
 
     settings = settings if settings is not None else MorphSettings()
     if settings.mode == "linear":
