@@ -1,17 +1,25 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Constraints at α = 1 on the bilinear cells' corner Jacobians: the fold-free relaxation of the Laplacian
-energy (``energy="laplacian"``), the corner-Jacobian report and the repair mask. Every step itself is
-bounded along the whole α path by ``matmorpher_addon.transport.fold_free``. Uses no bpy."""
+"""The bilinear cells' corner Jacobians at α = 1: the fold report, the repair mask and the fold-free
+relaxation of the Laplacian energy (``energy="laplacian"``). Uses no bpy.
+
+Every step itself is bounded along the whole α path by :mod:`.fold_free`; the method is in
+``docs/design/formulas.md`` ("Transport grid", the normalised weighting's step 5).
+"""
 
 from __future__ import annotations
 
 import functools
+import logging
 
 import numpy as np
 import scipy.sparse as sp
 
-from . import kernels_jit as _tkernels
-from .compiled import _try_kernel, _use_kernels
+from .. import jit
+from . import corners_jit
+
+log = logging.getLogger(__name__)
+
+__all__ = ["grid_jacobians", "cell_min_jacobian", "fold_report", "vertex_mask_from_cells", "constrained_relax"]
 
 
 def grid_jacobians(target: np.ndarray) -> np.ndarray:
@@ -23,10 +31,13 @@ def grid_jacobians(target: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     target : (N, N, 2) ndarray
+        The grid, ``target[l, k] = f(v_kl)`` in UV.
 
     Returns
     -------
     (N-1, N-1, 4) ndarray
+        Per cell (l, k), the determinants at its corners (l, k), (l, k+1), (l+1, k+1), (l+1, k),
+        in units of the rest cell's area (identity = 1; ≤ 0: the cell folds).
     """
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]
@@ -46,8 +57,20 @@ def grid_jacobians(target: np.ndarray) -> np.ndarray:
     return d / h2
 
 
-def _cell_min_jacobian(target: np.ndarray) -> np.ndarray:
-    """``grid_jacobians(target).min(axis=-1)`` (N-1, N-1) from shared edge vectors, without the stack."""
+def cell_min_jacobian(target: np.ndarray) -> np.ndarray:
+    """The smallest corner Jacobian of every cell: ``grid_jacobians(target).min(axis=-1)``, from shared
+    edge vectors without the (N−1, N−1, 4) stack.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The grid, in UV.
+
+    Returns
+    -------
+    (N-1, N-1) ndarray
+        Per cell, the smallest corner determinant (identity = 1; ≤ 0: the cell folds).
+    """
     v = np.asarray(target, dtype=np.float64)
     N = v.shape[0]
     x, y = v[..., 0], v[..., 1]
@@ -62,7 +85,23 @@ def _cell_min_jacobian(target: np.ndarray) -> np.ndarray:
     return m * (N - 1) ** 2
 
 
-def _fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
+def fold_report(target: np.ndarray) -> tuple[float, int, np.ndarray]:
+    """The grid's folds at α = 1, from its corner Jacobians.
+
+    Parameters
+    ----------
+    target : (N, N, 2) ndarray
+        The grid, in UV.
+
+    Returns
+    -------
+    min_jacobian : float
+        The smallest corner determinant of any cell (identity = 1).
+    folds : int
+        The number of cells with a corner determinant ≤ 0.
+    folded : (N-1, N-1) bool ndarray
+        Those cells.
+    """
     jac = grid_jacobians(target)
     cell_min = jac.min(axis=-1)
     return float(cell_min.min()), int((cell_min <= 0).sum()), cell_min <= 0
@@ -80,7 +119,23 @@ def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
     return out
 
 
-def _vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarray:
+def vertex_mask_from_cells(cells: np.ndarray, N: int, radius: int) -> np.ndarray:
+    """The vertices of the marked cells, dilated by ``radius`` vertices (4-neighbourhood): where the fold
+    repair raises the Laplacian weight.
+
+    Parameters
+    ----------
+    cells : (N-1, N-1) bool ndarray
+        The marked cells.
+    N : int
+        Vertices per side.
+    radius : int
+        Dilation, in grid steps.
+
+    Returns
+    -------
+    (N, N) bool ndarray
+    """
     v = np.zeros((N, N), bool)
     v[:-1, :-1] |= cells
     v[1:, :-1] |= cells
@@ -134,8 +189,8 @@ def _relax_colours(N: int) -> tuple:
     return order, tuple(bounds), tuple(stencils)
 
 
-def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
-                       margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
+def constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.ndarray, N: int,
+                      margin: float, sweeps: int, omega: float = 1.0) -> np.ndarray:
     """Fold-free Gauss–Seidel on ‖v − target‖²_H (H = (S + B_x, S + B_y)), from a fold-free v.
 
     One vertex colour (l mod 2, k mod 2) at a time: vertices of one colour share no cell,
@@ -143,7 +198,32 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
     cell. Each vertex of the colour moves towards the minimiser of the energy in it, as far
     as its (up to 12) dependent corner Jacobians stay ≥ 1.1·margin — an exact bound, so
     every iterate stays fold-free — then slides along the constraint that stopped it for the
-    rest of its step. ``frozen`` (n, 2) marks the coordinates held by the boundary."""
+    rest of its step.
+
+    Parameters
+    ----------
+    v : (N², 2) ndarray
+        The fold-free start, flat (row-major), in UV.
+    target : (N², 2) ndarray
+        The grid to get near (the advected solution), in UV.
+    H : (sparse matrix, sparse matrix)
+        The metric per axis, (N², N²) each: the system's own matrices S + B_x, S + B_y.
+    frozen : (N², 2) bool ndarray
+        The coordinates held by the boundary.
+    N : int
+        Vertices per side.
+    margin : float
+        The smallest corner determinant allowed, in units of the rest cell's area.
+    sweeps : int
+        Gauss–Seidel sweeps (each over the four colours).
+    omega : float
+        Over-relaxation factor, in (0, 2) (1: plain Gauss–Seidel).
+
+    Returns
+    -------
+    (N², 2) ndarray
+        The relaxed grid, flat; every corner determinant ≥ ``margin``.
+    """
     Hx, Hy = H
     g0 = np.stack([Hx @ target[:, 0], Hy @ target[:, 1]], axis=1)
     diag = np.stack([Hx.diagonal(), Hy.diagonal()], axis=1)
@@ -168,7 +248,7 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
         vid = order[lo:hi]
         step = omega * (~frozen[vid]) / diag[vid]
         colours.append((nbr, dead, rows(Hxo, lo, hi), rows(Hyo, lo, hi), g0[vid], step, ~frozen[vid]))
-    if _use_kernels():
+    if jit.available():
         # the same steps, one compiled loop per colour (the 12 constraints per vertex in registers)
         dxy = np.empty((max(hi - lo for lo, hi in bounds), 2))
         ic, in_, ip = (np.ascontiguousarray(a, np.int64) for a in (i_c, i_n, i_p))
@@ -176,17 +256,14 @@ def _constrained_relax(v: np.ndarray, target: np.ndarray, H: tuple, frozen: np.n
         pad_of = (ll + 1) * (N + 2) + kk + 1
         args = [(nbr, dead, hx.indptr, hx.indices, hx.data, hy.indptr, hy.indices, hy.data, g0c,
                  step, free.astype(np.float64)) for nbr, dead, hx, hy, g0c, step, free in colours]
-        done = True
-        for _ in range(sweeps):
-            for a in args:
-                if not _try_kernel(_tkernels.relax_colour, Xf, Yf, pad_of, *a, ic, in_, ip, floor, tiny, dxy):
-                    done = False
-                    break
-            if not done:
-                break
-        if done:
+        try:
+            for _ in range(sweeps):
+                for a in args:
+                    jit.call(corners_jit.relax_colour, Xf, Yf, pad_of, *a, ic, in_, ip, floor, tiny, dxy)
             return np.stack([X[1:-1, 1:-1].ravel(), Y[1:-1, 1:-1].ravel()], axis=1)
-        # a kernel failure: start again from v in NumPy
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "transport", exc)
+        # start again from v in NumPy
         X[1:-1, 1:-1] = v[:, 0].reshape(N, N)
         Y[1:-1, 1:-1] = v[:, 1].reshape(N, N)
     for _ in range(sweeps):
