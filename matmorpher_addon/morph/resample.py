@@ -6,8 +6,9 @@ almost never at texel centres. :func:`sample` reads an image there with one of :
 (all interpolating: a texel centre returns its texel), clamping the sharp filters' overshoot to
 the range of the texels their taps read (:class:`FetchBounds`, computed once per image by
 :func:`fetch_bounds`, widened on 2-texel ridges by :data:`RIDGE_OVERSHOOT`). The filters, the
-clamp and the ridge allowance are described in docs/design/formulas.md, "Fetching between
-texels"; ``tests/benchmarks/bench_sharpness.py --filters [--ideal]`` prints their figures.
+clamp and the ridge allowance are defined in docs/design/formulas.md, "Fetching between
+texels", and compared in docs/method.md, "The fetch filter"
+(``tests/benchmarks/bench_sharpness.py --filters [--ideal]`` prints their figures).
 
 Positions are Blender UVs (:mod:`..coords`); ``wrap``: Repeat (tileable materials), else Extend.
 The compiled twin (:mod:`.resample_jit`, docs/design/compiled.md) and the NumPy code, the
