@@ -25,7 +25,7 @@ import logging
 
 import numpy as np
 
-from ..matmorpher_addon.io import materials as material_io
+from ..matmorpher_addon.io.materials import resample_image
 from ..matmorpher_addon.io import normal_maps
 from ..matmorpher_addon.errors import MatMorpherError
 from ..matmorpher_addon.material import Material, MaterialInfo
@@ -264,7 +264,7 @@ def read_material(material) -> Material:
         if arrays[name].shape[:2] != shape:
             info.warnings.append(f"{name} resampled from {arrays[name].shape[1]}x{arrays[name].shape[0]} "
                                  f"to {shape[1]}x{shape[0]}")
-            arrays[name] = material_io.resample_image(arrays[name], shape)
+            arrays[name] = resample_image(arrays[name], shape)
     h, w = shape
 
     if "albedo" not in arrays:

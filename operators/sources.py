@@ -136,10 +136,10 @@ def load_sources(spec_a: SourceSpec, spec_b: SourceSpec, resolution: int, conven
         hit = _pair_cache.get(key)
     if hit is not None:
         return hit
-    from ..matmorpher_addon.io import materials as material_io
+    from ..matmorpher_addon.io.materials import load_pair
 
     kw = {"normal_convention": convention}
-    pair = material_io.load_pair(spec_a.source, spec_b.source, resolution=int(resolution), **kw)
+    pair = load_pair(spec_a.source, spec_b.source, resolution=int(resolution), **kw)
     with _cache_lock:
         if len(_pair_cache) >= 2:  # a 1K pair is ~100 MB: keep the last two (e.g. working and bake sizes)
             _pair_cache.pop(next(iter(_pair_cache)))

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """README picture: contours of a noisy road (procedural painted lines on asphalt grain, top) and of rock
-terraces (bottom), single scale (before issue 13) beside multi-scale (after), drawn over the image.
+terraces (bottom), single scale beside multi-scale, drawn over the image.
 
     python tools/render_contours_multiscale.py [--out docs/images/contours_multiscale.png] [--noise 35]
         [--terrace-noise 20]

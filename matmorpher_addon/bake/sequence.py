@@ -288,7 +288,7 @@ def bake(a: Material, b: Material, target, alpha: float | np.ndarray | Sequence[
     if a.shape != b.shape:
         raise MatMorpherError(
             f"materials A ({a.resolution[0]}x{a.resolution[1]}) and B ({b.resolution[0]}x{b.resolution[1]}) "
-            "are not on one grid; load them with material_io.load_pair")
+            "are not on one grid; load them with io.materials.load_pair")
 
     from ..transport.grid_geometry import path_folds
     from ..transport.grid_geometry import validate_grid

@@ -334,7 +334,7 @@ def morph_frame(a: Material, b: Material, target: np.ndarray, alpha, settings: M
     if a.shape != b.shape:
         raise MatMorpherError(f"materials {a.info.name or 'A'} ({a.resolution[0]}x{a.resolution[1]}) and "
                               f"{b.info.name or 'B'} ({b.resolution[0]}x{b.resolution[1]}) are on different grids; "
-                              f"load them with material_io.load_pair to resample both to one")
+                              f"load them with io.materials.load_pair to resample both to one")
     shape = a.shape
     H, W = shape
     alpha = prepare_alpha(alpha, shape, wrap=settings.wrap)

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: smooth contour detection on one 1024² map (docs/design/product.md, performance goals; issue 4).
+"""Benchmark: smooth contour detection on one 1024² map (docs/design/product.md, performance goals).
 
 Times :func:`detect_smooth_contours` on the greyscale images D(M, θ) feeds it (the
 height and the albedo luma of the shared 1024² material sets), several runs each,
@@ -10,7 +10,7 @@ photographic texture on this 2-core machine). Also times ``material_contours``
 
     python tests/benchmarks/bench_contours.py [--repeats 3] [--maps wood_floor_040/height ...] [--no-multiscale]
 
-Multi-scale part (issue 13, :mod:`multiscale_contours`): on the same maps, the
+Multi-scale part (:mod:`contours.multiscale`): on the same maps, the
 multi-scale detection against the single scale — its wall time and ratio to the C
 anchor (goal ≤ 1.0×), and how many of the single-scale points it still finds
 within 0.05 px (goal ≥ 98 %) — then recall and precision within 1 px on the
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
                                              "albedo of the 1024² shared sets)")
     ap.add_argument("--materials", default=str(REPO.parent / "shared" / "materials"))
     ap.add_argument("--numpy", action="store_true", help="time the NumPy path (no compiled kernels)")
-    ap.add_argument("--no-multiscale", action="store_true", help="skip the multi-scale part (issue 13)")
+    ap.add_argument("--no-multiscale", action="store_true", help="skip the multi-scale part")
     args = ap.parse_args(argv)
 
     from matmorpher.matmorpher_addon.contours.extraction import channel_image, material_contours
@@ -184,7 +184,7 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
           f"single-scale points kept within 0.05 px: worst {min(kept_all):.1%} (goal >= 98%)")
     print("\nprocedural edges (512 px, tileable, 3 seeds): recall / precision within 1 px of the true edges "
           "(painted lines: the outline of the bands' union; in brackets, counting as true also the bands' borders "
-          "inside the crossings, as before issue 13's third session; near x-ings: recall within 20 px of them)")
+          "inside the crossings; near x-ings: recall within 20 px of them)")
     for gen, kw, levels in ((painted_lines, {}, (5, 10, 20, 35, 50)), (terraces, {"step": 60.0}, (5, 10, 20, 35))):
         for noise in levels:
             row = {}

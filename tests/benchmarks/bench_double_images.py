@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: how double do the middle frames look? (issue 23)
+"""Benchmark: how double do the middle frames look?
 
 Run: ``python tests/benchmarks/bench_double_images.py [--size 1024] [--pairs all|demo|A:B,...] [--cache DIR]
 [--temporal [--frames 30]]``

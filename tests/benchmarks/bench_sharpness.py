@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Benchmark: are the in-between frames as crisp and as true in colour as the endpoints? (issue 12)
+"""Benchmark: are the in-between frames as crisp and as true in colour as the endpoints?
 
 Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [--filters] [--ideal [--ridge K]]
 [--png DIR] [--cache DIR]``

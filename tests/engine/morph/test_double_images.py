@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The double-image measure on known cases (matmorpher_addon/morph/double_images.py, issue 23).
+"""The double-image measure on known cases (matmorpher_addon/morph/double_images.py).
 
 A cross-fade of two unrelated patterns must score as fully double, a hard spatial switch and a
 pure warp of one pattern as single; the last through the morph itself (a material and its own

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The structure-aware ("height") transition of the full mode (matmorpher_addon/morph/transition.py, issue 23)."""
+"""The structure-aware ("height") transition of the full mode (matmorpher_addon/morph/transition.py)."""
 
 from __future__ import annotations
 
