@@ -30,9 +30,28 @@ SAVE_FORMATS = {"png8": ".png", "png16": ".png", "exr": ".exr"}
 
 
 def _oiio():
+    """The OpenImageIO module, imported on first use.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        A Ctrl-C that landed while the module initialised: its pybind11 initialiser reports any
+        exception as ``ImportError("initialization failed")`` caused by it, which is not a missing
+        library.
+    MatMorpherError
+        OpenImageIO is not installed, or is installed but cannot be loaded.
+    """
     try:
         import OpenImageIO as oiio  # Blender bundles it; outside Blender: pip install openimageio
-    except ImportError as exc:  # pragma: no cover - depends on the installation
+    except ImportError as exc:
+        if isinstance(exc.__cause__, KeyboardInterrupt) or isinstance(exc.__context__, KeyboardInterrupt):
+            raise KeyboardInterrupt from exc
+        import importlib.util
+
+        if importlib.util.find_spec("OpenImageIO") is not None:
+            raise MatMorpherError(f"OpenImageIO is installed but does not load ({exc}); reinstall it "
+                                  "(in Blender: reinstall Blender; outside: `pip install --force-reinstall "
+                                  "openimageio`)") from exc
         raise MatMorpherError(
             "OpenImageIO is missing: a Blender download carries it (reinstall Blender from blender.org); "
             "outside Blender run `pip install openimageio`") from exc

@@ -47,3 +47,38 @@ def test_command_line_prints_one_line_for_a_truncated_png(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr
     assert lines[0].startswith("matmorpher: error: ") and "albedo.png" in lines[0] and "truncated" in lines[0]
+
+
+def _failing_import(monkeypatch, error: BaseException):
+    """``import OpenImageIO`` raises ``error`` (the module is dropped from sys.modules first)."""
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake(name, *args, **kwargs):
+        if name == "OpenImageIO":
+            raise error
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "OpenImageIO", raising=False)
+    monkeypatch.setattr(builtins, "__import__", fake)
+
+
+def test_a_ctrl_c_while_openimageio_initialises_stays_a_ctrl_c(monkeypatch, tmp_path):
+    # what OpenImageIO's pybind11 initialiser raises when SIGINT lands during its first import
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as cause:
+            raise ImportError("initialization failed") from cause
+    except ImportError as exc:
+        error = exc
+    _failing_import(monkeypatch, error)
+    with pytest.raises(KeyboardInterrupt):
+        read_image(str(tmp_path / "x.png"))
+
+
+def test_openimageio_that_does_not_load_is_not_called_missing(monkeypatch, tmp_path):
+    _failing_import(monkeypatch, ImportError("libOpenImageIO.so.3.0: cannot open shared object file"))
+    with pytest.raises(MatMorpherError, match="installed but does not load .*cannot open shared object"):
+        read_image(str(tmp_path / "x.png"))
