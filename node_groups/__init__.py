@@ -11,5 +11,5 @@ This package file imports nothing, so ``import matmorpher.node_groups`` stays
 possible outside Blender; import the submodules inside Blender only.
 """
 
-GROUP_VERSION = "0.1.0-4"
+GROUP_VERSION = "0.1.0-5"
 """Stamp written on every node group; bump it whenever a builder's output changes."""

@@ -9,8 +9,12 @@ The preview grid is a plane whose mesh carries, per vertex (POINT domain):
 
 The modifier moves every vertex by ``Size · α_S(p) · (f(p) − p)`` in the plane
 (so f_S(p) = (1 − α_S)p + α_S f(p), the plane spanning ``Size`` object units
-per UV unit) and along z by ``Height Scale · (h_α − Midlevel)`` with
-h_α = (1 − α)·H_A(p) + α·H_B(f(p)), the morphed height at the displaced vertex.
+per UV unit) and along z by ``Height Scale · (h_β − Midlevel)`` with
+h_β = (1 − β)·H_A(p) + β·H_B(f(p)), the morphed height at the displaced vertex, β the ratio the
+morph material uses there (``morph_programs.transition_ratio``): α under the "uniform" transition,
+the front of the "height" transition (τ from the ``Warp`` image's third channel at p) otherwise.
+There is one group per transition (:func:`group_name`), with the same interface, so a modifier
+switched from one to the other keeps its input values.
 Both come from tracing ``shaders.morph_programs.grid_vertex`` with
 :class:`~.node_backend.GeometryNodeOps` (the math lives once, in ``shaders/``);
 this module adds only the plumbing: attributes, the α source switch, Size and the
@@ -35,6 +39,7 @@ from .builder import TreeBuilder, ensure_node_group
 from .node_backend import GeometryNodeOps
 
 GROUP_NAME = "MatMorpher Displace Grid"
+"""The group of the "uniform" transition (the paper's blend); :func:`group_name` names each."""
 REST_ATTRIBUTE = "mm_rest"
 TARGET_ATTRIBUTE = "mm_target"
 ALPHA_WEIGHT_ATTRIBUTE = "mm_alpha"
@@ -45,7 +50,36 @@ property numbers its items with these, so the driver that copies the enum into t
 input needs no translation."""
 
 
-def _build(b: TreeBuilder) -> None:
+def group_name(transition: str = "uniform") -> str:
+    """The displacement group of ``transition`` (one of ``morph_programs.TRANSITIONS``).
+
+    Parameters
+    ----------
+    transition : {"uniform", "height"}
+        "uniform": the height blends with α (:data:`GROUP_NAME`); "height": with the
+        structure-aware ratio β, τ read from the ``Warp`` input.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        For an unknown transition.
+    """
+    if transition not in programs.TRANSITIONS:
+        raise ValueError(f"transition must be one of {programs.TRANSITIONS}, not {transition!r}")
+    return GROUP_NAME if transition == "uniform" else f"{GROUP_NAME} ({transition})"
+
+
+def transition_of(config: programs.MorphConfig) -> str:
+    """The displacement group's transition for a morph material's ``config``: "height" where the
+    material's ratio is structured (full mode, "height"), else "uniform"."""
+    return "height" if config.structured else "uniform"
+
+
+def _build(b: TreeBuilder, transition: str) -> None:
     b.tree.is_modifier = True
     geo = b.input("Geometry", "geometry")
     alpha_value = b.input("Alpha", "float", 0.5, min=0.0, max=1.0, description="morph ratio α")
@@ -61,8 +95,10 @@ def _build(b: TreeBuilder) -> None:
     height_scale = b.input("Height Scale", "float", 0.0, description="object units per height unit")
     midlevel = b.input("Midlevel", "float", 0.5)
     size = b.input("Size", "vector", (1.0, 1.0, 1.0), description="object units per UV unit (x, y)")
+    warp = b.input("Warp", "image", description="the morph's offsets image (``warp``); its third channel, the "
+                                                "transition times τ, is read by the \"height\" group only")
     # the program's images are the group's image inputs (set on the modifier, never baked into the group)
-    ops = GeometryNodeOps(b, {"A.rmh": height_a, "B.rmh": height_b, "alpha": alpha_image})
+    ops = GeometryNodeOps(b, {"A.rmh": height_a, "B.rmh": height_b, "alpha": alpha_image, "warp": warp})
 
     rest = b.node("GeometryNodeInputNamedAttribute", {"Name": REST_ATTRIBUTE},
                   data_type="FLOAT_VECTOR", label="rest p").outputs["Attribute"]
@@ -81,7 +117,8 @@ def _build(b: TreeBuilder) -> None:
     for key, index in ALPHA_SOURCES.items():
         b.set_input(switch.inputs[1 + index], by_source[key])
 
-    vertex = programs.grid_vertex(ops, rest, target, switch.outputs[0], programs.MorphConfig(wrap=True))
+    config = programs.MorphConfig(wrap=True, transition=transition)
+    vertex = programs.grid_vertex(ops, rest, target, switch.outputs[0], config)
     dx, dy, _ = ops.separate(ops.vmul(vertex.offset, size))
     z = ops.mul(ops.sub(vertex.height, midlevel), height_scale)
     moved = b.node("GeometryNodeSetPosition", {"Geometry": geo, "Offset": ops.vec3(dx, dy, z)})
@@ -92,15 +129,43 @@ def _build(b: TreeBuilder) -> None:
     b.output("Geometry", "geometry", stored.outputs[0])
 
 
-def ensure_displace_group() -> bpy.types.NodeTree:
-    """The geometry-nodes group (reused, or rebuilt when its stamp is stale)."""
-    return ensure_node_group(GROUP_NAME, "GeometryNodeTree", GROUP_VERSION, _build)
+def ensure_displace_group(transition: str = "uniform") -> bpy.types.NodeTree:
+    """The geometry-nodes group of ``transition`` (reused, or rebuilt when its stamp is stale).
+
+    Parameters
+    ----------
+    transition : {"uniform", "height"}
+        How the height blends (:func:`group_name`).
+
+    Returns
+    -------
+    bpy.types.NodeTree
+    """
+    return ensure_node_group(group_name(transition), "GeometryNodeTree", GROUP_VERSION,
+                             lambda b: _build(b, transition))
 
 
-def add_displace_modifier(obj: bpy.types.Object, name: str = "MatMorpher Displace") -> bpy.types.Modifier:
-    """The displacement modifier on ``obj`` (reused by name), using the current group."""
+def add_displace_modifier(obj: bpy.types.Object, name: str = "MatMorpher Displace",
+                          transition: str = "uniform") -> bpy.types.Modifier:
+    """The displacement modifier on ``obj`` (reused by name), using the group of ``transition``.
+
+    A modifier that used the other transition's group is switched over and keeps its input values
+    (both groups have the same interface).
+
+    Parameters
+    ----------
+    obj : bpy.types.Object
+    name : str
+        The modifier's name.
+    transition : {"uniform", "height"}
+        How the height blends (:func:`group_name`).
+
+    Returns
+    -------
+    bpy.types.Modifier
+    """
     mod = obj.modifiers.get(name)
     if mod is None or mod.type != "NODES":
         mod = obj.modifiers.new(name, "NODES")
-    mod.node_group = ensure_displace_group()
+    mod.node_group = ensure_displace_group(transition)
     return mod

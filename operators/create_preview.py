@@ -133,11 +133,14 @@ class MATMORPHER_OT_create_preview(JobOperator, Operator):
             alpha_image = ensure_alpha_image(s)
         # Linear mode is the no-transport baseline: the grid stays flat (offsets scaled by 0).
         warp_size = 0.0 if out["config"].mode == "linear" else PREVIEW_SIZE
-        node_bridge.setup_preview_modifier(obj, scene, alpha_image, ALPHA_VERTEX_GROUP, size=warp_size)
+        # the displacement's group follows the material's transition (its heights blend with the same ratio)
+        node_bridge.setup_preview_modifier(obj, scene, alpha_image, ALPHA_VERTEX_GROUP, size=warp_size,
+                                           config=out["config"])
         mat = node_bridge.build_morph_material(PREVIEW_MATERIAL, 'PREVIEW', out["arrays"], out["config"],
                                                path="grid",
                                                material_size=out["pair"][0].resolution, scene=scene,
                                                uv_scale=PREVIEW_SIZE, uv_map="UVMap")
+        node_bridge.set_preview_images(obj)
         me.materials.clear()
         me.materials.append(mat)
         s.preview_object = obj

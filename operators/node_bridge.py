@@ -31,17 +31,22 @@ MODIFIER_NAME = "MatMorpher Displace"
 # preview displacement (geometry nodes, from node_groups.geometry)
 # ---------------------------------------------------------------------------
 
-def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: float = 2.0):
+def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: float = 2.0, config=None):
     """The displacement modifier on ``obj``; α and its source driven by ``scene.matmorpher`` (no recompiles).
 
     ``size``: object units per UV unit of the offsets (0 keeps the grid flat: the linear baseline).
+    ``config``: the morph material's :class:`~shaders.morph_programs.MorphConfig`; the modifier uses
+    the displacement group of its transition (``node_groups.geometry.transition_of``), so the
+    displaced heights blend with the ratio the material shades with (None: uniform). Its images
+    are set by :func:`set_preview_images` once the material's images exist.
     """
     from ..node_groups import builder, geometry
 
     for mod in list(obj.modifiers):  # an older or foreign modifier under our name is replaced
         if mod.name == MODIFIER_NAME and mod.type != 'NODES':
             obj.modifiers.remove(mod)
-    mod = geometry.add_displace_modifier(obj, MODIFIER_NAME)
+    transition = "uniform" if config is None else geometry.transition_of(config)
+    mod = geometry.add_displace_modifier(obj, MODIFIER_NAME, transition=transition)
     builder.set_modifier_input(mod, "Alpha Attribute", vertex_group)
     builder.set_modifier_input(mod, "Alpha Image", alpha_image)
     builder.set_modifier_input(mod, "Size", (size, size, 1.0))
@@ -50,6 +55,28 @@ def setup_preview_modifier(obj, scene, alpha_image, vertex_group: str, size: flo
     add_scene_driver(obj, builder.modifier_input_path(mod, "Alpha Source"), scene, "matmorpher.alpha_source")
     obj.update_tag()
     return mod
+
+
+def set_preview_images(obj) -> None:
+    """Point the preview's displacement modifier at the morph material's images: A's and B's packed
+    roughness/metallic/height (``Height A``/``Height B``) and the offsets image (``Warp``, whose third
+    channel holds the "height" transition's times τ), where :func:`build_morph_material` made them.
+
+    Parameters
+    ----------
+    obj : bpy.types.Object
+        The preview grid (nothing happens without its modifier).
+    """
+    from ..node_groups import builder
+
+    mod = obj.modifiers.get(MODIFIER_NAME)
+    if mod is None or mod.type != 'NODES' or mod.node_group is None:
+        return
+    for socket, key in (("Height A", "A.rmh"), ("Height B", "B.rmh"), ("Warp", "warp")):
+        img = bpy.data.images.get(image_name(key))
+        if img is not None:
+            builder.set_modifier_input(mod, socket, img)
+    obj.update_tag()
 
 
 def set_alpha_image(obj, image) -> None:

@@ -13,8 +13,8 @@ methods (see the rules in :mod:`shaders.ops`); static configuration comes in a
   p ← q − α_S(p)(f(p) − p), :func:`inverse_fixed_point`), then as above.
 - :func:`morph_texel` — the blend of A at p1 and B at p2 with a given α (what both
   paths end with; the NumPy bake calls it with p2 = ``evaluate_grid(target, p1)``).
-- :func:`grid_vertex` — where a preview-grid vertex goes (f_S and h_α), traced into the
-  geometry-nodes group that displaces the grid.
+- :func:`grid_vertex` — where a preview-grid vertex goes (f_S, and the height blended with the
+  shading's ratio), traced into the geometry-nodes group that displaces the grid.
 
 Modes (docs/design/formulas.md, warp): ``linear`` — per-texel lerp at q, no warp (the Mix-node
 baseline); ``warp`` — the same plain blends, A fetched at p1 and B at p2;
@@ -456,7 +456,10 @@ def grid_vertex(ops: Ops, p, fp, alpha, config: MorphConfig) -> GridVertex:
 
     α = α_S(p) is clamped to [0, 1]; the vertex moves to :func:`warp_partial` with the exact
     D(p) = f(p) − p (not the ``warp`` image: the vertex carries f(p)), and its height is
-    :func:`blend_height` of A's height at p and B's at f(p) (the ``rmh`` images' third channel).
+    :func:`blend_height` of A's height at p and B's at f(p) (the ``rmh`` images' third channel)
+    with the ratio the shading uses there, :func:`transition_ratio` at p (a grid vertex's rest
+    position is its p₁): α itself, or under the "height" transition β from τ, the ``warp``
+    image's third channel at p, so the silhouette shows the same front as the shading.
     Rasterising the displaced grid then interpolates p to f_S⁻¹(q), the exact inverse
     :func:`morph_grid` reads. The geometry-nodes group traces this program.
     """
@@ -464,7 +467,8 @@ def grid_vertex(ops: Ops, p, fp, alpha, config: MorphConfig) -> GridVertex:
     moved = warp_partial(ops, p, ops.vsub(fp, p), a)
     h1 = ops.separate(ops.sample(image_name("A", "rmh"), p, config.wrap))[2]
     h2 = ops.separate(ops.sample(image_name("B", "rmh"), fp, config.wrap))[2]
-    return GridVertex(offset=ops.vsub(moved, p), height=blend_height(ops, h1, h2, a))
+    beta = transition_ratio(ops, p, a, config)
+    return GridVertex(offset=ops.vsub(moved, p), height=blend_height(ops, h1, h2, beta))
 
 
 def morph_uv(ops: Ops, q, alpha, config: MorphConfig) -> MorphOutputs:

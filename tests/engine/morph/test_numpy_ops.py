@@ -228,6 +228,62 @@ def test_grid_vertex_program_matches_the_engines_displaced_grid():
     assert a.min() < 0.2 and a.max() > 0.8  # a real spread of α, not a constant
 
 
+def test_grid_vertex_height_blends_with_the_shadings_transition_ratio():
+    """Under the "height" transition the displaced grid's height blends with β = transition_ratio at the
+    rest position (the ratio the morph material shades with there), not with α; the position still
+    moves with α; α = 0 and 1 give A's and B's heights exactly; the uniform transition keeps α."""
+    from matmorpher.matmorpher_addon.morph.frame import displacement_image
+    from matmorpher.matmorpher_addon.transport.grid_geometry import identity_grid
+
+    target = _smooth_grid()
+    n = target.shape[0]
+    rest = identity_grid(n).astype(np.float32)
+    fp = target.astype(np.float32)
+    rng = np.random.default_rng(11)
+    warp = displacement_image(target, (32, 32))
+    uv = texel_centres_uv(32, 32)
+    warp[..., 2] = 0.5 + 0.45 * np.sin(2 * np.pi * uv[..., 0]) * np.cos(4 * np.pi * uv[..., 1])  # τ, spread
+    images = {"A.rmh": rng.random((16, 16, 3)).astype(np.float32),
+              "B.rmh": rng.random((16, 16, 3)).astype(np.float32), "warp": warp}
+    height_cfg = mp.MorphConfig(transition="height")
+    uniform_cfg = mp.MorphConfig()
+    w = height_cfg.transition_width
+
+    def vertex(cfg):
+        def program(ops, p, fp, alpha):
+            v = mp.grid_vertex(ops, p, fp, alpha, cfg)
+            a = ops.clamp(alpha, 0.0, 1.0)
+            return {"offset": v.offset, "height": v.height,
+                    "h1": ops.separate(ops.sample("A.rmh", p, True))[2],
+                    "h2": ops.separate(ops.sample("B.rmh", fp, True))[2],
+                    "tau": ops.separate(ops.sample("warp", p, False))[2],
+                    "beta": mp.transition_ratio(ops, p, a, cfg)}
+        return program
+
+    def run(cfg, alpha):
+        a = np.full((n, n), alpha, np.float32)
+        return evaluate(vertex(cfg), NumpyOps(images), {"p": rest, "fp": fp, "alpha": a}, (n, n))
+
+    for alpha in (0.0, 0.4, 0.6, 1.0):
+        out, uni = run(height_cfg, alpha), run(uniform_cfg, alpha)
+        # β from its formula, τ the warp image's third channel at the rest position
+        t = np.clip((alpha - out["tau"] * (1.0 - w)) / w, 0.0, 1.0)
+        np.testing.assert_allclose(out["beta"], t * t * (3.0 - 2.0 * t), atol=1e-6)
+        expected = (1.0 - out["beta"]) * out["h1"] + out["beta"] * out["h2"]  # blend_height(h1, h2, β)
+        np.testing.assert_allclose(out["height"], expected, atol=1e-6)
+        np.testing.assert_array_equal(out["offset"], uni["offset"])  # the position moves with α either way
+        np.testing.assert_allclose(uni["height"], (1.0 - alpha) * uni["h1"] + alpha * uni["h2"], atol=1e-6)
+        if alpha in (0.0, 1.0):
+            # β is exactly α whatever τ; the height is A's or B's up to the lerp's rounding a + 1·(b − a)
+            np.testing.assert_array_equal(out["beta"], np.full((n, n), alpha, np.float32))
+            np.testing.assert_allclose(out["height"], out["h1"] if alpha == 0.0 else out["h2"], rtol=0, atol=6e-8)
+            np.testing.assert_array_equal(out["height"], uni["height"])
+        else:
+            # the front: some vertices already (nearly) B, others still A, unlike the uniform blend
+            assert out["beta"].min() < 0.05 and out["beta"].max() > 0.95
+            assert np.abs(out["height"] - uni["height"]).max() > 0.1
+
+
 def test_fixed_point_program_matches_engine_and_inverts():
     from matmorpher.matmorpher_addon.morph import inverse_warp
     from matmorpher.matmorpher_addon.transport.grid_geometry import evaluate_grid
