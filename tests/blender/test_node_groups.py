@@ -4,7 +4,8 @@
 - the builder reuses a group by name, rebuilds a stale one *in place* (same
   datablock, same socket identifiers, modifier values kept), never makes ``.001``;
 - the geometry-nodes group moves each vertex to f_S(p) exactly (α from the value,
-  vertex weights or an image), offsets z by the morphed height and stores α;
+  vertex weights or an image), offsets z by the morphed height and stores α; one group per
+  transition, with one interface;
 - float images come back bit-exact after save and reload (packed, Non-Color);
 - an Eevee render of the morph material runs and differs from a linear mix.
 """
@@ -88,6 +89,21 @@ def test_builder_idempotent_and_rebuilds_stale_in_place(empty_scene):
     # nodes are laid out, not stacked at the origin
     locs = {tuple(n.location) for n in g2.nodes}
     assert len(locs) == len(g2.nodes)
+
+
+def test_one_displacement_group_per_transition_with_one_interface(empty_scene):
+    uniform, height = geometry.ensure_displace_group("uniform"), geometry.ensure_displace_group("height")
+    assert uniform.name == geometry.GROUP_NAME and height.name == geometry.group_name("height") != uniform.name
+    assert geometry.ensure_displace_group("height") == height and len(bpy.data.node_groups) == 2
+
+    def interface(g):
+        return [(i.name, i.identifier, i.in_out, i.socket_type) for i in g.interface.items_tree]
+    assert interface(height) == interface(uniform)  # a modifier switched between them keeps its values
+    # only the height group reads the Warp image (its τ); the uniform one leaves it unused
+    assert [n.label for n in height.nodes if n.bl_idname == "GeometryNodeImageTexture" and n.label == "warp"]
+    assert not [n for n in uniform.nodes if n.bl_idname == "GeometryNodeImageTexture" and n.label == "warp"]
+    with pytest.raises(ValueError):
+        geometry.group_name("linear")
 
 
 def test_displacement_value_weights_image_and_height(empty_scene):

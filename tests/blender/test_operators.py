@@ -261,6 +261,72 @@ def test_preview_mesh_carries_rest_and_target(contract):
     assert luts and all(n.interpolation == 'Closest' for n in luts)  # no Eevee mipmaps on table lookups
 
 
+def test_preview_displacement_follows_the_transition(contract):
+    """The preview's geometry-nodes group is the one of the material's transition, fed the material's
+    images; its heights are the NumPy ``grid_vertex`` of that transition (β under "height", α under
+    "uniform"); changing Transition and pressing Create Preview again switches the group and keeps
+    the modifier's settings."""
+    from matmorpher.matmorpher_addon.morph.evaluate_program import evaluate
+    from matmorpher.matmorpher_addon.morph.numpy_ops import NumpyOps
+    from matmorpher.node_groups import geometry
+    from matmorpher.node_groups.builder import get_modifier_input, image_pixels, set_modifier_input
+    from matmorpher.operators import node_bridge
+    from matmorpher.shaders import morph_programs as programs
+
+    s = contract["scene"].matmorpher
+    obj = s.preview_object
+    me = obj.data
+    n = len(me.vertices)
+    rest = np.empty(2 * n, np.float32)
+    tgt = np.empty(2 * n, np.float32)
+    me.attributes["mm_rest"].data.foreach_get("vector", rest)
+    me.attributes["mm_target"].data.foreach_get("vector", tgt)
+
+    def heights():
+        dg = bpy.context.evaluated_depsgraph_get()
+        obj.update_tag()
+        dg.update()
+        co = np.empty(3 * n, np.float32)
+        obj.evaluated_get(dg).data.vertices.foreach_get("co", co)
+        return co.reshape(-1, 3)[:, 2]
+
+    def numpy_heights(transition, alpha):
+        images = {k: image_pixels(bpy.data.images[node_bridge.image_name(k)])[..., :3]
+                  for k in ("A.rmh", "B.rmh", "warp")}
+        cfg = programs.MorphConfig(wrap=True, transition=transition)
+        out = evaluate(lambda o, p, fp, a: {"h": programs.grid_vertex(o, p, fp, a, cfg).height}, NumpyOps(images),
+                       {"p": rest.reshape(1, n, 2), "fp": tgt.reshape(1, n, 2),
+                        "a": np.full((1, n), alpha, np.float32)}, (1, n), wrap=False)
+        return out["h"][0] - 0.5  # Height Scale 1, Midlevel 0.5
+
+    assert s.transition == 'HEIGHT' and s.mode == 'FULL'
+    mod = obj.modifiers[node_bridge.MODIFIER_NAME]
+    assert mod.node_group.name == geometry.group_name("height")
+    for socket, key in (("Height A", "A.rmh"), ("Height B", "B.rmh"), ("Warp", "warp")):
+        assert get_modifier_input(mod, socket) == bpy.data.images[node_bridge.image_name(key)], socket
+    s.alpha = 0.5
+    set_modifier_input(mod, "Height Scale", 1.0)
+    try:
+        got_height = heights()
+        np.testing.assert_allclose(got_height, numpy_heights("height", 0.5), atol=1e-5)
+        s.transition = 'UNIFORM'
+        assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
+        assert [m.name for m in obj.modifiers] == [node_bridge.MODIFIER_NAME]
+        mod = obj.modifiers[node_bridge.MODIFIER_NAME]
+        assert mod.node_group.name == geometry.GROUP_NAME == geometry.group_name("uniform")
+        assert get_modifier_input(mod, "Height Scale") == pytest.approx(1.0)  # the user's setting is kept
+        got_uniform = heights()
+        np.testing.assert_allclose(got_uniform, numpy_heights("uniform", 0.5), atol=1e-5)
+        assert np.abs(got_uniform - got_height).mean() > 1e-3  # the front is not the cross-fade
+    finally:
+        s.transition = 'HEIGHT'
+        assert bpy.ops.matmorpher.create_preview() == {'FINISHED'}
+        mod = obj.modifiers[node_bridge.MODIFIER_NAME]
+        assert mod.node_group.name == geometry.group_name("height")
+        set_modifier_input(mod, "Height Scale", 0.0)
+    np.testing.assert_allclose(heights(), 0.0, atol=1e-6)
+
+
 def test_renders_differ_with_alpha(contract):
     r = contract["renders"]
     d = {k: float(np.abs(r[0.5] - r[k]).mean()) for k in (0.0, 1.0)}

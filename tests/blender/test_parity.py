@@ -27,7 +27,9 @@ UV-mapped objects) against the NumPy morph with the *exact* rasterised inverse
 (16 iterations, α = 1, smooth grid: maps ≤ 0.22/255 mean, normals ≤ 1.2°). The
 third renders the preview grid itself (attributes → geometry-nodes displacement →
 Cycles rasterisation → grid-path group) against the NumPy program fed with
-``inverse_warp.rasterized_inverse`` (α = 0.7: ≤ 1.0/255 mean).
+``inverse_warp.rasterized_inverse`` (α = 0.7: ≤ 1.0/255 mean). The last holds the displaced grid's
+heights (the geometry-nodes group of each transition, evaluated by Blender) to the NumPy ``grid_vertex``:
+under the "height" transition they blend with the material's ratio β, not with α.
 """
 
 from __future__ import annotations
@@ -380,3 +382,81 @@ def test_preview_grid_path_matches_rasterised_numpy(empty_scene, pair, transitio
           ", ".join(f"{k} {v:.3f}" for k, v in errs.items()))
     for key, e in errs.items():
         assert e <= 2.0, (key, e)
+
+
+def test_displaced_heights_follow_the_transition(empty_scene, pair):
+    """The preview's height displacement, evaluated by Blender's geometry nodes, against the NumPy
+    ``grid_vertex`` of the same transition at α 0.4 / 0.6 (and the endpoints): the "height" group
+    blends A's and B's heights with β = transition_ratio at the rest position (τ from the Warp
+    image's third channel), the ratio the morph material shades with there; the "uniform" group
+    blends with α as before. Positions move with α under both."""
+    from matmorpher.node_groups import geometry
+    from matmorpher.node_groups.builder import set_modifier_input
+
+    a, b = pair
+    n = 65
+    target = smooth_grid(17)
+    images, luts, _ = program_images(a, b, target, programs.MorphConfig(mode="full", color_space="rgb",
+                                                                        transition="height"))
+    assert images["warp"][..., 2].std() > 0.1  # τ is there, spread over [0, 1]
+    bl = {k: ensure_float_image(f"mm test {k}", images[k]) for k in ("A.rmh", "B.rmh", "warp")}
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=n - 1, y_subdivisions=n - 1, size=1.0)
+    ob = bpy.context.object
+    me = ob.data
+    co = np.empty(n * n * 3, np.float32)
+    me.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    rest = co[:, :2] + 0.5
+    fp = inverse_warp.evaluate_grid(target, rest.astype(np.float64)).astype(np.float32)
+    for name, arr in ((geometry.REST_ATTRIBUTE, rest), (geometry.TARGET_ATTRIBUTE, fp)):
+        at = me.attributes.new(name, "FLOAT2", "POINT")
+        at.data.foreach_set("vector", arr.astype(np.float32).ravel())
+    ops = NumpyOps(images, luts, material_shape=(RES, RES))
+
+    def numpy_vertex(cfg, alpha):
+        def program(o, p, fp, a):
+            v = programs.grid_vertex(o, p, fp, a, cfg)
+            return {"offset": v.offset, "height": v.height}
+        return evaluate(program, ops, {"p": rest[None], "fp": fp[None], "a": np.full((1, n * n), alpha, np.float32)},
+                        (1, n * n), wrap=False)
+
+    def blender_vertex(alpha):
+        dg = bpy.context.evaluated_depsgraph_get()
+        ob.update_tag()
+        dg.update()
+        ev = ob.evaluated_get(dg)
+        m = ev.to_mesh()
+        got = np.empty(len(m.vertices) * 3, np.float32)
+        m.vertices.foreach_get("co", got)
+        ev.to_mesh_clear()
+        return got.reshape(-1, 3)
+
+    got = {}
+    for transition in ("uniform", "height"):
+        mod = geometry.add_displace_modifier(ob, transition=transition)
+        assert mod.node_group.name == geometry.group_name(transition) and len(ob.modifiers) == 1
+        for socket, key in (("Height A", "A.rmh"), ("Height B", "B.rmh"), ("Warp", "warp")):
+            set_modifier_input(mod, socket, bl[key])
+        set_modifier_input(mod, "Height Scale", 1.0)
+        set_modifier_input(mod, "Midlevel", 0.0)
+        set_modifier_input(mod, "Size", (1.0, 1.0, 1.0))
+        cfg = programs.MorphConfig(wrap=True, transition=transition)
+        for alpha in (0.0, 0.4, 0.6, 1.0):
+            set_modifier_input(mod, "Alpha", alpha)
+            g = blender_vertex(alpha)
+            ref = numpy_vertex(cfg, alpha)
+            h_ref = ref["height"][0]
+            err = np.abs(g[:, 2] - h_ref)
+            print(f"\ndisplaced heights ({transition}, alpha={alpha}): mean |err| {err.mean():.2e}, max {err.max():.2e}")
+            # measured ≤ 6e-8 mean, ≤ 1.1e-6 max (bpy 5.0.1): the same bilinear fetches, float32 rounding
+            assert err.mean() <= 1e-5 and err.max() <= 1e-4, (transition, alpha, err.mean(), err.max())
+            np.testing.assert_allclose(g[:, :2], co[:, :2] + ref["offset"][0][:, :2], atol=1e-5)
+            got[transition, alpha] = g
+    # the metric can fail: mid-transition the height group's heights differ from the uniform blend's
+    # (a front), and at the endpoints both give A's and B's heights
+    for alpha in (0.4, 0.6):
+        apart = np.abs(got["height", alpha][:, 2] - got["uniform", alpha][:, 2]).mean()
+        print(f"height vs uniform transition, alpha={alpha}: mean |difference| {apart:.3f}")
+        assert apart > 0.015  # measured 0.029–0.032
+    for alpha in (0.0, 1.0):
+        np.testing.assert_allclose(got["height", alpha], got["uniform", alpha], atol=1e-6)
