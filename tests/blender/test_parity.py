@@ -447,7 +447,8 @@ def test_displaced_heights_follow_the_transition(empty_scene, pair):
             ref = numpy_vertex(cfg, alpha)
             h_ref = ref["height"][0]
             err = np.abs(g[:, 2] - h_ref)
-            print(f"\ndisplaced heights ({transition}, alpha={alpha}): mean |err| {err.mean():.2e}, max {err.max():.2e}")
+            print(f"\ndisplaced heights ({transition}, alpha={alpha}): "
+                  f"mean |err| {err.mean():.2e}, max {err.max():.2e}")
             # measured ≤ 6e-8 mean, ≤ 1.1e-6 max (bpy 5.0.1): the same bilinear fetches, float32 rounding
             assert err.mean() <= 1e-5 and err.max() <= 1e-4, (transition, alpha, err.mean(), err.max())
             np.testing.assert_allclose(g[:, :2], co[:, :2] + ref["offset"][0][:, :2], atol=1e-5)
