@@ -15,19 +15,23 @@ from __future__ import annotations
 import numpy as np
 
 
-def texel_centres_uv(height: int, width: int) -> np.ndarray:
+def texel_centres_uv(height: int, width: int, rows: tuple[int, int] | None = None) -> np.ndarray:
     """UV of every texel centre: ((c + 0.5)/W, 1 − (r + 0.5)/H), row 0 at the top.
 
     Parameters
     ----------
     height, width : int
+    rows : (int, int), optional
+        Only the rows ``r0 <= r < r1`` (the same values as those rows of the whole array).
 
     Returns
     -------
     (height, width, 2) float64 ndarray
+        ``(r1 - r0, width, 2)`` with ``rows``.
     """
+    r0, r1 = (0, height) if rows is None else rows
     u = (np.arange(width) + 0.5) / width
-    v = 1.0 - (np.arange(height) + 0.5) / height
+    v = 1.0 - (np.arange(r0, r1) + 0.5) / height
     uu, vv = np.meshgrid(u, v)
     return np.stack([uu, vv], axis=-1)
 

@@ -81,6 +81,10 @@ def prepare_alpha(alpha, shape: tuple[int, int], *, wrap: bool = True) -> float 
     return np.ascontiguousarray(m, F32)
 
 
+#: Texels per band of :func:`displacement_image` (its float32 temporaries are a few times this).
+DISPLACEMENT_BAND_TEXELS = 1 << 20
+
+
 def displacement_image(target: np.ndarray, shape: tuple[int, int],
                        structures: tuple[np.ndarray, np.ndarray] | None = None, *, wrap: bool = True) -> np.ndarray:
     """The ``warp`` image of the op protocol: f(q) − q at the texel centres of ``shape``, and τ(q).
@@ -94,9 +98,10 @@ def displacement_image(target: np.ndarray, shape: tuple[int, int],
     shape : (int, int)
         (H, W) of the image.
     structures : (ndarray, ndarray), optional
-        A's and B's structure signals (:meth:`MaterialPrecomputation.structure`, on the ``shape``
-        grid): the third channel then holds the "height" transition's times τ
-        (:func:`.transition.transition_times`), else 0.
+        A's and B's structure signals (:meth:`MaterialPrecomputation.structure`, on one grid:
+        ``shape`` or a coarser one, :func:`.transition.signal_shape`): the third channel then
+        holds the "height" transition's times τ (:func:`.transition.transition_times`, from the
+        signals resampled to ``shape`` when they are coarser), else 0.
     wrap : bool
         The materials tile (B's signal is sampled with Repeat).
 
@@ -105,17 +110,24 @@ def displacement_image(target: np.ndarray, shape: tuple[int, int],
     (H, W, 3) float32 ndarray
         (du, dv, τ or 0).
     """
-    uv = texel_centres_uv(*shape).astype(F32)
-    out = np.zeros(tuple(shape) + (3,), F32)
-    f = evaluate_grid(target, uv)
-    out[..., :2] = f - uv
-    if structures is not None:
-        from .transition import transition_times
+    from .transition import transition_times
 
-        sa, sb = structures
-        if sa.shape != tuple(shape) or sb.shape != tuple(shape):
-            raise MatMorpherError(f"structure signals {sa.shape}, {sb.shape} are not on the {shape} grid")
-        out[..., 2] = transition_times(sa, sb, f, wrap=wrap)
+    H, W = shape
+    out = np.zeros((H, W, 3), F32)
+    sa, sb = structures if structures is not None else (None, None)
+    if sa is not None and (sa.shape != (H, W) or sb.shape != (H, W)):
+        # signals on their capped grid (transition.signal_shape): smooth, so bilinear is enough
+        from ..io.materials import resample_image
+
+        sa, sb = (resample_image(np.asarray(x, F32), (H, W), wrap=wrap) for x in (sa, sb))
+    band = max(1, DISPLACEMENT_BAND_TEXELS // max(W, 1))
+    for r0 in range(0, H, band):  # bands of rows: f and its temporaries never exist for the whole image
+        r1 = min(H, r0 + band)
+        uv = texel_centres_uv(H, W, rows=(r0, r1)).astype(F32)
+        f = evaluate_grid(target, uv)
+        out[r0:r1, :, :2] = f - uv
+        if sa is not None:
+            out[r0:r1, :, 2] = transition_times(sa[r0:r1], sb, f, wrap=wrap)
     return out
 
 

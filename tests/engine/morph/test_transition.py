@@ -177,3 +177,31 @@ def test_uniform_is_the_paper_blend(pair):
     np.testing.assert_allclose(m.height, 0.7 * a.height + 0.3 * b.height, atol=1e-6)
     with pytest.raises(Exception, match="transition"):
         morph.MorphSettings(transition="fade")
+
+
+def test_structure_signals_live_on_a_grid_of_at_most_max_side():
+    assert transition.signal_shape((512, 1024)) == (512, 1024)
+    assert transition.signal_shape((4096, 4096)) == (transition.MAX_SIDE,) * 2
+    assert transition.signal_shape((2048, 4096)) == (transition.MAX_SIDE // 2, transition.MAX_SIDE)
+    z = transition.structure_signal(noise(2048, 3, 12)[:, :1024].copy(), wrap=False)
+    assert z.shape == (1024, 512)
+    assert abs(float(z.mean())) < 1e-4 and abs(float(z.std()) - 1.0) < 1e-3
+
+
+def test_times_from_capped_signals_match_times_at_full_size(monkeypatch):
+    """At 2K (signals on 1K, τ resampled ×2) τ stays within 0.01 of τ computed from full-size signals."""
+    size = 2048
+    rng = np.random.default_rng(0)
+    ha = noise(size, 1, 24) + 0.2 * rng.random((size, size), np.float32)   # structures and texel grain
+    hb = noise(size, 2, 16) + 0.2 * rng.random((size, size), np.float32)
+    grid = smooth_grid(129, 0.02)
+    capped_signals = transition.structure_signal(ha), transition.structure_signal(hb)
+    assert capped_signals[0].shape == (1024, 1024)
+    capped = morph.displacement_image(grid, (size, size), capped_signals)[..., 2]
+    monkeypatch.setattr(transition, "MAX_SIDE", 1 << 20)
+    full_signals = transition.structure_signal(ha), transition.structure_signal(hb)
+    assert full_signals[0].shape == (size, size)
+    full = morph.displacement_image(grid, (size, size), full_signals)[..., 2]
+    diff = np.abs(capped - full)
+    assert diff.max() < 0.01 and diff.mean() < 0.002, (diff.max(), diff.mean())
+    assert capped.min() >= 0.0 and capped.max() <= 1.0
