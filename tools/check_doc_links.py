@@ -3,7 +3,7 @@
 """Check the relative links of README.md and docs/**/*.md: every linked file exists; with
 ``--anchors``, every ``#anchor`` names a heading of its file (GitHub's heading slugs).
 
-Run from anywhere: ``python docs/check_links.py [--anchors]``; exit status 1 lists the broken links.
+Run from anywhere: ``python tools/check_doc_links.py [--anchors]``; exit status 1 lists the broken links.
 """
 import re
 import sys
