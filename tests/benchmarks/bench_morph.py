@@ -41,13 +41,13 @@ def pair(size: int):
     root = Path(os.environ.get("MATMORPHER_MATERIALS", REPO.parent / "shared" / "materials"))
     names = ("paving_stones_130", "metal_plates_006")
     if all((root / n).is_dir() for n in names):
-        from matmorpher.matmorpher_addon.io import materials as material_io
+        from matmorpher.matmorpher_addon.io import materials as io_materials
 
         out = []
         for n in names:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                m = material_io.load_material(root / n)
+                m = io_materials.load_material(root / n)
             reps = (max(1, -(-size // m.shape[0])), max(1, -(-size // m.shape[1])))
             t = {k: np.ascontiguousarray(np.tile(getattr(m, k), reps + (1,) * (getattr(m, k).ndim - 2))[:size, :size])
                  for k in ("albedo", "normal", "roughness", "metallic", "height")}

@@ -33,11 +33,11 @@ def inputs(size: int):
     root = Path(os.environ.get("MATMORPHER_MATERIALS", REPO.parent / "shared" / "materials"))
     src = root / "paving_stones_130"
     if src.is_dir():
-        from matmorpher.matmorpher_addon.io import materials as material_io
+        from matmorpher.matmorpher_addon.io import materials as io_materials
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m = material_io.load_material(src)
+            m = io_materials.load_material(src)
         reps = (max(1, size // m.shape[0]), max(1, size // m.shape[1]))
         tile = lambda a: np.ascontiguousarray(np.tile(a, reps + (1,) * (a.ndim - 2))[:size, :size])  # noqa: E731
         return tile(m.albedo), tile(m.height), tile(m.normal), f"{src.name} tiled to {size}²"

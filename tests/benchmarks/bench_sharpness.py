@@ -5,7 +5,7 @@ Run: ``python tests/benchmarks/bench_sharpness.py [--size 1024] [--pairs all] [-
 [--png DIR] [--cache DIR]``
 
 For three shared CC0 pairs at ``--size`` with their *default* transport grid
-(``transport_grid.transport_between`` with default settings — computed through the
+(``transport.transport_between`` with default settings — computed through the
 public API, so it follows any change of the solver's defaults; cached in ``--cache``
 keyed by the pair, the size, the settings and the solver's source) it prints, at
 α = 0.1, 0.25, 0.5, 0.75, 0.9:
@@ -103,10 +103,10 @@ def default_grid(a, b, key, cache: Path):
     """The default transport grid of (a, b) through the public API, cached under a key of the
     pair, the size, the default settings and the solver's source (a changed default recomputes)."""
     from matmorpher.matmorpher_addon.contours import extraction as contours
-    from matmorpher.matmorpher_addon import transport as transport_grid
+    from matmorpher.matmorpher_addon import transport as transport_package
     from matmorpher.matmorpher_addon.transport import TransportSettings, transport_between
 
-    src = inspect.getsource(transport_grid) + inspect.getsource(contours)
+    src = inspect.getsource(transport_package) + inspect.getsource(contours)
     h = hashlib.sha1(f"{key}|{a.shape}|{TransportSettings()!r}|{src}".encode()).hexdigest()[:16]
     path = cache / f"grid_{key}_{h}.npy"
     if path.exists():

@@ -12,7 +12,7 @@ medians), the goal (1.0 s; docs/design/product.md, performance goals: ≤ 2 s at
 α path) and the symmetric registration of the defaults and of the authors'
 weighting on the same points. ``--all-pairs``: the same figures on all 15 pairs
 of the shared sets in both directions, against the issue's goals. Every pair is loaded
-as the morph loads it (``material_io.load_pair``: the 2:1 mossy_bricks_075b is tiled to
+as the morph loads it (``io.materials.load_pair``: the 2:1 mossy_bricks_075b is tiled to
 its partner's square, so its bricks keep their shape and its contours their density). ``--against DIR``: an
 A/B of the 46k + 49k solve against another checkout of the project (e.g. ``git worktree add
 /tmp/old REV``), both loaded in this one process and solved old, new, old in turn, so that
@@ -69,7 +69,7 @@ def materials_root() -> Path:
 
 class PairPoints:
     """Contour points of shared materials as the morph sees them: each pair loaded onto one working grid
-    by ``material_io.load_pair``, as ``matmorpher morph`` and the sidebar load it (mossy_bricks_075b,
+    by ``io.materials.load_pair``, as ``matmorpher morph`` and the sidebar load it (mossy_bricks_075b,
     1024 × 512, is tiled twice to the square of a 1024² partner, so its bricks keep their shape and
     its contours their density), then ``material_contours``; one detection per material and grid."""
 

@@ -760,7 +760,7 @@ def test_two_jobs_keep_their_own_warnings_without_touching_global_state(monkeypa
 def test_sidebar_ranges_are_what_the_engine_accepts():
     """Every transport and contour field's hard limits pass the engine's own checks (λ = 0 is not offered)."""
     from matmorpher.matmorpher_addon.contours import extraction as contours
-    from matmorpher.matmorpher_addon import transport as transport_grid
+    from matmorpher.matmorpher_addon.transport import check_settings
     from matmorpher.operators.compute_transport import contour_options, transport_settings
 
     s = empty_scene().matmorpher
@@ -776,14 +776,14 @@ def test_sidebar_ranges_are_what_the_engine_accepts():
             default = getattr(s, name)
             setattr(s, name, value)
             assert getattr(s, name) == pytest.approx(value)
-            transport_grid.check_settings(transport_settings(s))  # raises MatMorpherError if rejected
+            check_settings(transport_settings(s))  # raises MatMorpherError if rejected
             opts = contour_options(s)
             contours._check_settings(1024, 0.0, opts["Q"], opts["max_points"])
             setattr(s, name, default)
     # below the hard minimum the field clamps: the artist cannot type a value the engine rejects
     s.lam = 0.0
     assert s.lam == pytest.approx(rna["lam"].hard_min)
-    transport_grid.check_settings(transport_settings(s))
+    check_settings(transport_settings(s))
 
 
 def test_apply_to_selected_waits_for_running_jobs():

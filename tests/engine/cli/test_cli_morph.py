@@ -181,11 +181,11 @@ def test_blend_flags_match_the_engine():
 
 def test_png_compression_flag_matches_the_engine(tmp_path, capsys):
     """``--png-compression``'s default is the engine's, and a level outside 0..9 is one line naming the flag."""
-    from matmorpher.matmorpher_addon.io import images as image_io
+    from matmorpher.matmorpher_addon.io import images as io_images
     from matmorpher.matmorpher_addon.cli import main
     from matmorpher.matmorpher_addon.cli.commands import morph as morph_command
 
-    assert morph_command.PNG_COMPRESSION_DEFAULT == image_io.PNG_COMPRESSION
+    assert morph_command.PNG_COMPRESSION_DEFAULT == io_images.PNG_COMPRESSION
     a = tmp_path / "a"
     a.mkdir()
     with pytest.raises(SystemExit) as exc:

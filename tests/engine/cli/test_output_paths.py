@@ -6,15 +6,15 @@ from __future__ import annotations
 import pytest
 
 from matmorpher.matmorpher_addon import cli
-from matmorpher.matmorpher_addon.io import materials as material_io
+from matmorpher.matmorpher_addon.io import materials as io_materials
 
 
 @pytest.fixture
 def no_work(monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError("materials were loaded before the output path was checked")
-    monkeypatch.setattr(material_io, "load_pair", fail)
-    monkeypatch.setattr(material_io, "load_material", fail)
+    monkeypatch.setattr(io_materials, "load_pair", fail)
+    monkeypatch.setattr(io_materials, "load_material", fail)
 
 
 @pytest.fixture

@@ -70,9 +70,9 @@ def test_morph_solves_with_the_given_options(folders, monkeypatch):
 
 
 def test_bad_options_fail_before_loading(folders, monkeypatch, capsys):
-    from matmorpher.matmorpher_addon.io import materials as material_io
+    from matmorpher.matmorpher_addon.io import materials as io_materials
 
-    monkeypatch.setattr(material_io, "load_pair", lambda *a, **k: pytest.fail("loaded before the check"))
+    monkeypatch.setattr(io_materials, "load_pair", lambda *a, **k: pytest.fail("loaded before the check"))
     base = ["morph", str(folders / "A"), str(folders / "B"), "--alpha", "0.5", "--out", str(folders / "o")]
     # each flag's own name, not the engine's field: "--lambda = 0.0: must be > 0 (default 200)"
     for flag, value in (("--lambda", "0"), ("--stiffness", "-1"), ("--grid-size", "1"), ("--k", "0"),

@@ -24,7 +24,7 @@ def test_save_and_reload_each_format(tmp_path, fmt, tol, write_set):
 
 
 def test_interrupted_write_leaves_no_complete_looking_file(tmp_path, monkeypatch):
-    import matmorpher.matmorpher_addon.io.images as image_io
+    import matmorpher.matmorpher_addon.io.images as io_images
 
     calls = {}
     real_replace = os.replace
@@ -33,10 +33,10 @@ def test_interrupted_write_leaves_no_complete_looking_file(tmp_path, monkeypatch
         calls["src"] = src
         raise KeyboardInterrupt  # interrupted between writing and renaming
 
-    monkeypatch.setattr(image_io.os, "replace", failing_replace)
+    monkeypatch.setattr(io_images.os, "replace", failing_replace)
     with pytest.raises(KeyboardInterrupt):
         save_map(tmp_path / "albedo.png", np.zeros((4, 4, 3), np.float32))
-    monkeypatch.setattr(image_io.os, "replace", real_replace)
+    monkeypatch.setattr(io_images.os, "replace", real_replace)
     assert list(tmp_path.iterdir()) == [], "neither the final name nor the temporary file remains"
 
 

@@ -30,11 +30,11 @@ def smooth_grid(n: int = 17, amp: float = 0.04) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def real_pair(materials_root):
-    from matmorpher.matmorpher_addon.io import materials as material_io
+    from matmorpher.matmorpher_addon.io import materials as io_materials
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        a, b = material_io.load_pair(materials_root / "paving_stones_130", materials_root / "metal_plates_006",
+        a, b = io_materials.load_pair(materials_root / "paving_stones_130", materials_root / "metal_plates_006",
                                      resolution=256)
     return a, b, morph.precompute(a), morph.precompute(b)
 

@@ -180,13 +180,13 @@ def test_histogram_blend_keeps_contrast_on_real_materials(shared_set):
     resamples both inputs bilinearly between texels, which lowers the std of every
     mode alike (reported by the second half of this test).
     """
-    from matmorpher.matmorpher_addon.io import materials as material_io
+    from matmorpher.matmorpher_addon.io import materials as io_materials
     from matmorpher.matmorpher_addon.morph import frame as morph
     from matmorpher.matmorpher_addon.transport import identity_grid
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        a, b = material_io.load_pair(shared_set("paving_stones_130"), shared_set("wood_floor_040"), resolution=512)
+        a, b = io_materials.load_pair(shared_set("paving_stones_130"), shared_set("wood_floor_040"), resolution=512)
     pa, pb = morph.precompute(a, color_spaces=("rgb", "ycbcr")), morph.precompute(b, color_spaces=("rgb", "ycbcr"))
     grid = identity_grid(17)
     linear = morph.morph_frame(a, b, grid, 0.5, morph.MorphSettings(mode="linear"), pa, pb)

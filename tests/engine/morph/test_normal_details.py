@@ -149,9 +149,9 @@ def test_flat_height_has_factor_one():
 
 
 def test_real_material_factor_and_round_trip(shared_set):
-    from matmorpher.matmorpher_addon.io import materials as material_io
+    from matmorpher.matmorpher_addon.io import materials as io_materials
 
-    m = material_io.load_material(shared_set("paving_stones_130"))
+    m = io_materials.load_material(shared_set("paving_stones_130"))
     r = nd.compute_details(m.height, m.normal)
     assert 0.2 < r.factor.factor < 20 and not r.factor.at_bound
     assert r.factor.mean_angle_deg < 10

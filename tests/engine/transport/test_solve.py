@@ -209,9 +209,9 @@ def test_directions_b2a_and_auto():
 
 def _contour_modules():
     from matmorpher.matmorpher_addon.contours import extraction as contours
-    from matmorpher.matmorpher_addon.io import materials as material_io
+    from matmorpher.matmorpher_addon.io import materials as io_materials
 
-    return contours, material_io
+    return contours, io_materials
 
 
 @pytest.mark.parametrize("a, b, channel", [
@@ -219,10 +219,10 @@ def _contour_modules():
     ("facade_005", "wood_floor_040", "albedo"),    # unrelated photographic textures
 ])
 def test_no_fold_over_on_shared_materials(shared_set, a, b, channel, capsys):
-    contours, material_io = _contour_modules()
+    contours, io_materials = _contour_modules()
     pts = []
     for name in (a, b):
-        m = material_io.load_material(shared_set(name))
+        m = io_materials.load_material(shared_set(name))
         pts.append(contours.material_contours(m, (channel,), max_size=512).points)
     res = tg.solve_transport(pts[0], pts[1], tg.TransportSettings())
     with warnings.catch_warnings():
