@@ -112,6 +112,45 @@ def test_no_import_cycle_among_the_project_modules():
     assert cycles(graph) == []
 
 
+#: Which engine packages each may import (docs/design/product.md, "Layout and imports"): along the
+#: pipeline, never back. "shared" is the engine's top-level modules.
+ENGINE_IMPORTS = {
+    "shared": set(),
+    "io": {"shared"},
+    "contours": {"shared"},
+    "transport": {"shared", "contours"},
+    "morph": {"shared", "io", "transport"},
+    "bake": {"shared", "io", "transport", "morph"},
+    "amplify": {"shared", "io", "contours", "transport", "morph", "bake"},
+    "cli": {"shared", "io", "contours", "transport", "morph", "bake", "amplify"},
+}
+
+
+def engine_package(module: str) -> str | None:
+    """The engine package of a module name (``matmorpher_addon.morph.frame`` -> ``morph``), "shared" for
+    the engine's top-level modules, None outside the engine."""
+    parts = module.split(".")
+    if parts[0] != "matmorpher_addon":
+        return None
+    return parts[1] if len(parts) > 1 and parts[1] in ENGINE_IMPORTS else "shared"
+
+
+def test_engine_packages_import_along_the_pipeline():
+    graph = import_graph(ROOT)
+    packages = {engine_package(m) for m in graph} - {None}
+    assert packages == set(ENGINE_IMPORTS), packages
+    wrong = []
+    for module, targets in graph.items():
+        source = engine_package(module)
+        if source is None or module == "matmorpher_addon.jit_warmup":  # warms one kernel of each stage
+            continue
+        for target in targets:
+            dest = engine_package(target)
+            if dest is not None and dest != source and dest not in ENGINE_IMPORTS[source]:
+                wrong.append(f"{module} -> {target}")
+    assert not wrong, wrong
+
+
 def test_the_engine_imports_neither_blender_nor_the_blender_layer():
     for path in (ROOT / "matmorpher_addon").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
