@@ -236,9 +236,6 @@ def refresh_preview_target(context, target: np.ndarray, structures=None) -> None
         from ..node_groups.builder import ensure_float_image
 
         w, h = img.size
-        sig = None
-        if structures is not None and warp_image_has_transition_times():
-            from ..matmorpher_addon.io.materials import resample_image
-
-            sig = tuple(x if x.shape == (h, w) else resample_image(x, (h, w), wrap=True) for x in structures)
+        # displacement_image resamples signals of another size (they live on a capped grid) itself
+        sig = structures if structures is not None and warp_image_has_transition_times() else None
         ensure_float_image(WARP_IMAGE, displacement_image(target, (h, w), sig))
