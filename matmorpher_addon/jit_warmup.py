@@ -24,8 +24,8 @@ FIRST_USE_MESSAGE = "compiling the contour and transport kernels, once (about a 
 
 # One kernel that every default run of each module calls: its cache index tells whether the
 # module was compiled in this installation (rarely used kernels may stay uncompiled).
-_REPRESENTATIVES = (("contours.smooth.edges_jit", "edge_points"), ("transport.weighting_jit", "data_term"),
-                    ("morph.rasterizer_jit", "draw"))
+_REPRESENTATIVES = (("contours.smooth.edges_jit", "edge_points"), ("contours.relocation_jit", "separable_filter"),
+                    ("transport.weighting_jit", "data_term"), ("morph.rasterizer_jit", "draw"))
 
 _warm_thread: threading.Thread | None = None
 
@@ -82,9 +82,10 @@ def warm_up() -> float:
     from .transport import TransportSettings, solve_transport
 
     t0 = time.perf_counter()
-    yy, xx = np.mgrid[0:64, 0:64] / 64.0
+    # 192 px: the coarse scales of the multi-scale detection run too (their short side keeps 48 px)
+    yy, xx = np.mgrid[0:192, 0:192] / 192.0
     disc = ((xx - 0.5) ** 2 + (yy - 0.5) ** 2 < 0.09).astype(np.float32)
-    points = image_contours(disc, max_size=64).points
+    points = image_contours(disc, max_size=192).points
     if len(points) >= 2:
         result = solve_transport(points, np.clip(points * 0.9 + 0.05, 0.0, 1.0),
                                  TransportSettings(grid_size=8, iterations=2))

@@ -5,10 +5,13 @@ Uses no bpy. The rule: ``docs/design/smooth_contours.md`` §6.5."""
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
+from .. import jit
+from . import coverage_jit
 from .curve_arrays import curve_spans, run_bounds, runs_of, segment_mean
 
 __all__ = ["COVER_SPACING", "MIN_RUN_PX", "RUN_PER_FACTOR", "COVER_PER_FACTOR", "PRE_COVER", "PRE_MARGIN",
@@ -29,6 +32,13 @@ duplicates, and only the other runs (with ``PRE_MARGIN``·f px of context on eac
 the curve) are relocated (scale 1/2 only: a coarse scale cannot separate edges closer than that)."""
 PRE_MARGIN = 2.0
 """Context (in units of f px) kept on each side of the runs relocated after ``PRE_COVER``."""
+CELL_PX = 2.0
+"""Side (fine px) of the cells the compiled coverage test sorts the kept points into."""
+MAX_PER_CELL = 64
+"""Above this many kept points per cell on average (points piled up far more densely than curves lie),
+the k-d tree answers instead of the cells."""
+
+log = logging.getLogger(__name__)
 
 
 class Cover:
@@ -49,7 +59,9 @@ class Cover:
         self.wrap = wrap
         self.cover = cover_px
         self.parts: list[np.ndarray] = []
+        self.count = 0
         self.tree = None
+        self.cells = None
 
     def _q(self, p):
         if not self.wrap:
@@ -61,21 +73,43 @@ class Cover:
         """Keep the (n, 2) points ``pts`` (x, y in fine pixels)."""
         if len(pts):
             self.parts.append(np.asarray(pts, np.float64))
-            self.tree = None
+            self.count += len(pts)
+            self.tree = self.cells = None
 
     def covered(self, pts: np.ndarray, within: float | None = None) -> np.ndarray:
         """Whether each of the (n, 2) points lies within ``within`` px (default ``cover_px``) of a kept point:
         (n,) bool ndarray."""
         if not self.parts or len(pts) == 0:
             return np.zeros(len(pts), bool)
+        tol = self.cover if within is None else float(within)
+        if jit.available() and self.count <= MAX_PER_CELL * self._cells_shape()[2]:
+            try:
+                return self._covered_compiled(np.asarray(pts, np.float64), tol)
+            except jit.KernelFailure as exc:
+                jit.fall_back(log, "coverage test", exc)
         if self.tree is None:
             from scipy.spatial import cKDTree
 
             allp = self._q(np.concatenate(self.parts))
             self.tree = cKDTree(allp, boxsize=[self.w, self.h] if self.wrap else None)
-        tol = self.cover if within is None else float(within)
         d, _ = self.tree.query(self._q(pts), distance_upper_bound=tol * (1 + 1e-9), workers=-1)
         return d <= tol
+
+    def _cells_shape(self) -> tuple[int, int, int]:
+        """Cells along x, along y, and in all: when wrapping they tile the period (the last ones may be
+        narrower), so that the neighbour of the last cell is the first."""
+        nx, ny = max(1, int(math.ceil(self.w / CELL_PX))), max(1, int(math.ceil(self.h / CELL_PX)))
+        return nx, ny, nx * ny
+
+    def _covered_compiled(self, pts: np.ndarray, tol: float) -> np.ndarray:
+        """:meth:`covered` by the cell grid of :mod:`.coverage_jit` (built once per set of kept points)."""
+        nx, ny, _ = self._cells_shape()
+        if self.cells is None:
+            allp = np.ascontiguousarray(self._q(np.concatenate(self.parts)))
+            self.cells = jit.call(coverage_jit.cell_index, allp, CELL_PX, nx, ny)
+        sorted_pts, first = self.cells
+        return jit.call(coverage_jit.any_within, sorted_pts, first, CELL_PX, nx, ny,
+                        np.ascontiguousarray(self._q(pts)), tol, self.wrap, float(self.w), float(self.h))
 
 
 def uncovered_runs(P, sizes, cover, within, min_len, spacing, margin=0):

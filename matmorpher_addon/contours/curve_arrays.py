@@ -6,10 +6,21 @@ curves that never cross from one curve to the next. Uses no bpy."""
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-__all__ = ["curve_spans", "chord_tangents", "run_bounds", "runs_of", "resample_many", "segment_quadratic",
-           "segment_mean"]
+from .. import jit
+from . import curve_arrays_jit
+
+log = logging.getLogger(__name__)
+
+MOMENTS_RESTART = 32
+"""The compiled quadratic fit carries its window's moments from sample to sample and sums them afresh every
+this many samples (the drift of the shifted sums stays far below the fit's own precision)."""
+
+__all__ = ["MOMENTS_RESTART", "curve_spans", "chord_tangents", "run_bounds", "runs_of", "resample_many",
+           "segment_quadratic", "segment_mean"]
 
 
 def curve_spans(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,9 +159,15 @@ def segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half:
                       weights: np.ndarray | None = None) -> np.ndarray:
     """Local quadratic fit in the sample index over ±half samples, never across a curve's ends, evaluated at
     each sample (curves concatenated; ``starts``/``ends`` per sample), each sample weighted by ``weights``
-    (default: all 1; a window whose weights are all 0 keeps its sample in place). Sums of w·t^k and w·t^k·v
-    over each window (t = j − i, the offset from the sample) come from cumulative sums, so all curves go in
-    one pass. A window of fewer than 5 samples (or 5 samples' worth of weight) keeps its sample.
+    (default: all 1). The fit's value at the sample is the first unknown of the 3 × 3 normal equations in
+    the moments Σ w·t^k (k ≤ 4) and Σ w·t^k·v (k ≤ 2) of the window, t = j − i the offset from the sample,
+    solved by Cramer's rule. A window with fewer than 5 samples of positive weight, or less than 5
+    samples' worth of weight (Kish's effective count (Σw)² / Σw²), keeps its sample: its parabola would
+    be an extrapolation through two or three points.
+
+    The moments are direct window sums (the curves laid end to end with ``half`` samples of zero weight
+    between them, each moment a correlation with t^k), so they keep their precision on curves of any
+    length; the compiled twin carries them from sample to sample instead.
 
     Parameters
     ----------
@@ -169,38 +186,45 @@ def segment_quadratic(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half:
         The fitted values, the shape of ``v``.
     """
     n = v.shape[0]
-    i = np.arange(n)
-    lo = np.maximum(starts, i - half)
-    hi = np.minimum(ends, i + half + 1)
-    # centre the index on each curve's start so the powers stay small (|j| < the curve's size)
-    j = (i - starts).astype(np.float64)
-    c = j  # the sample's own centred index
-
-    def window(a):
-        cs = np.concatenate([np.zeros((1,) + a.shape[1:]), np.cumsum(a, axis=0)])
-        return cs[hi] - cs[lo]
-
+    if n == 0:
+        return np.asarray(v, np.float64).copy()
+    v2 = np.asarray(v, np.float64).reshape(n, -1)
     wt = np.ones(n) if weights is None else np.asarray(weights, np.float64)
-    s = [window(wt * j ** m) for m in range(5)]
-    w = [window((wt * j ** m)[:, None] * v) for m in range(3)]
-    # moments of t = j − c from those of j (binomial expansion)
-    binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
-    T = [sum(binom[k][m] * s[m] * (-c) ** (k - m) for m in range(k + 1)) for k in range(5)]
-    TV = [sum(binom[k][m] * w[m] * ((-c) ** (k - m))[:, None] for m in range(k + 1)) for k in range(3)]
-    # the fit's value at t = 0 is the first unknown of the 3 × 3 normal equations [T0 T1 T2; T1 T2 T3; T2 T3 T4]:
-    # Cramer's rule on all samples at once
+    if jit.available():
+        try:
+            fit = jit.call(curve_arrays_jit.segment_quadratic_2d, np.ascontiguousarray(v2), _index(starts),
+                           _index(ends), int(half), np.ascontiguousarray(wt), weights is not None, MOMENTS_RESTART)
+            return fit.reshape(v.shape)
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "quadratic fit along curves", exc)
+    from scipy import ndimage
+
+    half = int(half)
+    # each sample's place on a line where the curves are ``half`` zero samples apart: no window reaches
+    # from one curve into the next
+    curve = np.cumsum(np.asarray(starts) == np.arange(n)) - 1
+    place = np.arange(n) + half * (2 * curve + 1)
+    length = int(place[-1]) + half + 1
+
+    def moments(x, power):
+        line = np.zeros(length)
+        line[place] = x
+        kern = np.arange(-half, half + 1, dtype=np.float64) ** power
+        return ndimage.correlate1d(line, kern, mode="constant")[place]
+
+    T = [moments(wt, k) for k in range(5)]
+    TV = [np.stack([moments(wt * v2[:, d], k) for d in range(v2.shape[1])], axis=1) for k in range(3)]
     c0 = T[2] * T[4] - T[3] * T[3]
     c1 = T[2] * T[3] - T[1] * T[4]
     c2 = T[1] * T[3] - T[2] * T[2]
     det = T[0] * c0 + T[1] * c1 + T[2] * c2
-    # at least 5 samples' worth of weight ((Σw)² / Σw², Kish's effective count): a window whose weight sits on
-    # two or three samples would extrapolate a parabola through them
-    n_eff = T[0] ** 2 / np.maximum(window(wt * wt), 1e-300) if weights is not None else (hi - lo)
-    ok = ((hi - lo) >= 5) & (n_eff >= 5) & (np.abs(det) > 1e-9 * np.maximum(np.abs(T[0] * c0), 1e-300))
-    out = v.copy()
+    positive = np.rint(moments((wt > 0).astype(np.float64), 0))
+    n_eff = T[0] ** 2 / np.maximum(moments(wt * wt, 0), 1e-300) if weights is not None else positive
+    ok = (positive >= 5) & (n_eff >= 5) & (np.abs(det) > 1e-9 * np.maximum(np.abs(T[0] * c0), 1e-300))
+    out = v2.copy()
     num = c0[:, None] * TV[0] + c1[:, None] * TV[1] + c2[:, None] * TV[2]
-    out[ok] = num[ok] / det[ok, None]  # windows of < 5 samples (a curve's shortest ends) keep their place
-    return out
+    out[ok] = num[ok] / det[ok, None]
+    return out.reshape(v.shape)
 
 
 def segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int) -> np.ndarray:
@@ -220,6 +244,13 @@ def segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int)
     float64 ndarray
         The averages, the shape of ``v``.
     """
+    if jit.available() and v.shape[0]:
+        try:
+            v2 = np.ascontiguousarray(np.asarray(v, np.float64).reshape(v.shape[0], -1))
+            return jit.call(curve_arrays_jit.segment_mean_2d, v2, _index(starts), _index(ends),
+                            int(half)).reshape(v.shape)
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "moving average along curves", exc)
     n = v.shape[0]
     cs = np.concatenate([np.zeros((1,) + v.shape[1:]), np.cumsum(v, axis=0)])
     i = np.arange(n)
@@ -227,3 +258,8 @@ def segment_mean(v: np.ndarray, starts: np.ndarray, ends: np.ndarray, half: int)
     hi = np.minimum(ends, i + half + 1)
     cnt = (hi - lo).astype(np.float64)
     return (cs[hi] - cs[lo]) / (cnt[:, None] if v.ndim == 2 else cnt)
+
+
+def _index(a: np.ndarray) -> np.ndarray:
+    """``a`` as the contiguous int64 array the compiled filters take."""
+    return np.ascontiguousarray(a, np.int64)

@@ -13,6 +13,7 @@ import numpy as np
 from .coverage import Cover
 from .curve_arrays import chord_tangents, curve_spans, runs_of
 from .relocation import FINAL_SIGMA, REFINE_SPACING, FineGradient, relocate
+from .sampling import bilinear
 
 __all__ = ["EXTEND_PER_FACTOR", "EXTEND_BACK_PER_FACTOR", "TANGENT_PER_FACTOR", "EXTEND_LENGTH_STEP",
            "SIGN_STOP_PER_FACTOR", "EXTEND_SHARE", "EXTEND_NULL_PATHS", "TRACK_TURNS", "TRACK_SHIFT_PX",
@@ -140,7 +141,6 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     sizes : (C,) int64 ndarray
         The curves with their validated prolongations, same layout.
     """
-    from scipy import ndimage
     from scipy.special import log_ndtr
 
     sizes = np.asarray(sizes, np.int64)
@@ -156,7 +156,6 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     starts = np.cumsum(sizes) - sizes
     G = grad.smoothed(FINAL_SIGMA)
     H, W = G.shape
-    mode = "grid-wrap" if grad.wrap else "nearest"
     # ends: (point, outward direction, bright-side normal); the right-hand normal of the curve's direction
     # is its bright side (the detector's convention, as in refine_on_fine). The prolongation starts ``back``
     # samples inside the curve, along the chord of the ``m`` samples before: the last ~2f px of a coarse
@@ -189,9 +188,8 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
             Y = cur[:, None, None, 1] + jj[None, None, :] * uy[..., None]
             hx = (-0.5 * uy * side[:, None])[..., None]
             hy = (0.5 * ux * side[:, None])[..., None]
-            coords = np.stack([np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
-                               np.concatenate([(X + hx).ravel(), (X - hx).ravel()])])
-            v = ndimage.map_coordinates(G, coords, order=1, mode=mode)
+            v = bilinear(G, np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
+                         np.concatenate([(X + hx).ravel(), (X - hx).ravel()]), grad.wrap)
             half = X.size
             dv = (v[:half] - v[half:]).reshape(X.shape)  # (n, T, c)
             best_t = np.argmax(dv.sum(axis=2), axis=1)

@@ -6,16 +6,20 @@ Each scale is an a-contrario detection of its own (:mod:`.smooth`) on the images
 ``FINE_SHARE``). The curves of a coarse scale are mapped back to the fine grid, relocated
 on the full-size image (:mod:`.relocation`), cut at tight bends and prolonged at their ends
 (:mod:`.extension`), and kept where no finer scale found them (:mod:`.coverage`). The
-method and its measured choices: ``docs/design/smooth_contours.md`` §6.
+coarse images, their detections and the placement of the curves that need nothing finer run on a
+second core beside the fine detection (same curves as one after the other). The method and its
+measured choices: ``docs/design/smooth_contours.md`` §6.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..parallel import default_threads, on_worker_thread, worker_pool
 from ..progress import Progress, check, sub_range
 from .coverage import (COVER_PER_FACTOR, COVER_SPACING, MIN_RUN_PX, PRE_COVER, PRE_MARGIN, RUN_PER_FACTOR, Cover,
                        merge_coarse_curves, uncovered_runs)
@@ -119,62 +123,155 @@ def multiscale_contours(img: np.ndarray, *, Q: float = 2.0, step: float = 0.0, w
     eps_of = {f: (1.0 if len(factors) == 1 else (FINE_SHARE if f == 1 else rest / (len(factors) - 1)))
               for f in factors}
     cover = Cover((h, w), wrap, cover_px)
-    images, med1 = scale_images(img, factors, wrap=wrap)
-    grad = FineGradient(img, wrap, median=med1)
-    out: list[np.ndarray] = []
-    scale_of: list[int] = []
-    reports: list[ScaleReport] = []
-    raw = 0
-    weights = np.array([1.0 / (f * f) for f in factors])
-    done = 0.0
-    for f, wgt in zip(factors, weights / weights.sum()):
-        t = time.perf_counter()
-        g = images[f]
-        q = Q * max(1.0, step / f)
-        sub = sub_range(progress, done, done + wgt, f"1/{f} scale" if f > 1 else None)
-        eps = eps_of[f]
+
+    def detect(image, f, sub):
         # a coarse scale's ε is shared by its detection and its curves' prolongations (extend_ends)
-        res = detect_smooth_contours_ex(g, Q=q, wrap=wrap, progress=sub,
-                                        eps=eps if f == 1 else (1 - EXTEND_SHARE) * eps,
-                                        seam_points=f > 1)
-        raw += res.stats.points
-        rep = ScaleReport(factor=f, image_size=(g.shape[1], g.shape[0]), q=q, eps=eps,
-                          detected_curves=len(res.curves))
-        if f > 1 and not res.curves:
-            kept = []
-        elif f == 1:
-            kept = [c for c in res.curves]
-            for c in kept:  # the detector's points are ≤ 1.2 px apart: a point between two is within 0.6 px
-                cover.add(c)
-            rep.points = int(sum(c.shape[0] for c in kept))
-        else:
-            # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
-            # resampled finer for the coverage test
-            P, sizes = resample_many([to_fine_grid(c, (h, w), g.shape) for c in res.curves], REFINE_SPACING)
-            if f in PRE_COVER:
-                P, sizes = uncovered_runs(P, sizes, cover, PRE_COVER[f], max(MIN_RUN_PX, RUN_PER_FACTOR * f),
-                                           REFINE_SPACING, int(round(PRE_MARGIN * f / REFINE_SPACING)))
-            P = relocate(P, sizes, grad, f, spacing=REFINE_SPACING)
-            if EXTEND_SHARE > 0:
-                P, sizes = split_at_bends(P, sizes, f)
-                P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps, cover=cover,
-                                       within=max(cover_px, COVER_PER_FACTOR * f))
-            if REFINE_SPACING != COVER_SPACING:
-                bounds = np.concatenate([[0], np.cumsum(sizes)])
-                P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
-            kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f),
-                                       within=max(cover_px, COVER_PER_FACTOR * f))
-            # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
-            P, sizes = resample_many(kept, 1.0)
-            bounds = np.concatenate([[0], np.cumsum(sizes)])
-            kept = [P[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
-            rep.points = int(P.shape[0])
-        rep.curves = len(kept)
-        rep.time_s = time.perf_counter() - t
-        reports.append(rep)
-        out.extend(kept)
-        scale_of.extend([f] * len(kept))
-        done += wgt
-        check(progress, done, "contours: scales merged", job="contour detection")
+        return detect_smooth_contours_ex(image, Q=Q * max(1.0, step / f), wrap=wrap, progress=sub,
+                                         eps=eps_of[f] if f == 1 else (1 - EXTEND_SHARE) * eps_of[f],
+                                         seam_points=f > 1)
+
+    def coarse_work(sub):
+        return _coarse_work(img, factors[1:], wrap, detect, sub)
+
+    weights = np.array([1.0 / (f * f) for f in factors])
+    weights /= weights.sum()
+    coarse = _Beside(coarse_work if len(factors) > 1 else None)
+    try:
+        t = time.perf_counter()
+        fine = detect(img, 1, sub_range(progress, 0.0, weights[0]))
+        for c in fine.curves:  # the detector's points are ≤ 1.2 px apart: a point between two is within 0.6 px
+            cover.add(c)
+        reports = [ScaleReport(factor=1, image_size=(w, h), q=Q * max(1.0, step), eps=eps_of[1],
+                               detected_curves=len(fine.curves), curves=len(fine.curves),
+                               points=int(sum(c.shape[0] for c in fine.curves)), time_s=time.perf_counter() - t)]
+        out, scale_of, raw = list(fine.curves), [1] * len(fine.curves), fine.stats.points
+        check(progress, weights[0], "contours: scales merged", job="contour detection")
+        if len(factors) > 1:
+            work = coarse.result(sub_range(progress, weights[0], 1.0, "coarse scales"))
+            for f in factors[1:]:
+                t = time.perf_counter()
+                res = work.found[f]
+                placed = work.placed.get(f)
+                if placed is None and res.curves:
+                    placed = _placed_on_fine(res.curves, f, work.images[f].shape, (h, w), work.grad, cover)
+                kept = _merged(placed, f, cover, work.grad, eps_of[f], cover_px) if placed is not None else []
+                raw += res.stats.points
+                reports.append(ScaleReport(factor=f, image_size=(work.images[f].shape[1], work.images[f].shape[0]),
+                                           q=Q * max(1.0, step / f), eps=eps_of[f], detected_curves=len(res.curves),
+                                           curves=len(kept), points=int(sum(c.shape[0] for c in kept)),
+                                           time_s=work.seconds[f] + time.perf_counter() - t))
+                out.extend(kept)
+                scale_of.extend([f] * len(kept))
+            check(progress, 1.0, "contours: scales merged", job="contour detection")
+    finally:
+        coarse.close()
     return MultiscaleResult(curves=out, scale_of_curve=scale_of, scales=reports, time_s=time.perf_counter() - t0,
                             raw_points=raw)
+
+
+@dataclass
+class _CoarseWork:
+    """What the coarse scales need of the fine image and found in theirs."""
+
+    images: dict
+    """factor → the image its detector ran on."""
+    grad: FineGradient
+    """the fine image's median and its Gaussians, for the relocation."""
+    found: dict
+    """factor → the detector's result."""
+    placed: dict
+    """factor → its curves placed on the fine image, (P, sizes), for the scales that need no finer one's
+    curves to be placed (not in ``PRE_COVER``) and found some."""
+    seconds: dict
+    """factor → seconds its detection and placement took."""
+
+
+def _coarse_work(img: np.ndarray, factors: list[int], wrap: bool, detect, progress) -> _CoarseWork:
+    """The coarse images, their detections, and the placement on the fine image of every scale whose
+    placement does not depend on the finer scales' curves (none of this reads the fine scale's result)."""
+    images, med1 = scale_images(img, [1] + factors, wrap=wrap)
+    grad = FineGradient(img, wrap, median=med1)
+    work = _CoarseWork(images, grad, {}, {}, {})
+    for i, f in enumerate(factors):
+        t = time.perf_counter()
+        res = work.found[f] = detect(images[f], f, sub_range(progress, i / len(factors), (i + 1) / len(factors),
+                                                             f"1/{f} scale"))
+        if res.curves and f not in PRE_COVER:
+            work.placed[f] = _placed_on_fine(res.curves, f, images[f].shape, img.shape, grad, None)
+        elif res.curves:  # its relocation's first Gaussian, ready when the finer curves are
+            grad.smoothed(0.5 * f)
+        work.seconds[f] = time.perf_counter() - t
+    return work
+
+
+def _placed_on_fine(curves, f: int, coarse_shape, fine_shape, grad: FineGradient, cover: Cover | None):
+    """One coarse scale's curves on the fine grid, relocated on the fine image and cut at tight bends,
+    as (P, sizes); at a ``PRE_COVER`` scale only the runs away from what ``cover`` holds."""
+    # relocated every REFINE_SPACING px (the filters along the curve span several px anyway), then
+    # resampled finer for the coverage test
+    P, sizes = resample_many([to_fine_grid(c, fine_shape, coarse_shape) for c in curves], REFINE_SPACING)
+    if f in PRE_COVER:
+        P, sizes = uncovered_runs(P, sizes, cover, PRE_COVER[f], max(MIN_RUN_PX, RUN_PER_FACTOR * f),
+                                  REFINE_SPACING, int(round(PRE_MARGIN * f / REFINE_SPACING)))
+    P = relocate(P, sizes, grad, f, spacing=REFINE_SPACING)
+    if EXTEND_SHARE > 0:
+        P, sizes = split_at_bends(P, sizes, f)
+    return P, sizes
+
+
+def _merged(placed, f: int, cover: Cover, grad: FineGradient, eps: float, cover_px: float) -> list[np.ndarray]:
+    """The placed curves of one coarse scale prolonged at their ends, and of them the runs no finer scale
+    found (added to ``cover``), points ≈ 1 px apart."""
+    P, sizes = placed
+    if EXTEND_SHARE > 0:
+        P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps, cover=cover,
+                               within=max(cover_px, COVER_PER_FACTOR * f))
+    if REFINE_SPACING != COVER_SPACING:
+        bounds = np.concatenate([[0], np.cumsum(sizes)])
+        P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
+    kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f),
+                               within=max(cover_px, COVER_PER_FACTOR * f))
+    # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
+    P, sizes = resample_many(kept, 1.0)
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
+    return [P[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+class _Beside:
+    """Work that needs nothing of the fine scale's detection, run beside it on a second core.
+
+    When the engine has two threads (:func:`..parallel.default_threads`) and this is not already one
+    of its worker threads, ``job`` starts at once on a thread of its own (its progress callback only
+    says whether the caller stopped); otherwise it runs when :meth:`result` is asked for, with the
+    caller's progress, as a plain loop would. Either way it computes the same.
+
+    Parameters
+    ----------
+    job : callable or None
+        ``job(progress) -> result``; None: nothing to do.
+    """
+
+    def __init__(self, job):
+        self.job = job
+        self.stop = threading.Event()
+        self.executor = None
+        self.future = None
+        if job is not None and default_threads() > 1 and not on_worker_thread():
+            self.executor = worker_pool(1, "matmorpher-scales")
+            self.future = self.executor.submit(job, self._still_wanted)
+
+    def _still_wanted(self, fraction, message=""):
+        return not self.stop.is_set()  # False (a cancel) once the caller stopped: its cancel, or an error
+
+    def result(self, progress):
+        """The job's result (waits for its thread; without one, runs it with ``progress``)."""
+        if self.future is None:
+            return self.job(progress)
+        return self.future.result()
+
+    def close(self) -> None:
+        """Stop the thread's work (if the caller stopped early) and wait for it to end."""
+        if self.executor is not None:
+            self.stop.set()
+            self.executor.shutdown(wait=True)
+            self.executor = None

@@ -6,12 +6,17 @@ local quadratic fits). Uses no bpy. The method and its measured settings:
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
+from .. import jit
+from . import relocation_jit
 from .coverage import COVER_SPACING
 from .curve_arrays import chord_tangents, curve_spans, segment_mean, segment_quadratic
+from .sampling import bilinear
 
-__all__ = ["REACH_PER_FACTOR", "REFINE_SPACING", "REFINE_PASSES", "MATCH_HALF", "FIT_HALF", "LONG_FIT_HALF",
+__all__ = ["GAUSSIAN_TRUNCATE", "gaussian_smoothed", "REACH_PER_FACTOR", "REFINE_SPACING", "REFINE_PASSES", "MATCH_HALF", "FIT_HALF", "LONG_FIT_HALF",
            "LONG_FIT_AGREE_PX", "FINAL_SIGMA", "FineGradient", "refine_on_fine", "relocate"]
 
 REACH_PER_FACTOR = 1.5
@@ -32,6 +37,10 @@ LONG_FIT_AGREE_PX = 0.75
 """Largest distance (fine px) between the two fits at which the longer one is used."""
 FINAL_SIGMA = 1.0
 """σ (fine px) of the smoothing of the last relocation pass (the first uses f/2)."""
+GAUSSIAN_TRUNCATE = 3.0
+"""The smoothing Gaussians are cut at this many σ."""
+
+log = logging.getLogger(__name__)
 
 
 class FineGradient:
@@ -60,12 +69,40 @@ class FineGradient:
     def smoothed(self, sigma: float) -> np.ndarray:
         """The image smoothed at ``sigma`` px (Gaussian truncated at 3σ): (H, W) float64."""
         if sigma not in self.cache:
-            from scipy import ndimage
-
-            # truncated at 3σ: the relocation only needs the maximum's place
-            self.cache[sigma] = ndimage.gaussian_filter(self.img, sigma, mode="wrap" if self.wrap else "mirror",
-                                                        truncate=3.0)
+            self.cache[sigma] = gaussian_smoothed(self.img, sigma, self.wrap)
         return self.cache[sigma]
+
+
+def gaussian_smoothed(img: np.ndarray, sigma: float, wrap: bool) -> np.ndarray:
+    """``img`` smoothed by a Gaussian of ``sigma`` px truncated at 3σ (the relocation only needs the maximum's
+    place), borders periodic or mirrored: the values of ``scipy.ndimage.gaussian_filter(img, sigma,
+    truncate=3, mode="wrap" | "mirror")``, which the compiled twin computes about four times faster.
+
+    Parameters
+    ----------
+    img : (H, W) float64 ndarray
+    sigma : float
+        Pixels, > 0.
+    wrap : bool
+        Periodic borders; else mirrored.
+
+    Returns
+    -------
+    (H, W) float64 ndarray
+    """
+    if jit.available():
+        radius = int(GAUSSIAN_TRUNCATE * sigma + 0.5)  # SciPy's own radius and weights
+        x = np.arange(-radius, radius + 1, dtype=np.float64)
+        weights = np.exp(-0.5 / (sigma * sigma) * x * x)
+        try:
+            return jit.call(relocation_jit.separable_filter, np.ascontiguousarray(img, np.float64),
+                            weights / weights.sum(), bool(wrap))
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "Gaussian smoothing", exc)
+    from scipy import ndimage
+
+    return ndimage.gaussian_filter(np.asarray(img, np.float64), sigma, mode="wrap" if wrap else "mirror",
+                                   truncate=GAUSSIAN_TRUNCATE)
 
 
 def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, *, step: float = 0.25,
@@ -112,8 +149,6 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: in
     (M, 2) float64 ndarray
         The moved points, same layout.
     """
-    from scipy import ndimage
-
     P = np.asarray(P, np.float64)
     if P.shape[0] == 0:
         return P.copy()
@@ -126,8 +161,7 @@ def refine_on_fine(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: in
     offs = np.arange(-reach - step, reach + step + 1e-9, step)
     X = P[:, 0, None] + offs[None, :] * nx[:, None]
     Y = P[:, 1, None] + offs[None, :] * ny[:, None]
-    mode = "grid-wrap" if grad.wrap else "nearest"
-    v = ndimage.map_coordinates(G, np.stack([Y.ravel(), X.ravel()]), order=1, mode=mode).reshape(X.shape)
+    v = bilinear(G, Y, X, grad.wrap)
     d = 0.5 * (v[:, 2:] - v[:, :-2]) / step  # derivative along the normal (one field sampled, not two)
     offs = offs[1:-1]
     # matched filter along the edge: the derivative profiles of the neighbours within ±2f px are averaged

@@ -4,14 +4,19 @@
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
 from scipy.special import ndtr
 
+from matmorpher.matmorpher_addon.contours import multiscale
 from matmorpher.matmorpher_addon.contours.extraction import resample_polyline
 from matmorpher.matmorpher_addon.contours.multiscale import multiscale_contours
+from matmorpher.matmorpher_addon.errors import Cancelled
+from matmorpher.matmorpher_addon.parallel import worker_pool
 from matmorpher.matmorpher_addon.contours.scale_pyramid import coarse_image, scale_images, to_fine_grid
 from matmorpher.matmorpher_addon.contours.smooth import detect_smooth_contours_ex
 from procedural_edges import edge_scores, grain, painted_lines, terraces
@@ -161,3 +166,66 @@ def test_relocation_does_not_bias_a_circles_radius():
         assert d.size >= 4 * 0.7 * 2 * np.pi * R, (R, d.size)  # the coarse curves go most of the way round
         assert abs(d.mean()) <= 0.2, (R, d.mean())
         assert np.mean(np.abs(d) <= 1) >= 0.9, (R, np.mean(np.abs(d) <= 1))
+
+
+def _scale_threads():
+    return [t for t in threading.enumerate() if t.name.startswith("matmorpher-scales")]
+
+
+def test_coarse_scales_detected_beside_the_fine_one_give_the_same_curves(monkeypatch):
+    """With two threads the coarse scales run on a thread of their own while the fine one is detected; the
+    curves, their scales and the reports' counts are those of the plain loop (one thread), to the bit."""
+    e = painted_lines(384, noise=35.0, seed=2)
+    runs = {}
+    for threads in (1, 2):
+        monkeypatch.setattr(multiscale, "default_threads", lambda n=threads: n)
+        runs[threads] = multiscale_contours(e.image, Q=2.0, wrap=True)
+    one, two = runs[1], runs[2]
+    assert len(two.curves) == len(one.curves) and any(f > 1 for f in two.scale_of_curve)
+    assert two.scale_of_curve == one.scale_of_curve
+    assert all(np.array_equal(a, b) for a, b in zip(one.curves, two.curves))
+    assert [(s.factor, s.detected_curves, s.curves, s.points) for s in two.scales] == \
+        [(s.factor, s.detected_curves, s.curves, s.points) for s in one.scales]
+    assert not _scale_threads()
+
+
+@pytest.mark.parametrize("stop_after", [1, 3])
+def test_a_cancel_stops_the_coarse_scales_thread_too(monkeypatch, stop_after):
+    """A cancel during the fine detection (or at its end) raises Cancelled, and the coarse scales' thread
+    is stopped and gone when the call returns."""
+    monkeypatch.setattr(multiscale, "default_threads", lambda: 2)
+    calls = []
+
+    def progress(fraction, message=""):
+        calls.append(fraction)
+        return len(calls) < stop_after
+
+    img = painted_lines(256, noise=20.0, seed=1).image
+    with pytest.raises(Cancelled):
+        multiscale_contours(img, Q=2.0, wrap=True, progress=progress)
+    assert not _scale_threads()
+
+
+def test_a_failure_on_the_coarse_scales_thread_reaches_the_caller(monkeypatch):
+    """An error raised on the coarse scales' thread is raised by the call itself (not lost with the thread)."""
+    monkeypatch.setattr(multiscale, "default_threads", lambda: 2)
+
+    def broken(*args, **kwargs):
+        raise MemoryError("no room for the coarse images")
+
+    monkeypatch.setattr(multiscale, "scale_images", broken)
+    with pytest.raises(MemoryError, match="coarse images"):
+        multiscale_contours(painted_lines(128, noise=20.0, seed=1).image, Q=2.0, wrap=True)
+    assert not _scale_threads()
+
+
+def test_on_an_engine_worker_thread_the_scales_run_one_after_the_other(monkeypatch):
+    """On one of the engine's worker threads (the cores are busy already) no second thread is started."""
+    monkeypatch.setattr(multiscale, "default_threads", lambda: 2)
+    started = []
+    real = multiscale.worker_pool
+    monkeypatch.setattr(multiscale, "worker_pool", lambda *a: started.append(a) or real(*a))
+    img = painted_lines(192, noise=20.0, seed=1).image
+    with worker_pool(1, "test-worker") as pool:
+        res = pool.submit(multiscale_contours, img, Q=2.0, wrap=True).result()
+    assert res.curves and not started
