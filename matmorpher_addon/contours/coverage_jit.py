@@ -26,6 +26,15 @@ def _cell(c, size, n):
 
 
 @jit.kernel
+def _neighbour(c, d, n, wrap):
+    """Cell c + d of n along an axis: periodic, or −1 past the ends."""
+    g = c + d
+    if wrap:
+        return g % n
+    return g if 0 <= g < n else -1
+
+
+@jit.kernel
 def cell_index(pts, size, nx, ny):
     """The points sorted by cell.
 
@@ -96,16 +105,12 @@ def any_within(sorted_pts, first, size, nx, ny, q, tol, wrap, w, h):
         cx, cy = _cell(qx, size, nx), _cell(qy, size, ny)
         found = False
         for dy in range(-r, r + 1):
-            gy = cy + dy
-            if wrap:
-                gy %= ny
-            elif gy < 0 or gy >= ny:
+            gy = _neighbour(cy, dy, ny, wrap)
+            if gy < 0:
                 continue
             for dx in range(-r, r + 1):
-                gx = cx + dx
-                if wrap:
-                    gx %= nx
-                elif gx < 0 or gx >= nx:
+                gx = _neighbour(cx, dx, nx, wrap)
+                if gx < 0:
                     continue
                 c = gy * nx + gx
                 for k in range(first[c], first[c + 1]):

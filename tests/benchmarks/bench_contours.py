@@ -9,10 +9,11 @@ photographic texture on this 2-core machine). Also times ``material_contours``
 (tileable, i.e. with the wrap-around padding) on one map.
 
     python tests/benchmarks/bench_contours.py [--repeats 3] [--maps wood_floor_040/height ...] [--no-multiscale]
+        [--timing-only]
 
 Multi-scale part (:mod:`contours.multiscale`): on the same maps, the
-multi-scale detection against the single scale — its wall time and ratio to the C
-anchor (goal ≤ 1.0×), and how many of the single-scale points it still finds
+multi-scale detection against the single scale — their ratio, wall and CPU (goal ≤ 1.4×),
+its wall time and ratio to the C anchor (goal ≤ 1.0×), and how many of the single-scale points it still finds
 within 0.05 px (goal ≥ 98 %) — then recall and precision within 1 px on the
 procedural painted lines and terraces (``procedural_edges``) at several grain
 levels, single scale against multi-scale.
@@ -32,6 +33,7 @@ on maps with long smooth low-contrast chains.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -41,6 +43,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "support"))  # procedural_edges: test images with known edges
 GOAL_S = 1.0
+MULTI_GOAL = 1.4
+"""The multi-scale pass costs at most this many times the single scale (issue 25)."""
 AUTHORS_S = (0.9, 1.4)
 REFERENCE_C_CPU_S = {
     "paving_stones_130/height": 1.74, "paving_stones_130/albedo": 1.36,
@@ -60,6 +64,9 @@ def main(argv=None) -> int:
     ap.add_argument("--materials", default=str(REPO.parent / "shared" / "materials"))
     ap.add_argument("--numpy", action="store_true", help="time the NumPy path (no compiled kernels)")
     ap.add_argument("--no-multiscale", action="store_true", help="skip the multi-scale part")
+    ap.add_argument("--timing-only", action="store_true",
+                    help="only the multi-scale against single-scale timing (no single-detector table, no recall/"
+                         "precision tables, no noise part)")
     args = ap.parse_args(argv)
 
     from matmorpher.matmorpher_addon.contours.extraction import channel_image, material_contours
@@ -74,6 +81,17 @@ def main(argv=None) -> int:
     compiled = not args.numpy
     import numpy as np
 
+    if args.timing_only:
+        cache = {}
+        for spec in maps:
+            set_name = spec.split("/")[0]
+            if set_name not in cache:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    cache[set_name] = load_material(root / set_name)
+        detect_smooth_contours_ex(np.zeros((64, 64)), Q=2.0, compiled=not args.numpy)
+        multiscale_part(maps, cache, args.repeats, not args.numpy, quality=False)
+        return 0
     t = time.perf_counter()
     warm = detect_smooth_contours_ex(np.round(np.random.default_rng(0).normal(128, 30, (64, 64))), Q=1.0,
                                      compiled=compiled)
@@ -130,8 +148,9 @@ def main(argv=None) -> int:
     return 0
 
 
-def multiscale_part(maps, cache, repeats, compiled) -> None:
-    """Multi-scale vs single scale on the shared maps, then recall/precision on procedural edges."""
+def multiscale_part(maps, cache, repeats, compiled, quality: bool = True) -> None:
+    """Multi-scale vs single scale on the shared maps (goal: ≤ ``MULTI_GOAL`` × the single scale), then
+    recall/precision on procedural edges (``quality``)."""
     import numpy as np
     from scipy.spatial import cKDTree
 
@@ -140,7 +159,7 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
     from procedural_edges import edge_scores, painted_lines, terraces
 
     print("\nmulti-scale (1, 1/2, 1/4) against single scale, Q = 2, not wrapping (as above):")
-    ratios, cpu_ratios, growth, kept_all = [], [], [], []
+    ratios, cpu_ratios, growth, wall_growth, kept_all = [], [], [], [], []
     for spec in maps:
         set_name, channel = spec.split("/")
         g, _ = channel_image(cache[set_name], channel)
@@ -173,15 +192,21 @@ def multiscale_part(maps, cache, repeats, compiled) -> None:
             ratios.append(ratio)
             cpu_ratios.append(cm / ref)
         growth.append(cm / max(statistics.median(single_cpu), 1e-9))
+        wall_growth.append(tm / max(statistics.median(single), 1e-9))
         print(f"{spec:<32} single {statistics.median(single):5.2f} s (cpu {statistics.median(single_cpu):5.2f}) "
-              f"{len(p1):7d} pts | multi {tm:5.2f} s (cpu {cm:5.2f}, x{growth[-1]:.2f} of single; "
+              f"{len(p1):7d} pts | multi {tm:5.2f} s (x{wall_growth[-1]:.2f}; cpu {cm:5.2f}, x{growth[-1]:.2f} of single; "
               f"C {ref} s: ratio wall {ratio:.2f}, cpu {cm / ref if ref else float('nan'):.2f}) "
               + " ".join(f"1/{x.factor}:{x.curves}c/{x.points}p" for x in rm.scales)
               + f" | single-scale points found within 0.05 px: {kept:.1%}", flush=True)
     print(f"figure: multi-scale time / C: wall median {statistics.median(ratios):.2f}, worst {max(ratios):.2f}; "
           f"cpu median {statistics.median(cpu_ratios):.2f}, worst {max(cpu_ratios):.2f} (goal <= 1.00); "
-          f"multi/single cpu median x{statistics.median(growth):.2f}, worst x{max(growth):.2f}; "
           f"single-scale points kept within 0.05 px: worst {min(kept_all):.1%} (goal >= 98%)")
+    print(f"figure: multi-scale / single scale, wall: median x{statistics.median(wall_growth):.2f}, worst "
+          f"x{max(wall_growth):.2f}; cpu: median x{statistics.median(growth):.2f}, worst x{max(growth):.2f} "
+          f"(goal <= x{MULTI_GOAL:.1f}: ratio figure/goal wall {statistics.median(wall_growth) / MULTI_GOAL:.2f}, "
+          f"cpu {statistics.median(growth) / MULTI_GOAL:.2f}); load {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if not quality:
+        return
     print("\nprocedural edges (512 px, tileable, 3 seeds): recall / precision within 1 px of the true edges "
           "(painted lines: the outline of the bands' union; in brackets, counting as true also the bands' borders "
           "inside the crossings; near x-ings: recall within 20 px of them)")
