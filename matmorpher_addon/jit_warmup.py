@@ -77,6 +77,7 @@ def warm_up() -> float:
 
     import numpy as np
 
+    from .contours.extension import track_edge
     from .contours.extraction import image_contours
     from .morph.inverse_warp import rasterize_inverse
     from .transport import TransportSettings, solve_transport
@@ -86,6 +87,9 @@ def warm_up() -> float:
     yy, xx = np.mgrid[0:192, 0:192] / 192.0
     disc = ((xx - 0.5) ** 2 + (yy - 0.5) ** 2 < 0.09).astype(np.float32)
     points = image_contours(disc, max_size=192).points
+    # a closed curve has no end to prolong: the prolongations' tracker is warmed up on its own
+    track_edge(np.zeros((8, 8)), False, np.full((1, 2), 4.0), np.array([[1.0, 0.0]]), np.ones(1), 1, 2, 2, 1.0,
+               np.zeros(1))
     if len(points) >= 2:
         result = solve_transport(points, np.clip(points * 0.9 + 0.05, 0.0, 1.0),
                                  TransportSettings(grid_size=8, iterations=2))

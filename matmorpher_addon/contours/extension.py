@@ -6,10 +6,13 @@ test validates (:func:`extend_ends`). Uses no bpy. The method and its measured s
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
+from .. import jit
+from . import extension_jit
 from .coverage import Cover
 from .curve_arrays import chord_tangents, curve_spans, runs_of
 from .relocation import FINAL_SIGMA, REFINE_SPACING, FineGradient, relocate
@@ -17,7 +20,7 @@ from .sampling import bilinear
 
 __all__ = ["EXTEND_PER_FACTOR", "EXTEND_BACK_PER_FACTOR", "TANGENT_PER_FACTOR", "EXTEND_LENGTH_STEP",
            "SIGN_STOP_PER_FACTOR", "EXTEND_SHARE", "EXTEND_NULL_PATHS", "TRACK_TURNS", "TRACK_SHIFT_PX",
-           "BEND_RADIUS_PER_FACTOR", "split_at_bends", "extend_ends"]
+           "BEND_RADIUS_PER_FACTOR", "split_at_bends", "extend_ends", "track_edge"]
 
 EXTEND_PER_FACTOR = 24.0
 """Longest prolongation tried beyond each end of a relocated curve of scale f, in units of f px, counted
@@ -44,6 +47,8 @@ TRACK_SHIFT_PX = 0.5
 BEND_RADIUS_PER_FACTOR = 3.0
 """A relocated curve of scale f is cut where its radius of curvature (between the tangents ±f px away) is
 below this many f px."""
+
+log = logging.getLogger(__name__)
 
 
 def split_at_bends(P: np.ndarray, sizes: np.ndarray, f: int, *, spacing: float = REFINE_SPACING
@@ -173,33 +178,7 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     turns = np.arange(-TRACK_TURNS, TRACK_TURNS + 1) * (TRACK_SHIFT_PX / (c * spacing))
 
     def track(p0, d, side):
-        """Follow the edge from p0 along d, one step of c samples at a time, each step turning by the one of
-        ``turns`` whose derivative across (towards the ``side`` · right-hand normal) sums highest. Returns the
-        cumulative sums S_1..S_K and the path's points."""
-        n = p0.shape[0]
-        ang = np.arctan2(d[:, 1], d[:, 0])
-        cur = p0.copy()
-        jj = np.arange(1, c + 1) * spacing
-        vals, pts = [], []
-        for _ in range(steps):
-            th = ang[:, None] + turns[None, :]  # (n, T)
-            ux, uy = np.cos(th), np.sin(th)
-            X = cur[:, None, None, 0] + jj[None, None, :] * ux[..., None]
-            Y = cur[:, None, None, 1] + jj[None, None, :] * uy[..., None]
-            hx = (-0.5 * uy * side[:, None])[..., None]
-            hy = (0.5 * ux * side[:, None])[..., None]
-            v = bilinear(G, np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
-                         np.concatenate([(X + hx).ravel(), (X - hx).ravel()]), grad.wrap)
-            half = X.size
-            dv = (v[:half] - v[half:]).reshape(X.shape)  # (n, T, c)
-            best_t = np.argmax(dv.sum(axis=2), axis=1)
-            r = np.arange(n)
-            vals.append(dv[r, best_t])
-            pts.append(np.stack([X[r, best_t], Y[r, best_t]], axis=2))
-            cur = pts[-1][:, -1]
-            ang = th[r, best_t]
-        S_ = np.cumsum(np.concatenate(vals, axis=1)[:, :K], axis=1)
-        return S_, np.concatenate(pts, axis=1)[:, :K]
+        return track_edge(G, grad.wrap, p0, d, side, c, steps, K, spacing, turns)
 
     # an end that lies on what a finer scale kept is not tried (its prolongation could only duplicate it,
     # and the tracking is the costly part)
@@ -287,3 +266,66 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     moved = relocate(P[idx], new_sizes[grown], grad, f, spacing=spacing, movable=new[idx])
     P[idx] = moved  # only the new stretches moved: the rest was placed already
     return P, new_sizes
+
+
+def track_edge(G: np.ndarray, wrap: bool, p0: np.ndarray, d: np.ndarray, side: np.ndarray, c: int, steps: int,
+               K: int, spacing: float, turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Follow an edge of ``G`` from each start, one step of ``c`` samples at a time, each step turning by the
+    one of ``turns`` whose derivative across the path sums highest (the prolongations' tracker and its null
+    paths, :func:`extend_ends`).
+
+    Parameters
+    ----------
+    G : (H, W) float64 ndarray
+        The smoothed fine image.
+    wrap : bool
+        Periodic borders.
+    p0, d : (n, 2) float64 ndarray
+        Start points and directions (unit vectors).
+    side : (n,) float64 ndarray
+        +1 or −1: the derivative is taken towards ``side`` × the right-hand normal (the bright side).
+    c, steps, K : int
+        Samples per step, steps, samples kept (K ≤ c · steps).
+    spacing : float
+        Pixels between samples.
+    turns : (T,) float64 ndarray
+        The turns (radians) one step may take.
+
+    Returns
+    -------
+    S : (n, K) float64 ndarray
+        Cumulative sums of the derivative across the path, S_1..S_K.
+    points : (n, K, 2) float64 ndarray
+        The path's samples.
+    """
+    if jit.available():
+        try:
+            return jit.call(extension_jit.track_edge_paths, np.ascontiguousarray(G, np.float64), bool(wrap),
+                            np.ascontiguousarray(p0, np.float64), np.ascontiguousarray(d, np.float64),
+                            np.ascontiguousarray(side, np.float64), int(c), int(steps), int(K), float(spacing),
+                            np.ascontiguousarray(turns, np.float64))
+        except jit.KernelFailure as exc:
+            jit.fall_back(log, "edge tracking", exc)
+    n = p0.shape[0]
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    cur = p0.copy()
+    jj = np.arange(1, c + 1) * spacing
+    vals, pts = [], []
+    for _ in range(steps):
+        th = ang[:, None] + turns[None, :]  # (n, T)
+        ux, uy = np.cos(th), np.sin(th)
+        X = cur[:, None, None, 0] + jj[None, None, :] * ux[..., None]
+        Y = cur[:, None, None, 1] + jj[None, None, :] * uy[..., None]
+        hx = (-0.5 * uy * side[:, None])[..., None]
+        hy = (0.5 * ux * side[:, None])[..., None]
+        v = bilinear(G, np.concatenate([(Y + hy).ravel(), (Y - hy).ravel()]),
+                     np.concatenate([(X + hx).ravel(), (X - hx).ravel()]), wrap)
+        half = X.size
+        dv = (v[:half] - v[half:]).reshape(X.shape)  # (n, T, c)
+        best_t = np.argmax(dv.sum(axis=2), axis=1)
+        r = np.arange(n)
+        vals.append(dv[r, best_t])
+        pts.append(np.stack([X[r, best_t], Y[r, best_t]], axis=2))
+        cur = pts[-1][:, -1]
+        ang = th[r, best_t]
+    return np.cumsum(np.concatenate(vals, axis=1)[:, :K], axis=1), np.concatenate(pts, axis=1)[:, :K]

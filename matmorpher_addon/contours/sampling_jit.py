@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import jit
 
-__all__ = ["bilinear_flat"]
+__all__ = ["bilinear_at", "bilinear_flat"]
 
 
 @jit.kernel
@@ -39,6 +39,16 @@ def _corner(c, n, wrap):
 
 
 @jit.kernel
+def bilinear_at(img, y, x, wrap):
+    """The image interpolated bilinearly at one point (row ``y``, column ``x``)."""
+    h, w = img.shape
+    r0, r1, ty = _corner(y, h, wrap)
+    c0, c1, tx = _corner(x, w, wrap)
+    return ((1.0 - ty) * ((1.0 - tx) * img[r0, c0] + tx * img[r0, c1])
+            + ty * ((1.0 - tx) * img[r1, c0] + tx * img[r1, c1]))
+
+
+@jit.kernel
 def bilinear_flat(img, y, x, wrap):
     """The image interpolated bilinearly at the points (y[k], x[k]).
 
@@ -54,11 +64,7 @@ def bilinear_flat(img, y, x, wrap):
     -------
     (N,) float64 ndarray
     """
-    h, w = img.shape
     out = np.empty(y.shape[0])
     for k in range(y.shape[0]):
-        r0, r1, ty = _corner(y[k], h, wrap)
-        c0, c1, tx = _corner(x[k], w, wrap)
-        out[k] = ((1.0 - ty) * ((1.0 - tx) * img[r0, c0] + tx * img[r0, c1])
-                  + ty * ((1.0 - tx) * img[r1, c0] + tx * img[r1, c1]))
+        out[k] = bilinear_at(img, y[k], x[k], wrap)
     return out

@@ -5,9 +5,12 @@ prolongations along the fine image's edge."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from scipy import ndimage
 from scipy.special import ndtr
 
-from matmorpher.matmorpher_addon.contours.extension import extend_ends, split_at_bends
+from matmorpher.matmorpher_addon import jit
+from matmorpher.matmorpher_addon.contours.extension import extend_ends, split_at_bends, track_edge
 from matmorpher.matmorpher_addon.contours.relocation import FineGradient
 from matmorpher.matmorpher_addon.contours.scale_pyramid import median3
 from procedural_edges import grain
@@ -101,3 +104,30 @@ def test_prolongations_on_pure_noise_stay_within_their_budget():
         P, s = extend_ends(np.concatenate(curves), np.full(60, 40), grad, f, eps=1.0, spacing=1.0)
         counts.append(int(np.sum(s != 40)))
     assert np.mean(counts) <= 1.0, counts
+
+
+@pytest.mark.skipif(not jit.available(), reason="numba not installed: only the NumPy path exists")
+@pytest.mark.parametrize("wrap", [True, False])
+def test_compiled_tracker_follows_the_numpy_paths(monkeypatch, wrap):
+    """The compiled tracker takes the NumPy tracker's turns and sums, for paths that stay inside the image
+    (outside it a clamped image is flat, every turn ties and either may win; the prolongations and their
+    null paths never go there), and follows a straight step edge without turning."""
+    rng = np.random.default_rng(0)
+    G = ndimage.gaussian_filter(rng.uniform(0, 255, (300, 400)), 2.0)
+    n = 600
+    p0 = rng.uniform([110, 110], [290, 190], (n, 2))
+    a = rng.uniform(0, 2 * np.pi, n)
+    d = np.stack([np.cos(a), np.sin(a)], 1)
+    side = np.where(rng.random(n) < 0.5, 1.0, -1.0)
+    turns = np.array([-1.0, 0.0, 1.0]) * (0.5 / 4)
+    S1, P1 = track_edge(G, wrap, p0, d, side, 4, 24, 96, 1.0, turns)
+    monkeypatch.setattr(jit, "_DISABLED", "switched off by the test")
+    S2, P2 = track_edge(G, wrap, p0, d, side, 4, 24, 96, 1.0, turns)
+    monkeypatch.setattr(jit, "_DISABLED", None)
+    np.testing.assert_allclose(S1, S2, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(P1, P2, rtol=0, atol=1e-8)
+    edge = np.where(np.arange(200)[None, :] < 100, 50.0, 150.0) * np.ones((120, 1))  # dark left, bright right
+    S, P = track_edge(ndimage.gaussian_filter(edge, 1.0), wrap, np.array([[99.5, 20.0]]), np.array([[0.0, 1.0]]),
+                      np.array([-1.0]), 2, 20, 40, 1.0, np.array([-0.25, 0.0, 0.25]))
+    np.testing.assert_allclose(P[0, :, 0], 99.5, atol=1e-9)  # straight down the edge
+    assert np.all(np.diff(S[0]) > 0)  # every sample adds the edge's derivative
