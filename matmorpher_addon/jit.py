@@ -7,7 +7,9 @@ this process) :func:`available` is False and the callers run their NumPy code. C
 ask :func:`available`, run a kernel through :func:`call` and, on a :class:`KernelFailure`,
 call :func:`fall_back` and run their NumPy code. Compiled code is cached on disk beside
 the modules (or in Numba's user cache when that is not writable), so it is compiled once
-per installation. The rule and the calling pattern: docs/design/compiled.md.
+per installation. Loading a kernel from that cache skips Numba's registry refresh, which
+only its compiler needs (:func:`_load_without_refresh`). The rule and the calling pattern:
+docs/design/compiled.md.
 """
 
 from __future__ import annotations
@@ -112,4 +114,58 @@ def kernel(fn):
     """
     if _nb is None:
         return fn
-    return _nb.njit(cache=True, nogil=True)(fn)
+    return _load_without_refresh(_nb.njit(cache=True, nogil=True)(fn))
+
+
+def _load_without_refresh(dispatcher):
+    """``dispatcher`` with its on-disk cache loading the compiled code without Numba's registry refresh.
+
+    Numba's cache refreshes the target context before each load (``Cache.load_overload``): the
+    first refresh of a process imports and installs every typing and lowering registry (NumPy's
+    linalg, random, typed containers, ...), 0.26-0.29 s, which only a compilation needs. Machine
+    code loaded from the cache needs the runtime (NRT) alone, so this load initialises the runtime
+    and loads; a miss, or a load that fails, goes through Numba's own load (refresh, then load),
+    and a compilation refreshes the contexts itself (``CompilerBase``). The code run is the same.
+    With another Numba layout (no ``FunctionCache`` cache) the dispatcher is left as it is.
+
+    Parameters
+    ----------
+    dispatcher : numba.core.dispatcher.Dispatcher
+        From ``njit(cache=True)``.
+
+    Returns
+    -------
+    numba.core.dispatcher.Dispatcher
+        The same dispatcher.
+    """
+    cls = _fast_cache_class()
+    cache = getattr(dispatcher, "_cache", None)
+    if cls is not None and cache is not None and type(cache) is cls.__base__:
+        cache.__class__ = cls
+    return dispatcher
+
+
+_FAST_CACHE = []
+
+
+def _fast_cache_class():
+    """The ``FunctionCache`` subclass of :func:`_load_without_refresh` (made once), or None."""
+    if not _FAST_CACHE:
+        try:
+            from numba.core.caching import FunctionCache
+            from numba.core.runtime import nrt
+
+            class _NoRefreshCache(FunctionCache):
+                def load_overload(self, sig, target_context):
+                    try:
+                        nrt.rtsys.initialize(target_context)
+                        with self._guard_against_spurious_io_errors():
+                            data = self._load_overload(sig, target_context)
+                    except Exception:  # noqa: BLE001 - Numba's own load below says what is wrong
+                        data = None
+                    return data if data is not None else super().load_overload(sig, target_context)
+
+            _FAST_CACHE.append(_NoRefreshCache)
+        except Exception:  # noqa: BLE001 - another Numba layout: its own loading
+            _FAST_CACHE.append(None)
+    return _FAST_CACHE[0]

@@ -184,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="matmorpher: %(message)s")
+    if getattr(args, "idle_blas_threads", False):
+        _idle_blas_threads()
     from ..io.images import quiet_native_errors
 
     quiet_native_errors()  # libpng's own "libpng error: ..." lines; the error line says it all
@@ -200,6 +202,23 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def _idle_blas_threads() -> None:
+    """Let OpenBLAS's idle threads sleep at once, for a command whose work needs no dense linear algebra.
+
+    NumPy's and SciPy's OpenBLAS each start a thread pool when they load, and each idle thread
+    spins for 2^28 cycles before it sleeps (``THREAD_TIMEOUT``): about 0.2 CPU s at the imports
+    of a contours command, which on a 2-core machine the imports themselves wait for. OpenBLAS's
+    ``OPENBLAS_THREAD_TIMEOUT=4`` (2^4 cycles) only changes how its threads wait, not how many
+    there are or how the work is split, so results are the same. It is read when the library
+    loads: set here only before NumPy's first import in this process (a plain command; not a
+    served one, nor ``main`` called in a warm process) and only when the user has not set it.
+    """
+    import os
+
+    if "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
+
+
 def entry() -> int:
     """The ``matmorpher`` program: the command line run by this installation's command server when
     one is running (``matmorpher server start``; it skips the imports and the kernel loading),
@@ -213,5 +232,42 @@ def entry() -> int:
     from .resident_server import run_through_server
 
     status = run_through_server(sys.argv[1:])
-    return main() if status is None else status
+    if status is None:
+        global _OWN_PROCESS
+        _OWN_PROCESS = True
+        status = main()
+        _exit_without_collecting()
+    return status
+
+
+_OWN_PROCESS = False
+"""True in a process that :func:`entry` runs a command in itself (a plain command, not a served one)."""
+
+
+def imports_done() -> None:
+    """A command calls this after its imports: in a process of its own, the objects alive then (the
+    imported modules, NumPy's, SciPy's and Numba's) are moved out of the cyclic collector's sight
+    (:func:`gc.freeze`), so that the collections the command's own work triggers (e.g. the lists
+    of a JSON output) do not walk them again each time. In a warm process (a served command, the
+    tests, ``main`` called again) it does nothing: garbage held there would be kept for good.
+    """
+    if _OWN_PROCESS:
+        import gc
+
+        gc.freeze()
+
+
+def _exit_without_collecting() -> None:
+    """Spare the interpreter's exit its cyclic collections over every object the imports made.
+
+    At exit Python runs the cyclic garbage collector over all live objects, several times while
+    it tears the modules down: after a command that imported NumPy, SciPy and Numba (hundreds of
+    thousands of objects) that is 0.3-0.5 s of the command's time, with no output left to
+    write. :func:`gc.freeze` moves the objects alive now out of the collector's sight; the exit
+    still runs the ``atexit`` handlers and frees the modules (reference counting), so files
+    and temporary folders are closed and removed as before.
+    """
+    import gc
+
+    gc.freeze()
 

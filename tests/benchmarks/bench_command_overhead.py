@@ -72,11 +72,11 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _whole(argv: list[str], env: dict) -> tuple[float, float]:
-    """(wall, CPU) seconds of the command in a new process; a served command's CPU adds the server's
-    worker's, which it reports on stderr (``MATMORPHER_SERVER_STATS=1``)."""
+def _whole(argv: list[str], env: dict, python: str = sys.executable) -> tuple[float, float]:
+    """(wall, CPU) seconds of the command in a new process (run by ``python``); a served command's CPU
+    adds the server's worker's, which it reports on stderr (``MATMORPHER_SERVER_STATS=1``)."""
     c0, t0 = _children_cpu(), time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "matmorpher", *argv], env=env, capture_output=True, text=True)
+    r = subprocess.run([python, "-m", "matmorpher", *argv], env=env, capture_output=True, text=True)
     dt, dc = time.perf_counter() - t0, _children_cpu() - c0
     if r.returncode not in (0,) and argv != ["--help"]:
         raise SystemExit(f"{' '.join(argv)} failed ({r.returncode}): {r.stderr.strip()[-400:]}")

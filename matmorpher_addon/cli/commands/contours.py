@@ -45,7 +45,7 @@ def add_parser(subparsers) -> None:
                    help="resample the curves at this spacing in pixels (default 0: the detector's points)")
     p.add_argument("--no-tileable", action="store_true",
                    help="the texture does not tile: filter with mirrored borders instead of wrap-around")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, idle_blas_threads=True)  # no dense linear algebra (cli._idle_blas_threads)
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
@@ -130,7 +130,9 @@ def run(args) -> int:
     from ...contours.report import report_lines
     from ...contours.extraction import channel_image, downsample, image_contours, material_contours, parse_channel_choice
     from ...io.images import read_image, write_image
+    from .. import imports_done
 
+    imports_done()
     src = Path(args.source)
     tileable = not args.no_tileable
     if args.json:
@@ -164,7 +166,7 @@ def run(args) -> int:
     W, H = res.image_size
     if args.json:
         doc = {"image_size": [int(W), int(H)],
-               "curves": [[[round(float(x), 6), round(float(y), 6)] for x, y in c] for c in res.curves_px]}
+               "curves": [[[round(x, 6), round(y, 6)] for x, y in c.tolist()] for c in res.curves_px]}
         _atomic_write_text(Path(args.json), json.dumps(doc, separators=(",", ":")))
     if args.png:
         write_image(args.png, draw_curves(back, res.curves_px), "png8")

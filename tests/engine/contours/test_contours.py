@@ -280,3 +280,61 @@ def test_auto_surveys_again_at_full_size_when_half_size_finds_nothing(shared_set
     auto = material_contours(m, "auto", max_size=256)
     assert auto.channels == ("height",)
     assert auto.points.shape[0] >= 0.9 * full.points.shape[0] > 1000
+
+
+def test_cli_contours_as_a_process_of_its_own_writes_what_main_writes(tmp_path, capsys):
+    """The plain command (its own process: ``cli.entry`` with its start-up and exit shortcuts) prints
+    and writes what ``main`` in this process does, and the JSON holds each coordinate rounded to 6
+    decimals by Python's ``round``."""
+    import os
+    import subprocess
+    import sys
+
+    from matmorpher.matmorpher_addon.cli import main
+
+    n = 128
+    rng = np.random.default_rng(5)
+    img = sum(0.25 * _disk(n, *rng.uniform(25, 100, 2), rng.uniform(8, 20), ss=4) for _ in range(4))
+    src = tmp_path / "disks.png"
+    _write_png(src, np.clip(ndimage.gaussian_filter(img, 1.0) + 0.1, 0, 1))
+    env = dict(os.environ, MATMORPHER_SERVER="off", PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    r = subprocess.run([sys.executable, "-m", "matmorpher", "contours", str(src), "--json", str(tmp_path / "a.json")],
+                       env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    capsys.readouterr()
+    assert main(["contours", str(src), "--json", str(tmp_path / "b.json")]) == 0
+    out = capsys.readouterr().out
+
+    def untimed(text):  # the summary line ends with the detection's seconds
+        return [line.rsplit(",", 1)[0] if i == 0 else line for i, line in enumerate(text.splitlines())]
+
+    assert untimed(r.stdout) == untimed(out) and r.stderr == ""
+    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+    from matmorpher.matmorpher_addon.io.images import read_image
+
+    pix, info = read_image(src)
+    res = image_contours(pix[..., 0], bit_depth=info.bit_depth, spacing_px=0.0)
+    assert len(res.curves_px) >= 4
+    doc = {"image_size": [n, n], "curves": [[[round(float(x), 6), round(float(y), 6)] for x, y in c]
+                                            for c in res.curves_px]}
+    assert (tmp_path / "a.json").read_text() == json.dumps(doc, separators=(",", ":"))
+
+
+def test_the_idle_blas_setting_is_taken_only_before_numpy_loads_and_never_over_the_users():
+    import os
+    import subprocess
+    import sys
+
+    from matmorpher.matmorpher_addon import cli
+
+    before = os.environ.get("OPENBLAS_THREAD_TIMEOUT")
+    cli._idle_blas_threads()  # NumPy is loaded in this process: too late, nothing is set
+    assert os.environ.get("OPENBLAS_THREAD_TIMEOUT") == before
+    probe = ("import os; from matmorpher.matmorpher_addon import cli; cli._idle_blas_threads(); "
+             "print(os.environ.get('OPENBLAS_THREAD_TIMEOUT'))")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    env.pop("OPENBLAS_THREAD_TIMEOUT", None)
+    for given, expected in ((None, "4"), ("12", "12")):
+        e = dict(env, **({"OPENBLAS_THREAD_TIMEOUT": given} if given else {}))
+        r = subprocess.run([sys.executable, "-c", probe], env=e, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0 and r.stdout.strip() == expected, r.stderr
