@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import logging
 import sys
 import warnings
 
@@ -182,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
+    import logging  # here, not at the top: a served command's client process never needs it
+
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="matmorpher: %(message)s")
     if getattr(args, "idle_blas_threads", False):
@@ -248,8 +249,10 @@ def imports_done() -> None:
     """A command calls this after its imports: in a process of its own, the objects alive then (the
     imported modules, NumPy's, SciPy's and Numba's) are moved out of the cyclic collector's sight
     (:func:`gc.freeze`), so that the collections the command's own work triggers (e.g. the lists
-    of a JSON output) do not walk them again each time. In a warm process (a served command, the
-    tests, ``main`` called again) it does nothing: garbage held there would be kept for good.
+    of a JSON output) do not walk them again each time. In a process that runs ``main`` more than
+    once (the tests, a benchmark) it does nothing: garbage held there would be kept for good. (A
+    served command's worker is a fork of a server that :func:`entry` started: it freezes too, and
+    exits after its one command.)
     """
     if _OWN_PROCESS:
         import gc

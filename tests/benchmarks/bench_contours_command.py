@@ -15,6 +15,10 @@ other, so that the machine's drift touches all alike:
 - *served*: the same command while a command server of this installation runs, wall and CPU
   (the client's and the server's worker's, ``MATMORPHER_SERVER_STATS=1``);
 - *in-process*: ``cli.main`` of the same arguments in this warm process: the command's own work;
+- *floor*: ``python -c "import numpy, scipy.ndimage, numba, gc; gc.freeze()"`` in a new process
+  (with the command's ``OPENBLAS_THREAD_TIMEOUT=4``, and its exit): what any plain command of this engine pays before
+  its first line of work; *floor + in-process* is then the best a plain command can do
+  without faster work;
 - *against*: with ``--against PYTHON``, the plain command run by another checkout's interpreter
   (e.g. a copy of the previous code), for an A/B in the same repeats;
 
@@ -119,6 +123,17 @@ def _c_run(program: str, pgm: Path, out: Path) -> tuple[float, float]:
     return dt, dc
 
 
+FLOOR_CODE = "import numpy, scipy.ndimage, numba, gc; gc.freeze()"
+"""the floor's exit skips the collector's last walks as the command's does (``cli.entry``)"""
+
+
+def _floor(env: dict) -> tuple[float, float]:
+    """(wall, CPU) seconds of a new interpreter that imports NumPy, SciPy's ndimage and Numba, and exits."""
+    c0, t0 = _children_cpu(), time.perf_counter()
+    subprocess.run([sys.executable, "-c", FLOOR_CODE], env=dict(env, OPENBLAS_THREAD_TIMEOUT="4"), check=True)
+    return time.perf_counter() - t0, _children_cpu() - c0
+
+
 def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -155,11 +170,13 @@ def main(argv=None) -> int:
         if not args.no_server:
             _start_server(served_env)
         runs = {p: {} for p in images}
+        floor = []
         try:
             for rep in range(args.repeats):
                 print(f"# repeat {rep + 1}/{args.repeats}, load {_load()}", flush=True)
                 for p in images:
                     r = runs[p]
+                    floor.append(_floor(plain_env))
                     if args.c_program:
                         r.setdefault("C", []).append(_c_run(args.c_program, p.with_suffix(".pgm"),
                                                             out / f"{p.stem}.txt"))
@@ -173,25 +190,30 @@ def main(argv=None) -> int:
             if not args.no_server:
                 subprocess.run([sys.executable, "-m", "matmorpher", "server", "stop"], env=served_env,
                                capture_output=True)
-        _report(args, runs)
+        _report(args, runs, floor)
     return 0
 
 
-def _report(args, runs: dict) -> None:
-    cols = [c for c in ("C", "plain", "served", "in-process", "against") if any(c in r for r in runs.values())]
+def _report(args, runs: dict, floor: list) -> None:
+    floor_wall, floor_cpu = (statistics.median(x[i] for x in floor) for i in (0, 1))
+    for r in runs.values():
+        r["floor+in-process"] = [(a[0] + floor_wall, a[1] + floor_cpu) for a in r["in-process"]]
+    cols = [c for c in ("C", "plain", "served", "in-process", "floor+in-process", "against")
+            if any(c in r for r in runs.values())]
     print(f"\nmedians of {args.repeats} (wall s / CPU s); ratio = wall / C's wall; load now {_load()}")
-    print(f"{'image':<28}" + "".join(f"{c:>17}" for c in cols) + "".join(
-        f"{c + ' / C':>14}" for c in cols if c != "C" and "C" in cols))
+    print(f"floor (`python -c \"{FLOOR_CODE}\"`, new process): wall {floor_wall:.2f} s, CPU {floor_cpu:.2f} s")
+    print(f"{'image':<28}" + "".join(f"{c:>18}" for c in cols) + "".join(
+        f"{c + ' / C':>21}" for c in cols if c != "C" and "C" in cols))
     worst = {}
     for p, r in runs.items():
         med = {c: (statistics.median(x[0] for x in r[c]), statistics.median(x[1] for x in r[c])) for c in cols}
-        line = f"{p.stem:<28}" + "".join(f"{med[c][0]:8.2f} /{med[c][1]:6.2f}  " for c in cols)
+        line = f"{p.stem:<28}" + "".join(f"{med[c][0]:9.2f} /{med[c][1]:6.2f}  " for c in cols)
         if "C" in cols:
             for c in cols:
                 if c != "C":
                     ratio = med[c][0] / med["C"][0]
                     worst[c] = max(worst.get(c, 0.0), ratio)
-                    line += f"{ratio:14.2f}"
+                    line += f"{ratio:21.2f}"
         print(line, flush=True)
     for c, goal in (("plain", PLAIN_GOAL), ("served", SERVED_GOAL)):
         if c in worst:
