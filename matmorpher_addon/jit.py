@@ -122,7 +122,7 @@ def _load_without_refresh(dispatcher):
 
     Numba's cache refreshes the target context before each load (``Cache.load_overload``): the
     first refresh of a process imports and installs every typing and lowering registry (NumPy's
-    linalg, random, typed containers, ...), 0.26-0.29 s, which only a compilation needs. Machine
+    linalg, random, typed containers, ...), 0.23-0.28 s, which only a compilation needs. Machine
     code loaded from the cache needs the runtime (NRT) alone, so this load initialises the runtime
     and loads; a miss, or a load that fails, goes through Numba's own load (refresh, then load),
     and a compilation refreshes the contexts itself (``CompilerBase``). The code run is the same.
