@@ -89,6 +89,37 @@ def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
     return rgb
 
 
+def rounded_coordinates(points) -> list:
+    """Points as lists of floats, each coordinate rounded to 6 decimals: ``round(x, 6)`` of each.
+
+    Python's ``round(x, 6)`` is the double nearest the correctly rounded 6-decimal value of ``x``:
+    that is ``k / 1e6`` with ``k`` the nearest whole number to ``x * 10**6`` (a whole ``k`` below
+    2^53 and 1e6 are exact doubles, and the division rounds correctly). Computing ``x * 1e6``
+    rounds once, which can only move ``k`` when the product lies within a few units in the last
+    place of a half; those coordinates (and any beyond 2^52) get ``round`` itself. A JSON of
+    58 000 points is then built in a third of the time of one ``round`` call per coordinate.
+
+    Parameters
+    ----------
+    points : (n, 2) array_like
+
+    Returns
+    -------
+    list of [float, float]
+    """
+    import numpy as np
+
+    x = np.asarray(points, np.float64)
+    scaled = x * 1e6
+    out = np.rint(scaled) / 1e6
+    with np.errstate(invalid="ignore"):  # an infinite coordinate: round below keeps it
+        near_half = np.abs(scaled - np.floor(scaled) - 0.5) <= 8.0 * np.spacing(np.abs(scaled))
+    odd = np.nonzero(near_half | ~(np.abs(scaled) < 2.0 ** 52))
+    if odd[0].size:
+        out[odd] = [round(float(v), 6) for v in x[odd]]
+    return out.tolist()
+
+
 def parse_scales(text: str) -> tuple[int, ...]:
     """The ``--scales`` value: comma-separated whole downsampling factors, 1 among them.
 
@@ -166,7 +197,7 @@ def run(args) -> int:
     W, H = res.image_size
     if args.json:
         doc = {"image_size": [int(W), int(H)],
-               "curves": [[[round(x, 6), round(y, 6)] for x, y in c.tolist()] for c in res.curves_px]}
+               "curves": [rounded_coordinates(c) for c in res.curves_px]}
         _atomic_write_text(Path(args.json), json.dumps(doc, separators=(",", ":")))
     if args.png:
         write_image(args.png, draw_curves(back, res.curves_px), "png8")

@@ -338,3 +338,22 @@ def test_the_idle_blas_setting_is_taken_only_before_numpy_loads_and_never_over_t
         e = dict(env, **({"OPENBLAS_THREAD_TIMEOUT": given} if given else {}))
         r = subprocess.run([sys.executable, "-c", probe], env=e, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0 and r.stdout.strip() == expected, r.stderr
+
+
+def test_json_coordinates_are_rounded_as_python_rounds_them():
+    """Brute force against ``round(x, 6)``, bit for bit: uniform coordinates, coordinates a few units
+    in the last place either side of a half at the 7th decimal, exact ties, negatives, large values."""
+    from matmorpher.matmorpher_addon.cli.commands.contours import rounded_coordinates
+
+    rng = np.random.default_rng(11)
+    x = rng.uniform(-5.0, 1030.0, 400_000)
+    ties = (np.floor(x * 1e6) + 0.5) / 1e6
+    near = ties + rng.integers(-4, 5, x.size) * np.spacing(ties)
+    exact = np.array([0.5, 1.5, 2.5, 0.0000005, 0.0000015, 1e-7, -1e-7, -0.0, 0.0, 123.4565, 2.0 ** 40 + 0.5,
+                      1e17, 5e-5, np.inf, -np.inf])
+    pts = np.concatenate([x, near, rng.uniform(-1e5, 1e5, 100_000), np.round(x, 7), exact])
+    pts = pts[: pts.size // 2 * 2].reshape(-1, 2)
+    got = np.array(rounded_coordinates(pts))
+    want = np.array([[round(float(a), 6), round(float(b), 6)] for a, b in pts])
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    assert json.dumps(rounded_coordinates(pts[:5000])) == json.dumps(want[:5000].tolist())
