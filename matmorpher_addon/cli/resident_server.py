@@ -45,6 +45,7 @@ import signal
 import socket
 import struct
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -253,31 +254,73 @@ def run_through_server(argv: list[str]) -> int | None:
         request = {"op": "run", "argv": list(argv), "argv0": sys.argv[0] if sys.argv else "matmorpher",
                    "cwd": os.getcwd(), "env": dict(os.environ), "umask": umask,
                    "nice": os.getpriority(os.PRIO_PROCESS, 0), "streams": _stream_encodings()}
-        try:
-            _send(sock, request, [0, 1, 2])
-            started, _ = _receive(sock)
-        except (OSError, ValueError):
-            return None  # nothing ran yet (the child's first message is its pid): run it here
-        if not started or "pid" not in started:
-            return None
-        return _wait_for_child(sock, int(started["pid"]))
+        with _SignalForwarder() as forwarder:  # from before the request: a Ctrl-C is never lost in between
+            try:
+                _send(sock, request, [0, 1, 2])
+                started, _ = _receive(sock)
+            except (OSError, ValueError):
+                started = None  # nothing ran yet (the child's first message is its pid): run it here
+            if not started or "pid" not in started:
+                forwarder.replay_here()  # a Ctrl-C sent meanwhile stops this process as it would have
+                return None
+            pid = int(started["pid"])
+            forwarder.to(pid)
+            sock.settimeout(None)
+            done, _ = _receive(sock)  # a forwarded signal does not end the wait: recv resumes after the handler
+        return _child_status(done, pid)
 
 
-def _wait_for_child(sock: socket.socket, pid: int) -> int:
-    """Forward the signals a user sends to this process and wait for the child's status."""
-    def forward(signum, _frame):
+class _SignalForwarder:
+    """While the client waits, the signals a user sends it (Ctrl-C, SIGTERM, SIGHUP) go to the served
+    command's process: those that arrive before its pid is known are kept and sent when it is (or, when
+    no command was started, sent to this process again once its own handlers are back)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self):
+        self.pid: int | None = None
+        self.pending: list[int] = []
+        self.previous: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():  # signal handlers live on the main thread
+            self.previous = {s: signal.signal(s, self._on_signal) for s in self.SIGNALS}
+        return self
+
+    def _on_signal(self, signum, _frame):
+        if self.pid is None:
+            self.pending.append(signum)
+            return
         try:
-            os.kill(pid, signum)
+            os.kill(self.pid, signum)
         except ProcessLookupError:
             pass
 
-    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    try:
-        sock.settimeout(None)
-        done, _ = _receive(sock)  # a forwarded signal does not end the wait: recv resumes after the handler
-    finally:
-        for s, handler in previous.items():
+    def to(self, pid: int) -> None:
+        """Forward to ``pid`` from now on, and the signals kept so far."""
+        self.pid = pid
+        for signum in self.pending:
+            self._on_signal(signum, None)
+        self.pending.clear()
+
+    def replay_here(self) -> None:
+        """Put the previous handlers back and send this process the first signal kept, if any."""
+        self._restore()
+        if self.pending:
+            os.kill(os.getpid(), self.pending[0])
+
+    def _restore(self) -> None:
+        for s, handler in self.previous.items():
             signal.signal(s, handler)
+        self.previous = {}
+
+    def __exit__(self, *exc):
+        self._restore()
+        return False
+
+
+def _child_status(done: dict | None, pid: int) -> int:
+    """The served command's exit status from its last message (or 1, said in one line, without one)."""
     if done is not None and os.environ.get("MATMORPHER_SERVER_STATS", "").strip() not in ("", "0"):
         print(f"matmorpher: served by the command server's worker pid {pid}: CPU {done.get('cpu_s', 0):.3f} s, "
               f"wall {done.get('wall_s', 0):.3f} s", file=sys.stderr)

@@ -148,3 +148,32 @@ def test_a_socket_path_too_long_is_one_line_naming_the_setting(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "too long" in r.stderr and "MATMORPHER_RUNTIME_DIR" in r.stderr
     assert not (tmp_path / ("d" * 120)).exists()
+
+
+@pytest.mark.skipif(not resident_server.supported(), reason="no command server on this platform")
+def test_a_ctrl_c_before_the_served_commands_pid_is_known_reaches_it():
+    """A Ctrl-C that lands while the client still waits for the served command's pid is kept and sent on
+    once the pid is known (it used to be lost: the client's handlers were installed only after the pid)."""
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        with resident_server._SignalForwarder() as forwarder:
+            os.kill(os.getpid(), signal.SIGINT)  # before the pid: kept, this process goes on
+            time.sleep(0.05)
+            assert forwarder.pending == [signal.SIGINT]
+            forwarder.to(child.pid)
+        assert child.wait(timeout=10) == -signal.SIGINT
+    finally:
+        child.kill()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handlers are back
+
+
+@pytest.mark.skipif(not resident_server.supported(), reason="no command server on this platform")
+def test_a_ctrl_c_while_no_command_was_started_stops_the_client_itself():
+    """When the server took no command (the client will run it itself), a Ctrl-C kept meanwhile is sent
+    to the client again with its own handlers back: a KeyboardInterrupt, as without a server."""
+    with pytest.raises(KeyboardInterrupt):
+        with resident_server._SignalForwarder() as forwarder:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            forwarder.replay_here()
+            time.sleep(0.5)
