@@ -159,6 +159,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="matmorpher-contours-cmd-") as tmp:
         out = Path(tmp)
         plain_env = dict(env, MATMORPHER_SERVER="off")
+        # the other checkout's interpreter imports its own engine: not this one's path
+        against_env = {k: v for k, v in plain_env.items() if k != "PYTHONPATH"}
         served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"), MATMORPHER_SERVER_STATS="1")
         images = _images(args, out)
         argv_of = {p: ["contours", str(p), "--json", str(out / f"{p.stem}.json")] for p in images}
@@ -166,7 +168,7 @@ def main(argv=None) -> int:
             _in_process(argv_of[p])
             _whole(argv_of[p], plain_env)
             if args.against:
-                _whole(argv_of[p], plain_env, python=args.against)
+                _whole(argv_of[p], against_env, python=args.against)
         if not args.no_server:
             _start_server(served_env)
         runs = {p: {} for p in images}
@@ -185,7 +187,7 @@ def main(argv=None) -> int:
                         r.setdefault("served", []).append(_whole(argv_of[p], served_env))
                     r.setdefault("in-process", []).append(_in_process(argv_of[p]))
                     if args.against:
-                        r.setdefault("against", []).append(_whole(argv_of[p], plain_env, python=args.against))
+                        r.setdefault("against", []).append(_whole(argv_of[p], against_env, python=args.against))
         finally:
             if not args.no_server:
                 subprocess.run([sys.executable, "-m", "matmorpher", "server", "stop"], env=served_env,
