@@ -36,7 +36,7 @@ its luma.
 
     python tests/benchmarks/bench_contours_command.py [--c-program /path/to/smooth_contours]
         [--repeats 3] [--maps paving_stones_130/height ...] [--no-photo] [--no-server]
-        [--against /tmp/old/python]
+        [--against /tmp/old/python] [--options='--scales 1 --no-tileable']
 
 The C program is AGPL and not part of this repository: build it from the authors' release
 (``gcc -O2 -march=native -o smooth_contours smooth_contours_cmd.c io.c smooth_contours.c -lm``)
@@ -148,6 +148,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-photo", action="store_true", help="leave out the photograph")
     ap.add_argument("--no-server", action="store_true", help="leave out the served command")
     ap.add_argument("--against", metavar="PYTHON", help="another checkout's interpreter, its plain command timed too")
+    ap.add_argument("--options", default="", metavar="'FLAGS'",
+                    help="more options of the contours command, e.g. --options='--scales 1 --no-tileable' (the C program's own "
+                         "task: one scale, mirrored borders)")
     args = ap.parse_args(argv)
     if args.c_program and not os.access(args.c_program, os.X_OK):
         raise SystemExit(f"--c-program {args.c_program}: not an executable file")
@@ -163,7 +166,8 @@ def main(argv=None) -> int:
         against_env = {k: v for k, v in plain_env.items() if k != "PYTHONPATH"}
         served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"), MATMORPHER_SERVER_STATS="1")
         images = _images(args, out)
-        argv_of = {p: ["contours", str(p), "--json", str(out / f"{p.stem}.json")] for p in images}
+        argv_of = {p: ["contours", str(p), "--json", str(out / f"{p.stem}.json"), *args.options.split()]
+                   for p in images}
         for p in images:  # warm: this process's imports and kernels, and the on-disk kernel cache
             _in_process(argv_of[p])
             _whole(argv_of[p], plain_env)
