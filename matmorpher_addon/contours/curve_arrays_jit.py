@@ -99,28 +99,14 @@ def _shift(M, V, tmp):
 @jit.kernel
 def segment_quadratic_2d(v, starts, ends, half, wt, weighted, restart):
     """Local quadratic fit in the sample index over ±half samples within each curve, weighted by
-    ``wt``, evaluated at each sample (see ``curve_arrays.segment_quadratic``).
+    ``wt``, evaluated at each sample (see ``curve_arrays.segment_quadratic``); ``v``, ``starts``,
+    ``ends`` and ``half`` as for :func:`segment_mean_2d`, and the (M, D) fits returned.
 
     The window's moments about the sample are carried from one sample to the next (shifted by one,
     the sample that leaves removed, the one that enters added) and summed afresh every ``restart``
-    samples, so they are as accurate as direct sums whatever the curve's length.
-
-    Parameters
-    ----------
-    v : (M, D) float64 ndarray
-    starts, ends : (M,) int64 ndarray
-        Each sample's curve: first index and one past the last.
-    half : int
-    wt : (M,) float64 ndarray
-        Non-negative weights (all 1 when not ``weighted``).
-    weighted : bool
-        Whether the effective-sample test counts the weights (Kish's count) or the window's length.
-    restart : int
-        Samples between fresh sums of the moments.
-
-    Returns
-    -------
-    (M, D) float64 ndarray
+    samples, so they are as accurate as direct sums whatever the curve's length. ``wt`` (M,) holds
+    the non-negative weights (all 1 when not ``weighted``); ``weighted`` says whether the effective-
+    sample test counts them (Kish's count) or the window's length.
     """
     m, dim = v.shape
     out = v.copy()

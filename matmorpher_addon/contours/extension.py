@@ -161,7 +161,7 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     starts = np.cumsum(sizes) - sizes
     G = grad.smoothed(FINAL_SIGMA)
     H, W = G.shape
-    # ends: (point, outward direction, bright-side normal); the right-hand normal of the curve's direction
+    # ends: (point, outward direction, side); the right-hand normal of the curve's direction
     # is its bright side (the detector's convention, as in refine_on_fine). The prolongation starts ``back``
     # samples inside the curve, along the chord of the ``m`` samples before: the last ~2f px of a coarse
     # curve are where its scale's blur bends it (into a corner's rounding, or off towards a crossing band)
@@ -170,8 +170,6 @@ def extend_ends(P: np.ndarray, sizes: np.ndarray, grad: "FineGradient", f: int, 
     t = np.concatenate([P[b] - P[b - m], P[a] - P[a + m]])
     t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
     sgn = np.concatenate([np.ones(ok.size), -np.ones(ok.size)])  # a head's outward direction is backwards
-    nrm = sgn[:, None] * np.stack([-t[:, 1], t[:, 0]], 1)
-    k = np.arange(1, K + 1) * spacing
 
     c = max(1, int(round(f / spacing)))  # samples per step of the tracker
     steps = int(math.ceil(K / c))

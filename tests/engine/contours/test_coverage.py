@@ -25,14 +25,10 @@ def _brute_force(kept, queries, tol, shape, wrap):
 
 
 @pytest.mark.parametrize("wrap", [True, False])
-@pytest.mark.parametrize("use_jit", [True, False])
-def test_covered_is_within_the_distance_of_a_kept_point(monkeypatch, wrap, use_jit):
+def test_covered_is_within_the_distance_of_a_kept_point(wrap, kernel_path):
     """Both paths (cells, k-d tree) answer as the pairwise distances do, across the tile's seams when
     wrapping, for points inside and outside the image, at several distances (points on a half-pixel
     lattice sit exactly at some of them)."""
-    if use_jit and not jit.available():
-        pytest.skip("numba not installed")
-    monkeypatch.setattr(jit, "_DISABLED", None if use_jit else "switched off by the test")
     rng = np.random.default_rng(3)
     for shape in ((64, 96), (9, 5)):
         h, w = shape

@@ -4,9 +4,7 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from matmorpher.matmorpher_addon import jit
 from matmorpher.matmorpher_addon.contours.curve_arrays import segment_mean, segment_quadratic
 
 
@@ -48,14 +46,10 @@ def _fit_by_least_squares(v, sizes, half, w):
     return out, starts, ends
 
 
-@pytest.mark.parametrize("use_jit", [True, False])
-def test_quadratic_fit_is_the_weighted_least_squares_fit_on_curves_of_any_length(monkeypatch, use_jit):
+def test_quadratic_fit_is_the_weighted_least_squares_fit_on_curves_of_any_length(kernel_path):
     """Both paths give the weighted least-squares parabola of each window, on short curves and on curves
     thousands of samples long with values far from 0 (where window sums taken as differences of running
     sums over all curves lose every digit), with zero weights in the windows."""
-    if use_jit and not jit.available():
-        pytest.skip("numba not installed")
-    monkeypatch.setattr(jit, "_DISABLED", None if use_jit else "switched off by the test")
     rng = np.random.default_rng(1)
     for sizes in (rng.integers(1, 60, 40), np.array([5000, 3, 2500])):
         n = int(sizes.sum())
@@ -69,12 +63,8 @@ def test_quadratic_fit_is_the_weighted_least_squares_fit_on_curves_of_any_length
             np.testing.assert_allclose(segment_quadratic(v[:, 0], starts, ends, half), flat[:, 0], rtol=0, atol=1e-8)
 
 
-@pytest.mark.parametrize("use_jit", [True, False])
-def test_moving_average_stays_within_each_curve(monkeypatch, use_jit):
+def test_moving_average_stays_within_each_curve(kernel_path):
     """Both paths average over the window clipped to the sample's own curve (direct sums as reference)."""
-    if use_jit and not jit.available():
-        pytest.skip("numba not installed")
-    monkeypatch.setattr(jit, "_DISABLED", None if use_jit else "switched off by the test")
     rng = np.random.default_rng(4)
     sizes = np.array([1, 7, 30, 2, 400])
     starts = np.repeat(np.cumsum(sizes) - sizes, sizes)

@@ -4,11 +4,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from scipy import ndimage
 from scipy.special import ndtr
 
-from matmorpher.matmorpher_addon import jit
 from matmorpher.matmorpher_addon.contours.relocation import FineGradient, gaussian_smoothed, refine_on_fine
 from matmorpher.matmorpher_addon.contours.scale_pyramid import median3
 from procedural_edges import grain
@@ -38,14 +36,10 @@ def test_relocation_fit_leans_on_the_strong_stretch_where_the_edge_fades():
     assert max(worst) <= 0.3, worst
 
 
-@pytest.mark.parametrize("use_jit", [True, False])
-def test_gaussian_smoothing_is_scipys(monkeypatch, use_jit):
+def test_gaussian_smoothing_is_scipys(kernel_path):
     """Both paths give ``scipy.ndimage.gaussian_filter`` truncated at 3σ with the relocation's borders
     (periodic, or mirrored about the edge texel), on images smaller than the kernel too; and a constant
     image stays constant (the weights sum to 1)."""
-    if use_jit and not jit.available():
-        pytest.skip("numba not installed")
-    monkeypatch.setattr(jit, "_DISABLED", None if use_jit else "switched off by the test")
     rng = np.random.default_rng(6)
     for shape in ((40, 57), (3, 2), (1, 11)):
         img = rng.uniform(0, 255, shape)

@@ -24,13 +24,9 @@ def _points(rng, shape, n):
 
 
 @pytest.mark.parametrize("wrap", [True, False])
-@pytest.mark.parametrize("use_jit", [True, False])
-def test_values_are_scipys_linear_interpolation(monkeypatch, wrap, use_jit):
+def test_values_are_scipys_linear_interpolation(wrap, kernel_path):
     """Both paths give ``map_coordinates(order=1)`` with the border the relocation uses: periodic for a
     tileable map, the edge texel repeated otherwise (inside and outside the image)."""
-    if use_jit and not jit.available():
-        pytest.skip("numba not installed")
-    monkeypatch.setattr(jit, "_DISABLED", None if use_jit else "switched off by the test")
     rng = np.random.default_rng(5)
     for shape in ((37, 53), (1, 9), (4, 1)):
         img = rng.normal(100, 40, shape)
