@@ -14,6 +14,7 @@ docs/design/compiled.md.
 
 from __future__ import annotations
 
+import functools
 import os
 
 __all__ = ["available", "call", "disable", "fall_back", "kernel", "KernelFailure"]
@@ -145,27 +146,23 @@ def _load_without_refresh(dispatcher):
     return dispatcher
 
 
-_FAST_CACHE = []
-
-
+@functools.cache
 def _fast_cache_class():
     """The ``FunctionCache`` subclass of :func:`_load_without_refresh` (made once), or None."""
-    if not _FAST_CACHE:
-        try:
-            from numba.core.caching import FunctionCache
-            from numba.core.runtime import nrt
+    try:
+        from numba.core.caching import FunctionCache
+        from numba.core.runtime import nrt
+    except Exception:  # noqa: BLE001 - another Numba layout: its own loading
+        return None
 
-            class _NoRefreshCache(FunctionCache):
-                def load_overload(self, sig, target_context):
-                    try:
-                        nrt.rtsys.initialize(target_context)
-                        with self._guard_against_spurious_io_errors():
-                            data = self._load_overload(sig, target_context)
-                    except Exception:  # noqa: BLE001 - Numba's own load below says what is wrong
-                        data = None
-                    return data if data is not None else super().load_overload(sig, target_context)
+    class _NoRefreshCache(FunctionCache):
+        def load_overload(self, sig, target_context):
+            try:
+                nrt.rtsys.initialize(target_context)
+                with self._guard_against_spurious_io_errors():
+                    data = self._load_overload(sig, target_context)
+            except Exception:  # noqa: BLE001 - Numba's own load below says what is wrong
+                data = None
+            return data if data is not None else super().load_overload(sig, target_context)
 
-            _FAST_CACHE.append(_NoRefreshCache)
-        except Exception:  # noqa: BLE001 - another Numba layout: its own loading
-            _FAST_CACHE.append(None)
-    return _FAST_CACHE[0]
+    return _NoRefreshCache

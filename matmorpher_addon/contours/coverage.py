@@ -62,6 +62,9 @@ class Cover:
         self.count = 0
         self.tree = None
         self.cells = None
+        # the compiled test's cells: when wrapping they tile the period (the last ones may be narrower), so
+        # that the neighbour of the last cell is the first
+        self.nx, self.ny = max(1, int(math.ceil(self.w / CELL_PX))), max(1, int(math.ceil(self.h / CELL_PX)))
 
     def _q(self, p):
         if not self.wrap:
@@ -82,7 +85,7 @@ class Cover:
         if not self.parts or len(pts) == 0:
             return np.zeros(len(pts), bool)
         tol = self.cover if within is None else float(within)
-        if jit.available() and self.count <= MAX_PER_CELL * self._cells_shape()[2]:
+        if jit.available() and self.count <= MAX_PER_CELL * self.nx * self.ny:
             try:
                 return self._covered_compiled(np.asarray(pts, np.float64), tol)
             except jit.KernelFailure as exc:
@@ -95,20 +98,13 @@ class Cover:
         d, _ = self.tree.query(self._q(pts), distance_upper_bound=tol * (1 + 1e-9), workers=-1)
         return d <= tol
 
-    def _cells_shape(self) -> tuple[int, int, int]:
-        """Cells along x, along y, and in all: when wrapping they tile the period (the last ones may be
-        narrower), so that the neighbour of the last cell is the first."""
-        nx, ny = max(1, int(math.ceil(self.w / CELL_PX))), max(1, int(math.ceil(self.h / CELL_PX)))
-        return nx, ny, nx * ny
-
     def _covered_compiled(self, pts: np.ndarray, tol: float) -> np.ndarray:
         """:meth:`covered` by the cell grid of :mod:`.coverage_jit` (built once per set of kept points)."""
-        nx, ny, _ = self._cells_shape()
         if self.cells is None:
             allp = np.ascontiguousarray(self._q(np.concatenate(self.parts)))
-            self.cells = jit.call(coverage_jit.cell_index, allp, CELL_PX, nx, ny)
+            self.cells = jit.call(coverage_jit.cell_index, allp, CELL_PX, self.nx, self.ny)
         sorted_pts, first = self.cells
-        return jit.call(coverage_jit.any_within, sorted_pts, first, CELL_PX, nx, ny,
+        return jit.call(coverage_jit.any_within, sorted_pts, first, CELL_PX, self.nx, self.ny,
                         np.ascontiguousarray(self._q(pts)), tol, self.wrap, float(self.w), float(self.h))
 
 

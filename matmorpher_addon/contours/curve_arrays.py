@@ -19,8 +19,8 @@ MOMENTS_RESTART = 32
 """The compiled quadratic fit carries its window's moments from sample to sample and sums them afresh every
 this many samples (the drift of the shifted sums stays far below the fit's own precision)."""
 
-__all__ = ["MOMENTS_RESTART", "curve_spans", "chord_tangents", "run_bounds", "runs_of", "resample_many",
-           "segment_quadratic", "segment_mean"]
+__all__ = ["MOMENTS_RESTART", "curve_spans", "split_curves", "chord_tangents", "run_bounds", "runs_of",
+           "resample_many", "segment_quadratic", "segment_mean"]
 
 
 def curve_spans(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +38,23 @@ def curve_spans(sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     starts = np.repeat(np.cumsum(sizes) - sizes, sizes)
     return starts, starts + np.repeat(sizes, sizes)
+
+
+def split_curves(P: np.ndarray, sizes: np.ndarray) -> list[np.ndarray]:
+    """The concatenated curves one by one (views of ``P``).
+
+    Parameters
+    ----------
+    P : (M, 2) ndarray
+        Concatenated curves.
+    sizes : (C,) int ndarray
+        Points per curve.
+
+    Returns
+    -------
+    list of (n, 2) ndarray
+    """
+    return np.split(P, np.cumsum(sizes)[:-1]) if len(sizes) else []
 
 
 def chord_tangents(P: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

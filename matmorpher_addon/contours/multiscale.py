@@ -23,7 +23,7 @@ from ..parallel import default_threads, on_worker_thread, worker_pool
 from ..progress import Progress, check, sub_range
 from .coverage import (COVER_PER_FACTOR, COVER_SPACING, MIN_RUN_PX, PRE_COVER, PRE_MARGIN, RUN_PER_FACTOR, Cover,
                        merge_coarse_curves, uncovered_runs)
-from .curve_arrays import resample_many
+from .curve_arrays import resample_many, split_curves
 from .extension import EXTEND_SHARE, extend_ends, split_at_bends
 from .relocation import REFINE_SPACING, FineGradient, relocate
 from .scale_pyramid import scale_images, to_fine_grid
@@ -227,14 +227,11 @@ def _merged(placed, f: int, cover: Cover, grad: FineGradient, eps: float, cover_
         P, sizes = extend_ends(P, sizes, grad, f, EXTEND_SHARE * eps, cover=cover,
                                within=max(cover_px, COVER_PER_FACTOR * f))
     if REFINE_SPACING != COVER_SPACING:
-        bounds = np.concatenate([[0], np.cumsum(sizes)])
-        P, sizes = resample_many([P[a:b] for a, b in zip(bounds[:-1], bounds[1:])], COVER_SPACING)
+        P, sizes = resample_many(split_curves(P, sizes), COVER_SPACING)
     kept = merge_coarse_curves(P, sizes, cover, min_run_px=max(MIN_RUN_PX, RUN_PER_FACTOR * f),
                                within=max(cover_px, COVER_PER_FACTOR * f))
     # out at the detector's own density (points ≈ 1 px apart), not the coverage test's 0.5 px
-    P, sizes = resample_many(kept, 1.0)
-    bounds = np.concatenate([[0], np.cumsum(sizes)])
-    return [P[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+    return split_curves(*resample_many(kept, 1.0))
 
 
 class _Beside:

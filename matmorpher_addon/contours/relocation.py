@@ -16,8 +16,9 @@ from .coverage import COVER_SPACING
 from .curve_arrays import chord_tangents, curve_spans, segment_mean, segment_quadratic
 from .sampling import bilinear
 
-__all__ = ["GAUSSIAN_TRUNCATE", "gaussian_smoothed", "REACH_PER_FACTOR", "REFINE_SPACING", "REFINE_PASSES", "MATCH_HALF", "FIT_HALF", "LONG_FIT_HALF",
-           "LONG_FIT_AGREE_PX", "FINAL_SIGMA", "FineGradient", "refine_on_fine", "relocate"]
+__all__ = ["GAUSSIAN_TRUNCATE", "REACH_PER_FACTOR", "REFINE_SPACING", "REFINE_PASSES", "MATCH_HALF", "FIT_HALF",
+           "LONG_FIT_HALF", "LONG_FIT_AGREE_PX", "FINAL_SIGMA", "FineGradient", "gaussian_smoothed", "refine_on_fine",
+           "relocate"]
 
 REACH_PER_FACTOR = 1.5
 """Search half-width of the first relocation pass, in units of f px (pass p: divided by 1 + p)."""
