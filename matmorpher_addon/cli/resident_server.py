@@ -77,7 +77,9 @@ def supported() -> bool:
 
 
 def _engine_dir() -> Path:
-    return Path(__file__).resolve().parent
+    """The engine's package folder (``matmorpher_addon``, this module's grandparent): every module a
+    command can import is under it."""
+    return Path(__file__).resolve().parents[1]
 
 
 def server_key(engine_dir: Path | None = None, environ: dict | None = None) -> str:
@@ -428,6 +430,26 @@ def _warm_up(main) -> float:
     return time.perf_counter() - t0
 
 
+def _release_free_heap() -> None:
+    """Give the memory the warm-up freed back to the system (glibc's ``malloc_trim``), before any fork.
+
+    Freed blocks stay in the C allocator's heap. A child that reuses them writes to pages it shares
+    with the server, and each such page is first copied for it (copy-on-write); released pages are
+    instead mapped afresh, which costs the child less. On this project's 2-core machine the first
+    multi-scale detection in a child took about 0.2 s less with the heap released (its second
+    detection, on pages it already owns, is as fast either way). Elsewhere than glibc this does nothing.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        trim = getattr(libc, "malloc_trim", None)
+    except (OSError, AttributeError):
+        return
+    if trim is not None:
+        trim(0)
+
+
 def _reopen_streams(encodings: list) -> None:
     """The child's sys.stdin/stdout/stderr on descriptors 0–2 (now the client's), buffered as Python
     buffers a process's own streams (line by line on a terminal)."""
@@ -563,6 +585,7 @@ def serve(main, idle_minutes: float = 30.0, warm_up: bool = True, ready=None) ->
 
         gc.collect()
         gc.freeze()  # the children's collections then skip the warm objects: no copy of their pages
+        _release_free_heap()
         if path.exists():
             path.unlink()  # left by a server that was killed (the lock says none runs)
         listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)

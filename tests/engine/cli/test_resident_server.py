@@ -79,6 +79,16 @@ def test_server_key_follows_the_engine_files_and_the_import_settings(tmp_path):
     assert resident_server.server_key(engine, env) != key
 
 
+def test_the_default_key_covers_every_engine_module(tmp_path):
+    import matmorpher.matmorpher_addon as engine
+
+    assert resident_server._engine_dir() == Path(engine.__file__).resolve().parent
+    # so an edit of a module outside cli/ (here: the contour detector) changes the key too
+    import matmorpher.matmorpher_addon.contours.multiscale as module
+
+    assert Path(module.__file__).resolve().is_relative_to(resident_server._engine_dir())
+
+
 def test_a_served_command_prints_writes_and_exits_as_a_plain_one(server, material, tmp_path):
     env, path = server
     plain = dict(env, MATMORPHER_SERVER="off")
