@@ -13,7 +13,8 @@ the loading of the compiled kernels count. For each command this times
   installation runs (``matmorpher server start``, :mod:`matmorpher_addon.cli.resident_server`):
   a new client process whose command runs in a warm fork of the server (wall clock);
 
-and prints *overhead* = whole − in-process for both ways of running, against the goal
+The package's bytecode is written first, as an installation has it (:func:`installed_bytecode`).
+It prints *overhead* = whole − in-process for both ways of running, against the goal
 (≤ 0.5 s per command) — the ratio overhead / goal is the anchor. Medians of
 ``--repeats`` runs; each repeat runs the three one after the other, so that the
 machine's drift touches all three alike. The machine is shared, so wall times swing
@@ -86,6 +87,27 @@ def _whole(argv: list[str], env: dict, python: str = sys.executable) -> tuple[fl
     return dt, dc + (float(worker.group(1)) if worker else 0.0)
 
 
+_BYTECODE_CODE = (
+    "import compileall, os, matmorpher; d = os.path.dirname(matmorpher.__file__); "
+    "ok = all(compileall.compile_file(os.path.join(d, f), quiet=1) for f in ('__init__.py', '__main__.py')); "
+    "raise SystemExit(0 if ok and compileall.compile_dir(os.path.join(d, 'matmorpher_addon'), quiet=1) else 1)")
+
+
+def installed_bytecode(env: dict, python: str = sys.executable) -> None:
+    """Write the bytecode of the package that ``python`` imports, as installing it does.
+
+    ``pip install`` compiles a package's modules (``__pycache__/*.pyc``) and Python writes them at
+    the first import of an editable one, so a user's command reads bytecode. A machine that sets
+    ``PYTHONDONTWRITEBYTECODE`` (this project's sandbox does) would instead make every timed command
+    compile the engine's sources again: about 0.1 s that no installation pays. ``compileall``
+    writes the files whatever that variable says; the timestamps keep them valid until a source
+    changes.
+    """
+    r = subprocess.run([python, "-c", _BYTECODE_CODE], env=env, capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(f"compiling the package's bytecode with {python} failed: {r.stderr.strip()[-400:]}")
+
+
 def _start_server(env: dict) -> None:
     r = subprocess.run([sys.executable, "-m", "matmorpher", "server", "start"], env=env, capture_output=True,
                        text=True)
@@ -138,6 +160,7 @@ def main(argv=None) -> int:
         out = Path(tmp)
         plain_env = dict(env, MATMORPHER_SERVER="off")
         served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"), MATMORPHER_SERVER_STATS="1")
+        installed_bytecode(plain_env)
         small_a = _small_copy(a, out / "small_a")
         small_b = _small_copy(b, out / "small_b")
         table = _commands(a, b, small_a, small_b, out)

@@ -14,6 +14,9 @@ other, so that the machine's drift touches all alike:
   (``MATMORPHER_SERVER=off``, kernels already in Numba's on-disk cache), wall and CPU;
 - *served*: the same command while a command server of this installation runs, wall and CPU
   (the client's and the server's worker's, ``MATMORPHER_SERVER_STATS=1``);
+- both plain and served commands read the package's bytecode, written first as an installation
+  has it (``bench_command_overhead.installed_bytecode``; this sandbox sets
+  ``PYTHONDONTWRITEBYTECODE``, which would otherwise make each command compile the engine's sources);
 - *in-process*: ``cli.main`` of the same arguments in this warm process: the command's own work;
 - *floor*: ``python -c "import numpy, scipy.ndimage, numba, gc; gc.freeze()"`` in a new process
   (with the command's ``OPENBLAS_THREAD_TIMEOUT=4``, and its exit): what any plain command of this engine pays before
@@ -58,7 +61,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_command_overhead import _in_process, _start_server, _whole  # noqa: E402
+from bench_command_overhead import _in_process, _start_server, _whole, installed_bytecode  # noqa: E402
 
 PLAIN_GOAL = 1.0
 SERVED_GOAL = 0.6
@@ -165,6 +168,9 @@ def main(argv=None) -> int:
         # the other checkout's interpreter imports its own engine: not this one's path
         against_env = {k: v for k, v in plain_env.items() if k != "PYTHONPATH"}
         served_env = dict(env, MATMORPHER_RUNTIME_DIR=str(out / "runtime"), MATMORPHER_SERVER_STATS="1")
+        installed_bytecode(plain_env)  # as an installation has it (pip compiles the modules)
+        if args.against:
+            installed_bytecode(against_env, python=args.against)
         images = _images(args, out)
         argv_of = {p: ["contours", str(p), "--json", str(out / f"{p.stem}.json"), *args.options.split()]
                    for p in images}

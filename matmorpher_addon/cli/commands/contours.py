@@ -15,7 +15,6 @@ convention); ``--png`` draws the curves over the channel.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ...errors import MatMorpherError
@@ -48,11 +47,11 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run, idle_blas_threads=True)  # no dense linear algebra (cli._idle_blas_threads)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
     from ...atomic import atomic_output
 
     with atomic_output(path) as tmp:
-        tmp.write_text(text)
+        tmp.write_bytes(data)
 
 
 def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
@@ -87,37 +86,6 @@ def draw_curves(grey01: np.ndarray, curves: list[np.ndarray]) -> np.ndarray:
             rr, cc, val = rr[ok], cc[ok], val[ok].astype(np.float32)[:, None]
             rgb[rr, cc] = rgb[rr, cc] * (1 - val) + colour * val
     return rgb
-
-
-def rounded_coordinates(points) -> list:
-    """Points as lists of floats, each coordinate rounded to 6 decimals: ``round(x, 6)`` of each.
-
-    Python's ``round(x, 6)`` is the double nearest the correctly rounded 6-decimal value of ``x``:
-    that is ``k / 1e6`` with ``k`` the nearest whole number to ``x * 10**6`` (a whole ``k`` below
-    2^53 and 1e6 are exact doubles, and the division rounds correctly). Computing ``x * 1e6``
-    rounds once, which can only move ``k`` when the product lies within a few units in the last
-    place of a half; those coordinates (and any beyond 2^52) get ``round`` itself. A JSON of
-    58 000 points is then built in a third of the time of one ``round`` call per coordinate.
-
-    Parameters
-    ----------
-    points : (n, 2) array_like
-
-    Returns
-    -------
-    list of [float, float]
-    """
-    import numpy as np
-
-    x = np.asarray(points, np.float64)
-    scaled = x * 1e6
-    out = np.rint(scaled) / 1e6
-    with np.errstate(invalid="ignore"):  # an infinite coordinate: round below keeps it
-        near_half = np.abs(scaled - np.floor(scaled) - 0.5) <= 8.0 * np.spacing(np.abs(scaled))
-    odd = np.nonzero(near_half | ~(np.abs(scaled) < 2.0 ** 52))
-    if odd[0].size:
-        out[odd] = [round(float(v), 6) for v in x[odd]]
-    return out.tolist()
 
 
 def parse_scales(text: str) -> tuple[int, ...]:
@@ -160,6 +128,7 @@ def run(args) -> int:
 
     from ...contours.report import report_lines
     from ...contours.extraction import channel_image, downsample, image_contours, material_contours, parse_channel_choice
+    from ...io.curves_json import curves_json
     from ...io.images import read_image, write_image
     from .. import imports_done
 
@@ -196,9 +165,7 @@ def run(args) -> int:
         raise MatMorpherError(f"{src}: no such file or folder; give a material folder or an image file")
     W, H = res.image_size
     if args.json:
-        doc = {"image_size": [int(W), int(H)],
-               "curves": [rounded_coordinates(c) for c in res.curves_px]}
-        _atomic_write_text(Path(args.json), json.dumps(doc, separators=(",", ":")))
+        _atomic_write_bytes(Path(args.json), curves_json((W, H), res.curves_px))
     if args.png:
         write_image(args.png, draw_curves(back, res.curves_px), "png8")
     n_pts = int(sum(c.shape[0] for c in res.curves_px))

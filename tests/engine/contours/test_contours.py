@@ -343,7 +343,7 @@ def test_the_idle_blas_setting_is_taken_only_before_numpy_loads_and_never_over_t
 def test_json_coordinates_are_rounded_as_python_rounds_them():
     """Brute force against ``round(x, 6)``, bit for bit: uniform coordinates, coordinates a few units
     in the last place either side of a half at the 7th decimal, exact ties, negatives, large values."""
-    from matmorpher.matmorpher_addon.cli.commands.contours import rounded_coordinates
+    from matmorpher.matmorpher_addon.io.curves_json import rounded_coordinates
 
     rng = np.random.default_rng(11)
     x = rng.uniform(-5.0, 1030.0, 400_000)
