@@ -62,7 +62,7 @@ def _detect(image: np.ndarray, q: float, xy_size: float, l_min: int, stats: Smoo
     K = longest_fits(X, Y, starts, sizes, ends, l_min, compiled)
     t3 = stage_clock()
     check_progress(progress, 0.35, "contours: validating pieces")
-    tester = RegionTester(D, X, Y, q, xy_size, stats)
+    tester = RegionTester(D, X, Y, q, xy_size, stats, compiled)
     val = validate_chains(tester, X, Y, K, starts, sizes, l_min, stats, progress, compiled)
     t4 = stage_clock()
 

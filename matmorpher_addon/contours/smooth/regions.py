@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 
+from ... import jit
+from . import regions_jit
 from .base import SmoothContourStats, ragged, stage_clock
 from .constants import BINS, CLASS_EDGES, KAPPA, OPERATOR_MASK, OPERATOR_PAIRS, SCAN_MIN_SLOPE, SQRT2, W_MAX
 from .fits import piece_models
@@ -31,6 +33,8 @@ class RegionTester:
         X·Y of the number of tests (scaled by ε^(−2/3) to test against ε).
     stats : SmoothContourStats
         Receives the batch, piece and sample counts and the ``ev_*`` CPU times.
+    compiled : bool
+        Build ``Dext`` and ``bins`` with the compiled twin (the same arrays, in one pass).
 
     Attributes
     ----------
@@ -46,15 +50,13 @@ class RegionTester:
     _VAL_SCALE = float(2 ** 20)
 
     def __init__(self, D: np.ndarray, X: np.ndarray, Y: np.ndarray, q: float, xy_size: float,
-                 stats: SmoothContourStats):
+                 stats: SmoothContourStats, compiled: bool = False):
         self.D = D
         self.Dflat = D.ravel()
         self.Hh, self.Ww = D.shape
         self.X, self.Y = X, Y
         self.shift = KAPPA * q
         self.N = D.size
-        self.Dext = np.concatenate([self.Dflat, self.Dflat + self.shift])
-        """D, then D + κQ (the region-1 values): samples index it by pixel + N·(region 1)."""
         self.xy_size = xy_size
         self.stats = stats
         dmin = float(D.min()) if D.size else 0.0
@@ -67,11 +69,18 @@ class RegionTester:
         stride = max(1, flat.size // 100_000)
         sample = np.concatenate([flat[::stride], flat[::stride] + self.shift]) if flat.size else np.zeros(1)
         edges = np.unique(np.quantile(sample, np.linspace(0.0, 1.0, BINS + 1)[1:-1]))
+        # Dext: D, then D + κQ (the region-1 values): samples index it by pixel + N·(region 1);
         # bins[q]: bin of D(q) (region 2); bins[N + q]: bin of D(q) + κQ (region 1)
+        if compiled:  # one pass over the image (jit.call: a failure falls back with the whole detection)
+            self.Dext = np.empty(2 * flat.size, np.float64)
+            self.bins = np.empty(2 * flat.size, np.uint8)
+            jit.call(regions_jit.value_tables, flat, self.shift, edges, self.Dext, self.bins)
+            return
+        self.Dext = np.concatenate([flat, flat + self.shift])
         # (counting the edges <= v by comparisons: much faster than searchsorted on 10^6 unsorted values)
         self.bins = np.zeros(2 * flat.size, np.uint8)
         b2, b1 = self.bins[:flat.size], self.bins[flat.size:]
-        shifted = flat + self.shift
+        shifted = self.Dext[flat.size:]
         for e in edges.tolist():
             b2 += flat >= e
             b1 += shifted >= e

@@ -24,6 +24,29 @@ ANGLE_MARGIN = 1e-9
 
 
 @jit.kernel
+def value_tables(flat, shift, edges, Dext, bins):
+    """Fill the tester's tables in one pass over the image (``RegionTester``'s NumPy code builds the same).
+
+    ``Dext[q] = D(q)`` and ``Dext[N + q] = D(q) + κQ``; ``bins`` holds the pre-test's bin of each:
+    how many of the sorted ``edges`` are ≤ the value.
+    """
+    n = flat.size
+    m = edges.size
+    for i in range(n):
+        v = flat[i]
+        s = v + shift
+        Dext[i] = v
+        Dext[n + i] = s
+        b2 = 0
+        b1 = 0
+        for j in range(m):
+            b2 += v >= edges[j]
+            b1 += s >= edges[j]
+        bins[i] = b2
+        bins[n + i] = b1
+
+
+@jit.kernel
 def _npmod(a, b):
     """np.mod for floats (numpy's divmod remainder)."""
     m = np.fmod(a, b)

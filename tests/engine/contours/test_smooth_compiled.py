@@ -14,6 +14,7 @@ from matmorpher.matmorpher_addon.contours.smooth import (
     walk_jit)
 from matmorpher.matmorpher_addon.contours.smooth import detect_smooth_contours, detect_smooth_contours_ex, minimal_length
 from matmorpher.matmorpher_addon.contours.smooth.base import SmoothContourStats
+from matmorpher.matmorpher_addon.contours.smooth.constants import BINS
 from procedural_edges import disk_image, square_inside, supersampled, tileable_texture
 
 needs_jit = pytest.mark.skipif(not mjit.available(), reason="numba not installed: only the NumPy path exists")
@@ -116,6 +117,26 @@ def test_compiled_piece_verdicts_match_the_batched_tester():
                          float(Xn * Yn), np.zeros(4, np.int64))
     assert gi.size > 300 and want.any()
     assert np.array_equal(want, got)
+
+
+@needs_jit
+def test_compiled_value_tables_match_the_numpy_ones():
+    """The tester's D / D + κQ table and its pre-test bins, built in one compiled pass, equal the NumPy
+    ones, values on the bin edges included; and both count the edges ≤ each value (searchsorted)."""
+    img, q = _synthetic_cases()["waves"]
+    D = edges.edge_points(img)[0]
+    D = D.copy()
+    D.ravel()[::97] = np.round(D.ravel()[::97])  # ties with the quantile edges are likely among whole values
+    args = (D, np.zeros(0), np.zeros(0), q, float(D.size), SmoothContourStats())
+    numpy_side, compiled_side = regions.RegionTester(*args), regions.RegionTester(*args, compiled=True)
+    assert np.array_equal(numpy_side.Dext, compiled_side.Dext)
+    assert np.array_equal(numpy_side.bins, compiled_side.bins)
+    flat = D.ravel()
+    stride = max(1, flat.size // 100_000)
+    sample = np.concatenate([flat[::stride], flat[::stride] + numpy_side.shift])
+    bin_edges = np.unique(np.quantile(sample, np.linspace(0.0, 1.0, BINS + 1)[1:-1]))
+    assert np.array_equal(compiled_side.bins, np.searchsorted(bin_edges, compiled_side.Dext, side="right"))
+    assert compiled_side.bins.max() == bin_edges.size
 
 
 @needs_jit
