@@ -47,8 +47,8 @@ import struct
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 __all__ = ["ServerStatus", "supported", "server_key", "socket_path", "prepare_runtime_dir", "run_through_server",
            "ping", "stop", "serve", "IMPORT_TIME_ENV"]
@@ -347,9 +347,9 @@ def _ask(path: Path, op: str) -> dict | None:
     return reply
 
 
-@dataclass(frozen=True)
-class ServerStatus:
-    """What a running server says of itself (``matmorpher server status``)."""
+class ServerStatus(NamedTuple):
+    """What a running server says of itself (``matmorpher server status``). (A named tuple, not a
+    dataclass: the client imports this module first, and ``dataclasses`` would cost it ``inspect``.)"""
 
     pid: int
     key: str
@@ -615,7 +615,7 @@ def serve(main, idle_minutes: float = 30.0, warm_up: bool = True, ready=None) ->
                         continue
                     op = request.get("op")
                     if op == "ping":
-                        _send(conn, {**status.__dict__, "commands": commands})
+                        _send(conn, {**status._asdict(), "commands": commands})
                     elif op == "stop":
                         _send(conn, {"pid": os.getpid()})
                         return 0
