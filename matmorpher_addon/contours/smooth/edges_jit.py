@@ -19,23 +19,25 @@ from .constants import (
 @jit.kernel
 def edge_points(G):
     """Gradient of the blurred image ``G`` and the edge points of §2.3 in column-major order
-    (``edges.edge_points`` after the blur): (px, py, ix, iy, gx, gy)."""
+    (``edges.edge_points`` after the blur): (px, py, ix, iy, gx, gy).
+
+    Three passes: the gradient's norm (the only full-size float array), the axis of each edge point
+    in row-major order (the cache-friendly one), then the points gathered column by column. The
+    gradient's components are taken again from ``G`` where they are needed (the same subtraction as
+    for the norm), rather than kept for every pixel.
+    """
     Yn, Xn = G.shape
-    gxa = np.zeros((Yn, Xn))
-    gya = np.zeros((Yn, Xn))
-    m = np.zeros((Yn, Xn))
+    m = np.empty((Yn, Xn))
     for y in range(Yn):
         for x in range(Xn):
             gxv = G[y, x + 1] - G[y, x - 1] if 0 < x < Xn - 1 else 0.0
             gyv = G[y + 1, x] - G[y - 1, x] if 0 < y < Yn - 1 else 0.0
-            gxa[y, x] = gxv
-            gya[y, x] = gyv
             m[y, x] = math.sqrt(gxv * gxv + gyv * gyv)
-    # pass 1: the axis of each edge point (1: along x, 2: along y), column-major
-    kind = np.zeros((Xn, Yn), np.uint8)
+    # pass 2: the axis of each edge point (1: along x, 2: along y)
+    kind = np.zeros((Yn, Xn), np.uint8)
     count = 0
-    for x in range(2, Xn - 2):
-        for y in range(2, Yn - 2):
+    for y in range(2, Yn - 2):
+        for x in range(2, Xn - 2):
             c = m[y, x]
             left = m[y, x - 1]
             right = m[y, x + 1]
@@ -43,8 +45,10 @@ def edge_points(G):
             down = m[y + 1, x]
             H = (c - left >= TAU) and not (right - c >= TAU)
             V = (c - up >= TAU) and not (down - c >= TAU)
-            agx = abs(gxa[y, x])
-            agy = abs(gya[y, x])
+            if not (H or V):
+                continue
+            agx = abs(G[y, x + 1] - G[y, x - 1])
+            agy = abs(G[y + 1, x] - G[y - 1, x])
             k = 0
             if H and V:
                 k = 1 if min(left, right) < min(up, down) else 2
@@ -53,8 +57,9 @@ def edge_points(G):
             elif V and agy >= agx:
                 k = 2
             if k:
-                kind[x, y] = k
+                kind[y, x] = k
                 count += 1
+    # pass 3: the points, column-major (x outer, y inner)
     px = np.empty(count)
     py = np.empty(count)
     ix = np.empty(count, np.int64)
@@ -64,7 +69,7 @@ def edge_points(G):
     i = 0
     for x in range(2, Xn - 2):
         for y in range(2, Yn - 2):
-            k = kind[x, y]
+            k = kind[y, x]
             if k == 0:
                 continue
             cc = m[y, x]
@@ -79,7 +84,7 @@ def edge_points(G):
             py[i] = y + 0.0 if k == 1 else y + delta
             ix[i] = x
             iy[i] = y
-            gx[i] = gxa[y, x]
-            gy[i] = gya[y, x]
+            gx[i] = G[y, x + 1] - G[y, x - 1]
+            gy[i] = G[y + 1, x] - G[y - 1, x]
             i += 1
     return px, py, ix, iy, gx, gy
