@@ -20,6 +20,9 @@ __all__ = ["bilinear_at", "bilinear_flat"]
 @jit.kernel
 def _corner(c, n, wrap):
     """Lower texel, upper texel and the upper one's weight along one axis of n texels."""
+    if 0.0 <= c and c < n - 1:  # inside: what both border rules give, without the wrap's division
+        i0 = int(c)
+        return i0, i0 + 1, c - i0
     if wrap:
         c = c - n * math.floor(c / n)
         i0 = int(math.floor(c))
