@@ -12,7 +12,7 @@
 - :mod:`.cli`: the ``matmorpher`` command line;
 
 and the shared modules: :mod:`.errors`, :mod:`.notices`, :mod:`.progress`,
-:mod:`.parallel`, :mod:`.process_memory`, :mod:`.atomic`, :mod:`.coords`, :mod:`.material`, :mod:`.jit` (the
+:mod:`.parallel`, :mod:`.atomic`, :mod:`.coords`, :mod:`.material`, :mod:`.jit` (the
 kernel policy, docs/design/compiled.md) and :mod:`.jit_warmup`. Submodules are
 imported on demand so that ``import matmorpher`` stays cheap inside Blender.
 """

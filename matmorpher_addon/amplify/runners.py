@@ -62,9 +62,6 @@ def _init_worker(env: dict[str, str]) -> None:
     """A local worker's start: thread counts first (before NumPy loads), then the engine's imports, so the
     first task does not pay them."""
     os.environ.update(env)
-    from ..process_memory import keep_freed_memory
-
-    keep_freed_memory()  # the pool's process is the engine's own
     from . import samples as amplify
     from ..bake import sequence as bake
     from ..contours import extraction as contours
