@@ -23,20 +23,24 @@ is under 10^16, so the value under 10^10), the point and 6 decimals."""
 
 
 @jit.kernel
-def _digits(out, n, v):
-    """Write the decimal digits of the whole number ``v`` ≥ 0 at ``out[n:]``; returns the new end."""
-    if v == 0:
-        out[n] = 48
-        return n + 1
-    m = 0
-    t = v
-    while t > 0:
-        m += 1
-        t //= 10
-    for i in range(m - 1, -1, -1):
+def _fixed(out, n, v, width):
+    """Write the last ``width`` decimal digits of the whole number ``v`` ≥ 0 at ``out[n:]`` (leading
+    zeros included); returns the new end."""
+    for i in range(width - 1, -1, -1):
         out[n + i] = 48 + v % 10
         v //= 10
-    return n + m
+    return n + width
+
+
+@jit.kernel
+def _digits(out, n, v):
+    """Write the decimal digits of the whole number ``v`` ≥ 0 at ``out[n:]``; returns the new end."""
+    width = 1
+    t = v // 10
+    while t > 0:
+        width += 1
+        t //= 10
+    return _fixed(out, n, v, width)
 
 
 @jit.kernel
@@ -73,10 +77,7 @@ def _number(out, n, k, negative):
     while frac % 10 == 0:
         frac //= 10
         width -= 1
-    for i in range(width - 1, -1, -1):
-        out[n + i] = 48 + frac % 10
-        frac //= 10
-    return n + width
+    return _fixed(out, n, frac, width)  # the decimals, their trailing zeros dropped
 
 
 @jit.kernel
