@@ -52,14 +52,16 @@ def separable_filter(img, weights, wrap):
             wk = weights[k + r]
             for j in range(w):
                 tmp[i, j] += wk * img[src, j]
-    out = np.empty((h, w))
+    out = np.zeros((h, w))
     row = np.empty(w + 2 * r)
     for i in range(h):
         for j in range(-r, w + r):
             row[j + r] = tmp[i, _source(j, w, wrap)]
-        for j in range(w):
-            acc = 0.0
-            for k in range(2 * r + 1):
-                acc += weights[k] * row[j + k]
-            out[i, j] = acc
+        # tap by tap over the whole row (a loop the compiler vectorises); each output still sums its
+        # taps in order from 0, as one accumulator per output would
+        line = out[i]
+        for k in range(2 * r + 1):
+            wk = weights[k]
+            for j in range(w):
+                line[j] += wk * row[j + k]
     return out
