@@ -44,8 +44,9 @@ def edge_points(image: np.ndarray, compiled: bool = False):
     image : (Y, X) float64 ndarray
         Grey levels.
     compiled : bool
-        Gradient and selection by :func:`.edges_jit.edge_points` (the same values); a failure raises
-        :class:`..jit.KernelFailure` (the detection falls back as a whole).
+        Pre-filter, gradient and selection by :func:`.edges_jit.prefilter` and
+        :func:`.edges_jit.edge_points` (the same values); a failure raises :class:`..jit.KernelFailure`
+        (the detection falls back as a whole).
 
     Returns
     -------
@@ -60,11 +61,12 @@ def edge_points(image: np.ndarray, compiled: bool = False):
     """
     Y, X = image.shape
     k = _gaussian_kernel()
+    if compiled and X >= 5 and Y >= 5:
+        G = jit.call(edges_jit.prefilter, np.ascontiguousarray(image, np.float64), k)
+        return (image - G,) + tuple(jit.call(edges_jit.edge_points, G))
     G = ndimage.correlate1d(image, k, axis=1, mode="reflect")
     G = ndimage.correlate1d(G, k, axis=0, mode="reflect")
     D = image - G
-    if compiled and X >= 5 and Y >= 5:
-        return (D,) + tuple(jit.call(edges_jit.edge_points, G))
     gx = np.zeros_like(G)
     gy = np.zeros_like(G)
     gx[:, 1:-1] = G[:, 2:] - G[:, :-2]

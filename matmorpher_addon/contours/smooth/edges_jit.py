@@ -13,7 +13,51 @@ from ... import jit
 from .constants import (
     TAU)
 
-# edge points (§2.2–2.3)
+# pre-filter (§2.1) and edge points (§2.2–2.3)
+
+
+@jit.kernel
+def _reflected(i, n):
+    """The texel that index i reads with SciPy's ``mode="reflect"`` (d c b a | a b c d | d c b a)."""
+    period = 2 * n
+    i = i % period
+    return period - 1 - i if i >= n else i
+
+
+@jit.kernel
+def prefilter(image, k):
+    """``image`` correlated with the symmetric taps ``k`` along rows, then along columns, borders
+    reflected: the values of ``scipy.ndimage.correlate1d`` (axis 1, then 0, ``mode="reflect"``) bit for
+    bit, computed as SciPy computes a symmetric filter: the centre tap first, then each pair of
+    texels at distance r, r − 1, …, 1 summed before it is weighted."""
+    h, w = image.shape
+    r = (k.size - 1) // 2
+    c = k[r]
+    tmp = np.empty((h, w))
+    row = np.empty(w + 2 * r)
+    for i in range(h):
+        for j in range(-r, w + r):
+            row[j + r] = image[i, _reflected(j, w)]
+        line = tmp[i]
+        for j in range(w):
+            line[j] = row[j + r] * c
+        for d in range(r, 0, -1):
+            wk = k[r - d]
+            for j in range(w):
+                line[j] += (row[j + r - d] + row[j + r + d]) * wk
+    out = np.empty((h, w))
+    for i in range(h):
+        line = out[i]
+        centre = tmp[i]
+        for j in range(w):
+            line[j] = centre[j] * c
+        for d in range(r, 0, -1):
+            wk = k[r - d]
+            above = tmp[_reflected(i - d, h)]
+            below = tmp[_reflected(i + d, h)]
+            for j in range(w):
+                line[j] += (above[j] + below[j]) * wk
+    return out
 
 
 @jit.kernel

@@ -120,6 +120,17 @@ def test_compiled_piece_verdicts_match_the_batched_tester():
 
 
 @needs_jit
+@pytest.mark.parametrize("shape", [(1100, 1100), (37, 53), (5, 5), (6, 11)])
+def test_compiled_prefilter_is_scipys_bit_for_bit(shape):
+    """The pre-filter of §2.1: SciPy's correlate1d along rows then columns with reflected borders,
+    the same doubles (images smaller than the kernel reflect more than once)."""
+    img = np.random.default_rng(3).random(shape) * 255.0
+    k = edges._gaussian_kernel()
+    want = ndimage.correlate1d(ndimage.correlate1d(img, k, axis=1, mode="reflect"), k, axis=0, mode="reflect")
+    assert np.array_equal(edges_jit.prefilter(img, k), want)
+
+
+@needs_jit
 def test_compiled_value_tables_match_the_numpy_ones():
     """The tester's D / D + κQ table and its pre-test bins, built in one compiled pass, equal the NumPy
     ones, values on the bin edges included; and both count the edges ≤ each value (searchsorted)."""
