@@ -436,7 +436,7 @@ def _release_free_heap() -> None:
     Freed blocks stay in the C allocator's heap. A child that reuses them writes to pages it shares
     with the server, and each such page is first copied for it (copy-on-write); released pages are
     instead mapped afresh, which costs the child less. On this project's 2-core machine the first
-    multi-scale detection in a child took about 0.2 s less with the heap released (its second
+    multi-scale detection in a child took 0.05–0.2 s less with the heap released (its second
     detection, on pages it already owns, is as fast either way). Elsewhere than glibc this does nothing.
     """
     try:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import jit
 
-__all__ = ["curves_json", "rounded_coordinates", "rounded_values"]
+__all__ = ["curves_json", "rounded_values"]
 
 log = logging.getLogger(__name__)
 
@@ -57,20 +57,6 @@ def rounded_values(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def rounded_coordinates(points) -> list:
-    """Points as lists of floats, each coordinate rounded as :func:`rounded_values` rounds it.
-
-    Parameters
-    ----------
-    points : (n, 2) array_like
-
-    Returns
-    -------
-    list of [float, float]
-    """
-    return rounded_values(points).tolist()
-
-
 def curves_json(image_size: tuple[int, int], curves: list[np.ndarray]) -> bytes:
     """The JSON document of ``curves`` on an image of ``image_size`` = (W, H), UTF-8.
 
@@ -84,7 +70,7 @@ def curves_json(image_size: tuple[int, int], curves: list[np.ndarray]) -> bytes:
     Returns
     -------
     bytes
-        What ``json.dumps({"image_size": [W, H], "curves": [rounded_coordinates(c) ...]},
+        What ``json.dumps({"image_size": [W, H], "curves": [rounded_values(c).tolist() ...]},
         separators=(",", ":"))`` gives, encoded.
     """
     W, H = (int(v) for v in image_size)

@@ -61,12 +61,14 @@ def edge_points(image: np.ndarray, compiled: bool = False):
     """
     Y, X = image.shape
     k = _gaussian_kernel()
-    if compiled and X >= 5 and Y >= 5:
+    kernels = compiled and X >= 5 and Y >= 5
+    if kernels:
         G = jit.call(edges_jit.prefilter, np.ascontiguousarray(image, np.float64), k)
-        return (image - G,) + tuple(jit.call(edges_jit.edge_points, G))
-    G = ndimage.correlate1d(image, k, axis=1, mode="reflect")
-    G = ndimage.correlate1d(G, k, axis=0, mode="reflect")
+    else:
+        G = ndimage.correlate1d(ndimage.correlate1d(image, k, axis=1, mode="reflect"), k, axis=0, mode="reflect")
     D = image - G
+    if kernels:
+        return (D,) + tuple(jit.call(edges_jit.edge_points, G))
     gx = np.zeros_like(G)
     gy = np.zeros_like(G)
     gx[:, 1:-1] = G[:, 2:] - G[:, :-2]

@@ -343,7 +343,7 @@ def test_the_idle_blas_setting_is_taken_only_before_numpy_loads_and_never_over_t
 def test_json_coordinates_are_rounded_as_python_rounds_them():
     """Brute force against ``round(x, 6)``, bit for bit: uniform coordinates, coordinates a few units
     in the last place either side of a half at the 7th decimal, exact ties, negatives, large values."""
-    from matmorpher.matmorpher_addon.io.curves_json import rounded_coordinates
+    from matmorpher.matmorpher_addon.io.curves_json import rounded_values
 
     rng = np.random.default_rng(11)
     x = rng.uniform(-5.0, 1030.0, 400_000)
@@ -353,7 +353,7 @@ def test_json_coordinates_are_rounded_as_python_rounds_them():
                       1e17, 5e-5, np.inf, -np.inf])
     pts = np.concatenate([x, near, rng.uniform(-1e5, 1e5, 100_000), np.round(x, 7), exact])
     pts = pts[: pts.size // 2 * 2].reshape(-1, 2)
-    got = np.array(rounded_coordinates(pts))
+    got = rounded_values(pts)
     want = np.array([[round(float(a), 6), round(float(b), 6)] for a, b in pts])
     assert np.array_equal(got.view(np.int64), want.view(np.int64))
-    assert json.dumps(rounded_coordinates(pts[:5000])) == json.dumps(want[:5000].tolist())
+    assert json.dumps(rounded_values(pts[:5000]).tolist()) == json.dumps(want[:5000].tolist())
